@@ -1,0 +1,69 @@
+# imcic_ros developer tasks. Everything runs from a local virtual environment (.venv)
+# that holds ROS 2 Jazzy from PyPI; nothing has to be installed by hand.
+#
+#   make venv    create .venv, install requirements-dev.txt and this package
+#   make test    run the test suite (pytest -q test)
+#   make lint    ruff + mypy on imcic_ros and sim_node
+#   make demo    reproduce the paper's figures offline into results/
+#   make bench   run the benchmarks (bench/run_all.py)
+#   make clean   remove .venv and build artefacts
+
+PYTHON ?= python3.11
+VENV   := .venv
+VPY    := $(VENV)/bin/python
+DEPS_STAMP := $(VENV)/.deps-installed
+PKG_STAMP  := $(VENV)/.imcic-installed
+
+# The venv is itself an ament prefix: the ROS wheels install share/ament_index there.
+# The wheels re-exec Python once at start-up to set LD_LIBRARY_PATH; a stale guard
+# variable, PYTHONPATH or LD_LIBRARY_PATH from another ROS install (e.g. a sourced
+# /opt/ros) would defeat that, so they are not passed on.
+unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE PYTHONPATH LD_LIBRARY_PATH
+ROS_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) \
+           RMW_IMPLEMENTATION=rmw_fastrtps_cpp \
+           ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
+           MPLBACKEND=Agg
+
+# An editable install (pip install -e .) does not install data_files, so share/imcic_ros
+# and the ament index marker would be missing: the package is installed normally and
+# reinstalled (a few seconds) whenever one of its inputs changes.
+PKG_INPUTS := setup.py setup.cfg package.xml resource/imcic_ros $(wildcard config/*.yaml) \
+              $(shell find imcic_ros sim_node -name '*.py' -o -name '*.yaml' 2>/dev/null)
+
+.PHONY: venv test lint demo bench clean
+
+venv: $(PKG_STAMP)
+
+$(VPY):
+	@$(PYTHON) -c 'import ensurepip, venv' 2>/dev/null || { \
+	  echo "installing python3.11-venv from apt"; \
+	  apt-get update -qq && apt-get install -y -qq python3.11-venv; }
+	$(PYTHON) -m venv $(VENV)
+
+$(DEPS_STAMP): $(VPY) requirements.txt requirements-dev.txt
+	$(VPY) -m pip install -q -r requirements-dev.txt
+	@touch $@
+
+# build/ is removed first so that a deleted module cannot linger in the wheel.
+$(PKG_STAMP): $(DEPS_STAMP) $(PKG_INPUTS)
+	rm -rf build imcic_ros.egg-info
+	$(VPY) -m pip install -q --no-deps --no-build-isolation --force-reinstall .
+	rm -rf build imcic_ros.egg-info
+	@touch $@
+
+test: venv
+	$(ROS_ENV) $(VPY) -m pytest -q test
+
+lint: venv
+	$(VENV)/bin/ruff check imcic_ros sim_node test bench
+	$(VENV)/bin/mypy imcic_ros sim_node
+
+demo: venv
+	$(ROS_ENV) $(VENV)/bin/imcic paper --offline --out results
+
+bench: venv
+	$(ROS_ENV) $(VPY) bench/run_all.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

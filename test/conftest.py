@@ -1,0 +1,204 @@
+"""Shared fixtures for the imcic_ros tests.
+
+ros_env        an environment dict for ROS 2 child processes with a ROS_DOMAIN_ID of
+               its own (held by a file lock for the whole test, so that parallel tests
+               and parallel test runs on this machine never share a DDS domain),
+               LOCALHOST discovery and AMENT_PREFIX_PATH. It also sets ROS_DOMAIN_ID
+               in os.environ for the test, so an in-process rclpy node joins the
+               same domain. The rest is pytest's own environment, including the
+               ROS wheels' LD_LIBRARY_PATH, so children from the same venv start
+               without the wheels' re-exec.
+ros_node       an rclpy node in its own context on the ros_env domain (in-process).
+start_process  start(cmd, ...) -> subprocess.Popen, in its own process group, stopped
+               at teardown even when the test fails: SIGINT, wait, SIGTERM, wait,
+               SIGKILL, sent to the process group (by its id, the child's PID).
+"""
+
+from __future__ import annotations
+
+import atexit
+import fcntl
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
+import zlib
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import pytest
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
+
+# Defaults for running plain `pytest` (the Makefile sets the same).
+os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('MPLBACKEND', 'Agg')
+
+# Valid ROS_DOMAIN_IDs on Linux are 0-101 (UDP port limits); 0 is everybody's default.
+DOMAIN_IDS = range(1, 102)
+DOMAIN_LOCK_DIR = Path(os.environ.get('IMCIC_DOMAIN_LOCK_DIR', '/tmp/ros-domain-id-locks'))
+_counter = itertools.count()
+
+
+def _acquire_domain_id(timeout: float = 60.0) -> tuple[int, int]:
+    """Lock a free domain id machine-wide; return (domain_id, lock_fd).
+
+    flock() locks die with the process, so a crashed run leaves nothing stale.
+    """
+    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    try:
+        DOMAIN_LOCK_DIR.chmod(0o1777)
+    except OSError:
+        pass
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    start = zlib.crc32(f'{worker}:{os.getpid()}:{next(_counter)}'.encode())
+    deadline = time.monotonic() + timeout
+    while True:
+        for i in range(len(DOMAIN_IDS)):
+            domain = DOMAIN_IDS[(start + i) % len(DOMAIN_IDS)]
+            fd = os.open(DOMAIN_LOCK_DIR / f'domain-{domain}.lock', os.O_CREAT | os.O_RDWR, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                return domain, fd
+            except BlockingIOError:
+                os.close(fd)
+        if time.monotonic() > deadline:
+            raise RuntimeError(f'no free ROS_DOMAIN_ID in {DOMAIN_LOCK_DIR}')
+        time.sleep(0.5)
+
+
+@pytest.fixture
+def ros_env(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Iterator[dict[str, str]]:
+    domain, fd = _acquire_domain_id()
+    try:
+        monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+        env = dict(os.environ)
+        env.update(
+            ROS_DOMAIN_ID=str(domain),
+            ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+            AMENT_PREFIX_PATH=os.environ.get('AMENT_PREFIX_PATH') or sys.prefix,
+            ROS_LOG_DIR=str(tmp_path / 'ros_log'),
+            PYTHONUNBUFFERED='1',
+        )
+        env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy, conflicts with the range
+        yield env
+    finally:
+        os.close(fd)
+
+
+@pytest.fixture
+def ros_node(ros_env: dict[str, str]) -> Iterator[Node]:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(ros_env['ROS_DOMAIN_ID']),
+               signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('imcic_test_probe', context=context)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+# Safety net for when teardown cannot run: a SIGTERM to pytest becomes a
+# KeyboardInterrupt (pytest then tears fixtures down), and at exit every process
+# group that was started and is still alive gets SIGKILL.
+_started_pgids: set[int] = set()
+
+
+def _kill_leftovers() -> None:
+    for pgid in _started_pgids:
+        try:
+            os.killpg(pgid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+
+def _sigterm_to_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
+atexit.register(_kill_leftovers)
+if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+    signal.signal(signal.SIGTERM, _sigterm_to_interrupt)
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+        return True
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+
+
+class ProcessStarter:
+    def __init__(self, tmp_path: Path) -> None:
+        self._tmp_path = tmp_path
+        self.procs: list[subprocess.Popen[bytes]] = []
+        self.log_paths: dict[int, Path] = {}
+
+    def __call__(self, cmd: list[str], env: dict[str, str] | None = None,
+                 name: str | None = None, **popen_kwargs: Any) -> subprocess.Popen[bytes]:
+        """Start cmd in a new session/process group; stdout+stderr go to <name>.log."""
+        name = name or f'{Path(cmd[0]).name}-{len(self.procs)}'
+        log_path = self._tmp_path / f'{name}.log'
+        with open(log_path, 'wb') as log:
+            popen_kwargs.setdefault('stdout', log)
+            popen_kwargs.setdefault('stderr', subprocess.STDOUT)
+            proc = subprocess.Popen(cmd, env=env, start_new_session=True, **popen_kwargs)
+        _started_pgids.add(proc.pid)
+        self.procs.append(proc)
+        self.log_paths[proc.pid] = log_path
+        return proc
+
+    def log(self, proc: subprocess.Popen[bytes]) -> str:
+        """What the process has written to stdout/stderr so far."""
+        return self.log_paths[proc.pid].read_text(errors='replace')
+
+    @staticmethod
+    def stop(proc: subprocess.Popen[bytes], grace: float = 5.0, term_grace: float = 3.0) -> int:
+        """SIGINT, then SIGTERM, then SIGKILL to the process group until it is gone."""
+        pgid = proc.pid  # start_new_session: the child leads its own group
+        steps = ((signal.SIGINT, grace), (signal.SIGTERM, term_grace), (signal.SIGKILL, 5.0))
+        for sig, wait in steps:
+            if proc.poll() is not None and not _group_alive(pgid):
+                break
+            try:
+                os.killpg(pgid, sig)
+            except ProcessLookupError:
+                pass
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline:
+                if proc.poll() is not None and not _group_alive(pgid):
+                    break
+                time.sleep(0.05)
+        rc = proc.wait(timeout=5)
+        _started_pgids.discard(pgid)
+        return rc
+
+    def stop_all(self) -> None:
+        for proc in reversed(self.procs):
+            try:
+                self.stop(proc)
+            except subprocess.TimeoutExpired:
+                print(f'!!! pid {proc.pid} survived SIGKILL (uninterruptible?)')
+            print(f'--- {proc.args!r} pid={proc.pid} rc={proc.returncode} '
+                  f'({self.log_paths[proc.pid]})\n{self.log(proc)[-3000:]}')
+
+
+@pytest.fixture
+def start_process(tmp_path: Path) -> Iterator[ProcessStarter]:
+    starter = ProcessStarter(tmp_path)
+    try:
+        yield starter
+    finally:
+        starter.stop_all()
