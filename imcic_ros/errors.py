@@ -1,0 +1,40 @@
+"""The project's own exception classes.
+
+Every error a user can cause (a bad parameter, an unknown law, an unreachable point, an
+unstable gain) is raised as one of these, with a message that says what to change.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "AnalysisError",
+    "ImcicError",
+    "ParameterError",
+    "UnknownLawError",
+    "UnstableGainError",
+    "WorkspaceError",
+]
+
+
+class ImcicError(Exception):
+    """Base class of every error raised by imcic_ros."""
+
+
+class ParameterError(ImcicError, ValueError):
+    """A parameter value is of the wrong type, length or range."""
+
+
+class UnknownLawError(ParameterError):
+    """A `law` name that is not in the registry."""
+
+
+class UnstableGainError(ParameterError):
+    """A gain for which the closed loop cannot be stable."""
+
+
+class WorkspaceError(ImcicError, ValueError):
+    """A Cartesian point that the arm cannot reach."""
+
+
+class AnalysisError(ImcicError):
+    """Recorded data that cannot be analysed (missing signals, too short, no contact ...)."""
