@@ -1,0 +1,174 @@
+"""The one interface of an impedance control law, and what every law is given.
+
+A law maps the measured arm state and the reference (x_d, ẋ_d, ẍ_d) at step k to the joint
+torques τ_k held over the next control period L. `reset` starts it bumplessly from the
+measured state (used at start-up and whenever the controller switches to it mid-run), and
+`configure` changes its gains without losing its internal state.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from functools import cached_property
+from typing import ClassVar
+
+import numpy as np
+
+from ..arm import ArmModel, Mat2, Vec2, solve2
+from ..errors import ParameterError
+from ..impedance import Impedance
+from ..trajectory import ReferencePoint
+
+__all__ = ["ArmState", "ControlLaw", "LawConfig", "model_based_torque"]
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """The measurement at step k and its task-space image through the controller's kinematics.
+
+    t: time, s; q: joint angles, rad; dq: joint velocities, rad/s; f_ext: F_e, the force that
+    the tip exerts on the environment, N; x: tip position, m; dx = J q̇, m/s; jac: J (2, 2);
+    jdot_qdot: J̇q̇, m/s². Build it with `ArmState.measure`, once per step, for all consumers.
+    """
+
+    t: float
+    q: Vec2
+    dq: Vec2
+    f_ext: Vec2
+    x: Vec2
+    dx: Vec2
+    jac: Mat2
+    jdot_qdot: Vec2
+
+    @classmethod
+    def measure(cls, model: ArmModel, t: float, q: Vec2, dq: Vec2, f_ext: Vec2) -> ArmState:
+        q, dq, f_ext = np.asarray(q, dtype=float), np.asarray(dq, dtype=float), np.asarray(f_ext, dtype=float)
+        x, dx, jac, jdqd = model.task_kinematics(q, dq)
+        return cls(float(t), q, dq, f_ext, x, dx, jac, jdqd)
+
+
+def _vec(name: str, value: object, minimum: float, inclusive: bool = False) -> Vec2:
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    ok = arr.shape == (2,) and bool(np.all(np.isfinite(arr)))
+    ok = ok and bool(np.all(arr >= minimum) if inclusive else np.all(arr > minimum))
+    if not ok:
+        rel = ">=" if inclusive else ">"
+        raise ParameterError(f"{name} must be two finite numbers {rel} {minimum}, got {arr.tolist()}")
+    return arr
+
+
+@dataclass(frozen=True)
+class LawConfig:
+    """Everything a law may read. Each law uses only its own fields.
+
+    impedance: Md, Bd, Kd; model: the controller's arm model (kinematics for all laws, dynamics
+    for the model-based ones); period: control period L, s; kp (1/s²), kv (1/s): PB-IC inner
+    loop (10); im_kp, im_kv: the same for IM-IC, tuned separately; mbar: M̄x of TDE (33), kg,
+    diagonal [x, y]; lpf_cutoff: λ of (42), rad/s, 0 = no filter; operational_inertia:
+    (smallest, largest) eigenvalue of M_x along the task from `model`, kg, against which M̄x is
+    checked. The defaults live in one place, the parameter declarations
+    (`imcic_ros.parameters`); `controller.Settings.from_parameters` builds a LawConfig.
+    """
+
+    impedance: Impedance
+    model: ArmModel
+    period: float
+    kp: Vec2
+    kv: Vec2
+    im_kp: Vec2
+    im_kv: Vec2
+    mbar: Vec2
+    lpf_cutoff: float
+    operational_inertia: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.period) and 0.0 < self.period <= 0.1):
+            raise ParameterError(f"control_period must be in (0, 0.1] s, got {self.period}")
+        object.__setattr__(self, "kp", _vec("pb_ic.kp", self.kp, 0.0))
+        object.__setattr__(self, "kv", _vec("pb_ic.kv", self.kv, 0.0))
+        object.__setattr__(self, "im_kp", _vec("im_ic.kp", self.im_kp, 0.0))
+        object.__setattr__(self, "im_kv", _vec("im_ic.kv", self.im_kv, 0.0))
+        object.__setattr__(self, "mbar", _vec("tde.mbar", self.mbar, 0.0))
+        if not (math.isfinite(self.lpf_cutoff) and self.lpf_cutoff >= 0.0):
+            raise ParameterError(f"tde.lpf_cutoff must be >= 0 rad/s (0 = off), got {self.lpf_cutoff}")
+        lo, hi = self.operational_inertia
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
+            raise ParameterError(f"operational_inertia must be 0 < min <= max kg, got {self.operational_inertia}")
+
+    # Derived gains, computed here and only here.
+    @cached_property
+    def tde_gain(self) -> float:
+        """g = λL/(1 + λL) of eq. (43); 1 without the filter."""
+        lam_l = self.lpf_cutoff * self.period
+        return 1.0 if self.lpf_cutoff == 0.0 else lam_l / (1.0 + lam_l)
+
+    @cached_property
+    def damping_over_mass(self) -> Vec2:
+        """Md⁻¹Bd, 1/s."""
+        out: Vec2 = self.impedance.damping / self.impedance.mass
+        return out
+
+    @cached_property
+    def stiffness_over_mass(self) -> Vec2:
+        """Md⁻¹Kd, 1/s²."""
+        out: Vec2 = self.impedance.stiffness / self.impedance.mass
+        return out
+
+    @cached_property
+    def inverse_mass(self) -> Vec2:
+        """Md⁻¹, 1/kg."""
+        out: Vec2 = 1.0 / self.impedance.mass
+        return out
+
+    @cached_property
+    def effective_mbar(self) -> Vec2:
+        """g·M̄x, kg: the TDE gain with the filter folded in, eq. (43)."""
+        out: Vec2 = self.tde_gain * self.mbar
+        return out
+
+
+def model_based_torque(model: ArmModel, state: ArmState, u: Vec2) -> Vec2:
+    """Eq. (5) with the typos read as SCENARIO.md says: τ = M̂ J⁻¹(u − J̇q̇) + N̂(q, q̇) + Jᵀ F_e.
+
+    M̂ and N̂ come from the controller's `model` (no friction terms, no payload).
+    """
+    qdd = solve2(state.jac, u - state.jdot_qdot)
+    tau: Vec2 = model.inverse_dynamics(state.q, state.dq, qdd) + state.f_ext @ state.jac
+    return tau
+
+
+class ControlLaw(ABC):
+    """An impedance control law: (state, reference) → τ, with a bumpless reset."""
+
+    #: The value of the controller's `law` parameter that selects this class.
+    name: ClassVar[str]
+    #: One line for `--help` and the docs.
+    summary: ClassVar[str]
+
+    def __init__(self, config: LawConfig) -> None:
+        self.check(config)
+        self.config = config
+
+    @classmethod  # noqa: B027 - an optional hook, accepting by default
+    def check(cls, config: LawConfig) -> None:
+        """Raise ParameterError if `config` cannot work for this law (default: accept)."""
+
+    def configure(self, config: LawConfig) -> None:
+        """Take new gains from the next step on; the internal state is kept."""
+        self.check(config)
+        self.config = config
+
+    @abstractmethod
+    def reset(self, state: ArmState, tau_prev: Vec2, prev_state: ArmState | None = None) -> None:
+        """Start from the measured `state` as if the law had been running: `tau_prev` is the
+        torque applied over the last period and `prev_state` the measurement before `state`
+        (None at start-up, when the arm is taken to be at rest)."""
+
+    @abstractmethod
+    def update(self, state: ArmState, ref: ReferencePoint) -> Vec2:
+        """τ_k, N·m, for measurement `state` and reference `ref` at step k."""
+
+    def applied(self, tau: Vec2) -> None:  # noqa: B027 - optional hook, no-op by default
+        """Told the torque that was really applied when it differs from `update`'s (saturation)."""

@@ -1,0 +1,88 @@
+"""The controller core: atomic parameter changes, law switches, saturation, faults."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from imcic_ros.controller import ImpedanceController
+from imcic_ros.errors import ParameterError, UnknownLawError, UnstableGainError
+
+
+def test_defaults_build_the_proposed_law() -> None:
+    ctl = ImpedanceController()
+    assert ctl.law.name == "imc_tde"
+    assert ctl.settings.law_config.period == 0.001
+
+
+@pytest.mark.parametrize(
+    ("changes", "error", "words"),
+    [
+        ({"law": "pid"}, UnknownLawError, "db_ic, pb_ic, im_ic, imc_tde"),
+        ({"impedance.mass": [0.0, 20.0]}, ParameterError, r"impedance.mass\[0\] = 0.0 is out of range"),
+        ({"impedance.damping": [900.0]}, ParameterError, "must have 2 values"),
+        ({"pb_ic.kp": "high"}, ParameterError, "list of numbers"),
+        ({"effort_limit": math.nan}, ParameterError, "finite"),
+        ({"tde.mbar": [5.0, 5.0]}, UnstableGainError, "cannot be stable"),
+        ({"trajectory.y": [0.25, 0.25, 0.9, 0.9, 0.9, 0.9, 0.25, 0.25]}, ParameterError, "out of reach"),
+        ({"no.such": 1.0}, ParameterError, "has no parameter 'no.such'"),
+    ],
+)
+def test_a_rejected_change_says_why_and_changes_nothing(changes: dict, error: type, words: str) -> None:
+    ctl = ImpedanceController()
+    before = dict(ctl.values)
+    law = ctl.law
+    with pytest.raises(error, match=words):
+        ctl.set_parameters(changes)
+    assert dict(ctl.values) == before
+    assert ctl.law is law
+
+
+def test_a_set_with_one_bad_value_is_rejected_whole() -> None:
+    ctl = ImpedanceController()
+    with pytest.raises(ParameterError):
+        ctl.set_parameters({"law": "pb_ic", "impedance.stiffness": [-1.0, 400.0]})
+    assert ctl.law.name == "imc_tde"
+    assert ctl.values["impedance.stiffness"] == [400.0, 400.0]
+
+
+def test_combination_that_is_only_valid_together_is_accepted_atomically() -> None:
+    # 3 kg alone is unstable; with the filter (g = 1/3 at 500 rad/s) it is 1 kg effective.
+    ctl = ImpedanceController()
+    ctl.set_parameters({"tde.mbar": [3.0, 3.0], "tde.lpf_cutoff": 500.0})
+    assert ctl.values["tde.mbar"] == [3.0, 3.0]
+    with pytest.raises(UnstableGainError):
+        ctl.set_parameters({"tde.lpf_cutoff": 0.0})
+    assert ctl.values["tde.lpf_cutoff"] == 500.0
+
+
+def test_gain_change_keeps_the_law_and_its_state_and_a_law_change_replaces_it() -> None:
+    ctl = ImpedanceController({"law": "pb_ic"})
+    state = ctl.measure(0.0, np.array([0.5, 1.5]), np.zeros(2), np.zeros(2))
+    ctl.step(state)
+    law = ctl.law
+    ctl.set_parameters({"pb_ic.kp": [1000.0, 1000.0]})
+    assert ctl.law is law and law.config.kp[0] == 1000.0
+    ctl.set_parameters({"law": "imc_tde"})
+    assert ctl.law is not law and ctl.law.name == "imc_tde"
+
+
+def test_non_finite_law_output_becomes_zero_torque_and_a_fault() -> None:
+    ctl = ImpedanceController({"law": "db_ic"})
+    # Fully stretched arm: J is singular, DB-IC's J⁻¹ does not exist.
+    state = ctl.measure(0.5, np.array([0.3, 0.0]), np.array([0.1, 0.0]), np.zeros(2))
+    out = ctl.step(state)
+    assert np.all(out.tau == 0.0)
+    assert ctl.faults == 1
+
+
+def test_live_sigma_is_the_impedance_error_of_the_step_just_taken() -> None:
+    ctl = ImpedanceController()
+    q = np.array([0.5, 1.5])
+    s0 = ctl.measure(0.0, q, np.zeros(2), np.zeros(2))
+    out = ctl.step(s0)
+    sigma = ctl.live_sigma(s0, out.reference)
+    imp = ctl.settings.law_config.impedance
+    np.testing.assert_allclose(sigma, imp.stiffness * (out.reference.x - s0.x))
