@@ -1,0 +1,103 @@
+"""The in-process runner: the plant and the controller core in one loop, no ROS.
+
+Timing is that of the ROS lockstep mode: at step k the plant is measured, the controller
+computes τ_k from that measurement, and the plant integrates [t_k, t_k + L] with τ_k held.
+Parameter changes scheduled at sim time t take effect at the first step with t_k ≥ t, as a
+`ros2 param set` answered between two steps would.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from .analysis import Samples
+from .controller import ImpedanceController
+from .errors import ParameterError
+from .parameters import SIM_NODE, defaults, merge
+
+__all__ = ["RUNTIME_SIM_PARAMS", "Event", "Run", "simulate"]
+
+#: The simulator parameters that may change during a run (INTERFACE.md).
+RUNTIME_SIM_PARAMS = frozenset({"payload_mass"})
+
+
+@dataclass(frozen=True)
+class Event:
+    """Set parameters of `node` ("controller" or "sim") at sim time `t` (s)."""
+
+    t: float
+    node: Literal["controller", "sim"]
+    changes: Mapping[str, Any]
+
+
+@dataclass
+class Run:
+    """A finished in-process run: the samples, the controller that ran it and its counters."""
+
+    samples: Samples
+    controller: ImpedanceController
+    sim_values: dict[str, Any]
+    q: np.ndarray = field(repr=False)
+    dq: np.ndarray = field(repr=False)
+    events: tuple[Event, ...] = ()
+
+
+def simulate(
+    controller_values: Mapping[str, Any] | None = None,
+    sim_values: Mapping[str, Any] | None = None,
+    duration: float | None = None,
+    events: Iterable[Event] = (),
+    progress: Callable[[int, int], None] | None = None,
+) -> Run:
+    """Run the scenario in-process for `duration` s (default: the simulator's `duration`)."""
+    # Imported here: sim_node depends on imcic_ros, not the other way round at import time.
+    from sim_node.plant import plant_from_parameters
+
+    sim = merge(SIM_NODE, defaults(SIM_NODE), sim_values or {})
+    controller = ImpedanceController(controller_values)
+    plant = plant_from_parameters(sim)
+    period = plant.params.period
+    ctl_period = controller.settings.law_config.period
+    if not math.isclose(period, ctl_period, rel_tol=1e-9):
+        raise ParameterError(
+            f"the controller's control_period ({ctl_period} s) must equal 1/rate_hz of the simulator ({period} s)"
+        )
+    duration = float(sim["duration"] if duration is None else duration)
+    if not duration > 0.0:
+        raise ParameterError(f"an in-process run needs a duration > 0 s, got {duration}")
+    n = round(duration / period)
+    pending = sorted(events, key=lambda e: e.t)
+    t = np.empty(n)
+    q, dq, x, dx, fe = (np.empty((n, 2)) for _ in range(5))
+    xd, dxd, ddxd, tau = (np.empty((n, 2)) for _ in range(4))
+    every = max(1, n // 100)
+    for k in range(n):
+        m = plant.measure()
+        while pending and pending[0].t <= m.t + 1e-12:
+            ev = pending.pop(0)
+            if ev.node == "controller":
+                controller.set_parameters(ev.changes)
+            else:
+                if set(ev.changes) - RUNTIME_SIM_PARAMS:
+                    raise ParameterError(
+                        f"only {', '.join(sorted(RUNTIME_SIM_PARAMS))} of the simulator can change while it runs, "
+                        f"not {', '.join(sorted(set(ev.changes) - RUNTIME_SIM_PARAMS))}"
+                    )
+                sim = merge(SIM_NODE, sim, ev.changes)
+                plant.set_payload(sim["payload_mass"])
+        state = controller.measure(m.t, m.q, m.dq, m.f_ext)
+        out = controller.step(state)
+        t[k], q[k], dq[k], fe[k] = m.t, m.q, m.dq, m.f_ext
+        x[k], dx[k] = state.x, state.dx
+        ref = out.reference
+        xd[k], dxd[k], ddxd[k], tau[k] = ref.x, ref.dx, ref.ddx, out.tau
+        plant.step(out.tau)
+        if progress is not None and k % every == 0:
+            progress(k, n)
+    samples = Samples(t, x, dx, fe, xd, dxd, ddxd, tau)
+    return Run(samples, controller, sim, q, dq, tuple(events))

@@ -1,0 +1,41 @@
+"""The `imcic` command line: help, parameters, errors."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from imcic_ros.cli import main
+
+
+@pytest.mark.parametrize("cmd", [[], ["paper"], ["tune"], ["params"]])
+def test_every_command_has_help(cmd: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([*cmd, "--help"])
+    assert exc.value.code == 0
+    assert "usage: imcic" in capsys.readouterr().out
+
+
+def test_params_prints_a_ros_parameter_file_of_both_nodes(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["params"]) == 0
+    doc = yaml.safe_load(capsys.readouterr().out)
+    assert doc["imcic_controller"]["ros__parameters"]["law"] == "imc_tde"
+    assert doc["imcic_sim"]["ros__parameters"]["wall.stiffness"] == 1.5e5
+
+
+def test_params_markdown_lists_units_and_ranges(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["params", "--markdown"]) == 0
+    out = capsys.readouterr().out
+    assert "| `payload_mass` | `0.0` | kg | [0, 100] kg |" in out
+
+
+def test_paper_without_offline_says_what_to_do(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["paper"]) == 2
+    assert "--offline" in capsys.readouterr().err
+
+
+def test_unknown_law_on_the_command_line_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["paper", "--offline", "--laws", "pid"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'pid'" in capsys.readouterr().err
