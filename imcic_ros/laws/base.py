@@ -21,7 +21,7 @@ from ..errors import ParameterError
 from ..impedance import Impedance
 from ..trajectory import ReferencePoint
 
-__all__ = ["ArmState", "ControlLaw", "LawConfig", "model_based_torque"]
+__all__ = ["ArmState", "ControlLaw", "LawConfig", "elapsed", "model_based_torque"]
 
 
 @dataclass(frozen=True)
@@ -127,6 +127,17 @@ class LawConfig:
         """g·M̄x, kg: the TDE gain with the filter folded in, eq. (43)."""
         out: Vec2 = self.tde_gain * self.mbar
         return out
+
+
+def elapsed(config: LawConfig, t: float, t_prev: float | None) -> float:
+    """The time since the previous measurement, s: t − t_prev, or L when there is none (or the
+    stamps do not advance). Exactly L in lockstep; larger when a realtime controller skipped
+    stale states, and then the laws must use it, not L, or a velocity difference over three
+    periods is read as an acceleration over one."""
+    if t_prev is None:
+        return config.period
+    dt = t - t_prev
+    return dt if dt > 0.0 and math.isfinite(dt) else config.period
 
 
 def model_based_torque(model: ArmModel, state: ArmState, u: Vec2) -> Vec2:

@@ -1,7 +1,7 @@
 """The proposed law: IMC structure + time-delay estimation, eqs. (27), (33), (41)–(43), (45).
 
 Per step k, with a_{k−1} = (ẋ_k − ẋ_{k−1})/L the acceleration measured over the last period
-(the period over which F_{u,k−1} acted):
+(the period over which F_{u,k−1} acted; over the real interval if states were skipped):
     v_k   = Md⁻¹(Md ẍ_d + Bd ẋ_d + Kd x_d − F_e)_k − Md⁻¹(Md a_{k−1} + Bd ẋ_{k−1} + Kd x_{k−1}) + v_{k−1}   (45)
     u_k   = v_k − Md⁻¹(Bd ẋ_k + Kd x_k)                                                            (27)
     F_u,k = F_u,k−1 + g M̄x (u_k − a_{k−1}),  g = λL/(1 + λL), g = 1 without the filter        (33), (43)
@@ -26,7 +26,7 @@ import numpy as np
 from ..arm import Vec2, solve2
 from ..errors import UnstableGainError
 from ..trajectory import ReferencePoint
-from .base import ArmState, ControlLaw, LawConfig
+from .base import ArmState, ControlLaw, LawConfig, elapsed
 
 __all__ = ["ImcTde", "loop_matrix", "loop_spectral_radius", "stable_mass_ratios"]
 
@@ -91,6 +91,7 @@ class ImcTde(ControlLaw):
         self.x_prev = np.zeros(2)
         self.dx_prev = np.zeros(2)
         self.f_prev = np.zeros(2)
+        self.t_prev: float | None = None
         self.jac = np.eye(2)
 
     @classmethod
@@ -132,9 +133,10 @@ class ImcTde(ControlLaw):
         """
         if prev_state is None:
             self.x_prev, self.dx_prev, a_prev = state.x.copy(), state.dx.copy(), np.zeros(2)
+            self.t_prev = state.t - self.config.period
         else:
-            self.x_prev, self.dx_prev = prev_state.x, prev_state.dx
-            a_prev = (state.dx - prev_state.dx) / self.config.period
+            self.x_prev, self.dx_prev, self.t_prev = prev_state.x, prev_state.dx, prev_state.t
+            a_prev = (state.dx - prev_state.dx) / elapsed(self.config, state.t, prev_state.t)
         cfg = self.config
         self.v_prev = a_prev + cfg.damping_over_mass * self.dx_prev + cfg.stiffness_over_mass * self.x_prev
         self.f_prev = solve2(state.jac.T, np.asarray(tau_prev, dtype=float))
@@ -143,7 +145,7 @@ class ImcTde(ControlLaw):
     def update(self, state: ArmState, ref: ReferencePoint) -> Vec2:
         cfg = self.config
         b_m, k_m = cfg.damping_over_mass, cfg.stiffness_over_mass
-        a_prev = (state.dx - self.dx_prev) / cfg.period
+        a_prev = (state.dx - self.dx_prev) / elapsed(cfg, state.t, self.t_prev)
         # Md⁻¹(Bd ẋ + Kd x) at k−1 and at k: the internal-model terms of (45) and (27).
         w_prev = b_m * self.dx_prev + k_m * self.x_prev
         w = b_m * state.dx + k_m * state.x
@@ -151,6 +153,7 @@ class ImcTde(ControlLaw):
         u = v - w
         f_u = self.f_prev + cfg.effective_mbar * (u - a_prev)
         self.v_prev, self.x_prev, self.dx_prev, self.f_prev, self.jac = v, state.x, state.dx, f_u, state.jac
+        self.t_prev = state.t
         tau: Vec2 = state.jac.T @ f_u
         return tau
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..arm import Vec2, solve2
 from ..trajectory import ReferencePoint
-from .base import ArmState, ControlLaw, LawConfig, model_based_torque
+from .base import ArmState, ControlLaw, LawConfig, elapsed, model_based_torque
 from .db_ic import impedance_acceleration
 
 __all__ = ["PbIc", "inner_loop_acceleration"]
@@ -22,8 +22,9 @@ class PbIc(ControlLaw):
     """The impedance model (8) turns F_e into a position command x_r = x_d − Z_d⁻¹ F_e (9),
     which the inner loop (10) tracks through the compensation of (5).
 
-    The model (8) is integrated in the controller, one step per period L, with ẍ_r held over
-    the step (exact for a constant ẍ_r): x_r ← x_r + ẋ_r L + ẍ_r L²/2, ẋ_r ← ẋ_r + ẍ_r L.
+    The model (8) is integrated in the controller from one measurement to the next (Δt = L in
+    lockstep) with ẍ_r held over the interval (exact for a constant ẍ_r):
+    x_r ← x_r + ẋ_r Δt + ẍ_r Δt²/2, ẋ_r ← ẋ_r + ẍ_r Δt.
     A reset is a bumpless transfer: the model restarts at the measured velocity (ẋ_r = ẋ) and
     at the position x_r = x + δ whose inner-loop error δ makes the first command equal the
     torque applied over the last period (δ = 0 at start-up from rest). δ is what PB-IC would
@@ -37,6 +38,8 @@ class PbIc(ControlLaw):
         super().__init__(config)
         self.xr = np.zeros(2)
         self.dxr = np.zeros(2)
+        self._ddxr = np.zeros(2)  # ẍ_r of the last step, held until this one
+        self._t_prev: float | None = None
         self._u_hold: Vec2 | None = None
 
     def reset(self, state: ArmState, tau_prev: Vec2, prev_state: ArmState | None = None) -> None:
@@ -46,9 +49,14 @@ class PbIc(ControlLaw):
         rhs = np.asarray(tau_prev, dtype=float) - model.nonlinear_torque(state.q, state.dq) - state.jac.T @ state.f_ext
         self._u_hold = state.jac @ solve2(model.mass_matrix(state.q), rhs) + state.jdot_qdot
         self.xr, self.dxr = state.x.copy(), state.dx.copy()
+        self._ddxr, self._t_prev = np.zeros(2), None
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Vec2:
         cfg = self.config
+        if self._t_prev is not None:
+            dt = elapsed(cfg, state.t, self._t_prev)
+            self.xr = self.xr + self.dxr * dt + 0.5 * self._ddxr * dt * dt
+            self.dxr = self.dxr + self._ddxr * dt
         ddxr = impedance_acceleration(cfg, ref, self.xr, self.dxr, state.f_ext)
         if self._u_hold is not None:
             # x_r = x + δ with ẋ_r = ẋ: u_p = ẍ_r(δ) + Kp δ = ẍ_r(0) + (Kp − Kd/Md) δ = u_hold.
@@ -58,7 +66,5 @@ class PbIc(ControlLaw):
             ddxr = impedance_acceleration(cfg, ref, self.xr, self.dxr, state.f_ext)
             self._u_hold = None
         u = inner_loop_acceleration(cfg.kp, cfg.kv, self.xr, self.dxr, ddxr, state.x, state.dx)
-        L = cfg.period
-        self.xr = self.xr + self.dxr * L + 0.5 * ddxr * L * L
-        self.dxr = self.dxr + ddxr * L
+        self._ddxr, self._t_prev = ddxr, state.t
         return model_based_torque(cfg.model, state, u)
