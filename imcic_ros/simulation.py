@@ -19,6 +19,7 @@ from .analysis import Samples
 from .controller import ImpedanceController
 from .errors import ParameterError
 from .parameters import SIM_NODE, defaults, merge
+from .sim_time import from_stamp, to_stamp
 
 __all__ = ["RUNTIME_SIM_PARAMS", "Event", "Run", "simulate"]
 
@@ -78,7 +79,8 @@ def simulate(
     every = max(1, n // 100)
     for k in range(n):
         m = plant.measure()
-        while pending and pending[0].t <= m.t + 1e-12:
+        t_k = from_stamp(*to_stamp(m.t))  # as the controller node reads the stamp
+        while pending and pending[0].t <= t_k + 1e-12:
             ev = pending.pop(0)
             if ev.node == "controller":
                 controller.set_parameters(ev.changes)
@@ -90,9 +92,9 @@ def simulate(
                     )
                 sim = merge(SIM_NODE, sim, ev.changes)
                 plant.set_payload(sim["payload_mass"])
-        state = controller.measure(m.t, m.q, m.dq, m.f_ext)
+        state = controller.measure(t_k, m.q, m.dq, m.f_ext)
         out = controller.step(state)
-        t[k], q[k], dq[k], fe[k] = m.t, m.q, m.dq, m.f_ext
+        t[k], q[k], dq[k], fe[k] = t_k, m.q, m.dq, m.f_ext
         x[k], dx[k] = state.x, state.dx
         ref = out.reference
         xd[k], dxd[k], ddxd[k], tau[k] = ref.x, ref.dx, ref.ddx, out.tau

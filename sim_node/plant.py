@@ -193,7 +193,7 @@ class Plant:
 
     def __init__(self, params: PlantParams, q0: Vec2, dq0: Vec2 | None = None) -> None:
         self.params = params
-        self.t = 0.0
+        self.steps = 0
         self.q = np.array(q0, dtype=float)
         self.dq = np.zeros(2) if dq0 is None else np.array(dq0, dtype=float)
         self.tau = np.zeros(2)
@@ -255,7 +255,12 @@ class Plant:
         self.q = np.array([q1, q2])
         self.dq = np.array([w1, w2])
         self.tau = np.array([t1, t2])
-        self.t += self.params.period
+        self.steps += 1
+
+    @property
+    def t(self) -> float:
+        """Sim time t_k = k·L, s (counted in steps: no accumulated rounding)."""
+        return self.steps * self.params.period
 
     def contact_force(self) -> Vec2:
         """True F_e, N, at the current state."""
