@@ -15,8 +15,8 @@ package_name = 'imcic_ros'
 # To add one, uncomment (or add) a single line here.
 CONSOLE_SCRIPTS = [
     'imcic = imcic_ros.cli:main',
-    # 'sim_node = sim_node.node:main',
-    # 'controller_node = imcic_ros.controller_node:main',
+    'sim_node = sim_node.node:main',
+    'controller_node = imcic_ros.controller_node:main',
     # 'recorder_node = imcic_ros.recorder_node:main',
 ]
 

@@ -22,6 +22,8 @@ imcic_sim:
     noise.velocity: 0.0
     noise.force: 0.0
     noise.seed: 0
+    wait_for_subscribers: 1
+    stats_file: ''
 imcic_controller:
   ros__parameters:
     law: imc_tde

@@ -235,6 +235,20 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     _d("noise.velocity", 0.0, "rad/s", "std of the joint-velocity noise", 0.0, 100.0),
     _d("noise.force", 0.0, "N", "std of the force-sensor noise", 0.0, 1e4),
     ParamSpec("noise.seed", "integer", 0, "-", "seed of the noise generator", 0, 2**31 - 1),
+    ParamSpec(
+        "wait_for_subscribers",
+        "integer",
+        1,
+        "-",
+        "publish nothing until /joint_states has this many "
+        "subscribers (the controller, a recorder): none of the run is missed",
+        0,
+        100,
+        read_only=True,
+    ),
+    ParamSpec(
+        "stats_file", "string", "", "-", "if set, the run's counters are written here as JSON at exit", read_only=True
+    ),
 )
 
 _BY_NODE: dict[str, tuple[ParamSpec, ...]] = {CONTROLLER_NODE: CONTROLLER_PARAMS, SIM_NODE: SIM_PARAMS}

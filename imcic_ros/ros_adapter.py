@@ -1,0 +1,151 @@
+"""What the two nodes share on the ROS side: parameter descriptors built from the one
+declaration per parameter, conversions between ROS values/stamps and plain Python, and the
+`main` wrapper of ros2/examples. Nothing here does maths.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .errors import ImcicError
+from .parameters import ParamSpec
+from .sim_time import from_stamp, to_stamp
+
+__all__ = [
+    "LATEST_QOS",
+    "QOS",
+    "declare",
+    "descriptor",
+    "finite",
+    "run_node",
+    "stamp_msg",
+    "stamp_seconds",
+    "to_python",
+    "usage",
+]
+
+#: One QoS for both ends of every topic: reliable, keep last 1000. Lockstep needs every state
+#: and command; the depth lets a reader that falls behind (a recorder, a test probe) by up to
+#: one second at 1 kHz catch up without a loss, as a reliable writer overwrites unacknowledged
+#: samples once its history is full.
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+#: What the controller reads with: the newest state only. In lockstep there is never more than
+#: one outstanding; in realtime a controller that fell behind skips to the newest state
+#: instead of working through a backlog of stale ones.
+LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+_TYPES = {
+    "double": ParameterType.PARAMETER_DOUBLE,
+    "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "string": ParameterType.PARAMETER_STRING,
+    "integer": ParameterType.PARAMETER_INTEGER,
+    "bool": ParameterType.PARAMETER_BOOL,
+}
+
+
+def descriptor(spec: ParamSpec, read_only: bool | None = None) -> ParameterDescriptor:
+    """The ParameterDescriptor of `spec`: type, description with unit and range, bounds."""
+    d = ParameterDescriptor(
+        name=spec.name,
+        type=_TYPES[spec.kind],
+        description=f"{spec.description} [{spec.unit}]" if spec.unit != "-" else spec.description,
+        additional_constraints=f"allowed: {spec.range_text()}",
+        read_only=spec.read_only if read_only is None else read_only,
+    )
+    if spec.kind == "double" and spec.minimum is not None and spec.maximum is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=spec.minimum, to_value=spec.maximum, step=0.0)]
+    if spec.kind == "integer" and spec.minimum is not None and spec.maximum is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
+    return d
+
+
+def declare(node: Any, specs: Iterable[ParamSpec], read_only: Callable[[ParamSpec], bool] | None = None) -> None:
+    """Declare every spec on `node` with its default and descriptor."""
+    node.declare_parameters(
+        "",
+        [(s.name, s.default, descriptor(s, None if read_only is None else read_only(s))) for s in specs],
+    )
+
+
+def to_python(value: Any) -> Any:
+    """A ROS parameter value as plain Python (array.array → list)."""
+    if isinstance(value, (str, bytes, bool, int, float)) or value is None:
+        return value
+    return list(value)
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """builtin_interfaces/Time → s, the one conversion both nodes and the offline runner use."""
+    return from_stamp(int(stamp.sec), int(stamp.nanosec))
+
+
+def stamp_msg(msg_stamp: Any, t: float) -> None:
+    """Write sim time t (s) into a builtin_interfaces/Time in place."""
+    msg_stamp.sec, msg_stamp.nanosec = to_stamp(t)
+
+
+def finite(values: Iterable[float]) -> bool:
+    """True if every value is a finite number."""
+    return all(math.isfinite(v) for v in values)
+
+
+def make_executor(context: Any) -> Any:
+    """The executor both nodes spin with."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor(context=context)
+
+
+def usage(doc: str, node: str, specs: Iterable[ParamSpec]) -> str:
+    """`--help` of a node executable: its docstring and its parameters."""
+    lines = [doc.strip(), "", f"Parameters of {node} (--ros-args -p NAME:=VALUE, or --params-file FILE):"]
+    for s in specs:
+        lines.append(f"  {s.name} = {s.default!r}  {s.description}; allowed: {s.range_text()}")
+    return "\n".join(lines)
+
+
+def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help_text: str | None = None) -> int:
+    """rclpy.init → spin the node from `factory` → shut down, as ros2/examples do; SIGINT and
+    SIGTERM end it cleanly (ExternalShutdownException) with exit code 0. `-h`/`--help` before
+    any `--ros-args` prints `help_text` instead."""
+    argv = list(sys.argv if args is None else args)
+    own = argv[1 : argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    if help_text is not None and ("-h" in own or "--help" in own):
+        print(help_text)
+        return 0
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = factory()
+        run = getattr(node, "run", None)
+        if run is not None:
+            run()
+        else:
+            executor = make_executor(node.context)
+            executor.add_node(node)
+            executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ImcicError as err:
+        print(f"{Path(sys.argv[0]).name}: {err}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,260 @@
+"""The nodes as real processes, talked to over ROS 2 (each test on its own ROS_DOMAIN_ID,
+localhost only, every process stopped by PID at teardown)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from ros_probe import Probe, exe
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from imcic_ros.simulation import simulate
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def probe(ros_node: Any) -> Iterator[Probe]:
+    p = Probe(ros_node)
+    yield p
+    p.close()
+
+
+def _ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _key(msg: Any) -> int:
+    return _ns(msg.header.stamp)
+
+
+def _stamp(msg: Any, t: float) -> None:
+    ns = round(t * 1e9)
+    msg.sec, msg.nanosec = divmod(ns, 1_000_000_000)
+
+
+def _plain(values: list[Any]) -> list[Any]:
+    return [v if isinstance(v, (str, int, float)) else list(v) for v in values]
+
+
+def _state(t: float, q: list[float], dq: list[float], names: list[str] | None = None) -> JointState:
+    js = JointState()
+    _stamp(js.header.stamp, t)
+    js.name = names if names is not None else ["joint1", "joint2"]
+    js.position, js.velocity = q, dq
+    return js
+
+
+def _wrench(t: float, fy: float = 0.0) -> WrenchStamped:
+    w = WrenchStamped()
+    _stamp(w.header.stamp, t)
+    w.header.frame_id = "base_link"
+    w.wrench.force.y = fy
+    return w
+
+
+def _clock(t: float) -> Clock:
+    c = Clock()
+    _stamp(c.clock, t)
+    return c
+
+
+def test_lockstep_ros_run_equals_the_in_process_runner(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    states = probe.record(JointState, "/joint_states")
+    wrenches = probe.record(WrenchStamped, "/ft_sensor/wrench")
+    refs = probe.record(JointTrajectory, "/imcic/reference")
+    sigmas = probe.record(Vector3Stamped, "/imcic/impedance_error")
+    start_process(exe("controller_node"), env=ros_env, name="controller")
+    stats = tmp_path / "sim.json"
+    sim = start_process(
+        [
+            *exe("sim_node"),
+            "--ros-args",
+            "-p",
+            "duration:=4.5",
+            "-p",
+            "wait_for_subscribers:=2",
+            "-p",
+            f"stats_file:={stats}",
+        ],
+        env=ros_env,
+        name="sim",
+    )
+    assert probe.spin_until(lambda: sim.poll() is not None, 120.0), "the simulator did not finish"
+    assert sim.returncode == 0
+    probe.spin_for(0.5)
+    run = simulate({"law": "imc_tde"}, {}, duration=4.5)
+    k_of = {round(t * 1000): k for k, t in enumerate(run.samples.t)}
+    got = {_key(m) // 1_000_000: m for m in states}
+    common = sorted(set(got) & set(k_of))
+    assert len(common) > 0.95 * len(k_of), f"received {len(common)} of {len(k_of)} states"
+    q_ros = np.array([got[k].position for k in common])
+    dq_ros = np.array([got[k].velocity for k in common])
+    idx = [k_of[k] for k in common]
+    # The nodes add transport, not behaviour: the same numbers, bit for bit.
+    np.testing.assert_array_equal(q_ros, run.q[idx])
+    np.testing.assert_array_equal(dq_ros, run.dq[idx])
+    fe = {_key(m) // 1_000_000: m.wrench.force.y for m in wrenches}
+    assert max(fe.values()) > 50.0, "the segment must include the impact"
+    np.testing.assert_array_equal(
+        [fe[k] for k in common if k in fe], run.samples.f_ext[[k_of[k] for k in common if k in fe], 1]
+    )
+    ref = {_key(m) // 1_000_000: m.points[0].positions for m in refs}
+    np.testing.assert_array_equal(
+        [ref[k] for k in common if k in ref], run.samples.xd[[k_of[k] for k in common if k in ref]]
+    )
+    assert sigmas and all(math.isfinite(m.vector.x) and math.isfinite(m.vector.y) for m in sigmas)
+    s = json.loads(stats.read_text())
+    assert s["steps"] == 4500 and s["fresh_steps"] == 4500 and s["zero_torque_steps"] == 0
+
+
+def test_sim_waits_in_lockstep_then_steps_once_per_command_then_times_out_to_zero_torque(
+    probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    states = probe.record(JointState, "/joint_states")
+    cmd = probe.publisher(Float64MultiArray, "/effort_controller/commands")
+    sim = start_process([*exe("sim_node"), "--ros-args", "-p", "command_timeout:=0.3"], env=ros_env, name="sim")
+    assert probe.spin_until(lambda: len(states) >= 1, 30.0)
+    probe.wait_for_subscribers(cmd)
+    probe.spin_for(1.0)
+    # No controller yet: the initial state is offered again and again, sim time stands still.
+    assert {_key(m) for m in states} == {0}
+    for k in range(1, 11):
+        cmd.publish(Float64MultiArray(data=[0.5, -0.2]))
+        assert probe.spin_until(lambda k=k: _key(states[-1]) == k * 1_000_000, 10.0), f"no state {k}"
+    probe.spin_for(0.2)
+    assert _key(states[-1]) == 10 * 1_000_000, "the sim must not step without a command"
+    assert list(states[-1].effort) == [0.5, -0.2], "effort is the torque applied over the last period"
+    # Commands stop: after command_timeout the sim steps with zero torque and says so.
+    assert probe.spin_until(lambda: _key(states[-1]) >= 12 * 1_000_000, 10.0)
+    assert list(states[-1].effort) == [0.0, 0.0]
+    assert "stepping with zero torque" in start_process.log(sim)
+
+
+def test_realtime_sim_publishes_every_topic_every_millisecond_and_holds_then_drops_the_command(
+    probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    states = probe.record(JointState, "/joint_states")
+    wrenches = probe.record(WrenchStamped, "/ft_sensor/wrench")
+    clocks = probe.record(Clock, "/clock")
+    start_process(
+        [*exe("sim_node"), "--ros-args", "-p", "mode:=realtime", "-p", "command_timeout:=0.2"], env=ros_env, name="sim"
+    )
+    ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
+    assert probe.spin_until(lambda: len(states) > 1500 and any(abs(e) > 0 for e in states[-1].effort), 60.0)
+    stamps = np.array([_key(m) for m in states[-1000:]])
+    assert np.all(np.diff(stamps) == 1_000_000), "one state per 1 ms of sim time"
+    probe.spin_for(0.5)  # let the other topics' last messages in
+    assert {_key(m) for m in wrenches} >= set(stamps.tolist())
+    assert {_ns(m.clock) for m in clocks} >= set(stamps.tolist())
+    start_process.stop(ctl)
+    # The controller is gone: within command_timeout the arm gets zero torque, not the last command.
+    assert probe.spin_until(lambda: list(states[-1].effort) == [0.0, 0.0], 10.0)
+
+
+def test_parameters_are_set_and_refused_through_the_parameter_services(
+    probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    start_process(exe("controller_node"), env=ros_env, name="controller")
+    start_process(exe("sim_node"), env=ros_env, name="sim")
+    ok = probe.set_parameters("imcic_controller", {"law": "pb_ic", "pb_ic.kp": [4e4, 4e4]})
+    assert all(r.successful for r in ok), [r.reason for r in ok]
+    assert _plain(probe.get_parameters("imcic_controller", ["law", "pb_ic.kp"])) == ["pb_ic", [4e4, 4e4]]
+
+    bad = probe.set_parameters("imcic_controller", {"tde.mbar": [5.0, 5.0]})
+    assert not bad[0].successful and "tde.mbar" in bad[0].reason and "must lie in" in bad[0].reason
+    bad = probe.set_parameters("imcic_controller", {"law": "pid"})
+    assert not bad[0].successful and "one of db_ic, pb_ic, im_ic, imc_tde" in bad[0].reason
+    bad = probe.set_parameters("imcic_controller", {"impedance.mass": [0.0, 20.0]})
+    assert not bad[0].successful and "impedance.mass[0] = 0.0 is out of range" in bad[0].reason
+    # Atomic: one bad value and the whole set is refused.
+    res = probe.set_parameters("imcic_controller", {"law": "db_ic", "impedance.damping": [-1.0, 900.0]}, atomic=True)
+    assert not res[0].successful and "impedance.damping" in res[0].reason
+    assert _plain(probe.get_parameters("imcic_controller", ["law", "tde.mbar", "impedance.mass"])) == [
+        "pb_ic",
+        [2.35, 2.35],
+        [20.0, 20.0],
+    ]
+
+    res = probe.set_parameters("imcic_sim", {"payload_mass": 6.0})
+    assert res[0].successful, res[0].reason
+    res = probe.set_parameters("imcic_sim", {"payload_mass": -1.0})
+    assert not res[0].successful and "payload_mass" in res[0].reason
+    res = probe.set_parameters("imcic_sim", {"wall.stiffness": 1e4})
+    assert not res[0].successful and "read-only" in res[0].reason
+    assert probe.get_parameters("imcic_sim", ["payload_mass", "wall.stiffness"]) == [6.0, 1.5e5]
+
+
+def test_law_switch_mid_contact_over_ros_has_no_torque_jump(
+    probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    states = probe.record(JointState, "/joint_states")
+    start_process(exe("controller_node"), env=ros_env, name="controller")
+    sim = start_process([*exe("sim_node"), "--ros-args", "-p", "duration:=7.5"], env=ros_env, name="sim")
+    assert probe.spin_until(lambda: bool(states) and _key(states[-1]) >= 6_000_000_000, 120.0)
+    res = probe.set_parameters("imcic_controller", {"law": "pb_ic"})
+    assert res[0].successful, res[0].reason
+    switched_at = _key(states[-1])
+    assert probe.spin_until(lambda: sim.poll() is not None, 120.0)
+    probe.spin_for(0.3)
+    t = np.array([_key(m) for m in states]) * 1e-9
+    effort = np.array([m.effort for m in states])
+    window = (t > 5.5) & (t < 7.5)
+    jumps = np.max(np.abs(np.diff(effort[window], axis=0)), axis=1)
+    assert switched_at * 1e-9 < 7.4
+    # In contact the torque changes by well under 0.05 N·m per step, across the switch as well.
+    assert np.max(jumps) < 0.05, f"largest step-to-step change {np.max(jumps):.4f} N·m"
+
+
+def test_stale_and_malformed_input_never_reaches_the_law(
+    probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    commands = probe.record(Float64MultiArray, "/effort_controller/commands")
+    js_pub = probe.publisher(JointState, "/joint_states")
+    w_pub = probe.publisher(WrenchStamped, "/ft_sensor/wrench")
+    clock_pub = probe.publisher(Clock, "/clock")
+    ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
+    probe.wait_for_subscribers(js_pub)
+    probe.wait_for_subscribers(w_pub)
+    probe.wait_for_subscribers(clock_pub)
+    probe.spin_for(0.5)
+    q, dq = [0.3, 1.9], [0.0, 0.0]
+    clock_pub.publish(_clock(10.0))
+    probe.spin_for(0.3)
+    # The controller reads only the newest state (depth 1): inputs are sent one at a time.
+    # Stale: 9 s older than the clock. Malformed: NaN, inf, too few values, wrong names, NaN wrench.
+    for t, js, fy in [
+        (1.0, _state(1.0, q, dq), 0.0),
+        (10.001, _state(10.001, [math.nan, 1.9], dq), 0.0),
+        (10.002, _state(10.002, q, [math.inf, 0.0]), 0.0),
+        (10.003, _state(10.003, [0.3], [0.0]), 0.0),
+        (10.004, _state(10.004, q, dq, names=["shoulder", "elbow"]), 0.0),
+        (10.005, _state(10.005, q, dq), math.nan),
+    ]:
+        js_pub.publish(js)
+        w_pub.publish(_wrench(t, fy))
+        probe.spin_for(0.2)
+    probe.spin_for(0.5)
+    assert commands == [], "no command may come from stale or malformed input"
+    # A good measurement after all that is answered, with finite torques.
+    js_pub.publish(_state(10.006, q, dq))
+    w_pub.publish(_wrench(10.006))
+    assert probe.spin_until(lambda: len(commands) == 1, 10.0)
+    assert all(math.isfinite(v) for v in commands[0].data) and len(commands[0].data) == 2
+    assert ctl.poll() is None
+    start_process.stop(ctl)
+    log = start_process.log(ctl)
+    assert "no command from a state" in log and "dropped a joint state" in log and "dropped a wrench" in log
+    assert "dropped_states=4 dropped_wrenches=1 stale=1" in log
