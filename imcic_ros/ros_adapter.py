@@ -5,6 +5,7 @@ declaration per parameter, conversions between ROS values/stamps and plain Pytho
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
@@ -97,11 +98,26 @@ def finite(values: Iterable[float]) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def make_executor(context: Any) -> Any:
-    """The executor both nodes spin with."""
-    from rclpy.executors import SingleThreadedExecutor
+#: Longest single wait of an executor, s. Always pass a timeout: rclpy 7.1's EventsExecutor
+#: busy-waits in `spin()` and in `spin_once()` without one, holding the GIL.
+SPIN_TIMEOUT_S = 0.01
 
-    return SingleThreadedExecutor(context=context)
+
+def make_executor(context: Any) -> Any:
+    """The executor both nodes spin with: rclpy's EventsExecutor, whose wait is in C++. The
+    SingleThreadedExecutor rebuilds its wait set in Python at every wake-up (~0.3 ms here),
+    which alone would keep a 1 kHz lockstep loop below real time (bench/rclpy_floor.py)."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context)
+
+
+def spin(executor: Any, context: Any) -> None:
+    """Spin until shutdown, always with a timeout (see SPIN_TIMEOUT_S)."""
+    import rclpy
+
+    while rclpy.ok(context=context):
+        executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
 
 
 def usage(doc: str, node: str, specs: Iterable[ParamSpec]) -> str:
@@ -129,13 +145,21 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help
     node = None
     try:
         node = factory()
+        # Everything built so far lives for the whole run: keep it out of the collector's
+        # scans, so that a full collection in the 1 kHz loop stays short.
+        gc.collect()
+        gc.freeze()
         run = getattr(node, "run", None)
         if run is not None:
             run()
         else:
             executor = make_executor(node.context)
             executor.add_node(node)
-            executor.spin()
+            try:
+                spin(executor, node.context)
+            finally:
+                executor.remove_node(node)
+                executor.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ImcicError as err:

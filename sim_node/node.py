@@ -16,7 +16,9 @@ all stamped with sim time t_k = k·L; applies the torques of /effort_controller/
 - `payload_mass` may change while running (the paper's "unknown payload"); the other
   parameters are read-only. `duration` > 0 ends the run at that sim time. Nothing is
   published until /joint_states has `wait_for_subscribers` subscribers.
-At exit the node logs its counters, and writes them as JSON to `stats_file` if one is set.
+At exit the node logs its counters, and writes them as JSON to `stats_file` if one is set:
+`fresh_share` is the share of the steps since the first command that had a command answering
+the previous state (realtime: the rest were late and held the older command).
 """
 
 from __future__ import annotations
@@ -42,7 +44,17 @@ from std_msgs.msg import Float64MultiArray
 
 from imcic_ros.errors import ImcicError
 from imcic_ros.parameters import SIM_NODE, SIM_PARAMS, defaults, merge
-from imcic_ros.ros_adapter import QOS, declare, finite, make_executor, run_node, stamp_msg, to_python, usage
+from imcic_ros.ros_adapter import (
+    QOS,
+    SPIN_TIMEOUT_S,
+    declare,
+    finite,
+    make_executor,
+    run_node,
+    stamp_msg,
+    to_python,
+    usage,
+)
 from imcic_ros.simulation import RUNTIME_SIM_PARAMS
 
 from .plant import plant_from_parameters
@@ -51,7 +63,6 @@ __all__ = ["JOINT_NAMES", "SimNode", "main"]
 
 JOINT_NAMES = ["joint1", "joint2"]
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
-SPIN_TIMEOUT_S = 0.01  # longest single wait of the executor, s
 
 
 class SimNode(Node):
@@ -80,6 +91,8 @@ class SimNode(Node):
             "mode": self.values["mode"],
             "steps": 0,
             "fresh_steps": 0,
+            "controlled_steps": 0,
+            "late_steps": 0,
             "zero_torque_steps": 0,
             "rejected_commands": 0,
             "commands": 0,
@@ -125,10 +138,9 @@ class SimNode(Node):
 
     # ---- the loop -----------------------------------------------------------------------
     def publish_state(self) -> None:
-        """/clock, /ft_sensor/wrench, /joint_states of the current step."""
+        """/ft_sensor/wrench, /joint_states, then /clock of the current step: the controller
+        needs the first two to answer, so they go first (the clock only dates them)."""
         m = self.plant.measure()
-        stamp_msg(self._clock_msg.clock, m.t)
-        self.clock_pub.publish(self._clock_msg)
         w = self._wrench
         stamp_msg(w.header.stamp, m.t)
         w.wrench.force.x, w.wrench.force.y = float(m.f_ext[0]), float(m.f_ext[1])
@@ -139,6 +151,8 @@ class SimNode(Node):
         j.velocity = [float(m.dq[0]), float(m.dq[1])]
         j.effort = [float(m.tau[0]), float(m.tau[1])]
         self.joint_pub.publish(j)
+        stamp_msg(self._clock_msg.clock, m.t)
+        self.clock_pub.publish(self._clock_msg)
 
     def _finished(self) -> bool:
         return self.duration > 0.0 and self.plant.t >= self.duration - 0.5 * self.period
@@ -151,6 +165,10 @@ class SimNode(Node):
             tau = np.zeros(2)
         self.stats["fresh_steps"] += int(fresh)
         self.stats["steps"] += 1
+        if self.command_count > 0:
+            # From the first command on: a step without a fresh one is a late command.
+            self.stats["controlled_steps"] += 1
+            self.stats["late_steps"] += int(not fresh)
         self.plant.step(tau)
 
     def run(self) -> None:
@@ -168,6 +186,7 @@ class SimNode(Node):
                 self._run_realtime(executor)
         finally:
             executor.remove_node(self)
+            executor.shutdown()
 
     def _run_lockstep(self, executor: Executor) -> None:
         waiting_for_controller = True
@@ -193,8 +212,16 @@ class SimNode(Node):
 
     def _run_realtime(self, executor: Executor) -> None:
         # Callbacks in a thread of their own; this loop only keeps time, steps and publishes.
-        spinner = threading.Thread(target=self._spin, args=(executor,), daemon=True)
+        stop = threading.Event()
+        spinner = threading.Thread(target=self._spin, args=(executor, stop), daemon=True)
         spinner.start()
+        try:
+            self._realtime_loop()
+        finally:
+            stop.set()  # the node is destroyed after this: the spinner must be gone first
+            spinner.join(timeout=2.0)
+
+    def _realtime_loop(self) -> None:
         seen = self.command_count
         next_tick = time.perf_counter()
         last_tick = None
@@ -218,9 +245,9 @@ class SimNode(Node):
                 self._warn("timeout", f"realtime: no command for {self.command_timeout:g} s: applying zero torque")
             self._step(None if stale else command, fresh)
 
-    def _spin(self, executor: Executor) -> None:
+    def _spin(self, executor: Executor, stop: threading.Event) -> None:
         try:
-            while rclpy.ok(context=self.context):
+            while not stop.is_set() and rclpy.ok(context=self.context):
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         except Exception:
             return
@@ -232,8 +259,10 @@ class SimNode(Node):
             p = np.asarray(self._period_samples)
             s["period_p50_us"] = float(np.percentile(p, 50) * 1e6)
             s["period_p99_us"] = float(np.percentile(p, 99) * 1e6)
-        s["fresh_share"] = s["fresh_steps"] / s["steps"] if s["steps"] else None
+        n = s["controlled_steps"]
+        s["fresh_share"] = (n - s["late_steps"]) / n if n else None
         s["sim_time_s"] = self.plant.t
+        s["final_q"], s["final_dq"] = self.plant.q.tolist(), self.plant.dq.tolist()
         if self._first_step_wall is not None and s["steps"]:
             s["wall_s"] = time.perf_counter() - self._first_step_wall
             s["steps_per_s"] = s["steps"] / s["wall_s"]
