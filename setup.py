@@ -17,7 +17,7 @@ CONSOLE_SCRIPTS = [
     'imcic = imcic_ros.cli:main',
     'sim_node = sim_node.node:main',
     'controller_node = imcic_ros.controller_node:main',
-    # 'recorder_node = imcic_ros.recorder_node:main',
+    'recorder_node = imcic_ros.recorder_node:main',
 ]
 
 setup(

@@ -83,6 +83,49 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def bag_table(reports: Sequence[dict[str, Any]]) -> str:
+    """The reports of recorded runs (their segments) side by side, as Markdown."""
+    from .paper import _fmt
+
+    rows = [
+        "| run | law | payload kg | t s | max free deviation mm | impact force N | contact lost 6–15 s | "
+        "σ free RMS x / y N | σ impact RMS x / y N | σ contact RMS x / y N |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in reports:
+        s = r["sigma"]
+        rows.append(
+            f"| {r['name']} | {r['law']} | {r['payload_mass']:g} | {r['t_start']:.3f}–{r['t_end']:.3f} | "
+            f"{_fmt(r['max_free_deviation_mm'])} | {_fmt(r['impact_force_n'])} | {_fmt(r['contact_lost_s'])} | "
+            f"{_fmt(s['free']['rms'])} | {_fmt(s['impact']['rms'])} | {_fmt(s['contact']['rms'])} |"
+        )
+    return "\n".join(rows)
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    import json
+
+    from .bag import analyze_segments
+
+    results = []
+    for bag in args.bags:
+        parts = analyze_segments(bag, args.contact_threshold)
+        for note in {n for r, _ in parts for n in r["notes"]}:
+            print(f"imcic analyze: {note}", file=sys.stderr)
+        results.extend(parts)
+    reports = [r for r, _ in results]
+    if args.json:
+        print(json.dumps({"runs": reports}, indent=2))
+    else:
+        print(bag_table(reports))
+    if args.plots:
+        from .plots import run_figures
+
+        written = run_figures(Path(args.plots), results)
+        print(f"wrote {', '.join(str(p) for p in written.values())}", file=sys.stderr)
+    return 0
+
+
 def _cmd_params(args: argparse.Namespace) -> int:
     if args.markdown:
         for node in (SIM_NODE, CONTROLLER_NODE):
@@ -119,6 +162,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser("analyze", help="σ and the report figures of recorded runs, from their bags alone")
+    p.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 bag folders (a killed recording is recovered)")
+    p.add_argument("--json", action="store_true", help="print {'runs': [...]} (one object per segment) as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write paths.png, force.png and sigma.png into DIR")
+    p.add_argument(
+        "--contact-threshold",
+        type=float,
+        default=0.0,
+        metavar="N",
+        help="F_e,y above this is contact (default 0 N; raise it for noisy force signals)",
+    )
+    p.set_defaults(func=_cmd_analyze)
 
     p = sub.add_parser("params", help="print the parameters of both nodes (YAML parameter file or Markdown)")
     g = p.add_mutually_exclusive_group()

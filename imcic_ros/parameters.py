@@ -28,7 +28,7 @@ __all__ = [
     "validate",
 ]
 
-Kind = Literal["double", "double_array", "string", "integer", "bool"]
+Kind = Literal["double", "double_array", "string", "string_array", "integer", "bool"]
 
 CONTROLLER_NODE = "imcic_controller"
 SIM_NODE = "imcic_sim"
@@ -61,6 +61,8 @@ class ParamSpec:
             return "true or false"
         if self.kind == "string":
             return "any text"
+        if self.kind == "string_array":
+            return "a list of names"
         lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
         hi = "inf" if self.maximum is None else f"{self.maximum:g}"
         left = "(" if (self.minimum is None or self.minimum_exclusive) else "["
@@ -288,6 +290,12 @@ def validate(spec: ParamSpec, value: Any) -> Any:
         if spec.choices and value not in spec.choices:
             raise spec.choice_error(f"{spec.name} = {value!r} is not allowed: {spec.range_text()}")
         return value
+    if spec.kind == "string_array":
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__") or not all(
+            isinstance(v, str) for v in value
+        ):
+            raise ParameterError(f"{spec.name} must be a list of strings, got {value!r}")
+        return list(value)
     if spec.kind == "bool":
         if not isinstance(value, bool):
             raise ParameterError(f"{spec.name} must be true or false, got {value!r}")

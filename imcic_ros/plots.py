@@ -15,7 +15,7 @@ import numpy as np
 from .analysis import Samples
 from .impedance import Impedance
 
-__all__ = ["paper_figures"]
+__all__ = ["paper_figures", "run_figures"]
 
 COLORS = {"db_ic": "tab:red", "im_ic": "tab:orange", "pb_ic": "tab:blue", "imc_tde": "tab:green"}
 TITLES = {"db_ic": "DB-IC", "pb_ic": "PB-IC", "im_ic": "IM-IC", "imc_tde": "proposed"}
@@ -114,3 +114,35 @@ def _save(fig: Any, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def run_figures(out_dir: Path, results: Sequence[tuple[dict[str, Any], Samples]]) -> dict[str, Path]:
+    """For any runs (e.g. the segments of recorded bags): x-y paths, F_e,y and |σ| per axis
+    over time, one line per run: paths.png, force.png, sigma.png."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: dict[str, Path] = {}
+    fig, ax = plt.subplots(figsize=(6, 5))
+    for r, s in results:
+        ax.plot(s.x[:, 0], s.x[:, 1], lw=1.2, label=r.get("name", r["law"]))
+        ax.plot(s.xd[:, 0], s.xd[:, 1], "k--", lw=0.6)
+    ax.set(xlabel="x (m)", ylabel="y (m)", title="x-y paths (dashed: desired)", aspect="equal")
+    ax.legend(fontsize=8)
+    written["paths.png"] = _save(fig, out_dir / "paths.png")
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    for r, s in results:
+        ax.plot(s.t, s.f_ext[:, 1], lw=1, label=r.get("name", r["law"]))
+    ax.set(xlabel="t (s)", ylabel="F_e,y (N)", title="contact force")
+    ax.legend(fontsize=8)
+    written["force.png"] = _save(fig, out_dir / "force.png")
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for r, s in results:
+        sig = np.maximum(np.abs(s.sigma(_impedance(r))), FLOOR)
+        for axis in range(2):
+            axes[axis].semilogy(s.t, sig[:, axis], lw=0.8, label=r.get("name", r["law"]))
+            _contact_line(axes[axis], r)
+    for axis, name in enumerate("xy"):
+        axes[axis].set(ylabel=f"|σ_{name}| (N)")
+    axes[1].set_xlabel("t (s)")
+    axes[0].legend(fontsize=8)
+    written["sigma.png"] = _save(fig, out_dir / "sigma.png")
+    return written

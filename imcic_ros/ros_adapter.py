@@ -47,6 +47,7 @@ _TYPES = {
     "double": ParameterType.PARAMETER_DOUBLE,
     "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
     "string": ParameterType.PARAMETER_STRING,
+    "string_array": ParameterType.PARAMETER_STRING_ARRAY,
     "integer": ParameterType.PARAMETER_INTEGER,
     "bool": ParameterType.PARAMETER_BOOL,
 }

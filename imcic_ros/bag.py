@@ -1,0 +1,279 @@
+"""Reading recorded runs: opening (and recovering) a bag, its samples, its parameter timeline,
+and the report of every segment between parameter changes, from the bag alone.
+
+- The samples pair /joint_states, /ft_sensor/wrench and /imcic/reference by stamp; x and ẋ
+  come from the joint state through the kinematics recorded in the simulator's parameters
+  (`arm.link_lengths`); τ_k is the effort of state k+1 (the torque applied after state k).
+- The parameters come from /parameter_events: the recorder's snapshot of each node's
+  parameters (new_parameters) and every change since (changed_parameters). A run splits into
+  segments at each change of a controller parameter or of the payload; each is analysed
+  with the law, impedance and payload in force (`analysis.analyze`), absolute times kept.
+- A bag whose recorder was killed has no metadata.yaml and an MCAP file without summary:
+  `open_bag` reads its records up to the break and writes a complete bag in its place (the
+  broken file is kept beside it as `*.mcap.truncated`), and says so.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .analysis import Samples, analyze
+from .arm import ArmModel
+from .errors import AnalysisError, ImcicError
+from .impedance import Impedance
+from .parameters import CONTROLLER_NODE, SIM_NODE, defaults
+from .recording import RUN_TOPICS, typestore
+
+__all__ = [
+    "BagError",
+    "Recording",
+    "analyze_bag",
+    "analyze_segments",
+    "open_bag",
+    "read_recording",
+    "recover",
+    "segments",
+]
+
+NS = 1_000_000_000
+_CONTROLLER, _SIM = f"/{CONTROLLER_NODE}", f"/{SIM_NODE}"
+#: Changes of these do not change the behaviour under study: they start no new segment.
+_NO_SEGMENT = {"use_sim_time", "state_timeout", "stats_file", "command_timeout"}
+
+
+class BagError(AnalysisError):
+    """A path that is not a readable run: missing, empty, foreign, broken beyond recovery."""
+
+
+@dataclass
+class Recording:
+    """What a bag holds, decoded: samples, the parameter timeline and the message counts."""
+
+    path: Path
+    samples: Samples
+    q: np.ndarray
+    dq: np.ndarray
+    parameters: dict[str, dict[str, Any]]  # node → parameters at the start
+    changes: list[tuple[float, str, dict[str, Any]]]  # (t s, node, changed parameters)
+    counts: dict[str, int]
+    recovered: bool = False
+    notes: list[str] = field(default_factory=list)
+
+
+def recover(path: Path) -> int:
+    """Rebuild the bag folder `path` from its truncated MCAP file; returns the messages kept."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    mcaps = sorted(path.glob("*.mcap"))
+    if not mcaps:
+        raise BagError(f"no rosbag2 bag at {path}: neither metadata.yaml nor an .mcap file")
+    source = mcaps[0]
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    messages: list[tuple[int, int, bytes]] = []
+    with source.open("rb") as f:
+        try:
+            for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    messages.append((record.channel_id, record.log_time, bytes(record.data)))
+        except (McapError, EOFError, ValueError, OSError):
+            pass  # the break where the writer was killed: keep what came before it
+    if not channels:
+        raise BagError(f"{source} holds no readable channel: it cannot be recovered")
+    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+        rebuilt = Path(tmp) / path.name
+        writer = Writer(rebuilt, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        store = typestore()
+        conns = {
+            cid: writer.add_connection(topic, msgtype, typestore=store) for cid, (topic, msgtype) in channels.items()
+        }
+        for cid, t, data in sorted(messages, key=lambda m: m[1]):
+            writer.write(conns[cid], t, data)
+        writer.set_custom_data("imcic.recovered", f"{len(messages)} messages from {source.name}")
+        writer.close()
+        source.rename(source.with_name(source.name + ".truncated"))
+        for item in rebuilt.iterdir():
+            shutil.move(str(item), path / item.name)
+    return len(messages)
+
+
+def open_bag(path: Path | str) -> tuple[Path, str | None]:
+    """(bag folder, note): the note says when the bag had to be recovered."""
+    path = Path(path)
+    if path.is_file() and path.suffix == ".mcap":
+        path = path.parent
+    if not path.is_dir():
+        raise BagError(f"no rosbag2 bag at {path}: no such folder")
+    if (path / "metadata.yaml").is_file():
+        return path, None
+    kept = recover(path)
+    return path, f"recovered {path}: its recorder did not close it (killed?); kept {kept} messages"
+
+
+def _value(v: Any) -> Any:
+    """A decoded rcl_interfaces/ParameterValue as plain Python."""
+    kind = int(v.type)
+    fields = {
+        1: "bool_value",
+        2: "integer_value",
+        3: "double_value",
+        4: "string_value",
+        6: "bool_array_value",
+        7: "integer_array_value",
+        8: "double_array_value",
+        9: "string_array_value",
+    }
+    if kind not in fields:
+        return None
+    out = getattr(v, fields[kind])
+    return out.tolist() if isinstance(out, np.ndarray) else (list(out) if isinstance(out, list) else out)
+
+
+def read_recording(path: Path | str) -> Recording:
+    """Decode a run's bag (recovering it if needed) into samples and its parameter timeline."""
+    from rosbags.highlevel import AnyReader
+
+    folder, note = open_bag(path)
+    store = typestore()
+    joints: dict[int, tuple[Any, Any, Any]] = {}
+    wrenches: dict[int, tuple[float, float]] = {}
+    refs: dict[int, tuple[Any, Any, Any]] = {}
+    events: list[tuple[int, Any]] = []
+    try:
+        with AnyReader([folder], default_typestore=store) as reader:
+            topics = {c.topic for c in reader.connections}
+            missing = [t for t in RUN_TOPICS if t not in topics]
+            if missing:
+                raise BagError(
+                    f"{folder} is not a run of imcic_ros: it has no {', '.join(missing)} "
+                    f"(its topics: {', '.join(sorted(topics)) or 'none'})"
+                )
+            counts = {c.topic: c.msgcount for c in reader.connections}
+            wanted = [c for c in reader.connections if c.topic in (*RUN_TOPICS, "/parameter_events")]
+            for conn, t_log, raw in reader.messages(connections=wanted):
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == "/joint_states":
+                    names = list(msg.name)
+                    idx = [names.index("joint1"), names.index("joint2")]
+                    joints[_ns(msg.header.stamp)] = (msg.position[idx], msg.velocity[idx], msg.effort[idx])
+                elif conn.topic == "/ft_sensor/wrench":
+                    wrenches[_ns(msg.header.stamp)] = (msg.wrench.force.x, msg.wrench.force.y)
+                elif conn.topic == "/imcic/reference":
+                    p = msg.points[0]
+                    refs[_ns(msg.header.stamp)] = (p.positions, p.velocities, p.accelerations)
+                else:
+                    events.append((t_log, msg))
+    except ImcicError:
+        raise
+    except Exception as err:  # rosbags' own errors: a broken or foreign file
+        raise BagError(f"cannot read {folder}: {err}") from err
+    keys = sorted(set(joints) & set(wrenches) & set(refs))
+    if len(keys) < 3:
+        raise BagError(f"{folder} holds {len(keys)} complete measurements (state, wrench and reference): too few")
+    parameters: dict[str, dict[str, Any]] = {_CONTROLLER: {}, _SIM: {}}
+    changes: list[tuple[float, str, dict[str, Any]]] = []
+    for t_log, ev in sorted(events, key=lambda e: e[0]):
+        if ev.node not in parameters:
+            continue
+        new = {p.name: _value(p.value) for p in ev.new_parameters}
+        changed = {p.name: _value(p.value) for p in ev.changed_parameters}
+        if new and not parameters[ev.node]:
+            parameters[ev.node].update(new)
+        if changed:
+            changes.append((t_log / NS, ev.node, changed))
+    notes = [note] if note else []
+    for node, name in ((_CONTROLLER, CONTROLLER_NODE), (_SIM, SIM_NODE)):
+        if not parameters[node]:
+            notes.append(f"no parameters of {node} in the bag: its defaults are assumed")
+            parameters[node] = defaults(name)
+    sim = {**defaults(SIM_NODE), **parameters[_SIM]}
+    arm = ArmModel(tuple(sim["arm.link_lengths"]), tuple(sim["arm.link_masses"]))
+    t = np.array([k / NS for k in keys])
+    q = np.array([joints[k][0] for k in keys], dtype=float)
+    dq = np.array([joints[k][1] for k in keys], dtype=float)
+    effort = np.array([joints[k][2] for k in keys], dtype=float)
+    x = np.array([arm.forward_kinematics(qi) for qi in q])
+    dx = np.array([arm.jacobian(qi) @ dqi for qi, dqi in zip(q, dq)])
+    tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
+    samples = Samples(
+        t,
+        x,
+        dx,
+        np.array([wrenches[k] for k in keys]),
+        np.array([refs[k][0] for k in keys]),
+        np.array([refs[k][1] for k in keys]),
+        np.array([refs[k][2] for k in keys]),
+        tau,
+    )
+    return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes)
+
+
+def _ns(stamp: Any) -> int:
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+def segments(rec: Recording) -> list[tuple[float, float, dict[str, Any], dict[str, Any]]]:
+    """(start, end, controller parameters, sim parameters) between behaviour changes."""
+    ctl = {**defaults(CONTROLLER_NODE), **rec.parameters[_CONTROLLER]}
+    sim = {**defaults(SIM_NODE), **rec.parameters[_SIM]}
+    t0, t_end = float(rec.samples.t[0]), float(rec.samples.t[-1]) + 1e-9
+    out = []
+    start = t0
+    for t, node, changed in rec.changes:
+        relevant = {k: v for k, v in changed.items() if k not in _NO_SEGMENT}
+        if node == _SIM:
+            relevant = {k: v for k, v in relevant.items() if k == "payload_mass"}
+        if not relevant or t <= t0 or t >= t_end:
+            (ctl if node == _CONTROLLER else sim).update(changed)
+            continue
+        out.append((start, t, dict(ctl), dict(sim)))
+        (ctl if node == _CONTROLLER else sim).update(changed)
+        start = t
+    out.append((start, t_end, dict(ctl), dict(sim)))
+    return out
+
+
+def analyze_bag(path: Path | str, contact_threshold: float = 0.0) -> list[dict[str, Any]]:
+    """One report per segment of the run in `path` (INTERFACE.md's keys, plus `bag`,
+    `segment`, `t_start`, `t_end` and `notes`)."""
+    return [r for r, _ in analyze_segments(path, contact_threshold)]
+
+
+def analyze_segments(path: Path | str, contact_threshold: float = 0.0) -> list[tuple[dict[str, Any], Samples]]:
+    """(report, samples) per segment of the run in `path`."""
+    rec = read_recording(path)
+    reports: list[tuple[dict[str, Any], Samples]] = []
+    parts = segments(rec)
+    for i, (start, end, ctl, sim) in enumerate(parts):
+        part = rec.samples.slice(start, end)
+        if len(part.t) < 3:
+            continue
+        imp = Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"])
+        meta = {
+            "bag": str(rec.path),
+            "name": rec.path.name if len(parts) == 1 else f"{rec.path.name}#{i}",
+            "segment": i,
+            "t_start": start,
+            "t_end": min(end, float(rec.samples.t[-1])),
+            "law": ctl["law"],
+            "payload_mass": float(sim["payload_mass"]),
+            "label": ctl["law"],
+            "group": "bag",
+            "notes": list(rec.notes),
+        }
+        reports.append((analyze(part, imp, meta, contact_threshold=contact_threshold), part))
+    return reports

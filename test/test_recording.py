@@ -1,0 +1,142 @@
+"""Runs recorded by recorder_node and read back: rosbags, the mcap readers, the analysis,
+recovery after SIGKILL, segments at a law switch, and bags that are not runs."""
+
+from __future__ import annotations
+
+import os
+import signal
+from pathlib import Path
+from typing import Any
+
+import pytest
+from ros_probe import Probe, exe
+from rosgraph_msgs.msg import Clock
+
+from imcic_ros.analysis import analyze
+from imcic_ros.bag import BagError, analyze_bag, open_bag
+from imcic_ros.impedance import Impedance
+from imcic_ros.recording import TOPICS, typestore
+from imcic_ros.simulation import simulate
+
+pytestmark = pytest.mark.ros
+
+
+def _record(start_process: Any, ros_env: dict[str, str], bag: Path, duration: float, *sim_args: str) -> tuple[Any, Any]:
+    rec = start_process([*exe("recorder_node"), "--ros-args", "-p", f"output:={bag}"], env=ros_env, name="recorder")
+    ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
+    sim = start_process(
+        [*exe("sim_node"), "--ros-args", "-p", f"duration:={duration}", "-p", "wait_for_subscribers:=2", *sim_args],
+        env=ros_env,
+        name="sim",
+    )
+    return rec, (ctl, sim)
+
+
+def test_recorded_run_reads_back_everywhere_and_its_analysis_equals_the_in_process_runner(
+    ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    bag = tmp_path / "run"
+    rec, (ctl, sim) = _record(start_process, ros_env, bag, 4.5)
+    assert sim.wait(timeout=120) == 0
+    assert start_process.stop(rec) == 0
+    start_process.stop(ctl)
+    assert (bag / "metadata.yaml").is_file()
+
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag], default_typestore=typestore()) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        for conn, _, raw in reader.messages(connections=reader.connections):
+            reader.deserialize(raw, conn.msgtype)  # every message decodes
+    # The sim published 4501 states (t = 0 … 4.5 s); none was lost on the way to the bag.
+    for topic in (
+        "/joint_states",
+        "/ft_sensor/wrench",
+        "/clock",
+        "/effort_controller/commands",
+        "/imcic/reference",
+        "/imcic/impedance_error",
+    ):
+        assert counts[topic] == 4501, (topic, counts[topic])
+    assert counts["/parameter_events"] >= 2 and set(counts) <= set(TOPICS)
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with (bag / "run.mcap").open("rb") as f:
+        decoded = [
+            m
+            for _, _, _, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/joint_states"]
+            )
+        ]
+    assert len(decoded) == 4501 and list(decoded[-1].name) == ["joint1", "joint2"]
+
+    (report,) = analyze_bag(bag)
+    offline = analyze(simulate({}, {}, duration=4.501).samples, Impedance())  # t = 0 … 4.5 s, as the bag
+    for key in ("max_free_deviation_mm", "impact_force_n", "first_contact_s", "samples"):
+        assert report[key] == pytest.approx(offline[key], rel=1e-12), key
+    for phase in ("free", "impact"):
+        assert report["sigma"][phase]["rms"] == pytest.approx(offline["sigma"][phase]["rms"], rel=1e-9)
+    assert report["law"] == "imc_tde" and report["payload_mass"] == 0.0 and report["notes"] == []
+
+
+def test_bag_of_a_sigkilled_recorder_is_recovered_and_loses_at_most_one_second(
+    probe_node: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    bag = tmp_path / "killed"
+    clocks = probe_node.record(Clock, "/clock")
+    rec, (_ctl, _sim) = _record(start_process, ros_env, bag, 8.0)
+    assert probe_node.spin_until(lambda: bool(clocks) and clocks[-1].clock.sec >= 3, 120.0)
+    killed_at = clocks[-1].clock.sec + clocks[-1].clock.nanosec * 1e-9
+    os.kill(rec.pid, signal.SIGKILL)
+    rec.wait(timeout=10)
+    assert not (bag / "metadata.yaml").exists()
+    _, note = open_bag(bag)
+    assert note is not None and "recovered" in note
+    (report,) = analyze_bag(bag)
+    assert report["t_end"] > killed_at - 1.0, f"kept up to {report['t_end']} s of {killed_at} s"
+    assert (bag / "killed.mcap.truncated").is_file()
+    assert open_bag(bag)[1] is None  # recovered once, a plain bag from then on
+
+
+def test_law_switch_recorded_mid_run_is_analysed_as_two_segments(
+    probe_node: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    bag = tmp_path / "switch"
+    clocks = probe_node.record(Clock, "/clock")
+    rec, (_ctl, sim) = _record(start_process, ros_env, bag, 6.0)
+    assert probe_node.spin_until(lambda: bool(clocks) and clocks[-1].clock.sec >= 4, 120.0)
+    assert probe_node.set_parameters("imcic_controller", {"law": "pb_ic"})[0].successful
+    assert sim.wait(timeout=120) == 0
+    start_process.stop(rec)
+    reports = analyze_bag(bag)
+    assert [r["law"] for r in reports] == ["imc_tde", "pb_ic"]
+    assert 4.0 <= reports[0]["t_end"] == pytest.approx(reports[1]["t_start"], abs=2e-3)
+    assert reports[0]["first_contact_s"] == pytest.approx(3.904, abs=2e-3)
+    assert reports[1]["contact_lost_s"] == 0.0
+
+
+def test_paths_that_are_not_runs_get_clear_errors(tmp_path: Path) -> None:
+    with pytest.raises(BagError, match="no such folder"):
+        analyze_bag(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(BagError, match=r"neither metadata\.yaml nor an \.mcap"):
+        analyze_bag(tmp_path / "empty")
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = typestore()
+    foreign = tmp_path / "foreign"
+    with Writer(foreign, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=store)
+        msg = store.types["std_msgs/msg/String"](data="hello")
+        w.write(conn, 1, bytes(store.serialize_cdr(msg, "std_msgs/msg/String")))
+    with pytest.raises(BagError, match=r"not a run of imcic_ros: it has no /joint_states.*its topics: /chatter"):
+        analyze_bag(foreign)
+
+
+@pytest.fixture
+def probe_node(ros_node: Any) -> Any:
+    p = Probe(ros_node)
+    yield p
+    p.close()
