@@ -1,0 +1,444 @@
+"""imcic_ros.runner: experiments through the real node processes, as a user's script runs them.
+
+The ROS tests each run a short experiment (1.5 s of sim time) on a domain the runner locks
+itself, and check that every process it started is gone afterwards, also after an error.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from imcic_ros import runner
+from imcic_ros.errors import ImcicError, ParameterError
+from imcic_ros.runner import (
+    Change,
+    ChangeRefusedError,
+    ExecutableNotFoundError,
+    RunError,
+    format_value,
+    node_command,
+    ros_arguments,
+    run_experiment,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+ros = pytest.mark.ros
+
+
+@pytest.fixture
+def started(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """The processes that run_experiment starts (SIGKILLed at teardown should one remain)."""
+    procs: list[subprocess.Popen[bytes]] = []
+    real = runner._start
+
+    def start(*args: Any, **kwargs: Any) -> Any:
+        p = real(*args, **kwargs)
+        procs.append(p.popen)
+        return p
+
+    monkeypatch.setattr(runner, "_start", start)
+    yield procs
+    for p in procs:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def _group_gone(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def assert_all_gone(procs: list[subprocess.Popen[bytes]], count: int) -> None:
+    assert len(procs) == count, [p.args for p in procs]
+    for p in procs:
+        assert p.poll() is not None, f"{p.args!r} (pid {p.pid}) still runs"
+        assert _group_gone(p.pid), f"the process group of {p.args!r} (pid {p.pid}) still has members"
+
+
+@pytest.fixture
+def nothing_starts(monkeypatch: pytest.MonkeyPatch) -> None:
+    def refuse(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("a process was started")
+
+    monkeypatch.setattr(runner, "_start", refuse)
+    monkeypatch.setattr(runner, "_Monitor", refuse)
+
+
+# ---- node_command ---------------------------------------------------------------------------
+def _executable(path: Path, text: str = "#!/bin/sh\nexit 0\n") -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    path.chmod(0o755)
+    return path
+
+
+def test_node_command_is_ros2_run_when_ros2_is_on_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    _executable(tmp_path / "bin" / "ros2")
+    monkeypatch.setenv("PATH", f"{tmp_path / 'bin'}{os.pathsep}{os.environ['PATH']}")
+    assert node_command("sim_node") == ["ros2", "run", "imcic_ros", "sim_node"]
+
+
+def test_node_command_is_the_installed_script_without_ros2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PATH", str(tmp_path))  # no ros2 anywhere
+    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # the pip install: no lib/imcic_ros/ there
+    for name in ("sim_node", "controller_node"):
+        assert node_command(name) == [str(Path(sys.executable).parent / name)]
+
+
+def test_node_command_finds_a_colcon_install_through_the_ament_index(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    prefix = tmp_path / "install" / "imcic_ros"
+    (prefix / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True)
+    (prefix / "share" / "ament_index" / "resource_index" / "packages" / "imcic_ros").write_text("")
+    exe = _executable(prefix / "lib" / "imcic_ros" / "sim_node")
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.setenv("AMENT_PREFIX_PATH", f"{prefix}{os.pathsep}{sys.prefix}")
+    assert node_command("sim_node") == [str(exe)]
+
+
+def test_node_command_says_what_it_looked_for(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
+    with pytest.raises(ExecutableNotFoundError) as err:
+        node_command("no_such_node")
+    assert isinstance(err.value, ImcicError)
+    text = str(err.value)
+    assert "no `ros2` on PATH" in text
+    assert str(Path(sys.executable).parent / "no_such_node") in text
+    assert str(Path(sys.prefix) / "lib" / "imcic_ros" / "no_such_node") in text
+
+
+# ---- arguments ------------------------------------------------------------------------------
+def test_values_are_formatted_with_their_ros_type() -> None:
+    assert format_value(2.0) == "2.0"
+    assert format_value(1e-5) == "1.0e-05"
+    assert format_value(1.5e5) == "150000.0"
+    assert format_value(3) == "3"
+    assert format_value(True) == "true"
+    assert format_value("pb_ic") == "'pb_ic'"
+    assert format_value("it's") == "'it''s'"
+    assert format_value("") == "''"
+    assert format_value([20, 20.5]) == "[20.0, 20.5]"
+    assert format_value([1, 2]) == "[1, 2]"
+    assert format_value(["/clock", "/joint_states"]) == "['/clock', '/joint_states']"
+    for bad in ([], [1.0, "a"], float("nan"), None):
+        with pytest.raises(ParameterError):
+            format_value(bad)
+    args = ros_arguments({"duration": 1.5}, Path("/p.yaml"))
+    assert args == ["--ros-args", "--params-file", "/p.yaml", "-p", "duration:=1.5"], "-p after the file: it wins"
+
+
+@ros
+def test_ros_parses_the_arguments_back_with_the_right_types() -> None:
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+
+    values: dict[str, Any] = {
+        "d": 2.0,
+        "small": 1e-5,
+        "i": 3,
+        "b": False,
+        "s": "it's 1.0",
+        "empty": "",
+        "true_text": "true",
+        "da": [20.0, 20.5],
+        "ia": [1, 2],
+        "sa": ["/clock", "x y"],
+    }
+    domain, lock = runner.acquire_domain_id()
+    context = rclpy.Context()
+    try:
+        rclpy.init(
+            args=["x", *ros_arguments(values)],
+            context=context,
+            domain_id=domain,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+        node = rclpy.create_node(
+            "imcic_args_probe",
+            context=context,
+            automatically_declare_parameters_from_overrides=True,
+            start_parameter_services=False,
+            enable_rosout=False,
+        )
+        got = {name: node.get_parameter(name) for name in values}
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        os.close(lock)
+    types = {name: p.type_ for name, p in got.items()}
+    assert types == {
+        "d": Parameter.Type.DOUBLE,
+        "small": Parameter.Type.DOUBLE,
+        "i": Parameter.Type.INTEGER,
+        "b": Parameter.Type.BOOL,
+        "s": Parameter.Type.STRING,
+        "empty": Parameter.Type.STRING,
+        "true_text": Parameter.Type.STRING,
+        "da": Parameter.Type.DOUBLE_ARRAY,
+        "ia": Parameter.Type.INTEGER_ARRAY,
+        "sa": Parameter.Type.STRING_ARRAY,
+    }
+    assert {n: (p.value if isinstance(p.value, (str, int, float)) else list(p.value)) for n, p in got.items()} == values
+
+
+# ---- refused before anything starts ---------------------------------------------------------
+@pytest.mark.usefixtures("nothing_starts")
+@pytest.mark.parametrize("duration", [0.0, -1.0, 0])
+def test_a_run_without_end_is_refused_before_anything_starts(tmp_path: Path, duration: float) -> None:
+    with pytest.raises(ParameterError, match="duration > 0"):
+        run_experiment(tmp_path / "run", sim={"duration": duration})
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.usefixtures("nothing_starts")
+def test_a_parameter_file_without_end_is_refused_before_anything_starts(tmp_path: Path) -> None:
+    params = tmp_path / "p.yaml"
+    params.write_text("imcic_sim:\n  ros__parameters:\n    duration: 0.0\n")
+    with pytest.raises(ParameterError, match="duration > 0"):
+        run_experiment(tmp_path / "run", params_file=params)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.usefixtures("nothing_starts")
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"controller": {"law": "pid"}}, "one of db_ic, pb_ic, im_ic, imc_tde"),
+        ({"controller": {"no_such": 1.0}}, "has no parameter 'no_such'"),
+        ({"sim": {"stats_file": "x.json"}}, "set by run_experiment"),
+        ({"changes": [Change(1.5, "sim", {"payload_mass": 6.0})]}, "at or after the end"),
+        ({"changes": [Change(0.5, "sim", {"wall.stiffness": 1e4})]}, "cannot change while it runs"),
+        ({"changes": [Change(0.5, "controller", {"tde.mbar": 9.0})]}, "must be a list of numbers"),
+        ({"changes": [Change(0.5, "sim", {"payload_mass": -1.0})]}, "out of range"),
+        ({"params_file": Path("/no/such/file.yaml")}, "does not exist"),
+        ({"timeout": 0.0}, "timeout must be > 0"),
+    ],
+)
+def test_bad_arguments_are_refused_before_anything_starts(tmp_path: Path, kwargs: Any, message: str) -> None:
+    kwargs = {"sim": {"duration": 1.5}, **kwargs}
+    if "duration" not in kwargs["sim"]:
+        kwargs["sim"] = {**kwargs["sim"], "duration": 1.5}
+    with pytest.raises(ParameterError, match=message):
+        run_experiment(tmp_path / "run", **kwargs)
+
+
+@pytest.mark.usefixtures("nothing_starts")
+def test_an_existing_bag_is_refused_before_anything_starts(tmp_path: Path) -> None:
+    (tmp_path / "run" / "bag").mkdir(parents=True)
+    with pytest.raises(ParameterError, match="exists already"):
+        run_experiment(tmp_path / "run", sim={"duration": 1.5})
+
+
+def test_a_change_says_what_is_wrong_with_it() -> None:
+    with pytest.raises(ParameterError, match="'controller' or 'sim'"):
+        Change(1.0, "arm", {"payload_mass": 1.0})  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="sim time >= 0"):
+        Change(-1.0, "sim", {"payload_mass": 1.0})
+    with pytest.raises(ParameterError, match="sets no parameter"):
+        Change(1.0, "sim", {})
+
+
+# ---- real runs ------------------------------------------------------------------------------
+def _parameter_events(bag: Path) -> list[tuple[float, str, dict[str, Any]]]:
+    """(the event's own stamp, node, changed name → value) of each /parameter_events change.
+
+    The stamp is the node's clock: sim time for the controller (use_sim_time), wall time for
+    the simulator. The bag's log time is when the recorder took the event, which under load
+    can be a good part of a second of sim time later."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    out = []
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == "/parameter_events"]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg: Any = ts.deserialize_cdr(raw, conn.msgtype)
+            changed = {
+                p.name: p.value.double_value if p.value.type == 3 else p.value.string_value
+                for p in msg.changed_parameters
+            }
+            if changed:
+                out.append((msg.stamp.sec + msg.stamp.nanosec * 1e-9, msg.node, changed))
+    return out
+
+
+@ros
+def test_a_short_recorded_run_applies_its_changes_and_leaves_no_process(
+    tmp_path: Path, started: list[subprocess.Popen[bytes]], capsys: pytest.CaptureFixture[str]
+) -> None:
+    changes = [Change(0.5, "sim", {"payload_mass": 6}), Change(1.0, "controller", {"law": "pb_ic"})]
+    result = run_experiment(tmp_path / "run", sim={"duration": 1.5}, changes=changes, record=True)
+    assert_all_gone(started, 3)
+    assert result.ok and result.returncodes == {"controller": 0, "recorder": 0, "sim": 0}
+    assert result.sim_stats["steps"] == 1500
+    assert result.sim_stats["sim_time_s"] == pytest.approx(1.5)
+    assert result.bag == tmp_path / "run" / "bag" and (result.bag / "metadata.yaml").is_file()
+    assert (tmp_path / "run" / "sim_stats.json").is_file()
+    assert {p.name for p in result.log_dir.glob("*.log")} == {"controller.log", "recorder.log", "sim.log"}
+    assert "1.50/1.50 s" in capsys.readouterr().err, "the progress bar over sim time"
+
+    # Each change was answered shortly after its time (the sim does not wait for it).
+    assert [a.change for a in result.applied] == [
+        Change(0.5, "sim", {"payload_mass": 6.0}),
+        Change(1.0, "controller", {"law": "pb_ic"}),
+    ]
+    for a in result.applied:
+        assert a.change.t <= a.sim_time < a.change.t + 0.5, a
+    # The nodes say so in their logs ...
+    assert re.search(r"payload_mass = 6 kg from t = 0\.[5-9]\d\d s", result.log("sim")), result.log("sim")
+    assert "law imc_tde -> pb_ic" in result.log("controller")
+    # ... and /parameter_events in the bag tells when.
+    events = _parameter_events(result.bag)
+    assert [(node, changed) for _, node, changed in events] == [
+        ("/imcic_sim", {"payload_mass": 6.0}),
+        ("/imcic_controller", {"law": "pb_ic"}),
+    ]
+    assert 1.0 <= events[1][0] < 1.5, events  # the controller's clock: sim time
+
+
+@ros
+def test_the_parameter_file_reaches_both_nodes_and_the_overrides_win(
+    tmp_path: Path, started: list[subprocess.Popen[bytes]]
+) -> None:
+    import yaml
+
+    params = yaml.safe_load((REPO / "config" / "scenario.yaml").read_text())
+    params["imcic_sim"]["ros__parameters"].update(mode="realtime", duration=30.0)
+    params["imcic_controller"]["ros__parameters"]["law"] = "pb_ic"
+    (tmp_path / "p.yaml").write_text(yaml.safe_dump(params))
+    result = run_experiment(
+        tmp_path / "run",
+        sim={"duration": 0.5},
+        changes=[Change(0.2, "controller", {"law": "db_ic"})],
+        params_file=tmp_path / "p.yaml",
+        record=False,
+        progress=False,
+    )
+    assert_all_gone(started, 2)
+    # The file's mode and law, but the duration, stats_file and wait_for_subscribers of the runner.
+    assert result.sim_stats["mode"] == "realtime" and result.sim_stats["steps"] == 500
+    assert result.duration == 0.5
+    assert "law pb_ic -> db_ic" in result.log("controller")
+    assert result.commands["sim"][-6:] == [
+        "-p",
+        "duration:=0.5",
+        "-p",
+        f"stats_file:='{tmp_path / 'run' / 'sim_stats.json'}'",
+        "-p",
+        "wait_for_subscribers:=2",
+    ]
+
+
+@ros
+def test_a_refused_change_raises_with_the_reason_and_leaves_no_process(
+    tmp_path: Path, started: list[subprocess.Popen[bytes]]
+) -> None:
+    bad = Change(0.3, "controller", {"tde.mbar": [9.0, 9.0]})
+    with pytest.raises(ChangeRefusedError) as err:
+        run_experiment(tmp_path / "run", sim={"duration": 1.5}, changes=[bad], record=False, progress=False)
+    assert_all_gone(started, 2)
+    text = str(err.value)
+    assert "/imcic_controller refused the change at t = 0.3 s" in text
+    assert "tde.mbar = [9.0, 9.0]" in text and "cannot be stable" in text, text
+    assert err.value.change == bad and set(err.value.reasons) == {"tde.mbar"}
+
+
+@ros
+def test_a_node_that_refuses_its_start_up_parameters_fails_the_run_with_its_reason(
+    tmp_path: Path, started: list[subprocess.Popen[bytes]]
+) -> None:
+    with pytest.raises(RunError) as err:
+        run_experiment(tmp_path / "run", controller={"tde.mbar": [9.0, 9.0]}, sim={"duration": 1.5}, progress=False)
+    assert_all_gone(started, 3)
+    text = str(err.value)
+    assert "controller exited with code 2" in text and "cannot be stable" in text, text
+
+
+@ros
+def test_a_run_over_its_timeout_is_stopped(tmp_path: Path, started: list[subprocess.Popen[bytes]]) -> None:
+    t0 = time.monotonic()
+    with pytest.raises(RunError, match="timeout"):
+        run_experiment(tmp_path / "run", sim={"duration": 20.0}, record=True, progress=False, timeout=3.0)
+    assert time.monotonic() - t0 < 3.0 + 20.0, "SIGINT stops every node within its grace"
+    assert_all_gone(started, len(started))
+    assert started, "the timeout fell after the start"
+
+
+INTERRUPTED = textwrap.dedent(
+    """
+    import sys
+    from pathlib import Path
+    from imcic_ros import runner
+
+    real = runner._start
+    def start(*args, **kwargs):
+        p = real(*args, **kwargs)
+        print("pid", p.popen.pid, flush=True)
+        return p
+    runner._start = start
+    runner.run_experiment(Path(sys.argv[1]), sim={"duration": 60.0}, record=True, progress=False)
+    """
+)
+
+
+@ros
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_script_leaves_no_process(tmp_path: Path, sig: signal.Signals) -> None:
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
+    script = subprocess.Popen(
+        [sys.executable, "-c", INTERRUPTED, str(tmp_path / "run")],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    pids: list[int] = []
+    try:
+        assert script.stdout is not None
+        for line in script.stdout:
+            if line.startswith("pid "):
+                pids.append(int(line.split()[1]))
+            if len(pids) == 3:
+                break
+        assert len(pids) == 3, "controller, recorder and sim did not all start"
+        sim_log = tmp_path / "run" / "logs" / "sim.log"
+        deadline = time.monotonic() + 60.0
+        while "waiting for" not in sim_log.read_text():  # the simulator's node is up
+            assert time.monotonic() < deadline, sim_log.read_text()
+            time.sleep(0.2)
+        time.sleep(1.5)
+        script.send_signal(sig)  # the script alone, as a terminal's Ctrl-C or `kill PID`
+        rest, _ = script.communicate(timeout=60.0)
+        assert "KeyboardInterrupt" in rest, rest
+        for pid in pids:
+            assert _group_gone(pid), f"pid {pid} survived the interrupted script"
+    finally:
+        if script.poll() is None:
+            os.killpg(script.pid, signal.SIGKILL)
+            script.wait()
+        for pid in pids:
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
