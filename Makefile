@@ -4,7 +4,7 @@
 #   make venv    create .venv, install requirements-dev.txt and this package
 #   make test    run the test suite (pytest -q test)
 #   make lint    ruff + mypy on imcic_ros and sim_node
-#   make demo    reproduce the paper's figures offline into results/
+#   make demo    reproduce the paper through the ROS 2 nodes into results/ (demo-offline: in-process)
 #   make bench   run the benchmarks (bench/run_all.py)
 #   make clean   remove .venv and build artefacts
 
@@ -30,7 +30,7 @@ ROS_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) \
 PKG_INPUTS := setup.py setup.cfg package.xml resource/imcic_ros $(wildcard config/*.yaml) \
               $(shell find imcic_ros sim_node -name '*.py' -o -name '*.yaml' 2>/dev/null)
 
-.PHONY: venv test lint demo bench clean
+.PHONY: venv test lint demo demo-offline bench clean
 
 venv: $(PKG_STAMP)
 
@@ -58,8 +58,13 @@ lint: venv
 	$(VENV)/bin/ruff check imcic_ros sim_node test bench
 	$(VENV)/bin/mypy imcic_ros sim_node
 
+# The paper through the real nodes, one recorded bag per run (about 7 minutes); the same
+# results folder in-process and without ROS takes about 25 s: make demo-offline.
 demo: venv
-	$(ROS_ENV) $(VENV)/bin/imcic paper --offline --out results
+	$(ROS_ENV) $(VENV)/bin/imcic paper --out results
+
+demo-offline: venv
+	$(ROS_ENV) $(VENV)/bin/imcic paper --offline --out results-offline
 
 bench: venv
 	$(ROS_ENV) $(VPY) bench/run_all.py

@@ -6,7 +6,7 @@ import runpy
 import sys
 from pathlib import Path
 
-BENCHES = ["bench_offline.py", "bench_ros.py"]
+BENCHES = ["bench_offline.py", "bench_ros.py", "bench_bag.py"]
 
 if __name__ == "__main__":
     here = Path(__file__).resolve().parent

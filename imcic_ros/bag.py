@@ -191,8 +191,9 @@ def read_recording(path: Path | str) -> Recording:
             continue
         new = {p.name: _value(p.value) for p in ev.new_parameters}
         changed = {p.name: _value(p.value) for p in ev.changed_parameters}
-        if new and not parameters[ev.node]:
-            parameters[ev.node].update(new)
+        # Declarations (a node announces its parameters in several events) and the recorder's
+        # snapshot both arrive as new_parameters: together they are the starting values.
+        parameters[ev.node].update(new)
         if changed:
             changes.append((t_log / NS, ev.node, changed))
     notes = [note] if note else []
@@ -206,8 +207,7 @@ def read_recording(path: Path | str) -> Recording:
     q = np.array([joints[k][0] for k in keys], dtype=float)
     dq = np.array([joints[k][1] for k in keys], dtype=float)
     effort = np.array([joints[k][2] for k in keys], dtype=float)
-    x = np.array([arm.forward_kinematics(qi) for qi in q])
-    dx = np.array([arm.jacobian(qi) @ dqi for qi, dqi in zip(q, dq)])
+    x, dx = tip_states(arm, q, dq)
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
     samples = Samples(
         t,
@@ -220,6 +220,16 @@ def read_recording(path: Path | str) -> Recording:
         tau,
     )
     return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes)
+
+
+def tip_states(arm: ArmModel, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x and ẋ = J q̇ (N, 2) for N joint states at once (ArmModel's kinematics, vectorised)."""
+    l1, l2 = arm.link_lengths
+    q12, w12 = q[:, 0] + q[:, 1], dq[:, 0] + dq[:, 1]
+    c1, s1, c12, s12 = np.cos(q[:, 0]), np.sin(q[:, 0]), np.cos(q12), np.sin(q12)
+    x = np.column_stack([l1 * c1 + l2 * c12, l1 * s1 + l2 * s12])
+    dx = np.column_stack([-l1 * s1 * dq[:, 0] - l2 * s12 * w12, l1 * c1 * dq[:, 0] + l2 * c12 * w12])
+    return x, dx
 
 
 def _ns(stamp: Any) -> int:
@@ -256,6 +266,8 @@ def analyze_bag(path: Path | str, contact_threshold: float = 0.0) -> list[dict[s
 def analyze_segments(path: Path | str, contact_threshold: float = 0.0) -> list[tuple[dict[str, Any], Samples]]:
     """(report, samples) per segment of the run in `path`."""
     rec = read_recording(path)
+    # `imcic run` and `imcic paper` put the bag in RUN/bag: the run's name is the folder's.
+    name = rec.path.parent.name if rec.path.name == "bag" else rec.path.name
     reports: list[tuple[dict[str, Any], Samples]] = []
     parts = segments(rec)
     for i, (start, end, ctl, sim) in enumerate(parts):
@@ -265,7 +277,7 @@ def analyze_segments(path: Path | str, contact_threshold: float = 0.0) -> list[t
         imp = Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"])
         meta = {
             "bag": str(rec.path),
-            "name": rec.path.name if len(parts) == 1 else f"{rec.path.name}#{i}",
+            "name": name if len(parts) == 1 else f"{name}#{i}",
             "segment": i,
             "t_start": start,
             "t_end": min(end, float(rec.samples.t[-1])),

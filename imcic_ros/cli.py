@@ -49,19 +49,18 @@ def parameter_file() -> str:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from .paper import experiments, markdown, run_offline, write_results
+    from .paper import experiments, markdown, run_offline, run_ros, write_results
 
-    if not args.offline:
-        print(
-            "imcic paper: only the in-process path exists in this version; run `imcic paper --offline`.",
-            file=sys.stderr,
-        )
-        return 2
     exps = experiments(args.laws)
     start = time.perf_counter()
-    update, close = _progress("paper (offline)", not args.quiet)
-    results = run_offline(exps, jobs=args.jobs, progress=update)
-    close()
+    update, close = _progress("paper (offline)" if args.offline else "paper (ROS 2 nodes)", not args.quiet)
+    try:
+        if args.offline:
+            results = run_offline(exps, jobs=args.jobs, progress=update)
+        else:
+            results = run_ros(exps, Path(args.out), progress=update)
+    finally:
+        close()
     written = write_results(Path(args.out), results, Path(args.json) if args.json else None, plots=not args.no_plots)
     elapsed = time.perf_counter() - start
     print(markdown([r for r, _ in results]))
@@ -126,6 +125,60 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _assignment(text: str) -> tuple[str, str, Any]:
+    """NODE:NAME=VALUE → (node, name, value); VALUE is YAML (6, 6.0, [1.0, 2.0], pb_ic)."""
+    node, sep, rest = text.partition(":")
+    name, eq, value = rest.partition("=")
+    if not (sep and eq and node in ("controller", "sim") and name):
+        raise argparse.ArgumentTypeError(f"expected controller:NAME=VALUE or sim:NAME=VALUE, got {text!r}")
+    return node, name, yaml.safe_load(value)
+
+
+def _timed_assignment(text: str) -> tuple[float, str, str, Any]:
+    """T:NODE:NAME=VALUE, T in s of sim time."""
+    t, _, rest = text.partition(":")
+    try:
+        return (float(t), *_assignment(rest))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected T:NODE:NAME=VALUE with T in s, got {text!r}") from None
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    import json
+
+    from .bag import analyze_segments
+    from .runner import Change, run_experiment
+
+    ctl: dict[str, Any] = {}
+    sim: dict[str, Any] = {}
+    if args.law:
+        ctl["law"] = args.law
+    if args.payload is not None:
+        sim["payload_mass"] = args.payload
+    if args.duration is not None:
+        sim["duration"] = args.duration
+    for node, name, value in args.set:
+        (ctl if node == "controller" else sim)[name] = value
+    changes = [Change(t, node, {name: value}) for t, node, name, value in args.at]
+    result = run_experiment(
+        Path(args.out),
+        controller=ctl,
+        sim=sim,
+        changes=changes,
+        params_file=Path(args.params_file) if args.params_file else None,
+        record=not args.no_record,
+        progress=not args.quiet,
+    )
+    print(f"sim: {json.dumps(result.sim_stats)}", file=sys.stderr)
+    if result.bag is None:
+        return 0
+    parts = analyze_segments(result.bag)
+    reports = [r for r, _ in parts]
+    print(json.dumps({"runs": reports}, indent=2) if args.json else bag_table(reports))
+    print(f"bag: {result.bag}", file=sys.stderr)
+    return 0
+
+
 def _cmd_params(args: argparse.Namespace) -> int:
     if args.markdown:
         for node in (SIM_NODE, CONTROLLER_NODE):
@@ -148,7 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
     laws = ("db_ic", "pb_ic", "im_ic", "imc_tde")
 
     p = sub.add_parser("paper", help="reproduce the paper's Section IV (SCENARIO.md experiments 1 and 2)")
-    p.add_argument("--offline", action="store_true", help="run in-process, without ROS (the only mode so far)")
+    p.add_argument(
+        "--offline",
+        action="store_true",
+        help="run in-process, without ROS (default: through the nodes, one bag per run in OUT/bags)",
+    )
     p.add_argument("--out", default="results", help="results folder (default: results)")
     p.add_argument("--json", metavar="FILE", help="also write the {'runs': [...]} report to FILE")
     p.add_argument("--laws", nargs="+", choices=laws, default=list(laws), help="laws to run (default: all four)")
@@ -156,6 +213,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_paper)
+
+    p = sub.add_parser("run", help="one experiment through the ROS 2 nodes, recorded and analysed")
+    p.add_argument("--out", required=True, help="run folder to create (bag in OUT/bag, logs in OUT/logs)")
+    p.add_argument("--law", choices=laws, help="the controller's law (default: its parameter default)")
+    p.add_argument("--payload", type=float, metavar="KG", help="payload_mass from the start, kg")
+    p.add_argument("--duration", type=float, metavar="S", help="sim time to run, s (default 20)")
+    p.add_argument(
+        "--set",
+        type=_assignment,
+        action="append",
+        default=[],
+        metavar="NODE:NAME=VALUE",
+        help="a parameter at start-up, e.g. controller:tde.mbar=[2.0, 2.0] or sim:wall.stiffness=1e4",
+    )
+    p.add_argument(
+        "--at",
+        type=_timed_assignment,
+        action="append",
+        default=[],
+        metavar="T:NODE:NAME=VALUE",
+        help="a parameter change at sim time T through the parameter service, e.g. 10:controller:law=pb_ic",
+    )
+    p.add_argument("--params-file", metavar="FILE", help="a ROS parameter file for both nodes (see config/)")
+    p.add_argument("--no-record", action="store_true", help="do not record a bag")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("tune", help="run the documented gain-tuning grid (imcic_ros/tuning.py)")
     p.add_argument("--laws", nargs="+", choices=("pb_ic", "im_ic", "imc_tde"), default=["pb_ic", "im_ic", "imc_tde"])
@@ -175,6 +259,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="F_e,y above this is contact (default 0 N; raise it for noisy force signals)",
     )
     p.set_defaults(func=_cmd_analyze)
+
+    from .replay import add_parser as add_replay_parser
+
+    add_replay_parser(sub)
 
     p = sub.add_parser("params", help="print the parameters of both nodes (YAML parameter file or Markdown)")
     g = p.add_mutually_exclusive_group()

@@ -22,8 +22,9 @@ from typing import Any
 import numpy as np
 
 from .analysis import Samples, analyze
+from .errors import ImcicError
 
-__all__ = ["PAPER_FIGURES", "Experiment", "experiments", "run_offline", "write_results"]
+__all__ = ["PAPER_FIGURES", "Experiment", "experiments", "run_offline", "run_ros", "write_results"]
 
 #: The paper's own figures (its trajectory differs from ours: compare order and ratios).
 PAPER_FIGURES: dict[str, Any] = {
@@ -120,6 +121,29 @@ def run_offline(
             if progress:
                 progress(i + 1, len(exps))
         return out
+
+
+def run_ros(
+    exps: Sequence[Experiment], out_dir: Path, progress: Callable[[int, int], None] | None = None
+) -> list[tuple[dict[str, Any], Samples]]:
+    """Run every experiment through the real nodes (lockstep, recorded), one bag per run in
+    `out_dir/bags/NAME`, and analyse each bag alone; (report, samples) in order."""
+    from .bag import analyze_segments
+    from .runner import run_experiment
+
+    out = []
+    for i, e in enumerate(exps):
+        result = run_experiment(out_dir / "bags" / e.name, controller=e.controller, sim=e.sim, progress=False)
+        if result.bag is None:
+            raise ImcicError(f"the run {e.name} left no bag: see {result.log_dir}")
+        (report, samples), *rest = analyze_segments(result.bag)
+        if rest:
+            raise ImcicError(f"the run {e.name} changed parameters while it ran: {len(rest) + 1} segments")
+        report.update(name=e.name, group=e.group, label=e.label or LAW_TITLES.get(e.law, e.law))
+        out.append((report, samples))
+        if progress:
+            progress(i + 1, len(exps))
+    return out
 
 
 def _fmt(v: Any, digits: int = 3) -> str:

@@ -71,6 +71,15 @@ def test_inverse_dynamics_is_m_qdd_plus_c_plus_g(q: np.ndarray, dq: np.ndarray) 
     np.testing.assert_allclose(ARM.inverse_dynamics(q, dq, qdd), expected, rtol=1e-12, atol=1e-12)
 
 
+def test_vectorised_tip_states_of_bags_equal_the_arm_model() -> None:
+    from imcic_ros.bag import tip_states
+
+    q, dq = np.array([s[0] for s in STATES]), np.array([s[1] for s in STATES])
+    x, dx = tip_states(ARM, q, dq)
+    np.testing.assert_allclose(x, [ARM.forward_kinematics(qi) for qi in q], atol=1e-15)
+    np.testing.assert_allclose(dx, [ARM.jacobian(qi) @ dqi for qi, dqi in zip(q, dq)], atol=1e-14)
+
+
 def test_inverse_kinematics_inverts_forward_kinematics_on_the_positive_elbow_branch() -> None:
     for p in [(0.30, 0.25), (0.30, 0.48), (-0.10, 0.48), (0.5, 0.1), (0.1, -0.3)]:
         q = ARM.inverse_kinematics(np.array(p))

@@ -8,7 +8,7 @@ import yaml
 from imcic_ros.cli import main
 
 
-@pytest.mark.parametrize("cmd", [[], ["paper"], ["tune"], ["params"]])
+@pytest.mark.parametrize("cmd", [[], ["paper"], ["run"], ["analyze"], ["replay"], ["tune"], ["params"]])
 def test_every_command_has_help(cmd: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main([*cmd, "--help"])
@@ -29,9 +29,19 @@ def test_params_markdown_lists_units_and_ranges(capsys: pytest.CaptureFixture[st
     assert "| `payload_mass` | `0.0` | kg | [0, 100] kg |" in out
 
 
-def test_paper_without_offline_says_what_to_do(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["paper"]) == 2
-    assert "--offline" in capsys.readouterr().err
+@pytest.mark.parametrize("bad", ["law=pb_ic", "robot:law=pb_ic", "controller:law"])
+def test_run_refuses_a_malformed_assignment(bad: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--out", "x", "--set", bad])
+    assert exc.value.code == 2
+    assert "expected controller:NAME=VALUE or sim:NAME=VALUE" in capsys.readouterr().err
+
+
+def test_run_parses_timed_changes_with_yaml_values() -> None:
+    from imcic_ros.cli import _timed_assignment
+
+    assert _timed_assignment("10:controller:tde.mbar=[2.0, 2.0]") == (10.0, "controller", "tde.mbar", [2.0, 2.0])
+    assert _timed_assignment("2.5:sim:payload_mass=6") == (2.5, "sim", "payload_mass", 6)
 
 
 def test_unknown_law_on_the_command_line_is_refused(capsys: pytest.CaptureFixture[str]) -> None:

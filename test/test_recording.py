@@ -105,13 +105,14 @@ def test_law_switch_recorded_mid_run_is_analysed_as_two_segments(
 ) -> None:
     bag = tmp_path / "switch"
     clocks = probe_node.record(Clock, "/clock")
-    rec, (_ctl, sim) = _record(start_process, ros_env, bag, 6.0)
+    rec, (_ctl, sim) = _record(start_process, ros_env, bag, 6.0, "-p", "payload_mass:=6.0")
     assert probe_node.spin_until(lambda: bool(clocks) and clocks[-1].clock.sec >= 4, 120.0)
     assert probe_node.set_parameters("imcic_controller", {"law": "pb_ic"})[0].successful
     assert sim.wait(timeout=120) == 0
     start_process.stop(rec)
     reports = analyze_bag(bag)
     assert [r["law"] for r in reports] == ["imc_tde", "pb_ic"]
+    assert [r["payload_mass"] for r in reports] == [6.0, 6.0]
     assert 4.0 <= reports[0]["t_end"] == pytest.approx(reports[1]["t_start"], abs=2e-3)
     assert reports[0]["first_contact_s"] == pytest.approx(3.904, abs=2e-3)
     assert reports[1]["contact_lost_s"] == 0.0
