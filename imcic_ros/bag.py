@@ -186,7 +186,7 @@ def read_recording(path: Path | str) -> Recording:
         raise BagError(f"{folder} holds {len(keys)} complete measurements (state, wrench and reference): too few")
     parameters: dict[str, dict[str, Any]] = {_CONTROLLER: {}, _SIM: {}}
     changes: list[tuple[float, str, dict[str, Any]]] = []
-    for t_log, ev in sorted(events, key=lambda e: e[0]):
+    for t_log, ev in sorted(events, key=lambda e: e[0]):  # in the order they were recorded
         if ev.node not in parameters:
             continue
         new = {p.name: _value(p.value) for p in ev.new_parameters}
@@ -195,7 +195,12 @@ def read_recording(path: Path | str) -> Recording:
         # snapshot both arrive as new_parameters: together they are the starting values.
         parameters[ev.node].update(new)
         if changed:
-            changes.append((t_log / NS, ev.node, changed))
+            # The controller stamps its events with sim time (use_sim_time): exact. The
+            # simulator's own clock is the wall clock, so its changes are dated by the
+            # recorder's (sim-time) log time, which lags under load.
+            t = _ns(ev.stamp) if ev.node == _CONTROLLER and _ns(ev.stamp) > 0 else t_log
+            changes.append((t / NS, ev.node, changed))
+    changes.sort(key=lambda c: c[0])
     notes = [note] if note else []
     for node, name in ((_CONTROLLER, CONTROLLER_NODE), (_SIM, SIM_NODE)):
         if not parameters[node]:

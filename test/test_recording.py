@@ -115,7 +115,8 @@ def test_law_switch_recorded_mid_run_is_analysed_as_two_segments(
     assert [r["payload_mass"] for r in reports] == [6.0, 6.0]
     assert 4.0 <= reports[0]["t_end"] == pytest.approx(reports[1]["t_start"], abs=2e-3)
     assert reports[0]["first_contact_s"] == pytest.approx(3.904, abs=2e-3)
-    assert reports[1]["contact_lost_s"] == 0.0
+    # In contact from the switch to the end: one contact interval spanning the segment.
+    assert len(reports[1]["contact_intervals"]) == 1
 
 
 def test_paths_that_are_not_runs_get_clear_errors(tmp_path: Path) -> None:
