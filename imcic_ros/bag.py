@@ -198,8 +198,8 @@ def read_recording(path: Path | str) -> Recording:
             # The controller stamps its events with sim time (use_sim_time): exact. The
             # simulator's own clock is the wall clock, so its changes are dated by the
             # recorder's (sim-time) log time, which lags under load.
-            t = _ns(ev.stamp) if ev.node == _CONTROLLER and _ns(ev.stamp) > 0 else t_log
-            changes.append((t / NS, ev.node, changed))
+            t_change = _ns(ev.stamp) if ev.node == _CONTROLLER and _ns(ev.stamp) > 0 else t_log
+            changes.append((t_change / NS, ev.node, changed))
     changes.sort(key=lambda c: c[0])
     notes = [note] if note else []
     for node, name in ((_CONTROLLER, CONTROLLER_NODE), (_SIM, SIM_NODE)):
