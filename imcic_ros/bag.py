@@ -29,6 +29,7 @@ from .errors import AnalysisError, ImcicError
 from .impedance import Impedance
 from .parameters import CONTROLLER_NODE, SIM_NODE, defaults
 from .recording import RUN_TOPICS, typestore
+from .sim_time import from_stamp
 
 __all__ = [
     "BagError",
@@ -208,7 +209,7 @@ def read_recording(path: Path | str) -> Recording:
             parameters[node] = defaults(name)
     sim = {**defaults(SIM_NODE), **parameters[_SIM]}
     arm = ArmModel(tuple(sim["arm.link_lengths"]), tuple(sim["arm.link_masses"]))
-    t = np.array([k / NS for k in keys])
+    t = np.array([from_stamp(*divmod(k, NS)) for k in keys])  # as the controller read it
     q = np.array([joints[k][0] for k in keys], dtype=float)
     dq = np.array([joints[k][1] for k in keys], dtype=float)
     effort = np.array([joints[k][2] for k in keys], dtype=float)
