@@ -39,7 +39,6 @@ variants, controllers, N and repetitions); asserts nothing.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import json
 import math
 import os
@@ -51,7 +50,6 @@ import sys
 import tempfile
 import threading
 import time
-import zlib
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -71,8 +69,6 @@ COMMAND_TOPIC = "floor/command"
 RESULT_PREFIX = "RESULT "
 
 # Same lock files as test/conftest.py: a benchmark and a test never share a domain.
-DOMAIN_IDS = range(1, 102)
-DOMAIN_LOCK_DIR = Path(os.environ.get("IMCIC_DOMAIN_LOCK_DIR", "/tmp/ros-domain-id-locks"))
 
 
 # --------------------------------------------------------------------------- children
@@ -322,30 +318,17 @@ def run_sim(variant: str, n: int, warmup: int = WARMUP) -> dict[str, Any]:
 
 @contextmanager
 def _domain(domain_id: int | None) -> Iterator[int]:
-    """Yield `domain_id`, or a free one held under a machine-wide flock until exit."""
+    """Yield `domain_id`, or a free one held under the project's machine-wide lock until exit."""
     if domain_id is not None:
         yield domain_id
         return
-    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    start = zlib.crc32(f"bench:{os.getpid()}:{time.monotonic_ns()}".encode())
-    deadline = time.monotonic() + 60.0
-    while True:
-        for i in range(len(DOMAIN_IDS)):
-            domain = DOMAIN_IDS[(start + i) % len(DOMAIN_IDS)]
-            fd = os.open(DOMAIN_LOCK_DIR / f"domain-{domain}.lock", os.O_CREAT | os.O_RDWR, 0o666)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(fd)
-                continue
-            try:
-                yield domain
-            finally:
-                os.close(fd)
-            return
-        if time.monotonic() > deadline:
-            raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_LOCK_DIR}")
-        time.sleep(0.5)
+    from imcic_ros.runner import acquire_domain_id
+
+    domain, fd = acquire_domain_id()
+    try:
+        yield domain
+    finally:
+        os.close(fd)
 
 
 def _group_alive(pgid: int) -> bool:

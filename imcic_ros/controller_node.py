@@ -39,7 +39,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from .controller import ImpedanceController
 from .errors import ImcicError
 from .parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
-from .ros_adapter import LATEST_QOS, QOS, declare, finite, run_node, to_python, usage
+from .ros_adapter import LATEST_QOS, QOS, declare, finite, run_node, sim_time_overrides, to_python, usage
 from .sim_time import from_stamp
 
 __all__ = ["ControllerNode", "main"]
@@ -192,9 +192,8 @@ def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run imcic_ros controller_node [--ros-args ...]`; runs on sim time unless
     `use_sim_time` is given on the command line."""
     argv = list(sys.argv if args is None else args)
-    overrides = [] if any("use_sim_time" in a for a in argv) else [Parameter("use_sim_time", value=True)]
     return run_node(
-        lambda: ControllerNode(parameter_overrides=overrides),
+        lambda: ControllerNode(parameter_overrides=sim_time_overrides(argv)),
         argv,
         usage(__doc__ or "", CONTROLLER_NODE, CONTROLLER_PARAMS),
     )

@@ -25,13 +25,12 @@ import numpy as np
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .errors import ParameterError
 from .parameters import ParamSpec, validate
 from .recording import TOPICS, BagWriter, qos_of
-from .ros_adapter import declare, run_node, to_python, usage
+from .ros_adapter import declare, run_node, sim_time_overrides, to_python, usage
 
 __all__ = ["RECORDER_PARAMS", "RecorderNode", "main"]
 
@@ -77,9 +76,7 @@ class RecorderNode(Node):
         self.bag = BagWriter(Path(values["output"]))
         for topic in values["topics"]:
             msg_type = _message_class(TOPICS[topic])
-            self.create_subscription(
-                msg_type, topic, functools.partial(self._on_message, topic), RECORD_QOS, raw=True
-            )
+            self.create_subscription(msg_type, topic, functools.partial(self._on_message, topic), RECORD_QOS, raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_period = float(values["flush_period"])
         self._last_flush = time.monotonic()
@@ -187,9 +184,8 @@ def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run imcic_ros recorder_node --ros-args -p output:=BAG`; runs on sim time unless
     `use_sim_time` is given on the command line."""
     argv = list(sys.argv if args is None else args)
-    overrides = [] if any("use_sim_time" in a for a in argv) else [Parameter("use_sim_time", value=True)]
     return run_node(
-        lambda: RecorderNode(parameter_overrides=overrides),
+        lambda: RecorderNode(parameter_overrides=sim_time_overrides(argv)),
         argv,
         usage(__doc__ or "", "imcic_recorder", RECORDER_PARAMS),
     )

@@ -104,6 +104,14 @@ def finite(values: Iterable[float]) -> bool:
 SPIN_TIMEOUT_S = 0.01
 
 
+def sim_time_overrides(argv: Sequence[str]) -> list[Any]:
+    """`use_sim_time: true` as a parameter override, unless the command line sets it: every
+    node of a run lives on /clock (INTERFACE.md), and a user can still say otherwise."""
+    from rclpy.parameter import Parameter
+
+    return [] if any("use_sim_time" in a for a in argv) else [Parameter("use_sim_time", value=True)]
+
+
 def make_executor(context: Any) -> Any:
     """The executor both nodes spin with: rclpy's EventsExecutor, whose wait is in C++. The
     SingleThreadedExecutor rebuilds its wait set in Python at every wake-up (~0.3 ms here),

@@ -17,14 +17,11 @@ start_process  start(cmd, ...) -> subprocess.Popen, in its own process group, st
 from __future__ import annotations
 
 import atexit
-import fcntl
-import itertools
 import os
 import signal
 import subprocess
 import sys
 import time
-import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -39,37 +36,9 @@ os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
-# Valid ROS_DOMAIN_IDs on Linux are 0-101 (UDP port limits); 0 is everybody's default.
-DOMAIN_IDS = range(1, 102)
-DOMAIN_LOCK_DIR = Path(os.environ.get('IMCIC_DOMAIN_LOCK_DIR', '/tmp/ros-domain-id-locks'))
-_counter = itertools.count()
-
-
-def _acquire_domain_id(timeout: float = 60.0) -> tuple[int, int]:
-    """Lock a free domain id machine-wide; return (domain_id, lock_fd).
-
-    flock() locks die with the process, so a crashed run leaves nothing stale.
-    """
-    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    try:
-        DOMAIN_LOCK_DIR.chmod(0o1777)
-    except OSError:
-        pass
-    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
-    start = zlib.crc32(f'{worker}:{os.getpid()}:{next(_counter)}'.encode())
-    deadline = time.monotonic() + timeout
-    while True:
-        for i in range(len(DOMAIN_IDS)):
-            domain = DOMAIN_IDS[(start + i) % len(DOMAIN_IDS)]
-            fd = os.open(DOMAIN_LOCK_DIR / f'domain-{domain}.lock', os.O_CREAT | os.O_RDWR, 0o666)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                return domain, fd
-            except BlockingIOError:
-                os.close(fd)
-        if time.monotonic() > deadline:
-            raise RuntimeError(f'no free ROS_DOMAIN_ID in {DOMAIN_LOCK_DIR}')
-        time.sleep(0.5)
+# One machine-wide lock per ROS_DOMAIN_ID, shared with `imcic run` and the benchmarks, so
+# that parallel tests and runs on this machine never share a DDS domain.
+from imcic_ros.runner import acquire_domain_id as _acquire_domain_id
 
 
 @pytest.fixture

@@ -12,7 +12,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
-from conftest import DOMAIN_LOCK_DIR, ProcessStarter
+from conftest import ProcessStarter
+
+from imcic_ros.runner import DOMAIN_LOCK_DIR
 
 if TYPE_CHECKING:
     from rclpy.node import Node
