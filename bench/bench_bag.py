@@ -18,16 +18,17 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rclpy_floor import _domain, _stop
+from rclpy_floor import _stop
 
 from imcic_ros.bag import analyze_bag, read_recording
 from imcic_ros.recording import RUN_TOPICS, typestore
+from imcic_ros.runner import reserved_domain
 
 BIN = Path(sys.prefix) / "bin"
 
 
 def record(bag: Path, duration: float) -> dict[str, object]:
-    with _domain(None) as domain:
+    with reserved_domain(None) as domain:
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
         rec = subprocess.Popen([str(BIN / "recorder_node"), "--ros-args", "-p", f"output:={bag}"], env=env, **quiet)

@@ -21,9 +21,10 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rclpy_floor import _domain, _stop, measure_floor
+from rclpy_floor import _stop, measure_floor
 
 from imcic_ros.controller import ImpedanceController
+from imcic_ros.runner import reserved_domain
 from imcic_ros.sim_time import from_stamp, to_stamp
 from sim_node.plant import plant_from_parameters
 
@@ -34,20 +35,38 @@ def run_nodes(domain: int, sim_args: list[str], duration: float) -> dict[str, An
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     with tempfile.TemporaryDirectory() as tmp:
         stats = Path(tmp) / "stats.json"
-        ctl = subprocess.Popen([str(BIN / "controller_node")], env=env, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL, start_new_session=True)
+        ctl = subprocess.Popen(
+            [str(BIN / "controller_node")],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
         try:
-            args = [str(BIN / "sim_node"), "--ros-args", "-p", f"duration:={duration}", "-p", f"stats_file:={stats}",
-                    *sim_args]
-            subprocess.run(args, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                           timeout=30 + 5 * duration)
+            args = [
+                str(BIN / "sim_node"),
+                "--ros-args",
+                "-p",
+                f"duration:={duration}",
+                "-p",
+                f"stats_file:={stats}",
+                *sim_args,
+            ]
+            subprocess.run(
+                args,
+                env=env,
+                check=True,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                timeout=30 + 5 * duration,
+            )
         finally:
             _stop(ctl)
         return dict(json.loads(stats.read_text()))
 
 
 def main() -> None:
-    with _domain(None) as domain:
+    with reserved_domain(None) as domain:
         floor_std = measure_floor(3000, domain, variant="spin_once", controller="spin")
         floor_ev = measure_floor(3000, domain, variant="events_spin_once", controller="events")
         start = time.perf_counter()
@@ -61,16 +80,24 @@ def main() -> None:
     print("| what | steps or round trips / s | share of it |")
     print("| --- | --- | --- |")
     print(f"| sim_node + controller_node, lockstep | {rate:.0f} | |")
-    print(f"| floor: two minimal rclpy processes, SingleThreadedExecutor | {floor_std['round_trips_per_s']:.0f} | "
-          f"{rate / floor_std['round_trips_per_s']:.0%} |")
-    print(f"| floor: two minimal rclpy processes, EventsExecutor | {floor_ev['round_trips_per_s']:.0f} | "
-          f"{rate / floor_ev['round_trips_per_s']:.0%} |")
-    print(f"\nreal-time factor {rate / 1000:.2f}; whole run {wall:.1f} s wall with start-up; "
-          f"final state equal to the in-process runner's, bit for bit: {same}")
+    print(
+        f"| floor: two minimal rclpy processes, SingleThreadedExecutor | {floor_std['round_trips_per_s']:.0f} | "
+        f"{rate / floor_std['round_trips_per_s']:.0%} |"
+    )
+    print(
+        f"| floor: two minimal rclpy processes, EventsExecutor | {floor_ev['round_trips_per_s']:.0f} | "
+        f"{rate / floor_ev['round_trips_per_s']:.0%} |"
+    )
+    print(
+        f"\nreal-time factor {rate / 1000:.2f}; whole run {wall:.1f} s wall with start-up; "
+        f"final state equal to the in-process runner's, bit for bit: {same}"
+    )
     print("\n## realtime, 1 kHz, 10 s")
-    print(f"fresh-command share {rt['fresh_share']:.1%} ({rt['late_steps']} late of {rt['controlled_steps']}); "
-          f"period p50 {rt['period_p50_us']:.0f} µs, p99 {rt['period_p99_us']:.0f} µs; "
-          f"zero-torque steps {rt['zero_torque_steps']}")
+    print(
+        f"fresh-command share {rt['fresh_share']:.1%} ({rt['late_steps']} late of {rt['controlled_steps']}); "
+        f"period p50 {rt['period_p50_us']:.0f} µs, p99 {rt['period_p99_us']:.0f} µs; "
+        f"zero-torque steps {rt['zero_torque_steps']}"
+    )
 
 
 def _final_in_process() -> tuple[list[float], list[float]]:

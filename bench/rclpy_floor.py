@@ -55,6 +55,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from imcic_ros.runner import group_alive, reserved_domain
+
 if TYPE_CHECKING:
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
@@ -67,8 +69,6 @@ ROUND_TRIP_TIMEOUT_S = 5.0
 STATE_TOPIC = "floor/joint_states"
 COMMAND_TOPIC = "floor/command"
 RESULT_PREFIX = "RESULT "
-
-# Same lock files as test/conftest.py: a benchmark and a test never share a domain.
 
 
 # --------------------------------------------------------------------------- children
@@ -316,35 +316,10 @@ def run_sim(variant: str, n: int, warmup: int = WARMUP) -> dict[str, Any]:
 # --------------------------------------------------------------------------- parent
 
 
-@contextmanager
-def _domain(domain_id: int | None) -> Iterator[int]:
-    """Yield `domain_id`, or a free one held under the project's machine-wide lock until exit."""
-    if domain_id is not None:
-        yield domain_id
-        return
-    from imcic_ros.runner import acquire_domain_id
-
-    domain, fd = acquire_domain_id()
-    try:
-        yield domain
-    finally:
-        os.close(fd)
-
-
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-        return True
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-
-
 def _stop(proc: subprocess.Popen[bytes]) -> None:
     """SIGINT, then SIGTERM, then SIGKILL to the child's process group (id = its PID) until gone."""
     for sig, grace in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0)):
-        if proc.poll() is not None and not _group_alive(proc.pid):
+        if proc.poll() is not None and not group_alive(proc.pid):
             break
         try:
             os.killpg(proc.pid, sig)
@@ -352,7 +327,7 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
             pass
         deadline = time.monotonic() + grace
         while time.monotonic() < deadline:
-            if proc.poll() is not None and not _group_alive(proc.pid):
+            if proc.poll() is not None and not group_alive(proc.pid):
                 break
             time.sleep(0.02)
     proc.wait(timeout=5.0)
@@ -392,7 +367,7 @@ def measure_floor(
         return proc
 
     try:
-        with _domain(domain_id) as domain:
+        with reserved_domain(domain_id) as domain:
             env = dict(os.environ)
             env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy, conflicts with the range
             env.setdefault("AMENT_PREFIX_PATH", sys.prefix)

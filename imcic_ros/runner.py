@@ -314,7 +314,7 @@ def acquire_domain_id(timeout: float = 60.0) -> tuple[int, int]:
 
 
 @contextlib.contextmanager
-def _domain(domain_id: int | None) -> Iterator[int]:
+def reserved_domain(domain_id: int | None) -> Iterator[int]:
     if domain_id is not None:
         if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not 0 <= domain_id <= 232:
             raise ParameterError(f"domain_id must be an integer in [0, 232] (0-101 on Linux), got {domain_id!r}")
@@ -355,7 +355,7 @@ class _Process:
     done: bool = False  # the leader is reaped and its process group is empty
 
     def running(self) -> bool:
-        if not self.done and self.popen.poll() is not None and not _group_alive(self.popen.pid):
+        if not self.done and self.popen.poll() is not None and not group_alive(self.popen.pid):
             self.done = True
         return not self.done
 
@@ -366,7 +366,8 @@ class _Process:
             return ""
 
 
-def _group_alive(pgid: int) -> bool:
+def group_alive(pgid: int) -> bool:
+    """True while any process of group `pgid` exists (zombies are reaped slowly here)."""
     try:
         os.killpg(pgid, 0)
         return True
@@ -643,7 +644,7 @@ def run_experiment(
 
     procs: list[_Process] = []
     applied: list[AppliedChange] = []
-    with _domain(domain_id) as domain, _sigterm_as_interrupt():
+    with reserved_domain(domain_id) as domain, _sigterm_as_interrupt():
         env = dict(os.environ)
         env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy, conflicts with the range
         env.setdefault("AMENT_PREFIX_PATH", sys.prefix)

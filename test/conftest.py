@@ -39,6 +39,7 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 # One machine-wide lock per ROS_DOMAIN_ID, shared with `imcic run` and the benchmarks, so
 # that parallel tests and runs on this machine never share a DDS domain.
 from imcic_ros.runner import acquire_domain_id as _acquire_domain_id
+from imcic_ros.runner import group_alive
 
 
 @pytest.fixture
@@ -99,16 +100,6 @@ if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
     signal.signal(signal.SIGTERM, _sigterm_to_interrupt)
 
 
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-        return True
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-
-
 class ProcessStarter:
     def __init__(self, tmp_path: Path) -> None:
         self._tmp_path = tmp_path
@@ -139,7 +130,7 @@ class ProcessStarter:
         pgid = proc.pid  # start_new_session: the child leads its own group
         steps = ((signal.SIGINT, grace), (signal.SIGTERM, term_grace), (signal.SIGKILL, 5.0))
         for sig, wait in steps:
-            if proc.poll() is not None and not _group_alive(pgid):
+            if proc.poll() is not None and not group_alive(pgid):
                 break
             try:
                 os.killpg(pgid, sig)
@@ -147,7 +138,7 @@ class ProcessStarter:
                 pass
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline:
-                if proc.poll() is not None and not _group_alive(pgid):
+                if proc.poll() is not None and not group_alive(pgid):
                     break
                 time.sleep(0.05)
         rc = proc.wait(timeout=5)
