@@ -1,7 +1,7 @@
 """Benchmark: the in-process runner and `imcic paper --offline`.
 
 Targets (issue 2): a 20 s run in <= 1 s (20x real time) per law; the whole offline
-reproduction (12 runs, with figures) in under a minute on a 2-core machine.
+reproduction (14 runs, with figures) in under a minute on a 2-core machine.
 Prints figures; asserts nothing.
 """
 
@@ -50,7 +50,7 @@ def main() -> None:
     for law, t in runner().items():
         print(f"| {law} | {t:.2f} | {20.0 / t:.1f} |")
     t = paper_offline()
-    print(f"\n`imcic paper --offline` (12 runs, 2 processes, figures): {t:.1f} s")
+    print(f"\n`imcic paper --offline` (14 runs, 2 processes, figures): {t:.1f} s")
 
 
 if __name__ == "__main__":

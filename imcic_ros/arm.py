@@ -17,6 +17,7 @@ c = a3 sin q2 · [−q̇2 (2 q̇1 + q̇2), q̇1²].
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,10 +25,23 @@ from numpy.typing import NDArray
 
 from .errors import ParameterError, WorkspaceError
 
-__all__ = ["ArmModel", "Mat2", "Vec2", "solve2"]
+__all__ = ["ArmModel", "Mat2", "Pair", "PairMat", "Vec2", "pair", "solve2"]
 
 Vec2 = NDArray[np.float64]  # shape (2,)
 Mat2 = NDArray[np.float64]  # shape (2, 2)
+
+#: Two floats, one per task axis [x, y] or joint: the form of the per-step maths. A numpy
+#: operation on a 2-vector costs ~1 µs on these machines, a float operation ~0.02 µs, and the
+#: controller runs at 1 kHz: arrays are for recorded samples, pairs for one step.
+Pair = tuple[float, float]
+#: A 2×2 matrix as rows ((a00, a01), (a10, a11)).
+PairMat = tuple[Pair, Pair]
+
+
+def pair(v: Vec2 | Sequence[float]) -> Pair:
+    """The two floats of a 2-vector (array, list or tuple)."""
+    a, b = v.tolist() if isinstance(v, np.ndarray) else v
+    return (float(a), float(b))
 
 
 def solve2(a: Mat2, b: Vec2) -> Vec2:
@@ -117,17 +131,19 @@ class ArmModel:
             ]
         )
 
-    def task_kinematics(self, q: Vec2, dq: Vec2) -> tuple[Vec2, Vec2, Mat2, Vec2]:
-        """(x, ẋ = J q̇, J, J̇q̇) in one pass: what a controller needs at every step."""
+    def task_kinematics(self, q: Vec2 | Pair, dq: Vec2 | Pair) -> tuple[Pair, Pair, PairMat, Pair]:
+        """(x, ẋ = J q̇, J, J̇q̇) in one pass, as floats: what a controller needs at every step."""
         l1, l2 = self.link_lengths
-        q1, q12 = float(q[0]), float(q[0] + q[1])
-        w1, w12 = float(dq[0]), float(dq[0] + dq[1])
+        q1, q2 = pair(q)
+        w1, w2 = pair(dq)
+        q12, w12 = q1 + q2, w1 + w2
         c1, s1, c12, s12 = math.cos(q1), math.sin(q1), math.cos(q12), math.sin(q12)
-        x = np.array([l1 * c1 + l2 * c12, l1 * s1 + l2 * s12])
-        dx = np.array([-l1 * s1 * w1 - l2 * s12 * w12, l1 * c1 * w1 + l2 * c12 * w12])
-        jac = np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
-        jdqd = np.array([-l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12, -l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12])
-        return x, dx, jac, jdqd
+        return (
+            (l1 * c1 + l2 * c12, l1 * s1 + l2 * s12),
+            (-l1 * s1 * w1 - l2 * s12 * w12, l1 * c1 * w1 + l2 * c12 * w12),
+            ((-l1 * s1 - l2 * s12, -l2 * s12), (l1 * c1 + l2 * c12, l2 * c12)),
+            (-l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12, -l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12),
+        )
 
     def inverse_kinematics(self, x: Vec2, elbow_positive: bool = True) -> Vec2:
         """Joint angles that put the tip at x; q2 > 0 when `elbow_positive`.
@@ -173,16 +189,22 @@ class ArmModel:
 
     def inverse_dynamics(self, q: Vec2, dq: Vec2, qdd: Vec2) -> Vec2:
         """τ = M(q) q̈ + c(q, q̇) + g(q), N·m, in one pass (a controller calls it every step)."""
+        q1, q2 = (float(v) for v in q)
+        w1, w2 = (float(v) for v in dq)
+        u1, u2 = (float(v) for v in qdd)
+        return np.array(self.inverse_dynamics_floats(q1, q2, w1, w2, u1, u2))
+
+    def inverse_dynamics_floats(
+        self, q1: float, q2: float, w1: float, w2: float, u1: float, u2: float
+    ) -> tuple[float, float]:
+        """`inverse_dynamics` on plain floats (q, q̇, q̈ per joint): the per-step form."""
         a1, a2, a3, g1, g2 = self._coef
-        q1, q2, w1, w2, u1, u2 = float(q[0]), float(q[1]), float(dq[0]), float(dq[1]), float(qdd[0]), float(qdd[1])
         c2, h = math.cos(q2), a3 * math.sin(q2)
         m12 = a2 + a3 * c2
         gc12 = g2 * math.cos(q1 + q2)
-        return np.array(
-            [
-                (a1 + a2 + 2.0 * a3 * c2) * u1 + m12 * u2 - h * w2 * (2.0 * w1 + w2) + g1 * math.cos(q1) + gc12,
-                m12 * u1 + a2 * u2 + h * w1 * w1 + gc12,
-            ]
+        return (
+            (a1 + a2 + 2.0 * a3 * c2) * u1 + m12 * u2 - h * w2 * (2.0 * w1 + w2) + g1 * math.cos(q1) + gc12,
+            m12 * u1 + a2 * u2 + h * w1 * w1 + gc12,
         )
 
     def operational_inertia(self, q: Vec2) -> Mat2:

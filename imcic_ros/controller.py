@@ -18,11 +18,11 @@ import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from .arm import ArmModel, Vec2
+from .arm import ArmModel, Pair, Vec2
 from .errors import ImcicError, ParameterError
 from .impedance import Impedance, impedance_error
 from .laws import ArmState, ControlLaw, LawConfig, law_class
@@ -96,12 +96,11 @@ class Settings:
         return cls(v, cls_.name, config, trajectory, float(v["effort_limit"]), float(v["state_timeout"]))
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """What one step produces: the torque to apply (N·m, after saturation), the reference in
     use and whether τ was saturated."""
 
-    tau: Vec2
+    tau: Pair
     reference: ReferencePoint
     saturated: bool
 
@@ -115,7 +114,7 @@ class ImpedanceController:
         self._needs_reset = True
         self.prev_state: ArmState | None = None
         self.last_state: ArmState | None = None  # the one before prev_state, for live_sigma
-        self.tau_prev = np.zeros(2)
+        self.tau_prev: Pair = (0.0, 0.0)
         self.steps = 0
         self.saturated_steps = 0
         self.faults = 0
@@ -144,7 +143,7 @@ class ImpedanceController:
     def reset(self) -> None:
         """Forget the past: the next step starts the law afresh, as at start-up."""
         self.prev_state = None
-        self.tau_prev = np.zeros(2)
+        self.tau_prev = (0.0, 0.0)
         self._needs_reset = True
 
     def step(self, state: ArmState) -> ControlOutput:
@@ -154,19 +153,20 @@ class ImpedanceController:
             self.law.reset(state, self.tau_prev, self.prev_state)
             self._needs_reset = False
         ref = s.trajectory(state.t)
-        tau = np.asarray(self.law.update(state, ref), dtype=float)
-        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
+        t0, t1 = self.law.update(state, ref)
+        if not (math.isfinite(t0) and math.isfinite(t1)):
             # A law can only produce this at a kinematic singularity; send nothing harmful and
             # start the law again from the next measurement.
             self.faults += 1
-            tau = np.zeros(2)
+            t0, t1 = 0.0, 0.0
             self._needs_reset = True
         limit = s.effort_limit
-        saturated = abs(tau[0]) > limit or abs(tau[1]) > limit
+        saturated = abs(t0) > limit or abs(t1) > limit
         if saturated:
-            tau = np.clip(tau, -limit, limit)
+            t0, t1 = min(max(t0, -limit), limit), min(max(t1, -limit), limit)
             self.saturated_steps += 1
-            self.law.applied(tau)
+            self.law.applied((t0, t1))
+        tau = (t0, t1)
         self.last_state = self.prev_state
         self.prev_state = state
         self.tau_prev = tau
@@ -178,16 +178,16 @@ class ImpedanceController:
         controller can know at step k (the analysis of a recorded run uses central differences)."""
         prev = self.last_state
         if prev is None:
-            ddx = np.zeros(2)
+            ddx = (0.0, 0.0)
         else:
             dt = state.t - prev.t
             dt = dt if dt > 0.0 and math.isfinite(dt) else self.settings.law_config.period
-            ddx = (state.dx - prev.dx) / dt
+            ddx = ((state.dx[0] - prev.dx[0]) / dt, (state.dx[1] - prev.dx[1]) / dt)
         sigma: Vec2 = impedance_error(
             self.settings.law_config.impedance, ref.x, ref.dx, ref.ddx, state.x, state.dx, ddx, state.f_ext
         )
         return sigma
 
-    def measure(self, t: float, q: Vec2, dq: Vec2, f_ext: Vec2) -> ArmState:
+    def measure(self, t: float, q: Vec2 | Pair, dq: Vec2 | Pair, f_ext: Vec2 | Pair) -> ArmState:
         """The ArmState of a joint measurement, through the controller's kinematics."""
         return ArmState.measure(self.settings.law_config.model, t, q, dq, f_ext)

@@ -175,7 +175,7 @@ class ControllerNode(Node):
         sec, nanosec = key
         ref, point, r = self._ref, self._ref_point, out.reference
         ref.header.stamp.sec, ref.header.stamp.nanosec = sec, nanosec
-        point.positions, point.velocities, point.accelerations = r.x.tolist(), r.dx.tolist(), r.ddx.tolist()
+        point.positions, point.velocities, point.accelerations = list(r.x), list(r.dx), list(r.ddx)
         self.ref_pub.publish(ref)
         sigma = core.live_sigma(state, r)
         err = self._sigma

@@ -73,9 +73,9 @@ def simulate(
         raise ParameterError(f"an in-process run needs a duration > 0 s, got {duration}")
     n = round(duration / period)
     pending = sorted(events, key=lambda e: e.t)
-    t = np.empty(n)
-    q, dq, x, dx, fe = (np.empty((n, 2)) for _ in range(5))
-    xd, dxd, ddxd, tau = (np.empty((n, 2)) for _ in range(4))
+    # One row per step (t, q, q̇, F_e, x, ẋ, x_d, ẋ_d, ẍ_d, τ), written in one assignment: the
+    # per-step bookkeeping must stay small beside the step itself.
+    rec = np.empty((n, 19))
     every = max(1, n // 100)
     for k in range(n):
         m = plant.measure()
@@ -94,12 +94,23 @@ def simulate(
                 plant.set_payload(sim["payload_mass"])
         state = controller.measure(t_k, m.q, m.dq, m.f_ext)
         out = controller.step(state)
-        t[k], q[k], dq[k], fe[k] = t_k, m.q, m.dq, m.f_ext
-        x[k], dx[k] = state.x, state.dx
         ref = out.reference
-        xd[k], dxd[k], ddxd[k], tau[k] = ref.x, ref.dx, ref.ddx, out.tau
+        rec[k] = (
+            t_k,
+            *state.q,
+            *state.dq,
+            *state.f_ext,
+            *state.x,
+            *state.dx,
+            *ref.x,
+            *ref.dx,
+            *ref.ddx,
+            *out.tau,
+        )
         plant.step(out.tau)
         if progress is not None and k % every == 0:
             progress(k, n)
+    t = rec[:, 0].copy()
+    q, dq, fe, x, dx, xd, dxd, ddxd, tau = (rec[:, i : i + 2].copy() for i in range(1, 19, 2))
     samples = Samples(t, x, dx, fe, xd, dxd, ddxd, tau)
     return Run(samples, controller, sim, q, dq, tuple(events))

@@ -14,23 +14,22 @@ import bisect
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from .arm import ArmModel, Vec2
+from .arm import ArmModel, Pair, pair
 from .errors import ParameterError, WorkspaceError
 
 __all__ = ["MinimumJerkTrajectory", "ReferencePoint"]
 
 
-@dataclass(frozen=True)
-class ReferencePoint:
-    """x_d (m), ẋ_d (m/s), ẍ_d (m/s²) at one instant."""
+class ReferencePoint(NamedTuple):
+    """x_d (m), ẋ_d (m/s), ẍ_d (m/s²) at one instant, as float pairs [x, y]."""
 
-    x: Vec2
-    dx: Vec2
-    ddx: Vec2
+    x: Pair
+    dx: Pair
+    ddx: Pair
 
 
 class MinimumJerkTrajectory:
@@ -55,6 +54,7 @@ class MinimumJerkTrajectory:
             (t[i], t[i + 1] - t[i], *(float(v) for v in pts[i]), *(float(v) for v in pts[i + 1] - pts[i]))
             for i in range(len(t) - 1)
         ]
+        self._ends = (pair(pts[0]), pair(pts[-1]))
 
     @property
     def duration(self) -> float:
@@ -62,19 +62,17 @@ class MinimumJerkTrajectory:
         return self.times[-1]
 
     def __call__(self, t: float) -> ReferencePoint:
-        times, pts = self.times, self.points
+        times = self.times
         if t <= times[0] or len(times) == 1:
-            return ReferencePoint(pts[0].copy(), np.zeros(2), np.zeros(2))
+            return ReferencePoint(self._ends[0], (0.0, 0.0), (0.0, 0.0))
         if t >= times[-1]:
-            return ReferencePoint(pts[-1].copy(), np.zeros(2), np.zeros(2))
+            return ReferencePoint(self._ends[1], (0.0, 0.0), (0.0, 0.0))
         t0, T, x0, y0, ddx, ddy = self._segments[bisect.bisect_right(times, t) - 1]
         tau = (t - t0) / T
         s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
         ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / T
         dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (T * T)
-        return ReferencePoint(
-            np.array([x0 + s * ddx, y0 + s * ddy]), np.array([ds * ddx, ds * ddy]), np.array([dds * ddx, dds * ddy])
-        )
+        return ReferencePoint((x0 + s * ddx, y0 + s * ddy), (ds * ddx, ds * ddy), (dds * ddx, dds * ddy))
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x_d, ẋ_d, ẍ_d at every time in t, each of shape (len(t), 2)."""

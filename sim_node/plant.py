@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
-from imcic_ros.arm import ArmModel, Vec2
+from imcic_ros.arm import ArmModel, Pair, Vec2
 from imcic_ros.errors import ParameterError
 from imcic_ros.parameters import SIM_NODE, defaults, merge
 
@@ -111,8 +111,7 @@ class PlantParams:
             raise ParameterError(f"integrator.substeps must be in [1, 1000], got {self.substeps}")
 
 
-@dataclass(frozen=True)
-class Measurement:
+class Measurement(NamedTuple):
     """What the sensors report at time t (s): joint angles q (rad), velocities dq (rad/s),
     the torque applied over the last period tau (N·m) and F_e (N), the force of the tip on the wall."""
 
@@ -235,26 +234,16 @@ class Plant:
         """Swap the world's parameters, keeping the state."""
         self._load(params)
 
-    def step(self, tau: Vec2) -> None:
+    def step(self, tau: Vec2 | Pair) -> None:
         """Advance one control period L with τ (N·m) held constant."""
-        t1, t2 = float(tau[0]), float(tau[1])
+        t1, t2 = (float(tau[0]), float(tau[1])) if not isinstance(tau, np.ndarray) else tau.tolist()
         if not (math.isfinite(t1) and math.isfinite(t2)):
             raise ParameterError(f"the plant was given a non-finite torque {tau!r}")
         n = int(self.params.substeps)
-        q1, q2, w1, w2 = rk4_period(
-            self._c,
-            float(self.q[0]),
-            float(self.q[1]),
-            float(self.dq[0]),
-            float(self.dq[1]),
-            t1,
-            t2,
-            self.params.period / n,
-            n,
-        )
-        self.q = np.array([q1, q2])
-        self.dq = np.array([w1, w2])
-        self.tau = np.array([t1, t2])
+        q1, q2 = self.q.tolist()
+        w1, w2 = self.dq.tolist()
+        state = np.array([*rk4_period(self._c, q1, q2, w1, w2, t1, t2, self.params.period / n, n), t1, t2])
+        self.q, self.dq, self.tau = state[0:2], state[2:4], state[4:6]
         self.steps += 1
 
     @property
@@ -264,18 +253,22 @@ class Plant:
 
     def contact_force(self) -> Vec2:
         """True F_e, N, at the current state."""
-        y, dy = tip_state(self._c, float(self.q[0]), float(self.q[1]), float(self.dq[0]), float(self.dq[1]))
+        q1, q2 = self.q.tolist()
+        w1, w2 = self.dq.tolist()
+        y, dy = tip_state(self._c, q1, q2, w1, w2)
         return np.array([0.0, self.params.wall.normal_force(y, dy)])
 
     def measure(self) -> Measurement:
-        """What the sensors report now, with the configured noise added."""
-        q, dq, f = self.q.copy(), self.dq.copy(), self.contact_force()
+        """What the sensors report now, with the configured noise added. The arrays are the
+        plant's own (it replaces, never mutates, them) unless noise is added to copies."""
+        q, dq, f = self.q, self.dq, self.contact_force()
         noise = self.params.noise
         if noise.enabled:
+            q, dq = q.copy(), dq.copy()
             q += self._rng.normal(0.0, noise.position, 2) if noise.position else 0.0
             dq += self._rng.normal(0.0, noise.velocity, 2) if noise.velocity else 0.0
             f += self._rng.normal(0.0, noise.force, 2) if noise.force else 0.0
-        return Measurement(self.t, q, dq, self.tau.copy(), f)
+        return Measurement(self.t, q, dq, self.tau, f)
 
     def energy(self) -> float:
         """Kinetic + gravitational + wall-spring energy of the true system, J."""

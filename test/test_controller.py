@@ -74,7 +74,7 @@ def test_non_finite_law_output_becomes_zero_torque_and_a_fault() -> None:
     # Fully stretched arm: J is singular, DB-IC's J⁻¹ does not exist.
     state = ctl.measure(0.5, np.array([0.3, 0.0]), np.array([0.1, 0.0]), np.zeros(2))
     out = ctl.step(state)
-    assert np.all(out.tau == 0.0)
+    assert out.tau == (0.0, 0.0)
     assert ctl.faults == 1
 
 
@@ -85,4 +85,4 @@ def test_live_sigma_is_the_impedance_error_of_the_step_just_taken() -> None:
     out = ctl.step(s0)
     sigma = ctl.live_sigma(s0, out.reference)
     imp = ctl.settings.law_config.impedance
-    np.testing.assert_allclose(sigma, imp.stiffness * (out.reference.x - s0.x))
+    np.testing.assert_allclose(sigma, imp.stiffness * np.subtract(out.reference.x, s0.x))

@@ -29,8 +29,8 @@ def test_velocity_and_acceleration_are_the_derivatives_of_position(task: Minimum
     eps = 1e-6
     for t in np.linspace(0.1, 19.9, 60):
         r, a, b = task(t), task(t - eps), task(t + eps)
-        np.testing.assert_allclose(r.dx, (b.x - a.x) / (2 * eps), atol=1e-7)
-        np.testing.assert_allclose(r.ddx, (b.dx - a.dx) / (2 * eps), atol=1e-6)
+        np.testing.assert_allclose(r.dx, np.subtract(b.x, a.x) / (2 * eps), atol=1e-7)
+        np.testing.assert_allclose(r.ddx, np.subtract(b.dx, a.dx) / (2 * eps), atol=1e-6)
 
 
 def test_scenario_task_holds_approaches_slides_and_leaves(task: MinimumJerkTrajectory) -> None:

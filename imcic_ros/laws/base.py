@@ -12,41 +12,41 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import cached_property
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from ..arm import ArmModel, Mat2, Vec2, solve2
+from ..arm import ArmModel, Pair, PairMat, Vec2, pair
 from ..errors import ParameterError
 from ..impedance import Impedance
 from ..trajectory import ReferencePoint
 
-__all__ = ["ArmState", "ControlLaw", "LawConfig", "elapsed", "model_based_torque"]
+__all__ = ["ArmState", "ControlLaw", "LawConfig", "Pair", "elapsed", "model_based_torque"]
 
 
-@dataclass(frozen=True)
-class ArmState:
-    """The measurement at step k and its task-space image through the controller's kinematics.
+class ArmState(NamedTuple):
+    """The measurement at step k and its task-space image through the controller's kinematics,
+    as float pairs (see `arm.Pair`).
 
     t: time, s; q: joint angles, rad; dq: joint velocities, rad/s; f_ext: F_e, the force that
-    the tip exerts on the environment, N; x: tip position, m; dx = J q̇, m/s; jac: J (2, 2);
+    the tip exerts on the environment, N; x: tip position, m; dx = J q̇, m/s; jac: J as rows;
     jdot_qdot: J̇q̇, m/s². Build it with `ArmState.measure`, once per step, for all consumers.
     """
 
     t: float
-    q: Vec2
-    dq: Vec2
-    f_ext: Vec2
-    x: Vec2
-    dx: Vec2
-    jac: Mat2
-    jdot_qdot: Vec2
+    q: Pair
+    dq: Pair
+    f_ext: Pair
+    x: Pair
+    dx: Pair
+    jac: PairMat
+    jdot_qdot: Pair
 
     @classmethod
-    def measure(cls, model: ArmModel, t: float, q: Vec2, dq: Vec2, f_ext: Vec2) -> ArmState:
-        q, dq, f_ext = np.asarray(q, dtype=float), np.asarray(dq, dtype=float), np.asarray(f_ext, dtype=float)
+    def measure(cls, model: ArmModel, t: float, q: Vec2 | Pair, dq: Vec2 | Pair, f_ext: Vec2 | Pair) -> ArmState:
+        q, dq = pair(q), pair(dq)
         x, dx, jac, jdqd = model.task_kinematics(q, dq)
-        return cls(float(t), q, dq, f_ext, x, dx, jac, jdqd)
+        return cls(float(t), q, dq, pair(f_ext), x, dx, jac, jdqd)
 
 
 def _vec(name: str, value: object, minimum: float, inclusive: bool = False) -> Vec2:
@@ -97,7 +97,7 @@ class LawConfig:
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
             raise ParameterError(f"operational_inertia must be 0 < min <= max kg, got {self.operational_inertia}")
 
-    # Derived gains, computed here and only here.
+    # Derived gains, computed here and only here, as floats per axis for the per-step maths.
     @cached_property
     def tde_gain(self) -> float:
         """g = λL/(1 + λL) of eq. (43); 1 without the filter."""
@@ -105,28 +105,34 @@ class LawConfig:
         return 1.0 if self.lpf_cutoff == 0.0 else lam_l / (1.0 + lam_l)
 
     @cached_property
-    def damping_over_mass(self) -> Vec2:
+    def damping_over_mass(self) -> Pair:
         """Md⁻¹Bd, 1/s."""
-        out: Vec2 = self.impedance.damping / self.impedance.mass
-        return out
+        return pair(self.impedance.damping / self.impedance.mass)
 
     @cached_property
-    def stiffness_over_mass(self) -> Vec2:
+    def stiffness_over_mass(self) -> Pair:
         """Md⁻¹Kd, 1/s²."""
-        out: Vec2 = self.impedance.stiffness / self.impedance.mass
-        return out
+        return pair(self.impedance.stiffness / self.impedance.mass)
 
     @cached_property
-    def inverse_mass(self) -> Vec2:
+    def inverse_mass(self) -> Pair:
         """Md⁻¹, 1/kg."""
-        out: Vec2 = 1.0 / self.impedance.mass
-        return out
+        return pair(1.0 / self.impedance.mass)
 
     @cached_property
-    def effective_mbar(self) -> Vec2:
+    def effective_mbar(self) -> Pair:
         """g·M̄x, kg: the TDE gain with the filter folded in, eq. (43)."""
-        out: Vec2 = self.tde_gain * self.mbar
-        return out
+        return pair(self.tde_gain * self.mbar)
+
+    @cached_property
+    def pb_ic_gains(self) -> tuple[Pair, Pair]:
+        """(Kp, Kv) of PB-IC's inner loop (10)."""
+        return pair(self.kp), pair(self.kv)
+
+    @cached_property
+    def im_ic_gains(self) -> tuple[Pair, Pair]:
+        """(Kp, Kv) of IM-IC's inner loop."""
+        return pair(self.im_kp), pair(self.im_kv)
 
 
 def elapsed(config: LawConfig, t: float, t_prev: float | None) -> float:
@@ -140,14 +146,22 @@ def elapsed(config: LawConfig, t: float, t_prev: float | None) -> float:
     return dt if dt > 0.0 and math.isfinite(dt) else config.period
 
 
-def model_based_torque(model: ArmModel, state: ArmState, u: Vec2) -> Vec2:
+def model_based_torque(model: ArmModel, state: ArmState, u: Pair) -> Pair:
     """Eq. (5) with the typos read as SCENARIO.md says: τ = M̂ J⁻¹(u − J̇q̇) + N̂(q, q̇) + Jᵀ F_e.
 
-    M̂ and N̂ come from the controller's `model` (no friction terms, no payload).
+    M̂ and N̂ come from the controller's `model` (no friction terms, no payload). A singular J
+    gives non-finite torques, which the controller turns into a safe zero command.
     """
-    qdd = solve2(state.jac, u - state.jdot_qdot)
-    tau: Vec2 = model.inverse_dynamics(state.q, state.dq, qdd) + state.f_ext @ state.jac
-    return tau
+    (j00, j01), (j10, j11) = state.jac
+    jd0, jd1 = state.jdot_qdot
+    r0, r1 = u[0] - jd0, u[1] - jd1
+    det = j00 * j11 - j01 * j10
+    if det == 0.0:
+        return (math.nan, math.nan)
+    qdd0, qdd1 = (j11 * r0 - j01 * r1) / det, (j00 * r1 - j10 * r0) / det
+    (q0, q1), (w0, w1), (f0, f1) = state.q, state.dq, state.f_ext
+    t0, t1 = model.inverse_dynamics_floats(q0, q1, w0, w1, qdd0, qdd1)
+    return (t0 + f0 * j00 + f1 * j10, t1 + f0 * j01 + f1 * j11)
 
 
 class ControlLaw(ABC):
@@ -172,14 +186,14 @@ class ControlLaw(ABC):
         self.config = config
 
     @abstractmethod
-    def reset(self, state: ArmState, tau_prev: Vec2, prev_state: ArmState | None = None) -> None:
+    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
         """Start from the measured `state` as if the law had been running: `tau_prev` is the
         torque applied over the last period and `prev_state` the measurement before `state`
         (None at start-up, when the arm is taken to be at rest)."""
 
     @abstractmethod
-    def update(self, state: ArmState, ref: ReferencePoint) -> Vec2:
+    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
         """τ_k, N·m, for measurement `state` and reference `ref` at step k."""
 
-    def applied(self, tau: Vec2) -> None:  # noqa: B027 - optional hook, no-op by default
+    def applied(self, tau: Pair) -> None:  # noqa: B027 - optional hook, no-op by default
         """Told the torque that was really applied when it differs from `update`'s (saturation)."""

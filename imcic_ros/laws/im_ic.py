@@ -13,7 +13,7 @@ about Bd/Md; PB-IC's large Kp cannot be reused here.
 
 from __future__ import annotations
 
-from ..arm import Vec2
+from ..arm import Pair
 from ..trajectory import ReferencePoint
 from .base import ArmState, ControlLaw, model_based_torque
 from .db_ic import impedance_acceleration
@@ -28,14 +28,15 @@ class ImIc(ControlLaw):
     name = "im_ic"
     summary = "instantaneous-model impedance control (assumed reading of Valency & Zacksenhouse)"
 
-    def reset(self, state: ArmState, tau_prev: Vec2, prev_state: ArmState | None = None) -> None:
+    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
         """The model is re-started from the measurement at every step: nothing to keep."""
 
-    def update(self, state: ArmState, ref: ReferencePoint) -> Vec2:
+    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
         cfg = self.config
         L = cfg.period
-        a_r = impedance_acceleration(cfg, ref, state.x, state.dx, state.f_ext)
-        dxr = state.dx + a_r * L
-        xr = state.x + state.dx * L + 0.5 * a_r * L * L
-        u = inner_loop_acceleration(cfg.im_kp, cfg.im_kv, xr, dxr, a_r, state.x, state.dx)
+        x, dx = state.x, state.dx
+        a_r = impedance_acceleration(cfg, ref.x, ref.dx, ref.ddx, x, dx, state.f_ext)
+        dxr = (dx[0] + a_r[0] * L, dx[1] + a_r[1] * L)
+        xr = (x[0] + dx[0] * L + 0.5 * a_r[0] * L * L, x[1] + dx[1] * L + 0.5 * a_r[1] * L * L)
+        u = inner_loop_acceleration(cfg.im_ic_gains, xr, dxr, a_r, x, dx)
         return model_based_torque(cfg.model, state, u)

@@ -23,7 +23,7 @@ import functools
 
 import numpy as np
 
-from ..arm import Vec2, solve2
+from ..arm import Pair, PairMat, pair, solve2
 from ..errors import UnstableGainError
 from ..trajectory import ReferencePoint
 from .base import ArmState, ControlLaw, LawConfig, elapsed
@@ -87,12 +87,12 @@ class ImcTde(ControlLaw):
 
     def __init__(self, config: LawConfig) -> None:
         super().__init__(config)
-        self.v_prev = np.zeros(2)
-        self.x_prev = np.zeros(2)
-        self.dx_prev = np.zeros(2)
-        self.f_prev = np.zeros(2)
+        self.v_prev: Pair = (0.0, 0.0)
+        self.x_prev: Pair = (0.0, 0.0)
+        self.dx_prev: Pair = (0.0, 0.0)
+        self.f_prev: Pair = (0.0, 0.0)
         self.t_prev: float | None = None
-        self.jac = np.eye(2)
+        self.jac: PairMat = ((1.0, 0.0), (0.0, 1.0))
 
     @classmethod
     def stable_range(cls, config: LawConfig) -> tuple[float, float]:
@@ -125,38 +125,47 @@ class ImcTde(ControlLaw):
             "Choose tde.mbar (and tde.lpf_cutoff) inside that range."
         )
 
-    def reset(self, state: ArmState, tau_prev: Vec2, prev_state: ArmState | None = None) -> None:
+    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
         """Start with the internal model at the measured state, F_u continuing τ_prev.
 
         With v_{k−1} = a_{k−1} + Md⁻¹(Bd ẋ_{k−1} + Kd x_{k−1}) the first u_k equals DB-IC's u_d,
         and F_{u,k−1} = J⁻ᵀ τ_prev makes the first command continue the applied torque.
         """
+        cfg = self.config
         if prev_state is None:
-            self.x_prev, self.dx_prev, a_prev = state.x.copy(), state.dx.copy(), np.zeros(2)
-            self.t_prev = state.t - self.config.period
+            x_p, dx_p, a_prev = state.x, state.dx, (0.0, 0.0)
+            self.t_prev = state.t - cfg.period
         else:
-            self.x_prev, self.dx_prev, self.t_prev = prev_state.x, prev_state.dx, prev_state.t
-            a_prev = (state.dx - prev_state.dx) / elapsed(self.config, state.t, prev_state.t)
-        cfg = self.config
-        self.v_prev = a_prev + cfg.damping_over_mass * self.dx_prev + cfg.stiffness_over_mass * self.x_prev
-        self.f_prev = solve2(state.jac.T, np.asarray(tau_prev, dtype=float))
+            x_p, dx_p, self.t_prev = prev_state.x, prev_state.dx, prev_state.t
+            dt = elapsed(cfg, state.t, prev_state.t)
+            a_prev = ((state.dx[0] - dx_p[0]) / dt, (state.dx[1] - dx_p[1]) / dt)
+        b, k = cfg.damping_over_mass, cfg.stiffness_over_mass
+        self.x_prev, self.dx_prev = x_p, dx_p
+        self.v_prev = (a_prev[0] + b[0] * dx_p[0] + k[0] * x_p[0], a_prev[1] + b[1] * dx_p[1] + k[1] * x_p[1])
         self.jac = state.jac
+        self.applied(tau_prev)
 
-    def update(self, state: ArmState, ref: ReferencePoint) -> Vec2:
+    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
         cfg = self.config
-        b_m, k_m = cfg.damping_over_mass, cfg.stiffness_over_mass
-        a_prev = (state.dx - self.dx_prev) / elapsed(cfg, state.t, self.t_prev)
-        # Md⁻¹(Bd ẋ + Kd x) at k−1 and at k: the internal-model terms of (45) and (27).
-        w_prev = b_m * self.dx_prev + k_m * self.x_prev
-        w = b_m * state.dx + k_m * state.x
-        v = ref.ddx + b_m * ref.dx + k_m * ref.x - cfg.inverse_mass * state.f_ext - (a_prev + w_prev) + self.v_prev
-        u = v - w
-        f_u = self.f_prev + cfg.effective_mbar * (u - a_prev)
-        self.v_prev, self.x_prev, self.dx_prev, self.f_prev, self.jac = v, state.x, state.dx, f_u, state.jac
-        self.t_prev = state.t
-        tau: Vec2 = state.jac.T @ f_u
-        return tau
+        b, k, im, gm = cfg.damping_over_mass, cfg.stiffness_over_mass, cfg.inverse_mass, cfg.effective_mbar
+        xd, dxd, ddxd = ref
+        x, dx, fe = state.x, state.dx, state.f_ext
+        x_p, dx_p, v_p, f_p = self.x_prev, self.dx_prev, self.v_prev, self.f_prev
+        dt = elapsed(cfg, state.t, self.t_prev)
+        v, f_u = [0.0, 0.0], [0.0, 0.0]
+        for i in (0, 1):  # Md, Bd, Kd and M̄x are diagonal: the axes are independent
+            a_prev = (dx[i] - dx_p[i]) / dt
+            # Md⁻¹(Bd ẋ + Kd x) at k−1 and at k: the internal-model terms of (45) and (27).
+            w_prev = b[i] * dx_p[i] + k[i] * x_p[i]
+            w = b[i] * dx[i] + k[i] * x[i]
+            v[i] = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - (a_prev + w_prev) + v_p[i]  # (45)
+            u = v[i] - w  # (27)
+            f_u[i] = f_p[i] + gm[i] * (u - a_prev)  # (33), (43)
+        self.v_prev, self.f_prev = (v[0], v[1]), (f_u[0], f_u[1])
+        self.x_prev, self.dx_prev, self.t_prev, self.jac = x, dx, state.t, state.jac
+        (j00, j01), (j10, j11) = state.jac
+        return (j00 * f_u[0] + j10 * f_u[1], j01 * f_u[0] + j11 * f_u[1])  # τ = Jᵀ F_u
 
-    def applied(self, tau: Vec2) -> None:
+    def applied(self, tau: Pair) -> None:
         """Saturation: TDE must remember the force really applied, F_u = J⁻ᵀ τ, or it winds up."""
-        self.f_prev = solve2(self.jac.T, np.asarray(tau, dtype=float))
+        self.f_prev = pair(solve2(np.asarray(self.jac).T, np.asarray(tau, dtype=float)))
