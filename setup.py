@@ -27,7 +27,7 @@ setup(
         include=['imcic_ros', 'imcic_ros.*', 'sim_node', 'sim_node.*'],
         exclude=['test', 'test.*', 'bench', 'bench.*'],
     ),
-    package_data={package_name: ['*.yaml', '**/*.yaml']},
+    package_data={package_name: ['*.yaml', '**/*.yaml', '*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -45,7 +45,7 @@ setup(
         'numba>=0.68,<0.69',
     ],
     extras_require={'test': ['pytest']},
-    zip_safe=True,
+    zip_safe=False,  # fastdds_profile.xml is handed to Fast DDS as a file path
     maintainer='imcic_ros maintainers',
     maintainer_email='dev@imcic-ros.org',
     description='Impedance control with internal-model contact compensation on a '

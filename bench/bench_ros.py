@@ -96,7 +96,13 @@ def main() -> None:
     print(
         f"fresh-command share {rt['fresh_share']:.1%} ({rt['late_steps']} late of {rt['controlled_steps']}); "
         f"period p50 {rt['period_p50_us']:.0f} µs, p99 {rt['period_p99_us']:.0f} µs; "
-        f"zero-torque steps {rt['zero_torque_steps']}"
+        f"state-to-command latency p50 {rt['command_latency_p50_us']:.0f} µs, "
+        f"p99 {rt['command_latency_p99_us']:.0f} µs; "
+        f"overruns {rt['overruns']}; zero-torque steps {rt['zero_torque_steps']}"
+    )
+    print(
+        f"lockstep state-to-command round trip p50 {lock['command_latency_p50_us']:.0f} µs, "
+        f"p99 {lock['command_latency_p99_us']:.0f} µs"
     )
 
 

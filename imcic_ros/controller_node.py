@@ -27,7 +27,6 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -36,11 +35,23 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from .arm import Pair
 from .controller import ImpedanceController
 from .errors import ImcicError
 from .parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
-from .ros_adapter import LATEST_QOS, QOS, declare, finite, run_node, sim_time_overrides, to_python, usage
+from .ros_adapter import (
+    LATEST_QOS,
+    QOS,
+    declare,
+    finite,
+    read_message,
+    run_node,
+    sim_time_overrides,
+    to_python,
+    usage,
+)
 from .sim_time import from_stamp
+from .wire import JointStateSample, WireError, WrenchSample, read_joint_state, read_wrench_stamped
 
 __all__ = ["ControllerNode", "main"]
 
@@ -63,10 +74,12 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(Float64MultiArray, "/effort_controller/commands", qos)
         self.ref_pub = self.create_publisher(JointTrajectory, "/imcic/reference", qos)
         self.sigma_pub = self.create_publisher(Vector3Stamped, "/imcic/impedance_error", qos)
-        self.create_subscription(JointState, "/joint_states", self._on_joint_state, LATEST_QOS)
-        self.create_subscription(WrenchStamped, "/ft_sensor/wrench", self._on_wrench, LATEST_QOS)
-        self._joints: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
-        self._wrenches: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
+        # Raw: the bytes are read by imcic_ros.wire, not turned into rclpy message objects
+        # (which costs more than the law, see there).
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, LATEST_QOS, raw=True)
+        self.create_subscription(WrenchStamped, "/ft_sensor/wrench", self._on_wrench, LATEST_QOS, raw=True)
+        self._joints: OrderedDict[tuple[int, int], tuple[Pair, Pair]] = OrderedDict()
+        self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
         self._last_key: tuple[int, int] | None = None
         # Messages are built once and refilled: constructing a Header costs more than the law.
         self._cmd = Float64MultiArray()
@@ -103,37 +116,48 @@ class ControllerNode(Node):
             self._last_warn[key] = now
             self.get_logger().warning(text)
 
-    def _on_joint_state(self, msg: JointState) -> None:
-        names = list(msg.name)
+    def _drop(self, counter: str, key: str, text: str) -> None:
+        """Count a dropped input and say why (throttled per kind)."""
+        self.counters[counter] += 1
+        self._warn(key, text)
+
+    def _on_joint_state(self, raw: bytes) -> None:
         try:
-            idx = [names.index(n) for n in JOINT_NAMES]
-            q = np.array([msg.position[i] for i in idx], dtype=float)
-            dq = np.array([msg.velocity[i] for i in idx], dtype=float)
+            msg = read_message(raw, read_joint_state, JointState, JointStateSample.of)
+        except WireError as err:
+            self._drop("dropped_states", "malformed state", f"dropped a malformed joint state: {err}")
+            return
+        names = msg.name
+        try:
+            i, j = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
+            q, dq = (msg.position[i], msg.position[j]), (msg.velocity[i], msg.velocity[j])
         except (ValueError, IndexError):
-            self.counters["dropped_states"] += 1
-            self._warn(
+            self._drop(
+                "dropped_states",
                 "names",
-                f"dropped a joint state with names {names[:4]}, {len(msg.position)} positions, "
+                f"dropped a joint state with names {list(names[:4])}, {len(msg.position)} positions, "
                 f"{len(msg.velocity)} velocities: need position and velocity of {', '.join(JOINT_NAMES)}",
             )
             return
         if not (finite(q) and finite(dq)):
-            self.counters["dropped_states"] += 1
-            self._warn("nan", f"dropped a joint state with non-finite values q={q.tolist()} dq={dq.tolist()}")
+            self._drop("dropped_states", "nan", f"dropped a joint state with non-finite values q={q} dq={dq}")
             return
-        key = (int(msg.header.stamp.sec), int(msg.header.stamp.nanosec))
+        key = (msg.sec, msg.nanosec)
         self._joints[key] = (q, dq)
         self._match(key)
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        f = msg.wrench.force
-        fe = np.array([f.x, f.y], dtype=float)
-        if not finite(fe):
-            self.counters["dropped_wrenches"] += 1
-            self._warn("wrench", f"dropped a wrench with non-finite force {fe.tolist()}")
+    def _on_wrench(self, raw: bytes) -> None:
+        try:
+            msg = read_message(raw, read_wrench_stamped, WrenchStamped, WrenchSample.of)
+        except WireError as err:
+            self._drop("dropped_wrenches", "malformed wrench", f"dropped a malformed wrench: {err}")
             return
-        key = (int(msg.header.stamp.sec), int(msg.header.stamp.nanosec))
-        self._wrenches[key] = fe
+        fe = msg.force[:2]
+        if not finite(fe):
+            self._drop("dropped_wrenches", "wrench", f"dropped a wrench with non-finite force {list(msg.force)}")
+            return
+        key = (msg.sec, msg.nanosec)
+        self._wrenches[key] = (fe[0], fe[1])
         self._match(key)
 
     def _match(self, key: tuple[int, int]) -> None:
@@ -164,7 +188,7 @@ class ControllerNode(Node):
         self._control(key, t, q, dq, fe)
 
     # ---- update and output --------------------------------------------------------------
-    def _control(self, key: tuple[int, int], t: float, q: np.ndarray, dq: np.ndarray, fe: np.ndarray) -> None:
+    def _control(self, key: tuple[int, int], t: float, q: Pair, dq: Pair, fe: Pair) -> None:
         core = self.core
         state = core.measure(t, q, dq, fe)
         out = core.step(state)

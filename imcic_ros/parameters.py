@@ -242,7 +242,7 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         "integer",
         1,
         "-",
-        "publish nothing until /joint_states has this many "
+        "publish nothing until /joint_states and /ft_sensor/wrench each have this many "
         "subscribers (the controller, a recorder): none of the run is missed",
         0,
         100,

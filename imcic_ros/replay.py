@@ -266,7 +266,7 @@ def _play(
     from rclpy.executors import ExternalShutdownException
     from rosgraph_msgs.msg import Clock
 
-    from .ros_adapter import QOS
+    from .ros_adapter import QOS, use_dds_profile
 
     counts = {topic: 0 for topic, _ in plan.msg_types}
     if plan.synth_clock:
@@ -276,6 +276,7 @@ def _play(
     own = context is None
     ctx = rclpy.Context() if context is None else context
     if own:
+        use_dds_profile()
         rclpy.init(context=ctx)
     node = None
     try:

@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, MutableMapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -18,24 +19,31 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from .errors import ImcicError
 from .parameters import ParamSpec
 from .sim_time import from_stamp, to_stamp
+from .wire import UnsupportedEncoding, WireError
+
+T = TypeVar("T")
 
 __all__ = [
+    "DDS_PROFILE",
     "LATEST_QOS",
     "QOS",
     "declare",
     "descriptor",
     "finite",
+    "read_message",
     "run_node",
     "stamp_msg",
     "stamp_seconds",
     "to_python",
     "usage",
+    "use_dds_profile",
 ]
 
 #: One QoS for both ends of every topic: reliable, keep last 1000. Lockstep needs every state
 #: and command; the depth lets a reader that falls behind (a recorder, a test probe) by up to
 #: one second at 1 kHz catch up without a loss, as a reliable writer overwrites unacknowledged
-#: samples once its history is full.
+#: samples once its history is full (with 100, a test probe on a busy machine lost 7 % of the
+#: states). Its cost, a periodic stall, is taken away by the heartbeat of `DDS_PROFILE`.
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
 #: What the controller reads with: the newest state only. In lockstep there is never more than
@@ -94,6 +102,21 @@ def stamp_msg(msg_stamp: Any, t: float) -> None:
     msg_stamp.sec, msg_stamp.nanosec = to_stamp(t)
 
 
+def read_message(raw: bytes, read: Callable[[bytes], T], msg_type: type, convert: Callable[[Any], T]) -> T:
+    """The fields of a raw subscription's payload, read by an `imcic_ros.wire` reader; a payload
+    in an encoding that the reader does not handle goes through rclpy's own deserialization
+    into `msg_type` and `convert` (slower, every encoding). Raises WireError if malformed."""
+    try:
+        return read(raw)
+    except UnsupportedEncoding:
+        from rclpy.serialization import deserialize_message
+
+        try:
+            return convert(deserialize_message(raw, msg_type))
+        except Exception as err:  # rclpy raises plain RuntimeError/TypeError on bad payloads
+            raise WireError(f"rclpy could not deserialize it either: {err}") from err
+
+
 def finite(values: Iterable[float]) -> bool:
     """True if every value is a finite number."""
     return all(math.isfinite(v) for v in values)
@@ -102,6 +125,20 @@ def finite(values: Iterable[float]) -> bool:
 #: Longest single wait of an executor, s. Always pass a timeout: rclpy 7.1's EventsExecutor
 #: busy-waits in `spin()` and in `spin_once()` without one, holding the GIL.
 SPIN_TIMEOUT_S = 0.01
+
+
+#: The Fast DDS XML profile of the nodes: see the comment in the file.
+DDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
+_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def use_dds_profile(environ: MutableMapping[str, str] = os.environ) -> bool:
+    """Point Fast DDS at `DDS_PROFILE` before rclpy.init, unless the user has chosen a profile
+    file (either variable): theirs wins. Other middlewares ignore the variable. True if set."""
+    if any(environ.get(v) for v in _PROFILE_VARIABLES):
+        return False
+    environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(DDS_PROFILE)
+    return True
 
 
 def sim_time_overrides(argv: Sequence[str]) -> list[Any]:
@@ -150,6 +187,7 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
+    use_dds_profile()
     rclpy.init(args=argv)
     node = None
     try:

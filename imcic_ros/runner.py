@@ -457,7 +457,7 @@ class _Monitor:
         from rosgraph_msgs.msg import Clock
 
         self.sim_time: float | None = None
-        self.gate: Any = None
+        self.gates: list[Any] = []
         self.context = rclpy.Context()
         with _environ(
             ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -490,18 +490,22 @@ class _Monitor:
         return bool(self.clients[key].service_is_ready())
 
     def open_gate(self) -> None:
-        """Subscribe to /joint_states: the simulator waits for this subscriber too."""
+        """Subscribe to both sensor topics: the simulator waits for these subscribers too."""
+        from geometry_msgs.msg import WrenchStamped
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
 
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-        self.gate = self.node.create_subscription(JointState, "/joint_states", lambda msg: None, qos)
+        self.gates = [
+            self.node.create_subscription(JointState, "/joint_states", lambda msg: None, qos, raw=True),
+            self.node.create_subscription(WrenchStamped, "/ft_sensor/wrench", lambda msg: None, qos, raw=True),
+        ]
 
     def close_gate(self) -> None:
-        """Drop the /joint_states subscription once the simulator runs (it checks only at start)."""
-        if self.gate is not None:
-            self.node.destroy_subscription(self.gate)
-            self.gate = None
+        """Drop the gate subscriptions once the simulator runs (it checks only at start)."""
+        for gate in self.gates:
+            self.node.destroy_subscription(gate)
+        self.gates = []
 
     def _on_clock(self, msg: Any) -> None:
         self.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9
@@ -634,7 +638,7 @@ def run_experiment(
     if bag is not None:
         commands["recorder"] = node_command("recorder_node") + ros_arguments({"output": str(bag)}, params_file)
     stats_path = out / "sim_stats.json"
-    # The simulator waits for the /joint_states subscribers: controller, recorder, the runner's gate.
+    # The simulator waits for the sensor topics' subscribers: controller, recorder, the runner's gate.
     sim_args = dict(sim_values, stats_file=str(stats_path), wait_for_subscribers=(2 if record else 1) + 1)
     commands["sim"] = node_command("sim_node") + ros_arguments(sim_args, params_file)
 

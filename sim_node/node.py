@@ -15,10 +15,14 @@ all stamped with sim time t_k = k·L; applies the torques of /effort_controller/
   the latest command is older than `command_timeout`.
 - `payload_mass` may change while running (the paper's "unknown payload"); the other
   parameters are read-only. `duration` > 0 ends the run at that sim time. Nothing is
-  published until /joint_states has `wait_for_subscribers` subscribers.
+  published until /joint_states and /ft_sensor/wrench have `wait_for_subscribers` subscribers.
 At exit the node logs its counters, and writes them as JSON to `stats_file` if one is set:
 `fresh_share` is the share of the steps since the first command that had a command answering
-the previous state (realtime: the rest were late and held the older command).
+the previous state (realtime: the rest were late and held the older command);
+`command_latency_p50_us`/`_p99_us` the wall time from publishing a state to the next command
+(the round trip through the controller); realtime also `period_p50_us`/`_p99_us`, and
+`overruns`, the times the loop fell more than a period behind and restarted its schedule
+(it does not publish a burst of states to catch up).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -42,6 +47,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from imcic_ros.arm import Pair
 from imcic_ros.errors import ImcicError
 from imcic_ros.parameters import SIM_NODE, SIM_PARAMS, defaults, merge
 from imcic_ros.ros_adapter import (
@@ -50,12 +56,14 @@ from imcic_ros.ros_adapter import (
     declare,
     finite,
     make_executor,
+    read_message,
     run_node,
     stamp_msg,
     to_python,
     usage,
 )
 from imcic_ros.simulation import RUNTIME_SIM_PARAMS
+from imcic_ros.wire import WireError, read_float64_array
 
 from .plant import plant_from_parameters
 
@@ -63,6 +71,27 @@ __all__ = ["JOINT_NAMES", "SimNode", "main"]
 
 JOINT_NAMES = ["joint1", "joint2"]
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
+FLUSH_TIMEOUT_S = 5.0  # longest wait for the readers' acknowledgements at the end of a run
+
+
+class DurationHistogram:
+    """Wall-clock durations in 1 µs bins up to 100 ms (longer ones in the last bin): bounded
+    memory however long the run, percentiles to the microsecond."""
+
+    BINS = 100_000
+
+    def __init__(self) -> None:
+        self.counts = [0] * (self.BINS + 1)
+        self.count = 0
+
+    def add(self, seconds: float) -> None:
+        self.counts[min(max(int(seconds * 1e6), 0), self.BINS)] += 1
+        self.count += 1
+
+    def percentile(self, p: float) -> float:
+        """The p-th percentile, µs (the lower edge of its bin)."""
+        cum = np.cumsum(self.counts)
+        return float(np.searchsorted(cum, p / 100.0 * self.count))
 
 
 class SimNode(Node):
@@ -82,9 +111,10 @@ class SimNode(Node):
         self.clock_pub = self.create_publisher(Clock, "/clock", QOS)
         self.joint_pub = self.create_publisher(JointState, "/joint_states", QOS)
         self.wrench_pub = self.create_publisher(WrenchStamped, "/ft_sensor/wrench", QOS)
-        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, QOS)
+        # Raw: read by imcic_ros.wire, not built into an rclpy message (17 µs of the loop).
+        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, QOS, raw=True)
 
-        self.command: np.ndarray | None = None  # latest valid command, N·m
+        self.command: Pair | None = None  # latest valid command, N·m
         self.command_count = 0
         self.command_wall_time = 0.0
         self.stats: dict[str, Any] = {
@@ -96,8 +126,11 @@ class SimNode(Node):
             "zero_torque_steps": 0,
             "rejected_commands": 0,
             "commands": 0,
+            "overruns": 0,
         }
-        self._period_samples: list[float] = []
+        self._periods = DurationHistogram()
+        self._latency = DurationHistogram()
+        self._published_at = 0.0
         self._first_step_wall: float | None = None
         self._last_warn: dict[str, float] = {}
         self._joint = JointState()
@@ -119,16 +152,24 @@ class SimNode(Node):
         self.values = new
         return SetParametersResult(successful=True)
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        data = list(msg.data)
+    def _on_command(self, raw: bytes) -> None:
+        try:
+            data = read_message(raw, read_float64_array, Float64MultiArray, lambda m: tuple(m.data))
+        except WireError as err:
+            self.stats["rejected_commands"] += 1
+            self._warn("malformed command", f"dropped a malformed command: {err}")
+            return
         if len(data) != 2 or not finite(data):
             self.stats["rejected_commands"] += 1
-            self._warn("command", f"dropped a command of {len(data)} values {data[:4]}: need 2 finite torques, N·m")
+            self._warn(
+                "command", f"dropped a command of {len(data)} values {list(data[:4])}: need 2 finite torques, N·m"
+            )
             return
-        self.command = np.array(data)
+        self.command = (data[0], data[1])
         self.command_count += 1
         self.stats["commands"] += 1
         self.command_wall_time = time.perf_counter()
+        self._latency.add(self.command_wall_time - self._published_at)
 
     def _warn(self, key: str, text: str) -> None:
         now = time.monotonic()
@@ -140,6 +181,7 @@ class SimNode(Node):
     def publish_state(self) -> None:
         """/ft_sensor/wrench, /joint_states, then /clock of the current step: the controller
         needs the first two to answer, so they go first (the clock only dates them)."""
+        self._published_at = time.perf_counter()
         m = self.plant.measure()
         w = self._wrench
         stamp_msg(w.header.stamp, m.t)
@@ -157,12 +199,12 @@ class SimNode(Node):
     def _finished(self) -> bool:
         return self.duration > 0.0 and self.plant.t >= self.duration - 0.5 * self.period
 
-    def _step(self, tau: np.ndarray | None, fresh: bool) -> None:
+    def _step(self, tau: Pair | None, fresh: bool) -> None:
         if self._first_step_wall is None:
             self._first_step_wall = time.perf_counter()
         if tau is None:
             self.stats["zero_torque_steps"] += 1
-            tau = np.zeros(2)
+            tau = (0.0, 0.0)
         self.stats["fresh_steps"] += int(fresh)
         self.stats["steps"] += 1
         if self.command_count > 0:
@@ -176,17 +218,31 @@ class SimNode(Node):
         executor = make_executor(self.context)
         executor.add_node(self)
         try:
+            # Both sensor topics: discovery matches each endpoint on its own, and a controller
+            # whose wrench subscription is not matched yet would miss the first states.
             wanted = int(self.values["wait_for_subscribers"])
-            while rclpy.ok(context=self.context) and self.joint_pub.get_subscription_count() < wanted:
-                self._warn("subscribers", f"waiting for {wanted} subscriber(s) of /joint_states")
+            sensors = (self.joint_pub, self.wrench_pub)
+            while rclpy.ok(context=self.context) and min(p.get_subscription_count() for p in sensors) < wanted:
+                self._warn("subscribers", f"waiting for {wanted} subscriber(s) of /joint_states and /ft_sensor/wrench")
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
             if self.values["mode"] == "lockstep":
                 self._run_lockstep(executor)
             else:
                 self._run_realtime(executor)
+            if self._finished():
+                self._flush()
         finally:
             executor.remove_node(self)
             executor.shutdown()
+
+    def _flush(self) -> None:
+        """At the end of a run, wait (up to FLUSH_TIMEOUT_S) until every reader has the last
+        states: a reader that is behind (a recorder on a busy machine) would otherwise lose
+        the tail of the run when this process and its writers go away."""
+        timeout = Duration(seconds=FLUSH_TIMEOUT_S)
+        for pub in (self.wrench_pub, self.joint_pub, self.clock_pub):
+            if not pub.wait_for_all_acked(timeout):
+                self._warn("flush", f"{pub.topic_name}: not every reader acknowledged the last states")
 
     def _run_lockstep(self, executor: Executor) -> None:
         waiting_for_controller = True
@@ -233,9 +289,14 @@ class SimNode(Node):
             remaining = next_tick - time.perf_counter()
             if remaining > 0.0:
                 time.sleep(remaining)
+            elif remaining < -self.period:
+                # More than a period behind: start the schedule again from now rather than
+                # publish a burst of states faster than rate_hz, which no controller can follow.
+                self.stats["overruns"] += 1
+                next_tick = time.perf_counter()
             now = time.perf_counter()
             if last_tick is not None:
-                self._period_samples.append(now - last_tick)
+                self._periods.add(now - last_tick)
             last_tick = now
             count = self.command_count
             fresh, seen = count != seen, count
@@ -255,13 +316,12 @@ class SimNode(Node):
     def close(self) -> None:
         """Log the counters (and write them to `stats_file`)."""
         s = self.stats
-        if self._period_samples:
-            p = np.asarray(self._period_samples)
-            s["period_p50_us"] = float(np.percentile(p, 50) * 1e6)
-            s["period_p99_us"] = float(np.percentile(p, 99) * 1e6)
         n = s["controlled_steps"]
         s["fresh_share"] = (n - s["late_steps"]) / n if n else None
         s["sim_time_s"] = self.plant.t
+        for name, hist in (("command_latency", self._latency), ("period", self._periods)):
+            if hist.count:
+                s[f"{name}_p50_us"], s[f"{name}_p99_us"] = hist.percentile(50), hist.percentile(99)
         s["final_q"], s["final_dq"] = self.plant.q.tolist(), self.plant.dq.tolist()
         if self._first_step_wall is not None and s["steps"]:
             s["wall_s"] = time.perf_counter() - self._first_step_wall

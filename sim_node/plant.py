@@ -198,6 +198,10 @@ class Plant:
         self.tau = np.zeros(2)
         self._rng = np.random.default_rng(params.noise.seed)
         self._load(params)
+        # Load (or compile) the kernels now: their first call costs ~0.25 s, which must not
+        # fall on the first step of a 1 kHz loop.
+        rk4_period(self._c, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, params.period, 0)
+        tip_state(self._c, 0.0, 0.0, 0.0, 0.0)
 
     def _load(self, params: PlantParams) -> None:
         self.params = params

@@ -12,13 +12,16 @@ from typing import Any
 import numpy as np
 import pytest
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rclpy.serialization import serialize_message
 from ros_probe import Probe, exe
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
+from imcic_ros.ros_adapter import DDS_PROFILE, use_dds_profile
 from imcic_ros.simulation import simulate
+from sim_node.node import DurationHistogram
 
 pytestmark = pytest.mark.ros
 
@@ -94,12 +97,15 @@ def test_lockstep_ros_run_equals_the_in_process_runner(
     )
     assert probe.spin_until(lambda: sim.poll() is not None, 120.0), "the simulator did not finish"
     assert sim.returncode == 0
-    probe.spin_for(0.5)
+    # The probe is slower than the nodes: let it work through what it has been sent.
+    last = 4499 * 1_000_000
+    assert probe.spin_until(lambda: all(m and _key(m[-1]) >= last for m in (states, wrenches, refs)), 60.0)
     run = simulate({"law": "imc_tde"}, {}, duration=4.5)
     k_of = {round(t * 1000): k for k, t in enumerate(run.samples.t)}
     got = {_key(m) // 1_000_000: m for m in states}
     common = sorted(set(got) & set(k_of))
-    assert len(common) > 0.95 * len(k_of), f"received {len(common)} of {len(k_of)} states"
+    missing = sorted(set(k_of) - set(got))
+    assert not missing, f"received {len(common)} of {len(k_of)} states, missing {missing[:10]}..."
     q_ros = np.array([got[k].position for k in common])
     dq_ros = np.array([got[k].velocity for k in common])
     idx = [k_of[k] for k in common]
@@ -124,12 +130,18 @@ def test_sim_waits_in_lockstep_then_steps_once_per_command_then_times_out_to_zer
     probe: Probe, ros_env: dict[str, str], start_process: Any
 ) -> None:
     states = probe.record(JointState, "/joint_states")
+    probe.record(WrenchStamped, "/ft_sensor/wrench")  # the sim waits for readers of both sensor topics
     cmd = probe.publisher(Float64MultiArray, "/effort_controller/commands")
     sim = start_process([*exe("sim_node"), "--ros-args", "-p", "command_timeout:=0.3"], env=ros_env, name="sim")
     assert probe.spin_until(lambda: len(states) >= 1, 30.0)
     probe.wait_for_subscribers(cmd)
     probe.spin_for(1.0)
     # No controller yet: the initial state is offered again and again, sim time stands still.
+    assert {_key(m) for m in states} == {0}
+    # Bad commands (NaN, the wrong count, bytes that are no Float64MultiArray) do not step it.
+    for bad in (Float64MultiArray(data=[math.nan, 0.0]), Float64MultiArray(data=[1.0]), b"\x00\x01\x00\x00\x07"):
+        cmd.publish(bad)
+    probe.spin_for(0.5)
     assert {_key(m) for m in states} == {0}
     for k in range(1, 11):
         cmd.publish(Float64MultiArray(data=[0.5, -0.2]))
@@ -140,7 +152,10 @@ def test_sim_waits_in_lockstep_then_steps_once_per_command_then_times_out_to_zer
     # Commands stop: after command_timeout the sim steps with zero torque and says so.
     assert probe.spin_until(lambda: _key(states[-1]) >= 12 * 1_000_000, 10.0)
     assert list(states[-1].effort) == [0.0, 0.0]
-    assert "stepping with zero torque" in start_process.log(sim)
+    log = start_process.log(sim)
+    assert "XMLPARSER" not in log, "the node's Fast DDS profile must load without errors"
+    assert "stepping with zero torque" in log
+    assert "dropped a command of 2 values [nan, 0.0]" in log and "dropped a malformed command" in log
 
 
 def test_realtime_sim_publishes_every_topic_every_millisecond_and_holds_then_drops_the_command(
@@ -246,6 +261,10 @@ def test_stale_and_malformed_input_never_reaches_the_law(
         js_pub.publish(js)
         w_pub.publish(_wrench(t, fy))
         probe.spin_for(0.2)
+    # Bytes that are not the message at all: a cut-off joint state, a wrench of noise.
+    js_pub.publish(serialize_message(_state(10.0055, q, dq))[:30])
+    w_pub.publish(b"\x00\x01\x00\x00" + bytes(range(7)))
+    probe.spin_for(0.2)
     probe.spin_for(0.5)
     assert commands == [], "no command may come from stale or malformed input"
     # A good measurement after all that is answered, with finite torques.
@@ -257,4 +276,26 @@ def test_stale_and_malformed_input_never_reaches_the_law(
     start_process.stop(ctl)
     log = start_process.log(ctl)
     assert "no command from a state" in log and "dropped a joint state" in log and "dropped a wrench" in log
-    assert "dropped_states=4 dropped_wrenches=1 stale=1" in log
+    assert "dropped a malformed joint state" in log and "dropped a malformed wrench" in log
+    assert "dropped_states=5 dropped_wrenches=2 stale=1" in log
+
+
+def test_the_nodes_use_the_project_dds_profile_unless_the_user_chose_one() -> None:
+    env: dict[str, str] = {}
+    assert use_dds_profile(env) and env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(DDS_PROFILE)
+    assert "<heartbeatPeriod>" in DDS_PROFILE.read_text()
+    for variable in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        mine = {variable: "/home/me/dds.xml"}
+        assert not use_dds_profile(mine) and mine == {variable: "/home/me/dds.xml"}
+
+
+def test_duration_histogram_percentiles_match_numpy_to_the_microsecond() -> None:
+    rng = np.random.default_rng(3)
+    seconds = rng.gamma(4.0, 150e-6, 20_000)
+    hist = DurationHistogram()
+    for v in seconds:
+        hist.add(float(v))
+    hist.add(5.0)  # longer than the last bin: counted there, not lost
+    assert hist.count == 20_001
+    for p in (50, 90, 99):
+        assert abs(hist.percentile(p) - np.percentile(seconds, p) * 1e6) <= 2.0
