@@ -185,6 +185,7 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help
         return 0
 
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
     use_dds_profile()
@@ -209,7 +210,9 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help
                 executor.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ImcicError as err:
+    except (ImcicError, ParameterException) as err:
+        # A parameter that cannot be (a refused value, `duration:=10` for a double): the
+        # reason, not a traceback.
         print(f"{Path(sys.argv[0]).name}: {err}", file=sys.stderr)
         return 2
     finally:

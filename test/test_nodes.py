@@ -299,3 +299,20 @@ def test_duration_histogram_percentiles_match_numpy_to_the_microsecond() -> None
     assert hist.count == 20_001
     for p in (50, 90, 99):
         assert abs(hist.percentile(p) - np.percentile(seconds, p) * 1e6) <= 2.0
+
+
+@pytest.mark.parametrize(
+    "arg, reason",
+    [
+        ("duration:=10", "expecting type 'DOUBLE'"),
+        ("rate_hz:=-5.0", "rate_hz out of range Min: 1.0"),
+        ("mode:=fast", "one of lockstep, realtime"),
+    ],
+)
+def test_a_start_up_parameter_that_cannot_be_is_refused_with_its_reason(
+    arg: str, reason: str, ros_env: dict[str, str], start_process: Any
+) -> None:
+    sim = start_process([*exe("sim_node"), "--ros-args", "-p", arg], env=ros_env, name="sim")
+    assert sim.wait(timeout=60) == 2
+    log = start_process.log(sim)
+    assert reason in log and "Traceback" not in log, log

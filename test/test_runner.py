@@ -422,10 +422,11 @@ def test_an_interrupted_script_leaves_no_process(tmp_path: Path, sig: signal.Sig
             if len(pids) == 3:
                 break
         assert len(pids) == 3, "controller, recorder and sim did not all start"
+        # The simulator's node is up once it waits for its readers, or it is past that and
+        # running (when discovery was quicker than its first look); the run lasts ~50 s.
         sim_log = tmp_path / "run" / "logs" / "sim.log"
-        deadline = time.monotonic() + 60.0
-        while "waiting for" not in sim_log.read_text():  # the simulator's node is up
-            assert time.monotonic() < deadline, sim_log.read_text()
+        up_by = time.monotonic() + 5.0
+        while "waiting for" not in sim_log.read_text() and time.monotonic() < up_by:
             time.sleep(0.2)
         time.sleep(1.5)
         script.send_signal(sig)  # the script alone, as a terminal's Ctrl-C or `kill PID`
