@@ -43,20 +43,28 @@ class UnsupportedEncoding(WireError):
 
 
 class JointStateSample(NamedTuple):
-    """sensor_msgs/JointState without the efforts: stamp (sec, nanosec), names, positions (rad),
-    velocities (rad/s), each as read."""
+    """sensor_msgs/JointState: stamp (sec, nanosec), names, positions (rad), velocities (rad/s)
+    and efforts (N·m), each as read."""
 
     sec: int
     nanosec: int
     name: tuple[str, ...]
     position: tuple[float, ...]
     velocity: tuple[float, ...]
+    effort: tuple[float, ...]
 
     @classmethod
     def of(cls, msg: Any) -> JointStateSample:
-        """The same from a deserialized sensor_msgs/JointState (the fallback path)."""
+        """The same from a deserialized sensor_msgs/JointState (rclpy's or rosbags')."""
         stamp = msg.header.stamp
-        return cls(int(stamp.sec), int(stamp.nanosec), tuple(msg.name), tuple(msg.position), tuple(msg.velocity))
+        return cls(
+            int(stamp.sec),
+            int(stamp.nanosec),
+            tuple(str(n) for n in msg.name),
+            tuple(float(v) for v in msg.position),
+            tuple(float(v) for v in msg.velocity),
+            tuple(float(v) for v in msg.effort),
+        )
 
 
 class WrenchSample(NamedTuple):
@@ -68,7 +76,7 @@ class WrenchSample(NamedTuple):
 
     @classmethod
     def of(cls, msg: Any) -> WrenchSample:
-        """The same from a deserialized geometry_msgs/WrenchStamped (the fallback path)."""
+        """The same from a deserialized geometry_msgs/WrenchStamped (rclpy's or rosbags')."""
         stamp, f = msg.header.stamp, msg.wrench.force
         return cls(int(stamp.sec), int(stamp.nanosec), (float(f.x), float(f.y), float(f.z)))
 
@@ -132,14 +140,15 @@ class _Reader:
 
 
 def read_joint_state(raw: bytes) -> JointStateSample:
-    """Stamp, names, positions and velocities of a serialized sensor_msgs/msg/JointState."""
+    """The fields of a serialized sensor_msgs/msg/JointState."""
     r = _Reader(raw)
     sec, nanosec = r.stamp()
     r.string()  # header.frame_id
     name = r.strings()
     position = r.doubles()
     velocity = r.doubles()
-    return JointStateSample(sec, nanosec, name, position, velocity)
+    effort = r.doubles()
+    return JointStateSample(sec, nanosec, name, position, velocity, effort)
 
 
 def read_wrench_stamped(raw: bytes) -> WrenchSample:

@@ -52,6 +52,7 @@ def test_joint_state_fields_equal_what_rclpy_serialized(msg: JointState) -> None
     assert list(s.name) == list(msg.name)
     assert list(s.position) == list(msg.position)
     assert list(s.velocity) == list(msg.velocity)
+    assert list(s.effort) == list(msg.effort)
 
 
 def test_a_negative_stamp_and_non_finite_values_are_read_as_they_are() -> None:
@@ -111,7 +112,7 @@ def test_truncated_or_corrupted_payloads_raise_wire_error_or_decode_unchanged(re
             got = reader(raw[:cut])
         except WireError:
             continue
-        assert got == whole  # only bytes the reader does not need (efforts, padding) were cut
+        assert got == whole  # only bytes after the message (padding) were cut
     rng = random.Random(7)
     for _ in range(2000):
         bad = bytearray(raw)
