@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from imcic_ros.arm import ArmModel, Pair, Vec2
+from imcic_ros.arm import ArmModel, Pair, Vec2, pair
 from imcic_ros.errors import ParameterError
 from imcic_ros.parameters import SIM_NODE, defaults, merge
 
@@ -240,7 +240,7 @@ class Plant:
 
     def step(self, tau: Vec2 | Pair) -> None:
         """Advance one control period L with τ (N·m) held constant."""
-        t1, t2 = (float(tau[0]), float(tau[1])) if not isinstance(tau, np.ndarray) else tau.tolist()
+        t1, t2 = pair(tau)
         if not (math.isfinite(t1) and math.isfinite(t2)):
             raise ParameterError(f"the plant was given a non-finite torque {tau!r}")
         n = int(self.params.substeps)
