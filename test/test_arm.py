@@ -20,6 +20,33 @@ def test_mass_matrix_is_symmetric_positive_definite(q: np.ndarray, dq: np.ndarra
     assert np.all(np.linalg.eigvalsh(m) > 0)
 
 
+def _kinetic_energy_of_the_links(arm: ArmModel, q: np.ndarray, dq: np.ndarray) -> float:
+    """Σ ½ m v_c² + ½ I ω² of two uniform rods and the tip payload, from the velocities of their
+    centres of mass: an independent derivation, not M(q)."""
+    (l1, l2), (m1, m2) = arm.link_lengths, arm.link_masses
+    a1, a12 = q[0], q[0] + q[1]
+    w1, w12 = dq[0], dq[0] + dq[1]
+    e1, e12 = np.array([-np.sin(a1), np.cos(a1)]), np.array([-np.sin(a12), np.cos(a12)])
+    v_c1 = 0.5 * l1 * w1 * e1
+    v_elbow = l1 * w1 * e1
+    v_c2 = v_elbow + 0.5 * l2 * w12 * e12
+    v_tip = v_elbow + l2 * w12 * e12
+    rods = 0.5 * m1 * v_c1 @ v_c1 + 0.5 * m2 * v_c2 @ v_c2
+    spins = 0.5 * (m1 * l1**2 / 12) * w1**2 + 0.5 * (m2 * l2**2 / 12) * w12**2
+    return float(rods + spins + 0.5 * arm.payload_mass * v_tip @ v_tip)
+
+
+@pytest.mark.parametrize(("q", "dq"), STATES)
+def test_mass_matrix_equals_the_kinetic_energy_of_the_links(q: np.ndarray, dq: np.ndarray) -> None:
+    # ½ q̇ᵀ M q̇ for every q̇, and M itself by polarisation of the links' kinetic energy.
+    assert ARM.kinetic_energy(q, dq) == pytest.approx(_kinetic_energy_of_the_links(ARM, q, dq), rel=1e-12)
+    e = np.eye(2)
+    ke = [[_kinetic_energy_of_the_links(ARM, q, e[i] + e[j]) for j in range(2)] for i in range(2)]
+    diag = [2.0 * _kinetic_energy_of_the_links(ARM, q, e[i]) for i in range(2)]
+    m = np.array([[diag[i] if i == j else ke[i][j] - 0.5 * (diag[i] + diag[j]) for j in range(2)] for i in range(2)])
+    np.testing.assert_allclose(ARM.mass_matrix(q), m, rtol=1e-12, atol=1e-14)
+
+
 @pytest.mark.parametrize(("q", "dq"), STATES)
 def test_jacobian_matches_finite_differences(q: np.ndarray, dq: np.ndarray) -> None:
     eps = 1e-6

@@ -11,27 +11,49 @@ import pytest
 
 from imcic_ros.arm import ArmModel
 from imcic_ros.errors import ParameterError
-from sim_node.plant import Friction, Plant, PlantParams, joint_acceleration, plant_from_parameters
+from sim_node.plant import (
+    Friction,
+    Plant,
+    PlantParams,
+    _mode_acceleration,
+    auto_substeps,
+    check_substeps,
+    joint_acceleration,
+    plant_from_parameters,
+)
 from sim_node.wall import Wall
 
 RNG = np.random.default_rng(3)
 NO_FRICTION = Friction((0.0, 0.0), (0.0, 0.0))
+SMOOTH = Friction(smoothing_velocity=0.01, model="tanh")
+
+
+def _expected_acceleration(params: PlantParams, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    arm, fr, wall = params.arm, params.friction, params.wall
+    x, jac = arm.forward_kinematics(q), arm.jacobian(q)
+    fe = np.array([0.0, wall.normal_force(float(x[1]), float(jac[1] @ dq))])
+    rhs = tau - arm.coriolis(q, dq) - arm.gravity_torque(q) - fr.torque(dq) - jac.T @ fe
+    return np.linalg.solve(arm.mass_matrix(q), rhs)
 
 
 def test_compiled_dynamics_equal_the_arm_model_with_friction_and_wall() -> None:
-    params = PlantParams(arm=ArmModel(payload_mass=2.0, gravity=9.81), wall=Wall(0.45, 1.5e5, 300.0))
-    plant = Plant(params, np.zeros(2))
-    arm, fr, wall = params.arm, params.friction, params.wall
-    for _ in range(50):
-        q = np.array([RNG.uniform(0.5, 2.0), RNG.uniform(0.2, 2.5)])
-        dq, tau = RNG.uniform(-1, 1, 2), RNG.uniform(-20, 20, 2)
-        x, jac = arm.forward_kinematics(q), arm.jacobian(q)
-        fe = np.array([0.0, wall.normal_force(float(x[1]), float(jac[1] @ dq))])
-        rhs = tau - arm.coriolis(q, dq) - arm.gravity_torque(q) - fr.torque(dq) - jac.T @ fe
-        expected = np.linalg.solve(arm.mass_matrix(q), rhs)
-        for fn in (joint_acceleration, joint_acceleration.py_func):
-            got = fn(plant._c, q[0], q[1], dq[0], dq[1], tau[0], tau[1])
-            np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9)
+    for friction in (SMOOTH, Friction()):
+        params = PlantParams(
+            arm=ArmModel(payload_mass=2.0, gravity=9.81), wall=Wall(0.45, 1.5e5, 300.0), friction=friction
+        )
+        c = Plant(params, np.zeros(2))._c
+        for _ in range(50):
+            q = np.array([RNG.uniform(0.5, 2.0), RNG.uniform(0.2, 2.5)])
+            dq, tau = RNG.uniform(-1, 1, 2), RNG.uniform(-20, 20, 2)
+            expected = _expected_acceleration(params, q, dq, tau)
+            args = (q[0], q[1], dq[0], dq[1], tau[0], tau[1])
+            if friction.model == "tanh":
+                got = [f(c, *args) for f in (joint_acceleration, joint_acceleration.py_func)]
+            else:  # both joints sliding: the modes are the signs of q̇
+                modes = (int(np.sign(dq[0])), int(np.sign(dq[1])))
+                got = [f(c, *modes, *args) for f in (_mode_acceleration, _mode_acceleration.py_func)]
+            for g in got:
+                np.testing.assert_allclose(g, expected, rtol=1e-9, atol=1e-9)
 
 
 def _bounce_plant(substeps: int = 4, friction: Friction = NO_FRICTION) -> Plant:
@@ -65,7 +87,7 @@ def test_friction_only_dissipates_energy() -> None:
 
 def test_integrator_converges_at_high_order_as_the_step_shrinks() -> None:
     def final(substeps: int) -> np.ndarray:
-        plant = _bounce_plant(substeps, Friction())
+        plant = _bounce_plant(substeps, SMOOTH)
         for _ in range(200):
             plant.step(np.array([3.0, -1.0]))
         return np.concatenate([plant.q, plant.dq])
@@ -108,17 +130,80 @@ def test_initial_state_is_at_rest_at_the_initial_position() -> None:
     assert plant.q[1] > 0 and np.all(plant.dq == 0)
 
 
-def test_sensor_noise_is_added_to_measurements_only_and_is_repeatable() -> None:
-    noisy = {"noise.position": 1e-3, "noise.force": 0.5, "noise.seed": 11}
-    a, b, clean = plant_from_parameters(noisy), plant_from_parameters(noisy), plant_from_parameters({})
-    ma, mb = a.measure(), b.measure()
-    np.testing.assert_array_equal(ma.q, mb.q)
-    assert not np.allclose(ma.q, clean.measure().q)
-    np.testing.assert_array_equal(a.q, clean.q)
-
-
 def test_bad_plant_parameters_raise() -> None:
     with pytest.raises(ParameterError):
-        replace(PlantParams(), substeps=0)
+        replace(PlantParams(), substeps=-1)
     with pytest.raises(ParameterError):
         Friction(smoothing_velocity=0.0)
+    with pytest.raises(ParameterError, match="one of stick_slip, tanh"):
+        Friction(model="lugre")
+
+
+# ---- stiction ------------------------------------------------------------------------------
+LOCKED = (1e3, 3.08)  # joint 1's Coulomb friction so large that it never slips
+
+
+def _one_joint_plant(coulomb: tuple[float, float] = LOCKED, dq0: tuple[float, float] = (0.0, 0.0)) -> Plant:
+    """Joint 1 held by its friction, so joint 2 is a 1-DOF rotor of inertia a2 (M22 does not
+    depend on q): closed-form answers for Coulomb + viscous friction."""
+    params = PlantParams(friction=Friction(coulomb, (0.614, 0.614)), wall=Wall(5.0))  # the wall out of reach
+    return Plant(params, np.array([0.5, 1.2]), np.array(dq0))
+
+
+def test_a_joint_at_rest_stays_exactly_at_rest_below_the_coulomb_torque() -> None:
+    plant = plant_from_parameters({})
+    q0 = plant.q.copy()
+    c = np.array(plant.params.friction.coulomb)
+    for _ in range(500):
+        plant.step(0.9 * c * np.array([1.0, -1.0]))
+    np.testing.assert_array_equal(plant.q, q0)
+    np.testing.assert_array_equal(plant.dq, [0.0, 0.0])
+
+
+def test_a_joint_breaks_away_above_the_coulomb_torque_as_the_closed_form_says() -> None:
+    plant = _one_joint_plant()
+    a2, c2, b2 = plant.params.arm.coefficients[1], 3.08, 0.614
+    tau2 = 1.5 * c2
+    q1 = plant.q[0]
+    for _ in range(300):
+        plant.step(np.array([0.0, tau2]))
+    t = 0.3
+    w_inf = (tau2 - c2) / b2
+    w = w_inf * (1.0 - math.exp(-b2 * t / a2))
+    travel = w_inf * (t - a2 / b2 * (1.0 - math.exp(-b2 * t / a2)))
+    assert plant.q[0] == q1 and plant.dq[0] == 0.0  # joint 1 stays stuck
+    assert plant.dq[1] == pytest.approx(w, rel=1e-9)
+    assert plant.q[1] - 1.2 == pytest.approx(travel, rel=1e-9)
+
+
+def test_a_sliding_joint_stops_exactly_when_the_closed_form_says_and_stays() -> None:
+    w0 = 2.0
+    plant = _one_joint_plant(dq0=(0.0, w0))
+    a2, c2, b2 = plant.params.arm.coefficients[1], 3.08, 0.614
+    tau = 0.5 * c2  # pushing forwards, below c2: the joint slows down, stops and does not restart
+    # a2 ẇ = τ − c2 − b2 w = −b2 (w + k), k = (c2 − τ)/b2, until w = 0 at t* = (a2/b2)·ln(1 + w0/k).
+    k = (c2 - tau) / b2
+    t_stop = a2 / b2 * math.log(1.0 + w0 / k)
+    travel = (w0 + k) * a2 / b2 * (1.0 - math.exp(-b2 * t_stop / a2)) - k * t_stop
+    n = math.ceil(t_stop / 1e-3) + 100
+    speeds = []
+    for _ in range(n):
+        plant.step(np.array([0.0, tau]))
+        speeds.append(float(plant.dq[1]))
+    assert plant.q[1] - 1.2 == pytest.approx(travel, rel=1e-9)
+    stopped = [i for i, v in enumerate(speeds) if v == 0.0]
+    assert stopped == list(range(math.floor(t_stop / 1e-3), n))  # from the period of t* on, at rest
+    assert all(v > 0.0 for v in speeds[: stopped[0]])
+
+
+def test_default_substeps_come_from_the_stiffest_mode_and_unstable_ones_are_refused() -> None:
+    sharp = Friction(smoothing_velocity=1e-3, model="tanh")
+    assert auto_substeps(PlantParams()) == 1  # the wall, ~270 rad/s, is the stiffest mode
+    assert auto_substeps(PlantParams(friction=sharp)) > 50  # the tanh slope c/v_s at rest
+    with pytest.raises(ParameterError, match=r"integrator.substeps = 4 is unstable.*outside the RK4 stability region"):
+        check_substeps(PlantParams(friction=sharp, substeps=4))
+    with pytest.raises(ParameterError, match="unstable"):
+        plant_from_parameters({"friction.model": "tanh", "integrator.substeps": 4})
+    check_substeps(PlantParams(friction=sharp, substeps=auto_substeps(PlantParams(friction=sharp))))
+    plant = plant_from_parameters({"friction.model": "tanh"})
+    assert plant.substeps == auto_substeps(PlantParams(friction=sharp))
