@@ -26,7 +26,7 @@ from rclpy_floor import _stop, measure_floor
 from imcic_ros.controller import ImpedanceController
 from imcic_ros.runner import reserved_domain
 from imcic_ros.sim_time import from_stamp, to_stamp
-from sim_node.plant import plant_from_parameters
+from sim_node.world import world_from_parameters
 
 BIN = Path(sys.prefix) / "bin"
 
@@ -108,11 +108,11 @@ def main() -> None:
 
 def _final_in_process() -> tuple[list[float], list[float]]:
     """q, q̇ after the last of the 20000 steps (the sim stops after stepping to t = 20 s)."""
-    ctl, plant = ImpedanceController(), plant_from_parameters({})
+    ctl, world = ImpedanceController(), world_from_parameters({})
     for _ in range(20000):
-        m = plant.measure()
-        plant.step(ctl.step(ctl.measure(from_stamp(*to_stamp(m.t)), m.q, m.dq, m.f_ext)).tau)
-    return plant.q.tolist(), plant.dq.tolist()
+        m = world.measurement()
+        world.step(ctl.step(ctl.measure(from_stamp(*to_stamp(m.t)), m.q, m.dq, m.f_ext)).tau)
+    return world.plant.q.tolist(), world.plant.dq.tolist()
 
 
 if __name__ == "__main__":

@@ -145,6 +145,17 @@ class ArmModel:
             (-l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12, -l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12),
         )
 
+    def tip_states(
+        self, q: NDArray[np.float64], dq: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """x and ẋ = J q̇, each (N, 2), for N joint states q, q̇ (N, 2) at once (recorded runs)."""
+        l1, l2 = self.link_lengths
+        q12, w12 = q[:, 0] + q[:, 1], dq[:, 0] + dq[:, 1]
+        c1, s1, c12, s12 = np.cos(q[:, 0]), np.sin(q[:, 0]), np.cos(q12), np.sin(q12)
+        x = np.column_stack([l1 * c1 + l2 * c12, l1 * s1 + l2 * s12])
+        dx = np.column_stack([-l1 * s1 * dq[:, 0] - l2 * s12 * w12, l1 * c1 * dq[:, 0] + l2 * c12 * w12])
+        return x, dx
+
     def inverse_kinematics(self, x: Vec2, elbow_positive: bool = True) -> Vec2:
         """Joint angles that put the tip at x; q2 > 0 when `elbow_positive`.
 

@@ -57,12 +57,12 @@ def simulate(
 ) -> Run:
     """Run the scenario in-process for `duration` s (default: the simulator's `duration`)."""
     # Imported here: sim_node depends on imcic_ros, not the other way round at import time.
-    from sim_node.plant import plant_from_parameters
+    from sim_node.world import world_from_parameters
 
     sim = merge(SIM_NODE, defaults(SIM_NODE), sim_values or {})
     controller = ImpedanceController(controller_values)
-    plant = plant_from_parameters(sim)
-    period = plant.params.period
+    world = world_from_parameters(sim)
+    period = world.period
     ctl_period = controller.settings.law_config.period
     if not math.isclose(period, ctl_period, rel_tol=1e-9):
         raise ParameterError(
@@ -73,12 +73,13 @@ def simulate(
         raise ParameterError(f"an in-process run needs a duration > 0 s, got {duration}")
     n = round(duration / period)
     pending = sorted(events, key=lambda e: e.t)
-    # One row per step (t, q, q̇, F_e, x, ẋ, x_d, ẋ_d, ẍ_d, τ), written in one assignment: the
-    # per-step bookkeeping must stay small beside the step itself.
-    rec = np.empty((n, 19))
+    # One row per step (t, q, q̇, F_e, x, ẋ, x_d, ẋ_d, ẍ_d, τ, true q, q̇, F_e), written in one
+    # assignment: the per-step bookkeeping must stay small beside the step itself.
+    rec = np.empty((n, 25))
     every = max(1, n // 100)
     for k in range(n):
-        m = plant.measure()
+        m = world.measurement()
+        truth = world.truth()
         t_k = from_stamp(*to_stamp(m.t))  # as the controller node reads the stamp
         while pending and pending[0].t <= t_k + 1e-12:
             ev = pending.pop(0)
@@ -91,7 +92,7 @@ def simulate(
                         f"not {', '.join(sorted(set(ev.changes) - RUNTIME_SIM_PARAMS))}"
                     )
                 sim = merge(SIM_NODE, sim, ev.changes)
-                plant.set_payload(sim["payload_mass"])
+                world.set_payload(sim["payload_mass"])
         state = controller.measure(t_k, m.q, m.dq, m.f_ext)
         out = controller.step(state)
         ref = out.reference
@@ -106,11 +107,15 @@ def simulate(
             *ref.dx,
             *ref.ddx,
             *out.tau,
+            *truth.q,
+            *truth.dq,
+            *truth.f_ext,
         )
-        plant.step(out.tau)
+        world.step(out.tau)
         if progress is not None and k % every == 0:
             progress(k, n)
     t = rec[:, 0].copy()
-    q, dq, fe, x, dx, xd, dxd, ddxd, tau = (rec[:, i : i + 2].copy() for i in range(1, 19, 2))
-    samples = Samples(t, x, dx, fe, xd, dxd, ddxd, tau)
+    q, dq, fe, x, dx, xd, dxd, ddxd, tau, q_true, dq_true, f_true = (rec[:, i : i + 2].copy() for i in range(1, 25, 2))
+    x_true, dx_true = world.plant.params.arm.tip_states(q_true, dq_true)
+    samples = Samples(t, x, dx, fe, xd, dxd, ddxd, tau, x_true=x_true, dx_true=dx_true, f_true=f_true)
     return Run(samples, controller, sim, q, dq, tuple(events))

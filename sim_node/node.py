@@ -65,7 +65,7 @@ from imcic_ros.ros_adapter import (
 from imcic_ros.simulation import RUNTIME_SIM_PARAMS
 from imcic_ros.wire import WireError, read_float64_array
 
-from .plant import plant_from_parameters
+from .world import world_from_parameters
 
 __all__ = ["JOINT_NAMES", "SimNode", "main"]
 
@@ -102,8 +102,9 @@ class SimNode(Node):
         declare(self, SIM_PARAMS, read_only=lambda s: s.read_only or s.name not in RUNTIME_SIM_PARAMS)
         given = {s.name: to_python(self.get_parameter(s.name).value) for s in SIM_PARAMS}
         self.values = merge(SIM_NODE, defaults(SIM_NODE), given)
-        self.plant = plant_from_parameters(self.values)
-        self.period = self.plant.params.period
+        self.world = world_from_parameters(self.values)
+        self.plant = self.world.plant
+        self.period = self.world.period
         self.duration = float(self.values["duration"])
         self.command_timeout = float(self.values["command_timeout"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -111,6 +112,7 @@ class SimNode(Node):
         self.clock_pub = self.create_publisher(Clock, "/clock", QOS)
         self.joint_pub = self.create_publisher(JointState, "/joint_states", QOS)
         self.wrench_pub = self.create_publisher(WrenchStamped, "/ft_sensor/wrench", QOS)
+        self.truth_pub = self.create_publisher(JointState, "/imcic/ground_truth", QOS)
         # Raw: read by imcic_ros.wire, not built into an rclpy message (17 µs of the loop).
         self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, QOS, raw=True)
 
@@ -135,6 +137,8 @@ class SimNode(Node):
         self._last_warn: dict[str, float] = {}
         self._joint = JointState()
         self._joint.name = list(JOINT_NAMES)
+        self._truth = JointState()  # effort: the true F_e [x, y], N (INTERFACE.md)
+        self._truth.name = list(JOINT_NAMES)
         self._wrench = WrenchStamped()
         self._wrench.header.frame_id = "base_link"
         self._clock_msg = Clock()
@@ -147,7 +151,7 @@ class SimNode(Node):
         except ImcicError as err:
             return SetParametersResult(successful=False, reason=str(err))
         if "payload_mass" in changes:
-            self.plant.set_payload(new["payload_mass"])
+            self.world.set_payload(new["payload_mass"])
             self.get_logger().info(f"payload_mass = {new['payload_mass']:g} kg from t = {self.plant.t:.3f} s")
         self.values = new
         return SetParametersResult(successful=True)
@@ -180,9 +184,10 @@ class SimNode(Node):
     # ---- the loop -----------------------------------------------------------------------
     def publish_state(self) -> None:
         """/ft_sensor/wrench, /joint_states, then /clock of the current step: the controller
-        needs the first two to answer, so they go first (the clock only dates them)."""
+        needs the first two to answer, so they go first (the clock only dates them); then
+        /imcic/ground_truth, which only the recorder reads."""
         self._published_at = time.perf_counter()
-        m = self.plant.measure()
+        m = self.world.measurement()
         w = self._wrench
         stamp_msg(w.header.stamp, m.t)
         w.wrench.force.x, w.wrench.force.y = float(m.f_ext[0]), float(m.f_ext[1])
@@ -195,6 +200,13 @@ class SimNode(Node):
         self.joint_pub.publish(j)
         stamp_msg(self._clock_msg.clock, m.t)
         self.clock_pub.publish(self._clock_msg)
+        truth = self.world.truth()
+        g = self._truth
+        g.header.stamp = j.header.stamp
+        g.position = [float(truth.q[0]), float(truth.q[1])]
+        g.velocity = [float(truth.dq[0]), float(truth.dq[1])]
+        g.effort = [float(truth.f_ext[0]), float(truth.f_ext[1])]
+        self.truth_pub.publish(g)
 
     def _finished(self) -> bool:
         return self.duration > 0.0 and self.plant.t >= self.duration - 0.5 * self.period
@@ -211,7 +223,7 @@ class SimNode(Node):
             # From the first command on: a step without a fresh one is a late command.
             self.stats["controlled_steps"] += 1
             self.stats["late_steps"] += int(not fresh)
-        self.plant.step(tau)
+        self.world.step(tau)
 
     def run(self) -> None:
         """Run until `duration` or shutdown."""

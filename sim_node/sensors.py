@@ -1,0 +1,177 @@
+"""The sensor and actuator chain between the true arm and the controller (*assumed*: the
+paper's simulation is silent about it; the `paper` profile makes it ideal, the `realistic`
+profile gives it the values of a real arm of this size, see imcic_ros/profiles.py).
+
+Per control period k, from the true state (q, q̇, F_e) at t_k:
+- joint angles: q + n_q (noise.position, rad std), then an absolute encoder of N counts per
+  revolution (sensors.encoder_resolution, 0 = ideal) reports floor(q / Δ)·Δ, Δ = 2π/N;
+- joint velocities (sensors.velocity): `ideal` the true q̇ + n_v (noise.velocity, rad/s std);
+  `difference` the backward difference of the reported angles, (q_k − q_{k−1})/L, as a drive
+  without a velocity observer gives it; `filtered` that difference through a first-order
+  low-pass of cut-off f_c (sensors.velocity_cutoff, Hz), v_k = v_{k−1} + α(d_k − v_{k−1}),
+  α = 1 − exp(−2π f_c L), which lags the true velocity by about 1/(2π f_c) s;
+- F_e: F_e + n_F (noise.force, N std, each axis), then quantised to the sensor's resolution
+  (sensors.force_resolution, N, 0 = ideal), rounded to the nearest step;
+- delay (sensors.delay_steps = d): what is published at t_k is what was sensed at t_{k−d}
+  (the first d periods repeat the first measurement). It is stamped t_k, the time at which
+  it becomes available, as a driver stamps what it receives: a controller that reads the
+  stamp cannot see the delay, as on a real arm.
+The actuator chain delays commands by a periods (actuator.delay_steps = a): the torque
+applied over [t_k, t_k + L] is the command that answered the state of t_{k−a} (zero torque
+before the first). A real 1 kHz loop that samples at t_k and writes its command at the next
+bus cycle has a = 1; the lockstep loop without delay has a = 0.
+Noise comes from one generator seeded with noise.seed and is drawn the same number of times
+every period, so a lockstep run is repeatable to the bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from imcic_ros.arm import Pair, Vec2
+from imcic_ros.errors import ParameterError
+
+from .plant import Measurement
+
+__all__ = ["VELOCITY_ESTIMATES", "ActuatorDelay", "SensorChain", "SensorParams"]
+
+VELOCITY_ESTIMATES = ("ideal", "difference", "filtered")
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """The sensor chain's parameters (see the module docstring for each)."""
+
+    encoder_resolution: int = 0  # counts per revolution, 0 = ideal
+    velocity: str = "ideal"
+    velocity_cutoff: float = 100.0  # Hz, `filtered` only
+    position_noise: float = 0.0  # rad std
+    velocity_noise: float = 0.0  # rad/s std, `ideal` only
+    force_noise: float = 0.0  # N std
+    force_resolution: float = 0.0  # N, 0 = ideal
+    delay_steps: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.velocity not in VELOCITY_ESTIMATES:
+            raise ParameterError(
+                f"sensors.velocity = {self.velocity!r} is not allowed: one of {', '.join(VELOCITY_ESTIMATES)}"
+            )
+        for name in ("velocity_cutoff", "position_noise", "velocity_noise", "force_noise", "force_resolution"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ParameterError(f"sensor parameter {name} must be finite and >= 0, got {value}")
+        if self.velocity == "filtered" and not self.velocity_cutoff > 0.0:
+            raise ParameterError("sensors.velocity_cutoff must be > 0 Hz with sensors.velocity = filtered")
+        if int(self.encoder_resolution) < 0 or int(self.delay_steps) < 0:
+            raise ParameterError("sensors.encoder_resolution and sensors.delay_steps must be >= 0")
+
+    @classmethod
+    def from_parameters(cls, v: Mapping[str, Any]) -> SensorParams:
+        """From the simulator's validated parameter values."""
+        return cls(
+            encoder_resolution=int(v["sensors.encoder_resolution"]),
+            velocity=str(v["sensors.velocity"]),
+            velocity_cutoff=float(v["sensors.velocity_cutoff"]),
+            position_noise=float(v["noise.position"]),
+            velocity_noise=float(v["noise.velocity"]),
+            force_noise=float(v["noise.force"]),
+            force_resolution=float(v["sensors.force_resolution"]),
+            delay_steps=int(v["sensors.delay_steps"]),
+            seed=int(v["noise.seed"]),
+        )
+
+    @property
+    def encoder_step(self) -> float:
+        """Δ = 2π/N, rad (0 for an ideal encoder)."""
+        return 2.0 * math.pi / self.encoder_resolution if self.encoder_resolution else 0.0
+
+    @property
+    def ideal(self) -> bool:
+        """No noise, no quantisation, no delay, the true velocity: measurement = truth."""
+        return (
+            self.encoder_resolution == 0
+            and self.velocity == "ideal"
+            and self.position_noise == 0.0
+            and self.velocity_noise == 0.0
+            and self.force_noise == 0.0
+            and self.force_resolution == 0.0
+            and self.delay_steps == 0
+        )
+
+
+class SensorChain:
+    """Turns the true state of each period into what the sensors publish (module docstring).
+    Call `sense` exactly once per period, in order."""
+
+    def __init__(self, params: SensorParams, period: float) -> None:
+        self.params = params
+        self.period = period
+        self._alpha = 1.0 - math.exp(-2.0 * math.pi * params.velocity_cutoff * period)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the past (the generator restarts from its seed)."""
+        self._rng = np.random.default_rng(self.params.seed)
+        self._q_prev: Vec2 | None = None
+        self._v_filt = np.zeros(2)
+        self._queue: deque[Measurement] = deque()
+
+    def sense(self, truth: Measurement) -> Measurement:
+        """The measurement published at truth.t."""
+        p = self.params
+        if p.ideal:
+            return truth
+        rng = self._rng
+        q = truth.q + rng.normal(0.0, p.position_noise, 2) if p.position_noise else truth.q
+        step = p.encoder_step
+        if step:
+            q = np.floor(q / step) * step
+        if p.velocity == "ideal":
+            dq = truth.dq + rng.normal(0.0, p.velocity_noise, 2) if p.velocity_noise else truth.dq
+        else:
+            diff = np.zeros(2) if self._q_prev is None else (q - self._q_prev) / self.period
+            if p.velocity == "filtered":
+                self._v_filt = self._v_filt + self._alpha * (diff - self._v_filt)
+                dq = self._v_filt
+            else:
+                dq = diff
+        self._q_prev = q
+        f = truth.f_ext + rng.normal(0.0, p.force_noise, 2) if p.force_noise else truth.f_ext
+        if p.force_resolution:
+            f = np.round(f / p.force_resolution) * p.force_resolution
+        sensed = Measurement(truth.t, q, dq, truth.tau, f)
+        if not p.delay_steps:
+            return sensed
+        queue = self._queue
+        if not queue:
+            queue.extend([sensed] * p.delay_steps)
+        queue.append(sensed)
+        old = queue.popleft()
+        return Measurement(truth.t, old.q, old.dq, old.tau, old.f_ext)
+
+
+class ActuatorDelay:
+    """Commands applied `steps` periods after they were given (zero torque before the first)."""
+
+    def __init__(self, steps: int) -> None:
+        if steps < 0:
+            raise ParameterError(f"actuator.delay_steps must be >= 0, got {steps}")
+        self.steps = steps
+        self.reset()
+
+    def reset(self) -> None:
+        self._queue: deque[Pair] = deque([(0.0, 0.0)] * self.steps)
+
+    def apply(self, command: Pair) -> Pair:
+        """The torque to apply over this period, given this period's command."""
+        if not self.steps:
+            return command
+        self._queue.append(command)
+        return self._queue.popleft()

@@ -1,0 +1,83 @@
+"""The simulated world as the controller meets it: the plant behind its sensor and actuator
+chains. The simulator node and the in-process runner both drive one of these, so a lockstep
+ROS run and an in-process run see the same numbers.
+
+Per period k: `measurement()` is what the sensors publish at t_k (computed once per period,
+however often it is asked for: a simulator that re-offers state 0 while it waits for a
+controller must not draw new noise), `truth()` the true state, and `step(command)` applies
+the command through the actuator delay and integrates [t_k, t_k + L].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from imcic_ros.arm import Pair
+from imcic_ros.parameters import SIM_NODE, defaults, merge
+
+from .plant import Measurement, Plant, plant_params
+from .sensors import ActuatorDelay, SensorChain, SensorParams
+
+__all__ = ["World", "world_from_parameters"]
+
+
+class World:
+    """A plant, its sensors and its actuators."""
+
+    def __init__(self, plant: Plant, sensors: SensorChain, actuator: ActuatorDelay) -> None:
+        self.plant = plant
+        self.sensors = sensors
+        self.actuator = actuator
+        self._q0 = plant.q.copy()
+        self._measured: Measurement | None = None
+        self._truth: Measurement | None = None
+
+    @property
+    def t(self) -> float:
+        """Sim time of the current period, s."""
+        return self.plant.t
+
+    @property
+    def period(self) -> float:
+        return self.plant.params.period
+
+    def truth(self) -> Measurement:
+        """The true state at t_k."""
+        self.measurement()
+        assert self._truth is not None
+        return self._truth
+
+    def measurement(self) -> Measurement:
+        """What the sensors publish at t_k."""
+        if self._measured is None or self._measured.t != self.plant.t:
+            self._truth = self.plant.truth()
+            self._measured = self.sensors.sense(self._truth)
+        return self._measured
+
+    def step(self, command: Pair) -> None:
+        """Apply `command` (N·m) through the actuator chain for one period."""
+        self.measurement()  # the sensors sample every period, read or not
+        self.plant.step(self.actuator.apply(command))
+
+    def set_payload(self, payload_mass: float) -> None:
+        self.plant.set_payload(payload_mass)
+
+    def reset(self) -> None:
+        """Back to the initial state at t = 0, sensors and actuators emptied."""
+        self.plant.reset(self._q0)
+        self.sensors.reset()
+        self.actuator.reset()
+        self._measured = self._truth = None
+
+
+def world_from_parameters(values: Mapping[str, Any]) -> World:
+    """The world described by the simulator's parameters (defaults for those not given), the
+    arm at rest at the inverse kinematics (q2 > 0) of `initial_position`."""
+    v = merge(SIM_NODE, defaults(SIM_NODE), values)
+    params = plant_params(v)
+    plant = Plant(params, params.arm.inverse_kinematics(np.asarray(v["initial_position"])))
+    sensors = SensorChain(SensorParams.from_parameters(v), params.period)
+    return World(plant, sensors, ActuatorDelay(int(v["actuator.delay_steps"])))
