@@ -2,14 +2,24 @@
 
 The same code serves the in-process runner and recorded bags: both hand over `Samples`.
 
-Phases (INTERFACE.md): `free` before the first contact, `impact` the first 0.5 s of contact,
-`contact` from 0.5 s after the first contact to t = 15 s. Contact means F_e,y > the contact
-threshold (0 N by default; raise it for noisy force signals). ẍ, which the recording does not
-hold, is the second-order central difference of ẋ (one-sided at the ends).
+Contact means F_e,y > the contact threshold: 0 N for ideal sensors; for a noisy, quantised
+force signal `default_contact_threshold` (5 σ_noise + one resolution step), so that noise in
+free space is not taken for the first contact.
+
+Phases (INTERFACE.md, SCENARIO.md), all as half-open time intervals [start, end) in s:
+`free` before the first contact; `impact` the first 0.5 s of contact; `contact` from 0.5 s
+after the first contact to the end of the slide; inside the task, `rest` (pressed against the
+wall without sliding: approach end → slide start, slide end → retract start) and `slide`
+(slide start → slide end). The task's windows come from its own knots (`task_windows`), the
+contact phases from the measured contact. ẍ, which the recording does not hold, is the
+second-order central difference of ẋ (one-sided at the ends).
 """
 
 from __future__ import annotations
 
+import itertools
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,19 +28,42 @@ from numpy.typing import NDArray
 
 from .errors import AnalysisError
 from .impedance import Impedance, impedance_error
+from .parameters import CONTROLLER_NODE, SIM_NODE, defaults
 
-__all__ = ["PHASES", "Samples", "analyze", "contact_intervals"]
+__all__ = [
+    "DEFAULT_TASK_WINDOWS",
+    "PHASES",
+    "Samples",
+    "TaskWindows",
+    "analyze",
+    "contact_intervals",
+    "contact_threshold_from",
+    "default_contact_threshold",
+    "phase_intervals",
+    "task_windows",
+    "task_windows_from",
+]
 
-PHASES = ("free", "impact", "contact")
+PHASES = ("free", "impact", "contact", "rest", "slide")
 IMPACT_WINDOW_S = 0.5
-SLIDE_START_S = 6.0
-SLIDE_END_S = 15.0
+#: Contact threshold in force-noise standard deviations: a Gaussian sample exceeds 5 σ with
+#: probability 2.9e-7, about 1e-3 false contacts over a 4 s free approach at 1 kHz.
+NOISE_SIGMAS = 5.0
+
+_TRUTH = ("x_true", "dx_true", "f_true")
+
+
+def _empty() -> NDArray[np.float64]:
+    return np.zeros((0, 2))
 
 
 @dataclass
 class Samples:
     """One run, N samples: t (N,) s; x, dx (N, 2) measured tip position m and velocity m/s;
-    f_ext (N, 2) F_e N; xd, dxd, ddxd (N, 2) the reference in use; tau (N, 2) the command N·m."""
+    f_ext (N, 2) measured F_e N; xd, dxd, ddxd (N, 2) the reference in use; tau (N, 2) the
+    command N·m. Optionally the simulator's truth, before the sensor chain: x_true m, dx_true
+    m/s, f_true N, each (N, 2), all three or none ((0, 2)); a row of NaN is a sample whose
+    truth was not recorded."""
 
     t: NDArray[np.float64]
     x: NDArray[np.float64]
@@ -39,7 +72,10 @@ class Samples:
     xd: NDArray[np.float64]
     dxd: NDArray[np.float64]
     ddxd: NDArray[np.float64]
-    tau: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    tau: NDArray[np.float64] = field(default_factory=_empty)
+    x_true: NDArray[np.float64] = field(default_factory=_empty)
+    dx_true: NDArray[np.float64] = field(default_factory=_empty)
+    f_true: NDArray[np.float64] = field(default_factory=_empty)
 
     def __post_init__(self) -> None:
         n = len(self.t)
@@ -47,26 +83,135 @@ class Samples:
             arr = getattr(self, name)
             if arr.shape != (n, 2):
                 raise AnalysisError(f"samples.{name} has shape {arr.shape}, expected ({n}, 2)")
+        given = [name for name in _TRUTH if len(getattr(self, name)) > 0]
+        for name in given:
+            arr = getattr(self, name)
+            if arr.shape != (n, 2):
+                raise AnalysisError(f"samples.{name} has shape {arr.shape}, expected ({n}, 2) or (0, 2)")
+        if given and len(given) != len(_TRUTH):
+            missing = [name for name in _TRUTH if name not in given]
+            raise AnalysisError(
+                f"samples.{', '.join(given)} given without {', '.join(missing)}: the truth is all three"
+            )
         if n < 3:
             raise AnalysisError(f"a run needs at least 3 samples to be analysed, got {n}")
         if np.any(np.diff(self.t) <= 0.0):
             raise AnalysisError("sample times must be strictly increasing")
 
+    @property
+    def has_truth(self) -> bool:
+        """Whether x_true, dx_true and f_true are given."""
+        return len(self.x_true) == len(self.t)
+
     def slice(self, start: float, end: float) -> Samples:
-        """The samples with start <= t < end."""
+        """The samples with start <= t < end (the truth with them, when given)."""
         m = (self.t >= start) & (self.t < end)
         tau = self.tau[m] if len(self.tau) == len(self.t) else self.tau
-        return Samples(self.t[m], self.x[m], self.dx[m], self.f_ext[m], self.xd[m], self.dxd[m], self.ddxd[m], tau)
+        truth = [getattr(self, name)[m] if self.has_truth else _empty() for name in _TRUTH]
+        return Samples(
+            self.t[m], self.x[m], self.dx[m], self.f_ext[m], self.xd[m], self.dxd[m], self.ddxd[m], tau, *truth
+        )
 
     def acceleration(self) -> NDArray[np.float64]:
         """ẍ (N, 2), m/s², by central differences of ẋ."""
         return np.gradient(self.dx, self.t, axis=0, edge_order=2)
 
     def sigma(self, impedance: Impedance) -> NDArray[np.float64]:
-        """σ(t) (N, 2), N, eq. (46)."""
+        """σ(t) (N, 2), N, eq. (46), from the measured signals."""
         return impedance_error(
             impedance, self.xd, self.dxd, self.ddxd, self.x, self.dx, self.acceleration(), self.f_ext
         )
+
+    def sigma_true(self, impedance: Impedance) -> NDArray[np.float64]:
+        """σ(t) (N, 2), N, eq. (46), from the truth (ẍ by central differences of dx_true); NaN
+        where the truth of a sample or of its neighbours is missing."""
+        if not self.has_truth:
+            raise AnalysisError("these samples hold no ground truth (x_true, dx_true, f_true)")
+        ddx = np.gradient(self.dx_true, self.t, axis=0, edge_order=2)
+        return impedance_error(impedance, self.xd, self.dxd, self.ddxd, self.x_true, self.dx_true, ddx, self.f_true)
+
+
+@dataclass(frozen=True)
+class TaskWindows:
+    """The task's time windows from its knots, s (sim time): the approach ends at the first
+    knot beyond the wall, the slide is the first to the last move between knots beyond it, the
+    retract starts at the last knot beyond it."""
+
+    approach_end: float
+    slide_start: float
+    slide_end: float
+    retract_start: float
+
+    @property
+    def rest(self) -> list[tuple[float, float]]:
+        """[approach_end, slide_start), [slide_end, retract_start): pressed without sliding."""
+        return [(self.approach_end, self.slide_start), (self.slide_end, self.retract_start)]
+
+    @property
+    def slide(self) -> tuple[float, float]:
+        """[slide_start, slide_end)."""
+        return (self.slide_start, self.slide_end)
+
+
+def task_windows(times: Sequence[float], xs: Sequence[float], ys: Sequence[float], wall_y: float) -> TaskWindows | None:
+    """The windows of the task with knots (times s, xs m, ys m) against the wall y = wall_y m.
+
+    Knots with y > wall_y are in contact. approach_end and retract_start are the times of the
+    first and the last of them; between the two, every segment whose end points differ is a
+    move, and the slide runs from the start of the first move to the end of the last. A task
+    that only holds against the wall (no move) has an empty slide at its end,
+    slide_start = slide_end = retract_start: all of its contact is rest. None when no knot is
+    beyond the wall.
+    """
+    t = [float(v) for v in times]
+    if not t or len(t) != len(xs) or len(t) != len(ys):
+        raise AnalysisError(f"task knots must be non-empty and of one length, got {len(t)}, {len(xs)}, {len(ys)}")
+    if any(b <= a for a, b in itertools.pairwise(t)):
+        raise AnalysisError(f"task knot times must be strictly increasing, got {t}")
+    inside = [i for i, y in enumerate(ys) if float(y) > wall_y]
+    if not inside:
+        return None
+    first, last = inside[0], inside[-1]
+    pts = [(float(x), float(y)) for x, y in zip(xs, ys)]
+    moves = [i for i in range(first, last) if pts[i] != pts[i + 1]]
+    if not moves:
+        return TaskWindows(t[first], t[last], t[last], t[last])
+    return TaskWindows(t[first], t[moves[0]], t[moves[-1] + 1], t[last])
+
+
+def task_windows_from(controller: Mapping[str, Any], sim: Mapping[str, Any]) -> TaskWindows | None:
+    """`task_windows` of the controller parameters `trajectory.times/x/y` against the
+    simulator parameter `wall.y`."""
+    return task_windows(
+        controller["trajectory.times"], controller["trajectory.x"], controller["trajectory.y"], float(sim["wall.y"])
+    )
+
+
+def default_contact_threshold(noise_force: float, force_resolution: float) -> float:
+    """The F_e,y (N) above which a measured force is contact: 5 × the force noise std (N)
+    plus one force resolution step (N), since a quantised reading may round up; 0 for an
+    ideal sensor."""
+    for name, v in (("noise_force", noise_force), ("force_resolution", force_resolution)):
+        if not (math.isfinite(v) and v >= 0.0):
+            raise AnalysisError(f"{name} must be a finite number >= 0 N, got {v!r}")
+    return NOISE_SIGMAS * float(noise_force) + float(force_resolution)
+
+
+def contact_threshold_from(sim: Mapping[str, Any]) -> float:
+    """`default_contact_threshold` of the simulator parameters `noise.force` and
+    `sensors.force_resolution` (each 0 when absent)."""
+    return default_contact_threshold(
+        float(sim.get("noise.force", 0.0)), float(sim.get("sensors.force_resolution", 0.0))
+    )
+
+
+def _default_task_windows() -> TaskWindows | None:
+    return task_windows_from(defaults(CONTROLLER_NODE), defaults(SIM_NODE))
+
+
+#: The windows of the scenario's default task (0–1 rest, 1–5 approach, 5–6 hold, 6–15 slide,
+#: 15–16 hold, 16–19 retract): approach_end 5, slide 6–15, retract_start 16.
+DEFAULT_TASK_WINDOWS = _default_task_windows()
 
 
 def contact_intervals(t: NDArray[np.float64], in_contact: NDArray[np.bool_]) -> list[tuple[float, float]]:
@@ -78,7 +223,40 @@ def contact_intervals(t: NDArray[np.float64], in_contact: NDArray[np.bool_]) -> 
     return out
 
 
-def _stats(sig: NDArray[np.float64]) -> dict[str, list[float] | None]:
+def phase_intervals(
+    t_start: float, t_end: float, first_contact: float | None, windows: TaskWindows | None
+) -> dict[str, list[tuple[float, float]]]:
+    """Each of PHASES as half-open intervals [a, b), s, cut to [t_start, t_end); empty ones
+    left out. Without a first contact everything is free; without windows (no knot beyond the
+    wall) `contact` runs to t_end and `rest`, `slide` are empty."""
+    raw: dict[str, list[tuple[float, float]]] = {p: [] for p in PHASES}
+    if first_contact is None:
+        raw["free"] = [(t_start, t_end)]
+    else:
+        raw["free"] = [(t_start, first_contact)]
+        raw["impact"] = [(first_contact, first_contact + IMPACT_WINDOW_S)]
+        end = windows.slide_end if windows is not None else t_end
+        raw["contact"] = [(first_contact + IMPACT_WINDOW_S, end)]
+    if windows is not None:
+        raw["rest"] = windows.rest
+        raw["slide"] = [windows.slide]
+    out: dict[str, list[tuple[float, float]]] = {}
+    for p, spans in raw.items():
+        cut = [(max(a, t_start), min(b, t_end)) for a, b in spans]
+        out[p] = [(a, b) for a, b in cut if b > a]
+    return out
+
+
+def _mask(t: NDArray[np.float64], spans: Sequence[tuple[float, float]]) -> NDArray[np.bool_]:
+    m = np.zeros(len(t), dtype=bool)
+    for a, b in spans:
+        m |= (t >= a) & (t < b)
+    return m
+
+
+def _stats(sig: NDArray[np.float64], finite_only: bool = False) -> dict[str, list[float] | None]:
+    if finite_only:  # samples without recorded truth are NaN: they are not part of the figure
+        sig = sig[np.all(np.isfinite(sig), axis=1)]
     if len(sig) == 0:
         return {"rms": None, "max": None}
     return {"rms": np.sqrt(np.mean(sig**2, axis=0)).tolist(), "max": np.max(np.abs(sig), axis=0).tolist()}
@@ -89,38 +267,55 @@ def analyze(
     impedance: Impedance,
     metadata: dict[str, Any] | None = None,
     contact_threshold: float = 0.0,
+    windows: TaskWindows | None = DEFAULT_TASK_WINDOWS,
 ) -> dict[str, Any]:
-    """The report of one run: INTERFACE.md's keys, plus first_contact_s and contact_intervals.
+    """The report of one run: INTERFACE.md's keys, plus first_contact_s, contact_intervals,
+    contact_threshold_n, task_windows, phases and max_abs_torque_nm.
 
     `metadata` (law, payload_mass, ...) is copied into the report; `impedance` is the desired
-    impedance σ is measured against.
+    impedance σ is measured against; contact is F_e,y > `contact_threshold` (N); `windows`
+    are the task's (default: the scenario's default task; None: no knot beyond the wall).
+    `sigma_true` is reported when the samples hold the truth, over the same phases (those
+    of the measured contact).
     """
+    if not (math.isfinite(contact_threshold) and contact_threshold >= 0.0):
+        raise AnalysisError(f"contact threshold must be a finite number >= 0 N, got {contact_threshold!r}")
     t = samples.t
     dt = float(np.median(np.diff(t)))
+    t_end = float(t[-1]) + dt
     sigma = samples.sigma(impedance)
     contact = samples.f_ext[:, 1] > contact_threshold
     first = int(np.argmax(contact)) if bool(np.any(contact)) else None
     t_c = float(t[first]) if first is not None else None
+    spans = phase_intervals(float(t[0]), t_end, t_c, windows)
+    phases = {p: _mask(t, spans[p]) for p in PHASES}
     dev = np.linalg.norm(samples.x - samples.xd, axis=1)
-    free = t < t_c if t_c is not None else np.ones_like(t, dtype=bool)
+    free = phases["free"]
     report: dict[str, Any] = dict(metadata or {})
     report["impedance"] = impedance.as_dict()
     report["max_free_deviation_mm"] = float(np.max(dev[free]) * 1e3) if np.any(free) else None
     report["first_contact_s"] = t_c
-    phases: dict[str, NDArray[np.bool_]] = {"free": free}
-    if t_c is not None:
-        impact = (t >= t_c) & (t < t_c + IMPACT_WINDOW_S)
-        phases["impact"] = impact
-        phases["contact"] = (t >= t_c + IMPACT_WINDOW_S) & (t < SLIDE_END_S)
-        report["impact_force_n"] = float(np.max(samples.f_ext[impact, 1]))
-    else:
-        phases["impact"] = np.zeros_like(free)
-        phases["contact"] = np.zeros_like(free)
-        report["impact_force_n"] = None
-    slide = (t >= SLIDE_START_S) & (t < SLIDE_END_S)
+    report["contact_threshold_n"] = float(contact_threshold)
+    impact = phases["impact"]
+    report["impact_force_n"] = float(np.max(samples.f_ext[impact, 1])) if np.any(impact) else None
+    slide = phases["slide"]
     report["contact_lost_s"] = float(np.count_nonzero(slide & ~contact) * dt) if np.any(slide) else None
     report["contact_intervals"] = contact_intervals(t, contact)
+    report["task_windows"] = (
+        None
+        if windows is None
+        else {
+            "approach_end": windows.approach_end,
+            "slide_start": windows.slide_start,
+            "slide_end": windows.slide_end,
+            "retract_start": windows.retract_start,
+        }
+    )
+    report["phases"] = {p: [[a, b] for a, b in spans[p]] for p in PHASES}
     report["sigma"] = {p: _stats(sigma[phases[p]]) for p in PHASES}
+    if samples.has_truth:
+        sigma_true = samples.sigma_true(impedance)
+        report["sigma_true"] = {p: _stats(sigma_true[phases[p]], finite_only=True) for p in PHASES}
     report["samples"] = len(t)
     report["duration_s"] = float(t[-1] - t[0] + dt)
     if len(samples.tau) == len(t):

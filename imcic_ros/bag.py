@@ -4,10 +4,15 @@ and the report of every segment between parameter changes, from the bag alone.
 - The samples pair /joint_states, /ft_sensor/wrench and /imcic/reference by stamp; x and ẋ
   come from the joint state through the kinematics recorded in the simulator's parameters
   (`arm.link_lengths`); τ_k is the effort of state k+1 (the torque applied after state k).
+  When the bag has /imcic/ground_truth (optional: older bags do not), the truth of each
+  sample is the message of the same stamp: x_true, ẋ_true from its q, q̇ through the same
+  kinematics, F_e,true from its effort [x, y]; a sample without one has NaN truth.
 - The parameters come from /parameter_events: the recorder's snapshot of each node's
   parameters (new_parameters) and every change since (changed_parameters). A run splits into
   segments at each change of a controller parameter or of the payload; each is analysed
-  with the law, impedance and payload in force (`analysis.analyze`), absolute times kept.
+  with the law, impedance and payload in force (`analysis.analyze`), absolute times kept,
+  its task windows from the recorded `trajectory.*` and `wall.y`, and its contact threshold
+  from the recorded force-sensor noise and resolution unless one is given.
 - A bag whose recorder was killed has no metadata.yaml and an MCAP file without summary:
   `open_bag` reads its records up to the break and writes a complete bag in its place (the
   broken file is kept beside it as `*.mcap.truncated`), and says so.
@@ -15,6 +20,7 @@ and the report of every segment between parameter changes, from the bag alone.
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -24,12 +30,12 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from .analysis import Samples, analyze
+from .analysis import Samples, analyze, contact_threshold_from, task_windows_from
 from .arm import ArmModel
 from .errors import AnalysisError, ImcicError
 from .impedance import Impedance
 from .parameters import CONTROLLER_NODE, SIM_NODE, defaults
-from .recording import RUN_TOPICS, typestore
+from .recording import GROUND_TRUTH_TOPIC, RUN_TOPICS, typestore
 from .sim_time import from_stamp
 from .wire import JointStateSample, UnsupportedEncoding, WireError, WrenchSample, read_joint_state, read_wrench_stamped
 
@@ -168,6 +174,7 @@ def read_recording(path: Path | str) -> Recording:
     joints: dict[int, tuple[Any, Any, Any]] = {}
     wrenches: dict[int, tuple[float, float]] = {}
     refs: dict[int, tuple[Any, Any, Any]] = {}
+    truths: dict[int, tuple[Any, Any, Any]] = {}
     events: list[tuple[int, Any]] = []
     try:
         with AnyReader([folder], default_typestore=store) as reader:
@@ -179,15 +186,31 @@ def read_recording(path: Path | str) -> Recording:
                     f"(its topics: {', '.join(sorted(topics)) or 'none'})"
                 )
             counts = {c.topic: c.msgcount for c in reader.connections}
-            wanted = [c for c in reader.connections if c.topic in (*RUN_TOPICS, "/parameter_events")]
+            wanted = [
+                c for c in reader.connections if c.topic in (*RUN_TOPICS, GROUND_TRUTH_TOPIC, "/parameter_events")
+            ]
             for conn, t_log, raw in reader.messages(connections=wanted):
                 if conn.topic == "/joint_states":
                     js = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
-                    i, j = js.name.index("joint1"), js.name.index("joint2")
+                    i, j = _joints(js, conn.topic, t_log)
                     joints[js.sec * NS + js.nanosec] = (
                         (js.position[i], js.position[j]),
                         (js.velocity[i], js.velocity[j]),
                         (js.effort[i], js.effort[j]),
+                    )
+                    continue
+                if conn.topic == GROUND_TRUTH_TOPIC:
+                    gt = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
+                    i, j = _joints(gt, conn.topic, t_log)
+                    if len(gt.effort) < 2:
+                        raise BagError(
+                            f"a {conn.topic} message logged at {t_log / NS:.3f} s has {len(gt.effort)} efforts: "
+                            "its effort must be the true F_e [x, y]"
+                        )
+                    truths[gt.sec * NS + gt.nanosec] = (
+                        (gt.position[i], gt.position[j]),
+                        (gt.velocity[i], gt.velocity[j]),
+                        gt.effort[:2],
                     )
                     continue
                 if conn.topic == "/ft_sensor/wrench":
@@ -237,6 +260,7 @@ def read_recording(path: Path | str) -> Recording:
     effort = np.array([joints[k][2] for k in keys], dtype=float)
     x, dx = tip_states(arm, q, dq)
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
+    truth = _truth(arm, keys, truths, notes)
     samples = Samples(
         t,
         x,
@@ -246,8 +270,39 @@ def read_recording(path: Path | str) -> Recording:
         np.array([refs[k][1] for k in keys]),
         np.array([refs[k][2] for k in keys]),
         tau,
+        *truth,
     )
     return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes)
+
+
+def _joints(js: JointStateSample, topic: str, t_log: int) -> tuple[int, int]:
+    """The indices of joint1 and joint2 in a joint state message."""
+    try:
+        return js.name.index("joint1"), js.name.index("joint2")
+    except ValueError:
+        raise BagError(
+            f"a {topic} message logged at {t_log / NS:.3f} s names {list(js.name)}, not joint1 and joint2"
+        ) from None
+
+
+def _truth(
+    arm: ArmModel, keys: list[int], truths: dict[int, tuple[Any, Any, Any]], notes: list[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x_true, dx_true, f_true) at the stamps `keys`, NaN where a stamp has no truth, or three
+    empty (0, 2) arrays when the bag holds none; a note says how many samples lack it."""
+    if not truths:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))
+    nan = ((math.nan, math.nan),) * 3
+    rows = [truths.get(k, nan) for k in keys]
+    missing = sum(1 for k in keys if k not in truths)
+    if missing:
+        notes.append(
+            f"{GROUND_TRUTH_TOPIC} has no message for {missing} of {len(keys)} samples: sigma_true leaves them out"
+        )
+    q = np.array([r[0] for r in rows], dtype=float)
+    dq = np.array([r[1] for r in rows], dtype=float)
+    x, dx = tip_states(arm, q, dq)
+    return x, dx, np.array([r[2] for r in rows], dtype=float)
 
 
 def tip_states(arm: ArmModel, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -285,14 +340,16 @@ def segments(rec: Recording) -> list[tuple[float, float, dict[str, Any], dict[st
     return out
 
 
-def analyze_bag(path: Path | str, contact_threshold: float = 0.0) -> list[dict[str, Any]]:
+def analyze_bag(path: Path | str, contact_threshold: float | None = None) -> list[dict[str, Any]]:
     """One report per segment of the run in `path` (INTERFACE.md's keys, plus `bag`,
-    `segment`, `t_start`, `t_end` and `notes`)."""
+    `segment`, `t_start`, `t_end` and `notes`). `contact_threshold` (N): F_e,y above it is
+    contact; None takes `analysis.default_contact_threshold` of each segment's recorded
+    `noise.force` and `sensors.force_resolution`."""
     return [r for r, _ in analyze_segments(path, contact_threshold)]
 
 
-def analyze_segments(path: Path | str, contact_threshold: float = 0.0) -> list[tuple[dict[str, Any], Samples]]:
-    """(report, samples) per segment of the run in `path`."""
+def analyze_segments(path: Path | str, contact_threshold: float | None = None) -> list[tuple[dict[str, Any], Samples]]:
+    """(report, samples) per segment of the run in `path`; `contact_threshold` as in `analyze_bag`."""
     rec = read_recording(path)
     # `imcic run` and `imcic paper` put the bag in RUN/bag: the run's name is the folder's.
     name = rec.path.parent.name if rec.path.name == "bag" else rec.path.name
@@ -315,5 +372,7 @@ def analyze_segments(path: Path | str, contact_threshold: float = 0.0) -> list[t
             "group": "bag",
             "notes": list(rec.notes),
         }
-        reports.append((analyze(part, imp, meta, contact_threshold=contact_threshold), part))
+        threshold = contact_threshold_from(sim) if contact_threshold is None else contact_threshold
+        windows = task_windows_from(ctl, sim)
+        reports.append((analyze(part, imp, meta, contact_threshold=threshold, windows=windows), part))
     return reports

@@ -8,7 +8,10 @@ recorder that falls behind catches up instead of losing messages. Every `flush_p
 clock) the pending data goes to the operating system: a SIGKILL loses at most that much, and
 `imcic analyze` recovers the bag. SIGINT and SIGTERM close it cleanly (summary, footer,
 metadata.yaml). At exit it logs how many messages it wrote per topic (also stored in the
-bag's metadata as custom data `imcic.counts`).
+bag's metadata as custom data `imcic.counts`). A topic that nobody publishes (e.g.
+/imcic/markers, /imcic/ground_truth from an older simulator) is simply absent from the bag;
+one whose message package is not installed is skipped with a warning, unless the analysis
+needs it (RUN_TOPICS).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .errors import ParameterError
 from .parameters import ParamSpec, validate
-from .recording import TOPICS, BagWriter, qos_of
+from .recording import RUN_TOPICS, TOPICS, BagWriter, qos_of
 from .ros_adapter import declare, run_node, sim_time_overrides, to_python, usage
 
 __all__ = ["RECORDER_PARAMS", "RecorderNode", "main"]
@@ -73,18 +76,25 @@ class RecorderNode(Node):
         unknown = [t for t in values["topics"] if t not in TOPICS]
         if unknown:
             raise ParameterError(f"cannot record {unknown}: known topics are {', '.join(TOPICS)}")
-        self.bag = BagWriter(Path(values["output"]))
+        classes: dict[str, type] = {}
         for topic in values["topics"]:
-            msg_type = _message_class(TOPICS[topic])
+            try:
+                classes[topic] = _message_class(TOPICS[topic])
+            except ImportError as err:
+                if topic in RUN_TOPICS:
+                    raise ParameterError(f"cannot record {topic}: {TOPICS[topic]} is not installed ({err})") from err
+                self.get_logger().warning(f"not recording {topic}: {TOPICS[topic]} is not installed ({err})")
+        self.bag = BagWriter(Path(values["output"]))
+        for topic, msg_type in classes.items():
             self.create_subscription(msg_type, topic, functools.partial(self._on_message, topic), RECORD_QOS, raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_period = float(values["flush_period"])
         self._last_flush = time.monotonic()
         self.create_timer(self._flush_period, self._flush_idle, clock=steady)
         self._snapshots: dict[str, Any] = {}  # node → pending future / True when written
-        if "/parameter_events" in values["topics"]:
+        if "/parameter_events" in classes:
             self.create_timer(0.1, self._snapshot_parameters, clock=steady)
-        self.get_logger().info(f"recording {len(values['topics'])} topics to {self.bag.path}")
+        self.get_logger().info(f"recording {len(classes)} topics to {self.bag.path}")
 
     def _snapshot_parameters(self) -> None:
         """Record every parameter of the run's nodes as they are when the recorder finds them.

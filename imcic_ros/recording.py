@@ -21,7 +21,10 @@ from rosbags.typesys import Stores, get_typestore
 
 from .errors import ImcicError
 
-__all__ = ["RUN_TOPICS", "TOPICS", "BagWriter", "RecordingError", "qos_of", "typestore"]
+__all__ = ["GROUND_TRUTH_TOPIC", "RUN_TOPICS", "TOPICS", "BagWriter", "RecordingError", "qos_of", "typestore"]
+
+#: The simulator's truth before the sensor chain: position = q, velocity = q̇, effort = F_e [x, y].
+GROUND_TRUTH_TOPIC = "/imcic/ground_truth"
 
 #: topic → type: every topic of INTERFACE.md, plus the parameter events and the log.
 TOPICS: Mapping[str, str] = MappingProxyType(
@@ -32,11 +35,14 @@ TOPICS: Mapping[str, str] = MappingProxyType(
         "/clock": "rosgraph_msgs/msg/Clock",
         "/imcic/reference": "trajectory_msgs/msg/JointTrajectory",
         "/imcic/impedance_error": "geometry_msgs/msg/Vector3Stamped",
+        GROUND_TRUTH_TOPIC: "sensor_msgs/msg/JointState",
+        "/imcic/markers": "visualization_msgs/msg/MarkerArray",
         "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
         "/rosout": "rcl_interfaces/msg/Log",
     }
 )
-#: The topics a run cannot be analysed without.
+#: The topics a run cannot be analysed without. The others are recorded when published and
+#: used when present (GROUND_TRUTH_TOPIC gives sigma_true); a bag without them still analyses.
 RUN_TOPICS = ("/joint_states", "/ft_sensor/wrench", "/imcic/reference")
 
 

@@ -15,7 +15,7 @@ from rosgraph_msgs.msg import Clock
 from imcic_ros.analysis import analyze
 from imcic_ros.bag import BagError, analyze_bag, open_bag
 from imcic_ros.impedance import Impedance
-from imcic_ros.recording import TOPICS, typestore
+from imcic_ros.recording import GROUND_TRUTH_TOPIC, TOPICS, typestore
 from imcic_ros.simulation import simulate
 
 pytestmark = pytest.mark.ros
@@ -56,6 +56,7 @@ def test_recorded_run_reads_back_everywhere_and_its_analysis_equals_the_in_proce
         "/effort_controller/commands",
         "/imcic/reference",
         "/imcic/impedance_error",
+        GROUND_TRUTH_TOPIC,
     ):
         assert counts[topic] == 4501, (topic, counts[topic])
     assert counts["/parameter_events"] >= 2 and set(counts) <= set(TOPICS)
@@ -79,6 +80,12 @@ def test_recorded_run_reads_back_everywhere_and_its_analysis_equals_the_in_proce
     for phase in ("free", "impact"):
         assert report["sigma"][phase]["rms"] == pytest.approx(offline["sigma"][phase]["rms"], rel=1e-9)
     assert report["law"] == "imc_tde" and report["payload_mass"] == 0.0 and report["notes"] == []
+    # Ideal sensors by default: the measurement is the truth, so σ from either is the same
+    # (4.5 s: the rest and the slide are still to come).
+    assert report["contact_threshold_n"] == 0.0 and report["phases"]["slide"] == []
+    for phase in ("free", "impact", "contact"):
+        for stat in ("rms", "max"):
+            assert report["sigma_true"][phase][stat] == pytest.approx(report["sigma"][phase][stat], rel=1e-9)
 
 
 def test_bag_of_a_sigkilled_recorder_is_recovered_and_loses_at_most_one_second(
