@@ -4,7 +4,7 @@
 #   make venv    create .venv, install requirements-dev.txt and this package
 #   make test    run the test suite (pytest -q test)
 #   make lint    ruff + mypy on imcic_ros and sim_node
-#   make demo    reproduce the paper through the ROS 2 nodes into results/ (demo-offline: in-process)
+#   make demo    reproduce the paper into results/paper (ROS 2 nodes) and results/realistic (demo-offline: in-process)
 #   make bench   run the benchmarks (bench/run_all.py)
 #   make clean   remove .venv and build artefacts
 
@@ -58,13 +58,15 @@ lint: venv
 	$(VENV)/bin/ruff check imcic_ros sim_node test bench
 	$(VENV)/bin/mypy imcic_ros sim_node
 
-# The paper through the real nodes, one recorded bag per run (about 7 minutes); the same
-# results folder in-process and without ROS takes about 25 s: make demo-offline.
+# The paper profile through the real nodes, one recorded bag per run, into results/paper; the
+# realistic profile in-process (the lockstep test shows the two runners identical) into
+# results/realistic. Both profiles in-process and without ROS: make demo-offline.
 demo: venv
-	$(ROS_ENV) $(VENV)/bin/imcic paper --out results
+	$(ROS_ENV) $(VENV)/bin/imcic paper --profile paper --out results
+	$(ROS_ENV) $(VENV)/bin/imcic paper --profile realistic --offline --out results
 
 demo-offline: venv
-	$(ROS_ENV) $(VENV)/bin/imcic paper --offline --out results-offline
+	$(ROS_ENV) $(VENV)/bin/imcic paper --offline --profile all --out results-offline
 
 bench: venv
 	$(ROS_ENV) $(VPY) bench/run_all.py

@@ -14,13 +14,20 @@ imcic_sim:
     wall.damping: 0.0
     friction.coulomb: [2.0, 3.08]
     friction.viscous: [0.614, 0.614]
-    friction.smoothing_velocity: 0.01
-    integrator.substeps: 4
+    friction.model: stick_slip
+    friction.smoothing_velocity: 0.001
+    integrator.substeps: 0
     initial_position: [0.3, 0.25]
     command_timeout: 0.1
+    sensors.encoder_resolution: 0
+    sensors.velocity: ideal
+    sensors.velocity_cutoff: 100.0
     noise.position: 0.0
     noise.velocity: 0.0
     noise.force: 0.0
+    sensors.force_resolution: 0.0
+    sensors.delay_steps: 0
+    actuator.delay_steps: 0
     noise.seed: 0
     wait_for_subscribers: 1
     stats_file: ''
@@ -31,11 +38,11 @@ imcic_controller:
     impedance.mass: [20.0, 20.0]
     impedance.damping: [900.0, 900.0]
     impedance.stiffness: [400.0, 400.0]
-    pb_ic.kp: [90000.0, 90000.0]
-    pb_ic.kv: [900.0, 900.0]
-    im_ic.kp: [10000.0, 10000.0]
-    im_ic.kv: [300.0, 300.0]
-    tde.mbar: [2.35, 2.35]
+    pb_ic.kp: [360000.0, 360000.0]
+    pb_ic.kv: [1800.0, 1800.0]
+    im_ic.kp: [30000.0, 30000.0]
+    im_ic.kv: [1000.0, 1000.0]
+    tde.mbar: [2.485, 2.485]
     tde.lpf_cutoff: 0.0
     model.link_masses: [10.05, 6.14]
     model.link_lengths: [0.35, 0.294]

@@ -1,13 +1,17 @@
-"""SCENARIO.md's experiments 1 and 2, their reports and the results folder.
+"""SCENARIO.md's experiments 1 and 2 under a named profile, their reports and the results folder.
 
 Experiment 1 (Section IV-B): the four laws under the controller's 10 % mass error, without
-and with the 6 kg payload (carried from t = 0, unknown to the controller). Experiment 2
-(Section IV-C): the proposed law under four impedance sets, no payload (*assumed*: the paper
-does not say whether Fig. 10 carries the payload).
+and with the 6 kg payload (carried from t = 0, unknown to the controller), plus PB-IC at the
+paper's gains (ωn = 100 rad/s, ζ = 1: the gains whose free-space deviation is the paper's
+0.6 mm, labelled as such). Experiment 2 (Section IV-C): the proposed law under four impedance
+sets, no payload (*assumed*: the paper does not say whether Fig. 10 carries the payload).
+Every run is made under one profile (imcic_ros/profiles.py: `paper` or `realistic`), whose
+name each report carries.
 
-The results folder holds `paper.json` ({"runs": [...]}, INTERFACE.md's keys), `paper.md`
-(the tables beside the paper's figures) and `fig7_paths.png` … `fig10_impedance_sets.png`.
-The same writer serves the offline runs and, later, the runs recorded through ROS.
+The results folder of a profile holds `paper.json` ({"runs": [...]}, INTERFACE.md's keys),
+`paper.md` (the tables beside the paper's figures) and `fig7_paths.png` …
+`fig10_impedance_sets.png`. The same writer serves the offline runs and the runs recorded
+through ROS.
 """
 
 from __future__ import annotations
@@ -21,8 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from .analysis import Samples, analyze
+from .analysis import Samples, analyze, contact_threshold_from, task_windows_from
 from .errors import ImcicError
+from .profiles import profile as get_profile
 
 __all__ = ["PAPER_FIGURES", "Experiment", "experiments", "run_offline", "run_ros", "write_results"]
 
@@ -34,6 +39,9 @@ PAPER_FIGURES: dict[str, Any] = {
 }
 
 LAW_TITLES = {"db_ic": "DB-IC", "pb_ic": "PB-IC", "im_ic": "IM-IC", "imc_tde": "Proposed (IMC+TDE)"}
+#: PB-IC at the inner-loop gains whose free-space deviation is the paper's Table 1 0.6 mm.
+PB_IC_PAPER_GAINS = {"pb_ic.kp": [1e4, 1e4], "pb_ic.kv": [200.0, 200.0]}
+PB_IC_PAPER_LABEL = "PB-IC, paper gains (ωn = 100 rad/s: the paper's 0.6 mm)"
 
 IMPEDANCE_SETS: dict[str, tuple[float, float]] = {
     # name: (Bd N·s/m, Kd N/m), Md = 20 kg; (b) is *assumed* (cut from the paper's text).
@@ -46,13 +54,20 @@ IMPEDANCE_SETS: dict[str, tuple[float, float]] = {
 
 @dataclass(frozen=True)
 class Experiment:
-    """One run: a name, its group ("laws" or "impedance") and the parameter overrides."""
+    """One run: a name, its group ("laws" or "impedance"), the profile it runs under and the
+    parameter overrides on top of the profile's."""
 
     name: str
     group: str
     controller: dict[str, Any]
     sim: dict[str, Any] = field(default_factory=dict)
     label: str = ""
+    profile: str = "paper"
+
+    def values(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """(controller, simulator) overrides: the profile's, then the experiment's."""
+        p = get_profile(self.profile)
+        return {**p.controller, **self.controller}, {**p.sim, **self.sim}
 
     @property
     def law(self) -> str:
@@ -63,33 +78,33 @@ class Experiment:
         return float(self.sim.get("payload_mass", 0.0))
 
 
-def experiments(laws: Sequence[str] = ("db_ic", "pb_ic", "im_ic", "imc_tde")) -> list[Experiment]:
-    """Experiments 1 and 2 of SCENARIO.md (12 runs with all four laws), plus PB-IC at the
-    paper-like inner-loop bandwidth with and without the payload (2 runs)."""
+def experiments(
+    laws: Sequence[str] = ("db_ic", "pb_ic", "im_ic", "imc_tde"), profile: str = "paper"
+) -> list[Experiment]:
+    """Experiments 1 and 2 of SCENARIO.md under `profile` (12 runs with all four laws), plus
+    PB-IC at the paper's gains with and without the payload (2 runs)."""
+    get_profile(profile)
     out = []
     for payload in (0.0, 6.0):
+        sim = {"payload_mass": payload}
         for law in laws:
-            out.append(Experiment(f"{law}_payload{payload:g}", "laws", {"law": law}, {"payload_mass": payload}))
+            out.append(Experiment(f"{law}_payload{payload:g}", "laws", {"law": law}, sim, profile=profile))
         if "pb_ic" in laws:
-            # Beyond the paper: PB-IC with the inner-loop bandwidth whose free-space deviation
-            # matches the paper's Table 1 (0.6 mm): ωn = 100 rad/s, ζ = 1, instead of the tuned 300.
-            ctl = {"law": "pb_ic", "pb_ic.kp": [1e4, 1e4], "pb_ic.kv": [200.0, 200.0]}
-            out.append(
-                Experiment(
-                    f"pb_ic_wn100_payload{payload:g}", "laws", ctl, {"payload_mass": payload}, "PB-IC, ωn = 100 rad/s"
-                )
-            )
+            ctl = {"law": "pb_ic", **PB_IC_PAPER_GAINS}
+            name = f"pb_ic_wn100_payload{payload:g}"
+            out.append(Experiment(name, "laws", ctl, sim, PB_IC_PAPER_LABEL, profile=profile))
     if "imc_tde" in laws:
         for key, (bd, kd) in IMPEDANCE_SETS.items():
             ctl = {"law": "imc_tde", "impedance.damping": [bd, bd], "impedance.stiffness": [kd, kd]}
-            out.append(Experiment(f"imc_tde_impedance_{key}", "impedance", ctl))
+            out.append(Experiment(f"imc_tde_impedance_{key}", "impedance", ctl, profile=profile))
     return out
 
 
 def _run_one(exp: Experiment) -> tuple[dict[str, Any], Samples]:
     from .simulation import simulate
 
-    run = simulate(exp.controller, exp.sim)
+    ctl, sim = exp.values()
+    run = simulate(ctl, sim)
     imp = run.controller.settings.law_config.impedance
     meta = {
         "name": exp.name,
@@ -97,8 +112,10 @@ def _run_one(exp: Experiment) -> tuple[dict[str, Any], Samples]:
         "law": exp.law,
         "payload_mass": exp.payload_mass,
         "label": exp.label or LAW_TITLES.get(exp.law, exp.law),
+        "profile": exp.profile,
     }
-    report = analyze(run.samples, imp, meta)
+    windows = task_windows_from(run.controller.values, run.sim_values)
+    report = analyze(run.samples, imp, meta, contact_threshold_from(run.sim_values), windows)
     report["saturated_steps"] = run.controller.saturated_steps
     return report, run.samples
 
@@ -133,13 +150,14 @@ def run_ros(
 
     out = []
     for i, e in enumerate(exps):
-        result = run_experiment(out_dir / "bags" / e.name, controller=e.controller, sim=e.sim, progress=False)
+        ctl, sim = e.values()
+        result = run_experiment(out_dir / "bags" / e.name, controller=ctl, sim=sim, progress=False)
         if result.bag is None:
             raise ImcicError(f"the run {e.name} left no bag: see {result.log_dir}")
         (report, samples), *rest = analyze_segments(result.bag)
         if rest:
             raise ImcicError(f"the run {e.name} changed parameters while it ran: {len(rest) + 1} segments")
-        report.update(name=e.name, group=e.group, label=e.label or LAW_TITLES.get(e.law, e.law))
+        report.update(name=e.name, group=e.group, label=e.label or LAW_TITLES.get(e.law, e.law), profile=e.profile)
         out.append((report, samples))
         if progress:
             progress(i + 1, len(exps))
@@ -156,18 +174,33 @@ def _fmt(v: Any, digits: int = 3) -> str:
     return f"{v:.{digits}g}" if abs(v) < 1e4 else f"{v:.3e}"
 
 
+def _sigma_cells(r: dict[str, Any], phases: Sequence[str], key: str = "sigma") -> list[str]:
+    table = r.get(key) or {}
+    return [_fmt((table.get(p) or {}).get("rms")) for p in phases]
+
+
 def markdown(reports: Sequence[dict[str, Any]]) -> str:
-    """The results as Markdown: Table 1, Fig. 8, contact, σ per phase, and the paper's figures."""
-    lines = ["# Paper reproduction (SCENARIO.md experiments 1 and 2)", ""]
+    """The results as Markdown: Table 1, Fig. 8, contact, σ per phase, and the paper's figures.
+    Under a profile with real sensors σ is also given from the true state (σ_true)."""
+    profiles = sorted({str(r.get("profile", "paper")) for r in reports})
+    truth = any(r.get("profile", "paper") != "paper" and r.get("sigma_true") for r in reports)
+    lines = [f"# Paper reproduction (SCENARIO.md experiments 1 and 2), profile: {', '.join(profiles)}", ""]
     laws = [r for r in reports if r.get("group") == "laws"]
+    phases = ("free", "impact", "contact", "rest", "slide")
+    true_phases = ("contact", "rest", "slide")
     if laws:
+        head = (
+            "| law | payload kg | max free deviation mm (paper) | impact force N (paper, payload) | "
+            "first contact s | contact lost in the slide s | "
+            + " | ".join(f"σ {p} RMS x / y N" for p in phases)
+            + ("".join(f" | σ_true {p} RMS x / y N" for p in true_phases) if truth else "")
+            + " | saturated steps |"
+        )
         lines += [
             "## Experiment 1: four laws, 10 % model error",
             "",
-            "| law | payload kg | max free deviation mm (paper) | impact force N (paper, payload) | "
-            "first contact s | contact lost 6–15 s | σ free RMS x / y N | σ impact RMS x / y N | "
-            "σ contact RMS x / y N | σ contact max x / y N |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+            head,
+            "|" + " --- |" * (head.count("|") - 1),
         ]
         for r in laws:
             law = r["law"]
@@ -175,13 +208,18 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
                 PAPER_FIGURES["max_free_deviation_mm"].get(law) if r["name"].startswith(law + "_payload") else None
             )
             paper_imp = PAPER_FIGURES["impact_force_n_payload"].get(law) if r["payload_mass"] > 0 else None
-            s = r["sigma"]
-            lines.append(
-                f"| {r.get('label', law)} | {r['payload_mass']:g} | {_fmt(r['max_free_deviation_mm'])} "
-                f"({_fmt(paper_dev)}) | {_fmt(r['impact_force_n'])} ({_fmt(paper_imp)}) | "
-                f"{_fmt(r['first_contact_s'])} | {_fmt(r['contact_lost_s'])} s | {_fmt(s['free']['rms'])} | "
-                f"{_fmt(s['impact']['rms'])} | {_fmt(s['contact']['rms'])} | {_fmt(s['contact']['max'])} |"
-            )
+            cells = [
+                r.get("label", law),
+                f"{r['payload_mass']:g}",
+                f"{_fmt(r['max_free_deviation_mm'])} ({_fmt(paper_dev)})",
+                f"{_fmt(r['impact_force_n'])} ({_fmt(paper_imp)})",
+                _fmt(r["first_contact_s"]),
+                _fmt(r["contact_lost_s"]),
+                *_sigma_cells(r, phases),
+                *(_sigma_cells(r, true_phases, "sigma_true") if truth else []),
+                str(r.get("saturated_steps", "–")),
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
         lines += [
             "",
             "Paper (its own trajectory, so compare order and ratios): max free deviation DB-IC 56.04 mm, "
@@ -191,22 +229,39 @@ def markdown(reports: Sequence[dict[str, Any]]) -> str:
         ]
     imp = [r for r in reports if r.get("group") == "impedance"]
     if imp:
+        head = (
+            "| set | Bd N·s/m | Kd N/m | max free deviation mm | impact force N | contact lost in the slide s | "
+            + " | ".join(f"σ {p} RMS x / y N" for p in phases)
+            + ("".join(f" | σ_true {p} RMS x / y N" for p in true_phases) if truth else "")
+            + " |"
+        )
         lines += [
             "## Experiment 2: the proposed law under four impedance sets (Md = 20 kg)",
             "",
-            "| set | Bd N·s/m | Kd N/m | max free deviation mm | impact force N | contact lost 6–15 s | "
-            "σ free RMS x / y N | σ impact RMS x / y N | σ contact RMS x / y N |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+            head,
+            "|" + " --- |" * (head.count("|") - 1),
         ]
         for r in imp:
-            s = r["sigma"]
-            lines.append(
-                f"| {r['name'][-1]} | {r['impedance']['damping'][0]:g} | {r['impedance']['stiffness'][0]:g} | "
-                f"{_fmt(r['max_free_deviation_mm'])} | {_fmt(r['impact_force_n'])} | {_fmt(r['contact_lost_s'])} s | "
-                f"{_fmt(s['free']['rms'])} | {_fmt(s['impact']['rms'])} | {_fmt(s['contact']['rms'])} |"
-            )
+            cells = [
+                r["name"][-1],
+                f"{r['impedance']['damping'][0]:g}",
+                f"{r['impedance']['stiffness'][0]:g}",
+                _fmt(r["max_free_deviation_mm"]),
+                _fmt(r["impact_force_n"]),
+                _fmt(r["contact_lost_s"]),
+                *_sigma_cells(r, phases),
+                *(_sigma_cells(r, true_phases, "sigma_true") if truth else []),
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
+
+
+def write_json(path: Path, reports: Sequence[dict[str, Any]]) -> Path:
+    """{"runs": [...], "paper": PAPER_FIGURES} into `path`."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"runs": list(reports), "paper": PAPER_FIGURES}, indent=2, default=_json_default) + "\n")
+    return path
 
 
 def write_results(
@@ -216,11 +271,8 @@ def write_results(
     out_dir.mkdir(parents=True, exist_ok=True)
     reports = [r for r, _ in results]
     written: dict[str, Path] = {}
-    doc = {"runs": reports, "paper": PAPER_FIGURES}
     for path in {out_dir / "paper.json", *([json_path] if json_path else [])}:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(doc, indent=2, default=_json_default) + "\n")
-        written[str(path)] = path
+        written[str(path)] = write_json(path, reports)
     md = out_dir / "paper.md"
     md.write_text(markdown(reports))
     written["paper.md"] = md

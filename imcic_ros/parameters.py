@@ -111,27 +111,27 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
     _a("impedance.stiffness", (400.0, 400.0), "N/m", "desired stiffness Kd, diagonal [x, y]", 0.0, 1e7),
     _a(
         "pb_ic.kp",
-        (90000.0, 90000.0),
+        (360000.0, 360000.0),
         "1/s^2",
         "PB-IC inner-loop stiffness Kp of (10), tuned (imcic tune)",
         0.0,
         1e8,
         True,
     ),
-    _a("pb_ic.kv", (900.0, 900.0), "1/s", "PB-IC inner-loop damping Kv of (10), tuned (imcic tune)", 0.0, 1e5, True),
+    _a("pb_ic.kv", (1800.0, 1800.0), "1/s", "PB-IC inner-loop damping Kv of (10), tuned (imcic tune)", 0.0, 1e5, True),
     _a(
         "im_ic.kp",
-        (10000.0, 10000.0),
+        (30000.0, 30000.0),
         "1/s^2",
         "IM-IC inner-loop stiffness Kp of (10), tuned (imcic tune)",
         0.0,
         1e8,
         True,
     ),
-    _a("im_ic.kv", (300.0, 300.0), "1/s", "IM-IC inner-loop damping Kv of (10), tuned (imcic tune)", 0.0, 1e5, True),
+    _a("im_ic.kv", (1000.0, 1000.0), "1/s", "IM-IC inner-loop damping Kv of (10), tuned (imcic tune)", 0.0, 1e5, True),
     _a(
         "tde.mbar",
-        (2.35, 2.35),
+        (2.485, 2.485),
         "kg",
         "TDE gain M-bar_x of (33), diagonal [x, y], tuned (imcic tune); "
         "must stay below the stability limit (4/3 of the smallest operational inertia)",
@@ -217,10 +217,39 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     _d("wall.y", 0.45, "m", "the wall is the line y = wall.y (assumed)", -10.0, 10.0),
     _d("wall.stiffness", 1.5e5, "N/m", "wall stiffness Ke", 0.0, 1e9),
     _d("wall.damping", 0.0, "N*s/m", "wall damping (0 in the paper)", 0.0, 1e7),
-    _a("friction.coulomb", (2.0, 3.08), "N*m", "Coulomb friction c per joint", 0.0, 1e3),
+    _a("friction.coulomb", (2.0, 3.08), "N*m", "Coulomb friction c per joint (also the stiction limit)", 0.0, 1e3),
     _a("friction.viscous", (0.614, 0.614), "N*m*s/rad", "viscous friction b per joint", 0.0, 1e3),
-    _d("friction.smoothing_velocity", 0.01, "rad/s", "Coulomb friction is c*tanh(qdot/v_s) (assumed)", 0.0, 10.0, True),
-    ParamSpec("integrator.substeps", "integer", 4, "-", "RK4 steps per control period", 1, 1000),
+    ParamSpec(
+        "friction.model",
+        "string",
+        "stick_slip",
+        "-",
+        "stick_slip: Coulomb friction with stiction, event-located (a joint at rest stays at rest "
+        "until the torque on it exceeds c); tanh: smoothed as c*tanh(qdot/v_s)",
+        choices=("stick_slip", "tanh"),
+        read_only=True,
+    ),
+    _d(
+        "friction.smoothing_velocity",
+        1e-3,
+        "rad/s",
+        "v_s of friction.model tanh (results converge only for v_s <= 1e-3)",
+        0.0,
+        10.0,
+        True,
+        read_only=True,
+    ),
+    ParamSpec(
+        "integrator.substeps",
+        "integer",
+        0,
+        "-",
+        "RK4 steps per control period; 0 = chosen from the stiffest time constant; "
+        "a number outside RK4's stability region is refused",
+        0,
+        100_000,
+        read_only=True,
+    ),
     _a(
         "initial_position", (0.30, 0.25), "m", "tip position at rest at t = 0 (inverse kinematics, q2 > 0)", -10.0, 10.0
     ),
@@ -233,10 +262,77 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         100.0,
         True,
     ),
-    _d("noise.position", 0.0, "rad", "std of the joint-angle noise", 0.0, 1.0),
-    _d("noise.velocity", 0.0, "rad/s", "std of the joint-velocity noise", 0.0, 100.0),
-    _d("noise.force", 0.0, "N", "std of the force-sensor noise", 0.0, 1e4),
-    ParamSpec("noise.seed", "integer", 0, "-", "seed of the noise generator", 0, 2**31 - 1),
+    ParamSpec(
+        "sensors.encoder_resolution",
+        "integer",
+        0,
+        "counts/rev",
+        "joint encoders: counts per revolution, angles reported as floor(q/step)*step; 0 = ideal",
+        0,
+        2**40,
+        read_only=True,
+    ),
+    ParamSpec(
+        "sensors.velocity",
+        "string",
+        "ideal",
+        "-",
+        "joint velocity: ideal (true, plus noise.velocity), difference (of the reported angles over L), "
+        "filtered (that difference through a first-order low-pass at sensors.velocity_cutoff)",
+        choices=("ideal", "difference", "filtered"),
+        read_only=True,
+    ),
+    _d(
+        "sensors.velocity_cutoff",
+        100.0,
+        "Hz",
+        "cut-off of the velocity low-pass (sensors.velocity = filtered)",
+        0.0,
+        1e5,
+        True,
+        read_only=True,
+    ),
+    _d("noise.position", 0.0, "rad", "std of the joint-angle noise (before the encoder)", 0.0, 1.0, read_only=True),
+    _d(
+        "noise.velocity",
+        0.0,
+        "rad/s",
+        "std of the joint-velocity noise (sensors.velocity = ideal only)",
+        0.0,
+        100.0,
+        read_only=True,
+    ),
+    _d("noise.force", 0.0, "N", "std of the force-sensor noise, each axis", 0.0, 1e4, read_only=True),
+    _d(
+        "sensors.force_resolution",
+        0.0,
+        "N",
+        "force-sensor resolution: F_e reported rounded to this step; 0 = ideal",
+        0.0,
+        1e3,
+        read_only=True,
+    ),
+    ParamSpec(
+        "sensors.delay_steps",
+        "integer",
+        0,
+        "periods",
+        "measurements are published this many periods after they were taken (stamped when published)",
+        0,
+        1000,
+        read_only=True,
+    ),
+    ParamSpec(
+        "actuator.delay_steps",
+        "integer",
+        0,
+        "periods",
+        "commands are applied this many periods after the state they answer",
+        0,
+        1000,
+        read_only=True,
+    ),
+    ParamSpec("noise.seed", "integer", 0, "-", "seed of the noise generator", 0, 2**31 - 1, read_only=True),
     ParamSpec(
         "wait_for_subscribers",
         "integer",
@@ -291,8 +387,10 @@ def validate(spec: ParamSpec, value: Any) -> Any:
             raise spec.choice_error(f"{spec.name} = {value!r} is not allowed: {spec.range_text()}")
         return value
     if spec.kind == "string_array":
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__") or not all(
-            isinstance(v, str) for v in value
+        if (
+            isinstance(value, (str, bytes))
+            or not hasattr(value, "__iter__")
+            or not all(isinstance(v, str) for v in value)
         ):
             raise ParameterError(f"{spec.name} must be a list of strings, got {value!r}")
         return list(value)

@@ -1,111 +1,219 @@
 """The documented, repeatable gain tuning: the paper tuned "each control to minimise σ under
 10 % model error" (Section IV-A) without saying how; this is how this project does it.
 
-Procedure (deterministic, noise-free, no payload, the controller's 10 % mass error, the
-scenario's task; `imcic tune` runs it):
-- objective J = √(mean over the run of σx² + σy²), N, from the same analysis as every report;
-  a run that saturates the torque or leaves the stable range scores +inf;
-- PB-IC: Kp = ωn², Kv = 2ζωn on the grid ωn ∈ {50 … 300} rad/s, ζ ∈ {0.7, 1, 1.5}. ωn stops
-  at 300 rad/s, ωs/20 for the 1 kHz loop (a common sampled-data bound; beyond it the
-  inner loop is no longer a continuous-time design);
-- IM-IC: Kp ∈ {1, 100, 1000, 10⁴, 3·10⁴} 1/s², Kv ∈ {1, 10, 100, 300} 1/s (Kp·L must stay below
-  about Bd/Md = 45 1/s, see im_ic.py);
-- proposed: M̄x ∈ {0.3, 0.4, … 0.9} × the upper end of the stable range that the controller
-  checks (2.62 kg with the scenario's model), keeping a 10 % margin to the boundary; λ = 0. The
-  low-pass filter only lowers the effective M̄x without noise (eq. (43)), so λ is a noise
-  parameter, swept in the noise study, not here.
-The winners are the defaults in `parameters.py`; `imcic tune` prints the whole table, so a
-change of scenario can be re-tuned the same way.
+Procedure (deterministic; `imcic tune --profile NAME` runs it): each law is tuned under the
+profile it will run in (imcic_ros/profiles.py: sensors, noise, quantisation, delay), no
+payload, the controller's 10 % mass error, the scenario's task.
+- objective J = √(mean over the run of σx² + σy²), N, with σ from the TRUE state of the arm
+  (`/imcic/ground_truth`; the measured σ of a noisy profile is mostly the noise of the
+  differentiated velocity, which no gain can lower); a run that saturates the torque or
+  faults scores +inf, as does a set the controller refuses;
+- PB-IC: Kp = ωn², Kv = 2ζωn on ωn ∈ {30 … 1600} rad/s, ζ ∈ {0.5, 0.7, 1, 1.5}. The grid reaches
+  past what the loop can take at 1 kHz (a sampled PD loop on a double integrator diverges at
+  Kv·L = 2, i.e. ωn ≈ 1000 rad/s at ζ = 1, a little later through the 10 % light model), so
+  what stops ωn is the loop itself: the sampling in `paper`, the period of delay and the
+  quantisation noise amplified by Kv in `realistic`;
+- IM-IC: Kp ∈ {1 … 10⁵} 1/s², Kv ∈ {1 … 1000} 1/s. In this project's reading of IM-IC
+  (laws/im_ic.py) ẋ_r − ẋ = a_r·L, so Kv·L > 1 would command more than the impedance model's
+  own acceleration: the inner loop would no longer track the model but amplify it (J keeps
+  falling up to Kv = 3·10⁴ in `paper`, where IM-IC stops resembling the paper's IM-IC). Kv is
+  therefore bounded by the reading, Kv·L ≤ 1, and the README says so;
+- proposed: the effective TDE gain g·M̄x ∈ {0.25, 0.3, … 0.95, 1.05, 1.1} × the upper end of
+  the stable range that the controller checks (2.62 kg with the scenario's model; M̄x = that / g;
+  the last two the controller refuses), and the low-pass λ ∈ {0 (off), 3000, 1000, 300} rad/s
+  of (41)–(43).
+A gain must also survive a better model and less friction: each candidate, best first, is run
+again with the controller's model exact and the joints frictionless (8 s: approach, impact,
+contact) and is rejected if it then saturates, faults or its J grows tenfold: a sampled loop
+tuned onto its stability edge through the 10 % model error and the friction's damping
+(PB-IC at Kv·L = 2 is stable only because the light model lowers the loop gain) is no design.
+The winner of each law is the first robust candidate of least J (of those within 0.1 % of it,
+the first in grid order: lower gains and no filter first); `imcic tune` prints the whole
+table and the rejected candidates, and says whether the winner lies on the edge of its grid
+(then the grid, not the loop, bounded it). The winners are the profile's gains (`profiles.py`; for
+`paper` the parameter defaults).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from .analysis import analyze, contact_threshold_from
+from .controller import ImpedanceController
 from .errors import ImcicError
+from .laws import ImcTde
+from .parameters import CONTROLLER_NODE, SIM_NODE
+from .profiles import profile as get_profile
+from .simulation import simulate
 
-__all__ = ["Candidate", "candidates", "score", "tune"]
+__all__ = ["PB_IC_OMEGAS", "Candidate", "TuningResult", "candidates", "score", "tune"]
+
+PB_IC_OMEGAS = (30.0, 50.0, 70.0, 100.0, 150.0, 200.0, 300.0, 400.0, 600.0, 800.0, 1000.0, 1300.0, 1600.0)
+PB_IC_ZETAS = (0.5, 0.7, 1.0, 1.5)
+IM_IC_KP = (1.0, 100.0, 1000.0, 1e4, 3e4, 1e5)
+IM_IC_KV = (1.0, 10.0, 100.0, 300.0, 1000.0)
+#: × the top of the stable range: 0.25 … 0.95, then 1.05 and 1.1, which the controller refuses
+#: (J = +inf): the grid reaches past the stability limit so that the limit, not the grid,
+#: bounds the optimum; 1.0 itself is left out, a gain on the limit has no margin at all.
+TDE_FRACTIONS = (*(round(0.25 + 0.05 * i, 2) for i in range(15)), 1.05, 1.1)
+TDE_CUTOFFS = (0.0, 3000.0, 1000.0, 300.0)
+TIE = 1e-3  # J within 0.1 % of the least: a tie, decided by the grid order
 
 
 @dataclass(frozen=True)
 class Candidate:
-    """One set of gains for one law (controller parameter overrides)."""
+    """One set of gains for one law (controller parameter overrides) and its grid position."""
 
     law: str
     params: Mapping[str, Any]
+    grid: tuple[int, ...] = ()  # index along each grid axis
+    shape: tuple[int, ...] = ()  # size of each grid axis
 
     def label(self) -> str:
         return ", ".join(f"{k}={v[0] if isinstance(v, list) else v:g}" for k, v in self.params.items())
 
+    def on_edge(self) -> bool:
+        """Does this candidate sit at the end of one of its grid axes?"""
+        return any(i in (0, n - 1) and n > 1 for i, n in zip(self.grid, self.shape))
 
-def candidates(laws: Iterable[str] = ("pb_ic", "im_ic", "imc_tde")) -> list[Candidate]:
+
+def candidates(laws: Iterable[str] = ("pb_ic", "im_ic", "imc_tde"), profile: str = "paper") -> list[Candidate]:
     """The grid of the procedure above, per law."""
     out: list[Candidate] = []
     for law in laws:
         if law == "pb_ic":
-            for wn, zeta in itertools.product((50.0, 100.0, 150.0, 200.0, 250.0, 300.0), (0.7, 1.0, 1.5)):
-                out.append(Candidate(law, {"pb_ic.kp": [wn * wn] * 2, "pb_ic.kv": [2 * zeta * wn] * 2}))
+            shape = (len(PB_IC_OMEGAS), len(PB_IC_ZETAS))
+            for (i, wn), (j, zeta) in itertools.product(enumerate(PB_IC_OMEGAS), enumerate(PB_IC_ZETAS)):
+                params = {"pb_ic.kp": [wn * wn] * 2, "pb_ic.kv": [2 * zeta * wn] * 2}
+                out.append(Candidate(law, params, (i, j), shape))
         elif law == "im_ic":
-            for kp, kv in itertools.product((1.0, 100.0, 1000.0, 10000.0, 30000.0), (1.0, 10.0, 100.0, 300.0)):
-                out.append(Candidate(law, {"im_ic.kp": [kp] * 2, "im_ic.kv": [kv] * 2}))
+            shape = (len(IM_IC_KP), len(IM_IC_KV))
+            for (i, kp), (j, kv) in itertools.product(enumerate(IM_IC_KP), enumerate(IM_IC_KV)):
+                out.append(Candidate(law, {"im_ic.kp": [kp] * 2, "im_ic.kv": [kv] * 2}, (i, j), shape))
         elif law == "imc_tde":
-            from .controller import ImpedanceController
-            from .laws import ImcTde
-
-            limit = ImcTde.stable_range(ImpedanceController({"law": "pb_ic"}).settings.law_config)[1]
-            for frac in (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9):
-                out.append(Candidate(law, {"tde.mbar": [round(frac * limit, 2)] * 2, "tde.lpf_cutoff": 0.0}))
+            values = get_profile(profile).values(CONTROLLER_NODE)
+            config = ImpedanceController({**values, "law": "pb_ic"}).settings.law_config
+            limit = ImcTde.stable_range(config)[1]
+            for (i, frac), lam in itertools.product(enumerate(TDE_FRACTIONS), TDE_CUTOFFS):
+                g = 1.0 if lam == 0.0 else lam * config.period / (1.0 + lam * config.period)
+                mbar = round(frac * limit / g, 3)
+                tde: dict[str, Any] = {"tde.mbar": [mbar] * 2, "tde.lpf_cutoff": lam}
+                # λ is a choice among filters, not an ordered range to extend: only M̄x has edges.
+                out.append(Candidate(law, tde, (i,), (len(TDE_FRACTIONS),)))
         else:
             raise ImcicError(f"no tuning grid for law {law!r} (DB-IC has no gains of its own)")
     return out
 
 
-def score(candidate: Candidate, sim_values: Mapping[str, Any] | None = None) -> tuple[float, dict[str, Any]]:
-    """(J, report) of one candidate; J = +inf for a saturated, unstable or rejected set."""
-    from .analysis import analyze
-    from .simulation import simulate
-
+def score(candidate: Candidate, profile: str = "paper") -> tuple[float, dict[str, Any]]:
+    """(J, report) of one candidate under `profile`; J = +inf for a saturated, faulted or
+    refused set."""
+    prof = get_profile(profile)
     try:
-        run = simulate({"law": candidate.law, **candidate.params}, sim_values or {})
+        run = simulate({**prof.controller, "law": candidate.law, **candidate.params}, dict(prof.sim))
     except ImcicError as err:
         return math.inf, {"error": str(err)}
     imp = run.controller.settings.law_config.impedance
-    sigma = run.samples.sigma(imp)
-    report = analyze(run.samples, imp)
-    j = float(np.sqrt(np.mean(np.sum(sigma**2, axis=1))))
+    sigma = run.samples.sigma_true(imp) if run.samples.has_truth else run.samples.sigma(imp)
+    report = analyze(run.samples, imp, contact_threshold=contact_threshold_from(run.sim_values))
+    j = float(np.sqrt(np.nanmean(np.sum(sigma**2, axis=1))))
     if run.controller.saturated_steps or run.controller.faults or not math.isfinite(j):
         j = math.inf
     report["saturated_steps"] = run.controller.saturated_steps
     return j, report
 
 
-def _score_star(args: tuple[Candidate, Mapping[str, Any] | None]) -> tuple[float, dict[str, Any]]:
+def _score_star(args: tuple[Candidate, str]) -> tuple[float, dict[str, Any]]:
     return score(*args)
+
+
+ROBUST_DURATION_S = 8.0
+
+
+def robust(candidate: Candidate, j: float, profile: str = "paper") -> bool:
+    """Does `candidate` (J = j under the scenario's model error) also work with an exact model
+    and frictionless joints?"""
+    prof = get_profile(profile)
+    sim = prof.values(SIM_NODE)
+    exact = {"model.link_masses": list(sim["arm.link_masses"]), "model.link_lengths": list(sim["arm.link_lengths"])}
+    try:
+        ctl = {**prof.controller, "law": candidate.law, **candidate.params, **exact}
+        frictionless = {"friction.coulomb": [0.0, 0.0], "friction.viscous": [0.0, 0.0]}
+        run = simulate(ctl, {**prof.sim, **frictionless}, ROBUST_DURATION_S)
+    except ImcicError:
+        return False
+    imp = run.controller.settings.law_config.impedance
+    sigma = run.samples.sigma_true(imp)
+    j_exact = float(np.sqrt(np.nanmean(np.sum(sigma**2, axis=1))))
+    return not run.controller.saturated_steps and not run.controller.faults and j_exact < 10.0 * j + 1.0
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """The scored grid of one law, best first."""
+
+    law: str
+    rows: Sequence[tuple[Candidate, float]]
+
+    order: Sequence[Candidate] = ()  # the grid order, for ties
+    rejected: Sequence[Candidate] = ()  # not robust to an exact model (see `robust`)
+
+    @property
+    def best(self) -> tuple[Candidate, float] | None:
+        """The winner, or None when no candidate is stable and robust."""
+        rows = [(c, j) for c, j in self.rows if math.isfinite(j) and all(c is not r for r in self.rejected)]
+        if not rows:
+            return None
+        j_min = rows[0][1]
+        ties = [(c, j) for c, j in rows if j <= j_min * (1.0 + TIE)]
+        rank = {id(c): i for i, c in enumerate(self.order)}
+        return min(ties, key=lambda r: rank.get(id(r[0]), 0))
+
+    def verdict(self) -> str:
+        """Where the optimum lies: inside the grid, on its edge, or nowhere."""
+        if self.best is None:
+            return "no stable candidate: every set of the grid saturates, faults or is refused"
+        cand, _ = self.best
+        if cand.on_edge():
+            return "on the edge of the grid: the grid, not the loop, bounded this optimum"
+        failed = sum(1 for _, j in self.rows if not math.isfinite(j))
+        return (
+            f"inside the grid: the loop, not the grid, bounded this optimum "
+            f"({failed} of {len(self.rows)} candidates saturate, fault or are refused as unstable)"
+        )
 
 
 def tune(
     laws: Iterable[str] = ("pb_ic", "im_ic", "imc_tde"),
+    profile: str = "paper",
     jobs: int = 2,
     progress: Callable[[int, int], None] | None = None,
-) -> dict[str, list[tuple[Candidate, float]]]:
-    """law → [(candidate, J)], best first."""
-    grid = candidates(laws)
+) -> dict[str, TuningResult]:
+    """law → its scored grid under `profile`."""
+    get_profile(profile)  # an unknown name fails before any run
+    grid = candidates(laws, profile)
     results: list[tuple[float, dict[str, Any]]] = []
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-        for i, res in enumerate(pool.map(_score_star, [(c, None) for c in grid])):
+        for i, res in enumerate(pool.map(_score_star, [(c, profile) for c in grid])):
             results.append(res)
             if progress:
                 progress(i + 1, len(grid))
     table: dict[str, list[tuple[Candidate, float]]] = {}
     for cand, (j, _) in zip(grid, results):
         table.setdefault(cand.law, []).append((cand, j))
-    for rows in table.values():
-        rows.sort(key=lambda r: r[1])
-    return table
+    out = {}
+    for law, rows in table.items():
+        result = TuningResult(law, sorted(rows, key=lambda r: r[1]), [c for c, _ in rows])
+        rejected: list[Candidate] = []
+        while (best := result.best) is not None and not robust(best[0], best[1], profile):
+            rejected.append(best[0])
+            result = TuningResult(law, result.rows, result.order, tuple(rejected))
+        out[law] = result
+    return out

@@ -67,8 +67,10 @@ def test_proposed_law_keeps_sigma_small_under_model_error_and_payload(payload: f
     report = analyze(run.samples, Impedance())
     assert report["max_free_deviation_mm"] < 0.01
     assert report["contact_lost_s"] == 0.0
-    assert max(report["sigma"]["free"]["rms"]) < 0.01
-    assert max(report["sigma"]["contact"]["rms"]) < 0.05
+    # With stiction the arm sticks and slips: tenths of a newton in free space, about one in
+    # contact (the smoothed friction of earlier versions gave 0.005 N, a damper TDE cancels).
+    assert max(report["sigma"]["free"]["rms"]) < 0.2
+    assert max(report["sigma"]["contact"]["rms"]) < 2.0
 
 
 def test_model_error_and_friction_ruin_db_ic_but_not_the_proposed_law() -> None:
@@ -147,13 +149,16 @@ def test_switch_to_a_static_law_commands_exactly_what_that_law_commands() -> Non
 
 def test_effort_limit_saturates_and_is_counted_and_tde_does_not_wind_up() -> None:
     run = simulate({"law": "imc_tde", "effort_limit": 8.0}, {}, duration=8.0)
+    free = simulate({"law": "imc_tde"}, {}, duration=8.0)
     assert np.max(np.abs(run.samples.tau)) <= 8.0
     assert run.controller.saturated_steps > 0
     assert np.max(np.abs(run.samples.slice(0.0, 3.9).tau)) < 8.0  # only the impact saturates
-    sigma = run.samples.slice(6.0, 8.0).sigma(Impedance())
-    assert np.sqrt(np.mean(sigma**2)) < 0.1  # recovered in contact: no wind-up of F_u
+    # Recovered in contact, sliding as well as the run that never saturated: no wind-up of F_u.
+    sigma = run.samples.slice(6.5, 8.0).sigma(Impedance())
+    unlimited = free.samples.slice(6.5, 8.0).sigma(Impedance())
+    assert np.sqrt(np.mean(sigma**2)) < 1.5 * np.sqrt(np.mean(unlimited**2)) + 0.05
 
 
 def test_linear_loop_has_no_pole_outside_the_unit_circle_in_contact_for_the_tuned_gain() -> None:
-    # The stiff wall does not move the stability boundary of the tuned M̄x (2.35 kg, m = 2.2 kg).
-    assert loop_spectral_radius(2.35 / 2.196, 45.0, 20.0, 0.001, contact=1.5e5 / 2.196, mass_over_md=2.196 / 20) < 1.0
+    # The stiff wall does not move the stability boundary of the tuned M̄x (2.485 kg, m = 2.2 kg).
+    assert loop_spectral_radius(2.485 / 2.196, 45.0, 20.0, 0.001, contact=1.5e5 / 2.196, mass_over_md=2.196 / 20) < 1.0

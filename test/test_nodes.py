@@ -19,6 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
+from imcic_ros.parameters import CONTROLLER_NODE, defaults
 from imcic_ros.ros_adapter import DDS_PROFILE, use_dds_profile
 from imcic_ros.simulation import simulate
 from sim_node.node import DurationHistogram
@@ -199,7 +200,7 @@ def test_parameters_are_set_and_refused_through_the_parameter_services(
     assert not res[0].successful and "impedance.damping" in res[0].reason
     assert _plain(probe.get_parameters("imcic_controller", ["law", "tde.mbar", "impedance.mass"])) == [
         "pb_ic",
-        [2.35, 2.35],
+        defaults(CONTROLLER_NODE)["tde.mbar"],
         [20.0, 20.0],
     ]
 
@@ -226,11 +227,14 @@ def test_law_switch_mid_contact_over_ros_has_no_torque_jump(
     probe.spin_for(0.3)
     t = np.array([_key(m) for m in states]) * 1e-9
     effort = np.array([m.effort for m in states])
-    window = (t > 5.5) & (t < 7.5)
-    jumps = np.max(np.abs(np.diff(effort[window], axis=0)), axis=1)
-    assert switched_at * 1e-9 < 7.4
-    # In contact the torque changes by well under 0.05 N·m per step, across the switch as well.
-    assert np.max(jumps) < 0.05, f"largest step-to-step change {np.max(jumps):.4f} N·m"
+    jumps = np.max(np.abs(np.diff(effort, axis=0)), axis=1)
+    t_switch = switched_at * 1e-9
+    assert t_switch < 7.4
+    # Against the wall the arm sticks and slips, and the torque moves from step to step on its
+    # own; across the switch it moves no more than that (the offline test's criterion).
+    typical = np.max(jumps[(t[1:] > 5.5) & (t[1:] < t_switch - 0.05)])
+    around = np.max(jumps[(t[1:] >= t_switch - 0.05) & (t[1:] < t_switch + 0.05)])
+    assert around < max(0.05, 5 * typical), f"step-to-step change {around:.4f} N·m at the switch, {typical:.4f} before"
 
 
 def test_stale_and_malformed_input_never_reaches_the_law(

@@ -1,4 +1,5 @@
-"""`imcic paper --offline`: the paper's outcome, honestly measured, and the results folder."""
+"""`imcic paper --offline --profile all`: the paper's claims as outcomes under each profile,
+honestly measured, and the results folders."""
 
 from __future__ import annotations
 
@@ -10,72 +11,108 @@ import pytest
 
 from imcic_ros.cli import main
 
+Runs = dict[str, dict[str, Any]]
+
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+def results(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Runs]]:
     out = tmp_path_factory.mktemp("results")
-    assert main(["paper", "--offline", "--out", str(out), "--json", str(out / "extra.json"), "--quiet"]) == 0
-    doc = json.loads((out / "paper.json").read_text())
-    return out, {r["name"]: r for r in doc["runs"]}
+    argv = ["paper", "--offline", "--profile", "all", "--out", str(out), "--json", str(out / "all.json"), "--quiet"]
+    assert main(argv) == 0
+    by_profile: dict[str, Runs] = {}
+    for name in ("paper", "realistic"):
+        doc = json.loads((out / name / "paper.json").read_text())
+        by_profile[name] = {r["name"]: r for r in doc["runs"]}
+    return out, by_profile
 
 
-def test_results_folder_holds_json_markdown_and_the_four_figures(results: tuple[Path, dict[str, Any]]) -> None:
+def test_each_profile_has_its_folder_with_json_markdown_and_the_four_figures(
+    results: tuple[Path, dict[str, Runs]],
+) -> None:
     out, runs = results
-    assert len(runs) == 14
-    assert json.loads((out / "extra.json").read_text())["runs"]
-    md = (out / "paper.md").read_text()
-    assert "Experiment 1" in md and "Experiment 2" in md and "56.04" in md
-    for fig in ("fig7_paths", "fig8_force", "fig9_sigma", "fig10_impedance_sets"):
-        assert (out / f"{fig}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    every = json.loads((out / "all.json").read_text())["runs"]
+    assert len(every) == 28 and {r["profile"] for r in every} == {"paper", "realistic"}
+    for name in ("paper", "realistic"):
+        assert len(runs[name]) == 14 and {r["profile"] for r in runs[name].values()} == {name}
+        md = (out / name / "paper.md").read_text()
+        assert f"profile: {name}" in md and "Experiment 1" in md and "Experiment 2" in md and "56.04" in md
+        assert "paper gains" in md
+        for fig in ("fig7_paths", "fig8_force", "fig9_sigma", "fig10_impedance_sets"):
+            assert (out / name / f"{fig}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "σ_true contact" in (out / "realistic" / "paper.md").read_text()
 
 
-def test_every_run_reports_the_interface_keys(results: tuple[Path, dict[str, Any]]) -> None:
-    for r in results[1].values():
-        for key in (
-            "law",
-            "payload_mass",
-            "impedance",
-            "max_free_deviation_mm",
-            "impact_force_n",
-            "contact_lost_s",
-            "samples",
-            "duration_s",
-        ):
-            assert key in r
-        assert set(r["impedance"]) == {"mass", "damping", "stiffness"}
-        for phase in ("free", "impact", "contact"):
-            assert set(r["sigma"][phase]) == {"rms", "max"}
-        assert r["samples"] == 20000 and r["duration_s"] == pytest.approx(20.0)
+def test_every_run_reports_the_interface_keys(results: tuple[Path, dict[str, Runs]]) -> None:
+    for runs in results[1].values():
+        for r in runs.values():
+            for key in (
+                "law",
+                "payload_mass",
+                "impedance",
+                "max_free_deviation_mm",
+                "impact_force_n",
+                "contact_lost_s",
+            ):
+                assert key in r
+            assert {"profile", "samples", "duration_s", "contact_threshold_n"} <= set(r)
+            assert set(r["impedance"]) == {"mass", "damping", "stiffness"}
+            for phase in ("free", "impact", "contact", "rest", "slide"):
+                assert set(r["sigma"][phase]) == {"rms", "max"}
+                assert set(r["sigma_true"][phase]) == {"rms", "max"}
+            assert r["samples"] == 20000 and r["duration_s"] == pytest.approx(20.0)
 
 
 @pytest.mark.parametrize("payload", [0, 6])
-def test_free_space_deviation_orders_the_laws_as_table_1(results: tuple[Path, dict[str, Any]], payload: int) -> None:
-    dev = {
-        law: results[1][f"{law}_payload{payload}"]["max_free_deviation_mm"]
-        for law in ("db_ic", "im_ic", "pb_ic", "imc_tde")
-    }
+def test_paper_profile_orders_the_laws_as_table_1(results: tuple[Path, dict[str, Runs]], payload: int) -> None:
+    runs = results[1]["paper"]
+    dev = {law: runs[f"{law}_payload{payload}"]["max_free_deviation_mm"] for law in ("db_ic", "im_ic", "imc_tde")}
+    pb_paper = runs[f"pb_ic_wn100_payload{payload}"]["max_free_deviation_mm"]
     assert dev["db_ic"] > 10.0 and dev["im_ic"] > 10.0  # tens of mm
-    assert dev["pb_ic"] < 1.0  # well under 1 mm
-    assert dev["imc_tde"] < dev["pb_ic"] / 10.0  # less again
+    assert 0.3 < pb_paper < 1.0  # the paper's 0.6 mm, by construction of these gains
+    assert dev["imc_tde"] < pb_paper / 10.0  # less again
 
 
-def test_proposed_law_keeps_contact_with_the_payload_and_has_the_smallest_sigma(
-    results: tuple[Path, dict[str, Any]],
+def test_paper_profile_pb_ic_at_the_paper_gains_loses_contact_with_the_payload_and_the_proposed_law_keeps_it(
+    results: tuple[Path, dict[str, Runs]],
 ) -> None:
-    runs = results[1]
-    tde = runs["imc_tde_payload6"]
+    runs = results[1]["paper"]
+    pb, tde = runs["pb_ic_wn100_payload6"], runs["imc_tde_payload6"]
+    assert pb["contact_lost_s"] > 0.5
     assert tde["contact_lost_s"] == 0.0
-    for law in ("db_ic", "im_ic", "pb_ic"):
-        other = runs[f"{law}_payload6"]
-        for phase in ("free", "contact"):
-            if other["sigma"][phase]["rms"] is not None:
-                assert max(tde["sigma"][phase]["rms"]) < max(other["sigma"][phase]["rms"])
-    # DB-IC and IM-IC cannot do the task: they never or hardly touch the wall from 6 s to 15 s.
-    assert runs["db_ic_payload6"]["contact_lost_s"] > 5.0 and runs["im_ic_payload6"]["contact_lost_s"] > 5.0
+    # The proposed law's impact is the softer one (paper: 60.2 N against 75.6 N).
+    assert tde["impact_force_n"] < pb["impact_force_n"]
+    # DB-IC and IM-IC cannot do the task: they lose the wall for seconds of the 9 s slide.
+    assert runs["db_ic_payload6"]["contact_lost_s"] > 5.0 and runs["im_ic_payload6"]["contact_lost_s"] > 2.0
 
 
-def test_proposed_law_realises_all_four_impedance_sets(results: tuple[Path, dict[str, Any]]) -> None:
+def test_paper_profile_contact_sigma_is_that_of_stiction_not_of_a_smoothed_damper(
+    results: tuple[Path, dict[str, Runs]],
+) -> None:
+    # Friction smoothed at v_s = 0.01 rad/s gave 0.005 / 0.010 N; converged stiction gives
+    # tenths of a newton, with the stick-slip ringing while the arm rests against the wall.
+    tde = results[1]["paper"]["imc_tde_payload0"]["sigma"]
+    assert 0.1 < min(tde["contact"]["rms"]) and max(tde["contact"]["rms"]) < 5.0
+    assert max(tde["rest"]["rms"]) > max(tde["slide"]["rms"])
+
+
+def test_paper_profile_proposed_law_realises_all_four_impedance_sets(results: tuple[Path, dict[str, Runs]]) -> None:
     for key in "abcd":
-        r = results[1][f"imc_tde_impedance_{key}"]
+        r = results[1]["paper"][f"imc_tde_impedance_{key}"]
         assert r["contact_lost_s"] == 0.0
-        assert max(r["sigma"]["free"]["rms"]) < 0.01 and max(r["sigma"]["contact"]["rms"]) < 0.05
+        assert max(r["sigma"]["free"]["rms"]) < 0.5 and max(r["sigma"]["contact"]["rms"]) < 5.0
+
+
+def test_realistic_profile_what_holds(results: tuple[Path, dict[str, Runs]]) -> None:
+    """Under one period of actuation delay the proposed law as published diverges (it
+    saturates the torque at every gain the tuning grid tries); PB-IC, tuned under the same
+    profile, stays stable, keeps the wall but for moments without the payload and loses it
+    for seconds with it (the paper's robustness claim, reversed for the proposed law)."""
+    runs = results[1]["realistic"]
+    for payload in (0, 6):
+        assert runs[f"pb_ic_payload{payload}"]["saturated_steps"] == 0
+        assert runs[f"imc_tde_payload{payload}"]["saturated_steps"] > 1000
+    assert runs["pb_ic_payload0"]["contact_lost_s"] < 0.5
+    assert runs["pb_ic_payload6"]["contact_lost_s"] > 0.5
+    # Contact is found where it happens despite the force noise (not at t = 0).
+    assert 3.5 < runs["pb_ic_payload0"]["first_contact_s"] < 4.5
+    assert runs["pb_ic_payload0"]["contact_threshold_n"] == pytest.approx(5 * 0.1 + 0.125)

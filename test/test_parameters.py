@@ -9,13 +9,37 @@ import yaml
 
 from imcic_ros.cli import parameter_file
 from imcic_ros.errors import ParameterError
-from imcic_ros.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, SIM_NODE, SIM_PARAMS, defaults, specs, validate
+from imcic_ros.parameters import (
+    CONTROLLER_NODE,
+    CONTROLLER_PARAMS,
+    SIM_NODE,
+    SIM_PARAMS,
+    defaults,
+    merge,
+    specs,
+    validate,
+)
+from imcic_ros.profiles import profile
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
 
 def test_config_scenario_yaml_is_the_declared_defaults() -> None:
     assert (CONFIG / "scenario.yaml").read_text() == parameter_file(), "run `imcic params --write config/scenario.yaml`"
+
+
+@pytest.mark.parametrize("name", ["paper", "realistic"])
+def test_config_profile_files_are_the_declared_profiles(name: str) -> None:
+    text = (CONFIG / f"{name}.yaml").read_text()
+    assert text == parameter_file(name), f"run `imcic params --profile {name} --write config/{name}.yaml`"
+    doc = yaml.safe_load(text)
+    for node in (SIM_NODE, CONTROLLER_NODE):  # loadable as it is: every value valid
+        merge(node, defaults(node), doc[node]["ros__parameters"])
+
+
+def test_unknown_profile_lists_the_known_ones() -> None:
+    with pytest.raises(ParameterError, match="known: paper, realistic"):
+        profile("lab")
 
 
 def test_every_config_file_is_a_loadable_ros_parameter_file_of_known_parameters() -> None:
