@@ -3,7 +3,7 @@
 #
 #   make venv    create .venv, install requirements-dev.txt and this package
 #   make test    run the test suite (pytest -q test)
-#   make lint    ruff + mypy on imcic_ros and sim_node
+#   make lint    ruff + mypy + the import-linter layer contracts (.importlinter)
 #   make demo    reproduce the paper into results/paper (ROS 2 nodes) and results/realistic (demo-offline: in-process)
 #   make bench   run the benchmarks (bench/run_all.py)
 #   make clean   remove .venv and build artefacts
@@ -55,8 +55,9 @@ test: venv
 	$(ROS_ENV) $(VPY) -m pytest -q test
 
 lint: venv
-	$(VENV)/bin/ruff check imcic_ros sim_node test bench
+	$(VENV)/bin/ruff check imcic_ros sim_node test bench examples
 	$(VENV)/bin/mypy imcic_ros sim_node
+	$(VENV)/bin/lint-imports --no-cache
 
 # The paper profile through the real nodes, one recorded bag per run, into results/paper; the
 # realistic profile in-process (the lockstep test shows the two runners identical) into

@@ -16,8 +16,8 @@ package_name = 'imcic_ros'
 CONSOLE_SCRIPTS = [
     'imcic = imcic_ros.cli:main',
     'sim_node = sim_node.node:main',
-    'controller_node = imcic_ros.controller_node:main',
-    'recorder_node = imcic_ros.recorder_node:main',
+    'controller_node = imcic_ros.nodes.controller_node:main',
+    'recorder_node = imcic_ros.bags.recorder_node:main',
 ]
 
 setup(
@@ -27,7 +27,7 @@ setup(
         include=['imcic_ros', 'imcic_ros.*', 'sim_node', 'sim_node.*'],
         exclude=['test', 'test.*', 'bench', 'bench.*'],
     ),
-    package_data={package_name: ['*.yaml', '**/*.yaml', '*.xml']},
+    package_data={package_name: ['*.yaml', '**/*.yaml', '*.xml', '**/*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

@@ -2,7 +2,7 @@
 
 - records the 20 s scenario through the nodes (sim, controller, recorder, lockstep) and
   compares what the simulator published with what the bag holds (drops);
-- analysis throughput: `imcic_ros.bag.read_recording` (decode + pair + kinematics) against plain
+- analysis throughput: `imcic_ros.bags.reader.read_recording` (decode + pair + kinematics) against plain
   rosbags deserialisation of the same messages, in messages per second (target >= 80 %).
 Prints figures; asserts nothing.
 """
@@ -20,9 +20,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rclpy_floor import _stop
 
-from imcic_ros.bag import analyze_bag, read_recording
-from imcic_ros.recording import RUN_TOPICS, typestore
-from imcic_ros.runner import reserved_domain
+from imcic_ros.bags.reader import analyze_bag, read_recording
+from imcic_ros.bags.writer import RUN_TOPICS, typestore
+from imcic_ros.experiment import reserved_domain
 
 BIN = Path(sys.prefix) / "bin"
 

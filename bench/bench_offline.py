@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from imcic_ros.simulation import simulate
+from sim_node.simulation import simulate
 
 LAWS = ("db_ic", "pb_ic", "im_ic", "imc_tde")
 

@@ -23,9 +23,9 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rclpy_floor import _stop, measure_floor
 
-from imcic_ros.controller import ImpedanceController
-from imcic_ros.runner import reserved_domain
-from imcic_ros.sim_time import from_stamp, to_stamp
+from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.sim_time import from_stamp, to_stamp
+from imcic_ros.experiment import reserved_domain
 from sim_node.world import world_from_parameters
 
 BIN = Path(sys.prefix) / "bin"

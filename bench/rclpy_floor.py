@@ -55,7 +55,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from imcic_ros.runner import group_alive, reserved_domain
+from imcic_ros.experiment import group_alive, reserved_domain
 
 if TYPE_CHECKING:
     from rclpy.node import Node

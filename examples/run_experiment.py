@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from imcic_ros.runner import Change, run_experiment
+from imcic_ros.experiment import Change, run_experiment
 
 # Where the run goes: OUT/bag (the bag), OUT/logs/*.log, OUT/sim_stats.json.
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("runs") / time.strftime("example-%Y%m%d-%H%M%S")
@@ -45,7 +45,7 @@ print(f"bag: {result.bag}\nlogs: {result.log_dir}")
 
 # The figures of the paper, from the bag alone: one report per segment between changes.
 try:
-    from imcic_ros.bag import analyze_bag
+    from imcic_ros.bags.reader import analyze_bag
 except ImportError:
     print(f"to analyse the run: imcic analyze {result.bag}")
 else:

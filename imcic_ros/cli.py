@@ -16,9 +16,9 @@ from typing import Any
 
 import yaml
 
-from .errors import ImcicError
-from .parameters import CONTROLLER_NODE, SIM_NODE, spec_table
-from .profiles import PROFILES, profile_file
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, spec_table
+from imcic_ros.core.profiles import PROFILES, profile_file
+from imcic_ros.errors import ImcicError
 
 __all__ = ["main", "parameter_file"]
 
@@ -46,7 +46,7 @@ def parameter_file(profile: str | None = None) -> str:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from .paper import experiments, markdown, run_offline, run_ros, write_json, write_results
+    from imcic_ros.paper import experiments, markdown, run_offline, run_ros, write_json, write_results
 
     names = list(PROFILES) if args.profile == "all" else [args.profile]
     how = "offline" if args.offline else "ROS 2 nodes"
@@ -73,7 +73,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from .tuning import tune
+    from imcic_ros.tuning import tune
 
     update, close = _progress(f"tune ({args.profile})", not args.quiet)
     table = tune(args.laws, profile=args.profile, jobs=args.jobs, progress=update)
@@ -91,7 +91,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 def bag_table(reports: Sequence[dict[str, Any]]) -> str:
     """The reports of recorded runs (their segments) side by side, as Markdown."""
-    from .paper import _fmt
+    from imcic_ros.paper import _fmt
 
     rows = [
         "| run | law | payload kg | t s | max free deviation mm | impact force N | contact lost 6–15 s | "
@@ -111,7 +111,7 @@ def bag_table(reports: Sequence[dict[str, Any]]) -> str:
 def _cmd_analyze(args: argparse.Namespace) -> int:
     import json
 
-    from .bag import analyze_segments
+    from imcic_ros.bags.reader import analyze_segments
 
     results = []
     for bag in args.bags:
@@ -125,7 +125,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     else:
         print(bag_table(reports))
     if args.plots:
-        from .plots import run_figures
+        from imcic_ros.analysis.plots import run_figures
 
         written = run_figures(Path(args.plots), results)
         print(f"wrote {', '.join(str(p) for p in written.values())}", file=sys.stderr)
@@ -153,8 +153,8 @@ def _timed_assignment(text: str) -> tuple[float, str, str, Any]:
 def _cmd_run(args: argparse.Namespace) -> int:
     import json
 
-    from .bag import analyze_segments
-    from .runner import Change, run_experiment
+    from imcic_ros.bags.reader import analyze_segments
+    from imcic_ros.experiment import Change, run_experiment
 
     ctl: dict[str, Any] = {}
     sim: dict[str, Any] = {}
@@ -277,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_analyze)
 
-    from .replay import add_parser as add_replay_parser
+    from imcic_ros.bags.replay import add_parser as add_replay_parser
 
     add_replay_parser(sub)
 

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 __all__ = [
     "AnalysisError",
+    "ExecutableNotFoundError",
     "ImcicError",
     "ParameterError",
+    "RunError",
     "UnknownLawError",
     "UnstableGainError",
     "WorkspaceError",
@@ -38,3 +40,11 @@ class WorkspaceError(ImcicError, ValueError):
 
 class AnalysisError(ImcicError):
     """Recorded data that cannot be analysed (missing signals, too short, no contact ...)."""
+
+
+class RunError(ImcicError):
+    """An experiment could not start, or did not run to its end as it should."""
+
+
+class ExecutableNotFoundError(RunError):
+    """A node executable of imcic_ros is not installed where ROS 2 or pip put it."""

@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from .analysis import Samples, analyze, contact_threshold_from, task_windows_from
-from .errors import ImcicError
-from .profiles import profile as get_profile
+from imcic_ros.analysis import Samples, analyze, contact_threshold_from, task_windows_from
+from imcic_ros.core.profiles import profile as get_profile
+from imcic_ros.errors import ImcicError
 
 __all__ = ["PAPER_FIGURES", "Experiment", "experiments", "run_offline", "run_ros", "write_results"]
 
@@ -101,7 +101,7 @@ def experiments(
 
 
 def _run_one(exp: Experiment) -> tuple[dict[str, Any], Samples]:
-    from .simulation import simulate
+    from sim_node.simulation import simulate
 
     ctl, sim = exp.values()
     run = simulate(ctl, sim)
@@ -145,8 +145,8 @@ def run_ros(
 ) -> list[tuple[dict[str, Any], Samples]]:
     """Run every experiment through the real nodes (lockstep, recorded), one bag per run in
     `out_dir/bags/NAME`, and analyse each bag alone; (report, samples) in order."""
-    from .bag import analyze_segments
-    from .runner import run_experiment
+    from imcic_ros.bags.reader import analyze_segments
+    from imcic_ros.experiment import run_experiment
 
     out = []
     for i, e in enumerate(exps):
@@ -277,7 +277,7 @@ def write_results(
     md.write_text(markdown(reports))
     written["paper.md"] = md
     if plots:
-        from .plots import paper_figures
+        from imcic_ros.analysis.plots import paper_figures
 
         written.update(paper_figures(out_dir, results))
     return written

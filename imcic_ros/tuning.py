@@ -45,13 +45,13 @@ from typing import Any
 
 import numpy as np
 
-from .analysis import analyze, contact_threshold_from
-from .controller import ImpedanceController
-from .errors import ImcicError
-from .laws import ImcTde
-from .parameters import CONTROLLER_NODE, SIM_NODE
-from .profiles import profile as get_profile
-from .simulation import simulate
+from imcic_ros.analysis import analyze, contact_threshold_from
+from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.laws import ImcTde
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
+from imcic_ros.core.profiles import profile as get_profile
+from imcic_ros.errors import ImcicError
+from sim_node.simulation import simulate
 
 __all__ = ["PB_IC_OMEGAS", "Candidate", "TuningResult", "candidates", "score", "tune"]
 

@@ -47,10 +47,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from imcic_ros.arm import Pair
+from imcic_ros.core.arm import Pair
+from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names
 from imcic_ros.errors import ImcicError
-from imcic_ros.parameters import SIM_NODE, SIM_PARAMS, defaults, merge
-from imcic_ros.ros_adapter import (
+from imcic_ros.nodes.ros_adapter import (
     QOS,
     SPIN_TIMEOUT_S,
     declare,
@@ -62,10 +62,8 @@ from imcic_ros.ros_adapter import (
     to_python,
     usage,
 )
-from imcic_ros.simulation import RUNTIME_SIM_PARAMS
-from imcic_ros.wire import WireError, read_float64_array
-
-from .world import world_from_parameters
+from imcic_ros.nodes.wire import WireError, read_float64_array
+from sim_node.world import world_from_parameters
 
 __all__ = ["JOINT_NAMES", "SimNode", "main"]
 
@@ -99,7 +97,7 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("imcic_sim")
-        declare(self, SIM_PARAMS, read_only=lambda s: s.read_only or s.name not in RUNTIME_SIM_PARAMS)
+        declare(self, SIM_PARAMS)
         given = {s.name: to_python(self.get_parameter(s.name).value) for s in SIM_PARAMS}
         self.values = merge(SIM_NODE, defaults(SIM_NODE), given)
         self.world = world_from_parameters(self.values)
@@ -107,13 +105,14 @@ class SimNode(Node):
         self.period = self.world.period
         self.duration = float(self.values["duration"])
         self.command_timeout = float(self.values["command_timeout"])
+        self._runtime = runtime_names(SIM_NODE)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.clock_pub = self.create_publisher(Clock, "/clock", QOS)
         self.joint_pub = self.create_publisher(JointState, "/joint_states", QOS)
         self.wrench_pub = self.create_publisher(WrenchStamped, "/ft_sensor/wrench", QOS)
         self.truth_pub = self.create_publisher(JointState, "/imcic/ground_truth", QOS)
-        # Raw: read by imcic_ros.wire, not built into an rclpy message (17 µs of the loop).
+        # Raw: read by imcic_ros.nodes.wire, not built into an rclpy message (17 µs of the loop).
         self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, QOS, raw=True)
 
         self.command: Pair | None = None  # latest valid command, N·m
@@ -145,7 +144,7 @@ class SimNode(Node):
 
     # ---- ROS callbacks ------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
-        changes = {p.name: to_python(p.value) for p in params if p.name in RUNTIME_SIM_PARAMS}
+        changes = {p.name: to_python(p.value) for p in params if p.name in self._runtime}
         try:
             new = merge(SIM_NODE, self.values, changes)
         except ImcicError as err:

@@ -34,10 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from imcic_ros.arm import Pair, Vec2
+from imcic_ros.core.arm import Pair, Vec2
 from imcic_ros.errors import ParameterError
-
-from .plant import Measurement
+from sim_node.plant import Measurement
 
 __all__ = ["VELOCITY_ESTIMATES", "ActuatorDelay", "SensorChain", "SensorParams"]
 

@@ -15,11 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from imcic_ros.arm import Pair
-from imcic_ros.parameters import SIM_NODE, defaults, merge
-
-from .plant import Measurement, Plant, plant_params
-from .sensors import ActuatorDelay, SensorChain, SensorParams
+from imcic_ros.core.arm import Pair
+from imcic_ros.core.parameters import SIM_NODE, defaults, merge
+from sim_node.plant import Measurement, Plant, plant_params
+from sim_node.sensors import ActuatorDelay, SensorChain, SensorParams
 
 __all__ = ["World", "world_from_parameters"]
 

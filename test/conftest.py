@@ -38,8 +38,8 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 
 # One machine-wide lock per ROS_DOMAIN_ID, shared with `imcic run` and the benchmarks, so
 # that parallel tests and runs on this machine never share a DDS domain.
-from imcic_ros.runner import acquire_domain_id as _acquire_domain_id
-from imcic_ros.runner import group_alive
+from imcic_ros.experiment import acquire_domain_id as _acquire_domain_id
+from imcic_ros.experiment import group_alive
 
 
 @pytest.fixture

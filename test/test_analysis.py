@@ -18,8 +18,8 @@ from imcic_ros.analysis import (
     task_windows,
     task_windows_from,
 )
+from imcic_ros.core.impedance import Impedance, impedance_error
 from imcic_ros.errors import AnalysisError
-from imcic_ros.impedance import Impedance, impedance_error
 
 
 def _samples(t: np.ndarray, x: np.ndarray, dx: np.ndarray, fe: np.ndarray, xd: np.ndarray | None = None) -> Samples:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imcic_ros.arm import ArmModel, solve2
+from imcic_ros.core.arm import ArmModel, solve2
 from imcic_ros.errors import ParameterError, WorkspaceError
 
 ARM = ArmModel(payload_mass=1.5, gravity=9.81)
@@ -99,7 +99,7 @@ def test_inverse_dynamics_is_m_qdd_plus_c_plus_g(q: np.ndarray, dq: np.ndarray) 
 
 
 def test_vectorised_tip_states_of_bags_equal_the_arm_model() -> None:
-    from imcic_ros.bag import tip_states
+    from imcic_ros.bags.reader import tip_states
 
     q, dq = np.array([s[0] for s in STATES]), np.array([s[1] for s in STATES])
     x, dx = tip_states(ARM, q, dq)

@@ -1,4 +1,4 @@
-"""Bags written here with the project's BagWriter and read back by `imcic_ros.bag`: the ground
+"""Bags written here with the project's BagWriter and read back by `imcic_ros.bags.reader`: the ground
 truth when the bag has it, the contact threshold and the task windows from the recorded
 parameters, and older bags without /imcic/ground_truth. No ROS process: rosbags only."""
 
@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 
 from imcic_ros.analysis import Samples, TaskWindows, analyze, default_contact_threshold
-from imcic_ros.arm import ArmModel
-from imcic_ros.bag import BagError, analyze_bag, analyze_segments, tip_states
+from imcic_ros.bags.reader import BagError, analyze_bag, analyze_segments, tip_states
+from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, TOPICS, BagWriter, typestore
 from imcic_ros.cli import main
-from imcic_ros.impedance import Impedance
-from imcic_ros.recording import GROUND_TRUTH_TOPIC, TOPICS, BagWriter, typestore
-from imcic_ros.sim_time import from_stamp, to_stamp
+from imcic_ros.core.arm import ArmModel
+from imcic_ros.core.impedance import Impedance
+from imcic_ros.core.sim_time import from_stamp, to_stamp
 
 N = 2500  # 0 … 2.499 s at 1 kHz
 NOISE, RESOLUTION = 0.5, 0.125

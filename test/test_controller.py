@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from imcic_ros.controller import ImpedanceController
+from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.errors import ParameterError, UnknownLawError, UnstableGainError
 
 

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from imcic_ros.analysis import analyze
-from imcic_ros.controller import ImpedanceController
+from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.impedance import Impedance
+from imcic_ros.core.laws import LAWS, ImcTde, law_class
+from imcic_ros.core.laws.imc_tde import loop_spectral_radius, stable_mass_ratios
 from imcic_ros.errors import UnknownLawError, UnstableGainError
-from imcic_ros.impedance import Impedance
-from imcic_ros.laws import LAWS, ImcTde, law_class
-from imcic_ros.laws.imc_tde import loop_spectral_radius, stable_mass_ratios
-from imcic_ros.simulation import Event, simulate
+from sim_node.simulation import Event, simulate
 
 PERFECT_MODEL = {"model.link_masses": [11.17, 6.82]}
 NO_FRICTION = {"friction.coulomb": [0.0, 0.0], "friction.viscous": [0.0, 0.0]}

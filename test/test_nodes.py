@@ -19,10 +19,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from imcic_ros.parameters import CONTROLLER_NODE, defaults
-from imcic_ros.ros_adapter import DDS_PROFILE, use_dds_profile
-from imcic_ros.simulation import simulate
+from imcic_ros.core.parameters import CONTROLLER_NODE, defaults
+from imcic_ros.nodes.ros_adapter import DDS_PROFILE, use_dds_profile
 from sim_node.node import DurationHistogram
+from sim_node.simulation import simulate
 
 pytestmark = pytest.mark.ros
 
@@ -309,7 +309,7 @@ def test_duration_histogram_percentiles_match_numpy_to_the_microsecond() -> None
     "arg, reason",
     [
         ("duration:=10", "expecting type 'DOUBLE'"),
-        ("rate_hz:=-5.0", "rate_hz out of range Min: 1.0"),
+        ("rate_hz:=-5.0", "rate_hz out of range Min: 10.0"),
         ("mode:=fast", "one of lockstep, realtime"),
     ],
 )

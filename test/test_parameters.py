@@ -8,8 +8,7 @@ import pytest
 import yaml
 
 from imcic_ros.cli import parameter_file
-from imcic_ros.errors import ParameterError
-from imcic_ros.parameters import (
+from imcic_ros.core.parameters import (
     CONTROLLER_NODE,
     CONTROLLER_PARAMS,
     SIM_NODE,
@@ -19,7 +18,8 @@ from imcic_ros.parameters import (
     specs,
     validate,
 )
-from imcic_ros.profiles import profile
+from imcic_ros.core.profiles import profile
+from imcic_ros.errors import ParameterError
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 

@@ -9,16 +9,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from imcic_ros.arm import ArmModel
+from imcic_ros.core.arm import ArmModel
 from imcic_ros.errors import ParameterError
+from sim_node.dynamics import _mode_acceleration, joint_acceleration
 from sim_node.plant import (
     Friction,
     Plant,
     PlantParams,
-    _mode_acceleration,
     auto_substeps,
     check_substeps,
-    joint_acceleration,
     plant_from_parameters,
 )
 from sim_node.wall import Wall

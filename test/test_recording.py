@@ -13,10 +13,10 @@ from ros_probe import Probe, exe
 from rosgraph_msgs.msg import Clock
 
 from imcic_ros.analysis import analyze
-from imcic_ros.bag import BagError, analyze_bag, open_bag
-from imcic_ros.impedance import Impedance
-from imcic_ros.recording import GROUND_TRUTH_TOPIC, TOPICS, typestore
-from imcic_ros.simulation import simulate
+from imcic_ros.bags.reader import BagError, analyze_bag, open_bag
+from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, TOPICS, typestore
+from imcic_ros.core.impedance import Impedance
+from sim_node.simulation import simulate
 
 pytestmark = pytest.mark.ros
 

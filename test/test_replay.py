@@ -27,8 +27,8 @@ from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from imcic_ros.bags.replay import NODE_NAME, add_parser, replay, replay_qos
 from imcic_ros.errors import ImcicError, ParameterError
-from imcic_ros.replay import NODE_NAME, add_parser, replay, replay_qos
 
 JS, WRENCH, CLOCK = "/joint_states", "/ft_sensor/wrench", "/clock"
 T0_NS = 500_000_000  # the test bags start at sim time 0.5 s, not 0
@@ -39,7 +39,7 @@ TYPES = {JS: JointState, WRENCH: WrenchStamped, CLOCK: Clock}
 RUNNER = """
 import argparse, sys
 from imcic_ros.errors import ImcicError
-from imcic_ros.replay import add_parser
+from imcic_ros.bags.replay import add_parser
 parser = argparse.ArgumentParser(prog="imcic")
 add_parser(parser.add_subparsers(dest="command", required=True))
 args = parser.parse_args(sys.argv[1:])
@@ -339,13 +339,13 @@ def test_bad_input_gives_a_clear_error_and_publishes_nothing(
 
 @pytest.mark.ros
 def test_bag_without_metadata_is_recovered_or_refused(ros_env: dict[str, str], ros_node: Any, tmp_path: Path) -> None:
-    """A recorder that was SIGKILLed leaves no metadata.yaml: imcic_ros.bag.open_bag recovers
+    """A recorder that was SIGKILLed leaves no metadata.yaml: imcic_ros.bags.reader.open_bag recovers
     such a bag where it exists; without it, the error says what is missing."""
     bag = tmp_path / "killed"
     write_bag(bag, steps=10)
     (bag / "metadata.yaml").unlink()
     try:
-        import imcic_ros.bag as bag_module
+        import imcic_ros.bags.reader as bag_module
     except ModuleNotFoundError:
         bag_module = None  # type: ignore[assignment]
     if bag_module is None or not hasattr(bag_module, "open_bag"):

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import pytest
 from conftest import ProcessStarter
 
-from imcic_ros.runner import DOMAIN_LOCK_DIR
+from imcic_ros.experiment import DOMAIN_LOCK_DIR
 
 if TYPE_CHECKING:
     from rclpy.node import Node

@@ -1,4 +1,4 @@
-"""imcic_ros.runner: experiments through the real node processes, as a user's script runs them.
+"""imcic_ros.experiment: experiments through the real node processes, as a user's script runs them.
 
 The ROS tests each run a short experiment (1.5 s of sim time) on a domain the runner locks
 itself, and check that every process it started is gone afterwards, also after an error.
@@ -19,16 +19,17 @@ from typing import Any
 
 import pytest
 
-from imcic_ros import runner
 from imcic_ros.errors import ImcicError, ParameterError
-from imcic_ros.runner import (
+from imcic_ros.experiment import (
     Change,
     ChangeRefusedError,
     ExecutableNotFoundError,
     RunError,
+    acquire_domain_id,
     format_value,
     node_command,
     ros_arguments,
+    run,
     run_experiment,
 )
 
@@ -40,14 +41,14 @@ ros = pytest.mark.ros
 def started(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[subprocess.Popen[bytes]]]:
     """The processes that run_experiment starts (SIGKILLed at teardown should one remain)."""
     procs: list[subprocess.Popen[bytes]] = []
-    real = runner._start
+    real = run.start
 
     def start(*args: Any, **kwargs: Any) -> Any:
         p = real(*args, **kwargs)
         procs.append(p.popen)
         return p
 
-    monkeypatch.setattr(runner, "_start", start)
+    monkeypatch.setattr(run, "start", start)
     yield procs
     for p in procs:
         try:
@@ -76,8 +77,8 @@ def nothing_starts(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*args: Any, **kwargs: Any) -> Any:
         raise AssertionError("a process was started")
 
-    monkeypatch.setattr(runner, "_start", refuse)
-    monkeypatch.setattr(runner, "_Monitor", refuse)
+    monkeypatch.setattr(run, "start", refuse)
+    monkeypatch.setattr(run, "Monitor", refuse)
 
 
 # ---- node_command ---------------------------------------------------------------------------
@@ -163,7 +164,7 @@ def test_ros_parses_the_arguments_back_with_the_right_types() -> None:
         "ia": [1, 2],
         "sa": ["/clock", "x y"],
     }
-    domain, lock = runner.acquire_domain_id()
+    domain, lock = acquire_domain_id()
     context = rclpy.Context()
     try:
         rclpy.init(
@@ -388,15 +389,15 @@ INTERRUPTED = textwrap.dedent(
     """
     import sys
     from pathlib import Path
-    from imcic_ros import runner
+    from imcic_ros.experiment import run
 
-    real = runner._start
+    real = run.start
     def start(*args, **kwargs):
         p = real(*args, **kwargs)
         print("pid", p.popen.pid, flush=True)
         return p
-    runner._start = start
-    runner.run_experiment(Path(sys.argv[1]), sim={"duration": 60.0}, record=True, progress=False)
+    run.start = start
+    run.run_experiment(Path(sys.argv[1]), sim={"duration": 60.0}, record=True, progress=False)
     """
 )
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imcic_ros.arm import ArmModel
+from imcic_ros.core.arm import ArmModel
+from imcic_ros.core.parameters import CONTROLLER_NODE, defaults
+from imcic_ros.core.trajectory import MinimumJerkTrajectory
 from imcic_ros.errors import ParameterError, WorkspaceError
-from imcic_ros.parameters import CONTROLLER_NODE, defaults
-from imcic_ros.trajectory import MinimumJerkTrajectory
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""imcic_ros.wire against rclpy's own serialization: the same fields from the same bytes, and a
+"""imcic_ros.nodes.wire against rclpy's own serialization: the same fields from the same bytes, and a
 clear WireError (never another exception, never made-up values) for anything malformed."""
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from imcic_ros.ros_adapter import read_message
-from imcic_ros.wire import (
+from imcic_ros.nodes.ros_adapter import read_message
+from imcic_ros.nodes.wire import (
     JointStateSample,
     UnsupportedEncoding,
     WireError,

@@ -1,0 +1,242 @@
+"""σ (eq. (46)) and the figures of INTERFACE.md's "Reports", from arrays of recorded samples.
+
+The same code serves the in-process runner and recorded bags: both hand over `Samples`.
+
+Contact means F_e,y > the contact threshold: 0 N for ideal sensors; for a noisy, quantised
+force signal `default_contact_threshold` (5 σ_noise + one resolution step), so that noise in
+free space is not taken for the first contact.
+
+Phases (INTERFACE.md, SCENARIO.md), all as half-open time intervals [start, end) in s:
+`free` before the first contact; `impact` the first 0.5 s of contact; `contact` from 0.5 s
+after the first contact to the end of the slide; inside the task, `rest` (pressed against the
+wall without sliding: approach end → slide start, slide end → retract start) and `slide`
+(slide start → slide end). The task's windows come from its own knots (`task_windows`), the
+contact phases from the measured contact. ẍ, which the recording does not hold, is the
+second-order central difference of ẋ (one-sided at the ends).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imcic_ros.core.impedance import Impedance
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
+from imcic_ros.core.samples import Samples
+from imcic_ros.errors import AnalysisError
+
+__all__ = [
+    "DEFAULT_TASK_WINDOWS",
+    "PHASES",
+    "TaskWindows",
+    "analyze",
+    "contact_intervals",
+    "contact_threshold_from",
+    "default_contact_threshold",
+    "phase_intervals",
+    "task_windows",
+    "task_windows_from",
+]
+
+PHASES = ("free", "impact", "contact", "rest", "slide")
+IMPACT_WINDOW_S = 0.5
+#: Contact threshold in force-noise standard deviations: a Gaussian sample exceeds 5 σ with
+#: probability 2.9e-7, about 1e-3 false contacts over a 4 s free approach at 1 kHz.
+NOISE_SIGMAS = 5.0
+
+@dataclass(frozen=True)
+class TaskWindows:
+    """The task's time windows from its knots, s (sim time): the approach ends at the first
+    knot beyond the wall, the slide is the first to the last move between knots beyond it, the
+    retract starts at the last knot beyond it."""
+
+    approach_end: float
+    slide_start: float
+    slide_end: float
+    retract_start: float
+
+    @property
+    def rest(self) -> list[tuple[float, float]]:
+        """[approach_end, slide_start), [slide_end, retract_start): pressed without sliding."""
+        return [(self.approach_end, self.slide_start), (self.slide_end, self.retract_start)]
+
+    @property
+    def slide(self) -> tuple[float, float]:
+        """[slide_start, slide_end)."""
+        return (self.slide_start, self.slide_end)
+
+
+def task_windows(times: Sequence[float], xs: Sequence[float], ys: Sequence[float], wall_y: float) -> TaskWindows | None:
+    """The windows of the task with knots (times s, xs m, ys m) against the wall y = wall_y m.
+
+    Knots with y > wall_y are in contact. approach_end and retract_start are the times of the
+    first and the last of them; between the two, every segment whose end points differ is a
+    move, and the slide runs from the start of the first move to the end of the last. A task
+    that only holds against the wall (no move) has an empty slide at its end,
+    slide_start = slide_end = retract_start: all of its contact is rest. None when no knot is
+    beyond the wall.
+    """
+    t = [float(v) for v in times]
+    if not t or len(t) != len(xs) or len(t) != len(ys):
+        raise AnalysisError(f"task knots must be non-empty and of one length, got {len(t)}, {len(xs)}, {len(ys)}")
+    if any(b <= a for a, b in itertools.pairwise(t)):
+        raise AnalysisError(f"task knot times must be strictly increasing, got {t}")
+    inside = [i for i, y in enumerate(ys) if float(y) > wall_y]
+    if not inside:
+        return None
+    first, last = inside[0], inside[-1]
+    pts = [(float(x), float(y)) for x, y in zip(xs, ys)]
+    moves = [i for i in range(first, last) if pts[i] != pts[i + 1]]
+    if not moves:
+        return TaskWindows(t[first], t[last], t[last], t[last])
+    return TaskWindows(t[first], t[moves[0]], t[moves[-1] + 1], t[last])
+
+
+def task_windows_from(controller: Mapping[str, Any], sim: Mapping[str, Any]) -> TaskWindows | None:
+    """`task_windows` of the controller parameters `trajectory.times/x/y` against the
+    simulator parameter `wall.y`."""
+    return task_windows(
+        controller["trajectory.times"], controller["trajectory.x"], controller["trajectory.y"], float(sim["wall.y"])
+    )
+
+
+def default_contact_threshold(noise_force: float, force_resolution: float) -> float:
+    """The F_e,y (N) above which a measured force is contact: 5 × the force noise std (N)
+    plus one force resolution step (N), since a quantised reading may round up; 0 for an
+    ideal sensor."""
+    for name, v in (("noise_force", noise_force), ("force_resolution", force_resolution)):
+        if not (math.isfinite(v) and v >= 0.0):
+            raise AnalysisError(f"{name} must be a finite number >= 0 N, got {v!r}")
+    return NOISE_SIGMAS * float(noise_force) + float(force_resolution)
+
+
+def contact_threshold_from(sim: Mapping[str, Any]) -> float:
+    """`default_contact_threshold` of the simulator parameters `noise.force` and
+    `sensors.force_resolution` (each 0 when absent)."""
+    return default_contact_threshold(
+        float(sim.get("noise.force", 0.0)), float(sim.get("sensors.force_resolution", 0.0))
+    )
+
+
+def _default_task_windows() -> TaskWindows | None:
+    return task_windows_from(defaults(CONTROLLER_NODE), defaults(SIM_NODE))
+
+
+#: The windows of the scenario's default task (0–1 rest, 1–5 approach, 5–6 hold, 6–15 slide,
+#: 15–16 hold, 16–19 retract): approach_end 5, slide 6–15, retract_start 16.
+DEFAULT_TASK_WINDOWS = _default_task_windows()
+
+
+def contact_intervals(t: NDArray[np.float64], in_contact: NDArray[np.bool_]) -> list[tuple[float, float]]:
+    """[(start, end)] of the runs of samples in contact, s."""
+    out: list[tuple[float, float]] = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], in_contact.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        out.append((float(t[a]), float(t[b - 1])))
+    return out
+
+
+def phase_intervals(
+    t_start: float, t_end: float, first_contact: float | None, windows: TaskWindows | None
+) -> dict[str, list[tuple[float, float]]]:
+    """Each of PHASES as half-open intervals [a, b), s, cut to [t_start, t_end); empty ones
+    left out. Without a first contact everything is free; without windows (no knot beyond the
+    wall) `contact` runs to t_end and `rest`, `slide` are empty."""
+    raw: dict[str, list[tuple[float, float]]] = {p: [] for p in PHASES}
+    if first_contact is None:
+        raw["free"] = [(t_start, t_end)]
+    else:
+        raw["free"] = [(t_start, first_contact)]
+        raw["impact"] = [(first_contact, first_contact + IMPACT_WINDOW_S)]
+        end = windows.slide_end if windows is not None else t_end
+        raw["contact"] = [(first_contact + IMPACT_WINDOW_S, end)]
+    if windows is not None:
+        raw["rest"] = windows.rest
+        raw["slide"] = [windows.slide]
+    out: dict[str, list[tuple[float, float]]] = {}
+    for p, spans in raw.items():
+        cut = [(max(a, t_start), min(b, t_end)) for a, b in spans]
+        out[p] = [(a, b) for a, b in cut if b > a]
+    return out
+
+
+def _mask(t: NDArray[np.float64], spans: Sequence[tuple[float, float]]) -> NDArray[np.bool_]:
+    m = np.zeros(len(t), dtype=bool)
+    for a, b in spans:
+        m |= (t >= a) & (t < b)
+    return m
+
+
+def _stats(sig: NDArray[np.float64], finite_only: bool = False) -> dict[str, list[float] | None]:
+    if finite_only:  # samples without recorded truth are NaN: they are not part of the figure
+        sig = sig[np.all(np.isfinite(sig), axis=1)]
+    if len(sig) == 0:
+        return {"rms": None, "max": None}
+    return {"rms": np.sqrt(np.mean(sig**2, axis=0)).tolist(), "max": np.max(np.abs(sig), axis=0).tolist()}
+
+
+def analyze(
+    samples: Samples,
+    impedance: Impedance,
+    metadata: dict[str, Any] | None = None,
+    contact_threshold: float = 0.0,
+    windows: TaskWindows | None = DEFAULT_TASK_WINDOWS,
+) -> dict[str, Any]:
+    """The report of one run: INTERFACE.md's keys, plus first_contact_s, contact_intervals,
+    contact_threshold_n, task_windows, phases and max_abs_torque_nm.
+
+    `metadata` (law, payload_mass, ...) is copied into the report; `impedance` is the desired
+    impedance σ is measured against; contact is F_e,y > `contact_threshold` (N); `windows`
+    are the task's (default: the scenario's default task; None: no knot beyond the wall).
+    `sigma_true` is reported when the samples hold the truth, over the same phases (those
+    of the measured contact).
+    """
+    if not (math.isfinite(contact_threshold) and contact_threshold >= 0.0):
+        raise AnalysisError(f"contact threshold must be a finite number >= 0 N, got {contact_threshold!r}")
+    t = samples.t
+    dt = float(np.median(np.diff(t)))
+    t_end = float(t[-1]) + dt
+    sigma = samples.sigma(impedance)
+    contact = samples.f_ext[:, 1] > contact_threshold
+    first = int(np.argmax(contact)) if bool(np.any(contact)) else None
+    t_c = float(t[first]) if first is not None else None
+    spans = phase_intervals(float(t[0]), t_end, t_c, windows)
+    phases = {p: _mask(t, spans[p]) for p in PHASES}
+    dev = np.linalg.norm(samples.x - samples.xd, axis=1)
+    free = phases["free"]
+    report: dict[str, Any] = dict(metadata or {})
+    report["impedance"] = impedance.as_dict()
+    report["max_free_deviation_mm"] = float(np.max(dev[free]) * 1e3) if np.any(free) else None
+    report["first_contact_s"] = t_c
+    report["contact_threshold_n"] = float(contact_threshold)
+    impact = phases["impact"]
+    report["impact_force_n"] = float(np.max(samples.f_ext[impact, 1])) if np.any(impact) else None
+    slide = phases["slide"]
+    report["contact_lost_s"] = float(np.count_nonzero(slide & ~contact) * dt) if np.any(slide) else None
+    report["contact_intervals"] = contact_intervals(t, contact)
+    report["task_windows"] = (
+        None
+        if windows is None
+        else {
+            "approach_end": windows.approach_end,
+            "slide_start": windows.slide_start,
+            "slide_end": windows.slide_end,
+            "retract_start": windows.retract_start,
+        }
+    )
+    report["phases"] = {p: [[a, b] for a, b in spans[p]] for p in PHASES}
+    report["sigma"] = {p: _stats(sigma[phases[p]]) for p in PHASES}
+    if samples.has_truth:
+        sigma_true = samples.sigma_true(impedance)
+        report["sigma_true"] = {p: _stats(sigma_true[phases[p]], finite_only=True) for p in PHASES}
+    report["samples"] = len(t)
+    report["duration_s"] = float(t[-1] - t[0] + dt)
+    if len(samples.tau) == len(t):
+        report["max_abs_torque_nm"] = np.max(np.abs(samples.tau), axis=0).tolist()
+    return report

@@ -1,0 +1,385 @@
+"""Reading recorded runs: opening (and recovering) a bag, its samples, its parameter timeline,
+and the report of every segment between parameter changes, from the bag alone.
+
+- The samples pair /joint_states, /ft_sensor/wrench and /imcic/reference by stamp; x and ẋ
+  come from the joint state through the kinematics recorded in the simulator's parameters
+  (`arm.link_lengths`); τ_k is the effort of state k+1 (the torque applied after state k).
+  When the bag has /imcic/ground_truth (optional: older bags do not), the truth of each
+  sample is the message of the same stamp: x_true, ẋ_true from its q, q̇ through the same
+  kinematics, F_e,true from its effort [x, y]; a sample without one has NaN truth.
+- The parameters come from /parameter_events: the recorder's snapshot of each node's
+  parameters (new_parameters) and every change since (changed_parameters). A run splits into
+  segments at each change of a controller parameter or of the payload; each is analysed
+  with the law, impedance and payload in force (`analysis.analyze`), absolute times kept,
+  its task windows from the recorded `trajectory.*` and `wall.y`, and its contact threshold
+  from the recorded force-sensor noise and resolution unless one is given.
+- A bag whose recorder was killed has no metadata.yaml and an MCAP file without summary:
+  `open_bag` reads its records up to the break and writes a complete bag in its place (the
+  broken file is kept beside it as `*.mcap.truncated`), and says so.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+
+from imcic_ros.analysis import Samples, analyze, contact_threshold_from, task_windows_from
+from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, RUN_TOPICS, typestore
+from imcic_ros.core.arm import ArmModel
+from imcic_ros.core.impedance import Impedance
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
+from imcic_ros.core.sim_time import from_stamp
+from imcic_ros.errors import AnalysisError, ImcicError
+from imcic_ros.nodes.wire import (
+    JointStateSample,
+    UnsupportedEncoding,
+    WireError,
+    WrenchSample,
+    read_joint_state,
+    read_wrench_stamped,
+)
+
+T = TypeVar("T")
+
+__all__ = [
+    "BagError",
+    "Recording",
+    "analyze_bag",
+    "analyze_segments",
+    "open_bag",
+    "read_recording",
+    "recover",
+    "segments",
+]
+
+NS = 1_000_000_000
+_CONTROLLER, _SIM = f"/{CONTROLLER_NODE}", f"/{SIM_NODE}"
+#: Changes of these do not change the behaviour under study: they start no new segment.
+_NO_SEGMENT = {"use_sim_time", "state_timeout", "stats_file", "command_timeout"}
+
+
+class BagError(AnalysisError):
+    """A path that is not a readable run: missing, empty, foreign, broken beyond recovery."""
+
+
+@dataclass
+class Recording:
+    """What a bag holds, decoded: samples, the parameter timeline and the message counts."""
+
+    path: Path
+    samples: Samples
+    q: np.ndarray
+    dq: np.ndarray
+    parameters: dict[str, dict[str, Any]]  # node → parameters at the start
+    changes: list[tuple[float, str, dict[str, Any]]]  # (t s, node, changed parameters)
+    counts: dict[str, int]
+    recovered: bool = False
+    notes: list[str] = field(default_factory=list)
+
+
+def recover(path: Path) -> int:
+    """Rebuild the bag folder `path` from its truncated MCAP file; returns the messages kept."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    mcaps = sorted(path.glob("*.mcap"))
+    if not mcaps:
+        raise BagError(f"no rosbag2 bag at {path}: neither metadata.yaml nor an .mcap file")
+    source = mcaps[0]
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    messages: list[tuple[int, int, bytes]] = []
+    with source.open("rb") as f:
+        try:
+            for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    messages.append((record.channel_id, record.log_time, bytes(record.data)))
+        except (McapError, EOFError, ValueError, OSError):
+            pass  # the break where the writer was killed: keep what came before it
+    if not channels:
+        raise BagError(f"{source} holds no readable channel: it cannot be recovered")
+    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+        rebuilt = Path(tmp) / path.name
+        writer = Writer(rebuilt, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        store = typestore()
+        conns = {
+            cid: writer.add_connection(topic, msgtype, typestore=store) for cid, (topic, msgtype) in channels.items()
+        }
+        for cid, t, data in sorted(messages, key=lambda m: m[1]):
+            writer.write(conns[cid], t, data)
+        writer.set_custom_data("imcic.recovered", f"{len(messages)} messages from {source.name}")
+        writer.close()
+        source.rename(source.with_name(source.name + ".truncated"))
+        for item in rebuilt.iterdir():
+            shutil.move(str(item), path / item.name)
+    return len(messages)
+
+
+def open_bag(path: Path | str) -> tuple[Path, str | None]:
+    """(bag folder, note): the note says when the bag had to be recovered."""
+    path = Path(path)
+    if path.is_file() and path.suffix == ".mcap":
+        path = path.parent
+    if not path.is_dir():
+        raise BagError(f"no rosbag2 bag at {path}: no such folder")
+    if (path / "metadata.yaml").is_file():
+        return path, None
+    kept = recover(path)
+    return path, f"recovered {path}: its recorder did not close it (killed?); kept {kept} messages"
+
+
+def _value(v: Any) -> Any:
+    """A decoded rcl_interfaces/ParameterValue as plain Python."""
+    kind = int(v.type)
+    fields = {
+        1: "bool_value",
+        2: "integer_value",
+        3: "double_value",
+        4: "string_value",
+        6: "bool_array_value",
+        7: "integer_array_value",
+        8: "double_array_value",
+        9: "string_array_value",
+    }
+    if kind not in fields:
+        return None
+    out = getattr(v, fields[kind])
+    return out.tolist() if isinstance(out, np.ndarray) else (list(out) if isinstance(out, list) else out)
+
+
+def _read(reader: Any, raw: bytes, msgtype: str, read: Callable[[bytes], T], convert: Callable[[Any], T], t: int) -> T:
+    """A sensor message read by `imcic_ros.nodes.wire` (2.5-8x faster than rosbags' deserializer, and
+    it accepts the trailing padding that rosbags rejects), other encodings through rosbags."""
+    try:
+        return read(raw)
+    except UnsupportedEncoding:
+        return convert(reader.deserialize(raw, msgtype))
+    except WireError as err:
+        raise BagError(f"a {msgtype} message logged at {t / NS:.3f} s cannot be read: {err}") from err
+
+
+def read_recording(path: Path | str) -> Recording:
+    """Decode a run's bag (recovering it if needed) into samples and its parameter timeline."""
+    from rosbags.highlevel import AnyReader
+
+    folder, note = open_bag(path)
+    store = typestore()
+    joints: dict[int, tuple[Any, Any, Any]] = {}
+    wrenches: dict[int, tuple[float, float]] = {}
+    refs: dict[int, tuple[Any, Any, Any]] = {}
+    truths: dict[int, tuple[Any, Any, Any]] = {}
+    events: list[tuple[int, Any]] = []
+    try:
+        with AnyReader([folder], default_typestore=store) as reader:
+            topics = {c.topic for c in reader.connections}
+            missing = [t for t in RUN_TOPICS if t not in topics]
+            if missing:
+                raise BagError(
+                    f"{folder} is not a run of imcic_ros: it has no {', '.join(missing)} "
+                    f"(its topics: {', '.join(sorted(topics)) or 'none'})"
+                )
+            counts = {c.topic: c.msgcount for c in reader.connections}
+            wanted = [
+                c for c in reader.connections if c.topic in (*RUN_TOPICS, GROUND_TRUTH_TOPIC, "/parameter_events")
+            ]
+            for conn, t_log, raw in reader.messages(connections=wanted):
+                if conn.topic == "/joint_states":
+                    js = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
+                    i, j = _joints(js, conn.topic, t_log)
+                    joints[js.sec * NS + js.nanosec] = (
+                        (js.position[i], js.position[j]),
+                        (js.velocity[i], js.velocity[j]),
+                        (js.effort[i], js.effort[j]),
+                    )
+                    continue
+                if conn.topic == GROUND_TRUTH_TOPIC:
+                    gt = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
+                    i, j = _joints(gt, conn.topic, t_log)
+                    if len(gt.effort) < 2:
+                        raise BagError(
+                            f"a {conn.topic} message logged at {t_log / NS:.3f} s has {len(gt.effort)} efforts: "
+                            "its effort must be the true F_e [x, y]"
+                        )
+                    truths[gt.sec * NS + gt.nanosec] = (
+                        (gt.position[i], gt.position[j]),
+                        (gt.velocity[i], gt.velocity[j]),
+                        gt.effort[:2],
+                    )
+                    continue
+                if conn.topic == "/ft_sensor/wrench":
+                    w = _read(reader, raw, conn.msgtype, read_wrench_stamped, WrenchSample.of, t_log)
+                    wrenches[w.sec * NS + w.nanosec] = w.force[:2]
+                    continue
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == "/imcic/reference":
+                    p = msg.points[0]
+                    refs[_ns(msg.header.stamp)] = (p.positions, p.velocities, p.accelerations)
+                else:
+                    events.append((t_log, msg))
+    except ImcicError:
+        raise
+    except Exception as err:  # rosbags' own errors: a broken or foreign file
+        raise BagError(f"cannot read {folder}: {err}") from err
+    keys = sorted(set(joints) & set(wrenches) & set(refs))
+    if len(keys) < 3:
+        raise BagError(f"{folder} holds {len(keys)} complete measurements (state, wrench and reference): too few")
+    parameters: dict[str, dict[str, Any]] = {_CONTROLLER: {}, _SIM: {}}
+    changes: list[tuple[float, str, dict[str, Any]]] = []
+    for t_log, ev in sorted(events, key=lambda e: e[0]):  # in the order they were recorded
+        if ev.node not in parameters:
+            continue
+        new = {p.name: _value(p.value) for p in ev.new_parameters}
+        changed = {p.name: _value(p.value) for p in ev.changed_parameters}
+        # Declarations (a node announces its parameters in several events) and the recorder's
+        # snapshot both arrive as new_parameters: together they are the starting values.
+        parameters[ev.node].update(new)
+        if changed:
+            # The controller stamps its events with sim time (use_sim_time): exact. The
+            # simulator's own clock is the wall clock, so its changes are dated by the
+            # recorder's (sim-time) log time, which lags under load.
+            t_change = _ns(ev.stamp) if ev.node == _CONTROLLER and _ns(ev.stamp) > 0 else t_log
+            changes.append((t_change / NS, ev.node, changed))
+    changes.sort(key=lambda c: c[0])
+    notes = [note] if note else []
+    for node, name in ((_CONTROLLER, CONTROLLER_NODE), (_SIM, SIM_NODE)):
+        if not parameters[node]:
+            notes.append(f"no parameters of {node} in the bag: its defaults are assumed")
+            parameters[node] = defaults(name)
+    sim = {**defaults(SIM_NODE), **parameters[_SIM]}
+    arm = ArmModel(tuple(sim["arm.link_lengths"]), tuple(sim["arm.link_masses"]))
+    t = np.array([from_stamp(*divmod(k, NS)) for k in keys])  # as the controller read it
+    q = np.array([joints[k][0] for k in keys], dtype=float)
+    dq = np.array([joints[k][1] for k in keys], dtype=float)
+    effort = np.array([joints[k][2] for k in keys], dtype=float)
+    x, dx = tip_states(arm, q, dq)
+    tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
+    truth = _truth(arm, keys, truths, notes)
+    samples = Samples(
+        t,
+        x,
+        dx,
+        np.array([wrenches[k] for k in keys]),
+        np.array([refs[k][0] for k in keys]),
+        np.array([refs[k][1] for k in keys]),
+        np.array([refs[k][2] for k in keys]),
+        tau,
+        *truth,
+    )
+    return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes)
+
+
+def _joints(js: JointStateSample, topic: str, t_log: int) -> tuple[int, int]:
+    """The indices of joint1 and joint2 in a joint state message."""
+    try:
+        return js.name.index("joint1"), js.name.index("joint2")
+    except ValueError:
+        raise BagError(
+            f"a {topic} message logged at {t_log / NS:.3f} s names {list(js.name)}, not joint1 and joint2"
+        ) from None
+
+
+def _truth(
+    arm: ArmModel, keys: list[int], truths: dict[int, tuple[Any, Any, Any]], notes: list[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x_true, dx_true, f_true) at the stamps `keys`, NaN where a stamp has no truth, or three
+    empty (0, 2) arrays when the bag holds none; a note says how many samples lack it."""
+    if not truths:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))
+    nan = ((math.nan, math.nan),) * 3
+    rows = [truths.get(k, nan) for k in keys]
+    missing = sum(1 for k in keys if k not in truths)
+    if missing:
+        notes.append(
+            f"{GROUND_TRUTH_TOPIC} has no message for {missing} of {len(keys)} samples: sigma_true leaves them out"
+        )
+    q = np.array([r[0] for r in rows], dtype=float)
+    dq = np.array([r[1] for r in rows], dtype=float)
+    x, dx = tip_states(arm, q, dq)
+    return x, dx, np.array([r[2] for r in rows], dtype=float)
+
+
+def tip_states(arm: ArmModel, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x and ẋ = J q̇ (N, 2) for N joint states at once (ArmModel's kinematics, vectorised)."""
+    l1, l2 = arm.link_lengths
+    q12, w12 = q[:, 0] + q[:, 1], dq[:, 0] + dq[:, 1]
+    c1, s1, c12, s12 = np.cos(q[:, 0]), np.sin(q[:, 0]), np.cos(q12), np.sin(q12)
+    x = np.column_stack([l1 * c1 + l2 * c12, l1 * s1 + l2 * s12])
+    dx = np.column_stack([-l1 * s1 * dq[:, 0] - l2 * s12 * w12, l1 * c1 * dq[:, 0] + l2 * c12 * w12])
+    return x, dx
+
+
+def _ns(stamp: Any) -> int:
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+def segments(rec: Recording) -> list[tuple[float, float, dict[str, Any], dict[str, Any]]]:
+    """(start, end, controller parameters, sim parameters) between behaviour changes."""
+    ctl = {**defaults(CONTROLLER_NODE), **rec.parameters[_CONTROLLER]}
+    sim = {**defaults(SIM_NODE), **rec.parameters[_SIM]}
+    t0, t_end = float(rec.samples.t[0]), float(rec.samples.t[-1]) + 1e-9
+    out = []
+    start = t0
+    for t, node, changed in rec.changes:
+        relevant = {k: v for k, v in changed.items() if k not in _NO_SEGMENT}
+        if node == _SIM:
+            relevant = {k: v for k, v in relevant.items() if k == "payload_mass"}
+        if not relevant or t <= t0 or t >= t_end:
+            (ctl if node == _CONTROLLER else sim).update(changed)
+            continue
+        out.append((start, t, dict(ctl), dict(sim)))
+        (ctl if node == _CONTROLLER else sim).update(changed)
+        start = t
+    out.append((start, t_end, dict(ctl), dict(sim)))
+    return out
+
+
+def analyze_bag(path: Path | str, contact_threshold: float | None = None) -> list[dict[str, Any]]:
+    """One report per segment of the run in `path` (INTERFACE.md's keys, plus `bag`,
+    `segment`, `t_start`, `t_end` and `notes`). `contact_threshold` (N): F_e,y above it is
+    contact; None takes `analysis.default_contact_threshold` of each segment's recorded
+    `noise.force` and `sensors.force_resolution`."""
+    return [r for r, _ in analyze_segments(path, contact_threshold)]
+
+
+def analyze_segments(path: Path | str, contact_threshold: float | None = None) -> list[tuple[dict[str, Any], Samples]]:
+    """(report, samples) per segment of the run in `path`; `contact_threshold` as in `analyze_bag`."""
+    rec = read_recording(path)
+    # `imcic run` and `imcic paper` put the bag in RUN/bag: the run's name is the folder's.
+    name = rec.path.parent.name if rec.path.name == "bag" else rec.path.name
+    reports: list[tuple[dict[str, Any], Samples]] = []
+    parts = segments(rec)
+    for i, (start, end, ctl, sim) in enumerate(parts):
+        part = rec.samples.slice(start, end)
+        if len(part.t) < 3:
+            continue
+        imp = Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"])
+        meta = {
+            "bag": str(rec.path),
+            "name": name if len(parts) == 1 else f"{name}#{i}",
+            "segment": i,
+            "t_start": start,
+            "t_end": min(end, float(rec.samples.t[-1])),
+            "law": ctl["law"],
+            "payload_mass": float(sim["payload_mass"]),
+            "label": ctl["law"],
+            "group": "bag",
+            "notes": list(rec.notes),
+        }
+        threshold = contact_threshold_from(sim) if contact_threshold is None else contact_threshold
+        windows = task_windows_from(ctl, sim)
+        reports.append((analyze(part, imp, meta, contact_threshold=threshold, windows=windows), part))
+    return reports

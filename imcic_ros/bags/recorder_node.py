@@ -1,0 +1,191 @@
+"""`recorder_node` (node `imcic_recorder`): writes a run to a rosbag2 MCAP bag.
+
+Records every topic of INTERFACE.md plus /parameter_events and /rosout (parameter `topics`)
+into the bag folder `output` (which must not exist), as the raw CDR bytes it receives, with
+the QoS each topic's publishers offered, and log times in sim time (the node runs on /clock,
+like `ros2 bag record --use-sim-time`). Subscriptions are reliable with a deep history, so a
+recorder that falls behind catches up instead of losing messages. Every `flush_period` (wall
+clock) the pending data goes to the operating system: a SIGKILL loses at most that much, and
+`imcic analyze` recovers the bag. SIGINT and SIGTERM close it cleanly (summary, footer,
+metadata.yaml). At exit it logs how many messages it wrote per topic (also stored in the
+bag's metadata as custom data `imcic.counts`). A topic that nobody publishes (e.g.
+/imcic/markers, /imcic/ground_truth from an older simulator) is simply absent from the bag;
+one whose message package is not installed is skipped with a warning, unless the analysis
+needs it (RUN_TOPICS).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from imcic_ros.bags.writer import RUN_TOPICS, TOPICS, BagWriter, qos_of
+from imcic_ros.core.parameters import RECORDER_NODE, RECORDER_PARAMS, validate
+from imcic_ros.errors import ParameterError
+from imcic_ros.nodes.ros_adapter import declare, run_node, sim_time_overrides, to_python, usage
+
+__all__ = ["RecorderNode", "main"]
+
+#: Volatile (compatible with every publisher's durability), reliable, 10 s at 1 kHz deep.
+RECORD_QOS = QoSProfile(
+    depth=10_000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: The nodes whose parameters a run's analysis needs (law, impedance, kinematics, payload).
+SNAPSHOT_NODES = ("/imcic_controller", "/imcic_sim")
+
+
+
+class RecorderNode(Node):
+    """Subscribes to the run's topics and writes what arrives."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(RECORDER_NODE, **kwargs)
+        declare(self, RECORDER_PARAMS)
+        values = {s.name: validate(s, to_python(self.get_parameter(s.name).value)) for s in RECORDER_PARAMS}
+        if not values["output"]:
+            raise ParameterError("recorder_node needs the bag folder to write: --ros-args -p output:=PATH")
+        unknown = [t for t in values["topics"] if t not in TOPICS]
+        if unknown:
+            raise ParameterError(f"cannot record {unknown}: known topics are {', '.join(TOPICS)}")
+        classes: dict[str, type] = {}
+        for topic in values["topics"]:
+            try:
+                classes[topic] = _message_class(TOPICS[topic])
+            except ImportError as err:
+                if topic in RUN_TOPICS:
+                    raise ParameterError(f"cannot record {topic}: {TOPICS[topic]} is not installed ({err})") from err
+                self.get_logger().warning(f"not recording {topic}: {TOPICS[topic]} is not installed ({err})")
+        self.bag = BagWriter(Path(values["output"]))
+        for topic, msg_type in classes.items():
+            self.create_subscription(msg_type, topic, functools.partial(self._on_message, topic), RECORD_QOS, raw=True)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._flush_period = float(values["flush_period"])
+        self._last_flush = time.monotonic()
+        self.create_timer(self._flush_period, self._flush_idle, clock=steady)
+        self._snapshots: dict[str, Any] = {}  # node → pending future / True when written
+        if "/parameter_events" in classes:
+            self.create_timer(0.1, self._snapshot_parameters, clock=steady)
+        self.get_logger().info(f"recording {len(classes)} topics to {self.bag.path}")
+
+    def _snapshot_parameters(self) -> None:
+        """Record every parameter of the run's nodes as they are when the recorder finds them.
+
+        A node announces its parameters on /parameter_events once, when it declares them,
+        usually before any recorder is matched; so the recorder asks each node of the run for
+        them (what `ros2 param dump` does) and writes the answer as that node's ParameterEvent
+        with `new_parameters`, as the node itself would have. Later changes arrive as usual."""
+        names = {f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces()}
+        for node in SNAPSHOT_NODES:
+            if node in names and node not in self._snapshots:
+                self._snapshots[node] = _ParameterSnapshot(self, node)
+
+    def write_event(self, node: str, values: dict[str, Any]) -> None:
+        """Write `values` (name → rcl_interfaces ParameterValue) as `node`'s ParameterEvent.
+
+        Serialised with rosbags' own CDR (plain XCDR1, as on the wire), which every bag
+        reader decodes."""
+        ts = self.bag.types
+        pv = ts.types["rcl_interfaces/msg/ParameterValue"]
+        params = [
+            ts.types["rcl_interfaces/msg/Parameter"](
+                name=name,
+                value=pv(
+                    type=v.type,
+                    bool_value=v.bool_value,
+                    integer_value=v.integer_value,
+                    double_value=v.double_value,
+                    string_value=v.string_value,
+                    byte_array_value=np.frombuffer(b"".join(v.byte_array_value), dtype=np.uint8),
+                    bool_array_value=np.array(v.bool_array_value, dtype=bool),
+                    integer_array_value=np.array(v.integer_array_value, dtype=np.int64),
+                    double_array_value=np.array(v.double_array_value, dtype=np.float64),
+                    string_array_value=list(v.string_array_value),
+                ),
+            )
+            for name, v in values.items()
+        ]
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        event = ts.types["rcl_interfaces/msg/ParameterEvent"](
+            stamp=ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
+            node=node,
+            new_parameters=params,
+            changed_parameters=[],
+            deleted_parameters=[],
+        )
+        self._on_message("/parameter_events", bytes(ts.serialize_cdr(event, "rcl_interfaces/msg/ParameterEvent")))
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        if not self.bag.has(topic):
+            offered = [qos_of(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
+            self.bag.add(topic, TOPICS[topic], offered)
+        self.bag.write(topic, self.get_clock().now().nanoseconds, data)
+        now = time.monotonic()
+        if now - self._last_flush >= self._flush_period:
+            self._last_flush = now
+            self.bag.flush()
+
+    def _flush_idle(self) -> None:
+        """The steady-clock backstop of the flush in `_on_message`, for when messages stop."""
+        if time.monotonic() - self._last_flush >= self._flush_period:
+            self._last_flush = time.monotonic()
+            self.bag.flush()
+
+    def close(self) -> None:
+        counts = dict(self.bag.counts)
+        self.bag.close({"imcic.counts": json.dumps(counts)})
+        self.get_logger().info(f"closed {self.bag.path}: " + " ".join(f"{k}={v}" for k, v in counts.items()))
+
+
+class _ParameterSnapshot:
+    """list_parameters → get_parameters of one node, then one ParameterEvent into the bag."""
+
+    def __init__(self, recorder: RecorderNode, node: str) -> None:
+        self.recorder, self.node = recorder, node
+        self.lister = recorder.create_client(ListParameters, f"{node}/list_parameters")
+        self.getter = recorder.create_client(GetParameters, f"{node}/get_parameters")
+        self.names: list[str] = []
+        self.lister.call_async(ListParameters.Request()).add_done_callback(self._listed)
+
+    def _listed(self, future: Any) -> None:
+        self.names = list(future.result().result.names)
+        self.getter.call_async(GetParameters.Request(names=self.names)).add_done_callback(self._got)
+
+    def _got(self, future: Any) -> None:
+        self.recorder.write_event(self.node, dict(zip(self.names, future.result().values)))
+
+
+def _message_class(msgtype: str) -> type:
+    package, _, name = msgtype.split("/")
+    module = __import__(f"{package}.msg", fromlist=[name])
+    cls: type = getattr(module, name)
+    return cls
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """`ros2 run imcic_ros recorder_node --ros-args -p output:=BAG`; runs on sim time unless
+    `use_sim_time` is given on the command line."""
+    argv = list(sys.argv if args is None else args)
+    return run_node(
+        lambda: RecorderNode(parameter_overrides=sim_time_overrides(argv)),
+        argv,
+        usage(__doc__ or "", RECORDER_NODE, RECORDER_PARAMS),
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,437 @@
+"""`imcic replay BAG`: republish a recorded run at its recorded timing, like
+`ros2 bag play --clock`, so that other ROS 2 tools can be pointed at a recorded run.
+
+The recorded CDR bytes go out unchanged (no deserialise/serialise round trip), each topic
+with the QoS its publisher offered when it was recorded. Log times are sim time (the
+recorder runs with use_sim_time), so a message logged at t goes out at wall time
+(t − t_first − start)/rate after the replay begins.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING, Any
+
+from rosbags.interfaces import Connection, ConnectionExtRosbag2, Qos, QosDurability, QosHistory, QosReliability
+from rosbags.rosbag2 import Reader, ReaderError
+
+from imcic_ros.core.sim_time import NS_PER_S
+from imcic_ros.errors import ImcicError, ParameterError
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
+    from rclpy.qos import QoSProfile
+
+__all__ = ["CLOCK_TOPIC", "NODE_NAME", "add_parser", "replay", "replay_qos"]
+
+#: Name of the node that publishes the replayed topics.
+NODE_NAME = "imcic_replay"
+CLOCK_TOPIC = "/clock"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+
+#: Wall time between two progress reports, s.
+PROGRESS_INTERVAL_S = 0.1
+#: How long the end of a replay waits for reliable subscribers to acknowledge the last
+#: messages before the node goes away, s.
+ACK_TIMEOUT_S = 5.0
+#: Once a first subscriber has matched, how long its other subscriptions may still take to
+#: match, s: discovery brings a participant's endpoints within a few ms of each other.
+DISCOVERY_SETTLE_S = 0.5
+#: The progress bar of `imcic replay`, over sim time.
+BAR_FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]"
+
+
+@dataclass
+class _Plan:
+    """What to publish: the connections to read, a publisher key per connection, and times in ns."""
+
+    connections: list[Connection]
+    key_of: dict[int, tuple[str, str]]  # connection id → (topic, msgtype)
+    msg_types: dict[tuple[str, str], type]
+    qos: dict[tuple[str, str], QoSProfile]
+    synth_clock: bool  # publish a /clock from each message's log time
+    first_ns: int  # log time of the bag's first message
+    begin_ns: int  # first_ns + start
+    last_ns: int  # log time of the bag's last message
+    skipped: list[str] = field(default_factory=list)  # topics whose message type is not installed
+    notes: list[str] = field(default_factory=list)  # what opening the bag had to say (a recovery)
+
+
+def replay(
+    bag: Path,
+    rate: float = 1.0,
+    start: float = 0.0,
+    topics: Sequence[str] | None = None,
+    clock: bool = True,
+    progress: Callable[[float, float], None] | None = None,
+    context: Context | None = None,
+    *,
+    wait_for_subscribers: float = 0.0,
+) -> dict[str, int]:
+    """Republish the bag at `bag` at its recorded sim timing; return messages published per topic.
+
+    rate: speed factor (> 0; 2 = twice as fast). start: s of sim time from the bag's first
+    message; earlier messages are skipped. topics: the topics to publish (default: all).
+    clock: publish /clock: the recorded one, or, where /clock was not recorded or is not among
+    `topics`, one from each message's log time just before that message; False publishes no
+    /clock at all. progress(t, duration): called about every 0.1 s and at the end with the
+    position t in the bag and its duration, s of sim time. context: an initialised rclpy
+    context to create the node in (default: a context of its own, shut down at the end).
+    wait_for_subscribers: before the first message, wait up to this long (wall s) until every
+    topic has a subscriber, or 0.5 s after the first subscriber appeared, so that a listener
+    started before the replay does not miss its beginning.
+    At the end it waits up to ACK_TIMEOUT_S for reliable subscribers to acknowledge the last
+    messages. A KeyboardInterrupt (SIGINT) ends the replay early; the counts so far are returned.
+    Raises ParameterError for a bad rate, start or topic and ImcicError (imcic_ros.bags.reader's
+    BagError where it exists) for a path that is not a readable bag, both before anything is
+    published.
+    """
+    if not (math.isfinite(rate) and rate > 0.0):
+        raise ParameterError(f"rate = {rate} must be a finite number > 0 (1 = recorded speed, 2 = twice as fast)")
+    if not (math.isfinite(start) and start >= 0.0):
+        raise ParameterError(f"start = {start} s must be ≥ 0 (s of sim time from the bag's beginning)")
+    if not (math.isfinite(wait_for_subscribers) and wait_for_subscribers >= 0.0):
+        raise ParameterError(f"wait_for_subscribers = {wait_for_subscribers} s must be ≥ 0")
+    bag = Path(bag)
+    notes: list[str] = []
+    reader = _open_reader(bag, notes)
+    try:
+        plan = _plan(bag, reader, start, topics, clock)
+        plan.notes = notes
+        return _play(reader, plan, rate, progress, context, wait_for_subscribers)
+    finally:
+        reader.close()
+
+
+def _bag_module() -> Any:
+    """imcic_ros.bags.reader where it exists (it recovers a bag whose recorder was killed), else None."""
+    try:
+        return importlib.import_module(f"{__package__}.bag")
+    except ModuleNotFoundError as err:
+        if err.name != f"{__package__}.bag":
+            raise
+        return None
+
+
+def _bag_error() -> type[ImcicError]:
+    """The class of the errors about bag paths: imcic_ros.bags.reader's BagError where it exists."""
+    cls = getattr(_bag_module(), "BagError", None)
+    return cls if isinstance(cls, type) and issubclass(cls, ImcicError) else ImcicError
+
+
+def _open_reader(bag: Path, notes: list[str] | None = None) -> Reader:
+    """An open rosbags Reader of the rosbag2 bag folder `bag`.
+
+    If imcic_ros.bags.reader provides `open_bag(path) -> (folder, note)`, which recovers a bag whose
+    recorder was killed, it is called first; its note, if any, is appended to `notes`.
+    """
+    error = _bag_error()
+    path = bag
+    open_bag = getattr(_bag_module(), "open_bag", None)
+    if open_bag is not None:
+        opened = open_bag(bag)
+        folder, note = opened if isinstance(opened, tuple) else (opened, None)
+        path = Path(folder)
+        if note and notes is not None:
+            notes.append(str(note))
+    if not path.exists():
+        raise error(f"no rosbag2 bag at {path}: it does not exist")
+    if not path.is_dir():
+        raise error(f"no rosbag2 bag at {path}: not a folder (a bag is a folder with metadata.yaml and a .mcap)")
+    if not (path / "metadata.yaml").is_file():
+        found = sorted(p.name for p in path.glob("*.mcap"))
+        hint = f" (it holds {', '.join(found)}: was the recorder killed before it finished?)" if found else ""
+        raise error(f"no rosbag2 bag at {path}: metadata.yaml missing{hint}")
+    reader = Reader(path)
+    try:
+        reader.open()
+    except (ReaderError, OSError, ValueError, KeyError) as err:
+        raise error(f"cannot read the bag at {path}: {err}") from err
+    return reader
+
+
+def replay_qos(profiles: Sequence[Qos]) -> QoSProfile:
+    """The QoS to republish a topic with, from the profiles its recorded publishers offered.
+
+    Best effort if any recorded offer was, transient local only if every one was (as ros2 bag
+    play adapts); history and depth as recorded. Without a recorded profile, or where a field was not
+    recorded (unknown, system default), ros_adapter.QOS's: reliable, volatile, keep last
+    1000. Deadline, lifespan and liveliness stay at their defaults.
+    """
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from imcic_ros.nodes.ros_adapter import QOS
+
+    if not profiles:
+        return QoSProfile(history=QOS.history, depth=QOS.depth, reliability=QOS.reliability, durability=QOS.durability)
+    reliability = ReliabilityPolicy.RELIABLE
+    if any(p.reliability is QosReliability.BEST_EFFORT for p in profiles):
+        reliability = ReliabilityPolicy.BEST_EFFORT
+    durability = DurabilityPolicy.VOLATILE
+    if all(p.durability is QosDurability.TRANSIENT_LOCAL for p in profiles):
+        durability = DurabilityPolicy.TRANSIENT_LOCAL
+    if any(p.history is QosHistory.KEEP_ALL for p in profiles):
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=reliability, durability=durability)
+    depths = [p.depth for p in profiles if p.history is QosHistory.KEEP_LAST and p.depth > 0]
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=max(depths) if depths else QOS.depth,
+        reliability=reliability,
+        durability=durability,
+    )
+
+
+def _message_type(msgtype: str) -> type | None:
+    """The Python class of `pkg/msg/Name`, or None if that package is not installed."""
+    package, _, name = msgtype.rpartition("/")
+    try:
+        cls = getattr(importlib.import_module(package.replace("/", ".")), name)
+    except (ImportError, AttributeError, ValueError):
+        return None
+    return cls if isinstance(cls, type) else None
+
+
+def _plan(bag: Path, reader: Reader, start: float, topics: Sequence[str] | None, clock: bool) -> _Plan:
+    """Check the request against the bag; raise before anything is published."""
+    conns = list(reader.connections)
+    recorded = sorted({c.topic for c in conns})
+    if not conns or reader.end_time <= reader.start_time:
+        raise _bag_error()(f"the bag at {bag} holds no messages")
+    first_ns, last_ns = reader.start_time, reader.end_time - 1  # rosbags' end_time is after the last
+    duration = (last_ns - first_ns) / NS_PER_S
+    begin_ns = first_ns + round(start * NS_PER_S)
+    if begin_ns > last_ns:
+        raise ParameterError(f"start = {start} s is past the bag's end: it holds {duration:.3f} s of sim time")
+    if topics is not None:
+        if not topics:
+            raise ParameterError(f"no topics given; the bag holds {', '.join(recorded)}")
+        unknown = sorted(set(topics) - set(recorded))
+        if unknown:
+            raise ParameterError(
+                f"topic{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} not in the bag; "
+                f"it holds {', '.join(recorded)}"
+            )
+        if not clock and CLOCK_TOPIC in topics:
+            raise ParameterError(f"{CLOCK_TOPIC} is among the topics but the clock is switched off (--no-clock)")
+        wanted = set(topics)
+    else:
+        wanted = set(recorded) - ({CLOCK_TOPIC} if not clock else set())
+    plan = _Plan([], {}, {}, {}, False, first_ns, begin_ns, last_ns)
+    for conn in conns:
+        if conn.topic not in wanted:
+            continue
+        key = (conn.topic, conn.msgtype)
+        if key not in plan.msg_types:
+            cls = _message_type(conn.msgtype)
+            if cls is None:
+                if topics is not None:
+                    raise ImcicError(
+                        f"cannot publish {conn.topic}: its message type {conn.msgtype} is not installed; "
+                        "install its package or leave the topic out of --topics"
+                    )
+                plan.skipped.append(f"{conn.topic} ({conn.msgtype})")
+                continue
+            plan.msg_types[key] = cls
+            profiles: list[Qos] = []
+            for c in conns:
+                if (c.topic, c.msgtype) == key and isinstance(c.ext, ConnectionExtRosbag2):
+                    profiles.extend(c.ext.offered_qos_profiles)
+            plan.qos[key] = replay_qos(profiles)
+        plan.connections.append(conn)
+        plan.key_of[conn.id] = key
+    plan.synth_clock = clock and not any(t == CLOCK_TOPIC and m == CLOCK_TYPE for t, m in plan.msg_types)
+    return plan
+
+
+def _play(
+    reader: Reader,
+    plan: _Plan,
+    rate: float,
+    progress: Callable[[float, float], None] | None,
+    context: Context | None,
+    wait_for_subscribers: float,
+) -> dict[str, int]:
+    """Create the node and its publishers, then publish on the recorded timeline."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rosgraph_msgs.msg import Clock
+
+    from imcic_ros.nodes.ros_adapter import QOS, use_dds_profile
+
+    counts = {topic: 0 for topic, _ in plan.msg_types}
+    if plan.synth_clock:
+        counts[CLOCK_TOPIC] = 0
+    if not plan.connections:
+        return counts
+    own = context is None
+    ctx = rclpy.Context() if context is None else context
+    if own:
+        use_dds_profile()
+        rclpy.init(context=ctx)
+    node = None
+    try:
+        node = rclpy.create_node(NODE_NAME, context=ctx, start_parameter_services=False)
+        log = node.get_logger()
+        for note in plan.notes:
+            log.warning(note)
+        for skipped in plan.skipped:
+            log.warning(f"not replaying {skipped}: message type not installed")
+        pubs = {key: node.create_publisher(plan.msg_types[key], key[0], plan.qos[key]) for key in plan.msg_types}
+        pub_of = {cid: pubs[key] for cid, key in plan.key_of.items()}
+        topic_of = {cid: key[0] for cid, key in plan.key_of.items()}
+        clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, QOS) if plan.synth_clock else None
+        everyone = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]
+        duration = (plan.last_ns - plan.first_ns) / NS_PER_S
+        ns_to_wall = 1.0 / (rate * NS_PER_S)
+        last_clock = -1
+        next_report = 0.0
+        try:
+            if wait_for_subscribers > 0.0:
+                _await_subscribers(everyone, ctx, wait_for_subscribers, log)
+            t0 = time.monotonic()
+            for conn, t_ns, data in reader.messages(plan.connections, start=plan.begin_ns):
+                delay = t0 + (t_ns - plan.begin_ns) * ns_to_wall - time.monotonic()
+                if delay > 0.0:
+                    time.sleep(delay)
+                if not ctx.ok():
+                    return counts
+                if clock_pub is not None and t_ns > last_clock:
+                    stamp = Clock()
+                    stamp.clock.sec, stamp.clock.nanosec = divmod(t_ns, NS_PER_S)
+                    clock_pub.publish(stamp)
+                    counts[CLOCK_TOPIC] += 1
+                    last_clock = t_ns
+                pub_of[conn.id].publish(data)
+                counts[topic_of[conn.id]] += 1
+                if progress is not None and (now := time.monotonic()) >= next_report:
+                    progress((t_ns - plan.first_ns) / NS_PER_S, duration)
+                    next_report = now + PROGRESS_INTERVAL_S
+            if progress is not None:
+                progress(duration, duration)
+            _await_acks(everyone, ctx, ACK_TIMEOUT_S)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        return counts
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if own:
+            rclpy.try_shutdown(context=ctx)
+
+
+def _await_subscribers(pubs: Sequence[Any], ctx: Context, timeout: float, log: Any) -> None:
+    """Wait until every publisher has a subscriber, or DISCOVERY_SETTLE_S after the first one
+    got one (a tool that listens to some topics only), or at most `timeout` s."""
+    deadline = time.monotonic() + timeout
+    settling = False
+    while ctx.ok():
+        matched = [p.get_subscription_count() > 0 for p in pubs]
+        if all(matched):
+            return
+        if any(matched) and not settling:
+            deadline = min(deadline, time.monotonic() + DISCOVERY_SETTLE_S)
+            settling = True
+        if time.monotonic() >= deadline:
+            if not settling:
+                log.warning(f"no subscriber after {timeout:g} s; starting anyway")
+            return
+        time.sleep(0.01)
+
+
+def _await_acks(pubs: Sequence[Any], ctx: Context, timeout: float) -> None:
+    """Wait up to `timeout` s until reliable subscribers have acknowledged every message, so
+    that destroying the node loses none in flight. Fast DDS acknowledges on its heartbeat,
+    every 3 s by default, so this can take that long; it waits in short slices so that
+    SIGINT still ends it at once."""
+    from rclpy.duration import Duration
+
+    slice_ = Duration(nanoseconds=50_000_000)
+    deadline = time.monotonic() + timeout
+    pending = [p for p in pubs if p.get_subscription_count() > 0]
+    while pending and ctx.ok() and time.monotonic() < deadline:
+        pending = [p for p in pending if not p.wait_for_all_acked(slice_)]
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    """`imcic replay`: run replay() with a progress bar, then print what was published."""
+    update: Callable[[float, float], None] | None = None
+    bar: Any = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        def update(t: float, total: float) -> None:
+            nonlocal bar
+            if bar is None:  # created at the first report, so that an error comes without a bar
+                bar = tqdm(total=total, desc="replay", file=sys.stderr, bar_format=BAR_FORMAT)
+            bar.total, bar.n = total, t
+            bar.refresh()
+
+    def interrupt(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    # SIGTERM stops the replay as cleanly as SIGINT does (signals reach the main thread only).
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, interrupt) if main_thread else None
+    start = time.monotonic()
+    try:
+        counts = replay(
+            Path(args.bag),
+            rate=args.rate,
+            start=args.start,
+            topics=args.topics,
+            clock=not args.no_clock,
+            progress=update,
+            wait_for_subscribers=args.wait_for_subscribers,
+        )
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+        if bar is not None:
+            bar.close()
+    elapsed = time.monotonic() - start
+    for topic, n in sorted(counts.items()):
+        print(f"{n:9d}  {topic}")
+    print(f"published {sum(counts.values())} messages on {len(counts)} topics in {elapsed:.1f} s (rate {args.rate:g})")
+    return 0
+
+
+def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register `imcic replay` on the subparsers of the `imcic` parser."""
+    p = subparsers.add_parser(
+        "replay",
+        help="republish a recorded run at its recorded timing (like ros2 bag play --clock)",
+        description=(
+            "Republish the topics of a recorded rosbag2 bag at their recorded sim timing, with the QoS "
+            "recorded, as node imcic_replay, so that other ROS 2 tools can be pointed at a recorded run. "
+            "/clock is published too: the recorded one, or one from each message's log time. SIGINT or "
+            "SIGTERM stops it; at the end it waits up to 5 s for reliable subscribers to acknowledge the "
+            "last messages."
+        ),
+    )
+    p.add_argument("bag", metavar="BAG", help="the bag folder (metadata.yaml + .mcap)")
+    p.add_argument("--rate", type=float, default=1.0, help="speed factor, > 0 (default: 1, recorded speed)")
+    p.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S s of sim time (default: 0)")
+    p.add_argument("--topics", nargs="+", metavar="T", help="publish only these topics (default: all)")
+    p.add_argument("--no-clock", action="store_true", help="publish no /clock (neither the recorded nor a generated)")
+    p.add_argument(
+        "--wait-for-subscribers",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help=(
+            "before the first message, wait up to S s until every topic has a subscriber, or 0.5 s after the "
+            "first subscriber appeared (default: 0, start at once)"
+        ),
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_replay)

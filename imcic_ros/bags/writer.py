@@ -1,0 +1,114 @@
+"""Writing runs as rosbag2 bags (metadata.yaml + one MCAP file), and what a run holds.
+
+The bag is written with rosbags (`version=9`, MCAP storage, the ROS 2 Jazzy typestore) from the
+raw CDR bytes the recorder receives: nothing is deserialised on the way in. A writer that
+is never closed (SIGKILL) leaves an MCAP file without summary and no metadata.yaml; so that
+such a bag loses at most its last moments, `flush` closes the pending chunk and hands it to
+the operating system, and the recorder calls it every `flush_period`. `imcic_ros.bags.reader`
+recovers such a bag on reading.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from rosbags.interfaces import Connection, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from imcic_ros.errors import ImcicError
+from imcic_ros.interface import GROUND_TRUTH, JOINT_STATES, RECORDED_TOPICS, REFERENCE, WRENCH
+
+__all__ = ["GROUND_TRUTH_TOPIC", "RUN_TOPICS", "TOPICS", "BagWriter", "RecordingError", "qos_of", "typestore"]
+
+#: The simulator's truth before the sensor chain: position = q, velocity = q̇, effort = F_e [x, y].
+GROUND_TRUTH_TOPIC = f"/{GROUND_TRUTH}"
+
+#: topic → type: every topic of INTERFACE.md, plus the parameter events and the log.
+TOPICS: Mapping[str, str] = MappingProxyType(RECORDED_TOPICS)
+#: The topics a run cannot be analysed without. The others are recorded when published and
+#: used when present (GROUND_TRUTH_TOPIC gives sigma_true); a bag without them still analyses.
+RUN_TOPICS = (f"/{JOINT_STATES}", f"/{WRENCH}", f"/{REFERENCE}")
+
+
+class RecordingError(ImcicError):
+    """A bag that cannot be written (its folder exists, an unknown topic, ...)."""
+
+
+def typestore() -> Any:
+    """The ROS 2 Jazzy message types (rosbags' `Stores.LATEST` is not Jazzy)."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _time(d: Any) -> QosTime:
+    ns = int(getattr(d, "nanoseconds", 0))
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def qos_of(profile: Any) -> Qos:
+    """rosbags' Qos of an rclpy QoSProfile (what a publisher offered)."""
+    return Qos(
+        history=QosHistory(int(profile.history)),
+        depth=int(profile.depth),
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=_time(profile.deadline),
+        lifespan=_time(profile.lifespan),
+        liveliness=QosLiveliness(int(profile.liveliness)),
+        liveliness_lease_duration=_time(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+class BagWriter:
+    """A rosbag2 MCAP bag being written: connections on first use, raw CDR messages."""
+
+    def __init__(self, path: Path) -> None:
+        path = Path(path)
+        if path.exists():
+            raise RecordingError(f"{path} exists already: a recording never overwrites a run")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self.types = typestore()
+        self._writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._connections: dict[str, Connection] = {}
+        self.counts: dict[str, int] = {}
+
+    def has(self, topic: str) -> bool:
+        return topic in self._connections
+
+    def add(self, topic: str, msgtype: str, offered: Sequence[Qos] = ()) -> None:
+        """Register `topic` with the QoS its publishers offered."""
+        self._connections[topic] = self._writer.add_connection(
+            topic, msgtype, typestore=self.types, offered_qos_profiles=list(offered)
+        )
+        self.counts[topic] = 0
+
+    def write(self, topic: str, t_ns: int, data: bytes) -> None:
+        """One message: its CDR bytes, logged at t_ns."""
+        self._writer.write(self._connections[topic], t_ns, data)
+        self.counts[topic] += 1
+
+    def flush(self) -> None:
+        """Close the pending MCAP chunk and push it to the operating system.
+
+        rosbags closes a chunk only at 1 MiB (about 1.5 s of a 1 kHz run) and has no public
+        flush; this reaches into its MCAP storage writer, and degrades to a plain file flush
+        if that ever changes."""
+        storage: Any = getattr(self._writer, "storage", None)
+        chunk = getattr(storage, "chunk", None)
+        if chunk is not None and hasattr(storage, "close_chunk") and chunk.bio.tell() > 0:
+            storage.close_chunk()
+        bio = getattr(storage, "bio", None)
+        if bio is not None:
+            bio.flush()
+
+    def close(self, custom: Mapping[str, str] | None = None) -> None:
+        """Write the summary, the footer and metadata.yaml."""
+        for key, value in (custom or {}).items():
+            self._writer.set_custom_data(key, value)
+        self._writer.close()

@@ -1,0 +1,193 @@
+"""The controller core: parameters → trajectory + law, and one `step` per measurement.
+
+This is all the controller node does apart from transport, and the in-process runner uses
+the very same object, so a ROS run and an offline run differ only in how the numbers travel.
+
+- Parameter changes are atomic: `set_parameters` validates the whole candidate set (ranges,
+  the law name, the reachability of the task, the stability of the TDE gain) and either
+  applies all of it from the next step on or raises and changes nothing.
+- A law switch is bumpless: the new law is `reset` from the measured state, the previous
+  measurement and the torque applied over the last period, at the next step.
+- The torque is saturated at `effort_limit`; the law is told what was really applied
+  (so TDE does not wind up), and saturated steps are counted.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from imcic_ros.core.arm import ArmModel, Pair, Vec2
+from imcic_ros.core.impedance import Impedance, impedance_error
+from imcic_ros.core.laws import ArmState, ControlLaw, LawConfig, law_class
+from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
+from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
+from imcic_ros.errors import ImcicError, ParameterError
+
+__all__ = ["ControlOutput", "ImpedanceController", "Settings", "operational_inertia_range"]
+
+
+@functools.lru_cache(maxsize=32)
+def _min_inertia_cached(
+    lengths: tuple[float, float],
+    masses: tuple[float, float],
+    gravity: float,
+    knots: tuple[tuple[float, float, float], ...],
+) -> tuple[float, float]:
+    model = ArmModel(lengths, masses, 0.0, gravity)
+    traj = MinimumJerkTrajectory([k[0] for k in knots], [k[1] for k in knots], [k[2] for k in knots])
+    t = np.linspace(traj.times[0], traj.times[-1], 400)
+    xd, _, _ = traj.sample(t)
+    eig = np.array([np.linalg.eigvalsh(model.operational_inertia(model.inverse_kinematics(p))) for p in xd])
+    return float(eig[:, 0].min()), float(eig[:, 1].max())
+
+
+def operational_inertia_range(model: ArmModel, trajectory: MinimumJerkTrajectory) -> tuple[float, float]:
+    """(smallest, largest) eigenvalue of M_x = J⁻ᵀ M J⁻¹ along the task (q2 > 0 branch), kg."""
+    knots = tuple((t, float(p[0]), float(p[1])) for t, p in zip(trajectory.times, trajectory.points))
+    return _min_inertia_cached(model.link_lengths, model.link_masses, model.gravity, knots)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """A validated, consistent controller parameter set and what is built from it."""
+
+    values: Mapping[str, Any]
+    law_name: str
+    law_config: LawConfig
+    trajectory: MinimumJerkTrajectory
+    effort_limit: float
+    state_timeout: float
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any]) -> Settings:
+        """Build and check everything; raises ParameterError (or a subclass) on any problem."""
+        v = dict(values)
+        model = ArmModel(tuple(v["model.link_lengths"]), tuple(v["model.link_masses"]), 0.0, v["model.gravity"])
+        trajectory = MinimumJerkTrajectory(v["trajectory.times"], v["trajectory.x"], v["trajectory.y"])
+        try:
+            trajectory.check_reachable(model)
+        except ImcicError as err:
+            raise ParameterError(f"trajectory: {err}") from err
+        impedance = Impedance(v["impedance.mass"], v["impedance.damping"], v["impedance.stiffness"])
+        config = LawConfig(
+            impedance=impedance,
+            model=model,
+            period=v["control_period"],
+            kp=np.asarray(v["pb_ic.kp"], dtype=float),
+            kv=np.asarray(v["pb_ic.kv"], dtype=float),
+            im_kp=np.asarray(v["im_ic.kp"], dtype=float),
+            im_kv=np.asarray(v["im_ic.kv"], dtype=float),
+            mbar=np.asarray(v["tde.mbar"], dtype=float),
+            lpf_cutoff=v["tde.lpf_cutoff"],
+            operational_inertia=operational_inertia_range(model, trajectory),
+        )
+        cls_ = law_class(v["law"])
+        # Every law's own check runs, not only the selected one's: a set that would make a later
+        # switch impossible (an unstable tde.mbar while running pb_ic) is refused now, when the
+        # person who typed it is looking.
+        for name in ("imc_tde", v["law"]):
+            law_class(name).check(config)
+        return cls(v, cls_.name, config, trajectory, float(v["effort_limit"]), float(v["state_timeout"]))
+
+
+class ControlOutput(NamedTuple):
+    """What one step produces: the torque to apply (N·m, after saturation), the reference in
+    use and whether τ was saturated."""
+
+    tau: Pair
+    reference: ReferencePoint
+    saturated: bool
+
+
+class ImpedanceController:
+    """Runs the law selected by the `law` parameter on each measurement."""
+
+    def __init__(self, values: Mapping[str, Any] | None = None) -> None:
+        self.settings = Settings.from_parameters(merge(CONTROLLER_NODE, defaults(CONTROLLER_NODE), values or {}))
+        self.law: ControlLaw = law_class(self.settings.law_name)(self.settings.law_config)
+        self._needs_reset = True
+        self.prev_state: ArmState | None = None
+        self.last_state: ArmState | None = None  # the one before prev_state, for live_sigma
+        self.tau_prev: Pair = (0.0, 0.0)
+        self.steps = 0
+        self.saturated_steps = 0
+        self.faults = 0
+
+    @property
+    def values(self) -> Mapping[str, Any]:
+        return self.settings.values
+
+    def check_parameters(self, changes: Mapping[str, Any]) -> Settings:
+        """The settings that `changes` would give; raises ParameterError and changes nothing."""
+        return Settings.from_parameters(merge(CONTROLLER_NODE, self.settings.values, changes))
+
+    def set_parameters(self, changes: Mapping[str, Any]) -> None:
+        """Apply `changes` atomically from the next step; raises ParameterError and changes nothing."""
+        self.apply(self.check_parameters(changes))
+
+    def apply(self, new: Settings) -> None:
+        """Switch to already-checked settings (see `check_parameters`)."""
+        if new.law_name != self.settings.law_name:
+            self.law = law_class(new.law_name)(new.law_config)
+            self._needs_reset = True
+        else:
+            self.law.configure(new.law_config)
+        self.settings = new
+
+    def reset(self) -> None:
+        """Forget the past: the next step starts the law afresh, as at start-up."""
+        self.prev_state = None
+        self.tau_prev = (0.0, 0.0)
+        self._needs_reset = True
+
+    def step(self, state: ArmState) -> ControlOutput:
+        """τ_k for the measurement at step k."""
+        s = self.settings
+        if self._needs_reset:
+            self.law.reset(state, self.tau_prev, self.prev_state)
+            self._needs_reset = False
+        ref = s.trajectory(state.t)
+        t0, t1 = self.law.update(state, ref)
+        if not (math.isfinite(t0) and math.isfinite(t1)):
+            # A law can only produce this at a kinematic singularity; send nothing harmful and
+            # start the law again from the next measurement.
+            self.faults += 1
+            t0, t1 = 0.0, 0.0
+            self._needs_reset = True
+        limit = s.effort_limit
+        saturated = abs(t0) > limit or abs(t1) > limit
+        if saturated:
+            t0, t1 = min(max(t0, -limit), limit), min(max(t1, -limit), limit)
+            self.saturated_steps += 1
+            self.law.applied((t0, t1))
+        tau = (t0, t1)
+        self.last_state = self.prev_state
+        self.prev_state = state
+        self.tau_prev = tau
+        self.steps += 1
+        return ControlOutput(tau, ref, saturated)
+
+    def live_sigma(self, state: ArmState, ref: ReferencePoint) -> Vec2:
+        """σ of eq. (46) at the step just taken, with ẍ ≈ (ẋ_k − ẋ_{k−1})/Δt: what the
+        controller can know at step k (the analysis of a recorded run uses central differences)."""
+        prev = self.last_state
+        if prev is None:
+            ddx = (0.0, 0.0)
+        else:
+            dt = state.t - prev.t
+            dt = dt if dt > 0.0 and math.isfinite(dt) else self.settings.law_config.period
+            ddx = ((state.dx[0] - prev.dx[0]) / dt, (state.dx[1] - prev.dx[1]) / dt)
+        sigma: Vec2 = impedance_error(
+            self.settings.law_config.impedance, ref.x, ref.dx, ref.ddx, state.x, state.dx, ddx, state.f_ext
+        )
+        return sigma
+
+    def measure(self, t: float, q: Vec2 | Pair, dq: Vec2 | Pair, f_ext: Vec2 | Pair) -> ArmState:
+        """The ArmState of a joint measurement, through the controller's kinematics."""
+        return ArmState.measure(self.settings.law_config.model, t, q, dq, f_ext)

@@ -1,0 +1,42 @@
+"""IM-IC: instantaneous-model impedance control (Valency & Zacksenhouse 2003).
+
+*Assumed* (SCENARIO.md): the paper does not give IM-IC's equations. This project's reading:
+at every step the impedance model is re-started from the measured state, so the command is
+one step of (8) from (x, ẋ):
+    a_r = u_d of (6),  ẋ_r = ẋ + a_r L,  x_r = x + ẋ L + a_r L²/2,
+and the PB-IC inner loop (10) tracks (x_r, ẋ_r, a_r) through the compensation (5), with gains
+of its own (`im_ic.kp`, `im_ic.kv`). The inner loop then only adds Kv a_r L + Kp (ẋ L + a_r L²/2)
+to u_d, which is why IM-IC behaves almost like DB-IC (Table 1: 55.97 mm against 56.04 mm).
+Note the term Kp L ẋ: positive velocity feedback, so IM-IC is unstable once Kp L exceeds
+about Bd/Md; PB-IC's large Kp cannot be reused here.
+"""
+
+from __future__ import annotations
+
+from imcic_ros.core.arm import Pair
+from imcic_ros.core.laws.base import ArmState, ControlLaw, model_based_torque
+from imcic_ros.core.laws.db_ic import impedance_acceleration
+from imcic_ros.core.laws.pb_ic import inner_loop_acceleration
+from imcic_ros.core.trajectory import ReferencePoint
+
+__all__ = ["ImIc"]
+
+
+class ImIc(ControlLaw):
+    """PB-IC whose impedance model restarts from the measured state at every step."""
+
+    name = "im_ic"
+    summary = "instantaneous-model impedance control (assumed reading of Valency & Zacksenhouse)"
+
+    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
+        """The model is re-started from the measurement at every step: nothing to keep."""
+
+    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
+        cfg = self.config
+        L = cfg.period
+        x, dx = state.x, state.dx
+        a_r = impedance_acceleration(cfg, ref.x, ref.dx, ref.ddx, x, dx, state.f_ext)
+        dxr = (dx[0] + a_r[0] * L, dx[1] + a_r[1] * L)
+        xr = (x[0] + dx[0] * L + 0.5 * a_r[0] * L * L, x[1] + dx[1] * L + 0.5 * a_r[1] * L * L)
+        u = inner_loop_acceleration(cfg.im_ic_gains, xr, dxr, a_r, x, dx)
+        return model_based_torque(cfg.model, state, u)

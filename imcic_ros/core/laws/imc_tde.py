@@ -1,0 +1,171 @@
+"""The proposed law: IMC structure + time-delay estimation, eqs. (27), (33), (41)–(43), (45).
+
+Per step k, with a_{k−1} = (ẋ_k − ẋ_{k−1})/L the acceleration measured over the last period
+(the period over which F_{u,k−1} acted; over the real interval if states were skipped):
+    v_k   = Md⁻¹(Md ẍ_d + Bd ẋ_d + Kd x_d − F_e)_k − Md⁻¹(Md a_{k−1} + Bd ẋ_{k−1} + Kd x_{k−1}) + v_{k−1}   (45)
+    u_k   = v_k − Md⁻¹(Bd ẋ_k + Kd x_k)                                                            (27)
+    F_u,k = F_u,k−1 + g M̄x (u_k − a_{k−1}),  g = λL/(1 + λL), g = 1 without the filter        (33), (43)
+    τ_k   = Jᵀ F_u,k
+(45) is (28) + (36) with the internal model x_m eliminated, so the law keeps no model state;
+in (28) read v_new = ẍ_δ + Md⁻¹(Bd ẋ_δ + Kd x_δ − F_e), as (31) shows. No robot model is used
+beyond the kinematics (x, J).
+
+Stability of TDE: with a_{k−1} from velocity differences and the torque held over L, the
+linearised loop of this law around a point mass m is stable only for r_min < g·M̄x/m < r_max
+(r_max ≈ 4/3 at L = 1 ms, r_min ≈ (Bd/Md)·L; computed, not assumed, by `stable_mass_ratios`).
+M̄x is therefore checked against r_max times the smallest and r_min times the largest
+eigenvalue of the operational-space inertia M_x along the task, from the controller's model.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from imcic_ros.core.arm import Pair, PairMat, pair, solve2
+from imcic_ros.core.laws.base import ArmState, ControlLaw, LawConfig, elapsed
+from imcic_ros.core.trajectory import ReferencePoint
+from imcic_ros.errors import UnstableGainError
+
+__all__ = ["ImcTde", "loop_matrix", "loop_spectral_radius", "stable_mass_ratios"]
+
+
+def loop_matrix(
+    ratio: float, beta: float, kappa: float, period: float, contact: float = 0.0, mass_over_md: float = 0.0
+) -> np.ndarray:
+    """The one-step map z_{k+1} = A z_k of this law on one axis of a point mass m.
+
+    z = [x, ẋ, x_{k−1}, ẋ_{k−1}, v_{k−1}, F_{u,k−1}/m]; ratio = g·M̄x/m; beta = Bd/Md (1/s);
+    kappa = Kd/Md (1/s²); contact = Ke/m (1/s²) of a wall at x = 0 pressed from the start
+    (0: free space), whose force F_e = Ke·x is measured and fed back; mass_over_md = m/Md.
+    Returns a (6, 6) matrix.
+    """
+    x, dx, x_prev, dx_prev, v_prev, f_prev = np.eye(6)
+    L = period
+    a_prev = (dx - dx_prev) / L
+    v = -contact * mass_over_md * x - (a_prev + beta * dx_prev + kappa * x_prev) + v_prev
+    u = v - beta * dx - kappa * x
+    f = f_prev + ratio * (u - a_prev)
+    acc = f - contact * x
+    return np.vstack([x + dx * L + 0.5 * acc * L * L, dx + acc * L, x, dx, v, f])
+
+
+def loop_spectral_radius(
+    ratio: float, beta: float, kappa: float, period: float, contact: float = 0.0, mass_over_md: float = 0.0
+) -> float:
+    """max |eig(A)| of `loop_matrix`: < 1 is stable."""
+    return float(np.max(np.abs(np.linalg.eigvals(loop_matrix(ratio, beta, kappa, period, contact, mass_over_md)))))
+
+
+@functools.lru_cache(maxsize=64)
+def stable_mass_ratios(beta: float, kappa: float, period: float) -> tuple[float, float]:
+    """(r_min, r_max): the linearised free-space loop is stable (spectral radius < 1) for
+    r_min < g·M̄x/m < r_max. r_max ≈ 4/3 at L = 1 ms; r_min ≈ (Bd/Md)·L: too small an M̄x
+    lets the IMC recursion (45) outrun the estimate. Found by bisection from r = 1."""
+
+    def stable(r: float) -> bool:
+        return loop_spectral_radius(r, beta, kappa, period) < 1.0
+
+    if not stable(1.0):
+        return (1.0, 1.0)
+
+    def edge(inside: float, outside: float) -> float:
+        for _ in range(40):
+            mid = 0.5 * (inside + outside)
+            inside, outside = (mid, outside) if stable(mid) else (inside, mid)
+        return inside
+
+    return (edge(1.0, 1e-9), edge(1.0, 4.0))
+
+
+class ImcTde(ControlLaw):
+    """IMC feedback corrects the TDE error step by step (40): x_r − x = Z_d⁻¹Md(1 − e^{−Ls})η_T."""
+
+    name = "imc_tde"
+    summary = "proposed: IMC structure + time-delay estimation, eqs. (27), (33), (41)-(45)"
+
+    def __init__(self, config: LawConfig) -> None:
+        super().__init__(config)
+        self.v_prev: Pair = (0.0, 0.0)
+        self.x_prev: Pair = (0.0, 0.0)
+        self.dx_prev: Pair = (0.0, 0.0)
+        self.f_prev: Pair = (0.0, 0.0)
+        self.t_prev: float | None = None
+        self.jac: PairMat = ((1.0, 0.0), (0.0, 1.0))
+
+    @classmethod
+    def stable_range(cls, config: LawConfig) -> tuple[float, float]:
+        """(lowest, highest) effective g·M̄x, kg, that the controller's model shows stable:
+        r_min·max eig(M_x) and r_max·min eig(M_x) along the task."""
+        imp = config.impedance
+        ratios = [
+            stable_mass_ratios(
+                float(imp.damping[i] / imp.mass[i]), float(imp.stiffness[i] / imp.mass[i]), config.period
+            )
+            for i in range(2)
+        ]
+        m_lo, m_hi = config.operational_inertia
+        return (max(r[0] for r in ratios) * m_hi, min(r[1] for r in ratios) * m_lo)
+
+    @classmethod
+    def check(cls, config: LawConfig) -> None:
+        g = config.tde_gain
+        lo_eff, hi_eff = g * float(np.min(config.mbar)), g * float(np.max(config.mbar))
+        lo, hi = cls.stable_range(config)
+        if lo_eff > lo and hi_eff < hi:
+            return
+        m_lo, m_hi = config.operational_inertia
+        filt = f", g = λL/(1+λL) = {g:.3f} with tde.lpf_cutoff = {config.lpf_cutoff:g} rad/s" if g < 1.0 else ""
+        raise UnstableGainError(
+            f"tde.mbar = {config.mbar.tolist()} kg cannot be stable: the effective g·M̄x{filt} must lie in "
+            f"({lo:.3g}, {hi:.3g}) kg. Above {hi:.3g} kg ({hi / m_lo:.3f} × the smallest operational-space inertia "
+            f"{m_lo:.3g} kg of the arm along the task) time-delay estimation diverges; below {lo:.3g} kg "
+            f"({lo / m_hi:.3f} × the largest, {m_hi:.3g} kg) the IMC recursion outruns the estimate. "
+            "Choose tde.mbar (and tde.lpf_cutoff) inside that range."
+        )
+
+    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
+        """Start with the internal model at the measured state, F_u continuing τ_prev.
+
+        With v_{k−1} = a_{k−1} + Md⁻¹(Bd ẋ_{k−1} + Kd x_{k−1}) the first u_k equals DB-IC's u_d,
+        and F_{u,k−1} = J⁻ᵀ τ_prev makes the first command continue the applied torque.
+        """
+        cfg = self.config
+        if prev_state is None:
+            x_p, dx_p, a_prev = state.x, state.dx, (0.0, 0.0)
+            self.t_prev = state.t - cfg.period
+        else:
+            x_p, dx_p, self.t_prev = prev_state.x, prev_state.dx, prev_state.t
+            dt = elapsed(cfg, state.t, prev_state.t)
+            a_prev = ((state.dx[0] - dx_p[0]) / dt, (state.dx[1] - dx_p[1]) / dt)
+        b, k = cfg.damping_over_mass, cfg.stiffness_over_mass
+        self.x_prev, self.dx_prev = x_p, dx_p
+        self.v_prev = (a_prev[0] + b[0] * dx_p[0] + k[0] * x_p[0], a_prev[1] + b[1] * dx_p[1] + k[1] * x_p[1])
+        self.jac = state.jac
+        self.applied(tau_prev)
+
+    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
+        cfg = self.config
+        b, k, im, gm = cfg.damping_over_mass, cfg.stiffness_over_mass, cfg.inverse_mass, cfg.effective_mbar
+        xd, dxd, ddxd = ref
+        x, dx, fe = state.x, state.dx, state.f_ext
+        x_p, dx_p, v_p, f_p = self.x_prev, self.dx_prev, self.v_prev, self.f_prev
+        dt = elapsed(cfg, state.t, self.t_prev)
+        v, f_u = [0.0, 0.0], [0.0, 0.0]
+        for i in (0, 1):  # Md, Bd, Kd and M̄x are diagonal: the axes are independent
+            a_prev = (dx[i] - dx_p[i]) / dt
+            # Md⁻¹(Bd ẋ + Kd x) at k−1 and at k: the internal-model terms of (45) and (27).
+            w_prev = b[i] * dx_p[i] + k[i] * x_p[i]
+            w = b[i] * dx[i] + k[i] * x[i]
+            v[i] = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - (a_prev + w_prev) + v_p[i]  # (45)
+            u = v[i] - w  # (27)
+            f_u[i] = f_p[i] + gm[i] * (u - a_prev)  # (33), (43)
+        self.v_prev, self.f_prev = (v[0], v[1]), (f_u[0], f_u[1])
+        self.x_prev, self.dx_prev, self.t_prev, self.jac = x, dx, state.t, state.jac
+        (j00, j01), (j10, j11) = state.jac
+        return (j00 * f_u[0] + j10 * f_u[1], j01 * f_u[0] + j11 * f_u[1])  # τ = Jᵀ F_u
+
+    def applied(self, tau: Pair) -> None:
+        """Saturation: TDE must remember the force really applied, F_u = J⁻ᵀ τ, or it winds up."""
+        self.f_prev = pair(solve2(np.asarray(self.jac).T, np.asarray(tau, dtype=float)))

@@ -1,0 +1,497 @@
+"""One declaration per parameter: name, type, default, unit, range, description.
+
+The ROS nodes build their ParameterDescriptors from these, the validation below enforces
+them, `config/scenario.yaml` is generated from them (`imcic params --write`), and the
+in-process runner reads the same values, so nothing repeats a default or a bound.
+Defaults are SCENARIO.md's; those the paper does not give are marked *assumed*.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from imcic_ros.core.laws import LAWS
+from imcic_ros.errors import ParameterError, UnknownLawError
+from imcic_ros.interface import CONTROLLER_NODE, RECORDED_TOPICS, RECORDER_NODE, SIM_NODE
+
+__all__ = [
+    "CONTROLLER_NODE",
+    "CONTROLLER_PARAMS",
+    "RECORDER_NODE",
+    "RECORDER_PARAMS",
+    "SIM_NODE",
+    "SIM_PARAMS",
+    "ParamSpec",
+    "defaults",
+    "merge",
+    "runtime_names",
+    "spec_table",
+    "validate",
+]
+
+Kind = Literal["double", "double_array", "string", "string_array", "integer", "bool"]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """A parameter: `minimum`/`maximum` bound every element (inclusive unless `*_exclusive`),
+    `length` fixes an array's size, `choices` a string's values."""
+
+    name: str
+    kind: Kind
+    default: Any
+    unit: str
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    minimum_exclusive: bool = False
+    length: int | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+    #: raised for a value outside `choices` (the `law` parameter raises UnknownLawError)
+    choice_error: type[ParameterError] = ParameterError
+
+    def range_text(self) -> str:
+        """The allowed values in words, e.g. '(0, 100] kg' or 'one of db_ic, pb_ic'."""
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "string":
+            return "any text"
+        if self.kind == "string_array":
+            return "a list of names"
+        lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
+        hi = "inf" if self.maximum is None else f"{self.maximum:g}"
+        left = "(" if (self.minimum is None or self.minimum_exclusive) else "["
+        right = ")" if self.maximum is None else "]"
+        size = f"{self.length} values, each in " if self.length else ""
+        unit = f" {self.unit}" if self.unit and self.unit != "-" else ""
+        return f"{size}{left}{lo}, {hi}{right}{unit}"
+
+
+def _d(
+    name: str,
+    default: float,
+    unit: str,
+    desc: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_excl: bool = False,
+    read_only: bool = False,
+) -> ParamSpec:
+    return ParamSpec(name, "double", float(default), unit, desc, lo, hi, lo_excl, read_only=read_only)
+
+
+def _a(
+    name: str,
+    default: Iterable[float],
+    unit: str,
+    desc: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_excl: bool = False,
+    length: int | None = 2,
+    read_only: bool = False,
+) -> ParamSpec:
+    return ParamSpec(
+        name, "double_array", [float(v) for v in default], unit, desc, lo, hi, lo_excl, length, read_only=read_only
+    )
+
+
+_LAW_NAMES = tuple(LAWS)
+
+#: Parameters of the controller node (all changeable at runtime).
+CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "law", "string", "imc_tde", "-", "the impedance control law", choices=_LAW_NAMES, choice_error=UnknownLawError
+    ),
+    _d("control_period", 0.001, "s", "control period L; must match the simulator's 1/rate_hz", 0.0, 0.1, True),
+    _a("impedance.mass", (20.0, 20.0), "kg", "desired mass Md, diagonal [x, y] (Section IV-B)", 0.0, 1e4, True),
+    _a("impedance.damping", (900.0, 900.0), "N*s/m", "desired damping Bd, diagonal [x, y]", 0.0, 1e6),
+    _a("impedance.stiffness", (400.0, 400.0), "N/m", "desired stiffness Kd, diagonal [x, y]", 0.0, 1e7),
+    _a(
+        "pb_ic.kp",
+        (360000.0, 360000.0),
+        "1/s^2",
+        "PB-IC inner-loop stiffness Kp of (10), tuned (imcic tune)",
+        0.0,
+        1e8,
+        True,
+    ),
+    _a("pb_ic.kv", (1800.0, 1800.0), "1/s", "PB-IC inner-loop damping Kv of (10), tuned (imcic tune)", 0.0, 1e5, True),
+    _a(
+        "im_ic.kp",
+        (30000.0, 30000.0),
+        "1/s^2",
+        "IM-IC inner-loop stiffness Kp of (10), tuned (imcic tune)",
+        0.0,
+        1e8,
+        True,
+    ),
+    _a("im_ic.kv", (1000.0, 1000.0), "1/s", "IM-IC inner-loop damping Kv of (10), tuned (imcic tune)", 0.0, 1e5, True),
+    _a(
+        "tde.mbar",
+        (2.485, 2.485),
+        "kg",
+        "TDE gain M-bar_x of (33), diagonal [x, y], tuned (imcic tune); "
+        "must stay below the stability limit (4/3 of the smallest operational inertia)",
+        0.0,
+        100.0,
+        True,
+    ),
+    _d("tde.lpf_cutoff", 0.0, "rad/s", "cut-off lambda of the TDE low-pass filter (41)-(43); 0 = off", 0.0, 1e6),
+    _a(
+        "model.link_masses",
+        (10.05, 6.14),
+        "kg",
+        "link masses of the controller's model (10 % below the plant's)",
+        0.0,
+        1e3,
+        True,
+    ),
+    _a(
+        "model.link_lengths",
+        (0.35, 0.294),
+        "m",
+        "link lengths of the controller's model (the kinematics)",
+        0.0,
+        10.0,
+        True,
+    ),
+    _d(
+        "model.gravity",
+        0.0,
+        "m/s^2",
+        "gravity of the controller's model, along -y (assumed 0: horizontal arm)",
+        -20.0,
+        20.0,
+    ),
+    _d("effort_limit", 300.0, "N*m", "joint torque saturation, both joints (assumed)", 0.0, 1e4, True),
+    _d("state_timeout", 0.05, "s", "no command is sent from a state older than this (sim time)", 0.0, 10.0, True),
+    _a(
+        "trajectory.times",
+        (0.0, 1.0, 5.0, 6.0, 15.0, 16.0, 19.0, 20.0),
+        "s",
+        "knot times of the minimum-jerk task (assumed, SCENARIO.md)",
+        0.0,
+        1e5,
+        length=None,
+    ),
+    _a(
+        "trajectory.x",
+        (0.30, 0.30, 0.30, 0.30, -0.10, -0.10, -0.10, -0.10),
+        "m",
+        "knot x positions",
+        -10.0,
+        10.0,
+        length=None,
+    ),
+    _a(
+        "trajectory.y",
+        (0.25, 0.25, 0.48, 0.48, 0.48, 0.48, 0.25, 0.25),
+        "m",
+        "knot y positions",
+        -10.0,
+        10.0,
+        length=None,
+    ),
+)
+
+#: Parameters of the simulator node.
+SIM_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "mode",
+        "string",
+        "lockstep",
+        "-",
+        "lockstep: step k+1 waits for the command answering step k; "
+        "realtime: 1 kHz wall-clock loop with zero-order hold",
+        choices=("lockstep", "realtime"),
+        read_only=True,
+    ),
+    _d("rate_hz", 1000.0, "Hz", "simulation and publication rate 1/L (L <= 0.1 s)", 10.0, 20000.0, read_only=True),
+    _d(
+        "duration",
+        20.0,
+        "s",
+        "sim time after which the simulator stops; 0 = run until stopped",
+        0.0,
+        1e6,
+        read_only=True,
+    ),
+    _d("payload_mass", 0.0, "kg", "point mass at the tip, unknown to the controller (6 kg in the paper)", 0.0, 100.0),
+    _a("arm.link_lengths", (0.35, 0.294), "m", "link lengths l1, l2", 0.0, 10.0, True, read_only=True),
+    _a(
+        "arm.link_masses",
+        (11.17, 6.82),
+        "kg",
+        "link masses m1, m2 (uniform rods, assumed)",
+        0.0,
+        1e3,
+        True,
+        read_only=True,
+    ),
+    _d("gravity", 0.0, "m/s^2", "gravity along -y (assumed 0: horizontal arm)", -20.0, 20.0, read_only=True),
+    _d("wall.y", 0.45, "m", "the wall is the line y = wall.y (assumed)", -10.0, 10.0, read_only=True),
+    _d("wall.stiffness", 1.5e5, "N/m", "wall stiffness Ke", 0.0, 1e9, read_only=True),
+    _d("wall.damping", 0.0, "N*s/m", "wall damping (0 in the paper)", 0.0, 1e7, read_only=True),
+    _a(
+        "friction.coulomb",
+        (2.0, 3.08),
+        "N*m",
+        "Coulomb friction c per joint (also the stiction limit)",
+        0.0,
+        1e3,
+        read_only=True,
+    ),
+    _a("friction.viscous", (0.614, 0.614), "N*m*s/rad", "viscous friction b per joint", 0.0, 1e3, read_only=True),
+    ParamSpec(
+        "friction.model",
+        "string",
+        "stick_slip",
+        "-",
+        "stick_slip: Coulomb friction with stiction, event-located (a joint at rest stays at rest "
+        "until the torque on it exceeds c); tanh: smoothed as c*tanh(qdot/v_s)",
+        choices=("stick_slip", "tanh"),
+        read_only=True,
+    ),
+    _d(
+        "friction.smoothing_velocity",
+        1e-3,
+        "rad/s",
+        "v_s of friction.model tanh (results converge only for v_s <= 1e-3)",
+        0.0,
+        10.0,
+        True,
+        read_only=True,
+    ),
+    ParamSpec(
+        "integrator.substeps",
+        "integer",
+        0,
+        "-",
+        "RK4 steps per control period; 0 = chosen from the stiffest time constant; "
+        "a number outside RK4's stability region is refused",
+        0,
+        100_000,
+        read_only=True,
+    ),
+    _a(
+        "initial_position",
+        (0.30, 0.25),
+        "m",
+        "tip position at rest at t = 0 (inverse kinematics, q2 > 0)",
+        -10.0,
+        10.0,
+        read_only=True,
+    ),
+    _d(
+        "command_timeout",
+        0.1,
+        "s",
+        "wall-clock time without a command after which zero torque is applied",
+        0.0,
+        100.0,
+        True,
+        read_only=True,
+    ),
+    ParamSpec(
+        "sensors.encoder_resolution",
+        "integer",
+        0,
+        "counts/rev",
+        "joint encoders: counts per revolution, angles reported as floor(q/step)*step; 0 = ideal",
+        0,
+        2**40,
+        read_only=True,
+    ),
+    ParamSpec(
+        "sensors.velocity",
+        "string",
+        "ideal",
+        "-",
+        "joint velocity: ideal (true, plus noise.velocity), difference (of the reported angles over L), "
+        "filtered (that difference through a first-order low-pass at sensors.velocity_cutoff)",
+        choices=("ideal", "difference", "filtered"),
+        read_only=True,
+    ),
+    _d(
+        "sensors.velocity_cutoff",
+        100.0,
+        "Hz",
+        "cut-off of the velocity low-pass (sensors.velocity = filtered)",
+        0.0,
+        1e5,
+        True,
+        read_only=True,
+    ),
+    _d("noise.position", 0.0, "rad", "std of the joint-angle noise (before the encoder)", 0.0, 1.0, read_only=True),
+    _d(
+        "noise.velocity",
+        0.0,
+        "rad/s",
+        "std of the joint-velocity noise (sensors.velocity = ideal only)",
+        0.0,
+        100.0,
+        read_only=True,
+    ),
+    _d("noise.force", 0.0, "N", "std of the force-sensor noise, each axis", 0.0, 1e4, read_only=True),
+    _d(
+        "sensors.force_resolution",
+        0.0,
+        "N",
+        "force-sensor resolution: F_e reported rounded to this step; 0 = ideal",
+        0.0,
+        1e3,
+        read_only=True,
+    ),
+    ParamSpec(
+        "sensors.delay_steps",
+        "integer",
+        0,
+        "periods",
+        "measurements are published this many periods after they were taken (stamped when published)",
+        0,
+        1000,
+        read_only=True,
+    ),
+    ParamSpec(
+        "actuator.delay_steps",
+        "integer",
+        0,
+        "periods",
+        "commands are applied this many periods after the state they answer",
+        0,
+        1000,
+        read_only=True,
+    ),
+    ParamSpec("noise.seed", "integer", 0, "-", "seed of the noise generator", 0, 2**31 - 1, read_only=True),
+    ParamSpec(
+        "wait_for_subscribers",
+        "integer",
+        1,
+        "-",
+        "publish nothing until /joint_states and /ft_sensor/wrench each have this many "
+        "subscribers (the controller, a recorder): none of the run is missed",
+        0,
+        100,
+        read_only=True,
+    ),
+    ParamSpec(
+        "stats_file", "string", "", "-", "if set, the run's counters are written here as JSON at exit", read_only=True
+    ),
+)
+
+#: Parameters of the recorder node. `topics` default: every topic of INTERFACE.md plus the
+#: parameter events and the log.
+RECORDER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("output", "string", "", "-", "the bag folder to create (must not exist)", read_only=True),
+    ParamSpec("topics", "string_array", list(RECORDED_TOPICS), "-", "the topics to record", read_only=True),
+    _d(
+        "flush_period",
+        0.5,
+        "s",
+        "wall-clock period of handing the data to the OS: what a SIGKILL can lose at most",
+        0.01,
+        10.0,
+        read_only=True,
+    ),
+)
+
+_BY_NODE: dict[str, tuple[ParamSpec, ...]] = {
+    CONTROLLER_NODE: CONTROLLER_PARAMS,
+    SIM_NODE: SIM_PARAMS,
+    RECORDER_NODE: RECORDER_PARAMS,
+}
+
+
+def runtime_names(node: str) -> frozenset[str]:
+    """The parameters of `node` that may change while it runs: those not `read_only`. This is
+    the one runtime rule: both nodes enforce it, `ros2 param describe` shows it, the
+    in-process runner and `run_experiment` check scheduled changes against it."""
+    return frozenset(s.name for s in _BY_NODE[node] if not s.read_only)
+
+
+def specs(node: str) -> dict[str, ParamSpec]:
+    """name → spec for `node` (CONTROLLER_NODE, SIM_NODE or RECORDER_NODE)."""
+    try:
+        return {s.name: s for s in _BY_NODE[node]}
+    except KeyError:
+        raise ParameterError(f"unknown node {node!r}; known: {', '.join(_BY_NODE)}") from None
+
+
+def defaults(node: str) -> dict[str, Any]:
+    """name → default value for `node`."""
+    return {s.name: (list(s.default) if isinstance(s.default, list) else s.default) for s in _BY_NODE[node]}
+
+
+def _number(spec: ParamSpec, v: Any, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ParameterError(f"{spec.name}{where} must be a number, got {v!r}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise ParameterError(f"{spec.name}{where} must be finite, got {v!r}")
+    lo, hi = spec.minimum, spec.maximum
+    if (lo is not None and (f < lo or (spec.minimum_exclusive and f == lo))) or (hi is not None and f > hi):
+        raise ParameterError(f"{spec.name}{where} = {v!r} is out of range: allowed {spec.range_text()}")
+    return f
+
+
+def validate(spec: ParamSpec, value: Any) -> Any:
+    """The value normalised to its kind (float, list of floats, int, str, bool), or ParameterError
+    naming the parameter and the allowed range."""
+    if spec.kind == "string":
+        if not isinstance(value, str):
+            raise ParameterError(f"{spec.name} must be a string, got {value!r}")
+        if spec.choices and value not in spec.choices:
+            raise spec.choice_error(f"{spec.name} = {value!r} is not allowed: {spec.range_text()}")
+        return value
+    if spec.kind == "string_array":
+        if (
+            isinstance(value, (str, bytes))
+            or not hasattr(value, "__iter__")
+            or not all(isinstance(v, str) for v in value)
+        ):
+            raise ParameterError(f"{spec.name} must be a list of strings, got {value!r}")
+        return list(value)
+    if spec.kind == "bool":
+        if not isinstance(value, bool):
+            raise ParameterError(f"{spec.name} must be true or false, got {value!r}")
+        return value
+    if spec.kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParameterError(f"{spec.name} must be an integer, got {value!r}")
+        return int(_number(spec, value, ""))
+    if spec.kind == "double":
+        return _number(spec, value, "")
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise ParameterError(f"{spec.name} must be a list of numbers, got {value!r}")
+    items = list(value)
+    if spec.length is not None and len(items) != spec.length:
+        raise ParameterError(f"{spec.name} must have {spec.length} values, got {len(items)}: {items!r}")
+    if not items:
+        raise ParameterError(f"{spec.name} must not be empty")
+    return [_number(spec, v, f"[{i}]") for i, v in enumerate(items)]
+
+
+def merge(node: str, base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
+    """`base` with `changes` applied, every change validated; unknown names are an error."""
+    table = specs(node)
+    out = dict(base)
+    for name, value in changes.items():
+        if name not in table:
+            raise ParameterError(f"{node} has no parameter {name!r}; known: {', '.join(sorted(table))}")
+        out[name] = validate(table[name], value)
+    return out
+
+
+def spec_table(node: str) -> str:
+    """A Markdown table of `node`'s parameters, for the docs."""
+    rows = ["| parameter | default | unit | allowed | description |", "| --- | --- | --- | --- | --- |"]
+    for s in _BY_NODE[node]:
+        rows.append(f"| `{s.name}` | `{s.default}` | {s.unit} | {s.range_text()} | {s.description} |")
+    return "\n".join(rows)

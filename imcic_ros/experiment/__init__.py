@@ -1,0 +1,32 @@
+"""Experiments through the real nodes, as a user's script runs them (`run_experiment`), one
+module per job: finding the executables (`executables`), their command lines (`arguments`),
+a ROS_DOMAIN_ID of their own (`domains`), the processes (`processes`), the changes applied
+while they run (`changes`), the runner's own node (`monitor`) and the run itself (`run`)."""
+
+from __future__ import annotations
+
+from imcic_ros.errors import ExecutableNotFoundError, RunError
+from imcic_ros.experiment.arguments import format_value, ros_arguments
+from imcic_ros.experiment.changes import AppliedChange, Change, ChangeRefusedError
+from imcic_ros.experiment.domains import DOMAIN_IDS, DOMAIN_LOCK_DIR, acquire_domain_id, reserved_domain
+from imcic_ros.experiment.executables import node_command
+from imcic_ros.experiment.processes import group_alive
+from imcic_ros.experiment.run import RunResult, run_experiment
+
+__all__ = [
+    "DOMAIN_IDS",
+    "DOMAIN_LOCK_DIR",
+    "AppliedChange",
+    "Change",
+    "ChangeRefusedError",
+    "ExecutableNotFoundError",
+    "RunError",
+    "RunResult",
+    "acquire_domain_id",
+    "format_value",
+    "group_alive",
+    "node_command",
+    "reserved_domain",
+    "ros_arguments",
+    "run_experiment",
+]

@@ -1,0 +1,103 @@
+"""The public face of imcic_ros on the ROS graph (INTERFACE.md), in one place: node names,
+topic names, their message types, joint names, frames and QoS. Plain constants (no ROS
+import), so that the ROS-free core, the nodes, the recorder and the bag reader all use the
+same names.
+
+Topic names are relative: a node started with `--ros-args -r __ns:=/arm2` publishes
+/arm2/joint_states, and a whole experiment moves under a namespace. The clock is the one
+exception ROS makes: rclpy's time source always listens on the absolute /clock, so under a
+namespace every node also needs `-r /clock:=/arm2/clock` (`clock_remap` gives it), and the
+simulator publishes the relative `clock`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = [
+    "BASE_FRAME",
+    "CLOCK",
+    "COMMANDS",
+    "CONTROLLER_NODE",
+    "GROUND_TRUTH",
+    "IMPEDANCE_ERROR",
+    "JOINT_NAMES",
+    "JOINT_STATES",
+    "LATEST_QOS",
+    "MARKERS",
+    "MESSAGE_TYPES",
+    "RECORDED_TOPICS",
+    "RECORDER_NODE",
+    "REFERENCE",
+    "SENSOR_QOS",
+    "SIM_NODE",
+    "WRENCH",
+    "TopicQos",
+    "clock_remap",
+    "qualified",
+]
+
+CONTROLLER_NODE = "imcic_controller"
+SIM_NODE = "imcic_sim"
+RECORDER_NODE = "imcic_recorder"
+
+JOINT_STATES = "joint_states"
+WRENCH = "ft_sensor/wrench"
+COMMANDS = "effort_controller/commands"
+CLOCK = "clock"
+REFERENCE = "imcic/reference"
+IMPEDANCE_ERROR = "imcic/impedance_error"
+GROUND_TRUTH = "imcic/ground_truth"
+MARKERS = "imcic/markers"
+
+#: topic → ROS message type, for every topic of INTERFACE.md.
+MESSAGE_TYPES: dict[str, str] = {
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    WRENCH: "geometry_msgs/msg/WrenchStamped",
+    COMMANDS: "std_msgs/msg/Float64MultiArray",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    REFERENCE: "trajectory_msgs/msg/JointTrajectory",
+    IMPEDANCE_ERROR: "geometry_msgs/msg/Vector3Stamped",
+    GROUND_TRUTH: "sensor_msgs/msg/JointState",
+    MARKERS: "visualization_msgs/msg/MarkerArray",
+}
+
+#: What a run's bag holds by default: every topic above and the graph's own parameter events
+#: and log (absolute: they are global).
+RECORDED_TOPICS: dict[str, str] = {
+    **{f"/{name}": msgtype for name, msgtype in MESSAGE_TYPES.items()},
+    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
+    "/rosout": "rcl_interfaces/msg/Log",
+}
+
+JOINT_NAMES = ("joint1", "joint2")
+BASE_FRAME = "base_link"
+
+
+@dataclass(frozen=True)
+class TopicQos:
+    """A QoS profile as plain data: history depth and reliability (KEEP_LAST, volatile)."""
+
+    depth: int
+    reliable: bool = True
+
+
+#: What every publisher of the loop offers: reliable, 1000 deep (a reader that falls behind
+#: by up to a second of states catches up instead of losing them).
+SENSOR_QOS = TopicQos(1000)
+#: What the controller reads with: the newest state only (a controller that falls behind
+#: skips to it instead of working through stale states).
+LATEST_QOS = TopicQos(1)
+
+
+def qualified(namespace: str, name: str) -> str:
+    """The absolute name of the relative `name` in `namespace` ("" or "/" for the root)."""
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    return f"{ns}/{name.lstrip('/')}"
+
+
+def clock_remap(namespace: str) -> list[str]:
+    """The ROS arguments that point a node's time source at the namespace's clock."""
+    if not namespace.strip("/"):
+        return []
+    return ["-r", f"/clock:={qualified(namespace, CLOCK)}"]

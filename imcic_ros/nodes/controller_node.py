@@ -1,0 +1,227 @@
+"""`controller_node` (node `imcic_controller`): the controller core behind ROS 2 topics.
+
+read → update → write: a /joint_states message and the /ft_sensor/wrench of the same stamp
+make one measurement; the core (`controller.ImpedanceController`, the very object the
+in-process runner uses) turns it into τ, published on /effort_controller/commands
+(Float64MultiArray [τ1, τ2], N·m), with the reference in use on /imcic/reference
+(trajectory_msgs/JointTrajectory, joints "x" and "y", one point with x_d, ẋ_d, ẍ_d) and the
+live σ of eq. (46) on /imcic/impedance_error (Vector3Stamped, N; z = 0). Everything is
+stamped with the measurement's sim time; the node runs on sim time (/clock).
+
+Bad input never reaches the law: a state with NaN or inf, the wrong number of values or
+without joint1 and joint2, a wrench with non-finite values, is dropped with a throttled
+warning and counted; a measurement older than `state_timeout` (sim time, against /clock)
+gets no command. A repeated state (same stamp, e.g. the simulator re-sending its first
+state while it waits for a controller) is answered with the command already computed for it.
+Parameter changes go through the core's atomic check: a rejected set leaves every parameter as
+it was and the reason, naming the parameter and its allowed range, goes back to the caller
+(what `ros2 param set` prints).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import OrderedDict
+from collections.abc import Sequence
+from typing import Any
+
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from imcic_ros.core.arm import Pair
+from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
+from imcic_ros.core.sim_time import from_stamp
+from imcic_ros.errors import ImcicError
+from imcic_ros.nodes.ros_adapter import (
+    LATEST_QOS,
+    QOS,
+    declare,
+    finite,
+    read_message,
+    run_node,
+    sim_time_overrides,
+    to_python,
+    usage,
+)
+from imcic_ros.nodes.wire import JointStateSample, WireError, WrenchSample, read_joint_state, read_wrench_stamped
+
+__all__ = ["ControllerNode", "main"]
+
+JOINT_NAMES = ("joint1", "joint2")
+WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
+PENDING = 64  # measurements waiting for their other half (joint state or wrench), at most
+
+
+class ControllerNode(Node):
+    """The impedance laws at every measurement."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("imcic_controller", **kwargs)
+        declare(self, CONTROLLER_PARAMS)
+        names = specs("imcic_controller")
+        given = {name: to_python(self.get_parameter(name).value) for name in names}
+        self.core = ImpedanceController(given)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        qos = QOS
+        self.cmd_pub = self.create_publisher(Float64MultiArray, "/effort_controller/commands", qos)
+        self.ref_pub = self.create_publisher(JointTrajectory, "/imcic/reference", qos)
+        self.sigma_pub = self.create_publisher(Vector3Stamped, "/imcic/impedance_error", qos)
+        # Raw: the bytes are read by imcic_ros.nodes.wire, not turned into rclpy message objects
+        # (which costs more than the law, see there).
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, LATEST_QOS, raw=True)
+        self.create_subscription(WrenchStamped, "/ft_sensor/wrench", self._on_wrench, LATEST_QOS, raw=True)
+        self._joints: OrderedDict[tuple[int, int], tuple[Pair, Pair]] = OrderedDict()
+        self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
+        self._last_key: tuple[int, int] | None = None
+        # Messages are built once and refilled: constructing a Header costs more than the law.
+        self._cmd = Float64MultiArray()
+        self._ref = JointTrajectory()
+        self._ref.header.frame_id = "base_link"
+        self._ref.joint_names = ["x", "y"]
+        self._ref_point = JointTrajectoryPoint()
+        self._ref.points = [self._ref_point]
+        self._sigma = Vector3Stamped()
+        self._sigma.header.frame_id = "base_link"
+        self.counters = {"steps": 0, "dropped_states": 0, "dropped_wrenches": 0, "stale": 0, "repeated": 0}
+        self._last_warn: dict[str, float] = {}
+
+    # ---- parameters -----------------------------------------------------------------------
+    def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        names = specs("imcic_controller")
+        changes = {p.name: to_python(p.value) for p in params if p.name in names}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            settings = self.core.check_parameters(changes)
+        except ImcicError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        previous = self.core.settings.law_name
+        self.core.apply(settings)
+        if settings.law_name != previous:
+            self.get_logger().info(f"law {previous} -> {settings.law_name} (bumpless, from the next measurement)")
+        return SetParametersResult(successful=True)
+
+    # ---- input ----------------------------------------------------------------------------
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= WARN_PERIOD_S:
+            self._last_warn[key] = now
+            self.get_logger().warning(text)
+
+    def _drop(self, counter: str, key: str, text: str) -> None:
+        """Count a dropped input and say why (throttled per kind)."""
+        self.counters[counter] += 1
+        self._warn(key, text)
+
+    def _on_joint_state(self, raw: bytes) -> None:
+        try:
+            msg = read_message(raw, read_joint_state, JointState, JointStateSample.of)
+        except WireError as err:
+            self._drop("dropped_states", "malformed state", f"dropped a malformed joint state: {err}")
+            return
+        names = msg.name
+        try:
+            i, j = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
+            q, dq = (msg.position[i], msg.position[j]), (msg.velocity[i], msg.velocity[j])
+        except (ValueError, IndexError):
+            self._drop(
+                "dropped_states",
+                "names",
+                f"dropped a joint state with names {list(names[:4])}, {len(msg.position)} positions, "
+                f"{len(msg.velocity)} velocities: need position and velocity of {', '.join(JOINT_NAMES)}",
+            )
+            return
+        if not (finite(q) and finite(dq)):
+            self._drop("dropped_states", "nan", f"dropped a joint state with non-finite values q={q} dq={dq}")
+            return
+        key = (msg.sec, msg.nanosec)
+        self._joints[key] = (q, dq)
+        self._match(key)
+
+    def _on_wrench(self, raw: bytes) -> None:
+        try:
+            msg = read_message(raw, read_wrench_stamped, WrenchStamped, WrenchSample.of)
+        except WireError as err:
+            self._drop("dropped_wrenches", "malformed wrench", f"dropped a malformed wrench: {err}")
+            return
+        fe = msg.force[:2]
+        if not finite(fe):
+            self._drop("dropped_wrenches", "wrench", f"dropped a wrench with non-finite force {list(msg.force)}")
+            return
+        key = (msg.sec, msg.nanosec)
+        self._wrenches[key] = (fe[0], fe[1])
+        self._match(key)
+
+    def _match(self, key: tuple[int, int]) -> None:
+        for buf in (self._joints, self._wrenches):
+            while len(buf) > PENDING:
+                buf.popitem(last=False)
+        if key not in self._joints or key not in self._wrenches:
+            return
+        (q, dq), fe = self._joints.pop(key), self._wrenches.pop(key)
+        # Drop what is older than this measurement: it can no longer be completed usefully.
+        for buf in (self._joints, self._wrenches):
+            for k in [k for k in buf if k < key]:
+                del buf[k]
+        if self._last_key is not None and key <= self._last_key:
+            if key == self._last_key:
+                self.counters["repeated"] += 1
+                self.cmd_pub.publish(self._cmd)
+            return
+        t = from_stamp(*key)
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if now - t > self.core.settings.state_timeout:
+            self.counters["stale"] += 1
+            self._warn(
+                "stale",
+                f"no command from a state {now - t:.3f} s old (state_timeout {self.core.settings.state_timeout:g} s)",
+            )
+            return
+        self._control(key, t, q, dq, fe)
+
+    # ---- update and output --------------------------------------------------------------
+    def _control(self, key: tuple[int, int], t: float, q: Pair, dq: Pair, fe: Pair) -> None:
+        core = self.core
+        state = core.measure(t, q, dq, fe)
+        out = core.step(state)
+        self._cmd.data = [float(out.tau[0]), float(out.tau[1])]
+        self.cmd_pub.publish(self._cmd)
+        self._last_key = key
+        self.counters["steps"] += 1
+        sec, nanosec = key
+        ref, point, r = self._ref, self._ref_point, out.reference
+        ref.header.stamp.sec, ref.header.stamp.nanosec = sec, nanosec
+        point.positions, point.velocities, point.accelerations = list(r.x), list(r.dx), list(r.ddx)
+        self.ref_pub.publish(ref)
+        sigma = core.live_sigma(state, r)
+        err = self._sigma
+        err.header.stamp.sec, err.header.stamp.nanosec = sec, nanosec
+        err.vector.x, err.vector.y = float(sigma[0]), float(sigma[1])
+        self.sigma_pub.publish(err)
+
+    def close(self) -> None:
+        c = dict(self.counters, saturated_steps=self.core.saturated_steps, faults=self.core.faults)
+        self.get_logger().info("stats " + " ".join(f"{k}={v}" for k, v in c.items()))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """`ros2 run imcic_ros controller_node [--ros-args ...]`; runs on sim time unless
+    `use_sim_time` is given on the command line."""
+    argv = list(sys.argv if args is None else args)
+    return run_node(
+        lambda: ControllerNode(parameter_overrides=sim_time_overrides(argv)),
+        argv,
+        usage(__doc__ or "", CONTROLLER_NODE, CONTROLLER_PARAMS),
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,223 @@
+"""What the two nodes share on the ROS side: parameter descriptors built from the one
+declaration per parameter, conversions between ROS values/stamps and plain Python, and the
+`main` wrapper of ros2/examples. Nothing here does maths.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import sys
+from collections.abc import Callable, Iterable, MutableMapping, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from imcic_ros.core.parameters import ParamSpec
+from imcic_ros.core.sim_time import from_stamp, to_stamp
+from imcic_ros.errors import ImcicError
+from imcic_ros.nodes.wire import UnsupportedEncoding, WireError
+
+T = TypeVar("T")
+
+__all__ = [
+    "DDS_PROFILE",
+    "LATEST_QOS",
+    "QOS",
+    "declare",
+    "descriptor",
+    "finite",
+    "read_message",
+    "run_node",
+    "stamp_msg",
+    "stamp_seconds",
+    "to_python",
+    "usage",
+    "use_dds_profile",
+]
+
+#: One QoS for both ends of every topic: reliable, keep last 1000. Lockstep needs every state
+#: and command; the depth lets a reader that falls behind (a recorder, a test probe) by up to
+#: one second at 1 kHz catch up without a loss, as a reliable writer overwrites unacknowledged
+#: samples once its history is full (with 100, a test probe on a busy machine lost 7 % of the
+#: states). Its cost, a periodic stall, is taken away by the heartbeat of `DDS_PROFILE`.
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+#: What the controller reads with: the newest state only. In lockstep there is never more than
+#: one outstanding; in realtime a controller that fell behind skips to the newest state
+#: instead of working through a backlog of stale ones.
+LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+_TYPES = {
+    "double": ParameterType.PARAMETER_DOUBLE,
+    "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "string": ParameterType.PARAMETER_STRING,
+    "string_array": ParameterType.PARAMETER_STRING_ARRAY,
+    "integer": ParameterType.PARAMETER_INTEGER,
+    "bool": ParameterType.PARAMETER_BOOL,
+}
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ParameterDescriptor of `spec`: type, description with unit and range, bounds and
+    `read_only`, the one runtime rule (`ros2 param describe` shows it, rclpy enforces it)."""
+    d = ParameterDescriptor(
+        name=spec.name,
+        type=_TYPES[spec.kind],
+        description=f"{spec.description} [{spec.unit}]" if spec.unit != "-" else spec.description,
+        additional_constraints=f"allowed: {spec.range_text()}",
+        read_only=spec.read_only,
+    )
+    if spec.kind == "double" and spec.minimum is not None and spec.maximum is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=spec.minimum, to_value=spec.maximum, step=0.0)]
+    if spec.kind == "integer" and spec.minimum is not None and spec.maximum is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
+    return d
+
+
+def declare(node: Any, specs: Iterable[ParamSpec]) -> None:
+    """Declare every spec on `node` with its default and descriptor."""
+    node.declare_parameters("", [(s.name, s.default, descriptor(s)) for s in specs])
+
+
+def to_python(value: Any) -> Any:
+    """A ROS parameter value as plain Python (array.array → list)."""
+    if isinstance(value, (str, bytes, bool, int, float)) or value is None:
+        return value
+    return list(value)
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """builtin_interfaces/Time → s, the one conversion both nodes and the offline runner use."""
+    return from_stamp(int(stamp.sec), int(stamp.nanosec))
+
+
+def stamp_msg(msg_stamp: Any, t: float) -> None:
+    """Write sim time t (s) into a builtin_interfaces/Time in place."""
+    msg_stamp.sec, msg_stamp.nanosec = to_stamp(t)
+
+
+def read_message(raw: bytes, read: Callable[[bytes], T], msg_type: type, convert: Callable[[Any], T]) -> T:
+    """The fields of a raw subscription's payload, read by an `imcic_ros.nodes.wire` reader; a payload
+    in an encoding that the reader does not handle goes through rclpy's own deserialization
+    into `msg_type` and `convert` (slower, every encoding). Raises WireError if malformed."""
+    try:
+        return read(raw)
+    except UnsupportedEncoding:
+        from rclpy.serialization import deserialize_message
+
+        try:
+            return convert(deserialize_message(raw, msg_type))
+        except Exception as err:  # rclpy raises plain RuntimeError/TypeError on bad payloads
+            raise WireError(f"rclpy could not deserialize it either: {err}") from err
+
+
+def finite(values: Iterable[float]) -> bool:
+    """True if every value is a finite number."""
+    return all(math.isfinite(v) for v in values)
+
+
+#: Longest single wait of an executor, s. Always pass a timeout: rclpy 7.1's EventsExecutor
+#: busy-waits in `spin()` and in `spin_once()` without one, holding the GIL.
+SPIN_TIMEOUT_S = 0.01
+
+
+#: The Fast DDS XML profile of the nodes: see the comment in the file.
+DDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
+_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def use_dds_profile(environ: MutableMapping[str, str] = os.environ) -> bool:
+    """Point Fast DDS at `DDS_PROFILE` before rclpy.init, unless the user has chosen a profile
+    file (either variable): theirs wins. Other middlewares ignore the variable. True if set."""
+    if any(environ.get(v) for v in _PROFILE_VARIABLES):
+        return False
+    environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(DDS_PROFILE)
+    return True
+
+
+def sim_time_overrides(argv: Sequence[str]) -> list[Any]:
+    """`use_sim_time: true` as a parameter override, unless the command line sets it: every
+    node of a run lives on /clock (INTERFACE.md), and a user can still say otherwise."""
+    from rclpy.parameter import Parameter
+
+    return [] if any("use_sim_time" in a for a in argv) else [Parameter("use_sim_time", value=True)]
+
+
+def make_executor(context: Any) -> Any:
+    """The executor both nodes spin with: rclpy's EventsExecutor, whose wait is in C++. The
+    SingleThreadedExecutor rebuilds its wait set in Python at every wake-up (~0.3 ms here),
+    which alone would keep a 1 kHz lockstep loop below real time (bench/rclpy_floor.py)."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context)
+
+
+def spin(executor: Any, context: Any) -> None:
+    """Spin until shutdown, always with a timeout (see SPIN_TIMEOUT_S)."""
+    import rclpy
+
+    while rclpy.ok(context=context):
+        executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+
+
+def usage(doc: str, node: str, specs: Iterable[ParamSpec]) -> str:
+    """`--help` of a node executable: its docstring and its parameters."""
+    lines = [doc.strip(), "", f"Parameters of {node} (--ros-args -p NAME:=VALUE, or --params-file FILE):"]
+    for s in specs:
+        lines.append(f"  {s.name} = {s.default!r}  {s.description}; allowed: {s.range_text()}")
+    return "\n".join(lines)
+
+
+def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help_text: str | None = None) -> int:
+    """rclpy.init → spin the node from `factory` → shut down, as ros2/examples do; SIGINT and
+    SIGTERM end it cleanly (ExternalShutdownException) with exit code 0. `-h`/`--help` before
+    any `--ros-args` prints `help_text` instead."""
+    argv = list(sys.argv if args is None else args)
+    own = argv[1 : argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    if help_text is not None and ("-h" in own or "--help" in own):
+        print(help_text)
+        return 0
+
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException
+
+    use_dds_profile()
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = factory()
+        # Everything built so far lives for the whole run: keep it out of the collector's
+        # scans, so that a full collection in the 1 kHz loop stays short.
+        gc.collect()
+        gc.freeze()
+        run = getattr(node, "run", None)
+        if run is not None:
+            run()
+        else:
+            executor = make_executor(node.context)
+            executor.add_node(node)
+            try:
+                spin(executor, node.context)
+            finally:
+                executor.remove_node(node)
+                executor.shutdown()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ImcicError, ParameterException) as err:
+        # A parameter that cannot be (a refused value, `duration:=10` for a double): the
+        # reason, not a traceback.
+        print(f"{Path(sys.argv[0]).name}: {err}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

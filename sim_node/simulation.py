@@ -1,0 +1,118 @@
+"""The in-process runner: the plant and the controller core in one loop, no ROS.
+
+Timing is that of the ROS lockstep mode: at step k the plant is measured, the controller
+computes τ_k from that measurement, and the plant integrates [t_k, t_k + L] with τ_k held.
+Parameter changes scheduled at sim time t take effect at the first step with t_k ≥ t, as a
+`ros2 param set` answered between two steps would.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.parameters import SIM_NODE, defaults, merge, runtime_names
+from imcic_ros.core.samples import Samples
+from imcic_ros.core.sim_time import from_stamp, to_stamp
+from imcic_ros.errors import ParameterError
+from sim_node.world import world_from_parameters
+
+__all__ = ["Event", "Run", "simulate"]
+
+
+
+@dataclass(frozen=True)
+class Event:
+    """Set parameters of `node` ("controller" or "sim") at sim time `t` (s)."""
+
+    t: float
+    node: Literal["controller", "sim"]
+    changes: Mapping[str, Any]
+
+
+@dataclass
+class Run:
+    """A finished in-process run: the samples, the controller that ran it and its counters."""
+
+    samples: Samples
+    controller: ImpedanceController
+    sim_values: dict[str, Any]
+    q: np.ndarray = field(repr=False)
+    dq: np.ndarray = field(repr=False)
+    events: tuple[Event, ...] = ()
+
+
+def simulate(
+    controller_values: Mapping[str, Any] | None = None,
+    sim_values: Mapping[str, Any] | None = None,
+    duration: float | None = None,
+    events: Iterable[Event] = (),
+    progress: Callable[[int, int], None] | None = None,
+) -> Run:
+    """Run the scenario in-process for `duration` s (default: the simulator's `duration`)."""
+    sim = merge(SIM_NODE, defaults(SIM_NODE), sim_values or {})
+    controller = ImpedanceController(controller_values)
+    world = world_from_parameters(sim)
+    period = world.period
+    ctl_period = controller.settings.law_config.period
+    if not math.isclose(period, ctl_period, rel_tol=1e-9):
+        raise ParameterError(
+            f"the controller's control_period ({ctl_period} s) must equal 1/rate_hz of the simulator ({period} s)"
+        )
+    duration = float(sim["duration"] if duration is None else duration)
+    if not duration > 0.0:
+        raise ParameterError(f"an in-process run needs a duration > 0 s, got {duration}")
+    n = round(duration / period)
+    pending = sorted(events, key=lambda e: e.t)
+    # One row per step (t, q, q̇, F_e, x, ẋ, x_d, ẋ_d, ẍ_d, τ, true q, q̇, F_e), written in one
+    # assignment: the per-step bookkeeping must stay small beside the step itself.
+    rec = np.empty((n, 25))
+    every = max(1, n // 100)
+    for k in range(n):
+        m = world.measurement()
+        truth = world.truth()
+        t_k = from_stamp(*to_stamp(m.t))  # as the controller node reads the stamp
+        while pending and pending[0].t <= t_k + 1e-12:
+            ev = pending.pop(0)
+            if ev.node == "controller":
+                controller.set_parameters(ev.changes)
+            else:
+                runtime = runtime_names(SIM_NODE)
+                if set(ev.changes) - runtime:
+                    raise ParameterError(
+                        f"only {', '.join(sorted(runtime))} of the simulator can change while it runs, "
+                        f"not {', '.join(sorted(set(ev.changes) - runtime))} (read-only)"
+                    )
+                sim = merge(SIM_NODE, sim, ev.changes)
+                world.set_payload(sim["payload_mass"])
+        state = controller.measure(t_k, m.q, m.dq, m.f_ext)
+        out = controller.step(state)
+        ref = out.reference
+        rec[k] = (
+            t_k,
+            *state.q,
+            *state.dq,
+            *state.f_ext,
+            *state.x,
+            *state.dx,
+            *ref.x,
+            *ref.dx,
+            *ref.ddx,
+            *out.tau,
+            *truth.q,
+            *truth.dq,
+            *truth.f_ext,
+        )
+        world.step(out.tau)
+        if progress is not None and k % every == 0:
+            progress(k, n)
+    t = rec[:, 0].copy()
+    q, dq, fe, x, dx, xd, dxd, ddxd, tau, q_true, dq_true, f_true = (rec[:, i : i + 2].copy() for i in range(1, 25, 2))
+    x_true, dx_true = world.plant.params.arm.tip_states(q_true, dq_true)
+    samples = Samples(t, x, dx, fe, xd, dxd, ddxd, tau, x_true=x_true, dx_true=dx_true, f_true=f_true)
+    return Run(samples, controller, sim, q, dq, tuple(events))
