@@ -17,12 +17,10 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rclpy_floor import _stop
-
 from imcic_ros.bags.reader import analyze_bag, read_recording
 from imcic_ros.bags.writer import RUN_TOPICS, typestore
 from imcic_ros.experiment import reserved_domain
+from imcic_ros.experiment.processes import start, stop
 
 BIN = Path(sys.prefix) / "bin"
 
@@ -31,8 +29,9 @@ def record(bag: Path, duration: float) -> dict[str, object]:
     with reserved_domain(None) as domain:
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
-        rec = subprocess.Popen([str(BIN / "recorder_node"), "--ros-args", "-p", f"output:={bag}"], env=env, **quiet)
-        ctl = subprocess.Popen([str(BIN / "controller_node")], env=env, **quiet)
+        logs = bag.parent
+        rec = start("recorder", [str(BIN / "recorder_node"), "--ros-args", "-p", f"output:={bag}"], env, logs)
+        ctl = start("controller", [str(BIN / "controller_node")], env, logs)
         stats = bag.parent / "sim.json"
         try:
             subprocess.run(
@@ -52,8 +51,7 @@ def record(bag: Path, duration: float) -> dict[str, object]:
                 **quiet,
             )
         finally:
-            _stop(rec)
-            _stop(ctl)
+            stop([rec, ctl])
         return dict(json.loads(stats.read_text()))
 
 

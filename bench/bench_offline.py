@@ -14,9 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from imcic_ros.core.laws import LAWS
 from sim_node.simulation import simulate
-
-LAWS = ("db_ic", "pb_ic", "im_ic", "imc_tde")
 
 
 def runner(repeats: int = 3) -> dict[str, float]:

@@ -20,12 +20,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rclpy_floor import _stop, measure_floor
-
+from bench.floor import measure_floor
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.experiment import reserved_domain
+from imcic_ros.experiment.processes import start, stop
 from sim_node.world import world_from_parameters
 
 BIN = Path(sys.prefix) / "bin"
@@ -35,13 +34,7 @@ def run_nodes(domain: int, sim_args: list[str], duration: float) -> dict[str, An
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     with tempfile.TemporaryDirectory() as tmp:
         stats = Path(tmp) / "stats.json"
-        ctl = subprocess.Popen(
-            [str(BIN / "controller_node")],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
+        ctl = start("controller", [str(BIN / "controller_node")], env, Path(tmp))
         try:
             args = [
                 str(BIN / "sim_node"),
@@ -61,7 +54,7 @@ def run_nodes(domain: int, sim_args: list[str], duration: float) -> dict[str, An
                 timeout=30 + 5 * duration,
             )
         finally:
-            _stop(ctl)
+            stop([ctl])
         return dict(json.loads(stats.read_text()))
 
 
@@ -69,9 +62,9 @@ def main() -> None:
     with reserved_domain(None) as domain:
         floor_std = measure_floor(3000, domain, variant="spin_once", controller="spin")
         floor_ev = measure_floor(3000, domain, variant="events_spin_once", controller="events")
-        start = time.perf_counter()
+        began = time.perf_counter()
         lock = run_nodes(domain, [], 20.0)
-        wall = time.perf_counter() - start
+        wall = time.perf_counter() - began
         rt = run_nodes(domain, ["-p", "mode:=realtime"], 10.0)
     q, dq = _final_in_process()
     same = lock["final_q"] == q and lock["final_dq"] == dq

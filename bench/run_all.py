@@ -1,4 +1,5 @@
-"""Run every benchmark in bench/ and print their figures (`make bench`)."""
+"""Run every benchmark in bench/ and print their figures (`make bench`); one alone:
+`python -m bench.bench_ros` from the checkout."""
 
 from __future__ import annotations
 
@@ -6,11 +7,10 @@ import runpy
 import sys
 from pathlib import Path
 
-BENCHES = ["bench_offline.py", "bench_ros.py", "bench_bag.py"]
+BENCHES = ["bench.bench_offline", "bench.bench_ros", "bench.bench_bag"]
 
 if __name__ == "__main__":
-    here = Path(__file__).resolve().parent
-    sys.path.insert(0, str(here.parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     for name in BENCHES:
         print(f"\n# {name}\n", flush=True)
-        runpy.run_path(str(here / name), run_name="__main__")
+        runpy.run_module(name, run_name="__main__")

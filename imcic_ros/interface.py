@@ -6,13 +6,16 @@ same names.
 Topic names are relative: a node started with `--ros-args -r __ns:=/arm2` publishes
 /arm2/joint_states, and a whole experiment moves under a namespace. The clock is the one
 exception ROS makes: rclpy's time source always listens on the absolute /clock, so under a
-namespace every node also needs `-r /clock:=/arm2/clock` (`clock_remap` gives it), and the
-simulator publishes the relative `clock`.
+namespace every node also needs `-r /clock:=/arm2/clock` (`clock_remap` gives it, and
+`namespace_arguments` both), and the simulator publishes the relative `clock`.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+
+from imcic_ros.errors import ParameterError
 
 __all__ = [
     "BASE_FRAME",
@@ -26,15 +29,21 @@ __all__ = [
     "LATEST_QOS",
     "MARKERS",
     "MESSAGE_TYPES",
+    "NAMESPACE_RULE",
+    "PARAMETER_EVENTS",
     "RECORDED_TOPICS",
     "RECORDER_NODE",
     "REFERENCE",
+    "ROSOUT",
     "SENSOR_QOS",
     "SIM_NODE",
     "WRENCH",
     "TopicQos",
     "clock_remap",
+    "namespace_arguments",
+    "namespace_of",
     "qualified",
+    "validated_namespace",
 ]
 
 CONTROLLER_NODE = "imcic_controller"
@@ -62,12 +71,17 @@ MESSAGE_TYPES: dict[str, str] = {
     MARKERS: "visualization_msgs/msg/MarkerArray",
 }
 
-#: What a run's bag holds by default: every topic above and the graph's own parameter events
-#: and log (absolute: they are global).
+#: The graph's own parameter events and log: absolute, one per ROS domain whatever the
+#: namespace (a node's events name it fully, e.g. /arm2/imcic_controller).
+PARAMETER_EVENTS = "/parameter_events"
+ROSOUT = "/rosout"
+
+#: What a run's bag holds by default: every topic above, relative (the recorder resolves them
+#: in its own namespace), and the graph's parameter events and log (absolute: they are global).
 RECORDED_TOPICS: dict[str, str] = {
-    **{f"/{name}": msgtype for name, msgtype in MESSAGE_TYPES.items()},
-    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
-    "/rosout": "rcl_interfaces/msg/Log",
+    **MESSAGE_TYPES,
+    PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
+    ROSOUT: "rcl_interfaces/msg/Log",
 }
 
 JOINT_NAMES = ("joint1", "joint2")
@@ -101,3 +115,44 @@ def clock_remap(namespace: str) -> list[str]:
     if not namespace.strip("/"):
         return []
     return ["-r", f"/clock:={qualified(namespace, CLOCK)}"]
+
+
+_NAMESPACE_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+#: What a namespace may be, in the words of the errors.
+NAMESPACE_RULE = (
+    "'' or '/' (the root), or /NAME[/NAME...] where each NAME is letters, digits and underscores "
+    "and does not start with a digit, e.g. /arm2"
+)
+
+
+def validated_namespace(namespace: str) -> str:
+    """`namespace` in the form ROS resolves names with: "" for the root, else "/a/b" (a
+    missing leading "/" is added). Raises ParameterError for anything `-r __ns:=` refuses."""
+    if not isinstance(namespace, str):
+        raise ParameterError(f"namespace must be a string, {NAMESPACE_RULE}; got {namespace!r}")
+    if namespace in ("", "/"):
+        return ""
+    body = namespace[1:] if namespace.startswith("/") else namespace
+    bad = [token for token in body.split("/") if not _NAMESPACE_TOKEN.fullmatch(token)]
+    if bad:
+        what = "an empty name (a doubled or trailing '/')" if "" in bad else f"the name {bad[0]!r}"
+        raise ParameterError(f"namespace {namespace!r} has {what}: a namespace is {NAMESPACE_RULE}")
+    return "/" + body
+
+
+def namespace_arguments(namespace: str) -> list[str]:
+    """The ROS arguments (after --ros-args) that move a node into `namespace`, its clock
+    included: `-r __ns:=/arm2 -r /clock:=/arm2/clock`; none for the root."""
+    ns = validated_namespace(namespace)
+    return ["-r", f"__ns:={ns}", *clock_remap(ns)] if ns else []
+
+
+def namespace_of(topic: str, name: str) -> str | None:
+    """The namespace in which the absolute `topic` is the relative `name` ("" for the root),
+    or None if it is not: ("/arm2/joint_states", "joint_states") → "/arm2"."""
+    suffix = "/" + name.lstrip("/")
+    if topic == suffix:
+        return ""
+    if topic.endswith(suffix) and topic.startswith("/") and len(topic) > len(suffix) + 1:
+        return topic[: -len(suffix)]
+    return None

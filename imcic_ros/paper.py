@@ -19,17 +19,29 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from imcic_ros.analysis import Samples, analyze, contact_threshold_from, task_windows_from
+from imcic_ros.analysis import Report, Samples, analyze, contact_threshold_from, task_windows_from
+from imcic_ros.analysis.tables import paper_tables
+from imcic_ros.core.laws import LAWS
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
 
-__all__ = ["PAPER_FIGURES", "Experiment", "experiments", "run_offline", "run_ros", "write_results"]
+__all__ = [
+    "PAPER_FIGURES",
+    "Experiment",
+    "experiments",
+    "markdown",
+    "read_json",
+    "run_offline",
+    "run_ros",
+    "write_json",
+    "write_results",
+]
 
 #: The paper's own figures (its trajectory differs from ours: compare order and ratios).
 PAPER_FIGURES: dict[str, Any] = {
@@ -38,7 +50,6 @@ PAPER_FIGURES: dict[str, Any] = {
     "keeps_contact_6_15_payload": {"db_ic": False, "im_ic": False, "pb_ic": False, "imc_tde": True},
 }
 
-LAW_TITLES = {"db_ic": "DB-IC", "pb_ic": "PB-IC", "im_ic": "IM-IC", "imc_tde": "Proposed (IMC+TDE)"}
 #: PB-IC at the inner-loop gains whose free-space deviation is the paper's Table 1 0.6 mm.
 PB_IC_PAPER_GAINS = {"pb_ic.kp": [1e4, 1e4], "pb_ic.kv": [200.0, 200.0]}
 PB_IC_PAPER_LABEL = "PB-IC, paper gains (ωn = 100 rad/s: the paper's 0.6 mm)"
@@ -74,13 +85,17 @@ class Experiment:
         return str(self.controller["law"])
 
     @property
+    def title(self) -> str:
+        """The report's label: `label`, else the law's `title` (its name if unregistered)."""
+        cls = LAWS.get(self.law)
+        return self.label or (cls.title if cls else self.law)
+
+    @property
     def payload_mass(self) -> float:
         return float(self.sim.get("payload_mass", 0.0))
 
 
-def experiments(
-    laws: Sequence[str] = ("db_ic", "pb_ic", "im_ic", "imc_tde"), profile: str = "paper"
-) -> list[Experiment]:
+def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> list[Experiment]:
     """Experiments 1 and 2 of SCENARIO.md under `profile` (12 runs with all four laws), plus
     PB-IC at the paper's gains with and without the payload (2 runs)."""
     get_profile(profile)
@@ -100,29 +115,30 @@ def experiments(
     return out
 
 
-def _run_one(exp: Experiment) -> tuple[dict[str, Any], Samples]:
+def _run_one(exp: Experiment) -> tuple[Report, Samples]:
     from sim_node.simulation import simulate
 
     ctl, sim = exp.values()
     run = simulate(ctl, sim)
     imp = run.controller.settings.law_config.impedance
-    meta = {
-        "name": exp.name,
-        "group": exp.group,
-        "law": exp.law,
-        "payload_mass": exp.payload_mass,
-        "label": exp.label or LAW_TITLES.get(exp.law, exp.law),
-        "profile": exp.profile,
-    }
     windows = task_windows_from(run.controller.values, run.sim_values)
-    report = analyze(run.samples, imp, meta, contact_threshold_from(run.sim_values), windows)
-    report["saturated_steps"] = run.controller.saturated_steps
+    report = analyze(run.samples, imp, contact_threshold=contact_threshold_from(run.sim_values), windows=windows)
+    report = replace(
+        report,
+        name=exp.name,
+        group=exp.group,
+        law=exp.law,
+        payload_mass=exp.payload_mass,
+        label=exp.title,
+        profile=exp.profile,
+        saturated_steps=run.controller.saturated_steps,
+    )
     return report, run.samples
 
 
 def run_offline(
     exps: Sequence[Experiment], jobs: int = 2, progress: Callable[[int, int], None] | None = None
-) -> list[tuple[dict[str, Any], Samples]]:
+) -> list[tuple[Report, Samples]]:
     """Run every experiment in-process (`jobs` processes); (report, samples) in order."""
     if jobs <= 1:
         out = []
@@ -142,7 +158,7 @@ def run_offline(
 
 def run_ros(
     exps: Sequence[Experiment], out_dir: Path, progress: Callable[[int, int], None] | None = None
-) -> list[tuple[dict[str, Any], Samples]]:
+) -> list[tuple[Report, Samples]]:
     """Run every experiment through the real nodes (lockstep, recorded), one bag per run in
     `out_dir/bags/NAME`, and analyse each bag alone; (report, samples) in order."""
     from imcic_ros.bags.reader import analyze_segments
@@ -157,115 +173,36 @@ def run_ros(
         (report, samples), *rest = analyze_segments(result.bag)
         if rest:
             raise ImcicError(f"the run {e.name} changed parameters while it ran: {len(rest) + 1} segments")
-        report.update(name=e.name, group=e.group, label=e.label or LAW_TITLES.get(e.law, e.law), profile=e.profile)
-        out.append((report, samples))
+        out.append((replace(report, name=e.name, group=e.group, label=e.title, profile=e.profile), samples))
         if progress:
             progress(i + 1, len(exps))
     return out
 
 
-def _fmt(v: Any, digits: int = 3) -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, (list, tuple)):
-        return " / ".join(_fmt(x, digits) for x in v)
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    return f"{v:.{digits}g}" if abs(v) < 1e4 else f"{v:.3e}"
+def markdown(reports: Sequence[Report]) -> str:
+    """The results as Markdown (`analysis.tables.paper_tables`) beside PAPER_FIGURES."""
+    return paper_tables(reports, PAPER_FIGURES)
 
 
-def _sigma_cells(r: dict[str, Any], phases: Sequence[str], key: str = "sigma") -> list[str]:
-    table = r.get(key) or {}
-    return [_fmt((table.get(p) or {}).get("rms")) for p in phases]
-
-
-def markdown(reports: Sequence[dict[str, Any]]) -> str:
-    """The results as Markdown: Table 1, Fig. 8, contact, σ per phase, and the paper's figures.
-    Under a profile with real sensors σ is also given from the true state (σ_true)."""
-    profiles = sorted({str(r.get("profile", "paper")) for r in reports})
-    truth = any(r.get("profile", "paper") != "paper" and r.get("sigma_true") for r in reports)
-    lines = [f"# Paper reproduction (SCENARIO.md experiments 1 and 2), profile: {', '.join(profiles)}", ""]
-    laws = [r for r in reports if r.get("group") == "laws"]
-    phases = ("free", "impact", "contact", "rest", "slide")
-    true_phases = ("contact", "rest", "slide")
-    if laws:
-        head = (
-            "| law | payload kg | max free deviation mm (paper) | impact force N (paper, payload) | "
-            "first contact s | contact lost in the slide s | "
-            + " | ".join(f"σ {p} RMS x / y N" for p in phases)
-            + ("".join(f" | σ_true {p} RMS x / y N" for p in true_phases) if truth else "")
-            + " | saturated steps |"
-        )
-        lines += [
-            "## Experiment 1: four laws, 10 % model error",
-            "",
-            head,
-            "|" + " --- |" * (head.count("|") - 1),
-        ]
-        for r in laws:
-            law = r["law"]
-            paper_dev = (
-                PAPER_FIGURES["max_free_deviation_mm"].get(law) if r["name"].startswith(law + "_payload") else None
-            )
-            paper_imp = PAPER_FIGURES["impact_force_n_payload"].get(law) if r["payload_mass"] > 0 else None
-            cells = [
-                r.get("label", law),
-                f"{r['payload_mass']:g}",
-                f"{_fmt(r['max_free_deviation_mm'])} ({_fmt(paper_dev)})",
-                f"{_fmt(r['impact_force_n'])} ({_fmt(paper_imp)})",
-                _fmt(r["first_contact_s"]),
-                _fmt(r["contact_lost_s"]),
-                *_sigma_cells(r, phases),
-                *(_sigma_cells(r, true_phases, "sigma_true") if truth else []),
-                str(r.get("saturated_steps", "–")),
-            ]
-            lines.append("| " + " | ".join(cells) + " |")
-        lines += [
-            "",
-            "Paper (its own trajectory, so compare order and ratios): max free deviation DB-IC 56.04 mm, "
-            "IM-IC 55.97 mm, PB-IC 0.6 mm, proposed 0.02 mm; impact force with the payload proposed 60.2 N, "
-            "PB-IC 75.6 N; only the proposed law keeps contact from 6 s to 15 s with the payload.",
-            "",
-        ]
-    imp = [r for r in reports if r.get("group") == "impedance"]
-    if imp:
-        head = (
-            "| set | Bd N·s/m | Kd N/m | max free deviation mm | impact force N | contact lost in the slide s | "
-            + " | ".join(f"σ {p} RMS x / y N" for p in phases)
-            + ("".join(f" | σ_true {p} RMS x / y N" for p in true_phases) if truth else "")
-            + " |"
-        )
-        lines += [
-            "## Experiment 2: the proposed law under four impedance sets (Md = 20 kg)",
-            "",
-            head,
-            "|" + " --- |" * (head.count("|") - 1),
-        ]
-        for r in imp:
-            cells = [
-                r["name"][-1],
-                f"{r['impedance']['damping'][0]:g}",
-                f"{r['impedance']['stiffness'][0]:g}",
-                _fmt(r["max_free_deviation_mm"]),
-                _fmt(r["impact_force_n"]),
-                _fmt(r["contact_lost_s"]),
-                *_sigma_cells(r, phases),
-                *(_sigma_cells(r, true_phases, "sigma_true") if truth else []),
-            ]
-            lines.append("| " + " | ".join(cells) + " |")
-        lines.append("")
-    return "\n".join(lines)
-
-
-def write_json(path: Path, reports: Sequence[dict[str, Any]]) -> Path:
-    """{"runs": [...], "paper": PAPER_FIGURES} into `path`."""
+def write_json(path: Path, reports: Sequence[Report]) -> Path:
+    """{"runs": [each report's `to_json()`], "paper": PAPER_FIGURES} into `path`."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"runs": list(reports), "paper": PAPER_FIGURES}, indent=2, default=_json_default) + "\n")
+    runs = [r.to_json() for r in reports]
+    path.write_text(json.dumps({"runs": runs, "paper": PAPER_FIGURES}, indent=2, default=_json_default) + "\n")
     return path
 
 
+def read_json(path: Path) -> list[Report]:
+    """The reports of a file that `write_json` wrote (paper.json)."""
+    try:
+        runs = json.loads(path.read_text())["runs"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ImcicError(f"{path} is not a paper.json with its reports under \"runs\": {err}") from err
+    return [Report.from_json(r) for r in runs]
+
+
 def write_results(
-    out_dir: Path, results: Sequence[tuple[dict[str, Any], Samples]], json_path: Path | None = None, plots: bool = True
+    out_dir: Path, results: Sequence[tuple[Report, Samples]], json_path: Path | None = None, plots: bool = True
 ) -> dict[str, Path]:
     """Write paper.json, paper.md and the figures into `out_dir`; returns what was written."""
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -40,20 +40,21 @@ import itertools
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from imcic_ros.analysis import analyze, contact_threshold_from
+from imcic_ros.analysis import Report, analyze, contact_threshold_from
 from imcic_ros.core.controller import ImpedanceController
-from imcic_ros.core.laws import ImcTde
+from imcic_ros.core.laws import ImcTde, law_class
+from imcic_ros.core.laws.imc_tde import filter_gain
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
 from sim_node.simulation import simulate
 
-__all__ = ["PB_IC_OMEGAS", "Candidate", "TuningResult", "candidates", "score", "tune"]
+__all__ = ["GRIDS", "PB_IC_OMEGAS", "Candidate", "TuningResult", "candidates", "score", "tune"]
 
 PB_IC_OMEGAS = (30.0, 50.0, 70.0, 100.0, 150.0, 200.0, 300.0, 400.0, 600.0, 800.0, 1000.0, 1300.0, 1600.0)
 PB_IC_ZETAS = (0.5, 0.7, 1.0, 1.5)
@@ -84,53 +85,76 @@ class Candidate:
         return any(i in (0, n - 1) and n > 1 for i, n in zip(self.grid, self.shape))
 
 
-def candidates(laws: Iterable[str] = ("pb_ic", "im_ic", "imc_tde"), profile: str = "paper") -> list[Candidate]:
-    """The grid of the procedure above, per law."""
-    out: list[Candidate] = []
-    for law in laws:
-        if law == "pb_ic":
-            shape = (len(PB_IC_OMEGAS), len(PB_IC_ZETAS))
-            for (i, wn), (j, zeta) in itertools.product(enumerate(PB_IC_OMEGAS), enumerate(PB_IC_ZETAS)):
-                params = {"pb_ic.kp": [wn * wn] * 2, "pb_ic.kv": [2 * zeta * wn] * 2}
-                out.append(Candidate(law, params, (i, j), shape))
-        elif law == "im_ic":
-            shape = (len(IM_IC_KP), len(IM_IC_KV))
-            for (i, kp), (j, kv) in itertools.product(enumerate(IM_IC_KP), enumerate(IM_IC_KV)):
-                out.append(Candidate(law, {"im_ic.kp": [kp] * 2, "im_ic.kv": [kv] * 2}, (i, j), shape))
-        elif law == "imc_tde":
-            values = get_profile(profile).values(CONTROLLER_NODE)
-            config = ImpedanceController({**values, "law": "pb_ic"}).settings.law_config
-            limit = ImcTde.stable_range(config)[1]
-            for (i, frac), lam in itertools.product(enumerate(TDE_FRACTIONS), TDE_CUTOFFS):
-                g = 1.0 if lam == 0.0 else lam * config.period / (1.0 + lam * config.period)
-                mbar = round(frac * limit / g, 3)
-                tde: dict[str, Any] = {"tde.mbar": [mbar] * 2, "tde.lpf_cutoff": lam}
-                # λ is a choice among filters, not an ordered range to extend: only M̄x has edges.
-                out.append(Candidate(law, tde, (i,), (len(TDE_FRACTIONS),)))
-        else:
-            raise ImcicError(f"no tuning grid for law {law!r} (DB-IC has no gains of its own)")
+def _pb_ic_grid(profile: str) -> list[Candidate]:
+    shape = (len(PB_IC_OMEGAS), len(PB_IC_ZETAS))
+    out = []
+    for (i, wn), (j, zeta) in itertools.product(enumerate(PB_IC_OMEGAS), enumerate(PB_IC_ZETAS)):
+        params = {"pb_ic.kp": [wn * wn] * 2, "pb_ic.kv": [2 * zeta * wn] * 2}
+        out.append(Candidate("pb_ic", params, (i, j), shape))
     return out
 
 
-def score(candidate: Candidate, profile: str = "paper") -> tuple[float, dict[str, Any]]:
+def _im_ic_grid(profile: str) -> list[Candidate]:
+    shape = (len(IM_IC_KP), len(IM_IC_KV))
+    return [
+        Candidate("im_ic", {"im_ic.kp": [kp] * 2, "im_ic.kv": [kv] * 2}, (i, j), shape)
+        for (i, kp), (j, kv) in itertools.product(enumerate(IM_IC_KP), enumerate(IM_IC_KV))
+    ]
+
+
+def _imc_tde_grid(profile: str) -> list[Candidate]:
+    values = get_profile(profile).values(CONTROLLER_NODE)
+    config = ImpedanceController({**values, "law": "pb_ic"}).settings.law_config
+    limit = ImcTde.stable_range(config)[1]
+    out = []
+    for (i, frac), lam in itertools.product(enumerate(TDE_FRACTIONS), TDE_CUTOFFS):
+        mbar = round(frac * limit / filter_gain(lam, config.period), 3)
+        tde: dict[str, Any] = {"tde.mbar": [mbar] * 2, "tde.lpf_cutoff": lam}
+        # λ is a choice among filters, not an ordered range to extend: only M̄x has edges.
+        out.append(Candidate("imc_tde", tde, (i,), (len(TDE_FRACTIONS),)))
+    return out
+
+
+#: law name → its grid under a profile, in the order tuned; a law without a grid is not tuned.
+GRIDS: Mapping[str, Callable[[str], list[Candidate]]] = {
+    "pb_ic": _pb_ic_grid,
+    "im_ic": _im_ic_grid,
+    "imc_tde": _imc_tde_grid,
+}
+
+
+def candidates(laws: Iterable[str] | None = None, profile: str = "paper") -> list[Candidate]:
+    """The grid of the procedure above, per law of `laws` (default: every law in `GRIDS`)."""
+    out: list[Candidate] = []
+    for law in GRIDS if laws is None else laws:
+        cls = law_class(law)  # an unknown name: UnknownLawError lists the known laws
+        if law not in GRIDS:
+            why = "it has no gains of its own" if not cls.parameters else "add one to imcic_ros.tuning.GRIDS"
+            raise ImcicError(
+                f"no tuning grid for law {law!r} ({cls.title}): {why}; the laws with a grid are {', '.join(GRIDS)}"
+            )
+        out.extend(GRIDS[law](profile))
+    return out
+
+
+def score(candidate: Candidate, profile: str = "paper") -> tuple[float, Report | None]:
     """(J, report) of one candidate under `profile`; J = +inf for a saturated, faulted or
-    refused set."""
+    refused set, and the report None for a refused one (there is no run to report on)."""
     prof = get_profile(profile)
     try:
         run = simulate({**prof.controller, "law": candidate.law, **candidate.params}, dict(prof.sim))
-    except ImcicError as err:
-        return math.inf, {"error": str(err)}
+    except ImcicError:
+        return math.inf, None
     imp = run.controller.settings.law_config.impedance
     sigma = run.samples.sigma_true(imp) if run.samples.has_truth else run.samples.sigma(imp)
     report = analyze(run.samples, imp, contact_threshold=contact_threshold_from(run.sim_values))
     j = float(np.sqrt(np.nanmean(np.sum(sigma**2, axis=1))))
     if run.controller.saturated_steps or run.controller.faults or not math.isfinite(j):
         j = math.inf
-    report["saturated_steps"] = run.controller.saturated_steps
-    return j, report
+    return j, replace(report, saturated_steps=run.controller.saturated_steps)
 
 
-def _score_star(args: tuple[Candidate, str]) -> tuple[float, dict[str, Any]]:
+def _score_star(args: tuple[Candidate, str]) -> tuple[float, Report | None]:
     return score(*args)
 
 
@@ -191,15 +215,15 @@ class TuningResult:
 
 
 def tune(
-    laws: Iterable[str] = ("pb_ic", "im_ic", "imc_tde"),
+    laws: Iterable[str] | None = None,
     profile: str = "paper",
     jobs: int = 2,
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, TuningResult]:
-    """law → its scored grid under `profile`."""
+    """law → its scored grid under `profile`, for `laws` (default: every law with a grid)."""
     get_profile(profile)  # an unknown name fails before any run
     grid = candidates(laws, profile)
-    results: list[tuple[float, dict[str, Any]]] = []
+    results: list[tuple[float, Report | None]] = []
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
         for i, res in enumerate(pool.map(_score_star, [(c, profile) for c in grid])):
             results.append(res)

@@ -3,6 +3,8 @@
 Publishes, at every step k, /clock, /ft_sensor/wrench (F_e, frame base_link) and
 /joint_states (joint1, joint2: position, velocity, the effort applied over the last period),
 all stamped with sim time t_k = k·L; applies the torques of /effort_controller/commands.
+The names are relative: under `-r __ns:=/arm2` the node publishes /arm2/joint_states, ...,
+/arm2/clock and reads /arm2/effort_controller/commands.
 
 - `mode: lockstep` (default): state k is published, then step k+1 is integrated only once a
   command has arrived after it (the one answering state k), so a run is deterministic and as
@@ -35,7 +37,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -43,13 +44,27 @@ from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names
 from imcic_ros.errors import ImcicError
+from imcic_ros.interface import (
+    BASE_FRAME,
+    CLOCK,
+    COMMANDS,
+    GROUND_TRUTH,
+    JOINT_NAMES,
+    JOINT_STATES,
+    MARKERS,
+    REFERENCE,
+    WRENCH,
+)
 from imcic_ros.nodes.ros_adapter import (
     QOS,
     SPIN_TIMEOUT_S,
@@ -63,40 +78,21 @@ from imcic_ros.nodes.ros_adapter import (
     usage,
 )
 from imcic_ros.nodes.wire import WireError, read_float64_array
+from sim_node.markers import MARKER_PERIOD_S, ArmMarkers
+from sim_node.stats import DurationHistogram
 from sim_node.world import world_from_parameters
 
 __all__ = ["JOINT_NAMES", "SimNode", "main"]
 
-JOINT_NAMES = ["joint1", "joint2"]
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 FLUSH_TIMEOUT_S = 5.0  # longest wait for the readers' acknowledgements at the end of a run
-
-
-class DurationHistogram:
-    """Wall-clock durations in 1 µs bins up to 100 ms (longer ones in the last bin): bounded
-    memory however long the run, percentiles to the microsecond."""
-
-    BINS = 100_000
-
-    def __init__(self) -> None:
-        self.counts = [0] * (self.BINS + 1)
-        self.count = 0
-
-    def add(self, seconds: float) -> None:
-        self.counts[min(max(int(seconds * 1e6), 0), self.BINS)] += 1
-        self.count += 1
-
-    def percentile(self, p: float) -> float:
-        """The p-th percentile, µs (the lower edge of its bin)."""
-        cum = np.cumsum(self.counts)
-        return float(np.searchsorted(cum, p / 100.0 * self.count))
 
 
 class SimNode(Node):
     """The simulated arm and wall at `rate_hz`."""
 
     def __init__(self) -> None:
-        super().__init__("imcic_sim")
+        super().__init__(SIM_NODE)
         declare(self, SIM_PARAMS)
         given = {s.name: to_python(self.get_parameter(s.name).value) for s in SIM_PARAMS}
         self.values = merge(SIM_NODE, defaults(SIM_NODE), given)
@@ -108,12 +104,31 @@ class SimNode(Node):
         self._runtime = runtime_names(SIM_NODE)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.clock_pub = self.create_publisher(Clock, "/clock", QOS)
-        self.joint_pub = self.create_publisher(JointState, "/joint_states", QOS)
-        self.wrench_pub = self.create_publisher(WrenchStamped, "/ft_sensor/wrench", QOS)
-        self.truth_pub = self.create_publisher(JointState, "/imcic/ground_truth", QOS)
+        # Relative, the clock too: in a namespace the run's clock is NS/clock, and every node of
+        # the run follows it with `-r /clock:=NS/clock` (interface.clock_remap).
+        self.clock_pub = self.create_publisher(Clock, CLOCK, QOS)
+        self.joint_pub = self.create_publisher(JointState, JOINT_STATES, QOS)
+        self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH, QOS)
+        self.truth_pub = self.create_publisher(JointState, GROUND_TRUTH, QOS)
         # Raw: read by imcic_ros.nodes.wire, not built into an rclpy message (17 µs of the loop).
-        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, QOS, raw=True)
+        self.command_sub = self.create_subscription(Float64MultiArray, COMMANDS, self._on_command, QOS, raw=True)
+        # The arm for Foxglove/RViz, every MARKER_PERIOD_S of sim time. Its reference point is the
+        # controller's: taken (not spun: no callback at 1 kHz) from a best-effort, depth-1
+        # subscription of a helper node that no executor runs, once per marker array.
+        self.markers_pub = self.create_publisher(MarkerArray, MARKERS, QOS)
+        self._markers = ArmMarkers(tuple(self.values["arm.link_lengths"]), float(self.values["wall.y"]))
+        self._marker_every = max(1, round(MARKER_PERIOD_S / self.period))
+        self._viz = rclpy.create_node(
+            f"{SIM_NODE}_viz",
+            namespace=self.get_namespace(),
+            context=self.context,
+            use_global_arguments=False,
+            start_parameter_services=False,
+            enable_rosout=False,
+        )
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+        self._reference_sub = self._viz.create_subscription(JointTrajectory, REFERENCE, lambda msg: None, latest)
+        self._reference: tuple[float, float] | None = None
 
         self.command: Pair | None = None  # latest valid command, N·m
         self.command_count = 0
@@ -139,7 +154,7 @@ class SimNode(Node):
         self._truth = JointState()  # effort: the true F_e [x, y], N (INTERFACE.md)
         self._truth.name = list(JOINT_NAMES)
         self._wrench = WrenchStamped()
-        self._wrench.header.frame_id = "base_link"
+        self._wrench.header.frame_id = BASE_FRAME
         self._clock_msg = Clock()
 
     # ---- ROS callbacks ------------------------------------------------------------------
@@ -206,6 +221,21 @@ class SimNode(Node):
         g.velocity = [float(truth.dq[0]), float(truth.dq[1])]
         g.effort = [float(truth.f_ext[0]), float(truth.f_ext[1])]
         self.truth_pub.publish(g)
+        if self.plant.steps % self._marker_every == 0:
+            self._publish_markers(j.header.stamp, truth.q, truth.f_ext)
+
+    def _publish_markers(self, stamp: Any, q: Any, f_ext: Any) -> None:
+        sub = self._reference_sub
+        while True:  # the newest reference the controller published (depth 1: at most one)
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                break
+            points = taken[0].points
+            if points and len(points[0].positions) >= 2:
+                self._reference = (float(points[0].positions[0]), float(points[0].positions[1]))
+        pose, force = (float(q[0]), float(q[1])), (float(f_ext[0]), float(f_ext[1]))
+        self.markers_pub.publish(self._markers.update(stamp, pose, force, self._reference))
 
     def _finished(self) -> bool:
         return self.duration > 0.0 and self.plant.t >= self.duration - 0.5 * self.period
@@ -234,7 +264,8 @@ class SimNode(Node):
             wanted = int(self.values["wait_for_subscribers"])
             sensors = (self.joint_pub, self.wrench_pub)
             while rclpy.ok(context=self.context) and min(p.get_subscription_count() for p in sensors) < wanted:
-                self._warn("subscribers", f"waiting for {wanted} subscriber(s) of /joint_states and /ft_sensor/wrench")
+                topics = " and ".join(p.topic_name for p in sensors)
+                self._warn("subscribers", f"waiting for {wanted} subscriber(s) of {topics}")
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
             if self.values["mode"] == "lockstep":
                 self._run_lockstep(executor)
@@ -251,7 +282,7 @@ class SimNode(Node):
         states: a reader that is behind (a recorder on a busy machine) would otherwise lose
         the tail of the run when this process and its writers go away."""
         timeout = Duration(seconds=FLUSH_TIMEOUT_S)
-        for pub in (self.wrench_pub, self.joint_pub, self.clock_pub):
+        for pub in (self.wrench_pub, self.joint_pub, self.clock_pub, self.truth_pub, self.markers_pub):
             if not pub.wait_for_all_acked(timeout):
                 self._warn("flush", f"{pub.topic_name}: not every reader acknowledged the last states")
 
@@ -272,7 +303,7 @@ class SimNode(Node):
                 waiting_for_controller = False
                 self._step(self.command, True)
             elif waiting_for_controller:
-                self._warn("waiting", "lockstep: waiting for a controller on /effort_controller/commands")
+                self._warn("waiting", f"lockstep: waiting for a controller on {self.command_sub.topic_name}")
             else:
                 self._warn("timeout", f"lockstep: no command for {self.command_timeout:g} s: stepping with zero torque")
                 self._step(None, False)
@@ -323,6 +354,10 @@ class SimNode(Node):
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         except Exception:
             return
+
+    def destroy_node(self) -> None:
+        self._viz.destroy_node()
+        super().destroy_node()
 
     def close(self) -> None:
         """Log the counters (and write them to `stats_file`)."""

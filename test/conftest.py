@@ -1,8 +1,8 @@
 """Shared fixtures for the imcic_ros tests.
 
 ros_env        an environment dict for ROS 2 child processes with a ROS_DOMAIN_ID of
-               its own (held by a file lock for the whole test, so that parallel tests
-               and parallel test runs on this machine never share a DDS domain),
+               its own (reserved by domain_coordinator for the whole test, so that parallel
+               tests and parallel test runs on this machine never share a DDS domain),
                LOCALHOST discovery and AMENT_PREFIX_PATH. It also sets ROS_DOMAIN_ID
                in os.environ for the test, so an in-process rclpy node joins the
                same domain. The rest is pytest's own environment, including the
@@ -11,7 +11,8 @@ ros_env        an environment dict for ROS 2 child processes with a ROS_DOMAIN_I
 ros_node       an rclpy node in its own context on the ros_env domain (in-process).
 start_process  start(cmd, ...) -> subprocess.Popen, in its own process group, stopped
                at teardown even when the test fails: SIGINT, wait, SIGTERM, wait,
-               SIGKILL, sent to the process group (by its id, the child's PID).
+               SIGKILL, sent to the process group (by its id, the child's PID), with the
+               project's own process helpers (imcic_ros.experiment.processes).
 """
 
 from __future__ import annotations
@@ -21,10 +22,9 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import pytest
 
@@ -36,16 +36,15 @@ os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
-# One machine-wide lock per ROS_DOMAIN_ID, shared with `imcic run` and the benchmarks, so
-# that parallel tests and runs on this machine never share a DDS domain.
-from imcic_ros.experiment import acquire_domain_id as _acquire_domain_id
-from imcic_ros.experiment import group_alive
+# One machine-wide reservation per ROS_DOMAIN_ID (domain_coordinator), shared with `imcic run`
+# and the benchmarks, so that parallel tests and runs on this machine never share a DDS domain.
+from imcic_ros.errors import RunError
+from imcic_ros.experiment import processes, reserved_domain
 
 
 @pytest.fixture
 def ros_env(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Iterator[dict[str, str]]:
-    domain, fd = _acquire_domain_id()
-    try:
+    with reserved_domain(None) as domain:
         monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
         env = dict(os.environ)
         env.update(
@@ -57,8 +56,6 @@ def ros_env(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Iterator[dict[st
         )
         env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy, conflicts with the range
         yield env
-    finally:
-        os.close(fd)
 
 
 @pytest.fixture
@@ -91,68 +88,48 @@ def _kill_leftovers() -> None:
             pass
 
 
-def _sigterm_to_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt(f'signal {signum}')
-
-
 atexit.register(_kill_leftovers)
 if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
-    signal.signal(signal.SIGTERM, _sigterm_to_interrupt)
+    signal.signal(signal.SIGTERM, processes.interrupt)
 
 
 class ProcessStarter:
     def __init__(self, tmp_path: Path) -> None:
         self._tmp_path = tmp_path
-        self.procs: list[subprocess.Popen[bytes]] = []
-        self.log_paths: dict[int, Path] = {}
+        self.started: dict[int, processes.Process] = {}
+
+    @property
+    def procs(self) -> list[subprocess.Popen[bytes]]:
+        return [p.popen for p in self.started.values()]
 
     def __call__(self, cmd: list[str], env: dict[str, str] | None = None,
-                 name: str | None = None, **popen_kwargs: Any) -> subprocess.Popen[bytes]:
+                 name: str | None = None) -> subprocess.Popen[bytes]:
         """Start cmd in a new session/process group; stdout+stderr go to <name>.log."""
-        name = name or f'{Path(cmd[0]).name}-{len(self.procs)}'
-        log_path = self._tmp_path / f'{name}.log'
-        with open(log_path, 'wb') as log:
-            popen_kwargs.setdefault('stdout', log)
-            popen_kwargs.setdefault('stderr', subprocess.STDOUT)
-            proc = subprocess.Popen(cmd, env=env, start_new_session=True, **popen_kwargs)
-        _started_pgids.add(proc.pid)
-        self.procs.append(proc)
-        self.log_paths[proc.pid] = log_path
-        return proc
+        name = name or f'{Path(cmd[0]).name}-{len(self.started)}'
+        proc = processes.start(name, cmd, os.environ if env is None else env, self._tmp_path)
+        _started_pgids.add(proc.popen.pid)
+        self.started[proc.popen.pid] = proc
+        return proc.popen
 
     def log(self, proc: subprocess.Popen[bytes]) -> str:
-        """What the process has written to stdout/stderr so far."""
-        return self.log_paths[proc.pid].read_text(errors='replace')
+        """What the process has written to stdout/stderr so far (after its command line)."""
+        return self.started[proc.pid].log.read_text(errors='replace')
 
-    @staticmethod
-    def stop(proc: subprocess.Popen[bytes], grace: float = 5.0, term_grace: float = 3.0) -> int:
-        """SIGINT, then SIGTERM, then SIGKILL to the process group until it is gone."""
-        pgid = proc.pid  # start_new_session: the child leads its own group
+    def stop(self, proc: subprocess.Popen[bytes], grace: float = 5.0, term_grace: float = 3.0) -> int:
+        """SIGINT, `grace` s, SIGTERM, `term_grace` s, SIGKILL to the process group until it is gone."""
         steps = ((signal.SIGINT, grace), (signal.SIGTERM, term_grace), (signal.SIGKILL, 5.0))
-        for sig, wait in steps:
-            if proc.poll() is not None and not group_alive(pgid):
-                break
-            try:
-                os.killpg(pgid, sig)
-            except ProcessLookupError:
-                pass
-            deadline = time.monotonic() + wait
-            while time.monotonic() < deadline:
-                if proc.poll() is not None and not group_alive(pgid):
-                    break
-                time.sleep(0.05)
-        rc = proc.wait(timeout=5)
-        _started_pgids.discard(pgid)
-        return rc
+        processes.stop([self.started[proc.pid]], steps)
+        _started_pgids.discard(proc.pid)
+        return proc.wait(timeout=5)
 
     def stop_all(self) -> None:
         for proc in reversed(self.procs):
             try:
                 self.stop(proc)
-            except subprocess.TimeoutExpired:
-                print(f'!!! pid {proc.pid} survived SIGKILL (uninterruptible?)')
+            except (subprocess.TimeoutExpired, RunError) as err:
+                print(f'!!! pid {proc.pid}: {err}')
             print(f'--- {proc.args!r} pid={proc.pid} rc={proc.returncode} '
-                  f'({self.log_paths[proc.pid]})\n{self.log(proc)[-3000:]}')
+                  f'({self.started[proc.pid].log})\n{self.log(proc)[-3000:]}')
 
 
 @pytest.fixture

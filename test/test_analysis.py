@@ -3,12 +3,18 @@ force, the task's windows from its knots, σ from the truth."""
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from imcic_ros.analysis import (
     DEFAULT_TASK_WINDOWS,
     PHASES,
+    ByPhase,
+    PhaseStats,
+    Report,
     Samples,
     TaskWindows,
     analyze,
@@ -57,28 +63,30 @@ def test_report_finds_contact_phases_force_and_losses() -> None:
     xd = x.copy()
     xd[t < 4.0, 0] = 0.002  # 2 mm off in free space
     s = _samples(t, x, np.zeros_like(x), np.column_stack([np.zeros_like(t), fy]), xd)
-    r = analyze(s, Impedance(), {"law": "imc_tde", "payload_mass": 0.0})
-    assert r["law"] == "imc_tde" and r["samples"] == len(t)
-    assert r["first_contact_s"] == pytest.approx(4.0)
-    assert r["max_free_deviation_mm"] == pytest.approx(2.0)
-    assert r["impact_force_n"] == pytest.approx(80.0)
-    assert r["contact_lost_s"] == pytest.approx(1.0, abs=2e-3)
-    assert r["contact_intervals"] == [
+    r = replace(analyze(s, Impedance()), law="imc_tde", payload_mass=0.0)
+    assert r.law == "imc_tde" and r.samples == len(t)
+    assert r.first_contact_s == pytest.approx(4.0)
+    assert r.max_free_deviation_mm == pytest.approx(2.0)
+    assert r.impact_force_n == pytest.approx(80.0)
+    assert r.contact_lost_s == pytest.approx(1.0, abs=2e-3)
+    assert r.contact_intervals == (
         (pytest.approx(4.0), pytest.approx(8.999)),
         (pytest.approx(10.0), pytest.approx(15.999)),
-    ]
-    assert r["sigma"]["free"]["max"][0] == pytest.approx(400.0 * 0.002)
-    assert r["duration_s"] == pytest.approx(20.0)
+    )
+    assert r.sigma.free.max is not None and r.sigma.free.max[0] == pytest.approx(400.0 * 0.002)
+    assert r.duration_s == pytest.approx(20.0)
     for phase in ("free", "impact", "contact"):
-        assert len(r["sigma"][phase]["rms"]) == 2
+        rms = r.sigma[phase].rms
+        assert rms is not None and len(rms) == 2
 
 
 def test_run_without_contact_reports_none_for_contact_figures() -> None:
     t = np.arange(0.0, 1.0, 1e-3)
     x = np.zeros((len(t), 2))
     r = analyze(_samples(t, x, x.copy(), x.copy()), Impedance())
-    assert r["first_contact_s"] is None and r["impact_force_n"] is None
-    assert r["sigma"]["impact"] == {"rms": None, "max": None}
+    assert r.first_contact_s is None and r.impact_force_n is None
+    assert r.sigma.impact == PhaseStats(rms=None, max=None)
+    assert r.to_json()["sigma"]["impact"] == {"rms": None, "max": None}
 
 
 def test_contact_intervals_of_a_mask() -> None:
@@ -136,18 +144,18 @@ def test_noisy_force_finds_the_real_first_contact_with_the_default_threshold(see
     measured, _ = _contact_run(seed, noise=0.5, resolution=0.125)
     threshold = default_contact_threshold(0.5, 0.125)
     r = analyze(measured, Impedance(), contact_threshold=threshold)
-    assert r["contact_threshold_n"] == pytest.approx(2.625)
-    assert r["first_contact_s"] == pytest.approx(3.9, abs=3e-3)
-    assert len(r["contact_intervals"]) == 1 and r["contact_lost_s"] == 0.0
+    assert r.contact_threshold_n == pytest.approx(2.625)
+    assert r.first_contact_s == pytest.approx(3.9, abs=3e-3)
+    assert len(r.contact_intervals) == 1 and r.contact_lost_s == 0.0
     naive = analyze(measured, Impedance(), contact_threshold=0.0)
-    assert naive["first_contact_s"] < 0.01  # noise taken for contact from the first samples
-    assert naive["contact_threshold_n"] == 0.0 and len(naive["contact_intervals"]) > 100
+    assert naive.first_contact_s is not None and naive.first_contact_s < 0.01  # noise taken for contact at once
+    assert naive.contact_threshold_n == 0.0 and len(naive.contact_intervals) > 100
 
 
 def test_ideal_force_keeps_todays_first_contact() -> None:
     _, true = _contact_run(0, noise=0.0, resolution=0.0, t_on=3.9004)
     r = analyze(true, Impedance(), contact_threshold=default_contact_threshold(0.0, 0.0))
-    assert r["first_contact_s"] == pytest.approx(3.901)  # the first sample with F_e,y > 0
+    assert r.first_contact_s == pytest.approx(3.901)  # the first sample with F_e,y > 0
 
 
 def test_task_windows_of_the_default_task() -> None:
@@ -203,29 +211,32 @@ def test_rest_and_slide_phases_hold_exactly_their_samples(windows: TaskWindows) 
     s, t_c = _region_run(windows)
     r = analyze(s, Impedance(), windows=windows)
     kd = 400.0
-    assert r["phases"]["rest"] == [
-        [windows.approach_end, windows.slide_start],
-        [windows.slide_end, windows.retract_start],
-    ]
-    assert r["phases"]["slide"] == [[windows.slide_start, windows.slide_end]]
-    assert r["phases"]["contact"] == [[pytest.approx(t_c + 0.5), windows.slide_end]]
-    assert r["phases"]["free"] == [[0.0, t_c]] and r["phases"]["impact"] == [[t_c, t_c + 0.5]]
+    assert r.phases.rest == (
+        (windows.approach_end, windows.slide_start),
+        (windows.slide_end, windows.retract_start),
+    )
+    assert r.phases.slide == ((windows.slide_start, windows.slide_end),)
+    assert r.phases.contact == ((pytest.approx(t_c + 0.5), windows.slide_end),)
+    assert r.phases.free == ((0.0, t_c),) and r.phases.impact == ((t_c, t_c + 0.5),)
     # Slide: every sample at 2 mm and none other (one sample of 0 or 3 mm would move the RMS).
-    assert r["sigma"]["slide"]["rms"][0] == pytest.approx(kd * 2e-3, rel=1e-9)
-    assert r["sigma"]["slide"]["max"][0] == pytest.approx(kd * 2e-3, rel=1e-9)
+    slide, rest = r.sigma.slide, r.sigma.rest
+    assert slide.rms is not None and slide.rms[0] == pytest.approx(kd * 2e-3, rel=1e-9)
+    assert slide.max is not None and slide.max[0] == pytest.approx(kd * 2e-3, rel=1e-9)
     # Rest: the two windows' samples, 1 mm and 3 mm, in their exact numbers.
     n1 = round((windows.slide_start - windows.approach_end) * 1e3)
     n3 = round((windows.retract_start - windows.slide_end) * 1e3)
     rms = kd * np.sqrt((n1 * 1e-6 + n3 * 9e-6) / (n1 + n3))
-    assert r["sigma"]["rest"]["rms"][0] == pytest.approx(rms, rel=1e-9)
-    assert r["sigma"]["rest"]["max"][0] == pytest.approx(kd * 3e-3, rel=1e-9)
-    assert r["task_windows"] == {
+    assert rest.rms is not None and rest.rms[0] == pytest.approx(rms, rel=1e-9)
+    assert rest.max is not None and rest.max[0] == pytest.approx(kd * 3e-3, rel=1e-9)
+    assert r.task_windows == windows
+    assert r.to_json()["task_windows"] == {
         "approach_end": windows.approach_end,
         "slide_start": windows.slide_start,
         "slide_end": windows.slide_end,
         "retract_start": windows.retract_start,
     }
-    assert tuple(r["sigma"]) == PHASES == ("free", "impact", "contact", "rest", "slide")
+    assert r.to_json()["phases"]["slide"] == [[windows.slide_start, windows.slide_end]]
+    assert tuple(r.sigma) == tuple(r.to_json()["sigma"]) == PHASES == ("free", "impact", "contact", "rest", "slide")
 
 
 def test_contact_lost_is_measured_over_the_tasks_slide() -> None:
@@ -233,9 +244,9 @@ def test_contact_lost_is_measured_over_the_tasks_slide() -> None:
     fy = np.where((t >= 4.0) & ~((t >= 7.0) & (t < 7.5)) & ~((t >= 9.0) & (t < 9.25)), 10.0, 0.0)
     x = np.zeros((len(t), 2))
     s = _samples(t, x, x.copy(), np.column_stack([np.zeros_like(t), fy]))
-    assert analyze(s, Impedance())["contact_lost_s"] == pytest.approx(0.75)  # slide 6–15 s
-    assert analyze(s, Impedance(), windows=TaskWindows(5.0, 8.0, 12.0, 13.0))["contact_lost_s"] == pytest.approx(0.25)
-    assert analyze(s, Impedance(), windows=TaskWindows(5.0, 10.0, 12.0, 13.0))["contact_lost_s"] == 0.0
+    assert analyze(s, Impedance()).contact_lost_s == pytest.approx(0.75)  # slide 6–15 s
+    assert analyze(s, Impedance(), windows=TaskWindows(5.0, 8.0, 12.0, 13.0)).contact_lost_s == pytest.approx(0.25)
+    assert analyze(s, Impedance(), windows=TaskWindows(5.0, 10.0, 12.0, 13.0)).contact_lost_s == 0.0
 
 
 def test_a_task_that_never_reaches_the_wall_has_no_rest_slide_or_contact_loss() -> None:
@@ -243,11 +254,13 @@ def test_a_task_that_never_reaches_the_wall_has_no_rest_slide_or_contact_loss() 
     x = np.zeros((len(t), 2))
     fy = np.where(t >= 4.0, 10.0, 0.0)
     r = analyze(_samples(t, x, x.copy(), np.column_stack([np.zeros_like(t), fy])), Impedance(), windows=None)
-    assert r["task_windows"] is None and r["contact_lost_s"] is None
-    assert r["phases"]["rest"] == [] and r["phases"]["slide"] == []
-    assert r["sigma"]["rest"] == {"rms": None, "max": None} and r["sigma"]["slide"] == {"rms": None, "max": None}
-    assert r["phases"]["contact"] == [[4.5, pytest.approx(10.0)]]  # to the end of the run
-    assert r["sigma"]["contact"]["rms"] == pytest.approx([0.0, 10.0])
+    assert r.task_windows is None and r.contact_lost_s is None
+    assert r.phases.rest == () and r.phases.slide == ()
+    assert r.sigma.rest == PhaseStats(rms=None, max=None) and r.sigma.slide == PhaseStats(rms=None, max=None)
+    assert r.phases.contact == ((4.5, pytest.approx(10.0)),)  # to the end of the run
+    assert r.sigma.contact.rms == pytest.approx((0.0, 10.0))
+    d = r.to_json()
+    assert d["task_windows"] is None and d["contact_lost_s"] is None and d["phases"]["rest"] == []
 
 
 def _with_truth(measured: Samples, true: Samples) -> Samples:
@@ -280,8 +293,8 @@ def test_sigma_true_equals_sigma_when_the_truth_is_the_measurement() -> None:
     assert both.has_truth and not s.has_truth
     np.testing.assert_array_equal(both.sigma_true(Impedance()), both.sigma(Impedance()))
     r = analyze(both, Impedance())
-    assert r["sigma_true"] == r["sigma"] and r["sigma"]["contact"]["rms"] is not None
-    assert "sigma_true" not in analyze(s, Impedance())
+    assert r.sigma_true == r.sigma and r.sigma.contact.rms is not None
+    assert analyze(s, Impedance()).sigma_true is None and "sigma_true" not in analyze(s, Impedance()).to_json()
     with pytest.raises(AnalysisError, match="no ground truth"):
         s.sigma_true(Impedance())
 
@@ -301,14 +314,17 @@ def test_sigma_true_differs_from_a_corrupted_measurement_and_equals_the_clean_si
     both = _with_truth(noisy, true)
     thr = default_contact_threshold(0.5, 0.125)
     r, clean = analyze(both, Impedance(), contact_threshold=thr), analyze(true, Impedance(), contact_threshold=thr)
-    assert r["first_contact_s"] == pytest.approx(clean["first_contact_s"], abs=3e-3)
+    assert r.first_contact_s == pytest.approx(clean.first_contact_s, abs=3e-3)
+    assert r.sigma_true is not None
     for p in PHASES:
-        if clean["sigma"][p]["rms"] is None:
+        clean_rms, true_rms, measured_rms = clean.sigma[p].rms, r.sigma_true[p].rms, r.sigma[p].rms
+        if clean_rms is None:
             continue
+        assert true_rms is not None and measured_rms is not None, p
         # σ_true is the clean σ (phases from the measured contact, within a few ms of the clean one) ...
-        assert r["sigma_true"][p]["rms"] == pytest.approx(clean["sigma"][p]["rms"], rel=0.05), p
+        assert true_rms == pytest.approx(clean_rms, rel=0.05), p
         # ... and the measured σ is not: differentiated position noise dominates it.
-        assert r["sigma"][p]["rms"][0] > 10.0 * r["sigma_true"][p]["rms"][0], p
+        assert measured_rms[0] > 10.0 * true_rms[0], p
 
 
 def test_truth_is_sliced_with_the_samples_and_missing_truth_is_left_out() -> None:
@@ -323,8 +339,10 @@ def test_truth_is_sliced_with_the_samples_and_missing_truth_is_left_out() -> Non
     sig = gaps.sigma_true(Impedance())
     assert np.isnan(sig[100:110]).all() and np.isfinite(sig[:99]).all()
     r = analyze(gaps, Impedance())
-    assert r["sigma_true"]["free"]["rms"] is not None and np.isfinite(r["sigma_true"]["free"]["rms"]).all()
-    assert r["sigma_true"]["free"]["max"] == pytest.approx(r["sigma"]["free"]["max"])
+    assert r.sigma_true is not None
+    free_true = r.sigma_true.free
+    assert free_true.rms is not None and np.isfinite(free_true.rms).all()
+    assert free_true.max == pytest.approx(r.sigma.free.max)
 
 
 def test_partial_or_misshapen_truth_is_refused() -> None:
@@ -335,3 +353,145 @@ def test_partial_or_misshapen_truth_is_refused() -> None:
         Samples(s.t, s.x, s.dx, s.f_ext, s.xd, s.dxd, s.ddxd, x_true=s.x[:10], dx_true=s.dx, f_true=s.f_ext)
     with pytest.raises(AnalysisError, match="contact threshold"):
         analyze(s, Impedance(), contact_threshold=-1.0)
+
+
+# --- the typed report and its JSON -------------------------------------------------------------
+
+#: INTERFACE.md "Reports": the keys of a run's report (profile and sigma_true where known).
+INTERFACE_KEYS = {
+    "law",
+    "payload_mass",
+    "impedance",
+    "max_free_deviation_mm",
+    "impact_force_n",
+    "contact_lost_s",
+    "sigma",
+    "sigma_true",
+    "profile",
+    "samples",
+    "duration_s",
+}
+#: The run's metadata and the pieces that `to_json` leaves out when they are not known.
+OPTIONAL_KEYS = (
+    "bag",
+    "name",
+    "segment",
+    "t_start",
+    "t_end",
+    "group",
+    "law",
+    "payload_mass",
+    "label",
+    "profile",
+    "notes",
+    "sigma_true",
+    "max_abs_torque_nm",
+    "saturated_steps",
+)
+
+
+def _paper_report() -> Report:
+    """A report as `imcic paper` makes it: with the truth and the run's metadata."""
+    s = _moving_run()
+    r = analyze(_with_truth(s, s), Impedance(damping=(1200.0, 1200.0)), contact_threshold=0.5)
+    return replace(
+        r,
+        name="imc_tde_payload6",
+        group="laws",
+        law="imc_tde",
+        payload_mass=6.0,
+        label="Proposed (IMC+TDE)",
+        profile="realistic",
+        saturated_steps=0,
+    )
+
+
+def test_report_json_has_the_interface_keys_and_round_trips_through_from_json() -> None:
+    r = _paper_report()
+    d = r.to_json()
+    assert INTERFACE_KEYS <= set(d)
+    assert d["impedance"] == {"mass": [20.0, 20.0], "damping": [1200.0, 1200.0], "stiffness": [400.0, 400.0]}
+    for key in ("sigma", "sigma_true"):
+        assert tuple(d[key]) == PHASES
+        for p in PHASES:
+            assert set(d[key][p]) == {"rms", "max"}
+            assert d[key][p]["rms"] is None or len(d[key][p]["rms"]) == 2, (key, p)
+    assert d["sigma"]["contact"]["rms"] == list(r.sigma.contact.rms or ())
+    assert d["law"] == "imc_tde" and d["payload_mass"] == 6.0 and d["profile"] == "realistic"
+    assert d["saturated_steps"] == 0 and d["samples"] == 8000
+    text = json.dumps(d, allow_nan=False)  # plain JSON: no numpy scalars, no NaN
+    back = Report.from_json(json.loads(text))
+    assert back == r
+    assert back.to_json() == d and list(back.to_json()) == list(d)  # the same keys in the same order
+    with pytest.raises(AttributeError):
+        r.law = "pb_ic"  # type: ignore[misc]
+
+
+def test_report_json_leaves_out_what_the_run_does_not_know_and_keeps_a_segments_metadata() -> None:
+    plain = analyze(_moving_run(), Impedance())
+    d = plain.to_json()
+    for key in OPTIONAL_KEYS:
+        assert key not in d, key
+    assert d["first_contact_s"] is not None and d["task_windows"] is not None
+    assert d["max_free_deviation_mm"] is not None and "impact_force_n" in d
+    segment = replace(
+        plain,
+        bag="/runs/a/bag",
+        name="a#1",
+        segment=1,
+        t_start=6.5,
+        t_end=8.0,
+        group="bag",
+        law="pb_ic",
+        payload_mass=6.0,
+        label="pb_ic",
+        notes=("recovered from a killed recording",),
+        max_abs_torque_nm=(3.0, 4.0),
+    )
+    d = segment.to_json()
+    assert list(d)[:11] == [
+        "bag",
+        "name",
+        "segment",
+        "t_start",
+        "t_end",
+        "group",
+        "law",
+        "payload_mass",
+        "label",
+        "notes",
+        "impedance",
+    ]
+    assert d["notes"] == ["recovered from a killed recording"] and d["max_abs_torque_nm"] == [3.0, 4.0]
+    assert Report.from_json(json.loads(json.dumps(d))) == segment
+
+
+def test_report_from_json_refuses_what_is_not_a_report() -> None:
+    d = _paper_report().to_json()
+    with pytest.raises(AnalysisError, match=r"missing \['sigma'\]"):
+        Report.from_json({k: v for k, v in d.items() if k != "sigma"})
+    with pytest.raises(AnalysisError, match=r"unknown keys \['colour'\]"):
+        Report.from_json({**d, "colour": "red"})
+    with pytest.raises(AnalysisError, match=r"contact_intervals must be a pair"):
+        Report.from_json({**d, "contact_intervals": [[1.0]]})
+    with pytest.raises(AnalysisError, match="not a report"):
+        Report.from_json({**d, "sigma": {"free": {"rms": None, "max": None}}})  # four phases missing
+
+
+def test_the_dict_access_of_the_untyped_reports_reads_the_json() -> None:
+    r = _paper_report()
+    assert r["sigma"]["contact"]["rms"] == list(r.sigma.contact.rms or ())
+    assert r["law"] == r.law and r["task_windows"] == r.to_json()["task_windows"]
+    assert r.get("bag") is None and r.get("bag", "none") == "none"
+    assert "bag" not in r and "sigma_true" in r
+    with pytest.raises(KeyError):
+        r["bag"]
+
+
+def test_by_phase_holds_one_value_per_phase_in_their_order() -> None:
+    by = ByPhase.of(str.upper)
+    assert by.contact == by["contact"] == "CONTACT"
+    assert list(by) == list(PHASES) and dict(by) == {p: p.upper() for p in PHASES} and len(by) == 5
+    with pytest.raises(KeyError, match="the phases are free, impact, contact, rest, slide"):
+        by["approach"]
+    assert by.get("approach") is None

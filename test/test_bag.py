@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from imcic_ros.analysis import Samples, TaskWindows, analyze, default_contact_threshold
+from imcic_ros.analysis import Report, Samples, TaskWindows, analyze, default_contact_threshold
 from imcic_ros.bags.reader import BagError, analyze_bag, analyze_segments, tip_states
 from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, TOPICS, BagWriter, typestore
 from imcic_ros.cli import main
@@ -197,45 +197,50 @@ def test_a_bag_with_ground_truth_reads_back_with_its_truth(bags: dict[str, Path]
     np.testing.assert_array_equal(samples.tau, want.tau)
     # The threshold from the recorded sensor noise and resolution, the windows from the recorded knots.
     threshold = default_contact_threshold(NOISE, RESOLUTION)
-    assert report["contact_threshold_n"] == pytest.approx(2.625)
-    assert report["task_windows"] == {"approach_end": 0.6, "slide_start": 0.8, "slide_end": 1.4, "retract_start": 1.6}
-    assert report["first_contact_s"] == pytest.approx(T_ON, abs=2e-3)
-    assert report["law"] == "pb_ic" and report["notes"] == []
+    assert report.contact_threshold_n == pytest.approx(2.625)
+    assert report.task_windows == TaskWindows(approach_end=0.6, slide_start=0.8, slide_end=1.4, retract_start=1.6)
+    assert report.first_contact_s == pytest.approx(T_ON, abs=2e-3)
+    assert report.law == "pb_ic" and report.notes == ()
     offline = analyze(want, Impedance(), contact_threshold=threshold, windows=WINDOWS)
     for key in ("first_contact_s", "impact_force_n", "contact_lost_s", "max_free_deviation_mm"):
-        assert report[key] == pytest.approx(offline[key], rel=1e-12), key
-    assert report["phases"] == offline["phases"]
-    assert report["phases"]["rest"] == [[0.6, 0.8], [1.4, 1.6]] and report["phases"]["slide"] == [[0.8, 1.4]]
-    for phase in offline["sigma"]:
+        assert getattr(report, key) == pytest.approx(getattr(offline, key), rel=1e-12), key
+    assert report.phases == offline.phases
+    assert report.phases.rest == ((0.6, 0.8), (1.4, 1.6)) and report.phases.slide == ((0.8, 1.4),)
+    assert report.sigma_true is not None and offline.sigma_true is not None
+    for phase in offline.sigma:
         for kind in ("sigma", "sigma_true"):
             for stat in ("rms", "max"):
-                assert report[kind][phase][stat] == pytest.approx(offline[kind][phase][stat], rel=1e-9), (kind, phase)
+                got, want_stat = (getattr(getattr(r, kind)[phase], stat) for r in (report, offline))
+                assert got == pytest.approx(want_stat, rel=1e-9), (kind, phase)
     # The measurement is noisy, the truth is not: σ from the truth is the smaller.
-    assert report["sigma_true"]["rest"]["rms"][0] < report["sigma"]["rest"]["rms"][0]
+    true_rest, rest = report.sigma_true.rest.rms, report.sigma.rest.rms
+    assert true_rest is not None and rest is not None and true_rest[0] < rest[0]
 
 
 def test_a_bag_without_ground_truth_still_analyses_without_sigma_true(bags: dict[str, Path]) -> None:
     (old,) = analyze_bag(bags["old"])
     (new,) = analyze_bag(bags["truth"])
-    assert "sigma_true" not in old and "sigma_true" in new
-    assert old["sigma"] == new["sigma"] and old["first_contact_s"] == new["first_contact_s"]
-    assert old["notes"] == []
+    assert old.sigma_true is None and new.sigma_true is not None
+    assert "sigma_true" not in old.to_json() and "sigma_true" in new.to_json()
+    assert old.sigma == new.sigma and old.first_contact_s == new.first_contact_s
+    assert old.notes == ()
 
 
 def test_samples_without_a_truth_message_are_left_out_of_sigma_true(bags: dict[str, Path]) -> None:
     ((report, samples),) = analyze_segments(bags["gaps"])
     assert samples.has_truth and np.isnan(samples.x_true[1000:1010]).all()
     assert np.isfinite(samples.x_true[:1000]).all() and np.isfinite(samples.x_true[1010:]).all()
-    assert any("no message for 10 of 2500 samples" in n for n in report["notes"])
+    assert any("no message for 10 of 2500 samples" in n for n in report.notes or ())
+    assert report.sigma_true is not None
     for phase in ("free", "impact", "contact", "rest", "slide"):
-        assert report["sigma_true"][phase]["rms"] is not None
-        assert np.isfinite(report["sigma_true"][phase]["rms"]).all(), phase
+        rms = report.sigma_true[phase].rms
+        assert rms is not None and np.isfinite(rms).all(), phase
 
 
 def test_a_given_contact_threshold_overrides_the_recorded_one(bags: dict[str, Path]) -> None:
     (report,) = analyze_bag(bags["truth"], contact_threshold=0.0)
-    assert report["contact_threshold_n"] == 0.0
-    assert report["first_contact_s"] < 0.01  # force noise taken for contact
+    assert report.contact_threshold_n == 0.0
+    assert report.first_contact_s is not None and report.first_contact_s < 0.01  # force noise taken for contact
 
 
 def test_imcic_analyze_reports_threshold_truth_and_phases(
@@ -243,6 +248,8 @@ def test_imcic_analyze_reports_threshold_truth_and_phases(
 ) -> None:
     assert main(["analyze", str(bags["truth"]), "--json"]) == 0
     (run,) = json.loads(capsys.readouterr().out)["runs"]
+    (report,) = analyze_bag(bags["truth"])
+    assert run == report.to_json() and Report.from_json(run) == report  # the JSON is the report's
     assert run["contact_threshold_n"] == pytest.approx(2.625)
     assert set(run["sigma_true"]) == set(run["sigma"]) == {"free", "impact", "contact", "rest", "slide"}
     assert run["phases"]["slide"] == [[0.8, 1.4]] and run["phases"]["rest"] == [[0.6, 0.8], [1.4, 1.6]]

@@ -64,7 +64,7 @@ def test_gain_change_keeps_the_law_and_its_state_and_a_law_change_replaces_it() 
     ctl.step(state)
     law = ctl.law
     ctl.set_parameters({"pb_ic.kp": [1000.0, 1000.0]})
-    assert ctl.law is law and law.config.kp[0] == 1000.0
+    assert ctl.law is law and law.gains.kp == (1000.0, 1000.0)
     ctl.set_parameters({"law": "imc_tde"})
     assert ctl.law is not law and ctl.law.name == "imc_tde"
 

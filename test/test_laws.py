@@ -1,16 +1,18 @@
-"""The four laws against what the paper proves, and the registry."""
+"""The four laws against what the paper proves, the registry, and what a law class carries."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from matplotlib.colors import is_color_like
 
 from imcic_ros.analysis import analyze
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.impedance import Impedance
-from imcic_ros.core.laws import LAWS, ImcTde, law_class
+from imcic_ros.core.laws import LAWS, DbIc, ImcTde, ImIc, LawConfig, PbIc, law_class, registry
 from imcic_ros.core.laws.imc_tde import loop_spectral_radius, stable_mass_ratios
-from imcic_ros.errors import UnknownLawError, UnstableGainError
+from imcic_ros.core.laws.pb_ic import InnerLoopGains
+from imcic_ros.errors import ImcicError, ParameterError, UnknownLawError, UnstableGainError
 from sim_node.simulation import Event, simulate
 
 PERFECT_MODEL = {"model.link_masses": [11.17, 6.82]}
@@ -26,6 +28,66 @@ def test_registry_holds_the_four_laws_by_their_parameter_names() -> None:
 def test_unknown_law_lists_the_known_ones() -> None:
     with pytest.raises(UnknownLawError, match="db_ic, pb_ic, im_ic, imc_tde"):
         law_class("pid")
+
+
+def test_every_law_carries_its_title_colour_and_its_own_prefixed_parameters() -> None:
+    assert {n: (c.title, c.color) for n, c in LAWS.items()} == {
+        "db_ic": ("DB-IC", "tab:red"),
+        "pb_ic": ("PB-IC", "tab:blue"),
+        "im_ic": ("IM-IC", "tab:orange"),
+        "imc_tde": ("Proposed (IMC+TDE)", "tab:green"),
+    }
+    assert {n: [s.name for s in c.parameters] for n, c in LAWS.items()} == {
+        "db_ic": [],
+        "pb_ic": ["pb_ic.kp", "pb_ic.kv"],
+        "im_ic": ["im_ic.kp", "im_ic.kv"],
+        "imc_tde": ["tde.mbar", "tde.lpf_cutoff"],
+    }
+    for cls in LAWS.values():
+        assert cls.summary and is_color_like(cls.color)
+
+
+def test_registry_refuses_two_laws_with_one_name_or_one_parameter() -> None:
+    class Copy(PbIc):
+        pass
+
+    class Shadow(DbIc):
+        name = "shadow"
+        parameters = PbIc.parameters[:1]
+
+    with pytest.raises(ImcicError, match="two laws are named 'pb_ic'"):
+        registry(DbIc, PbIc, Copy)
+    with pytest.raises(ImcicError, match=r"laws pb_ic and shadow both declare the parameter 'pb_ic\.kp'"):
+        registry(PbIc, Shadow)
+    assert list(registry(ImcTde, DbIc)) == ["imc_tde", "db_ic"]  # the order given
+
+
+def _config(**gains: object) -> LawConfig:
+    base = ImpedanceController().settings.law_config
+    return LawConfig(base.impedance, base.model, base.period, base.operational_inertia, {**base.gains, **gains})
+
+
+def test_each_law_derives_its_gains_from_its_own_parameter_values_once_per_configuration() -> None:
+    law = PbIc(_config(**{"pb_ic.kp": [4.0, 9.0], "pb_ic.kv": [2, 3]}))
+    assert law.gains == InnerLoopGains((4.0, 9.0), (2.0, 3.0))
+    assert ImIc(_config(**{"im_ic.kp": [5.0, 6.0]})).gains.kp == (5.0, 6.0)
+    law.configure(_config(**{"pb_ic.kp": [1.0, 1.0]}))
+    assert law.gains.kp == (1.0, 1.0)
+    # g = λL/(1 + λL) of (43) with λ = 1000 rad/s, L = 1 ms: 1/2, so 2 kg act as 1 kg.
+    tde = ImcTde.gains_of(_config(**{"tde.mbar": [2.0, 2.0], "tde.lpf_cutoff": 1000.0}))
+    assert tde.filter_gain == pytest.approx(0.5) and tde.effective_mbar == pytest.approx((1.0, 1.0))
+    assert ImcTde.gains_of(_config()).filter_gain == 1.0  # no filter
+    assert DbIc(_config()).gains == {}
+
+
+def test_a_law_config_without_or_with_a_bad_law_parameter_is_refused_by_name() -> None:
+    base = ImpedanceController().settings.law_config
+    bare = LawConfig(base.impedance, base.model, base.period, base.operational_inertia)
+    DbIc(bare)  # a law without parameters needs none
+    with pytest.raises(ParameterError, match=r"pb_ic needs its parameter 'pb_ic\.kp'"):
+        PbIc(bare)
+    with pytest.raises(ParameterError, match=r"pb_ic.kp\[1\] = -1.0 is out of range"):
+        PbIc(_config(**{"pb_ic.kp": [1.0, -1.0]}))
 
 
 @pytest.mark.parametrize("law", sorted(LAWS))
@@ -94,7 +156,7 @@ def test_tde_gain_outside_the_stable_range_is_rejected_with_the_range() -> None:
         ctl.set_parameters({"tde.mbar": [0.1, 0.1]})
     # The low-pass filter lowers the effective gain (43): 3 kg with λ = 500 rad/s is 1 kg.
     ctl.set_parameters({"tde.mbar": [3.0, 3.0], "tde.lpf_cutoff": 500.0})
-    assert ctl.settings.law_config.effective_mbar[0] == pytest.approx(1.0)
+    assert ctl.law.gains.effective_mbar[0] == pytest.approx(1.0)
 
 
 def test_tde_above_its_limit_really_diverges_and_below_it_does_not() -> None:

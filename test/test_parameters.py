@@ -1,27 +1,35 @@
-"""The parameter declarations: validation, and config/ in step with them."""
+"""The parameter declarations: validation, config/ in step with them, the laws' own parameters."""
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
 from imcic_ros.cli import parameter_file
+from imcic_ros.core.laws import LAWS, DbIc, registry
 from imcic_ros.core.parameters import (
     CONTROLLER_NODE,
     CONTROLLER_PARAMS,
     SIM_NODE,
     SIM_PARAMS,
+    controller_params,
     defaults,
     merge,
     specs,
     validate,
 )
+from imcic_ros.core.paramspec import double_array
 from imcic_ros.core.profiles import profile
 from imcic_ros.errors import ParameterError
 
-CONFIG = Path(__file__).resolve().parents[1] / "config"
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "config"
 
 
 def test_config_scenario_yaml_is_the_declared_defaults() -> None:
@@ -106,3 +114,118 @@ def test_bad_values_are_refused_with_the_name_and_the_allowed_range(name: str, v
 def test_integers_are_accepted_where_doubles_are_declared() -> None:
     assert validate(specs(SIM_NODE)["payload_mass"], 6) == 6.0
     assert validate(specs(CONTROLLER_NODE)["impedance.mass"], [20, 20]) == [20.0, 20.0]
+
+
+def test_controller_parameters_are_the_common_ones_around_every_registered_laws_own() -> None:
+    assert CONTROLLER_PARAMS == controller_params(LAWS)
+    own = [spec for cls in LAWS.values() for spec in cls.parameters]
+    assert [s.name for s in own] == ["pb_ic.kp", "pb_ic.kv", "im_ic.kp", "im_ic.kv", "tde.mbar", "tde.lpf_cutoff"]
+    start = [s.name for s in CONTROLLER_PARAMS].index(own[0].name)
+    # The law classes' own declaration objects, in registry order, between the common ones.
+    assert all(a is b for a, b in zip(CONTROLLER_PARAMS[start : start + len(own)], own, strict=True))
+    assert specs(CONTROLLER_NODE)["law"].choices == tuple(LAWS)
+
+
+class _Spring(DbIc):
+    name = "spring"
+    parameters = (double_array("spring.k", (1.0, 2.0), "N/m", "a toy gain", 0.0, 10.0, True),)
+
+
+def test_a_law_added_to_a_registry_adds_its_parameters_and_its_law_choice() -> None:
+    law, *rest = controller_params(registry(*LAWS.values(), _Spring))
+    after = [s.name for s in CONTROLLER_PARAMS].index("tde.lpf_cutoff") + 1
+    assert rest == [*CONTROLLER_PARAMS[1:after], _Spring.parameters[0], *CONTROLLER_PARAMS[after:]]
+    assert law.choices == (*LAWS, "spring") and law.default == "imc_tde"
+    with pytest.raises(ParameterError, match=r"spring\.k\[0\] = 0\.0 is out of range: allowed 2 values"):
+        validate(_Spring.parameters[0], [0.0, 1.0])
+
+
+#: A fifth law as a user would write it, registered with the one registry line, in a fresh
+#: interpreter, before anything reads the registry: nothing else in the project is edited.
+FIFTH_LAW = '''
+import json, sys
+
+import imcic_ros.core.laws as laws
+from imcic_ros.core.laws import ControlLaw
+from imcic_ros.core.paramspec import double_array
+
+assert "imcic_ros.core.parameters" not in sys.modules, "the registry must be complete before it is read"
+
+
+class TaskSpring(ControlLaw):
+    """tau = J^T K (x_d - x): a task-space spring."""
+
+    name = "task_spring"
+    summary = "a task-space spring (a test of the registry)"
+    title = "task spring"
+    color = "tab:purple"
+    parameters = (double_array("task_spring.k", (100.0, 100.0), "N/m", "task stiffness K", 0.0, 1e6, True),)
+
+    @classmethod
+    def gains_of(cls, config):
+        return tuple(cls.parameter_values(config)["task_spring.k"])
+
+    def reset(self, state, tau_prev, prev_state=None):
+        """Static: nothing to start."""
+
+    def update(self, state, ref):
+        k, (j00, j01), (j10, j11) = self.gains, *state.jac
+        f0, f1 = k[0] * (ref.x[0] - state.x[0]), k[1] * (ref.x[1] - state.x[1])
+        return (j00 * f0 + j10 * f1, j01 * f0 + j11 * f1)
+
+
+laws.LAWS = laws.registry(*laws.LAWS.values(), TaskSpring)
+
+from imcic_ros.analysis.plots import _law_style
+from imcic_ros.cli import build_parser, parameter_file
+from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.parameters import CONTROLLER_NODE, runtime_names, specs
+from imcic_ros.errors import ParameterError
+from imcic_ros.nodes.ros_adapter import descriptor
+from imcic_ros.paper import Experiment, experiments
+from sim_node.simulation import simulate
+
+d = descriptor(specs(CONTROLLER_NODE)["task_spring.k"])
+ctl = ImpedanceController({"law": "task_spring", "task_spring.k": [400.0, 300.0]})
+try:
+    ctl.set_parameters({"task_spring.k": [-1.0, 1.0]})
+    refused = ""
+except ParameterError as err:
+    refused = str(err)
+run = simulate({"law": "task_spring"}, {}, duration=0.2)
+print(json.dumps({
+    "choices": list(specs(CONTROLLER_NODE)["law"].choices),
+    "descriptor": [d.name, d.description, d.additional_constraints, d.read_only],
+    "runtime": "task_spring.k" in runtime_names(CONTROLLER_NODE),
+    "file": "task_spring.k: [100.0, 100.0]" in parameter_file() and "task_spring.k" in parameter_file("realistic"),
+    "gains": ctl.law.gains,
+    "refused": refused,
+    "steps": run.controller.steps,
+    "cli": build_parser().parse_args(["run", "--out", "x", "--law", "task_spring"]).law,
+    "label": Experiment("t", "laws", {"law": "task_spring"}).title,
+    "style": _law_style("task_spring"),
+    "paper": "task_spring_payload6" in [e.name for e in experiments()],
+}))
+'''
+
+
+def test_a_fifth_law_is_one_class_and_one_registry_line_and_its_parameters_follow() -> None:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run(
+        [sys.executable, "-c", FIFTH_LAW], capture_output=True, text=True, env=env, cwd=ROOT, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["choices"] == [*LAWS, "task_spring"]
+    assert out["descriptor"] == [
+        "task_spring.k",
+        "task stiffness K [N/m]",
+        "allowed: 2 values, each in (0, 1e+06] N/m",
+        False,
+    ]
+    assert out["runtime"] and out["file"] and out["paper"]
+    assert out["gains"] == [400.0, 300.0]
+    assert "task_spring.k[0] = -1.0 is out of range" in out["refused"]
+    assert out["steps"] > 100
+    assert out["cli"] == "task_spring" and out["label"] == "task spring"
+    assert out["style"] == {"color": "tab:purple", "label": "task spring"}

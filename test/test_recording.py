@@ -76,16 +76,18 @@ def test_recorded_run_reads_back_everywhere_and_its_analysis_equals_the_in_proce
     (report,) = analyze_bag(bag)
     offline = analyze(simulate({}, {}, duration=4.501).samples, Impedance())  # t = 0 … 4.5 s, as the bag
     for key in ("max_free_deviation_mm", "impact_force_n", "first_contact_s", "samples"):
-        assert report[key] == pytest.approx(offline[key], rel=1e-12), key
+        assert getattr(report, key) == pytest.approx(getattr(offline, key), rel=1e-12), key
     for phase in ("free", "impact"):
-        assert report["sigma"][phase]["rms"] == pytest.approx(offline["sigma"][phase]["rms"], rel=1e-9)
-    assert report["law"] == "imc_tde" and report["payload_mass"] == 0.0 and report["notes"] == []
+        assert report.sigma[phase].rms == pytest.approx(offline.sigma[phase].rms, rel=1e-9)
+    assert report.law == "imc_tde" and report.payload_mass == 0.0 and report.notes == ()
     # Ideal sensors by default: the measurement is the truth, so σ from either is the same
     # (4.5 s: the rest and the slide are still to come).
-    assert report["contact_threshold_n"] == 0.0 and report["phases"]["slide"] == []
+    assert report.contact_threshold_n == 0.0 and report.phases.slide == ()
+    assert report.sigma_true is not None
     for phase in ("free", "impact", "contact"):
         for stat in ("rms", "max"):
-            assert report["sigma_true"][phase][stat] == pytest.approx(report["sigma"][phase][stat], rel=1e-9)
+            got, want = getattr(report.sigma_true[phase], stat), getattr(report.sigma[phase], stat)
+            assert got == pytest.approx(want, rel=1e-9), (phase, stat)
 
 
 def test_bag_of_a_sigkilled_recorder_is_recovered_and_loses_at_most_one_second(
@@ -102,7 +104,7 @@ def test_bag_of_a_sigkilled_recorder_is_recovered_and_loses_at_most_one_second(
     _, note = open_bag(bag)
     assert note is not None and "recovered" in note
     (report,) = analyze_bag(bag)
-    assert report["t_end"] > killed_at - 1.0, f"kept up to {report['t_end']} s of {killed_at} s"
+    assert report.t_end is not None and report.t_end > killed_at - 1.0, f"kept up to {report.t_end} s of {killed_at} s"
     assert (bag / "killed.mcap.truncated").is_file()
     assert open_bag(bag)[1] is None  # recovered once, a plain bag from then on
 
@@ -118,12 +120,13 @@ def test_law_switch_recorded_mid_run_is_analysed_as_two_segments(
     assert sim.wait(timeout=120) == 0
     start_process.stop(rec)
     reports = analyze_bag(bag)
-    assert [r["law"] for r in reports] == ["imc_tde", "pb_ic"]
-    assert [r["payload_mass"] for r in reports] == [6.0, 6.0]
-    assert 4.0 <= reports[0]["t_end"] == pytest.approx(reports[1]["t_start"], abs=2e-3)
-    assert reports[0]["first_contact_s"] == pytest.approx(3.904, abs=2e-3)
+    assert [r.law for r in reports] == ["imc_tde", "pb_ic"]
+    assert [r.payload_mass for r in reports] == [6.0, 6.0]
+    assert [r.segment for r in reports] == [0, 1] and reports[0].t_end is not None
+    assert 4.0 <= reports[0].t_end == pytest.approx(reports[1].t_start, abs=2e-3)
+    assert reports[0].first_contact_s == pytest.approx(3.904, abs=2e-3)
     # In contact from the switch to the end: one contact interval spanning the segment.
-    assert len(reports[1]["contact_intervals"]) == 1
+    assert len(reports[1].contact_intervals) == 1
 
 
 def test_paths_that_are_not_runs_get_clear_errors(tmp_path: Path) -> None:

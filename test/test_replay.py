@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import math
 import os
@@ -27,7 +26,8 @@ from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from imcic_ros.bags.replay import NODE_NAME, add_parser, replay, replay_qos
+from imcic_ros.bags.replay import NODE_NAME, replay, replay_qos
+from imcic_ros.cli import build_parser
 from imcic_ros.errors import ImcicError, ParameterError
 
 JS, WRENCH, CLOCK = "/joint_states", "/ft_sensor/wrench", "/clock"
@@ -35,19 +35,11 @@ T0_NS = 500_000_000  # the test bags start at sim time 0.5 s, not 0
 STEP_NS = 1_000_000  # 1 ms
 TYPES = {JS: JointState, WRENCH: WrenchStamped, CLOCK: Clock}
 
-#: `imcic replay` without depending on cli.py: replay's own parser, and cli.main's error handling.
+#: `imcic replay` as a process: the command line's own entry point.
 RUNNER = """
-import argparse, sys
-from imcic_ros.errors import ImcicError
-from imcic_ros.bags.replay import add_parser
-parser = argparse.ArgumentParser(prog="imcic")
-add_parser(parser.add_subparsers(dest="command", required=True))
-args = parser.parse_args(sys.argv[1:])
-try:
-    sys.exit(args.func(args))
-except ImcicError as err:
-    print(f"imcic replay: {err}", file=sys.stderr)
-    sys.exit(2)
+import sys
+from imcic_ros.cli import main
+sys.exit(main(sys.argv[1:]))
 """
 
 
@@ -340,18 +332,10 @@ def test_bad_input_gives_a_clear_error_and_publishes_nothing(
 @pytest.mark.ros
 def test_bag_without_metadata_is_recovered_or_refused(ros_env: dict[str, str], ros_node: Any, tmp_path: Path) -> None:
     """A recorder that was SIGKILLed leaves no metadata.yaml: imcic_ros.bags.reader.open_bag recovers
-    such a bag where it exists; without it, the error says what is missing."""
+    such a bag before it is replayed."""
     bag = tmp_path / "killed"
     write_bag(bag, steps=10)
     (bag / "metadata.yaml").unlink()
-    try:
-        import imcic_ros.bags.reader as bag_module
-    except ModuleNotFoundError:
-        bag_module = None  # type: ignore[assignment]
-    if bag_module is None or not hasattr(bag_module, "open_bag"):
-        with pytest.raises(ImcicError, match=r"metadata\.yaml missing"):
-            replay(bag, rate=100.0, context=ros_node.context)
-        return
     assert replay(bag, rate=100.0, context=ros_node.context) == {CLOCK: 10, JS: 10, WRENCH: 5}
     assert (bag / "metadata.yaml").is_file()
 
@@ -383,8 +367,7 @@ def test_qos_follows_the_recorded_offers() -> None:
 
 
 def test_parser_takes_the_documented_options() -> None:
-    parser = argparse.ArgumentParser(prog="imcic")
-    add_parser(parser.add_subparsers(dest="command", required=True))
+    parser = build_parser()
     args = parser.parse_args(
         ["replay", "B", "--rate", "2", "--start", "1.5", "--topics", JS, WRENCH, "--no-clock", "--quiet"]
     )
@@ -397,20 +380,23 @@ def test_parser_takes_the_documented_options() -> None:
         True,
     )
     defaults = parser.parse_args(["replay", "B"])
-    assert (defaults.rate, defaults.start, defaults.topics, defaults.no_clock, defaults.quiet) == (
+    assert (defaults.rate, defaults.start, defaults.topics, defaults.no_clock, defaults.quiet, defaults.loop) == (
         1.0,
         0.0,
         None,
         False,
         False,
+        False,
     )
     assert callable(defaults.func)
+    # `ros2 bag play`'s spellings mean the same.
+    ros2 = parser.parse_args(["replay", "B", "-r", "2", "--start-offset", "1.5", "--clock", "-l", "--topics", JS])
+    assert (ros2.rate, ros2.start, ros2.no_clock, ros2.loop, ros2.topics) == (2.0, 1.5, False, True, [JS])
+    assert parser.parse_args(["replay", "B", "--clock", "100"]).clock_hz == 100.0
 
 
 def test_the_command_raises_the_projects_error_for_cli_main_to_print(tmp_path: Path) -> None:
-    parser = argparse.ArgumentParser(prog="imcic")
-    add_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["replay", str(tmp_path / "missing"), "--quiet"])
+    args = build_parser().parse_args(["replay", str(tmp_path / "missing"), "--quiet"])
     with pytest.raises(ImcicError, match="no rosbag2 bag at"):
         args.func(args)
 
@@ -419,9 +405,5 @@ def test_imcic_replay_exits_2_with_the_reason_once_wired(tmp_path: Path, capsys:
     from imcic_ros import cli
 
     argv = ["replay", str(tmp_path / "missing"), "--quiet"]
-    try:
-        cli.build_parser().parse_args(argv)
-    except SystemExit:
-        pytest.skip("cli.py does not register replay yet")
     assert cli.main(argv) == 2
     assert "imcic replay: no rosbag2 bag at" in capsys.readouterr().err

@@ -25,9 +25,9 @@ from imcic_ros.experiment import (
     ChangeRefusedError,
     ExecutableNotFoundError,
     RunError,
-    acquire_domain_id,
     format_value,
     node_command,
+    reserved_domain,
     ros_arguments,
     run,
     run_experiment,
@@ -89,10 +89,8 @@ def _executable(path: Path, text: str = "#!/bin/sh\nexit 0\n") -> Path:
     return path
 
 
-def test_node_command_is_ros2_run_when_ros2_is_on_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    _executable(tmp_path / "bin" / "ros2")
-    monkeypatch.setenv("PATH", f"{tmp_path / 'bin'}{os.pathsep}{os.environ['PATH']}")
-    assert node_command("sim_node") == ["ros2", "run", "imcic_ros", "sim_node"]
+# `ros2 run` itself, with the real ros2cli, on a colcon install and on a pip install into a
+# ROS environment: test_ros2cli.py.
 
 
 def test_node_command_is_the_installed_script_without_ros2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -121,7 +119,6 @@ def test_node_command_says_what_it_looked_for(tmp_path: Path, monkeypatch: pytes
         node_command("no_such_node")
     assert isinstance(err.value, ImcicError)
     text = str(err.value)
-    assert "no `ros2` on PATH" in text
     assert str(Path(sys.executable).parent / "no_such_node") in text
     assert str(Path(sys.prefix) / "lib" / "imcic_ros" / "no_such_node") in text
 
@@ -164,27 +161,26 @@ def test_ros_parses_the_arguments_back_with_the_right_types() -> None:
         "ia": [1, 2],
         "sa": ["/clock", "x y"],
     }
-    domain, lock = acquire_domain_id()
-    context = rclpy.Context()
-    try:
-        rclpy.init(
-            args=["x", *ros_arguments(values)],
-            context=context,
-            domain_id=domain,
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
-        node = rclpy.create_node(
-            "imcic_args_probe",
-            context=context,
-            automatically_declare_parameters_from_overrides=True,
-            start_parameter_services=False,
-            enable_rosout=False,
-        )
-        got = {name: node.get_parameter(name) for name in values}
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
-        os.close(lock)
+    with reserved_domain(None) as domain:
+        context = rclpy.Context()
+        try:
+            rclpy.init(
+                args=["x", *ros_arguments(values)],
+                context=context,
+                domain_id=domain,
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
+            node = rclpy.create_node(
+                "imcic_args_probe",
+                context=context,
+                automatically_declare_parameters_from_overrides=True,
+                start_parameter_services=False,
+                enable_rosout=False,
+            )
+            got = {name: node.get_parameter(name) for name in values}
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=context)
     types = {name: p.type_ for name, p in got.items()}
     assert types == {
         "d": Parameter.Type.DOUBLE,

@@ -12,43 +12,43 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from imcic_ros.analysis import Samples
-from imcic_ros.core.impedance import Impedance
+from imcic_ros.analysis import Report, Samples
+from imcic_ros.core.laws import LAWS
 
 __all__ = ["paper_figures", "run_figures"]
 
-COLORS = {"db_ic": "tab:red", "im_ic": "tab:orange", "pb_ic": "tab:blue", "imc_tde": "tab:green"}
-TITLES = {"db_ic": "DB-IC", "pb_ic": "PB-IC", "im_ic": "IM-IC", "imc_tde": "proposed"}
 FLOOR = 1e-4  # N: |σ| is drawn on a log axis; exact zeros are lifted to this floor
 
 
-def _impedance(report: dict[str, Any]) -> Impedance:
-    imp = report["impedance"]
-    return Impedance(imp["mass"], imp["damping"], imp["stiffness"])
+def _law_style(law: str) -> dict[str, Any]:
+    """The line colour and legend label of `law`: its class's `color` and `title`; a name the
+    registry does not know (an old bag) is drawn in matplotlib's next colour under its name."""
+    cls = LAWS.get(law)
+    return {"color": cls.color, "label": cls.title} if cls else {"color": None, "label": law}
 
 
-def _contact_line(ax: Any, report: dict[str, Any]) -> None:
-    if report.get("first_contact_s") is not None:
-        ax.axvline(report["first_contact_s"], color="k", ls="--", lw=0.8)
+def _contact_line(ax: Any, report: Report) -> None:
+    if report.first_contact_s is not None:
+        ax.axvline(report.first_contact_s, color="k", ls="--", lw=0.8)
 
 
-def paper_figures(out_dir: Path, results: Sequence[tuple[dict[str, Any], Samples]]) -> dict[str, Path]:
+def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> dict[str, Path]:
     """Write fig7_paths, fig8_force, fig9_sigma and fig10_impedance_sets (PNG) into out_dir."""
     written: dict[str, Path] = {}
     # The figures show the four laws at their tuned gains; variants stay in the tables.
-    laws = [(r, s) for r, s in results if r.get("group") == "laws" and r["name"].startswith(r["law"] + "_payload")]
-    payloads = sorted({r["payload_mass"] for r, _ in laws})
+    laws = [(r, s) for r, s in results if r.group == "laws" and (r.name or "").startswith(f"{r.law}_payload")]
+    payloads = sorted({r.payload_mass for r, _ in laws if r.payload_mass is not None})
     if laws:
         fig, axes = plt.subplots(1, len(payloads), figsize=(6 * len(payloads), 5), squeeze=False)
         for ax, pl in zip(axes[0], payloads):
             first = True
             for r, s in laws:
-                if r["payload_mass"] != pl:
+                if r.payload_mass != pl:
                     continue
                 if first:
                     ax.plot(s.xd[:, 0], s.xd[:, 1], "k--", lw=1, label="desired")
                     first = False
-                ax.plot(s.x[:, 0], s.x[:, 1], color=COLORS.get(r["law"]), lw=1.2, label=TITLES.get(r["law"], r["law"]))
+                ax.plot(s.x[:, 0], s.x[:, 1], lw=1.2, **_law_style(r["law"]))
             ax.axhline(0.45, color="0.5", lw=3, alpha=0.5, label="wall (assumed y = 0.45 m)")
             ax.set(xlabel="x (m)", ylabel="y (m)", title=f"Fig. 7: x-y paths, payload {pl:g} kg", aspect="equal")
             ax.legend(fontsize=8)
@@ -57,11 +57,11 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[dict[str, Any], Samples
         fig, axes = plt.subplots(len(payloads), 2, figsize=(12, 3.6 * len(payloads)), squeeze=False)
         for row, pl in zip(axes, payloads):
             for r, s in laws:
-                if r["payload_mass"] != pl:
+                if r.payload_mass != pl:
                     continue
                 for ax in row:
-                    ax.plot(s.t, s.f_ext[:, 1], color=COLORS.get(r["law"]), lw=1, label=TITLES.get(r["law"], r["law"]))
-            contacts = [r["first_contact_s"] for r, _ in laws if r["payload_mass"] == pl and r["first_contact_s"]]
+                    ax.plot(s.t, s.f_ext[:, 1], lw=1, **_law_style(r["law"]))
+            contacts = [r.first_contact_s for r, _ in laws if r.payload_mass == pl and r.first_contact_s]
             if contacts:
                 t_c = min(contacts)
                 row[1].set_xlim(t_c - 0.05, t_c + 0.5)
@@ -73,14 +73,12 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[dict[str, Any], Samples
         fig, axes = plt.subplots(2, len(payloads), figsize=(6 * len(payloads), 7), squeeze=False, sharex=True)
         for col, pl in enumerate(payloads):
             for r, s in laws:
-                if r["payload_mass"] != pl:
+                if r.payload_mass != pl:
                     continue
-                sig = np.maximum(np.abs(s.sigma(_impedance(r))), FLOOR)
+                sig = np.maximum(np.abs(s.sigma(r.impedance)), FLOOR)
                 for axis in range(2):
                     ax = axes[axis][col]
-                    ax.semilogy(
-                        s.t, sig[:, axis], color=COLORS.get(r["law"]), lw=0.8, label=TITLES.get(r["law"], r["law"])
-                    )
+                    ax.semilogy(s.t, sig[:, axis], lw=0.8, **_law_style(r["law"]))
                     _contact_line(ax, r)
             for axis, name in enumerate("xy"):
                 axes[axis][col].set(ylabel=f"|σ_{name}| (N)", title=f"Fig. 9: |σ_{name}|, payload {pl:g} kg")
@@ -88,17 +86,17 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[dict[str, Any], Samples
             axes[0][col].legend(fontsize=8)
         written["fig9_sigma.png"] = _save(fig, out_dir / "fig9_sigma.png")
 
-    imp = [(r, s) for r, s in results if r.get("group") == "impedance"]
+    imp = [(r, s) for r, s in results if r.group == "impedance"]
     if imp:
         fig, axes = plt.subplots(2, 2, figsize=(12, 7), squeeze=False, sharex=True, sharey=True)
         for ax, (r, s) in zip(axes.flat, imp):
-            sig = np.maximum(np.abs(s.sigma(_impedance(r))), FLOOR)
+            sig = np.maximum(np.abs(s.sigma(r.impedance)), FLOOR)
             ax.semilogy(s.t, sig[:, 0], lw=0.8, label="|σ_x|")
             ax.semilogy(s.t, sig[:, 1], lw=0.8, label="|σ_y|")
             _contact_line(ax, r)
-            i = r["impedance"]
+            md, bd, kd = (float(v[0]) for v in (r.impedance.mass, r.impedance.damping, r.impedance.stiffness))
             ax.set(
-                title=f"({r['name'][-1]}) Md={i['mass'][0]:g}, Bd={i['damping'][0]:g}, Kd={i['stiffness'][0]:g}",
+                title=f"({(r.name or '?')[-1]}) Md={md:g}, Bd={bd:g}, Kd={kd:g}",
                 ylabel="N",
             )
             ax.legend(fontsize=8)
@@ -109,6 +107,11 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[dict[str, Any], Samples
     return written
 
 
+def _name(r: Report) -> str | None:
+    """A run's legend entry: its name, else its law."""
+    return r.name if r.name is not None else r.law
+
+
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -116,29 +119,29 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def run_figures(out_dir: Path, results: Sequence[tuple[dict[str, Any], Samples]]) -> dict[str, Path]:
+def run_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> dict[str, Path]:
     """For any runs (e.g. the segments of recorded bags): x-y paths, F_e,y and |σ| per axis
     over time, one line per run: paths.png, force.png, sigma.png."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
     fig, ax = plt.subplots(figsize=(6, 5))
     for r, s in results:
-        ax.plot(s.x[:, 0], s.x[:, 1], lw=1.2, label=r.get("name", r["law"]))
+        ax.plot(s.x[:, 0], s.x[:, 1], lw=1.2, label=_name(r))
         ax.plot(s.xd[:, 0], s.xd[:, 1], "k--", lw=0.6)
     ax.set(xlabel="x (m)", ylabel="y (m)", title="x-y paths (dashed: desired)", aspect="equal")
     ax.legend(fontsize=8)
     written["paths.png"] = _save(fig, out_dir / "paths.png")
     fig, ax = plt.subplots(figsize=(9, 3.6))
     for r, s in results:
-        ax.plot(s.t, s.f_ext[:, 1], lw=1, label=r.get("name", r["law"]))
+        ax.plot(s.t, s.f_ext[:, 1], lw=1, label=_name(r))
     ax.set(xlabel="t (s)", ylabel="F_e,y (N)", title="contact force")
     ax.legend(fontsize=8)
     written["force.png"] = _save(fig, out_dir / "force.png")
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for r, s in results:
-        sig = np.maximum(np.abs(s.sigma(_impedance(r))), FLOOR)
+        sig = np.maximum(np.abs(s.sigma(r.impedance)), FLOOR)
         for axis in range(2):
-            axes[axis].semilogy(s.t, sig[:, axis], lw=0.8, label=r.get("name", r["law"]))
+            axes[axis].semilogy(s.t, sig[:, axis], lw=0.8, label=_name(r))
             _contact_line(axes[axis], r)
     for axis, name in enumerate("xy"):
         axes[axis].set(ylabel=f"|σ_{name}| (N)")

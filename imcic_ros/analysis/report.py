@@ -1,201 +1,274 @@
 """σ (eq. (46)) and the figures of INTERFACE.md's "Reports", from arrays of recorded samples.
 
 The same code serves the in-process runner and recorded bags: both hand over `Samples`.
+`analyze` returns a typed `Report` (σ per phase as `ByPhase[PhaseStats]`); its producers add
+the run's metadata with `dataclasses.replace`, and `Report.to_json()` / `Report.from_json` are
+the JSON of `imcic analyze --json` and paper.json. The tables are `analysis.tables`.
 
-Contact means F_e,y > the contact threshold: 0 N for ideal sensors; for a noisy, quantised
-force signal `default_contact_threshold` (5 σ_noise + one resolution step), so that noise in
-free space is not taken for the first contact.
-
-Phases (INTERFACE.md, SCENARIO.md), all as half-open time intervals [start, end) in s:
-`free` before the first contact; `impact` the first 0.5 s of contact; `contact` from 0.5 s
-after the first contact to the end of the slide; inside the task, `rest` (pressed against the
-wall without sliding: approach end → slide start, slide end → retract start) and `slide`
-(slide start → slide end). The task's windows come from its own knots (`task_windows`), the
-contact phases from the measured contact. ẍ, which the recording does not hold, is the
-second-order central difference of ẋ (one-sided at the ends).
+The phases and the contact threshold are `analysis.phases`. ẍ, which the recording does not
+hold, is the second-order central difference of ẋ (one-sided at the ends).
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import asdict, dataclass
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from imcic_ros.analysis.phases import (
+    DEFAULT_TASK_WINDOWS,
+    PHASES,
+    TaskWindows,
+    contact_intervals,
+    mask,
+    phase_intervals,
+)
 from imcic_ros.core.impedance import Impedance
-from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
 from imcic_ros.core.samples import Samples
 from imcic_ros.errors import AnalysisError
 
-__all__ = [
-    "DEFAULT_TASK_WINDOWS",
-    "PHASES",
-    "TaskWindows",
-    "analyze",
-    "contact_intervals",
-    "contact_threshold_from",
-    "default_contact_threshold",
-    "phase_intervals",
-    "task_windows",
-    "task_windows_from",
-]
+__all__ = ["ByPhase", "PhaseStats", "Report", "analyze"]
 
-PHASES = ("free", "impact", "contact", "rest", "slide")
-IMPACT_WINDOW_S = 0.5
-#: Contact threshold in force-noise standard deviations: a Gaussian sample exceeds 5 σ with
-#: probability 2.9e-7, about 1e-3 false contacts over a 4 s free approach at 1 kHz.
-NOISE_SIGMAS = 5.0
+T = TypeVar("T")
+Vec2 = tuple[float, float]  # [x, y]
+Interval = tuple[float, float]  # [start, end), s
+
+
+def _pair(name: str, v: Any) -> tuple[float, float]:
+    """A JSON pair [a, b] as a tuple of floats."""
+    if not isinstance(v, (list, tuple)) or len(v) != 2:
+        raise AnalysisError(f"report field {name} must be a pair [a, b], got {v!r}")
+    return (float(v[0]), float(v[1]))
+
 
 @dataclass(frozen=True)
-class TaskWindows:
-    """The task's time windows from its knots, s (sim time): the approach ends at the first
-    knot beyond the wall, the slide is the first to the last move between knots beyond it, the
-    retract starts at the last knot beyond it."""
+class PhaseStats:
+    """|σ| over one phase per axis [x, y], N: its RMS and its max; both None when the phase
+    holds no samples."""
 
-    approach_end: float
-    slide_start: float
-    slide_end: float
-    retract_start: float
+    rms: Vec2 | None = None
+    max: Vec2 | None = None
 
-    @property
-    def rest(self) -> list[tuple[float, float]]:
-        """[approach_end, slide_start), [slide_end, retract_start): pressed without sliding."""
-        return [(self.approach_end, self.slide_start), (self.slide_end, self.retract_start)]
+    def to_json(self) -> dict[str, list[float] | None]:
+        """{"rms": [x, y] | null, "max": [x, y] | null}."""
+        rms, mx = self.rms, self.max
+        return {"rms": None if rms is None else list(rms), "max": None if mx is None else list(mx)}
 
-    @property
-    def slide(self) -> tuple[float, float]:
-        """[slide_start, slide_end)."""
-        return (self.slide_start, self.slide_end)
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> PhaseStats:
+        """The inverse of `to_json`."""
+        rms, mx = d.get("rms"), d.get("max")
+        return cls(None if rms is None else _pair("rms", rms), None if mx is None else _pair("max", mx))
 
 
-def task_windows(times: Sequence[float], xs: Sequence[float], ys: Sequence[float], wall_y: float) -> TaskWindows | None:
-    """The windows of the task with knots (times s, xs m, ys m) against the wall y = wall_y m.
+@dataclass(frozen=True)
+class ByPhase(Mapping[str, T], Generic[T]):
+    """One value per phase of PHASES, read as an attribute (`sigma.contact`) or, in the order of
+    PHASES, as a read-only mapping (`sigma["contact"]`, `sigma.items()`)."""
 
-    Knots with y > wall_y are in contact. approach_end and retract_start are the times of the
-    first and the last of them; between the two, every segment whose end points differ is a
-    move, and the slide runs from the start of the first move to the end of the last. A task
-    that only holds against the wall (no move) has an empty slide at its end,
-    slide_start = slide_end = retract_start: all of its contact is rest. None when no knot is
-    beyond the wall.
+    free: T
+    impact: T
+    contact: T
+    rest: T
+    slide: T
+
+    @classmethod
+    def of(cls, value: Callable[[str], T]) -> ByPhase[T]:
+        """`value(phase)` for each phase."""
+        return cls(*(value(p) for p in PHASES))
+
+    def __getitem__(self, phase: str) -> T:
+        if phase not in PHASES:
+            raise KeyError(f"no phase {phase!r}: the phases are {', '.join(PHASES)}")
+        return getattr(self, phase)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(PHASES)
+
+    def __len__(self) -> int:
+        return len(PHASES)
+
+
+#: The run's metadata with a plain JSON value, in the order of the JSON (notes follow them).
+_RUN_KEYS = ("bag", "name", "segment", "t_start", "t_end", "group", "law", "payload_mass", "label", "profile")
+#: The keys that `to_json` always writes (their value may be null).
+_FIGURE_KEYS = (
+    "impedance",
+    "max_free_deviation_mm",
+    "first_contact_s",
+    "contact_threshold_n",
+    "impact_force_n",
+    "contact_lost_s",
+    "contact_intervals",
+    "task_windows",
+    "phases",
+    "sigma",
+    "samples",
+    "duration_s",
+)
+_OPTIONAL_KEYS = (*_RUN_KEYS, "notes", "sigma_true", "max_abs_torque_nm", "saturated_steps")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Report:
+    """The report of one run (INTERFACE.md "Reports"), its fields in the order of its JSON.
+
+    The run's metadata is None where its producer does not know it, and its key is then left
+    out of the JSON: `analyze` knows the samples only; `imcic_ros.paper` adds name, group, law,
+    payload_mass, label, profile (and saturated_steps offline); a bag's segments
+    (`imcic_ros.bags.reader`) bag, name, segment, t_start, t_end, group, law, payload_mass,
+    label, notes. Set them with `dataclasses.replace`.
     """
-    t = [float(v) for v in times]
-    if not t or len(t) != len(xs) or len(t) != len(ys):
-        raise AnalysisError(f"task knots must be non-empty and of one length, got {len(t)}, {len(xs)}, {len(ys)}")
-    if any(b <= a for a, b in itertools.pairwise(t)):
-        raise AnalysisError(f"task knot times must be strictly increasing, got {t}")
-    inside = [i for i, y in enumerate(ys) if float(y) > wall_y]
-    if not inside:
-        return None
-    first, last = inside[0], inside[-1]
-    pts = [(float(x), float(y)) for x, y in zip(xs, ys)]
-    moves = [i for i in range(first, last) if pts[i] != pts[i + 1]]
-    if not moves:
-        return TaskWindows(t[first], t[last], t[last], t[last])
-    return TaskWindows(t[first], t[moves[0]], t[moves[-1] + 1], t[last])
+
+    # --- the run: None = not known, left out of the JSON
+    bag: str | None = None  # the bag folder the segment was read from
+    name: str | None = None
+    segment: int | None = None  # index of the segment between parameter changes
+    t_start: float | None = None  # s, sim time: the segment's first sample
+    t_end: float | None = None  # s, sim time: the segment's last sample
+    group: str | None = None  # "laws", "impedance" (the paper's experiments 1, 2) or "bag"
+    law: str | None = None
+    payload_mass: float | None = None  # kg
+    label: str | None = None  # the run's name in tables
+    profile: str | None = None  # the named profile of the run (core/profiles.py)
+    notes: tuple[str, ...] | None = None  # what reading the bag had to say (a recovery)
+    # --- the figures
+    impedance: Impedance  # the desired impedance σ is measured against
+    max_free_deviation_mm: float | None  # max ‖x − x_d‖ before the first contact, mm
+    first_contact_s: float | None  # s; None: no contact
+    contact_threshold_n: float  # contact is F_e,y above this, N
+    impact_force_n: float | None  # max F_e,y over the impact phase, N
+    contact_lost_s: float | None  # time without contact in the slide, s
+    contact_intervals: tuple[Interval, ...]  # the runs of samples in contact, [first, last] s
+    task_windows: TaskWindows | None
+    phases: ByPhase[tuple[Interval, ...]]  # each phase as half-open intervals, s
+    sigma: ByPhase[PhaseStats]  # σ of eq. (46) from the measurements, N
+    sigma_true: ByPhase[PhaseStats] | None = None  # σ from the true state, where the samples have it
+    samples: int  # number of samples analysed
+    duration_s: float  # s
+    max_abs_torque_nm: Vec2 | None = None  # max |τ| per joint, N·m, where the samples have τ
+    saturated_steps: int | None = None  # steps at the effort limit (the in-process runs)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON object of the report (`imcic analyze --json`, the "runs" of paper.json):
+        INTERFACE.md's keys and the fields above; a field of the run, `notes`, `sigma_true`,
+        `max_abs_torque_nm` or `saturated_steps` that is None is left out, any other None is
+        null."""
+        out: dict[str, Any] = {k: v for k in _RUN_KEYS if (v := getattr(self, k)) is not None}
+        if self.notes is not None:
+            out["notes"] = list(self.notes)
+        out["impedance"] = self.impedance.as_dict()
+        out["max_free_deviation_mm"] = self.max_free_deviation_mm
+        out["first_contact_s"] = self.first_contact_s
+        out["contact_threshold_n"] = self.contact_threshold_n
+        out["impact_force_n"] = self.impact_force_n
+        out["contact_lost_s"] = self.contact_lost_s
+        out["contact_intervals"] = [list(c) for c in self.contact_intervals]
+        out["task_windows"] = None if self.task_windows is None else asdict(self.task_windows)
+        out["phases"] = {p: [list(s) for s in spans] for p, spans in self.phases.items()}
+        out["sigma"] = {p: s.to_json() for p, s in self.sigma.items()}
+        if self.sigma_true is not None:
+            out["sigma_true"] = {p: s.to_json() for p, s in self.sigma_true.items()}
+        out["samples"] = self.samples
+        out["duration_s"] = self.duration_s
+        if self.max_abs_torque_nm is not None:
+            out["max_abs_torque_nm"] = list(self.max_abs_torque_nm)
+        if self.saturated_steps is not None:
+            out["saturated_steps"] = self.saturated_steps
+        return out
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> Report:
+        """The report of a JSON object of `to_json`'s form (one of the "runs" of paper.json or
+        of `imcic analyze --json`)."""
+        missing = [k for k in _FIGURE_KEYS if k not in d]
+        unknown = sorted(set(d) - {*_FIGURE_KEYS, *_OPTIONAL_KEYS})
+        if missing or unknown:
+            raise AnalysisError(
+                f"not a report: {f'missing {missing}' if missing else ''}"
+                f"{'; ' if missing and unknown else ''}{f'unknown keys {unknown}' if unknown else ''}; "
+                f"a report has {', '.join(_FIGURE_KEYS)} and may have {', '.join(_OPTIONAL_KEYS)}"
+            )
+
+        def opt(key: str, conv: Callable[[Any], Any]) -> Any:
+            return None if d.get(key) is None else conv(d[key])
+
+        def stats(by_phase: Mapping[str, Any]) -> ByPhase[PhaseStats]:
+            return ByPhase.of(lambda p: PhaseStats.from_json(by_phase[p]))
+
+        try:
+            return cls(
+                bag=opt("bag", str),
+                name=opt("name", str),
+                segment=opt("segment", int),
+                t_start=opt("t_start", float),
+                t_end=opt("t_end", float),
+                group=opt("group", str),
+                law=opt("law", str),
+                payload_mass=opt("payload_mass", float),
+                label=opt("label", str),
+                profile=opt("profile", str),
+                notes=opt("notes", lambda v: tuple(str(n) for n in v)),
+                impedance=Impedance(d["impedance"]["mass"], d["impedance"]["damping"], d["impedance"]["stiffness"]),
+                max_free_deviation_mm=opt("max_free_deviation_mm", float),
+                first_contact_s=opt("first_contact_s", float),
+                contact_threshold_n=float(d["contact_threshold_n"]),
+                impact_force_n=opt("impact_force_n", float),
+                contact_lost_s=opt("contact_lost_s", float),
+                contact_intervals=tuple(_pair("contact_intervals", c) for c in d["contact_intervals"]),
+                task_windows=opt("task_windows", lambda w: TaskWindows(**{k: float(v) for k, v in w.items()})),
+                phases=ByPhase.of(lambda p: tuple(_pair(f"phases.{p}", s) for s in d["phases"][p])),
+                sigma=stats(d["sigma"]),
+                sigma_true=opt("sigma_true", stats),
+                samples=int(d["samples"]),
+                duration_s=float(d["duration_s"]),
+                max_abs_torque_nm=opt("max_abs_torque_nm", lambda v: _pair("max_abs_torque_nm", v)),
+                saturated_steps=opt("saturated_steps", int),
+            )
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
+            raise AnalysisError(f"not a report: {type(err).__name__} {err} (write it with Report.to_json)") from err
+
+    # The reports were dicts before they were typed: scripts written against them read on.
+    def __getitem__(self, key: str) -> Any:
+        """`to_json()[key]`, the JSON value: the dict access of the untyped reports, kept for
+        scripts written against them (new code reads the attributes)."""
+        return self.to_json()[key]
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """`to_json().get(key, default)`, as `__getitem__`."""
+        return self.to_json().get(key, default)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self.to_json()
 
 
-def task_windows_from(controller: Mapping[str, Any], sim: Mapping[str, Any]) -> TaskWindows | None:
-    """`task_windows` of the controller parameters `trajectory.times/x/y` against the
-    simulator parameter `wall.y`."""
-    return task_windows(
-        controller["trajectory.times"], controller["trajectory.x"], controller["trajectory.y"], float(sim["wall.y"])
-    )
-
-
-def default_contact_threshold(noise_force: float, force_resolution: float) -> float:
-    """The F_e,y (N) above which a measured force is contact: 5 × the force noise std (N)
-    plus one force resolution step (N), since a quantised reading may round up; 0 for an
-    ideal sensor."""
-    for name, v in (("noise_force", noise_force), ("force_resolution", force_resolution)):
-        if not (math.isfinite(v) and v >= 0.0):
-            raise AnalysisError(f"{name} must be a finite number >= 0 N, got {v!r}")
-    return NOISE_SIGMAS * float(noise_force) + float(force_resolution)
-
-
-def contact_threshold_from(sim: Mapping[str, Any]) -> float:
-    """`default_contact_threshold` of the simulator parameters `noise.force` and
-    `sensors.force_resolution` (each 0 when absent)."""
-    return default_contact_threshold(
-        float(sim.get("noise.force", 0.0)), float(sim.get("sensors.force_resolution", 0.0))
-    )
-
-
-def _default_task_windows() -> TaskWindows | None:
-    return task_windows_from(defaults(CONTROLLER_NODE), defaults(SIM_NODE))
-
-
-#: The windows of the scenario's default task (0–1 rest, 1–5 approach, 5–6 hold, 6–15 slide,
-#: 15–16 hold, 16–19 retract): approach_end 5, slide 6–15, retract_start 16.
-DEFAULT_TASK_WINDOWS = _default_task_windows()
-
-
-def contact_intervals(t: NDArray[np.float64], in_contact: NDArray[np.bool_]) -> list[tuple[float, float]]:
-    """[(start, end)] of the runs of samples in contact, s."""
-    out: list[tuple[float, float]] = []
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], in_contact.astype(np.int8), [0]])))
-    for a, b in zip(edges[::2], edges[1::2]):
-        out.append((float(t[a]), float(t[b - 1])))
-    return out
-
-
-def phase_intervals(
-    t_start: float, t_end: float, first_contact: float | None, windows: TaskWindows | None
-) -> dict[str, list[tuple[float, float]]]:
-    """Each of PHASES as half-open intervals [a, b), s, cut to [t_start, t_end); empty ones
-    left out. Without a first contact everything is free; without windows (no knot beyond the
-    wall) `contact` runs to t_end and `rest`, `slide` are empty."""
-    raw: dict[str, list[tuple[float, float]]] = {p: [] for p in PHASES}
-    if first_contact is None:
-        raw["free"] = [(t_start, t_end)]
-    else:
-        raw["free"] = [(t_start, first_contact)]
-        raw["impact"] = [(first_contact, first_contact + IMPACT_WINDOW_S)]
-        end = windows.slide_end if windows is not None else t_end
-        raw["contact"] = [(first_contact + IMPACT_WINDOW_S, end)]
-    if windows is not None:
-        raw["rest"] = windows.rest
-        raw["slide"] = [windows.slide]
-    out: dict[str, list[tuple[float, float]]] = {}
-    for p, spans in raw.items():
-        cut = [(max(a, t_start), min(b, t_end)) for a, b in spans]
-        out[p] = [(a, b) for a, b in cut if b > a]
-    return out
-
-
-def _mask(t: NDArray[np.float64], spans: Sequence[tuple[float, float]]) -> NDArray[np.bool_]:
-    m = np.zeros(len(t), dtype=bool)
-    for a, b in spans:
-        m |= (t >= a) & (t < b)
-    return m
-
-
-def _stats(sig: NDArray[np.float64], finite_only: bool = False) -> dict[str, list[float] | None]:
+def _stats(sig: NDArray[np.float64], finite_only: bool = False) -> PhaseStats:
     if finite_only:  # samples without recorded truth are NaN: they are not part of the figure
         sig = sig[np.all(np.isfinite(sig), axis=1)]
     if len(sig) == 0:
-        return {"rms": None, "max": None}
-    return {"rms": np.sqrt(np.mean(sig**2, axis=0)).tolist(), "max": np.max(np.abs(sig), axis=0).tolist()}
+        return PhaseStats()
+    rms, mx = np.sqrt(np.mean(sig**2, axis=0)), np.max(np.abs(sig), axis=0)
+    return PhaseStats((float(rms[0]), float(rms[1])), (float(mx[0]), float(mx[1])))
 
 
 def analyze(
     samples: Samples,
     impedance: Impedance,
-    metadata: dict[str, Any] | None = None,
+    *,
     contact_threshold: float = 0.0,
     windows: TaskWindows | None = DEFAULT_TASK_WINDOWS,
-) -> dict[str, Any]:
-    """The report of one run: INTERFACE.md's keys, plus first_contact_s, contact_intervals,
-    contact_threshold_n, task_windows, phases and max_abs_torque_nm.
+) -> Report:
+    """The report of one run's samples, without the run's metadata (set it on the report with
+    `dataclasses.replace`).
 
-    `metadata` (law, payload_mass, ...) is copied into the report; `impedance` is the desired
-    impedance σ is measured against; contact is F_e,y > `contact_threshold` (N); `windows`
-    are the task's (default: the scenario's default task; None: no knot beyond the wall).
-    `sigma_true` is reported when the samples hold the truth, over the same phases (those
-    of the measured contact).
+    `impedance` is the desired impedance σ is measured against; contact is
+    F_e,y > `contact_threshold` (N); `windows` are the task's (default: the scenario's default
+    task; None: no knot beyond the wall). `sigma_true` is reported when the samples hold the
+    truth, over the same phases (those of the measured contact).
     """
     if not (math.isfinite(contact_threshold) and contact_threshold >= 0.0):
         raise AnalysisError(f"contact threshold must be a finite number >= 0 N, got {contact_threshold!r}")
@@ -207,36 +280,30 @@ def analyze(
     first = int(np.argmax(contact)) if bool(np.any(contact)) else None
     t_c = float(t[first]) if first is not None else None
     spans = phase_intervals(float(t[0]), t_end, t_c, windows)
-    phases = {p: _mask(t, spans[p]) for p in PHASES}
+    phases = {p: mask(t, spans[p]) for p in PHASES}
     dev = np.linalg.norm(samples.x - samples.xd, axis=1)
-    free = phases["free"]
-    report: dict[str, Any] = dict(metadata or {})
-    report["impedance"] = impedance.as_dict()
-    report["max_free_deviation_mm"] = float(np.max(dev[free]) * 1e3) if np.any(free) else None
-    report["first_contact_s"] = t_c
-    report["contact_threshold_n"] = float(contact_threshold)
-    impact = phases["impact"]
-    report["impact_force_n"] = float(np.max(samples.f_ext[impact, 1])) if np.any(impact) else None
-    slide = phases["slide"]
-    report["contact_lost_s"] = float(np.count_nonzero(slide & ~contact) * dt) if np.any(slide) else None
-    report["contact_intervals"] = contact_intervals(t, contact)
-    report["task_windows"] = (
-        None
-        if windows is None
-        else {
-            "approach_end": windows.approach_end,
-            "slide_start": windows.slide_start,
-            "slide_end": windows.slide_end,
-            "retract_start": windows.retract_start,
-        }
-    )
-    report["phases"] = {p: [[a, b] for a, b in spans[p]] for p in PHASES}
-    report["sigma"] = {p: _stats(sigma[phases[p]]) for p in PHASES}
+    free, impact, slide = phases["free"], phases["impact"], phases["slide"]
+    sigma_true = None
     if samples.has_truth:
-        sigma_true = samples.sigma_true(impedance)
-        report["sigma_true"] = {p: _stats(sigma_true[phases[p]], finite_only=True) for p in PHASES}
-    report["samples"] = len(t)
-    report["duration_s"] = float(t[-1] - t[0] + dt)
+        sig_true = samples.sigma_true(impedance)
+        sigma_true = ByPhase.of(lambda p: _stats(sig_true[phases[p]], finite_only=True))
+    torque = None
     if len(samples.tau) == len(t):
-        report["max_abs_torque_nm"] = np.max(np.abs(samples.tau), axis=0).tolist()
-    return report
+        tau_max = np.max(np.abs(samples.tau), axis=0)
+        torque = (float(tau_max[0]), float(tau_max[1]))
+    return Report(
+        impedance=impedance,
+        max_free_deviation_mm=float(np.max(dev[free]) * 1e3) if np.any(free) else None,
+        first_contact_s=t_c,
+        contact_threshold_n=float(contact_threshold),
+        impact_force_n=float(np.max(samples.f_ext[impact, 1])) if np.any(impact) else None,
+        contact_lost_s=float(np.count_nonzero(slide & ~contact) * dt) if np.any(slide) else None,
+        contact_intervals=tuple(contact_intervals(t, contact)),
+        task_windows=windows,
+        phases=ByPhase.of(lambda p: tuple(spans[p])),
+        sigma=ByPhase.of(lambda p: _stats(sigma[phases[p]])),
+        sigma_true=sigma_true,
+        samples=len(t),
+        duration_s=float(t[-1] - t[0] + dt),
+        max_abs_torque_nm=torque,
+    )

@@ -13,30 +13,31 @@ and the report of every segment between parameter changes, from the bag alone.
   with the law, impedance and payload in force (`analysis.analyze`), absolute times kept,
   its task windows from the recorded `trajectory.*` and `wall.y`, and its contact threshold
   from the recorded force-sensor noise and resolution unless one is given.
-- A bag whose recorder was killed has no metadata.yaml and an MCAP file without summary:
-  `open_bag` reads its records up to the break and writes a complete bag in its place (the
-  broken file is kept beside it as `*.mcap.truncated`), and says so.
+- A bag whose recorder was killed is recovered first (`bags.recovery.open_bag`).
+- A run recorded under a namespace (/arm2/joint_states ..., the parameters of
+  /arm2/imcic_controller and /arm2/imcic_sim) is read the same way; the namespace is found
+  from the topics, and a bag that holds runs under several namespaces needs one named.
 """
 
 from __future__ import annotations
 
 import math
-import shutil
-import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
 
-from imcic_ros.analysis import Samples, analyze, contact_threshold_from, task_windows_from
-from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, RUN_TOPICS, typestore
+from imcic_ros.analysis import Report, Samples, analyze, contact_threshold_from, task_windows_from
+from imcic_ros.bags.recovery import BagError, open_bag, recover
+from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, ground_truth_topic, run_namespaces, run_topics, typestore
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
 from imcic_ros.core.sim_time import from_stamp
-from imcic_ros.errors import AnalysisError, ImcicError
+from imcic_ros.errors import ImcicError
+from imcic_ros.interface import JOINT_NAMES, PARAMETER_EVENTS, qualified, validated_namespace
 from imcic_ros.nodes.wire import (
     JointStateSample,
     UnsupportedEncoding,
@@ -65,10 +66,6 @@ _CONTROLLER, _SIM = f"/{CONTROLLER_NODE}", f"/{SIM_NODE}"
 _NO_SEGMENT = {"use_sim_time", "state_timeout", "stats_file", "command_timeout"}
 
 
-class BagError(AnalysisError):
-    """A path that is not a readable run: missing, empty, foreign, broken beyond recovery."""
-
-
 @dataclass
 class Recording:
     """What a bag holds, decoded: samples, the parameter timeline and the message counts."""
@@ -82,64 +79,7 @@ class Recording:
     counts: dict[str, int]
     recovered: bool = False
     notes: list[str] = field(default_factory=list)
-
-
-def recover(path: Path) -> int:
-    """Rebuild the bag folder `path` from its truncated MCAP file; returns the messages kept."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    mcaps = sorted(path.glob("*.mcap"))
-    if not mcaps:
-        raise BagError(f"no rosbag2 bag at {path}: neither metadata.yaml nor an .mcap file")
-    source = mcaps[0]
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
-    messages: list[tuple[int, int, bytes]] = []
-    with source.open("rb") as f:
-        try:
-            for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record.name
-                elif isinstance(record, Channel):
-                    channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
-                elif isinstance(record, Message) and record.channel_id in channels:
-                    messages.append((record.channel_id, record.log_time, bytes(record.data)))
-        except (McapError, EOFError, ValueError, OSError):
-            pass  # the break where the writer was killed: keep what came before it
-    if not channels:
-        raise BagError(f"{source} holds no readable channel: it cannot be recovered")
-    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
-        rebuilt = Path(tmp) / path.name
-        writer = Writer(rebuilt, version=9, storage_plugin=StoragePlugin.MCAP)
-        writer.open()
-        store = typestore()
-        conns = {
-            cid: writer.add_connection(topic, msgtype, typestore=store) for cid, (topic, msgtype) in channels.items()
-        }
-        for cid, t, data in sorted(messages, key=lambda m: m[1]):
-            writer.write(conns[cid], t, data)
-        writer.set_custom_data("imcic.recovered", f"{len(messages)} messages from {source.name}")
-        writer.close()
-        source.rename(source.with_name(source.name + ".truncated"))
-        for item in rebuilt.iterdir():
-            shutil.move(str(item), path / item.name)
-    return len(messages)
-
-
-def open_bag(path: Path | str) -> tuple[Path, str | None]:
-    """(bag folder, note): the note says when the bag had to be recovered."""
-    path = Path(path)
-    if path.is_file() and path.suffix == ".mcap":
-        path = path.parent
-    if not path.is_dir():
-        raise BagError(f"no rosbag2 bag at {path}: no such folder")
-    if (path / "metadata.yaml").is_file():
-        return path, None
-    kept = recover(path)
-    return path, f"recovered {path}: its recorder did not close it (killed?); kept {kept} messages"
+    namespace: str = ""  # the namespace of the run's topics and nodes ("" for the root)
 
 
 def _value(v: Any) -> Any:
@@ -172,8 +112,12 @@ def _read(reader: Any, raw: bytes, msgtype: str, read: Callable[[bytes], T], con
         raise BagError(f"a {msgtype} message logged at {t / NS:.3f} s cannot be read: {err}") from err
 
 
-def read_recording(path: Path | str) -> Recording:
-    """Decode a run's bag (recovering it if needed) into samples and its parameter timeline."""
+def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
+    """Decode a run's bag (recovering it if needed) into samples and its parameter timeline.
+
+    The run's topics may live under a namespace (/arm2/joint_states ..., its parameters those of
+    /arm2/imcic_controller and /arm2/imcic_sim): `namespace` None finds it from the topics,
+    and a bag with runs under several namespaces needs it said ("/arm2", "" for the root)."""
     from rosbags.highlevel import AnyReader
 
     folder, note = open_bag(path)
@@ -186,7 +130,10 @@ def read_recording(path: Path | str) -> Recording:
     try:
         with AnyReader([folder], default_typestore=store) as reader:
             topics = {c.topic for c in reader.connections}
-            missing = [t for t in RUN_TOPICS if t not in topics]
+            ns = _run_namespace(folder, topics, namespace)
+            js_topic, wrench_topic, ref_topic = run_topics(ns)
+            truth_topic = ground_truth_topic(ns)
+            missing = [t for t in run_topics(ns) if t not in topics]
             if missing:
                 raise BagError(
                     f"{folder} is not a run of imcic_ros: it has no {', '.join(missing)} "
@@ -194,10 +141,10 @@ def read_recording(path: Path | str) -> Recording:
                 )
             counts = {c.topic: c.msgcount for c in reader.connections}
             wanted = [
-                c for c in reader.connections if c.topic in (*RUN_TOPICS, GROUND_TRUTH_TOPIC, "/parameter_events")
+                c for c in reader.connections if c.topic in (*run_topics(ns), truth_topic, PARAMETER_EVENTS)
             ]
             for conn, t_log, raw in reader.messages(connections=wanted):
-                if conn.topic == "/joint_states":
+                if conn.topic == js_topic:
                     js = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
                     i, j = _joints(js, conn.topic, t_log)
                     joints[js.sec * NS + js.nanosec] = (
@@ -206,7 +153,7 @@ def read_recording(path: Path | str) -> Recording:
                         (js.effort[i], js.effort[j]),
                     )
                     continue
-                if conn.topic == GROUND_TRUTH_TOPIC:
+                if conn.topic == truth_topic:
                     gt = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
                     i, j = _joints(gt, conn.topic, t_log)
                     if len(gt.effort) < 2:
@@ -220,12 +167,12 @@ def read_recording(path: Path | str) -> Recording:
                         gt.effort[:2],
                     )
                     continue
-                if conn.topic == "/ft_sensor/wrench":
+                if conn.topic == wrench_topic:
                     w = _read(reader, raw, conn.msgtype, read_wrench_stamped, WrenchSample.of, t_log)
                     wrenches[w.sec * NS + w.nanosec] = w.force[:2]
                     continue
                 msg: Any = reader.deserialize(raw, conn.msgtype)
-                if conn.topic == "/imcic/reference":
+                if conn.topic == ref_topic:
                     p = msg.points[0]
                     refs[_ns(msg.header.stamp)] = (p.positions, p.velocities, p.accelerations)
                 else:
@@ -239,25 +186,28 @@ def read_recording(path: Path | str) -> Recording:
         raise BagError(f"{folder} holds {len(keys)} complete measurements (state, wrench and reference): too few")
     parameters: dict[str, dict[str, Any]] = {_CONTROLLER: {}, _SIM: {}}
     changes: list[tuple[float, str, dict[str, Any]]] = []
+    # /parameter_events is global: only the run's own nodes count, kept under their root names.
+    own = {qualified(ns, CONTROLLER_NODE): _CONTROLLER, qualified(ns, SIM_NODE): _SIM}
     for t_log, ev in sorted(events, key=lambda e: e[0]):  # in the order they were recorded
-        if ev.node not in parameters:
+        node = own.get(ev.node)
+        if node is None:
             continue
         new = {p.name: _value(p.value) for p in ev.new_parameters}
         changed = {p.name: _value(p.value) for p in ev.changed_parameters}
         # Declarations (a node announces its parameters in several events) and the recorder's
         # snapshot both arrive as new_parameters: together they are the starting values.
-        parameters[ev.node].update(new)
+        parameters[node].update(new)
         if changed:
             # The controller stamps its events with sim time (use_sim_time): exact. The
             # simulator's own clock is the wall clock, so its changes are dated by the
             # recorder's (sim-time) log time, which lags under load.
-            t_change = _ns(ev.stamp) if ev.node == _CONTROLLER and _ns(ev.stamp) > 0 else t_log
-            changes.append((t_change / NS, ev.node, changed))
+            t_change = _ns(ev.stamp) if node == _CONTROLLER and _ns(ev.stamp) > 0 else t_log
+            changes.append((t_change / NS, node, changed))
     changes.sort(key=lambda c: c[0])
     notes = [note] if note else []
     for node, name in ((_CONTROLLER, CONTROLLER_NODE), (_SIM, SIM_NODE)):
         if not parameters[node]:
-            notes.append(f"no parameters of {node} in the bag: its defaults are assumed")
+            notes.append(f"no parameters of {qualified(ns, name)} in the bag: its defaults are assumed")
             parameters[node] = defaults(name)
     sim = {**defaults(SIM_NODE), **parameters[_SIM]}
     arm = ArmModel(tuple(sim["arm.link_lengths"]), tuple(sim["arm.link_masses"]))
@@ -267,7 +217,7 @@ def read_recording(path: Path | str) -> Recording:
     effort = np.array([joints[k][2] for k in keys], dtype=float)
     x, dx = tip_states(arm, q, dq)
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
-    truth = _truth(arm, keys, truths, notes)
+    truth = _truth(arm, keys, truths, notes, truth_topic)
     samples = Samples(
         t,
         x,
@@ -279,21 +229,39 @@ def read_recording(path: Path | str) -> Recording:
         tau,
         *truth,
     )
-    return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes)
+    return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes, ns)
+
+
+def _run_namespace(folder: Path, topics: set[str], namespace: str | None) -> str:
+    """The namespace of the run in a bag with `topics`: `namespace` if given, else the one
+    namespace holding run topics ("" for the root, or when none does)."""
+    if namespace is not None:
+        return validated_namespace(namespace)
+    found = run_namespaces(topics)
+    if len(found) > 1:
+        raise BagError(
+            f"{folder} holds runs under {len(found)} namespaces, {', '.join(ns or '/' for ns in found)}: "
+            f"say which one to read (namespace='{found[-1] or '/'}', or imcic analyze --namespace {found[-1] or '/'})"
+        )
+    return found[0] if found else ""
 
 
 def _joints(js: JointStateSample, topic: str, t_log: int) -> tuple[int, int]:
-    """The indices of joint1 and joint2 in a joint state message."""
+    """The indices of joint1 and joint2 (interface.JOINT_NAMES) in a joint state message."""
     try:
-        return js.name.index("joint1"), js.name.index("joint2")
+        return js.name.index(JOINT_NAMES[0]), js.name.index(JOINT_NAMES[1])
     except ValueError:
         raise BagError(
-            f"a {topic} message logged at {t_log / NS:.3f} s names {list(js.name)}, not joint1 and joint2"
+            f"a {topic} message logged at {t_log / NS:.3f} s names {list(js.name)}, not {' and '.join(JOINT_NAMES)}"
         ) from None
 
 
 def _truth(
-    arm: ArmModel, keys: list[int], truths: dict[int, tuple[Any, Any, Any]], notes: list[str]
+    arm: ArmModel,
+    keys: list[int],
+    truths: dict[int, tuple[Any, Any, Any]],
+    notes: list[str],
+    topic: str = GROUND_TRUTH_TOPIC,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x_true, dx_true, f_true) at the stamps `keys`, NaN where a stamp has no truth, or three
     empty (0, 2) arrays when the bag holds none; a note says how many samples lack it."""
@@ -304,7 +272,7 @@ def _truth(
     missing = sum(1 for k in keys if k not in truths)
     if missing:
         notes.append(
-            f"{GROUND_TRUTH_TOPIC} has no message for {missing} of {len(keys)} samples: sigma_true leaves them out"
+            f"{topic} has no message for {missing} of {len(keys)} samples: sigma_true leaves them out"
         )
     q = np.array([r[0] for r in rows], dtype=float)
     dq = np.array([r[1] for r in rows], dtype=float)
@@ -347,39 +315,45 @@ def segments(rec: Recording) -> list[tuple[float, float, dict[str, Any], dict[st
     return out
 
 
-def analyze_bag(path: Path | str, contact_threshold: float | None = None) -> list[dict[str, Any]]:
-    """One report per segment of the run in `path` (INTERFACE.md's keys, plus `bag`,
+def analyze_bag(
+    path: Path | str, contact_threshold: float | None = None, namespace: str | None = None
+) -> list[Report]:
+    """One report per segment of the run in `path` (INTERFACE.md's keys, with the run's `bag`,
     `segment`, `t_start`, `t_end` and `notes`). `contact_threshold` (N): F_e,y above it is
     contact; None takes `analysis.default_contact_threshold` of each segment's recorded
-    `noise.force` and `sensors.force_resolution`."""
-    return [r for r, _ in analyze_segments(path, contact_threshold)]
+    `noise.force` and `sensors.force_resolution`. `namespace`: the run's, as in `read_recording`."""
+    return [r for r, _ in analyze_segments(path, contact_threshold, namespace)]
 
 
-def analyze_segments(path: Path | str, contact_threshold: float | None = None) -> list[tuple[dict[str, Any], Samples]]:
-    """(report, samples) per segment of the run in `path`; `contact_threshold` as in `analyze_bag`."""
-    rec = read_recording(path)
+def analyze_segments(
+    path: Path | str, contact_threshold: float | None = None, namespace: str | None = None
+) -> list[tuple[Report, Samples]]:
+    """(report, samples) per segment of the run in `path`; `contact_threshold` and `namespace` as
+    in `analyze_bag`."""
+    rec = read_recording(path, namespace)
     # `imcic run` and `imcic paper` put the bag in RUN/bag: the run's name is the folder's.
     name = rec.path.parent.name if rec.path.name == "bag" else rec.path.name
-    reports: list[tuple[dict[str, Any], Samples]] = []
+    reports: list[tuple[Report, Samples]] = []
     parts = segments(rec)
     for i, (start, end, ctl, sim) in enumerate(parts):
         part = rec.samples.slice(start, end)
         if len(part.t) < 3:
             continue
         imp = Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"])
-        meta = {
-            "bag": str(rec.path),
-            "name": name if len(parts) == 1 else f"{name}#{i}",
-            "segment": i,
-            "t_start": start,
-            "t_end": min(end, float(rec.samples.t[-1])),
-            "law": ctl["law"],
-            "payload_mass": float(sim["payload_mass"]),
-            "label": ctl["law"],
-            "group": "bag",
-            "notes": list(rec.notes),
-        }
         threshold = contact_threshold_from(sim) if contact_threshold is None else contact_threshold
-        windows = task_windows_from(ctl, sim)
-        reports.append((analyze(part, imp, meta, contact_threshold=threshold, windows=windows), part))
+        report = analyze(part, imp, contact_threshold=threshold, windows=task_windows_from(ctl, sim))
+        report = replace(
+            report,
+            bag=str(rec.path),
+            name=name if len(parts) == 1 else f"{name}#{i}",
+            segment=i,
+            t_start=start,
+            t_end=min(end, float(rec.samples.t[-1])),
+            group="bag",
+            law=str(ctl["law"]),
+            payload_mass=float(sim["payload_mass"]),
+            label=str(ctl["law"]),
+            notes=tuple(rec.notes),
+        )
+        reports.append((report, part))
     return reports

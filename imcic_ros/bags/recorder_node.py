@@ -11,7 +11,12 @@ metadata.yaml). At exit it logs how many messages it wrote per topic (also store
 bag's metadata as custom data `imcic.counts`). A topic that nobody publishes (e.g.
 /imcic/markers, /imcic/ground_truth from an older simulator) is simply absent from the bag;
 one whose message package is not installed is skipped with a warning, unless the analysis
-needs it (RUN_TOPICS).
+needs it (RUN_NAMES).
+
+Topic names are resolved in the recorder's namespace, and the bag holds the resolved names:
+started with `--ros-args -r __ns:=/arm2 -r /clock:=/arm2/clock`, it records /arm2/joint_states
+... (and the global /parameter_events and /rosout), and snapshots the parameters of
+/arm2/imcic_controller and /arm2/imcic_sim.
 """
 
 from __future__ import annotations
@@ -30,9 +35,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from imcic_ros.bags.writer import RUN_TOPICS, TOPICS, BagWriter, qos_of
+from imcic_ros.bags.writer import BagWriter, qos_of, run_topics, topic_type
 from imcic_ros.core.parameters import RECORDER_NODE, RECORDER_PARAMS, validate
 from imcic_ros.errors import ParameterError
+from imcic_ros.interface import CONTROLLER_NODE, PARAMETER_EVENTS, RECORDED_TOPICS, SIM_NODE, qualified
 from imcic_ros.nodes.ros_adapter import declare, run_node, sim_time_overrides, to_python, usage
 
 __all__ = ["RecorderNode", "main"]
@@ -45,9 +51,9 @@ RECORD_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-#: The nodes whose parameters a run's analysis needs (law, impedance, kinematics, payload).
-SNAPSHOT_NODES = ("/imcic_controller", "/imcic_sim")
-
+#: The nodes whose parameters a run's analysis needs (law, impedance, kinematics, payload),
+#: relative: the recorder looks for them in its own namespace.
+SNAPSHOT_NODES = (CONTROLLER_NODE, SIM_NODE)
 
 
 class RecorderNode(Node):
@@ -59,17 +65,23 @@ class RecorderNode(Node):
         values = {s.name: validate(s, to_python(self.get_parameter(s.name).value)) for s in RECORDER_PARAMS}
         if not values["output"]:
             raise ParameterError("recorder_node needs the bag folder to write: --ros-args -p output:=PATH")
-        unknown = [t for t in values["topics"] if t not in TOPICS]
+        unknown = [t for t in values["topics"] if topic_type(t) is None]
         if unknown:
-            raise ParameterError(f"cannot record {unknown}: known topics are {', '.join(TOPICS)}")
+            raise ParameterError(
+                f"cannot record {unknown}: known topics are {', '.join(RECORDED_TOPICS)} "
+                "(relative ones resolve in the recorder's namespace)"
+            )
+        # The bag holds the resolved names: a run under /arm2 is /arm2/joint_states ...
+        self.topic_types = {self.resolve_topic_name(t): str(topic_type(t)) for t in values["topics"]}
+        needed = run_topics(self.get_namespace())
         classes: dict[str, type] = {}
-        for topic in values["topics"]:
+        for topic, msgtype in self.topic_types.items():
             try:
-                classes[topic] = _message_class(TOPICS[topic])
+                classes[topic] = _message_class(msgtype)
             except ImportError as err:
-                if topic in RUN_TOPICS:
-                    raise ParameterError(f"cannot record {topic}: {TOPICS[topic]} is not installed ({err})") from err
-                self.get_logger().warning(f"not recording {topic}: {TOPICS[topic]} is not installed ({err})")
+                if topic in needed:
+                    raise ParameterError(f"cannot record {topic}: {msgtype} is not installed ({err})") from err
+                self.get_logger().warning(f"not recording {topic}: {msgtype} is not installed ({err})")
         self.bag = BagWriter(Path(values["output"]))
         for topic, msg_type in classes.items():
             self.create_subscription(msg_type, topic, functools.partial(self._on_message, topic), RECORD_QOS, raw=True)
@@ -78,7 +90,7 @@ class RecorderNode(Node):
         self._last_flush = time.monotonic()
         self.create_timer(self._flush_period, self._flush_idle, clock=steady)
         self._snapshots: dict[str, Any] = {}  # node → pending future / True when written
-        if "/parameter_events" in classes:
+        if PARAMETER_EVENTS in classes:
             self.create_timer(0.1, self._snapshot_parameters, clock=steady)
         self.get_logger().info(f"recording {len(classes)} topics to {self.bag.path}")
 
@@ -86,11 +98,12 @@ class RecorderNode(Node):
         """Record every parameter of the run's nodes as they are when the recorder finds them.
 
         A node announces its parameters on /parameter_events once, when it declares them,
-        usually before any recorder is matched; so the recorder asks each node of the run for
-        them (what `ros2 param dump` does) and writes the answer as that node's ParameterEvent
-        with `new_parameters`, as the node itself would have. Later changes arrive as usual."""
-        names = {f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces()}
-        for node in SNAPSHOT_NODES:
+        usually before any recorder is matched; so the recorder asks each node of the run (in
+        its own namespace) for them (what `ros2 param dump` does) and writes the answer as that
+        node's ParameterEvent with `new_parameters`, as the node itself would have. Later
+        changes arrive as usual."""
+        names = {qualified(ns, n) for n, ns in self.get_node_names_and_namespaces()}
+        for node in (qualified(self.get_namespace(), n) for n in SNAPSHOT_NODES):
             if node in names and node not in self._snapshots:
                 self._snapshots[node] = _ParameterSnapshot(self, node)
 
@@ -127,12 +140,12 @@ class RecorderNode(Node):
             changed_parameters=[],
             deleted_parameters=[],
         )
-        self._on_message("/parameter_events", bytes(ts.serialize_cdr(event, "rcl_interfaces/msg/ParameterEvent")))
+        self._on_message(PARAMETER_EVENTS, bytes(ts.serialize_cdr(event, "rcl_interfaces/msg/ParameterEvent")))
 
     def _on_message(self, topic: str, data: bytes) -> None:
         if not self.bag.has(topic):
             offered = [qos_of(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
-            self.bag.add(topic, TOPICS[topic], offered)
+            self.bag.add(topic, self.topic_types[topic], offered)
         self.bag.write(topic, self.get_clock().now().nanoseconds, data)
         now = time.monotonic()
         if now - self._last_flush >= self._flush_period:

@@ -1,43 +1,44 @@
 """`imcic replay BAG`: republish a recorded run at its recorded timing, like
 `ros2 bag play --clock`, so that other ROS 2 tools can be pointed at a recorded run.
 
-The recorded CDR bytes go out unchanged (no deserialise/serialise round trip), each topic
-with the QoS its publisher offered when it was recorded. Log times are sim time (the
+The recorded CDR bytes go out unchanged (no deserialise/serialise round trip) on the topics
+as recorded (a run recorded under the namespace /arm2 goes out on /arm2/joint_states ... and
+its clock on /arm2/clock), each topic with the QoS its publisher offered when it was recorded.
+Log times are sim time (the
 recorder runs with use_sim_time), so a message logged at t goes out at wall time
 (t − t_first − start)/rate after the replay begins.
 """
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import math
-import signal
-import sys
-import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from rosbags.interfaces import Connection, ConnectionExtRosbag2, Qos, QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2 import Reader, ReaderError
 
+from imcic_ros.bags.reader import BagError, open_bag
+from imcic_ros.bags.writer import run_namespaces
 from imcic_ros.core.sim_time import NS_PER_S
 from imcic_ros.errors import ImcicError, ParameterError
+from imcic_ros.interface import CLOCK, MESSAGE_TYPES, qualified
 
 if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.qos import QoSProfile
 
-__all__ = ["CLOCK_TOPIC", "NODE_NAME", "add_parser", "replay", "replay_qos"]
+__all__ = ["BAR_FORMAT", "CLOCK_TOPIC", "NODE_NAME", "replay", "replay_qos"]
 
 #: Name of the node that publishes the replayed topics.
 NODE_NAME = "imcic_replay"
-CLOCK_TOPIC = "/clock"
-CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+#: The clock of a run in the root namespace; a bag of a run under /arm2 has /arm2/clock.
+CLOCK_TOPIC = qualified("", CLOCK)
+CLOCK_TYPE = MESSAGE_TYPES[CLOCK]
 
 #: Wall time between two progress reports, s.
 PROGRESS_INTERVAL_S = 0.1
@@ -59,10 +60,11 @@ class _Plan:
     key_of: dict[int, tuple[str, str]]  # connection id → (topic, msgtype)
     msg_types: dict[tuple[str, str], type]
     qos: dict[tuple[str, str], QoSProfile]
-    synth_clock: bool  # publish a /clock from each message's log time
+    synth_clock: bool  # publish a clock from each message's log time
     first_ns: int  # log time of the bag's first message
     begin_ns: int  # first_ns + start
     last_ns: int  # log time of the bag's last message
+    clock_topic: str = CLOCK_TOPIC  # where the generated clock goes: the run's namespace's clock
     skipped: list[str] = field(default_factory=list)  # topics whose message type is not installed
     notes: list[str] = field(default_factory=list)  # what opening the bag had to say (a recovery)
 
@@ -82,9 +84,10 @@ def replay(
 
     rate: speed factor (> 0; 2 = twice as fast). start: s of sim time from the bag's first
     message; earlier messages are skipped. topics: the topics to publish (default: all).
-    clock: publish /clock: the recorded one, or, where /clock was not recorded or is not among
-    `topics`, one from each message's log time just before that message; False publishes no
-    /clock at all. progress(t, duration): called about every 0.1 s and at the end with the
+    clock: publish the clock: the recorded one (/clock, or NS/clock of a run recorded in the
+    namespace NS), or, where it was not recorded or is not among `topics`, one from each
+    message's log time just before that message, on the clock of the bag's run namespace;
+    False publishes no clock at all. progress(t, duration): called about every 0.1 s and at the end with the
     position t in the bag and its duration, s of sim time. context: an initialised rclpy
     context to create the node in (default: a context of its own, shut down at the end).
     wait_for_subscribers: before the first message, wait up to this long (wall s) until every
@@ -92,9 +95,8 @@ def replay(
     started before the replay does not miss its beginning.
     At the end it waits up to ACK_TIMEOUT_S for reliable subscribers to acknowledge the last
     messages. A KeyboardInterrupt (SIGINT) ends the replay early; the counts so far are returned.
-    Raises ParameterError for a bad rate, start or topic and ImcicError (imcic_ros.bags.reader's
-    BagError where it exists) for a path that is not a readable bag, both before anything is
-    published.
+    Raises ParameterError for a bad rate, start or topic and BagError for a path that is not a
+    readable bag, both before anything is published.
     """
     if not (math.isfinite(rate) and rate > 0.0):
         raise ParameterError(f"rate = {rate} must be a finite number > 0 (1 = recorded speed, 2 = twice as fast)")
@@ -113,50 +115,17 @@ def replay(
         reader.close()
 
 
-def _bag_module() -> Any:
-    """imcic_ros.bags.reader where it exists (it recovers a bag whose recorder was killed), else None."""
-    try:
-        return importlib.import_module(f"{__package__}.bag")
-    except ModuleNotFoundError as err:
-        if err.name != f"{__package__}.bag":
-            raise
-        return None
-
-
-def _bag_error() -> type[ImcicError]:
-    """The class of the errors about bag paths: imcic_ros.bags.reader's BagError where it exists."""
-    cls = getattr(_bag_module(), "BagError", None)
-    return cls if isinstance(cls, type) and issubclass(cls, ImcicError) else ImcicError
-
-
-def _open_reader(bag: Path, notes: list[str] | None = None) -> Reader:
-    """An open rosbags Reader of the rosbag2 bag folder `bag`.
-
-    If imcic_ros.bags.reader provides `open_bag(path) -> (folder, note)`, which recovers a bag whose
-    recorder was killed, it is called first; its note, if any, is appended to `notes`.
-    """
-    error = _bag_error()
-    path = bag
-    open_bag = getattr(_bag_module(), "open_bag", None)
-    if open_bag is not None:
-        opened = open_bag(bag)
-        folder, note = opened if isinstance(opened, tuple) else (opened, None)
-        path = Path(folder)
-        if note and notes is not None:
-            notes.append(str(note))
-    if not path.exists():
-        raise error(f"no rosbag2 bag at {path}: it does not exist")
-    if not path.is_dir():
-        raise error(f"no rosbag2 bag at {path}: not a folder (a bag is a folder with metadata.yaml and a .mcap)")
-    if not (path / "metadata.yaml").is_file():
-        found = sorted(p.name for p in path.glob("*.mcap"))
-        hint = f" (it holds {', '.join(found)}: was the recorder killed before it finished?)" if found else ""
-        raise error(f"no rosbag2 bag at {path}: metadata.yaml missing{hint}")
-    reader = Reader(path)
+def _open_reader(bag: Path, notes: list[str]) -> Reader:
+    """An open rosbags Reader of the bag folder `bag`, recovered first (`open_bag`) if its
+    recorder was killed; what the recovery says goes into `notes`."""
+    folder, note = open_bag(bag)
+    if note:
+        notes.append(note)
+    reader = Reader(folder)
     try:
         reader.open()
     except (ReaderError, OSError, ValueError, KeyError) as err:
-        raise error(f"cannot read the bag at {path}: {err}") from err
+        raise BagError(f"cannot read the bag at {folder}: {err}") from err
     return reader
 
 
@@ -205,8 +174,9 @@ def _plan(bag: Path, reader: Reader, start: float, topics: Sequence[str] | None,
     """Check the request against the bag; raise before anything is published."""
     conns = list(reader.connections)
     recorded = sorted({c.topic for c in conns})
+    clocks = {c.topic for c in conns if c.msgtype == CLOCK_TYPE}  # /clock, or /arm2/clock ...
     if not conns or reader.end_time <= reader.start_time:
-        raise _bag_error()(f"the bag at {bag} holds no messages")
+        raise BagError(f"the bag at {bag} holds no messages")
     first_ns, last_ns = reader.start_time, reader.end_time - 1  # rosbags' end_time is after the last
     duration = (last_ns - first_ns) / NS_PER_S
     begin_ns = first_ns + round(start * NS_PER_S)
@@ -221,12 +191,16 @@ def _plan(bag: Path, reader: Reader, start: float, topics: Sequence[str] | None,
                 f"topic{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} not in the bag; "
                 f"it holds {', '.join(recorded)}"
             )
-        if not clock and CLOCK_TOPIC in topics:
-            raise ParameterError(f"{CLOCK_TOPIC} is among the topics but the clock is switched off (--no-clock)")
+        if not clock and clocks & set(topics):
+            named = ", ".join(sorted(clocks & set(topics)))
+            raise ParameterError(f"{named} is among the topics but the clock is switched off (--no-clock)")
         wanted = set(topics)
     else:
-        wanted = set(recorded) - ({CLOCK_TOPIC} if not clock else set())
-    plan = _Plan([], {}, {}, {}, False, first_ns, begin_ns, last_ns)
+        wanted = set(recorded) - (clocks if not clock else set())
+    # A generated clock goes where the run's own clock was: the namespace of its run topics.
+    namespaces = run_namespaces(recorded)
+    clock_topic = qualified(namespaces[0], CLOCK) if len(namespaces) == 1 else CLOCK_TOPIC
+    plan = _Plan([], {}, {}, {}, False, first_ns, begin_ns, last_ns, clock_topic)
     for conn in conns:
         if conn.topic not in wanted:
             continue
@@ -249,7 +223,7 @@ def _plan(bag: Path, reader: Reader, start: float, topics: Sequence[str] | None,
             plan.qos[key] = replay_qos(profiles)
         plan.connections.append(conn)
         plan.key_of[conn.id] = key
-    plan.synth_clock = clock and not any(t == CLOCK_TOPIC and m == CLOCK_TYPE for t, m in plan.msg_types)
+    plan.synth_clock = clock and not any(m == CLOCK_TYPE for _, m in plan.msg_types)
     return plan
 
 
@@ -270,7 +244,7 @@ def _play(
 
     counts = {topic: 0 for topic, _ in plan.msg_types}
     if plan.synth_clock:
-        counts[CLOCK_TOPIC] = 0
+        counts[plan.clock_topic] = 0
     if not plan.connections:
         return counts
     own = context is None
@@ -289,7 +263,7 @@ def _play(
         pubs = {key: node.create_publisher(plan.msg_types[key], key[0], plan.qos[key]) for key in plan.msg_types}
         pub_of = {cid: pubs[key] for cid, key in plan.key_of.items()}
         topic_of = {cid: key[0] for cid, key in plan.key_of.items()}
-        clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, QOS) if plan.synth_clock else None
+        clock_pub = node.create_publisher(Clock, plan.clock_topic, QOS) if plan.synth_clock else None
         everyone = [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]
         duration = (plan.last_ns - plan.first_ns) / NS_PER_S
         ns_to_wall = 1.0 / (rate * NS_PER_S)
@@ -309,7 +283,7 @@ def _play(
                     stamp = Clock()
                     stamp.clock.sec, stamp.clock.nanosec = divmod(t_ns, NS_PER_S)
                     clock_pub.publish(stamp)
-                    counts[CLOCK_TOPIC] += 1
+                    counts[plan.clock_topic] += 1
                     last_clock = t_ns
                 pub_of[conn.id].publish(data)
                 counts[topic_of[conn.id]] += 1
@@ -360,78 +334,3 @@ def _await_acks(pubs: Sequence[Any], ctx: Context, timeout: float) -> None:
     pending = [p for p in pubs if p.get_subscription_count() > 0]
     while pending and ctx.ok() and time.monotonic() < deadline:
         pending = [p for p in pending if not p.wait_for_all_acked(slice_)]
-
-
-def _cmd_replay(args: argparse.Namespace) -> int:
-    """`imcic replay`: run replay() with a progress bar, then print what was published."""
-    update: Callable[[float, float], None] | None = None
-    bar: Any = None
-    if not args.quiet:
-        from tqdm import tqdm
-
-        def update(t: float, total: float) -> None:
-            nonlocal bar
-            if bar is None:  # created at the first report, so that an error comes without a bar
-                bar = tqdm(total=total, desc="replay", file=sys.stderr, bar_format=BAR_FORMAT)
-            bar.total, bar.n = total, t
-            bar.refresh()
-
-    def interrupt(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    # SIGTERM stops the replay as cleanly as SIGINT does (signals reach the main thread only).
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, interrupt) if main_thread else None
-    start = time.monotonic()
-    try:
-        counts = replay(
-            Path(args.bag),
-            rate=args.rate,
-            start=args.start,
-            topics=args.topics,
-            clock=not args.no_clock,
-            progress=update,
-            wait_for_subscribers=args.wait_for_subscribers,
-        )
-    finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
-        if bar is not None:
-            bar.close()
-    elapsed = time.monotonic() - start
-    for topic, n in sorted(counts.items()):
-        print(f"{n:9d}  {topic}")
-    print(f"published {sum(counts.values())} messages on {len(counts)} topics in {elapsed:.1f} s (rate {args.rate:g})")
-    return 0
-
-
-def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Register `imcic replay` on the subparsers of the `imcic` parser."""
-    p = subparsers.add_parser(
-        "replay",
-        help="republish a recorded run at its recorded timing (like ros2 bag play --clock)",
-        description=(
-            "Republish the topics of a recorded rosbag2 bag at their recorded sim timing, with the QoS "
-            "recorded, as node imcic_replay, so that other ROS 2 tools can be pointed at a recorded run. "
-            "/clock is published too: the recorded one, or one from each message's log time. SIGINT or "
-            "SIGTERM stops it; at the end it waits up to 5 s for reliable subscribers to acknowledge the "
-            "last messages."
-        ),
-    )
-    p.add_argument("bag", metavar="BAG", help="the bag folder (metadata.yaml + .mcap)")
-    p.add_argument("--rate", type=float, default=1.0, help="speed factor, > 0 (default: 1, recorded speed)")
-    p.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S s of sim time (default: 0)")
-    p.add_argument("--topics", nargs="+", metavar="T", help="publish only these topics (default: all)")
-    p.add_argument("--no-clock", action="store_true", help="publish no /clock (neither the recorded nor a generated)")
-    p.add_argument(
-        "--wait-for-subscribers",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help=(
-            "before the first message, wait up to S s until every topic has a subscriber, or 0.5 s after the "
-            "first subscriber appeared (default: 0, start at once)"
-        ),
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_replay)

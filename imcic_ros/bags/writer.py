@@ -10,7 +10,7 @@ recovers such a bag on reading.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -20,18 +20,66 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from imcic_ros.errors import ImcicError
-from imcic_ros.interface import GROUND_TRUTH, JOINT_STATES, RECORDED_TOPICS, REFERENCE, WRENCH
+from imcic_ros.interface import GROUND_TRUTH, JOINT_STATES, RECORDED_TOPICS, REFERENCE, WRENCH, namespace_of, qualified
 
-__all__ = ["GROUND_TRUTH_TOPIC", "RUN_TOPICS", "TOPICS", "BagWriter", "RecordingError", "qos_of", "typestore"]
+__all__ = [
+    "GROUND_TRUTH_TOPIC",
+    "RUN_NAMES",
+    "RUN_TOPICS",
+    "TOPICS",
+    "BagWriter",
+    "RecordingError",
+    "ground_truth_topic",
+    "qos_of",
+    "run_namespaces",
+    "run_topics",
+    "topic_type",
+    "typestore",
+]
 
-#: The simulator's truth before the sensor chain: position = q, velocity = q̇, effort = F_e [x, y].
-GROUND_TRUTH_TOPIC = f"/{GROUND_TRUTH}"
+#: The topics a run cannot be analysed without, relative: a run under the namespace /arm2 has
+#: them as /arm2/joint_states ... (`run_topics`). The others are recorded when published and
+#: used when present (the ground truth gives sigma_true); a bag without them still analyses.
+RUN_NAMES = (JOINT_STATES, WRENCH, REFERENCE)
 
-#: topic → type: every topic of INTERFACE.md, plus the parameter events and the log.
-TOPICS: Mapping[str, str] = MappingProxyType(RECORDED_TOPICS)
-#: The topics a run cannot be analysed without. The others are recorded when published and
-#: used when present (GROUND_TRUTH_TOPIC gives sigma_true); a bag without them still analyses.
-RUN_TOPICS = (f"/{JOINT_STATES}", f"/{WRENCH}", f"/{REFERENCE}")
+
+def run_topics(namespace: str = "") -> tuple[str, ...]:
+    """RUN_NAMES as the absolute topics of a run in `namespace` ("" for the root)."""
+    return tuple(qualified(namespace, name) for name in RUN_NAMES)
+
+
+def ground_truth_topic(namespace: str = "") -> str:
+    """The simulator's truth before the sensor chain (position = q, velocity = q̇,
+    effort = F_e [x, y]) of a run in `namespace`."""
+    return qualified(namespace, GROUND_TRUTH)
+
+
+#: A run in the root namespace: its ground truth and the topics it cannot be analysed without.
+GROUND_TRUTH_TOPIC = ground_truth_topic()
+RUN_TOPICS = run_topics()
+
+#: topic → type of a run in the root namespace: every topic of INTERFACE.md, plus the
+#: parameter events and the log (`topic_type` answers for any namespace).
+TOPICS: Mapping[str, str] = MappingProxyType({qualified("", name): t for name, t in RECORDED_TOPICS.items()})
+
+
+def topic_type(topic: str) -> str | None:
+    """The message type of a recordable `topic`, relative or absolute, in any namespace
+    ("/arm2/joint_states" is a JointState; /parameter_events and /rosout only at the root),
+    or None if it is none of RECORDED_TOPICS."""
+    for name, msgtype in RECORDED_TOPICS.items():
+        if name.startswith("/"):
+            if topic == name:
+                return msgtype
+        elif topic == name or namespace_of(topic, name) is not None:
+            return msgtype
+    return None
+
+
+def run_namespaces(topics: Iterable[str]) -> list[str]:
+    """The namespaces ("" for the root) in which any of `topics` is one of RUN_NAMES, sorted."""
+    found = {namespace_of(topic, name) for topic in topics for name in RUN_NAMES}
+    return sorted(ns for ns in found if ns is not None)
 
 
 class RecordingError(ImcicError):

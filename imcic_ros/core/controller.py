@@ -24,7 +24,7 @@ import numpy as np
 
 from imcic_ros.core.arm import ArmModel, Pair, Vec2
 from imcic_ros.core.impedance import Impedance, impedance_error
-from imcic_ros.core.laws import ArmState, ControlLaw, LawConfig, law_class
+from imcic_ros.core.laws import LAWS, ArmState, ControlLaw, LawConfig, law_class
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
 from imcic_ros.errors import ImcicError, ParameterError
@@ -79,20 +79,15 @@ class Settings:
             impedance=impedance,
             model=model,
             period=v["control_period"],
-            kp=np.asarray(v["pb_ic.kp"], dtype=float),
-            kv=np.asarray(v["pb_ic.kv"], dtype=float),
-            im_kp=np.asarray(v["im_ic.kp"], dtype=float),
-            im_kv=np.asarray(v["im_ic.kv"], dtype=float),
-            mbar=np.asarray(v["tde.mbar"], dtype=float),
-            lpf_cutoff=v["tde.lpf_cutoff"],
             operational_inertia=operational_inertia_range(model, trajectory),
+            gains={spec.name: v[spec.name] for law in LAWS.values() for spec in law.parameters},
         )
         cls_ = law_class(v["law"])
-        # Every law's own check runs, not only the selected one's: a set that would make a later
+        # Every law's check runs, not only the selected one's: a set that would make a later
         # switch impossible (an unstable tde.mbar while running pb_ic) is refused now, when the
         # person who typed it is looking.
-        for name in ("imc_tde", v["law"]):
-            law_class(name).check(config)
+        for law in LAWS.values():
+            law.check(config)
         return cls(v, cls_.name, config, trajectory, float(v["effort_limit"]), float(v["state_timeout"]))
 
 

@@ -1,19 +1,21 @@
 """One declaration per parameter: name, type, default, unit, range, description.
 
-The ROS nodes build their ParameterDescriptors from these, the validation below enforces
-them, `config/scenario.yaml` is generated from them (`imcic params --write`), and the
-in-process runner reads the same values, so nothing repeats a default or a bound.
-Defaults are SCENARIO.md's; those the paper does not give are marked *assumed*.
+The ROS nodes build their ParameterDescriptors from these, `validate` (`paramspec.py`)
+enforces them, `config/scenario.yaml` is generated from them (`imcic params --write`), and the
+in-process runner reads the same values, so nothing repeats a default or a bound. A law's own
+gains are declared on its class (`ControlLaw.parameters`) and join the controller's here, in
+registry order. Defaults are SCENARIO.md's; those the paper does not give are marked *assumed*.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
-from typing import Any, Literal
+from collections.abc import Mapping
+from typing import Any
 
-from imcic_ros.core.laws import LAWS
+from imcic_ros.core.laws import LAWS, ControlLaw
+from imcic_ros.core.paramspec import ParamSpec, validate
+from imcic_ros.core.paramspec import double as _d
+from imcic_ros.core.paramspec import double_array as _a
 from imcic_ros.errors import ParameterError, UnknownLawError
 from imcic_ros.interface import CONTROLLER_NODE, RECORDED_TOPICS, RECORDER_NODE, SIM_NODE
 
@@ -25,6 +27,7 @@ __all__ = [
     "SIM_NODE",
     "SIM_PARAMS",
     "ParamSpec",
+    "controller_params",
     "defaults",
     "merge",
     "runtime_names",
@@ -32,118 +35,16 @@ __all__ = [
     "validate",
 ]
 
-Kind = Literal["double", "double_array", "string", "string_array", "integer", "bool"]
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """A parameter: `minimum`/`maximum` bound every element (inclusive unless `*_exclusive`),
-    `length` fixes an array's size, `choices` a string's values."""
-
-    name: str
-    kind: Kind
-    default: Any
-    unit: str
-    description: str
-    minimum: float | None = None
-    maximum: float | None = None
-    minimum_exclusive: bool = False
-    length: int | None = None
-    choices: tuple[str, ...] | None = None
-    read_only: bool = False
-    #: raised for a value outside `choices` (the `law` parameter raises UnknownLawError)
-    choice_error: type[ParameterError] = ParameterError
-
-    def range_text(self) -> str:
-        """The allowed values in words, e.g. '(0, 100] kg' or 'one of db_ic, pb_ic'."""
-        if self.choices:
-            return "one of " + ", ".join(self.choices)
-        if self.kind == "bool":
-            return "true or false"
-        if self.kind == "string":
-            return "any text"
-        if self.kind == "string_array":
-            return "a list of names"
-        lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
-        hi = "inf" if self.maximum is None else f"{self.maximum:g}"
-        left = "(" if (self.minimum is None or self.minimum_exclusive) else "["
-        right = ")" if self.maximum is None else "]"
-        size = f"{self.length} values, each in " if self.length else ""
-        unit = f" {self.unit}" if self.unit and self.unit != "-" else ""
-        return f"{size}{left}{lo}, {hi}{right}{unit}"
-
-
-def _d(
-    name: str,
-    default: float,
-    unit: str,
-    desc: str,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_excl: bool = False,
-    read_only: bool = False,
-) -> ParamSpec:
-    return ParamSpec(name, "double", float(default), unit, desc, lo, hi, lo_excl, read_only=read_only)
-
-
-def _a(
-    name: str,
-    default: Iterable[float],
-    unit: str,
-    desc: str,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_excl: bool = False,
-    length: int | None = 2,
-    read_only: bool = False,
-) -> ParamSpec:
-    return ParamSpec(
-        name, "double_array", [float(v) for v in default], unit, desc, lo, hi, lo_excl, length, read_only=read_only
-    )
-
-
-_LAW_NAMES = tuple(LAWS)
-
-#: Parameters of the controller node (all changeable at runtime).
-CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec(
-        "law", "string", "imc_tde", "-", "the impedance control law", choices=_LAW_NAMES, choice_error=UnknownLawError
-    ),
+#: The controller's parameters before the laws' own: the control period and the impedance.
+_CONTROLLER_HEAD: tuple[ParamSpec, ...] = (
     _d("control_period", 0.001, "s", "control period L; must match the simulator's 1/rate_hz", 0.0, 0.1, True),
     _a("impedance.mass", (20.0, 20.0), "kg", "desired mass Md, diagonal [x, y] (Section IV-B)", 0.0, 1e4, True),
     _a("impedance.damping", (900.0, 900.0), "N*s/m", "desired damping Bd, diagonal [x, y]", 0.0, 1e6),
     _a("impedance.stiffness", (400.0, 400.0), "N/m", "desired stiffness Kd, diagonal [x, y]", 0.0, 1e7),
-    _a(
-        "pb_ic.kp",
-        (360000.0, 360000.0),
-        "1/s^2",
-        "PB-IC inner-loop stiffness Kp of (10), tuned (imcic tune)",
-        0.0,
-        1e8,
-        True,
-    ),
-    _a("pb_ic.kv", (1800.0, 1800.0), "1/s", "PB-IC inner-loop damping Kv of (10), tuned (imcic tune)", 0.0, 1e5, True),
-    _a(
-        "im_ic.kp",
-        (30000.0, 30000.0),
-        "1/s^2",
-        "IM-IC inner-loop stiffness Kp of (10), tuned (imcic tune)",
-        0.0,
-        1e8,
-        True,
-    ),
-    _a("im_ic.kv", (1000.0, 1000.0), "1/s", "IM-IC inner-loop damping Kv of (10), tuned (imcic tune)", 0.0, 1e5, True),
-    _a(
-        "tde.mbar",
-        (2.485, 2.485),
-        "kg",
-        "TDE gain M-bar_x of (33), diagonal [x, y], tuned (imcic tune); "
-        "must stay below the stability limit (4/3 of the smallest operational inertia)",
-        0.0,
-        100.0,
-        True,
-    ),
-    _d("tde.lpf_cutoff", 0.0, "rad/s", "cut-off lambda of the TDE low-pass filter (41)-(43); 0 = off", 0.0, 1e6),
+)
+
+#: The controller's parameters after the laws' own: the model, the limits and the task.
+_CONTROLLER_TAIL: tuple[ParamSpec, ...] = (
     _a(
         "model.link_masses",
         (10.05, 6.14),
@@ -200,6 +101,21 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         length=None,
     ),
 )
+
+
+def controller_params(laws: Mapping[str, type[ControlLaw]] = LAWS) -> tuple[ParamSpec, ...]:
+    """The controller node's parameters for the registry `laws`: `law` (one of its names), the
+    period and the impedance, every law's own `parameters` in registry order, then the model,
+    the limits and the task, all changeable at runtime."""
+    law = ParamSpec(
+        "law", "string", "imc_tde", "-", "the impedance control law", choices=tuple(laws), choice_error=UnknownLawError
+    )
+    own = tuple(spec for cls in laws.values() for spec in cls.parameters)
+    return (law, *_CONTROLLER_HEAD, *own, *_CONTROLLER_TAIL)
+
+
+#: Parameters of the controller node, from the law registry `LAWS`.
+CONTROLLER_PARAMS: tuple[ParamSpec, ...] = controller_params()
 
 #: Parameters of the simulator node.
 SIM_PARAMS: tuple[ParamSpec, ...] = (
@@ -427,55 +343,6 @@ def specs(node: str) -> dict[str, ParamSpec]:
 def defaults(node: str) -> dict[str, Any]:
     """name → default value for `node`."""
     return {s.name: (list(s.default) if isinstance(s.default, list) else s.default) for s in _BY_NODE[node]}
-
-
-def _number(spec: ParamSpec, v: Any, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ParameterError(f"{spec.name}{where} must be a number, got {v!r}")
-    f = float(v)
-    if not math.isfinite(f):
-        raise ParameterError(f"{spec.name}{where} must be finite, got {v!r}")
-    lo, hi = spec.minimum, spec.maximum
-    if (lo is not None and (f < lo or (spec.minimum_exclusive and f == lo))) or (hi is not None and f > hi):
-        raise ParameterError(f"{spec.name}{where} = {v!r} is out of range: allowed {spec.range_text()}")
-    return f
-
-
-def validate(spec: ParamSpec, value: Any) -> Any:
-    """The value normalised to its kind (float, list of floats, int, str, bool), or ParameterError
-    naming the parameter and the allowed range."""
-    if spec.kind == "string":
-        if not isinstance(value, str):
-            raise ParameterError(f"{spec.name} must be a string, got {value!r}")
-        if spec.choices and value not in spec.choices:
-            raise spec.choice_error(f"{spec.name} = {value!r} is not allowed: {spec.range_text()}")
-        return value
-    if spec.kind == "string_array":
-        if (
-            isinstance(value, (str, bytes))
-            or not hasattr(value, "__iter__")
-            or not all(isinstance(v, str) for v in value)
-        ):
-            raise ParameterError(f"{spec.name} must be a list of strings, got {value!r}")
-        return list(value)
-    if spec.kind == "bool":
-        if not isinstance(value, bool):
-            raise ParameterError(f"{spec.name} must be true or false, got {value!r}")
-        return value
-    if spec.kind == "integer":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ParameterError(f"{spec.name} must be an integer, got {value!r}")
-        return int(_number(spec, value, ""))
-    if spec.kind == "double":
-        return _number(spec, value, "")
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
-        raise ParameterError(f"{spec.name} must be a list of numbers, got {value!r}")
-    items = list(value)
-    if spec.length is not None and len(items) != spec.length:
-        raise ParameterError(f"{spec.name} must have {spec.length} values, got {len(items)}: {items!r}")
-    if not items:
-        raise ParameterError(f"{spec.name} must not be empty")
-    return [_number(spec, v, f"[{i}]") for i, v in enumerate(items)]
 
 
 def merge(node: str, base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:

@@ -8,25 +8,24 @@ from __future__ import annotations
 from imcic_ros.errors import ExecutableNotFoundError, RunError
 from imcic_ros.experiment.arguments import format_value, ros_arguments
 from imcic_ros.experiment.changes import AppliedChange, Change, ChangeRefusedError
-from imcic_ros.experiment.domains import DOMAIN_IDS, DOMAIN_LOCK_DIR, acquire_domain_id, reserved_domain
+from imcic_ros.experiment.domains import DOMAIN_IDS, reserved_domain, user_domain_id
 from imcic_ros.experiment.executables import node_command
 from imcic_ros.experiment.processes import group_alive
 from imcic_ros.experiment.run import RunResult, run_experiment
 
 __all__ = [
     "DOMAIN_IDS",
-    "DOMAIN_LOCK_DIR",
     "AppliedChange",
     "Change",
     "ChangeRefusedError",
     "ExecutableNotFoundError",
     "RunError",
     "RunResult",
-    "acquire_domain_id",
     "format_value",
     "group_alive",
     "node_command",
     "reserved_domain",
     "ros_arguments",
     "run_experiment",
+    "user_domain_id",
 ]

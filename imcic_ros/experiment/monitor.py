@@ -1,5 +1,5 @@
-"""The runner's own node `imcic_run`: sim time from /clock, the gate the simulator waits for,
-and the clients of the nodes' parameter services."""
+"""The runner's own node `imcic_run`: sim time from the run's clock, the gate the simulator
+waits for, and the clients of the nodes' parameter services, all in the run's namespace."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from typing import Any
 
 from imcic_ros.experiment.changes import NODES, Change, NodeKey
 from imcic_ros.experiment.domains import environ
+from imcic_ros.interface import CLOCK, JOINT_STATES, WRENCH, qualified, validated_namespace
 
 __all__ = ["POLL_S", "RUN_NODE", "Monitor"]
 
@@ -17,9 +18,11 @@ POLL_S = 0.01  # wall-clock period of the runner's loop
 
 
 class Monitor:
-    """The runner's own node `imcic_run`: sim time from /clock, and the parameter clients."""
+    """The runner's own node `imcic_run`: sim time from the clock, and the parameter clients,
+    of the run in `namespace` ("" for the root: /clock, /imcic_controller/set_parameters ...;
+    "/arm2": /arm2/clock, /arm2/imcic_controller/set_parameters ...)."""
 
-    def __init__(self, domain: int, log_dir: Path) -> None:
+    def __init__(self, domain: int, log_dir: Path, namespace: str = "") -> None:
         import rclpy
         from rcl_interfaces.srv import SetParameters
         from rclpy.executors import SingleThreadedExecutor
@@ -27,6 +30,7 @@ class Monitor:
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
 
+        self.namespace = validated_namespace(namespace)
         self.sim_time: float | None = None
         self.gates: list[Any] = []
         self.context = rclpy.Context()
@@ -39,6 +43,7 @@ class Monitor:
             try:
                 self.node = rclpy.create_node(
                     RUN_NODE,
+                    namespace=self.namespace or None,  # one imcic_run per namespace: no name clash
                     context=self.context,
                     use_global_arguments=False,
                     enable_rosout=False,
@@ -49,12 +54,16 @@ class Monitor:
                 raise
         # Only the newest time matters: best effort, depth 1 (compatible with the reliable /clock).
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-        self.node.create_subscription(Clock, "/clock", self._on_clock, qos)
+        self.node.create_subscription(Clock, qualified(self.namespace, CLOCK), self._on_clock, qos)
         self.clients = {
-            key: self.node.create_client(SetParameters, f"/{name}/set_parameters") for key, name in NODES.items()
+            key: self.node.create_client(SetParameters, f"{self.node_name(key)}/set_parameters") for key in NODES
         }
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+
+    def node_name(self, key: NodeKey | str) -> str:
+        """The full name of node `key` ("controller" or "sim") of this run: /arm2/imcic_sim."""
+        return qualified(self.namespace, NODES[key])
 
     def ready(self, key: NodeKey) -> bool:
         """True once the set_parameters service of node `key` is found."""
@@ -68,8 +77,12 @@ class Monitor:
 
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
         self.gates = [
-            self.node.create_subscription(JointState, "/joint_states", lambda msg: None, qos, raw=True),
-            self.node.create_subscription(WrenchStamped, "/ft_sensor/wrench", lambda msg: None, qos, raw=True),
+            self.node.create_subscription(
+                JointState, qualified(self.namespace, JOINT_STATES), lambda msg: None, qos, raw=True
+            ),
+            self.node.create_subscription(
+                WrenchStamped, qualified(self.namespace, WRENCH), lambda msg: None, qos, raw=True
+            ),
         ]
 
     def close_gate(self) -> None:

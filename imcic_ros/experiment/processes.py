@@ -24,6 +24,7 @@ __all__ = [
     "STOP_STEPS",
     "Process",
     "group_alive",
+    "interrupt",
     "signal_all",
     "sigterm_as_interrupt",
     "start",
@@ -70,11 +71,14 @@ def group_alive(pgid: int) -> bool:
         return True
 
 
-def start(name: str, cmd: list[str], env: Mapping[str, str], logs: Path) -> Process:
-    """`cmd` in a session (process group) of its own, its output in logs/NAME.log."""
+def start(name: str, cmd: list[str], env: Mapping[str, str], logs: Path, note: str = "") -> Process:
+    """`cmd` in a session (process group) of its own, its output in logs/NAME.log after the
+    command line (and `note`, as a `#` line)."""
     log = logs / f"{name}.log"
     with open(log, "wb") as f:
         f.write(f"$ {shlex.join(cmd)}\n".encode())
+        if note:
+            f.write(f"# {note}\n".encode())
         f.flush()
         popen = subprocess.Popen(
             cmd, env=dict(env), stdin=subprocess.DEVNULL, stdout=f, stderr=subprocess.STDOUT, start_new_session=True
@@ -99,11 +103,12 @@ def wait_all(procs: Sequence[Process], seconds: float) -> bool:
         time.sleep(0.05)
 
 
-def stop(procs: Sequence[Process]) -> None:
-    """SIGINT to every process group, then SIGTERM, then SIGKILL, until all are gone; a second
-    interrupt while waiting goes straight to SIGKILL."""
+def stop(procs: Sequence[Process], steps: Sequence[tuple[signal.Signals, float]] = STOP_STEPS) -> None:
+    """SIGINT to every process group, then SIGTERM, then SIGKILL (`steps`: each signal and how
+    long to wait after it), until all are gone; a second interrupt while waiting goes straight
+    to SIGKILL. Raises RunError for a process that survives SIGKILL."""
     try:
-        for sig, wait in STOP_STEPS:
+        for sig, wait in steps:
             if not any(p.running() for p in procs):
                 break
             signal_all(procs, sig)
@@ -117,17 +122,20 @@ def stop(procs: Sequence[Process]) -> None:
             raise RunError(f"{p.name} (pid {p.popen.pid}) survived SIGKILL")
 
 
+def interrupt(signum: int, frame: Any) -> None:
+    """A signal handler that raises KeyboardInterrupt, so that `finally` clean-ups run."""
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 @contextlib.contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
-    """A SIGTERM to this process raises KeyboardInterrupt, so that the clean-up runs."""
-    def handler(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
-
+    """A SIGTERM to this process raises KeyboardInterrupt while inside (if SIGTERM still has
+    its default handler and this is the main thread), so that the clean-up runs."""
     install = threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) in (
         signal.SIG_DFL,
         None,
     )
-    previous = signal.signal(signal.SIGTERM, handler) if install else None
+    previous = signal.signal(signal.SIGTERM, interrupt) if install else None
     try:
         yield
     finally:

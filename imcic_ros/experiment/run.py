@@ -16,6 +16,11 @@ for the simulator to end its run, then stops every process it started::
     )
     print(result.sim_stats["steps"], result.bag)
 
+With `namespace="/arm2"` every node runs under /arm2 (`-r __ns:=/arm2 -r /clock:=/arm2/clock`):
+its topics are /arm2/joint_states ..., its clock /arm2/clock, its nodes /arm2/imcic_sim ..., and
+the bag holds those names; so several runs can share one ROS domain (pass the same
+`domain_id=`) without seeing each other.
+
 The simulator is started with `wait_for_subscribers` counting the runner's own node as well
 (2 + recorder): it takes no step before the services that the changes call have been found.
 A change lands when the node answers the call, a few milliseconds of sim time after its `t`
@@ -37,11 +42,12 @@ from typing import Any
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults, merge
 from imcic_ros.errors import ParameterError, RunError
 from imcic_ros.experiment.arguments import file_parameters, known_parameters, ros_arguments
-from imcic_ros.experiment.changes import NODES, AppliedChange, Change, ChangeRefusedError, NodeKey, check_changes
+from imcic_ros.experiment.changes import AppliedChange, Change, ChangeRefusedError, NodeKey, check_changes
 from imcic_ros.experiment.domains import reserved_domain
-from imcic_ros.experiment.executables import node_command
+from imcic_ros.experiment.executables import how_started, node_command
 from imcic_ros.experiment.monitor import POLL_S, Monitor
 from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop
+from imcic_ros.interface import namespace_arguments, validated_namespace
 
 __all__ = ["RunResult", "run_experiment"]
 
@@ -66,6 +72,7 @@ class RunResult:
     domain_id: int  #: the ROS_DOMAIN_ID the run used
     commands: dict[str, list[str]] = field(default_factory=dict)  #: the command line per process
     applied: list[AppliedChange] = field(default_factory=list)  #: the changes, in the order applied
+    namespace: str = ""  #: the namespace the nodes ran under ("" for the root)
 
     @property
     def ok(self) -> bool:
@@ -101,6 +108,7 @@ def run_experiment(
     domain_id: int | None = None,
     progress: bool = True,
     timeout: float | None = None,
+    namespace: str = "",
 ) -> RunResult:
     """Run one experiment through controller_node, recorder_node (if `record`) and sim_node.
 
@@ -110,13 +118,16 @@ def run_experiment(
     out/logs/NAME.log and out/sim_stats.json. Uses `domain_id`, or a free ROS_DOMAIN_ID locked
     machine-wide, with localhost discovery only. Ends when the simulator exits after its
     `duration` (sim time; must be > 0); `timeout` (wall clock, default 120 s + 10 × duration)
-    bounds the whole run. Every process started is stopped before this returns or raises.
+    bounds the whole run. `namespace` ("" the root, or e.g. "/arm2") moves every node, its topics
+    and its clock under that namespace, so that runs in different namespaces can share a domain.
+    Every process started is stopped before this returns or raises.
 
     Raises ParameterError for a bad argument (before anything starts), ChangeRefusedError for a
     change a node refuses (with its reason), RunError for a node that fails or a run that does
     not end in time, ExecutableNotFoundError if a node is not installed.
     """
     out = Path(out).absolute()
+    ns = validated_namespace(namespace)
     if params_file is not None:
         params_file = Path(params_file).absolute()
         if not params_file.is_file():
@@ -159,6 +170,8 @@ def run_experiment(
     # The simulator waits for the sensor topics' subscribers: controller, recorder, the runner's gate.
     sim_args = dict(sim_values, stats_file=str(stats_path), wait_for_subscribers=(2 if record else 1) + 1)
     commands["sim"] = node_command("sim_node") + ros_arguments(sim_args, params_file)
+    for cmd in commands.values():
+        cmd += namespace_arguments(ns)  # inside --ros-args: -r __ns:=NS -r /clock:=NS/clock
 
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
@@ -176,13 +189,13 @@ def run_experiment(
             ROS_LOG_DIR=str(logs / "ros"),
             PYTHONUNBUFFERED="1",
         )
-        monitor = Monitor(domain, logs)
+        monitor = Monitor(domain, logs, ns)
         bar = None
         started = time.monotonic()
         try:
             deadline = started + timeout
             for name, cmd in commands.items():
-                procs.append(start(name, cmd, env, logs))
+                procs.append(start(name, cmd, env, logs, how_started(cmd)))
             # Under the lockstep loop's load, discovery can lag by seconds: the services that
             # the changes call are found first, then the gate lets the simulator take its first step.
             for key in dict.fromkeys(c.node for c in schedule):
@@ -226,6 +239,7 @@ def run_experiment(
         domain_id=domain,
         commands=commands,
         applied=applied,
+        namespace=ns,
     )
 
 
@@ -256,7 +270,7 @@ def _wait_for(monitor: Monitor, procs: Sequence[Process], key: NodeKey, deadline
             if p.popen.poll() is not None:
                 raise RunError(_exited(p, "at start-up"))
         if time.monotonic() > deadline:
-            raise RunError(f"/{NODES[key]}/set_parameters did not appear within the timeout")
+            raise RunError(f"{monitor.node_name(key)}/set_parameters did not appear within the timeout")
 
 
 def _exited(p: Process, when: str) -> str:
@@ -306,7 +320,8 @@ def _follow(
             if future is not None:
                 inflight = (pending.pop(0), future, time.monotonic())
         if inflight is not None and time.monotonic() - inflight[2] > CALL_TIMEOUT_S:
-            raise RunError(f"/{NODES[inflight[0].node]} did not answer the change at t = {inflight[0].t:g} s")
+            late = inflight[0]
+            raise RunError(f"{monitor.node_name(late.node)} did not answer the change at t = {late.t:g} s")
         for p in procs.values():
             if p is not sim and p.popen.poll() is not None:
                 raise RunError(_exited(p, f"while the run was at t = {now or 0.0:.3f} s"))

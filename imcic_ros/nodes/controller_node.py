@@ -7,6 +7,8 @@ in-process runner uses) turns it into τ, published on /effort_controller/comman
 (trajectory_msgs/JointTrajectory, joints "x" and "y", one point with x_d, ẋ_d, ẍ_d) and the
 live σ of eq. (46) on /imcic/impedance_error (Vector3Stamped, N; z = 0). Everything is
 stamped with the measurement's sim time; the node runs on sim time (/clock).
+The topic names are relative: under `-r __ns:=/arm2` the node reads /arm2/joint_states and
+writes /arm2/effort_controller/commands (with `-r /clock:=/arm2/clock` for its clock).
 
 Bad input never reaches the law: a state with NaN or inf, the wrong number of values or
 without joint1 and joint2, a wrench with non-finite values, is dropped with a throttled
@@ -40,6 +42,7 @@ from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
 from imcic_ros.core.sim_time import from_stamp
 from imcic_ros.errors import ImcicError
+from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_NAMES, JOINT_STATES, REFERENCE, WRENCH
 from imcic_ros.nodes.ros_adapter import (
     LATEST_QOS,
     QOS,
@@ -55,7 +58,6 @@ from imcic_ros.nodes.wire import JointStateSample, WireError, WrenchSample, read
 
 __all__ = ["ControllerNode", "main"]
 
-JOINT_NAMES = ("joint1", "joint2")
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 PENDING = 64  # measurements waiting for their other half (joint state or wrench), at most
 
@@ -64,38 +66,38 @@ class ControllerNode(Node):
     """The impedance laws at every measurement."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("imcic_controller", **kwargs)
+        super().__init__(CONTROLLER_NODE, **kwargs)
         declare(self, CONTROLLER_PARAMS)
-        names = specs("imcic_controller")
+        names = specs(CONTROLLER_NODE)
         given = {name: to_python(self.get_parameter(name).value) for name in names}
         self.core = ImpedanceController(given)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         qos = QOS
-        self.cmd_pub = self.create_publisher(Float64MultiArray, "/effort_controller/commands", qos)
-        self.ref_pub = self.create_publisher(JointTrajectory, "/imcic/reference", qos)
-        self.sigma_pub = self.create_publisher(Vector3Stamped, "/imcic/impedance_error", qos)
+        self.cmd_pub = self.create_publisher(Float64MultiArray, COMMANDS, qos)
+        self.ref_pub = self.create_publisher(JointTrajectory, REFERENCE, qos)
+        self.sigma_pub = self.create_publisher(Vector3Stamped, IMPEDANCE_ERROR, qos)
         # Raw: the bytes are read by imcic_ros.nodes.wire, not turned into rclpy message objects
         # (which costs more than the law, see there).
-        self.create_subscription(JointState, "/joint_states", self._on_joint_state, LATEST_QOS, raw=True)
-        self.create_subscription(WrenchStamped, "/ft_sensor/wrench", self._on_wrench, LATEST_QOS, raw=True)
+        self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True)
+        self.create_subscription(WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True)
         self._joints: OrderedDict[tuple[int, int], tuple[Pair, Pair]] = OrderedDict()
         self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
         self._last_key: tuple[int, int] | None = None
         # Messages are built once and refilled: constructing a Header costs more than the law.
         self._cmd = Float64MultiArray()
         self._ref = JointTrajectory()
-        self._ref.header.frame_id = "base_link"
+        self._ref.header.frame_id = BASE_FRAME
         self._ref.joint_names = ["x", "y"]
         self._ref_point = JointTrajectoryPoint()
         self._ref.points = [self._ref_point]
         self._sigma = Vector3Stamped()
-        self._sigma.header.frame_id = "base_link"
+        self._sigma.header.frame_id = BASE_FRAME
         self.counters = {"steps": 0, "dropped_states": 0, "dropped_wrenches": 0, "stale": 0, "repeated": 0}
         self._last_warn: dict[str, float] = {}
 
     # ---- parameters -----------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
-        names = specs("imcic_controller")
+        names = specs(CONTROLLER_NODE)
         changes = {p.name: to_python(p.value) for p in params if p.name in names}
         if not changes:
             return SetParametersResult(successful=True)

@@ -16,9 +16,11 @@ from typing import Any, TypeVar
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from imcic_ros import interface
 from imcic_ros.core.parameters import ParamSpec
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.errors import ImcicError
+from imcic_ros.interface import CLOCK, TopicQos, qualified
 from imcic_ros.nodes.wire import UnsupportedEncoding, WireError
 
 T = TypeVar("T")
@@ -30,6 +32,7 @@ __all__ = [
     "declare",
     "descriptor",
     "finite",
+    "qos_profile",
     "read_message",
     "run_node",
     "stamp_msg",
@@ -37,19 +40,29 @@ __all__ = [
     "to_python",
     "usage",
     "use_dds_profile",
+    "warn_if_clock_not_followed",
 ]
 
-#: One QoS for both ends of every topic: reliable, keep last 1000. Lockstep needs every state
-#: and command; the depth lets a reader that falls behind (a recorder, a test probe) by up to
-#: one second at 1 kHz catch up without a loss, as a reliable writer overwrites unacknowledged
-#: samples once its history is full (with 100, a test probe on a busy machine lost 7 % of the
-#: states). Its cost, a periodic stall, is taken away by the heartbeat of `DDS_PROFILE`.
-QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
-#: What the controller reads with: the newest state only. In lockstep there is never more than
-#: one outstanding; in realtime a controller that fell behind skips to the newest state
-#: instead of working through a backlog of stale ones.
-LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+def qos_profile(qos: TopicQos) -> QoSProfile:
+    """The rclpy QoSProfile of an `interface.TopicQos`: keep last `depth`, reliable or best
+    effort, volatile."""
+    reliability = ReliabilityPolicy.RELIABLE if qos.reliable else ReliabilityPolicy.BEST_EFFORT
+    return QoSProfile(depth=qos.depth, reliability=reliability, history=HistoryPolicy.KEEP_LAST)
+
+
+#: One QoS for both ends of every topic (interface.SENSOR_QOS): reliable, keep last 1000.
+#: Lockstep needs every state and command; the depth lets a reader that falls behind (a
+#: recorder, a test probe) by up to one second at 1 kHz catch up without a loss, as a reliable
+#: writer overwrites unacknowledged samples once its history is full (with 100, a test probe on
+#: a busy machine lost 7 % of the states). Its cost, a periodic stall, is taken away by the
+#: heartbeat of `DDS_PROFILE`.
+QOS = qos_profile(interface.SENSOR_QOS)
+
+#: What the controller reads with (interface.LATEST_QOS): the newest state only. In lockstep
+#: there is never more than one outstanding; in realtime a controller that fell behind skips
+#: to the newest state instead of working through a backlog of stale ones.
+LATEST_QOS = qos_profile(interface.LATEST_QOS)
 
 _TYPES = {
     "double": ParameterType.PARAMETER_DOUBLE,
@@ -147,6 +160,22 @@ def sim_time_overrides(argv: Sequence[str]) -> list[Any]:
     return [] if any("use_sim_time" in a for a in argv) else [Parameter("use_sim_time", value=True)]
 
 
+def warn_if_clock_not_followed(node: Any) -> bool:
+    """Warn (and return True) if `node` runs on sim time in a namespace but its time source
+    still listens on the root's /clock: rclpy's time source subscribes to the absolute /clock,
+    so without `-r /clock:=/NS/clock` it would follow another run's simulator, or none."""
+    namespace = node.get_namespace()
+    if namespace == "/" or not node.get_parameter("use_sim_time").value:
+        return False
+    if node.resolve_topic_name(qualified("", CLOCK)) != qualified("", CLOCK):
+        return False
+    node.get_logger().warning(
+        f"running on sim time in the namespace {namespace}, but on the root's /clock: add "
+        f"`-r /clock:={qualified(namespace, CLOCK)}` to the --ros-args to follow this namespace's simulator"
+    )
+    return True
+
+
 def make_executor(context: Any) -> Any:
     """The executor both nodes spin with: rclpy's EventsExecutor, whose wait is in C++. The
     SingleThreadedExecutor rebuilds its wait set in Python at every wake-up (~0.3 ms here),
@@ -164,9 +193,21 @@ def spin(executor: Any, context: Any) -> None:
         executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
 
 
+#: The namespace paragraph of every node's --help.
+NAMESPACE_HELP = """\
+Namespaces: topic names are relative, so `--ros-args -r __ns:=/arm2 -r /clock:=/arm2/clock`
+moves this node under /arm2 (/arm2/joint_states, /arm2/effort_controller/commands, ...). The
+clock needs its own remap: rclpy's time source listens on the absolute /clock, the simulator
+publishes the namespace's clock. Give every node of a run the same two arguments, e.g.
+`ros2 run imcic_ros sim_node --ros-args -r __ns:=/arm2 -r /clock:=/arm2/clock`, or move a whole
+experiment with `run_experiment(..., namespace="/arm2")` / `imcic run --namespace /arm2`."""
+
+
 def usage(doc: str, node: str, specs: Iterable[ParamSpec]) -> str:
-    """`--help` of a node executable: its docstring and its parameters."""
-    lines = [doc.strip(), "", f"Parameters of {node} (--ros-args -p NAME:=VALUE, or --params-file FILE):"]
+    """`--help` of a node executable: its docstring, how to move it into a namespace, and its
+    parameters."""
+    lines = [doc.strip(), "", NAMESPACE_HELP, ""]
+    lines.append(f"Parameters of {node} (--ros-args -p NAME:=VALUE, or --params-file FILE):")
     for s in specs:
         lines.append(f"  {s.name} = {s.default!r}  {s.description}; allowed: {s.range_text()}")
     return "\n".join(lines)
@@ -191,6 +232,7 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help
     node = None
     try:
         node = factory()
+        warn_if_clock_not_followed(node)
         # Everything built so far lives for the whole run: keep it out of the collector's
         # scans, so that a full collection in the 1 kHz loop stays short.
         gc.collect()

@@ -3,21 +3,24 @@
 A law maps the measured arm state and the reference (x_d, ẋ_d, ẍ_d) at step k to the joint
 torques τ_k held over the next control period L. `reset` starts it bumplessly from the
 measured state (used at start-up and whenever the controller switches to it mid-run), and
-`configure` changes its gains without losing its internal state.
+`configure` changes its gains without losing its internal state. A law class carries what is
+said about it elsewhere: its `name` (the `law` parameter's value), `summary`, `title` (tables
+and legends), `color` (figures) and `parameters`, the declarations of its own gains.
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from functools import cached_property
-from typing import ClassVar, NamedTuple
-
-import numpy as np
+from types import MappingProxyType
+from typing import Any, ClassVar, NamedTuple
 
 from imcic_ros.core.arm import ArmModel, Pair, PairMat, Vec2, pair
 from imcic_ros.core.impedance import Impedance
+from imcic_ros.core.paramspec import ParamSpec, validate
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import ParameterError
 
@@ -49,61 +52,35 @@ class ArmState(NamedTuple):
         return cls(float(t), q, dq, pair(f_ext), x, dx, jac, jdqd)
 
 
-def _vec(name: str, value: object, minimum: float, inclusive: bool = False) -> Vec2:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    ok = arr.shape == (2,) and bool(np.all(np.isfinite(arr)))
-    ok = ok and bool(np.all(arr >= minimum) if inclusive else np.all(arr > minimum))
-    if not ok:
-        rel = ">=" if inclusive else ">"
-        raise ParameterError(f"{name} must be two finite numbers {rel} {minimum}, got {arr.tolist()}")
-    return arr
-
-
 @dataclass(frozen=True)
 class LawConfig:
-    """Everything a law may read. Each law uses only its own fields.
+    """Everything a law may read: what all laws share, and the laws' own parameter values.
 
     impedance: Md, Bd, Kd; model: the controller's arm model (kinematics for all laws, dynamics
-    for the model-based ones); period: control period L, s; kp (1/s²), kv (1/s): PB-IC inner
-    loop (10); im_kp, im_kv: the same for IM-IC, tuned separately; mbar: M̄x of TDE (33), kg,
-    diagonal [x, y]; lpf_cutoff: λ of (42), rad/s, 0 = no filter; operational_inertia:
-    (smallest, largest) eigenvalue of M_x along the task from `model`, kg, against which M̄x is
-    checked. The defaults live in one place, the parameter declarations
-    (`imcic_ros.core.parameters`); `controller.Settings.from_parameters` builds a LawConfig.
+    for the model-based ones); period: control period L, s; operational_inertia: (smallest,
+    largest) eigenvalue of M_x along the task from `model`, kg, against which TDE's M̄x is
+    checked; gains: parameter name → value for the parameters the laws declare
+    (`ControlLaw.parameters`), every registered law's, so that any law's `check` can run on the
+    set. A law reads only its own, through `ControlLaw.gains_of`. The defaults live in the
+    parameter declarations; `controller.Settings.from_parameters` builds a LawConfig.
     """
 
     impedance: Impedance
     model: ArmModel
     period: float
-    kp: Vec2
-    kv: Vec2
-    im_kp: Vec2
-    im_kv: Vec2
-    mbar: Vec2
-    lpf_cutoff: float
     operational_inertia: tuple[float, float]
+    gains: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.period) and 0.0 < self.period <= 0.1):
             raise ParameterError(f"control_period must be in (0, 0.1] s, got {self.period}")
-        object.__setattr__(self, "kp", _vec("pb_ic.kp", self.kp, 0.0))
-        object.__setattr__(self, "kv", _vec("pb_ic.kv", self.kv, 0.0))
-        object.__setattr__(self, "im_kp", _vec("im_ic.kp", self.im_kp, 0.0))
-        object.__setattr__(self, "im_kv", _vec("im_ic.kv", self.im_kv, 0.0))
-        object.__setattr__(self, "mbar", _vec("tde.mbar", self.mbar, 0.0))
-        if not (math.isfinite(self.lpf_cutoff) and self.lpf_cutoff >= 0.0):
-            raise ParameterError(f"tde.lpf_cutoff must be >= 0 rad/s (0 = off), got {self.lpf_cutoff}")
         lo, hi = self.operational_inertia
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
             raise ParameterError(f"operational_inertia must be 0 < min <= max kg, got {self.operational_inertia}")
+        object.__setattr__(self, "gains", MappingProxyType(dict(self.gains)))
 
-    # Derived gains, computed here and only here, as floats per axis for the per-step maths.
-    @cached_property
-    def tde_gain(self) -> float:
-        """g = λL/(1 + λL) of eq. (43); 1 without the filter."""
-        lam_l = self.lpf_cutoff * self.period
-        return 1.0 if self.lpf_cutoff == 0.0 else lam_l / (1.0 + lam_l)
-
+    # Derived from the impedance, shared by every law: computed here and only here, as floats
+    # per axis for the per-step maths. A law's own gains are derived in its `gains_of`.
     @cached_property
     def damping_over_mass(self) -> Pair:
         """Md⁻¹Bd, 1/s."""
@@ -118,21 +95,6 @@ class LawConfig:
     def inverse_mass(self) -> Pair:
         """Md⁻¹, 1/kg."""
         return pair(1.0 / self.impedance.mass)
-
-    @cached_property
-    def effective_mbar(self) -> Pair:
-        """g·M̄x, kg: the TDE gain with the filter folded in, eq. (43)."""
-        return pair(self.tde_gain * self.mbar)
-
-    @cached_property
-    def pb_ic_gains(self) -> tuple[Pair, Pair]:
-        """(Kp, Kv) of PB-IC's inner loop (10)."""
-        return pair(self.kp), pair(self.kv)
-
-    @cached_property
-    def im_ic_gains(self) -> tuple[Pair, Pair]:
-        """(Kp, Kv) of IM-IC's inner loop."""
-        return pair(self.im_kp), pair(self.im_kv)
 
 
 def elapsed(config: LawConfig, t: float, t_prev: float | None) -> float:
@@ -171,19 +133,52 @@ class ControlLaw(ABC):
     name: ClassVar[str]
     #: One line for `--help` and the docs.
     summary: ClassVar[str]
+    #: Its label in the report tables and the figure legends.
+    title: ClassVar[str]
+    #: Its matplotlib colour in the figures.
+    color: ClassVar[str]
+    #: The declarations of its own gains, named `<prefix>.<gain>`: the controller node declares,
+    #: validates and documents them with the common parameters (`imcic_ros.core.parameters`).
+    parameters: ClassVar[tuple[ParamSpec, ...]] = ()
+
+    #: What `gains_of` derived from the current config, renewed by every `configure`.
+    gains: Any
 
     def __init__(self, config: LawConfig) -> None:
-        self.check(config)
-        self.config = config
+        self.configure(config)
 
-    @classmethod  # noqa: B027 - an optional hook, accepting by default
+    @classmethod
+    def parameter_values(cls, config: LawConfig) -> dict[str, Any]:
+        """This law's parameter values in `config.gains`, each validated against its declaration;
+        ParameterError names a missing or invalid one."""
+        values = {}
+        for spec in cls.parameters:
+            if spec.name not in config.gains:
+                raise ParameterError(
+                    f"the law {cls.name} needs its parameter {spec.name!r}, missing from LawConfig.gains: "
+                    "build the config with controller.Settings.from_parameters, or give every registered "
+                    "law's parameters"
+                )
+            values[spec.name] = validate(spec, config.gains[spec.name])
+        return values
+
+    @classmethod
+    def gains_of(cls, config: LawConfig) -> Any:
+        """The gains the per-step maths uses, derived once per configuration from
+        `parameter_values` (default: those values as they are)."""
+        return cls.parameter_values(config)
+
+    @classmethod
     def check(cls, config: LawConfig) -> None:
-        """Raise ParameterError if `config` cannot work for this law (default: accept)."""
+        """Raise ParameterError if `config` cannot work for this law (default: its parameters
+        must be present and valid)."""
+        cls.gains_of(config)
 
     def configure(self, config: LawConfig) -> None:
         """Take new gains from the next step on; the internal state is kept."""
         self.check(config)
         self.config = config
+        self.gains = self.gains_of(config)
 
     @abstractmethod
     def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:

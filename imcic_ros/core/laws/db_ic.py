@@ -34,6 +34,9 @@ class DbIc(ControlLaw):
 
     name = "db_ic"
     summary = "dynamics-based impedance control, eqs. (5)-(6)"
+    title = "DB-IC"
+    color = "tab:red"
+    parameters = ()  # no gains of its own: the impedance and the model are all it uses
 
     def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
         """DB-IC is static: nothing to initialise."""

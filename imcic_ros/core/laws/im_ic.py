@@ -13,10 +13,11 @@ about Bd/Md; PB-IC's large Kp cannot be reused here.
 
 from __future__ import annotations
 
-from imcic_ros.core.arm import Pair
-from imcic_ros.core.laws.base import ArmState, ControlLaw, model_based_torque
+from imcic_ros.core.arm import Pair, pair
+from imcic_ros.core.laws.base import ArmState, ControlLaw, LawConfig, model_based_torque
 from imcic_ros.core.laws.db_ic import impedance_acceleration
-from imcic_ros.core.laws.pb_ic import inner_loop_acceleration
+from imcic_ros.core.laws.pb_ic import InnerLoopGains, inner_loop_acceleration
+from imcic_ros.core.paramspec import double_array
 from imcic_ros.core.trajectory import ReferencePoint
 
 __all__ = ["ImIc"]
@@ -27,6 +28,34 @@ class ImIc(ControlLaw):
 
     name = "im_ic"
     summary = "instantaneous-model impedance control (assumed reading of Valency & Zacksenhouse)"
+    title = "IM-IC"
+    color = "tab:orange"
+    parameters = (
+        double_array(
+            "im_ic.kp",
+            (30000.0, 30000.0),
+            "1/s^2",
+            "IM-IC inner-loop stiffness Kp of (10), tuned (imcic tune)",
+            0.0,
+            1e8,
+            True,
+        ),
+        double_array(
+            "im_ic.kv",
+            (1000.0, 1000.0),
+            "1/s",
+            "IM-IC inner-loop damping Kv of (10), tuned (imcic tune)",
+            0.0,
+            1e5,
+            True,
+        ),
+    )
+    gains: InnerLoopGains
+
+    @classmethod
+    def gains_of(cls, config: LawConfig) -> InnerLoopGains:
+        v = cls.parameter_values(config)
+        return InnerLoopGains(pair(v["im_ic.kp"]), pair(v["im_ic.kv"]))
 
     def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
         """The model is re-started from the measurement at every step: nothing to keep."""
@@ -38,5 +67,5 @@ class ImIc(ControlLaw):
         a_r = impedance_acceleration(cfg, ref.x, ref.dx, ref.ddx, x, dx, state.f_ext)
         dxr = (dx[0] + a_r[0] * L, dx[1] + a_r[1] * L)
         xr = (x[0] + dx[0] * L + 0.5 * a_r[0] * L * L, x[1] + dx[1] * L + 0.5 * a_r[1] * L * L)
-        u = inner_loop_acceleration(cfg.im_ic_gains, xr, dxr, a_r, x, dx)
+        u = inner_loop_acceleration(self.gains, xr, dxr, a_r, x, dx)
         return model_based_torque(cfg.model, state, u)

@@ -20,15 +20,34 @@ eigenvalue of the operational-space inertia M_x along the task, from the control
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import numpy as np
 
 from imcic_ros.core.arm import Pair, PairMat, pair, solve2
 from imcic_ros.core.laws.base import ArmState, ControlLaw, LawConfig, elapsed
+from imcic_ros.core.paramspec import double, double_array
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import UnstableGainError
 
-__all__ = ["ImcTde", "loop_matrix", "loop_spectral_radius", "stable_mass_ratios"]
+__all__ = ["ImcTde", "TdeGains", "filter_gain", "loop_matrix", "loop_spectral_radius", "stable_mass_ratios"]
+
+
+def filter_gain(lpf_cutoff: float, period: float) -> float:
+    """g = λL/(1 + λL) of eq. (43) for λ = `lpf_cutoff` rad/s and L = `period` s; 1 without
+    the filter (λ = 0)."""
+    lam_l = lpf_cutoff * period
+    return 1.0 if lpf_cutoff == 0.0 else lam_l / (1.0 + lam_l)
+
+
+class TdeGains(NamedTuple):
+    """mbar: M̄x of (33), kg, diagonal [x, y]; lpf_cutoff: λ of (41)–(42), rad/s, 0 = off;
+    filter_gain: g of (43); effective_mbar: g·M̄x, kg, the gain that (33) applies."""
+
+    mbar: Pair
+    lpf_cutoff: float
+    filter_gain: float
+    effective_mbar: Pair
 
 
 def loop_matrix(
@@ -84,6 +103,24 @@ class ImcTde(ControlLaw):
 
     name = "imc_tde"
     summary = "proposed: IMC structure + time-delay estimation, eqs. (27), (33), (41)-(45)"
+    title = "Proposed (IMC+TDE)"
+    color = "tab:green"
+    parameters = (
+        double_array(
+            "tde.mbar",
+            (2.485, 2.485),
+            "kg",
+            "TDE gain M-bar_x of (33), diagonal [x, y], tuned (imcic tune); "
+            "must stay below the stability limit (4/3 of the smallest operational inertia)",
+            0.0,
+            100.0,
+            True,
+        ),
+        double(
+            "tde.lpf_cutoff", 0.0, "rad/s", "cut-off lambda of the TDE low-pass filter (41)-(43); 0 = off", 0.0, 1e6
+        ),
+    )
+    gains: TdeGains
 
     def __init__(self, config: LawConfig) -> None:
         super().__init__(config)
@@ -109,16 +146,25 @@ class ImcTde(ControlLaw):
         return (max(r[0] for r in ratios) * m_hi, min(r[1] for r in ratios) * m_lo)
 
     @classmethod
+    def gains_of(cls, config: LawConfig) -> TdeGains:
+        v = cls.parameter_values(config)
+        mbar, cutoff = pair(v["tde.mbar"]), v["tde.lpf_cutoff"]
+        g = filter_gain(cutoff, config.period)
+        return TdeGains(mbar, cutoff, g, (g * mbar[0], g * mbar[1]))
+
+    @classmethod
     def check(cls, config: LawConfig) -> None:
-        g = config.tde_gain
-        lo_eff, hi_eff = g * float(np.min(config.mbar)), g * float(np.max(config.mbar))
+        """Refuse an M̄x (with its filter) outside `stable_range`: UnstableGainError gives the range."""
+        gains = cls.gains_of(config)
+        g = gains.filter_gain
+        lo_eff, hi_eff = g * min(gains.mbar), g * max(gains.mbar)
         lo, hi = cls.stable_range(config)
         if lo_eff > lo and hi_eff < hi:
             return
         m_lo, m_hi = config.operational_inertia
-        filt = f", g = λL/(1+λL) = {g:.3f} with tde.lpf_cutoff = {config.lpf_cutoff:g} rad/s" if g < 1.0 else ""
+        filt = f", g = λL/(1+λL) = {g:.3f} with tde.lpf_cutoff = {gains.lpf_cutoff:g} rad/s" if g < 1.0 else ""
         raise UnstableGainError(
-            f"tde.mbar = {config.mbar.tolist()} kg cannot be stable: the effective g·M̄x{filt} must lie in "
+            f"tde.mbar = {list(gains.mbar)} kg cannot be stable: the effective g·M̄x{filt} must lie in "
             f"({lo:.3g}, {hi:.3g}) kg. Above {hi:.3g} kg ({hi / m_lo:.3f} × the smallest operational-space inertia "
             f"{m_lo:.3g} kg of the arm along the task) time-delay estimation diverges; below {lo:.3g} kg "
             f"({lo / m_hi:.3f} × the largest, {m_hi:.3g} kg) the IMC recursion outruns the estimate. "
@@ -147,7 +193,7 @@ class ImcTde(ControlLaw):
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
         cfg = self.config
-        b, k, im, gm = cfg.damping_over_mass, cfg.stiffness_over_mass, cfg.inverse_mass, cfg.effective_mbar
+        b, k, im, gm = cfg.damping_over_mass, cfg.stiffness_over_mass, cfg.inverse_mass, self.gains.effective_mbar
         xd, dxd, ddxd = ref
         x, dx, fe = state.x, state.dx, state.f_ext
         x_p, dx_p, v_p, f_p = self.x_prev, self.dx_prev, self.v_prev, self.f_prev

@@ -3,19 +3,28 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
 from imcic_ros.core.arm import Pair, pair, solve2
 from imcic_ros.core.laws.base import ArmState, ControlLaw, LawConfig, elapsed, model_based_torque
 from imcic_ros.core.laws.db_ic import impedance_acceleration
+from imcic_ros.core.paramspec import double_array
 from imcic_ros.core.trajectory import ReferencePoint
 
-__all__ = ["PbIc", "inner_loop_acceleration"]
+__all__ = ["InnerLoopGains", "PbIc", "inner_loop_acceleration"]
+
+
+class InnerLoopGains(NamedTuple):
+    """(Kp, Kv) of an inner loop (10), per axis [x, y]: stiffness 1/s², damping 1/s."""
+
+    kp: Pair
+    kv: Pair
 
 
 def inner_loop_acceleration(
-    gains: tuple[Pair, Pair],
+    gains: InnerLoopGains,
     xr: Sequence[float],
     dxr: Sequence[float],
     ddxr: Sequence[float],
@@ -45,6 +54,29 @@ class PbIc(ControlLaw):
 
     name = "pb_ic"
     summary = "position-based impedance control with an inner position loop, eqs. (8)-(10)"
+    title = "PB-IC"
+    color = "tab:blue"
+    parameters = (
+        double_array(
+            "pb_ic.kp",
+            (360000.0, 360000.0),
+            "1/s^2",
+            "PB-IC inner-loop stiffness Kp of (10), tuned (imcic tune)",
+            0.0,
+            1e8,
+            True,
+        ),
+        double_array(
+            "pb_ic.kv",
+            (1800.0, 1800.0),
+            "1/s",
+            "PB-IC inner-loop damping Kv of (10), tuned (imcic tune)",
+            0.0,
+            1e5,
+            True,
+        ),
+    )
+    gains: InnerLoopGains
 
     def __init__(self, config: LawConfig) -> None:
         super().__init__(config)
@@ -53,6 +85,11 @@ class PbIc(ControlLaw):
         self._ddxr: Pair = (0.0, 0.0)  # ẍ_r of the last step, held until this one
         self._t_prev: float | None = None
         self._u_hold: Pair | None = None
+
+    @classmethod
+    def gains_of(cls, config: LawConfig) -> InnerLoopGains:
+        v = cls.parameter_values(config)
+        return InnerLoopGains(pair(v["pb_ic.kp"]), pair(v["pb_ic.kv"]))
 
     def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
         model = self.config.model
@@ -78,13 +115,13 @@ class PbIc(ControlLaw):
         if self._u_hold is not None:
             # x_r = x + δ with ẋ_r = ẋ: u_p = ẍ_r(δ) + Kp δ = ẍ_r(0) + (Kp − Kd/Md) δ = u_hold,
             # per axis; no offset on an axis whose inner loop is not stiffer than the model.
-            kp, k = cfg.pb_ic_gains[0], cfg.stiffness_over_mass
+            kp, k = self.gains.kp, cfg.stiffness_over_mass
             gain = (kp[0] - k[0], kp[1] - k[1])
             u_hold = self._u_hold
             delta = [(u_hold[i] - ddxr[i]) / gain[i] if gain[i] > 0.0 else 0.0 for i in (0, 1)]
             xr = (xr[0] + delta[0], xr[1] + delta[1])
             ddxr = impedance_acceleration(cfg, xd, dxd, ddxd, xr, dxr, fe)
             self._u_hold = None
-        u = inner_loop_acceleration(cfg.pb_ic_gains, xr, dxr, ddxr, x, dx)
+        u = inner_loop_acceleration(self.gains, xr, dxr, ddxr, x, dx)
         self.xr, self.dxr, self._ddxr, self._t_prev = xr, dxr, ddxr, state.t
         return model_based_torque(cfg.model, state, u)

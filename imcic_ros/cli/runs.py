@@ -1,61 +1,34 @@
-"""`imcic`: the command-line tool.
-
-imcic paper [--offline] [--profile P] [--out DIR] [--json FILE]  SCENARIO.md's experiments
-imcic tune [--profile P] [--laws ...]            the gain-tuning procedure (tuning.py)
-imcic params [--profile P] [--write FILE | --markdown]  the parameter declarations
-"""
+"""`imcic paper`, `imcic run` and `imcic tune`: experiments in-process and through the nodes."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 import time
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, spec_table
-from imcic_ros.core.profiles import PROFILES, profile_file
-from imcic_ros.errors import ImcicError
+from imcic_ros.cli.common import progress
+from imcic_ros.core.laws import LAWS
+from imcic_ros.core.profiles import PROFILES
 
-__all__ = ["main", "parameter_file"]
-
-
-def _progress(desc: str, enabled: bool) -> tuple[Callable[[int, int], None], Callable[[], None]]:
-    if not enabled:
-        return (lambda i, n: None), (lambda: None)
-    from tqdm import tqdm
-
-    bar = tqdm(total=0, desc=desc, unit="run", file=sys.stderr)
-
-    def update(i: int, n: int) -> None:
-        bar.total = n
-        bar.n = i
-        bar.refresh()
-
-    return update, bar.close
-
-
-def parameter_file(profile: str | None = None) -> str:
-    """config/scenario.yaml (every parameter of both nodes at its default) or, with a profile
-    name, config/PROFILE.yaml, in the `node_name: ros__parameters:` form that
-    `--ros-args --params-file` loads."""
-    return profile_file(profile)
+__all__ = ["add_parsers"]
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
+    from imcic_ros.analysis import Report
     from imcic_ros.paper import experiments, markdown, run_offline, run_ros, write_json, write_results
 
     names = list(PROFILES) if args.profile == "all" else [args.profile]
     how = "offline" if args.offline else "ROS 2 nodes"
-    reports: list[dict[str, Any]] = []
+    reports: list[Report] = []
     for name in names:
         exps = experiments(args.laws, name)
         out = Path(args.out) / name
         start = time.perf_counter()
-        update, close = _progress(f"paper, {name} profile ({how})", not args.quiet)
+        update, close = progress(f"paper, {name} profile ({how})", not args.quiet)
         try:
             results = run_offline(exps, jobs=args.jobs, progress=update) if args.offline else run_ros(exps, out, update)
         finally:
@@ -75,7 +48,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 def _cmd_tune(args: argparse.Namespace) -> int:
     from imcic_ros.tuning import tune
 
-    update, close = _progress(f"tune ({args.profile})", not args.quiet)
+    update, close = progress(f"tune ({args.profile})", not args.quiet)
     table = tune(args.laws, profile=args.profile, jobs=args.jobs, progress=update)
     close()
     for law, result in table.items():
@@ -86,49 +59,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             print(f"  rejected (diverges or saturates with an exact model): {cand.label()}")
         best = result.best
         print(f"  best: {best[0].label() if best else 'none'}; {result.verdict()}\n")
-    return 0
-
-
-def bag_table(reports: Sequence[dict[str, Any]]) -> str:
-    """The reports of recorded runs (their segments) side by side, as Markdown."""
-    from imcic_ros.paper import _fmt
-
-    rows = [
-        "| run | law | payload kg | t s | max free deviation mm | impact force N | contact lost 6–15 s | "
-        "σ free RMS x / y N | σ impact RMS x / y N | σ contact RMS x / y N |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for r in reports:
-        s = r["sigma"]
-        rows.append(
-            f"| {r['name']} | {r['law']} | {r['payload_mass']:g} | {r['t_start']:.3f}–{r['t_end']:.3f} | "
-            f"{_fmt(r['max_free_deviation_mm'])} | {_fmt(r['impact_force_n'])} | {_fmt(r['contact_lost_s'])} | "
-            f"{_fmt(s['free']['rms'])} | {_fmt(s['impact']['rms'])} | {_fmt(s['contact']['rms'])} |"
-        )
-    return "\n".join(rows)
-
-
-def _cmd_analyze(args: argparse.Namespace) -> int:
-    import json
-
-    from imcic_ros.bags.reader import analyze_segments
-
-    results = []
-    for bag in args.bags:
-        parts = analyze_segments(bag, args.contact_threshold)
-        for note in {n for r, _ in parts for n in r["notes"]}:
-            print(f"imcic analyze: {note}", file=sys.stderr)
-        results.extend(parts)
-    reports = [r for r, _ in results]
-    if args.json:
-        print(json.dumps({"runs": reports}, indent=2))
-    else:
-        print(bag_table(reports))
-    if args.plots:
-        from imcic_ros.analysis.plots import run_figures
-
-        written = run_figures(Path(args.plots), results)
-        print(f"wrote {', '.join(str(p) for p in written.values())}", file=sys.stderr)
     return 0
 
 
@@ -153,8 +83,9 @@ def _timed_assignment(text: str) -> tuple[float, str, str, Any]:
 def _cmd_run(args: argparse.Namespace) -> int:
     import json
 
+    from imcic_ros.analysis.tables import bag_table
     from imcic_ros.bags.reader import analyze_segments
-    from imcic_ros.experiment import Change, run_experiment
+    from imcic_ros.experiment import Change, run_experiment, user_domain_id
 
     ctl: dict[str, Any] = {}
     sim: dict[str, Any] = {}
@@ -175,37 +106,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
         params_file=Path(args.params_file) if args.params_file else None,
         record=not args.no_record,
         progress=not args.quiet,
+        namespace=args.namespace,
+        domain_id=args.domain_id if args.domain_id is not None else user_domain_id(),
     )
     print(f"sim: {json.dumps(result.sim_stats)}", file=sys.stderr)
     if result.bag is None:
         return 0
-    parts = analyze_segments(result.bag)
+    parts = analyze_segments(result.bag, namespace=result.namespace)
     reports = [r for r, _ in parts]
-    print(json.dumps({"runs": reports}, indent=2) if args.json else bag_table(reports))
+    print(json.dumps({"runs": [r.to_json() for r in reports]}, indent=2) if args.json else bag_table(reports))
     print(f"bag: {result.bag}", file=sys.stderr)
     return 0
 
 
-def _cmd_params(args: argparse.Namespace) -> int:
-    if args.markdown:
-        for node in (SIM_NODE, CONTROLLER_NODE):
-            print(f"### `{node}`\n\n{spec_table(node)}\n")
-        return 0
-    text = parameter_file(args.profile)
-    if args.write:
-        Path(args.write).write_text(text)
-        print(f"wrote {args.write}")
-    else:
-        print(text, end="")
-    return 0
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="imcic", description="IMC + TDE impedance control on a simulated 2-DOF arm against a stiff wall."
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    laws = ("db_ic", "pb_ic", "im_ic", "imc_tde")
+def add_parsers(sub: Any) -> None:
+    """`imcic paper`, `imcic run`, `imcic tune`."""
+    laws = tuple(LAWS)
 
     p = sub.add_parser("paper", help="reproduce the paper's Section IV (SCENARIO.md experiments 1 and 2)")
     p.add_argument(
@@ -223,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", default="results", help="results folder; each profile writes OUT/PROFILE (default: results)"
     )
     p.add_argument("--json", metavar="FILE", help="also write the {'runs': [...]} reports of every profile to FILE")
-    p.add_argument("--laws", nargs="+", choices=laws, default=list(laws), help="laws to run (default: all four)")
+    p.add_argument("--laws", nargs="+", choices=laws, default=list(laws), help="laws to run (default: all)")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -252,54 +168,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--params-file", metavar="FILE", help="a ROS parameter file for both nodes (see config/)")
     p.add_argument("--no-record", action="store_true", help="do not record a bag")
+    p.add_argument(
+        "--domain-id",
+        type=int,
+        metavar="ID",
+        help="the ROS_DOMAIN_ID to run on (default: $ROS_DOMAIN_ID if set, else a free one, reserved)",
+    )
+    p.add_argument(
+        "--namespace",
+        default="",
+        metavar="NS",
+        help="run every node under the namespace NS, e.g. /arm2 (its topics /arm2/joint_states ..., its clock "
+        "/arm2/clock), so that several runs can share a ROS domain (default: the root)",
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("tune", help="run the documented gain-tuning grid (imcic_ros/tuning.py)")
-    p.add_argument("--laws", nargs="+", choices=("pb_ic", "im_ic", "imc_tde"), default=["pb_ic", "im_ic", "imc_tde"])
+    p.add_argument(
+        "--laws", nargs="+", choices=laws, help="laws to tune (default: every law with a grid in imcic_ros/tuning.py)"
+    )
     p.add_argument("--profile", choices=tuple(PROFILES), default="paper", help="the conditions to tune under")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_tune)
-
-    p = sub.add_parser("analyze", help="σ and the report figures of recorded runs, from their bags alone")
-    p.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 bag folders (a killed recording is recovered)")
-    p.add_argument("--json", action="store_true", help="print {'runs': [...]} (one object per segment) as JSON")
-    p.add_argument("--plots", metavar="DIR", help="write paths.png, force.png and sigma.png into DIR")
-    p.add_argument(
-        "--contact-threshold",
-        type=float,
-        default=None,
-        metavar="N",
-        help="F_e,y above this is contact (default: 5 x noise.force + sensors.force_resolution of the "
-        "recorded simulator, 0 N for ideal sensors)",
-    )
-    p.set_defaults(func=_cmd_analyze)
-
-    from imcic_ros.bags.replay import add_parser as add_replay_parser
-
-    add_replay_parser(sub)
-
-    p = sub.add_parser("params", help="print the parameters of both nodes (YAML parameter file or Markdown)")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--write", metavar="FILE", help="write the YAML parameter file to FILE")
-    g.add_argument("--markdown", action="store_true", help="print Markdown tables with units and ranges")
-    p.add_argument("--profile", choices=tuple(PROFILES), help="the values of a named profile (default: the defaults)")
-    p.set_defaults(func=_cmd_params)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    args: Any = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except ImcicError as err:
-        print(f"imcic {args.command}: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

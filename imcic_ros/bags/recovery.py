@@ -1,0 +1,80 @@
+"""Opening a bag, and recovering one whose recorder was killed.
+
+A bag whose recorder was killed has no metadata.yaml and an MCAP file without summary:
+`open_bag` reads its records up to the break with the mcap stream reader and writes a complete
+bag in its place with rosbags (the broken file is kept beside it as `*.mcap.truncated`), and
+says so; a SIGKILLed recorder thus loses at most its last `flush_period`.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+from imcic_ros.bags.writer import typestore
+from imcic_ros.errors import AnalysisError
+
+__all__ = ["BagError", "open_bag", "recover"]
+
+
+class BagError(AnalysisError):
+    """A path that is not a readable run: missing, empty, foreign, broken beyond recovery."""
+
+
+def recover(path: Path) -> int:
+    """Rebuild the bag folder `path` from its truncated MCAP file; returns the messages kept."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    mcaps = sorted(path.glob("*.mcap"))
+    if not mcaps:
+        raise BagError(f"no rosbag2 bag at {path}: neither metadata.yaml nor an .mcap file")
+    source = mcaps[0]
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    messages: list[tuple[int, int, bytes]] = []
+    with source.open("rb") as f:
+        try:
+            for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    messages.append((record.channel_id, record.log_time, bytes(record.data)))
+        except (McapError, EOFError, ValueError, OSError):
+            pass  # the break where the writer was killed: keep what came before it
+    if not channels:
+        raise BagError(f"{source} holds no readable channel: it cannot be recovered")
+    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+        rebuilt = Path(tmp) / path.name
+        writer = Writer(rebuilt, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        store = typestore()
+        conns = {
+            cid: writer.add_connection(topic, msgtype, typestore=store) for cid, (topic, msgtype) in channels.items()
+        }
+        for cid, t, data in sorted(messages, key=lambda m: m[1]):
+            writer.write(conns[cid], t, data)
+        writer.set_custom_data("imcic.recovered", f"{len(messages)} messages from {source.name}")
+        writer.close()
+        source.rename(source.with_name(source.name + ".truncated"))
+        for item in rebuilt.iterdir():
+            shutil.move(str(item), path / item.name)
+    return len(messages)
+
+
+def open_bag(path: Path | str) -> tuple[Path, str | None]:
+    """(bag folder, note): the note says when the bag had to be recovered."""
+    path = Path(path)
+    if path.is_file() and path.suffix == ".mcap":
+        path = path.parent
+    if not path.is_dir():
+        raise BagError(f"no rosbag2 bag at {path}: no such folder")
+    if (path / "metadata.yaml").is_file():
+        return path, None
+    kept = recover(path)
+    return path, f"recovered {path}: its recorder did not close it (killed?); kept {kept} messages"

@@ -1,0 +1,138 @@
+"""The machinery of a parameter declaration: `ParamSpec`, its two shorthands and `validate`.
+
+The declarations themselves live with what they configure: a law's gains on its class
+(`ControlLaw.parameters`), everything else in `imcic_ros.core.parameters`. This module
+imports nothing of the project but its errors, so that both can use it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from imcic_ros.errors import ParameterError
+
+__all__ = ["Kind", "ParamSpec", "double", "double_array", "validate"]
+
+Kind = Literal["double", "double_array", "string", "string_array", "integer", "bool"]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """A parameter: `minimum`/`maximum` bound every element (inclusive unless `*_exclusive`),
+    `length` fixes an array's size, `choices` a string's values."""
+
+    name: str
+    kind: Kind
+    default: Any
+    unit: str
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    minimum_exclusive: bool = False
+    length: int | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+    #: raised for a value outside `choices` (the `law` parameter raises UnknownLawError)
+    choice_error: type[ParameterError] = ParameterError
+
+    def range_text(self) -> str:
+        """The allowed values in words, e.g. '(0, 100] kg' or 'one of db_ic, pb_ic'."""
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "string":
+            return "any text"
+        if self.kind == "string_array":
+            return "a list of names"
+        lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
+        hi = "inf" if self.maximum is None else f"{self.maximum:g}"
+        left = "(" if (self.minimum is None or self.minimum_exclusive) else "["
+        right = ")" if self.maximum is None else "]"
+        size = f"{self.length} values, each in " if self.length else ""
+        unit = f" {self.unit}" if self.unit and self.unit != "-" else ""
+        return f"{size}{left}{lo}, {hi}{right}{unit}"
+
+
+def double(
+    name: str,
+    default: float,
+    unit: str,
+    desc: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_excl: bool = False,
+    read_only: bool = False,
+) -> ParamSpec:
+    """A `double` parameter bounded by [lo, hi] ((lo, hi] with `lo_excl`)."""
+    return ParamSpec(name, "double", float(default), unit, desc, lo, hi, lo_excl, read_only=read_only)
+
+
+def double_array(
+    name: str,
+    default: Iterable[float],
+    unit: str,
+    desc: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_excl: bool = False,
+    length: int | None = 2,
+    read_only: bool = False,
+) -> ParamSpec:
+    """A `double_array` parameter of `length` values (None: any non-empty length), each bounded
+    as in `double`; by default two, [x, y]."""
+    return ParamSpec(
+        name, "double_array", [float(v) for v in default], unit, desc, lo, hi, lo_excl, length, read_only=read_only
+    )
+
+
+def _number(spec: ParamSpec, v: Any, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ParameterError(f"{spec.name}{where} must be a number, got {v!r}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise ParameterError(f"{spec.name}{where} must be finite, got {v!r}")
+    lo, hi = spec.minimum, spec.maximum
+    if (lo is not None and (f < lo or (spec.minimum_exclusive and f == lo))) or (hi is not None and f > hi):
+        raise ParameterError(f"{spec.name}{where} = {v!r} is out of range: allowed {spec.range_text()}")
+    return f
+
+
+def validate(spec: ParamSpec, value: Any) -> Any:
+    """The value normalised to its kind (float, list of floats, int, str, bool), or ParameterError
+    naming the parameter and the allowed range."""
+    if spec.kind == "string":
+        if not isinstance(value, str):
+            raise ParameterError(f"{spec.name} must be a string, got {value!r}")
+        if spec.choices and value not in spec.choices:
+            raise spec.choice_error(f"{spec.name} = {value!r} is not allowed: {spec.range_text()}")
+        return value
+    if spec.kind == "string_array":
+        if (
+            isinstance(value, (str, bytes))
+            or not hasattr(value, "__iter__")
+            or not all(isinstance(v, str) for v in value)
+        ):
+            raise ParameterError(f"{spec.name} must be a list of strings, got {value!r}")
+        return list(value)
+    if spec.kind == "bool":
+        if not isinstance(value, bool):
+            raise ParameterError(f"{spec.name} must be true or false, got {value!r}")
+        return value
+    if spec.kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParameterError(f"{spec.name} must be an integer, got {value!r}")
+        return int(_number(spec, value, ""))
+    if spec.kind == "double":
+        return _number(spec, value, "")
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise ParameterError(f"{spec.name} must be a list of numbers, got {value!r}")
+    items = list(value)
+    if spec.length is not None and len(items) != spec.length:
+        raise ParameterError(f"{spec.name} must have {spec.length} values, got {len(items)}: {items!r}")
+    if not items:
+        raise ParameterError(f"{spec.name} must not be empty")
+    return [_number(spec, v, f"[{i}]") for i, v in enumerate(items)]

@@ -1,0 +1,80 @@
+"""What the simulator draws on `/imcic/markers` (visualization_msgs/MarkerArray) for Foxglove's
+3D panel or RViz: the links, the joints, the wall, the tip, the reference point and the F_e
+arrow, in frame base_link, stamped with sim time. One array every MARKER_PERIOD_S of sim
+time (50 Hz): enough to watch, and a few µs a control period on average.
+
+Namespaces (`ns`) name the parts, so a plot can pick one out, e.g. the tip's x in Foxglove:
+`/imcic/markers.markers[:]{ns=="tip"}.pose.position.x`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from imcic_ros.interface import BASE_FRAME
+
+__all__ = ["MARKER_PERIOD_S", "ArmMarkers"]
+
+MARKER_PERIOD_S = 0.02
+FORCE_SCALE_M_PER_N = 0.002  # arrow length per newton of F_e
+WALL_SIZE_M = (1.5, 0.02, 0.3)  # x extent, thickness, height of the drawn wall
+
+
+def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
+    return ColorRGBA(r=r, g=g, b=b, a=a)
+
+
+def _marker(ns: str, kind: int, color: ColorRGBA, scale: tuple[float, float, float]) -> Marker:
+    m = Marker()
+    m.header.frame_id = BASE_FRAME
+    m.ns, m.id, m.type, m.action = ns, 0, kind, Marker.ADD
+    m.pose.orientation.w = 1.0
+    m.scale.x, m.scale.y, m.scale.z = scale
+    m.color = color
+    m.frame_locked = True
+    return m
+
+
+class ArmMarkers:
+    """A reusable MarkerArray of the arm and wall; `update` fills in one instant."""
+
+    def __init__(self, link_lengths: tuple[float, float], wall_y: float) -> None:
+        self.link_lengths = link_lengths
+        self.links = _marker("links", Marker.LINE_STRIP, _color(0.12, 0.47, 0.71), (0.03, 0.0, 0.0))
+        self.joints = _marker("joints", Marker.SPHERE_LIST, _color(0.9, 0.9, 0.9), (0.05, 0.05, 0.05))
+        self.tip = _marker("tip", Marker.SPHERE, _color(0.12, 0.47, 0.71), (0.03, 0.03, 0.03))
+        self.reference = _marker("reference", Marker.SPHERE, _color(0.17, 0.63, 0.17, 0.8), (0.025, 0.025, 0.025))
+        self.force = _marker("force", Marker.ARROW, _color(0.84, 0.15, 0.16), (0.01, 0.02, 0.02))
+        self.wall = _marker("wall", Marker.CUBE, _color(0.5, 0.5, 0.5, 0.5), WALL_SIZE_M)
+        self.wall.pose.position.x = 0.1
+        self.wall.pose.position.y = wall_y + WALL_SIZE_M[1] / 2.0
+        self.array = MarkerArray(markers=[self.wall, self.links, self.joints, self.tip, self.reference, self.force])
+
+    def update(
+        self, stamp: Time, q: tuple[float, float], f_ext: tuple[float, float], reference: tuple[float, float] | None
+    ) -> MarkerArray:
+        """The array at joint angles `q` (rad), contact force `f_ext` (N) and reference point x_d (m)."""
+        l1, l2 = self.link_lengths
+        elbow = Point(x=l1 * math.cos(q[0]), y=l1 * math.sin(q[0]))
+        tip = Point(x=elbow.x + l2 * math.cos(q[0] + q[1]), y=elbow.y + l2 * math.sin(q[0] + q[1]))
+        base = Point()
+        self.links.points = [base, elbow, tip]
+        self.joints.points = [base, elbow]
+        self.tip.pose.position = tip
+        self.force.points = [
+            tip,
+            Point(x=tip.x + FORCE_SCALE_M_PER_N * f_ext[0], y=tip.y + FORCE_SCALE_M_PER_N * f_ext[1]),
+        ]
+        # A zero force draws no arrow (a zero-length arrow is drawn as a blob by some viewers).
+        self.force.action = Marker.ADD if abs(f_ext[0]) + abs(f_ext[1]) > 0.0 else Marker.DELETE
+        if reference is not None:
+            self.reference.pose.position = Point(x=reference[0], y=reference[1])
+        self.reference.action = Marker.ADD if reference is not None else Marker.DELETE
+        for m in self.array.markers:
+            m.header.stamp = stamp
+        return self.array
