@@ -27,7 +27,7 @@ ROS_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) \
 # An editable install (pip install -e .) does not install data_files, so share/imcic_ros
 # and the ament index marker would be missing: the package is installed normally and
 # reinstalled (a few seconds) whenever one of its inputs changes.
-PKG_INPUTS := setup.py setup.cfg package.xml resource/imcic_ros $(wildcard config/*.yaml) \
+PKG_INPUTS := setup.py setup.cfg package.xml resource/imcic_ros $(wildcard config/*.yaml config/*.json) \
               $(shell find imcic_ros sim_node -name '*.py' -o -name '*.yaml' 2>/dev/null)
 
 .PHONY: venv test lint demo demo-offline bench clean

@@ -11,18 +11,30 @@
   <maintainer email="dev@imcic-ros.org">imcic_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- ROS 2 packages -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>domain_coordinator</exec_depend>
+  <!-- Python packages with rosdep keys -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <!-- Without a rosdep key (install them with pip, pinned in requirements.txt):
+       rosbags (bag writing and reading), mcap (reading a bag whose recorder was killed),
+       imageio-ffmpeg (the ffmpeg binary for `imcic animate` MP4 videos). -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-timeout</test_depend>
+  <!-- Without a rosdep key: mcap-ros2-support (requirements-dev.txt). -->
 
   <export>
     <build_type>ament_python</build_type>

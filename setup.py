@@ -31,7 +31,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + package_name + '/config', sorted(glob('config/*.yaml') + glob('config/*.json'))),
     ],
     python_requires='>=3.10',
     install_requires=[
@@ -40,11 +40,13 @@ setup(
         'matplotlib>=3.8,<3.12',
         'rosbags>=0.11,<0.12',
         'mcap>=1.6,<2',
-        'mcap-ros2-support>=0.6,<0.7',
         'tqdm>=4.66,<5',
+        'imageio-ffmpeg>=0.5,<0.9',  # the ffmpeg binary of `imcic animate --out run.mp4`
         'numba>=0.68,<0.69',
     ],
-    extras_require={'test': ['pytest']},
+    # ROS 2 itself (rclpy, the message packages, domain_coordinator) is not listed here: it
+    # comes from a ROS 2 install or from the ros-jazzy-* wheels of requirements.txt.
+    extras_require={'test': ['pytest>=8', 'pytest-timeout>=2', 'mcap-ros2-support>=0.6,<0.7']},
     zip_safe=False,  # fastdds_profile.xml is handed to Fast DDS as a file path
     maintainer='imcic_ros maintainers',
     maintainer_email='dev@imcic-ros.org',

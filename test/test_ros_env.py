@@ -3,18 +3,20 @@ process clean-up."""
 
 from __future__ import annotations
 
-import fcntl
 import os
+import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import domain_coordinator.impl
 import pytest
 from conftest import ProcessStarter
 
-from imcic_ros.experiment import DOMAIN_LOCK_DIR
+from imcic_ros.errors import ParameterError
+from imcic_ros.experiment import reserved_domain, user_domain_id
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -53,17 +55,33 @@ sys.exit(0 if got and got[0] == 'hello' else 1)
 pytestmark = pytest.mark.ros
 
 
-def test_domain_id_is_locked_and_valid(ros_env: dict[str, str]) -> None:
+def test_domain_id_is_reserved_and_valid(ros_env: dict[str, str]) -> None:
     domain = int(ros_env['ROS_DOMAIN_ID'])
-    assert 1 <= domain <= 101
+    assert 1 <= domain <= 100
     assert os.environ['ROS_DOMAIN_ID'] == str(domain)
     assert ros_env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    fd = os.open(DOMAIN_LOCK_DIR / f'domain-{domain}.lock', os.O_RDWR)
+    # domain_coordinator holds port 32768 + id while the id is in use: nobody else gets it,
+    # and another reservation meanwhile gets another id.
+    probe = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     try:
-        with pytest.raises(BlockingIOError):
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(OSError):
+            probe.bind(('', domain_coordinator.impl.PORT_BASE + domain))
     finally:
-        os.close(fd)
+        probe.close()
+    with reserved_domain(None) as other:
+        assert other != domain
+
+
+def test_a_domain_given_by_the_user_is_kept(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv('ROS_DOMAIN_ID', '42')
+    assert user_domain_id() == 42
+    with reserved_domain(user_domain_id()) as domain:
+        assert domain == 42
+    monkeypatch.setenv('ROS_DOMAIN_ID', 'lab')
+    with pytest.raises(ParameterError, match='ROS_DOMAIN_ID'):
+        user_domain_id()
+    monkeypatch.delenv('ROS_DOMAIN_ID')
+    assert user_domain_id() is None
 
 
 def test_pub_sub_between_two_processes(ros_env: dict[str, str], start_process: ProcessStarter,
@@ -75,7 +93,7 @@ def test_pub_sub_between_two_processes(ros_env: dict[str, str], start_process: P
     assert sub.wait(timeout=40) == 0, start_process.log(sub)
     assert pub.poll() is None, 'publisher died'
     # SIGINT is the normal way to stop a node: it must exit cleanly.
-    assert ProcessStarter.stop(pub) == 0, start_process.log(pub)
+    assert start_process.stop(pub) == 0, start_process.log(pub)
 
 
 def test_in_process_node_joins_the_domain(ros_env: dict[str, str], ros_node: Node,
@@ -106,7 +124,7 @@ def test_stop_escalates_to_sigkill(start_process: ProcessStarter) -> None:
     proc = start_process(['bash', '-c', script], name='stubborn')
     time.sleep(0.3)
     t0 = time.monotonic()
-    rc = ProcessStarter.stop(proc, grace=0.5, term_grace=0.5)
+    rc = start_process.stop(proc, grace=0.5, term_grace=0.5)
     assert rc == -9
     assert time.monotonic() - t0 < 10
     with pytest.raises(ProcessLookupError):

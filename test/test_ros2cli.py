@@ -1,0 +1,197 @@
+"""The real `ros2` command line against this package, as a ROS 2 user drives it.
+
+`ros2` is the user's where one is on PATH, else the upstream ros2cli (jazzy) from
+../shared/vendor, installed into the test venv once (`install-ros2cli`); a clone without
+../shared and without ROS 2 skips these tests and says why. The package is colcon-built into
+a temporary workspace (`source install/setup.bash`, then `ros2 run imcic_ros NAME`), and the
+pip-installed package of the test venv stands for a `pip install .` into a ROS environment.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from test_install import PKG, clean_env, copy_source, run
+
+pytestmark = [pytest.mark.ros, pytest.mark.install, pytest.mark.timeout(900)]
+
+REPO = Path(__file__).resolve().parents[1]
+DEV_VENV = Path(sys.prefix)
+VENDOR = REPO.parent / "shared" / "vendor"
+EXECUTABLES = ["controller_node", "imcic", "recorder_node", "sim_node"]
+
+
+@pytest.fixture(scope="module")
+def ros2() -> Path:
+    """A real `ros2`: the user's, or the vendored ros2cli installed into the test venv."""
+    own = DEV_VENV / "bin" / "ros2"
+    if own.exists():
+        return own
+    users = shutil.which("ros2")
+    if users:
+        return Path(users)
+    installer = VENDOR / "install-ros2cli"
+    if not installer.exists():
+        pytest.skip(f"no `ros2` on PATH and no {installer}: these tests need the real ROS 2 command line")
+    run([str(installer), str(DEV_VENV)], REPO, dict(os.environ), timeout=600)
+    return own
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A colcon workspace with imcic_ros built into install/."""
+    ws = tmp_path_factory.mktemp("ws")
+    copy_source(ws / "src" / PKG)
+    run([str(DEV_VENV / "bin" / "colcon"), "build"], ws, clean_env(AMENT_PREFIX_PATH=str(DEV_VENV)))
+    return ws
+
+
+def _shell_env(ros2: Path, ros_env: dict[str, str]) -> dict[str, str]:
+    """A ROS 2 user's shell: ros2 on PATH, the ROS prefix on AMENT_PREFIX_PATH, our domain."""
+    env = clean_env(AMENT_PREFIX_PATH=str(DEV_VENV))
+    env["PATH"] = f"{ros2.parent}{os.pathsep}{env['PATH']}"
+    for key in ("ROS_DOMAIN_ID", "ROS_LOG_DIR"):
+        env[key] = ros_env[key]
+    return env
+
+
+def _sourced(workspace: Path, command: str) -> list[str]:
+    return ["bash", "-c", f"source {workspace}/install/setup.bash && {command}"]
+
+
+def _ros2(workspace: Path, env: dict[str, str], command: str, timeout: float = 60.0) -> str:
+    """`ros2 COMMAND` in the sourced workspace; its stdout + stderr."""
+    proc = subprocess.run(
+        _sourced(workspace, f"ros2 {command}"),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+        check=False,
+    )
+    return proc.stdout + proc.stderr
+
+
+def _until(check: Any, timeout: float = 60.0) -> str:
+    """Retry `check()` (a CLI call that discovers the graph anew each time) until it returns text."""
+    deadline, last = time.monotonic() + timeout, ""
+    while time.monotonic() < deadline:
+        ok, last = check()
+        if ok:
+            return str(last)
+        time.sleep(0.5)
+    raise AssertionError(f"gave up after {timeout:g} s; last answer:\n{last}")
+
+
+def test_ros2_pkg_executables_lists_every_executable(ros2: Path, workspace: Path, ros_env: dict[str, str]) -> None:
+    out = _ros2(workspace, _shell_env(ros2, ros_env), f"pkg executables {PKG}")
+    assert sorted(re.findall(rf"^{PKG} (\S+)$", out, re.M)) == EXECUTABLES, out
+
+
+def test_ros2_run_nodes_params_describe_and_topic_hz(
+    ros2: Path, workspace: Path, ros_env: dict[str, str], start_process: Any
+) -> None:
+    env = _shell_env(ros2, ros_env)
+    start_process(_sourced(workspace, "exec ros2 run imcic_ros controller_node"), env=env, name="controller")
+    start_process(
+        _sourced(workspace, "exec ros2 run imcic_ros sim_node --ros-args -p mode:=realtime -p duration:=0.0"),
+        env=env,
+        name="sim",
+    )
+
+    def nodes() -> tuple[bool, str]:
+        out = _ros2(workspace, env, "node list --no-daemon")
+        return "/imcic_controller" in out and "/imcic_sim" in out, out
+
+    _until(nodes)
+
+    def param(cmd: str, expect: str) -> str:
+        return _until(lambda: (expect in (out := _ros2(workspace, env, f"param {cmd}")), out))
+
+    param("get --no-daemon /imcic_controller law", "String value is: imc_tde")
+    param("set --no-daemon /imcic_controller law pb_ic", "Set parameter successful")
+    param("get --no-daemon /imcic_controller law", "String value is: pb_ic")
+    # Refused with the reason the person who typed it needs (ros2 param set still exits 0).
+    out = param("set --no-daemon /imcic_controller law pid", "Setting parameter failed")
+    assert "one of db_ic, pb_ic, im_ic, imc_tde" in out, out
+    out = param("set --no-daemon /imcic_controller tde.mbar '[5.0, 5.0]'", "Setting parameter failed")
+    assert "must lie in" in out, out
+    param("get --no-daemon /imcic_controller law", "String value is: pb_ic")  # unchanged
+    # Descriptors: ranges, units, read-only; a read-only parameter is refused.
+    out = param("describe --no-daemon /imcic_sim payload_mass mode", "Parameter name: mode")
+    payload, mode = out.split("Parameter name: mode")
+    assert re.search(r"Min value: 0\.0", payload) and re.search(r"Max value: 100\.0", payload), out
+    assert "[kg]" in payload and re.search(r"Read only: [Ff]alse", payload) is None, out
+    assert re.search(r"Read only: [Tt]rue", mode) and "lockstep, realtime" in mode, out
+    out = param("set --no-daemon /imcic_sim mode lockstep", "Setting parameter failed")
+    assert "read-only" in out.lower() or "read only" in out.lower(), out
+    param("set --no-daemon /imcic_sim payload_mass 6.0", "Set parameter successful")
+    # The 1 kHz stream, as `ros2 topic hz` sees it (a loose bound: these machines are noisy).
+    hz = subprocess.run(
+        _sourced(workspace, "timeout -s INT 8 ros2 topic hz /joint_states --window 2000"),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    rates = [float(r) for r in re.findall(r"average rate: ([0-9.]+)", hz.stdout)]
+    assert rates and 500.0 < rates[-1] < 1500.0, hz.stdout + hz.stderr
+
+
+def test_ros2_run_imcic_run_records_and_analyses_a_bag(
+    ros2: Path, workspace: Path, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    env = _shell_env(ros2, ros_env)
+    env.pop("ROS_DOMAIN_ID")  # imcic run takes a free domain of its own
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        _sourced(workspace, f"ros2 run imcic_ros imcic run --out {out} --duration 1.5 --quiet --json"),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert (out / "bag" / "metadata.yaml").is_file()
+    runs = json.loads(proc.stdout)["runs"]
+    assert len(runs) == 1 and runs[0]["samples"] >= 1400 and runs[0]["law"] == "imc_tde", proc.stdout
+    # In the sourced workspace the runner starts the nodes with `ros2 run` itself.
+    assert (out / "logs" / "sim.log").read_text().startswith("$ ros2 run imcic_ros sim_node")
+
+
+def test_pip_installed_package_in_a_ros_environment_runs_without_ros2_run(
+    ros2: Path, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    """`pip install .` into an environment where `ros2` is on PATH: the package is in the
+    ament index (share/ament_index), but its executables are console scripts, so `ros2 run`
+    would find none; `imcic run` must use the scripts."""
+    env = _shell_env(ros2, ros_env)
+    env.pop("ROS_DOMAIN_ID")
+    assert shutil.which("ros2", path=env["PATH"]), "the test needs ros2 on PATH"
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [str(DEV_VENV / "bin" / "imcic"), "run", "--out", str(out), "--duration", "2", "--quiet"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert (out / "bag" / "metadata.yaml").is_file()
+    for name in ("sim", "controller", "recorder"):
+        first = (out / "logs" / f"{name}.log").read_text().splitlines()[0]
+        assert first.startswith(f"$ {DEV_VENV / 'bin'}/"), first
+    assert "| imc_tde |" in proc.stdout, proc.stdout
