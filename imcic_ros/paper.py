@@ -27,9 +27,12 @@ import numpy as np
 
 from imcic_ros.analysis import Report, Samples, analyze, contact_threshold_from, task_windows_from
 from imcic_ros.analysis.tables import paper_tables
+from imcic_ros.bags.reader import analyze_segments
 from imcic_ros.core.laws import LAWS
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
+from imcic_ros.experiment import run_experiment
+from sim_node.simulation import simulate
 
 __all__ = [
     "PAPER_FIGURES",
@@ -116,8 +119,6 @@ def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> li
 
 
 def _run_one(exp: Experiment) -> tuple[Report, Samples]:
-    from sim_node.simulation import simulate
-
     ctl, sim = exp.values()
     run = simulate(ctl, sim)
     imp = run.controller.settings.law_config.impedance
@@ -156,20 +157,32 @@ def run_offline(
         return out
 
 
+#: How long a lockstep run of `imcic paper` waits for each command, wall s.
+LOCKSTEP_COMMAND_TIMEOUT_S = 10.0
+
+
 def run_ros(
     exps: Sequence[Experiment], out_dir: Path, progress: Callable[[int, int], None] | None = None
 ) -> list[tuple[Report, Samples]]:
     """Run every experiment through the real nodes (lockstep, recorded), one bag per run in
-    `out_dir/bags/NAME`, and analyse each bag alone; (report, samples) in order."""
-    from imcic_ros.bags.reader import analyze_segments
-    from imcic_ros.experiment import run_experiment
+    `out_dir/bags/NAME`, and analyse each bag alone; (report, samples) in order.
 
+    The simulator waits up to LOCKSTEP_COMMAND_TIMEOUT_S for each command: on a loaded
+    machine a command can come later than the default 0.1 s, and the simulator would then
+    step with zero torque and the run would not be the lockstep run. A run that still stepped
+    without a command is refused, with the count."""
     out = []
     for i, e in enumerate(exps):
         ctl, sim = e.values()
+        sim = {"command_timeout": LOCKSTEP_COMMAND_TIMEOUT_S, **sim}
         result = run_experiment(out_dir / "bags" / e.name, controller=ctl, sim=sim, progress=False)
         if result.bag is None:
             raise ImcicError(f"the run {e.name} left no bag: see {result.log_dir}")
+        if result.sim_stats.get("zero_torque_steps", 0):
+            raise ImcicError(
+                f"the run {e.name} stepped {result.sim_stats['zero_torque_steps']} time(s) without a command "
+                f"(none within {sim['command_timeout']:g} s): it is not the lockstep run; see {result.log_dir}"
+            )
         (report, samples), *rest = analyze_segments(result.bag)
         if rest:
             raise ImcicError(f"the run {e.name} changed parameters while it ran: {len(rest) + 1} segments")

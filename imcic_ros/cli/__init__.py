@@ -7,6 +7,9 @@ imcic analyze  reports of recorded bags                                         
 imcic animate  a recorded run as a video                                                 cli/bags.py
 imcic replay   republish a bag at its recorded timing                                    cli/bags.py
 imcic params   the parameter declarations, as a parameter file or tables                 here
+
+Each command imports what it needs when it runs (rclpy, rosbags, matplotlib, numba), so that
+`imcic --help` and the offline commands start without them.
 """
 
 from __future__ import annotations

@@ -4,12 +4,14 @@ waits for, and the clients of the nodes' parameter services, all in the run's na
 from __future__ import annotations
 
 import os
+import struct
 from pathlib import Path
 from typing import Any
 
+from imcic_ros.core.sim_time import NS_PER_S
 from imcic_ros.experiment.changes import NODES, Change, NodeKey
 from imcic_ros.experiment.domains import environ
-from imcic_ros.interface import CLOCK, JOINT_STATES, WRENCH, qualified, validated_namespace
+from imcic_ros.interface import CLOCK, JOINT_STATES, REFERENCE, WRENCH, qualified, validated_namespace
 
 __all__ = ["POLL_S", "RUN_NODE", "Monitor"]
 
@@ -29,6 +31,7 @@ class Monitor:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
+        from trajectory_msgs.msg import JointTrajectory
 
         self.namespace = validated_namespace(namespace)
         self.sim_time: float | None = None
@@ -55,6 +58,12 @@ class Monitor:
         # Only the newest time matters: best effort, depth 1 (compatible with the reliable /clock).
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
         self.node.create_subscription(Clock, qualified(self.namespace, CLOCK), self._on_clock, qos)
+        # The controller's answers, by the stamp of the state they answer (the reference carries
+        # it): after the simulator's last state, the run is complete once its answer is out.
+        self.answered_ns = -1
+        self.node.create_subscription(
+            JointTrajectory, qualified(self.namespace, REFERENCE), self._on_answer, qos, raw=True
+        )
         self.clients = {
             key: self.node.create_client(SetParameters, f"{self.node_name(key)}/set_parameters") for key in NODES
         }
@@ -90,6 +99,12 @@ class Monitor:
         for gate in self.gates:
             self.node.destroy_subscription(gate)
         self.gates = []
+
+    def _on_answer(self, raw: bytes) -> None:
+        # CDR: 4 bytes of encapsulation (byte 1: 1 = little endian), then header.stamp sec, nanosec.
+        if len(raw) >= 12:
+            sec, nanosec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+            self.answered_ns = max(self.answered_ns, sec * NS_PER_S + nanosec)
 
     def _on_clock(self, msg: Any) -> None:
         self.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9

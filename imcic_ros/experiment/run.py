@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults, merge
+from imcic_ros.core.sim_time import NS_PER_S
 from imcic_ros.errors import ParameterError, RunError
 from imcic_ros.experiment.arguments import file_parameters, known_parameters, ros_arguments
 from imcic_ros.experiment.changes import AppliedChange, Change, ChangeRefusedError, NodeKey, check_changes
@@ -56,6 +57,7 @@ __all__ = ["RunResult", "run_experiment"]
 QUIET_S = 1.0
 SETTLE_MAX_S = 60.0
 CALL_TIMEOUT_S = 20.0  # longest wait for a set_parameters answer, wall clock
+ANSWER_TIMEOUT_S = 10.0  # longest wait for the controller's answer to the last state, wall clock
 
 
 @dataclass
@@ -205,6 +207,7 @@ def run_experiment(
             bar = _progress_bar(duration, progress)
             _follow(monitor, by_name, schedule, applied, duration, deadline, bar)
             if bag is not None:
+                _wait_for_last_answer(monitor, by_name["controller"], duration)
                 _wait_until_written(bag, [p for p in procs if p.name == "recorder"])
             for p in procs:  # the recorder and the controller must still be there, to be stopped
                 if p.name != "sim" and p.popen.poll() is not None:
@@ -248,6 +251,16 @@ def _bag_size(bag: Path) -> int:
         return sum(f.stat().st_size for f in bag.iterdir() if f.is_file())
     except OSError:
         return 0
+
+
+def _wait_for_last_answer(monitor: Monitor, controller: Process, duration: float) -> None:
+    """Spin until the controller has answered the simulator's last state (its reference of
+    t = duration is out), or up to ANSWER_TIMEOUT_S: on a loaded machine the controller may
+    still be working on it when the simulator has gone, and the bag would lose that sample."""
+    last_ns = round(duration * NS_PER_S) - NS_PER_S // 20_000  # half a period at 10 kHz: no rounding trap
+    end = time.monotonic() + ANSWER_TIMEOUT_S
+    while monitor.answered_ns < last_ns and time.monotonic() < end and controller.popen.poll() is None:
+        monitor.spin()
 
 
 def _wait_until_written(bag: Path, recorder: Sequence[Process]) -> None:
