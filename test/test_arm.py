@@ -99,10 +99,9 @@ def test_inverse_dynamics_is_m_qdd_plus_c_plus_g(q: np.ndarray, dq: np.ndarray) 
 
 
 def test_vectorised_tip_states_of_bags_equal_the_arm_model() -> None:
-    from imcic_ros.bags.reader import tip_states
 
     q, dq = np.array([s[0] for s in STATES]), np.array([s[1] for s in STATES])
-    x, dx = tip_states(ARM, q, dq)
+    x, dx = ARM.tip_states(q, dq)
     np.testing.assert_allclose(x, [ARM.forward_kinematics(qi) for qi in q], atol=1e-15)
     np.testing.assert_allclose(dx, [ARM.jacobian(qi) @ dqi for qi, dqi in zip(q, dq)], atol=1e-14)
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from imcic_ros.analysis import Report, Samples, TaskWindows, analyze, default_contact_threshold
-from imcic_ros.bags.reader import BagError, analyze_bag, analyze_segments, tip_states
+from imcic_ros.bags.reader import BagError, analyze_bag, analyze_segments
 from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, TOPICS, BagWriter, typestore
 from imcic_ros.cli import main
 from imcic_ros.core.arm import ArmModel
@@ -40,7 +40,7 @@ def _run() -> dict[str, np.ndarray]:
     fy[t >= 2.2] = 0.0
     f = np.column_stack([np.zeros_like(t), fy])
     rng = np.random.default_rng(7)
-    x, dx = tip_states(ArmModel(LINKS, (11.17, 6.82)), q, dq)
+    x, dx = ArmModel(LINKS, (11.17, 6.82)).tip_states(q, dq)
     return {
         "q": q,
         "dq": dq,
@@ -165,12 +165,12 @@ def _expected(truth: bool) -> Samples:
     r = _run()
     arm = ArmModel(LINKS, (11.17, 6.82))
     t = np.array([from_stamp(*to_stamp(k * 1e-3)) for k in range(N)])
-    x, dx = tip_states(arm, r["q_meas"], r["dq_meas"])
+    x, dx = arm.tip_states(r["q_meas"], r["dq_meas"])
     # State k carries the torque sent after state k-1: the effort of k+1 is tau[k]; the last repeats.
     tau = np.vstack([r["tau"][: N - 1], r["tau"][N - 2 : N - 1]])
     extra: dict[str, np.ndarray] = {}
     if truth:
-        x_true, dx_true = tip_states(arm, r["q"], r["dq"])
+        x_true, dx_true = arm.tip_states(r["q"], r["dq"])
         extra = {"x_true": x_true, "dx_true": dx_true, "f_true": r["f"]}
     return Samples(t, x, dx, r["f_meas"], r["xd"], r["dxd"], r["ddxd"], tau, **extra)
 

@@ -44,6 +44,18 @@ def _need(r: Report, field: str) -> Any:
     return value
 
 
+def _head(first: str, truth: bool, last: str = "") -> list[str]:
+    """The header and rule of a paper table: `first` columns, σ RMS per phase (and σ_true in
+    contact, rest and slide with `truth`), then `last`."""
+    head = (
+        f"| {first} | "
+        + " | ".join(f"σ {p} RMS x / y N" for p in PHASES)
+        + ("".join(f" | σ_true {p} RMS x / y N" for p in TRUE_PHASES) if truth else "")
+        + f"{last} |"
+    )
+    return [head, "|" + " --- |" * (head.count("|") - 1)]
+
+
 def paper_tables(reports: Sequence[Report], paper_figures: Mapping[str, Mapping[str, Any]]) -> str:
     """The paper's results as Markdown: Table 1, Fig. 8, contact, σ per phase beside the
     paper's figures (`paper_figures`: "max_free_deviation_mm" and "impact_force_n_payload",
@@ -55,18 +67,15 @@ def paper_tables(reports: Sequence[Report], paper_figures: Mapping[str, Mapping[
     lines = [f"# Paper reproduction (SCENARIO.md experiments 1 and 2), profile: {', '.join(sorted(set(profile)))}", ""]
     laws = [r for r in reports if r.group == "laws"]
     if laws:
-        head = (
-            "| law | payload kg | max free deviation mm (paper) | impact force N (paper, payload) | "
-            "first contact s | contact lost in the slide s | "
-            + " | ".join(f"σ {p} RMS x / y N" for p in PHASES)
-            + ("".join(f" | σ_true {p} RMS x / y N" for p in TRUE_PHASES) if truth else "")
-            + " | saturated steps |"
-        )
         lines += [
             "## Experiment 1: four laws, 10 % model error",
             "",
-            head,
-            "|" + " --- |" * (head.count("|") - 1),
+            *_head(
+                "law | payload kg | max free deviation mm (paper) | impact force N (paper, payload) | "
+                "first contact s | contact lost in the slide s",
+                truth,
+                " | saturated steps",
+            ),
         ]
         for r in laws:
             law, name, payload = str(_need(r, "law")), str(_need(r, "name")), float(_need(r, "payload_mass"))
@@ -94,17 +103,12 @@ def paper_tables(reports: Sequence[Report], paper_figures: Mapping[str, Mapping[
         ]
     imp = [r for r in reports if r.group == "impedance"]
     if imp:
-        head = (
-            "| set | Bd N·s/m | Kd N/m | max free deviation mm | impact force N | contact lost in the slide s | "
-            + " | ".join(f"σ {p} RMS x / y N" for p in PHASES)
-            + ("".join(f" | σ_true {p} RMS x / y N" for p in TRUE_PHASES) if truth else "")
-            + " |"
-        )
         lines += [
             "## Experiment 2: the proposed law under four impedance sets (Md = 20 kg)",
             "",
-            head,
-            "|" + " --- |" * (head.count("|") - 1),
+            *_head(
+                "set | Bd N·s/m | Kd N/m | max free deviation mm | impact force N | contact lost in the slide s", truth
+            ),
         ]
         for r in imp:
             cells = [

@@ -215,7 +215,7 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
     q = np.array([joints[k][0] for k in keys], dtype=float)
     dq = np.array([joints[k][1] for k in keys], dtype=float)
     effort = np.array([joints[k][2] for k in keys], dtype=float)
-    x, dx = tip_states(arm, q, dq)
+    x, dx = arm.tip_states(q, dq)
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
     truth = _truth(arm, keys, truths, notes, truth_topic)
     samples = Samples(
@@ -276,18 +276,8 @@ def _truth(
         )
     q = np.array([r[0] for r in rows], dtype=float)
     dq = np.array([r[1] for r in rows], dtype=float)
-    x, dx = tip_states(arm, q, dq)
+    x, dx = arm.tip_states(q, dq)
     return x, dx, np.array([r[2] for r in rows], dtype=float)
-
-
-def tip_states(arm: ArmModel, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """x and ẋ = J q̇ (N, 2) for N joint states at once (ArmModel's kinematics, vectorised)."""
-    l1, l2 = arm.link_lengths
-    q12, w12 = q[:, 0] + q[:, 1], dq[:, 0] + dq[:, 1]
-    c1, s1, c12, s12 = np.cos(q[:, 0]), np.sin(q[:, 0]), np.cos(q12), np.sin(q12)
-    x = np.column_stack([l1 * c1 + l2 * c12, l1 * s1 + l2 * s12])
-    dx = np.column_stack([-l1 * s1 * dq[:, 0] - l2 * s12 * w12, l1 * c1 * dq[:, 0] + l2 * c12 * w12])
-    return x, dx
 
 
 def _ns(stamp: Any) -> int:
