@@ -33,6 +33,7 @@ imcic_sim:
     actuator.delay_steps: 1
     noise.seed: 1
     wait_for_subscribers: 1
+    command_source: imcic_controller
     stats_file: ''
 imcic_controller:
   ros__parameters:

@@ -30,6 +30,7 @@ imcic_sim:
     actuator.delay_steps: 0
     noise.seed: 0
     wait_for_subscribers: 1
+    command_source: imcic_controller
     stats_file: ''
 imcic_controller:
   ros__parameters:

@@ -40,8 +40,10 @@ __all__ = [
     "WRENCH",
     "TopicQos",
     "clock_remap",
+    "command_label",
     "namespace_arguments",
     "namespace_of",
+    "parse_command_label",
     "qualified",
     "validated_namespace",
 ]
@@ -156,3 +158,20 @@ def namespace_of(topic: str, name: str) -> str | None:
     if topic.endswith(suffix) and topic.startswith("/") and len(topic) > len(suffix) + 1:
         return topic[: -len(suffix)]
     return None
+
+
+def command_label(source: str, sec: int, nanosec: int) -> str:
+    """The label the controller writes into its command's layout (`layout.dim[0].label`): the
+    node it comes from and the stamp of the state it answers, e.g. "/imcic_controller 12.345000000".
+    The simulator applies only commands labelled by its controller (the Security section of the
+    README says what this does and does not protect against)."""
+    return f"{source} {sec}.{nanosec:09d}"
+
+
+def parse_command_label(label: str) -> tuple[str, int] | None:
+    """(source node, answered stamp in ns) of a `command_label`, or None for any other text."""
+    source, _, stamp = label.rpartition(" ")
+    sec, dot, nanosec = stamp.partition(".")
+    if not (source and dot and sec.isdigit() and nanosec.isdigit() and len(nanosec) == 9):
+        return None
+    return source, int(sec) * 1_000_000_000 + int(nanosec)

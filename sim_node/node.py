@@ -64,6 +64,7 @@ from imcic_ros.interface import (
     MARKERS,
     REFERENCE,
     WRENCH,
+    parse_command_label,
 )
 from imcic_ros.nodes.ros_adapter import (
     QOS,
@@ -77,7 +78,7 @@ from imcic_ros.nodes.ros_adapter import (
     to_python,
     usage,
 )
-from imcic_ros.nodes.wire import WireError, read_float64_array
+from imcic_ros.nodes.wire import WireError, read_labelled_float64_array
 from sim_node.markers import MARKER_PERIOD_S, ArmMarkers
 from sim_node.stats import DurationHistogram
 from sim_node.world import world_from_parameters
@@ -131,6 +132,12 @@ class SimNode(Node):
         self._reference: tuple[float, float] | None = None
 
         self.command: Pair | None = None  # latest valid command, N·m
+        source = str(self.values["command_source"])
+        # The commands applied are the controller's alone (interface.command_label): its full name.
+        namespace = self.get_namespace().rstrip("/")
+        self._source = source if not source or source.startswith("/") else f"{namespace}/{source}"
+        self._published_ns = -1  # stamp of the state last published, ns
+        self._applied_ns = -1  # stamp of the state that the command in force answered, ns
         self.command_count = 0
         self.command_wall_time = 0.0
         self.stats: dict[str, Any] = {
@@ -141,6 +148,8 @@ class SimNode(Node):
             "late_steps": 0,
             "zero_torque_steps": 0,
             "rejected_commands": 0,
+            "foreign_commands": 0,
+            "stale_commands": 0,
             "commands": 0,
             "overruns": 0,
         }
@@ -172,7 +181,12 @@ class SimNode(Node):
 
     def _on_command(self, raw: bytes) -> None:
         try:
-            data = read_message(raw, read_float64_array, Float64MultiArray, lambda m: tuple(m.data))
+            labels, data = read_message(
+                raw,
+                read_labelled_float64_array,
+                Float64MultiArray,
+                lambda m: (tuple(d.label for d in m.layout.dim), tuple(m.data)),
+            )
         except WireError as err:
             self.stats["rejected_commands"] += 1
             self._warn("malformed command", f"dropped a malformed command: {err}")
@@ -183,11 +197,42 @@ class SimNode(Node):
                 "command", f"dropped a command of {len(data)} values {list(data[:4])}: need 2 finite torques, N·m"
             )
             return
+        if self._source and not self._from_controller(labels):
+            return
         self.command = (data[0], data[1])
         self.command_count += 1
         self.stats["commands"] += 1
         self.command_wall_time = time.perf_counter()
         self._latency.add(self.command_wall_time - self._published_at)
+
+    def _from_controller(self, labels: tuple[str, ...]) -> bool:
+        """Is this command the controller's answer to the current state (lockstep) or to a
+        state not older than the last one applied (realtime)? Counts the others."""
+        parsed = parse_command_label(labels[0]) if labels else None
+        if parsed is None or parsed[0] != self._source:
+            self.stats["foreign_commands"] += 1
+            if self._warn_due("foreign"):
+                names = sorted(
+                    f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                    for i in self.get_publishers_info_by_topic(self.command_sub.topic_name)
+                )
+                self._warn(
+                    "foreign",
+                    f"refused {self.stats['foreign_commands']} command(s) that are not {self._source}'s "
+                    f"(label {labels[0] if labels else 'none'!r}); publishers on {self.command_sub.topic_name}: "
+                    f"{', '.join(names)}",
+                )
+            return False
+        stamp = parsed[1]
+        lockstep = self.values["mode"] == "lockstep"
+        if (lockstep and stamp != self._published_ns) or (not lockstep and stamp < self._applied_ns):
+            self.stats["stale_commands"] += 1  # an answer to an earlier state: the step is gone
+            return False
+        self._applied_ns = stamp
+        return True
+
+    def _warn_due(self, key: str) -> bool:
+        return time.monotonic() - self._last_warn.get(key, -math.inf) >= WARN_PERIOD_S
 
     def _warn(self, key: str, text: str) -> None:
         now = time.monotonic()
@@ -208,6 +253,7 @@ class SimNode(Node):
         self.wrench_pub.publish(w)
         j = self._joint
         stamp_msg(j.header.stamp, m.t)
+        self._published_ns = j.header.stamp.sec * 1_000_000_000 + j.header.stamp.nanosec
         j.position = [float(m.q[0]), float(m.q[1])]
         j.velocity = [float(m.dq[0]), float(m.dq[1])]
         j.effort = [float(m.tau[0]), float(m.tau[1])]

@@ -133,7 +133,9 @@ def test_sim_waits_in_lockstep_then_steps_once_per_command_then_times_out_to_zer
     states = probe.record(JointState, "/joint_states")
     probe.record(WrenchStamped, "/ft_sensor/wrench")  # the sim waits for readers of both sensor topics
     cmd = probe.publisher(Float64MultiArray, "/effort_controller/commands")
-    sim = start_process([*exe("sim_node"), "--ros-args", "-p", "command_timeout:=0.3"], env=ros_env, name="sim")
+    # The test drives the simulator by hand: it applies every publisher's commands.
+    args = ["--ros-args", "-p", "command_timeout:=0.3", "-p", "command_source:=''"]
+    sim = start_process([*exe("sim_node"), *args], env=ros_env, name="sim")
     assert probe.spin_until(lambda: len(states) >= 1, 30.0)
     probe.wait_for_subscribers(cmd)
     probe.spin_for(1.0)

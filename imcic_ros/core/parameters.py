@@ -298,6 +298,15 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     ParamSpec(
+        "command_source",
+        "string",
+        CONTROLLER_NODE,
+        "-",
+        "the node whose commands are applied (resolved in the simulator's namespace); commands of any "
+        "other publisher are refused and counted (foreign_commands); empty: every publisher's",
+        read_only=True,
+    ),
+    ParamSpec(
         "stats_file", "string", "", "-", "if set, the run's counters are written here as JSON at exit", read_only=True
     ),
 )

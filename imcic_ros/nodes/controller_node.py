@@ -34,7 +34,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from imcic_ros.core.arm import Pair
@@ -42,7 +42,16 @@ from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
 from imcic_ros.core.sim_time import from_stamp
 from imcic_ros.errors import ImcicError
-from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_NAMES, JOINT_STATES, REFERENCE, WRENCH
+from imcic_ros.interface import (
+    BASE_FRAME,
+    COMMANDS,
+    IMPEDANCE_ERROR,
+    JOINT_NAMES,
+    JOINT_STATES,
+    REFERENCE,
+    WRENCH,
+    command_label,
+)
 from imcic_ros.nodes.ros_adapter import (
     LATEST_QOS,
     QOS,
@@ -78,13 +87,19 @@ class ControllerNode(Node):
         self.sigma_pub = self.create_publisher(Vector3Stamped, IMPEDANCE_ERROR, qos)
         # Raw: the bytes are read by imcic_ros.nodes.wire, not turned into rclpy message objects
         # (which costs more than the law, see there).
-        self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True)
-        self.create_subscription(WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True)
+        self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True)
+        self._wrench_sub = self.create_subscription(WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True)
         self._joints: OrderedDict[tuple[int, int], tuple[Pair, Pair]] = OrderedDict()
         self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
         self._last_key: tuple[int, int] | None = None
         # Messages are built once and refilled: constructing a Header costs more than the law.
         self._cmd = Float64MultiArray()
+        # Each command says whose it is and which state it answers (interface.command_label):
+        # the simulator applies no other.
+        self._cmd_dim = MultiArrayDimension(label="", size=2, stride=2)
+        self._cmd.layout.dim = [self._cmd_dim]
+        self._source = self.get_fully_qualified_name()
+        self._next_intruder_check = 0.0
         self._ref = JointTrajectory()
         self._ref.header.frame_id = BASE_FRAME
         self._ref.joint_names = ["x", "y"]
@@ -123,7 +138,24 @@ class ControllerNode(Node):
         self.counters[counter] += 1
         self._warn(key, text)
 
+    def _check_for_intruders(self) -> None:
+        """Once a second (wall clock): a second publisher of the states or the wrench is a fault."""
+        now = time.monotonic()
+        if now < self._next_intruder_check:
+            return
+        self._next_intruder_check = now + WARN_PERIOD_S
+        for sub in (self._state_sub, self._wrench_sub):
+            if sub.get_publisher_count() > 1:
+                infos = self.get_publishers_info_by_topic(sub.topic_name)
+                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+                self._warn(
+                    f"intruder {sub.topic_name}",
+                    f"{len(names)} publishers on {sub.topic_name} ({', '.join(names)}): one simulator is expected; "
+                    "the others' messages are taken as the arm's",
+                )
+
     def _on_joint_state(self, raw: bytes) -> None:
+        self._check_for_intruders()
         try:
             msg = read_message(raw, read_joint_state, JointState, JointStateSample.of)
         except WireError as err:
@@ -195,6 +227,7 @@ class ControllerNode(Node):
         state = core.measure(t, q, dq, fe)
         out = core.step(state)
         self._cmd.data = [float(out.tau[0]), float(out.tau[1])]
+        self._cmd_dim.label = command_label(self._source, key[0], key[1])
         self.cmd_pub.publish(self._cmd)
         self._last_key = key
         self.counters["steps"] += 1

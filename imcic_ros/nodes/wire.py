@@ -28,6 +28,7 @@ __all__ = [
     "WrenchSample",
     "read_float64_array",
     "read_joint_state",
+    "read_labelled_float64_array",
     "read_wrench_stamped",
 ]
 
@@ -162,10 +163,16 @@ def read_wrench_stamped(raw: bytes) -> WrenchSample:
 
 def read_float64_array(raw: bytes) -> tuple[float, ...]:
     """The data of a serialized std_msgs/msg/Float64MultiArray (its layout is skipped)."""
+    return read_labelled_float64_array(raw)[1]
+
+
+def read_labelled_float64_array(raw: bytes) -> tuple[tuple[str, ...], tuple[float, ...]]:
+    """(the labels of layout.dim, the data) of a serialized std_msgs/msg/Float64MultiArray."""
     r = _Reader(raw)
+    labels = []
     for _ in range(r.u32()):  # layout.dim: label, size, stride
-        r.string()
+        labels.append(r.string())
         r.u32()
         r.u32()
     r.u32()  # layout.data_offset
-    return r.doubles()
+    return tuple(labels), r.doubles()
