@@ -10,15 +10,21 @@ Namespaces (`ns`) name the parts, so a plot can pick one out, e.g. the tip's x i
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA
+from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from imcic_ros.interface import BASE_FRAME
+from imcic_ros.interface import BASE_FRAME, MARKERS, REFERENCE
+from imcic_ros.nodes.ros_adapter import QOS
 
-__all__ = ["MARKER_PERIOD_S", "ArmMarkers"]
+__all__ = ["MARKER_PERIOD_S", "ArmMarkers", "MarkerPublisher"]
 
 MARKER_PERIOD_S = 0.02
 FORCE_SCALE_M_PER_N = 0.002  # arrow length per newton of F_e
@@ -78,3 +84,44 @@ class ArmMarkers:
         for m in self.array.markers:
             m.header.stamp = stamp
         return self.array
+
+
+class MarkerPublisher:
+    """The simulator's /imcic/markers: an ArmMarkers array every MARKER_PERIOD_S of sim time.
+    Its reference point is the controller's: taken (not spun: no callback at 1 kHz) from a
+    best-effort, depth-1 subscription of a helper node that no executor runs, once per array."""
+
+    def __init__(self, node: Node, link_lengths: tuple[float, float], wall_y: float, period: float) -> None:
+        self.publisher = node.create_publisher(MarkerArray, MARKERS, QOS)
+        self._markers = ArmMarkers(link_lengths, wall_y)
+        self._every = max(1, round(MARKER_PERIOD_S / period))
+        self._viz = rclpy.create_node(
+            f"{node.get_name()}_viz",
+            namespace=node.get_namespace(),
+            context=node.context,
+            use_global_arguments=False,
+            start_parameter_services=False,
+            enable_rosout=False,
+        )
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+        self._reference_sub = self._viz.create_subscription(JointTrajectory, REFERENCE, lambda msg: None, latest)
+        self._reference: tuple[float, float] | None = None
+
+    def at_step(self, step: int, stamp: Time, q: Any, f_ext: Any) -> None:
+        """Publish the array of this step if it is one of every MARKER_PERIOD_S."""
+        if step % self._every:
+            return
+        sub = self._reference_sub
+        while True:  # the newest reference the controller published (depth 1: at most one)
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                break
+            points = taken[0].points
+            if points and len(points[0].positions) >= 2:
+                self._reference = (float(points[0].positions[0]), float(points[0].positions[1]))
+        pose, force = (float(q[0]), float(q[1])), (float(f_ext[0]), float(f_ext[1]))
+        self.publisher.publish(self._markers.update(stamp, pose, force, self._reference))
+
+    def destroy(self) -> None:
+        self._viz.destroy_node()

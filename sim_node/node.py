@@ -44,12 +44,9 @@ from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from trajectory_msgs.msg import JointTrajectory
-from visualization_msgs.msg import MarkerArray
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names
@@ -61,8 +58,6 @@ from imcic_ros.interface import (
     GROUND_TRUTH,
     JOINT_NAMES,
     JOINT_STATES,
-    MARKERS,
-    REFERENCE,
     WRENCH,
     parse_command_label,
 )
@@ -79,7 +74,7 @@ from imcic_ros.nodes.ros_adapter import (
     usage,
 )
 from imcic_ros.nodes.wire import WireError, read_labelled_float64_array
-from sim_node.markers import MARKER_PERIOD_S, ArmMarkers
+from sim_node.markers import MarkerPublisher
 from sim_node.stats import DurationHistogram
 from sim_node.world import world_from_parameters
 
@@ -113,23 +108,10 @@ class SimNode(Node):
         self.truth_pub = self.create_publisher(JointState, GROUND_TRUTH, QOS)
         # Raw: read by imcic_ros.nodes.wire, not built into an rclpy message (17 µs of the loop).
         self.command_sub = self.create_subscription(Float64MultiArray, COMMANDS, self._on_command, QOS, raw=True)
-        # The arm for Foxglove/RViz, every MARKER_PERIOD_S of sim time. Its reference point is the
-        # controller's: taken (not spun: no callback at 1 kHz) from a best-effort, depth-1
-        # subscription of a helper node that no executor runs, once per marker array.
-        self.markers_pub = self.create_publisher(MarkerArray, MARKERS, QOS)
-        self._markers = ArmMarkers(tuple(self.values["arm.link_lengths"]), float(self.values["wall.y"]))
-        self._marker_every = max(1, round(MARKER_PERIOD_S / self.period))
-        self._viz = rclpy.create_node(
-            f"{SIM_NODE}_viz",
-            namespace=self.get_namespace(),
-            context=self.context,
-            use_global_arguments=False,
-            start_parameter_services=False,
-            enable_rosout=False,
+        # The arm for Foxglove/RViz, every MARKER_PERIOD_S of sim time.
+        self.markers = MarkerPublisher(
+            self, tuple(self.values["arm.link_lengths"]), float(self.values["wall.y"]), self.period
         )
-        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-        self._reference_sub = self._viz.create_subscription(JointTrajectory, REFERENCE, lambda msg: None, latest)
-        self._reference: tuple[float, float] | None = None
 
         self.command: Pair | None = None  # latest valid command, N·m
         source = str(self.values["command_source"])
@@ -267,21 +249,7 @@ class SimNode(Node):
         g.velocity = [float(truth.dq[0]), float(truth.dq[1])]
         g.effort = [float(truth.f_ext[0]), float(truth.f_ext[1])]
         self.truth_pub.publish(g)
-        if self.plant.steps % self._marker_every == 0:
-            self._publish_markers(j.header.stamp, truth.q, truth.f_ext)
-
-    def _publish_markers(self, stamp: Any, q: Any, f_ext: Any) -> None:
-        sub = self._reference_sub
-        while True:  # the newest reference the controller published (depth 1: at most one)
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            if taken is None:
-                break
-            points = taken[0].points
-            if points and len(points[0].positions) >= 2:
-                self._reference = (float(points[0].positions[0]), float(points[0].positions[1]))
-        pose, force = (float(q[0]), float(q[1])), (float(f_ext[0]), float(f_ext[1]))
-        self.markers_pub.publish(self._markers.update(stamp, pose, force, self._reference))
+        self.markers.at_step(self.plant.steps, j.header.stamp, truth.q, truth.f_ext)
 
     def _finished(self) -> bool:
         return self.duration > 0.0 and self.plant.t >= self.duration - 0.5 * self.period
@@ -328,7 +296,7 @@ class SimNode(Node):
         states: a reader that is behind (a recorder on a busy machine) would otherwise lose
         the tail of the run when this process and its writers go away."""
         timeout = Duration(seconds=FLUSH_TIMEOUT_S)
-        for pub in (self.wrench_pub, self.joint_pub, self.clock_pub, self.truth_pub, self.markers_pub):
+        for pub in (self.wrench_pub, self.joint_pub, self.clock_pub, self.truth_pub, self.markers.publisher):
             if not pub.wait_for_all_acked(timeout):
                 self._warn("flush", f"{pub.topic_name}: not every reader acknowledged the last states")
 
@@ -402,7 +370,7 @@ class SimNode(Node):
             return
 
     def destroy_node(self) -> None:
-        self._viz.destroy_node()
+        self.markers.destroy()
         super().destroy_node()
 
     def close(self) -> None:
