@@ -21,6 +21,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>domain_coordinator</exec_depend>
   <!-- Python packages with rosdep keys -->
   <exec_depend>python3-numpy</exec_depend>

@@ -30,7 +30,6 @@ the previous state (realtime: the rest were late and held the older command);
 from __future__ import annotations
 
 import json
-import math
 import threading
 import time
 from collections.abc import Sequence
@@ -47,6 +46,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names
@@ -59,11 +59,11 @@ from imcic_ros.interface import (
     JOINT_NAMES,
     JOINT_STATES,
     WRENCH,
-    parse_command_label,
 )
 from imcic_ros.nodes.ros_adapter import (
     QOS,
     SPIN_TIMEOUT_S,
+    ThrottledWarnings,
     declare,
     finite,
     make_executor,
@@ -74,6 +74,7 @@ from imcic_ros.nodes.ros_adapter import (
     usage,
 )
 from imcic_ros.nodes.wire import WireError, read_labelled_float64_array
+from sim_node.commands import CommandGate
 from sim_node.markers import MarkerPublisher
 from sim_node.stats import DurationHistogram
 from sim_node.world import world_from_parameters
@@ -108,6 +109,10 @@ class SimNode(Node):
         self.truth_pub = self.create_publisher(JointState, GROUND_TRUTH, QOS)
         # Raw: read by imcic_ros.nodes.wire, not built into an rclpy message (17 µs of the loop).
         self.command_sub = self.create_subscription(Float64MultiArray, COMMANDS, self._on_command, QOS, raw=True)
+        # ~/reset: back to the initial state at t = 0 (the controller sees time go back and
+        # starts its law again), done between two steps by the loop that steps.
+        self._reset_pending = False
+        self.create_service(Trigger, "~/reset", self._on_reset)
         # The arm for Foxglove/RViz, every MARKER_PERIOD_S of sim time.
         self.markers = MarkerPublisher(
             self, tuple(self.values["arm.link_lengths"]), float(self.values["wall.y"]), self.period
@@ -117,9 +122,8 @@ class SimNode(Node):
         source = str(self.values["command_source"])
         # The commands applied are the controller's alone (interface.command_label): its full name.
         namespace = self.get_namespace().rstrip("/")
-        self._source = source if not source or source.startswith("/") else f"{namespace}/{source}"
+        self.gate = CommandGate(source if not source or source.startswith("/") else f"{namespace}/{source}")
         self._published_ns = -1  # stamp of the state last published, ns
-        self._applied_ns = -1  # stamp of the state that the command in force answered, ns
         self.command_count = 0
         self.command_wall_time = 0.0
         self.stats: dict[str, Any] = {
@@ -134,12 +138,13 @@ class SimNode(Node):
             "stale_commands": 0,
             "commands": 0,
             "overruns": 0,
+            "resets": 0,
         }
         self._periods = DurationHistogram()
         self._latency = DurationHistogram()
         self._published_at = 0.0
         self._first_step_wall: float | None = None
-        self._last_warn: dict[str, float] = {}
+        self._warn = ThrottledWarnings(self.get_logger(), WARN_PERIOD_S)
         self._joint = JointState()
         self._joint.name = list(JOINT_NAMES)
         self._truth = JointState()  # effort: the true F_e [x, y], N (INTERFACE.md)
@@ -179,7 +184,7 @@ class SimNode(Node):
                 "command", f"dropped a command of {len(data)} values {list(data[:4])}: need 2 finite torques, N·m"
             )
             return
-        if self._source and not self._from_controller(labels):
+        if not self._from_controller(labels):
             return
         self.command = (data[0], data[1])
         self.command_count += 1
@@ -187,40 +192,45 @@ class SimNode(Node):
         self.command_wall_time = time.perf_counter()
         self._latency.add(self.command_wall_time - self._published_at)
 
-    def _from_controller(self, labels: tuple[str, ...]) -> bool:
-        """Is this command the controller's answer to the current state (lockstep) or to a
-        state not older than the last one applied (realtime)? Counts the others."""
-        parsed = parse_command_label(labels[0]) if labels else None
-        if parsed is None or parsed[0] != self._source:
-            self.stats["foreign_commands"] += 1
-            if self._warn_due("foreign"):
-                names = sorted(
-                    f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                    for i in self.get_publishers_info_by_topic(self.command_sub.topic_name)
-                )
-                self._warn(
-                    "foreign",
-                    f"refused {self.stats['foreign_commands']} command(s) that are not {self._source}'s "
-                    f"(label {labels[0] if labels else 'none'!r}); publishers on {self.command_sub.topic_name}: "
-                    f"{', '.join(names)}",
-                )
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self._reset_pending = True
+        response.success = True
+        response.message = (
+            f"{self.get_fully_qualified_name()} goes back to its initial state at t = 0 before it publishes "
+            "the next state; the controller starts its law again when it sees time go back"
+        )
+        return response
+
+    def _reset_if_asked(self) -> bool:
+        """Do a reset that ~/reset asked for: the world at its initial state, t = 0 (sim time
+        restarts with it), sensors and actuators emptied, no command in force."""
+        if not self._reset_pending:
             return False
-        stamp = parsed[1]
-        lockstep = self.values["mode"] == "lockstep"
-        if (lockstep and stamp != self._published_ns) or (not lockstep and stamp < self._applied_ns):
-            self.stats["stale_commands"] += 1  # an answer to an earlier state: the step is gone
-            return False
-        self._applied_ns = stamp
+        self._reset_pending = False
+        self.get_logger().info(f"reset at t = {self.plant.t:.3f} s: back to the initial state, t = 0")
+        self.world.reset()
+        self.command = None
+        self.gate.reset()
+        self.stats["resets"] += 1
         return True
 
-    def _warn_due(self, key: str) -> bool:
-        return time.monotonic() - self._last_warn.get(key, -math.inf) >= WARN_PERIOD_S
-
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= WARN_PERIOD_S:
-            self._last_warn[key] = now
-            self.get_logger().warning(text)
+    def _from_controller(self, labels: tuple[str, ...]) -> bool:
+        """Apply this command? (sim_node.commands); counts and reports the others."""
+        verdict = self.gate.verdict(labels, self.values["mode"] == "lockstep", self._published_ns)
+        if verdict == "stale":
+            self.stats["stale_commands"] += 1  # an answer to an earlier state: the step is gone
+        elif verdict == "foreign":
+            self.stats["foreign_commands"] += 1
+            if self._warn.due("foreign"):
+                topic = self.command_sub.topic_name
+                infos = self.get_publishers_info_by_topic(topic)
+                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+                self._warn(
+                    "foreign",
+                    f"refused {self.stats['foreign_commands']} command(s) that are not {self.gate.source}'s "
+                    f"(label {labels[0] if labels else 'none'!r}); publishers on {topic}: {', '.join(names)}",
+                )
+        return verdict == "apply"
 
     # ---- the loop -----------------------------------------------------------------------
     def publish_state(self) -> None:
@@ -311,8 +321,16 @@ class SimNode(Node):
             # A constant timeout keeps rclpy's executor working through every ready entity
             # (a new timeout each call restarts it at the first one, and the parameter
             # services would starve behind the command subscription).
-            while self.command_count == seen and rclpy.ok(context=self.context) and time.perf_counter() < deadline:
+            while (
+                self.command_count == seen
+                and not self._reset_pending
+                and rclpy.ok(context=self.context)
+                and time.perf_counter() < deadline
+            ):
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            if self._reset_if_asked():
+                waiting_for_controller = True  # state 0 again, and again until answered
+                continue
             if self.command_count != seen:
                 waiting_for_controller = False
                 self._step(self.command, True)
@@ -338,6 +356,7 @@ class SimNode(Node):
         next_tick = time.perf_counter()
         last_tick = None
         while rclpy.ok(context=self.context):
+            self._reset_if_asked()
             self.publish_state()
             if self._finished():
                 return

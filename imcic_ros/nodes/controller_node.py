@@ -22,7 +22,6 @@ it was and the reason, naming the parameter and its allowed range, goes back to 
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from collections import OrderedDict
@@ -55,6 +54,7 @@ from imcic_ros.interface import (
 from imcic_ros.nodes.ros_adapter import (
     LATEST_QOS,
     QOS,
+    ThrottledWarnings,
     declare,
     finite,
     read_message,
@@ -107,8 +107,15 @@ class ControllerNode(Node):
         self._ref.points = [self._ref_point]
         self._sigma = Vector3Stamped()
         self._sigma.header.frame_id = BASE_FRAME
-        self.counters = {"steps": 0, "dropped_states": 0, "dropped_wrenches": 0, "stale": 0, "repeated": 0}
-        self._last_warn: dict[str, float] = {}
+        self.counters = {
+            "steps": 0,
+            "dropped_states": 0,
+            "dropped_wrenches": 0,
+            "stale": 0,
+            "repeated": 0,
+            "restarts": 0,
+        }
+        self._warn = ThrottledWarnings(self.get_logger(), WARN_PERIOD_S)
 
     # ---- parameters -----------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
@@ -127,12 +134,6 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     # ---- input ----------------------------------------------------------------------------
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= WARN_PERIOD_S:
-            self._last_warn[key] = now
-            self.get_logger().warning(text)
-
     def _drop(self, counter: str, key: str, text: str) -> None:
         """Count a dropped input and say why (throttled per kind)."""
         self.counters[counter] += 1
@@ -205,14 +206,25 @@ class ControllerNode(Node):
         for buf in (self._joints, self._wrenches):
             for k in [k for k in buf if k < key]:
                 del buf[k]
-        if self._last_key is not None and key <= self._last_key:
-            if key == self._last_key:
-                self.counters["repeated"] += 1
-                self.cmd_pub.publish(self._cmd)
+        restarted = self._last_key is not None and key < self._last_key
+        if restarted:
+            # Time went back: the simulator was reset (or restarted). The law starts again from
+            # this measurement, as at start-up; nothing of the old run is carried over.
+            self.get_logger().info(
+                f"the simulator's time went back from {from_stamp(*self._last_key):.3f} s to "
+                f"{from_stamp(*key):.3f} s (reset or restarted): the law starts again"
+            )
+            self.core.reset()
+            self._last_key = None
+            self.counters["restarts"] += 1
+        if self._last_key is not None and key == self._last_key:
+            self.counters["repeated"] += 1
+            self.cmd_pub.publish(self._cmd)
             return
         t = from_stamp(*key)
         now = self.get_clock().now().nanoseconds * 1e-9
-        if now - t > self.core.settings.state_timeout:
+        # Right after a reset the clock may still show the old time (it comes after the states).
+        if now - t > self.core.settings.state_timeout and not restarted:
             self.counters["stale"] += 1
             self._warn(
                 "stale",

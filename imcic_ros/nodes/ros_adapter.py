@@ -9,6 +9,7 @@ import gc
 import math
 import os
 import sys
+import time
 from collections.abc import Callable, Iterable, MutableMapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
@@ -29,6 +30,7 @@ __all__ = [
     "DDS_PROFILE",
     "LATEST_QOS",
     "QOS",
+    "ThrottledWarnings",
     "declare",
     "descriptor",
     "finite",
@@ -263,3 +265,22 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+class ThrottledWarnings:
+    """A node's warnings, each kind (`key`) at most once per `period` s of wall clock: a fault
+    that repeats at 1 kHz is said once a second, not a thousand times."""
+
+    def __init__(self, logger: Any, period: float = 1.0) -> None:
+        self._logger = logger
+        self._period = period
+        self._last: dict[str, float] = {}
+
+    def due(self, key: str) -> bool:
+        """Would a warning of kind `key` be logged now?"""
+        return time.monotonic() - self._last.get(key, -math.inf) >= self._period
+
+    def __call__(self, key: str, text: str) -> None:
+        if self.due(key):
+            self._last[key] = time.monotonic()
+            self._logger.warning(text)

@@ -1,0 +1,67 @@
+"""One set of nodes for many runs: the simulator's ~/reset puts the arm back at its initial
+state at t = 0, and the controller, seeing time go back, starts its law again."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from ros_probe import Probe, exe
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from sim_node.simulation import simulate
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def probe(ros_node: Any) -> Iterator[Probe]:
+    yield Probe(ros_node)
+
+
+def _ns(msg: Any) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def test_reset_restarts_the_run_and_the_second_run_equals_a_fresh_one(
+    probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    states = probe.record(JointState, "/joint_states")
+    probe.record(WrenchStamped, "/ft_sensor/wrench")
+    ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
+    sim = start_process(
+        [*exe("sim_node"), "--ros-args", "-p", "duration:=0.0", "-p", "command_timeout:=10.0", "-p",
+         "wait_for_subscribers:=2"],
+        env=ros_env,
+        name="sim",
+    )
+    assert probe.spin_until(lambda: bool(states) and _ns(states[-1]) >= 1_000_000_000, 120.0)
+    client = probe.node.create_client(Trigger, "/imcic_sim/reset")
+    assert client.wait_for_service(timeout_sec=30.0)
+    future = client.call_async(Trigger.Request())
+    assert probe.spin_until(future.done, 30.0)
+    assert future.result().success, future.result().message
+
+    def back() -> list[Any]:
+        ks = [i for i in range(1, len(states)) if _ns(states[i]) < _ns(states[i - 1])]
+        return states[ks[0] :] if ks else []
+
+    assert probe.spin_until(lambda: bool(back()) and _ns(back()[-1]) >= 500_000_000, 120.0)
+    second = back()
+    # State 0 may be offered more than once (until the controller answers it): one per stamp.
+    by_stamp: dict[int, Any] = {}
+    for m in second:
+        by_stamp.setdefault(_ns(m), m)
+    stamps = sorted(by_stamp)[:500]
+    assert stamps == [k * 1_000_000 for k in range(500)]
+    offline = simulate({}, {}, duration=0.5)
+    q = np.array([by_stamp[s].position for s in stamps])
+    dq = np.array([by_stamp[s].velocity for s in stamps])
+    np.testing.assert_array_equal(q, offline.q)
+    np.testing.assert_array_equal(dq, offline.dq)
+    assert "time went back" in start_process.log(ctl)
+    assert "reset at t = " in start_process.log(sim)
