@@ -302,13 +302,18 @@ class SimNode(Node):
             executor.shutdown()
 
     def _flush(self) -> None:
-        """At the end of a run, wait (up to FLUSH_TIMEOUT_S) until every reader has the last
-        states: a reader that is behind (a recorder on a busy machine) would otherwise lose
-        the tail of the run when this process and its writers go away."""
-        timeout = Duration(seconds=FLUSH_TIMEOUT_S)
-        for pub in (self.wrench_pub, self.joint_pub, self.clock_pub, self.truth_pub, self.markers.publisher):
-            if not pub.wait_for_all_acked(timeout):
-                self._warn("flush", f"{pub.topic_name}: not every reader acknowledged the last states")
+        """At the end of a run, wait until every reader has the last states, or FLUSH_TIMEOUT_S
+        in all: a reader that is behind (a recorder on a busy machine) would otherwise lose the
+        tail of the run when this process and its writers go away. One deadline for all the
+        publishers, in short slices, and a publisher whose readers have all gone (a reader that
+        was killed leaves when discovery drops it) is not waited for."""
+        pending = [self.wrench_pub, self.joint_pub, self.clock_pub, self.truth_pub, self.markers.publisher]
+        deadline = time.monotonic() + FLUSH_TIMEOUT_S
+        slice_ = Duration(seconds=0.05)
+        while pending and time.monotonic() < deadline:
+            pending = [p for p in pending if p.get_subscription_count() > 0 and not p.wait_for_all_acked(slice_)]
+        for pub in pending:
+            self._warn(f"flush {pub.topic_name}", f"{pub.topic_name}: not every reader acknowledged the last states")
 
     def _run_lockstep(self, executor: Executor) -> None:
         waiting_for_controller = True
