@@ -30,6 +30,8 @@ from typing import Any
 
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -68,6 +70,7 @@ from imcic_ros.nodes.wire import JointStateSample, WireError, WrenchSample, read
 __all__ = ["ControllerNode", "main"]
 
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
+SILENCE_CHECK_S = 0.02  # how often the controller looks whether states still come, wall clock
 PENDING = 64  # measurements waiting for their other half (joint state or wrench), at most
 
 
@@ -100,6 +103,11 @@ class ControllerNode(Node):
         self._cmd.layout.dim = [self._cmd_dim]
         self._source = self.get_fully_qualified_name()
         self._next_intruder_check = 0.0
+        # A simulator that stops, dies or stalls sends no state and no clock: watched on the
+        # wall clock (sim time stands still with it), said once, and once again when states return.
+        self._last_state_wall: float | None = None
+        self._silent = False
+        self.create_timer(SILENCE_CHECK_S, self._watch_states, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self._ref = JointTrajectory()
         self._ref.header.frame_id = BASE_FRAME
         self._ref.joint_names = ["x", "y"]
@@ -155,7 +163,23 @@ class ControllerNode(Node):
                     "the others' messages are taken as the arm's",
                 )
 
+    def _watch_states(self) -> None:
+        last = self._last_state_wall
+        if last is None or self._silent:
+            return
+        silence = time.monotonic() - last
+        if silence > max(self.core.settings.state_timeout, SILENCE_CHECK_S):
+            self._silent = True
+            self.get_logger().warning(
+                f"no state from the simulator for {silence:.3f} s (state_timeout "
+                f"{self.core.settings.state_timeout:g} s): it stopped, died or stalls; no command is sent"
+            )
+
     def _on_joint_state(self, raw: bytes) -> None:
+        self._last_state_wall = time.monotonic()
+        if self._silent:
+            self._silent = False
+            self.get_logger().info("states again from the simulator")
         self._check_for_intruders()
         try:
             msg = read_message(raw, read_joint_state, JointState, JointStateSample.of)
@@ -206,8 +230,9 @@ class ControllerNode(Node):
         for buf in (self._joints, self._wrenches):
             for k in [k for k in buf if k < key]:
                 del buf[k]
-        restarted = self._last_key is not None and key < self._last_key
-        if restarted:
+        restarted = False
+        if self._last_key is not None and key < self._last_key:
+            restarted = True
             # Time went back: the simulator was reset (or restarted). The law starts again from
             # this measurement, as at start-up; nothing of the old run is carried over.
             self.get_logger().info(
