@@ -92,7 +92,7 @@ class ControllerNode(Node):
         # (which costs more than the law, see there).
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True)
         self._wrench_sub = self.create_subscription(WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True)
-        self._joints: OrderedDict[tuple[int, int], tuple[Pair, Pair]] = OrderedDict()
+        self._joints: OrderedDict[tuple[int, int], tuple[Pair, Pair, Pair | None]] = OrderedDict()
         self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
         self._last_key: tuple[int, int] | None = None
         # Messages are built once and refilled: constructing a Header costs more than the law.
@@ -122,6 +122,7 @@ class ControllerNode(Node):
             "stale": 0,
             "repeated": 0,
             "restarts": 0,
+            "resyncs": 0,
         }
         self._warn = ThrottledWarnings(self.get_logger(), WARN_PERIOD_S)
 
@@ -202,7 +203,8 @@ class ControllerNode(Node):
             self._drop("dropped_states", "nan", f"dropped a joint state with non-finite values q={q} dq={dq}")
             return
         key = (msg.sec, msg.nanosec)
-        self._joints[key] = (q, dq)
+        applied = (msg.effort[i], msg.effort[j]) if len(msg.effort) > max(i, j) else None
+        self._joints[key] = (q, dq, applied)
         self._match(key)
 
     def _on_wrench(self, raw: bytes) -> None:
@@ -225,7 +227,7 @@ class ControllerNode(Node):
                 buf.popitem(last=False)
         if key not in self._joints or key not in self._wrenches:
             return
-        (q, dq), fe = self._joints.pop(key), self._wrenches.pop(key)
+        (q, dq, applied), fe = self._joints.pop(key), self._wrenches.pop(key)
         # Drop what is older than this measurement: it can no longer be completed usefully.
         for buf in (self._joints, self._wrenches):
             for k in [k for k in buf if k < key]:
@@ -246,6 +248,16 @@ class ControllerNode(Node):
             self.counters["repeated"] += 1
             self.cmd_pub.publish(self._cmd)
             return
+        if self._last_key is not None and self._missed(key, applied):
+            # Steps went by without this controller's commands (it stalled, and the simulator
+            # applied zero torque): start again from the torque really applied.
+            assert applied is not None
+            self.get_logger().info(
+                f"steps without my commands before t = {from_stamp(*key):.3f} s (applied {applied} N·m): "
+                "the law starts again, bumplessly, from the applied torque"
+            )
+            self.core.resync(applied)
+            self.counters["resyncs"] += 1
         t = from_stamp(*key)
         now = self.get_clock().now().nanoseconds * 1e-9
         # Right after a reset the clock may still show the old time (it comes after the states).
@@ -257,6 +269,15 @@ class ControllerNode(Node):
             )
             return
         self._control(key, t, q, dq, fe)
+
+    def _missed(self, key: tuple[int, int], applied: Pair | None) -> bool:
+        """More than one period since the last state answered, and what was applied over the
+        last period is not the last command: the arm was driven by something else meanwhile
+        (a zero-order hold of the last command, as in realtime, is not a miss)."""
+        assert self._last_key is not None
+        gap_s = from_stamp(*key) - from_stamp(*self._last_key)
+        period = self.core.settings.law_config.period
+        return applied is not None and gap_s > 1.5 * period and applied != self.core.tau_prev
 
     # ---- update and output --------------------------------------------------------------
     def _control(self, key: tuple[int, int], t: float, q: Pair, dq: Pair, fe: Pair) -> None:
