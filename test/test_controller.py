@@ -86,3 +86,38 @@ def test_live_sigma_is_the_impedance_error_of_the_step_just_taken() -> None:
     sigma = ctl.live_sigma(s0, out.reference)
     imp = ctl.settings.law_config.impedance
     np.testing.assert_allclose(sigma, imp.stiffness * np.subtract(out.reference.x, s0.x))
+
+
+def _stalled_run(resync: bool, stall_at: float = 7.0, zero_steps: int = 5) -> tuple[float, float]:
+    """The lockstep loop in-process with the controller stalled for `zero_steps` periods at
+    `stall_at` (the simulator applies zero torque); (first-command jump, typical step before), N·m."""
+    from imcic_ros.core.sim_time import from_stamp, to_stamp
+    from sim_node.world import world_from_parameters
+
+    ctl, world = ImpedanceController(), world_from_parameters({})
+    taus: list[tuple[float, float]] = []
+    resume = stall_at + zero_steps * 1e-3
+    while world.t < resume + 0.01:
+        m = world.measurement()
+        t = from_stamp(*to_stamp(m.t))
+        if stall_at <= t < resume - 1e-9:
+            taus.append((0.0, 0.0))
+            world.step((0.0, 0.0))
+            continue
+        if resync and abs(t - resume) < 1e-9:
+            ctl.resync((float(m.tau[0]), float(m.tau[1])))
+        out = ctl.step(ctl.measure(t, m.q, m.dq, m.f_ext))
+        taus.append(out.tau)
+        world.step(out.tau)
+    tau = np.array(taus)
+    k, k0 = round(resume * 1000), round(stall_at * 1000)
+    return float(np.max(np.abs(tau[k] - tau[k - 1]))), float(np.max(np.abs(np.diff(tau[k0 - 500 : k0], axis=0))))
+
+
+def test_after_a_stall_the_law_starts_again_from_the_applied_torque() -> None:
+    # Continuing the pre-stall state jumps by 11.5 N*m at the resume; starting again from the
+    # zero torque the simulator applied, by 0.74 N*m (the law's own answer to the deviation).
+    continued, typical = _stalled_run(resync=False)
+    restarted, _ = _stalled_run(resync=True)
+    assert continued > 5.0
+    assert restarted < max(0.05, 5 * typical) and restarted < continued / 5

@@ -137,13 +137,16 @@ class ImpedanceController:
 
     def reset(self) -> None:
         """Forget the past: the next step starts the law afresh, as at start-up."""
-        self.resync((0.0, 0.0))
+        self.prev_state = None
+        self.tau_prev = (0.0, 0.0)
+        self._needs_reset = True
 
     def resync(self, tau_applied: Pair) -> None:
         """The arm was not driven by this controller's last commands (it stalled, and the
         simulator applied `tau_applied`, N·m, over the last period, e.g. zero torque): the next
         step starts the law bumplessly from the measured state and the torque really applied,
-        as a law switch does, instead of continuing an internal state the arm never felt."""
+        as a law switch does, instead of continuing an internal state the arm never felt (the
+        measurements before the gap are not taken as the previous one)."""
         self.prev_state = None
         self.tau_prev = (float(tau_applied[0]), float(tau_applied[1]))
         self._needs_reset = True
