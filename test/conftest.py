@@ -9,6 +9,7 @@ ros_env        an environment dict for ROS 2 child processes with a ROS_DOMAIN_I
                ROS wheels' LD_LIBRARY_PATH, so children from the same venv start
                without the wheels' re-exec.
 ros_node       an rclpy node in its own context on the ros_env domain (in-process).
+probe          a ros_probe.Probe on ros_node: records topics, publishes, calls services.
 start_process  start(cmd, ...) -> subprocess.Popen, in its own process group, stopped
                at teardown even when the test fails: SIGINT, wait, SIGTERM, wait,
                SIGKILL, sent to the process group (by its id, the child's PID), with the
@@ -24,7 +25,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
@@ -72,6 +73,17 @@ def ros_node(ros_env: dict[str, str]) -> Iterator[Node]:
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def probe(ros_node: Node) -> Iterator[Any]:
+    from ros_probe import Probe
+
+    p = Probe(ros_node)
+    try:
+        yield p
+    finally:
+        p.close()
 
 
 # Safety net for when teardown cannot run: a SIGTERM to pytest becomes a

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -25,13 +24,6 @@ from sim_node.node import DurationHistogram
 from sim_node.simulation import simulate
 
 pytestmark = pytest.mark.ros
-
-
-@pytest.fixture
-def probe(ros_node: Any) -> Iterator[Probe]:
-    p = Probe(ros_node)
-    yield p
-    p.close()
 
 
 def _ns(stamp: Any) -> int:

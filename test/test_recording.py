@@ -91,12 +91,12 @@ def test_recorded_run_reads_back_everywhere_and_its_analysis_equals_the_in_proce
 
 
 def test_bag_of_a_sigkilled_recorder_is_recovered_and_loses_at_most_one_second(
-    probe_node: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
 ) -> None:
     bag = tmp_path / "killed"
-    clocks = probe_node.record(Clock, "/clock")
+    clocks = probe.record(Clock, "/clock")
     rec, (_ctl, _sim) = _record(start_process, ros_env, bag, 8.0)
-    assert probe_node.spin_until(lambda: bool(clocks) and clocks[-1].clock.sec >= 3, 120.0)
+    assert probe.spin_until(lambda: bool(clocks) and clocks[-1].clock.sec >= 3, 120.0)
     killed_at = clocks[-1].clock.sec + clocks[-1].clock.nanosec * 1e-9
     os.kill(rec.pid, signal.SIGKILL)
     rec.wait(timeout=10)
@@ -110,13 +110,13 @@ def test_bag_of_a_sigkilled_recorder_is_recovered_and_loses_at_most_one_second(
 
 
 def test_law_switch_recorded_mid_run_is_analysed_as_two_segments(
-    probe_node: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
 ) -> None:
     bag = tmp_path / "switch"
-    clocks = probe_node.record(Clock, "/clock")
+    clocks = probe.record(Clock, "/clock")
     rec, (_ctl, sim) = _record(start_process, ros_env, bag, 6.0, "-p", "payload_mass:=6.0")
-    assert probe_node.spin_until(lambda: bool(clocks) and clocks[-1].clock.sec >= 4, 120.0)
-    assert probe_node.set_parameters("imcic_controller", {"law": "pb_ic"})[0].successful
+    assert probe.spin_until(lambda: bool(clocks) and clocks[-1].clock.sec >= 4, 120.0)
+    assert probe.set_parameters("imcic_controller", {"law": "pb_ic"})[0].successful
     assert sim.wait(timeout=120) == 0
     start_process.stop(rec)
     reports = analyze_bag(bag)
@@ -145,10 +145,3 @@ def test_paths_that_are_not_runs_get_clear_errors(tmp_path: Path) -> None:
         w.write(conn, 1, bytes(store.serialize_cdr(msg, "std_msgs/msg/String")))
     with pytest.raises(BagError, match=r"not a run of imcic_ros: it has no /joint_states.*its topics: /chatter"):
         analyze_bag(foreign)
-
-
-@pytest.fixture
-def probe_node(ros_node: Any) -> Any:
-    p = Probe(ros_node)
-    yield p
-    p.close()

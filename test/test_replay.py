@@ -10,7 +10,6 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -106,13 +105,6 @@ def write_bag(
 
 def _ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-@pytest.fixture
-def probe(ros_node: Any) -> Iterator[Probe]:
-    p = Probe(ros_node)
-    yield p
-    p.close()
 
 
 def _record_raw(probe: Probe, topics: tuple[str, ...] = (JS, WRENCH, CLOCK)) -> dict[str, list[bytes]]:

@@ -3,7 +3,6 @@ state at t = 0, and the controller, seeing time go back, starts its law again.""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -16,11 +15,6 @@ from std_srvs.srv import Trigger
 from sim_node.simulation import simulate
 
 pytestmark = pytest.mark.ros
-
-
-@pytest.fixture
-def probe(ros_node: Any) -> Iterator[Probe]:
-    yield Probe(ros_node)
 
 
 def _ns(msg: Any) -> int:

@@ -4,7 +4,6 @@ torque meanwhile, and the controller starts its law again from the applied torqu
 from __future__ import annotations
 
 import signal
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -14,11 +13,6 @@ from ros_probe import Probe, exe
 from sensor_msgs.msg import JointState
 
 pytestmark = pytest.mark.ros
-
-
-@pytest.fixture
-def probe(ros_node: Any) -> Iterator[Probe]:
-    yield Probe(ros_node)
 
 
 def _t(msg: Any) -> float:

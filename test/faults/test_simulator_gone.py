@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import signal
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -13,11 +12,6 @@ from std_msgs.msg import Float64MultiArray
 pytestmark = pytest.mark.ros
 
 REALTIME = ["--ros-args", "-p", "mode:=realtime", "-p", "duration:=0.0"]
-
-
-@pytest.fixture
-def probe(ros_node: Any) -> Iterator[Probe]:
-    yield Probe(ros_node)
 
 
 def test_a_killed_simulator_is_reported_and_a_new_one_is_taken_up(
