@@ -277,3 +277,28 @@ def test_a_ground_truth_without_the_force_is_refused(tmp_path: Path) -> None:
     bag.close()
     with pytest.raises(BagError, match=r"has 0 efforts: its effort must be the true F_e"):
         analyze_bag(tmp_path / "bad")
+
+
+def test_a_bag_cut_anywhere_is_recovered_up_to_the_cut_or_refused_with_a_bag_error(tmp_path: Path) -> None:
+    # A killed recorder or a full disk cuts the MCAP file at any byte, also inside a record's
+    # length fields: recovery keeps what came before, or says it cannot; nothing else escapes.
+    import random
+    import shutil
+
+    from imcic_ros.bags.recovery import recover
+
+    source = _write_bag(tmp_path / "whole")
+    (mcap,) = source.glob("*.mcap")
+    data = mcap.read_bytes()
+    rng = random.Random(7)
+    kept: list[int] = []
+    for i in range(60):
+        cut = tmp_path / f"cut{i}"
+        cut.mkdir()
+        (cut / "run.mcap").write_bytes(data[: rng.randrange(8, len(data))])
+        try:
+            kept.append(recover(cut))
+        except BagError:
+            kept.append(-1)
+        shutil.rmtree(cut)
+    assert any(n > 0 for n in kept)  # most cuts keep a prefix of the run

@@ -35,9 +35,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from imcic_ros.bags.writer import BagWriter, qos_of, run_topics, topic_type
+from imcic_ros.bags.writer import BagWriter, RecordingError, qos_of, run_topics, topic_type
 from imcic_ros.core.parameters import RECORDER_NODE, RECORDER_PARAMS, validate
-from imcic_ros.errors import ParameterError
+from imcic_ros.errors import ImcicError, ParameterError
 from imcic_ros.interface import CONTROLLER_NODE, PARAMETER_EVENTS, RECORDED_TOPICS, SIM_NODE, qualified
 from imcic_ros.nodes.ros_adapter import declare, run_node, sim_time_overrides, to_python, usage
 
@@ -88,6 +88,7 @@ class RecorderNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_period = float(values["flush_period"])
         self._last_flush = time.monotonic()
+        self._broken = False  # a write failed: the bag cannot be closed cleanly
         self.create_timer(self._flush_period, self._flush_idle, clock=steady)
         self._snapshots: dict[str, Any] = {}  # node → pending future / True when written
         if PARAMETER_EVENTS in classes:
@@ -146,21 +147,44 @@ class RecorderNode(Node):
         if not self.bag.has(topic):
             offered = [qos_of(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
             self.bag.add(topic, self.topic_types[topic], offered)
-        self.bag.write(topic, self.get_clock().now().nanoseconds, data)
-        now = time.monotonic()
-        if now - self._last_flush >= self._flush_period:
-            self._last_flush = now
-            self.bag.flush()
+        stamp = self.get_clock().now().nanoseconds
+        try:
+            self.bag.write(topic, stamp, data)
+            now = time.monotonic()
+            if now - self._last_flush >= self._flush_period:
+                self._last_flush = now
+                self.bag.flush()
+        except OSError as err:
+            raise self._cannot_write(err, stamp) from err
 
     def _flush_idle(self) -> None:
         """The steady-clock backstop of the flush in `_on_message`, for when messages stop."""
         if time.monotonic() - self._last_flush >= self._flush_period:
             self._last_flush = time.monotonic()
-            self.bag.flush()
+            try:
+                self.bag.flush()
+            except OSError as err:
+                raise self._cannot_write(err, self.get_clock().now().nanoseconds) from err
+
+    def _cannot_write(self, err: OSError, stamp_ns: int) -> RecordingError:
+        """The error that ends the recording (the node exits with its reason, code 2): a full
+        disk or a file-size limit. What reached the disk stays, and `imcic analyze` recovers it."""
+        self._broken = True
+        return RecordingError(
+            f"cannot write the bag {self.bag.path}: {err.strerror or err} (disk full, or a file size limit?); "
+            f"recording stopped at t = {stamp_ns * 1e-9:.3f} s of sim time. The bag keeps what was written "
+            "before: `imcic analyze` recovers it"
+        )
 
     def close(self) -> None:
         counts = dict(self.bag.counts)
-        self.bag.close({"imcic.counts": json.dumps(counts)})
+        try:
+            self.bag.close({"imcic.counts": json.dumps(counts)})
+        except (OSError, ImcicError) as err:
+            if not self._broken:
+                raise
+            self.get_logger().error(f"{self.bag.path} left open ({err}): `imcic analyze` recovers what it holds")
+            return
         self.get_logger().info(f"closed {self.bag.path}: " + " ".join(f"{k}={v}" for k, v in counts.items()))
 
 

@@ -9,6 +9,7 @@ says so; a SIGKILLed recorder thus loses at most its last `flush_period`.
 from __future__ import annotations
 
 import shutil
+import struct
 import tempfile
 from pathlib import Path
 
@@ -45,8 +46,10 @@ def recover(path: Path) -> int:
                     channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
                 elif isinstance(record, Message) and record.channel_id in channels:
                     messages.append((record.channel_id, record.log_time, bytes(record.data)))
-        except (McapError, EOFError, ValueError, OSError):
-            pass  # the break where the writer was killed: keep what came before it
+        except (McapError, EOFError, ValueError, OSError, struct.error):
+            # The break where the writer was killed or its disk filled up (a record cut short
+            # anywhere, also inside its length fields): keep what came before it.
+            pass
     if not channels:
         raise BagError(f"{source} holds no readable channel: it cannot be recovered")
     with tempfile.TemporaryDirectory(dir=path.parent) as tmp:

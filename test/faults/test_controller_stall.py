@@ -26,7 +26,7 @@ def test_a_stalled_controller_starts_again_from_the_applied_torque(
     probe.record(WrenchStamped, "/ft_sensor/wrench")
     ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
     start_process(
-        [*exe("sim_node"), "--ros-args", "-p", "duration:=8.0", "-p", "wait_for_subscribers:=2"],
+        [*exe("sim_node"), "--ros-args", "-p", "duration:=12.0", "-p", "wait_for_subscribers:=2"],
         env=ros_env,
         name="sim",
     )
@@ -34,7 +34,8 @@ def test_a_stalled_controller_starts_again_from_the_applied_torque(
     ctl.send_signal(signal.SIGSTOP)
     probe.spin_for(0.5)
     ctl.send_signal(signal.SIGCONT)
-    assert probe.spin_until(lambda: _t(states[-1]) >= 7.9, 60.0)
+    # (the probe may lag the simulator by a second under load: the run goes on long enough)
+    assert probe.spin_until(lambda: _t(states[-1]) >= 11.9, 60.0)
     t = np.array([_t(m) for m in states])
     effort = np.array([m.effort for m in states])
     keep = np.concatenate([[True], np.diff(t) > 0])  # state 0 offered more than once

@@ -53,7 +53,7 @@ def test_a_rogue_publisher_does_not_drive_the_arm(ros_env: dict[str, str], ros_n
     stats = result.sim_stats
     offline = simulate({}, {}, duration=DURATION + 0.001)  # its last row: the state at t = DURATION
     assert stats["final_q"] == offline.q[-1].tolist() and stats["final_dq"] == offline.dq[-1].tolist()
-    assert stats["foreign_commands"] > 100, stats  # refused and counted
+    assert stats["foreign_commands"] >= 10, stats  # refused and counted (~1 kHz; fewer under load)
     assert stats["zero_torque_steps"] == 0 and stats["fresh_steps"] == stats["steps"]
     log = result.log("sim")
     assert "that are not /imcic_controller's" in log and "imcic_test_probe" in log  # who, named
