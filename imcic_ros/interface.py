@@ -22,6 +22,7 @@ __all__ = [
     "CLOCK",
     "COMMANDS",
     "CONTROLLER_NODE",
+    "FORCE_ARROW_M_PER_N",
     "GROUND_TRUTH",
     "IMPEDANCE_ERROR",
     "JOINT_NAMES",
@@ -87,6 +88,8 @@ RECORDED_TOPICS: dict[str, str] = {
 }
 
 JOINT_NAMES = ("joint1", "joint2")
+#: How long the F_e arrow is drawn, m per N, in the markers and in `imcic animate`.
+FORCE_ARROW_M_PER_N = 0.002
 BASE_FRAME = "base_link"
 
 

@@ -21,13 +21,12 @@ from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from imcic_ros.interface import BASE_FRAME, MARKERS, REFERENCE
+from imcic_ros.interface import BASE_FRAME, FORCE_ARROW_M_PER_N, MARKERS, REFERENCE
 from imcic_ros.nodes.ros_adapter import QOS
 
 __all__ = ["MARKER_PERIOD_S", "ArmMarkers", "MarkerPublisher"]
 
 MARKER_PERIOD_S = 0.02
-FORCE_SCALE_M_PER_N = 0.002  # arrow length per newton of F_e
 WALL_SIZE_M = (1.5, 0.02, 0.3)  # x extent, thickness, height of the drawn wall
 
 
@@ -74,7 +73,7 @@ class ArmMarkers:
         self.tip.pose.position = tip
         self.force.points = [
             tip,
-            Point(x=tip.x + FORCE_SCALE_M_PER_N * f_ext[0], y=tip.y + FORCE_SCALE_M_PER_N * f_ext[1]),
+            Point(x=tip.x + FORCE_ARROW_M_PER_N * f_ext[0], y=tip.y + FORCE_ARROW_M_PER_N * f_ext[1]),
         ]
         # A zero force draws no arrow (a zero-length arrow is drawn as a blob by some viewers).
         self.force.action = Marker.ADD if abs(f_ext[0]) + abs(f_ext[1]) > 0.0 else Marker.DELETE

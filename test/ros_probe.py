@@ -27,6 +27,11 @@ RECORD_QOS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE, h
 BIN = Path(sys.prefix) / "bin"
 
 
+def stamp_ns(msg: Any) -> int:
+    """The header stamp of `msg`, ns."""
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
 def exe(name: str) -> list[str]:
     """The installed console script `name` (what `ros2 run imcic_ros name` runs)."""
     return [str(BIN / name)]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.serialization import serialize_message
-from ros_probe import Probe, exe
+from ros_probe import Probe, exe, stamp_ns
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -31,7 +31,7 @@ def _ns(stamp: Any) -> int:
 
 
 def _key(msg: Any) -> int:
-    return _ns(msg.header.stamp)
+    return stamp_ns(msg)
 
 
 def _stamp(msg: Any, t: float) -> None:

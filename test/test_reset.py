@@ -8,17 +8,13 @@ from typing import Any
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
-from ros_probe import Probe, exe
+from ros_probe import Probe, exe, stamp_ns
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from sim_node.simulation import simulate
 
 pytestmark = pytest.mark.ros
-
-
-def _ns(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 def test_reset_restarts_the_run_and_the_second_run_equals_a_fresh_one(
@@ -33,7 +29,7 @@ def test_reset_restarts_the_run_and_the_second_run_equals_a_fresh_one(
         env=ros_env,
         name="sim",
     )
-    assert probe.spin_until(lambda: bool(states) and _ns(states[-1]) >= 1_000_000_000, 120.0)
+    assert probe.spin_until(lambda: bool(states) and stamp_ns(states[-1]) >= 1_000_000_000, 120.0)
     client = probe.node.create_client(Trigger, "/imcic_sim/reset")
     assert client.wait_for_service(timeout_sec=30.0)
     future = client.call_async(Trigger.Request())
@@ -41,15 +37,15 @@ def test_reset_restarts_the_run_and_the_second_run_equals_a_fresh_one(
     assert future.result().success, future.result().message
 
     def back() -> list[Any]:
-        ks = [i for i in range(1, len(states)) if _ns(states[i]) < _ns(states[i - 1])]
+        ks = [i for i in range(1, len(states)) if stamp_ns(states[i]) < stamp_ns(states[i - 1])]
         return states[ks[0] :] if ks else []
 
-    assert probe.spin_until(lambda: bool(back()) and _ns(back()[-1]) >= 500_000_000, 120.0)
+    assert probe.spin_until(lambda: bool(back()) and stamp_ns(back()[-1]) >= 500_000_000, 120.0)
     second = back()
     # State 0 may be offered more than once (until the controller answers it): one per stamp.
     by_stamp: dict[int, Any] = {}
     for m in second:
-        by_stamp.setdefault(_ns(m), m)
+        by_stamp.setdefault(stamp_ns(m), m)
     stamps = sorted(by_stamp)[:500]
     assert stamps == [k * 1_000_000 for k in range(500)]
     offline = simulate({}, {}, duration=0.5)

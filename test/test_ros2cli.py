@@ -155,15 +155,8 @@ def test_ros2_run_imcic_run_records_and_analyses_a_bag(
     env = _shell_env(ros2, ros_env)
     env.pop("ROS_DOMAIN_ID")  # imcic run takes a free domain of its own
     out = tmp_path / "run"
-    proc = subprocess.run(
-        _sourced(workspace, f"ros2 run imcic_ros imcic run --out {out} --duration 1.5 --quiet --json"),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    proc = run(_sourced(workspace, f"ros2 run imcic_ros imcic run --out {out} --duration 1.5 --quiet --json"),
+               tmp_path, env, timeout=300)
     assert (out / "bag" / "metadata.yaml").is_file()
     runs = json.loads(proc.stdout)["runs"]
     assert len(runs) == 1 and runs[0]["samples"] >= 1400 and runs[0]["law"] == "imc_tde", proc.stdout
@@ -181,15 +174,8 @@ def test_pip_installed_package_in_a_ros_environment_runs_without_ros2_run(
     env.pop("ROS_DOMAIN_ID")
     assert shutil.which("ros2", path=env["PATH"]), "the test needs ros2 on PATH"
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [str(DEV_VENV / "bin" / "imcic"), "run", "--out", str(out), "--duration", "2", "--quiet"],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    proc = run([str(DEV_VENV / "bin" / "imcic"), "run", "--out", str(out), "--duration", "2", "--quiet"],
+               tmp_path, env, timeout=300)
     assert (out / "bag" / "metadata.yaml").is_file()
     for name in ("sim", "controller", "recorder"):
         first = (out / "logs" / f"{name}.log").read_text().splitlines()[0]

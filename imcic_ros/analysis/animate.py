@@ -22,10 +22,10 @@ from numpy.typing import NDArray
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.samples import Samples
 from imcic_ros.errors import AnalysisError
+from imcic_ros.interface import FORCE_ARROW_M_PER_N
 
 __all__ = ["ArmDrawing", "animate", "frame_indices"]
 
-FORCE_SCALE_M_PER_N = 0.002  # arrow length per newton of F_e
 SIGMA_FLOOR = 1e-3  # N: |σ| is drawn on a log axis
 
 
@@ -122,7 +122,7 @@ def animate(
             links.set_data(pts[k, :, 0], pts[k, :, 1])
             ref.set_data([samples.xd[k, 0]], [samples.xd[k, 1]])
             tip, f = pts[k, 2], samples.f_ext[k]
-            arrow.set_data([tip[0], tip[0] + FORCE_SCALE_M_PER_N * f[0]], [tip[1], tip[1] + FORCE_SCALE_M_PER_N * f[1]])
+            arrow.set_data([tip[0], tip[0] + FORCE_ARROW_M_PER_N * f[0]], [tip[1], tip[1] + FORCE_ARROW_M_PER_N * f[1]])
             label.set_text(f"t = {t[k]:6.2f} s\nF_e,y = {f[1]:7.1f} N\n|σ| = {sigma[k, 0]:.2g} / {sigma[k, 1]:.2g} N")
             cursor.set_xdata([t[k], t[k]])
             for artist in (links, ref, arrow, label):

@@ -9,14 +9,14 @@ from typing import Any
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
-from ros_probe import Probe, exe
+from ros_probe import Probe, exe, stamp_ns
 from sensor_msgs.msg import JointState
 
 pytestmark = pytest.mark.ros
 
 
 def _t(msg: Any) -> float:
-    return float(msg.header.stamp.sec) + msg.header.stamp.nanosec * 1e-9
+    return stamp_ns(msg) * 1e-9
 
 
 def test_a_stalled_controller_starts_again_from_the_applied_torque(
