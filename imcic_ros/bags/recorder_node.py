@@ -38,7 +38,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from imcic_ros.bags.writer import BagWriter, RecordingError, qos_of, run_topics, topic_type
 from imcic_ros.core.parameters import RECORDER_NODE, RECORDER_PARAMS, validate
 from imcic_ros.errors import ImcicError, ParameterError
-from imcic_ros.interface import CONTROLLER_NODE, PARAMETER_EVENTS, RECORDED_TOPICS, SIM_NODE, qualified
+from imcic_ros.interface import (
+    CONTROLLER_NODE,
+    JOINT_STATES,
+    PARAMETER_EVENTS,
+    RECORDED_TOPICS,
+    SIM_NODE,
+    WRENCH,
+    qualified,
+)
 from imcic_ros.nodes.ros_adapter import declare, run_node, sim_time_overrides, to_python, usage
 
 __all__ = ["RecorderNode", "main"]
@@ -83,7 +91,14 @@ class RecorderNode(Node):
                     raise ParameterError(f"cannot record {topic}: {msgtype} is not installed ({err})") from err
                 self.get_logger().warning(f"not recording {topic}: {msgtype} is not installed ({err})")
         self.bag = BagWriter(Path(values["output"]))
-        for topic, msg_type in classes.items():
+        # The sensor topics last. The simulator starts the run once its /joint_states and
+        # /ft_sensor/wrench have their readers matched, and DDS announces a participant's
+        # readers in the order they are created, over a reliable channel: when the simulator
+        # has matched this recorder's sensor readers, it has matched all the others too, so
+        # the first /clock and /imcic/ground_truth of the run are not lost to a reader that
+        # was discovered a moment too late.
+        sensors = {self.resolve_topic_name(t) for t in (JOINT_STATES, WRENCH)}
+        for topic, msg_type in sorted(classes.items(), key=lambda item: item[0] in sensors):
             self.create_subscription(msg_type, topic, functools.partial(self._on_message, topic), RECORD_QOS, raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_period = float(values["flush_period"])
