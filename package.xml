@@ -31,7 +31,9 @@
   <exec_depend>python3-numba</exec_depend>
   <!-- Without a rosdep key (install them with pip, pinned in requirements.txt):
        rosbags (bag writing and reading), mcap (reading a bag whose recorder was killed),
-       imageio-ffmpeg (the ffmpeg binary for `imcic animate` MP4 videos). -->
+       imageio-ffmpeg (the ffmpeg binary for `imcic animate` MP4 videos),
+       dask[distributed] (`imcic sweep` on a LocalCluster or a Dask cluster),
+       pyarrow (`imcic sweep`'s runs.parquet and runs.csv). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>

@@ -43,6 +43,8 @@ setup(
         'tqdm>=4.66,<5',
         'imageio-ffmpeg>=0.5,<0.9',  # the ffmpeg binary of `imcic animate --out run.mp4`
         'numba>=0.68,<0.69',
+        'dask[distributed]>=2026.1,<2027',  # `imcic sweep`: a LocalCluster or any Dask cluster
+        'pyarrow>=20,<27',  # `imcic sweep`: runs.parquet and runs.csv
     ],
     # ROS 2 itself (rclpy, the message packages, domain_coordinator) is not listed here: it
     # comes from a ROS 2 install or from the ros-jazzy-* wheels of requirements.txt.

@@ -12,6 +12,7 @@ __all__ = [
     "ImcicError",
     "ParameterError",
     "RunError",
+    "SweepError",
     "UnknownLawError",
     "UnstableGainError",
     "WorkspaceError",
@@ -48,3 +49,8 @@ class RunError(ImcicError):
 
 class ExecutableNotFoundError(RunError):
     """A node executable of imcic_ros is not installed where ROS 2 or pip put it."""
+
+
+class SweepError(ImcicError):
+    """A sweep that cannot run: a grid file or `--set` axis that is no sweep, a cluster that
+    cannot be reached or whose workers run another version of the package."""

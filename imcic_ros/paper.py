@@ -40,6 +40,7 @@ __all__ = [
     "experiments",
     "markdown",
     "read_json",
+    "run_in_process",
     "run_offline",
     "run_ros",
     "write_json",
@@ -118,7 +119,8 @@ def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> li
     return out
 
 
-def _run_one(exp: Experiment) -> tuple[Report, Samples]:
+def run_in_process(exp: Experiment) -> tuple[Report, Samples]:
+    """One experiment in-process (sim_node.simulation) and its report, with the run's metadata."""
     ctl, sim = exp.values()
     run = simulate(ctl, sim)
     imp = run.controller.settings.law_config.impedance
@@ -144,13 +146,13 @@ def run_offline(
     if jobs <= 1:
         out = []
         for i, e in enumerate(exps):
-            out.append(_run_one(e))
+            out.append(run_in_process(e))
             if progress:
                 progress(i + 1, len(exps))
         return out
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         out = []
-        for i, res in enumerate(pool.map(_run_one, exps)):
+        for i, res in enumerate(pool.map(run_in_process, exps)):
             out.append(res)
             if progress:
                 progress(i + 1, len(exps))

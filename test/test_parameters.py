@@ -176,7 +176,7 @@ class TaskSpring(ControlLaw):
 
 laws.LAWS = laws.registry(*laws.LAWS.values(), TaskSpring)
 
-from imcic_ros.analysis.plots import _law_style
+from imcic_ros.analysis.plots import law_style
 from imcic_ros.cli import build_parser, parameter_file
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, runtime_names, specs
@@ -203,7 +203,7 @@ print(json.dumps({
     "steps": run.controller.steps,
     "cli": build_parser().parse_args(["run", "--out", "x", "--law", "task_spring"]).law,
     "label": Experiment("t", "laws", {"law": "task_spring"}).title,
-    "style": _law_style("task_spring"),
+    "style": law_style("task_spring"),
     "paper": "task_spring_payload6" in [e.name for e in experiments()],
 }))
 '''

@@ -15,12 +15,12 @@ import numpy as np
 from imcic_ros.analysis import Report, Samples
 from imcic_ros.core.laws import LAWS
 
-__all__ = ["paper_figures", "run_figures"]
+__all__ = ["law_style", "paper_figures", "run_figures", "save_figure"]
 
 FLOOR = 1e-4  # N: |σ| is drawn on a log axis; exact zeros are lifted to this floor
 
 
-def _law_style(law: str) -> dict[str, Any]:
+def law_style(law: str) -> dict[str, Any]:
     """The line colour and legend label of `law`: its class's `color` and `title`; a name the
     registry does not know (an old bag) is drawn in matplotlib's next colour under its name."""
     cls = LAWS.get(law)
@@ -48,11 +48,11 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
                 if first:
                     ax.plot(s.xd[:, 0], s.xd[:, 1], "k--", lw=1, label="desired")
                     first = False
-                ax.plot(s.x[:, 0], s.x[:, 1], lw=1.2, **_law_style(r["law"]))
+                ax.plot(s.x[:, 0], s.x[:, 1], lw=1.2, **law_style(r["law"]))
             ax.axhline(0.45, color="0.5", lw=3, alpha=0.5, label="wall (assumed y = 0.45 m)")
             ax.set(xlabel="x (m)", ylabel="y (m)", title=f"Fig. 7: x-y paths, payload {pl:g} kg", aspect="equal")
             ax.legend(fontsize=8)
-        written["fig7_paths.png"] = _save(fig, out_dir / "fig7_paths.png")
+        written["fig7_paths.png"] = save_figure(fig, out_dir / "fig7_paths.png")
 
         fig, axes = plt.subplots(len(payloads), 2, figsize=(12, 3.6 * len(payloads)), squeeze=False)
         for row, pl in zip(axes, payloads):
@@ -60,7 +60,7 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
                 if r.payload_mass != pl:
                     continue
                 for ax in row:
-                    ax.plot(s.t, s.f_ext[:, 1], lw=1, **_law_style(r["law"]))
+                    ax.plot(s.t, s.f_ext[:, 1], lw=1, **law_style(r["law"]))
             contacts = [r.first_contact_s for r, _ in laws if r.payload_mass == pl and r.first_contact_s]
             if contacts:
                 t_c = min(contacts)
@@ -68,7 +68,7 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
             row[0].set(xlabel="t (s)", ylabel="F_e,y (N)", title=f"Fig. 8: contact force, payload {pl:g} kg")
             row[1].set(xlabel="t (s)", ylabel="F_e,y (N)", title="first 0.5 s of contact")
             row[0].legend(fontsize=8)
-        written["fig8_force.png"] = _save(fig, out_dir / "fig8_force.png")
+        written["fig8_force.png"] = save_figure(fig, out_dir / "fig8_force.png")
 
         fig, axes = plt.subplots(2, len(payloads), figsize=(6 * len(payloads), 7), squeeze=False, sharex=True)
         for col, pl in enumerate(payloads):
@@ -78,13 +78,13 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
                 sig = np.maximum(np.abs(s.sigma(r.impedance)), FLOOR)
                 for axis in range(2):
                     ax = axes[axis][col]
-                    ax.semilogy(s.t, sig[:, axis], lw=0.8, **_law_style(r["law"]))
+                    ax.semilogy(s.t, sig[:, axis], lw=0.8, **law_style(r["law"]))
                     _contact_line(ax, r)
             for axis, name in enumerate("xy"):
                 axes[axis][col].set(ylabel=f"|σ_{name}| (N)", title=f"Fig. 9: |σ_{name}|, payload {pl:g} kg")
             axes[1][col].set_xlabel("t (s)")
             axes[0][col].legend(fontsize=8)
-        written["fig9_sigma.png"] = _save(fig, out_dir / "fig9_sigma.png")
+        written["fig9_sigma.png"] = save_figure(fig, out_dir / "fig9_sigma.png")
 
     imp = [(r, s) for r, s in results if r.group == "impedance"]
     if imp:
@@ -103,7 +103,7 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
         for ax in axes[-1]:
             ax.set_xlabel("t (s)")
         fig.suptitle("Fig. 10: impedance error of the proposed law under four impedance sets")
-        written["fig10_impedance_sets.png"] = _save(fig, out_dir / "fig10_impedance_sets.png")
+        written["fig10_impedance_sets.png"] = save_figure(fig, out_dir / "fig10_impedance_sets.png")
     return written
 
 
@@ -112,7 +112,8 @@ def _name(r: Report) -> str | None:
     return r.name if r.name is not None else r.law
 
 
-def _save(fig: Any, path: Path) -> Path:
+def save_figure(fig: Any, path: Path) -> Path:
+    """`fig` laid out and written to `path` (PNG, 110 dpi), then closed."""
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -130,13 +131,13 @@ def run_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> dic
         ax.plot(s.xd[:, 0], s.xd[:, 1], "k--", lw=0.6)
     ax.set(xlabel="x (m)", ylabel="y (m)", title="x-y paths (dashed: desired)", aspect="equal")
     ax.legend(fontsize=8)
-    written["paths.png"] = _save(fig, out_dir / "paths.png")
+    written["paths.png"] = save_figure(fig, out_dir / "paths.png")
     fig, ax = plt.subplots(figsize=(9, 3.6))
     for r, s in results:
         ax.plot(s.t, s.f_ext[:, 1], lw=1, label=_name(r))
     ax.set(xlabel="t (s)", ylabel="F_e,y (N)", title="contact force")
     ax.legend(fontsize=8)
-    written["force.png"] = _save(fig, out_dir / "force.png")
+    written["force.png"] = save_figure(fig, out_dir / "force.png")
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for r, s in results:
         sig = np.maximum(np.abs(s.sigma(r.impedance)), FLOOR)
@@ -147,5 +148,5 @@ def run_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> dic
         axes[axis].set(ylabel=f"|σ_{name}| (N)")
     axes[1].set_xlabel("t (s)")
     axes[0].legend(fontsize=8)
-    written["sigma.png"] = _save(fig, out_dir / "sigma.png")
+    written["sigma.png"] = save_figure(fig, out_dir / "sigma.png")
     return written

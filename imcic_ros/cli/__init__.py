@@ -3,6 +3,7 @@
 imcic paper    SCENARIO.md's experiments under a profile (offline or through the nodes)  cli/runs.py
 imcic run      one experiment through the ROS 2 nodes, recorded and analysed             cli/runs.py
 imcic tune     the gain-tuning procedure (tuning.py)                                     cli/runs.py
+imcic sweep    a grid of configurations in-process on Dask: a table, a summary, maps     cli/sweep.py
 imcic analyze  reports of recorded bags                                                  cli/bags.py
 imcic animate  a recorded run as a video                                                 cli/bags.py
 imcic replay   republish a bag at its recorded timing                                    cli/bags.py
@@ -20,7 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from imcic_ros.cli import bags, runs
+from imcic_ros.cli import bags, runs, sweep
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, spec_table
 from imcic_ros.core.profiles import PROFILES, profile_file
 from imcic_ros.errors import ImcicError
@@ -55,6 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     runs.add_parsers(sub)
+    sweep.add_parsers(sub)
     bags.add_parsers(sub)
     p = sub.add_parser("params", help="print the parameters of both nodes (YAML parameter file or Markdown)")
     g = p.add_mutually_exclusive_group()
