@@ -24,7 +24,9 @@ the previous state (realtime: the rest were late and held the older command);
 `command_latency_p50_us`/`_p99_us` the wall time from publishing a state to the next command
 (the round trip through the controller); realtime also `period_p50_us`/`_p99_us`, and
 `overruns`, the times the loop fell more than a period behind and restarted its schedule
-(it does not publish a burst of states to catch up).
+(it does not publish a burst of states to catch up); both modes `command_losses`, the times
+the commands stopped (a controller killed or stalled) and zero torque took over, and
+`zero_torque_after_s`, the longest wall time from the last command to that zero-torque step.
 """
 
 from __future__ import annotations
@@ -88,8 +90,8 @@ FLUSH_TIMEOUT_S = 5.0  # longest wait for the readers' acknowledgements at the e
 class SimNode(Node):
     """The simulated arm and wall at `rate_hz`."""
 
-    def __init__(self) -> None:
-        super().__init__(SIM_NODE)
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(SIM_NODE, **kwargs)
         declare(self, SIM_PARAMS)
         given = {s.name: to_python(self.get_parameter(s.name).value) for s in SIM_PARAMS}
         self.values = merge(SIM_NODE, defaults(SIM_NODE), given)
@@ -126,8 +128,10 @@ class SimNode(Node):
         self._published_ns = -1  # stamp of the state last published, ns
         self.command_count = 0
         self.command_wall_time = 0.0
+        self.run_index = 1  # the run under way: 1 at start-up, + 1 at each reset after a hold
         self.stats: dict[str, Any] = {
             "mode": self.values["mode"],
+            "run": self.run_index,
             "steps": 0,
             "fresh_steps": 0,
             "controlled_steps": 0,
@@ -139,11 +143,15 @@ class SimNode(Node):
             "commands": 0,
             "overruns": 0,
             "resets": 0,
+            "command_losses": 0,
         }
+        self._counters = {k: v for k, v in self.stats.items() if isinstance(v, int) and k != "run"}
         self._periods = DurationHistogram()
         self._latency = DurationHistogram()
         self._published_at = 0.0
         self._first_step_wall: float | None = None
+        self._stats_written = False
+        self._lost_command_wall = 0.0  # command_wall_time of the last command that was timed out
         self._warn = ThrottledWarnings(self.get_logger(), WARN_PERIOD_S)
         self._joint = JointState()
         self._joint.name = list(JOINT_NAMES)
@@ -261,6 +269,18 @@ class SimNode(Node):
         self.truth_pub.publish(g)
         self.markers.at_step(self.plant.steps, j.header.stamp, truth.q, truth.f_ext)
 
+    def _note_command_loss(self, now: float) -> None:
+        """The first zero-torque step after the commands stopped (a controller killed, stalled,
+        or late): `command_losses` counts them, `zero_torque_after_s` is the longest wall time
+        from the last command to that step (bound: command_timeout + one period, README's
+        reliability table)."""
+        if self.command_wall_time <= self._lost_command_wall:
+            return  # the same loss, a later step of it
+        self._lost_command_wall = self.command_wall_time
+        self.stats["command_losses"] += 1
+        gap = now - self.command_wall_time
+        self.stats["zero_torque_after_s"] = max(gap, self.stats.get("zero_torque_after_s", 0.0))
+
     def _finished(self) -> bool:
         return self.duration > 0.0 and self.plant.t >= self.duration - 0.5 * self.period
 
@@ -279,27 +299,62 @@ class SimNode(Node):
         self.world.step(tau)
 
     def run(self) -> None:
-        """Run until `duration` or shutdown."""
+        """Run until `duration` or shutdown; with `hold_at_end`, hold after each run until
+        ~/reset starts the next one."""
         executor = make_executor(self.context)
         executor.add_node(self)
         try:
-            # Both sensor topics: discovery matches each endpoint on its own, and a controller
-            # whose wrench subscription is not matched yet would miss the first states.
-            wanted = int(self.values["wait_for_subscribers"])
-            sensors = (self.joint_pub, self.wrench_pub)
-            while rclpy.ok(context=self.context) and min(p.get_subscription_count() for p in sensors) < wanted:
-                topics = " and ".join(p.topic_name for p in sensors)
-                self._warn("subscribers", f"waiting for {wanted} subscriber(s) of {topics}")
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-            if self.values["mode"] == "lockstep":
-                self._run_lockstep(executor)
-            else:
-                self._run_realtime(executor)
-            if self._finished():
+            while self._wait_for_subscribers(executor):
+                if self.values["mode"] == "lockstep":
+                    self._run_lockstep(executor)
+                else:
+                    self._run_realtime(executor)
+                if not self._finished():
+                    return  # shut down
                 self._flush()
+                self.write_stats()
+                if not self.values["hold_at_end"] or not self._hold(executor):
+                    return
         finally:
             executor.remove_node(self)
             executor.shutdown()
+
+    def _wait_for_subscribers(self, executor: Executor) -> bool:
+        """Spin until /joint_states and /ft_sensor/wrench each have `wait_for_subscribers`
+        readers matched; False if shut down first. Both topics: discovery matches each endpoint
+        on its own, and a controller whose wrench subscription is not matched yet would miss
+        the first states."""
+        wanted = int(self.values["wait_for_subscribers"])
+        sensors = (self.joint_pub, self.wrench_pub)
+        while rclpy.ok(context=self.context) and min(p.get_subscription_count() for p in sensors) < wanted:
+            topics = " and ".join(p.topic_name for p in sensors)
+            self._warn("subscribers", f"waiting for {wanted} subscriber(s) of {topics}")
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        return rclpy.ok(context=self.context)
+
+    def _hold(self, executor: Executor) -> bool:
+        """After a run: publish nothing, answer services and parameters, until ~/reset (True:
+        the world is back at t = 0 and the next run's counters start) or shutdown (False).
+
+        The clock goes back to 0 at the reset, before the next run waits for its subscribers:
+        every node's time (the recorder's log times, the controller's parameter events) is
+        then the new run's from its first moment."""
+        self.get_logger().info(
+            f"run {self.run_index} ended at t = {self.plant.t:.3f} s: holding until {self.get_name()}/reset"
+        )
+        while not self._reset_pending and rclpy.ok(context=self.context):
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        if not self._reset_if_asked():
+            return False
+        self.run_index += 1
+        self.stats = {"mode": self.values["mode"], "run": self.run_index, **dict.fromkeys(self._counters, 0)}
+        self._periods, self._latency = DurationHistogram(), DurationHistogram()
+        self._first_step_wall = None
+        self._stats_written = False
+        self.command_count = 0
+        stamp_msg(self._clock_msg.clock, self.plant.t)
+        self.clock_pub.publish(self._clock_msg)
+        return True
 
     def _flush(self) -> None:
         """At the end of a run, wait until every reader has the last states, or FLUSH_TIMEOUT_S
@@ -342,8 +397,11 @@ class SimNode(Node):
             elif waiting_for_controller:
                 self._warn("waiting", f"lockstep: waiting for a controller on {self.command_sub.topic_name}")
             else:
-                self._warn("timeout", f"lockstep: no command for {self.command_timeout:g} s: stepping with zero torque")
+                # Zero torque first, then say so: a first log call can take 0.1-0.2 s here
+                # (rclpy finds its caller with inspect), which must not delay the safe torque.
+                self._note_command_loss(time.perf_counter())
                 self._step(None, False)
+                self._warn("timeout", f"lockstep: no command for {self.command_timeout:g} s: stepping with zero torque")
 
     def _run_realtime(self, executor: Executor) -> None:
         # Callbacks in a thread of their own; this loop only keeps time, steps and publishes.
@@ -382,9 +440,12 @@ class SimNode(Node):
             fresh, seen = count != seen, count
             command = self.command
             stale = command is None or now - self.command_wall_time > self.command_timeout
-            if stale and command is not None:
-                self._warn("timeout", f"realtime: no command for {self.command_timeout:g} s: applying zero torque")
+            lost = stale and command is not None
+            if lost:
+                self._note_command_loss(now)
             self._step(None if stale else command, fresh)
+            if lost:  # after the step, as in lockstep
+                self._warn("timeout", f"realtime: no command for {self.command_timeout:g} s: applying zero torque")
 
     def _spin(self, executor: Executor, stop: threading.Event) -> None:
         try:
@@ -398,7 +459,14 @@ class SimNode(Node):
         super().destroy_node()
 
     def close(self) -> None:
-        """Log the counters (and write them to `stats_file`)."""
+        """Log the counters of the run under way (and write them to `stats_file`), unless the
+        run's end has already done it."""
+        if not self._stats_written:
+            self.write_stats()
+
+    def write_stats(self) -> None:
+        """Log the counters of the current run and write them to `stats_file` (atomically: a
+        reader sees the previous run's file or this one, never half of one)."""
         s = self.stats
         n = s["controlled_steps"]
         s["fresh_share"] = (n - s["late_steps"]) / n if n else None
@@ -411,9 +479,12 @@ class SimNode(Node):
             s["wall_s"] = time.perf_counter() - self._first_step_wall
             s["steps_per_s"] = s["steps"] / s["wall_s"]
         self.get_logger().info("stats " + json.dumps(s))
+        self._stats_written = True
         path = str(self.values.get("stats_file", ""))
         if path:
-            Path(path).write_text(json.dumps(s, indent=2) + "\n")
+            tmp = Path(f"{path}.tmp")
+            tmp.write_text(json.dumps(s, indent=2) + "\n")
+            tmp.replace(path)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -307,14 +307,35 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     ParamSpec(
-        "stats_file", "string", "", "-", "if set, the run's counters are written here as JSON at exit", read_only=True
+        "hold_at_end",
+        "bool",
+        False,
+        "-",
+        "at the end of `duration`: false exits; true holds the last state (no step, services and "
+        "parameters answer) until ~/reset starts the next run, which waits for wait_for_subscribers again",
+        read_only=True,
+    ),
+    ParamSpec(
+        "stats_file",
+        "string",
+        "",
+        "-",
+        "if set, the counters of each run are written here as JSON at its end (and at exit)",
+        read_only=True,
     ),
 )
 
 #: Parameters of the recorder node. `topics` default: every topic of INTERFACE.md plus the
 #: parameter events and the log.
 RECORDER_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec("output", "string", "", "-", "the bag folder to create (must not exist)", read_only=True),
+    ParamSpec(
+        "output",
+        "string",
+        "",
+        "-",
+        "the bag folder to create (must not exist); set while running, the current bag is closed and "
+        "the next one started there ('' closes it and records nothing until the next output)",
+    ),
     ParamSpec("topics", "string_array", list(RECORDED_TOPICS), "-", "the topics to record", read_only=True),
     _d(
         "flush_period",
