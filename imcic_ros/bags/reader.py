@@ -292,10 +292,12 @@ def segments(rec: Recording) -> list[tuple[float, float, dict[str, Any], dict[st
     out = []
     start = t0
     for t, node, changed in rec.changes:
+        if t >= t_end:
+            break  # after the last sample (the run's end, or the next run of a session)
         relevant = {k: v for k, v in changed.items() if k not in _NO_SEGMENT}
         if node == _SIM:
             relevant = {k: v for k, v in relevant.items() if k == "payload_mass"}
-        if not relevant or t <= t0 or t >= t_end:
+        if not relevant or t <= t0:
             (ctl if node == _CONTROLLER else sim).update(changed)
             continue
         out.append((start, t, dict(ctl), dict(sim)))

@@ -8,7 +8,12 @@ recorder that falls behind catches up instead of losing messages. Every `flush_p
 clock) the pending data goes to the operating system: a SIGKILL loses at most that much, and
 `imcic analyze` recovers the bag. SIGINT and SIGTERM close it cleanly (summary, footer,
 metadata.yaml). At exit it logs how many messages it wrote per topic (also stored in the
-bag's metadata as custom data `imcic.counts`). A topic that nobody publishes (e.g.
+bag's metadata as custom data `imcic.counts`).
+
+One recorder serves many runs: setting `output` while it runs closes the current bag and
+starts the next one at the new path (`ros2 param set /imcic_recorder output runs/2`), with a
+new snapshot of the nodes' parameters; '' closes it and records nothing until the next path.
+A path that exists is refused and the current bag goes on. A topic that nobody publishes (e.g.
 /imcic/markers, /imcic/ground_truth from an older simulator) is simply absent from the bag;
 one whose message package is not installed is skipped with a warning, unless the analysis
 needs it (RUN_NAMES).
@@ -30,13 +35,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from imcic_ros.bags.writer import BagWriter, RecordingError, qos_of, run_topics, topic_type
-from imcic_ros.core.parameters import RECORDER_NODE, RECORDER_PARAMS, validate
+from imcic_ros.core.parameters import RECORDER_NODE, RECORDER_PARAMS, merge, runtime_names, validate
 from imcic_ros.errors import ImcicError, ParameterError
 from imcic_ros.interface import (
     CONTROLLER_NODE,
@@ -71,8 +78,7 @@ class RecorderNode(Node):
         super().__init__(RECORDER_NODE, **kwargs)
         declare(self, RECORDER_PARAMS)
         values = {s.name: validate(s, to_python(self.get_parameter(s.name).value)) for s in RECORDER_PARAMS}
-        if not values["output"]:
-            raise ParameterError("recorder_node needs the bag folder to write: --ros-args -p output:=PATH")
+        self.values = values
         unknown = [t for t in values["topics"] if topic_type(t) is None]
         if unknown:
             raise ParameterError(
@@ -90,7 +96,8 @@ class RecorderNode(Node):
                 if topic in needed:
                     raise ParameterError(f"cannot record {topic}: {msgtype} is not installed ({err})") from err
                 self.get_logger().warning(f"not recording {topic}: {msgtype} is not installed ({err})")
-        self.bag = BagWriter(Path(values["output"]))
+        self.bag: BagWriter | None = BagWriter(Path(values["output"])) if values["output"] else None
+        self.unrecorded = 0  # messages that came while no bag was open
         # The sensor topics last. The simulator starts the run once its /joint_states and
         # /ft_sensor/wrench have their readers matched, and DDS announces a participant's
         # readers in the order they are created, over a reliable channel: when the simulator
@@ -108,7 +115,38 @@ class RecorderNode(Node):
         self._snapshots: dict[str, Any] = {}  # node → pending future / True when written
         if PARAMETER_EVENTS in classes:
             self.create_timer(0.1, self._snapshot_parameters, clock=steady)
-        self.get_logger().info(f"recording {len(classes)} topics to {self.bag.path}")
+        self._classes = classes
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        if self.bag is not None:
+            self.get_logger().info(f"recording {len(classes)} topics to {self.bag.path}")
+        else:
+            self.get_logger().warning(
+                f"no output: recording nothing until `ros2 param set {self.get_fully_qualified_name()} output PATH`"
+            )
+
+    def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        """`output` while running: the next bag is created first (a path that exists or cannot
+        be written is refused, and the current bag goes on), then the current one is closed
+        (summary, footer, metadata.yaml) and everything from here on goes to the new one, its
+        parameter snapshot included. '' closes the current bag and records nothing."""
+        changes = {p.name: to_python(p.value) for p in params if p.name in runtime_names(RECORDER_NODE)}
+        try:
+            new = merge(RECORDER_NODE, self.values, changes)
+        except ImcicError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        if "output" in changes and new["output"] != self.values["output"]:
+            try:
+                bag = BagWriter(Path(new["output"])) if new["output"] else None
+            except (OSError, ImcicError) as err:
+                reason = err.strerror if isinstance(err, OSError) else str(err)
+                return SetParametersResult(successful=False, reason=f"cannot record to {new['output']}: {reason}")
+            if self.bag is not None and not self._broken:
+                self.close()
+            self.bag, self._broken, self._snapshots = bag, False, {}
+            if bag is not None:
+                self.get_logger().info(f"recording {len(self._classes)} topics to {bag.path}")
+        self.values = new
+        return SetParametersResult(successful=True)
 
     def _snapshot_parameters(self) -> None:
         """Record every parameter of the run's nodes as they are when the recorder finds them.
@@ -118,6 +156,8 @@ class RecorderNode(Node):
         its own namespace) for them (what `ros2 param dump` does) and writes the answer as that
         node's ParameterEvent with `new_parameters`, as the node itself would have. Later
         changes arrive as usual."""
+        if self.bag is None:
+            return
         names = {qualified(ns, n) for n, ns in self.get_node_names_and_namespaces()}
         for node in (qualified(self.get_namespace(), n) for n in SNAPSHOT_NODES):
             if node in names and node not in self._snapshots:
@@ -128,6 +168,8 @@ class RecorderNode(Node):
 
         Serialised with rosbags' own CDR (plain XCDR1, as on the wire), which every bag
         reader decodes."""
+        if self.bag is None:
+            return
         ts = self.bag.types
         pv = ts.types["rcl_interfaces/msg/ParameterValue"]
         params = [
@@ -159,6 +201,9 @@ class RecorderNode(Node):
         self._on_message(PARAMETER_EVENTS, bytes(ts.serialize_cdr(event, "rcl_interfaces/msg/ParameterEvent")))
 
     def _on_message(self, topic: str, data: bytes) -> None:
+        if self.bag is None:
+            self.unrecorded += 1
+            return
         if not self.bag.has(topic):
             offered = [qos_of(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
             self.bag.add(topic, self.topic_types[topic], offered)
@@ -174,7 +219,7 @@ class RecorderNode(Node):
 
     def _flush_idle(self) -> None:
         """The steady-clock backstop of the flush in `_on_message`, for when messages stop."""
-        if time.monotonic() - self._last_flush >= self._flush_period:
+        if self.bag is not None and time.monotonic() - self._last_flush >= self._flush_period:
             self._last_flush = time.monotonic()
             try:
                 self.bag.flush()
@@ -185,13 +230,17 @@ class RecorderNode(Node):
         """The error that ends the recording (the node exits with its reason, code 2): a full
         disk or a file-size limit. What reached the disk stays, and `imcic analyze` recovers it."""
         self._broken = True
+        path = self.bag.path if self.bag is not None else self.values["output"]
         return RecordingError(
-            f"cannot write the bag {self.bag.path}: {err.strerror or err} (disk full, or a file size limit?); "
+            f"cannot write the bag {path}: {err.strerror or err} (disk full, or a file size limit?); "
             f"recording stopped at t = {stamp_ns * 1e-9:.3f} s of sim time. The bag keeps what was written "
             "before: `imcic analyze` recovers it"
         )
 
     def close(self) -> None:
+        """Close the bag being written, if any."""
+        if self.bag is None:
+            return
         counts = dict(self.bag.counts)
         try:
             self.bag.close({"imcic.counts": json.dumps(counts)})
@@ -207,7 +256,7 @@ class _ParameterSnapshot:
     """list_parameters → get_parameters of one node, then one ParameterEvent into the bag."""
 
     def __init__(self, recorder: RecorderNode, node: str) -> None:
-        self.recorder, self.node = recorder, node
+        self.recorder, self.node, self.bag = recorder, node, recorder.bag
         self.lister = recorder.create_client(ListParameters, f"{node}/list_parameters")
         self.getter = recorder.create_client(GetParameters, f"{node}/get_parameters")
         self.names: list[str] = []
@@ -218,7 +267,9 @@ class _ParameterSnapshot:
         self.getter.call_async(GetParameters.Request(names=self.names)).add_done_callback(self._got)
 
     def _got(self, future: Any) -> None:
-        self.recorder.write_event(self.node, dict(zip(self.names, future.result().values)))
+        # Into the bag it was made for: after a switch of `output` the next bag makes its own.
+        if self.recorder.bag is self.bag:
+            self.recorder.write_event(self.node, dict(zip(self.names, future.result().values)))
 
 
 def _message_class(msgtype: str) -> type:
