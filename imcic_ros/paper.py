@@ -31,7 +31,7 @@ from imcic_ros.bags.reader import analyze_segments
 from imcic_ros.core.laws import LAWS
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
-from imcic_ros.experiment import run_experiment
+from imcic_ros.experiment import Session
 from sim_node.simulation import simulate
 
 __all__ = [
@@ -169,29 +169,38 @@ def run_ros(
     """Run every experiment through the real nodes (lockstep, recorded), one bag per run in
     `out_dir/bags/NAME`, and analyse each bag alone; (report, samples) in order.
 
+    The experiments of one profile share one simulator, controller and recorder
+    (`experiment.Session`, logs in `out_dir/bags/session-PROFILE`): only the controller's
+    parameters and the payload differ between them, and both change at runtime.
+
     The simulator waits up to LOCKSTEP_COMMAND_TIMEOUT_S for each command: on a loaded
     machine a command can come later than the default 0.1 s, and the simulator would then
     step with zero torque and the run would not be the lockstep run. A run that still stepped
     without a command is refused, with the count."""
-    out = []
-    for i, e in enumerate(exps):
-        ctl, sim = e.values()
-        sim = {"command_timeout": LOCKSTEP_COMMAND_TIMEOUT_S, **sim}
-        result = run_experiment(out_dir / "bags" / e.name, controller=ctl, sim=sim, progress=False)
-        if result.bag is None:
-            raise ImcicError(f"the run {e.name} left no bag: see {result.log_dir}")
-        if result.sim_stats.get("zero_torque_steps", 0):
-            raise ImcicError(
-                f"the run {e.name} stepped {result.sim_stats['zero_torque_steps']} time(s) without a command "
-                f"(none within {sim['command_timeout']:g} s): it is not the lockstep run; see {result.log_dir}"
-            )
-        (report, samples), *rest = analyze_segments(result.bag)
-        if rest:
-            raise ImcicError(f"the run {e.name} changed parameters while it ran: {len(rest) + 1} segments")
-        out.append((replace(report, name=e.name, group=e.group, label=e.title, profile=e.profile), samples))
-        if progress:
-            progress(i + 1, len(exps))
-    return out
+    out: list[tuple[Report, Samples]] = []
+    for profile_name in dict.fromkeys(e.profile for e in exps):
+        p = get_profile(profile_name)
+        sim = {"command_timeout": LOCKSTEP_COMMAND_TIMEOUT_S, **p.sim}
+        with Session(out_dir / "bags" / f"session-{profile_name}", controller=p.controller, sim=sim) as session:
+            for e in (e for e in exps if e.profile == profile_name):
+                ctl, sim = e.values()
+                result = session.run(out_dir / "bags" / e.name, controller=ctl, sim=sim)
+                if result.bag is None:
+                    raise ImcicError(f"the run {e.name} left no bag: see {result.log_dir}")
+                if result.sim_stats.get("zero_torque_steps", 0):
+                    raise ImcicError(
+                        f"the run {e.name} stepped {result.sim_stats['zero_torque_steps']} time(s) without a "
+                        f"command (none within {LOCKSTEP_COMMAND_TIMEOUT_S:g} s): it is not the lockstep run; "
+                        f"see {result.log_dir}"
+                    )
+                (report, samples), *rest = analyze_segments(result.bag)
+                if rest:
+                    raise ImcicError(f"the run {e.name} changed parameters while it ran: {len(rest) + 1} segments")
+                out.append((replace(report, name=e.name, group=e.group, label=e.title, profile=e.profile), samples))
+                if progress:
+                    progress(len(out), len(exps))
+    order = {e.name: i for i, e in enumerate(exps)}
+    return sorted(out, key=lambda r: order[str(r[0].name)])
 
 
 def markdown(reports: Sequence[Report]) -> str:

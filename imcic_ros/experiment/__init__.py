@@ -1,7 +1,8 @@
 """Experiments through the real nodes, as a user's script runs them (`run_experiment`), one
 module per job: finding the executables (`executables`), their command lines (`arguments`),
 a ROS_DOMAIN_ID of their own (`domains`), the processes (`processes`), the changes applied
-while they run (`changes`), the runner's own node (`monitor`) and the run itself (`run`)."""
+while they run (`changes`), the runner's own node (`monitor`), the run itself (`run`) and
+many runs through one set of nodes (`session`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from imcic_ros.experiment.domains import DOMAIN_IDS, reserved_domain, user_domai
 from imcic_ros.experiment.executables import node_command
 from imcic_ros.experiment.processes import group_alive
 from imcic_ros.experiment.run import RunResult, run_experiment
+from imcic_ros.experiment.session import Session
 
 __all__ = [
     "DOMAIN_IDS",
@@ -21,6 +23,7 @@ __all__ = [
     "ExecutableNotFoundError",
     "RunError",
     "RunResult",
+    "Session",
     "format_value",
     "group_alive",
     "node_command",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +68,7 @@ class Monitor:
         self.clients = {
             key: self.node.create_client(SetParameters, f"{self.node_name(key)}/set_parameters") for key in NODES
         }
+        self._clients: dict[str, Any] = {}
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -124,6 +126,34 @@ class Monitor:
             parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in change.params.items()]
         )
         return client.call_async(req)
+
+    def set_atomically(self, node: str, params: Mapping[str, Any]) -> Any | None:
+        """Send `params` to node `node` (its name relative to the run's namespace) in one
+        set_parameters_atomically call: all or none applied. The future, or None if the node's
+        service is not up yet."""
+        from rcl_interfaces.srv import SetParametersAtomically
+        from rclpy.parameter import Parameter
+
+        client = self._client(SetParametersAtomically, f"{qualified(self.namespace, node)}/set_parameters_atomically")
+        if not client.service_is_ready():
+            return None
+        msgs = [Parameter(k, value=v).to_parameter_msg() for k, v in params.items()]
+        return client.call_async(SetParametersAtomically.Request(parameters=msgs))
+
+    def trigger(self, service: str) -> Any | None:
+        """Call the std_srvs/Trigger service `service` (relative to the run's namespace, e.g.
+        "imcic_sim/reset"); the future, or None if it is not up yet."""
+        from std_srvs.srv import Trigger
+
+        client = self._client(Trigger, qualified(self.namespace, service))
+        if not client.service_is_ready():
+            return None
+        return client.call_async(Trigger.Request())
+
+    def _client(self, srv_type: Any, name: str) -> Any:
+        if name not in self._clients:
+            self._clients[name] = self.node.create_client(srv_type, name)
+        return self._clients[name]
 
     def close(self) -> None:
         import rclpy

@@ -34,7 +34,7 @@ import json
 import os
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -298,12 +298,19 @@ def _follow(
     duration: float,
     deadline: float,
     bar: Any,
+    ended: Callable[[], bool] | None = None,
 ) -> None:
-    """Spin until the simulator exits, applying `schedule` as sim time passes each change."""
+    """Spin until the run has ended (`ended()`; by default: the simulator has exited),
+    applying `schedule` as sim time passes each change."""
     pending = list(schedule)
     inflight: tuple[Change, Any, float] | None = None  # change, future, wall time sent
     shown = 0.0
     sim = procs["sim"]
+    sim_may_exit = ended is None
+    if ended is None:
+
+        def ended() -> bool:
+            return sim.popen.poll() is not None
 
     def settle_call() -> None:
         nonlocal inflight
@@ -319,7 +326,7 @@ def _follow(
             raise ChangeRefusedError(change, refused)
         applied.append(AppliedChange(change, monitor.sim_time if monitor.sim_time is not None else change.t))
 
-    while sim.popen.poll() is None:
+    while not ended():
         monitor.spin()
         now = monitor.sim_time
         if now is not None and now > 0.0:
@@ -336,7 +343,7 @@ def _follow(
             late = inflight[0]
             raise RunError(f"{monitor.node_name(late.node)} did not answer the change at t = {late.t:g} s")
         for p in procs.values():
-            if p is not sim and p.popen.poll() is not None:
+            if (p is not sim or not sim_may_exit) and p.popen.poll() is not None:
                 raise RunError(_exited(p, f"while the run was at t = {now or 0.0:.3f} s"))
         if time.monotonic() > deadline:
             raise RunError(
@@ -350,7 +357,7 @@ def _follow(
     while inflight is not None and time.monotonic() < end:
         monitor.spin()
         settle_call()
-    if sim.popen.returncode != 0:
+    if sim.popen.poll() not in (None, 0):
         raise RunError(_exited(sim, "before the end of the run"))
     if bar is not None:
         bar.update(duration - shown)

@@ -1,0 +1,334 @@
+"""Many runs through one simulator, one controller and one recorder: one bag per run.
+
+Starting three processes and letting DDS discover them costs seconds per run; a `Session`
+starts them once (the simulator with `hold_at_end`, the recorder idle) and then runs one
+experiment after another::
+
+    from pathlib import Path
+    from imcic_ros.experiment import Session
+
+    with Session(Path("runs"), sim={"command_timeout": 10.0}) as session:
+        for law in ("pb_ic", "imc_tde"):
+            result = session.run(Path("runs") / law, controller={"law": law}, sim={"payload_mass": 6.0})
+            print(result.bag, result.sim_stats["steps"])
+
+Between two runs, in this order: the recorder's `output` is set to '' (the last bag is closed:
+summary, footer, metadata.yaml); every runtime parameter of the controller is set to the next
+run's value in one set_parameters_atomically call (nothing of the previous run carries over),
+and the simulator's `payload_mass` likewise; the simulator's `~/reset` puts the world back at
+t = 0 (sim time restarts at 0; the controller sees time go back and starts its law again);
+the recorder's `output` is set to the next bag (it snapshots the nodes' parameters into it);
+then the runner's gate opens and the simulator takes the run's first step. A run is what a
+fresh set of processes would do: the report of each bag equals the in-process runner's
+(test/test_session.py).
+
+The simulator's read-only parameters (mode, sensors, wall, `duration` ...) belong to the
+session: a run that needs others needs another session.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from imcic_ros.core.parameters import CONTROLLER_NODE, RECORDER_NODE, SIM_NODE, defaults, merge, runtime_names
+from imcic_ros.errors import ParameterError, RunError
+from imcic_ros.experiment.arguments import file_parameters, known_parameters, ros_arguments
+from imcic_ros.experiment.changes import AppliedChange, Change, check_changes
+from imcic_ros.experiment.domains import reserved_domain
+from imcic_ros.experiment.executables import how_started, node_command
+from imcic_ros.experiment.monitor import Monitor
+from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop
+from imcic_ros.experiment.run import (
+    CALL_TIMEOUT_S,
+    RunResult,
+    _exited,
+    _follow,
+    _progress_bar,
+    _wait_for_last_answer,
+)
+from imcic_ros.interface import JOINT_STATES, REFERENCE, namespace_arguments, qualified, validated_namespace
+
+__all__ = ["Session"]
+
+#: How long the processes may take to come up and be found, wall s.
+START_TIMEOUT_S = 120.0
+
+
+class Session:
+    """controller_node, recorder_node (if `record`) and sim_node started once, on a
+    ROS_DOMAIN_ID of their own, for any number of `run`s. `out` holds the session's logs
+    (out/logs/NAME.log) and the simulator's stats file; `controller`, `sim` and `params_file`
+    are the start-up values, as in `run_experiment`. Use it as a context manager, or call
+    `close()`: every process started is stopped, by its PID, whatever happened."""
+
+    def __init__(
+        self,
+        out: Path,
+        controller: Mapping[str, Any] = {},
+        sim: Mapping[str, Any] = {},
+        params_file: Path | None = None,
+        record: bool = True,
+        domain_id: int | None = None,
+        namespace: str = "",
+    ) -> None:
+        self.out = Path(out).absolute()
+        self.namespace = validated_namespace(namespace)
+        self.record = record
+        if params_file is not None:
+            params_file = Path(params_file).absolute()
+            if not params_file.is_file():
+                raise ParameterError(f"parameter file {params_file} does not exist")
+        file_sim = known_parameters(SIM_NODE, file_parameters(params_file, SIM_NODE)) if params_file else {}
+        file_ctl = (
+            known_parameters(CONTROLLER_NODE, file_parameters(params_file, CONTROLLER_NODE)) if params_file else {}
+        )
+        for reserved in ("stats_file", "wait_for_subscribers", "hold_at_end"):
+            if reserved in sim:
+                raise ParameterError(f"sim parameter {reserved} is set by the session itself")
+        #: Every parameter's value at start-up: what each run starts from.
+        self.sim_values = merge(SIM_NODE, merge(SIM_NODE, defaults(SIM_NODE), file_sim), sim)
+        self.controller_values = merge(
+            CONTROLLER_NODE, merge(CONTROLLER_NODE, defaults(CONTROLLER_NODE), file_ctl), controller
+        )
+        self.duration = float(self.sim_values["duration"])
+        if not self.duration > 0:
+            raise ParameterError(f"duration = {self.duration!r} s: a session's runs need a duration > 0")
+
+        self.stats_path = self.out / "sim_stats.json"
+        self.log_dir = self.out / "logs"
+        self.commands: dict[str, list[str]] = {
+            "controller": node_command("controller_node") + ros_arguments(dict(controller), params_file),
+        }
+        if record:
+            # Idle until the first run names its bag.
+            self.commands["recorder"] = node_command("recorder_node") + ros_arguments({"output": ""}, params_file)
+        sim_args = dict(
+            sim,
+            stats_file=str(self.stats_path),
+            hold_at_end=True,
+            wait_for_subscribers=(2 if record else 1) + 1,  # controller, recorder, the runner's gate
+        )
+        self.commands["sim"] = node_command("sim_node") + ros_arguments(sim_args, params_file)
+        for cmd in self.commands.values():
+            cmd += namespace_arguments(self.namespace)
+
+        self.runs = 0  #: runs completed
+        self._failed: str | None = None
+        self._procs: list[Process] = []
+        self._stack = contextlib.ExitStack()
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.stats_path.unlink(missing_ok=True)
+        try:
+            self.domain_id = self._stack.enter_context(reserved_domain(domain_id))
+            self._stack.enter_context(sigterm_as_interrupt())
+            env = dict(os.environ)
+            env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy, conflicts with the range
+            env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+            env.update(
+                ROS_DOMAIN_ID=str(self.domain_id),
+                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                ROS_LOG_DIR=str(self.log_dir / "ros"),
+                PYTHONUNBUFFERED="1",
+            )
+            self.monitor = Monitor(self.domain_id, self.log_dir, self.namespace)
+            self._stack.callback(self.monitor.close)
+            self._stack.callback(lambda: stop(self._procs))
+            for name, cmd in self.commands.items():
+                self._procs.append(start(name, cmd, env, self.log_dir, how_started(cmd)))
+            self._by_name = {p.name: p for p in self._procs}
+        except BaseException:
+            self._stack.close()
+            raise
+
+    # ---- life -------------------------------------------------------------------------
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    def close(self) -> dict[str, int]:
+        """Stop every process (SIGINT: the recorder closes an open bag) and free the domain;
+        the exit code per process."""
+        self._stack.close()
+        return {p.name: int(p.popen.returncode) for p in self._procs if p.popen.returncode is not None}
+
+    # ---- one run ----------------------------------------------------------------------
+    def run(
+        self,
+        out: Path,
+        controller: Mapping[str, Any] = {},
+        sim: Mapping[str, Any] = {},
+        changes: Sequence[Change] = (),
+        progress: bool = False,
+        timeout: float | None = None,
+    ) -> RunResult:
+        """One run of `duration` s of sim time into `out` (out/bag, out/sim_stats.json):
+        `controller` and `sim` on top of the session's start-up values, `changes` as in
+        `run_experiment`. Raises ParameterError (nothing started) for a bad value or one of
+        the simulator's read-only parameters that differs from the session's; RunError if a
+        node fails (the session is then unusable: close it)."""
+        if self._failed:
+            raise RunError(f"this session failed ({self._failed}): close it and start another")
+        out = Path(out).absolute()
+        bag = out / "bag" if self.record else None
+        if bag is not None and bag.exists():
+            raise ParameterError(f"{bag} exists already: give each run a new out folder")
+        ctl_values = merge(CONTROLLER_NODE, self.controller_values, controller)
+        sim_values = merge(SIM_NODE, self.sim_values, sim)
+        sim_runtime, ctl_runtime = runtime_names(SIM_NODE), runtime_names(CONTROLLER_NODE)
+        fixed = sorted(k for k in sim_values if k not in sim_runtime and sim_values[k] != self.sim_values[k])
+        fixed += sorted(k for k in ctl_values if k not in ctl_runtime and ctl_values[k] != self.controller_values[k])
+        if fixed:
+            raise ParameterError(
+                f"{', '.join(fixed)} cannot change between the runs of a session (read-only): start another session"
+            )
+        schedule = check_changes(changes, self.duration)
+        if timeout is None:
+            timeout = 60.0 + 10.0 * self.duration
+        started = time.monotonic()
+        deadline = started + timeout
+        applied: list[AppliedChange] = []
+        bar = None
+        try:
+            monitor = self.monitor
+            self._set(CONTROLLER_NODE, {k: ctl_values[k] for k in ctl_runtime}, deadline)
+            self._set(SIM_NODE, {k: sim_values[k] for k in sim_runtime}, deadline)
+            monitor.sim_time, monitor.answered_ns = None, -1  # the last run's: the gate must not close on them
+            if self.runs:
+                answer = self._call(lambda: monitor.trigger(f"{SIM_NODE}/reset"), "reset the simulator", deadline)
+                if not answer.success:
+                    raise RunError(f"{qualified(self.namespace, SIM_NODE)}/reset refused: {answer.message}")
+                # The reset's clock (t = 0) reaches the recorder before its next bag opens: each
+                # bag holds the run's own clock, one per state.
+                self._spin_until(lambda: monitor.sim_time is not None, "see the clock go back to 0", deadline)
+                monitor.sim_time = None
+            if bag is not None:
+                out.mkdir(parents=True, exist_ok=True)
+                self._set(RECORDER_NODE, {"output": str(bag)}, deadline)
+            out.mkdir(parents=True, exist_ok=True)
+            monitor.open_gate()  # the simulator's last awaited subscriber: the run starts now
+            bar = _progress_bar(self.duration, progress)
+            run_index = self.runs + 1
+            _follow(
+                monitor, self._by_name, schedule, applied, self.duration, deadline, bar, lambda: self._ended(run_index)
+            )
+            stats = self._stats()
+            if bag is not None:
+                _wait_for_last_answer(monitor, self._by_name["controller"], self.duration)
+                self._call(lambda: monitor.set_atomically(RECORDER_NODE, {"output": ""}), "close the bag", deadline)
+                self._check_bag(bag, stats)
+        except BaseException as err:
+            self._failed = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        self.runs += 1
+        (out / "sim_stats.json").write_text(json.dumps(stats, indent=2) + "\n")
+        return RunResult(
+            out=out,
+            bag=bag,
+            sim_stats=stats,
+            returncodes={},
+            log_dir=self.log_dir,
+            wall_time_s=time.monotonic() - started,
+            duration=self.duration,
+            domain_id=self.domain_id,
+            commands=self.commands,
+            applied=applied,
+            namespace=self.namespace,
+        )
+
+    # ---- helpers ------------------------------------------------------------------------
+    def _alive(self, when: str) -> None:
+        for p in self._procs:
+            if p.popen.poll() is not None:
+                raise RunError(_exited(p, when))
+
+    def _call(self, send: Any, what: str, deadline: float) -> Any:
+        """Send a request once its service is up (`send()` returns its future, or None while
+        it is not), spin until it is answered; the answer."""
+        end = min(deadline, time.monotonic() + START_TIMEOUT_S)
+        future = None
+        while future is None:
+            future = send()
+            if future is None:
+                self.monitor.spin()
+                self._alive(f"before the runner could {what}")
+                if time.monotonic() > end:
+                    raise RunError(f"could not {what}: its service did not appear; logs in {self.log_dir}")
+        end = min(deadline, time.monotonic() + CALL_TIMEOUT_S)
+        while not future.done():
+            self.monitor.spin()
+            self._alive(f"while the runner waited to {what}")
+            if time.monotonic() > end:
+                raise RunError(f"no answer when the runner tried to {what}; logs in {self.log_dir}")
+        return future.result()
+
+    def _spin_until(self, done: Any, what: str, deadline: float) -> None:
+        end = min(deadline, time.monotonic() + CALL_TIMEOUT_S)
+        while not done():
+            self.monitor.spin()
+            self._alive(f"while the runner waited to {what}")
+            if time.monotonic() > end:
+                raise RunError(f"the runner did not {what} in time; logs in {self.log_dir}")
+
+    def _set(self, node: str, params: Mapping[str, Any], deadline: float) -> None:
+        """Set `params` on `node` all at once; RunError with the node's reason if refused."""
+        name = qualified(self.namespace, node)
+        answer = self._call(
+            lambda: self.monitor.set_atomically(node, params), f"set the parameters of {name}", deadline
+        )
+        result = answer.result
+        if not result.successful:
+            raise RunError(f"{name} refused the run's parameters: {result.reason or 'no reason given'}")
+
+    def _ended(self, run_index: int) -> bool:
+        """True once the simulator has written the stats of run `run_index` (after its last
+        state was acknowledged by every reader). RunError if it exited."""
+        sim = self._by_name["sim"]
+        if sim.popen.poll() is not None:
+            raise RunError(_exited(sim, f"during run {run_index} of the session"))
+        now = self.monitor.sim_time
+        if now is None or now < self.duration - 1e-6:
+            return False
+        with contextlib.suppress(OSError, ValueError):
+            return bool(json.loads(self.stats_path.read_text()).get("run") == run_index)
+        return False
+
+    def _stats(self) -> dict[str, Any]:
+        try:
+            return dict(json.loads(self.stats_path.read_text()))
+        except (OSError, ValueError) as err:
+            raise RunError(f"the simulator wrote no stats to {self.stats_path}: {err}") from err
+
+    def _check_bag(self, bag: Path, stats: Mapping[str, Any]) -> None:
+        """The closed bag holds every state the simulator published (steps + 1: t = 0 too) and,
+        in lockstep, the controller's answer to each."""
+        import yaml
+
+        try:
+            info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        except (OSError, KeyError, TypeError, yaml.YAMLError) as err:
+            raise RunError(
+                f"the recorder left no finished bag at {bag} ({err}); see {self.log_dir / 'recorder.log'}"
+            ) from err
+        counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in info["topics_with_message_count"]}
+        wanted = {qualified(self.namespace, JOINT_STATES): int(stats["steps"]) + 1}
+        if stats.get("mode") == "lockstep":
+            wanted[qualified(self.namespace, REFERENCE)] = int(stats["steps"]) + 1
+        short = {t: (counts.get(t, 0), n) for t, n in wanted.items() if counts.get(t, 0) < n}
+        if short:
+            text = ", ".join(f"{t}: {got} of {n}" for t, (got, n) in short.items())
+            raise RunError(f"the bag {bag} lost messages of the run ({text}); see {self.log_dir / 'recorder.log'}")
