@@ -128,8 +128,10 @@ class SimNode(Node):
         self._published_ns = -1  # stamp of the state last published, ns
         self.command_count = 0
         self.command_wall_time = 0.0
+        self.run_index = 1  # the run under way: 1 at start-up, + 1 at each reset after a hold
         self.stats: dict[str, Any] = {
             "mode": self.values["mode"],
+            "run": self.run_index,
             "steps": 0,
             "fresh_steps": 0,
             "controlled_steps": 0,
@@ -143,10 +145,12 @@ class SimNode(Node):
             "resets": 0,
             "command_losses": 0,
         }
+        self._counters = {k: v for k, v in self.stats.items() if isinstance(v, int) and k != "run"}
         self._periods = DurationHistogram()
         self._latency = DurationHistogram()
         self._published_at = 0.0
         self._first_step_wall: float | None = None
+        self._stats_written = False
         self._lost_command_wall = 0.0  # command_wall_time of the last command that was timed out
         self._warn = ThrottledWarnings(self.get_logger(), WARN_PERIOD_S)
         self._joint = JointState()
@@ -295,27 +299,62 @@ class SimNode(Node):
         self.world.step(tau)
 
     def run(self) -> None:
-        """Run until `duration` or shutdown."""
+        """Run until `duration` or shutdown; with `hold_at_end`, hold after each run until
+        ~/reset starts the next one."""
         executor = make_executor(self.context)
         executor.add_node(self)
         try:
-            # Both sensor topics: discovery matches each endpoint on its own, and a controller
-            # whose wrench subscription is not matched yet would miss the first states.
-            wanted = int(self.values["wait_for_subscribers"])
-            sensors = (self.joint_pub, self.wrench_pub)
-            while rclpy.ok(context=self.context) and min(p.get_subscription_count() for p in sensors) < wanted:
-                topics = " and ".join(p.topic_name for p in sensors)
-                self._warn("subscribers", f"waiting for {wanted} subscriber(s) of {topics}")
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-            if self.values["mode"] == "lockstep":
-                self._run_lockstep(executor)
-            else:
-                self._run_realtime(executor)
-            if self._finished():
+            while self._wait_for_subscribers(executor):
+                if self.values["mode"] == "lockstep":
+                    self._run_lockstep(executor)
+                else:
+                    self._run_realtime(executor)
+                if not self._finished():
+                    return  # shut down
                 self._flush()
+                self.write_stats()
+                if not self.values["hold_at_end"] or not self._hold(executor):
+                    return
         finally:
             executor.remove_node(self)
             executor.shutdown()
+
+    def _wait_for_subscribers(self, executor: Executor) -> bool:
+        """Spin until /joint_states and /ft_sensor/wrench each have `wait_for_subscribers`
+        readers matched; False if shut down first. Both topics: discovery matches each endpoint
+        on its own, and a controller whose wrench subscription is not matched yet would miss
+        the first states."""
+        wanted = int(self.values["wait_for_subscribers"])
+        sensors = (self.joint_pub, self.wrench_pub)
+        while rclpy.ok(context=self.context) and min(p.get_subscription_count() for p in sensors) < wanted:
+            topics = " and ".join(p.topic_name for p in sensors)
+            self._warn("subscribers", f"waiting for {wanted} subscriber(s) of {topics}")
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        return rclpy.ok(context=self.context)
+
+    def _hold(self, executor: Executor) -> bool:
+        """After a run: publish nothing, answer services and parameters, until ~/reset (True:
+        the world is back at t = 0 and the next run's counters start) or shutdown (False).
+
+        The clock goes back to 0 at the reset, before the next run waits for its subscribers:
+        every node's time (the recorder's log times, the controller's parameter events) is
+        then the new run's from its first moment."""
+        self.get_logger().info(
+            f"run {self.run_index} ended at t = {self.plant.t:.3f} s: holding until {self.get_name()}/reset"
+        )
+        while not self._reset_pending and rclpy.ok(context=self.context):
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        if not self._reset_if_asked():
+            return False
+        self.run_index += 1
+        self.stats = {"mode": self.values["mode"], "run": self.run_index, **dict.fromkeys(self._counters, 0)}
+        self._periods, self._latency = DurationHistogram(), DurationHistogram()
+        self._first_step_wall = None
+        self._stats_written = False
+        self.command_count = 0
+        stamp_msg(self._clock_msg.clock, self.plant.t)
+        self.clock_pub.publish(self._clock_msg)
+        return True
 
     def _flush(self) -> None:
         """At the end of a run, wait until every reader has the last states, or FLUSH_TIMEOUT_S
@@ -420,7 +459,14 @@ class SimNode(Node):
         super().destroy_node()
 
     def close(self) -> None:
-        """Log the counters (and write them to `stats_file`)."""
+        """Log the counters of the run under way (and write them to `stats_file`), unless the
+        run's end has already done it."""
+        if not self._stats_written:
+            self.write_stats()
+
+    def write_stats(self) -> None:
+        """Log the counters of the current run and write them to `stats_file` (atomically: a
+        reader sees the previous run's file or this one, never half of one)."""
         s = self.stats
         n = s["controlled_steps"]
         s["fresh_share"] = (n - s["late_steps"]) / n if n else None
@@ -433,9 +479,12 @@ class SimNode(Node):
             s["wall_s"] = time.perf_counter() - self._first_step_wall
             s["steps_per_s"] = s["steps"] / s["wall_s"]
         self.get_logger().info("stats " + json.dumps(s))
+        self._stats_written = True
         path = str(self.values.get("stats_file", ""))
         if path:
-            Path(path).write_text(json.dumps(s, indent=2) + "\n")
+            tmp = Path(f"{path}.tmp")
+            tmp.write_text(json.dumps(s, indent=2) + "\n")
+            tmp.replace(path)
 
 
 def main(args: Sequence[str] | None = None) -> int:
