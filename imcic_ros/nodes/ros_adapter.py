@@ -228,6 +228,9 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    RCLError = rclpy_implementation.RCLError  # rclpy exports no name for it
 
     use_dds_profile()
     rclpy.init(args=argv)
@@ -252,6 +255,11 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help
                 executor.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT/SIGTERM shut the context down while the node was inside a call (a publish in
+        # the simulator's loop raises "publisher's context is invalid"): a clean stop as well.
+        if node is None or node.context.ok():
+            raise
     except (ImcicError, ParameterException) as err:
         # A parameter that cannot be (a refused value, `duration:=10` for a double): the
         # reason, not a traceback.
