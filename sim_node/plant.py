@@ -119,14 +119,15 @@ class PlantParams:
 
 class Measurement(NamedTuple):
     """A state of the arm at time t (s): joint angles q (rad), velocities dq (rad/s), the
-    torque applied over the last period tau (N·m) and F_e (N), the force of the tip on the wall.
+    torque applied over the last period tau (N·m) and F_e (N), the force of the tip on the wall,
+    each as a float pair (`arm.Pair`: a 1 kHz loop pays ~1 µs per numpy operation on a 2-vector).
     The plant gives the truth; `sim_node.sensors` turns it into what the sensors report."""
 
     t: float
-    q: Vec2
-    dq: Vec2
-    tau: Vec2
-    f_ext: Vec2
+    q: Pair
+    dq: Pair
+    tau: Pair
+    f_ext: Pair
 
 
 # ---- step size ----------------------------------------------------------------------------
@@ -197,9 +198,9 @@ class Plant:
         self.substeps = params.steps_per_period  # a payload only slows the arm: kept when it changes
         self.params = params
         self.steps = 0
-        self.q = np.array(q0, dtype=float)
-        self.dq = np.zeros(2) if dq0 is None else np.array(dq0, dtype=float)
-        self.tau = np.zeros(2)
+        # The state as floats (q1, q2, q̇1, q̇2) and the torque held over the last period.
+        self._x: tuple[float, float, float, float] = (*pair(q0), *((0.0, 0.0) if dq0 is None else pair(dq0)))
+        self._tau: Pair = (0.0, 0.0)
         self._load(params)
         # Load (or compile) the kernels now: their first call costs ~0.25 s, which must not
         # fall on the first step of a 1 kHz loop.
@@ -246,36 +247,48 @@ class Plant:
 
     def step(self, tau: Vec2 | Pair) -> None:
         """Advance one control period L with τ (N·m) held constant."""
-        t1, t2 = pair(tau)
+        t1, t2 = float(tau[0]), float(tau[1])
         if not (math.isfinite(t1) and math.isfinite(t2)):
             raise ParameterError(f"the plant was given a non-finite torque {tau!r}")
         n = self.substeps
-        q1, q2 = self.q.tolist()
-        w1, w2 = self.dq.tolist()
-        state = np.array([*self._kernel(self._c, q1, q2, w1, w2, t1, t2, self.params.period / n, n), t1, t2])
-        self.q, self.dq, self.tau = state[0:2], state[2:4], state[4:6]
+        self._x = self._kernel(self._c, *self._x, t1, t2, self.params.period / n, n)
+        self._tau = (t1, t2)
         self.steps += 1
 
     def reset(self, q0: Vec2) -> None:
         """Back to rest at q0, at t = 0, with no torque applied."""
         self.steps = 0
-        self.q, self.dq, self.tau = np.array(q0, dtype=float), np.zeros(2), np.zeros(2)
+        self._x, self._tau = (*pair(q0), 0.0, 0.0), (0.0, 0.0)
+
+    @property
+    def q(self) -> Vec2:
+        """Joint angles now, rad (a new array)."""
+        return np.array(self._x[0:2])
+
+    @property
+    def dq(self) -> Vec2:
+        """Joint velocities now, rad/s (a new array)."""
+        return np.array(self._x[2:4])
+
+    @property
+    def tau(self) -> Vec2:
+        """The torque held over the last period, N·m (a new array)."""
+        return np.array(self._tau)
 
     @property
     def t(self) -> float:
         """Sim time t_k = k·L, s (counted in steps: no accumulated rounding)."""
         return self.steps * self.params.period
 
-    def contact_force(self) -> Vec2:
+    def contact_force(self) -> Pair:
         """True F_e, N, at the current state."""
-        q1, q2 = self.q.tolist()
-        w1, w2 = self.dq.tolist()
-        y, dy = tip_state(self._c, q1, q2, w1, w2)
-        return np.array([0.0, self.params.wall.normal_force(y, dy)])
+        y, dy = tip_state(self._c, *self._x)
+        return (0.0, self.params.wall.normal_force(y, dy))
 
     def truth(self) -> Measurement:
-        """The true state now. The arrays are the plant's own: it replaces, never mutates, them."""
-        return Measurement(self.t, self.q, self.dq, self.tau, self.contact_force())
+        """The true state now."""
+        q1, q2, w1, w2 = self._x
+        return Measurement(self.steps * self.params.period, (q1, q2), (w1, w2), self._tau, self.contact_force())
 
     def energy(self) -> float:
         """Kinetic + gravitational + wall-spring energy of the true system, J."""

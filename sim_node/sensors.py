@@ -28,13 +28,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 
-from imcic_ros.core.arm import Pair, Vec2
+from imcic_ros.core.arm import Pair
 from imcic_ros.errors import ParameterError
 from sim_node.plant import Measurement
 
@@ -91,7 +92,7 @@ class SensorParams:
         """Δ = 2π/N, rad (0 for an ideal encoder)."""
         return 2.0 * math.pi / self.encoder_resolution if self.encoder_resolution else 0.0
 
-    @property
+    @cached_property
     def ideal(self) -> bool:
         """No noise, no quantisation, no delay, the true velocity: measurement = truth."""
         return (
@@ -103,6 +104,13 @@ class SensorParams:
             and self.force_resolution == 0.0
             and self.delay_steps == 0
         )
+
+
+def _quantised(x: float, step: float, to_int: Callable[[float], int]) -> float:
+    """to_int(x / step) · step (math.floor, or round: half to even), as numpy's floor and rint
+    give it, the sign of a zero included (numpy's floor(−0.3) · step is −0.0, Python's int 0)."""
+    n = to_int(x / step)
+    return n * step if n else math.copysign(0.0, x) * step
 
 
 class SensorChain:
@@ -118,33 +126,49 @@ class SensorChain:
     def reset(self) -> None:
         """Forget the past (the generator restarts from its seed)."""
         self._rng = np.random.default_rng(self.params.seed)
-        self._q_prev: Vec2 | None = None
-        self._v_filt = np.zeros(2)
+        self._q_prev: Pair | None = None
+        self._v_filt: Pair = (0.0, 0.0)
         self._queue: deque[Measurement] = deque()
 
     def sense(self, truth: Measurement) -> Measurement:
-        """The measurement published at truth.t."""
+        """The measurement published at truth.t. In floats, element by element: the same IEEE
+        operations as on 2-vectors, and ~1 µs less per operation (`arm.Pair`)."""
         p = self.params
         if p.ideal:
             return truth
         rng = self._rng
-        q = truth.q + rng.normal(0.0, p.position_noise, 2) if p.position_noise else truth.q
+        q0, q1 = truth.q
+        if p.position_noise:
+            n0, n1 = rng.normal(0.0, p.position_noise, 2).tolist()
+            q0, q1 = q0 + n0, q1 + n1
         step = p.encoder_step
         if step:
-            q = np.floor(q / step) * step
+            q0, q1 = _quantised(q0, step, math.floor), _quantised(q1, step, math.floor)
+        q = (q0, q1)
+        dq: Pair
         if p.velocity == "ideal":
-            dq = truth.dq + rng.normal(0.0, p.velocity_noise, 2) if p.velocity_noise else truth.dq
+            dq = truth.dq
+            if p.velocity_noise:
+                n0, n1 = rng.normal(0.0, p.velocity_noise, 2).tolist()
+                dq = (dq[0] + n0, dq[1] + n1)
         else:
-            diff = np.zeros(2) if self._q_prev is None else (q - self._q_prev) / self.period
+            prev = self._q_prev
+            L = self.period
+            diff = (0.0, 0.0) if prev is None else ((q0 - prev[0]) / L, (q1 - prev[1]) / L)
             if p.velocity == "filtered":
-                self._v_filt = self._v_filt + self._alpha * (diff - self._v_filt)
+                a, (v0, v1) = self._alpha, self._v_filt
+                self._v_filt = (v0 + a * (diff[0] - v0), v1 + a * (diff[1] - v1))
                 dq = self._v_filt
             else:
                 dq = diff
         self._q_prev = q
-        f = truth.f_ext + rng.normal(0.0, p.force_noise, 2) if p.force_noise else truth.f_ext
+        f = truth.f_ext
+        if p.force_noise:
+            n0, n1 = rng.normal(0.0, p.force_noise, 2).tolist()
+            f = (f[0] + n0, f[1] + n1)
         if p.force_resolution:
-            f = np.round(f / p.force_resolution) * p.force_resolution
+            r = p.force_resolution
+            f = (_quantised(f[0], r, round), _quantised(f[1], r, round))
         sensed = Measurement(truth.t, q, dq, truth.tau, f)
         if not p.delay_steps:
             return sensed

@@ -74,8 +74,7 @@ def simulate(
     rec = np.empty((n, 25))
     every = max(1, n // 100)
     for k in range(n):
-        m = world.measurement()
-        truth = world.truth()
+        m, truth = world.observe()
         t_k = from_stamp(*to_stamp(m.t))  # as the controller node reads the stamp
         while pending and pending[0].t <= t_k + 1e-12:
             ev = pending.pop(0)

@@ -33,6 +33,7 @@ class World:
         self._q0 = plant.q.copy()
         self._measured: Measurement | None = None
         self._truth: Measurement | None = None
+        self._sensed_step = -1  # the plant's step that _measured and _truth are of
 
     @property
     def t(self) -> float:
@@ -45,20 +46,24 @@ class World:
 
     def truth(self) -> Measurement:
         """The true state at t_k."""
-        self.measurement()
-        assert self._truth is not None
-        return self._truth
+        return self.observe()[1]
 
     def measurement(self) -> Measurement:
         """What the sensors publish at t_k."""
-        if self._measured is None or self._measured.t != self.plant.t:
+        return self.observe()[0]
+
+    def observe(self) -> tuple[Measurement, Measurement]:
+        """(what the sensors publish, the true state) at t_k, sensed once per period."""
+        if self._sensed_step != self.plant.steps:
             self._truth = self.plant.truth()
             self._measured = self.sensors.sense(self._truth)
-        return self._measured
+            self._sensed_step = self.plant.steps
+        assert self._measured is not None and self._truth is not None
+        return self._measured, self._truth
 
     def step(self, command: Pair) -> None:
         """Apply `command` (N·m) through the actuator chain for one period."""
-        self.measurement()  # the sensors sample every period, read or not
+        self.observe()  # the sensors sample every period, read or not
         self.plant.step(self.actuator.apply(command))
 
     def set_payload(self, payload_mass: float) -> None:
@@ -70,6 +75,7 @@ class World:
         self.sensors.reset()
         self.actuator.reset()
         self._measured = self._truth = None
+        self._sensed_step = -1
 
 
 def world_from_parameters(values: Mapping[str, Any]) -> World:

@@ -42,7 +42,7 @@ def test_encoder_reports_whole_counts_below_the_true_angle() -> None:
     step = 2 * math.pi / 2**17
     for k in range(200):
         q = _ramp(k)
-        got = chain.sense(_truth(k, q)).q
+        got = np.asarray(chain.sense(_truth(k, q)).q)  # the chain reports float pairs
         counts = got / step
         np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)  # whole counts
         assert np.all(got <= q) and np.all(q - got < step)  # floor: within one count below
@@ -53,11 +53,12 @@ def test_differenced_velocity_is_the_backward_difference_of_the_reported_angles(
     prev = None
     for k in range(300):
         m = chain.sense(_truth(k, _ramp(k), _ramp_velocity(k)))
-        expected = np.zeros(2) if prev is None else (m.q - prev) / L
-        np.testing.assert_allclose(m.dq, expected, rtol=0, atol=1e-9)
-        prev = m.q
+        q, dq = np.asarray(m.q), np.asarray(m.dq)
+        expected = np.zeros(2) if prev is None else (q - prev) / L
+        np.testing.assert_allclose(dq, expected, rtol=0, atol=1e-9)
+        prev = q
         if k > 10:  # and it follows the true velocity to within one count per period
-            assert np.all(np.abs(m.dq - _ramp_velocity(k)) < 2 * (2 * math.pi / 2**20) / L + 1e-3)
+            assert np.all(np.abs(dq - _ramp_velocity(k)) < 2 * (2 * math.pi / 2**20) / L + 1e-3)
 
 
 def test_filtered_velocity_is_a_first_order_low_pass_of_the_difference() -> None:
