@@ -34,6 +34,9 @@ MARGIN_S = 0.025
 WALL_Y = 0.45  # m, the default wall
 #: Realtime holds a command one period (or more) late: the proposed law does not survive that
 #: delay (README, realistic profile); PB-IC at the gains tuned for it does.
+#: Realtime ends by itself 1.5 s after the kill: its end-of-run flush waits (up to 5 s) until
+#: the probe, which falls behind a 1 kHz run, has every state.
+REALTIME_END_S = 6.5
 NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # what the kill is timed on
 REALTIME_LAW = ["-p", "law:=pb_ic", "-p", "pb_ic.kp:=[4900.0, 4900.0]", "-p", "pb_ic.kv:=[98.0, 98.0]"]
 
@@ -63,7 +66,7 @@ def test_a_killed_controller_leaves_zero_torque_within_the_command_timeout_and_a
             *exe("sim_node"),
             "--ros-args",
             "-p", f"mode:={mode}",
-            "-p", "duration:=0.0",
+            "-p", f"duration:={0.0 if mode == 'lockstep' else REALTIME_END_S}",
             "-p", f"command_timeout:={COMMAND_TIMEOUT_S}",
             "-p", f"stats_file:={stats_file}",
         ],
@@ -75,11 +78,14 @@ def test_a_killed_controller_leaves_zero_torque_within_the_command_timeout_and_a
     ctl.send_signal(signal.SIGKILL)
     ctl.wait(timeout=10)
     killed_at = _stamp_s(newest[-1])
-    # Lockstep then steps once per command_timeout, realtime at 1 kHz: 1 s shows both.
-    probe.spin_for(1.0)
-    caught_up = probe.spin_until(lambda: _stamp_s(states[-1]) >= _stamp_s(newest[-1]) - 0.002, 120.0)
-    # (SIGINT mid-publish was a traceback and exit code 1: run_node now takes it as the stop it is)
-    assert start_process.stop(sim) == 0, "the simulator stops cleanly on SIGINT"
+    if mode == "lockstep":  # one step per command_timeout from now on: 1 s shows it
+        probe.spin_for(1.0)
+        caught_up = probe.spin_until(lambda: _stamp_s(states[-1]) >= _stamp_s(newest[-1]) - 0.002, 120.0)
+        # (SIGINT mid-publish was a traceback and exit code 1: run_node now takes it as the stop it is)
+        assert start_process.stop(sim) == 0, "the simulator stops cleanly on SIGINT"
+    else:
+        assert probe.spin_until(lambda: sim.poll() is not None, 60.0) and sim.returncode == 0
+        caught_up = _stamp_s(states[-1]) >= REALTIME_END_S - 0.002
     assert caught_up, f"the probe did not catch up with the simulator: {_stamp_s(states[-1])} s"
     stats = json.loads(stats_file.read_text())
 
