@@ -115,7 +115,10 @@ class ControllerNode(Node):
         self._ref.points = [self._ref_point]
         self._sigma = Vector3Stamped()
         self._sigma.header.frame_id = BASE_FRAME
+        # Every state and wrench received is counted once: taken (states, wrenches) or dropped.
         self.counters = {
+            "states": 0,
+            "wrenches": 0,
             "steps": 0,
             "dropped_states": 0,
             "dropped_wrenches": 0,
@@ -202,6 +205,7 @@ class ControllerNode(Node):
         if not (finite(q) and finite(dq)):
             self._drop("dropped_states", "nan", f"dropped a joint state with non-finite values q={q} dq={dq}")
             return
+        self.counters["states"] += 1
         key = (msg.sec, msg.nanosec)
         applied = (msg.effort[i], msg.effort[j]) if len(msg.effort) > max(i, j) else None
         self._joints[key] = (q, dq, applied)
@@ -217,6 +221,7 @@ class ControllerNode(Node):
         if not finite(fe):
             self._drop("dropped_wrenches", "wrench", f"dropped a wrench with non-finite force {list(msg.force)}")
             return
+        self.counters["wrenches"] += 1
         key = (msg.sec, msg.nanosec)
         self._wrenches[key] = (fe[0], fe[1])
         self._match(key)
