@@ -42,10 +42,12 @@ examples:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from imcic_ros.errors import SweepError
-    from imcic_ros.sweep import axis_from_assignment, configurations, read_grid, sweep, swept_names
+    from imcic_ros.sweep import axis_from_assignment, configurations, read_grid, series_names, sweep, swept_names
 
     axes, runs = read_grid(Path(args.grid)) if args.grid else ([], [])
-    axes = [*axes, *(axis_from_assignment(text) for text in args.set)]
+    extra = [axis_from_assignment(text) for text in args.set]
+    given = {n for axis in extra for n in axis.names}
+    axes = [a for a in axes if not set(a.names) <= given] + extra  # --set replaces the grid's axis
     if not axes and not runs:
         raise SweepError("nothing to sweep: give --grid FILE and/or --set NODE:NAME=[VALUES]")
     configs = configurations(axes, runs, args.profile, args.duration)
@@ -58,6 +60,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             configs,
             Path(args.out),
             swept=swept_names(axes, runs),
+            series=series_names(axes, runs),
             scheduler=args.scheduler,
             workers=args.workers,
             progress=update,
@@ -104,7 +107,8 @@ def add_parsers(sub: Any) -> None:
         default=[],
         metavar="NODE:NAME=[VALUES]",
         help="one more axis, NODE controller or sim (or the node name), VALUES YAML, e.g. sim:payload_mass=[0, 6] "
-        "or controller:tde.mbar=[[1.5, 1.5], [2.0, 2.0]]; a single value sets the parameter in every run",
+        "or controller:tde.mbar=[[1.5, 1.5], [2.0, 2.0]]; a single value sets the parameter in every run; "
+        "it replaces the grid's axis of that parameter",
     )
     p.add_argument(
         "--profile",

@@ -11,7 +11,15 @@ plots.py  heatmaps per law and curves against each swept parameter
 from __future__ import annotations
 
 from imcic_ros.sweep.cache import ResultCache, package_salt
-from imcic_ros.sweep.grid import Axis, Configuration, axis_from_assignment, configurations, read_grid, swept_names
+from imcic_ros.sweep.grid import (
+    Axis,
+    Configuration,
+    axis_from_assignment,
+    configurations,
+    read_grid,
+    series_names,
+    swept_names,
+)
 from imcic_ros.sweep.run import SweepResult, run_all, run_configuration, sweep
 from imcic_ros.sweep.table import build_table, column_of, read_table, summary_markdown
 
@@ -29,6 +37,7 @@ __all__ = [
     "read_table",
     "run_all",
     "run_configuration",
+    "series_names",
     "summary_markdown",
     "sweep",
     "swept_names",

@@ -48,6 +48,7 @@ __all__ = [
     "axis_from_assignment",
     "configurations",
     "read_grid",
+    "series_names",
     "swept_names",
 ]
 
@@ -244,3 +245,21 @@ def swept_names(axes: Sequence[Axis], runs: Sequence[Mapping[str, Mapping[str, A
                 if (node, name) not in names:
                     names.append((node, name))
     return names
+
+
+def series_names(axes: Sequence[Axis], runs: Sequence[Mapping[str, Mapping[str, Any]]]) -> list[tuple[str, str]]:
+    """(node, name) of the parameters that tell the plots' lines apart: `law` and every other
+    text parameter of the controller that the design varies on an axis of controller parameters
+    only (e.g. `tde.estimator`; not `tde.velocity_model` moved in step with the sensors)."""
+    out = [("controller", "law")]
+    text = {n for n, s in specs(CONTROLLER_NODE).items() if s.kind == "string"}
+    for axis in axes:
+        if all(node == "controller" for node, _ in axis.names):
+            out += [n for n in axis.names if n[1] in text and n not in out]
+    for run in runs:
+        out += [
+            ("controller", name)
+            for name in run.get("controller", {})
+            if name in text and ("controller", name) not in out
+        ]
+    return out

@@ -22,8 +22,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import LogNorm, Normalize
 
-from imcic_ros.analysis.plots import law_style, save_figure
-from imcic_ros.sweep.table import KEY_FIGURES, sweep_meta
+from imcic_ros.analysis.plots import law_style
+from imcic_ros.sweep.table import KEY_FIGURES, series_of, sweep_meta
 
 __all__ = ["axis_label", "sweep_figures", "tick_label"]
 
@@ -58,13 +58,33 @@ def axis_label(column: str) -> str:
     return names.get(column, column.split(".", 1)[-1])
 
 
-def _values(col: Sequence[Any]) -> list[Any]:
+def _values(col: Sequence[Any], name: str = "") -> list[Any]:
+    """The distinct values of a column in order; encoders from ideal (0) to the coarsest."""
+    if name.endswith("encoder_resolution"):
+        return sorted({v for v in col if v is not None}, key=lambda v: (v != 0, -v))
     return sorted({v for v in col if v is not None}, key=lambda v: (isinstance(v, str), v))
 
 
 def _worst(vals: list[float]) -> float:
     finite = [v for v in vals if v is not None and math.isfinite(v)]
     return max(finite) if finite else math.nan
+
+
+_VARIANT_COLORS = ("tab:olive", "tab:cyan", "tab:pink", "tab:brown", "tab:gray")
+
+
+def _style(series: str, laws: Sequence[str]) -> dict[str, Any]:
+    """A line's colour and label: its law's (`law_style`) for the first series of each law, a
+    colour of its own for the law's variants."""
+    law, _, rest = series.partition(", ")
+    style = law_style(law)
+    first = next(s for s in laws if s.partition(", ")[0] == law)
+    if rest:
+        style = {**style, "label": f"{style['label']}, {rest}"}
+    if series != first:
+        variants = [s for s in laws if s.partition(", ")[0] == law and s != first]
+        style["color"] = _VARIANT_COLORS[variants.index(series) % len(_VARIANT_COLORS)]
+    return style
 
 
 def _numeric_axes(d: dict[str, list[Any]], swept: Sequence[str]) -> list[str]:
@@ -82,9 +102,11 @@ def sweep_figures(table: Any, out_dir: Path, heatmap_axes: Sequence[str] | None 
     """Write the heatmaps and the curves of `table` into `out_dir`; `heatmap_axes` = (x, y[,
     facet]) columns (default: the first swept numeric columns)."""
     d = table.to_pydict()
-    swept = [c for c in sweep_meta(table).get("swept", []) if not c.startswith("controller.model.link_masses")]
+    meta = sweep_meta(table)
+    swept = [c for c in meta.get("swept", []) if not c.startswith("controller.model.link_masses")]
     numeric = _numeric_axes(d, swept)
-    laws = list(dict.fromkeys(d["controller.law"]))
+    d["series"] = series_of(d, meta)
+    laws = list(dict.fromkeys(d["series"]))
     written: dict[str, Path] = {}
     out_dir.mkdir(parents=True, exist_ok=True)
     axes = list(heatmap_axes) if heatmap_axes else numeric[:3]
@@ -93,7 +115,8 @@ def sweep_figures(table: Any, out_dir: Path, heatmap_axes: Sequence[str] | None 
         figure = (col, labels[col], log)
         if len(axes) >= 2:
             path = out_dir / f"heatmap_{stem}.png"
-            written[path.name] = _heatmaps(d, laws, axes, figure, path)
+            others = [c for c in numeric if c not in axes]
+            written[path.name] = _heatmaps(d, laws, (axes, others), figure, path)
         if numeric:
             path = out_dir / f"curves_{stem}.png"
             written[path.name] = _curves(d, laws, numeric, figure, path)
@@ -101,14 +124,19 @@ def sweep_figures(table: Any, out_dir: Path, heatmap_axes: Sequence[str] | None 
 
 
 def _heatmaps(
-    d: dict[str, list[Any]], laws: list[str], axes: Sequence[str], figure: tuple[str, str, bool], path: Path
+    d: dict[str, list[Any]],
+    laws: list[str],
+    axes_others: tuple[Sequence[str], Sequence[str]],
+    figure: tuple[str, str, bool],
+    path: Path,
 ) -> Path:
-    """The heatmaps of figure (column, label, log scale) over axes (x, y[, facet]), into `path`."""
-    col, label, log = figure
+    """The heatmaps of figure (column, label, log scale) over axes (x, y[, facet]), the worst
+    over the `others`, into `path`."""
+    (axes, others), (col, label, log) = axes_others, figure
     x_col, y_col = axes[0], axes[1]
     facet = axes[2] if len(axes) > 2 else None
-    xs, ys = _values(d[x_col]), _values(d[y_col])
-    fs = _values(d[facet]) if facet else [None]
+    xs, ys = _values(d[x_col], x_col), _values(d[y_col], y_col)
+    fs = _values(d[facet], facet) if facet else [None]
     n = len(d[col])
     grids = {}
     for law in laws:
@@ -119,7 +147,7 @@ def _heatmaps(
                     vals = [
                         d[col][i]
                         for i in range(n)
-                        if d["controller.law"][i] == law
+                        if d["series"][i] == law
                         and d[x_col][i] == xv
                         and d[y_col][i] == yv
                         and (facet is None or d[facet][i] == f)
@@ -142,7 +170,6 @@ def _heatmaps(
         sharex=True,
         sharey=True,
     )
-    others = [c for c in d if c in _numeric_axes(d, list(d)) and c not in (x_col, y_col, facet)]
     image = None
     for r, f in enumerate(fs):
         for c, law in enumerate(laws):
@@ -159,7 +186,7 @@ def _heatmaps(
             ax.set_xticks(range(len(xs)), [tick_label(x_col, v) for v in xs], fontsize=7)
             ax.set_yticks(range(len(ys)), [tick_label(y_col, v) for v in ys], fontsize=7)
             if r == 0:
-                ax.set_title(law_style(law)["label"], fontsize=9)
+                ax.set_title(_style(law, laws)["label"], fontsize=9)
             if r == len(fs) - 1:
                 ax.set_xlabel(axis_label(x_col), fontsize=8)
             if c == 0:
@@ -180,9 +207,13 @@ def _curves(
     """The curves of figure (column, label, log scale) against each column of `numeric`, into `path`."""
     col, label, log = figure
     n = len(d[col])
-    fig, panels = plt.subplots(1, len(numeric), figsize=(4.2 * len(numeric), 3.6), squeeze=False, sharey=True)
-    for ax, x_col in zip(panels[0], numeric):
-        xs = _values(d[x_col])
+    cols = min(3, len(numeric))
+    rows = -(-len(numeric) // cols)
+    fig, panels = plt.subplots(rows, cols, figsize=(4.4 * cols, 3.4 * rows + 0.8), squeeze=False, sharey=True)
+    for ax in panels.flat[len(numeric) :]:
+        ax.set_visible(False)
+    for ax, x_col in zip(panels.flat, numeric):
+        xs = _values(d[x_col], x_col)
         pos = list(range(len(xs)))
         for law in laws:
             med, lo, hi = [], [], []
@@ -190,13 +221,13 @@ def _curves(
                 vals = [
                     v
                     for i in range(n)
-                    if d["controller.law"][i] == law and d[x_col][i] == xv and (v := d[col][i]) is not None
+                    if d["series"][i] == law and d[x_col][i] == xv and (v := d[col][i]) is not None
                 ]
                 vals = [v for v in vals if math.isfinite(v)]
                 med.append(float(np.median(vals)) if vals else math.nan)
                 lo.append(min(vals) if vals else math.nan)
                 hi.append(max(vals) if vals else math.nan)
-            style = law_style(law)
+            style = _style(law, laws)
             ax.plot(pos, med, marker="o", ms=3, lw=1.4, **style)
             ax.fill_between(pos, lo, hi, color=style["color"], alpha=0.12)
         ax.set_xticks(pos, [tick_label(x_col, v) for v in xs], fontsize=8)
@@ -204,7 +235,12 @@ def _curves(
         if log and any(v is not None and v > 0 for v in d[col]):
             ax.set_yscale("log")
         ax.grid(alpha=0.3)
-    panels[0][0].set_ylabel(label)
-    panels[0][0].legend(fontsize=7)
+    for row in panels:
+        row[0].set_ylabel(label)
+    handles, names = panels.flat[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=min(len(names), 5), fontsize=8, frameon=False)
     fig.suptitle(f"{label}: median over the other swept parameters, band from best to worst", fontsize=10)
-    return save_figure(fig, path)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

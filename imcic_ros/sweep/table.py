@@ -29,7 +29,16 @@ from imcic_ros.core.paramspec import ParamSpec
 from imcic_ros.errors import ImcicError, ParameterError
 from imcic_ros.sweep.grid import NODES, Configuration
 
-__all__ = ["FIGURES", "build_table", "column_of", "read_table", "summary_markdown", "write_table"]
+__all__ = [
+    "FIGURES",
+    "build_table",
+    "column_of",
+    "read_table",
+    "series_of",
+    "summary_markdown",
+    "sweep_meta",
+    "write_table",
+]
 
 _SCALAR_FIGURES = (
     "max_free_deviation_mm",
@@ -207,6 +216,16 @@ def sweep_meta(table: Any) -> dict[str, Any]:
     return json.loads(raw) if raw else {}
 
 
+def series_of(d: Mapping[str, Sequence[Any]], meta: Mapping[str, Any]) -> list[str]:
+    """Each row's line in the plots and the summary: its law, and `NAME=value` of the other
+    series parameters of the sweep (meta["series"], e.g. tde.estimator) where they vary."""
+    others = [c for c in meta.get("series", []) if c != "controller.law" and c in d and len(set(d[c])) > 1]
+    return [
+        ", ".join([str(law), *(f"{c.split('.', 1)[1]}={d[c][i]}" for c in others)])
+        for i, law in enumerate(d["controller.law"])
+    ]
+
+
 def _fmt(v: Any) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
@@ -249,13 +268,14 @@ def summary_markdown(table: Any, elapsed_s: float | None = None, ran: int | None
     for col in swept:
         values = sorted({v for v in d[col] if v is not None}, key=lambda v: (isinstance(v, str), v))
         lines.append(f"- `{col}`: {', '.join(_fmt(v) for v in values)}")
-    laws = list(dict.fromkeys(d["controller.law"]))
+    d["series"] = series_of(d, meta)
+    laws = list(dict.fromkeys(d["series"]))
     heads = [label for _, label in KEY_FIGURES]
     lines += ["", "## Per law (median / worst over the sweep)", ""]
     lines.append("| law | runs | failed | " + " | ".join(heads) + " |")
     lines.append("| --- " * (3 + len(heads)) + "|")
     for law in laws:
-        idx = [i for i in range(n) if d["controller.law"][i] == law]
+        idx = [i for i in range(n) if d["series"][i] == law]
         cells = []
         for col, _ in KEY_FIGURES:
             vals = [d[col][i] for i in idx if d[col][i] is not None]
@@ -272,7 +292,7 @@ def summary_markdown(table: Any, elapsed_s: float | None = None, ran: int | None
         for v in values:
             cells = []
             for law in laws:
-                idx = [i for i in range(n) if d[col][i] == v and d["controller.law"][i] == law]
+                idx = [i for i in range(n) if d[col][i] == v and d["series"][i] == law]
                 lost = _median([d["contact_lost_s"][i] for i in idx])
                 sig = _median([d["sigma_true.contact.rms.norm"][i] for i in idx])
                 cells.append(f"{_fmt(lost)} / {_fmt(sig)}")
