@@ -66,8 +66,22 @@ class Settings:
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> Settings:
-        """Build and check everything; raises ParameterError (or a subclass) on any problem."""
-        v = dict(values)
+        """Build and check everything; raises ParameterError (or a subclass) on any problem,
+        also where values inside their ranges break the arithmetic of a check (a control period
+        of 5e-324 s overflowed the TDE stability analysis into numpy's LinAlgError, which
+        escaped the parameter callback and, through the parameter service, stopped the node)."""
+        try:
+            return cls._build(dict(values))
+        except ImcicError:
+            raise
+        except (ArithmeticError, ValueError) as err:
+            raise ParameterError(
+                f"these parameters cannot be used: checking them fails ({type(err).__name__}: {err}); "
+                "a value at the extreme of its range (a tiny control_period, a huge gain) is the usual cause"
+            ) from err
+
+    @classmethod
+    def _build(cls, v: dict[str, Any]) -> Settings:
         model = ArmModel(tuple(v["model.link_lengths"]), tuple(v["model.link_masses"]), 0.0, v["model.gravity"])
         trajectory = MinimumJerkTrajectory(v["trajectory.times"], v["trajectory.x"], v["trajectory.y"])
         try:
