@@ -1,13 +1,16 @@
 """Hypothesis strategies and settings shared by the fuzz tests of test/faults (issue 11).
 
 `FAST`: many examples of the pure-Python layer in-process; `PROCESS`: a few against real node
-processes. In CI (`CI` set) the examples are derandomized, so that a CI run is repeatable; on a
-developer's machine they are new each run. No example database is written into the checkout.
+processes; `in_process`: a node of the project in the test's own rclpy context. In CI (`CI`
+set) the examples are derandomized, so that a CI run is repeatable; on a developer's machine
+they are new each run. No example database is written into the checkout.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from hypothesis import HealthCheck, settings
@@ -19,8 +22,10 @@ _COMMON: dict[str, Any] = dict(
     derandomize=bool(os.environ.get("CI")),
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
-FAST = settings(max_examples=300, **_COMMON)
-PROCESS = settings(max_examples=25, **_COMMON)
+#: Examples per in-process property: 150 keeps all the fuzzing of `make test` within about a
+#: minute here; IMCIC_FUZZ_EXAMPLES sets more (`make test-long` runs 2000).
+FAST = settings(max_examples=int(os.environ.get("IMCIC_FUZZ_EXAMPLES", "150")), **_COMMON)
+PROCESS = settings(max_examples=int(os.environ.get("IMCIC_FUZZ_PROCESS_EXAMPLES", "12")), **_COMMON)
 
 #: Doubles as a fuzzer wants them: ordinary, huge, tiny, signed zero, inf and NaN.
 doubles = st.floats(allow_nan=True, allow_infinity=True, width=64)
@@ -58,3 +63,18 @@ def mutated(valid: bytes) -> st.SearchStrategy[bytes]:
         st.tuples(positions, st.integers(1, 16)).map(remove),
         st.binary(max_size=2 * n + 8),
     )
+
+
+@contextmanager
+def in_process(node_name: str, context: Any, **kwargs: Any) -> Iterator[Any]:
+    """The controller or the simulator node (by node name) in `context`, in this process,
+    destroyed afterwards: its callbacks can be called directly, many times a second."""
+    from imcic_ros.core.parameters import CONTROLLER_NODE
+    from imcic_ros.nodes.controller_node import ControllerNode
+    from sim_node.node import SimNode
+
+    node = (ControllerNode if node_name == CONTROLLER_NODE else SimNode)(context=context, **kwargs)
+    try:
+        yield node
+    finally:
+        node.destroy_node()

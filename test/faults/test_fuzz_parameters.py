@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from fuzzing import FAST, doubles
+from fuzzing import FAST, doubles, in_process
 from hypothesis import assume, event, given
 from hypothesis import strategies as st
 from rclpy.exceptions import ParameterNotDeclaredException
@@ -126,42 +126,28 @@ def _check_set(node: Any, node_name: str, working: Any, items: list[tuple[str, A
         assert working()[name] == value, f"{name}: the node works with {working()[name]!r}, its parameter is {value!r}"
 
 
+@pytest.fixture(params=[CONTROLLER_NODE, SIM_NODE])
+def node(request: pytest.FixtureRequest, ros_node: Any) -> Iterator[Any]:
+    with in_process(request.param, ros_node.context) as n:
+        yield n
+
+
+def _working(node: Any) -> Any:
+    """The values the node works with: the controller's checked settings, the simulator's values."""
+    return node.core.settings.values if node.get_name() == CONTROLLER_NODE else node.values
+
+
+@FAST
+@given(st.data())
+def test_a_random_parameter_set_is_refused_whole_or_applied_within_range(node: Any, data: st.DataObject) -> None:
+    name = node.get_name()
+    _check_set(node, name, lambda: _working(node), data.draw(parameter_sets(name)))
+
+
 @pytest.fixture
 def controller(ros_node: Any) -> Iterator[Any]:
-    from imcic_ros.nodes.controller_node import ControllerNode
-
-    node = ControllerNode(context=ros_node.context)
-    try:
-        yield node
-    finally:
-        node.destroy_node()
-
-
-@pytest.fixture
-def sim(ros_node: Any) -> Iterator[Any]:
-    from sim_node.node import SimNode
-
-    node = SimNode(context=ros_node.context)
-    try:
-        yield node
-    finally:
-        node.destroy_node()
-
-
-@FAST
-@given(parameter_sets(CONTROLLER_NODE))
-def test_a_random_controller_parameter_set_is_refused_whole_or_applied_within_range(
-    controller: Any, items: list[tuple[str, Any]]
-) -> None:
-    _check_set(controller, CONTROLLER_NODE, lambda: controller.core.settings.values, items)
-
-
-@FAST
-@given(parameter_sets(SIM_NODE))
-def test_a_random_simulator_parameter_set_is_refused_whole_or_applied_within_range(
-    sim: Any, items: list[tuple[str, Any]]
-) -> None:
-    _check_set(sim, SIM_NODE, lambda: sim.values, items)
+    with in_process(CONTROLLER_NODE, ros_node.context) as n:
+        yield n
 
 
 def test_a_set_that_breaks_a_check_numerically_is_refused_not_a_crash(controller: Any) -> None:

@@ -11,7 +11,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from fuzzing import FAST, doubles, mutated
+from fuzzing import FAST, doubles, in_process, mutated
 from geometry_msgs.msg import WrenchStamped
 from hypothesis import given
 from hypothesis import strategies as st
@@ -20,6 +20,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.interface import command_label
 from imcic_ros.nodes.wire import WireError, read_joint_state, read_labelled_float64_array, read_wrench_stamped
 
@@ -119,31 +120,23 @@ class _Published:
         self.data: list[tuple[float, ...]] = []
 
     def publish(self, msg: Any) -> None:
-        self.data.append(tuple(msg.data))
+        # a message object, or its CDR bytes as the controller may publish them
+        self.data.append(read_labelled_float64_array(msg)[1] if isinstance(msg, bytes) else tuple(msg.data))
 
 
 @pytest.fixture
 def controller(ros_node: Any) -> Iterator[Any]:
-    from imcic_ros.nodes.controller_node import ControllerNode
-
-    node = ControllerNode(context=ros_node.context, parameter_overrides=[Parameter("use_sim_time", value=True)])
-    node.cmd_pub = _Published()  # type: ignore[assignment]
-    try:
+    overrides = [Parameter("use_sim_time", value=True)]
+    with in_process(CONTROLLER_NODE, ros_node.context, parameter_overrides=overrides) as node:
+        node.cmd_pub = _Published()
         yield node
-    finally:
-        node.destroy_node()
 
 
 @pytest.fixture
 def sim(ros_node: Any) -> Iterator[Any]:
-    from sim_node.node import SimNode
-
-    node = SimNode(context=ros_node.context)
-    node.publish_state()  # state 0: a command answering it is the controller's
-    try:
+    with in_process(SIM_NODE, ros_node.context) as node:
+        node.publish_state()  # state 0: a command answering it is the controller's
         yield node
-    finally:
-        node.destroy_node()
 
 
 #: Plausible states and wrenches of the arm (what the simulator sends), stamped k ms.
