@@ -32,6 +32,7 @@ compiled with numba.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
@@ -166,7 +167,14 @@ def _rk4_gain(z: np.ndarray) -> np.ndarray:
 
 def auto_substeps(params: PlantParams) -> int:
     """The RK4 steps per control period for which |λ|·h ≤ AUTO_STEP_TARGET for every λ of
-    `stiffest_eigenvalues` (at least 1)."""
+    `stiffest_eigenvalues` (at least 1). They do not depend on the payload (the eigenvalues are
+    those of the arm without it), so the ~40 ms of eigenvalues are computed once per arm, wall,
+    friction and period (a sweep builds hundreds of plants that differ in payload or sensors)."""
+    return _auto_substeps(replace(params, arm=params.arm.with_payload(0.0), substeps=0))
+
+
+@functools.lru_cache(maxsize=64)
+def _auto_substeps(params: PlantParams) -> int:
     rate = float(np.max(np.abs(stiffest_eigenvalues(params))))
     return max(1, math.ceil(rate * params.period / AUTO_STEP_TARGET - 1e-9))
 

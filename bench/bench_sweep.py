@@ -1,0 +1,124 @@
+"""Benchmark: `imcic sweep` throughput, runs of the 20 s task per second (issue 12).
+
+- single run: the in-process runner and the analysis of one configuration, no Dask;
+- Dask, 1 and 2 workers as threads of one process (a LocalCluster with processes=False: the
+  runner is pure Python, so the second thread shows what the GIL leaves), and a LocalCluster of
+  2 worker processes (the default of `imcic sweep` on this machine), each on the same
+  configurations, the cluster started before the clock runs;
+- the 1,000-run map: the robustness grid (examples/sweep_robustness.yaml) with 7 payloads
+  (4 x 7 x 3 x 3 x 4 = 1,008 runs) through `imcic_ros.sweep.sweep` on a LocalCluster of 2 processes,
+  cluster start-up, table and plots included; target (issue 12) <= 2 min per 1,000 runs.
+Every figure is measured with a fresh cache. Prints figures; asserts nothing.
+`python -m bench.bench_sweep [--repeats N] [--runs N] [--no-map]` from the checkout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from imcic_ros.sweep import Configuration, ResultCache, configurations, read_grid, run_all, run_configuration, sweep
+from imcic_ros.sweep.grid import axis_from_assignment, swept_names
+
+GRID = Path(__file__).resolve().parents[1] / "examples" / "sweep_robustness.yaml"
+MAP_PAYLOADS = "sim:payload_mass=[0.0, 1.667, 3.333, 5.0, 6.667, 8.333, 10.0]"
+
+
+def _map_configs(payloads: str | None = None) -> tuple[list[Configuration], list[tuple[str, str]]]:
+    axes, runs = read_grid(GRID)
+    if payloads:
+        extra = axis_from_assignment(payloads)
+        axes = [a for a in axes if a.names != extra.names] + [extra]
+    return configurations(axes, runs, "realistic"), swept_names(axes, runs)
+
+
+def _sample(n: int) -> list[Configuration]:
+    """n configurations spread evenly over the map (every law, sensor, delay and model error)."""
+    configs, _ = _map_configs()
+    step = len(configs) / n
+    return [configs[int(i * step)] for i in range(n)]
+
+
+def _stats(values: list[float]) -> str:
+    return f"{min(values):.2f} / {statistics.median(values):.2f} / {max(values):.2f}"
+
+
+def single(configs: list[Configuration], repeats: int) -> list[float]:
+    """runs/s of the configurations one after the other in this process, per repeat."""
+    run_configuration(configs[0])  # load the numba kernels once
+    out = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for c in configs:
+            run_configuration(c)
+        out.append(len(configs) / (time.perf_counter() - start))
+    return out
+
+
+def on_cluster(configs: list[Configuration], repeats: int, processes: bool, workers: int) -> list[float]:
+    """runs/s through Dask on a LocalCluster already up, each repeat with a fresh cache."""
+    from distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=workers if processes else 1,
+        threads_per_worker=1 if processes else workers,
+        processes=processes,
+        protocol="tcp",  # threads too: the sweep connects to the cluster by its address
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    ) as cluster:
+        address = cluster.scheduler_address
+        with tempfile.TemporaryDirectory() as tmp:  # warm-up: each worker loads the kernels
+            run_all(configs[: 2 * workers], ResultCache(Path(tmp)), scheduler=address)
+        out = []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as tmp:
+                start = time.perf_counter()
+                run_all(configs, ResultCache(Path(tmp)), scheduler=address)
+                out.append(len(configs) / (time.perf_counter() - start))
+        return out
+
+
+def full_map() -> tuple[int, float, int]:
+    """(runs, wall s, failed) of the 1,008-run map on a LocalCluster of 2 processes."""
+    configs, swept = _map_configs(MAP_PAYLOADS)
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        result = sweep(configs, Path(tmp), swept=swept, workers=2)
+        return len(configs), time.perf_counter() - start, result.failed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--runs", type=int, default=16, help="configurations per measurement (default 16)")
+    parser.add_argument("--no-map", action="store_true", help="skip the 1,000-run map")
+    args = parser.parse_args()
+    configs = _sample(args.runs)
+    rows = [("single run, in-process (no Dask)", single(configs, args.repeats))]
+    rows.append(("Dask, 1 worker (thread)", on_cluster(configs, args.repeats, processes=False, workers=1)))
+    rows.append(("Dask, 2 workers (threads of one process)", on_cluster(configs, args.repeats, False, 2)))
+    rows.append(("Dask LocalCluster, 2 worker processes", on_cluster(configs, args.repeats, True, 2)))
+    base = statistics.median(rows[0][1])
+    print(f"## `imcic sweep` throughput: {args.runs} runs of the 20 s task from the map, min / median / max of")
+    print(f"{args.repeats} repeats (each with a fresh cache)\n")
+    print("| how | runs/s | × single run (median) |")
+    print("| --- | --- | --- |")
+    for name, values in rows:
+        print(f"| {name} | {_stats(values)} | {statistics.median(values) / base:.2f} |")
+    if not args.no_map:
+        n, wall, failed = full_map()
+        print(
+            f"\n1,000-run map: {n} runs ({failed} refused or failed) in {wall:.1f} s on a LocalCluster of 2 processes "
+            f"(start-up, table and plots included): {n / wall:.2f} runs/s, {1000 * wall / n:.1f} s per 1,000 runs "
+            "(target <= 120 s)"
+        )
+
+
+if __name__ == "__main__":
+    main()
