@@ -6,6 +6,7 @@
 #   make lint    ruff + mypy + the import-linter layer contracts (.importlinter)
 #   make demo    reproduce the paper into results/paper (ROS 2 nodes) and results/realistic (demo-offline: in-process)
 #   make bench   run the benchmarks (bench/run_all.py)
+#   make sweep   the robustness map of the four laws (imcic sweep, examples/sweep_robustness.yaml) into results/sweep
 #   make clean   remove .venv and build artefacts
 
 PYTHON ?= python3.11
@@ -30,7 +31,7 @@ ROS_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) \
 PKG_INPUTS := setup.py setup.cfg package.xml resource/imcic_ros $(wildcard config/*.yaml config/*.json) \
               $(shell find imcic_ros sim_node -name '*.py' -o -name '*.yaml' 2>/dev/null)
 
-.PHONY: venv test lint demo demo-offline bench clean
+.PHONY: venv test lint demo demo-offline bench sweep clean
 
 venv: $(PKG_STAMP)
 
@@ -71,6 +72,12 @@ demo-offline: venv
 
 bench: venv
 	$(ROS_ENV) $(VPY) bench/run_all.py
+
+# 720 runs of the 20 s task in-process on a Dask LocalCluster of this machine's cores (cached in
+# results/sweep/cache: a second `make sweep` only writes the table and the plots again).
+sweep: venv
+	$(ROS_ENV) $(VENV)/bin/imcic sweep --profile realistic --grid examples/sweep_robustness.yaml --out results/sweep \
+	  --heatmap sim:payload_mass sim:sensors.encoder_resolution sim:actuator.delay_steps
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -21,19 +21,28 @@ import tempfile
 import time
 from pathlib import Path
 
-from imcic_ros.sweep import Configuration, ResultCache, configurations, read_grid, run_all, run_configuration, sweep
+from imcic_ros.sweep import (
+    Axis,
+    Configuration,
+    ResultCache,
+    configurations,
+    read_grid,
+    run_all,
+    run_configuration,
+    sweep,
+)
 from imcic_ros.sweep.grid import axis_from_assignment, swept_names
 
 GRID = Path(__file__).resolve().parents[1] / "examples" / "sweep_robustness.yaml"
 MAP_PAYLOADS = "sim:payload_mass=[0.0, 1.667, 3.333, 5.0, 6.667, 8.333, 10.0]"
 
 
-def _map_configs(payloads: str | None = None) -> tuple[list[Configuration], list[tuple[str, str]]]:
+def _map_configs(payloads: str | None = None) -> tuple[list[Configuration], list[Axis]]:
     axes, runs = read_grid(GRID)
     if payloads:
         extra = axis_from_assignment(payloads)
         axes = [a for a in axes if a.names != extra.names] + [extra]
-    return configurations(axes, runs, "realistic"), swept_names(axes, runs)
+    return configurations(axes, runs, "realistic"), axes
 
 
 def _sample(n: int) -> list[Configuration]:
@@ -86,10 +95,12 @@ def on_cluster(configs: list[Configuration], repeats: int, processes: bool, work
 
 def full_map() -> tuple[int, float, int]:
     """(runs, wall s, failed) of the 1,008-run map on a LocalCluster of 2 processes."""
-    configs, swept = _map_configs(MAP_PAYLOADS)
+    configs, axes = _map_configs(MAP_PAYLOADS)
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        result = sweep(configs, Path(tmp), swept=swept, workers=2)
+        result = sweep(
+            configs, Path(tmp), swept=swept_names(axes, []), axes=swept_names(axes, [], heads=True), workers=2
+        )
         return len(configs), time.perf_counter() - start, result.failed
 
 

@@ -60,6 +60,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             configs,
             Path(args.out),
             swept=swept_names(axes, runs),
+            axes=swept_names(axes, runs, heads=True),
             series=series_names(axes, runs),
             scheduler=args.scheduler,
             workers=args.workers,
@@ -132,7 +133,7 @@ def add_parsers(sub: Any) -> None:
         nargs="+",
         metavar="PARAM",
         help="the heatmaps' x, y and optional facet parameters, e.g. sim:payload_mass sim:sensors.encoder_resolution "
-        "sim:actuator.delay_steps (default: the first swept ones)",
+        "sim:actuator.delay_steps (default: the first swept ones; an axis of `together` is named by its first)",
     )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -236,9 +236,12 @@ def configurations(
     return out
 
 
-def swept_names(axes: Sequence[Axis], runs: Sequence[Mapping[str, Mapping[str, Any]]]) -> list[tuple[str, str]]:
-    """(node, name) of every parameter that the design varies, in axis order."""
-    names = [n for axis in axes for n in axis.names]
+def swept_names(
+    axes: Sequence[Axis], runs: Sequence[Mapping[str, Mapping[str, Any]]], heads: bool = False
+) -> list[tuple[str, str]]:
+    """(node, name) of every parameter that the design varies, in axis order; with `heads`,
+    only the first parameter of each axis (the one that names the axis in the plots)."""
+    names = [n for axis in axes for n in (axis.names[:1] if heads else axis.names)]
     for run in runs:
         for node in NODES:
             for name in run.get(node, {}):

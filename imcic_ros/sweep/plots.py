@@ -103,8 +103,8 @@ def sweep_figures(table: Any, out_dir: Path, heatmap_axes: Sequence[str] | None 
     facet]) columns (default: the first swept numeric columns)."""
     d = table.to_pydict()
     meta = sweep_meta(table)
-    swept = [c for c in meta.get("swept", []) if not c.startswith("controller.model.link_masses")]
-    numeric = _numeric_axes(d, swept)
+    heads = meta.get("axes", meta.get("swept", []))
+    numeric = _numeric_axes(d, [c for c in heads if not c.startswith("controller.model.link_masses")])
     d["series"] = series_of(d, meta)
     laws = list(dict.fromkeys(d["series"]))
     written: dict[str, Path] = {}
@@ -219,9 +219,7 @@ def _curves(
             med, lo, hi = [], [], []
             for xv in xs:
                 vals = [
-                    v
-                    for i in range(n)
-                    if d["series"][i] == law and d[x_col][i] == xv and (v := d[col][i]) is not None
+                    v for i in range(n) if d["series"][i] == law and d[x_col][i] == xv and (v := d[col][i]) is not None
                 ]
                 vals = [v for v in vals if math.isfinite(v)]
                 med.append(float(np.median(vals)) if vals else math.nan)

@@ -188,6 +188,7 @@ def sweep(
     out_dir: Path,
     *,
     swept: Sequence[tuple[str, str]] = (),
+    axes: Sequence[tuple[str, str]] | None = None,
     series: Sequence[tuple[str, str]] = (("controller", "law"),),
     scheduler: str | None = None,
     workers: int | None = None,
@@ -196,8 +197,9 @@ def sweep(
     heatmap_axes: Sequence[str] | None = None,
 ) -> SweepResult:
     """Run `configs` (cached in OUT/cache) and write runs.parquet, runs.csv, summary.md and the
-    figures into `out_dir`; `swept` names the (node, parameter) that the design varies, `series`
-    those that tell the plots' lines apart (grid.series_names)."""
+    figures into `out_dir`; `swept` names the (node, parameter) that the design varies, `axes`
+    the one that names each axis in the plots (default: all of `swept`), `series` those that
+    tell the plots' lines apart (grid.series_names)."""
     from imcic_ros.sweep.table import build_table, column_of, summary_markdown, write_table
 
     if not configs:
@@ -209,8 +211,12 @@ def sweep(
     columns = [column_of(node, name) for node, name in swept]
     if ("controller", "model.link_masses") in swept:
         columns.append("model_mass_error_pct")  # the model error, as one number
+    heads = [
+        "model_mass_error_pct" if n == ("controller", "model.link_masses") else column_of(*n)
+        for n in (swept if axes is None else axes)
+    ]
     lines = [column_of(node, name) for node, name in series]
-    meta = {"swept": columns, "series": lines, "profile": ", ".join(profiles), "salt": outcome.salt}
+    meta = {"swept": columns, "axes": heads, "series": lines, "profile": ", ".join(profiles), "salt": outcome.salt}
     table = build_table(configs, outcome.keys, outcome.results, meta)
     written = write_table(table, out_dir)
     if plots:
