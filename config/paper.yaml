@@ -33,6 +33,7 @@ imcic_sim:
     noise.seed: 0
     wait_for_subscribers: 1
     command_source: imcic_controller
+    hold_at_end: false
     stats_file: ''
 imcic_controller:
   ros__parameters:
@@ -47,6 +48,11 @@ imcic_controller:
     im_ic.kv: [1000.0, 1000.0]
     tde.mbar: [2.485, 2.485]
     tde.lpf_cutoff: 0.0
+    tde.estimator: paper
+    tde.delay_steps: 0
+    tde.velocity_model: sampled
+    tde.observer_cutoff: 0.0
+    tde.imc_cutoff: 0.0
     model.link_masses: [10.05, 6.14]
     model.link_lengths: [0.35, 0.294]
     model.gravity: 0.0

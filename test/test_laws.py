@@ -41,7 +41,15 @@ def test_every_law_carries_its_title_colour_and_its_own_prefixed_parameters() ->
         "db_ic": [],
         "pb_ic": ["pb_ic.kp", "pb_ic.kv"],
         "im_ic": ["im_ic.kp", "im_ic.kv"],
-        "imc_tde": ["tde.mbar", "tde.lpf_cutoff"],
+        "imc_tde": [
+            "tde.mbar",
+            "tde.lpf_cutoff",
+            "tde.estimator",
+            "tde.delay_steps",
+            "tde.velocity_model",
+            "tde.observer_cutoff",
+            "tde.imc_cutoff",
+        ],
     }
     for cls in LAWS.values():
         assert cls.summary and is_color_like(cls.color)

@@ -119,7 +119,9 @@ def test_integers_are_accepted_where_doubles_are_declared() -> None:
 def test_controller_parameters_are_the_common_ones_around_every_registered_laws_own() -> None:
     assert CONTROLLER_PARAMS == controller_params(LAWS)
     own = [spec for cls in LAWS.values() for spec in cls.parameters]
-    assert [s.name for s in own] == ["pb_ic.kp", "pb_ic.kv", "im_ic.kp", "im_ic.kv", "tde.mbar", "tde.lpf_cutoff"]
+    # imc_tde's own (tde.mbar … tde.imc_cutoff) are listed by test_laws.
+    tde = [s.name for s in LAWS["imc_tde"].parameters]
+    assert [s.name for s in own] == ["pb_ic.kp", "pb_ic.kv", "im_ic.kp", "im_ic.kv", *tde]
     start = [s.name for s in CONTROLLER_PARAMS].index(own[0].name)
     # The law classes' own declaration objects, in registry order, between the common ones.
     assert all(a is b for a, b in zip(CONTROLLER_PARAMS[start : start + len(own)], own, strict=True))
@@ -133,7 +135,7 @@ class _Spring(DbIc):
 
 def test_a_law_added_to_a_registry_adds_its_parameters_and_its_law_choice() -> None:
     law, *rest = controller_params(registry(*LAWS.values(), _Spring))
-    after = [s.name for s in CONTROLLER_PARAMS].index("tde.lpf_cutoff") + 1
+    after = [s.name for s in CONTROLLER_PARAMS].index("tde.imc_cutoff") + 1
     assert rest == [*CONTROLLER_PARAMS[1:after], _Spring.parameters[0], *CONTROLLER_PARAMS[after:]]
     assert law.choices == (*LAWS, "spring") and law.default == "imc_tde"
     with pytest.raises(ParameterError, match=r"spring\.k\[0\] = 0\.0 is out of range: allowed 2 values"):

@@ -12,7 +12,9 @@
   - one period of delay in the loop: the command computed from the sample at t_k reaches the
     drives at t_{k+1} (`actuator.delay_steps` = 1), as in a cyclic bus (EtherCAT) that reads
     and writes once per cycle; the measurements themselves are not delayed further;
-  - the controller's gains tuned under this profile (`imcic tune --profile realistic`).
+  - the controller's gains tuned under this profile (`imcic tune --profile realistic`);
+  - variant `imc_tde_observer`: the proposed law with the observer estimate of
+    core/laws/tde_estimators.py, matched to this arm's delay and velocity, tuned under it.
 `profile_values` gives the overrides; `profile_file` the full parameter file of both nodes
 (config/paper.yaml, config/realistic.yaml are generated from it: `imcic params --profile NAME`).
 """
@@ -41,6 +43,10 @@ class Profile:
     summary: str
     sim: Mapping[str, Any] = field(default_factory=dict)
     controller: Mapping[str, Any] = field(default_factory=dict)
+    #: Named controller override sets tuned under this profile beside the laws' defaults, each
+    #: applied on top of `controller` (e.g. the proposed law's estimator for real sensors). They
+    #: are not part of the profile's parameter file: a run asks for one by its overrides.
+    variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
     def values(self, node: str) -> dict[str, Any]:
         """Every parameter of `node` under this profile (validated)."""
@@ -67,9 +73,25 @@ PROFILES: Mapping[str, Profile] = MappingProxyType(
                 "noise.seed": 1,
             },
             # `imcic tune --profile realistic`: PB-IC ωn = 70 rad/s, ζ = 0.7; IM-IC as in `paper`;
-            # no TDE gain of the grid is stable under the period of delay, so the proposed law
-            # keeps the `paper` profile's M̄x and diverges (README, "Results").
+            # no TDE gain of the grid is stable under the period of delay with the published
+            # estimate, so the proposed law keeps the `paper` profile's M̄x and diverges (README,
+            # "Results"); the variant below is the one that survives.
             controller={"pb_ic.kp": [4900.0, 4900.0], "pb_ic.kv": [98.0, 98.0]},
+            # The proposed law with the observer estimate of core/laws/tde_estimators.py, matched
+            # to this profile's arm (one period of actuation delay, differenced velocity), its
+            # gains tuned under it (`imcic tune --profile realistic --laws imc_tde`, README).
+            variants={
+                "imc_tde_observer": MappingProxyType(
+                    {
+                        "tde.estimator": "observer",
+                        "tde.delay_steps": 1,
+                        "tde.velocity_model": "difference",
+                        "tde.mbar": [3.5, 3.5],
+                        "tde.observer_cutoff": 1.0,
+                        "tde.imc_cutoff": 400.0,
+                    }
+                )
+            },
         ),
     }
 )

@@ -15,6 +15,14 @@ linearised loop of this law around a point mass m is stable only for r_min < g·
 (r_max ≈ 4/3 at L = 1 ms, r_min ≈ (Bd/Md)·L; computed, not assumed, by `stable_mass_ratios`).
 M̄x is therefore checked against r_max times the smallest and r_min times the largest
 eigenvalue of the operational-space inertia M_x along the task, from the controller's model.
+
+`tde.estimator` = `paper` (the default) is the law above, unchanged. `delay_aware` and
+`observer` replace the estimate of (24) and the correction of (45) by the variants of
+`tde_estimators.py` (an actuation delay of `tde.delay_steps` periods, the velocity model
+`tde.velocity_model`, low-passes `tde.observer_cutoff`, `tde.imc_cutoff`), which keep the law
+stable and accurate under real sensors; their stable range of M̄x is computed from their own
+linearised loop. All of them can change at runtime; a change of estimator starts the new one
+from the state the old one leaves (bumpless).
 """
 
 from __future__ import annotations
@@ -26,7 +34,14 @@ import numpy as np
 
 from imcic_ros.core.arm import Pair, PairMat, pair, solve2
 from imcic_ros.core.laws.base import ArmState, ControlLaw, LawConfig, elapsed
-from imcic_ros.core.paramspec import double, double_array
+from imcic_ros.core.laws.tde_estimators import (
+    ESTIMATORS,
+    VELOCITY_MODELS,
+    EstimatorSettings,
+    MatchedEstimator,
+    estimator_stable_ratios,
+)
+from imcic_ros.core.paramspec import ParamSpec, double, double_array
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import UnstableGainError
 
@@ -42,12 +57,16 @@ def filter_gain(lpf_cutoff: float, period: float) -> float:
 
 class TdeGains(NamedTuple):
     """mbar: M̄x of (33), kg, diagonal [x, y]; lpf_cutoff: λ of (41)–(42), rad/s, 0 = off;
-    filter_gain: g of (43); effective_mbar: g·M̄x, kg, the gain that (33) applies."""
+    filter_gain: g of (43); effective_mbar: g·M̄x, kg, the gain that (33) applies;
+    estimator: `tde.estimator`; settings: the variant's (`tde_estimators.EstimatorSettings`,
+    unused by `paper`)."""
 
     mbar: Pair
     lpf_cutoff: float
     filter_gain: float
     effective_mbar: Pair
+    estimator: str = "paper"
+    settings: EstimatorSettings = EstimatorSettings(0, False, 1.0, 1.0)
 
 
 def loop_matrix(
@@ -111,13 +130,60 @@ class ImcTde(ControlLaw):
             (2.485, 2.485),
             "kg",
             "TDE gain M-bar_x of (33), diagonal [x, y], tuned (imcic tune); "
-            "must stay below the stability limit (4/3 of the smallest operational inertia)",
+            "must stay below the stability limit (4/3 of the smallest operational inertia; "
+            "tde.estimator delay_aware and observer: the range of their own loop)",
             0.0,
             100.0,
             True,
         ),
         double(
             "tde.lpf_cutoff", 0.0, "rad/s", "cut-off lambda of the TDE low-pass filter (41)-(43); 0 = off", 0.0, 1e6
+        ),
+        ParamSpec(
+            "tde.estimator",
+            "string",
+            "paper",
+            "-",
+            "TDE estimate and IMC correction: paper ((24), (45) as published), delay_aware (the force and "
+            "internal model that produced the measured acceleration, tde.delay_steps, tde.velocity_model), "
+            "observer (delay_aware low-passed at tde.observer_cutoff and tde.imc_cutoff)",
+            choices=ESTIMATORS,
+        ),
+        ParamSpec(
+            "tde.delay_steps",
+            "integer",
+            0,
+            "periods",
+            "periods from a measurement to the application of the command answering it, as delay_aware "
+            "and observer assume (the arm's actuator.delay_steps + sensors.delay_steps)",
+            0,
+            20,
+        ),
+        ParamSpec(
+            "tde.velocity_model",
+            "string",
+            "sampled",
+            "-",
+            "what delay_aware and observer take the measured velocity for: sampled (the velocity at the "
+            "sample) or difference (the backward difference of the angles over L)",
+            choices=VELOCITY_MODELS,
+        ),
+        double(
+            "tde.observer_cutoff",
+            0.0,
+            "rad/s",
+            "observer: cut-off of the second-order low-pass on the TDE estimate (force and acceleration "
+            "alike); 0 = off",
+            0.0,
+            1e6,
+        ),
+        double(
+            "tde.imc_cutoff",
+            0.0,
+            "rad/s",
+            "observer: cut-off of the second-order low-pass on the IMC correction of (45); 0 = off",
+            0.0,
+            1e6,
         ),
     )
     gains: TdeGains
@@ -130,18 +196,25 @@ class ImcTde(ControlLaw):
         self.f_prev: Pair = (0.0, 0.0)
         self.t_prev: float | None = None
         self.jac: PairMat = ((1.0, 0.0), (0.0, 1.0))
+        # The variants' state (None while `paper` runs), and the estimate (ĥ, e) of the last step
+        # of `paper`, from which a switch to a variant starts.
+        self.matched: MatchedEstimator | None = None
+        self.last_estimate: tuple[Pair, Pair] = ((0.0, 0.0), (0.0, 0.0))
 
     @classmethod
     def stable_range(cls, config: LawConfig) -> tuple[float, float]:
         """(lowest, highest) effective g·M̄x, kg, that the controller's model shows stable:
-        r_min·max eig(M_x) and r_max·min eig(M_x) along the task."""
+        r_min·max eig(M_x) and r_max·min eig(M_x) along the task, r from the linearised loop of
+        the configured estimator (`stable_mass_ratios` for `paper`)."""
         imp = config.impedance
-        ratios = [
-            stable_mass_ratios(
-                float(imp.damping[i] / imp.mass[i]), float(imp.stiffness[i] / imp.mass[i]), config.period
-            )
-            for i in range(2)
-        ]
+        gains = cls.gains_of(config)
+        ratios = []
+        for i in range(2):
+            beta, kappa = float(imp.damping[i] / imp.mass[i]), float(imp.stiffness[i] / imp.mass[i])
+            if gains.estimator == "paper":
+                ratios.append(stable_mass_ratios(beta, kappa, config.period))
+            else:
+                ratios.append(estimator_stable_ratios(beta, kappa, config.period, gains.settings))
         m_lo, m_hi = config.operational_inertia
         return (max(r[0] for r in ratios) * m_hi, min(r[1] for r in ratios) * m_lo)
 
@@ -150,7 +223,15 @@ class ImcTde(ControlLaw):
         v = cls.parameter_values(config)
         mbar, cutoff = pair(v["tde.mbar"]), v["tde.lpf_cutoff"]
         g = filter_gain(cutoff, config.period)
-        return TdeGains(mbar, cutoff, g, (g * mbar[0], g * mbar[1]))
+        estimator = v["tde.estimator"]
+        observer = estimator == "observer"
+        settings = EstimatorSettings(
+            int(v["tde.delay_steps"]),
+            v["tde.velocity_model"] == "difference",
+            filter_gain(v["tde.observer_cutoff"], config.period) if observer else 1.0,
+            filter_gain(v["tde.imc_cutoff"], config.period) if observer else 1.0,
+        )
+        return TdeGains(mbar, cutoff, g, (g * mbar[0], g * mbar[1]), estimator, settings)
 
     @classmethod
     def check(cls, config: LawConfig) -> None:
@@ -163,6 +244,16 @@ class ImcTde(ControlLaw):
             return
         m_lo, m_hi = config.operational_inertia
         filt = f", g = λL/(1+λL) = {g:.3f} with tde.lpf_cutoff = {gains.lpf_cutoff:g} rad/s" if g < 1.0 else ""
+        if gains.estimator != "paper":
+            s = gains.settings
+            raise UnstableGainError(
+                f"tde.mbar = {list(gains.mbar)} kg cannot be stable with tde.estimator = {gains.estimator} "
+                f"(tde.delay_steps = {s.delay_steps}, tde.velocity_model = "
+                f"{'difference' if s.difference else 'sampled'}): the effective g·M̄x{filt} must lie in "
+                f"({lo:.3g}, {hi:.3g}) kg, the range in which its linearised loop is stable for every "
+                f"operational-space inertia of the arm along the task ({m_lo:.3g} … {m_hi:.3g} kg). "
+                "Choose tde.mbar inside that range, or change the estimator's settings."
+            )
         raise UnstableGainError(
             f"tde.mbar = {list(gains.mbar)} kg cannot be stable: the effective g·M̄x{filt} must lie in "
             f"({lo:.3g}, {hi:.3g}) kg. Above {hi:.3g} kg ({hi / m_lo:.3f} × the smallest operational-space inertia "
@@ -189,16 +280,44 @@ class ImcTde(ControlLaw):
         self.x_prev, self.dx_prev = x_p, dx_p
         self.v_prev = (a_prev[0] + b[0] * dx_p[0] + k[0] * x_p[0], a_prev[1] + b[1] * dx_p[1] + k[1] * x_p[1])
         self.jac = state.jac
+        self.matched = None
         self.applied(tau_prev)
+        gm, f = self.gains.effective_mbar, self.f_prev
+        # ĥ of (24) for the last period, e = 0: the internal model at the measured state.
+        self.last_estimate = ((f[0] - gm[0] * a_prev[0], f[1] - gm[1] * a_prev[1]), (0.0, 0.0))
+        if self.gains.estimator != "paper":
+            self._start_matched()
+
+    def _start_matched(self) -> None:
+        """The variant's state as the published law leaves it: F_u and v held, (ĥ, e) its last."""
+        h, e = self.last_estimate
+        self.matched = MatchedEstimator(self.gains.settings, self.f_prev, self.v_prev, h, e)
+
+    def configure(self, config: LawConfig) -> None:
+        """New gains from the next step; a change of `tde.estimator` is bumpless (the new estimate
+        starts from the forces, the internal model and the estimate that the old one leaves)."""
+        super().configure(config)
+        if not hasattr(self, "matched"):  # from __init__: reset() starts the state
+            return
+        if self.gains.estimator == "paper":
+            if self.matched is not None:
+                self.last_estimate = (self.matched.h, self.matched.e)
+            self.matched = None
+        elif self.matched is None:
+            self._start_matched()
+        else:
+            self.matched.configure(self.gains.settings)
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
+        if self.matched is not None:
+            return self._update_matched(state, ref, self.matched)
         cfg = self.config
         b, k, im, gm = cfg.damping_over_mass, cfg.stiffness_over_mass, cfg.inverse_mass, self.gains.effective_mbar
         xd, dxd, ddxd = ref
         x, dx, fe = state.x, state.dx, state.f_ext
         x_p, dx_p, v_p, f_p = self.x_prev, self.dx_prev, self.v_prev, self.f_prev
         dt = elapsed(cfg, state.t, self.t_prev)
-        v, f_u = [0.0, 0.0], [0.0, 0.0]
+        v, f_u, h, e = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]
         for i in (0, 1):  # Md, Bd, Kd and M̄x are diagonal: the axes are independent
             a_prev = (dx[i] - dx_p[i]) / dt
             # Md⁻¹(Bd ẋ + Kd x) at k−1 and at k: the internal-model terms of (45) and (27).
@@ -207,7 +326,36 @@ class ImcTde(ControlLaw):
             v[i] = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - (a_prev + w_prev) + v_p[i]  # (45)
             u = v[i] - w  # (27)
             f_u[i] = f_p[i] + gm[i] * (u - a_prev)  # (33), (43)
+            # ĥ of (24) and the IMC error of (45), kept only for a switch to a variant estimator
+            h[i], e[i] = f_p[i] - gm[i] * a_prev, a_prev + w_prev - v_p[i]
+        self.last_estimate = ((h[0], h[1]), (e[0], e[1]))
         self.v_prev, self.f_prev = (v[0], v[1]), (f_u[0], f_u[1])
+        self.x_prev, self.dx_prev, self.t_prev, self.jac = x, dx, state.t, state.jac
+        (j00, j01), (j10, j11) = state.jac
+        return (j00 * f_u[0] + j10 * f_u[1], j01 * f_u[0] + j11 * f_u[1])  # τ = Jᵀ F_u
+
+    def _update_matched(self, state: ArmState, ref: ReferencePoint, est: MatchedEstimator) -> Pair:
+        """`delay_aware` and `observer` (tde_estimators.py): (24), (45), (27), (33) with the force
+        and the internal model that produced the measured acceleration, ĥ and e low-passed.
+
+        The histories advance one entry per step: after skipped states (realtime) the delay is
+        counted in steps, not in time (*assumed*; lockstep runs never skip)."""
+        cfg = self.config
+        b, k, im, gm = cfg.damping_over_mass, cfg.stiffness_over_mass, cfg.inverse_mass, self.gains.effective_mbar
+        xd, dxd, ddxd = ref
+        x, dx, fe = state.x, state.dx, state.f_ext
+        x_p, dx_p = self.x_prev, self.dx_prev
+        dt = elapsed(cfg, state.t, self.t_prev)
+        v, f_u, h, e = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]
+        for i in (0, 1):
+            a_prev = (dx[i] - dx_p[i]) / dt
+            w_prev = b[i] * dx_p[i] + k[i] * x_p[i]
+            h[i], e[i] = est.estimate(a_prev, w_prev, gm[i], i)
+            v[i] = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - e[i]  # (45)
+            u = v[i] - (b[i] * dx[i] + k[i] * x[i])  # (27)
+            f_u[i] = h[i] + gm[i] * u  # (33)
+        self.v_prev, self.f_prev = (v[0], v[1]), (f_u[0], f_u[1])
+        est.push(self.f_prev, self.v_prev, (h[0], h[1]), (e[0], e[1]))
         self.x_prev, self.dx_prev, self.t_prev, self.jac = x, dx, state.t, state.jac
         (j00, j01), (j10, j11) = state.jac
         return (j00 * f_u[0] + j10 * f_u[1], j01 * f_u[0] + j11 * f_u[1])  # τ = Jᵀ F_u
@@ -215,3 +363,5 @@ class ImcTde(ControlLaw):
     def applied(self, tau: Pair) -> None:
         """Saturation: TDE must remember the force really applied, F_u = J⁻ᵀ τ, or it winds up."""
         self.f_prev = pair(solve2(np.asarray(self.jac).T, np.asarray(tau, dtype=float)))
+        if self.matched is not None:
+            self.matched.applied(self.f_prev)
