@@ -21,7 +21,11 @@ payload, the controller's 10 % mass error, the scenario's task.
 - proposed: the effective TDE gain g·M̄x ∈ {0.25, 0.3, … 0.95, 1.05, 1.1} × the upper end of
   the stable range that the controller checks (2.62 kg with the scenario's model; M̄x = that / g;
   the last two the controller refuses), and the low-pass λ ∈ {0 (off), 3000, 1000, 300} rad/s
-  of (41)–(43).
+  of (41)–(43). Under a profile that names the variant `imc_tde_observer` (`profiles.py`;
+  the `realistic` one), also the observer estimate of core/laws/tde_estimators.py with that
+  variant's fixed settings (estimator, delay, velocity model): M̄x ∈ {2.5, 3.5, 5, 8} kg, its
+  cut-offs tde.observer_cutoff ∈ {1, 3, 10, 30} rad/s and tde.imc_cutoff ∈ {100, 200, 400, 800}
+  rad/s, scored by the same J; the winner of the law is the best of both grids.
 A gain must also survive a better model and less friction: each candidate, best first, is run
 again with the controller's model exact and the joints frictionless (8 s: approach, impact,
 contact) and is rejected if it then saturates, faults or its J grows tenfold: a sampled loop
@@ -65,6 +69,11 @@ IM_IC_KV = (1.0, 10.0, 100.0, 300.0, 1000.0)
 #: bounds the optimum; 1.0 itself is left out, a gain on the limit has no margin at all.
 TDE_FRACTIONS = (*(round(0.25 + 0.05 * i, 2) for i in range(15)), 1.05, 1.1)
 TDE_CUTOFFS = (0.0, 3000.0, 1000.0, 300.0)
+#: The observer variant's grid (tde.mbar kg, tde.observer_cutoff and tde.imc_cutoff rad/s).
+OBSERVER_MBARS = (2.5, 3.5, 5.0, 8.0)
+OBSERVER_CUTOFFS = (1.0, 3.0, 10.0, 30.0)
+OBSERVER_IMC_CUTOFFS = (100.0, 200.0, 400.0, 800.0)
+OBSERVER_VARIANT = "imc_tde_observer"
 TIE = 1e-3  # J within 0.1 % of the least: a tie, decided by the grid order
 
 
@@ -78,7 +87,11 @@ class Candidate:
     shape: tuple[int, ...] = ()  # size of each grid axis
 
     def label(self) -> str:
-        return ", ".join(f"{k}={v[0] if isinstance(v, list) else v:g}" for k, v in self.params.items())
+        def text(v: Any) -> str:
+            v = v[0] if isinstance(v, list) else v
+            return v if isinstance(v, str) else f"{v:g}"
+
+        return ", ".join(f"{k}={text(v)}" for k, v in self.params.items())
 
     def on_edge(self) -> bool:
         """Does this candidate sit at the end of one of its grid axes?"""
@@ -112,6 +125,21 @@ def _imc_tde_grid(profile: str) -> list[Candidate]:
         tde: dict[str, Any] = {"tde.mbar": [mbar] * 2, "tde.lpf_cutoff": lam}
         # λ is a choice among filters, not an ordered range to extend: only M̄x has edges.
         out.append(Candidate("imc_tde", tde, (i,), (len(TDE_FRACTIONS),)))
+    return out + _observer_grid(profile)
+
+
+def _observer_grid(profile: str) -> list[Candidate]:
+    """The observer variant's candidates under `profile` (none if it names no such variant)."""
+    variant = get_profile(profile).variants.get(OBSERVER_VARIANT)
+    if variant is None:
+        return []
+    fixed = {k: variant[k] for k in ("tde.estimator", "tde.delay_steps", "tde.velocity_model")}
+    axes = (OBSERVER_MBARS, OBSERVER_CUTOFFS, OBSERVER_IMC_CUTOFFS)
+    shape = tuple(len(a) for a in axes)
+    out = []
+    for (i, mbar), (j, lam_h), (n, lam_e) in itertools.product(*(enumerate(a) for a in axes)):
+        params = {**fixed, "tde.mbar": [mbar] * 2, "tde.observer_cutoff": lam_h, "tde.imc_cutoff": lam_e}
+        out.append(Candidate("imc_tde", params, (i, j, n), shape))
     return out
 
 
