@@ -42,6 +42,8 @@ from sim_node.plant import Measurement
 __all__ = ["VELOCITY_ESTIMATES", "ActuatorDelay", "SensorChain", "SensorParams"]
 
 VELOCITY_ESTIMATES = ("ideal", "difference", "filtered")
+#: Periods of noise drawn from the generator at a time (`SensorChain._normals`).
+NOISE_BLOCK = 1024
 
 
 @dataclass(frozen=True)
@@ -87,6 +89,16 @@ class SensorParams:
             seed=int(v["noise.seed"]),
         )
 
+    @cached_property
+    def velocity_noise_used(self) -> float:
+        """noise.velocity where it applies (sensors.velocity = ideal), else 0."""
+        return self.velocity_noise if self.velocity == "ideal" else 0.0
+
+    @cached_property
+    def noisy(self) -> bool:
+        """Does any signal get noise?"""
+        return bool(self.position_noise or self.velocity_noise_used or self.force_noise)
+
     @property
     def encoder_step(self) -> float:
         """Δ = 2π/N, rad (0 for an ideal encoder)."""
@@ -126,9 +138,21 @@ class SensorChain:
     def reset(self) -> None:
         """Forget the past (the generator restarts from its seed)."""
         self._rng = np.random.default_rng(self.params.seed)
+        self._noise: list[list[float]] = []  # standard normals of the periods to come, last first
         self._q_prev: Pair | None = None
         self._v_filt: Pair = (0.0, 0.0)
         self._queue: deque[Measurement] = deque()
+
+    def _normals(self) -> list[float]:
+        """This period's standard normals, two per noisy signal in the order position, velocity,
+        force: the generator's stream in the order in which `rng.normal(0, std, 2)` per signal
+        would draw it, taken NOISE_BLOCK periods at a time (one call instead of one per signal
+        and period)."""
+        if not self._noise:
+            p = self.params
+            k = 2 * sum(1 for std in (p.position_noise, p.velocity_noise_used, p.force_noise) if std)
+            self._noise = self._rng.standard_normal((NOISE_BLOCK, k)).tolist()[::-1]
+        return self._noise.pop()
 
     def sense(self, truth: Measurement) -> Measurement:
         """The measurement published at truth.t. In floats, element by element: the same IEEE
@@ -136,11 +160,13 @@ class SensorChain:
         p = self.params
         if p.ideal:
             return truth
-        rng = self._rng
+        z: list[float] = self._normals() if p.noisy else []
+        i = 0
         q0, q1 = truth.q
         if p.position_noise:
-            n0, n1 = rng.normal(0.0, p.position_noise, 2).tolist()
-            q0, q1 = q0 + n0, q1 + n1
+            std = p.position_noise  # normal(0, std) is 0.0 + std·z, the sign of a zero included
+            q0, q1 = q0 + (0.0 + std * z[0]), q1 + (0.0 + std * z[1])
+            i = 2
         step = p.encoder_step
         if step:
             q0, q1 = _quantised(q0, step, math.floor), _quantised(q1, step, math.floor)
@@ -149,8 +175,9 @@ class SensorChain:
         if p.velocity == "ideal":
             dq = truth.dq
             if p.velocity_noise:
-                n0, n1 = rng.normal(0.0, p.velocity_noise, 2).tolist()
-                dq = (dq[0] + n0, dq[1] + n1)
+                std = p.velocity_noise
+                dq = (dq[0] + (0.0 + std * z[i]), dq[1] + (0.0 + std * z[i + 1]))
+                i += 2
         else:
             prev = self._q_prev
             L = self.period
@@ -164,8 +191,8 @@ class SensorChain:
         self._q_prev = q
         f = truth.f_ext
         if p.force_noise:
-            n0, n1 = rng.normal(0.0, p.force_noise, 2).tolist()
-            f = (f[0] + n0, f[1] + n1)
+            std = p.force_noise
+            f = (f[0] + (0.0 + std * z[i]), f[1] + (0.0 + std * z[i + 1]))
         if p.force_resolution:
             r = p.force_resolution
             f = (_quantised(f[0], r, round), _quantised(f[1], r, round))
