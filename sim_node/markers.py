@@ -106,6 +106,10 @@ class MarkerPublisher:
         self._reference_sub = self._viz.create_subscription(JointTrajectory, REFERENCE, lambda msg: None, latest)
         self._reference: tuple[float, float] | None = None
 
+    def due(self, step: int) -> bool:
+        """Is `step` one of every MARKER_PERIOD_S?"""
+        return step % self._every == 0
+
     def at_step(self, step: int, stamp: Time, q: Any, f_ext: Any) -> None:
         """Publish the array of this step if it is one of every MARKER_PERIOD_S."""
         if step % self._every:

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
@@ -52,6 +53,7 @@ from std_srvs.srv import Trigger
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names
+from imcic_ros.core.sim_time import to_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import (
     BASE_FRAME,
@@ -71,11 +73,16 @@ from imcic_ros.nodes.ros_adapter import (
     make_executor,
     read_message,
     run_node,
-    stamp_msg,
     to_python,
     usage,
 )
-from imcic_ros.nodes.wire import WireError, read_labelled_float64_array
+from imcic_ros.nodes.wire import (
+    ClockWriter,
+    JointStateWriter,
+    WireError,
+    WrenchStampedWriter,
+    read_labelled_float64_array,
+)
 from sim_node.commands import CommandGate
 from sim_node.markers import MarkerPublisher
 from sim_node.stats import DurationHistogram
@@ -153,13 +160,11 @@ class SimNode(Node):
         self._stats_written = False
         self._lost_command_wall = 0.0  # command_wall_time of the last command that was timed out
         self._warn = ThrottledWarnings(self.get_logger(), WARN_PERIOD_S)
-        self._joint = JointState()
-        self._joint.name = list(JOINT_NAMES)
-        self._truth = JointState()  # effort: the true F_e [x, y], N (INTERFACE.md)
-        self._truth.name = list(JOINT_NAMES)
-        self._wrench = WrenchStamped()
-        self._wrench.header.frame_id = BASE_FRAME
-        self._clock_msg = Clock()
+        # /joint_states and /imcic/ground_truth (effort: the true F_e [x, y], N; INTERFACE.md).
+        self._joint = JointStateWriter(JOINT_NAMES)
+        self._wrench = WrenchStampedWriter(BASE_FRAME)
+        self._clock_cdr = ClockWriter()
+        self._stamp = Time()
 
     # ---- ROS callbacks ------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
@@ -244,30 +249,21 @@ class SimNode(Node):
     def publish_state(self) -> None:
         """/ft_sensor/wrench, /joint_states, then /clock of the current step: the controller
         needs the first two to answer, so they go first (the clock only dates them); then
-        /imcic/ground_truth, which only the recorder reads."""
+        /imcic/ground_truth, which only the recorder reads. Each is published as its CDR bytes
+        (imcic_ros.nodes.wire): rclpy's conversion of a message object would cost more than
+        the step itself."""
         self._published_at = time.perf_counter()
         m = self.world.measurement()
-        w = self._wrench
-        stamp_msg(w.header.stamp, m.t)
-        w.wrench.force.x, w.wrench.force.y = float(m.f_ext[0]), float(m.f_ext[1])
-        self.wrench_pub.publish(w)
-        j = self._joint
-        stamp_msg(j.header.stamp, m.t)
-        self._published_ns = j.header.stamp.sec * 1_000_000_000 + j.header.stamp.nanosec
-        j.position = [float(m.q[0]), float(m.q[1])]
-        j.velocity = [float(m.dq[0]), float(m.dq[1])]
-        j.effort = [float(m.tau[0]), float(m.tau[1])]
-        self.joint_pub.publish(j)
-        stamp_msg(self._clock_msg.clock, m.t)
-        self.clock_pub.publish(self._clock_msg)
+        sec, nanosec = to_stamp(m.t)
+        self.wrench_pub.publish(self._wrench.write(sec, nanosec, (m.f_ext[0], m.f_ext[1], 0.0)))
+        self._published_ns = sec * 1_000_000_000 + nanosec
+        self.joint_pub.publish(self._joint.write(sec, nanosec, m.q, m.dq, m.tau))
+        self.clock_pub.publish(self._clock_cdr.write(sec, nanosec))
         truth = self.world.truth()
-        g = self._truth
-        g.header.stamp = j.header.stamp
-        g.position = [float(truth.q[0]), float(truth.q[1])]
-        g.velocity = [float(truth.dq[0]), float(truth.dq[1])]
-        g.effort = [float(truth.f_ext[0]), float(truth.f_ext[1])]
-        self.truth_pub.publish(g)
-        self.markers.at_step(self.plant.steps, j.header.stamp, truth.q, truth.f_ext)
+        self.truth_pub.publish(self._joint.write(sec, nanosec, truth.q, truth.dq, truth.f_ext))
+        if self.markers.due(self.plant.steps):
+            self._stamp.sec, self._stamp.nanosec = sec, nanosec
+            self.markers.at_step(self.plant.steps, self._stamp, truth.q, truth.f_ext)
 
     def _note_command_loss(self, now: float) -> None:
         """The first zero-torque step after the commands stopped (a controller killed, stalled,
@@ -352,8 +348,7 @@ class SimNode(Node):
         self._first_step_wall = None
         self._stats_written = False
         self.command_count = 0
-        stamp_msg(self._clock_msg.clock, self.plant.t)
-        self.clock_pub.publish(self._clock_msg)
+        self.clock_pub.publish(self._clock_cdr.write(*to_stamp(self.plant.t)))
         return True
 
     def _flush(self) -> None:

@@ -11,7 +11,7 @@ import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from imcic_ros.nodes.ros_adapter import read_message
 from imcic_ros.nodes.wire import (
@@ -135,3 +135,79 @@ def test_read_message_falls_back_to_rclpy_for_other_encodings_and_reports_garbag
     assert direct == read_message(raw, _unsupported, JointState, JointStateSample.of) == read_joint_state(raw)
     with pytest.raises(WireError, match="rclpy could not deserialize"):
         read_message(b"\x00\x07\x00\x00" + bytes(3), _unsupported, JointState, JointStateSample.of)
+
+
+# ---- writing ----------------------------------------------------------------------------
+def _written_cases() -> list[tuple[bytes, object]]:
+    """(our CDR bytes, the message rclpy would have built) for random values and stamps."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from imcic_ros.nodes.wire import (
+        ClockWriter,
+        JointStateWriter,
+        ReferenceWriter,
+        Vector3StampedWriter,
+        WrenchStampedWriter,
+        write_labelled_float64_array,
+    )
+
+    rng = random.Random(7)
+    cases: list[tuple[bytes, object]] = []
+    for _ in range(50):
+        sec, ns = rng.randrange(0, 2**31), rng.randrange(0, 10**9)
+        v = [rng.uniform(-1e6, 1e6) for _ in range(6)]
+        names = ("joint1", "joint2")[: rng.randrange(1, 3)] if rng.random() < 0.5 else ("joint1", "joint2")
+        n = len(names)
+        js = JointState(name=list(names), position=v[:n], velocity=v[2 : 2 + n], effort=v[4 : 4 + n])
+        js.header.stamp.sec, js.header.stamp.nanosec = sec, ns
+        cases.append((JointStateWriter(names).write(sec, ns, v[:n], v[2 : 2 + n], v[4 : 4 + n]), js))
+        frame = rng.choice(["base_link", "", "a_frame_id_of_odd_length"])
+        w = WrenchStamped()
+        w.header.stamp.sec, w.header.stamp.nanosec, w.header.frame_id = sec, ns, frame
+        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = v[:3]
+        w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = v[3:]
+        cases.append((WrenchStampedWriter(frame).write(sec, ns, v[:3], v[3:]), w))
+        e = Vector3Stamped()
+        e.header.stamp.sec, e.header.stamp.nanosec, e.header.frame_id = sec, ns, frame
+        e.vector.x, e.vector.y, e.vector.z = v[:3]
+        cases.append((Vector3StampedWriter(frame).write(sec, ns, v[:3]), e))
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = sec, ns
+        cases.append((ClockWriter().write(sec, ns), c))
+        point = JointTrajectoryPoint(positions=v[:2], velocities=v[2:4], accelerations=v[4:6])
+        t = JointTrajectory(joint_names=["x", "y"], points=[point])
+        t.header.stamp.sec, t.header.stamp.nanosec, t.header.frame_id = sec, ns, frame
+        cases.append((ReferenceWriter(("x", "y"), frame).write(sec, ns, v[:2], v[2:4], v[4:6]), t))
+        label = "/arm" * rng.randrange(0, 4) + f"/imcic_controller {sec}.{ns:09d}"
+        f = Float64MultiArray(layout=MultiArrayLayout(dim=[MultiArrayDimension(label=label, size=2, stride=2)]))
+        f.data = v[:2]
+        cases.append((write_labelled_float64_array(label, (v[0], v[1])), f))
+    return cases
+
+
+def test_written_messages_decode_to_the_same_message_in_rclpy_and_in_rosbags() -> None:
+    from rclpy.serialization import deserialize_message
+
+    from imcic_ros.bags.writer import typestore
+
+    store = typestore()
+    for raw, msg in _written_cases():
+        cls = type(msg)
+        assert deserialize_message(raw, cls) == msg, cls.__name__
+        # rosbags insists that the payload ends where the message does: what rclpy's publish
+        # puts on the wire (serialize_message may add up to 4 bytes of padding at the end).
+        store.deserialize_cdr(raw, f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}")
+        assert 0 <= len(serialize_message(msg)) - len(raw) < 8
+
+
+def test_written_state_and_command_read_back_with_the_readers() -> None:
+    from imcic_ros.nodes.wire import JointStateWriter, read_labelled_float64_array, write_labelled_float64_array
+
+    raw = JointStateWriter(("joint1", "joint2")).write(3, 4, (0.1, 0.2), (0.3, 0.4), (0.5, 0.6))
+    assert read_joint_state(raw) == JointStateSample(3, 4, ("joint1", "joint2"), (0.1, 0.2), (0.3, 0.4), (0.5, 0.6))
+    assert read_labelled_float64_array(write_labelled_float64_array("/c 1.000000002", (1.5, -2.5))) == (
+        ("/c 1.000000002",),
+        (1.5, -2.5),
+    )

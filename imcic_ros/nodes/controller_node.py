@@ -35,8 +35,8 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.controller import ImpedanceController
@@ -65,7 +65,16 @@ from imcic_ros.nodes.ros_adapter import (
     to_python,
     usage,
 )
-from imcic_ros.nodes.wire import JointStateSample, WireError, WrenchSample, read_joint_state, read_wrench_stamped
+from imcic_ros.nodes.wire import (
+    JointStateSample,
+    ReferenceWriter,
+    Vector3StampedWriter,
+    WireError,
+    WrenchSample,
+    read_joint_state,
+    read_wrench_stamped,
+    write_labelled_float64_array,
+)
 
 __all__ = ["ControllerNode", "main"]
 
@@ -96,11 +105,10 @@ class ControllerNode(Node):
         self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
         self._last_key: tuple[int, int] | None = None
         # Messages are built once and refilled: constructing a Header costs more than the law.
-        self._cmd = Float64MultiArray()
-        # Each command says whose it is and which state it answers (interface.command_label):
-        # the simulator applies no other.
-        self._cmd_dim = MultiArrayDimension(label="", size=2, stride=2)
-        self._cmd.layout.dim = [self._cmd_dim]
+        # and published as CDR bytes (imcic_ros.nodes.wire): rclpy's conversion of the message
+        # objects costs more than the law. Each command says whose it is and which state it
+        # answers (interface.command_label): the simulator applies no other.
+        self._cmd = b""  # the last command sent
         self._source = self.get_fully_qualified_name()
         self._next_intruder_check = 0.0
         # A simulator that stops, dies or stalls sends no state and no clock: watched on the
@@ -108,13 +116,8 @@ class ControllerNode(Node):
         self._last_state_wall: float | None = None
         self._silent = False
         self.create_timer(SILENCE_CHECK_S, self._watch_states, clock=RosClock(clock_type=ClockType.STEADY_TIME))
-        self._ref = JointTrajectory()
-        self._ref.header.frame_id = BASE_FRAME
-        self._ref.joint_names = ["x", "y"]
-        self._ref_point = JointTrajectoryPoint()
-        self._ref.points = [self._ref_point]
-        self._sigma = Vector3Stamped()
-        self._sigma.header.frame_id = BASE_FRAME
+        self._ref = ReferenceWriter(("x", "y"), BASE_FRAME)
+        self._sigma = Vector3StampedWriter(BASE_FRAME)
         # Every state and wrench received is counted once: taken (states, wrenches) or dropped.
         self.counters = {
             "states": 0,
@@ -289,21 +292,15 @@ class ControllerNode(Node):
         core = self.core
         state = core.measure(t, q, dq, fe)
         out = core.step(state)
-        self._cmd.data = [float(out.tau[0]), float(out.tau[1])]
-        self._cmd_dim.label = command_label(self._source, key[0], key[1])
+        sec, nanosec = key
+        self._cmd = write_labelled_float64_array(command_label(self._source, sec, nanosec), out.tau)
         self.cmd_pub.publish(self._cmd)
         self._last_key = key
         self.counters["steps"] += 1
-        sec, nanosec = key
-        ref, point, r = self._ref, self._ref_point, out.reference
-        ref.header.stamp.sec, ref.header.stamp.nanosec = sec, nanosec
-        point.positions, point.velocities, point.accelerations = list(r.x), list(r.dx), list(r.ddx)
-        self.ref_pub.publish(ref)
+        r = out.reference
+        self.ref_pub.publish(self._ref.write(sec, nanosec, r.x, r.dx, r.ddx))
         sigma = core.live_sigma(state, r)
-        err = self._sigma
-        err.header.stamp.sec, err.header.stamp.nanosec = sec, nanosec
-        err.vector.x, err.vector.y = float(sigma[0]), float(sigma[1])
-        self.sigma_pub.publish(err)
+        self.sigma_pub.publish(self._sigma.write(sec, nanosec, (float(sigma[0]), float(sigma[1]), 0.0)))
 
     def close(self) -> None:
         c = dict(self.counters, saturated_steps=self.core.saturated_steps, faults=self.core.faults)
