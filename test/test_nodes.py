@@ -84,6 +84,8 @@ def test_lockstep_ros_run_equals_the_in_process_runner(
             "wait_for_subscribers:=2",
             "-p",
             f"stats_file:={stats}",
+            "-p",
+            "command_timeout:=10.0",  # every command waited for, however loaded the machine
         ],
         env=ros_env,
         name="sim",

@@ -25,7 +25,19 @@ def _record(start_process: Any, ros_env: dict[str, str], bag: Path, duration: fl
     rec = start_process([*exe("recorder_node"), "--ros-args", "-p", f"output:={bag}"], env=ros_env, name="recorder")
     ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
     sim = start_process(
-        [*exe("sim_node"), "--ros-args", "-p", f"duration:={duration}", "-p", "wait_for_subscribers:=2", *sim_args],
+        # A lockstep run that waits for every command (the default 0.1 s is short on a loaded
+        # machine, and a zero-torque step would make it another run than the in-process one).
+        [
+            *exe("sim_node"),
+            "--ros-args",
+            "-p",
+            f"duration:={duration}",
+            "-p",
+            "wait_for_subscribers:=2",
+            "-p",
+            "command_timeout:=10.0",
+            *sim_args,
+        ],
         env=ros_env,
         name="sim",
     )

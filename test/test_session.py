@@ -53,13 +53,15 @@ def test_runs_of_one_session_each_equal_a_fresh_in_process_run(ros_env: dict[str
             session.run(tmp_path / "run0")
         again = session.run(tmp_path / "run3", controller={"law": "db_ic"})
     assert [r.sim_stats["run"] for r in (*results, again)] == [1, 2, 3, 4]
-    for result, (controller, sim) in zip(results, runs):
+    for i, (result, (controller, sim)) in enumerate(zip(results, runs)):
         stats = result.sim_stats
         assert stats["steps"] == 1500 and stats["zero_torque_steps"] == 0 and stats["late_steps"] == 0
         meta = yaml.safe_load((result.bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-        for topic in ("/joint_states", "/ft_sensor/wrench", "/imcic/reference", "/imcic/ground_truth", "/clock"):
+        for topic in ("/joint_states", "/ft_sensor/wrench", "/imcic/reference", "/imcic/ground_truth"):
             assert counts[topic] == 1501, (result.bag, topic, counts[topic])
+        # One clock per state (t = 0 … 1.5 s); after a reset, its clock (t = 0) comes first.
+        assert counts["/clock"] == 1501 + (i > 0), (result.bag, counts["/clock"])
         (report, _), *rest = analyze_segments(result.bag)
         assert rest == [] and report.law == controller["law"] and report.payload_mass == sim["payload_mass"]
         assert report.notes == ()  # both nodes' parameters are in the bag
@@ -85,8 +87,9 @@ def test_recorder_output_switches_bags_and_refuses_a_path_that_exists(
     assert probe.get_parameters("imcic_recorder", ["output"]) == [str(first)]
     assert not (first / "metadata.yaml").exists()  # still recording the first bag
     (ok,) = probe.set_parameters("imcic_recorder", {"output": str(second)})
-    assert ok.successful
-    assert (first / "metadata.yaml").is_file() and second.is_dir()  # closed before the answer
+    assert ok.successful and second.is_dir()  # created at once, taken over at the next pause
+    assert probe.spin_until(lambda: (first / "metadata.yaml").is_file(), 10.0)
     (idle,) = probe.set_parameters("imcic_recorder", {"output": ""})
-    assert idle.successful and (second / "metadata.yaml").is_file()
+    assert idle.successful
+    assert probe.spin_until(lambda: (second / "metadata.yaml").is_file(), 10.0)
     assert start_process.stop(rec) == 0

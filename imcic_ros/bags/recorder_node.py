@@ -12,8 +12,9 @@ bag's metadata as custom data `imcic.counts`).
 
 One recorder serves many runs: setting `output` while it runs closes the current bag and
 starts the next one at the new path (`ros2 param set /imcic_recorder output runs/2`), with a
-new snapshot of the nodes' parameters; '' closes it and records nothing until the next path.
-A path that exists is refused and the current bag goes on. A topic that nobody publishes (e.g.
+new snapshot of the nodes' parameters, at the first pause of the traffic (SWITCH_QUIET_S,
+within SWITCH_MAX_S); '' closes it and records nothing until the next path. A path that
+exists is refused and the current bag goes on. A topic that nobody publishes (e.g.
 /imcic/markers, /imcic/ground_truth from an older simulator) is simply absent from the bag;
 one whose message package is not installed is skipped with a warning, unless the analysis
 needs it (RUN_NAMES).
@@ -66,6 +67,10 @@ RECORD_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+#: An `output` switch waits for a pause this long in the traffic (wall s), SWITCH_MAX_S at most.
+SWITCH_QUIET_S = 0.2
+SWITCH_MAX_S = 2.0
+
 #: The nodes whose parameters a run's analysis needs (law, impedance, kinematics, payload),
 #: relative: the recorder looks for them in its own namespace.
 SNAPSHOT_NODES = (CONTROLLER_NODE, SIM_NODE)
@@ -116,6 +121,9 @@ class RecorderNode(Node):
         if PARAMETER_EVENTS in classes:
             self.create_timer(0.1, self._snapshot_parameters, clock=steady)
         self._classes = classes
+        self._switch: tuple[BagWriter | None, float] | None = None  # the next bag, and when asked for
+        self._last_message = time.monotonic()
+        self.create_timer(SWITCH_QUIET_S / 4, self._switch_if_quiet, clock=steady)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if self.bag is not None:
             self.get_logger().info(f"recording {len(classes)} topics to {self.bag.path}")
@@ -125,28 +133,52 @@ class RecorderNode(Node):
             )
 
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
-        """`output` while running: the next bag is created first (a path that exists or cannot
-        be written is refused, and the current bag goes on), then the current one is closed
-        (summary, footer, metadata.yaml) and everything from here on goes to the new one, its
-        parameter snapshot included. '' closes the current bag and records nothing."""
+        """`output` while running. The next bag is created at once (a path that exists or
+        cannot be written is refused, and the current bag goes on); the current one is closed
+        (summary, footer, metadata.yaml) and the next one takes over at the first pause of
+        SWITCH_QUIET_S in the traffic, or SWITCH_MAX_S after the request: messages still on
+        their way when the request came (a run's last answers) go into the bag they belong
+        to. With no bag open the switch is immediate. '' closes the current bag and records
+        nothing. One switch at a time: a change while one is pending is refused."""
         changes = {p.name: to_python(p.value) for p in params if p.name in runtime_names(RECORDER_NODE)}
         try:
             new = merge(RECORDER_NODE, self.values, changes)
         except ImcicError as err:
             return SetParametersResult(successful=False, reason=str(err))
         if "output" in changes and new["output"] != self.values["output"]:
+            if self._switch is not None:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"the switch to {self.values['output'] or 'no bag'!r} is still pending "
+                    f"(it happens at the next pause of the traffic, within {SWITCH_MAX_S:g} s): try again then",
+                )
             try:
                 bag = BagWriter(Path(new["output"])) if new["output"] else None
             except (OSError, ImcicError) as err:
                 reason = err.strerror if isinstance(err, OSError) else str(err)
                 return SetParametersResult(successful=False, reason=f"cannot record to {new['output']}: {reason}")
-            if self.bag is not None and not self._broken:
-                self.close()
-            self.bag, self._broken, self._snapshots = bag, False, {}
-            if bag is not None:
-                self.get_logger().info(f"recording {len(self._classes)} topics to {bag.path}")
+            self._switch = (bag, time.monotonic())
+            if self.bag is None:
+                self._switch_now()
         self.values = new
         return SetParametersResult(successful=True)
+
+    def _switch_if_quiet(self) -> None:
+        if self._switch is None:
+            return
+        now = time.monotonic()
+        if now - self._last_message >= SWITCH_QUIET_S or now - self._switch[1] >= SWITCH_MAX_S:
+            self._switch_now()
+
+    def _switch_now(self) -> None:
+        assert self._switch is not None
+        bag, _ = self._switch
+        self._switch = None
+        if self.bag is not None and not self._broken:
+            self.close()
+        self.bag, self._broken, self._snapshots = bag, False, {}
+        if bag is not None:
+            self.get_logger().info(f"recording {len(self._classes)} topics to {bag.path}")
 
     def _snapshot_parameters(self) -> None:
         """Record every parameter of the run's nodes as they are when the recorder finds them.
@@ -201,6 +233,7 @@ class RecorderNode(Node):
         self._on_message(PARAMETER_EVENTS, bytes(ts.serialize_cdr(event, "rcl_interfaces/msg/ParameterEvent")))
 
     def _on_message(self, topic: str, data: bytes) -> None:
+        self._last_message = time.monotonic()
         if self.bag is None:
             self.unrecorded += 1
             return
@@ -238,7 +271,10 @@ class RecorderNode(Node):
         )
 
     def close(self) -> None:
-        """Close the bag being written, if any."""
+        """Close the bag being written, if any (and a next one that a pending switch opened)."""
+        if self._switch is not None and self._switch[0] is not None:
+            pending, self._switch = self._switch[0], None
+            pending.close({"imcic.counts": json.dumps(pending.counts)})
         if self.bag is None:
             return
         counts = dict(self.bag.counts)

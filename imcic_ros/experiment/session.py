@@ -12,15 +12,16 @@ experiment after another::
             result = session.run(Path("runs") / law, controller={"law": law}, sim={"payload_mass": 6.0})
             print(result.bag, result.sim_stats["steps"])
 
-Between two runs, in this order: the recorder's `output` is set to '' (the last bag is closed:
-summary, footer, metadata.yaml); every runtime parameter of the controller is set to the next
-run's value in one set_parameters_atomically call (nothing of the previous run carries over),
-and the simulator's `payload_mass` likewise; the simulator's `~/reset` puts the world back at
-t = 0 (sim time restarts at 0; the controller sees time go back and starts its law again);
+Between two runs, in this order: the recorder's `output` is set to '' (it closes the last bag,
+summary, footer and metadata.yaml, once the run's last messages are in); every runtime
+parameter of the controller is set to the next run's value in one set_parameters_atomically
+call (nothing of the previous run carries over), and the simulator's `payload_mass` likewise;
 the recorder's `output` is set to the next bag (it snapshots the nodes' parameters into it);
-then the runner's gate opens and the simulator takes the run's first step. A run is what a
-fresh set of processes would do: the report of each bag equals the in-process runner's
-(test/test_session.py).
+the simulator's `~/reset` puts the world back at t = 0 (sim time restarts at 0, and the
+reset's clock is the bag's first message; the controller sees time go back and starts its
+law again); then the runner's gate opens and the simulator takes the run's first step. A run
+is what a fresh set of processes would do: the report of each bag equals the in-process
+runner's (test/test_session.py).
 
 The simulator's read-only parameters (mode, sensors, wall, `duration` ...) belong to the
 session: a run that needs others needs another session.
@@ -204,18 +205,18 @@ class Session:
             monitor = self.monitor
             self._set(CONTROLLER_NODE, {k: ctl_values[k] for k in ctl_runtime}, deadline)
             self._set(SIM_NODE, {k: sim_values[k] for k in sim_runtime}, deadline)
-            monitor.sim_time, monitor.answered_ns = None, -1  # the last run's: the gate must not close on them
-            if self.runs:
-                answer = self._call(lambda: monitor.trigger(f"{SIM_NODE}/reset"), "reset the simulator", deadline)
-                if not answer.success:
-                    raise RunError(f"{qualified(self.namespace, SIM_NODE)}/reset refused: {answer.message}")
-                # The reset's clock (t = 0) reaches the recorder before its next bag opens: each
-                # bag holds the run's own clock, one per state.
-                self._spin_until(lambda: monitor.sim_time is not None, "see the clock go back to 0", deadline)
-                monitor.sim_time = None
             if bag is not None:
                 out.mkdir(parents=True, exist_ok=True)
                 self._set(RECORDER_NODE, {"output": str(bag)}, deadline)
+            monitor.sim_time, monitor.answered_ns = None, -1  # the last run's: the gate must not close on them
+            if self.runs:
+                # The reset's clock (t = 0) is the first message of the new bag: every node's
+                # time is the new run's before its first state.
+                answer = self._call(lambda: monitor.trigger(f"{SIM_NODE}/reset"), "reset the simulator", deadline)
+                if not answer.success:
+                    raise RunError(f"{qualified(self.namespace, SIM_NODE)}/reset refused: {answer.message}")
+                self._spin_until(lambda: monitor.sim_time is not None, "see the clock go back to 0", deadline)
+                monitor.sim_time = None
             out.mkdir(parents=True, exist_ok=True)
             monitor.open_gate()  # the simulator's last awaited subscriber: the run starts now
             bar = _progress_bar(self.duration, progress)
@@ -226,7 +227,10 @@ class Session:
             stats = self._stats()
             if bag is not None:
                 _wait_for_last_answer(monitor, self._by_name["controller"], self.duration)
-                self._call(lambda: monitor.set_atomically(RECORDER_NODE, {"output": ""}), "close the bag", deadline)
+                self._set(RECORDER_NODE, {"output": ""}, deadline)
+                # It closes the bag at the first pause of the traffic: once the run's last
+                # messages, still on their way, are in.
+                self._spin_until(lambda: (bag / "metadata.yaml").is_file(), "see the bag closed", deadline)
                 self._check_bag(bag, stats)
         except BaseException as err:
             self._failed = str(err).splitlines()[0] if str(err) else type(err).__name__
