@@ -231,3 +231,15 @@ def test_a_fifth_law_is_one_class_and_one_registry_line_and_its_parameters_follo
     assert out["steps"] > 100
     assert out["cli"] == "task_spring" and out["label"] == "task spring"
     assert out["style"] == {"color": "tab:purple", "label": "task spring"}
+
+
+def test_a_runs_profile_is_named_by_its_world_and_anything_else_is_custom() -> None:
+    from imcic_ros.core.profiles import PROFILES, profile_of
+
+    for name, p in PROFILES.items():
+        world = p.values(SIM_NODE)
+        # What a run studies or how it is carried out does not change its profile.
+        assert profile_of({**world, "payload_mass": 6.0, "duration": 3.0, "mode": "realtime"}) == name
+    assert profile_of({}) == "paper"  # every parameter at its default: the paper's world
+    assert profile_of({"sensors.encoder_resolution": 2**17}) == "custom"
+    assert profile_of({**PROFILES["realistic"].sim, "actuator.delay_steps": 2}) == "custom"

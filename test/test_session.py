@@ -64,6 +64,7 @@ def test_runs_of_one_session_each_equal_a_fresh_in_process_run(ros_env: dict[str
         assert counts["/clock"] == 1501 + (i > 0), (result.bag, counts["/clock"])
         (report, _), *rest = analyze_segments(result.bag)
         assert rest == [] and report.law == controller["law"] and report.payload_mass == sim["payload_mass"]
+        assert report.profile == "paper"
         assert report.notes == ()  # both nodes' parameters are in the bag
         offline = _in_process(controller, sim)
         assert report.samples == offline.samples

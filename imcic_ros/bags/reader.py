@@ -35,6 +35,7 @@ from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, ground_truth_topic, run_na
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
+from imcic_ros.core.profiles import profile_of
 from imcic_ros.core.sim_time import from_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import JOINT_NAMES, PARAMETER_EVENTS, qualified, validated_namespace
@@ -345,6 +346,7 @@ def analyze_segments(
             law=str(ctl["law"]),
             payload_mass=float(sim["payload_mass"]),
             label=str(ctl["law"]),
+            profile=profile_of(sim),
             notes=tuple(rec.notes),
         )
         reports.append((report, part))

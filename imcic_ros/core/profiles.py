@@ -32,7 +32,7 @@ import yaml
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults, merge
 from imcic_ros.errors import ParameterError
 
-__all__ = ["PROFILES", "Profile", "profile", "profile_file"]
+__all__ = ["NOT_THE_WORLD", "PROFILES", "Profile", "profile", "profile_file", "profile_of"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,34 @@ PROFILES: Mapping[str, Profile] = MappingProxyType(
         ),
     }
 )
+
+
+#: Simulator parameters that say how a run is carried out or what it studies, not in what
+#: world: they do not decide a run's profile.
+NOT_THE_WORLD = frozenset(
+    {
+        "mode",
+        "duration",
+        "payload_mass",
+        "integrator.substeps",
+        "command_timeout",
+        "wait_for_subscribers",
+        "command_source",
+        "hold_at_end",
+        "stats_file",
+    }
+)
+
+
+def profile_of(sim: Mapping[str, Any]) -> str:
+    """The name of the profile whose world (every simulator parameter but NOT_THE_WORLD) the
+    simulator values `sim` are, missing ones at their defaults; "custom" if none."""
+    values = merge(SIM_NODE, defaults(SIM_NODE), {k: v for k, v in sim.items() if k in defaults(SIM_NODE)})
+    for name, p in PROFILES.items():
+        wanted = p.values(SIM_NODE)
+        if all(values[k] == wanted[k] for k in wanted if k not in NOT_THE_WORLD):
+            return name
+    return "custom"
 
 
 def profile(name: str) -> Profile:
