@@ -73,7 +73,7 @@ demo-offline: venv
 bench: venv
 	$(ROS_ENV) $(VPY) bench/run_all.py
 
-# 720 runs of the 20 s task in-process on a Dask LocalCluster of this machine's cores (cached in
+# 1,008 runs of the 20 s task in-process on a Dask LocalCluster of this machine's cores (cached in
 # results/sweep/cache: a second `make sweep` only writes the table and the plots again).
 sweep: venv
 	$(ROS_ENV) $(VENV)/bin/imcic sweep --profile realistic --grid examples/sweep_robustness.yaml --out results/sweep \

@@ -5,11 +5,12 @@
   runner is pure Python, so the second thread shows what the GIL leaves), and a LocalCluster of
   2 worker processes (the default of `imcic sweep` on this machine), each on the same
   configurations, the cluster started before the clock runs;
-- the 1,000-run map: the robustness grid (examples/sweep_robustness.yaml) with 7 payloads
-  (4 x 7 x 3 x 3 x 4 = 1,008 runs) through `imcic_ros.sweep.sweep` on a LocalCluster of 2 processes,
-  cluster start-up, table and plots included; target (issue 12) <= 2 min per 1,000 runs.
-Every figure is measured with a fresh cache. Prints figures; asserts nothing.
-`python -m bench.bench_sweep [--repeats N] [--runs N] [--no-map]` from the checkout.
+- the 1,000-run map: the robustness grid of `make sweep` (examples/sweep_robustness.yaml,
+  4 x 7 x 3 x 3 x 4 = 1,008 runs) through `imcic_ros.sweep.sweep` on a LocalCluster of 2
+  processes, cluster start-up, table and plots included; target (issue 12) <= 2 min per 1,000 runs.
+Every figure is measured with a fresh cache (`--map-out DIR` keeps the map's, e.g. results/sweep,
+which `make sweep` then finds complete). Prints figures; asserts nothing.
+`python -m bench.bench_sweep [--repeats N] [--runs N] [--no-map] [--map-out DIR]` from the checkout.
 """
 
 from __future__ import annotations
@@ -31,17 +32,15 @@ from imcic_ros.sweep import (
     run_configuration,
     sweep,
 )
-from imcic_ros.sweep.grid import axis_from_assignment, swept_names
+from imcic_ros.sweep.grid import swept_names
 
 GRID = Path(__file__).resolve().parents[1] / "examples" / "sweep_robustness.yaml"
-MAP_PAYLOADS = "sim:payload_mass=[0.0, 1.667, 3.333, 5.0, 6.667, 8.333, 10.0]"
+#: The heatmaps of `make sweep`.
+HEATMAP = ("sim.payload_mass", "sim.sensors.encoder_resolution", "sim.actuator.delay_steps")
 
 
-def _map_configs(payloads: str | None = None) -> tuple[list[Configuration], list[Axis]]:
+def _map_configs() -> tuple[list[Configuration], list[Axis]]:
     axes, runs = read_grid(GRID)
-    if payloads:
-        extra = axis_from_assignment(payloads)
-        axes = [a for a in axes if a.names != extra.names] + [extra]
     return configurations(axes, runs, "realistic"), axes
 
 
@@ -93,14 +92,17 @@ def on_cluster(configs: list[Configuration], repeats: int, processes: bool, work
         return out
 
 
-def full_map() -> tuple[int, float, int]:
-    """(runs, wall s, failed) of the 1,008-run map on a LocalCluster of 2 processes."""
-    configs, axes = _map_configs(MAP_PAYLOADS)
+def full_map(out: Path | None) -> tuple[int, float, int]:
+    """(runs, wall s, failed) of the 1,008-run map on a LocalCluster of 2 processes, into `out`
+    (which must hold no cache yet) or a temporary folder."""
+    configs, axes = _map_configs()
     with tempfile.TemporaryDirectory() as tmp:
+        folder = out or Path(tmp)
+        if (folder / "cache").exists():
+            raise SystemExit(f"{folder}/cache exists: the map would not be measured from scratch")
         start = time.perf_counter()
-        result = sweep(
-            configs, Path(tmp), swept=swept_names(axes, []), axes=swept_names(axes, [], heads=True), workers=2
-        )
+        swept, heads = swept_names(axes, []), swept_names(axes, [], heads=True)
+        result = sweep(configs, folder, swept=swept, axes=heads, workers=2, heatmap_axes=HEATMAP)
         return len(configs), time.perf_counter() - start, result.failed
 
 
@@ -109,6 +111,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--runs", type=int, default=16, help="configurations per measurement (default 16)")
     parser.add_argument("--no-map", action="store_true", help="skip the 1,000-run map")
+    parser.add_argument("--map-out", type=Path, help="keep the map's table, plots and cache in this folder")
     args = parser.parse_args()
     configs = _sample(args.runs)
     rows = [("single run, in-process (no Dask)", single(configs, args.repeats))]
@@ -123,7 +126,7 @@ def main() -> None:
     for name, values in rows:
         print(f"| {name} | {_stats(values)} | {statistics.median(values) / base:.2f} |")
     if not args.no_map:
-        n, wall, failed = full_map()
+        n, wall, failed = full_map(args.map_out)
         print(
             f"\n1,000-run map: {n} runs ({failed} refused or failed) in {wall:.1f} s on a LocalCluster of 2 processes "
             f"(start-up, table and plots included): {n / wall:.2f} runs/s, {1000 * wall / n:.1f} s per 1,000 runs "

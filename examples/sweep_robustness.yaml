@@ -1,11 +1,12 @@
 # The robustness map of `make sweep` (README, "Robustness map"): `imcic sweep --profile realistic
-# --grid examples/sweep_robustness.yaml --out results/sweep`. 4 laws x 5 payloads x 3 encoders
-# x 3 delays x 4 model errors = 720 runs of the 20 s task, each from the `realistic` profile (its
+# --grid examples/sweep_robustness.yaml --out results/sweep`. 4 laws x 7 payloads x 3 encoders
+# x 3 delays x 4 model errors = 1,008 runs of the 20 s task (bench_sweep's "1,000-run map"), each
+# from the `realistic` profile (its
 # F/T sensor, 0.1 N noise and 1/8 N resolution, and its tuned gains), with these swept:
 imcic_controller:
   law: [db_ic, pb_ic, im_ic, imc_tde]
 imcic_sim:
-  payload_mass: [0.0, 2.5, 5.0, 7.5, 10.0]  # kg at the tip, unknown to the controller
+  payload_mass: [0.0, 1.0, 2.0, 4.0, 6.0, 8.0, 10.0]  # kg at the tip, unknown to the controller
 together:
   # the model error: the controller's link masses (1 - e) x the plant's 11.17 / 6.82 kg for
   # e = 0, 10 % (the scenario's 10.05 / 6.14 kg), 20 %, 30 % (the table's model_mass_error_pct),
