@@ -54,6 +54,8 @@ imcic_controller:
     tde.velocity_model: sampled
     tde.observer_cutoff: 0.0
     tde.imc_cutoff: 0.0
+    tde.coulomb: [0.0, 0.0]
+    tde.coulomb_velocity: 0.01
     model.link_masses: [10.05, 6.14]
     model.link_lengths: [0.35, 0.294]
     model.gravity: 0.0

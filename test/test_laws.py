@@ -49,6 +49,8 @@ def test_every_law_carries_its_title_colour_and_its_own_prefixed_parameters() ->
             "tde.velocity_model",
             "tde.observer_cutoff",
             "tde.imc_cutoff",
+            "tde.coulomb",
+            "tde.coulomb_velocity",
         ],
     }
     for cls in LAWS.values():

@@ -135,7 +135,7 @@ class _Spring(DbIc):
 
 def test_a_law_added_to_a_registry_adds_its_parameters_and_its_law_choice() -> None:
     law, *rest = controller_params(registry(*LAWS.values(), _Spring))
-    after = [s.name for s in CONTROLLER_PARAMS].index("tde.imc_cutoff") + 1
+    after = [s.name for s in CONTROLLER_PARAMS].index(LAWS["imc_tde"].parameters[-1].name) + 1
     assert rest == [*CONTROLLER_PARAMS[1:after], _Spring.parameters[0], *CONTROLLER_PARAMS[after:]]
     assert law.choices == (*LAWS, "spring") and law.default == "imc_tde"
     with pytest.raises(ParameterError, match=r"spring\.k\[0\] = 0\.0 is out of range: allowed 2 values"):

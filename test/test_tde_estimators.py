@@ -14,6 +14,7 @@ from imcic_ros.core.laws.imc_tde import loop_spectral_radius
 from imcic_ros.core.laws.tde_estimators import (
     EstimatorSettings,
     MatchedEstimator,
+    coulomb_force,
     estimator_loop_matrix,
     estimator_spectral_radius,
     estimator_stable_ratios,
@@ -149,6 +150,22 @@ def test_the_observer_beats_tuned_pb_ic_under_the_realistic_profile_with_the_pay
     assert observer.contact_lost_s < 0.1 * pb.contact_lost_s
 
 
+def test_an_observer_set_meets_all_three_goals_of_issue_12_with_the_payload() -> None:
+    """realistic + 6 kg, M̄x = 5 kg, 10 / 400 rad/s (13th of the tuning grid without payload):
+    contact σ below tuned PB-IC's on both axes (measured 16.9 / 11.6 N, true 4.1 / 8.4 N), no
+    contact lost, true σ at rest below 1 N (measured 0.19 / 0.66 N)."""
+    prof = profile("realistic")
+    sim = {**prof.sim, "payload_mass": 6.0}
+    gains = {"tde.mbar": [5.0, 5.0], "tde.observer_cutoff": 10.0, "tde.imc_cutoff": 400.0}
+    report = _report(simulate({**prof.controller, "law": "imc_tde", **OBSERVER, **gains}, sim))
+    assert report.contact_lost_s == 0.0
+    assert report.sigma_true is not None
+    for axis, (measured, true) in enumerate(((16.9, 4.08), (11.6, 8.43))):
+        assert report.sigma.contact.rms[axis] < measured
+        assert report.sigma_true.contact.rms[axis] < true
+    assert max(report.sigma_true.rest.rms) < 1.0
+
+
 # --- parameters: validated, switchable at runtime ---------------------------------------------
 
 
@@ -204,3 +221,29 @@ def test_switching_to_the_observer_under_real_sensors_rescues_the_published_law(
     contact = run.samples.slice(6.0, 12.0)
     assert np.mean(contact.f_ext[:, 1] > contact_threshold_from(sim)) > 0.99
     assert np.max(np.abs(run.samples.slice(1.0, 12.0).tau)) < 100.0
+
+
+# --- friction-aware: the Coulomb friction of the reference's joint velocities ----------------
+
+
+def test_coulomb_force_is_the_task_force_of_the_joint_friction_the_reference_meets() -> None:
+    jac = ((-0.3, -0.1), (0.4, 0.25))  # rows of J
+    qd = np.array([0.004, -0.007])  # rad/s, inside the tanh's transition
+    dx_d = (float(np.array(jac)[0] @ qd), float(np.array(jac)[1] @ qd))
+    force = coulomb_force(jac, dx_d, (2.0, 3.08), 0.01)
+    np.testing.assert_allclose(np.array(jac).T @ force, np.array([2.0, 3.08]) * np.tanh(qd / 0.01), rtol=1e-12)
+    assert coulomb_force(((1.0, 2.0), (2.0, 4.0)), dx_d, (2.0, 3.08), 0.01) == (0.0, 0.0)  # singular
+
+
+def test_friction_aware_observer_keeps_the_wall_where_joint_2_reverses() -> None:
+    """realistic + 6 kg: without compensation the observer leaves the wall when joint 2 reverses
+    in the slide (t ≈ 11.9 s); with the plant's Coulomb friction commanded ahead (tde.coulomb) it
+    does not, and its contact σ stays below tuned PB-IC's (4.1 / 8.4 N)."""
+    prof = profile("realistic")
+    sim = {**prof.sim, "payload_mass": 6.0}
+    ctl = {**prof.controller, "law": "imc_tde", **OBSERVER}
+    plain = _report(simulate(ctl, sim, duration=13.0))  # the slide's reversal is at 11.9 s
+    aware = _report(simulate({**ctl, "tde.coulomb": [2.0, 3.08]}, sim, duration=13.0))
+    assert plain.contact_lost_s is not None and plain.contact_lost_s > 0.01
+    assert aware.contact_lost_s == 0.0
+    assert aware.sigma_true is not None and max(aware.sigma_true.contact.rms) < 2.0

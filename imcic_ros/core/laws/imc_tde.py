@@ -39,6 +39,7 @@ from imcic_ros.core.laws.tde_estimators import (
     VELOCITY_MODELS,
     EstimatorSettings,
     MatchedEstimator,
+    coulomb_force,
     estimator_stable_ratios,
 )
 from imcic_ros.core.paramspec import ParamSpec, double, double_array
@@ -59,7 +60,8 @@ class TdeGains(NamedTuple):
     """mbar: M̄x of (33), kg, diagonal [x, y]; lpf_cutoff: λ of (41)–(42), rad/s, 0 = off;
     filter_gain: g of (43); effective_mbar: g·M̄x, kg, the gain that (33) applies;
     estimator: `tde.estimator`; settings: the variant's (`tde_estimators.EstimatorSettings`,
-    unused by `paper`)."""
+    unused by `paper`); coulomb: ĉ per joint, N·m, and coulomb_velocity: v_c, rad/s, of the
+    variants' friction compensation (`tde_estimators.coulomb_force`)."""
 
     mbar: Pair
     lpf_cutoff: float
@@ -67,6 +69,8 @@ class TdeGains(NamedTuple):
     effective_mbar: Pair
     estimator: str = "paper"
     settings: EstimatorSettings = EstimatorSettings(0, False, 1.0, 1.0)
+    coulomb: Pair = (0.0, 0.0)
+    coulomb_velocity: float = 0.01
 
 
 def loop_matrix(
@@ -185,6 +189,24 @@ class ImcTde(ControlLaw):
             0.0,
             1e6,
         ),
+        double_array(
+            "tde.coulomb",
+            (0.0, 0.0),
+            "N*m",
+            "delay_aware and observer: Coulomb friction per joint commanded ahead of the reference's joint "
+            "velocity, c*tanh(qdot_d/tde.coulomb_velocity) (friction-aware TDE, assumed identified); 0 = off",
+            0.0,
+            1e3,
+        ),
+        double(
+            "tde.coulomb_velocity",
+            0.01,
+            "rad/s",
+            "joint velocity over which tde.coulomb's compensation changes sign",
+            0.0,
+            10.0,
+            True,
+        ),
     )
     gains: TdeGains
 
@@ -200,6 +222,7 @@ class ImcTde(ControlLaw):
         # of `paper`, from which a switch to a variant starts.
         self.matched: MatchedEstimator | None = None
         self.last_estimate: tuple[Pair, Pair] = ((0.0, 0.0), (0.0, 0.0))
+        self.f_coulomb: Pair = (0.0, 0.0)  # F_c of the last step (tde.coulomb)
 
     @classmethod
     def stable_range(cls, config: LawConfig) -> tuple[float, float]:
@@ -231,7 +254,9 @@ class ImcTde(ControlLaw):
             filter_gain(v["tde.observer_cutoff"], config.period) if observer else 1.0,
             filter_gain(v["tde.imc_cutoff"], config.period) if observer else 1.0,
         )
-        return TdeGains(mbar, cutoff, g, (g * mbar[0], g * mbar[1]), estimator, settings)
+        coulomb = pair(v["tde.coulomb"]) if estimator != "paper" else (0.0, 0.0)
+        effective = (g * mbar[0], g * mbar[1])
+        return TdeGains(mbar, cutoff, g, effective, estimator, settings, coulomb, v["tde.coulomb_velocity"])
 
     @classmethod
     def check(cls, config: LawConfig) -> None:
@@ -346,6 +371,8 @@ class ImcTde(ControlLaw):
         x, dx, fe = state.x, state.dx, state.f_ext
         x_p, dx_p = self.x_prev, self.dx_prev
         dt = elapsed(cfg, state.t, self.t_prev)
+        c = self.gains.coulomb
+        fc = coulomb_force(state.jac, dxd, c, self.gains.coulomb_velocity) if c[0] or c[1] else (0.0, 0.0)
         v, f_u, h, e = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]
         for i in (0, 1):
             a_prev = (dx[i] - dx_p[i]) / dt
@@ -354,8 +381,10 @@ class ImcTde(ControlLaw):
             v[i] = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - e[i]  # (45)
             u = v[i] - (b[i] * dx[i] + k[i] * x[i])  # (27)
             f_u[i] = h[i] + gm[i] * u  # (33)
-        self.v_prev, self.f_prev = (v[0], v[1]), (f_u[0], f_u[1])
-        est.push(self.f_prev, self.v_prev, (h[0], h[1]), (e[0], e[1]))
+        self.v_prev = (v[0], v[1])
+        est.push((f_u[0], f_u[1]), self.v_prev, (h[0], h[1]), (e[0], e[1]))  # the estimate's F_u − F_c
+        f_u[0], f_u[1] = f_u[0] + fc[0], f_u[1] + fc[1]  # friction-aware: F_c at once
+        self.f_prev, self.f_coulomb = (f_u[0], f_u[1]), fc
         self.x_prev, self.dx_prev, self.t_prev, self.jac = x, dx, state.t, state.jac
         (j00, j01), (j10, j11) = state.jac
         return (j00 * f_u[0] + j10 * f_u[1], j01 * f_u[0] + j11 * f_u[1])  # τ = Jᵀ F_u
@@ -364,4 +393,5 @@ class ImcTde(ControlLaw):
         """Saturation: TDE must remember the force really applied, F_u = J⁻ᵀ τ, or it winds up."""
         self.f_prev = pair(solve2(np.asarray(self.jac).T, np.asarray(tau, dtype=float)))
         if self.matched is not None:
-            self.matched.applied(self.f_prev)
+            fc = self.f_coulomb
+            self.matched.applied((self.f_prev[0] - fc[0], self.f_prev[1] - fc[1]))

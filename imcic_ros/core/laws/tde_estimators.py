@@ -46,6 +46,17 @@ The two variants (*assumed*: this project's design, not the paper's):
   3.99 against 6.21 N, true contact σ_x 2.0 against 5.5 N).
   With both cut-offs 0 it is `delay_aware`.
 
+Friction-aware, for both variants (`tde.coulomb` ĉ per joint, N·m, 0 = off; *assumed*: the
+arm's Coulomb friction identified beforehand, which none of the other laws is given): at a
+reversal of a joint the friction torque jumps by 2c, and a slow estimate leaves the jump to
+the IMC correction while the joint sticks (measured under `realistic` + 6 kg: the contact force
+falls from 12 N to 0 in 0.1 s). The jump is known ahead from the reference, so it is commanded
+at once and the estimate is left what it does not cover:
+    τ_c,k = ĉ ⊙ tanh(q̇_d,k / v_c),  q̇_d = J⁻¹ẋ_d,  F_c,k = J⁻ᵀ τ_c,k
+    F_u,k = ĥ_k + M̄x u_k + F_c,k,  with ĥ of (24) taken on the history of F_u − F_c
+so that for m = M̄x the estimate converges to H − F_c: the sum is still H, the law stays
+consistent, and with ĉ = 0 it is the variant without it.
+
 The cost of the filters: the estimate lags its disturbance by ≈ 1/λ, so in the ideal case the
 observer is not the published law (README gives both); `delay_aware` at d = 0, `sampled` is,
 to rounding.
@@ -66,6 +77,7 @@ __all__ = [
     "VELOCITY_MODELS",
     "EstimatorSettings",
     "MatchedEstimator",
+    "coulomb_force",
     "estimator_loop_matrix",
     "estimator_spectral_radius",
     "estimator_stable_ratios",
@@ -87,6 +99,19 @@ class EstimatorSettings(NamedTuple):
     difference: bool
     observer_gain: float
     imc_gain: float
+
+
+def coulomb_force(jac: tuple[Pair, Pair], dx_d: Pair, coulomb: Pair, velocity: float) -> Pair:
+    """F_c = J⁻ᵀ (ĉ ⊙ tanh(J⁻¹ẋ_d / v_c)), N: the task-space force of the Coulomb friction that
+    the reference's joint velocities meet (`jac` as rows, `dx_d` m/s, `coulomb` N·m per joint,
+    `velocity` v_c rad/s); zero at a singular J."""
+    (j00, j01), (j10, j11) = jac
+    det = j00 * j11 - j01 * j10
+    if det == 0.0:
+        return (0.0, 0.0)
+    qd0, qd1 = (j11 * dx_d[0] - j01 * dx_d[1]) / det, (j00 * dx_d[1] - j10 * dx_d[0]) / det
+    t0, t1 = coulomb[0] * math.tanh(qd0 / velocity), coulomb[1] * math.tanh(qd1 / velocity)
+    return ((j11 * t0 - j10 * t1) / det, (j00 * t1 - j01 * t0) / det)  # solves Jᵀ F = τ
 
 
 def _matched(history: list[Pair], i: int, settings: EstimatorSettings) -> float:
