@@ -151,7 +151,7 @@ def test_the_observer_beats_tuned_pb_ic_under_the_realistic_profile_with_the_pay
 
 
 def test_an_observer_set_meets_all_three_goals_of_issue_12_with_the_payload() -> None:
-    """realistic + 6 kg, M̄x = 5 kg, 10 / 400 rad/s (13th of the tuning grid without payload):
+    """realistic + 6 kg, M̄x = 5 kg, 10 / 400 rad/s (18th of the tuning grid's 64 without payload):
     contact σ below tuned PB-IC's on both axes (measured 16.9 / 11.6 N, true 4.1 / 8.4 N), no
     contact lost, true σ at rest below 1 N (measured 0.19 / 0.66 N)."""
     prof = profile("realistic")
