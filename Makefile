@@ -41,8 +41,13 @@ $(VPY):
 	  apt-get update -qq && apt-get install -y -qq python3.11-venv; }
 	$(PYTHON) -m venv $(VENV)
 
+# uv (pinned in requirements-dev.txt) installs the pinned wheels from its cache in seconds
+# where pip takes about a minute; pip itself installs only uv.
+UV_PIN := $(shell grep -E '^uv==' requirements-dev.txt | cut -d' ' -f1)
+
 $(DEPS_STAMP): $(VPY) requirements.txt requirements-dev.txt
-	$(VPY) -m pip install -q -r requirements-dev.txt
+	$(VPY) -m pip install -q $(UV_PIN)
+	$(VENV)/bin/uv pip install -q --python $(VPY) -r requirements-dev.txt
 	@touch $@
 
 # build/ is removed first so that a deleted module cannot linger in the wheel.
