@@ -7,7 +7,7 @@ import runpy
 import sys
 from pathlib import Path
 
-BENCHES = ["bench.bench_offline", "bench.bench_ros", "bench.bench_bag", "bench.bench_sweep"]
+BENCHES = ["bench.bench_offline", "bench.bench_ros", "bench.bench_bag", "bench.bench_session", "bench.bench_sweep"]
 
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
