@@ -13,7 +13,7 @@ import struct
 import tempfile
 from pathlib import Path
 
-from imcic_ros.bags.writer import typestore
+from imcic_ros.bags.writer import CHECKSUM_KEY, file_checksum, typestore
 from imcic_ros.errors import AnalysisError
 
 __all__ = ["BagError", "open_bag", "recover"]
@@ -78,6 +78,30 @@ def open_bag(path: Path | str) -> tuple[Path, str | None]:
     if not path.is_dir():
         raise BagError(f"no rosbag2 bag at {path}: no such folder")
     if (path / "metadata.yaml").is_file():
+        _verify(path)
         return path, None
     kept = recover(path)
     return path, f"recovered {path}: its recorder did not close it (killed?); kept {kept} messages"
+
+
+def _verify(path: Path) -> None:
+    """The bag's MCAP file against the checksum recorded when it was closed (writer.CHECKSUM_KEY;
+    bags written without one are taken as they are); BagError if it was changed since."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        recorded = (info.get("custom_data") or {}).get(CHECKSUM_KEY)
+        names = list(info["relative_file_paths"])
+    except (yaml.YAMLError, TypeError, KeyError, AttributeError, UnicodeDecodeError) as err:
+        raise BagError(f"{path / 'metadata.yaml'} is not a rosbag2 metadata file: {err!r}") from err
+    if recorded is None:
+        return
+    if len(names) != 1 or not (path / str(names[0])).is_file():
+        raise BagError(f"{path}: metadata.yaml names {names}, not the one MCAP file of a run")
+    actual = file_checksum(path / str(names[0]))
+    if actual != recorded:
+        raise BagError(
+            f"{path / str(names[0])} has changed since it was recorded (CRC-32 and size {actual}, recorded "
+            f"{recorded}): the file is damaged (a disk, a copy) and its figures cannot be trusted"
+        )

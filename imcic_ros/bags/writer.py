@@ -10,6 +10,7 @@ recovers such a bag on reading.
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from types import MappingProxyType
@@ -23,12 +24,14 @@ from imcic_ros.errors import ImcicError
 from imcic_ros.interface import GROUND_TRUTH, JOINT_STATES, RECORDED_TOPICS, REFERENCE, WRENCH, namespace_of, qualified
 
 __all__ = [
+    "CHECKSUM_KEY",
     "GROUND_TRUTH_TOPIC",
     "RUN_NAMES",
     "RUN_TOPICS",
     "TOPICS",
     "BagWriter",
     "RecordingError",
+    "file_checksum",
     "ground_truth_topic",
     "qos_of",
     "run_namespaces",
@@ -80,6 +83,36 @@ def run_namespaces(topics: Iterable[str]) -> list[str]:
     """The namespaces ("" for the root) in which any of `topics` is one of RUN_NAMES, sorted."""
     found = {namespace_of(topic, name) for topic in topics for name in RUN_NAMES}
     return sorted(ns for ns in found if ns is not None)
+
+
+#: metadata.yaml custom_data key: "CRC-32 (hex) size" of the bag's MCAP file as it was closed.
+#: rosbags writes its chunks without CRCs, so without it a flipped bit on the disk or in a copy
+#: reads back as another number and changes a figure without a word (found by
+#: test/faults/test_fuzz_bags.py); the reader checks it (bags.recovery.open_bag).
+CHECKSUM_KEY = "imcic.mcap_crc32"
+
+
+def file_checksum(path: Path) -> str:
+    """ "CRC-32 (8 hex digits) size (bytes)" of the file at `path` (~1 GB/s)."""
+    crc, size = 0, 0
+    with Path(path).open("rb") as f:
+        while block := f.read(1 << 20):
+            crc, size = zlib.crc32(block, crc), size + len(block)
+    return f"{crc:08x} {size}"
+
+
+def _seal(bag: Path) -> None:
+    """Add CHECKSUM_KEY for the bag's MCAP file to its metadata.yaml."""
+    import yaml
+
+    meta_path = bag / "metadata.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    info = meta["rosbag2_bagfile_information"]
+    (name,) = info["relative_file_paths"]
+    info["custom_data"] = {**(info.get("custom_data") or {}), CHECKSUM_KEY: file_checksum(bag / name)}
+    tmp = meta_path.with_suffix(".yaml.tmp")
+    tmp.write_text(yaml.safe_dump(meta, sort_keys=False))
+    tmp.replace(meta_path)
 
 
 class RecordingError(ImcicError):
@@ -156,7 +189,8 @@ class BagWriter:
             bio.flush()
 
     def close(self, custom: Mapping[str, str] | None = None) -> None:
-        """Write the summary, the footer and metadata.yaml."""
+        """Write the summary, the footer and metadata.yaml, with the MCAP file's checksum."""
         for key, value in (custom or {}).items():
             self._writer.set_custom_data(key, value)
         self._writer.close()
+        _seal(self.path)
