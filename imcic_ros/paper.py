@@ -101,7 +101,8 @@ class Experiment:
 
 def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> list[Experiment]:
     """Experiments 1 and 2 of SCENARIO.md under `profile` (12 runs with all four laws), plus
-    PB-IC at the paper's gains with and without the payload (2 runs)."""
+    PB-IC at the paper's gains and each of the profile's variants of the proposed law
+    (`Profile.variants`), with and without the payload (2 runs each)."""
     get_profile(profile)
     out = []
     for payload in (0.0, 6.0):
@@ -112,6 +113,13 @@ def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> li
             ctl = {"law": "pb_ic", **PB_IC_PAPER_GAINS}
             name = f"pb_ic_wn100_payload{payload:g}"
             out.append(Experiment(name, "laws", ctl, sim, PB_IC_PAPER_LABEL, profile=profile))
+        if "imc_tde" in laws:
+            # The profile's variants of the proposed law (e.g. the observer estimate, tuned for
+            # the realistic profile's sensors), beside the law as published.
+            for variant, overrides in get_profile(profile).variants.items():
+                ctl = {"law": "imc_tde", **overrides}
+                label = f"proposed, {overrides.get('tde.estimator', variant)} estimate ({variant})"
+                out.append(Experiment(f"{variant}_payload{payload:g}", "laws", ctl, sim, label, profile=profile))
     if "imc_tde" in laws:
         for key, (bd, kd) in IMPEDANCE_SETS.items():
             ctl = {"law": "imc_tde", "impedance.damping": [bd, bd], "impedance.stiffness": [kd, kd]}

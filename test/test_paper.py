@@ -31,9 +31,10 @@ def test_each_profile_has_its_folder_with_json_markdown_and_the_four_figures(
 ) -> None:
     out, runs = results
     every = json.loads((out / "all.json").read_text())["runs"]
-    assert len(every) == 28 and {r["profile"] for r in every} == {"paper", "realistic"}
-    for name in ("paper", "realistic"):
-        assert len(runs[name]) == 14 and {r.profile for r in runs[name].values()} == {name}
+    # 14 runs a profile, and the realistic profile's variant of the proposed law twice more.
+    assert len(every) == 30 and {r["profile"] for r in every} == {"paper", "realistic"}
+    for name, count in (("paper", 14), ("realistic", 16)):
+        assert len(runs[name]) == count and {r.profile for r in runs[name].values()} == {name}
         md = (out / name / "paper.md").read_text()
         assert f"profile: {name}" in md and "Experiment 1" in md and "Experiment 2" in md and "56.04" in md
         assert "paper gains" in md
@@ -126,3 +127,18 @@ def test_realistic_profile_what_holds(results: tuple[Path, dict[str, Runs]]) -> 
     # Contact is found where it happens despite the force noise (not at t = 0).
     assert pb0.first_contact_s is not None and 3.5 < pb0.first_contact_s < 4.5
     assert pb0.contact_threshold_n == pytest.approx(5 * 0.1 + 0.125)
+
+
+def test_realistic_profile_observer_variant_beats_tuned_pb_ic_with_the_payload(
+    results: tuple[Path, dict[str, Runs]],
+) -> None:
+    """The proposed law with the observer estimate (core/laws/tde_estimators.py, tuned under
+    the profile) where the published one diverges: stable, true contact σ below tuned PB-IC's
+    on both axes, no ringing at rest, and (nearly) no contact lost with the 6 kg payload."""
+    runs = results[1]["realistic"]
+    obs, pb = runs["imc_tde_observer_payload6"], runs["pb_ic_payload6"]
+    assert obs.saturated_steps == 0 and obs.sigma_true is not None and pb.sigma_true is not None
+    for axis in (0, 1):
+        assert obs.sigma_true["contact"].rms[axis] < pb.sigma_true["contact"].rms[axis]
+        assert obs.sigma_true["rest"].rms[axis] < 1.0
+    assert obs.contact_lost_s is not None and obs.contact_lost_s < 0.05 < pb.contact_lost_s
