@@ -52,7 +52,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from imcic_ros.core.arm import Pair
-from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names, specs
 from imcic_ros.core.sim_time import to_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import (
@@ -91,6 +91,10 @@ from sim_node.world import world_from_parameters
 __all__ = ["JOINT_NAMES", "SimNode", "main"]
 
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
+#: N·m: the largest torque a controller can command (the top of its `effort_limit` range); a
+#: command beyond it is no torque but a fault, and applied it made the world NaN for good (a
+#: mutated command of -4e69 N·m with a valid label, found by test/faults/test_fuzz_processes.py).
+MAX_COMMAND = float(specs(CONTROLLER_NODE)["effort_limit"].maximum or 0.0)
 FLUSH_TIMEOUT_S = 5.0  # longest wait for the readers' acknowledgements at the end of a run
 
 
@@ -191,10 +195,12 @@ class SimNode(Node):
             self.stats["rejected_commands"] += 1
             self._warn("malformed command", f"dropped a malformed command: {err}")
             return
-        if len(data) != 2 or not finite(data):
+        if len(data) != 2 or not finite(data) or max(abs(data[0]), abs(data[1])) > MAX_COMMAND:
             self.stats["rejected_commands"] += 1
             self._warn(
-                "command", f"dropped a command of {len(data)} values {list(data[:4])}: need 2 finite torques, N·m"
+                "command",
+                f"dropped a command of {len(data)} values {list(data[:4])}: need 2 finite torques within "
+                f"±{MAX_COMMAND:g} N·m",
             )
             return
         if not self._from_controller(labels):
