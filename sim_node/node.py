@@ -27,6 +27,8 @@ the previous state (realtime: the rest were late and held the older command);
 (it does not publish a burst of states to catch up); both modes `command_losses`, the times
 the commands stopped (a controller killed or stalled) and zero torque took over, and
 `zero_torque_after_s`, the longest wall time from the last command to that zero-torque step.
+Realtime also logs each minute's fresh share, late steps, overruns and latency
+(`realtime minute N {...}`).
 """
 
 from __future__ import annotations
@@ -95,6 +97,7 @@ WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 #: command beyond it is no torque but a fault, and applied it made the world NaN for good (a
 #: mutated command of -4e69 N·m with a valid label, found by test/faults/test_fuzz_processes.py).
 MAX_COMMAND = float(specs(CONTROLLER_NODE)["effort_limit"].maximum or 0.0)
+REPORT_PERIOD_S = 60.0  # realtime: the loop's health is logged this often (wall clock)
 FLUSH_TIMEOUT_S = 5.0  # longest wait for the readers' acknowledgements at the end of a run
 
 
@@ -159,6 +162,7 @@ class SimNode(Node):
         self._counters = {k: v for k, v in self.stats.items() if isinstance(v, int) and k != "run"}
         self._periods = DurationHistogram()
         self._latency = DurationHistogram()
+        self._report_latency = DurationHistogram()  # realtime: since the last minute's report
         self._published_at = 0.0
         self._first_step_wall: float | None = None
         self._stats_written = False
@@ -209,7 +213,9 @@ class SimNode(Node):
         self.command_count += 1
         self.stats["commands"] += 1
         self.command_wall_time = time.perf_counter()
-        self._latency.add(self.command_wall_time - self._published_at)
+        latency = self.command_wall_time - self._published_at
+        self._latency.add(latency)
+        self._report_latency.add(latency)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self._reset_pending = True
@@ -415,11 +421,31 @@ class SimNode(Node):
             stop.set()  # the node is destroyed after this: the spinner must be gone first
             spinner.join(timeout=2.0)
 
+    def _report(self, index: int, since: dict[str, int]) -> None:
+        """Realtime: one log line a minute, `realtime minute N {json}`, with the fresh-command
+        share, the late and zero-torque steps, the overruns and the state-to-command latency
+        (p50/p99, µs) of that minute alone, so that a long run shows drift (bench/bench_soak.py)."""
+        s, hist = self.stats, self._report_latency
+        self._report_latency = DurationHistogram()
+        d = {k: s[k] - since.get(k, 0) for k in ("controlled_steps", "late_steps", "overruns", "zero_torque_steps")}
+        since.update({k: s[k] for k in d})
+        n = d["controlled_steps"]
+        d["fresh_share"] = (n - d["late_steps"]) / n if n else None
+        if hist.count:
+            d["latency_p50_us"], d["latency_p99_us"] = hist.percentile(50), hist.percentile(99)
+        self.get_logger().info(f"realtime minute {index} " + json.dumps(d))
+
     def _realtime_loop(self) -> None:
         seen = self.command_count
         next_tick = time.perf_counter()
         last_tick = None
+        report_at, minute = next_tick + REPORT_PERIOD_S, 0
+        since: dict[str, int] = {}
         while rclpy.ok(context=self.context):
+            if next_tick >= report_at:
+                minute += 1
+                self._report(minute, since)
+                report_at += REPORT_PERIOD_S
             self._reset_if_asked()
             self.publish_state()
             if self._finished():
