@@ -4,15 +4,23 @@
   the bare rclpy round-trip rate of two minimal processes measured in the same run
   (bench/rclpy_floor.py: the standard executor, and EventsExecutor on both sides); and the
   final state of the ROS run against the in-process runner (the nodes add transport only).
-- realtime at 1 kHz: share of steps with a fresh command, period jitter p50 / p99.
-Targets: lockstep >= 70 % of the floor and >= 1000 steps/s; realtime fresh share >= 99 %.
-Prints figures; asserts nothing.
+- realtime at 1 kHz, `--runs` runs of `--seconds` (default 10 of 20 s, issue 11 item 3): per run
+  the share of late steps (no fresh command) of sim_node + controller_node (PB-IC at the gains
+  tuned for one period of delay: the proposed law diverges under realtime's delay), beside the
+  machine's own floor measured in the same invocation just before it: a bare Python 1 kHz loop
+  (sleep, then spin to the deadline) for the same time, and its share of periods over 1.2 ms;
+  min / median / max of each over the runs, and the state-to-command latency.
+Targets: lockstep >= 70 % of the floor and >= 1000 steps/s; realtime late share at most twice
+the bare loop's share of long periods in every run, and >= 99 % fresh in the median.
+Prints figures; asserts nothing. `--runs 0` leaves realtime out, `--no-lockstep` the lockstep part.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -20,6 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench.bench_soak import REALTIME_LAW
 from bench.floor import measure_floor
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.sim_time import from_stamp, to_stamp
@@ -30,11 +39,36 @@ from sim_node.world import world_from_parameters
 BIN = Path(sys.prefix) / "bin"
 
 
-def run_nodes(domain: int, sim_args: list[str], duration: float) -> dict[str, Any]:
+LONG_PERIOD_S = 1.2e-3  # a period of the 1 kHz loop longer than this is late
+
+
+def bare_loop(seconds: float, period: float = 1e-3) -> dict[str, float]:
+    """A bare Python loop at 1/period for `seconds`: sleep until 0.2 ms before each deadline,
+    then spin to it, as tight as Python gets; the schedule restarts after a period lost, as the
+    simulator's does. Its share of periods over LONG_PERIOD_S is the machine's floor."""
+    clock = time.perf_counter
+    next_tick = start_t = clock()
+    last, periods, long_, worst = start_t, 0, 0, 0.0
+    while last - start_t < seconds:
+        next_tick += period
+        rest = next_tick - clock() - 2e-4
+        if rest > 0.0:
+            time.sleep(rest)
+        while clock() < next_tick:
+            pass
+        now = clock()
+        d = now - last
+        periods, long_, worst, last = periods + 1, long_ + (d > LONG_PERIOD_S), max(worst, d), now
+        if now - next_tick > period:
+            next_tick = now
+    return {"periods": periods, "long_share": long_ / periods, "worst_ms": worst * 1e3}
+
+
+def run_nodes(domain: int, sim_args: list[str], duration: float, ctl_args: list[str] | None = None) -> dict[str, Any]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     with tempfile.TemporaryDirectory() as tmp:
         stats = Path(tmp) / "stats.json"
-        ctl = start("controller", [str(BIN / "controller_node")], env, Path(tmp))
+        ctl = start("controller", [str(BIN / "controller_node"), *(ctl_args or [])], env, Path(tmp))
         try:
             args = [
                 str(BIN / "sim_node"),
@@ -58,14 +92,45 @@ def run_nodes(domain: int, sim_args: list[str], duration: float) -> dict[str, An
         return dict(json.loads(stats.read_text()))
 
 
-def main() -> None:
-    with reserved_domain(None) as domain:
-        floor_std = measure_floor(3000, domain, variant="spin_once", controller="spin")
-        floor_ev = measure_floor(3000, domain, variant="events_spin_once", controller="events")
-        began = time.perf_counter()
-        lock = run_nodes(domain, [], 20.0)
-        wall = time.perf_counter() - began
-        rt = run_nodes(domain, ["-p", "mode:=realtime"], 10.0)
+def _spread(values: list[float]) -> str:
+    return f"{min(values):.2%} / {statistics.median(values):.2%} / {max(values):.2%}"
+
+
+def realtime(domain: int, runs: int, seconds: float) -> None:
+    """`runs` realtime runs of `seconds`, each after a bare loop of the same length."""
+    print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s, each beside a bare Python loop of {seconds:g} s")
+    print("| run | bare loop: periods > 1.2 ms | worst period ms | sim: late steps | overruns | "
+          "latency p50 µs | p99 µs | late ≤ 2× bare |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    bare_shares, late_shares, p50s = [], [], []
+    for i in range(1, runs + 1):
+        bare = bare_loop(seconds)
+        rt = run_nodes(domain, ["-p", "mode:=realtime"], seconds, ["--ros-args", *REALTIME_LAW])
+        late = 1.0 - rt["fresh_share"]
+        bare_shares.append(bare["long_share"])
+        late_shares.append(late)
+        p50s.append(rt["command_latency_p50_us"])
+        print(
+            f"| {i} | {bare['long_share']:.2%} | {bare['worst_ms']:.1f} | {late:.2%} "
+            f"({rt['late_steps']} of {rt['controlled_steps']}) | {rt['overruns']} | "
+            f"{rt['command_latency_p50_us']:.0f} | {rt['command_latency_p99_us']:.0f} | "
+            f"{'yes' if late <= 2 * bare['long_share'] else 'no'} |",
+            flush=True,
+        )
+    fresh = 1 - statistics.median(late_shares)
+    print(f"\nmin / median / max over {runs} runs: bare loop's long periods {_spread(bare_shares)}; "
+          f"simulator's late steps {_spread(late_shares)} (fresh in the median {fresh:.2%}); "
+          f"latency p50 {min(p50s):.0f} / {statistics.median(p50s):.0f} / {max(p50s):.0f} µs")
+    within = sum(late <= 2 * bare for late, bare in zip(late_shares, bare_shares))
+    print(f"runs whose late share is at most twice the bare loop's: {within} of {runs}")
+
+
+def lockstep(domain: int) -> None:
+    floor_std = measure_floor(3000, domain, variant="spin_once", controller="spin")
+    floor_ev = measure_floor(3000, domain, variant="events_spin_once", controller="events")
+    began = time.perf_counter()
+    lock = run_nodes(domain, [], 20.0)
+    wall = time.perf_counter() - began
     q, dq = _final_in_process()
     same = lock["final_q"] == q and lock["final_dq"] == dq
     rate = lock["steps_per_s"]
@@ -85,18 +150,23 @@ def main() -> None:
         f"\nreal-time factor {rate / 1000:.2f}; whole run {wall:.1f} s wall with start-up; "
         f"final state equal to the in-process runner's, bit for bit: {same}"
     )
-    print("\n## realtime, 1 kHz, 10 s")
-    print(
-        f"fresh-command share {rt['fresh_share']:.1%} ({rt['late_steps']} late of {rt['controlled_steps']}); "
-        f"period p50 {rt['period_p50_us']:.0f} µs, p99 {rt['period_p99_us']:.0f} µs; "
-        f"state-to-command latency p50 {rt['command_latency_p50_us']:.0f} µs, "
-        f"p99 {rt['command_latency_p99_us']:.0f} µs; "
-        f"overruns {rt['overruns']}; zero-torque steps {rt['zero_torque_steps']}"
-    )
     print(
         f"lockstep state-to-command round trip p50 {lock['command_latency_p50_us']:.0f} µs, "
         f"p99 {lock['command_latency_p99_us']:.0f} µs"
     )
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--runs", type=int, default=10, help="realtime runs (default 10; 0: none)")
+    parser.add_argument("--seconds", type=float, default=20.0, help="length of each realtime run, s (default 20)")
+    parser.add_argument("--no-lockstep", action="store_true", help="leave the lockstep part and its floor out")
+    args = parser.parse_args(argv)
+    with reserved_domain(None) as domain:
+        if not args.no_lockstep:
+            lockstep(domain)
+        if args.runs > 0:
+            realtime(domain, args.runs, args.seconds)
 
 
 def _final_in_process() -> tuple[list[float], list[float]]:
@@ -109,4 +179,4 @@ def _final_in_process() -> tuple[list[float], list[float]]:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

@@ -1,5 +1,7 @@
-"""Run every benchmark in bench/ and print their figures (`make bench`); one alone:
-`python -m bench.bench_ros` from the checkout."""
+"""Run every benchmark in bench/ and print their figures (`make bench`, not in CI: with the soak at
+its defaults, 10 min of realtime and 3.6 M lockstep steps, it takes hours); one alone:
+`python -m bench.bench_ros` from the checkout, e.g. `python -m bench.bench_soak --minutes 1
+--steps 200000` for the short soak."""
 
 from __future__ import annotations
 
