@@ -22,10 +22,12 @@ _COMMON: dict[str, Any] = dict(
     derandomize=bool(os.environ.get("CI")),
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
-#: Examples per in-process property: 150 keeps all the fuzzing of `make test` within about a
-#: minute here; IMCIC_FUZZ_EXAMPLES sets more (`make test-long` runs 2000).
-FAST = settings(max_examples=int(os.environ.get("IMCIC_FUZZ_EXAMPLES", "150")), **_COMMON)
-PROCESS = settings(max_examples=int(os.environ.get("IMCIC_FUZZ_PROCESS_EXAMPLES", "12")), **_COMMON)
+#: Examples per in-process property: 100 (a third of it for the bags, 0.15 s an analysis) keep
+#: all the fuzzing of `make test` within about a minute here; IMCIC_FUZZ_EXAMPLES sets more
+#: (`make test-long` runs 2000).
+FAST = settings(max_examples=int(os.environ.get("IMCIC_FUZZ_EXAMPLES", "100")), **_COMMON)
+BAGS = settings(FAST, max_examples=max(1, FAST.max_examples // 3))
+PROCESS = settings(max_examples=int(os.environ.get("IMCIC_FUZZ_PROCESS_EXAMPLES", "8")), **_COMMON)
 
 #: Doubles as a fuzzer wants them: ordinary, huge, tiny, signed zero, inf and NaN.
 doubles = st.floats(allow_nan=True, allow_infinity=True, width=64)

@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 import test_bag
-from fuzzing import FAST, PROCESS
+from fuzzing import BAGS, PROCESS
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -77,7 +77,7 @@ def _without_path(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [{k: v for k, v in r.items() if k not in ("bag", "name", "notes")} for r in runs]
 
 
-@FAST
+@BAGS
 @given(st.data())
 def test_a_damaged_bag_is_analysed_as_recovered_or_refused_never_silently_wrong(
     intact: Path, intact_report: list[dict[str, Any]], tmp_path: Path, capsys: pytest.CaptureFixture[str],
