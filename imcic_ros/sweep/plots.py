@@ -165,7 +165,7 @@ def _heatmaps(
     fig, panels = plt.subplots(
         len(fs),
         len(laws),
-        figsize=(2.9 * len(laws) + 1.2, 2.4 * len(fs) + 0.9),
+        figsize=(max(2.9, 0.5 * len(xs) + 0.6) * len(laws) + 1.2, max(2.4, 0.32 * len(ys) + 1.4) * len(fs) + 0.9),
         squeeze=False,
         sharex=True,
         sharey=True,
@@ -175,7 +175,7 @@ def _heatmaps(
         for c, law in enumerate(laws):
             ax = panels[r][c]
             grid = grids[(law, f)]
-            shown = np.where(grid > 0, grid, norm.vmin) if log else grid
+            shown = np.where(np.isnan(grid) | (grid > 0), grid, norm.vmin) if log else grid
             image = ax.imshow(np.ma.masked_invalid(shown), origin="lower", aspect="auto", cmap=cmap, norm=norm)
             for iy in range(len(ys)):
                 for ix in range(len(xs)):
