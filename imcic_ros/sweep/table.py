@@ -245,8 +245,8 @@ def _median(vals: Sequence[float]) -> float | None:
 #: The figures the summary and the plots lead with: (column, label).
 KEY_FIGURES: tuple[tuple[str, str], ...] = (
     ("contact_lost_s", "contact lost in the slide, s"),
-    ("sigma_true.contact.rms.norm", "|σ_true| contact RMS, N"),
-    ("sigma.contact.rms.norm", "|σ| contact RMS (measured), N"),
+    ("sigma_true.contact.rms.norm", "‖σ_true‖ contact RMS, N"),
+    ("sigma.contact.rms.norm", "‖σ‖ contact RMS (measured), N"),
     ("max_free_deviation_mm", "max free deviation, mm"),
 )
 
@@ -286,7 +286,7 @@ def summary_markdown(table: Any, elapsed_s: float | None = None, ran: int | None
         if col == "controller.law":
             continue
         values = sorted({v for v in d[col] if v is not None}, key=lambda v: (isinstance(v, str), v))
-        lines += ["", f"## Against `{col}`: median contact lost s / median |σ_true| contact RMS N", ""]
+        lines += ["", f"## Against `{col}`: median contact lost s / median ‖σ_true‖ contact RMS N", ""]
         lines.append(f"| `{col}` | " + " | ".join(laws) + " |")
         lines.append("| --- " * (1 + len(laws)) + "|")
         for v in values:
