@@ -9,7 +9,14 @@ import runpy
 import sys
 from pathlib import Path
 
-BENCHES = ["bench.bench_offline", "bench.bench_ros", "bench.bench_bag", "bench.bench_session", "bench.bench_sweep", "bench.bench_soak"]
+BENCHES = [
+    "bench.bench_offline",
+    "bench.bench_ros",
+    "bench.bench_bag",
+    "bench.bench_session",
+    "bench.bench_sweep",
+    "bench.bench_soak",
+]
 
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
