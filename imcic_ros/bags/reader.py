@@ -21,8 +21,8 @@ and the report of every segment between parameter changes, from the bag alone.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
+from array import array
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeVar
@@ -36,7 +36,6 @@ from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
 from imcic_ros.core.profiles import profile_of
-from imcic_ros.core.sim_time import from_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import JOINT_NAMES, PARAMETER_EVENTS, qualified, validated_namespace
 from imcic_ros.nodes.wire import (
@@ -123,10 +122,7 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
 
     folder, note = open_bag(path)
     store = typestore()
-    joints: dict[int, tuple[Any, Any, Any]] = {}
-    wrenches: dict[int, tuple[float, float]] = {}
-    refs: dict[int, tuple[Any, Any, Any]] = {}
-    truths: dict[int, tuple[Any, Any, Any]] = {}
+    joints, wrenches, refs, truths = _Rows(6), _Rows(2), _Rows(6), _Rows(6)
     events: list[tuple[int, Any]] = []
     try:
         with AnyReader([folder], default_typestore=store) as reader:
@@ -148,10 +144,9 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
                 if conn.topic == js_topic:
                     js = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
                     i, j = _joints(js, conn.topic, t_log)
-                    joints[js.sec * NS + js.nanosec] = (
-                        (js.position[i], js.position[j]),
-                        (js.velocity[i], js.velocity[j]),
-                        (js.effort[i], js.effort[j]),
+                    joints.add(
+                        js.sec * NS + js.nanosec,
+                        (js.position[i], js.position[j], js.velocity[i], js.velocity[j], js.effort[i], js.effort[j]),
                     )
                     continue
                 if conn.topic == truth_topic:
@@ -162,27 +157,33 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
                             f"a {conn.topic} message logged at {t_log / NS:.3f} s has {len(gt.effort)} efforts: "
                             "its effort must be the true F_e [x, y]"
                         )
-                    truths[gt.sec * NS + gt.nanosec] = (
-                        (gt.position[i], gt.position[j]),
-                        (gt.velocity[i], gt.velocity[j]),
-                        gt.effort[:2],
+                    truths.add(
+                        gt.sec * NS + gt.nanosec,
+                        (gt.position[i], gt.position[j], gt.velocity[i], gt.velocity[j], *gt.effort[:2]),
                     )
                     continue
                 if conn.topic == wrench_topic:
                     w = _read(reader, raw, conn.msgtype, read_wrench_stamped, WrenchSample.of, t_log)
-                    wrenches[w.sec * NS + w.nanosec] = w.force[:2]
+                    wrenches.add(w.sec * NS + w.nanosec, w.force[:2])
                     continue
                 msg: Any = reader.deserialize(raw, conn.msgtype)
                 if conn.topic == ref_topic:
                     p = msg.points[0]
-                    refs[_ns(msg.header.stamp)] = (p.positions, p.velocities, p.accelerations)
+                    row = (*p.positions[:2], *p.velocities[:2], *p.accelerations[:2])
+                    if len(row) != 6:
+                        raise BagError(
+                            f"a {conn.topic} message logged at {t_log / NS:.3f} s holds {row}: need x, y of the "
+                            "reference's positions, velocities and accelerations"
+                        )
+                    refs.add(_ns(msg.header.stamp), row)
                 else:
                     events.append((t_log, msg))
     except ImcicError:
         raise
     except Exception as err:  # rosbags' own errors: a broken or foreign file
         raise BagError(f"cannot read {folder}: {err}") from err
-    keys = sorted(set(joints) & set(wrenches) & set(refs))
+    (jt, jv), (wt, wv), (rt, rv) = joints.table(), wrenches.table(), refs.table()
+    keys = np.intersect1d(np.intersect1d(jt, wt, assume_unique=True), rt, assume_unique=True)
     if len(keys) < 3:
         raise BagError(f"{folder} holds {len(keys)} complete measurements (state, wrench and reference): too few")
     parameters: dict[str, dict[str, Any]] = {_CONTROLLER: {}, _SIM: {}}
@@ -212,10 +213,10 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
             parameters[node] = defaults(name)
     sim = {**defaults(SIM_NODE), **parameters[_SIM]}
     arm = ArmModel(tuple(sim["arm.link_lengths"]), tuple(sim["arm.link_masses"]))
-    t = np.array([from_stamp(*divmod(k, NS)) for k in keys])  # as the controller read it
-    q = np.array([joints[k][0] for k in keys], dtype=float)
-    dq = np.array([joints[k][1] for k in keys], dtype=float)
-    effort = np.array([joints[k][2] for k in keys], dtype=float)
+    # sec + nanosec·1e-9 as the controller read it (core.sim_time.from_stamp), element by element
+    t = (keys // NS).astype(float) + (keys % NS).astype(float) * 1e-9
+    js_rows, r = jv[np.searchsorted(jt, keys)], rv[np.searchsorted(rt, keys)]
+    q, dq, effort = js_rows[:, 0:2].copy(), js_rows[:, 2:4].copy(), js_rows[:, 4:6]
     x, dx = arm.tip_states(q, dq)
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
     truth = _truth(arm, keys, truths, notes, truth_topic)
@@ -223,10 +224,10 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
         t,
         x,
         dx,
-        np.array([wrenches[k] for k in keys]),
-        np.array([refs[k][0] for k in keys]),
-        np.array([refs[k][1] for k in keys]),
-        np.array([refs[k][2] for k in keys]),
+        wv[np.searchsorted(wt, keys)],
+        r[:, 0:2].copy(),
+        r[:, 2:4].copy(),
+        r[:, 4:6].copy(),
         tau,
         *truth,
     )
@@ -257,28 +258,56 @@ def _joints(js: JointStateSample, topic: str, t_log: int) -> tuple[int, int]:
         ) from None
 
 
+class _Rows:
+    """Rows of `width` floats by stamp (ns), kept compact while a bag is read (two flat arrays:
+    ~8·(width + 1) bytes a message, where a dict of tuples took ~400): the reader's memory is
+    the bag's size, not ten times it (issue 11: 490 MB for 200 s of sim time before)."""
+
+    def __init__(self, width: int) -> None:
+        self.width = width
+        self.stamps = array("q")
+        self.values = array("d")
+
+    def add(self, stamp: int, row: Sequence[float]) -> None:
+        self.stamps.append(stamp)
+        self.values.extend(row)
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    def table(self) -> tuple[np.ndarray, np.ndarray]:
+        """(sorted unique stamps, their rows (n, width)); of a stamp recorded more than once (the
+        simulator re-offers its first state until a controller answers) the last row counts."""
+        stamps = np.frombuffer(self.stamps, dtype=np.int64) if self.stamps else np.zeros(0, np.int64)
+        rows = np.frombuffer(self.values, dtype=np.float64).reshape(-1, self.width) if self.values else (
+            np.zeros((0, self.width))
+        )
+        unique, last = np.unique(stamps[::-1], return_index=True)
+        return unique, rows[::-1][last]
+
+
 def _truth(
     arm: ArmModel,
-    keys: list[int],
-    truths: dict[int, tuple[Any, Any, Any]],
+    keys: np.ndarray,
+    truths: _Rows,
     notes: list[str],
     topic: str = GROUND_TRUTH_TOPIC,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x_true, dx_true, f_true) at the stamps `keys`, NaN where a stamp has no truth, or three
     empty (0, 2) arrays when the bag holds none; a note says how many samples lack it."""
-    if not truths:
+    if not len(truths):
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))
-    nan = ((math.nan, math.nan),) * 3
-    rows = [truths.get(k, nan) for k in keys]
-    missing = sum(1 for k in keys if k not in truths)
+    gt, gv = truths.table()
+    at = np.minimum(np.searchsorted(gt, keys), len(gt) - 1)
+    found = gt[at] == keys
+    rows = np.where(found[:, None], gv[at], np.nan)
+    missing = int(np.count_nonzero(~found))
     if missing:
         notes.append(
             f"{topic} has no message for {missing} of {len(keys)} samples: sigma_true leaves them out"
         )
-    q = np.array([r[0] for r in rows], dtype=float)
-    dq = np.array([r[1] for r in rows], dtype=float)
-    x, dx = arm.tip_states(q, dq)
-    return x, dx, np.array([r[2] for r in rows], dtype=float)
+    x, dx = arm.tip_states(rows[:, 0:2].copy(), rows[:, 2:4].copy())
+    return x, dx, rows[:, 4:6].copy()
 
 
 def _ns(stamp: Any) -> int:
