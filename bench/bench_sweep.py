@@ -55,20 +55,23 @@ def _stats(values: list[float]) -> str:
     return f"{min(values):.2f} / {statistics.median(values):.2f} / {max(values):.2f}"
 
 
-def single(configs: list[Configuration], repeats: int) -> list[float]:
-    """runs/s of the configurations one after the other in this process, per repeat."""
+def single(configs: list[Configuration], repeats: int) -> tuple[list[float], list[float]]:
+    """(runs/s, CPU s per run) of the configurations one after the other in this process, per
+    repeat."""
     run_configuration(configs[0])  # load the numba kernels once
-    out = []
+    out, cpu = [], []
     for _ in range(repeats):
         start = time.perf_counter()
-        for c in configs:
-            run_configuration(c)
+        cpu.extend(run_configuration(c)["cpu_s"] for c in configs)
         out.append(len(configs) / (time.perf_counter() - start))
-    return out
+    return out, cpu
 
 
-def on_cluster(configs: list[Configuration], repeats: int, processes: bool, workers: int) -> list[float]:
-    """runs/s through Dask on a LocalCluster already up, each repeat with a fresh cache."""
+def on_cluster(
+    configs: list[Configuration], repeats: int, processes: bool, workers: int
+) -> tuple[list[float], list[float]]:
+    """(runs/s, CPU s per run) through Dask on a LocalCluster already up, each repeat with a
+    fresh cache."""
     from distributed import LocalCluster
 
     with LocalCluster(
@@ -83,13 +86,14 @@ def on_cluster(configs: list[Configuration], repeats: int, processes: bool, work
         address = cluster.scheduler_address
         with tempfile.TemporaryDirectory() as tmp:  # warm-up: each worker loads the kernels
             run_all(configs[: 2 * workers], ResultCache(Path(tmp)), scheduler=address)
-        out = []
+        out, cpu = [], []
         for _ in range(repeats):
             with tempfile.TemporaryDirectory() as tmp:
                 start = time.perf_counter()
-                run_all(configs, ResultCache(Path(tmp)), scheduler=address)
+                outcome = run_all(configs, ResultCache(Path(tmp)), scheduler=address)
                 out.append(len(configs) / (time.perf_counter() - start))
-        return out
+                cpu.extend(r["cpu_s"] for r in outcome.results)
+        return out, cpu
 
 
 def full_map(out: Path | None) -> tuple[int, float, int]:
@@ -118,13 +122,14 @@ def main() -> None:
     rows.append(("Dask, 1 worker (thread)", on_cluster(configs, args.repeats, processes=False, workers=1)))
     rows.append(("Dask, 2 workers (threads of one process)", on_cluster(configs, args.repeats, False, 2)))
     rows.append(("Dask LocalCluster, 2 worker processes", on_cluster(configs, args.repeats, True, 2)))
-    base = statistics.median(rows[0][1])
+    base = statistics.median(rows[0][1][0])
     print(f"## `imcic sweep` throughput: {args.runs} runs of the 20 s task from the map, min / median / max of")
-    print(f"{args.repeats} repeats (each with a fresh cache)\n")
-    print("| how | runs/s | × single run (median) |")
-    print("| --- | --- | --- |")
-    for name, values in rows:
-        print(f"| {name} | {_stats(values)} | {statistics.median(values) / base:.2f} |")
+    print(f"{args.repeats} repeats (each with a fresh cache); CPU s per run: median of the runs' thread CPU time\n")
+    print("| how | runs/s | × single run (median) | CPU s per run | runs/s with whole cores (processes / CPU s) |")
+    print("| --- | --- | --- | --- | --- |")
+    for (name, (values, cpu)), n in zip(rows, (1, 1, 1, 2)):  # threads share the GIL: one runs
+        c = statistics.median(cpu)
+        print(f"| {name} | {_stats(values)} | {statistics.median(values) / base:.2f} | {c:.3f} | {n / c:.2f} |")
     if not args.no_map:
         n, wall, failed = full_map(args.map_out)
         print(

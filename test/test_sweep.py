@@ -166,9 +166,9 @@ def test_a_local_cluster_and_a_dask_scheduler_with_two_workers_give_the_same_tab
     remote = sweep(configs, tmp_path / "remote", swept=swept_names(axes, runs), scheduler=address)
 
     assert (local.ran, remote.ran, local.failed) == (8, 8, 4)
-    a, b = (r.table.drop_columns(["run_s"]) for r in (local, remote))
+    a, b = (r.table.drop_columns(["run_s", "cpu_s"]) for r in (local, remote))
     assert a.equals(b), [c for c in a.column_names if not a.column(c).equals(b.column(c))]
-    table = read_table(tmp_path / "remote" / "runs.parquet").drop_columns(["run_s"])
+    table = read_table(tmp_path / "remote" / "runs.parquet").drop_columns(["run_s", "cpu_s"])
     assert table.equals(b) and table.num_rows == 8
     d = table.to_pydict()
     assert len([c for c in d if c.startswith(("controller.", "sim."))]) == _columns_expected()

@@ -39,8 +39,8 @@ RETRIES = 1
 def run_configuration(config: Configuration) -> dict[str, Any]:
     """Run one configuration in-process: {"report": the report's JSON, "error": None} or, for a
     set that was refused or a run that failed, {"report": None, "error": "Type: message"}; with
-    the run's wall time (s)."""
-    start = time.perf_counter()
+    the run's wall time and the CPU time of the thread that ran it (s: on a shared machine they differ)."""
+    start, cpu = time.perf_counter(), time.thread_time()
     report: dict[str, Any] | None = None
     error: str | None = None
     try:
@@ -53,7 +53,12 @@ def run_configuration(config: Configuration) -> dict[str, Any]:
         if not isinstance(err, ImcicError):  # not a refused set: say where it failed
             frame = traceback.extract_tb(err.__traceback__)[-1]
             error += f" (at {Path(frame.filename).name}:{frame.lineno})"
-    return {"report": report, "error": error, "run_s": time.perf_counter() - start}
+    return {
+        "report": report,
+        "error": error,
+        "run_s": time.perf_counter() - start,
+        "cpu_s": time.thread_time() - cpu,
+    }
 
 
 @contextmanager
@@ -145,7 +150,7 @@ def run_all(
                 result: dict[str, Any]
                 if future.status == "error":  # the run's worker died RETRIES + 1 times under it
                     exc = future.exception()
-                    result = {"report": None, "error": f"{type(exc).__name__}: {exc}", "run_s": None}
+                    result = {"report": None, "error": f"{type(exc).__name__}: {exc}", "run_s": None, "cpu_s": None}
                 else:
                     result = future.result()
                 cache.put(key_of[future.key], result)

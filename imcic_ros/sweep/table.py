@@ -3,7 +3,8 @@ column), its files `runs.parquet` and `runs.csv`, and `summary.md`.
 
 Columns, in order:
 - `run` (its index in the sweep), `key` (the configuration's hash), `profile`, `error` (null, or
-  why the run was refused or failed: its figures are then null), `run_s` (wall time of the run);
+  why the run was refused or failed: its figures are then null), `run_s` and `cpu_s` (the run's
+  wall and CPU time, s);
 - every parameter of both nodes as `controller.NAME` / `sim.NAME`; an array of fixed length as
   one column per element, `NAME[0]`, `NAME[1]`; one of free length (the trajectory's knots) as
   its JSON text;
@@ -166,11 +167,12 @@ def build_table(
             "profile": config.profile,
             "error": result.get("error"),
             "run_s": result.get("run_s"),
+            "cpu_s": result.get("cpu_s"),
         }
         row.update(_inputs(config))
         row.update(_figures(result.get("report")))
         rows.append(row)
-    columns = list(rows[0]) if rows else ["run", "key", "profile", "error", "run_s", *FIGURES]
+    columns = list(rows[0]) if rows else ["run", "key", "profile", "error", "run_s", "cpu_s", *FIGURES]
     types: dict[str, Any] = {"run": pa.int64(), "key": pa.string(), "profile": pa.string(), "error": pa.string()}
     for node in NODES:
         for spec in specs(NODES[node]).values():
