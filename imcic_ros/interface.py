@@ -101,9 +101,10 @@ class TopicQos:
     reliable: bool = True
 
 
-#: What every publisher of the loop offers: reliable, 1000 deep (a reader that falls behind
-#: by up to a second of states catches up instead of losing them).
-SENSOR_QOS = TopicQos(1000)
+#: What every publisher of the loop offers: reliable, 10,000 deep (a reader that falls behind
+#: by up to ten seconds of states catches up instead of losing them: a recorder on a machine
+#: loaded by other jobs fell more than the 1,000 of an earlier depth behind and lost ~1 %).
+SENSOR_QOS = TopicQos(10_000)
 #: What the controller reads with: the newest state only (a controller that falls behind
 #: skips to it instead of working through stale states).
 LATEST_QOS = TopicQos(1)

@@ -275,17 +275,20 @@ class RecorderNode(Node):
         if self._switch is not None and self._switch[0] is not None:
             pending, self._switch = self._switch[0], None
             pending.close({"imcic.counts": json.dumps(pending.counts)})
-        if self.bag is None:
+        # Forgotten first: a close that a SIGINT interrupts is not tried again on a writer
+        # half closed (the bag keeps what it has; `imcic analyze` recovers it if need be).
+        bag, self.bag = self.bag, None
+        if bag is None:
             return
-        counts = dict(self.bag.counts)
+        counts = dict(bag.counts)
         try:
-            self.bag.close({"imcic.counts": json.dumps(counts)})
+            bag.close({"imcic.counts": json.dumps(counts)})
         except (OSError, ImcicError) as err:
             if not self._broken:
                 raise
-            self.get_logger().error(f"{self.bag.path} left open ({err}): `imcic analyze` recovers what it holds")
+            self.get_logger().error(f"{bag.path} left open ({err}): `imcic analyze` recovers what it holds")
             return
-        self.get_logger().info(f"closed {self.bag.path}: " + " ".join(f"{k}={v}" for k, v in counts.items()))
+        self.get_logger().info(f"closed {bag.path}: " + " ".join(f"{k}={v}" for k, v in counts.items()))
 
 
 class _ParameterSnapshot:

@@ -48,7 +48,7 @@ from imcic_ros.experiment.domains import reserved_domain
 from imcic_ros.experiment.executables import how_started, node_command
 from imcic_ros.experiment.monitor import POLL_S, Monitor
 from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop
-from imcic_ros.interface import namespace_arguments, validated_namespace
+from imcic_ros.interface import JOINT_STATES, REFERENCE, namespace_arguments, qualified, validated_namespace
 
 __all__ = ["RunResult", "run_experiment"]
 
@@ -229,8 +229,8 @@ def run_experiment(
         stats = json.loads(stats_path.read_text())
     except (OSError, ValueError) as err:
         raise RunError(f"the simulator wrote no stats to {stats_path}: {err}; see {logs / 'sim.log'}") from err
-    if bag is not None and not (bag / "metadata.yaml").is_file():
-        raise RunError(f"the recorder left no finished bag at {bag} (no metadata.yaml); see {logs / 'recorder.log'}")
+    if bag is not None:
+        check_bag(bag, stats, ns, logs)
     return RunResult(
         out=out,
         bag=bag,
@@ -244,6 +244,27 @@ def run_experiment(
         applied=applied,
         namespace=ns,
     )
+
+
+def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log_dir: Path) -> None:
+    """RunError unless the closed bag holds every state the simulator published (steps + 1:
+    t = 0 too) and, in lockstep, the controller's answer to each: a bag that lost messages
+    (a recorder that fell further behind than the publishers' history) would give other
+    figures than the run had."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, KeyError, TypeError, yaml.YAMLError) as err:
+        raise RunError(f"the recorder left no finished bag at {bag} ({err}); see {log_dir / 'recorder.log'}") from err
+    counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in info["topics_with_message_count"]}
+    wanted = {qualified(namespace, JOINT_STATES): int(stats["steps"]) + 1}
+    if stats.get("mode") == "lockstep":
+        wanted[qualified(namespace, REFERENCE)] = int(stats["steps"]) + 1
+    short = {t: (counts.get(t, 0), n) for t, n in wanted.items() if counts.get(t, 0) < n}
+    if short:
+        text = ", ".join(f"{t}: {got} of {n}" for t, (got, n) in short.items())
+        raise RunError(f"the bag {bag} lost messages of the run ({text}); see {log_dir / 'recorder.log'}")
 
 
 def _bag_size(bag: Path) -> int:

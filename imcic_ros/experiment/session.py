@@ -54,8 +54,9 @@ from imcic_ros.experiment.run import (
     _follow,
     _progress_bar,
     _wait_for_last_answer,
+    check_bag,
 )
-from imcic_ros.interface import JOINT_STATES, REFERENCE, namespace_arguments, qualified, validated_namespace
+from imcic_ros.interface import namespace_arguments, qualified, validated_namespace
 
 __all__ = ["Session"]
 
@@ -231,7 +232,7 @@ class Session:
                 # It closes the bag at the first pause of the traffic: once the run's last
                 # messages, still on their way, are in.
                 self._spin_until(lambda: (bag / "metadata.yaml").is_file(), "see the bag closed", deadline)
-                self._check_bag(bag, stats)
+                check_bag(bag, stats, self.namespace, self.log_dir)
         except BaseException as err:
             self._failed = str(err).splitlines()[0] if str(err) else type(err).__name__
             raise
@@ -316,23 +317,3 @@ class Session:
             return dict(json.loads(self.stats_path.read_text()))
         except (OSError, ValueError) as err:
             raise RunError(f"the simulator wrote no stats to {self.stats_path}: {err}") from err
-
-    def _check_bag(self, bag: Path, stats: Mapping[str, Any]) -> None:
-        """The closed bag holds every state the simulator published (steps + 1: t = 0 too) and,
-        in lockstep, the controller's answer to each."""
-        import yaml
-
-        try:
-            info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        except (OSError, KeyError, TypeError, yaml.YAMLError) as err:
-            raise RunError(
-                f"the recorder left no finished bag at {bag} ({err}); see {self.log_dir / 'recorder.log'}"
-            ) from err
-        counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in info["topics_with_message_count"]}
-        wanted = {qualified(self.namespace, JOINT_STATES): int(stats["steps"]) + 1}
-        if stats.get("mode") == "lockstep":
-            wanted[qualified(self.namespace, REFERENCE)] = int(stats["steps"]) + 1
-        short = {t: (counts.get(t, 0), n) for t, n in wanted.items() if counts.get(t, 0) < n}
-        if short:
-            text = ", ".join(f"{t}: {got} of {n}" for t, (got, n) in short.items())
-            raise RunError(f"the bag {bag} lost messages of the run ({text}); see {self.log_dir / 'recorder.log'}")

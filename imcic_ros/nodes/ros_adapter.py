@@ -53,12 +53,13 @@ def qos_profile(qos: TopicQos) -> QoSProfile:
     return QoSProfile(depth=qos.depth, reliability=reliability, history=HistoryPolicy.KEEP_LAST)
 
 
-#: One QoS for both ends of every topic (interface.SENSOR_QOS): reliable, keep last 1000.
+#: One QoS for both ends of every topic (interface.SENSOR_QOS): reliable, keep last 10,000.
 #: Lockstep needs every state and command; the depth lets a reader that falls behind (a
-#: recorder, a test probe) by up to one second at 1 kHz catch up without a loss, as a reliable
+#: recorder, a test probe) by up to ten seconds at 1 kHz catch up without a loss, as a reliable
 #: writer overwrites unacknowledged samples once its history is full (with 100, a test probe on
-#: a busy machine lost 7 % of the states). Its cost, a periodic stall, is taken away by the
-#: heartbeat of `DDS_PROFILE`.
+#: a busy machine lost 7 % of the states; with 1,000, a recorder under heavy load ~1 %). Its
+#: cost, a periodic stall, is taken away by the heartbeat of `DDS_PROFILE`. A loss that still
+#: happens is not silent: the runners compare the bag with what the simulator published.
 QOS = qos_profile(interface.SENSOR_QOS)
 
 #: What the controller reads with (interface.LATEST_QOS): the newest state only. In lockstep
