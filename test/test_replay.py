@@ -28,6 +28,7 @@ from sensor_msgs.msg import JointState
 from imcic_ros.bags.replay import NODE_NAME, replay, replay_qos
 from imcic_ros.cli import build_parser
 from imcic_ros.errors import ImcicError, ParameterError
+from imcic_ros.interface import SENSOR_QOS
 
 JS, WRENCH, CLOCK = "/joint_states", "/ft_sensor/wrench", "/clock"
 T0_NS = 500_000_000  # the test bags start at sim time 0.5 s, not 0
@@ -334,7 +335,7 @@ def test_bag_without_metadata_is_recovered_or_refused(ros_env: dict[str, str], r
 
 def test_qos_follows_the_recorded_offers() -> None:
     assert replay_qos([]).reliability == ReliabilityPolicy.RELIABLE
-    assert replay_qos([]).depth == 1000
+    assert replay_qos([]).depth == SENSOR_QOS.depth  # nothing recorded: the loop's own QoS
     be = replay_qos([_qos(QosReliability.BEST_EFFORT, QosDurability.TRANSIENT_LOCAL, depth=7)])
     assert (be.reliability, be.durability, be.history, be.depth) == (
         ReliabilityPolicy.BEST_EFFORT,
@@ -354,7 +355,7 @@ def test_qos_follows_the_recorded_offers() -> None:
     assert (fallback.reliability, fallback.durability, fallback.depth) == (
         ReliabilityPolicy.RELIABLE,
         DurabilityPolicy.VOLATILE,
-        1000,
+        SENSOR_QOS.depth,
     )
 
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import json
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -36,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
@@ -55,7 +57,15 @@ from imcic_ros.interface import (
     WRENCH,
     qualified,
 )
-from imcic_ros.nodes.ros_adapter import declare, run_node, sim_time_overrides, to_python, usage
+from imcic_ros.nodes.ros_adapter import (
+    SPIN_TIMEOUT_S,
+    declare,
+    make_executor,
+    run_node,
+    sim_time_overrides,
+    to_python,
+    usage,
+)
 
 __all__ = ["RecorderNode", "main"]
 
@@ -70,6 +80,11 @@ RECORD_QOS = QoSProfile(
 #: An `output` switch waits for a pause this long in the traffic (wall s), SWITCH_MAX_S at most.
 SWITCH_QUIET_S = 0.2
 SWITCH_MAX_S = 2.0
+
+#: On SIGINT/SIGTERM the recorder writes what has arrived until this long without a message
+#: (wall s), DRAIN_MAX_S at most (less than the runners' 5 s before they send SIGTERM).
+DRAIN_QUIET_S = 0.2
+DRAIN_MAX_S = 4.0
 
 #: The nodes whose parameters a run's analysis needs (law, impedance, kinematics, payload),
 #: relative: the recorder looks for them in its own namespace.
@@ -131,6 +146,34 @@ class RecorderNode(Node):
             self.get_logger().warning(
                 f"no output: recording nothing until `ros2 param set {self.get_fully_qualified_name()} output PATH`"
             )
+
+    def run(self) -> None:
+        """Record until SIGINT or SIGTERM; then write what has already arrived (the messages
+        waiting in the subscriptions: a recorder behind a fast lockstep loop by a second or
+        more) until DRAIN_QUIET_S pass without a message, DRAIN_MAX_S at most, or a second
+        signal comes. The bag is closed after this (`close`)."""
+        signals: list[int] = []
+        previous = {sig: signal.signal(sig, lambda n, _f: signals.append(n)) for sig in (signal.SIGINT, signal.SIGTERM)}
+        executor = make_executor(self.context)
+        executor.add_node(self)
+        try:
+            while not signals and rclpy.ok(context=self.context):
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            end = time.monotonic() + DRAIN_MAX_S
+            while (
+                len(signals) < 2
+                and rclpy.ok(context=self.context)
+                and time.monotonic() < end
+                and time.monotonic() - self._last_message < DRAIN_QUIET_S
+            ):
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            if signals and self.bag is not None:
+                self.get_logger().info(f"stopping on signal {signals[0]}: wrote what had arrived, closing the bag")
+        finally:
+            executor.remove_node(self)
+            executor.shutdown()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
         """`output` while running. The next bag is created at once (a path that exists or
@@ -326,6 +369,7 @@ def main(args: Sequence[str] | None = None) -> int:
         lambda: RecorderNode(parameter_overrides=sim_time_overrides(argv)),
         argv,
         usage(__doc__ or "", RECORDER_NODE, RECORDER_PARAMS),
+        own_signals=True,
     )
 
 

@@ -135,7 +135,7 @@ def replay_qos(profiles: Sequence[Qos]) -> QoSProfile:
     Best effort if any recorded offer was, transient local only if every one was (as ros2 bag
     play adapts); history and depth as recorded. Without a recorded profile, or where a field was not
     recorded (unknown, system default), ros_adapter.QOS's: reliable, volatile, keep last
-    1000. Deadline, lifespan and liveliness stay at their defaults.
+    10,000. Deadline, lifespan and liveliness stay at their defaults.
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 

@@ -216,10 +216,17 @@ def usage(doc: str, node: str, specs: Iterable[ParamSpec]) -> str:
     return "\n".join(lines)
 
 
-def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help_text: str | None = None) -> int:
+def run_node(
+    factory: Callable[[], Any],
+    args: Sequence[str] | None = None,
+    help_text: str | None = None,
+    own_signals: bool = False,
+) -> int:
     """rclpy.init → spin the node from `factory` → shut down, as ros2/examples do; SIGINT and
     SIGTERM end it cleanly (ExternalShutdownException) with exit code 0. `-h`/`--help` before
-    any `--ros-args` prints `help_text` instead."""
+    any `--ros-args` prints `help_text` instead. With `own_signals` rclpy installs no signal
+    handlers: the node's `run()` handles SIGINT and SIGTERM itself (the recorder, which
+    first writes what it has received)."""
     argv = list(sys.argv if args is None else args)
     own = argv[1 : argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
     if help_text is not None and ("-h" in own or "--help" in own):
@@ -234,7 +241,12 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, help
     RCLError = rclpy_implementation.RCLError  # rclpy exports no name for it
 
     use_dds_profile()
-    rclpy.init(args=argv)
+    if own_signals:
+        from rclpy.signals import SignalHandlerOptions
+
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    else:
+        rclpy.init(args=argv)
     node = None
     try:
         node = factory()
