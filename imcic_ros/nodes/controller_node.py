@@ -179,7 +179,8 @@ class ControllerNode(Node):
             self._silent = True
             self.get_logger().warning(
                 f"no state from the simulator for {silence:.3f} s (state_timeout "
-                f"{self.core.settings.state_timeout:g} s): it stopped, died or stalls; no command is sent"
+                f"{self.core.settings.state_timeout:g} s): it ended its run (holding until a reset), "
+                "stopped, died or stalls; no command is sent"
             )
 
     def _on_joint_state(self, raw: bytes) -> None:
