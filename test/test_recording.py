@@ -105,12 +105,13 @@ def test_recorded_run_reads_back_everywhere_and_its_analysis_equals_the_in_proce
 def test_bag_of_a_sigkilled_recorder_is_recovered_and_loses_at_most_one_second(
     probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
 ) -> None:
-    # In realtime (1 kHz of wall clock), which the recorder keeps up with: what it loses is
-    # then its own unflushed data (flush_period, 0.5 s). Behind a lockstep loop that runs
-    # faster than it records, it also loses what had not reached it yet (README).
+    # In realtime at 100 Hz of wall clock, which the recorder keeps up with even on a busy
+    # machine: what it loses is then its own unflushed data (flush_period, 0.5 s). Behind a
+    # loop that runs faster than it records (lockstep, or 1 kHz on a loaded machine: 1.2 s in
+    # one CI run), it also loses what had not reached it yet (README).
     bag = tmp_path / "killed"
     clocks = probe.record(Clock, "/clock")
-    rec, (_ctl, _sim) = _record(start_process, ros_env, bag, 8.0, "-p", "mode:=realtime")
+    rec, (_ctl, _sim) = _record(start_process, ros_env, bag, 8.0, "-p", "mode:=realtime", "-p", "rate_hz:=100.0")
     assert probe.spin_until(lambda: bool(clocks) and clocks[-1].clock.sec >= 3, 120.0)
     killed_at = clocks[-1].clock.sec + clocks[-1].clock.nanosec * 1e-9
     os.kill(rec.pid, signal.SIGKILL)
