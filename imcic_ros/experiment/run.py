@@ -182,15 +182,7 @@ def run_experiment(
     procs: list[Process] = []
     applied: list[AppliedChange] = []
     with reserved_domain(domain_id) as domain, sigterm_as_interrupt():
-        env = dict(os.environ)
-        env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy, conflicts with the range
-        env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-        env.update(
-            ROS_DOMAIN_ID=str(domain),
-            ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-            ROS_LOG_DIR=str(logs / "ros"),
-            PYTHONUNBUFFERED="1",
-        )
+        env = node_environment(domain, logs)
         monitor = Monitor(domain, logs, ns)
         bar = None
         started = time.monotonic()
@@ -244,6 +236,21 @@ def run_experiment(
         applied=applied,
         namespace=ns,
     )
+
+
+def node_environment(domain: int, logs: Path) -> dict[str, str]:
+    """The environment of a run's node processes: this one's, on ROS_DOMAIN_ID `domain` with
+    localhost discovery, ROS's own logs under `logs`/ros, unbuffered output."""
+    env = dict(os.environ)
+    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy, conflicts with the range
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    env.update(
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_LOG_DIR=str(logs / "ros"),
+        PYTHONUNBUFFERED="1",
+    )
+    return env
 
 
 def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log_dir: Path) -> None:

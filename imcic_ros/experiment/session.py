@@ -31,8 +31,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -55,6 +53,7 @@ from imcic_ros.experiment.run import (
     _progress_bar,
     _wait_for_last_answer,
     check_bag,
+    node_environment,
 )
 from imcic_ros.interface import namespace_arguments, qualified, validated_namespace
 
@@ -131,15 +130,7 @@ class Session:
         try:
             self.domain_id = self._stack.enter_context(reserved_domain(domain_id))
             self._stack.enter_context(sigterm_as_interrupt())
-            env = dict(os.environ)
-            env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy, conflicts with the range
-            env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-            env.update(
-                ROS_DOMAIN_ID=str(self.domain_id),
-                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                ROS_LOG_DIR=str(self.log_dir / "ros"),
-                PYTHONUNBUFFERED="1",
-            )
+            env = node_environment(self.domain_id, self.log_dir)
             self.monitor = Monitor(self.domain_id, self.log_dir, self.namespace)
             self._stack.callback(self.monitor.close)
             self._stack.callback(lambda: stop(self._procs))
