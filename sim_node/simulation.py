@@ -20,10 +20,9 @@ from imcic_ros.core.parameters import SIM_NODE, defaults, merge, runtime_names
 from imcic_ros.core.samples import Samples
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.errors import ParameterError
-from sim_node.world import world_from_parameters
+from sim_node.world import World, world_from_parameters
 
-__all__ = ["Event", "Run", "simulate"]
-
+__all__ = ["Event", "Run", "SetUp", "finish", "python_step", "set_up", "simulate"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +44,8 @@ class Run:
     q: np.ndarray = field(repr=False)
     dq: np.ndarray = field(repr=False)
     events: tuple[Event, ...] = ()
+    #: Made by the compiled loop (sim_node/compiled.py), not step by step in Python.
+    compiled: bool = False
 
 
 def simulate(
@@ -55,6 +56,33 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
 ) -> Run:
     """Run the scenario in-process for `duration` s (default: the simulator's `duration`)."""
+    setup = set_up(controller_values, sim_values, duration)
+    pending = sorted(events, key=lambda e: e.t)
+    every = max(1, setup.steps // 100)
+    for k in range(setup.steps):
+        setup.sim = python_step(setup, k, pending)
+        if progress is not None and k % every == 0:
+            progress(k, setup.steps)
+    return finish(setup, tuple(events))
+
+
+@dataclass
+class SetUp:
+    """A run before its first step: the validated simulator values, the controller, the world,
+    the number of steps and the record of one row per step (see `python_step`)."""
+
+    sim: dict[str, Any]
+    controller: ImpedanceController
+    world: World
+    steps: int
+    rec: np.ndarray = field(repr=False)
+
+
+def set_up(
+    controller_values: Mapping[str, Any] | None, sim_values: Mapping[str, Any] | None, duration: float | None
+) -> SetUp:
+    """Validate both parameter sets and build the controller and the world of a run; raises
+    ParameterError (or a subclass) with the reason."""
     sim = merge(SIM_NODE, defaults(SIM_NODE), sim_values or {})
     controller = ImpedanceController(controller_values)
     world = world_from_parameters(sim)
@@ -68,50 +96,57 @@ def simulate(
     if not duration > 0.0:
         raise ParameterError(f"an in-process run needs a duration > 0 s, got {duration}")
     n = round(duration / period)
-    pending = sorted(events, key=lambda e: e.t)
     # One row per step (t, q, q̇, F_e, x, ẋ, x_d, ẋ_d, ẍ_d, τ, true q, q̇, F_e), written in one
     # assignment: the per-step bookkeeping must stay small beside the step itself.
-    rec = np.empty((n, 25))
-    every = max(1, n // 100)
-    for k in range(n):
-        m, truth = world.observe()
-        t_k = from_stamp(*to_stamp(m.t))  # as the controller node reads the stamp
-        while pending and pending[0].t <= t_k + 1e-12:
-            ev = pending.pop(0)
-            if ev.node == "controller":
-                controller.set_parameters(ev.changes)
-            else:
-                runtime = runtime_names(SIM_NODE)
-                if set(ev.changes) - runtime:
-                    raise ParameterError(
-                        f"only {', '.join(sorted(runtime))} of the simulator can change while it runs, "
-                        f"not {', '.join(sorted(set(ev.changes) - runtime))} (read-only)"
-                    )
-                sim = merge(SIM_NODE, sim, ev.changes)
-                world.set_payload(sim["payload_mass"])
-        state = controller.measure(t_k, m.q, m.dq, m.f_ext)
-        out = controller.step(state)
-        ref = out.reference
-        rec[k] = (
-            t_k,
-            *state.q,
-            *state.dq,
-            *state.f_ext,
-            *state.x,
-            *state.dx,
-            *ref.x,
-            *ref.dx,
-            *ref.ddx,
-            *out.tau,
-            *truth.q,
-            *truth.dq,
-            *truth.f_ext,
-        )
-        world.step(out.tau)
-        if progress is not None and k % every == 0:
-            progress(k, n)
+    return SetUp(sim, controller, world, n, np.empty((n, 25)))
+
+
+def python_step(setup: SetUp, k: int, pending: list[Event]) -> dict[str, Any]:
+    """Step k of the run: the events due, measure, τ_k into row k of `setup.rec`, integrate;
+    returns the simulator's values (changed by an event)."""
+    world, controller, sim = setup.world, setup.controller, setup.sim
+    m, truth = world.observe()
+    t_k = from_stamp(*to_stamp(m.t))  # as the controller node reads the stamp
+    while pending and pending[0].t <= t_k + 1e-12:
+        ev = pending.pop(0)
+        if ev.node == "controller":
+            controller.set_parameters(ev.changes)
+        else:
+            runtime = runtime_names(SIM_NODE)
+            if set(ev.changes) - runtime:
+                raise ParameterError(
+                    f"only {', '.join(sorted(runtime))} of the simulator can change while it runs, "
+                    f"not {', '.join(sorted(set(ev.changes) - runtime))} (read-only)"
+                )
+            sim = merge(SIM_NODE, sim, ev.changes)
+            world.set_payload(sim["payload_mass"])
+    state = controller.measure(t_k, m.q, m.dq, m.f_ext)
+    out = controller.step(state)
+    ref = out.reference
+    setup.rec[k] = (
+        t_k,
+        *state.q,
+        *state.dq,
+        *state.f_ext,
+        *state.x,
+        *state.dx,
+        *ref.x,
+        *ref.dx,
+        *ref.ddx,
+        *out.tau,
+        *truth.q,
+        *truth.dq,
+        *truth.f_ext,
+    )
+    world.step(out.tau)
+    return sim
+
+
+def finish(setup: SetUp, events: tuple[Event, ...] = ()) -> Run:
+    """The Run of a set-up whose every row is recorded."""
+    rec = setup.rec
     t = rec[:, 0].copy()
     q, dq, fe, x, dx, xd, dxd, ddxd, tau, q_true, dq_true, f_true = (rec[:, i : i + 2].copy() for i in range(1, 25, 2))
-    x_true, dx_true = world.plant.params.arm.tip_states(q_true, dq_true)
+    x_true, dx_true = setup.world.plant.params.arm.tip_states(q_true, dq_true)
     samples = Samples(t, x, dx, fe, xd, dxd, ddxd, tau, x_true=x_true, dx_true=dx_true, f_true=f_true)
-    return Run(samples, controller, sim, q, dq, tuple(events))
+    return Run(samples, setup.controller, setup.sim, q, dq, events)
