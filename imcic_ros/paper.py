@@ -32,6 +32,7 @@ from imcic_ros.core.laws import LAWS
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
 from imcic_ros.experiment import Session
+from sim_node.compiled import simulate_compiled
 from sim_node.simulation import simulate
 
 __all__ = [
@@ -127,10 +128,11 @@ def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> li
     return out
 
 
-def run_in_process(exp: Experiment) -> tuple[Report, Samples]:
-    """One experiment in-process (sim_node.simulation) and its report, with the run's metadata."""
+def run_in_process(exp: Experiment, compiled: bool = False) -> tuple[Report, Samples]:
+    """One experiment in-process (sim_node.simulation) and its report, with the run's metadata;
+    `compiled`: through the compiled loop (sim_node.compiled), the same run ~10x faster."""
     ctl, sim = exp.values()
-    run = simulate(ctl, sim)
+    run = simulate_compiled(ctl, sim) if compiled else simulate(ctl, sim)
     imp = run.controller.settings.law_config.impedance
     windows = task_windows_from(run.controller.values, run.sim_values)
     report = analyze(run.samples, imp, contact_threshold=contact_threshold_from(run.sim_values), windows=windows)

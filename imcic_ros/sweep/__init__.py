@@ -2,7 +2,8 @@
 the in-process runner on Dask, one tidy table of their reports, a summary and robustness maps.
 
 grid.py   the configurations: a grid file (cross product), `--set` axes, a list design, a profile
-run.py    running them on a Dask cluster (LocalCluster or a scheduler's address), each once
+run.py    running them on a Dask cluster (LocalCluster or a scheduler's address), each once, with
+          the compiled runner, a batch per Dask task
 cache.py  the results on disk by configuration hash, so an interrupted sweep resumes
 table.py  the table (runs.parquet, runs.csv) and summary.md
 plots.py  heatmaps per law and curves against each swept parameter
@@ -20,7 +21,7 @@ from imcic_ros.sweep.grid import (
     series_names,
     swept_names,
 )
-from imcic_ros.sweep.run import SweepResult, run_all, run_configuration, sweep
+from imcic_ros.sweep.run import SweepResult, run_all, run_batch, run_configuration, sweep
 from imcic_ros.sweep.table import build_table, column_of, read_table, summary_markdown
 
 __all__ = [
@@ -36,6 +37,7 @@ __all__ = [
     "read_grid",
     "read_table",
     "run_all",
+    "run_batch",
     "run_configuration",
     "series_names",
     "summary_markdown",

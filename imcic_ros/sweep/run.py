@@ -1,12 +1,15 @@
-"""Running a sweep's configurations on Dask, each once: the in-process runner per configuration,
-results cached by configuration, a failed run a result with its error.
+"""Running a sweep's configurations on Dask, each once: the compiled in-process runner per
+configuration (sim_node/compiled.py: the single-run runner's runs to the bit, ~20x faster), a
+batch of them per Dask task, results cached by configuration, a failed run a result with its error.
 
 Where the runs go is Dask's business: a `dask.distributed.LocalCluster` of this machine's cores by
 default (`workers` processes of one thread each: a run is pure Python), or any running cluster
 through its scheduler's address (`tcp://host:8786`), whose workers must have this version of the
 package installed (checked before anything is submitted). Dask schedules, retries a run whose
-worker died (`RETRIES`), and carries the results back; the client writes each result to the cache
-as it arrives, so a sweep killed at any point keeps what was done.
+worker died (`RETRIES`), and carries the results back; each task is a batch of configurations
+(`batch_size`: a run takes ~50 ms, a task costs Dask a few ms), and the client writes each
+configuration's result to the cache as its batch arrives, so a sweep killed at any point keeps
+what was done and loses at most the batches in flight.
 """
 
 from __future__ import annotations
@@ -29,11 +32,24 @@ from imcic_ros.sweep.grid import Configuration
 if TYPE_CHECKING:
     from distributed import Client
 
-__all__ = ["RETRIES", "Outcome", "SweepResult", "dask_client", "default_cache", "run_all", "run_configuration", "sweep"]
+__all__ = [
+    "RETRIES",
+    "Outcome",
+    "SweepResult",
+    "batch_size",
+    "dask_client",
+    "default_cache",
+    "run_all",
+    "run_batch",
+    "run_configuration",
+    "sweep",
+]
 
 #: How often Dask re-runs a configuration whose worker died under it (not one that raised:
 #: that is a result).
 RETRIES = 1
+#: The most configurations in one Dask task.
+MAX_BATCH = 16
 
 
 def run_configuration(config: Configuration) -> dict[str, Any]:
@@ -46,7 +62,7 @@ def run_configuration(config: Configuration) -> dict[str, Any]:
     try:
         ctl, sim = config.values()
         exp = Experiment("sweep", "sweep", ctl, sim, profile=config.profile)
-        rep, _ = run_in_process(exp)
+        rep, _ = run_in_process(exp, compiled=True)
         report = rep.to_json()
     except Exception as err:
         error = f"{type(err).__name__}: {err}"
@@ -59,6 +75,17 @@ def run_configuration(config: Configuration) -> dict[str, Any]:
         "run_s": time.perf_counter() - start,
         "cpu_s": time.thread_time() - cpu,
     }
+
+
+def run_batch(configs: Sequence[Configuration]) -> list[dict[str, Any]]:
+    """`run_configuration` of each configuration, in order: one Dask task."""
+    return [run_configuration(c) for c in configs]
+
+
+def batch_size(runs: int, workers: int) -> int:
+    """Configurations per Dask task: about four tasks per worker (so that the last tasks spread
+    over the workers and the progress bar moves), at most MAX_BATCH, at least 1."""
+    return max(1, min(MAX_BATCH, -(-runs // (4 * max(1, workers)))))
 
 
 @contextmanager
@@ -142,29 +169,38 @@ def run_all(
 
         with dask_client(scheduler, workers) as client:
             _check_workers(client, salt)
+            pending = list(todo)
+            size = batch_size(len(pending), sum(client.nthreads().values()))
+            batches = [pending[i : i + size] for i in range(0, len(pending), size)]
             futures = client.map(
-                run_configuration, list(todo.values()), key=[f"imcic-run-{k}" for k in todo], retries=RETRIES
+                run_batch,
+                [[todo[k] for k in batch] for batch in batches],
+                key=[f"imcic-runs-{batch[0]}-{len(batch)}" for batch in batches],
+                retries=RETRIES,
             )
-            key_of = {f.key: k for f, k in zip(futures, todo)}
+            keys_of = {f.key: batch for f, batch in zip(futures, batches)}
             for future in as_completed(futures):
-                result: dict[str, Any]
-                if future.status == "error":  # the run's worker died RETRIES + 1 times under it
+                batch = keys_of[future.key]
+                results: list[dict[str, Any]]
+                if future.status == "error":  # the batch's worker died RETRIES + 1 times under it
                     exc = future.exception()
-                    result = {"report": None, "error": f"{type(exc).__name__}: {exc}", "run_s": None, "cpu_s": None}
+                    failed = {"report": None, "error": f"{type(exc).__name__}: {exc}", "run_s": None, "cpu_s": None}
+                    results = [failed] * len(batch)
                 else:
-                    result = future.result()
-                cache.put(key_of[future.key], result)
+                    results = future.result()
+                for key, result in zip(batch, results):
+                    cache.put(key, result)
                 future.release()
-                done += 1
+                done += len(batch)
                 if progress:
                     progress(done, unique)
-    results = []
+    stored_results = []
     for key in keys:
         stored = cache.get(key)
         if stored is None:
             raise SweepError(f"the result of run {key} is missing from the cache {cache.folder}")
-        results.append(stored)
-    return Outcome(results, keys, len(todo), unique - len(todo), salt)
+        stored_results.append(stored)
+    return Outcome(stored_results, keys, len(todo), unique - len(todo), salt)
 
 
 def default_cache(out_dir: Path) -> ResultCache:

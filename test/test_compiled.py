@@ -1,0 +1,138 @@
+"""The compiled runner (sim_node/compiled.py, laws in sim_node/compiled_laws.py) gives the
+single-run runner's runs to the last bit: every recorded sample and every counter, on a spread
+of configurations (every law and estimator, delays, quantised encoders, velocity estimates,
+noise, payloads, model error, friction models, saturation); a run it cannot carry is handed
+back to the single-run runner; a sweep row is the same through either."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from imcic_ros.core.profiles import profile
+from imcic_ros.paper import Experiment, run_in_process
+from imcic_ros.sweep import Configuration, run_batch, run_configuration
+from sim_node import compiled
+from sim_node import compiled_laws as cl
+from sim_node.compiled import simulate_compiled
+from sim_node.simulation import Run, simulate
+
+REAL = profile("realistic")
+OBSERVER = dict(REAL.variants["imc_tde_observer"])
+#: 30 % model error, and the TDE gain for it (examples/sweep_robustness.yaml).
+MODEL_ERROR = {"model.link_masses": [7.819, 4.774], "tde.mbar": [1.932, 1.932]}
+#: Sensors with everything: noise on every signal, quantised angles and forces, delay.
+NOISY = {
+    "sensors.encoder_resolution": 131072,
+    "noise.position": 2e-6,
+    "noise.velocity": 1e-3,
+    "noise.force": 0.2,
+    "sensors.force_resolution": 0.125,
+    "sensors.delay_steps": 1,
+    "noise.seed": 7,
+}
+
+CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "db_ic_paper": ({"law": "db_ic"}, {}),
+    "pb_ic_payload_6": ({"law": "pb_ic"}, {"payload_mass": 6.0}),
+    "im_ic_model_error": ({"law": "im_ic", **MODEL_ERROR}, {"payload_mass": 2.0}),
+    "imc_tde_paper": ({"law": "imc_tde"}, {"payload_mass": 10.0}),
+    "imc_tde_realistic_delay_1": ({**REAL.controller, "law": "imc_tde"}, dict(REAL.sim)),
+    "imc_tde_observer_realistic": (
+        {**REAL.controller, "law": "imc_tde", **OBSERVER},
+        {**REAL.sim, "payload_mass": 6.0},
+    ),
+    "imc_tde_observer_17bit_delay_2": (
+        {**REAL.controller, "law": "imc_tde", **OBSERVER, "tde.delay_steps": 2},
+        {**REAL.sim, "sensors.encoder_resolution": 131072, "actuator.delay_steps": 2, "noise.seed": 3},
+    ),
+    "imc_tde_delay_aware_coulomb": (
+        {"law": "imc_tde", "tde.estimator": "delay_aware", "tde.delay_steps": 1, "tde.coulomb": [2.0, 3.0]},
+        {"actuator.delay_steps": 1},
+    ),
+    "imc_tde_delay_aware_difference": (
+        {"law": "imc_tde", "tde.estimator": "delay_aware", "tde.velocity_model": "difference"},
+        {"sensors.velocity": "difference", "sensors.encoder_resolution": 1048576},
+    ),
+    "pb_ic_noisy_sensors_delay_2": ({**REAL.controller, "law": "pb_ic"}, {**NOISY, "actuator.delay_steps": 2}),
+    "db_ic_filtered_velocity": ({"law": "db_ic"}, {"sensors.velocity": "filtered", "noise.force": 0.1}),
+    "im_ic_tanh_friction": ({"law": "im_ic"}, {"friction.model": "tanh", "friction.smoothing_velocity": 0.05}),
+    "imc_tde_gravity": ({"law": "imc_tde", "model.gravity": 9.81}, {"gravity": 9.81, "payload_mass": 1.0}),
+    "pb_ic_saturated": ({"law": "pb_ic", "effort_limit": 15.0}, {"payload_mass": 4.0}),
+    "imc_tde_saturated": ({"law": "imc_tde", "effort_limit": 15.0}, {"payload_mass": 4.0}),
+    "imc_tde_observer_saturated": (
+        {**REAL.controller, "law": "imc_tde", **OBSERVER, "effort_limit": 12.0, "tde.coulomb": [1.0, 1.0]},
+        dict(REAL.sim),
+    ),
+}
+
+#: Contact starts at ~5 s and the slide ends at 16 s: 17 s cover every phase but the last rest.
+DURATION = 17.0
+
+
+def assert_same_run(a: Run, b: Run) -> None:
+    """Every sample and every counter identical, to the bit (NaN where NaN)."""
+    for name in ("t", "x", "dx", "f_ext", "xd", "dxd", "ddxd", "tau", "x_true", "dx_true", "f_true"):
+        np.testing.assert_array_equal(getattr(a.samples, name), getattr(b.samples, name), err_msg=name, strict=True)
+    np.testing.assert_array_equal(a.q, b.q, strict=True)
+    np.testing.assert_array_equal(a.dq, b.dq, strict=True)
+    for name in ("steps", "saturated_steps", "faults"):
+        assert getattr(a.controller, name) == getattr(b.controller, name), name
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_a_compiled_run_is_the_single_run_to_the_bit(name: str) -> None:
+    ctl, sim = CASES[name]
+    single = simulate(ctl, sim, DURATION)
+    fast = simulate_compiled(ctl, sim, DURATION)
+    assert fast.compiled
+    assert_same_run(single, fast)
+    if "saturated" in name:
+        assert fast.controller.saturated_steps > 0  # the law's `applied` is exercised
+
+
+def test_the_whole_task_with_its_report_is_the_same() -> None:
+    """The 20 s task of the robustness map, through run_in_process: the same report."""
+    exp = Experiment("x", "sweep", {"law": "imc_tde", **OBSERVER}, {"payload_mass": 8.0}, profile="realistic")
+    single, _ = run_in_process(exp)
+    fast, _ = run_in_process(exp, compiled=True)
+    assert single.to_json() == fast.to_json()
+
+
+def test_a_law_fault_hands_the_run_back_to_the_single_run_runner(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A non-finite torque in the loop (here: a NaN gain) stops it; the run is then `simulate`'s."""
+    gains = compiled._gains
+
+    def nan_gain(setup: Any) -> np.ndarray:
+        g = gains(setup)
+        g[cl.G_GM0] = np.nan
+        return g
+
+    monkeypatch.setattr(compiled, "_gains", nan_gain)
+    ctl, sim = {"law": "imc_tde"}, {"payload_mass": 6.0}
+    fast = simulate_compiled(ctl, sim, 2.0)
+    assert not fast.compiled
+    assert_same_run(simulate(ctl, sim, 2.0), fast)
+
+
+def test_a_refused_configuration_is_a_row_with_its_error() -> None:
+    config = Configuration("realistic", {"law": "imc_tde", "tde.mbar": [9.0, 9.0]})
+    result = run_configuration(config)
+    assert result["report"] is None
+    assert result["error"].startswith("UnstableGainError")
+
+
+def test_a_batch_is_its_configurations_one_by_one() -> None:
+    configs = [
+        Configuration("realistic", {"law": "pb_ic"}, {"payload_mass": 3.0}, 3.0),
+        Configuration("realistic", {"law": "imc_tde", "tde.mbar": [9.0, 9.0]}, {}, 3.0),
+        Configuration("realistic", {"law": "imc_tde", **OBSERVER}, {}, 3.0),
+    ]
+    batch = run_batch(configs)
+    assert len(batch) == 3
+    for config, got in zip(configs, batch):
+        alone = run_configuration(config)
+        assert got["report"] == alone["report"]
+        assert got["error"] == alone["error"]
