@@ -1,16 +1,21 @@
 """Benchmark: `imcic sweep` throughput, runs of the 20 s task per second (issue 12).
 
-- single run: the in-process runner and the analysis of one configuration, no Dask;
-- Dask, 1 and 2 workers as threads of one process (a LocalCluster with processes=False: the
-  runner is pure Python, so the second thread shows what the GIL leaves), and a LocalCluster of
-  2 worker processes (the default of `imcic sweep` on this machine), each on the same
-  configurations, the cluster started before the clock runs;
-- the 1,000-run map: the robustness grid of `make sweep` (examples/sweep_robustness.yaml,
-  4 x 7 x 3 x 3 x 4 = 1,008 runs) through `imcic_ros.sweep.sweep` on a LocalCluster of 2
-  processes, cluster start-up, table and plots included; target (issue 12) <= 2 min per 1,000 runs.
-Every figure is measured with a fresh cache (`--map-out DIR` keeps the map's, e.g. results/sweep,
-which `make sweep` then finds complete). Prints figures; asserts nothing.
-`python -m bench.bench_sweep [--repeats N] [--runs N] [--no-map] [--map-out DIR]` from the checkout.
+Rows, each on configurations spread over the robustness map (every law, sensor, delay, model
+error and payload), min / median / max over repeats, each with a fresh cache:
+- floor: the plant alone (its compiled kernel in one compiled loop, the 20,000 steps of a run at
+  the torques the run commanded), what a run would cost if sensors, controller, laws, set-up and
+  analysis were free;
+  every other row is also given as a fraction of it (the machine is a noisy shared VM: a ratio to
+  a floor measured in the same minutes says more than a rate);
+- single-run runner: `run_in_process` as the nodes' maths runs it, step by step in Python;
+- compiled runner: `run_in_process(compiled=True)`, what `imcic sweep` runs (sim_node/compiled.py);
+- Dask, 1 and 2 worker processes (LocalCluster, started before the clock runs): `run_all` with
+  the compiled runner, a batch of configurations per task;
+- the map: the robustness grid of `make sweep` (examples/sweep_robustness.yaml, 1,260 runs) through
+  `imcic_ros.sweep.sweep` on a LocalCluster of 2 processes, cluster start-up, table and plots
+  included; target (issue 12) <= 120 s per 1,000 runs.
+Prints figures; asserts nothing. `python -m bench.bench_sweep [--repeats N] [--runs N]
+[--map-repeats N] [--no-map] [--map-out DIR]` from the checkout.
 """
 
 from __future__ import annotations
@@ -20,19 +25,18 @@ import logging
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-from imcic_ros.sweep import (
-    Axis,
-    Configuration,
-    ResultCache,
-    configurations,
-    read_grid,
-    run_all,
-    run_configuration,
-    sweep,
-)
+import numpy as np
+from numba import njit
+
+from imcic_ros.paper import Experiment, run_in_process
+from imcic_ros.sweep import Axis, Configuration, ResultCache, configurations, read_grid, run_all, sweep
 from imcic_ros.sweep.grid import swept_names
+from sim_node.compiled import simulate_compiled
+from sim_node.dynamics import rk4_period, stick_slip_period
+from sim_node.simulation import set_up
 
 GRID = Path(__file__).resolve().parents[1] / "examples" / "sweep_robustness.yaml"
 #: The heatmaps of `make sweep`.
@@ -45,7 +49,7 @@ def _map_configs() -> tuple[list[Configuration], list[Axis]]:
 
 
 def _sample(n: int) -> list[Configuration]:
-    """n configurations spread evenly over the map (every law, sensor, delay and model error)."""
+    """n configurations spread evenly over the map."""
     configs, _ = _map_configs()
     step = len(configs) / n
     return [configs[int(i * step)] for i in range(n)]
@@ -55,50 +59,101 @@ def _stats(values: list[float]) -> str:
     return f"{min(values):.2f} / {statistics.median(values):.2f} / {max(values):.2f}"
 
 
-def single(configs: list[Configuration], repeats: int) -> tuple[list[float], list[float]]:
-    """(runs/s, CPU s per run) of the configurations one after the other in this process, per
-    repeat."""
-    run_configuration(configs[0])  # load the numba kernels once
-    out, cpu = [], []
+def _repeat(repeats: int, runs: int, once: Callable[[], None]) -> list[float]:
+    """runs/s of `once` (which makes `runs` runs), per repeat."""
+    out = []
     for _ in range(repeats):
         start = time.perf_counter()
-        cpu.extend(run_configuration(c)["cpu_s"] for c in configs)
-        out.append(len(configs) / (time.perf_counter() - start))
-    return out, cpu
+        once()
+        out.append(runs / (time.perf_counter() - start))
+    return out
 
 
-def on_cluster(
-    configs: list[Configuration], repeats: int, processes: bool, workers: int
-) -> tuple[list[float], list[float]]:
-    """(runs/s, CPU s per run) through Dask on a LocalCluster already up, each repeat with a
-    fresh cache."""
+@njit(cache=True)
+def _plant_alone(c, stick_slip, x, taus, h, substeps):  # type: ignore[no-untyped-def]  # fmt: skip
+    """The plant's kernel over the torques `taus` (n, 2) from the state x, in one compiled loop."""
+    q1, q2, w1, w2 = x[0], x[1], x[2], x[3]
+    for k in range(taus.shape[0]):
+        if stick_slip:
+            q1, q2, w1, w2 = stick_slip_period(c, q1, q2, w1, w2, taus[k, 0], taus[k, 1], h, substeps)
+        else:
+            q1, q2, w1, w2 = rk4_period(c, q1, q2, w1, w2, taus[k, 0], taus[k, 1], h, substeps)
+    return q1 + q2 + w1 + w2
+
+
+def floor(configs: list[Configuration], repeats: int) -> list[float]:
+    """runs/s of the plant alone: each configuration's plant kernel stepped, in one compiled
+    loop, through the torques its run commanded (found beforehand, not timed)."""
+    jobs = []
+    for c in configs:
+        ctl, sim = c.values()
+        try:
+            run = simulate_compiled(ctl, sim)
+        except Exception:  # a refused set has no plant to step
+            continue
+        plant = set_up(ctl, sim, None).world.plant
+        stick = plant._kernel is stick_slip_period
+        jobs.append(
+            (
+                plant._c,
+                stick,
+                np.array(plant._x),
+                run.samples.tau.copy(),
+                plant.params.period / plant.substeps,
+                plant.substeps,
+            )
+        )
+
+    def once() -> None:
+        for job in jobs:
+            _plant_alone(*job)
+
+    once()  # compile
+    return _repeat(repeats, len(jobs), once)
+
+
+def in_process(configs: list[Configuration], repeats: int, compiled: bool) -> list[float]:
+    """runs/s of run_in_process, one configuration after the other in this process."""
+    exps = [Experiment("bench", "sweep", *c.values(), profile=c.profile) for c in configs]
+
+    def once() -> None:
+        for e in exps:
+            try:
+                run_in_process(e, compiled=compiled)
+            except Exception:  # a refused set is a row too; its cost counts
+                pass
+
+    once()  # load the kernels
+    return _repeat(repeats, len(exps), once)
+
+
+def on_cluster(configs: list[Configuration], repeats: int, workers: int) -> list[float]:
+    """runs/s through Dask on a LocalCluster of `workers` processes already up, each repeat
+    with a fresh cache."""
     from distributed import LocalCluster
 
     with LocalCluster(
-        n_workers=workers if processes else 1,
-        threads_per_worker=1 if processes else workers,
-        processes=processes,
-        protocol="tcp",  # threads too: the sweep connects to the cluster by its address
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
         host="127.0.0.1",
         dashboard_address=None,
         silence_logs=logging.ERROR,
     ) as cluster:
         address = cluster.scheduler_address
         with tempfile.TemporaryDirectory() as tmp:  # warm-up: each worker loads the kernels
-            run_all(configs[: 2 * workers], ResultCache(Path(tmp)), scheduler=address)
-        out, cpu = [], []
-        for _ in range(repeats):
+            run_all(configs[: 4 * workers], ResultCache(Path(tmp)), scheduler=address)
+
+        def once() -> None:
             with tempfile.TemporaryDirectory() as tmp:
-                start = time.perf_counter()
-                outcome = run_all(configs, ResultCache(Path(tmp)), scheduler=address)
-                out.append(len(configs) / (time.perf_counter() - start))
-                cpu.extend(r["cpu_s"] for r in outcome.results)
-        return out, cpu
+                run_all(configs, ResultCache(Path(tmp)), scheduler=address)
+
+        return _repeat(repeats, len(configs), once)
 
 
 def full_map(out: Path | None) -> tuple[int, float, int]:
-    """(runs, wall s, failed) of the 1,008-run map on a LocalCluster of 2 processes, into `out`
-    (which must hold no cache yet) or a temporary folder."""
+    """(runs, wall s, failed) of the map on a LocalCluster of 2 processes, into `out` (which must
+    hold no cache yet) or a temporary folder."""
     configs, axes = _map_configs()
     with tempfile.TemporaryDirectory() as tmp:
         folder = out or Path(tmp)
@@ -113,29 +168,39 @@ def full_map(out: Path | None) -> tuple[int, float, int]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--runs", type=int, default=16, help="configurations per measurement (default 16)")
-    parser.add_argument("--no-map", action="store_true", help="skip the 1,000-run map")
-    parser.add_argument("--map-out", type=Path, help="keep the map's table, plots and cache in this folder")
+    parser.add_argument("--runs", type=int, default=64, help="configurations per fast measurement (default 64)")
+    parser.add_argument("--single-runs", type=int, default=6, help="configurations for the single-run runner")
+    parser.add_argument("--map-repeats", type=int, default=3, help="times the whole map is run (default 3)")
+    parser.add_argument("--no-map", action="store_true", help="skip the map")
+    parser.add_argument("--map-out", type=Path, help="keep the first map's table, plots and cache in this folder")
     args = parser.parse_args()
     configs = _sample(args.runs)
-    rows = [("single run, in-process (no Dask)", single(configs, args.repeats))]
-    rows.append(("Dask, 1 worker (thread)", on_cluster(configs, args.repeats, processes=False, workers=1)))
-    rows.append(("Dask, 2 workers (threads of one process)", on_cluster(configs, args.repeats, False, 2)))
-    rows.append(("Dask LocalCluster, 2 worker processes", on_cluster(configs, args.repeats, True, 2)))
-    base = statistics.median(rows[0][1][0])
-    print(f"## `imcic sweep` throughput: {args.runs} runs of the 20 s task from the map, min / median / max of")
-    print(f"{args.repeats} repeats (each with a fresh cache); CPU s per run: median of the runs' thread CPU time\n")
-    print("| how | runs/s | × single run (median) | CPU s per run | runs/s with whole cores (processes / CPU s) |")
-    print("| --- | --- | --- | --- | --- |")
-    for (name, (values, cpu)), n in zip(rows, (1, 1, 1, 2)):  # threads share the GIL: one runs
-        c = statistics.median(cpu)
-        print(f"| {name} | {_stats(values)} | {statistics.median(values) / base:.2f} | {c:.3f} | {n / c:.2f} |")
+    rows = [
+        ("floor: the plant alone (compiled kernel), in-process", floor(configs, args.repeats)),
+        ("single-run runner (Python loop), in-process", in_process(_sample(args.single_runs), args.repeats, False)),
+        ("compiled runner, in-process (no Dask)", in_process(configs, args.repeats, True)),
+        ("compiled, Dask LocalCluster, 1 worker process", on_cluster(configs, args.repeats, 1)),
+        ("compiled, Dask LocalCluster, 2 worker processes", on_cluster(configs, args.repeats, 2)),
+    ]
+    base = statistics.median(rows[1][1])
+    top = statistics.median(rows[0][1])
+    print(f"## `imcic sweep` throughput: runs of the 20 s task from the map ({args.runs} configurations, the")
+    print(f"single-run runner {args.single_runs}), min / median / max of {args.repeats} repeats\n")
+    print("| how | runs/s | × single-run runner (median) | fraction of the floor (median) |")
+    print("| --- | --- | --- | --- |")
+    for name, values in rows:
+        m = statistics.median(values)
+        print(f"| {name} | {_stats(values)} | {m / base:.1f} | {m / top:.2f} |")
     if not args.no_map:
-        n, wall, failed = full_map(args.map_out)
+        walls = []
+        for i in range(args.map_repeats):
+            n, wall, failed = full_map(args.map_out if i == 0 else None)
+            walls.append(wall)
+        per_1000 = [1000 * w / n for w in walls]
         print(
-            f"\n1,000-run map: {n} runs ({failed} refused or failed) in {wall:.1f} s on a LocalCluster of 2 processes "
-            f"(start-up, table and plots included): {n / wall:.2f} runs/s, {1000 * wall / n:.1f} s per 1,000 runs "
-            "(target <= 120 s)"
+            f"\nThe map: {n} runs ({failed} refused or failed) on a LocalCluster of 2 processes (start-up, table "
+            f"and plots included), {args.map_repeats} times: {_stats(walls)} s, "
+            f"{_stats([n / w for w in walls])} runs/s, {_stats(per_1000)} s per 1,000 runs (target <= 120 s)"
         )
 
 
