@@ -8,8 +8,11 @@
   the share of late steps (no fresh command) of sim_node + controller_node (PB-IC at the gains
   tuned for one period of delay: the proposed law diverges under realtime's delay), beside the
   machine's own floor measured in the same invocation just before it: a bare Python 1 kHz loop
-  (sleep, then spin to the deadline) for the same time, and its share of periods over 1.2 ms;
-  min / median / max of each over the runs, and the state-to-command latency.
+  (sleep, then spin to the deadline) for the same time, and its share of periods over 1.2 ms,
+  once under the normal scheduler and once under the nodes' own (both nodes run at
+  `thread_priority` `--priority`, default 50: SCHED_FIFO, imcic_ros.nodes.scheduling; the
+  second bare loop is the floor they are held to); min / median / max of each over the runs,
+  and the state-to-command latency.
 Targets: lockstep >= 70 % of the floor and >= 1000 steps/s; realtime late share at most twice
 the bare loop's share of long periods in every run, and >= 99 % fresh in the median.
 Prints figures; asserts nothing. `--runs 0` leaves realtime out, `--no-lockstep` the lockstep part.
@@ -25,15 +28,18 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from bench.bench_soak import REALTIME_LAW
+from bench.bench_soak import REALTIME_LAW, REALTIME_PRIORITY
 from bench.floor import measure_floor
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.experiment import reserved_domain
 from imcic_ros.experiment.processes import start, stop
+from imcic_ros.nodes.scheduling import set_thread_priority
 from sim_node.world import world_from_parameters
 
 BIN = Path(sys.prefix) / "bin"
@@ -96,33 +102,62 @@ def _spread(values: list[float]) -> str:
     return f"{min(values):.2%} / {statistics.median(values):.2%} / {max(values):.2%}"
 
 
-def realtime(domain: int, runs: int, seconds: float) -> None:
-    """`runs` realtime runs of `seconds`, each after a bare loop of the same length."""
-    print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s, each beside a bare Python loop of {seconds:g} s")
-    print("| run | bare loop: periods > 1.2 ms | worst period ms | sim: late steps | overruns | "
-          "latency p50 µs | p99 µs | late ≤ 2× bare |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-    bare_shares, late_shares, p50s = [], [], []
+@contextmanager
+def scheduled(priority: int) -> Iterator[str | None]:
+    """This process under SCHED_FIFO `priority` for the block (0: unchanged); yields why not, if
+    it could not be."""
+    why_not = set_thread_priority(priority) if priority else None
+    try:
+        yield why_not
+    finally:
+        if priority and why_not is None:
+            set_thread_priority(0)
+
+
+def realtime(domain: int, runs: int, seconds: float, priority: int) -> None:
+    """`runs` realtime runs of `seconds`, each after bare loops of the same length: under the
+    normal scheduler, and (with `priority`) under SCHED_FIFO at the nodes' `thread_priority`,
+    the floor that the nodes are held to."""
+    nodes_at = f"SCHED_FIFO {priority} (thread_priority)" if priority else "the normal scheduler"
+    print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s, nodes under {nodes_at}, each beside bare "
+          f"Python loops of {seconds:g} s")
+    print("| run | bare loop, normal: periods > 1.2 ms | bare loop, as the nodes | worst period ms | "
+          "sim: late steps | overruns | latency p50 µs | p99 µs | late ≤ 2× bare: normal / as the nodes |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    prio_args = ["-p", f"thread_priority:={priority}"]
+    normal_shares, bare_shares, late_shares, p50s = [], [], [], []
     for i in range(1, runs + 1):
-        bare = bare_loop(seconds)
-        rt = run_nodes(domain, ["-p", "mode:=realtime"], seconds, ["--ros-args", *REALTIME_LAW])
+        normal = bare_loop(seconds)
+        with scheduled(priority) as why_not:
+            if why_not:
+                raise SystemExit(f"bench_ros: --priority {priority}: {why_not}")
+            bare = bare_loop(seconds) if priority else normal
+        rt = run_nodes(
+            domain, ["-p", "mode:=realtime", *prio_args], seconds, ["--ros-args", *REALTIME_LAW, *prio_args]
+        )
+        if priority and rt.get("scheduling") != f"SCHED_FIFO {priority}":
+            raise SystemExit(f"bench_ros: the simulator ran under {rt.get('scheduling')}, not SCHED_FIFO {priority}")
         late = 1.0 - rt["fresh_share"]
+        normal_shares.append(normal["long_share"])
         bare_shares.append(bare["long_share"])
         late_shares.append(late)
         p50s.append(rt["command_latency_p50_us"])
         print(
-            f"| {i} | {bare['long_share']:.2%} | {bare['worst_ms']:.1f} | {late:.2%} "
+            f"| {i} | {normal['long_share']:.2%} | {bare['long_share']:.2%} | {bare['worst_ms']:.1f} | {late:.2%} "
             f"({rt['late_steps']} of {rt['controlled_steps']}) | {rt['overruns']} | "
             f"{rt['command_latency_p50_us']:.0f} | {rt['command_latency_p99_us']:.0f} | "
+            f"{'yes' if late <= 2 * normal['long_share'] else 'no'} / "
             f"{'yes' if late <= 2 * bare['long_share'] else 'no'} |",
             flush=True,
         )
     fresh = 1 - statistics.median(late_shares)
-    print(f"\nmin / median / max over {runs} runs: bare loop's long periods {_spread(bare_shares)}; "
-          f"simulator's late steps {_spread(late_shares)} (fresh in the median {fresh:.2%}); "
+    print(f"\nmin / median / max over {runs} runs: bare loop's long periods, normal scheduler "
+          f"{_spread(normal_shares)}, as the nodes {_spread(bare_shares)}; simulator's late steps "
+          f"{_spread(late_shares)} (fresh in the median {fresh:.2%}); "
           f"latency p50 {min(p50s):.0f} / {statistics.median(p50s):.0f} / {max(p50s):.0f} µs")
-    within = sum(late <= 2 * bare for late, bare in zip(late_shares, bare_shares))
-    print(f"runs whose late share is at most twice the bare loop's: {within} of {runs}")
+    for name, shares in (("under the normal scheduler", normal_shares), ("scheduled as the nodes", bare_shares)):
+        within = sum(late <= 2 * bare for late, bare in zip(late_shares, shares))
+        print(f"runs whose late share is at most twice the bare loop's ({name}): {within} of {runs}")
 
 
 def lockstep(domain: int) -> None:
@@ -161,12 +196,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--runs", type=int, default=10, help="realtime runs (default 10; 0: none)")
     parser.add_argument("--seconds", type=float, default=20.0, help="length of each realtime run, s (default 20)")
     parser.add_argument("--no-lockstep", action="store_true", help="leave the lockstep part and its floor out")
+    parser.add_argument(
+        "--priority",
+        type=int,
+        default=REALTIME_PRIORITY,
+        help=f"realtime: both nodes' thread_priority and the second bare loop's (default {REALTIME_PRIORITY}; "
+        "0: the normal scheduler)",
+    )
     args = parser.parse_args(argv)
     with reserved_domain(None) as domain:
         if not args.no_lockstep:
             lockstep(domain)
         if args.runs > 0:
-            realtime(domain, args.runs, args.seconds)
+            realtime(domain, args.runs, args.seconds, args.priority)
 
 
 def _final_in_process() -> tuple[list[float], list[float]]:

@@ -30,6 +30,8 @@ from imcic_ros.experiment.processes import start, stop
 
 BIN = Path(sys.prefix) / "bin"
 REALTIME_LAW = ["-p", "law:=pb_ic", "-p", "pb_ic.kp:=[4900.0, 4900.0]", "-p", "pb_ic.kv:=[98.0, 98.0]"]
+#: The nodes' thread_priority in the realtime benchmarks (SCHED_FIFO; imcic_ros.nodes.scheduling).
+REALTIME_PRIORITY = 50
 MINUTE_PREFIX = "realtime minute "
 
 
@@ -58,12 +60,13 @@ def soak_realtime(minutes: float, sample_s: float) -> dict[str, Any]:
         tmp = Path(tmp_)
         env = _env(domain, tmp)
         stats = tmp / "stats.json"
-        ctl = start("controller", [str(BIN / "controller_node"), "--ros-args", *REALTIME_LAW], env, tmp)
+        priority = ["-p", f"thread_priority:={REALTIME_PRIORITY}"]
+        ctl = start("controller", [str(BIN / "controller_node"), "--ros-args", *REALTIME_LAW, *priority], env, tmp)
         sim = start(
             "sim",
             [
                 str(BIN / "sim_node"), "--ros-args", "-p", "mode:=realtime", "-p", f"duration:={duration}",
-                "-p", f"stats_file:={stats}",
+                "-p", f"stats_file:={stats}", *priority,
             ],
             env,
             tmp,

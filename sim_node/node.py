@@ -75,9 +75,11 @@ from imcic_ros.nodes.ros_adapter import (
     make_executor,
     read_message,
     run_node,
+    spin_for,
     to_python,
     usage,
 )
+from imcic_ros.nodes.scheduling import schedule_node
 from imcic_ros.nodes.wire import (
     ClockWriter,
     JointStateWriter,
@@ -116,6 +118,14 @@ class SimNode(Node):
         self.command_timeout = float(self.values["command_timeout"])
         self._runtime = runtime_names(SIM_NODE)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        priority = int(self.values["thread_priority"])
+        if priority and self.values["mode"] != "realtime":
+            self.get_logger().warning(
+                f"thread_priority {priority} is for realtime mode: a lockstep run is paced by its controller, "
+                "and a priority simulator would only take turns from a recorder; running under the normal scheduler"
+            )
+            priority = 0
+        self.scheduling = schedule_node(self.get_logger(), priority)
 
         # Relative, the clock too: in a namespace the run's clock is NS/clock, and every node of
         # the run follows it with `-r /clock:=NS/clock` (interface.clock_remap).
@@ -145,6 +155,7 @@ class SimNode(Node):
         self.run_index = 1  # the run under way: 1 at start-up, + 1 at each reset after a hold
         self.stats: dict[str, Any] = {
             "mode": self.values["mode"],
+            "scheduling": self.scheduling,
             "run": self.run_index,
             "steps": 0,
             "fresh_steps": 0,
@@ -355,7 +366,12 @@ class SimNode(Node):
         if not self._reset_if_asked():
             return False
         self.run_index += 1
-        self.stats = {"mode": self.values["mode"], "run": self.run_index, **dict.fromkeys(self._counters, 0)}
+        self.stats = {
+            "mode": self.values["mode"],
+            "scheduling": self.scheduling,
+            "run": self.run_index,
+            **dict.fromkeys(self._counters, 0),
+        }
         self._periods, self._latency = DurationHistogram(), DurationHistogram()
         self._first_step_wall = None
         self._stats_written = False
@@ -477,7 +493,7 @@ class SimNode(Node):
     def _spin(self, executor: Executor, stop: threading.Event) -> None:
         try:
             while not stop.is_set() and rclpy.ok(context=self.context):
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                spin_for(executor)
         except Exception:
             return
 

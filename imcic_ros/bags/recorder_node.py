@@ -58,11 +58,11 @@ from imcic_ros.interface import (
     qualified,
 )
 from imcic_ros.nodes.ros_adapter import (
-    SPIN_TIMEOUT_S,
     declare,
     make_executor,
     run_node,
     sim_time_overrides,
+    spin_for,
     to_python,
     usage,
 )
@@ -158,7 +158,7 @@ class RecorderNode(Node):
         executor.add_node(self)
         try:
             while not signals and rclpy.ok(context=self.context):
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                spin_for(executor)
             end = time.monotonic() + DRAIN_MAX_S
             while (
                 len(signals) < 2
@@ -166,7 +166,7 @@ class RecorderNode(Node):
                 and time.monotonic() < end
                 and time.monotonic() - self._last_message < DRAIN_QUIET_S
             ):
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                spin_for(executor)
             if signals and self.bag is not None:
                 self.get_logger().info(f"stopping on signal {signals[0]}: wrote what had arrived, closing the bag")
         finally:

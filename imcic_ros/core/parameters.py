@@ -35,6 +35,23 @@ __all__ = [
     "validate",
 ]
 
+
+def _thread_priority(what: str) -> ParamSpec:
+    """`thread_priority` of a node (imcic_ros.nodes.scheduling): 0 = the normal scheduler."""
+    return ParamSpec(
+        "thread_priority",
+        "integer",
+        0,
+        "-",
+        "0: the normal scheduler; 1-99: every thread of the process under SCHED_FIFO at this priority, "
+        f"set at start-up ({what}); needs root, CAP_SYS_NICE or an rtprio limit, else a warning and "
+        "the normal scheduler",
+        0,
+        99,
+        read_only=True,
+    )
+
+
 #: The controller's parameters before the laws' own: the control period and the impedance.
 _CONTROLLER_HEAD: tuple[ParamSpec, ...] = (
     _d("control_period", 0.001, "s", "control period L; must match the simulator's 1/rate_hz", 0.0, 0.1, True),
@@ -73,6 +90,7 @@ _CONTROLLER_TAIL: tuple[ParamSpec, ...] = (
     ),
     _d("effort_limit", 300.0, "N*m", "joint torque saturation, both joints (assumed)", 0.0, 1e4, True),
     _d("state_timeout", 0.05, "s", "no command is sent from a state older than this (sim time)", 0.0, 10.0, True),
+    _thread_priority("for a realtime simulator: in lockstep it only takes turns from a recorder"),
     _a(
         "trajectory.times",
         (0.0, 1.0, 5.0, 6.0, 15.0, 16.0, 19.0, 20.0),
@@ -106,7 +124,7 @@ _CONTROLLER_TAIL: tuple[ParamSpec, ...] = (
 def controller_params(laws: Mapping[str, type[ControlLaw]] = LAWS) -> tuple[ParamSpec, ...]:
     """The controller node's parameters for the registry `laws`: `law` (one of its names), the
     period and the impedance, every law's own `parameters` in registry order, then the model,
-    the limits and the task, all changeable at runtime."""
+    the limits and the task, all changeable at runtime but `thread_priority` (set at start-up)."""
     law = ParamSpec(
         "law", "string", "imc_tde", "-", "the impedance control law", choices=tuple(laws), choice_error=UnknownLawError
     )
@@ -323,6 +341,7 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         "if set, the counters of each run are written here as JSON at its end (and at exit)",
         read_only=True,
     ),
+    _thread_priority("in realtime mode only: a lockstep run waits for its controller anyway"),
 )
 
 #: Parameters of the recorder node. `topics` default: every topic of INTERFACE.md plus the

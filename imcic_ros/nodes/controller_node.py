@@ -65,6 +65,7 @@ from imcic_ros.nodes.ros_adapter import (
     to_python,
     usage,
 )
+from imcic_ros.nodes.scheduling import schedule_node
 from imcic_ros.nodes.wire import (
     JointStateSample,
     ReferenceWriter,
@@ -92,6 +93,7 @@ class ControllerNode(Node):
         names = specs(CONTROLLER_NODE)
         given = {name: to_python(self.get_parameter(name).value) for name in names}
         self.core = ImpedanceController(given)
+        self.scheduling = schedule_node(self.get_logger(), int(given["thread_priority"]))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         qos = QOS
         self.cmd_pub = self.create_publisher(Float64MultiArray, COMMANDS, qos)

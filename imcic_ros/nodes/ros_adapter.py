@@ -141,6 +141,17 @@ def finite(values: Iterable[float]) -> bool:
 SPIN_TIMEOUT_S = 0.01
 
 
+def spin_for(executor: Any, seconds: float = SPIN_TIMEOUT_S, until: Any = None) -> None:
+    """Run every callback that comes within `seconds` (or until the rclpy Future `until` is
+    done), all inside the executor's C++ loop: `spin_once` returns to Python after each
+    callback, which at 1 kHz and several messages a step cost the recorder about a sixth of
+    its CPU (the loop and `rclpy.ok()` around each call). With a timeout it waits without
+    spinning (idle CPU 0.00 s per second, measured)."""
+    from rclpy.task import Future
+
+    executor.spin_until_future_complete(Future() if until is None else until, timeout_sec=seconds)
+
+
 #: The Fast DDS XML profile of the nodes: see the comment in the file.
 DDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
 _PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
@@ -193,7 +204,7 @@ def spin(executor: Any, context: Any) -> None:
     import rclpy
 
     while rclpy.ok(context=context):
-        executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        spin_for(executor)
 
 
 #: The namespace paragraph of every node's --help.
