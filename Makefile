@@ -7,7 +7,7 @@
 #   make lint    ruff + mypy + the import-linter layer contracts (.importlinter)
 #   make demo    reproduce the paper into results/paper (ROS 2 nodes) and results/realistic (demo-offline: in-process)
 #   make bench   run the benchmarks (bench/run_all.py)
-#   make sweep   the robustness map of the four laws (imcic sweep, examples/sweep_robustness.yaml) into results/sweep
+#   make sweep   the robustness map of the four laws and the observer variant (imcic sweep, examples/sweep_robustness.yaml) into results/sweep
 #   make clean   remove .venv and build artefacts
 
 PYTHON ?= python3.11
@@ -86,7 +86,7 @@ demo-offline: venv
 bench: venv
 	$(ROS_ENV) $(VPY) bench/run_all.py
 
-# 1,008 runs of the 20 s task in-process on a Dask LocalCluster of this machine's cores (cached in
+# 1,260 runs of the 20 s task in-process (compiled runner) on a Dask LocalCluster of this machine's cores (cached in
 # results/sweep/cache: a second `make sweep` only writes the table and the plots again).
 sweep: venv
 	$(ROS_ENV) $(VENV)/bin/imcic sweep --profile realistic --grid examples/sweep_robustness.yaml --out results/sweep \

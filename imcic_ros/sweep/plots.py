@@ -185,8 +185,8 @@ def _heatmaps(
                     ax.text(ix, iy, text, ha="center", va="center", fontsize=7, color="w" if dark else "k")
             ax.set_xticks(range(len(xs)), [tick_label(x_col, v) for v in xs], fontsize=7)
             ax.set_yticks(range(len(ys)), [tick_label(y_col, v) for v in ys], fontsize=7)
-            if r == 0:
-                ax.set_title(_style(law, laws)["label"], fontsize=9)
+            if r == 0:  # the label on two lines: the panels are narrow
+                ax.set_title(_style(law, laws)["label"].replace(", ", ",\n", 1), fontsize=9)
             if r == len(fs) - 1:
                 ax.set_xlabel(axis_label(x_col), fontsize=8)
             if c == 0:
