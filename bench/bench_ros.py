@@ -15,6 +15,10 @@
   and the state-to-command latency.
 Targets: lockstep >= 70 % of the floor and >= 1000 steps/s; realtime late share at most twice
 the bare loop's share of long periods in every run, and >= 99 % fresh in the median.
+- `--budget`: the latency budget instead, stage by stage (STAGES: the simulator's publish, DDS
+  to the controller, its law, its publish, DDS back), p50/p99 over the steps of one realtime
+  and one lockstep run, from the marks the nodes keep with IMCIC_STEP_TRACE set
+  (imcic_ros.nodes.trace).
 Prints figures; asserts nothing. `--runs 0` leaves realtime out, `--no-lockstep` the lockstep part.
 """
 
@@ -33,13 +37,18 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from bench.bench_soak import REALTIME_LAW, REALTIME_PRIORITY
 from bench.floor import measure_floor
 from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.experiment import reserved_domain
 from imcic_ros.experiment.processes import start, stop
 from imcic_ros.nodes.scheduling import set_thread_priority
+from imcic_ros.nodes.trace import ENV as TRACE_ENV
+from imcic_ros.nodes.trace import load as load_trace
 from sim_node.world import world_from_parameters
 
 BIN = Path(sys.prefix) / "bin"
@@ -70,8 +79,18 @@ def bare_loop(seconds: float, period: float = 1e-3) -> dict[str, float]:
     return {"periods": periods, "long_share": long_ / periods, "worst_ms": worst * 1e3}
 
 
-def run_nodes(domain: int, sim_args: list[str], duration: float, ctl_args: list[str] | None = None) -> dict[str, Any]:
+def run_nodes(
+    domain: int,
+    sim_args: list[str],
+    duration: float,
+    ctl_args: list[str] | None = None,
+    trace: Path | None = None,
+) -> dict[str, Any]:
+    """One run of sim_node + controller_node; the simulator's stats. With `trace`, both nodes
+    write their step marks there (imcic_ros.nodes.trace)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    if trace is not None:
+        env[TRACE_ENV] = str(trace)
     with tempfile.TemporaryDirectory() as tmp:
         stats = Path(tmp) / "stats.json"
         ctl = start("controller", [str(BIN / "controller_node"), *(ctl_args or [])], env, Path(tmp))
@@ -96,6 +115,55 @@ def run_nodes(domain: int, sim_args: list[str], duration: float, ctl_args: list[
         finally:
             stop([ctl])
         return dict(json.loads(stats.read_text()))
+
+
+#: The stages of a step, from the simulator's first publish to the command's arrival back:
+#: (name, mark where it starts, mark where it ends), "sim:"/"ctl:" saying whose mark it is. A
+#: publish call returns after it has handed the message to every reader (the reader may be
+#: running before the call returns), so the stages run from the start of a publish to the
+#: reader's callback; the publish calls alone are shown below them.
+STAGES = (
+    ("simulator publishes wrench + joint state, the controller has both", "sim:state_out_begin", "ctl:state_in"),
+    ("controller reads them, runs the law", "ctl:state_in", "ctl:command_out_begin"),
+    ("controller publishes the command, the simulator has it", "ctl:command_out_begin", "sim:command_in"),
+    ("state to command, in all", "sim:state_out_begin", "sim:command_in"),
+    ("(inside: the simulator's two publish calls)", "sim:state_out_begin", "sim:state_out"),
+    ("(inside: the controller's publish call)", "ctl:command_out_begin", "ctl:command_out"),
+)
+
+
+def budget_table(folder: Path) -> list[tuple[str, int, float, float, float]]:
+    """Per stage (STAGES): (name, steps, p50, p99, mean) in µs over the steps both nodes
+    marked, from the traces the nodes wrote into `folder`."""
+    marks: dict[str, dict[int, int]] = {}
+    for prefix, node in (("sim", SIM_NODE), ("ctl", CONTROLLER_NODE)):
+        for name, by_stamp in load_trace(folder / f"{node}.npz").items():
+            marks[f"{prefix}:{name}"] = by_stamp
+    rows = []
+    for name, begin, end in STAGES:
+        a, b = marks.get(begin, {}), marks.get(end, {})
+        d = np.array([b[k] - a[k] for k in a.keys() & b.keys()], dtype=float) / 1e3
+        if d.size:
+            rows.append((name, int(d.size), float(np.percentile(d, 50)), float(np.percentile(d, 99)), float(d.mean())))
+    return rows
+
+
+def budget(domain: int, seconds: float, priority: int) -> None:
+    """The latency budget of a step in realtime (nodes at `priority`) and in lockstep."""
+    prio_args = ["-p", f"thread_priority:={priority}"]
+    for mode, sim_args, ctl_args in (
+        ("realtime", ["-p", "mode:=realtime", *prio_args], ["--ros-args", *REALTIME_LAW, *prio_args]),
+        ("lockstep", [], []),
+    ):
+        with tempfile.TemporaryDirectory(prefix="budget-") as tmp:
+            run_nodes(domain, sim_args, seconds, ctl_args, trace=Path(tmp))
+            rows = budget_table(Path(tmp))
+        print(f"\n## latency budget of a step, {mode}, {seconds:g} s"
+              + (f" (nodes at thread_priority {priority})" if mode == "realtime" else ""))
+        print("| stage | steps | p50 µs | p99 µs | mean µs |")
+        print("| --- | --- | --- | --- | --- |")
+        for name, n, p50, p99, mean in rows:
+            print(f"| {name} | {n} | {p50:.0f} | {p99:.0f} | {mean:.0f} |")
 
 
 def _spread(values: list[float]) -> str:
@@ -197,6 +265,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=20.0, help="length of each realtime run, s (default 20)")
     parser.add_argument("--no-lockstep", action="store_true", help="leave the lockstep part and its floor out")
     parser.add_argument(
+        "--budget", action="store_true", help="only the latency budget of a step, stage by stage (--seconds long)"
+    )
+    parser.add_argument(
         "--priority",
         type=int,
         default=REALTIME_PRIORITY,
@@ -205,6 +276,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     with reserved_domain(None) as domain:
+        if args.budget:
+            budget(domain, args.seconds, args.priority)
+            return
         if not args.no_lockstep:
             lockstep(domain)
         if args.runs > 0:

@@ -80,6 +80,7 @@ from imcic_ros.nodes.ros_adapter import (
     usage,
 )
 from imcic_ros.nodes.scheduling import schedule_node
+from imcic_ros.nodes.trace import StepTrace
 from imcic_ros.nodes.wire import (
     ClockWriter,
     JointStateWriter,
@@ -184,6 +185,7 @@ class SimNode(Node):
         self._wrench = WrenchStampedWriter(BASE_FRAME)
         self._clock_cdr = ClockWriter()
         self._stamp = Time()
+        self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
 
     # ---- ROS callbacks ------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
@@ -199,6 +201,7 @@ class SimNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_command(self, raw: bytes) -> None:
+        arrived_ns = time.monotonic_ns() if self.trace.enabled else 0
         try:
             labels, data = read_message(
                 raw,
@@ -227,6 +230,8 @@ class SimNode(Node):
         latency = self.command_wall_time - self._published_at
         self._latency.add(latency)
         self._report_latency.add(latency)
+        if self.trace.enabled:
+            self.trace.mark("command_in", self.gate.applied_ns if self.gate.source else self._published_ns, arrived_ns)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self._reset_pending = True
@@ -278,9 +283,13 @@ class SimNode(Node):
         self._published_at = time.perf_counter()
         m = self.world.measurement()
         sec, nanosec = to_stamp(m.t)
-        self.wrench_pub.publish(self._wrench.write(sec, nanosec, (m.f_ext[0], m.f_ext[1], 0.0)))
         self._published_ns = sec * 1_000_000_000 + nanosec
+        if self.trace.enabled:
+            self.trace.mark("state_out_begin", self._published_ns)
+        self.wrench_pub.publish(self._wrench.write(sec, nanosec, (m.f_ext[0], m.f_ext[1], 0.0)))
         self.joint_pub.publish(self._joint.write(sec, nanosec, m.q, m.dq, m.tau))
+        if self.trace.enabled:
+            self.trace.mark("state_out", self._published_ns)
         self.clock_pub.publish(self._clock_cdr.write(sec, nanosec))
         truth = self.world.truth()
         self.truth_pub.publish(self._joint.write(sec, nanosec, truth.q, truth.dq, truth.f_ext))
@@ -506,6 +515,7 @@ class SimNode(Node):
         run's end has already done it."""
         if not self._stats_written:
             self.write_stats()
+        self.trace.save()
 
     def write_stats(self) -> None:
         """Log the counters of the current run and write them to `stats_file` (atomically: a

@@ -66,6 +66,7 @@ from imcic_ros.nodes.ros_adapter import (
     usage,
 )
 from imcic_ros.nodes.scheduling import schedule_node
+from imcic_ros.nodes.trace import StepTrace
 from imcic_ros.nodes.wire import (
     JointStateSample,
     ReferenceWriter,
@@ -133,6 +134,7 @@ class ControllerNode(Node):
             "resyncs": 0,
         }
         self._warn = ThrottledWarnings(self.get_logger(), WARN_PERIOD_S)
+        self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
 
     # ---- parameters -----------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
@@ -186,6 +188,7 @@ class ControllerNode(Node):
             )
 
     def _on_joint_state(self, raw: bytes) -> None:
+        arrived_ns = time.monotonic_ns() if self.trace.enabled else 0
         self._last_state_wall = time.monotonic()
         if self._silent:
             self._silent = False
@@ -215,9 +218,12 @@ class ControllerNode(Node):
         key = (msg.sec, msg.nanosec)
         applied = (msg.effort[i], msg.effort[j]) if len(msg.effort) > max(i, j) else None
         self._joints[key] = (q, dq, applied)
+        if self.trace.enabled:
+            self.trace.mark("state_in", msg.sec * 1_000_000_000 + msg.nanosec, arrived_ns)
         self._match(key)
 
     def _on_wrench(self, raw: bytes) -> None:
+        arrived_ns = time.monotonic_ns() if self.trace.enabled else 0
         try:
             msg = read_message(raw, read_wrench_stamped, WrenchStamped, WrenchSample.of)
         except WireError as err:
@@ -229,6 +235,8 @@ class ControllerNode(Node):
             return
         self.counters["wrenches"] += 1
         key = (msg.sec, msg.nanosec)
+        if self.trace.enabled:
+            self.trace.mark("wrench_in", msg.sec * 1_000_000_000 + msg.nanosec, arrived_ns)
         self._wrenches[key] = (fe[0], fe[1])
         self._match(key)
 
@@ -297,7 +305,12 @@ class ControllerNode(Node):
         out = core.step(state)
         sec, nanosec = key
         self._cmd = write_labelled_float64_array(command_label(self._source, sec, nanosec), out.tau)
+        stamp_ns = sec * 1_000_000_000 + nanosec
+        if self.trace.enabled:
+            self.trace.mark("command_out_begin", stamp_ns)
         self.cmd_pub.publish(self._cmd)
+        if self.trace.enabled:
+            self.trace.mark("command_out", stamp_ns)
         self._last_key = key
         self.counters["steps"] += 1
         r = out.reference
@@ -308,6 +321,7 @@ class ControllerNode(Node):
     def close(self) -> None:
         c = dict(self.counters, saturated_steps=self.core.saturated_steps, faults=self.core.faults)
         self.get_logger().info("stats " + " ".join(f"{k}={v}" for k, v in c.items()))
+        self.trace.save()
 
 
 def main(args: Sequence[str] | None = None) -> int:
