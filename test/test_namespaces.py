@@ -231,11 +231,11 @@ def test_imcic_analyze_asks_for_the_namespace_and_passes_it_on(
     assert "imcic analyze --namespace" in capsys.readouterr().err
     asked: list[Any] = []
 
-    def analyze_segments(bag: Any, contact_threshold: Any = None, namespace: Any = None) -> list[Any]:
+    def analyze_bag(bag: Any, contact_threshold: Any = None, namespace: Any = None) -> list[Any]:
         asked.append(namespace)
         return []
 
-    monkeypatch.setattr(reader, "analyze_segments", analyze_segments)
+    monkeypatch.setattr(reader, "analyze_bag", analyze_bag)
     assert main(["analyze", str(path), "--namespace", "/arm2", "--json"]) == 0
     assert main(["analyze", str(path), "--json"]) == 0
     assert asked == ["/arm2", None]

@@ -18,11 +18,16 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     import json
 
     from imcic_ros.analysis.tables import bag_table
-    from imcic_ros.bags.reader import analyze_segments
+    from imcic_ros.bags import reader
 
-    results = []
+    results: list[Any] = []
     for bag in args.bags:
-        parts = analyze_segments(bag, args.contact_threshold, args.namespace)
+        # The plots need every sample in memory; the reports alone are read block by block.
+        parts: list[Any]
+        if args.plots:
+            parts = reader.analyze_segments(bag, args.contact_threshold, args.namespace)
+        else:
+            parts = [(r, None) for r in reader.analyze_bag(bag, args.contact_threshold, args.namespace)]
         for note in {n for r, _ in parts for n in r.notes or ()}:
             print(f"imcic analyze: {note}", file=sys.stderr)
         results.extend(parts)
@@ -126,7 +131,12 @@ def add_parsers(sub: Any) -> None:
     p = sub.add_parser("analyze", help="σ and the report figures of recorded runs, from their bags alone")
     p.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 bag folders (a killed recording is recovered)")
     p.add_argument("--json", action="store_true", help="print {'runs': [...]} (one object per segment) as JSON")
-    p.add_argument("--plots", metavar="DIR", help="write paths.png, force.png and sigma.png into DIR")
+    p.add_argument(
+        "--plots",
+        metavar="DIR",
+        help="write paths.png, force.png and sigma.png into DIR (holds every sample in memory, ~0.7 MB per s of "
+        "sim time; without it the memory does not grow with the run)",
+    )
     p.add_argument(
         "--contact-threshold",
         type=float,
