@@ -23,6 +23,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from imcic_ros.interface import BASE_FRAME, FORCE_ARROW_M_PER_N, MARKERS, REFERENCE
 from imcic_ros.nodes.ros_adapter import QOS
+from imcic_ros.nodes.wire import MarkerArrayWriter
 
 __all__ = ["MARKER_PERIOD_S", "ArmMarkers", "MarkerPublisher"]
 
@@ -59,30 +60,58 @@ class ArmMarkers:
         self.wall.pose.position.x = 0.1
         self.wall.pose.position.y = wall_y + WALL_SIZE_M[1] / 2.0
         self.array = MarkerArray(markers=[self.wall, self.links, self.joints, self.tip, self.reference, self.force])
+        self.links.points = [Point(), Point(), Point()]  # base, elbow, tip
+        self.joints.points = [Point(), Point()]  # base, elbow
+        self.force.points = [Point(), Point()]  # tip, arrow head
+
+        self._writer = MarkerArrayWriter(self.array.markers)
+
+    def geometry(
+        self, q: tuple[float, float], f_ext: tuple[float, float], reference: tuple[float, float] | None
+    ) -> list[tuple[int, tuple[float, float, float], list[tuple[float, float, float]]]]:
+        """Per marker of `array` at joint angles `q` (rad), contact force `f_ext` (N) and
+        reference point x_d (m): (action, pose position, points)."""
+        l1, l2 = self.link_lengths
+        elbow = (l1 * math.cos(q[0]), l1 * math.sin(q[0]), 0.0)
+        tip = (elbow[0] + l2 * math.cos(q[0] + q[1]), elbow[1] + l2 * math.sin(q[0] + q[1]), 0.0)
+        base = (0.0, 0.0, 0.0)
+        head = (tip[0] + FORCE_ARROW_M_PER_N * f_ext[0], tip[1] + FORCE_ARROW_M_PER_N * f_ext[1], 0.0)
+        # A zero force draws no arrow (a zero-length arrow is drawn as a blob by some viewers).
+        force = Marker.ADD if abs(f_ext[0]) + abs(f_ext[1]) > 0.0 else Marker.DELETE
+        at = (0.0, 0.0, 0.0) if reference is None else (reference[0], reference[1], 0.0)
+        wall = self.wall.pose.position
+        return [
+            (Marker.ADD, (wall.x, wall.y, wall.z), []),
+            (Marker.ADD, base, [base, elbow, tip]),
+            (Marker.ADD, base, [base, elbow]),
+            (Marker.ADD, tip, []),
+            (Marker.ADD if reference is not None else Marker.DELETE, at, []),
+            (force, base, [tip, head]),
+        ]
 
     def update(
         self, stamp: Time, q: tuple[float, float], f_ext: tuple[float, float], reference: tuple[float, float] | None
     ) -> MarkerArray:
-        """The array at joint angles `q` (rad), contact force `f_ext` (N) and reference point x_d (m)."""
-        l1, l2 = self.link_lengths
-        elbow = Point(x=l1 * math.cos(q[0]), y=l1 * math.sin(q[0]))
-        tip = Point(x=elbow.x + l2 * math.cos(q[0] + q[1]), y=elbow.y + l2 * math.sin(q[0] + q[1]))
-        base = Point()
-        self.links.points = [base, elbow, tip]
-        self.joints.points = [base, elbow]
-        self.tip.pose.position = tip
-        self.force.points = [
-            tip,
-            Point(x=tip.x + FORCE_ARROW_M_PER_N * f_ext[0], y=tip.y + FORCE_ARROW_M_PER_N * f_ext[1]),
-        ]
-        # A zero force draws no arrow (a zero-length arrow is drawn as a blob by some viewers).
-        self.force.action = Marker.ADD if abs(f_ext[0]) + abs(f_ext[1]) > 0.0 else Marker.DELETE
-        if reference is not None:
-            self.reference.pose.position = Point(x=reference[0], y=reference[1])
-        self.reference.action = Marker.ADD if reference is not None else Marker.DELETE
-        for m in self.array.markers:
+        """The array at joint angles `q` (rad), contact force `f_ext` (N) and reference point
+        x_d (m), as rclpy messages (`write` is the same as bytes)."""
+        for m, (action, position, points) in zip(self.array.markers, self.geometry(q, f_ext, reference)):
             m.header.stamp = stamp
+            m.action = action
+            m.pose.position = Point(x=position[0], y=position[1], z=position[2])
+            if points:
+                m.points = [Point(x=p[0], y=p[1], z=p[2]) for p in points]
         return self.array
+
+    def write(
+        self,
+        sec: int,
+        nanosec: int,
+        q: tuple[float, float],
+        f_ext: tuple[float, float],
+        reference: tuple[float, float] | None,
+    ) -> bytes:
+        """`update`'s array as its CDR bytes (imcic_ros.nodes.wire.MarkerArrayWriter)."""
+        return self._writer.write(sec, nanosec, self.geometry(q, f_ext, reference))
 
 
 class MarkerPublisher:
@@ -110,7 +139,7 @@ class MarkerPublisher:
         """Is `step` one of every MARKER_PERIOD_S?"""
         return step % self._every == 0
 
-    def at_step(self, step: int, stamp: Time, q: Any, f_ext: Any) -> None:
+    def at_step(self, step: int, sec: int, nanosec: int, q: Any, f_ext: Any) -> None:
         """Publish the array of this step if it is one of every MARKER_PERIOD_S."""
         if step % self._every:
             return
@@ -124,7 +153,7 @@ class MarkerPublisher:
             if points and len(points[0].positions) >= 2:
                 self._reference = (float(points[0].positions[0]), float(points[0].positions[1]))
         pose, force = (float(q[0]), float(q[1])), (float(f_ext[0]), float(f_ext[1]))
-        self.publisher.publish(self._markers.update(stamp, pose, force, self._reference))
+        self.publisher.publish(self._markers.write(sec, nanosec, pose, force, self._reference))
 
     def destroy(self) -> None:
         self._viz.destroy_node()

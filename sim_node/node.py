@@ -41,7 +41,6 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
@@ -184,7 +183,6 @@ class SimNode(Node):
         self._joint = JointStateWriter(JOINT_NAMES)
         self._wrench = WrenchStampedWriter(BASE_FRAME)
         self._clock_cdr = ClockWriter()
-        self._stamp = Time()
         self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
 
     # ---- ROS callbacks ------------------------------------------------------------------
@@ -294,8 +292,7 @@ class SimNode(Node):
         truth = self.world.truth()
         self.truth_pub.publish(self._joint.write(sec, nanosec, truth.q, truth.dq, truth.f_ext))
         if self.markers.due(self.plant.steps):
-            self._stamp.sec, self._stamp.nanosec = sec, nanosec
-            self.markers.at_step(self.plant.steps, self._stamp, truth.q, truth.f_ext)
+            self.markers.at_step(self.plant.steps, sec, nanosec, truth.q, truth.f_ext)
 
     def _note_command_loss(self, now: float) -> None:
         """The first zero-torque step after the commands stopped (a controller killed, stalled,

@@ -140,6 +140,7 @@ def test_read_message_falls_back_to_rclpy_for_other_encodings_and_reports_garbag
 # ---- writing ----------------------------------------------------------------------------
 def _written_cases() -> list[tuple[bytes, object]]:
     """(our CDR bytes, the message rclpy would have built) for random values and stamps."""
+    from builtin_interfaces.msg import Time
     from geometry_msgs.msg import Vector3Stamped
     from rosgraph_msgs.msg import Clock
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -152,6 +153,7 @@ def _written_cases() -> list[tuple[bytes, object]]:
         WrenchStampedWriter,
         write_labelled_float64_array,
     )
+    from sim_node.markers import ArmMarkers
 
     rng = random.Random(7)
     cases: list[tuple[bytes, object]] = []
@@ -184,6 +186,14 @@ def _written_cases() -> list[tuple[bytes, object]]:
         f = Float64MultiArray(layout=MultiArrayLayout(dim=[MultiArrayDimension(label=label, size=2, stride=2)]))
         f.data = v[:2]
         cases.append((write_labelled_float64_array(label, (v[0], v[1])), f))
+        # The simulator's markers (sim_node.markers): a fresh array per case, `update` fills it in.
+        arm = ArmMarkers((rng.uniform(0.1, 1.0), rng.uniform(0.1, 1.0)), rng.uniform(-1.0, 1.0))
+        q = (rng.uniform(-4.0, 4.0), rng.uniform(-4.0, 4.0))
+        force = (0.0, 0.0) if rng.random() < 0.3 else (rng.uniform(-500, 500), rng.uniform(-500, 500))
+        ref = None if rng.random() < 0.3 else (rng.uniform(-1, 1), rng.uniform(-1, 1))
+        raw = arm.write(sec, ns, q, force, ref)
+        stamp = Time(sec=sec, nanosec=ns)
+        cases.append((raw, arm.update(stamp, q, force, ref)))
     return cases
 
 
@@ -195,7 +205,9 @@ def test_written_messages_decode_to_the_same_message_in_rclpy_and_in_rosbags() -
     store = typestore()
     for raw, msg in _written_cases():
         cls = type(msg)
-        assert deserialize_message(raw, cls) == msg, cls.__name__
+        # rclpy's own bytes of the message as the reference: a float32 field (the markers'
+        # colours) holds a Python float until it is serialised.
+        assert deserialize_message(raw, cls) == deserialize_message(serialize_message(msg), cls), cls.__name__
         # rosbags insists that the payload ends where the message does: what rclpy's publish
         # puts on the wire (serialize_message may add up to 4 bytes of padding at the end).
         store.deserialize_cdr(raw, f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}")

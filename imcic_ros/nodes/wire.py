@@ -17,6 +17,7 @@ tells the caller to fall back to rclpy's own deserialization, which handles ever
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 from imcic_ros.errors import ImcicError
@@ -25,6 +26,7 @@ __all__ = [
     "ClockWriter",
     "JointStateSample",
     "JointStateWriter",
+    "MarkerArrayWriter",
     "ReferenceWriter",
     "UnsupportedEncoding",
     "Vector3StampedWriter",
@@ -317,6 +319,54 @@ class ReferenceWriter:
 
     def write(self, sec: int, nanosec: int, x: Any, dx: Any, ddx: Any) -> bytes:
         return self._packer.pack(sec, nanosec, *x, *dx, *ddx)
+
+
+class MarkerArrayWriter:
+    """visualization_msgs/MarkerArray whose markers keep everything of `template` (a sequence
+    of rclpy Marker objects: frame, ns, id, type, orientation, scale, colour, lifetime, the
+    number of points) but what `write` gives: the stamp, and per marker its action, its pose's
+    position and its points. rclpy's conversion of the simulator's six markers costs ~400 µs,
+    in the simulator's 1 kHz loop and holding the GIL that the command's callback waits for;
+    this is a few µs. Markers with per-point colours, UV coordinates or data are not kept."""
+
+    def __init__(self, template: Sequence[Any]) -> None:
+        layout = _Layout().const("I", len(template), 4)
+        self.points = []
+        for m in template:
+            if m.colors or m.uv_coordinates or m.texture.data or m.mesh_file.data:
+                raise ValueError(f"marker {m.ns!r}: colours, UV coordinates or data are not supported")
+            layout.header(m.header.frame_id).string(m.ns).const("i", m.id, 4).const("i", m.type, 4)
+            layout.var("i", 4).var("d", 8, 3)  # action, pose.position
+            o, sc, c = m.pose.orientation, m.scale, m.color
+            for v in (o.x, o.y, o.z, o.w, sc.x, sc.y, sc.z):
+                layout.const("d", v, 8)
+            for v in (c.r, c.g, c.b, c.a):
+                layout.const("f", v, 4)
+            layout.const("i", m.lifetime.sec, 4).const("I", m.lifetime.nanosec, 4).const("?", m.frame_locked, 1)
+            n = len(m.points)
+            self.points.append(n)
+            layout.const("I", n, 4)
+            if n:
+                layout.var("d", 8, 3 * n)
+            layout.const("I", 0, 4).string(m.texture_resource)  # colors[], texture_resource
+            t = m.texture  # sensor_msgs/CompressedImage: header, format, data[]
+            layout.const("i", t.header.stamp.sec, 4).const("I", t.header.stamp.nanosec, 4).string(t.header.frame_id)
+            layout.string(t.format).const("I", 0, 4)
+            layout.const("I", 0, 4).string(m.text).string(m.mesh_resource)  # uv_coordinates[], text, mesh
+            layout.string(m.mesh_file.filename).const("I", 0, 4).const("?", m.mesh_use_embedded_materials, 1)
+        self._packer = layout.compile()
+
+    def write(self, sec: int, nanosec: int, markers: Sequence[tuple[int, Any, Any]]) -> bytes:
+        """`markers`: per marker of the template, (action, (x, y, z) of its pose, its points as
+        (x, y, z) each, as many as the template's)."""
+        values: list[Any] = []
+        for (action, position, points), n in zip(markers, self.points):
+            if len(points) != n:
+                raise ValueError(f"{len(points)} points where the template has {n}")
+            values += (sec, nanosec, action, *position)
+            for point in points:
+                values += point
+        return self._packer.pack(*values)
 
 
 def write_labelled_float64_array(label: str, data: tuple[float, float]) -> bytes:
