@@ -124,17 +124,13 @@ def parameter_event(store: Any, node: str, values: Mapping[str, Any], *, changed
 
 
 def _markers(link_lengths: Sequence[float], wall_y: float) -> Any:
-    """(q, f, xd, sec, nanosec) → the simulator's MarkerArray CDR (sim_node.markers.ArmMarkers)."""
-    from builtin_interfaces.msg import Time
-    from rclpy.serialization import serialize_message
-
+    """(q, f, xd, sec, nanosec) → the simulator's MarkerArray CDR (sim_node.markers.ArmMarkers.write)."""
     from sim_node.markers import ArmMarkers
 
     arm = ArmMarkers((float(link_lengths[0]), float(link_lengths[1])), wall_y)
 
     def write(q: Sequence[float], f: Sequence[float], xd: Sequence[float], sec: int, nanosec: int) -> bytes:
-        array = arm.update(Time(sec=sec, nanosec=nanosec), (q[0], q[1]), (f[0], f[1]), (xd[0], xd[1]))
-        return bytes(serialize_message(array))
+        return arm.write(sec, nanosec, (q[0], q[1]), (f[0], f[1]), (xd[0], xd[1]))
 
     return write
 
