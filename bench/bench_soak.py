@@ -87,14 +87,14 @@ def soak_realtime(minutes: float, sample_s: float) -> dict[str, Any]:
         return {"samples": samples, "minutes": minutes_, "stats": json.loads(stats.read_text())}
 
 
-def soak_lockstep(steps: int) -> dict[str, Any]:
+def soak_lockstep(steps: int, keep: Path | None = None) -> dict[str, Any]:
     """The lockstep soak through `imcic run` with the recorder; the bag's counts and the peak RSS
-    of `imcic analyze` on it."""
+    of `imcic analyze` on it. With `keep`, the run (bag, logs, stats) is left in that folder."""
     from rosbags.rosbag2 import Reader
 
     with tempfile.TemporaryDirectory(prefix="soak-ls-") as tmp_:
         tmp = Path(tmp_)
-        out = tmp / "run"
+        out = tmp / "run" if keep is None else keep
         stats = out / "sim_stats.json"  # run_experiment sets the simulator's stats_file
         duration = steps / 1000.0
         began = time.monotonic()
@@ -185,11 +185,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--minutes", type=float, default=10.0, help="realtime soak, min (default 10; 0: none)")
     parser.add_argument("--steps", type=int, default=3_600_000, help="lockstep soak, steps (default 3.6 M; 0: none)")
     parser.add_argument("--sample-s", type=float, default=10.0, help="RSS sampling period, s (default 10)")
+    parser.add_argument("--keep", type=Path, help="lockstep: leave the run (bag, logs) in this new folder")
     args = parser.parse_args(argv)
     if args.minutes > 0:
         _print_realtime(soak_realtime(args.minutes, args.sample_s), args.minutes)
     if args.steps > 0:
-        _print_lockstep(soak_lockstep(args.steps), args.steps)
+        _print_lockstep(soak_lockstep(args.steps, args.keep), args.steps)
 
 
 if __name__ == "__main__":

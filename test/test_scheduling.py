@@ -93,6 +93,16 @@ def _policies(pid: int) -> set[tuple[int, int]]:
     }
 
 
+def _policies_by_name(pid: int) -> dict[str, tuple[int, int]]:
+    """Thread name → (policy, priority); names shared by several threads must agree."""
+    out: dict[str, set[tuple[int, int]]] = {}
+    for t in os.listdir(f"/proc/{pid}/task"):
+        name = Path(f"/proc/{pid}/task/{t}/comm").read_text().strip()
+        out.setdefault(name, set()).add((os.sched_getscheduler(int(t)), os.sched_getparam(int(t)).sched_priority))
+    assert all(len(v) == 1 for v in out.values()), out
+    return {n: next(iter(v)) for n, v in out.items()}
+
+
 def _wait_for(cond: Any, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -110,7 +120,11 @@ def test_nodes_run_at_their_thread_priority_in_realtime_and_the_simulator_not_in
     prio = ["-p", "thread_priority:=20"]
     ctl = start_process([*exe("controller_node"), "--ros-args", *prio], env=ros_env, name="controller")
     assert _wait_for(lambda: "under SCHED_FIFO 20" in start_process.log(ctl), 30.0), start_process.log(ctl)
-    assert _policies(ctl.pid) == {(FIFO, 20)}
+    threads = _policies_by_name(ctl.pid)
+    receive = {n for n in threads if n.startswith(("dds.shm.", "dds.udp.")) and n != "dds.shm.wdog"}
+    assert receive, f"Fast DDS's receive threads by name: {sorted(threads)}"
+    assert {threads[n] for n in receive} == {(FIFO, 21)}, "the middleware's receive threads one above"
+    assert {p for n, p in threads.items() if n not in receive} == {(FIFO, 20)}
     runs = {}
     for mode in ("realtime", "lockstep"):
         stats = tmp_path / f"{mode}.json"

@@ -20,22 +20,45 @@ at that priority could take a core away from everything else, which Linux bounds
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from typing import Any
 
-__all__ = ["MAX_PRIORITY", "describe", "schedule_node", "set_thread_priority"]
+__all__ = ["MAX_PRIORITY", "RECEIVE_THREADS", "describe", "schedule_node", "set_thread_priority"]
 
 #: The highest SCHED_FIFO priority on Linux.
 MAX_PRIORITY = 99
+
+#: Fast DDS's threads that take messages in from the transports (named so by Fast DDS 2.14:
+#: `dds.shm.PORT`, `dds.udp.PORT`; not `dds.shm.wdog`, its watchdog). They run one priority
+#: above the node's own threads: among SCHED_FIFO threads of one priority none preempts
+#: another, and a message arriving while a callback ran (the joint state after the wrench)
+#: would wait for that callback to end before it even reached the executor's queue. Measured
+#: with both nodes at 50, 2 × 10 s each: 22 and 22 late steps with these threads at 50, 4 and 8
+#: at 51, state-to-command p50 ~530 → ~480 µs.
+RECEIVE_THREADS = ("dds.shm.", "dds.udp.")
 
 
 def _threads() -> list[int]:
     return sorted(int(t) for t in os.listdir("/proc/self/task"))
 
 
+def _priority_of(tid: int, priority: int) -> int:
+    """`priority`, or one more for a middleware receive thread (RECEIVE_THREADS)."""
+    if not priority:
+        return 0
+    try:
+        name = Path(f"/proc/self/task/{tid}/comm").read_text().strip()
+    except OSError:
+        return priority
+    receive = name.startswith(RECEIVE_THREADS) and name != "dds.shm.wdog"
+    return min(priority + 1, MAX_PRIORITY) if receive else priority
+
+
 def set_thread_priority(priority: int) -> str | None:
-    """Every thread of this process under SCHED_FIFO at `priority` (1..99), or back under the
-    normal scheduler (SCHED_OTHER) for 0. None when done; otherwise the reason it could not be,
-    and every thread is as it was."""
+    """Every thread of this process under SCHED_FIFO at `priority` (1..99; the middleware's
+    receive threads one above, RECEIVE_THREADS), or back under the normal scheduler
+    (SCHED_OTHER) for 0. None when done; otherwise the reason it could not be, and every
+    thread is as it was."""
     if not 0 <= priority <= MAX_PRIORITY:
         return f"thread_priority must be 0 (the normal scheduler) or a SCHED_FIFO priority 1..{MAX_PRIORITY}"
     policy = os.SCHED_FIFO if priority else os.SCHED_OTHER
@@ -44,7 +67,7 @@ def set_thread_priority(priority: int) -> str | None:
         for tid in _threads():
             try:
                 old = (tid, os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority)
-                os.sched_setscheduler(tid, policy, os.sched_param(priority))
+                os.sched_setscheduler(tid, policy, os.sched_param(_priority_of(tid, priority)))
             except ProcessLookupError:  # the thread ended meanwhile
                 continue
             before.append(old)
@@ -78,7 +101,10 @@ def schedule_node(logger: Any, priority: int) -> str:
     if priority:
         why_not = set_thread_priority(priority)
         if why_not is None:
-            logger.info(f"thread_priority {priority}: every thread of this process under SCHED_FIFO {priority}")
+            logger.info(
+                f"thread_priority {priority}: every thread of this process under SCHED_FIFO {priority} "
+                f"(the middleware's receive threads {min(priority + 1, MAX_PRIORITY)})"
+            )
         else:
             logger.warning(f"thread_priority {priority}: {why_not}")
     return describe()
