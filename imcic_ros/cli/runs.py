@@ -84,7 +84,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import json
 
     from imcic_ros.analysis.tables import bag_table
-    from imcic_ros.bags.reader import analyze_segments
+    from imcic_ros.bags.reader import analyze_bag
     from imcic_ros.experiment import Change, run_experiment, user_domain_id
 
     ctl: dict[str, Any] = {}
@@ -112,8 +112,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"sim: {json.dumps(result.sim_stats)}", file=sys.stderr)
     if result.bag is None:
         return 0
-    parts = analyze_segments(result.bag, namespace=result.namespace)
-    reports = [r for r, _ in parts]
+    # Streamed (no samples are kept: memory flat however long the run, bench_analyze_memory).
+    reports = analyze_bag(result.bag, namespace=result.namespace)
     print(json.dumps({"runs": [r.to_json() for r in reports]}, indent=2) if args.json else bag_table(reports))
     print(f"bag: {result.bag}", file=sys.stderr)
     return 0
