@@ -103,7 +103,11 @@ def switched_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return bag
 
 
-@pytest.mark.parametrize(("block", "pair_every"), [(65_536, 8192), (1000, 300), (5, 7)])
+# Blocks of 5 samples take a minute here (Python per block): in `make test-long` only; the
+# in-process test above covers blocks of 4 in `make test`.
+@pytest.mark.parametrize(
+    ("block", "pair_every"), [(65_536, 8192), (1000, 300), pytest.param(5, 7, marks=pytest.mark.long)]
+)
 def test_a_bag_read_block_by_block_reports_what_the_whole_run_in_memory_reports(
     switched_bag: Path, monkeypatch: pytest.MonkeyPatch, block: int, pair_every: int
 ) -> None:
