@@ -59,7 +59,7 @@ $(PKG_STAMP): $(DEPS_STAMP) $(PKG_INPUTS)
 	@touch $@
 
 test: venv
-	$(ROS_ENV) $(VPY) -m pytest -q -m "not long" test
+	$(ROS_ENV) $(VPY) -m pytest -q -m "not long" --durations=25 test
 
 # The long tests (marker `long`: soaks), then the fuzz tests of test/faults with many more
 # examples: about 20 min here; not in CI.

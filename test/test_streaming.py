@@ -103,10 +103,16 @@ def switched_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return bag
 
 
-# Blocks of 5 samples take a minute here (Python per block): in `make test-long` only; the
-# in-process test above covers blocks of 4 in `make test`.
+# `make test` reads the bag in blocks of 1,000 (several blocks a segment: the streaming path);
+# blocks of 65,536 (a segment in one block: what every other bag test of `make test` goes
+# through) and of 5 (a minute here) in `make test-long` only.
 @pytest.mark.parametrize(
-    ("block", "pair_every"), [(65_536, 8192), (1000, 300), pytest.param(5, 7, marks=pytest.mark.long)]
+    ("block", "pair_every"),
+    [
+        pytest.param(65_536, 8192, marks=pytest.mark.long),
+        (1000, 300),
+        pytest.param(5, 7, marks=pytest.mark.long),
+    ],
 )
 def test_a_bag_read_block_by_block_reports_what_the_whole_run_in_memory_reports(
     switched_bag: Path, monkeypatch: pytest.MonkeyPatch, block: int, pair_every: int
