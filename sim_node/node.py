@@ -54,7 +54,7 @@ from std_srvs.srv import Trigger
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names, specs
-from imcic_ros.core.sim_time import to_stamp
+from imcic_ros.core.sim_time import stamp_ns, to_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import (
     BASE_FRAME,
@@ -154,9 +154,7 @@ class SimNode(Node):
         self.command_wall_time = 0.0
         self.run_index = 1  # the run under way: 1 at start-up, + 1 at each reset after a hold
         self.stats: dict[str, Any] = {
-            "mode": self.values["mode"],
-            "scheduling": self.scheduling,
-            "run": self.run_index,
+            **self._run_head(),
             "steps": 0,
             "fresh_steps": 0,
             "controlled_steps": 0,
@@ -184,6 +182,10 @@ class SimNode(Node):
         self._wrench = WrenchStampedWriter(BASE_FRAME)
         self._clock_cdr = ClockWriter()
         self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
+
+    def _run_head(self) -> dict[str, Any]:
+        """What the stats of a run start with: the mode, the scheduling, the run's number."""
+        return {"mode": self.values["mode"], "scheduling": self.scheduling, "run": self.run_index}
 
     # ---- ROS callbacks ------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
@@ -281,7 +283,7 @@ class SimNode(Node):
         self._published_at = time.perf_counter()
         m = self.world.measurement()
         sec, nanosec = to_stamp(m.t)
-        self._published_ns = sec * 1_000_000_000 + nanosec
+        self._published_ns = stamp_ns(sec, nanosec)
         if self.trace.enabled:
             self.trace.mark("state_out_begin", self._published_ns)
         self.wrench_pub.publish(self._wrench.write(sec, nanosec, (m.f_ext[0], m.f_ext[1], 0.0)))
@@ -372,12 +374,7 @@ class SimNode(Node):
         if not self._reset_if_asked():
             return False
         self.run_index += 1
-        self.stats = {
-            "mode": self.values["mode"],
-            "scheduling": self.scheduling,
-            "run": self.run_index,
-            **dict.fromkeys(self._counters, 0),
-        }
+        self.stats = {**self._run_head(), **dict.fromkeys(self._counters, 0)}
         self._periods, self._latency = DurationHistogram(), DurationHistogram()
         self._first_step_wall = None
         self._stats_written = False

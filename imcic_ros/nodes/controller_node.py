@@ -41,7 +41,7 @@ from trajectory_msgs.msg import JointTrajectory
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
-from imcic_ros.core.sim_time import from_stamp
+from imcic_ros.core.sim_time import from_stamp, stamp_ns
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import (
     BASE_FRAME,
@@ -219,7 +219,7 @@ class ControllerNode(Node):
         applied = (msg.effort[i], msg.effort[j]) if len(msg.effort) > max(i, j) else None
         self._joints[key] = (q, dq, applied)
         if self.trace.enabled:
-            self.trace.mark("state_in", msg.sec * 1_000_000_000 + msg.nanosec, arrived_ns)
+            self.trace.mark("state_in", stamp_ns(msg.sec, msg.nanosec), arrived_ns)
         self._match(key)
 
     def _on_wrench(self, raw: bytes) -> None:
@@ -236,7 +236,7 @@ class ControllerNode(Node):
         self.counters["wrenches"] += 1
         key = (msg.sec, msg.nanosec)
         if self.trace.enabled:
-            self.trace.mark("wrench_in", msg.sec * 1_000_000_000 + msg.nanosec, arrived_ns)
+            self.trace.mark("wrench_in", stamp_ns(msg.sec, msg.nanosec), arrived_ns)
         self._wrenches[key] = (fe[0], fe[1])
         self._match(key)
 
@@ -305,12 +305,11 @@ class ControllerNode(Node):
         out = core.step(state)
         sec, nanosec = key
         self._cmd = write_labelled_float64_array(command_label(self._source, sec, nanosec), out.tau)
-        stamp_ns = sec * 1_000_000_000 + nanosec
         if self.trace.enabled:
-            self.trace.mark("command_out_begin", stamp_ns)
+            self.trace.mark("command_out_begin", stamp_ns(sec, nanosec))
         self.cmd_pub.publish(self._cmd)
         if self.trace.enabled:
-            self.trace.mark("command_out", stamp_ns)
+            self.trace.mark("command_out", stamp_ns(sec, nanosec))
         self._last_key = key
         self.counters["steps"] += 1
         r = out.reference

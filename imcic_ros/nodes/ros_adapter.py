@@ -141,15 +141,15 @@ def finite(values: Iterable[float]) -> bool:
 SPIN_TIMEOUT_S = 0.01
 
 
-def spin_for(executor: Any, seconds: float = SPIN_TIMEOUT_S, until: Any = None) -> None:
-    """Run every callback that comes within `seconds` (or until the rclpy Future `until` is
-    done), all inside the executor's C++ loop: `spin_once` returns to Python after each
+def spin_for(executor: Any, seconds: float = SPIN_TIMEOUT_S) -> None:
+    """Run every callback that comes within `seconds`, all inside the executor's C++ loop (it
+    waits on a Future that nothing completes): `spin_once` returns to Python after each
     callback, which at 1 kHz and several messages a step cost the recorder about a sixth of
     its CPU (the loop and `rclpy.ok()` around each call). With a timeout it waits without
     spinning (idle CPU 0.00 s per second, measured)."""
     from rclpy.task import Future
 
-    executor.spin_until_future_complete(Future() if until is None else until, timeout_sec=seconds)
+    executor.spin_until_future_complete(Future(), timeout_sec=seconds)
 
 
 #: The Fast DDS XML profile of the nodes: see the comment in the file.

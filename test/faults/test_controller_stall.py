@@ -19,6 +19,15 @@ def _t(msg: Any) -> float:
     return stamp_ns(msg) * 1e-9
 
 
+def _applied(states: list[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, applied effort, indices of the zero-torque steps after 6.5 s) of the states so far."""
+    t = np.array([_t(m) for m in states])
+    effort = np.array([m.effort for m in states])
+    keep = np.concatenate([[True], np.diff(t) > 0])  # state 0 offered more than once
+    t, effort = t[keep], effort[keep]
+    return t, effort, np.flatnonzero(np.all(effort == 0.0, axis=1) & (t > 6.5))
+
+
 def test_a_stalled_controller_starts_again_from_the_applied_torque(
     probe: Probe, ros_env: dict[str, str], start_process: Any
 ) -> None:
@@ -35,29 +44,18 @@ def test_a_stalled_controller_starts_again_from_the_applied_torque(
     # whole stall, as if its publish waited on the stopped process (Fast DDS's shared-memory
     # ports are guarded by interprocess locks; README, Reliability). The bumpless restart is
     # what this test is about; that hold-up is counted, not hidden: at most two of three.
-    zero: np.ndarray = np.array([], dtype=int)
-    t = effort = np.array([])
     for attempt, at in enumerate((7.0, 8.5, 10.0)):
         assert probe.spin_until(lambda at=at: bool(states) and _t(states[-1]) >= at, 120.0)
         ctl.send_signal(signal.SIGSTOP)
         probe.spin_for(0.5)
         ctl.send_signal(signal.SIGCONT)
         probe.spin_for(0.5)
-        t = np.array([_t(m) for m in states])
-        effort = np.array([m.effort for m in states])
-        keep = np.concatenate([[True], np.diff(t) > 0])  # state 0 offered more than once
-        t, effort = t[keep], effort[keep]
-        zero = np.flatnonzero(np.all(effort == 0.0, axis=1) & (t > 6.5))
-        if len(zero):
+        if len(_applied(states)[2]):
             break
         print(f"stall {attempt + 1} at {at} s: the simulator stepped no zero torque (held up with the controller)")
     # (the probe may lag the simulator by a second under load: the run goes on long enough)
     assert probe.spin_until(lambda: _t(states[-1]) >= 11.9, 60.0)
-    t = np.array([_t(m) for m in states])
-    effort = np.array([m.effort for m in states])
-    keep = np.concatenate([[True], np.diff(t) > 0])
-    t, effort = t[keep], effort[keep]
-    zero = np.flatnonzero(np.all(effort == 0.0, axis=1) & (t > 6.5))
+    t, effort, zero = _applied(states)
     assert len(zero) >= 1, "the simulator applied zero torque while the controller was stopped"
     # The controller saw the steps it did not command and started again from the applied
     # torque (the size of the first command is checked deterministically in
