@@ -135,10 +135,19 @@ class ProcessStarter:
         return proc.wait(timeout=5)
 
     def stop_all(self) -> None:
+        """Stop every process still running, all at once (their grace periods overlap: a
+        dask scheduler and its workers, or three nodes, take the longest one's time, not the
+        sum), then print each one's log tail."""
+        steps = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0))
+        try:
+            processes.stop(list(self.started.values()), steps)
+        except RunError as err:
+            print(f'!!! {err}')
         for proc in reversed(self.procs):
+            _started_pgids.discard(proc.pid)
             try:
-                self.stop(proc)
-            except (subprocess.TimeoutExpired, RunError) as err:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired as err:
                 print(f'!!! pid {proc.pid}: {err}')
             print(f'--- {proc.args!r} pid={proc.pid} rc={proc.returncode} '
                   f'({self.started[proc.pid].log})\n{self.log(proc)[-3000:]}')

@@ -36,9 +36,17 @@ def test_reset_restarts_the_run_and_the_second_run_equals_a_fresh_one(
     assert probe.spin_until(future.done, 30.0)
     assert future.result().success, future.result().message
 
+    # Where the stamps went back, searched once per new message (the predicate runs after
+    # every callback: a scan of the whole list each time fell behind the 1 kHz stream).
+    seen = {"next": 1, "back": -1}
+
     def back() -> list[Any]:
-        ks = [i for i in range(1, len(states)) if stamp_ns(states[i]) < stamp_ns(states[i - 1])]
-        return states[ks[0] :] if ks else []
+        while seen["back"] < 0 and seen["next"] < len(states):
+            i = seen["next"]
+            if stamp_ns(states[i]) < stamp_ns(states[i - 1]):
+                seen["back"] = i
+            seen["next"] = i + 1
+        return states[seen["back"] :] if seen["back"] >= 0 else []
 
     assert probe.spin_until(lambda: bool(back()) and stamp_ns(back()[-1]) >= 500_000_000, 120.0)
     second = back()

@@ -110,23 +110,25 @@ def test_ros2_run_nodes_params_describe_and_topic_hz(
     )
 
     def nodes() -> tuple[bool, str]:
-        out = _ros2(workspace, env, "node list --no-daemon")
+        out = _ros2(workspace, env, "node list --no-daemon --spin-time 3")
         return "/imcic_controller" in out and "/imcic_sim" in out, out
 
     _until(nodes)
 
     def param(cmd: str, expect: str) -> str:
-        return _until(lambda: (expect in (out := _ros2(workspace, env, f"param {cmd}")), out))
+        # --timeout: how long the CLI waits to discover the node (default 1 s: on a loaded
+        # machine it then says "Node not found" and a whole new CLI call is needed).
+        verb, rest = cmd.split(" ", 1)
+        return _until(lambda: (expect in (out := _ros2(workspace, env, f"param {verb} --timeout 10 {rest}")), out))
 
     param("get --no-daemon /imcic_controller law", "String value is: imc_tde")
     param("set --no-daemon /imcic_controller law pb_ic", "Set parameter successful")
-    param("get --no-daemon /imcic_controller law", "String value is: pb_ic")
     # Refused with the reason the person who typed it needs (ros2 param set still exits 0).
     out = param("set --no-daemon /imcic_controller law pid", "Setting parameter failed")
     assert "one of db_ic, pb_ic, im_ic, imc_tde" in out, out
     out = param("set --no-daemon /imcic_controller tde.mbar '[5.0, 5.0]'", "Setting parameter failed")
     assert "must lie in" in out, out
-    param("get --no-daemon /imcic_controller law", "String value is: pb_ic")  # unchanged
+    param("get --no-daemon /imcic_controller law", "String value is: pb_ic")  # set, then unchanged by the refusals
     # Descriptors: ranges, units, read-only; a read-only parameter is refused.
     out = param("describe --no-daemon /imcic_sim payload_mass mode", "Parameter name: mode")
     payload, mode = out.split("Parameter name: mode")
