@@ -316,3 +316,26 @@ def test_a_start_up_parameter_that_cannot_be_is_refused_with_its_reason(
     assert sim.wait(timeout=60) == 2
     log = start_process.log(sim)
     assert reason in log and "Traceback" not in log, log
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_controller_stopped_mid_run_exits_quietly(
+    sig: str, probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    """Ctrl-C (or SIGTERM) on a controller that is stepping a lockstep run: exit code 0, its
+    stats, and no error: no callback cut off by a shut-down context ("[FATAL] Exception in
+    'subscriptions' callback: ... publisher's context is invalid", a traceback)."""
+    import signal
+
+    states = probe.record(JointState, "/joint_states")
+    probe.record(WrenchStamped, "/ft_sensor/wrench")  # the simulator waits for both of its readers
+    ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
+    start_process([*exe("sim_node"), "--ros-args", "-p", "duration:=0.0", "-p", "wait_for_subscribers:=2"],
+                  env=ros_env, name="sim")
+    assert probe.spin_until(lambda: bool(states) and stamp_ns(states[-1]) >= 500_000_000, 120.0)
+    ctl.send_signal(getattr(signal, sig))
+    assert ctl.wait(timeout=10) == 0
+    log = start_process.log(ctl)
+    assert "stats states=" in log, log
+    for bad in ("FATAL", "Traceback", "Error occurred", "context is invalid"):
+        assert bad not in log, log

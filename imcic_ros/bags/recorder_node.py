@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import functools
 import json
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -61,6 +60,7 @@ from imcic_ros.nodes.ros_adapter import (
     declare,
     make_executor,
     run_node,
+    signals_noted,
     sim_time_overrides,
     spin_for,
     to_python,
@@ -152,28 +152,25 @@ class RecorderNode(Node):
         waiting in the subscriptions: a recorder behind a fast lockstep loop by a second or
         more) until DRAIN_QUIET_S pass without a message, DRAIN_MAX_S at most, or a second
         signal comes. The bag is closed after this (`close`)."""
-        signals: list[int] = []
-        previous = {sig: signal.signal(sig, lambda n, _f: signals.append(n)) for sig in (signal.SIGINT, signal.SIGTERM)}
         executor = make_executor(self.context)
         executor.add_node(self)
         try:
-            while not signals and rclpy.ok(context=self.context):
-                spin_for(executor)
-            end = time.monotonic() + DRAIN_MAX_S
-            while (
-                len(signals) < 2
-                and rclpy.ok(context=self.context)
-                and time.monotonic() < end
-                and time.monotonic() - self._last_message < DRAIN_QUIET_S
-            ):
-                spin_for(executor)
-            if signals and self.bag is not None:
-                self.get_logger().info(f"stopping on signal {signals[0]}: wrote what had arrived, closing the bag")
+            with signals_noted() as signals:
+                while not signals and rclpy.ok(context=self.context):
+                    spin_for(executor)
+                end = time.monotonic() + DRAIN_MAX_S
+                while (
+                    len(signals) < 2
+                    and rclpy.ok(context=self.context)
+                    and time.monotonic() < end
+                    and time.monotonic() - self._last_message < DRAIN_QUIET_S
+                ):
+                    spin_for(executor)
+                if signals and self.bag is not None:
+                    self.get_logger().info(f"stopping on signal {signals[0]}: wrote what had arrived, closing the bag")
         finally:
             executor.remove_node(self)
             executor.shutdown()
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
 
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
         """`output` while running. The next bag is created at once (a path that exists or

@@ -331,6 +331,7 @@ def main(args: Sequence[str] | None = None) -> int:
         lambda: ControllerNode(parameter_overrides=sim_time_overrides(argv)),
         argv,
         usage(__doc__ or "", CONTROLLER_NODE, CONTROLLER_PARAMS),
+        own_signals=True,  # a quiet Ctrl-C: the spin loop stops, no callback is cut off
     )
 
 

@@ -5,12 +5,14 @@ declaration per parameter, conversions between ROS values/stamps and plain Pytho
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import os
+import signal
 import sys
 import time
-from collections.abc import Callable, Iterable, MutableMapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, MutableMapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -37,6 +39,7 @@ __all__ = [
     "qos_profile",
     "read_message",
     "run_node",
+    "signals_noted",
     "stamp_msg",
     "stamp_seconds",
     "to_python",
@@ -227,6 +230,19 @@ def usage(doc: str, node: str, specs: Iterable[ParamSpec]) -> str:
     return "\n".join(lines)
 
 
+@contextlib.contextmanager
+def signals_noted() -> Iterator[list[int]]:
+    """Inside, SIGINT and SIGTERM are only noted: the list yielded gets each one's number,
+    for the caller's loop to stop at; the previous handlers come back after."""
+    noted: list[int] = []
+    previous = {sig: signal.signal(sig, lambda n, _f: noted.append(n)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield noted
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def run_node(
     factory: Callable[[], Any],
     args: Sequence[str] | None = None,
@@ -237,7 +253,11 @@ def run_node(
     SIGTERM end it cleanly (ExternalShutdownException) with exit code 0. `-h`/`--help` before
     any `--ros-args` prints `help_text` instead. With `own_signals` rclpy installs no signal
     handlers: the node's `run()` handles SIGINT and SIGTERM itself (the recorder, which
-    first writes what it has received)."""
+    first writes what it has received), or, for a node without `run()`, the spin loop here
+    stops within SPIN_TIMEOUT_S of the signal. That stop is quiet: rclpy's own handler shuts
+    the context down under a running callback, whose next publish then fails ("[FATAL]
+    Exception in 'subscriptions' callback: ... publisher's context is invalid" and a
+    traceback on every Ctrl-C of the controller)."""
     argv = list(sys.argv if args is None else args)
     own = argv[1 : argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
     if help_text is not None and ("-h" in own or "--help" in own):
@@ -273,7 +293,12 @@ def run_node(
             executor = make_executor(node.context)
             executor.add_node(node)
             try:
-                spin(executor, node.context)
+                if own_signals:
+                    with signals_noted() as signals:
+                        while not signals and rclpy.ok(context=node.context):
+                            spin_for(executor)
+                else:
+                    spin(executor, node.context)
             finally:
                 executor.remove_node(node)
                 executor.shutdown()
