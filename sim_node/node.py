@@ -68,12 +68,14 @@ from imcic_ros.interface import (
 from imcic_ros.nodes.ros_adapter import (
     QOS,
     SPIN_TIMEOUT_S,
+    FastLog,
     ThrottledWarnings,
     declare,
     finite,
     make_executor,
     read_message,
     run_node,
+    signals_noted,
     spin_for,
     to_python,
     usage,
@@ -108,6 +110,8 @@ class SimNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(SIM_NODE, **kwargs)
+        self.log = FastLog(self.get_logger())  # rclpy's logger, without its ms-long caller lookup
+        self._signals: list[int] = []  # SIGINT/SIGTERM noted while run() runs
         declare(self, SIM_PARAMS)
         given = {s.name: to_python(self.get_parameter(s.name).value) for s in SIM_PARAMS}
         self.values = merge(SIM_NODE, defaults(SIM_NODE), given)
@@ -120,12 +124,12 @@ class SimNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         priority = int(self.values["thread_priority"])
         if priority and self.values["mode"] != "realtime":
-            self.get_logger().warning(
+            self.log.warning(
                 f"thread_priority {priority} is for realtime mode: a lockstep run is paced by its controller, "
                 "and a priority simulator would only take turns from a recorder; running under the normal scheduler"
             )
             priority = 0
-        self.scheduling = schedule_node(self.get_logger(), priority)
+        self.scheduling = schedule_node(self.log, priority)
 
         # Relative, the clock too: in a namespace the run's clock is NS/clock, and every node of
         # the run follows it with `-r /clock:=NS/clock` (interface.clock_remap).
@@ -176,7 +180,7 @@ class SimNode(Node):
         self._first_step_wall: float | None = None
         self._stats_written = False
         self._lost_command_wall = 0.0  # command_wall_time of the last command that was timed out
-        self._warn = ThrottledWarnings(self.get_logger(), WARN_PERIOD_S)
+        self._warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
         # /joint_states and /imcic/ground_truth (effort: the true F_e [x, y], N; INTERFACE.md).
         self._joint = JointStateWriter(JOINT_NAMES)
         self._wrench = WrenchStampedWriter(BASE_FRAME)
@@ -196,7 +200,7 @@ class SimNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         if "payload_mass" in changes:
             self.world.set_payload(new["payload_mass"])
-            self.get_logger().info(f"payload_mass = {new['payload_mass']:g} kg from t = {self.plant.t:.3f} s")
+            self.log.info(f"payload_mass = {new['payload_mass']:g} kg from t = {self.plant.t:.3f} s")
         self.values = new
         return SetParametersResult(successful=True)
 
@@ -248,7 +252,7 @@ class SimNode(Node):
         if not self._reset_pending:
             return False
         self._reset_pending = False
-        self.get_logger().info(f"reset at t = {self.plant.t:.3f} s: back to the initial state, t = 0")
+        self.log.info(f"reset at t = {self.plant.t:.3f} s: back to the initial state, t = 0")
         self.world.reset()
         self.command = None
         self.gate.reset()
@@ -325,26 +329,36 @@ class SimNode(Node):
             self.stats["late_steps"] += int(not fresh)
         self.world.step(tau)
 
+    def _ok(self) -> bool:
+        """Go on: no SIGINT or SIGTERM has come and the context is up."""
+        return not self._signals and rclpy.ok(context=self.context)
+
     def run(self) -> None:
-        """Run until `duration` or shutdown; with `hold_at_end`, hold after each run until
-        ~/reset starts the next one."""
+        """Run until `duration`, SIGINT/SIGTERM or shutdown; with `hold_at_end`, hold after
+        each run until ~/reset starts the next one. The signals are only noted (run_node's
+        own_signals): every loop here stops at its next check, with the context still up, so
+        that the stats are logged and written and no publish meets a shut-down context."""
         executor = make_executor(self.context)
         executor.add_node(self)
         try:
-            while self._wait_for_subscribers(executor):
-                if self.values["mode"] == "lockstep":
-                    self._run_lockstep(executor)
-                else:
-                    self._run_realtime(executor)
-                if not self._finished():
-                    return  # shut down
-                self._flush()
-                self.write_stats()
-                if not self.values["hold_at_end"] or not self._hold(executor):
-                    return
+            with signals_noted() as self._signals:
+                self._run_all(executor)
         finally:
             executor.remove_node(self)
             executor.shutdown()
+
+    def _run_all(self, executor: Executor) -> None:
+        while self._wait_for_subscribers(executor):
+            if self.values["mode"] == "lockstep":
+                self._run_lockstep(executor)
+            else:
+                self._run_realtime(executor)
+            if not self._finished():
+                return  # stopped
+            self._flush()
+            self.write_stats()
+            if not self.values["hold_at_end"] or not self._hold(executor):
+                return
 
     def _wait_for_subscribers(self, executor: Executor) -> bool:
         """Spin until /joint_states and /ft_sensor/wrench each have `wait_for_subscribers`
@@ -353,11 +367,11 @@ class SimNode(Node):
         the first states."""
         wanted = int(self.values["wait_for_subscribers"])
         sensors = (self.joint_pub, self.wrench_pub)
-        while rclpy.ok(context=self.context) and min(p.get_subscription_count() for p in sensors) < wanted:
+        while self._ok() and min(p.get_subscription_count() for p in sensors) < wanted:
             topics = " and ".join(p.topic_name for p in sensors)
             self._warn("subscribers", f"waiting for {wanted} subscriber(s) of {topics}")
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-        return rclpy.ok(context=self.context)
+        return self._ok()
 
     def _hold(self, executor: Executor) -> bool:
         """After a run: publish nothing, answer services and parameters, until ~/reset (True:
@@ -366,10 +380,10 @@ class SimNode(Node):
         The clock goes back to 0 at the reset, before the next run waits for its subscribers:
         every node's time (the recorder's log times, the controller's parameter events) is
         then the new run's from its first moment."""
-        self.get_logger().info(
+        self.log.info(
             f"run {self.run_index} ended at t = {self.plant.t:.3f} s: holding until {self.get_name()}/reset"
         )
-        while not self._reset_pending and rclpy.ok(context=self.context):
+        while not self._reset_pending and self._ok():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         if not self._reset_if_asked():
             return False
@@ -391,14 +405,14 @@ class SimNode(Node):
         pending = [self.wrench_pub, self.joint_pub, self.clock_pub, self.truth_pub, self.markers.publisher]
         deadline = time.monotonic() + FLUSH_TIMEOUT_S
         slice_ = Duration(seconds=0.05)
-        while pending and time.monotonic() < deadline:
+        while pending and self._ok() and time.monotonic() < deadline:
             pending = [p for p in pending if p.get_subscription_count() > 0 and not p.wait_for_all_acked(slice_)]
         for pub in pending:
             self._warn(f"flush {pub.topic_name}", f"{pub.topic_name}: not every reader acknowledged the last states")
 
     def _run_lockstep(self, executor: Executor) -> None:
         waiting_for_controller = True
-        while rclpy.ok(context=self.context):
+        while self._ok():
             self.publish_state()
             if self._finished():
                 return
@@ -410,7 +424,7 @@ class SimNode(Node):
             while (
                 self.command_count == seen
                 and not self._reset_pending
-                and rclpy.ok(context=self.context)
+                and self._ok()
                 and time.perf_counter() < deadline
             ):
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
@@ -423,8 +437,8 @@ class SimNode(Node):
             elif waiting_for_controller:
                 self._warn("waiting", f"lockstep: waiting for a controller on {self.command_sub.topic_name}")
             else:
-                # Zero torque first, then say so: a first log call can take 0.1-0.2 s here
-                # (rclpy finds its caller with inspect), which must not delay the safe torque.
+                # Zero torque first, then say so: no log call, however quick (FastLog: rclpy's
+                # own logger took 0.1-0.2 s for a first call here), comes before the safe torque.
                 self._note_command_loss(time.perf_counter())
                 self._step(None, False)
                 self._warn("timeout", f"lockstep: no command for {self.command_timeout:g} s: stepping with zero torque")
@@ -452,7 +466,7 @@ class SimNode(Node):
         d["fresh_share"] = (n - d["late_steps"]) / n if n else None
         if hist.count:
             d["latency_p50_us"], d["latency_p99_us"] = hist.percentile(50), hist.percentile(99)
-        self.get_logger().info(f"realtime minute {index} " + json.dumps(d))
+        self.log.info(f"realtime minute {index} " + json.dumps(d))
 
     def _realtime_loop(self) -> None:
         seen = self.command_count
@@ -460,7 +474,7 @@ class SimNode(Node):
         last_tick = None
         report_at, minute = next_tick + REPORT_PERIOD_S, 0
         since: dict[str, int] = {}
-        while rclpy.ok(context=self.context):
+        while self._ok():
             if next_tick >= report_at:
                 minute += 1
                 self._report(minute, since)
@@ -495,7 +509,7 @@ class SimNode(Node):
 
     def _spin(self, executor: Executor, stop: threading.Event) -> None:
         try:
-            while not stop.is_set() and rclpy.ok(context=self.context):
+            while not stop.is_set() and self._ok():
                 spin_for(executor)
         except Exception:
             return
@@ -525,7 +539,7 @@ class SimNode(Node):
         if self._first_step_wall is not None and s["steps"]:
             s["wall_s"] = time.perf_counter() - self._first_step_wall
             s["steps_per_s"] = s["steps"] / s["wall_s"]
-        self.get_logger().info("stats " + json.dumps(s))
+        self.log.info("stats " + json.dumps(s))
         self._stats_written = True
         path = str(self.values.get("stats_file", ""))
         if path:
@@ -536,7 +550,7 @@ class SimNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run imcic_ros sim_node [--ros-args ...]`."""
-    return run_node(SimNode, args, usage(__doc__ or "", SIM_NODE, SIM_PARAMS))
+    return run_node(SimNode, args, usage(__doc__ or "", SIM_NODE, SIM_PARAMS), own_signals=True)
 
 
 if __name__ == "__main__":

@@ -319,23 +319,58 @@ def test_a_start_up_parameter_that_cannot_be_is_refused_with_its_reason(
 
 
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
-def test_a_controller_stopped_mid_run_exits_quietly(
+def test_nodes_stopped_mid_run_exit_quietly(
     sig: str, probe: Probe, ros_env: dict[str, str], start_process: Any
 ) -> None:
-    """Ctrl-C (or SIGTERM) on a controller that is stepping a lockstep run: exit code 0, its
-    stats, and no error: no callback cut off by a shut-down context ("[FATAL] Exception in
-    'subscriptions' callback: ... publisher's context is invalid", a traceback)."""
+    """Ctrl-C (or SIGTERM) on a controller that is stepping a lockstep run, then on the
+    simulator: exit code 0, the stats, and no error: no callback or publish cut off by a
+    shut-down context ("[FATAL] Exception in 'subscriptions' callback: ... publisher's context
+    is invalid", a traceback, "Failed to publish log message to rosout")."""
     import signal
 
     states = probe.record(JointState, "/joint_states")
     probe.record(WrenchStamped, "/ft_sensor/wrench")  # the simulator waits for both of its readers
     ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
-    start_process([*exe("sim_node"), "--ros-args", "-p", "duration:=0.0", "-p", "wait_for_subscribers:=2"],
-                  env=ros_env, name="sim")
+    sim = start_process([*exe("sim_node"), "--ros-args", "-p", "duration:=0.0", "-p", "wait_for_subscribers:=2"],
+                        env=ros_env, name="sim")
     assert probe.spin_until(lambda: bool(states) and stamp_ns(states[-1]) >= 500_000_000, 120.0)
-    ctl.send_signal(getattr(signal, sig))
-    assert ctl.wait(timeout=10) == 0
-    log = start_process.log(ctl)
-    assert "stats states=" in log, log
-    for bad in ("FATAL", "Traceback", "Error occurred", "context is invalid"):
-        assert bad not in log, log
+    for node, stats in ((ctl, "stats states="), (sim, "stats {")):
+        node.send_signal(getattr(signal, sig))
+        assert node.wait(timeout=10) == 0
+        log = start_process.log(node)
+        assert stats in log, log
+        for bad in ("FATAL", "Traceback", "Error occurred", "context is invalid"):
+            assert bad not in log, log
+
+
+def test_fast_log_says_what_rclpy_logger_says(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """The nodes' FastLog: the same console line as the rclpy logger (severity, logger name,
+    message), the same severity threshold (no DEBUG at the default INFO level)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "log.py"
+    script.write_text(
+        "import rclpy\n"
+        "from imcic_ros.nodes.ros_adapter import FastLog\n"
+        "rclpy.init()\n"
+        "node = rclpy.create_node('logcheck')\n"
+        "node.get_logger().warning('through rclpy')\n"
+        "log = FastLog(node.get_logger())\n"
+        "log.warning('through rcutils')\n"
+        "log.info('an info')\n"
+        "log.error('an error')\n"
+        "log.debug('a debug')\n"
+        "node.destroy_node()\n"
+        "rclpy.shutdown()\n"
+    )
+    proc = subprocess.run([sys.executable, str(script)], env=ros_env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("[")]
+    shape = [(line.split("]")[0], line.split("] ", 2)[2]) for line in lines]
+    assert shape == [
+        ("[WARN", "[logcheck]: through rclpy"),
+        ("[WARN", "[logcheck]: through rcutils"),
+        ("[INFO", "[logcheck]: an info"),
+        ("[ERROR", "[logcheck]: an error"),
+    ], proc.stderr

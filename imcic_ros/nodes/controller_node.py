@@ -56,6 +56,7 @@ from imcic_ros.interface import (
 from imcic_ros.nodes.ros_adapter import (
     LATEST_QOS,
     QOS,
+    FastLog,
     ThrottledWarnings,
     declare,
     finite,
@@ -90,11 +91,12 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CONTROLLER_NODE, **kwargs)
+        self.log = FastLog(self.get_logger())  # rclpy's logger, without its ms-long caller lookup
         declare(self, CONTROLLER_PARAMS)
         names = specs(CONTROLLER_NODE)
         given = {name: to_python(self.get_parameter(name).value) for name in names}
         self.core = ImpedanceController(given)
-        self.scheduling = schedule_node(self.get_logger(), int(given["thread_priority"]))
+        self.scheduling = schedule_node(self.log, int(given["thread_priority"]))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         qos = QOS
         self.cmd_pub = self.create_publisher(Float64MultiArray, COMMANDS, qos)
@@ -133,7 +135,7 @@ class ControllerNode(Node):
             "restarts": 0,
             "resyncs": 0,
         }
-        self._warn = ThrottledWarnings(self.get_logger(), WARN_PERIOD_S)
+        self._warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
         self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
 
     # ---- parameters -----------------------------------------------------------------------
@@ -149,7 +151,7 @@ class ControllerNode(Node):
         previous = self.core.settings.law_name
         self.core.apply(settings)
         if settings.law_name != previous:
-            self.get_logger().info(f"law {previous} -> {settings.law_name} (bumpless, from the next measurement)")
+            self.log.info(f"law {previous} -> {settings.law_name} (bumpless, from the next measurement)")
         return SetParametersResult(successful=True)
 
     # ---- input ----------------------------------------------------------------------------
@@ -181,7 +183,7 @@ class ControllerNode(Node):
         silence = time.monotonic() - last
         if silence > max(self.core.settings.state_timeout, SILENCE_CHECK_S):
             self._silent = True
-            self.get_logger().warning(
+            self.log.warning(
                 f"no state from the simulator for {silence:.3f} s (state_timeout "
                 f"{self.core.settings.state_timeout:g} s): it ended its run (holding until a reset), "
                 "stopped, died or stalls; no command is sent"
@@ -192,7 +194,7 @@ class ControllerNode(Node):
         self._last_state_wall = time.monotonic()
         if self._silent:
             self._silent = False
-            self.get_logger().info("states again from the simulator")
+            self.log.info("states again from the simulator")
         self._check_for_intruders()
         try:
             msg = read_message(raw, read_joint_state, JointState, JointStateSample.of)
@@ -256,7 +258,7 @@ class ControllerNode(Node):
             restarted = True
             # Time went back: the simulator was reset (or restarted). The law starts again from
             # this measurement, as at start-up; nothing of the old run is carried over.
-            self.get_logger().info(
+            self.log.info(
                 f"the simulator's time went back from {from_stamp(*self._last_key):.3f} s to "
                 f"{from_stamp(*key):.3f} s (reset or restarted): the law starts again"
             )
@@ -271,7 +273,7 @@ class ControllerNode(Node):
             # Steps went by without this controller's commands (it stalled, and the simulator
             # applied zero torque): start again from the torque really applied.
             assert applied is not None
-            self.get_logger().info(
+            self.log.info(
                 f"steps without my commands before t = {from_stamp(*key):.3f} s (applied {applied} N·m): "
                 "the law starts again, bumplessly, from the applied torque"
             )
@@ -319,7 +321,7 @@ class ControllerNode(Node):
 
     def close(self) -> None:
         c = dict(self.counters, saturated_steps=self.core.saturated_steps, faults=self.core.faults)
-        self.get_logger().info("stats " + " ".join(f"{k}={v}" for k, v in c.items()))
+        self.log.info("stats " + " ".join(f"{k}={v}" for k, v in c.items()))
         self.trace.save()
 
 

@@ -32,6 +32,7 @@ __all__ = [
     "DDS_PROFILE",
     "LATEST_QOS",
     "QOS",
+    "FastLog",
     "ThrottledWarnings",
     "declare",
     "descriptor",
@@ -322,6 +323,57 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+class FastLog:
+    """A node's logger (`node.get_logger()`) without rclpy's lookup of the caller at every call.
+
+    rclpy's `RcutilsLogger.log` finds its caller with `inspect.getframeinfo`, which reads the
+    source file and scans `sys.modules`: in the simulator's process (857 modules) the first
+    call took 82 ms and each later one 0.7 ms on a loaded machine, against 0.02 ms for the same
+    message handed to rcutils directly. The simulator's lockstep loop says "no command ...:
+    stepping with zero torque" in the middle of a controller's stall: that first call held the
+    loop for most of a 0.5 s stall, so that it stepped one zero-torque step instead of five.
+    The output is the same (rcutils's handler: console, /rosout, log file; the logger's name
+    and severity threshold), with the caller's function, file and line from its frame. Falls
+    back to the rclpy logger if this rclpy has no `rclpy_logging_rcutils_log`."""
+
+    def __init__(self, logger: Any) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+
+        self._logger = logger
+        self.name = logger.name
+        self._emit = getattr(rclpy_implementation, "rclpy_logging_rcutils_log", None)
+
+    def _log(self, severity: Any, message: str) -> None:
+        if self._emit is None:
+            self._logger.log(message, severity)
+            return
+        if not self._logger.is_enabled_for(severity):
+            return
+        frame = sys._getframe(2)  # the caller of debug/info/warning/error
+        code = frame.f_code
+        self._emit(severity, self.name, message, code.co_name, code.co_filename, frame.f_lineno)
+
+    def debug(self, message: str) -> None:
+        from rclpy.logging import LoggingSeverity
+
+        self._log(LoggingSeverity.DEBUG, message)
+
+    def info(self, message: str) -> None:
+        from rclpy.logging import LoggingSeverity
+
+        self._log(LoggingSeverity.INFO, message)
+
+    def warning(self, message: str) -> None:
+        from rclpy.logging import LoggingSeverity
+
+        self._log(LoggingSeverity.WARN, message)
+
+    def error(self, message: str) -> None:
+        from rclpy.logging import LoggingSeverity
+
+        self._log(LoggingSeverity.ERROR, message)
 
 
 class ThrottledWarnings:

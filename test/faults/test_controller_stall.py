@@ -9,10 +9,13 @@ from typing import Any
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_probe import Probe, exe, stamp_ns
 from sensor_msgs.msg import JointState
 
 pytestmark = pytest.mark.ros
+
+NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def _t(msg: Any) -> float:
@@ -33,9 +36,16 @@ def test_a_stalled_controller_starts_again_from_the_applied_torque(
 ) -> None:
     states = probe.record(JointState, "/joint_states")
     probe.record(WrenchStamped, "/ft_sensor/wrench")
+    # The probe falls behind a 1 kHz run (by seconds on a loaded machine): the stall is timed on
+    # the newest state (keep-last-1), and the zero torque looked for once `states` has caught up.
+    newest: list[Any] = []
+    probe.node.create_subscription(JointState, "/joint_states", newest.append, NEWEST)
     ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
     start_process(
-        [*exe("sim_node"), "--ros-args", "-p", "duration:=12.0", "-p", "wait_for_subscribers:=2"],
+        # hold_at_end: the simulator stays (holding, publishing nothing) after its 12 s, so that
+        # the probe can catch up however far behind it is; its end-of-run flush waits 5 s only.
+        [*exe("sim_node"), "--ros-args", "-p", "duration:=12.0", "-p", "wait_for_subscribers:=2",
+         "-p", "hold_at_end:=true"],
         env=ros_env,
         name="sim",
     )
@@ -45,11 +55,13 @@ def test_a_stalled_controller_starts_again_from_the_applied_torque(
     # ports are guarded by interprocess locks; README, Reliability). The bumpless restart is
     # what this test is about; that hold-up is counted, not hidden: at most two of three.
     for attempt, at in enumerate((7.0, 8.5, 10.0)):
-        assert probe.spin_until(lambda at=at: bool(states) and _t(states[-1]) >= at, 120.0)
+        assert probe.spin_until(lambda at=at: bool(newest) and _t(newest[-1]) >= at, 120.0)
         ctl.send_signal(signal.SIGSTOP)
         probe.spin_for(0.5)
         ctl.send_signal(signal.SIGCONT)
         probe.spin_for(0.5)
+        seen = _t(newest[-1])
+        assert probe.spin_until(lambda seen=seen: bool(states) and _t(states[-1]) >= seen - 0.002, 120.0)
         if len(_applied(states)[2]):
             break
         print(f"stall {attempt + 1} at {at} s: the simulator stepped no zero torque (held up with the controller)")
