@@ -39,6 +39,11 @@ WALL_Y = 0.45  # m, the default wall
 REALTIME_END_S = 6.5
 NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # what the kill is timed on
 REALTIME_LAW = ["-p", "law:=pb_ic", "-p", "pb_ic.kp:=[4900.0, 4900.0]", "-p", "pb_ic.kv:=[98.0, 98.0]"]
+#: Realtime runs both nodes under SCHED_FIFO, as a realtime deployment would (thread_priority;
+#: without the permission the nodes warn and keep the normal scheduler). Under the normal
+#: scheduler a machine loaded by other work starved the loop: 31 % late steps, and the
+#: zero-torque step 339 ms after the last command instead of ~101 ms.
+REALTIME_PRIORITY = ["-p", "thread_priority:=50"]
 
 
 def _raw_record(probe: Probe, msg_type: type, topic: str, qos: QoSProfile = RECORD_QOS) -> list[bytes]:
@@ -59,7 +64,7 @@ def test_a_killed_controller_leaves_zero_torque_within_the_command_timeout_and_a
     states = _raw_record(probe, JointState, "/joint_states")  # raw: cheap
     newest = _raw_record(probe, JointState, "/joint_states", NEWEST)
     stats_file = tmp_path / "sim_stats.json"
-    law = [] if mode == "lockstep" else ["--ros-args", *REALTIME_LAW]
+    law = [] if mode == "lockstep" else ["--ros-args", *REALTIME_LAW, *REALTIME_PRIORITY]
     ctl = start_process([*exe("controller_node"), *law], env=ros_env, name="controller")
     sim = start_process(
         [
@@ -69,6 +74,7 @@ def test_a_killed_controller_leaves_zero_torque_within_the_command_timeout_and_a
             "-p", f"duration:={0.0 if mode == 'lockstep' else REALTIME_END_S}",
             "-p", f"command_timeout:={COMMAND_TIMEOUT_S}",
             "-p", f"stats_file:={stats_file}",
+            *([] if mode == "lockstep" else REALTIME_PRIORITY),
         ],
         env=ros_env,
         name="sim",
