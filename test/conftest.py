@@ -105,6 +105,11 @@ if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
     signal.signal(signal.SIGTERM, processes.interrupt)
 
 
+def _stop_steps(grace: float = 5.0, term_grace: float = 3.0) -> tuple[tuple[signal.Signals, float], ...]:
+    """SIGINT and `grace` s, SIGTERM and `term_grace` s, then SIGKILL (processes.stop's steps)."""
+    return ((signal.SIGINT, grace), (signal.SIGTERM, term_grace), (signal.SIGKILL, 5.0))
+
+
 class ProcessStarter:
     def __init__(self, tmp_path: Path) -> None:
         self._tmp_path = tmp_path
@@ -129,8 +134,7 @@ class ProcessStarter:
 
     def stop(self, proc: subprocess.Popen[bytes], grace: float = 5.0, term_grace: float = 3.0) -> int:
         """SIGINT, `grace` s, SIGTERM, `term_grace` s, SIGKILL to the process group until it is gone."""
-        steps = ((signal.SIGINT, grace), (signal.SIGTERM, term_grace), (signal.SIGKILL, 5.0))
-        processes.stop([self.started[proc.pid]], steps)
+        processes.stop([self.started[proc.pid]], _stop_steps(grace, term_grace))
         _started_pgids.discard(proc.pid)
         return proc.wait(timeout=5)
 
@@ -138,9 +142,8 @@ class ProcessStarter:
         """Stop every process still running, all at once (their grace periods overlap: a
         dask scheduler and its workers, or three nodes, take the longest one's time, not the
         sum), then print each one's log tail."""
-        steps = ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0))
         try:
-            processes.stop(list(self.started.values()), steps)
+            processes.stop(list(self.started.values()), _stop_steps())
         except RunError as err:
             print(f'!!! {err}')
         for proc in reversed(self.procs):

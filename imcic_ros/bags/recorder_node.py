@@ -62,6 +62,7 @@ from imcic_ros.nodes.ros_adapter import (
     run_node,
     signals_noted,
     sim_time_overrides,
+    spin,
     spin_for,
     to_python,
     usage,
@@ -156,8 +157,7 @@ class RecorderNode(Node):
         executor.add_node(self)
         try:
             with signals_noted() as signals:
-                while not signals and rclpy.ok(context=self.context):
-                    spin_for(executor)
+                spin(executor, self.context, signals)
                 end = time.monotonic() + DRAIN_MAX_S
                 while (
                     len(signals) < 2

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.logging import LoggingSeverity
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from imcic_ros import interface
@@ -203,11 +204,12 @@ def make_executor(context: Any) -> Any:
     return EventsExecutor(context=context)
 
 
-def spin(executor: Any, context: Any) -> None:
-    """Spin until shutdown, always with a timeout (see SPIN_TIMEOUT_S)."""
+def spin(executor: Any, context: Any, stop: Sequence[int] = ()) -> None:
+    """Spin until shutdown, or until `stop` (the list of `signals_noted`) holds a signal,
+    always with a timeout (see SPIN_TIMEOUT_S)."""
     import rclpy
 
-    while rclpy.ok(context=context):
+    while not stop and rclpy.ok(context=context):
         spin_for(executor)
 
 
@@ -294,12 +296,9 @@ def run_node(
             executor = make_executor(node.context)
             executor.add_node(node)
             try:
-                if own_signals:
-                    with signals_noted() as signals:
-                        while not signals and rclpy.ok(context=node.context):
-                            spin_for(executor)
-                else:
-                    spin(executor, node.context)
+                with contextlib.ExitStack() as stack:
+                    signals = stack.enter_context(signals_noted()) if own_signals else []
+                    spin(executor, node.context, signals)
             finally:
                 executor.remove_node(node)
                 executor.shutdown()
@@ -345,7 +344,7 @@ class FastLog:
         self.name = logger.name
         self._emit = getattr(rclpy_implementation, "rclpy_logging_rcutils_log", None)
 
-    def _log(self, severity: Any, message: str) -> None:
+    def _log(self, severity: LoggingSeverity, message: str) -> None:
         if self._emit is None:
             self._logger.log(message, severity)
             return
@@ -356,23 +355,15 @@ class FastLog:
         self._emit(severity, self.name, message, code.co_name, code.co_filename, frame.f_lineno)
 
     def debug(self, message: str) -> None:
-        from rclpy.logging import LoggingSeverity
-
         self._log(LoggingSeverity.DEBUG, message)
 
     def info(self, message: str) -> None:
-        from rclpy.logging import LoggingSeverity
-
         self._log(LoggingSeverity.INFO, message)
 
     def warning(self, message: str) -> None:
-        from rclpy.logging import LoggingSeverity
-
         self._log(LoggingSeverity.WARN, message)
 
     def error(self, message: str) -> None:
-        from rclpy.logging import LoggingSeverity
-
         self._log(LoggingSeverity.ERROR, message)
 
 
