@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import os
 import signal
+import statistics
 from pathlib import Path
 from typing import Any
 
 import pytest
+from rcl_interfaces.msg import ParameterEvent
 from ros_probe import Probe, exe
 from rosgraph_msgs.msg import Clock
 
@@ -56,10 +58,27 @@ def test_recorded_run_reads_back_everywhere_and_its_analysis_equals_the_in_proce
 
     from rosbags.highlevel import AnyReader
 
+    # Log times are sim time: a /clock is logged at its own time, every other message at the
+    # last /clock that came before it, so within one period of its stamp in most cases (the
+    # simulator sends a state before the clock of the same step; the controller's answers to a
+    # state can come after the next step's clock). Not in all: a reliable
+    # reader holds back what arrived after a lost sample until the sample is sent again (tens
+    # of ms), which puts a message after later clocks, or a clock after later messages.
+    gaps: dict[str, list[int]] = {}
+    logged: dict[str, list[int]] = {}
     with AnyReader([bag], default_typestore=typestore()) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        for conn, _, raw in reader.messages(connections=reader.connections):
-            reader.deserialize(raw, conn.msgtype)  # every message decodes
+        for conn, log_ns, raw in reader.messages(connections=reader.connections):
+            msg = reader.deserialize(raw, conn.msgtype)  # every message decodes
+            stamp = msg.clock if conn.topic == "/clock" else getattr(getattr(msg, "header", None), "stamp", None)
+            logged.setdefault(conn.topic, []).append(log_ns)
+            if stamp is not None and conn.topic != "/imcic/markers":
+                gaps.setdefault(conn.topic, []).append(stamp.sec * 1_000_000_000 + stamp.nanosec - log_ns)
+    assert set(gaps.pop("/clock")) == {0}
+    for topic, seen in gaps.items():
+        assert abs(statistics.median(seen)) <= 1_000_000, (topic, statistics.median(seen))
+    for topic, times in logged.items():  # the bag's order is the log time's: sim time of the run
+        assert 0 <= times[0] and times[-1] <= 4_500_000_000, (topic, times[0], times[-1])
     # The sim published 4501 states (t = 0 … 4.5 s); none was lost on the way to the bag.
     for topic in (
         "/joint_states",
@@ -161,3 +180,46 @@ def test_paths_that_are_not_runs_get_clear_errors(tmp_path: Path) -> None:
         w.write(conn, 1, bytes(store.serialize_cdr(msg, "std_msgs/msg/String")))
     with pytest.raises(BagError, match=r"not a run of imcic_ros: it has no /joint_states.*its topics: /chatter"):
         analyze_bag(foreign)
+
+
+def test_recorder_and_controller_each_read_the_clock_once_and_follow_it(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    """rclpy's TimeSource would give each node a /clock reader of its own, with a Python
+    callback per message; the recorder reads /clock for the bag, and that reader is its clock
+    (nodes.ros_adapter.SimClock): one reader per node. Their node clocks still follow /clock:
+    the recorder's snapshot of the parameters and the controller's /parameter_events carry
+    the sim time."""
+    rec = start_process([*exe("recorder_node"), "--ros-args", "-p", f"output:={tmp_path / 'bag'}"], env=ros_env)
+    ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
+    clock = probe.publisher(Clock, "/clock")
+
+    def readers() -> dict[str, int]:
+        counts: dict[str, int] = {}
+        for info in probe.node.get_subscriptions_info_by_topic("/clock"):
+            counts[info.node_name] = counts.get(info.node_name, 0) + 1
+        return counts
+
+    assert probe.spin_until(lambda: {"imcic_recorder", "imcic_controller"} <= set(readers()), 20.0), readers()
+    probe.spin_for(0.5)
+    assert readers()["imcic_recorder"] == 1 and readers()["imcic_controller"] == 1, readers()
+    events = probe.record(ParameterEvent, "/parameter_events")
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = 7, 250_000_000
+    for _ in range(20):  # best effort on the controller's side: a few, to be sure one arrives
+        clock.publish(msg)
+        probe.spin_for(0.05)
+    assert probe.set_parameters("imcic_controller", {"effort_limit": 150.0})[0].successful
+    assert probe.spin_until(lambda: any(e.node == "/imcic_controller" and e.changed_parameters for e in events), 10.0)
+    (event,) = [e for e in events if e.node == "/imcic_controller" and e.changed_parameters]
+    assert (event.stamp.sec, event.stamp.nanosec) == (7, 250_000_000)
+    assert start_process.stop(rec) == 0
+    start_process.stop(ctl)
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([tmp_path / "bag"], default_typestore=typestore()) as reader:
+        logged = {c.topic: [t for _, t, _ in reader.messages(connections=[c])] for c in reader.connections}
+    assert set(logged["/clock"]) == {7_250_000_000}
+    # The change at 7.25 s; the snapshot of the controller's parameters at 0 or 7.25 s (when
+    # the recorder found the node: before or after the first clock).
+    assert 7_250_000_000 in set(logged["/parameter_events"]) <= {0, 7_250_000_000}

@@ -3,8 +3,12 @@
 Records every topic of INTERFACE.md plus /parameter_events and /rosout (parameter `topics`)
 into the bag folder `output` (which must not exist), as the raw CDR bytes it receives, with
 the QoS each topic's publishers offered, and log times in sim time (the node runs on /clock,
-like `ros2 bag record --use-sim-time`). Subscriptions are reliable with a deep history, so a
-recorder that falls behind catches up instead of losing messages. Every `flush_period` (wall
+like `ros2 bag record --use-sim-time`): each message is logged at the last /clock that arrived
+before it. Its readers are reliable with a deep history, so a recorder that falls behind
+catches up instead of losing messages, and it takes what has arrived every INTAKE_PERIOD_S in
+one batch, in the order of arrival (`ros_adapter.RawIntake`), not one executor callback per
+message; the /clock it records is its clock too (`ros_adapter.SimClock`: no second reader of
+/clock, as rclpy's TimeSource would add). Every `flush_period` (wall
 clock) the pending data goes to the operating system: a SIGKILL loses at most that much, and
 `imcic analyze` recovers the bag. SIGINT and SIGTERM close it cleanly (summary, footer,
 metadata.yaml). At exit it logs how many messages it wrote per topic (also stored in the
@@ -27,7 +31,7 @@ started with `--ros-args -r __ns:=/arm2 -r /clock:=/arm2/clock`, it records /arm
 
 from __future__ import annotations
 
-import functools
+import contextlib
 import json
 import sys
 import time
@@ -48,6 +52,7 @@ from imcic_ros.bags.writer import BagWriter, RecordingError, qos_of, run_topics,
 from imcic_ros.core.parameters import RECORDER_NODE, RECORDER_PARAMS, merge, runtime_names, validate
 from imcic_ros.errors import ImcicError, ParameterError
 from imcic_ros.interface import (
+    CLOCK,
     CONTROLLER_NODE,
     JOINT_STATES,
     PARAMETER_EVENTS,
@@ -57,6 +62,8 @@ from imcic_ros.interface import (
     qualified,
 )
 from imcic_ros.nodes.ros_adapter import (
+    RawIntake,
+    SimClock,
     declare,
     make_executor,
     run_node,
@@ -67,6 +74,7 @@ from imcic_ros.nodes.ros_adapter import (
     to_python,
     usage,
 )
+from imcic_ros.nodes.wire import WireError, read_clock_ns
 
 __all__ = ["RecorderNode", "main"]
 
@@ -77,6 +85,9 @@ RECORD_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+#: How often the recorder takes in what has arrived (wall s): a few steps of a lockstep run.
+INTAKE_PERIOD_S = 0.005
 
 #: An `output` switch waits for a pause this long in the traffic (wall s), SWITCH_MAX_S at most.
 SWITCH_QUIET_S = 0.2
@@ -126,9 +137,18 @@ class RecorderNode(Node):
         # the first /clock and /imcic/ground_truth of the run are not lost to a reader that
         # was discovered a moment too late.
         sensors = {self.resolve_topic_name(t) for t in (JOINT_STATES, WRENCH)}
-        for topic, msg_type in sorted(classes.items(), key=lambda item: item[0] in sensors):
-            self.create_subscription(msg_type, topic, functools.partial(self._on_message, topic), RECORD_QOS, raw=True)
+        self._intake = RawIntake(self, sorted(classes.items(), key=lambda item: item[0] in sensors), RECORD_QOS)
+        # Log times: on sim time, the /clock recorded before each message in the order the
+        # messages arrived (what the node's clock said when it came, without one clock reading
+        # per message); on system time, when the middleware received it.
+        # The recorded /clock is the node's time source too (SimClock: no second reader of it).
+        clock = self.resolve_topic_name(CLOCK)
+        self._clock_topic = clock if clock in classes else None
+        self._sim_clock = SimClock(self, read=self._clock_topic is None)
+        self._on_sim_time = self._sim_clock.active
+        self._sim_ns: int | None = None  # the last /clock taken in, ns
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(INTAKE_PERIOD_S, self._take_in, clock=steady)
         self._flush_period = float(values["flush_period"])
         self._last_flush = time.monotonic()
         self._broken = False  # a write failed: the bag cannot be closed cleanly
@@ -166,6 +186,8 @@ class RecorderNode(Node):
                     and time.monotonic() - self._last_message < DRAIN_QUIET_S
                 ):
                     spin_for(executor)
+                if len(signals) < 2 and not self._broken:
+                    self._take_in()
                 if signals and self.bag is not None:
                     self.get_logger().info(f"stopping on signal {signals[0]}: wrote what had arrived, closing the bag")
         finally:
@@ -212,6 +234,8 @@ class RecorderNode(Node):
 
     def _switch_now(self) -> None:
         assert self._switch is not None
+        if not self._broken:
+            self._take_in()  # what has arrived belongs to the bag being closed
         bag, _ = self._switch
         self._switch = None
         if self.bag is not None and not self._broken:
@@ -262,7 +286,8 @@ class RecorderNode(Node):
             )
             for name, v in values.items()
         ]
-        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        stamp_ns = self._log_time()
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         event = ts.types["rcl_interfaces/msg/ParameterEvent"](
             stamp=ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
             node=node,
@@ -270,17 +295,40 @@ class RecorderNode(Node):
             changed_parameters=[],
             deleted_parameters=[],
         )
-        self._on_message(PARAMETER_EVENTS, bytes(ts.serialize_cdr(event, "rcl_interfaces/msg/ParameterEvent")))
+        data = bytes(ts.serialize_cdr(event, "rcl_interfaces/msg/ParameterEvent"))
+        self._on_message(PARAMETER_EVENTS, data, stamp_ns)
 
-    def _on_message(self, topic: str, data: bytes) -> None:
+    def _take_in(self) -> None:
+        """Write every message that has arrived since the last call, in the order of arrival."""
+        batch = self._intake.take_all()
+        if not batch:
+            return
         self._last_message = time.monotonic()
         if self.bag is None:
-            self.unrecorded += 1
+            self.unrecorded += len(batch)
             return
+        if self._on_sim_time and self._clock_topic is None:  # /clock not recorded: its newest
+            self._sim_ns = self._sim_clock.now_ns()
+        for received_ns, topic, data in batch:
+            if topic == self._clock_topic and self._on_sim_time:
+                with contextlib.suppress(WireError):
+                    self._sim_ns = read_clock_ns(data)
+            self._on_message(topic, data, self._log_time(received_ns))
+        if self._sim_ns is not None and self._clock_topic is not None:
+            self._sim_clock.feed(self._sim_ns)
+
+    def _log_time(self, received_ns: int | None = None) -> int:
+        """The log time of a message received at `received_ns` (system clock) or now: on sim
+        time the last /clock before it (0 before the first, as rclpy's clock says then)."""
+        if not self._on_sim_time:
+            return time.time_ns() if received_ns is None else received_ns
+        return 0 if self._sim_ns is None else self._sim_ns
+
+    def _on_message(self, topic: str, data: bytes, stamp: int) -> None:
+        assert self.bag is not None
         if not self.bag.has(topic):
             offered = [qos_of(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
             self.bag.add(topic, self.topic_types[topic], offered)
-        stamp = self.get_clock().now().nanoseconds
         try:
             self.bag.write(topic, stamp, data)
             now = time.monotonic()
@@ -297,7 +345,7 @@ class RecorderNode(Node):
             try:
                 self.bag.flush()
             except OSError as err:
-                raise self._cannot_write(err, self.get_clock().now().nanoseconds) from err
+                raise self._cannot_write(err, self._log_time()) from err
 
     def _cannot_write(self, err: OSError, stamp_ns: int) -> RecordingError:
         """The error that ends the recording (the node exits with its reason, code 2): a full
@@ -309,6 +357,11 @@ class RecorderNode(Node):
             f"recording stopped at t = {stamp_ns * 1e-9:.3f} s of sim time. The bag keeps what was written "
             "before: `imcic analyze` recovers it"
         )
+
+    def destroy_node(self) -> None:
+        self._intake.destroy()
+        self._sim_clock.destroy()
+        super().destroy_node()
 
     def close(self) -> None:
         """Close the bag being written, if any (and a next one that a pending switch opened)."""

@@ -13,6 +13,7 @@ from imcic_ros.core.sim_time import NS_PER_S
 from imcic_ros.experiment.changes import NODES, Change, NodeKey
 from imcic_ros.experiment.domains import environ
 from imcic_ros.interface import CLOCK, JOINT_STATES, REFERENCE, WRENCH, qualified, validated_namespace
+from imcic_ros.nodes.ros_adapter import RawIntake
 
 __all__ = ["POLL_S", "RUN_NODE", "Monitor"]
 
@@ -57,14 +58,16 @@ class Monitor:
                 rclpy.try_shutdown(context=self.context)
                 raise
         # Only the newest time matters: best effort, depth 1 (compatible with the reliable /clock).
-        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-        self.node.create_subscription(Clock, qualified(self.namespace, CLOCK), self._on_clock, qos)
         # The controller's answers, by the stamp of the state they answer (the reference carries
         # it): after the simulator's last state, the run is complete once its answer is out.
-        self.answered_ns = -1
-        self.node.create_subscription(
-            JointTrajectory, qualified(self.namespace, REFERENCE), self._on_answer, qos, raw=True
+        # Both are read raw, newest first, at each `spin` (RawIntake), not one executor
+        # callback per message at 1 kHz.
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+        self._clock_topic = qualified(self.namespace, CLOCK)
+        self._intake = RawIntake(
+            self.node, [(self._clock_topic, Clock), (qualified(self.namespace, REFERENCE), JointTrajectory)], qos
         )
+        self.answered_ns = -1
         self.clients = {
             key: self.node.create_client(SetParameters, f"{self.node_name(key)}/set_parameters") for key in NODES
         }
@@ -102,17 +105,20 @@ class Monitor:
             self.node.destroy_subscription(gate)
         self.gates = []
 
-    def _on_answer(self, raw: bytes) -> None:
-        # CDR: 4 bytes of encapsulation (byte 1: 1 = little endian), then header.stamp sec, nanosec.
-        if len(raw) >= 12:
-            sec, nanosec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
-            self.answered_ns = max(self.answered_ns, sec * NS_PER_S + nanosec)
-
-    def _on_clock(self, msg: Any) -> None:
-        self.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9
-
     def spin(self) -> None:
+        """Serve the parameter and reset calls for up to POLL_S, then take the newest clock and
+        answer."""
         self.executor.spin_once(timeout_sec=POLL_S)
+        for _received, topic, raw in self._intake.take_all():
+            # CDR: 4 bytes of encapsulation (byte 1: 1 = little endian), then a Time (a Clock's,
+            # or the reference's header.stamp): sec, nanosec.
+            if len(raw) < 12:
+                continue
+            sec, nanosec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+            if topic == self._clock_topic:
+                self.sim_time = sec + nanosec * 1e-9
+            else:
+                self.answered_ns = max(self.answered_ns, sec * NS_PER_S + nanosec)
 
     def call(self, change: Change) -> Any | None:
         """Send `change` if its node's service is up; the future of the call, or None."""
@@ -158,6 +164,7 @@ class Monitor:
     def close(self) -> None:
         import rclpy
 
+        self._intake.destroy()
         self.executor.remove_node(self.node)
         self.executor.shutdown()
         self.node.destroy_node()

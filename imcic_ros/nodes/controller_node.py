@@ -57,6 +57,7 @@ from imcic_ros.nodes.ros_adapter import (
     LATEST_QOS,
     QOS,
     FastLog,
+    SimClock,
     ThrottledWarnings,
     declare,
     finite,
@@ -121,6 +122,9 @@ class ControllerNode(Node):
         self._last_state_wall: float | None = None
         self._silent = False
         self.create_timer(SILENCE_CHECK_S, self._watch_states, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        # Sim time for the staleness check, read from /clock when a state comes (not one
+        # executor callback per /clock, as rclpy's TimeSource would have it).
+        self.sim_clock = SimClock(self)
         self._ref = ReferenceWriter(("x", "y"), BASE_FRAME)
         self._sigma = Vector3StampedWriter(BASE_FRAME)
         # Every state and wrench received is counted once: taken (states, wrenches) or dropped.
@@ -140,6 +144,7 @@ class ControllerNode(Node):
 
     # ---- parameters -----------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        self.sim_clock.sync()  # the node's clock to the newest /clock: it stamps /parameter_events
         names = specs(CONTROLLER_NODE)
         changes = {p.name: to_python(p.value) for p in params if p.name in names}
         if not changes:
@@ -177,6 +182,7 @@ class ControllerNode(Node):
                 )
 
     def _watch_states(self) -> None:
+        self.sim_clock.sync()  # the node's clock follows /clock (within this period)
         last = self._last_state_wall
         if last is None or self._silent:
             return
@@ -280,7 +286,8 @@ class ControllerNode(Node):
             self.core.resync(applied)
             self.counters["resyncs"] += 1
         t = from_stamp(*key)
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now_ns = self.sim_clock.now_ns() if self.sim_clock.active else self.get_clock().now().nanoseconds
+        now = 0.0 if now_ns is None else now_ns * 1e-9  # no /clock yet: as rclpy's clock, 0
         # Right after a reset the clock may still show the old time (it comes after the states).
         if now - t > self.core.settings.state_timeout and not restarted:
             self.counters["stale"] += 1
@@ -318,6 +325,10 @@ class ControllerNode(Node):
         self.ref_pub.publish(self._ref.write(sec, nanosec, r.x, r.dx, r.ddx))
         sigma = core.live_sigma(state, r)
         self.sigma_pub.publish(self._sigma.write(sec, nanosec, (float(sigma[0]), float(sigma[1]), 0.0)))
+
+    def destroy_node(self) -> None:
+        self.sim_clock.destroy()
+        super().destroy_node()
 
     def close(self) -> None:
         c = dict(self.counters, saturated_steps=self.core.saturated_steps, faults=self.core.faults)

@@ -25,7 +25,7 @@ from imcic_ros.core.parameters import ParamSpec
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import CLOCK, TopicQos, qualified
-from imcic_ros.nodes.wire import UnsupportedEncoding, WireError
+from imcic_ros.nodes.wire import UnsupportedEncoding, WireError, read_clock_ns
 
 T = TypeVar("T")
 
@@ -34,6 +34,8 @@ __all__ = [
     "LATEST_QOS",
     "QOS",
     "FastLog",
+    "RawIntake",
+    "SimClock",
     "ThrottledWarnings",
     "declare",
     "descriptor",
@@ -365,6 +367,120 @@ class FastLog:
 
     def error(self, message: str) -> None:
         self._log(LoggingSeverity.ERROR, message)
+
+
+class RawIntake:
+    """Raw (CDR) readers of several topics on one node, emptied in batches by `take_all`
+    instead of one executor callback per message.
+
+    rclpy's executors hand each message to Python separately: in the recorder, which reads 7
+    messages a step at 1 kHz, that dispatch cost ~45 µs a message here, more than the MCAP
+    write. These readers are rcl subscriptions of the node (in the graph, matched and
+    acknowledged like any other, `ros2 topic info` counts them) that no executor sees; the
+    owner calls `take_all` from a timer, and each call takes every message that has arrived
+    since, in the order the middleware received them. Messages wait in the reader's history
+    meanwhile (its `qos` depth)."""
+
+    def __init__(self, node: Any, topics: Sequence[tuple[str, type]], qos: QoSProfile) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.type_support import check_is_valid_msg_type
+
+        self._readers: list[tuple[str, Any, type]] = []
+        try:
+            for topic, msg_type in topics:
+                check_is_valid_msg_type(msg_type)  # loads the type support the reader needs
+                with node.handle:
+                    handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+                self._readers.append((topic, handle, msg_type))
+        except BaseException:
+            self.destroy()
+            raise
+
+    def take_all(self) -> list[tuple[int, str, bytes]]:
+        """Every message waiting, as (received time in ns of the system clock, topic, CDR bytes),
+        sorted by the time the middleware received it (a stable sort: messages of one topic
+        keep their order)."""
+        batch: list[tuple[int, str, bytes]] = []
+        for topic, handle, msg_type in self._readers:
+            take = handle.take_message
+            while (got := take(msg_type, True)) is not None:
+                data, info = got
+                batch.append((info["received_timestamp"], topic, data))
+        batch.sort(key=_received)
+        return batch
+
+    def destroy(self) -> None:
+        for _topic, handle, _msg_type in self._readers:
+            handle.destroy_when_not_in_use()
+        self._readers = []
+
+
+def _received(item: tuple[int, str, bytes]) -> int:
+    return item[0]
+
+
+class SimClock:
+    """A node's sim time (`use_sim_time`) from /clock read as raw bytes when the node needs it,
+    instead of through rclpy's TimeSource.
+
+    rclpy's TimeSource gives /clock a reader of its own and an executor callback for every
+    message, which turns the bytes into a rosgraph_msgs/Clock and sets every clock of the node:
+    measured in the recorder, ~75 µs of CPU a step at 1 kHz (4 interleaved pairs of 9 s
+    recorded runs: 400 → 284 µs a step without it). With `read=True` this takes the newest
+    /clock from a raw reader (best effort, depth 1, as rclpy's) at `now_ns()`, and sets the
+    node's own clock (`node.get_clock()`, which stamps its /parameter_events) to it at `sync()`
+    (~8 µs: the controller calls it before a parameter change and every 20 ms, not at every
+    state); with `read=False` the owner reads /clock itself and hands the time to `feed`, which
+    sets both (the recorder, which records /clock anyway). The TimeSource's reader is removed.
+    Without `use_sim_time` nothing changes: `now_ns()` is None. The TimeSource still answers a
+    later change of `use_sim_time`."""
+
+    def __init__(self, node: Any, read: bool = True) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        self.active = bool(node.get_parameter("use_sim_time").value)
+        self._ns: int | None = None
+        self._synced: int | None = None  # what the node's clock was last set to
+        self._reader: RawIntake | None = None
+        self._source = getattr(node, "_time_source", None)  # rclpy keeps it private
+        if not self.active:
+            return
+        subscription = getattr(self._source, "_clock_sub", None)
+        if subscription is not None:  # the TimeSource's own reader: this one replaces it
+            node.destroy_subscription(subscription)
+            self._source._clock_sub = None  # type: ignore[union-attr]
+        self._msg = Clock()
+        if read:
+            qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+            self._reader = RawIntake(node, [(node.resolve_topic_name("/" + CLOCK), Clock)], qos)
+
+    def now_ns(self) -> int | None:
+        """The newest sim time, ns, or None before the first /clock (or without sim time)."""
+        if self._reader is not None:
+            batch = self._reader.take_all()
+            if batch:
+                with contextlib.suppress(WireError):
+                    self._ns = read_clock_ns(batch[-1][2])
+        return self._ns
+
+    def sync(self) -> None:
+        """Set the node's clock to the newest sim time."""
+        ns = self.now_ns()
+        if ns is not None and ns != self._synced and self._source is not None:
+            self._synced = ns
+            self._msg.clock.sec, self._msg.clock.nanosec = divmod(ns, 1_000_000_000)
+            self._source.clock_callback(self._msg)
+
+    def feed(self, ns: int) -> None:
+        """Sim time is `ns` now: for `now_ns()` and the node's clock."""
+        if self.active:
+            self._ns = ns
+            self.sync()
+
+    def destroy(self) -> None:
+        if self._reader is not None:
+            self._reader.destroy()
+            self._reader = None
 
 
 class ThrottledWarnings:

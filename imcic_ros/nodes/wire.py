@@ -33,6 +33,7 @@ __all__ = [
     "WireError",
     "WrenchSample",
     "WrenchStampedWriter",
+    "read_clock_ns",
     "read_float64_array",
     "read_joint_state",
     "read_labelled_float64_array",
@@ -167,6 +168,12 @@ def read_wrench_stamped(raw: bytes) -> WrenchSample:
     r.string()  # header.frame_id
     fx, fy, fz, _tx, _ty, _tz = r.doubles(6)  # wrench.force, wrench.torque
     return WrenchSample(sec, nanosec, (fx, fy, fz))
+
+
+def read_clock_ns(raw: bytes) -> int:
+    """The time of a serialized rosgraph_msgs/msg/Clock, in ns."""
+    sec, nanosec = _Reader(raw).stamp()
+    return sec * 1_000_000_000 + nanosec
 
 
 def read_float64_array(raw: bytes) -> tuple[float, ...]:
