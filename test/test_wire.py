@@ -13,6 +13,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
+from imcic_ros.nodes import wire
 from imcic_ros.nodes.ros_adapter import read_message
 from imcic_ros.nodes.wire import (
     JointStateSample,
@@ -122,6 +123,53 @@ def test_truncated_or_corrupted_payloads_raise_wire_error_or_decode_unchanged(re
             reader(bytes(bad))
         except WireError:
             pass  # anything else propagates and fails the test
+
+
+def _field_by_field(reader, raw: bytes) -> str:  # type: ignore[no-untyped-def]
+    """repr of what `reader` makes of `raw` with no layout learned (or of the error's type):
+    repr, so that NaNs compare equal."""
+    for layouts in (wire._JOINT_STATES, wire._WRENCHES):
+        layouts._known.clear()
+    try:
+        return repr(reader(raw))
+    except WireError as err:
+        return repr(type(err))
+
+
+def _wrench(frame: str) -> WrenchStamped:
+    msg = WrenchStamped()
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 4, 5
+    msg.wrench.force.x, msg.wrench.force.y = 0.25, -8.0
+    return msg
+
+
+@pytest.mark.parametrize(
+    "reader, msg",
+    [(read_joint_state, m) for m in JOINT_CASES] + [(read_wrench_stamped, _wrench(f)) for f in ("", "base_link", "ab")],
+    ids=lambda v: getattr(v, "__name__", "") or type(v).__name__,
+)
+def test_a_learned_layout_reads_exactly_what_field_by_field_reading_reads(reader, msg) -> None:  # type: ignore[no-untyped-def]
+    raw = serialize_message(msg)
+    layouts = wire._JOINT_STATES if reader is read_joint_state else wire._WRENCHES
+    want = _field_by_field(reader, raw)  # learns the layout of raw
+    assert layouts.read(raw) is not None  # ... which the next read uses
+    assert repr(reader(raw)) == want
+    # Any payload after it, whatever its bytes (numbers, lengths, strings, padding, the
+    # encapsulation), reads as it reads field by field: from the layout where it fits, and
+    # field by field (or as a WireError) where it does not.
+    rng = random.Random(len(raw))
+    for _ in range(300):
+        bad = bytearray(raw)
+        for _ in range(rng.randint(1, 3)):
+            bad[rng.randrange(len(bad))] = rng.choice([0, 1, 255, rng.randrange(256)])
+        expected = _field_by_field(reader, bytes(bad))
+        reader(raw)  # the original's layout learned again
+        try:
+            got = repr(reader(bytes(bad)))
+        except WireError as err:
+            got = repr(type(err))
+        assert got == expected, bytes(bad).hex()
 
 
 def _unsupported(raw: bytes) -> JointStateSample:

@@ -149,24 +149,89 @@ class _Reader:
         return self._take(f"{n}d", 8 * n, 8)
 
 
+class _Layouts:
+    """Where the numbers are in payloads of one message type that repeat their variable parts.
+
+    A simulator sends the same frame id and joint names, and as many values, at every step: its
+    payloads differ only in their numbers. Once one payload is read field by field, its layout
+    (the offsets of the stamp and of every double) holds for any later payload of the same
+    length and encapsulation whose variable-length parts (strings, sequence lengths) are the
+    same bytes: those alone decide every offset. Such a payload is read with one
+    `struct.unpack_from` (~2 µs instead of ~25 µs for a JointState). Anything else is read
+    field by field as before (and its layout learned, LIMIT layouts at most, the oldest
+    forgotten), so what is read never depends on the cache (test/test_wire.py)."""
+
+    LIMIT = 8
+
+    def __init__(self) -> None:
+        self._known: dict[tuple[int, bytes], tuple[tuple[tuple[int, bytes], ...], struct.Struct, Any]] = {}
+
+    def read(self, raw: bytes) -> tuple[tuple[Any, ...], Any] | None:
+        """(the stamp and the doubles in order, the layout's extra) or None if no layout fits."""
+        known = self._known.get((len(raw), bytes(raw[:2])))
+        if known is None:
+            return None
+        checks, packer, extra = known
+        for offset, expected in checks:
+            if raw[offset : offset + len(expected)] != expected:
+                return None
+        return packer.unpack_from(raw, _HEADER), extra
+
+    def learn(
+        self, r: _Reader, parts: Sequence[tuple[int, int]], blocks: Sequence[tuple[int, int]], extra: Any
+    ) -> None:
+        """Remember the layout of the payload `r` has just read: `parts` (offset, length) are its
+        variable-length parts, `blocks` (offset, count) its runs of doubles, after the stamp."""
+        raw = r.buf
+        fmt, pos = r.prefix + "iI", _HEADER + 8
+        for offset, count in blocks:
+            if count:
+                fmt += f"{offset - pos}x{count}d"
+                pos = offset + 8 * count
+        checks = tuple((offset, bytes(raw[offset : offset + length])) for offset, length in parts)
+        while self._known and len(self._known) >= self.LIMIT:
+            del self._known[next(iter(self._known))]
+        self._known[(len(raw), bytes(raw[:2]))] = (checks, struct.Struct(fmt), extra)
+
+
+_JOINT_STATES = _Layouts()
+_WRENCHES = _Layouts()
+
+
 def read_joint_state(raw: bytes) -> JointStateSample:
     """The fields of a serialized sensor_msgs/msg/JointState."""
+    known = _JOINT_STATES.read(raw)
+    if known is not None:
+        v, (name, n_pos, n_vel) = known
+        vel_end = 2 + n_pos + n_vel
+        return JointStateSample(v[0], v[1], name, v[2 : 2 + n_pos], v[2 + n_pos : vel_end], v[vel_end:])
     r = _Reader(raw)
     sec, nanosec = r.stamp()
     r.string()  # header.frame_id
     name = r.strings()
-    position = r.doubles()
-    velocity = r.doubles()
-    effort = r.doubles()
-    return JointStateSample(sec, nanosec, name, position, velocity, effort)
+    parts, blocks = [(_HEADER + 8, r.pos - _HEADER - 8)], []
+    values = []
+    for _ in range(3):  # position, velocity, effort
+        n = r.u32()
+        parts.append((r.pos - 4, 4))
+        values.append(r.doubles(n))
+        blocks.append((r.pos - 8 * n, n))
+    _JOINT_STATES.learn(r, parts, blocks, (name, len(values[0]), len(values[1])))
+    return JointStateSample(sec, nanosec, name, *values)
 
 
 def read_wrench_stamped(raw: bytes) -> WrenchSample:
     """Stamp and force of a serialized geometry_msgs/msg/WrenchStamped."""
+    known = _WRENCHES.read(raw)
+    if known is not None:
+        v, _ = known
+        return WrenchSample(v[0], v[1], (v[2], v[3], v[4]))
     r = _Reader(raw)
     sec, nanosec = r.stamp()
     r.string()  # header.frame_id
+    frame_end = r.pos
     fx, fy, fz, _tx, _ty, _tz = r.doubles(6)  # wrench.force, wrench.torque
+    _WRENCHES.learn(r, [(_HEADER + 8, frame_end - _HEADER - 8)], [(r.pos - 48, 6)], None)
     return WrenchSample(sec, nanosec, (fx, fy, fz))
 
 
