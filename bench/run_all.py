@@ -14,6 +14,8 @@ BENCHES = [
     "bench.bench_ros",
     "bench.bench_bag",
     "bench.bench_session",
+    "bench.bench_cpu",
+    "bench.bench_composed",
     "bench.bench_sweep",
     "bench.bench_soak",
 ]

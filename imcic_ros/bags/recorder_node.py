@@ -364,7 +364,11 @@ class RecorderNode(Node):
         super().destroy_node()
 
     def close(self) -> None:
-        """Close the bag being written, if any (and a next one that a pending switch opened)."""
+        """Close the bag being written, if any (and a next one that a pending switch opened),
+        with what has arrived since the last intake."""
+        if self.bag is not None and not self._broken:
+            with contextlib.suppress(RecordingError):  # the disk is full: close what is there
+                self._take_in()
         if self._switch is not None and self._switch[0] is not None:
             pending, self._switch = self._switch[0], None
             pending.close({"imcic.counts": json.dumps(pending.counts)})

@@ -141,6 +141,11 @@ class Session:
             self._stack.close()
             raise
 
+    @property
+    def pids(self) -> dict[str, int]:
+        """The process id of each of the session's nodes ("sim", "controller", "recorder")."""
+        return {p.name: p.popen.pid for p in self._procs}
+
     # ---- life -------------------------------------------------------------------------
     def __enter__(self) -> Session:
         return self
