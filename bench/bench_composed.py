@@ -43,10 +43,10 @@ def compose(out: Path, duration: float) -> dict[str, object]:
     import rclpy
     from rclpy.parameter import Parameter
 
-    import sim_node.node as sim_module
     from imcic_ros.bags.recorder_node import RecorderNode
     from imcic_ros.nodes.controller_node import ControllerNode
     from imcic_ros.nodes.ros_adapter import make_executor, use_dds_profile
+    from sim_node.node import SimNode
 
     use_dds_profile()
     rclpy.init()
@@ -54,7 +54,7 @@ def compose(out: Path, duration: float) -> dict[str, object]:
     stats_file = out / "sim_stats.json"
     controller = ControllerNode(parameter_overrides=[on_sim_time])
     recorder = RecorderNode(parameter_overrides=[on_sim_time, Parameter("output", value=str(out / "bag"))])
-    sim = sim_module.SimNode(
+    sim = SimNode(
         parameter_overrides=[
             Parameter("duration", value=duration),
             Parameter("wait_for_subscribers", value=2),
@@ -65,11 +65,8 @@ def compose(out: Path, duration: float) -> dict[str, object]:
     executor = make_executor(sim.context)
     executor.add_node(controller)
     executor.add_node(recorder)
-    # The simulator's loop spins the executor it makes: give it the one holding all three,
-    # which it must not shut down at its end (the controller still answers the last state).
-    sim_module.make_executor = lambda context: _Shared(executor)  # type: ignore[assignment]
     before, t0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
-    sim.run()
+    sim.run(executor)  # its loop spins the controller's and the recorder's callbacks too
     wall, after = time.monotonic() - t0, resource.getrusage(resource.RUSAGE_SELF)
     # The controller's answers to the last state; the recorder takes them in when it closes.
     end = time.monotonic() + 0.5
@@ -90,22 +87,6 @@ def compose(out: Path, duration: float) -> dict[str, object]:
         "final_q": stats["final_q"],
         "in_the_bag": min(int(counts[t]) for t in PER_STEP_TOPICS),
     }
-
-
-class _Shared:
-    """The shared executor as the simulator sees it: it neither removes itself nor shuts it down."""
-
-    def __init__(self, executor: object) -> None:
-        self._executor = executor
-
-    def __getattr__(self, name: str) -> object:
-        return getattr(self._executor, name)
-
-    def remove_node(self, node: object) -> None:
-        pass
-
-    def shutdown(self, timeout_sec: float | None = None) -> bool:
-        return True
 
 
 def main(argv: list[str] | None = None) -> None:

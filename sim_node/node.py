@@ -333,19 +333,26 @@ class SimNode(Node):
         """Go on: no SIGINT or SIGTERM has come and the context is up."""
         return not self._signals and rclpy.ok(context=self.context)
 
-    def run(self) -> None:
+    def run(self, executor: Executor | None = None) -> None:
         """Run until `duration`, SIGINT/SIGTERM or shutdown; with `hold_at_end`, hold after
         each run until ~/reset starts the next one. The signals are only noted (run_node's
         own_signals): every loop here stops at its next check, with the context still up, so
-        that the stats are logged and written and no publish meets a shut-down context."""
-        executor = make_executor(self.context)
+        that the stats are logged and written and no publish meets a shut-down context.
+
+        `executor`: one that already holds other nodes of this process (a composition, e.g.
+        bench/bench_composed.py), which this loop then spins too; it is left running. Without
+        one the simulator makes its own and shuts it down at the end."""
+        own = executor is None
+        if executor is None:
+            executor = make_executor(self.context)
         executor.add_node(self)
         try:
             with signals_noted() as self._signals:
                 self._run_all(executor)
         finally:
             executor.remove_node(self)
-            executor.shutdown()
+            if own:
+                executor.shutdown()
 
     def _run_all(self, executor: Executor) -> None:
         while self._wait_for_subscribers(executor):
