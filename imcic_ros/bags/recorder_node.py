@@ -74,7 +74,7 @@ from imcic_ros.nodes.ros_adapter import (
     to_python,
     usage,
 )
-from imcic_ros.nodes.wire import WireError, read_clock_ns
+from imcic_ros.nodes.wire import WireError, read_stamp_ns
 
 __all__ = ["RecorderNode", "main"]
 
@@ -312,7 +312,7 @@ class RecorderNode(Node):
         for received_ns, topic, data in batch:
             if topic == self._clock_topic and self._on_sim_time:
                 with contextlib.suppress(WireError):
-                    self._sim_ns = read_clock_ns(data)
+                    self._sim_ns = read_stamp_ns(data)
             self._on_message(topic, data, self._log_time(received_ns))
         if self._sim_ns is not None and self._clock_topic is not None:
             self._sim_clock.feed(self._sim_ns)

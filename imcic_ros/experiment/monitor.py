@@ -4,16 +4,16 @@ waits for, and the clients of the nodes' parameter services, all in the run's na
 from __future__ import annotations
 
 import os
-import struct
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from imcic_ros.core.sim_time import NS_PER_S
+from imcic_ros.core.sim_time import NS_PER_S, from_stamp
 from imcic_ros.experiment.changes import NODES, Change, NodeKey
 from imcic_ros.experiment.domains import environ
 from imcic_ros.interface import CLOCK, JOINT_STATES, REFERENCE, WRENCH, qualified, validated_namespace
 from imcic_ros.nodes.ros_adapter import RawIntake
+from imcic_ros.nodes.wire import WireError, read_stamp_ns
 
 __all__ = ["POLL_S", "RUN_NODE", "Monitor"]
 
@@ -110,15 +110,14 @@ class Monitor:
         answer."""
         self.executor.spin_once(timeout_sec=POLL_S)
         for _received, topic, raw in self._intake.take_all():
-            # CDR: 4 bytes of encapsulation (byte 1: 1 = little endian), then a Time (a Clock's,
-            # or the reference's header.stamp): sec, nanosec.
-            if len(raw) < 12:
+            try:
+                ns = read_stamp_ns(raw)  # a Clock's time, or the reference's header.stamp
+            except WireError:
                 continue
-            sec, nanosec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
             if topic == self._clock_topic:
-                self.sim_time = sec + nanosec * 1e-9
+                self.sim_time = from_stamp(*divmod(ns, NS_PER_S))
             else:
-                self.answered_ns = max(self.answered_ns, sec * NS_PER_S + nanosec)
+                self.answered_ns = max(self.answered_ns, ns)
 
     def call(self, change: Change) -> Any | None:
         """Send `change` if its node's service is up; the future of the call, or None."""

@@ -25,7 +25,7 @@ from imcic_ros.core.parameters import ParamSpec
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import CLOCK, TopicQos, qualified
-from imcic_ros.nodes.wire import UnsupportedEncoding, WireError, read_clock_ns
+from imcic_ros.nodes.wire import UnsupportedEncoding, WireError, read_stamp_ns
 
 T = TypeVar("T")
 
@@ -460,7 +460,7 @@ class SimClock:
             batch = self._reader.take_all()
             if batch:
                 with contextlib.suppress(WireError):
-                    self._ns = read_clock_ns(batch[-1][2])
+                    self._ns = read_stamp_ns(batch[-1][2])
         return self._ns
 
     def sync(self) -> None:

@@ -33,10 +33,10 @@ __all__ = [
     "WireError",
     "WrenchSample",
     "WrenchStampedWriter",
-    "read_clock_ns",
     "read_float64_array",
     "read_joint_state",
     "read_labelled_float64_array",
+    "read_stamp_ns",
     "read_wrench_stamped",
     "write_labelled_float64_array",
 ]
@@ -235,8 +235,9 @@ def read_wrench_stamped(raw: bytes) -> WrenchSample:
     return WrenchSample(sec, nanosec, (fx, fy, fz))
 
 
-def read_clock_ns(raw: bytes) -> int:
-    """The time of a serialized rosgraph_msgs/msg/Clock, in ns."""
+def read_stamp_ns(raw: bytes) -> int:
+    """The Time a serialized message starts with, in ns: a rosgraph_msgs/msg/Clock's time, or
+    the header.stamp of a stamped message (JointTrajectory, JointState, ...)."""
     sec, nanosec = _Reader(raw).stamp()
     return sec * 1_000_000_000 + nanosec
 
