@@ -145,7 +145,6 @@ class RecorderNode(Node):
         clock = self.resolve_topic_name(CLOCK)
         self._clock_topic = clock if clock in classes else None
         self._sim_clock = SimClock(self, read=self._clock_topic is None)
-        self._on_sim_time = self._sim_clock.active
         self._sim_ns: int | None = None  # the last /clock taken in, ns
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(INTAKE_PERIOD_S, self._take_in, clock=steady)
@@ -307,10 +306,10 @@ class RecorderNode(Node):
         if self.bag is None:
             self.unrecorded += len(batch)
             return
-        if self._on_sim_time and self._clock_topic is None:  # /clock not recorded: its newest
+        if self._sim_clock.active and self._clock_topic is None:  # /clock not recorded: its newest
             self._sim_ns = self._sim_clock.now_ns()
         for received_ns, topic, data in batch:
-            if topic == self._clock_topic and self._on_sim_time:
+            if topic == self._clock_topic and self._sim_clock.active:
                 with contextlib.suppress(WireError):
                     self._sim_ns = read_stamp_ns(data)
             self._on_message(topic, data, self._log_time(received_ns))
@@ -320,7 +319,7 @@ class RecorderNode(Node):
     def _log_time(self, received_ns: int | None = None) -> int:
         """The log time of a message received at `received_ns` (system clock) or now: on sim
         time the last /clock before it (0 before the first, as rclpy's clock says then)."""
-        if not self._on_sim_time:
+        if not self._sim_clock.active:
             return time.time_ns() if received_ns is None else received_ns
         return 0 if self._sim_ns is None else self._sim_ns
 
