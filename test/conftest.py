@@ -101,6 +101,11 @@ def _kill_leftovers() -> None:
 
 
 atexit.register(_kill_leftovers)
+# pytest started as a background job of a non-interactive shell inherits SIGINT ignored, and so
+# would every process a test starts: a user script under test would then ignore the SIGINT a
+# test sends it, as it would not from a terminal. The tests run as from a terminal.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
     signal.signal(signal.SIGTERM, processes.interrupt)
 

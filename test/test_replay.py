@@ -248,10 +248,21 @@ def test_wall_duration_scales_with_rate(ros_env: dict[str, str], ros_node: Any, 
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(
+    ("sig", "started_ignoring"),
+    [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGINT, True)],
+    ids=["SIGINT", "SIGTERM", "SIGINT-after-starting-with-it-ignored"],
+)
 def test_a_signal_stops_the_replay_cleanly_and_the_recorded_qos_is_offered(
-    sig: signal.Signals, probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+    sig: signal.Signals,
+    started_ignoring: bool,
+    probe: Probe,
+    ros_env: dict[str, str],
+    start_process: Any,
+    tmp_path: Path,
 ) -> None:
+    """started_ignoring: the replay starts with SIGINT ignored, as a background job of a
+    non-interactive shell does; `kill -INT` must stop it all the same."""
     bag = tmp_path / "run"
     write_bag(
         bag,
@@ -263,7 +274,8 @@ def test_a_signal_stops_the_replay_cleanly_and_the_recorded_qos_is_offered(
     best_effort = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
     probe.node.create_subscription(WrenchStamped, WRENCH, lambda m: None, best_effort)
     probe.record(Clock, CLOCK)
-    cmd = [sys.executable, "-c", RUNNER, "replay", str(bag), "--wait-for-subscribers", "20", "--quiet"]
+    ignore = "import signal; signal.signal(signal.SIGINT, signal.SIG_IGN)\n" if started_ignoring else ""
+    cmd = [sys.executable, "-c", ignore + RUNNER, "replay", str(bag), "--wait-for-subscribers", "20", "--quiet"]
     proc = start_process(cmd, env=ros_env, name="replay")
     assert probe.spin_until(lambda: len(states) >= 20, 30.0), start_process.log(proc)
     offered = {

@@ -16,7 +16,9 @@ Each command imports what it needs when it runs (rclpy, rosbags, matplotlib, num
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -67,7 +69,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def take_sigint() -> None:
+    """Let SIGINT stop this process (KeyboardInterrupt) even where it started with SIGINT
+    ignored: a background job of a non-interactive shell (`imcic replay BAG &` in a script, a
+    CI step) inherits SIG_IGN, which Python keeps, so `kill -INT PID` would do nothing. The
+    ROS 2 tools install their handler whatever they inherit; imcic does the same."""
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    take_sigint()
     args: Any = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
