@@ -18,6 +18,7 @@ CONSOLE_SCRIPTS = [
     'sim_node = sim_node.node:main',
     'controller_node = imcic_ros.nodes.controller_node:main',
     'recorder_node = imcic_ros.bags.recorder_node:main',
+    'composed_nodes = imcic_ros.composed:main',
 ]
 
 setup(

@@ -22,7 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 DEV_VENV = Path(sys.prefix)
 PKG = 'imcic_ros'
 # Every executable that setup.py declares must install; `imcic` is there from the start.
-EXECUTABLES = ['imcic', 'sim_node', 'controller_node', 'recorder_node']
+EXECUTABLES = ['imcic', 'sim_node', 'controller_node', 'recorder_node', 'composed_nodes']
 
 
 TOP_LEVEL_SKIP = {'.git', '.venv', 'build', 'install', 'log', 'results',

@@ -27,7 +27,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.install, pytest.mark.timeout(900)]
 REPO = Path(__file__).resolve().parents[1]
 DEV_VENV = Path(sys.prefix)
 VENDOR = REPO.parent / "shared" / "vendor"
-EXECUTABLES = ["controller_node", "imcic", "recorder_node", "sim_node"]
+EXECUTABLES = ["composed_nodes", "controller_node", "imcic", "recorder_node", "sim_node"]
 
 
 @pytest.fixture(scope="module")

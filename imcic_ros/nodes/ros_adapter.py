@@ -148,6 +148,10 @@ def finite(values: Iterable[float]) -> bool:
 SPIN_TIMEOUT_S = 0.01
 
 
+#: After the driving node of a composition ends, how long its companions still spin, s.
+COMPANION_DRAIN_S = 0.2
+
+
 def spin_for(executor: Any, seconds: float = SPIN_TIMEOUT_S) -> None:
     """Run every callback that comes within `seconds`, all inside the executor's C++ loop (it
     waits on a Future that nothing completes): `spin_once` returns to Python after each
@@ -253,6 +257,7 @@ def run_node(
     args: Sequence[str] | None = None,
     help_text: str | None = None,
     own_signals: bool = False,
+    companions: Callable[[], Sequence[Any]] | None = None,
 ) -> int:
     """rclpy.init → spin the node from `factory` → shut down, as ros2/examples do; SIGINT and
     SIGTERM end it cleanly (ExternalShutdownException) with exit code 0. `-h`/`--help` before
@@ -262,7 +267,13 @@ def run_node(
     stops within SPIN_TIMEOUT_S of the signal. That stop is quiet: rclpy's own handler shuts
     the context down under a running callback, whose next publish then fails ("[FATAL]
     Exception in 'subscriptions' callback: ... publisher's context is invalid" and a
-    traceback on every Ctrl-C of the controller)."""
+    traceback on every Ctrl-C of the controller).
+
+    `companions`: other nodes of this process (a composition, `imcic_ros.composed`), made
+    first; the node from `factory` then runs with them on its executor (`run(executor)`), and
+    after it ends they get COMPANION_DRAIN_S to handle what is still arriving (the
+    controller's answer to the last state, the recorder's intake of it) before every node is
+    closed and destroyed."""
     argv = list(sys.argv if args is None else args)
     own = argv[1 : argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
     if help_text is not None and ("-h" in own or "--help" in own):
@@ -284,15 +295,31 @@ def run_node(
     else:
         rclpy.init(args=argv)
     node = None
+    others: list[Any] = []
     try:
+        if companions is not None:
+            others = list(companions())
         node = factory()
-        warn_if_clock_not_followed(node)
+        for n in (*others, node):
+            warn_if_clock_not_followed(n)
         # Everything built so far lives for the whole run: keep it out of the collector's
         # scans, so that a full collection in the 1 kHz loop stays short.
         gc.collect()
         gc.freeze()
         run = getattr(node, "run", None)
-        if run is not None:
+        if others:
+            executor = make_executor(node.context)
+            for n in others:
+                executor.add_node(n)
+            try:
+                node.run(executor)
+                if rclpy.ok(context=node.context):
+                    spin_for(executor, COMPANION_DRAIN_S)
+            finally:
+                for n in others:
+                    executor.remove_node(n)
+                executor.shutdown()
+        elif run is not None:
             run()
         else:
             executor = make_executor(node.context)
@@ -317,11 +344,11 @@ def run_node(
         print(f"{Path(sys.argv[0]).name}: {err}", file=sys.stderr)
         return 2
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
+        for n in (*others, *([node] if node is not None else [])):
+            close = getattr(n, "close", None)
             if close is not None:
                 close()
-            node.destroy_node()
+            n.destroy_node()
         rclpy.try_shutdown()
     return 0
 
