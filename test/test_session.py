@@ -33,16 +33,22 @@ def _in_process(controller: dict[str, Any], sim: dict[str, Any]) -> Any:
     )
 
 
-def test_runs_of_one_session_each_equal_a_fresh_in_process_run(ros_env: dict[str, str], tmp_path: Path) -> None:
+@pytest.mark.parametrize("composed", [False, True], ids=["three-processes", "composed"])
+def test_runs_of_one_session_each_equal_a_fresh_in_process_run(
+    composed: bool, ros_env: dict[str, str], tmp_path: Path
+) -> None:
     # The payload and a PB-IC run with other gains come between two identical runs: if
     # anything of a run (law state, payload, gains, time, counters) carried over, the third
-    # would differ from the first.
+    # would differ from the first. Composed (the three nodes in one process), the runs are
+    # the same to the bit.
     runs = [
         ({"law": "imc_tde"}, {"payload_mass": 0.0}),
         (PB_IC_PAPER_GAINS, {"payload_mass": 6.0}),
         ({"law": "imc_tde"}, {"payload_mass": 0.0}),
     ]
-    with Session(tmp_path / "session", sim={"duration": DURATION, "command_timeout": 10.0}) as session:
+    sim_values = {"duration": DURATION, "command_timeout": 10.0}
+    with Session(tmp_path / "session", sim=sim_values, composed=composed) as session:
+        processes = set(session.pids)
         results = [session.run(tmp_path / f"run{i}", controller=c, sim=s) for i, (c, s) in enumerate(runs)]
         # A read-only parameter of the simulator belongs to the session: refused before anything.
         with pytest.raises(ParameterError, match=r"wall\.y cannot change between the runs of a session"):
@@ -52,6 +58,8 @@ def test_runs_of_one_session_each_equal_a_fresh_in_process_run(ros_env: dict[str
         with pytest.raises(ParameterError, match="exists already"):
             session.run(tmp_path / "run0")
         again = session.run(tmp_path / "run3", controller={"law": "db_ic"})
+    assert processes == ({"nodes"} if composed else {"sim", "controller", "recorder"})
+    assert {p.stem for p in (tmp_path / "session" / "logs").glob("*.log")} == processes
     assert [r.sim_stats["run"] for r in (*results, again)] == [1, 2, 3, 4]
     for i, (result, (controller, sim)) in enumerate(zip(results, runs)):
         stats = result.sim_stats

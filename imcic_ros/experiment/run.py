@@ -222,7 +222,7 @@ def run_experiment(
     except (OSError, ValueError) as err:
         raise RunError(f"the simulator wrote no stats to {stats_path}: {err}; see {logs / 'sim.log'}") from err
     if bag is not None:
-        check_bag(bag, stats, ns, logs)
+        check_bag(bag, stats, ns, logs / "recorder.log")
     return RunResult(
         out=out,
         bag=bag,
@@ -253,17 +253,17 @@ def node_environment(domain: int, logs: Path) -> dict[str, str]:
     return env
 
 
-def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log_dir: Path) -> None:
+def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log: Path) -> None:
     """RunError unless the closed bag holds every state the simulator published (steps + 1:
     t = 0 too) and, in lockstep, the controller's answer to each: a bag that lost messages
     (a recorder that fell further behind than the publishers' history) would give other
-    figures than the run had."""
+    figures than the run had. `log`: the recorder's log, named in the error."""
     import yaml
 
     try:
         info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     except (OSError, KeyError, TypeError, yaml.YAMLError) as err:
-        raise RunError(f"the recorder left no finished bag at {bag} ({err}); see {log_dir / 'recorder.log'}") from err
+        raise RunError(f"the recorder left no finished bag at {bag} ({err}); see {log}") from err
     counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in info["topics_with_message_count"]}
     wanted = {qualified(namespace, JOINT_STATES): int(stats["steps"]) + 1}
     if stats.get("mode") == "lockstep":
@@ -271,7 +271,7 @@ def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log_dir: Path
     short = {t: (counts.get(t, 0), n) for t, n in wanted.items() if counts.get(t, 0) < n}
     if short:
         text = ", ".join(f"{t}: {got} of {n}" for t, (got, n) in short.items())
-        raise RunError(f"the bag {bag} lost messages of the run ({text}); see {log_dir / 'recorder.log'}")
+        raise RunError(f"the bag {bag} lost messages of the run ({text}); see {log}")
 
 
 def _bag_size(bag: Path) -> int:

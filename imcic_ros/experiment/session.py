@@ -25,6 +25,11 @@ runner's (test/test_session.py).
 
 The simulator's read-only parameters (mode, sensors, wall, `duration` ...) belong to the
 session: a run that needs others needs another session.
+
+`composed=True` starts the three nodes in one process (`composed_nodes`, imcic_ros/composed.py)
+instead of three: the same nodes, names and parameters (each node's values in a parameter file
+by node name, out/composed_nodes.yaml), about half the CPU a recorded step, and the same
+runs to the bit. `imcic paper` runs two such sessions side by side.
 """
 
 from __future__ import annotations
@@ -39,7 +44,7 @@ from typing import Any
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, RECORDER_NODE, SIM_NODE, defaults, merge, runtime_names
 from imcic_ros.errors import ParameterError, RunError
-from imcic_ros.experiment.arguments import file_parameters, known_parameters, ros_arguments
+from imcic_ros.experiment.arguments import file_parameters, format_value, known_parameters, ros_arguments
 from imcic_ros.experiment.changes import AppliedChange, Change, check_changes
 from imcic_ros.experiment.domains import reserved_domain
 from imcic_ros.experiment.executables import how_started, node_command
@@ -65,10 +70,12 @@ START_TIMEOUT_S = 120.0
 
 class Session:
     """controller_node, recorder_node (if `record`) and sim_node started once, on a
-    ROS_DOMAIN_ID of their own, for any number of `run`s. `out` holds the session's logs
-    (out/logs/NAME.log) and the simulator's stats file; `controller`, `sim` and `params_file`
-    are the start-up values, as in `run_experiment`. Use it as a context manager, or call
-    `close()`: every process started is stopped, by its PID, whatever happened."""
+    ROS_DOMAIN_ID of their own, for any number of `run`s; with `composed`, the three nodes in
+    one process, composed_nodes (the recorder idle without `record`). `out` holds the
+    session's logs (out/logs/NAME.log: sim, controller, recorder, or nodes when composed) and
+    the simulator's stats file; `controller`, `sim` and `params_file` are the start-up values,
+    as in `run_experiment`. Use it as a context manager, or call `close()`: every process
+    started is stopped, by its PID, whatever happened."""
 
     def __init__(
         self,
@@ -79,8 +86,10 @@ class Session:
         record: bool = True,
         domain_id: int | None = None,
         namespace: str = "",
+        composed: bool = False,
     ) -> None:
         self.out = Path(out).absolute()
+        self.composed = composed
         self.namespace = validated_namespace(namespace)
         self.record = record
         if params_file is not None:
@@ -105,19 +114,28 @@ class Session:
 
         self.stats_path = self.out / "sim_stats.json"
         self.log_dir = self.out / "logs"
-        self.commands: dict[str, list[str]] = {
-            "controller": node_command("controller_node") + ros_arguments(dict(controller), params_file),
-        }
-        if record:
-            # Idle until the first run names its bag.
-            self.commands["recorder"] = node_command("recorder_node") + ros_arguments({"output": ""}, params_file)
         sim_args = dict(
             sim,
             stats_file=str(self.stats_path),
             hold_at_end=True,
-            wait_for_subscribers=(2 if record else 1) + 1,  # controller, recorder, the runner's gate
+            # controller, recorder (composed: there, idle, without `record`), the runner's gate
+            wait_for_subscribers=(2 if record or composed else 1) + 1,
         )
-        self.commands["sim"] = node_command("sim_node") + ros_arguments(sim_args, params_file)
+        recorder_args = {"output": ""}  # idle until the first run names its bag
+        self.commands: dict[str, list[str]] = {}
+        if composed:
+            nodes_file = self.out / "composed_nodes.yaml"
+            self.out.mkdir(parents=True, exist_ok=True)
+            nodes_file.write_text(
+                node_parameter_file({CONTROLLER_NODE: controller, RECORDER_NODE: recorder_args, SIM_NODE: sim_args})
+            )
+            args = ["--ros-args", *(["--params-file", str(params_file)] if params_file else [])]
+            self.commands["nodes"] = node_command("composed_nodes") + args + ["--params-file", str(nodes_file)]
+        else:
+            self.commands["controller"] = node_command("controller_node") + ros_arguments(dict(controller), params_file)
+            if record:
+                self.commands["recorder"] = node_command("recorder_node") + ros_arguments(recorder_args, params_file)
+            self.commands["sim"] = node_command("sim_node") + ros_arguments(sim_args, params_file)
         for cmd in self.commands.values():
             cmd += namespace_arguments(self.namespace)
 
@@ -136,14 +154,18 @@ class Session:
             self._stack.callback(lambda: stop(self._procs))
             for name, cmd in self.commands.items():
                 self._procs.append(start(name, cmd, env, self.log_dir, how_started(cmd)))
+            # Each node's process: the one process of a composed session for all three.
             self._by_name = {p.name: p for p in self._procs}
+            if composed:
+                self._by_name.update(sim=self._procs[0], controller=self._procs[0], recorder=self._procs[0])
         except BaseException:
             self._stack.close()
             raise
 
     @property
     def pids(self) -> dict[str, int]:
-        """The process id of each of the session's nodes ("sim", "controller", "recorder")."""
+        """The process id of each of the session's processes ("sim", "controller", "recorder";
+        "nodes" when composed)."""
         return {p.name: p.popen.pid for p in self._procs}
 
     # ---- life -------------------------------------------------------------------------
@@ -228,7 +250,7 @@ class Session:
                 # It closes the bag at the first pause of the traffic: once the run's last
                 # messages, still on their way, are in.
                 self._spin_until(lambda: (bag / "metadata.yaml").is_file(), "see the bag closed", deadline)
-                check_bag(bag, stats, self.namespace, self.log_dir)
+                check_bag(bag, stats, self.namespace, self._by_name["recorder"].log)
         except BaseException as err:
             self._failed = str(err).splitlines()[0] if str(err) else type(err).__name__
             raise
@@ -313,3 +335,16 @@ class Session:
             return dict(json.loads(self.stats_path.read_text()))
         except (OSError, ValueError) as err:
             raise RunError(f"the simulator wrote no stats to {self.stats_path}: {err}") from err
+
+
+def node_parameter_file(values: Mapping[str, Mapping[str, Any]]) -> str:
+    """A ROS parameter file giving each node (by name, in any namespace: `/**/NAME`) its
+    values, in the text `format_value` gives a `-p`: one process of several nodes gets each
+    its own."""
+    lines = []
+    for node, params in values.items():
+        if not params:
+            continue  # an empty section is not a valid parameter file
+        lines += [f"/**/{node}:", "  ros__parameters:"]
+        lines += [f"    {name}: {format_value(value)}" for name, value in params.items()]
+    return "\n".join(lines) + "\n"
