@@ -17,6 +17,9 @@ through ROS.
 from __future__ import annotations
 
 import json
+import multiprocessing
+import pickle
+import queue
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
@@ -29,6 +32,7 @@ from imcic_ros.analysis import Report, Samples, analyze, contact_threshold_from,
 from imcic_ros.analysis.tables import paper_tables
 from imcic_ros.bags.reader import analyze_segments
 from imcic_ros.core.laws import LAWS
+from imcic_ros.core.parameters import SIM_NODE, runtime_names
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
 from imcic_ros.experiment import Session
@@ -174,43 +178,146 @@ LOCKSTEP_COMMAND_TIMEOUT_S = 10.0
 
 
 def run_ros(
-    exps: Sequence[Experiment], out_dir: Path, progress: Callable[[int, int], None] | None = None
+    exps: Sequence[Experiment],
+    out_dir: Path,
+    progress: Callable[[int, int], None] | None = None,
+    jobs: int = 2,
+    composed: bool = True,
 ) -> list[tuple[Report, Samples]]:
     """Run every experiment through the real nodes (lockstep, recorded), one bag per run in
     `out_dir/bags/NAME`, and analyse each bag alone; (report, samples) in order.
 
-    The experiments of one profile share one simulator, controller and recorder
-    (`experiment.Session`, logs in `out_dir/bags/session-PROFILE`): only the controller's
-    parameters and the payload differ between them, and both change at runtime.
+    The experiments of one profile share a simulator, controller and recorder
+    (`experiment.Session`, logs in `out_dir/bags/session-PROFILE-K`): only the controller's
+    parameters and the payload differ between them, and both change at runtime. `jobs`
+    sessions run side by side, each in a process of its own on a ROS_DOMAIN_ID of its own,
+    with the runs dealt out in turn; `composed`: each session's three nodes in one process
+    (`composed_nodes`), else three processes. Lockstep runs do not depend on either: the bags'
+    reports are the same to the bit.
 
     The simulator waits up to LOCKSTEP_COMMAND_TIMEOUT_S for each command: on a loaded
     machine a command can come later than the default 0.1 s, and the simulator would then
     step with zero torque and the run would not be the lockstep run. A run that still stepped
     without a command is refused, with the count."""
-    out: list[tuple[Report, Samples]] = []
+    shares: list[tuple[str, list[Experiment]]] = []
     for profile_name in dict.fromkeys(e.profile for e in exps):
-        p = get_profile(profile_name)
-        sim = {"command_timeout": LOCKSTEP_COMMAND_TIMEOUT_S, **p.sim}
-        with Session(out_dir / "bags" / f"session-{profile_name}", controller=p.controller, sim=sim) as session:
-            for e in (e for e in exps if e.profile == profile_name):
-                ctl, sim = e.values()
-                result = session.run(out_dir / "bags" / e.name, controller=ctl, sim=sim)
-                if result.bag is None:
-                    raise ImcicError(f"the run {e.name} left no bag: see {result.log_dir}")
-                if result.sim_stats.get("zero_torque_steps", 0):
-                    raise ImcicError(
-                        f"the run {e.name} stepped {result.sim_stats['zero_torque_steps']} time(s) without a "
-                        f"command (none within {LOCKSTEP_COMMAND_TIMEOUT_S:g} s): it is not the lockstep run; "
-                        f"see {result.log_dir}"
-                    )
-                (report, samples), *rest = analyze_segments(result.bag)
-                if rest:
-                    raise ImcicError(f"the run {e.name} changed parameters while it ran: {len(rest) + 1} segments")
-                out.append((replace(report, name=e.name, group=e.group, label=e.title, profile=e.profile), samples))
-                if progress:
-                    progress(len(out), len(exps))
+        mine = [e for e in exps if e.profile == profile_name]
+        n = max(1, min(jobs, len(mine)))
+        shares += [(f"session-{profile_name}-{k + 1}", mine[k::n]) for k in range(n)]
+    done = 0
+
+    def tick(n: int = 1) -> None:
+        nonlocal done
+        done += n
+        if progress:
+            progress(done, len(exps))
+
+    if len(shares) == 1 or jobs <= 1:
+        out: list[tuple[Report, Samples]] = []
+        for name, share in shares:
+            out += _session_runs(out_dir / "bags" / name, share, composed, tick)
+    else:
+        out = _in_workers(shares, out_dir, composed, tick)
     order = {e.name: i for i, e in enumerate(exps)}
     return sorted(out, key=lambda r: order[str(r[0].name)])
+
+
+def _session_runs(
+    session_dir: Path, exps: Sequence[Experiment], composed: bool, done: Callable[[], None]
+) -> list[tuple[Report, Samples]]:
+    """The experiments `exps` (one profile) through one Session in `session_dir`; `done()`
+    after each run."""
+    p = get_profile(exps[0].profile)
+    # The simulator's read-only values (duration, sensors ...) are the session's: the first
+    # experiment's (a share whose experiments differ there is refused by Session.run).
+    fixed = {k: v for k, v in exps[0].values()[1].items() if k not in runtime_names(SIM_NODE)}
+    sim = {"command_timeout": LOCKSTEP_COMMAND_TIMEOUT_S, **p.sim, **fixed}
+    out: list[tuple[Report, Samples]] = []
+    with Session(session_dir, controller=p.controller, sim=sim, composed=composed) as session:
+        for e in exps:
+            ctl, sim = e.values()
+            result = session.run(session_dir.parent / e.name, controller=ctl, sim=sim)
+            if result.bag is None:
+                raise ImcicError(f"the run {e.name} left no bag: see {result.log_dir}")
+            if result.sim_stats.get("zero_torque_steps", 0):
+                raise ImcicError(
+                    f"the run {e.name} stepped {result.sim_stats['zero_torque_steps']} time(s) without a "
+                    f"command (none within {LOCKSTEP_COMMAND_TIMEOUT_S:g} s): it is not the lockstep run; "
+                    f"see {result.log_dir}"
+                )
+            (report, samples), *rest = analyze_segments(result.bag)
+            if rest:
+                raise ImcicError(f"the run {e.name} changed parameters while it ran: {len(rest) + 1} segments")
+            done()
+            out.append((replace(report, name=e.name, group=e.group, label=e.title, profile=e.profile), samples))
+    return out
+
+
+def _worker(session_dir: Path, exps: list[Experiment], composed: bool, events: Any) -> None:
+    """A worker process of `_in_workers`: its share of the runs; ("done",) after each run,
+    then ("results", [...]) or ("error", exception)."""
+    from imcic_ros.experiment.processes import sigterm_as_interrupt
+
+    try:
+        with sigterm_as_interrupt():
+            events.put(("results", _session_runs(session_dir, exps, composed, lambda: events.put(("done",)))))
+    except KeyboardInterrupt:
+        events.put(("error", ImcicError(f"{session_dir.name} was interrupted")))
+    except Exception as err:  # every failure goes to the parent, which raises it
+        try:
+            pickle.dumps(err)
+        except Exception:  # an exception that cannot travel goes as its text
+            err = ImcicError(f"{type(err).__name__}: {err}")
+        events.put(("error", err))
+
+
+#: How long a worker of `_in_workers` gets to stop its session after SIGTERM, s.
+WORKER_STOP_S = 30.0
+
+
+def _in_workers(
+    shares: Sequence[tuple[str, list[Experiment]]], out_dir: Path, composed: bool, tick: Callable[[], None]
+) -> list[tuple[Report, Samples]]:
+    """Each share's runs in a worker process of its own (spawned: no ROS state of this
+    process goes along), all at once; their results. The first failure stops the other
+    workers (SIGTERM: each stops its nodes) and is raised here; so is an interruption."""
+    ctx = multiprocessing.get_context("spawn")
+    events = ctx.Queue()
+    workers = [
+        ctx.Process(target=_worker, args=(out_dir / "bags" / name, share, composed, events), name=name)
+        for name, share in shares
+    ]
+    out: list[tuple[Report, Samples]] = []
+    finished = 0
+    try:
+        for w in workers:
+            w.start()
+        while finished < len(workers):
+            try:
+                kind, *value = events.get(timeout=0.5)
+            except queue.Empty:
+                dead = [w for w in workers if w.exitcode not in (None, 0)]
+                if dead:
+                    why = f"{dead[0].name} exited with code {dead[0].exitcode}: see {out_dir / 'bags'}"
+                    raise ImcicError(why) from None
+                continue
+            if kind == "done":
+                tick()
+            elif kind == "results":
+                finished += 1
+                out += value[0]
+            else:
+                raise value[0]
+    finally:
+        for w in workers:
+            if w.is_alive():
+                w.terminate()
+        for w in workers:
+            w.join(WORKER_STOP_S)
+            if w.is_alive():
+                w.kill()
+                w.join()
+    return out
 
 
 def markdown(reports: Sequence[Report]) -> str:
@@ -231,7 +338,7 @@ def read_json(path: Path) -> list[Report]:
     try:
         runs = json.loads(path.read_text())["runs"]
     except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ImcicError(f"{path} is not a paper.json with its reports under \"runs\": {err}") from err
+        raise ImcicError(f'{path} is not a paper.json with its reports under "runs": {err}') from err
     return [Report.from_json(r) for r in runs]
 
 

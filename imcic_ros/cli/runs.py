@@ -30,7 +30,10 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         update, close = progress(f"paper, {name} profile ({how})", not args.quiet)
         try:
-            results = run_offline(exps, jobs=args.jobs, progress=update) if args.offline else run_ros(exps, out, update)
+            if args.offline:
+                results = run_offline(exps, jobs=args.jobs, progress=update)
+            else:
+                results = run_ros(exps, out, update, jobs=args.jobs, composed=not args.separate_processes)
         finally:
             close()
         written = write_results(out, results, plots=not args.no_plots)
@@ -140,7 +143,18 @@ def add_parsers(sub: Any) -> None:
     )
     p.add_argument("--json", metavar="FILE", help="also write the {'runs': [...]} reports of every profile to FILE")
     p.add_argument("--laws", nargs="+", choices=laws, default=list(laws), help="laws to run (default: all)")
-    p.add_argument("--jobs", type=int, default=2, help="parallel processes (default: 2)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=2,
+        help="parallel processes (default: 2); through the nodes, sessions side by side, each on a domain of its own",
+    )
+    p.add_argument(
+        "--separate-processes",
+        action="store_true",
+        help="through the nodes: sim_node, controller_node and recorder_node as three processes per session "
+        "(default: composed_nodes, the three in one process; the runs are the same to the bit)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_paper)

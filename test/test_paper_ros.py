@@ -1,0 +1,88 @@
+"""`imcic paper` through the nodes (paper.run_ros): sessions side by side in worker processes,
+composed or as three processes each, give the in-process runner's figures; a failing run
+stops every worker and leaves no process behind."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from imcic_ros.errors import ImcicError
+from imcic_ros.paper import Experiment, run_in_process, run_ros
+
+pytestmark = pytest.mark.ros
+
+DURATION = 1.0
+
+#: Four short runs of the paper profile: two laws, with and without the payload.
+EXPERIMENTS = [
+    Experiment(f"{law}_payload{payload:g}", "laws", {"law": law}, {"payload_mass": payload, "duration": DURATION})
+    for law in ("imc_tde", "pb_ic")
+    for payload in (0.0, 6.0)
+]
+
+#: Report fields that say where the figures came from (the bag, which holds one more sample:
+#: t = DURATION, so the free phase of these short runs, all of the run, ends 1 ms later), and
+#: the in-process runner's own count of saturated steps.
+PROVENANCE = {"bag", "segment", "t_start", "t_end", "notes", "samples", "duration_s", "phases", "saturated_steps"}
+
+
+@pytest.mark.parametrize("composed", [True, False], ids=["composed", "three-processes"])
+def test_two_sessions_side_by_side_give_the_in_process_figures(
+    composed: bool, ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    ticks: list[tuple[int, int]] = []
+    results = run_ros(EXPERIMENTS, tmp_path, lambda done, total: ticks.append((done, total)), jobs=2, composed=composed)
+    assert [r.name for r, _ in results] == [e.name for e in EXPERIMENTS]  # in the experiments' order
+    assert ticks == [(1, 4), (2, 4), (3, 4), (4, 4)]
+    # Two sessions, each with its two runs, on two domains.
+    sessions = sorted(p.name for p in (tmp_path / "bags").glob("session-*"))
+    assert sessions == ["session-paper-1", "session-paper-2"]
+    logs = {p.stem for s in sessions for p in (tmp_path / "bags" / s / "logs").glob("*.log")}
+    assert logs == ({"nodes"} if composed else {"sim", "controller", "recorder"})
+    for report, _ in results:
+        offline, _ = run_in_process(next(e for e in EXPERIMENTS if e.name == report.name))
+        ros, mine = report.to_json(), offline.to_json()
+        assert {k: v for k, v in ros.items() if k not in PROVENANCE} == {
+            k: v for k, v in mine.items() if k not in PROVENANCE
+        }, report.name
+        stats = json.loads((tmp_path / "bags" / str(report.name) / "sim_stats.json").read_text())
+        assert stats["steps"] == 1000 and stats["zero_torque_steps"] == 0
+
+
+def test_a_failing_run_stops_every_session_and_leaves_no_process(ros_env: dict[str, str], tmp_path: Path) -> None:
+    # The first session's second run asks for a gain outside its range and fails; the second
+    # session (runs of 30 s) is then in the middle of its first run, and is stopped there.
+    bad = dataclasses.replace(EXPERIMENTS[2], controller={"law": "pb_ic", "pb_ic.kp": [-1.0, -1.0]})
+    slow = {"payload_mass": 0.0, "duration": 30.0}
+    exps = [
+        EXPERIMENTS[0],
+        dataclasses.replace(EXPERIMENTS[1], sim=slow),
+        bad,
+        dataclasses.replace(EXPERIMENTS[3], sim=slow),
+    ]
+    before = _imcic_processes()
+    with pytest.raises(ImcicError, match=r"pb_ic\.kp"):
+        run_ros(exps, tmp_path, jobs=2)
+    assert _imcic_processes() == before, "a node of a stopped session survived"
+    assert (tmp_path / "bags" / exps[0].name / "sim_stats.json").is_file()  # the good run before it
+    assert not (tmp_path / "bags" / exps[1].name / "sim_stats.json").exists(), "the second session was not stopped"
+
+
+def _imcic_processes() -> set[int]:
+    """PIDs of this machine's processes running a node executable of imcic_ros."""
+    out = set()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if any(os.path.basename(a) in (b"composed_nodes", b"sim_node", b"controller_node") for a in cmdline):
+            out.add(int(entry.name))
+    return out
