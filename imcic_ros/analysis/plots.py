@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import NullLocator
 
 from imcic_ros.analysis import Report, Samples
 from imcic_ros.core.laws import LAWS
@@ -25,6 +26,34 @@ def law_style(law: str) -> dict[str, Any]:
     registry does not know (an old bag) is drawn in matplotlib's next colour under its name."""
     cls = LAWS.get(law)
     return {"color": cls.color, "label": cls.title} if cls else {"color": None, "label": law}
+
+
+#: Buckets of `_envelope`: about two per pixel column of a 6-inch axis at 110 dpi.
+ENVELOPE_BUCKETS = 1500
+
+
+def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE_BUCKETS) -> tuple[np.ndarray, np.ndarray]:
+    """The points of (t, y) a line plot needs at figure resolution: the lowest and the highest
+    sample of each of `buckets` equal runs of samples, in time order (the tail that does not
+    fill a bucket as it is). A 20 s run has 20,000 samples, 13 to a bucket: the drawing is the
+    same (peaks and dips are kept), and a log axis draws in a third of the time."""
+    n = len(t) // buckets * buckets
+    if len(t) < 4 * buckets:
+        return t, y
+    tb, yb = t[:n].reshape(buckets, -1), y[:n].reshape(buckets, -1)
+    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    rows = np.arange(buckets)
+    tt = np.column_stack([tb[rows, first], tb[rows, second]]).ravel()
+    yy = np.column_stack([yb[rows, first], yb[rows, second]]).ravel()
+    return np.concatenate([tt, t[n:]]), np.concatenate([yy, y[n:]])
+
+
+def _log_line(ax: Any, t: np.ndarray, y: np.ndarray, **style: Any) -> None:
+    """|σ| on a log axis: its envelope (`_envelope`), decades only (minor ticks on a log axis
+    of many decades cost a second a figure and show nothing readable)."""
+    ax.semilogy(*_envelope(np.asarray(t), np.asarray(y)), **style)
+    ax.yaxis.set_minor_locator(NullLocator())
 
 
 def _contact_line(ax: Any, report: Report) -> None:
@@ -78,7 +107,7 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
                 sig = np.maximum(np.abs(s.sigma(r.impedance)), FLOOR)
                 for axis in range(2):
                     ax = axes[axis][col]
-                    ax.semilogy(s.t, sig[:, axis], lw=0.8, **law_style(r["law"]))
+                    _log_line(ax, s.t, sig[:, axis], lw=0.8, **law_style(r["law"]))
                     _contact_line(ax, r)
             for axis, name in enumerate("xy"):
                 axes[axis][col].set(ylabel=f"|σ_{name}| (N)", title=f"Fig. 9: |σ_{name}|, payload {pl:g} kg")
@@ -91,8 +120,8 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
         fig, axes = plt.subplots(2, 2, figsize=(12, 7), squeeze=False, sharex=True, sharey=True)
         for ax, (r, s) in zip(axes.flat, imp):
             sig = np.maximum(np.abs(s.sigma(r.impedance)), FLOOR)
-            ax.semilogy(s.t, sig[:, 0], lw=0.8, label="|σ_x|")
-            ax.semilogy(s.t, sig[:, 1], lw=0.8, label="|σ_y|")
+            _log_line(ax, s.t, sig[:, 0], lw=0.8, label="|σ_x|")
+            _log_line(ax, s.t, sig[:, 1], lw=0.8, label="|σ_y|")
             _contact_line(ax, r)
             md, bd, kd = (float(v[0]) for v in (r.impedance.mass, r.impedance.damping, r.impedance.stiffness))
             ax.set(
@@ -142,7 +171,7 @@ def run_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> dic
     for r, s in results:
         sig = np.maximum(np.abs(s.sigma(r.impedance)), FLOOR)
         for axis in range(2):
-            axes[axis].semilogy(s.t, sig[:, axis], lw=0.8, label=_name(r))
+            _log_line(axes[axis], s.t, sig[:, axis], lw=0.8, label=_name(r))
             _contact_line(axes[axis], r)
     for axis, name in enumerate("xy"):
         axes[axis].set(ylabel=f"|σ_{name}| (N)")
