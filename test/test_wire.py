@@ -12,15 +12,18 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from imcic_ros.nodes import wire
 from imcic_ros.nodes.ros_adapter import read_message
 from imcic_ros.nodes.wire import (
     JointStateSample,
+    ReferenceSample,
     UnsupportedEncoding,
     WireError,
     read_float64_array,
     read_joint_state,
+    read_reference,
     read_wrench_stamped,
 )
 
@@ -97,14 +100,61 @@ def test_other_encodings_ask_for_the_rclpy_fallback() -> None:
         read_joint_state(bytes(raw))
 
 
+def _trajectory(frame: str, names: list[str], sizes: tuple[int, int, int], points: int = 1) -> JointTrajectory:
+    msg = JointTrajectory()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 7, 999_000_000
+    msg.header.frame_id = frame
+    msg.joint_names = names
+    for k in range(points):
+        n_pos, n_vel, n_acc = sizes
+        msg.points.append(
+            JointTrajectoryPoint(
+                positions=[0.5 + k + 0.1 * i for i in range(n_pos)],
+                velocities=[-0.2 - k - 0.1 * i for i in range(n_vel)],
+                accelerations=[3.0 + k + i for i in range(n_acc)],
+                effort=[9.0] * k,
+            )
+        )
+    return msg
+
+
+TRAJECTORY_CASES = [
+    _trajectory(frame, names, sizes, points)
+    for frame, names, sizes, points in itertools.product(
+        ["", "base_link"], [[], ["x", "y"]], [(2, 2, 2), (2, 0, 2), (0, 0, 0), (3, 1, 2)], [1, 2]
+    )
+]
+
+
+@pytest.mark.parametrize(
+    "msg", TRAJECTORY_CASES, ids=lambda m: f"{m.header.frame_id!r}-{len(m.joint_names)}-{len(m.points)}"
+)
+def test_reference_stamp_and_first_point_equal_what_rclpy_serialized(msg: JointTrajectory) -> None:
+    got = read_reference(serialize_message(msg))
+    assert got == ReferenceSample.of(msg)
+    p = msg.points[0]
+    assert (got.sec, got.nanosec) == (7, 999_000_000)
+    assert (list(got.positions), list(got.velocities), list(got.accelerations)) == (
+        list(p.positions),
+        list(p.velocities),
+        list(p.accelerations),
+    )
+
+
+def test_a_reference_without_points_is_a_wire_error() -> None:
+    with pytest.raises(WireError, match="without points"):
+        read_reference(serialize_message(_trajectory("base_link", ["x", "y"], (2, 2, 2), points=0)))
+
+
 @pytest.mark.parametrize(
     "reader, raw",
     [
+        (read_reference, serialize_message(_trajectory("base_link", ["x", "y"], (2, 2, 2)))),
         (read_joint_state, serialize_message(_joint_state("base_link", ["joint1", "joint2"], 2, 2, 2))),
         (read_wrench_stamped, serialize_message(WrenchStamped())),
         (read_float64_array, serialize_message(Float64MultiArray(data=[1.0, 2.0]))),
     ],
-    ids=["joint_state", "wrench", "float64_array"],
+    ids=["reference", "joint_state", "wrench", "float64_array"],
 )
 def test_truncated_or_corrupted_payloads_raise_wire_error_or_decode_unchanged(reader, raw: bytes) -> None:  # type: ignore[no-untyped-def]
     whole = reader(raw)
@@ -128,7 +178,7 @@ def test_truncated_or_corrupted_payloads_raise_wire_error_or_decode_unchanged(re
 def _field_by_field(reader, raw: bytes) -> str:  # type: ignore[no-untyped-def]
     """repr of what `reader` makes of `raw` with no layout learned (or of the error's type):
     repr, so that NaNs compare equal."""
-    for layouts in (wire._JOINT_STATES, wire._WRENCHES):
+    for layouts in (wire._JOINT_STATES, wire._WRENCHES, wire._REFERENCES):
         layouts._known.clear()
     try:
         return repr(reader(raw))
@@ -146,12 +196,14 @@ def _wrench(frame: str) -> WrenchStamped:
 
 @pytest.mark.parametrize(
     "reader, msg",
-    [(read_joint_state, m) for m in JOINT_CASES] + [(read_wrench_stamped, _wrench(f)) for f in ("", "base_link", "ab")],
+    [(read_joint_state, m) for m in JOINT_CASES]
+    + [(read_wrench_stamped, _wrench(f)) for f in ("", "base_link", "ab")]
+    + [(read_reference, m) for m in TRAJECTORY_CASES],
     ids=lambda v: getattr(v, "__name__", "") or type(v).__name__,
 )
 def test_a_learned_layout_reads_exactly_what_field_by_field_reading_reads(reader, msg) -> None:  # type: ignore[no-untyped-def]
     raw = serialize_message(msg)
-    layouts = wire._JOINT_STATES if reader is read_joint_state else wire._WRENCHES
+    layouts = {read_joint_state: wire._JOINT_STATES, read_wrench_stamped: wire._WRENCHES}.get(reader, wire._REFERENCES)
     want = _field_by_field(reader, raw)  # learns the layout of raw
     assert layouts.read(raw) is not None  # ... which the next read uses
     assert repr(reader(raw)) == want

@@ -41,10 +41,12 @@ from imcic_ros.errors import ImcicError
 from imcic_ros.interface import JOINT_NAMES, PARAMETER_EVENTS, qualified, validated_namespace
 from imcic_ros.nodes.wire import (
     JointStateSample,
+    ReferenceSample,
     UnsupportedEncoding,
     WireError,
     WrenchSample,
     read_joint_state,
+    read_reference,
     read_wrench_stamped,
 )
 
@@ -106,9 +108,10 @@ def _read(reader: Any, raw: bytes, msgtype: str, read: Callable[[bytes], T], con
     """A sensor message read by `imcic_ros.nodes.wire` (2.5-8x faster than rosbags' deserializer, and
     it accepts the trailing padding that rosbags rejects), other encodings through rosbags."""
     try:
-        return read(raw)
-    except UnsupportedEncoding:
-        return convert(reader.deserialize(raw, msgtype))
+        try:
+            return read(raw)
+        except UnsupportedEncoding:
+            return convert(reader.deserialize(raw, msgtype))
     except WireError as err:
         raise BagError(f"a {msgtype} message logged at {t / NS:.3f} s cannot be read: {err}") from err
 
@@ -213,15 +216,14 @@ class _RunTopics:
         if kind == "wrench":
             w = _read(reader, raw, conn.msgtype, read_wrench_stamped, WrenchSample.of, t_log)
             return kind, w.sec * NS + w.nanosec, w.force[:2]
-        msg: Any = reader.deserialize(raw, conn.msgtype)
-        p = msg.points[0]
+        p = _read(reader, raw, conn.msgtype, read_reference, ReferenceSample.of, t_log)
         ref = (*p.positions[:2], *p.velocities[:2], *p.accelerations[:2])
         if len(ref) != 6:
             raise BagError(
                 f"a {conn.topic} message logged at {t_log / NS:.3f} s holds {ref}: need x, y of the "
                 "reference's positions, velocities and accelerations"
             )
-        return kind, _ns(msg.header.stamp), ref
+        return kind, p.sec * NS + p.nanosec, ref
 
 
 def _enough(folder: Path, n: int) -> None:

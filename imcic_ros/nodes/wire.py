@@ -27,6 +27,7 @@ __all__ = [
     "JointStateSample",
     "JointStateWriter",
     "MarkerArrayWriter",
+    "ReferenceSample",
     "ReferenceWriter",
     "UnsupportedEncoding",
     "Vector3StampedWriter",
@@ -36,6 +37,7 @@ __all__ = [
     "read_float64_array",
     "read_joint_state",
     "read_labelled_float64_array",
+    "read_reference",
     "read_stamp_ns",
     "read_wrench_stamped",
     "write_labelled_float64_array",
@@ -89,6 +91,31 @@ class WrenchSample(NamedTuple):
         """The same from a deserialized geometry_msgs/WrenchStamped (rclpy's or rosbags')."""
         stamp, f = msg.header.stamp, msg.wrench.force
         return cls(int(stamp.sec), int(stamp.nanosec), (float(f.x), float(f.y), float(f.z)))
+
+
+class ReferenceSample(NamedTuple):
+    """trajectory_msgs/JointTrajectory as the controller's reference: stamp (sec, nanosec) and
+    its first point's positions, velocities and accelerations (x_d, ẋ_d, ẍ_d), each as read."""
+
+    sec: int
+    nanosec: int
+    positions: tuple[float, ...]
+    velocities: tuple[float, ...]
+    accelerations: tuple[float, ...]
+
+    @classmethod
+    def of(cls, msg: Any) -> ReferenceSample:
+        """The same from a deserialized trajectory_msgs/JointTrajectory (rclpy's or rosbags')."""
+        if not len(msg.points):
+            raise WireError("a JointTrajectory without points")
+        stamp, p = msg.header.stamp, msg.points[0]
+        return cls(
+            int(stamp.sec),
+            int(stamp.nanosec),
+            tuple(float(v) for v in p.positions),
+            tuple(float(v) for v in p.velocities),
+            tuple(float(v) for v in p.accelerations),
+        )
 
 
 class _Reader:
@@ -233,6 +260,34 @@ def read_wrench_stamped(raw: bytes) -> WrenchSample:
     fx, fy, fz, _tx, _ty, _tz = r.doubles(6)  # wrench.force, wrench.torque
     _WRENCHES.learn(r, [(_HEADER + 8, frame_end - _HEADER - 8)], [(r.pos - 48, 6)], None)
     return WrenchSample(sec, nanosec, (fx, fy, fz))
+
+
+_REFERENCES = _Layouts()
+
+
+def read_reference(raw: bytes) -> ReferenceSample:
+    """Stamp and first point of a serialized trajectory_msgs/msg/JointTrajectory (the
+    controller's /imcic/reference); WireError for one without points."""
+    known = _REFERENCES.read(raw)
+    if known is not None:
+        v, (n_pos, n_vel) = known
+        acc = 2 + n_pos + n_vel
+        return ReferenceSample(v[0], v[1], v[2 : 2 + n_pos], v[2 + n_pos : acc], v[acc:])
+    r = _Reader(raw)
+    sec, nanosec = r.stamp()
+    r.string()  # header.frame_id
+    r.strings()  # joint_names
+    if r.u32() == 0:
+        raise WireError("a JointTrajectory without points")
+    parts, blocks = [(_HEADER + 8, r.pos - _HEADER - 8)], []  # frame id, names, point count
+    values = []
+    for _ in range(3):  # the first point's positions, velocities, accelerations
+        n = r.u32()
+        parts.append((r.pos - 4, 4))
+        values.append(r.doubles(n))
+        blocks.append((r.pos - 8 * n, n))
+    _REFERENCES.learn(r, parts, blocks, (len(values[0]), len(values[1])))
+    return ReferenceSample(sec, nanosec, *values)
 
 
 def read_stamp_ns(raw: bytes) -> int:
