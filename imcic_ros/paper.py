@@ -23,6 +23,7 @@ import queue
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -154,19 +155,25 @@ def run_in_process(exp: Experiment, compiled: bool = False) -> tuple[Report, Sam
 
 
 def run_offline(
-    exps: Sequence[Experiment], jobs: int = 2, progress: Callable[[int, int], None] | None = None
+    exps: Sequence[Experiment],
+    jobs: int = 2,
+    progress: Callable[[int, int], None] | None = None,
+    compiled: bool = True,
 ) -> list[tuple[Report, Samples]]:
-    """Run every experiment in-process (`jobs` processes); (report, samples) in order."""
+    """Run every experiment in-process (`jobs` processes); (report, samples) in order.
+    `compiled`: through the compiled loop (sim_node.compiled: the same runs to the last bit,
+    test/test_compiled.py), ~10x faster once numba has compiled it (~8 s, once: it caches)."""
+    one = partial(run_in_process, compiled=compiled)
     if jobs <= 1:
         out = []
         for i, e in enumerate(exps):
-            out.append(run_in_process(e))
+            out.append(one(e))
             if progress:
                 progress(i + 1, len(exps))
         return out
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         out = []
-        for i, res in enumerate(pool.map(run_in_process, exps)):
+        for i, res in enumerate(pool.map(one, exps)):
             out.append(res)
             if progress:
                 progress(i + 1, len(exps))
@@ -233,7 +240,11 @@ def _session_runs(
     fixed = {k: v for k, v in exps[0].values()[1].items() if k not in runtime_names(SIM_NODE)}
     sim = {"command_timeout": LOCKSTEP_COMMAND_TIMEOUT_S, **p.sim, **fixed}
     out: list[tuple[Report, Samples]] = []
-    with Session(session_dir, controller=p.controller, sim=sim, composed=composed) as session:
+    # Composed, the controller answers the last state in the simulator's own process, before
+    # the recorder's switch: the runner need not follow the clock (Session, follow_clock).
+    with Session(
+        session_dir, controller=p.controller, sim=sim, composed=composed, follow_clock=not composed
+    ) as session:
         for e in exps:
             ctl, sim = e.values()
             result = session.run(session_dir.parent / e.name, controller=ctl, sim=sim)
