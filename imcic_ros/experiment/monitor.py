@@ -24,9 +24,14 @@ POLL_S = 0.01  # wall-clock period of the runner's loop
 class Monitor:
     """The runner's own node `imcic_run`: sim time from the clock, and the parameter clients,
     of the run in `namespace` ("" for the root: /clock, /imcic_controller/set_parameters ...;
-    "/arm2": /arm2/clock, /arm2/imcic_controller/set_parameters ...)."""
+    "/arm2": /arm2/clock, /arm2/imcic_controller/set_parameters ...).
 
-    def __init__(self, domain: int, log_dir: Path, namespace: str = "") -> None:
+    `follow_clock` False: no reader of the clock and of the controller's answers (two 1 kHz
+    streams less, in a process of its own: ~8 % of the recorded steps a second of two sessions
+    on two cores); `sim_time` then stays None and `answered_ns` -1, and `run_started` says when
+    the gate saw the run's first state."""
+
+    def __init__(self, domain: int, log_dir: Path, namespace: str = "", follow_clock: bool = True) -> None:
         import rclpy
         from rcl_interfaces.srv import SetParameters
         from rclpy.executors import SingleThreadedExecutor
@@ -64,9 +69,9 @@ class Monitor:
         # callback per message at 1 kHz.
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
         self._clock_topic = qualified(self.namespace, CLOCK)
-        self._intake = RawIntake(
-            self.node, [(self._clock_topic, Clock), (qualified(self.namespace, REFERENCE), JointTrajectory)], qos
-        )
+        followed = [(self._clock_topic, Clock), (qualified(self.namespace, REFERENCE), JointTrajectory)]
+        self._intake = RawIntake(self.node, followed if follow_clock else [], qos)
+        self.run_started = False  # the gate has seen a state of the run
         self.answered_ns = -1
         self.clients = {
             key: self.node.create_client(SetParameters, f"{self.node_name(key)}/set_parameters") for key in NODES
@@ -90,13 +95,14 @@ class Monitor:
         from sensor_msgs.msg import JointState
 
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+        self.run_started = False
+
+        def seen(_msg: Any) -> None:
+            self.run_started = True
+
         self.gates = [
-            self.node.create_subscription(
-                JointState, qualified(self.namespace, JOINT_STATES), lambda msg: None, qos, raw=True
-            ),
-            self.node.create_subscription(
-                WrenchStamped, qualified(self.namespace, WRENCH), lambda msg: None, qos, raw=True
-            ),
+            self.node.create_subscription(JointState, qualified(self.namespace, JOINT_STATES), seen, qos, raw=True),
+            self.node.create_subscription(WrenchStamped, qualified(self.namespace, WRENCH), seen, qos, raw=True),
         ]
 
     def close_gate(self) -> None:

@@ -357,7 +357,7 @@ def _follow(
     while not ended():
         monitor.spin()
         now = monitor.sim_time
-        if now is not None and now > 0.0:
+        if (now is not None and now > 0.0) or monitor.run_started:
             monitor.close_gate()
         if bar is not None and now is not None and now - shown >= 0.01:
             bar.update(min(now, duration) - shown)

@@ -74,8 +74,10 @@ class Session:
     one process, composed_nodes (the recorder idle without `record`). `out` holds the
     session's logs (out/logs/NAME.log: sim, controller, recorder, or nodes when composed) and
     the simulator's stats file; `controller`, `sim` and `params_file` are the start-up values,
-    as in `run_experiment`. Use it as a context manager, or call `close()`: every process
-    started is stopped, by its PID, whatever happened."""
+    as in `run_experiment`. `follow_clock` False: the runner reads neither the clock nor the
+    controller's answers (Monitor), and a run ends when the simulator has written its stats;
+    its runs then take no timed changes and show no progress bar. Use it as a context manager,
+    or call `close()`: every process started is stopped, by its PID, whatever happened."""
 
     def __init__(
         self,
@@ -87,9 +89,11 @@ class Session:
         domain_id: int | None = None,
         namespace: str = "",
         composed: bool = False,
+        follow_clock: bool = True,
     ) -> None:
         self.out = Path(out).absolute()
         self.composed = composed
+        self.follow_clock = follow_clock
         self.namespace = validated_namespace(namespace)
         self.record = record
         if params_file is not None:
@@ -149,7 +153,7 @@ class Session:
             self.domain_id = self._stack.enter_context(reserved_domain(domain_id))
             self._stack.enter_context(sigterm_as_interrupt())
             env = node_environment(self.domain_id, self.log_dir)
-            self.monitor = Monitor(self.domain_id, self.log_dir, self.namespace)
+            self.monitor = Monitor(self.domain_id, self.log_dir, self.namespace, follow_clock)
             self._stack.callback(self.monitor.close)
             self._stack.callback(lambda: stop(self._procs))
             for name, cmd in self.commands.items():
@@ -214,6 +218,8 @@ class Session:
                 f"{', '.join(fixed)} cannot change between the runs of a session (read-only): start another session"
             )
         schedule = check_changes(changes, self.duration)
+        if not self.follow_clock and (schedule or progress):
+            raise ParameterError("timed changes and a progress bar need the sim time: a session with follow_clock")
         if timeout is None:
             timeout = 60.0 + 10.0 * self.duration
         started = time.monotonic()
@@ -234,7 +240,9 @@ class Session:
                 answer = self._call(lambda: monitor.trigger(f"{SIM_NODE}/reset"), "reset the simulator", deadline)
                 if not answer.success:
                     raise RunError(f"{qualified(self.namespace, SIM_NODE)}/reset refused: {answer.message}")
-                self._spin_until(lambda: monitor.sim_time is not None, "see the clock go back to 0", deadline)
+                if self.follow_clock:
+                    # (Without the clock: the simulator resets as it answers, before it can see the gate.)
+                    self._spin_until(lambda: monitor.sim_time is not None, "see the clock go back to 0", deadline)
                 monitor.sim_time = None
             out.mkdir(parents=True, exist_ok=True)
             monitor.open_gate()  # the simulator's last awaited subscriber: the run starts now
@@ -245,7 +253,11 @@ class Session:
             )
             stats = self._stats()
             if bag is not None:
-                _wait_for_last_answer(monitor, self._by_name["controller"], self.duration)
+                if self.follow_clock:
+                    _wait_for_last_answer(monitor, self._by_name["controller"], self.duration)
+                # (Without the clock, the controller's last answer, a moment after the state, is
+                # still in time for the switch, which waits for a pause of the traffic; check_bag
+                # refuses a bag that lacks it.)
                 self._set(RECORDER_NODE, {"output": ""}, deadline)
                 # It closes the bag at the first pause of the traffic: once the run's last
                 # messages, still on their way, are in.
@@ -324,7 +336,7 @@ class Session:
         if sim.popen.poll() is not None:
             raise RunError(_exited(sim, f"during run {run_index} of the session"))
         now = self.monitor.sim_time
-        if now is None or now < self.duration - 1e-6:
+        if self.follow_clock and (now is None or now < self.duration - 1e-6):
             return False
         with contextlib.suppress(OSError, ValueError):
             return bool(json.loads(self.stats_path.read_text()).get("run") == run_index)
