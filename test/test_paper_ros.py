@@ -1,12 +1,11 @@
-"""`imcic paper` through the nodes (paper.run_ros): sessions side by side in worker processes,
-composed or as three processes each, give the in-process runner's figures; a failing run
-stops every worker and leaves no process behind."""
+"""`imcic paper` through the nodes (paper.run_ros): composed sessions side by side in worker
+processes give the in-process runner's figures; a failing run stops every worker and leaves
+no process behind."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 import pytest
@@ -31,19 +30,19 @@ EXPERIMENTS = [
 PROVENANCE = {"bag", "segment", "t_start", "t_end", "notes", "samples", "duration_s", "phases", "saturated_steps"}
 
 
-@pytest.mark.parametrize("composed", [True, False], ids=["composed", "three-processes"])
-def test_two_sessions_side_by_side_give_the_in_process_figures(
-    composed: bool, ros_env: dict[str, str], tmp_path: Path
+def test_two_composed_sessions_side_by_side_give_the_in_process_figures(
+    ros_env: dict[str, str], tmp_path: Path
 ) -> None:
+    # Sessions of three processes are run_ros's other way; test_session shows them equal too.
     ticks: list[tuple[int, int]] = []
-    results = run_ros(EXPERIMENTS, tmp_path, lambda done, total: ticks.append((done, total)), jobs=2, composed=composed)
+    results = run_ros(EXPERIMENTS, tmp_path, lambda done, total: ticks.append((done, total)), jobs=2, composed=True)
     assert [r.name for r, _ in results] == [e.name for e in EXPERIMENTS]  # in the experiments' order
     assert ticks == [(1, 4), (2, 4), (3, 4), (4, 4)]
     # Two sessions, each with its two runs, on two domains.
     sessions = sorted(p.name for p in (tmp_path / "bags").glob("session-*"))
     assert sessions == ["session-paper-1", "session-paper-2"]
     logs = {p.stem for s in sessions for p in (tmp_path / "bags" / s / "logs").glob("*.log")}
-    assert logs == ({"nodes"} if composed else {"sim", "controller", "recorder"})
+    assert logs == {"nodes"}
     for report, _ in results:
         offline, _ = run_in_process(next(e for e in EXPERIMENTS if e.name == report.name))
         ros, mine = report.to_json(), offline.to_json()
@@ -65,24 +64,24 @@ def test_a_failing_run_stops_every_session_and_leaves_no_process(ros_env: dict[s
         bad,
         dataclasses.replace(EXPERIMENTS[3], sim=slow),
     ]
-    before = _imcic_processes()
     with pytest.raises(ImcicError, match=r"pb_ic\.kp"):
         run_ros(exps, tmp_path, jobs=2)
-    assert _imcic_processes() == before, "a node of a stopped session survived"
+    assert _processes_of(tmp_path) == set(), "a node of a stopped session survived"
     assert (tmp_path / "bags" / exps[0].name / "sim_stats.json").is_file()  # the good run before it
     assert not (tmp_path / "bags" / exps[1].name / "sim_stats.json").exists(), "the second session was not stopped"
 
 
-def _imcic_processes() -> set[int]:
-    """PIDs of this machine's processes running a node executable of imcic_ros."""
+def _processes_of(folder: Path) -> set[int]:
+    """PIDs of the processes whose command line names `folder` (a session's composed_nodes
+    names its parameter file there)."""
     out = set()
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
-            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+            cmdline = (entry / "cmdline").read_bytes()
         except OSError:
             continue
-        if any(os.path.basename(a) in (b"composed_nodes", b"sim_node", b"controller_node") for a in cmdline):
+        if str(folder).encode() in cmdline:
             out.add(int(entry.name))
     return out

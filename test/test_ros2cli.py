@@ -16,6 +16,7 @@ import shutil
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -121,23 +122,31 @@ def test_ros2_run_nodes_params_describe_and_topic_hz(
         verb, rest = cmd.split(" ", 1)
         return _until(lambda: (expect in (out := _ros2(workspace, env, f"param {verb} --timeout 10 {rest}")), out))
 
-    param("get --no-daemon /imcic_controller law", "String value is: imc_tde")
-    param("set --no-daemon /imcic_controller law pb_ic", "Set parameter successful")
-    # Refused with the reason the person who typed it needs (ros2 param set still exits 0).
-    out = param("set --no-daemon /imcic_controller law pid", "Setting parameter failed")
-    assert "one of db_ic, pb_ic, im_ic, imc_tde" in out, out
-    out = param("set --no-daemon /imcic_controller tde.mbar '[5.0, 5.0]'", "Setting parameter failed")
-    assert "must lie in" in out, out
-    param("get --no-daemon /imcic_controller law", "String value is: pb_ic")  # set, then unchanged by the refusals
-    # Descriptors: ranges, units, read-only; a read-only parameter is refused.
-    out = param("describe --no-daemon /imcic_sim payload_mass mode", "Parameter name: mode")
-    payload, mode = out.split("Parameter name: mode")
-    assert re.search(r"Min value: 0\.0", payload) and re.search(r"Max value: 100\.0", payload), out
-    assert "[kg]" in payload and re.search(r"Read only: [Ff]alse", payload) is None, out
-    assert re.search(r"Read only: [Tt]rue", mode) and "lockstep, realtime" in mode, out
-    out = param("set --no-daemon /imcic_sim mode lockstep", "Setting parameter failed")
-    assert "read-only" in out.lower() or "read only" in out.lower(), out
-    param("set --no-daemon /imcic_sim payload_mass 6.0", "Set parameter successful")
+    def controller_calls() -> None:
+        param("get --no-daemon /imcic_controller law", "String value is: imc_tde")
+        param("set --no-daemon /imcic_controller law pb_ic", "Set parameter successful")
+        # Refused with the reason the person who typed it needs (ros2 param set still exits 0).
+        out = param("set --no-daemon /imcic_controller law pid", "Setting parameter failed")
+        assert "one of db_ic, pb_ic, im_ic, imc_tde" in out, out
+        out = param("set --no-daemon /imcic_controller tde.mbar '[5.0, 5.0]'", "Setting parameter failed")
+        assert "must lie in" in out, out
+        param("get --no-daemon /imcic_controller law", "String value is: pb_ic")  # set, then unchanged by the refusals
+
+    def sim_calls() -> None:
+        # Descriptors: ranges, units, read-only; a read-only parameter is refused.
+        out = param("describe --no-daemon /imcic_sim payload_mass mode", "Parameter name: mode")
+        payload, mode = out.split("Parameter name: mode")
+        assert re.search(r"Min value: 0\.0", payload) and re.search(r"Max value: 100\.0", payload), out
+        assert "[kg]" in payload and re.search(r"Read only: [Ff]alse", payload) is None, out
+        assert re.search(r"Read only: [Tt]rue", mode) and "lockstep, realtime" in mode, out
+        out = param("set --no-daemon /imcic_sim mode lockstep", "Setting parameter failed")
+        assert "read-only" in out.lower() or "read only" in out.lower(), out
+        param("set --no-daemon /imcic_sim payload_mass 6.0", "Set parameter successful")
+
+    # The two nodes' calls are independent: side by side, as two people at two terminals.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for calls in [pool.submit(controller_calls), pool.submit(sim_calls)]:
+            calls.result()
     # The 1 kHz stream, as `ros2 topic hz` sees it (a loose bound: these machines are noisy).
     hz = subprocess.run(
         _sourced(workspace, "timeout -s INT 8 ros2 topic hz /joint_states --window 2000"),
