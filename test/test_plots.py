@@ -27,3 +27,23 @@ def test_a_short_series_is_drawn_as_it_is() -> None:
     t, y = np.arange(5000.0), np.arange(5000.0)
     te, ye = _envelope(t, y, buckets=1500)
     assert te is t and ye is y
+
+
+def test_the_paper_figures_drawn_in_two_processes_are_the_same_files(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from imcic_ros.analysis.plots import PAPER_FIGURES, paper_figures
+    from imcic_ros.paper import Experiment, run_in_process
+
+    short = {"duration": 1.0}
+    exps = [
+        Experiment(f"{law}_payload{pl:g}", "laws", {"law": law}, {**short, "payload_mass": pl})
+        for law in ("imc_tde", "pb_ic")
+        for pl in (0.0, 6.0)
+    ] + [Experiment(f"imc_tde_impedance_{k}", "impedance", {"law": "imc_tde"}, short) for k in "ab"]
+    results = [run_in_process(e) for e in exps]
+    one, two = tmp_path / "one", tmp_path / "two"
+    one.mkdir()
+    two.mkdir()
+    written = paper_figures(one, results, jobs=1), paper_figures(two, results, jobs=2)
+    assert set(written[0]) == set(written[1]) == set(PAPER_FIGURES)
+    for name in PAPER_FIGURES:
+        assert (one / name).read_bytes() == (two / name).read_bytes(), name

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +18,7 @@ from matplotlib.ticker import NullLocator
 from imcic_ros.analysis import Report, Samples
 from imcic_ros.core.laws import LAWS
 
-__all__ = ["law_style", "paper_figures", "run_figures", "save_figure"]
+__all__ = ["PAPER_FIGURES", "law_style", "paper_figures", "run_figures", "save_figure"]
 
 FLOOR = 1e-4  # N: |σ| is drawn on a log axis; exact zeros are lifted to this floor
 
@@ -61,13 +63,43 @@ def _contact_line(ax: Any, report: Report) -> None:
         ax.axvline(report.first_contact_s, color="k", ls="--", lw=0.8)
 
 
-def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> dict[str, Path]:
-    """Write fig7_paths, fig8_force, fig9_sigma and fig10_impedance_sets (PNG) into out_dir."""
+#: The paper's figures, in two halves of about equal drawing time (for `paper_figures`' jobs).
+PAPER_FIGURES = ("fig9_sigma.png", "fig7_paths.png", "fig10_impedance_sets.png", "fig8_force.png")
+_HALVES = (PAPER_FIGURES[:2], PAPER_FIGURES[2:])
+
+_forked: Sequence[tuple[Report, Samples]] = ()  # the results a forked worker of paper_figures draws
+
+
+def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]], jobs: int = 2) -> dict[str, Path]:
+    """Write fig7_paths, fig8_force, fig9_sigma and fig10_impedance_sets (PNG) into out_dir;
+    with `jobs` > 1 in two forked processes, half the figures each (which inherit `results`
+    instead of receiving a pickled copy): the same files in about half the time."""
+    global _forked
+    if jobs <= 1:
+        return _draw(out_dir, results, set(PAPER_FIGURES))
+    _forked = results
+    try:
+        with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("fork")) as pool:
+            futures = [pool.submit(_draw_forked, out_dir, set(half)) for half in _HALVES]
+            written: dict[str, Path] = {}
+            for future in futures:
+                written.update(future.result())
+    finally:
+        _forked = ()
+    return {name: written[name] for name in PAPER_FIGURES if name in written}
+
+
+def _draw_forked(out_dir: Path, only: set[str]) -> dict[str, Path]:
+    return _draw(out_dir, _forked, only)
+
+
+def _draw(out_dir: Path, results: Sequence[tuple[Report, Samples]], only: set[str]) -> dict[str, Path]:
+    """The paper figures named in `only`."""
     written: dict[str, Path] = {}
     # The figures show the four laws at their tuned gains; variants stay in the tables.
     laws = [(r, s) for r, s in results if r.group == "laws" and (r.name or "").startswith(f"{r.law}_payload")]
     payloads = sorted({r.payload_mass for r, _ in laws if r.payload_mass is not None})
-    if laws:
+    if laws and "fig7_paths.png" in only:
         fig, axes = plt.subplots(1, len(payloads), figsize=(6 * len(payloads), 5), squeeze=False)
         for ax, pl in zip(axes[0], payloads):
             first = True
@@ -83,6 +115,7 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
             ax.legend(fontsize=8)
         written["fig7_paths.png"] = save_figure(fig, out_dir / "fig7_paths.png")
 
+    if laws and "fig8_force.png" in only:
         fig, axes = plt.subplots(len(payloads), 2, figsize=(12, 3.6 * len(payloads)), squeeze=False)
         for row, pl in zip(axes, payloads):
             for r, s in laws:
@@ -99,6 +132,7 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
             row[0].legend(fontsize=8)
         written["fig8_force.png"] = save_figure(fig, out_dir / "fig8_force.png")
 
+    if laws and "fig9_sigma.png" in only:
         fig, axes = plt.subplots(2, len(payloads), figsize=(6 * len(payloads), 7), squeeze=False, sharex=True)
         for col, pl in enumerate(payloads):
             for r, s in laws:
@@ -116,7 +150,7 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]]) -> d
         written["fig9_sigma.png"] = save_figure(fig, out_dir / "fig9_sigma.png")
 
     imp = [(r, s) for r, s in results if r.group == "impedance"]
-    if imp:
+    if imp and "fig10_impedance_sets.png" in only:
         fig, axes = plt.subplots(2, 2, figsize=(12, 7), squeeze=False, sharex=True, sharey=True)
         for ax, (r, s) in zip(axes.flat, imp):
             sig = np.maximum(np.abs(s.sigma(r.impedance)), FLOOR)
