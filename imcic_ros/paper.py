@@ -16,10 +16,13 @@ through ROS.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
 import pickle
 import queue
+import signal
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
@@ -266,20 +269,42 @@ def _session_runs(
 
 def _worker(session_dir: Path, exps: list[Experiment], composed: bool, events: Any) -> None:
     """A worker process of `_in_workers`: its share of the runs; ("done",) after each run,
-    then ("results", [...]) or ("error", exception)."""
-    from imcic_ros.experiment.processes import sigterm_as_interrupt
+    then ("results", [...]) or ("error", exception). SIGINT and SIGTERM raise
+    KeyboardInterrupt (the session stops its nodes), but never inside a `put`: one inside
+    Queue.put can leave the queue's feeder thread waiting for ever, and this process could then
+    not exit; a signal that comes during a put is raised right after it."""
+    putting, pending = False, 0
 
+    def on_signal(signum: int, _frame: Any) -> None:
+        nonlocal pending
+        if putting:
+            pending = signum
+            return
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    def put(item: tuple[Any, ...]) -> None:
+        nonlocal putting, pending
+        putting = True
+        try:
+            events.put(item)
+        finally:
+            putting = False
+        if pending:
+            signum, pending = pending, 0
+            raise KeyboardInterrupt(f"signal {signum}")
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     try:
-        with sigterm_as_interrupt():
-            events.put(("results", _session_runs(session_dir, exps, composed, lambda: events.put(("done",)))))
+        put(("results", _session_runs(session_dir, exps, composed, lambda: put(("done",)))))
     except KeyboardInterrupt:
-        events.put(("error", ImcicError(f"{session_dir.name} was interrupted")))
+        put(("error", ImcicError(f"{session_dir.name} was interrupted")))
     except Exception as err:  # every failure goes to the parent, which raises it
         try:
             pickle.dumps(err)
         except Exception:  # an exception that cannot travel goes as its text
             err = ImcicError(f"{type(err).__name__}: {err}")
-        events.put(("error", err))
+        put(("error", err))
 
 
 #: How long a worker of `_in_workers` gets to stop its session after SIGTERM, s.
@@ -291,7 +316,10 @@ def _in_workers(
 ) -> list[tuple[Report, Samples]]:
     """Each share's runs in a worker process of its own (spawned: no ROS state of this
     process goes along), all at once; their results. The first failure stops the other
-    workers (SIGTERM: each stops its nodes) and is raised here; so is an interruption."""
+    workers (SIGTERM: each stops its nodes) and is raised here; so is an interruption (SIGINT,
+    or a SIGTERM to this process, which reaches the workers as SIGTERM)."""
+    from imcic_ros.experiment.processes import sigterm_as_interrupt
+
     ctx = multiprocessing.get_context("spawn")
     events = ctx.Queue()
     workers = [
@@ -299,6 +327,16 @@ def _in_workers(
         for name, share in shares
     ]
     out: list[tuple[Report, Samples]] = []
+    with sigterm_as_interrupt():
+        _gather(workers, events, out, tick, out_dir)
+    return out
+
+
+def _gather(
+    workers: Sequence[Any], events: Any, out: list[tuple[Report, Samples]], tick: Callable[[], None], out_dir: Path
+) -> None:
+    """Start the workers and gather their results into `out`. On the way out, whatever
+    happened, no worker is left: those that are done are joined, the others get SIGTERM."""
     finished = 0
     try:
         for w in workers:
@@ -320,15 +358,21 @@ def _in_workers(
             else:
                 raise value[0]
     finally:
-        for w in workers:
-            if w.is_alive():
-                w.terminate()
-        for w in workers:
-            w.join(WORKER_STOP_S)
+        if finished < len(workers):
+            for w in workers:
+                if w.is_alive():
+                    w.terminate()
+        # Whatever the workers still send is read (and dropped): a worker exits only once its
+        # queue's feeder has written everything, which a full pipe would stop.
+        started = [w for w in workers if w.pid is not None]
+        end = time.monotonic() + WORKER_STOP_S
+        while any(w.is_alive() for w in started) and time.monotonic() < end:
+            with contextlib.suppress(queue.Empty):
+                events.get(timeout=0.1)
+        for w in started:
             if w.is_alive():
                 w.kill()
-                w.join()
-    return out
+            w.join()
 
 
 def markdown(reports: Sequence[Report]) -> str:

@@ -6,6 +6,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -85,3 +90,48 @@ def _processes_of(folder: Path) -> set[int]:
         if str(folder).encode() in cmdline:
             out.add(int(entry.name))
     return out
+
+
+INTERRUPTED = """
+import sys
+from pathlib import Path
+from imcic_ros.paper import Experiment, run_ros
+slow = {"duration": 60.0, "payload_mass": 0.0}
+exps = [Experiment(f"run{i}", "laws", {"law": "imc_tde"}, slow) for i in range(2)]
+run_ros(exps, Path(sys.argv[1]), jobs=2)
+"""
+
+
+def test_a_sigterm_to_imcic_paper_stops_both_sessions_and_leaves_no_process(
+    ros_env: dict[str, str], tmp_path: Path
+) -> None:
+    script = subprocess.Popen(
+        [sys.executable, "-c", INTERRUPTED, str(tmp_path)],
+        env=dict(ros_env, PYTHONPATH=str(Path(__file__).resolve().parents[1])),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    try:
+        # Both sessions running: each composed process has logged its simulator's first steps.
+        logs = [tmp_path / "bags" / f"session-paper-{k}" / "logs" / "nodes.log" for k in (1, 2)]
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and not all(
+            log.is_file() and "imcic_sim" in log.read_text(errors="replace") and _processes_of(tmp_path) for log in logs
+        ):
+            time.sleep(0.2)
+        assert len(_processes_of(tmp_path) - {script.pid}) == 2, "both sessions' nodes did not start"
+        time.sleep(2.0)
+        script.send_signal(signal.SIGTERM)  # the script alone, as `kill PID`
+        out, _ = script.communicate(timeout=60.0)
+        assert script.returncode != 0 and b"KeyboardInterrupt" in out, out[-2000:]
+        assert _processes_of(tmp_path) == set(), "a node of a stopped session survived"
+        for k in (1, 2):
+            stats = tmp_path / "bags" / f"run{k - 1}" / "sim_stats.json"
+            assert not stats.exists(), "a 60 s run was not stopped"
+    finally:
+        if script.poll() is None:
+            os.killpg(script.pid, signal.SIGKILL)
+            script.wait()
+        for pid in _processes_of(tmp_path):
+            os.kill(pid, signal.SIGKILL)
