@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.impedance import impedance_error
 from imcic_ros.errors import ParameterError, UnknownLawError, UnstableGainError
 
 
@@ -86,6 +87,17 @@ def test_live_sigma_is_the_impedance_error_of_the_step_just_taken() -> None:
     sigma = ctl.live_sigma(s0, out.reference)
     imp = ctl.settings.law_config.impedance
     np.testing.assert_allclose(sigma, imp.stiffness * np.subtract(out.reference.x, s0.x))
+    # ... and, on later steps with every term non-zero, impedance_error's own bits.
+    rng = np.random.default_rng(5)
+    prev = s0
+    for k in range(1, 50):
+        state = ctl.measure(k * 1e-3, q + rng.normal(0, 1e-3, 2), rng.normal(0, 0.1, 2), rng.normal(0, 5, 2))
+        out = ctl.step(state)
+        ddx = (np.asarray(state.dx) - np.asarray(prev.dx)) / (state.t - prev.t)
+        r = out.reference
+        want = impedance_error(imp, r.x, r.dx, r.ddx, state.x, state.dx, ddx, state.f_ext)
+        assert ctl.live_sigma(state, r).tolist() == want.tolist()
+        prev = state
 
 
 def _stalled_run(resync: bool, stall_at: float = 7.0, zero_steps: int = 5) -> tuple[float, float]:

@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from imcic_ros.core.arm import ArmModel, Pair, Vec2
-from imcic_ros.core.impedance import Impedance, impedance_error
+from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.laws import LAWS, ArmState, ControlLaw, LawConfig, law_class
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
@@ -202,10 +202,18 @@ class ImpedanceController:
             dt = state.t - prev.t
             dt = dt if dt > 0.0 and math.isfinite(dt) else self.settings.law_config.period
             ddx = ((state.dx[0] - prev.dx[0]) / dt, (state.dx[1] - prev.dx[1]) / dt)
-        sigma: Vec2 = impedance_error(
-            self.settings.law_config.impedance, ref.x, ref.dx, ref.ddx, state.x, state.dx, ddx, state.f_ext
-        )
-        return sigma
+        # impedance_error's arithmetic on floats, axis by axis, in the same order (the same
+        # bits: test_controller), without numpy's cost on 2-vectors (~25 µs a step).
+        imp = self.settings.law_config.impedance
+        x, dx, f = state.x, state.dx, state.f_ext
+        sigma = [
+            float(imp.mass[i]) * (float(ref.ddx[i]) - ddx[i])
+            + float(imp.damping[i]) * (float(ref.dx[i]) - float(dx[i]))
+            + float(imp.stiffness[i]) * (float(ref.x[i]) - float(x[i]))
+            - float(f[i])
+            for i in (0, 1)
+        ]
+        return np.array(sigma)
 
     def measure(self, t: float, q: Vec2 | Pair, dq: Vec2 | Pair, f_ext: Vec2 | Pair) -> ArmState:
         """The ArmState of a joint measurement, through the controller's kinematics."""
