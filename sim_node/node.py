@@ -427,14 +427,18 @@ class SimNode(Node):
             deadline = time.perf_counter() + self.command_timeout
             # A constant timeout keeps rclpy's executor working through every ready entity
             # (a new timeout each call restarts it at the first one, and the parameter
-            # services would starve behind the command subscription).
+            # services would starve behind the command subscription). The context is asked
+            # at every 8th turn only (~5 µs a call, several turns a step); a signal at each.
+            turns = 0
             while (
                 self.command_count == seen
                 and not self._reset_pending
-                and self._ok()
+                and not self._signals
+                and (turns % 8 or rclpy.ok(context=self.context))
                 and time.perf_counter() < deadline
             ):
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+                turns += 1
             if self._reset_if_asked():
                 waiting_for_controller = True  # state 0 again, and again until answered
                 continue
