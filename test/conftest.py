@@ -37,9 +37,11 @@ os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
+from imcic_ros.cli import take_sigint
+from imcic_ros.errors import RunError
+
 # One machine-wide reservation per ROS_DOMAIN_ID (domain_coordinator), shared with `imcic run`
 # and the benchmarks, so that parallel tests and runs on this machine never share a DDS domain.
-from imcic_ros.errors import RunError
 from imcic_ros.experiment import processes, reserved_domain
 
 
@@ -104,8 +106,7 @@ atexit.register(_kill_leftovers)
 # pytest started as a background job of a non-interactive shell inherits SIGINT ignored, and so
 # would every process a test starts: a user script under test would then ignore the SIGINT a
 # test sends it, as it would not from a terminal. The tests run as from a terminal.
-if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+take_sigint()
 if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
     signal.signal(signal.SIGTERM, processes.interrupt)
 
