@@ -221,8 +221,23 @@ class _Layouts:
         self._known[(len(raw), bytes(raw[:2]))] = (checks, struct.Struct(fmt), extra)
 
 
+def _double_sequences(
+    r: _Reader, count: int, parts: list[tuple[int, int]], blocks: list[tuple[int, int]]
+) -> list[tuple[float, ...]]:
+    """`count` sequences of doubles read in turn; each one's length goes into `parts` and its
+    values' run into `blocks`, as `_Layouts.learn` takes them."""
+    values = []
+    for _ in range(count):
+        n = r.u32()
+        parts.append((r.pos - 4, 4))
+        values.append(r.doubles(n))
+        blocks.append((r.pos - 8 * n, n))
+    return values
+
+
 _JOINT_STATES = _Layouts()
 _WRENCHES = _Layouts()
+_REFERENCES = _Layouts()
 
 
 def read_joint_state(raw: bytes) -> JointStateSample:
@@ -236,13 +251,9 @@ def read_joint_state(raw: bytes) -> JointStateSample:
     sec, nanosec = r.stamp()
     r.string()  # header.frame_id
     name = r.strings()
-    parts, blocks = [(_HEADER + 8, r.pos - _HEADER - 8)], []
-    values = []
-    for _ in range(3):  # position, velocity, effort
-        n = r.u32()
-        parts.append((r.pos - 4, 4))
-        values.append(r.doubles(n))
-        blocks.append((r.pos - 8 * n, n))
+    parts: list[tuple[int, int]] = [(_HEADER + 8, r.pos - _HEADER - 8)]  # frame id and names
+    blocks: list[tuple[int, int]] = []
+    values = _double_sequences(r, 3, parts, blocks)  # position, velocity, effort
     _JOINT_STATES.learn(r, parts, blocks, (name, len(values[0]), len(values[1])))
     return JointStateSample(sec, nanosec, name, *values)
 
@@ -262,9 +273,6 @@ def read_wrench_stamped(raw: bytes) -> WrenchSample:
     return WrenchSample(sec, nanosec, (fx, fy, fz))
 
 
-_REFERENCES = _Layouts()
-
-
 def read_reference(raw: bytes) -> ReferenceSample:
     """Stamp and first point of a serialized trajectory_msgs/msg/JointTrajectory (the
     controller's /imcic/reference); WireError for one without points."""
@@ -279,13 +287,9 @@ def read_reference(raw: bytes) -> ReferenceSample:
     r.strings()  # joint_names
     if r.u32() == 0:
         raise WireError("a JointTrajectory without points")
-    parts, blocks = [(_HEADER + 8, r.pos - _HEADER - 8)], []  # frame id, names, point count
-    values = []
-    for _ in range(3):  # the first point's positions, velocities, accelerations
-        n = r.u32()
-        parts.append((r.pos - 4, 4))
-        values.append(r.doubles(n))
-        blocks.append((r.pos - 8 * n, n))
+    parts: list[tuple[int, int]] = [(_HEADER + 8, r.pos - _HEADER - 8)]  # frame id, names, point count
+    blocks: list[tuple[int, int]] = []
+    values = _double_sequences(r, 3, parts, blocks)  # the first point's positions, velocities, accelerations
     _REFERENCES.learn(r, parts, blocks, (len(values[0]), len(values[1])))
     return ReferenceSample(sec, nanosec, *values)
 
