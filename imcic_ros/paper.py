@@ -216,9 +216,9 @@ def run_ros(
         shares += [(f"session-{profile_name}-{k + 1}", mine[k::n]) for k in range(n)]
     done = 0
 
-    def tick(n: int = 1) -> None:
+    def tick() -> None:
         nonlocal done
-        done += n
+        done += 1
         if progress:
             progress(done, len(exps))
 

@@ -12,7 +12,7 @@ import yaml
 from imcic_ros.core.parameters import defaults
 from imcic_ros.errors import ParameterError
 
-__all__ = ["file_parameters", "format_value", "known_parameters", "ros_arguments"]
+__all__ = ["file_parameters", "format_value", "known_parameters", "node_parameter_file", "ros_arguments"]
 
 
 def _double(value: Any) -> str:
@@ -68,6 +68,19 @@ def ros_arguments(params: Mapping[str, Any], params_file: Path | None = None) ->
     for name, value in params.items():
         args += ["-p", f"{name}:={format_value(value)}"]
     return args
+
+
+def node_parameter_file(values: Mapping[str, Mapping[str, Any]]) -> str:
+    """A ROS parameter file giving each node (by name, in any namespace: `/**/NAME`) its
+    values, in the text `format_value` gives a `-p`: one process of several nodes gets each
+    its own."""
+    lines = []
+    for node, params in values.items():
+        if not params:
+            continue  # an empty section is not a valid parameter file
+        lines += [f"/**/{node}:", "  ros__parameters:"]
+        lines += [f"    {name}: {format_value(value)}" for name, value in params.items()]
+    return "\n".join(lines) + "\n"
 
 
 def _flatten(section: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -44,7 +44,7 @@ from typing import Any
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, RECORDER_NODE, SIM_NODE, defaults, merge, runtime_names
 from imcic_ros.errors import ParameterError, RunError
-from imcic_ros.experiment.arguments import file_parameters, format_value, known_parameters, ros_arguments
+from imcic_ros.experiment.arguments import file_parameters, known_parameters, node_parameter_file, ros_arguments
 from imcic_ros.experiment.changes import AppliedChange, Change, check_changes
 from imcic_ros.experiment.domains import reserved_domain
 from imcic_ros.experiment.executables import how_started, node_command
@@ -133,8 +133,9 @@ class Session:
             nodes_file.write_text(
                 node_parameter_file({CONTROLLER_NODE: controller, RECORDER_NODE: recorder_args, SIM_NODE: sim_args})
             )
-            args = ["--ros-args", *(["--params-file", str(params_file)] if params_file else [])]
-            self.commands["nodes"] = node_command("composed_nodes") + args + ["--params-file", str(nodes_file)]
+            # The user's file first, then each node's own values: the later file wins.
+            args = [*ros_arguments({}, params_file), "--params-file", str(nodes_file)]
+            self.commands["nodes"] = node_command("composed_nodes") + args
         else:
             self.commands["controller"] = node_command("controller_node") + ros_arguments(dict(controller), params_file)
             if record:
@@ -347,16 +348,3 @@ class Session:
             return dict(json.loads(self.stats_path.read_text()))
         except (OSError, ValueError) as err:
             raise RunError(f"the simulator wrote no stats to {self.stats_path}: {err}") from err
-
-
-def node_parameter_file(values: Mapping[str, Mapping[str, Any]]) -> str:
-    """A ROS parameter file giving each node (by name, in any namespace: `/**/NAME`) its
-    values, in the text `format_value` gives a `-p`: one process of several nodes gets each
-    its own."""
-    lines = []
-    for node, params in values.items():
-        if not params:
-            continue  # an empty section is not a valid parameter file
-        lines += [f"/**/{node}:", "  ros__parameters:"]
-        lines += [f"    {name}: {format_value(value)}" for name, value in params.items()]
-    return "\n".join(lines) + "\n"
