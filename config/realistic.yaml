@@ -63,6 +63,7 @@ imcic_controller:
     effort_limit: 300.0
     state_timeout: 0.05
     thread_priority: 0
+    wait_for_subscribers: 0
     trajectory.times: [0.0, 1.0, 5.0, 6.0, 15.0, 16.0, 19.0, 20.0]
     trajectory.x: [0.3, 0.3, 0.3, 0.3, -0.1, -0.1, -0.1, -0.1]
     trajectory.y: [0.25, 0.25, 0.48, 0.48, 0.48, 0.48, 0.25, 0.25]

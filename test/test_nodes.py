@@ -280,6 +280,36 @@ def test_stale_and_malformed_input_never_reaches_the_law(
     assert "dropped_states=5 dropped_wrenches=2 stale=1" in log
 
 
+def test_a_controller_waiting_for_the_readers_of_its_answers_takes_no_state_before_they_are_matched(
+    probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    """`wait_for_subscribers` 3: no subscription to the states (so a simulator that waits for
+    its subscribers does not start) while the answers have 2 readers; taken with the third,
+    and the very first state is then answered to every reader."""
+    js_pub = probe.publisher(JointState, "/joint_states")
+    w_pub = probe.publisher(WrenchStamped, "/ft_sensor/wrench")
+    clock_pub = probe.publisher(Clock, "/clock")
+    references = probe.record(JointTrajectory, "/imcic/reference")
+    sigmas = probe.record(Vector3Stamped, "/imcic/impedance_error")
+    ctl = start_process([*exe("controller_node"), "--ros-args", "-p", "wait_for_subscribers:=3"], env=ros_env,
+                        name="controller")
+    assert probe.spin_until(lambda: "waiting for 3 reader(s)" in start_process.log(ctl), 30.0), start_process.log(ctl)
+    probe.spin_for(1.0)
+    assert js_pub.get_subscription_count() == 0 and w_pub.get_subscription_count() == 0
+    assert probe.node.count_subscribers("/joint_states") == 0, "the controller subscribed with 2 readers of 3"
+    commands = probe.record(Float64MultiArray, "/effort_controller/commands")
+    probe.wait_for_subscribers(js_pub)
+    probe.wait_for_subscribers(w_pub)
+    probe.wait_for_subscribers(clock_pub)
+    clock_pub.publish(_clock(0.0))
+    probe.spin_for(0.3)
+    js_pub.publish(_state(0.0, [0.3, 1.9], [0.0, 0.0]))
+    w_pub.publish(_wrench(0.0))
+    assert probe.spin_until(lambda: len(commands) == len(references) == len(sigmas) == 1, 10.0)
+    assert [_key(m) for m in references] == [0]
+    assert ctl.poll() is None
+
+
 def test_the_nodes_use_the_project_dds_profile_unless_the_user_chose_one() -> None:
     env: dict[str, str] = {}
     assert use_dds_profile(env) and env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(DDS_PROFILE)

@@ -222,6 +222,7 @@ def test_a_parameter_file_without_end_is_refused_before_anything_starts(tmp_path
         ({"controller": {"law": "pid"}}, "one of db_ic, pb_ic, im_ic, imc_tde"),
         ({"controller": {"no_such": 1.0}}, "has no parameter 'no_such'"),
         ({"sim": {"stats_file": "x.json"}}, "set by run_experiment"),
+        ({"controller": {"wait_for_subscribers": 2}}, "wait_for_subscribers is set by run_experiment"),
         ({"changes": [Change(1.5, "sim", {"payload_mass": 6.0})]}, "at or after the end"),
         ({"changes": [Change(0.5, "sim", {"wall.stiffness": 1e4})]}, "cannot change while it runs"),
         ({"changes": [Change(0.5, "controller", {"tde.mbar": 9.0})]}, "must be a list of numbers"),

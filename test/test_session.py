@@ -102,3 +102,18 @@ def test_recorder_output_switches_bags_and_refuses_a_path_that_exists(
     assert idle.successful
     assert probe.spin_until(lambda: (second / "metadata.yaml").is_file(), 10.0)
     assert start_process.stop(rec) == 0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"sim": {"wait_for_subscribers": 1}}, "sim parameter wait_for_subscribers is set by the session"),
+        ({"controller": {"wait_for_subscribers": 1}}, "controller parameter wait_for_subscribers is set by"),
+    ],
+)
+def test_what_the_session_sets_itself_is_refused_before_anything_starts(
+    tmp_path: Path, kwargs: Any, message: str
+) -> None:
+    with pytest.raises(ParameterError, match=message):
+        Session(tmp_path / "session", **kwargs)
+    assert not (tmp_path / "session" / "logs").exists()

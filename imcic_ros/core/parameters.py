@@ -91,6 +91,19 @@ _CONTROLLER_TAIL: tuple[ParamSpec, ...] = (
     _d("effort_limit", 300.0, "N*m", "joint torque saturation, both joints (assumed)", 0.0, 1e4, True),
     _d("state_timeout", 0.05, "s", "no command is sent from a state older than this (sim time)", 0.0, 10.0, True),
     _thread_priority("for a realtime simulator: in lockstep it only takes turns from a recorder"),
+    ParamSpec(
+        "wait_for_subscribers",
+        "integer",
+        0,
+        "-",
+        "subscribe to no state until /effort_controller/commands, /imcic/reference and "
+        "/imcic/impedance_error have this many readers matched in all (4: the simulator's of the "
+        "commands and a recorder's of all three): a simulator that waits for its own subscribers "
+        "then starts only once none of the answers can be missed",
+        0,
+        300,
+        read_only=True,
+    ),
     _a(
         "trajectory.times",
         (0.0, 1.0, 5.0, 6.0, 15.0, 16.0, 19.0, 20.0),

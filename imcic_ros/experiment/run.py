@@ -23,6 +23,9 @@ the bag holds those names; so several runs can share one ROS domain (pass the sa
 
 The simulator is started with `wait_for_subscribers` counting the runner's own node as well
 (2 + recorder): it takes no step before the services that the changes call have been found.
+The controller's `wait_for_subscribers` counts the readers of its answers (`controller_readers`):
+it subscribes to the states, and so lets the simulator start, once none of them can miss the
+first answers (a recorder's bag would lack them otherwise).
 A change lands when the node answers the call, a few milliseconds of sim time after its `t`
 (the simulator does not wait for it); `RunResult.applied` gives the sim time of each answer.
 Start-up values belong in `controller=` / `sim=`, not in a change at t = 0.
@@ -154,6 +157,8 @@ def run_experiment(
     for reserved in ("stats_file", "wait_for_subscribers"):
         if reserved in sim_values:
             raise ParameterError(f"sim parameter {reserved} is set by run_experiment itself")
+    if "wait_for_subscribers" in controller_values:
+        raise ParameterError("controller parameter wait_for_subscribers is set by run_experiment itself")
     schedule = check_changes(changes, duration)
     if timeout is None:
         timeout = 120.0 + 10.0 * duration
@@ -163,8 +168,11 @@ def run_experiment(
     bag = out / "bag" if record else None
     if bag is not None and bag.exists():
         raise ParameterError(f"{bag} exists already: give each run a new out folder")
+    # The controller waits for the readers of its answers, the simulator for its subscribers
+    # (the controller among them): the run starts when no node can miss its first messages.
+    controller_args = dict(controller_values, wait_for_subscribers=controller_readers(record, follow_clock=True))
     commands = {
-        "controller": node_command("controller_node") + ros_arguments(controller_values, params_file),
+        "controller": node_command("controller_node") + ros_arguments(controller_args, params_file),
     }
     if bag is not None:
         commands["recorder"] = node_command("recorder_node") + ros_arguments({"output": str(bag)}, params_file)
@@ -251,6 +259,13 @@ def node_environment(domain: int, logs: Path) -> dict[str, str]:
         PYTHONUNBUFFERED="1",
     )
     return env
+
+
+def controller_readers(record: bool, follow_clock: bool) -> int:
+    """The controller's `wait_for_subscribers` in a run: the readers of its answers that the
+    run starts, in all: the simulator's of the commands, a recorder's of the commands, the
+    reference and σ (`record`), the runner's of the reference (`follow_clock`, Monitor)."""
+    return 1 + (3 if record else 0) + (1 if follow_clock else 0)
 
 
 def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log: Path) -> None:

@@ -58,6 +58,7 @@ from imcic_ros.experiment.run import (
     _progress_bar,
     _wait_for_last_answer,
     check_bag,
+    controller_readers,
     node_environment,
 )
 from imcic_ros.interface import namespace_arguments, qualified, validated_namespace
@@ -107,6 +108,8 @@ class Session:
         for reserved in ("stats_file", "wait_for_subscribers", "hold_at_end"):
             if reserved in sim:
                 raise ParameterError(f"sim parameter {reserved} is set by the session itself")
+        if "wait_for_subscribers" in controller:
+            raise ParameterError("controller parameter wait_for_subscribers is set by the session itself")
         #: Every parameter's value at start-up: what each run starts from.
         self.sim_values = merge(SIM_NODE, merge(SIM_NODE, defaults(SIM_NODE), file_sim), sim)
         self.controller_values = merge(
@@ -125,19 +128,23 @@ class Session:
             # controller, recorder (composed: there, idle, without `record`), the runner's gate
             wait_for_subscribers=(2 if record or composed else 1) + 1,
         )
+        # The readers of the controller's answers: the simulator, the recorder, the Monitor.
+        controller_args = dict(controller, wait_for_subscribers=controller_readers(record or composed, follow_clock))
         recorder_args = {"output": ""}  # idle until the first run names its bag
         self.commands: dict[str, list[str]] = {}
         if composed:
             nodes_file = self.out / "composed_nodes.yaml"
             self.out.mkdir(parents=True, exist_ok=True)
             nodes_file.write_text(
-                node_parameter_file({CONTROLLER_NODE: controller, RECORDER_NODE: recorder_args, SIM_NODE: sim_args})
+                node_parameter_file(
+                    {CONTROLLER_NODE: controller_args, RECORDER_NODE: recorder_args, SIM_NODE: sim_args}
+                )
             )
             # The user's file first, then each node's own values: the later file wins.
             args = [*ros_arguments({}, params_file), "--params-file", str(nodes_file)]
             self.commands["nodes"] = node_command("composed_nodes") + args
         else:
-            self.commands["controller"] = node_command("controller_node") + ros_arguments(dict(controller), params_file)
+            self.commands["controller"] = node_command("controller_node") + ros_arguments(controller_args, params_file)
             if record:
                 self.commands["recorder"] = node_command("recorder_node") + ros_arguments(recorder_args, params_file)
             self.commands["sim"] = node_command("sim_node") + ros_arguments(sim_args, params_file)

@@ -15,6 +15,9 @@ without joint1 and joint2, a wrench with non-finite values, is dropped with a th
 warning and counted; a measurement older than `state_timeout` (sim time, against /clock)
 gets no command. A repeated state (same stamp, e.g. the simulator re-sending its first
 state while it waits for a controller) is answered with the command already computed for it.
+With `wait_for_subscribers` N > 0 the node subscribes to the states only once its three
+publishers have N readers matched in all, so that a simulator that waits for its own
+subscribers starts when no reader of the answers can miss the first ones.
 Parameter changes go through the core's atomic check: a rejected set leaves every parameter as
 it was and the reason, naming the parameter and its allowed range, goes back to the caller
 (what `ros2 param set` prints).
@@ -83,6 +86,7 @@ from imcic_ros.nodes.wire import (
 __all__ = ["ControllerNode", "main"]
 
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
+SUBSCRIBE_CHECK_S = 0.01  # how often a controller waiting for its readers looks again, wall clock
 SILENCE_CHECK_S = 0.02  # how often the controller looks whether states still come, wall clock
 PENDING = 64  # measurements waiting for their other half (joint state or wrench), at most
 
@@ -103,10 +107,19 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(Float64MultiArray, COMMANDS, qos)
         self.ref_pub = self.create_publisher(JointTrajectory, REFERENCE, qos)
         self.sigma_pub = self.create_publisher(Vector3Stamped, IMPEDANCE_ERROR, qos)
-        # Raw: the bytes are read by imcic_ros.nodes.wire, not turned into rclpy message objects
-        # (which costs more than the law, see there).
-        self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True)
-        self._wrench_sub = self.create_subscription(WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True)
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        # The sensor subscriptions wait for `wait_for_subscribers` readers of the answers: the
+        # simulator takes no step before it has matched them, and a reader that this node's
+        # writers matched a moment after the first step (DDS matches each writer-reader pair on
+        # its own, from each side) would lose the first answers: a recorder's bag would lack them.
+        self._state_sub: Any = None
+        self._wrench_sub: Any = None
+        self._readers_wanted = int(given["wait_for_subscribers"])
+        self._subscribe_timer = None
+        if self._readers_notified():
+            self._subscribe()
+        else:
+            self._subscribe_timer = self.create_timer(SUBSCRIBE_CHECK_S, self._subscribe_when_read, clock=steady)
         self._joints: OrderedDict[tuple[int, int], tuple[Pair, Pair, Pair | None]] = OrderedDict()
         self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
         self._last_key: tuple[int, int] | None = None
@@ -121,7 +134,7 @@ class ControllerNode(Node):
         # wall clock (sim time stands still with it), said once, and once again when states return.
         self._last_state_wall: float | None = None
         self._silent = False
-        self.create_timer(SILENCE_CHECK_S, self._watch_states, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(SILENCE_CHECK_S, self._watch_states, clock=steady)
         # Sim time for the staleness check, read from /clock when a state comes (not one
         # executor callback per /clock, as rclpy's TimeSource would have it).
         self.sim_clock = SimClock(self)
@@ -160,6 +173,33 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     # ---- input ----------------------------------------------------------------------------
+    def _readers_notified(self) -> bool:
+        """True once the answers' publishers have `wait_for_subscribers` readers matched in all."""
+        pubs = (self.cmd_pub, self.ref_pub, self.sigma_pub)
+        return sum(p.get_subscription_count() for p in pubs) >= self._readers_wanted
+
+    def _subscribe(self) -> None:
+        """Subscribe to the states and wrenches. Raw: the bytes are read by
+        imcic_ros.nodes.wire, not turned into rclpy message objects (which costs more than the
+        law, see there)."""
+        self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True)
+        self._wrench_sub = self.create_subscription(WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True)
+
+    def _subscribe_when_read(self) -> None:
+        if self._subscribe_timer is None:
+            return  # a tick the executor had queued before the timer went (EventsExecutor)
+        if not self._readers_notified():
+            self._warn(
+                "readers",
+                f"waiting for {self._readers_wanted} reader(s) of {self.cmd_pub.topic_name}, "
+                f"{self.ref_pub.topic_name} and {self.sigma_pub.topic_name} in all (wait_for_subscribers) "
+                "before taking states",
+            )
+            return
+        self.destroy_timer(self._subscribe_timer)
+        self._subscribe_timer = None
+        self._subscribe()
+
     def _drop(self, counter: str, key: str, text: str) -> None:
         """Count a dropped input and say why (throttled per kind)."""
         self.counters[counter] += 1
