@@ -49,3 +49,17 @@ def test_unknown_law_on_the_command_line_is_refused(capsys: pytest.CaptureFixtur
         main(["paper", "--offline", "--laws", "pid"])
     assert exc.value.code == 2
     assert "invalid choice: 'pid'" in capsys.readouterr().err
+
+
+def test_the_progress_bar_redraws_at_its_own_pace_not_at_every_step(capsys: pytest.CaptureFixture[str]) -> None:
+    """A 1,001-frame animation in a fraction of a second: a handful of redraws, not 1,001, and
+    the last one says 1001/1001."""
+    from imcic_ros.cli.common import progress
+
+    update, close = progress("animate", True, unit="frame")
+    for i in range(1, 1002):
+        update(i, 1001)
+    close()
+    err = capsys.readouterr().err
+    assert err.count("\r") < 50, err.count("\r")
+    assert "1001/1001" in err.rsplit("\r", 1)[-1]

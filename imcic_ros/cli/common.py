@@ -16,8 +16,9 @@ def progress(desc: str, enabled: bool, unit: str = "run") -> tuple[Callable[[int
     bar = tqdm(total=0, desc=desc, unit=unit, file=sys.stderr)
 
     def update(i: int, n: int) -> None:
+        # update(), not refresh(): tqdm then redraws at most every 0.1 s (its mininterval),
+        # not at every step: a 1,001-frame animation wrote 1,001 bars into a log.
         bar.total = n
-        bar.n = i
-        bar.refresh()
+        bar.update(i - bar.n)
 
     return update, bar.close
