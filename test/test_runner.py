@@ -441,3 +441,23 @@ def test_an_interrupted_script_leaves_no_process(tmp_path: Path, sig: signal.Sig
                 os.killpg(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def test_the_controller_waits_for_the_readers_of_its_answers_that_the_run_starts(tmp_path: Path) -> None:
+    """Simulator (commands) + the recorder's readers among its topics + the runner's of the
+    reference; a params file that narrows the recorder's topics narrows the count, so that
+    the controller never waits for a reader that nobody starts."""
+    from imcic_ros.experiment.run import controller_readers, recorder_topics
+
+    assert controller_readers(recorder_topics(None), follow_clock=True) == 5
+    assert controller_readers(recorder_topics(None), follow_clock=False) == 4
+    assert controller_readers(None, follow_clock=True) == 2
+    narrow = tmp_path / "narrow.yaml"
+    narrow.write_text(
+        "imcic_recorder:\n  ros__parameters:\n    topics: [joint_states, /ft_sensor/wrench, /imcic/reference]\n"
+    )
+    assert recorder_topics(narrow) == ["joint_states", "/ft_sensor/wrench", "/imcic/reference"]
+    assert controller_readers(recorder_topics(narrow), follow_clock=True) == 3
+    other = tmp_path / "other.yaml"
+    other.write_text("imcic_sim:\n  ros__parameters:\n    payload_mass: 6.0\n")
+    assert controller_readers(recorder_topics(other), follow_clock=False) == 4

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults, merge
+from imcic_ros.core.parameters import CONTROLLER_NODE, RECORDER_NODE, SIM_NODE, defaults, merge
 from imcic_ros.core.sim_time import NS_PER_S
 from imcic_ros.errors import ParameterError, RunError
 from imcic_ros.experiment.arguments import file_parameters, known_parameters, ros_arguments
@@ -51,7 +51,16 @@ from imcic_ros.experiment.domains import reserved_domain
 from imcic_ros.experiment.executables import how_started, node_command
 from imcic_ros.experiment.monitor import POLL_S, Monitor
 from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop
-from imcic_ros.interface import JOINT_STATES, REFERENCE, namespace_arguments, qualified, validated_namespace
+from imcic_ros.interface import (
+    COMMANDS,
+    IMPEDANCE_ERROR,
+    JOINT_STATES,
+    RECORDED_TOPICS,
+    REFERENCE,
+    namespace_arguments,
+    qualified,
+    validated_namespace,
+)
 
 __all__ = ["RunResult", "run_experiment"]
 
@@ -170,7 +179,8 @@ def run_experiment(
         raise ParameterError(f"{bag} exists already: give each run a new out folder")
     # The controller waits for the readers of its answers, the simulator for its subscribers
     # (the controller among them): the run starts when no node can miss its first messages.
-    controller_args = dict(controller_values, wait_for_subscribers=controller_readers(record, follow_clock=True))
+    readers = controller_readers(recorder_topics(params_file) if record else None, follow_clock=True)
+    controller_args = dict(controller_values, wait_for_subscribers=readers)
     commands = {
         "controller": node_command("controller_node") + ros_arguments(controller_args, params_file),
     }
@@ -261,11 +271,22 @@ def node_environment(domain: int, logs: Path) -> dict[str, str]:
     return env
 
 
-def controller_readers(record: bool, follow_clock: bool) -> int:
+def recorder_topics(params_file: Path | None) -> list[str]:
+    """The topics the recorder of a run records: its `topics` in `params_file`, else the default."""
+    given = file_parameters(params_file, RECORDER_NODE).get("topics") if params_file else None
+    return [str(t) for t in given] if isinstance(given, list) else list(RECORDED_TOPICS)
+
+
+def controller_readers(recorded: Sequence[str] | None, follow_clock: bool) -> int:
     """The controller's `wait_for_subscribers` in a run: the readers of its answers that the
-    run starts, in all: the simulator's of the commands, a recorder's of the commands, the
-    reference and σ (`record`), the runner's of the reference (`follow_clock`, Monitor)."""
-    return 1 + (3 if record else 0) + (1 if follow_clock else 0)
+    run starts, in all: the simulator's of the commands, the recorder's of those of the
+    commands, the reference and σ among its topics `recorded` (None: no recorder), the
+    runner's of the reference (`follow_clock`, Monitor). A topic named in another form than
+    the recorder's own (an absolute name under a namespace) is not counted: too few readers
+    only shorten the wait, too many would make it endless."""
+    names = {t.lstrip("/") for t in recorded or ()}
+    recorder = sum(1 for topic in (COMMANDS, REFERENCE, IMPEDANCE_ERROR) if topic in names)
+    return 1 + recorder + (1 if follow_clock else 0)
 
 
 def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log: Path) -> None:

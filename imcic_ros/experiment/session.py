@@ -60,6 +60,7 @@ from imcic_ros.experiment.run import (
     check_bag,
     controller_readers,
     node_environment,
+    recorder_topics,
 )
 from imcic_ros.interface import namespace_arguments, qualified, validated_namespace
 
@@ -129,7 +130,8 @@ class Session:
             wait_for_subscribers=(2 if record or composed else 1) + 1,
         )
         # The readers of the controller's answers: the simulator, the recorder, the Monitor.
-        controller_args = dict(controller, wait_for_subscribers=controller_readers(record or composed, follow_clock))
+        recorded = recorder_topics(params_file) if record or composed else None
+        controller_args = dict(controller, wait_for_subscribers=controller_readers(recorded, follow_clock))
         recorder_args = {"output": ""}  # idle until the first run names its bag
         self.commands: dict[str, list[str]] = {}
         if composed:
