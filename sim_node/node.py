@@ -439,6 +439,11 @@ class SimNode(Node):
             ):
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
                 turns += 1
+            if self.command_count == seen and not self._ok():
+                # Stopped while waiting: no step without the command. (Composed, one signal
+                # stops the controller as well, and its answer will not come: a zero-torque
+                # step here would put a last state that no law made into the bag.)
+                return
             if self._reset_if_asked():
                 waiting_for_controller = True  # state 0 again, and again until answered
                 continue

@@ -373,6 +373,33 @@ def test_nodes_stopped_mid_run_exit_quietly(
             assert bad not in log, log
 
 
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_composed_nodes_stopped_mid_run_take_no_step_without_a_command(
+    sig: str, probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    """One signal stops the simulator, the controller and the recorder of `composed_nodes` at
+    once: the simulator, waiting for the command that its stopped controller will not send,
+    must stop there, not step with zero torque (a last state in the bag that no law made)."""
+    import signal
+
+    states = probe.record(JointState, "/joint_states")
+    probe.record(WrenchStamped, "/ft_sensor/wrench")
+    params = tmp_path / "nodes.yaml"
+    params.write_text(
+        "imcic_sim:\n  ros__parameters:\n    duration: 0.0\n    wait_for_subscribers: 3\n"
+        f"imcic_recorder:\n  ros__parameters:\n    output: {tmp_path / 'bag'}\n"
+    )
+    nodes = start_process([*exe("composed_nodes"), "--ros-args", "--params-file", str(params)], env=ros_env,
+                          name="nodes")
+    assert probe.spin_until(lambda: bool(states) and stamp_ns(states[-1]) >= 500_000_000, 120.0)
+    nodes.send_signal(getattr(signal, sig))
+    assert nodes.wait(timeout=30) == 0
+    log = start_process.log(nodes)
+    stats = json.loads("{" + log.split("stats {", 1)[1].split("\n", 1)[0])
+    assert stats["steps"] > 400 and stats["zero_torque_steps"] == 0, stats
+    assert "Traceback" not in log and "stepping with zero torque" not in log, log
+
+
 def test_fast_log_says_what_rclpy_logger_says(ros_env: dict[str, str], tmp_path: Path) -> None:
     """The nodes' FastLog: the same console line as the rclpy logger (severity, logger name,
     message), the same severity threshold (no DEBUG at the default INFO level)."""
