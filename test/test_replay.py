@@ -234,17 +234,44 @@ def test_start_skips_the_earlier_part(probe: Probe, ros_env: dict[str, str], tmp
     assert reports[0][0] >= 0.15 and reports[-1] == pytest.approx((0.199, 0.199))
 
 
+class _VirtualTime:
+    """`time` for the replay module: `sleep` advances `monotonic` at once (and is noted)."""
+
+    def __init__(self) -> None:
+        self.offset = 0.0
+        self.slept: list[float] = []
+
+    def monotonic(self) -> float:
+        return time.monotonic() + self.offset
+
+    def sleep(self, seconds: float) -> None:
+        self.slept.append(seconds)
+        self.offset += seconds
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(time, name)
+
+
 @pytest.mark.ros
-def test_wall_duration_scales_with_rate(ros_env: dict[str, str], ros_node: Any, tmp_path: Path) -> None:
+@pytest.mark.parametrize("rate", [1.0, 4.0, 0.5])
+def test_the_replay_keeps_the_recorded_timeline_scaled_by_the_rate(
+    rate: float, ros_node: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On a virtual clock, not the wall clock (a loaded machine would decide the result): the
+    last message goes out at its recorded time / rate after the first, and none before its
+    time, so the waits add up to the span / rate less the real time the publishing took (at
+    most), and never to more than the span / rate."""
+    import imcic_ros.bags.replay as replay_module
+
     bag = tmp_path / "run"
-    write_bag(bag, steps=61, step_ns=10 * STEP_NS)  # 0.6 s of sim time
-    wall = {}
-    for rate in (1.0, 4.0):
-        began = time.monotonic()
-        replay(bag, rate=rate, context=ros_node.context)
-        wall[rate] = time.monotonic() - began
-    assert wall[1.0] >= 0.6  # never ahead of the recorded timing
-    assert wall[4.0] < 0.6 * wall[1.0], wall
+    write_bag(bag, steps=601, step_ns=10 * STEP_NS)  # 6 s of sim time
+    clock = _VirtualTime()
+    monkeypatch.setattr(replay_module, "time", clock)
+    began = time.monotonic()
+    replay(bag, rate=rate, context=ros_node.context)
+    real = time.monotonic() - began
+    span = 6.0 / rate
+    assert span - real <= sum(clock.slept) <= span + 1e-6, (sum(clock.slept), span, real)
 
 
 @pytest.mark.ros
