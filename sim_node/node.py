@@ -18,7 +18,8 @@ The names are relative: under `-r __ns:=/arm2` the node publishes /arm2/joint_st
 - `payload_mass` may change while running (the paper's "unknown payload"); the other
   parameters are read-only. `duration` > 0 ends the run at that sim time. Nothing is
   published until /joint_states and /ft_sensor/wrench have `wait_for_subscribers` subscribers.
-At exit the node logs its counters, and writes them as JSON to `stats_file` if one is set:
+At exit the node logs its counters (and, if it refused commands that were not its controller's,
+who publishes on the command topic), and writes them as JSON to `stats_file` if one is set:
 `fresh_share` is the share of the steps since the first command that had a command answering
 the previous state (realtime: the rest were late and held the older command);
 `command_latency_p50_us`/`_p99_us` the wall time from publishing a state to the next command
@@ -101,6 +102,9 @@ WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 #: command beyond it is no torque but a fault, and applied it made the world NaN for good (a
 #: mutated command of -4e69 N·m with a valid label, found by test/faults/test_fuzz_processes.py).
 MAX_COMMAND = float(specs(CONTROLLER_NODE)["effort_limit"].maximum or 0.0)
+#: the node name rmw_dds_common gives an endpoint whose participant's graph message (its
+#: nodes' names) has not arrived yet: it can come after the endpoint's first messages
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 REPORT_PERIOD_S = 60.0  # realtime: the loop's health is logged this often (wall clock)
 FLUSH_TIMEOUT_S = 5.0  # longest wait for the readers' acknowledgements at the end of a run
 
@@ -267,15 +271,16 @@ class SimNode(Node):
         elif verdict == "foreign":
             self.stats["foreign_commands"] += 1
             if self._warn.due("foreign"):
-                topic = self.command_sub.topic_name
-                infos = self.get_publishers_info_by_topic(topic)
-                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
                 self._warn(
                     "foreign",
                     f"refused {self.stats['foreign_commands']} command(s) that are not {self.gate.source}'s "
-                    f"(label {labels[0] if labels else 'none'!r}); publishers on {topic}: {', '.join(names)}",
+                    f"(label {labels[0] if labels else 'none'!r}); {self._command_publishers()}",
                 )
         return verdict == "apply"
+
+    def _command_publishers(self) -> str:
+        topic = self.command_sub.topic_name
+        return describe_publishers(topic, self.get_publishers_info_by_topic(topic))
 
     # ---- the loop -----------------------------------------------------------------------
     def publish_state(self) -> None:
@@ -555,6 +560,11 @@ class SimNode(Node):
         if self._first_step_wall is not None and s["steps"]:
             s["wall_s"] = time.perf_counter() - self._first_step_wall
             s["steps_per_s"] = s["steps"] / s["wall_s"]
+        if s["foreign_commands"]:  # said again at the end, when the graph knows every node by name
+            self.log.warning(
+                f"refused {s['foreign_commands']} command(s) in all that are not {self.gate.source}'s; "
+                f"{self._command_publishers()}"
+            )
         self.log.info("stats " + json.dumps(s))
         self._stats_written = True
         path = str(self.values.get("stats_file", ""))
@@ -562,6 +572,17 @@ class SimNode(Node):
             tmp = Path(f"{path}.tmp")
             tmp.write_text(json.dumps(s, indent=2) + "\n")
             tmp.replace(path)
+
+
+def describe_publishers(topic: str, infos: Sequence[Any]) -> str:
+    """Who publishes on `topic`, by node, for the warnings about foreign commands. A
+    publisher's node is known only once its participant's graph message has arrived, which
+    can be after its first messages: such a one is said to be not discovered yet."""
+    names = sorted(
+        "a node not discovered yet" if i.node_name == UNKNOWN_NODE_NAME else f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+        for i in infos
+    )
+    return f"publishers on {topic}: {', '.join(names) or 'none left'}"
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -15,6 +15,7 @@ from std_msgs.msg import Float64MultiArray
 
 from imcic_ros.experiment import run_experiment
 from imcic_ros.interface import command_label, parse_command_label
+from sim_node.node import UNKNOWN_NODE_NAME, describe_publishers
 from sim_node.simulation import simulate
 
 pytestmark = pytest.mark.ros
@@ -28,6 +29,18 @@ def test_labels_name_the_source_and_the_answered_stamp() -> None:
     assert parse_command_label(label) == ("/arm2/imcic_controller", 12_345_000_000)
     for other in ("", "rogue", "/imcic_controller 12.3", "/imcic_controller x.000000000"):
         assert parse_command_label(other) is None
+
+
+def test_publishers_are_named_by_node_and_one_not_discovered_yet_is_said_so() -> None:
+    def info(name: str, namespace: str) -> Any:
+        return type("Info", (), {"node_name": name, "node_namespace": namespace})()
+
+    infos = [info("imcic_controller", "/arm2"), info(UNKNOWN_NODE_NAME, "_NODE_NAMESPACE_UNKNOWN_"),
+             info("rogue", "/")]
+    text = describe_publishers("/arm2/effort_controller/commands", infos)
+    assert text == ("publishers on /arm2/effort_controller/commands: /arm2/imcic_controller, /rogue, "
+                    "a node not discovered yet")
+    assert describe_publishers("/t", []) == "publishers on /t: none left"
 
 
 def test_a_rogue_publisher_does_not_drive_the_arm(ros_env: dict[str, str], ros_node: Any, tmp_path: Path) -> None:
@@ -56,7 +69,10 @@ def test_a_rogue_publisher_does_not_drive_the_arm(ros_env: dict[str, str], ros_n
     assert stats["foreign_commands"] >= 10, stats  # refused and counted (~1 kHz; fewer under load)
     assert stats["zero_torque_steps"] == 0 and stats["fresh_steps"] == stats["steps"]
     log = result.log("sim")
-    assert "that are not /imcic_controller's" in log and "imcic_test_probe" in log  # who, named
+    assert "that are not /imcic_controller's" in log  # said during the run (its node may be unknown yet)
+    summary = next(line for line in log.splitlines() if "command(s) in all that are not" in line)
+    assert f"refused {stats['foreign_commands']} command(s) in all" in summary, summary
+    assert "/imcic_test_probe" in summary, summary  # who, named once the graph knows it
 
 
 def test_the_controller_reports_a_second_state_publisher(
