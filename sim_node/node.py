@@ -579,7 +579,8 @@ def describe_publishers(topic: str, infos: Sequence[Any]) -> str:
     publisher's node is known only once its participant's graph message has arrived, which
     can be after its first messages: such a one is said to be not discovered yet."""
     names = sorted(
-        "a node not discovered yet" if i.node_name == UNKNOWN_NODE_NAME else f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+        "a node not discovered yet" if i.node_name == UNKNOWN_NODE_NAME
+        else f"{i.node_namespace.rstrip('/')}/{i.node_name}"
         for i in infos
     )
     return f"publishers on {topic}: {', '.join(names) or 'none left'}"
