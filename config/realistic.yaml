@@ -37,6 +37,7 @@ imcic_sim:
     hold_at_end: false
     stats_file: ''
     thread_priority: 0
+    cpu_dma_latency: -1
 imcic_controller:
   ros__parameters:
     law: imc_tde
@@ -63,6 +64,7 @@ imcic_controller:
     effort_limit: 300.0
     state_timeout: 0.05
     thread_priority: 0
+    cpu_dma_latency: -1
     wait_for_subscribers: 0
     trajectory.times: [0.0, 1.0, 5.0, 6.0, 15.0, 16.0, 19.0, 20.0]
     trajectory.x: [0.3, 0.3, 0.3, 0.3, -0.1, -0.1, -0.1, -0.1]

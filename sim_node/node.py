@@ -81,7 +81,7 @@ from imcic_ros.nodes.ros_adapter import (
     to_python,
     usage,
 )
-from imcic_ros.nodes.scheduling import schedule_node
+from imcic_ros.nodes.scheduling import cpu_latency_in_force, schedule_node
 from imcic_ros.nodes.trace import StepTrace
 from imcic_ros.nodes.wire import (
     ClockWriter,
@@ -133,7 +133,7 @@ class SimNode(Node):
                 "and a priority simulator would only take turns from a recorder; running under the normal scheduler"
             )
             priority = 0
-        self.scheduling = schedule_node(self.log, priority)
+        self.scheduling = schedule_node(self.log, priority, int(self.values["cpu_dma_latency"]))
 
         # Relative, the clock too: in a namespace the run's clock is NS/clock, and every node of
         # the run follows it with `-r /clock:=NS/clock` (interface.clock_remap).
@@ -192,8 +192,14 @@ class SimNode(Node):
         self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
 
     def _run_head(self) -> dict[str, Any]:
-        """What the stats of a run start with: the mode, the scheduling, the run's number."""
-        return {"mode": self.values["mode"], "scheduling": self.scheduling, "run": self.run_index}
+        """What the stats of a run start with: the mode, the scheduling, the CPU wake-up latency
+        the machine is held to (µs, 2,000,000,000: none; None: unreadable), the run's number."""
+        return {
+            "mode": self.values["mode"],
+            "scheduling": self.scheduling,
+            "cpu_dma_latency_us": cpu_latency_in_force(),
+            "run": self.run_index,
+        }
 
     # ---- ROS callbacks ------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:

@@ -1,5 +1,6 @@
 """`thread_priority` (imcic_ros.nodes.scheduling): every thread of a node's process under
-SCHED_FIFO, or a clear warning and the normal scheduler where the OS does not allow it.
+SCHED_FIFO, or a clear warning and the normal scheduler where the OS does not allow it; and
+`cpu_dma_latency`: a PM QoS request held as long as the process lives, or a clear warning.
 
 The scheduling is changed in child processes only, never in the test process."""
 
@@ -8,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -151,3 +153,107 @@ def test_a_node_without_the_right_warns_and_runs_under_the_normal_scheduler(
     assert _wait_for(lambda: "needs root, CAP_SYS_NICE" in start_process.log(ctl), 30.0), start_process.log(ctl)
     assert ctl.poll() is None, "it runs on"
     assert _policies(ctl.pid) == {(OTHER, 0)}
+
+
+#: Holds cpu_dma_latency argv[1] through argv[2] (a device path), prints what it returned and
+#: what the kernel holds the machine to, then sleeps until killed.
+_LATENCY_CHILD = """
+import json, sys, time
+from pathlib import Path
+from imcic_ros.nodes.scheduling import cpu_latency_in_force, hold_cpu_latency
+why = hold_cpu_latency(int(sys.argv[1]), Path(sys.argv[2]))
+print(json.dumps({"why": why, "in_force": cpu_latency_in_force()}), flush=True)
+time.sleep(60)
+"""
+
+_DEVICE = Path("/dev/cpu_dma_latency")
+needs_pm_qos = pytest.mark.skipif(
+    not os.access(_DEVICE, os.W_OK), reason=f"needs write access to {_DEVICE} (root) to hold a PM QoS request"
+)
+
+
+def _latency_child(us: int, device: Path = _DEVICE) -> tuple[subprocess.Popen[str], dict[str, Any]]:
+    child = subprocess.Popen(
+        [sys.executable, "-c", _LATENCY_CHILD, str(us), str(device)], stdout=subprocess.PIPE, text=True
+    )
+    line = child.stdout.readline() if child.stdout else ""
+    if not line:
+        child.kill()
+        child.wait(timeout=10)
+        raise AssertionError("the child said nothing")
+    return child, dict(json.loads(line))
+
+
+def _in_force() -> int:
+    from imcic_ros.nodes.scheduling import cpu_latency_in_force
+
+    value = cpu_latency_in_force()
+    assert value is not None
+    return value
+
+
+@needs_pm_qos
+def test_cpu_dma_latency_holds_while_the_process_lives_and_goes_with_it_even_killed() -> None:
+    before = _in_force()
+    assert before > 0, f"another process holds the machine at {before} µs: nothing to see"
+    child, said = _latency_child(0)
+    try:
+        assert said == {"why": None, "in_force": 0}
+        assert _in_force() == 0, "machine-wide: another process reads it too"
+    finally:
+        child.kill()  # SIGKILL: no handler runs; the kernel drops the request with the file
+        child.wait(timeout=10)
+    assert _in_force() == before
+
+
+@needs_pm_qos
+def test_a_process_lowers_its_cpu_latency_request_never_raises_it_and_releases_it() -> None:
+    from imcic_ros.nodes.scheduling import hold_cpu_latency, release_cpu_latency
+
+    before = _in_force()
+    try:
+        assert hold_cpu_latency(500) is None and _in_force() == min(before, 500)
+        assert hold_cpu_latency(20) is None and _in_force() == min(before, 20)
+        assert hold_cpu_latency(900) is None and _in_force() == min(before, 20), "never raised"
+    finally:
+        release_cpu_latency()
+    assert _in_force() == before
+
+
+def test_a_cpu_latency_that_cannot_be_held_says_why_and_changes_nothing(tmp_path: Path) -> None:
+    missing = tmp_path / "no-such-device"
+    child, said = _latency_child(0, missing)
+    child.kill()
+    child.wait(timeout=10)
+    assert f"needs write access to {missing}" in said["why"] and "as it was" in said["why"]
+    assert not missing.exists()
+    out_of_range = subprocess.run(
+        [sys.executable, "-c", "from imcic_ros.nodes.scheduling import hold_cpu_latency as h; print(h(-2), h(10001))"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert out_of_range.count("must be -1 (leave it) or 0..10000") == 2
+
+
+@pytest.mark.ros
+@needs_pm_qos
+def test_nodes_hold_their_cpu_dma_latency_while_they_run_and_say_so(
+    ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    before = _in_force()
+    stats = tmp_path / "stats.json"
+    args = ["-p", "mode:=realtime", "-p", "duration:=0.3", "-p", f"stats_file:={stats}", "-p", "cpu_dma_latency:=0"]
+    ctl_args = ["--ros-args", "-p", "cpu_dma_latency:=7"]
+    ctl = start_process([*exe("controller_node"), *ctl_args], env=ros_env, name="controller")
+    said = "cpu_dma_latency 7: idle CPUs held"
+    assert _wait_for(lambda: said in start_process.log(ctl), 30.0), start_process.log(ctl)
+    assert _in_force() == min(before, 7)
+    sim = start_process([*exe("sim_node"), "--ros-args", *args], env=ros_env, name="sim")
+    assert sim.wait(timeout=60) == 0, start_process.log(sim)
+    assert "cpu_dma_latency 0: idle CPUs held" in start_process.log(sim)
+    assert json.loads(stats.read_text())["cpu_dma_latency_us"] == 0, "the stats say what the run had"
+    assert _in_force() == min(before, 7), "the simulator's request went with its process"
+    os.killpg(ctl.pid, signal.SIGKILL)  # its own session: the group is the node alone
+    ctl.wait(timeout=10)
+    assert _in_force() == before

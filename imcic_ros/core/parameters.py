@@ -52,6 +52,24 @@ def _thread_priority(what: str) -> ParamSpec:
     )
 
 
+def _cpu_dma_latency(what: str) -> ParamSpec:
+    """`cpu_dma_latency` of a node (imcic_ros.nodes.scheduling): -1 = leave the machine's power
+    management alone."""
+    return ParamSpec(
+        "cpu_dma_latency",
+        "integer",
+        -1,
+        "us",
+        "-1: the machine's CPU power management as it is; 0-10000: while the process runs, a PM QoS "
+        "request on /dev/cpu_dma_latency keeps idle CPUs out of states slower to wake than this "
+        f"(0: idle CPUs poll instead of halting, as cyclictest does; {what}); set at start-up; needs "
+        "write access to the device (root), else a warning and nothing changed",
+        -1,
+        10000,
+        read_only=True,
+    )
+
+
 #: The controller's parameters before the laws' own: the control period and the impedance.
 _CONTROLLER_HEAD: tuple[ParamSpec, ...] = (
     _d("control_period", 0.001, "s", "control period L; must match the simulator's 1/rate_hz", 0.0, 0.1, True),
@@ -91,6 +109,7 @@ _CONTROLLER_TAIL: tuple[ParamSpec, ...] = (
     _d("effort_limit", 300.0, "N*m", "joint torque saturation, both joints (assumed)", 0.0, 1e4, True),
     _d("state_timeout", 0.05, "s", "no command is sent from a state older than this (sim time)", 0.0, 10.0, True),
     _thread_priority("for a realtime simulator: in lockstep it only takes turns from a recorder"),
+    _cpu_dma_latency("machine-wide: either node's request serves both"),
     ParamSpec(
         "wait_for_subscribers",
         "integer",
@@ -355,6 +374,7 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     _thread_priority("in realtime mode only: a lockstep run waits for its controller anyway"),
+    _cpu_dma_latency("machine-wide: either node's request serves both"),
 )
 
 #: Parameters of the recorder node. `topics` default: every topic of INTERFACE.md plus the

@@ -101,7 +101,7 @@ class ControllerNode(Node):
         names = specs(CONTROLLER_NODE)
         given = {name: to_python(self.get_parameter(name).value) for name in names}
         self.core = ImpedanceController(given)
-        self.scheduling = schedule_node(self.log, int(given["thread_priority"]))
+        self.scheduling = schedule_node(self.log, int(given["thread_priority"]), int(given["cpu_dma_latency"]))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         qos = QOS
         self.cmd_pub = self.create_publisher(Float64MultiArray, COMMANDS, qos)

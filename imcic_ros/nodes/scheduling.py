@@ -15,15 +15,38 @@ Linux only lets root, a process with CAP_SYS_NICE, or a user whose rtprio limit 
 keeps the normal scheduler. SCHED_FIFO threads run before every normal one: a node that spun
 at that priority could take a core away from everything else, which Linux bounds (by default
 95 % of each second, /proc/sys/kernel/sched_rt_runtime_us).
+
+A node's `cpu_dma_latency` (hold_cpu_latency) is the other half of a realtime set-up: a PM QoS
+request on /dev/cpu_dma_latency, as cyclictest makes by default, that keeps idle CPUs out of
+states slower to wake than the given number of µs. A step wakes four threads in turn (the
+controller's middleware receive thread, its executor, then the simulator's two), and on this
+project's VMs an idle virtual CPU halts (cpuidle haltpoll with no halt polling) and takes a trip
+through the hypervisor to wake: 0 keeps it polling instead (each idle core then reads 100 % busy
+to the host). Measured with both nodes at SCHED_FIFO 50, 8 interleaved pairs of 20 s runs on one
+noisy machine (bench/bench_ros.py, the request held by a process beside them): late steps
+0.13 / 0.45 / 22.80 % (min / median / max) without, 0.11 / 0.18 / 1.02 % with it held at 0;
+state-to-command p50 210-445 µs without, 241-365 µs with.
 """
 
 from __future__ import annotations
 
 import os
+import struct
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MAX_PRIORITY", "RECEIVE_THREADS", "describe", "schedule_node", "set_thread_priority"]
+__all__ = [
+    "CPU_DMA_LATENCY",
+    "MAX_CPU_LATENCY_US",
+    "MAX_PRIORITY",
+    "RECEIVE_THREADS",
+    "cpu_latency_in_force",
+    "describe",
+    "hold_cpu_latency",
+    "release_cpu_latency",
+    "schedule_node",
+    "set_thread_priority",
+]
 
 #: The highest SCHED_FIFO priority on Linux.
 MAX_PRIORITY = 99
@@ -36,6 +59,18 @@ MAX_PRIORITY = 99
 #: with both nodes at 50, 2 × 10 s each: 22 and 22 late steps with these threads at 50, 4 and 8
 #: at 51, state-to-command p50 ~530 → ~480 µs.
 RECEIVE_THREADS = ("dds.shm.", "dds.udp.")
+
+#: The kernel's PM QoS device for the CPUs' wake-up latency (Documentation/power/pm_qos_interface.rst):
+#: a request holds while its file is open and goes with it, at close or at the process's end,
+#: SIGKILL included.
+CPU_DMA_LATENCY = Path("/dev/cpu_dma_latency")
+
+#: The largest `cpu_dma_latency` a node takes, µs (10 ms: ten periods of the 1 kHz loop).
+MAX_CPU_LATENCY_US = 10_000
+
+#: This process's request: (fd, µs), held to the process's end (one per process: the nodes
+#: composed in one process share it, at the lowest latency any of them asked for).
+_held: tuple[int, int] | None = None
 
 
 def _threads() -> list[int]:
@@ -84,6 +119,57 @@ def set_thread_priority(priority: int) -> str | None:
     return None
 
 
+def hold_cpu_latency(us: int, device: Path = CPU_DMA_LATENCY) -> str | None:
+    """Hold a PM QoS request for a CPU wake-up latency of at most `us` µs (0..MAX_CPU_LATENCY_US)
+    until this process ends: None when held; otherwise the reason it could not be, and nothing
+    is held that was not before. A process holds one request: a second call lowers it, never
+    raises it (the nodes composed in one process each ask)."""
+    global _held
+    if not 0 <= us <= MAX_CPU_LATENCY_US:
+        return f"cpu_dma_latency must be -1 (leave it) or 0..{MAX_CPU_LATENCY_US} µs"
+    if _held is not None and _held[1] <= us:
+        return None
+    value = struct.pack("=i", us)  # the device takes a native s32 (or a hex string)
+    try:
+        if _held is not None:
+            os.write(_held[0], value)
+            _held = (_held[0], us)
+            return None
+        fd = os.open(device, os.O_WRONLY | os.O_CLOEXEC)
+        try:
+            os.write(fd, value)
+        except OSError:
+            os.close(fd)
+            raise
+    except OSError as e:
+        return (
+            f"a CPU wake-up latency of {us} µs needs write access to {device} (root, or a udev rule "
+            f"giving it to the user): {e.strerror or e}; the machine's power management is as it was"
+        )
+    _held = (fd, us)
+    return None
+
+
+def release_cpu_latency() -> None:
+    """Drop this process's request (hold_cpu_latency), if it holds one: for a benchmark or a
+    test that holds one for a while; a node keeps its request to the end of its process."""
+    global _held
+    if _held is not None:
+        fd, _held = _held[0], None
+        os.close(fd)
+
+
+def cpu_latency_in_force(device: Path = CPU_DMA_LATENCY) -> int | None:
+    """The CPU wake-up latency the kernel holds the machine to now (µs; the lowest request of
+    every process, 2,000,000,000 for none), or None where the device cannot be read."""
+    try:
+        with open(device, "rb") as f:
+            data = f.read(4)
+    except OSError:
+        return None
+    return struct.unpack("=i", data)[0] if len(data) == 4 else None
+
+
 def describe() -> str:
     """The scheduling of this thread, e.g. 'SCHED_FIFO 50' or 'SCHED_OTHER'."""
     policy = os.sched_getscheduler(0)
@@ -94,10 +180,20 @@ def describe() -> str:
     )
 
 
-def schedule_node(logger: Any, priority: int) -> str:
-    """A node's `thread_priority` at start-up: applied (`set_thread_priority`), said in the
-    node's log (info when done, a warning with the reason when not); returns what is in force
-    (`describe`). 0 changes nothing and says nothing."""
+def schedule_node(logger: Any, priority: int, cpu_latency_us: int = -1) -> str:
+    """A node's `thread_priority` and `cpu_dma_latency` at start-up: applied
+    (`set_thread_priority`, `hold_cpu_latency`), said in the node's log (info when done, a
+    warning with the reason when not); returns the scheduling in force (`describe`). 0 and -1
+    change nothing and say nothing."""
+    if cpu_latency_us >= 0:
+        why_not = hold_cpu_latency(cpu_latency_us)
+        if why_not is None:
+            logger.info(
+                f"cpu_dma_latency {cpu_latency_us}: idle CPUs held to a wake-up latency of at most "
+                f"{cpu_latency_us} µs while this process runs"
+            )
+        else:
+            logger.warning(f"cpu_dma_latency {cpu_latency_us}: {why_not}")
     if priority:
         why_not = set_thread_priority(priority)
         if why_not is None:
