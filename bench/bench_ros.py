@@ -9,10 +9,11 @@
   tuned for one period of delay: the proposed law diverges under realtime's delay), beside the
   machine's own floor measured in the same invocation just before it: a bare Python 1 kHz loop
   (sleep, then spin to the deadline) for the same time, and its share of periods over 1.2 ms,
-  once under the normal scheduler and once under the nodes' own (both nodes run at
-  `thread_priority` `--priority`, default 50: SCHED_FIFO, imcic_ros.nodes.scheduling; the
-  second bare loop is the floor they are held to); min / median / max of each over the runs,
-  and the state-to-command latency.
+  once on the machine as it is (the normal scheduler, its CPU power management untouched: the
+  issue's floor) and once set up as the nodes run (both nodes at `thread_priority` `--priority`,
+  default 50: SCHED_FIFO, and `cpu_dma_latency` `--cpu-latency`, default 0 µs: idle CPUs poll;
+  imcic_ros.nodes.scheduling; the second bare loop is the stricter floor they are held to);
+  min / median / max of each over the runs, and the state-to-command latency.
 Targets: lockstep >= 70 % of the floor and >= 1000 steps/s; realtime late share at most twice
 the bare loop's share of long periods in every run, and >= 99 % fresh in the median.
 - `--budget`: the latency budget instead, stage by stage (STAGES: the simulator's publish, DDS
@@ -39,14 +40,14 @@ from typing import Any
 
 import numpy as np
 
-from bench.bench_soak import REALTIME_LAW, REALTIME_PRIORITY
+from bench.bench_soak import REALTIME_CPU_LATENCY, REALTIME_LAW, REALTIME_PRIORITY, realtime_args
 from bench.floor import measure_floor
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.experiment import reserved_domain
 from imcic_ros.experiment.processes import start, stop
-from imcic_ros.nodes.scheduling import set_thread_priority
+from imcic_ros.nodes.scheduling import hold_cpu_latency, release_cpu_latency, set_thread_priority
 from imcic_ros.nodes.trace import ENV as TRACE_ENV
 from imcic_ros.nodes.trace import load as load_trace
 from sim_node.world import world_from_parameters
@@ -148,9 +149,10 @@ def budget_table(folder: Path) -> list[tuple[str, int, float, float, float]]:
     return rows
 
 
-def budget(domain: int, seconds: float, priority: int) -> None:
-    """The latency budget of a step in realtime (nodes at `priority`) and in lockstep."""
-    prio_args = ["-p", f"thread_priority:={priority}"]
+def budget(domain: int, seconds: float, priority: int, cpu_latency: int) -> None:
+    """The latency budget of a step in realtime (nodes at `priority` and `cpu_latency`) and in
+    lockstep (as the nodes' defaults)."""
+    prio_args = realtime_args(priority, cpu_latency)
     for mode, sim_args, ctl_args in (
         ("realtime", ["-p", "mode:=realtime", *prio_args], ["--ros-args", *REALTIME_LAW, *prio_args]),
         ("lockstep", [], []),
@@ -159,7 +161,8 @@ def budget(domain: int, seconds: float, priority: int) -> None:
             run_nodes(domain, sim_args, seconds, ctl_args, trace=Path(tmp))
             rows = budget_table(Path(tmp))
         print(f"\n## latency budget of a step, {mode}, {seconds:g} s"
-              + (f" (nodes at thread_priority {priority})" if mode == "realtime" else ""))
+              + (f" (nodes at thread_priority {priority}, cpu_dma_latency {cpu_latency})"
+                 if mode == "realtime" else ""))
         print("| stage | steps | p50 µs | p99 µs | mean µs |")
         print("| --- | --- | --- | --- | --- |")
         for name, n, p50, p99, mean in rows:
@@ -171,40 +174,54 @@ def _spread(values: list[float]) -> str:
 
 
 @contextmanager
-def scheduled(priority: int) -> Iterator[str | None]:
-    """This process under SCHED_FIFO `priority` for the block (0: unchanged); yields why not, if
-    it could not be."""
-    why_not = set_thread_priority(priority) if priority else None
+def scheduled(priority: int, cpu_latency: int = -1) -> Iterator[str | None]:
+    """This process under SCHED_FIFO `priority` (0: unchanged) and holding a CPU wake-up
+    latency of `cpu_latency` µs (-1: none) for the block, as a node with these parameters;
+    yields why not, if it could not be."""
+    why_not = hold_cpu_latency(cpu_latency) if cpu_latency >= 0 else None
+    if why_not is None and priority:
+        why_not = set_thread_priority(priority)
+        if why_not is not None:
+            release_cpu_latency()
     try:
         yield why_not
     finally:
-        if priority and why_not is None:
-            set_thread_priority(0)
+        if why_not is None:
+            if priority:
+                set_thread_priority(0)
+            release_cpu_latency()
 
 
-def realtime(domain: int, runs: int, seconds: float, priority: int) -> None:
-    """`runs` realtime runs of `seconds`, each after bare loops of the same length: under the
-    normal scheduler, and (with `priority`) under SCHED_FIFO at the nodes' `thread_priority`,
-    the floor that the nodes are held to."""
-    nodes_at = f"SCHED_FIFO {priority} (thread_priority)" if priority else "the normal scheduler"
+def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency: int) -> None:
+    """`runs` realtime runs of `seconds`, each after bare loops of the same length: the machine
+    as it is (the normal scheduler, its power management untouched), and as the nodes run
+    (SCHED_FIFO at their `thread_priority`, the CPU wake-up latency of their `cpu_dma_latency`
+    held), the floor that the nodes are held to."""
+    nodes_at = (f"SCHED_FIFO {priority} (thread_priority)" if priority else "the normal scheduler") + (
+        f", cpu_dma_latency {cpu_latency} µs" if cpu_latency >= 0 else ""
+    )
     print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s, nodes under {nodes_at}, each beside bare "
           f"Python loops of {seconds:g} s")
     print("| run | bare loop, normal: periods > 1.2 ms | bare loop, as the nodes | worst period ms | "
           "sim: late steps | overruns | latency p50 µs | p99 µs | late ≤ 2× bare: normal / as the nodes |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    prio_args = ["-p", f"thread_priority:={priority}"]
+    prio_args = realtime_args(priority, cpu_latency)
+    as_nodes = priority or cpu_latency >= 0
     normal_shares, bare_shares, late_shares, p50s = [], [], [], []
     for i in range(1, runs + 1):
         normal = bare_loop(seconds)
-        with scheduled(priority) as why_not:
+        with scheduled(priority, cpu_latency) as why_not:
             if why_not:
-                raise SystemExit(f"bench_ros: --priority {priority}: {why_not}")
-            bare = bare_loop(seconds) if priority else normal
+                raise SystemExit(f"bench_ros: --priority {priority} --cpu-latency {cpu_latency}: {why_not}")
+            bare = bare_loop(seconds) if as_nodes else normal
         rt = run_nodes(
             domain, ["-p", "mode:=realtime", *prio_args], seconds, ["--ros-args", *REALTIME_LAW, *prio_args]
         )
         if priority and rt.get("scheduling") != f"SCHED_FIFO {priority}":
             raise SystemExit(f"bench_ros: the simulator ran under {rt.get('scheduling')}, not SCHED_FIFO {priority}")
+        if cpu_latency >= 0 and rt.get("cpu_dma_latency_us") != cpu_latency:
+            held = rt.get("cpu_dma_latency_us")
+            raise SystemExit(f"bench_ros: the simulator ran at a CPU wake-up latency of {held} µs, not {cpu_latency}")
         late = 1.0 - rt["fresh_share"]
         normal_shares.append(normal["long_share"])
         bare_shares.append(bare["long_share"])
@@ -274,15 +291,22 @@ def main(argv: list[str] | None = None) -> None:
         help=f"realtime: both nodes' thread_priority and the second bare loop's (default {REALTIME_PRIORITY}; "
         "0: the normal scheduler)",
     )
+    parser.add_argument(
+        "--cpu-latency",
+        type=int,
+        default=REALTIME_CPU_LATENCY,
+        help=f"realtime: both nodes' cpu_dma_latency, µs, and the second bare loop's (default {REALTIME_CPU_LATENCY}; "
+        "-1: the machine's power management as it is)",
+    )
     args = parser.parse_args(argv)
     with reserved_domain(None) as domain:
         if args.budget:
-            budget(domain, args.seconds, args.priority)
+            budget(domain, args.seconds, args.priority, args.cpu_latency)
             return
         if not args.no_lockstep:
             lockstep(domain)
         if args.runs > 0:
-            realtime(domain, args.runs, args.seconds, args.priority)
+            realtime(domain, args.runs, args.seconds, args.priority, args.cpu_latency)
 
 
 def _final_in_process() -> tuple[list[float], list[float]]:

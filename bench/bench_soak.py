@@ -32,6 +32,13 @@ BIN = Path(sys.prefix) / "bin"
 REALTIME_LAW = ["-p", "law:=pb_ic", "-p", "pb_ic.kp:=[4900.0, 4900.0]", "-p", "pb_ic.kv:=[98.0, 98.0]"]
 #: The nodes' thread_priority in the realtime benchmarks (SCHED_FIFO; imcic_ros.nodes.scheduling).
 REALTIME_PRIORITY = 50
+#: Their cpu_dma_latency, µs (0: idle CPUs poll rather than halt; imcic_ros.nodes.scheduling).
+REALTIME_CPU_LATENCY = 0
+
+
+def realtime_args(priority: int = REALTIME_PRIORITY, cpu_latency: int = REALTIME_CPU_LATENCY) -> list[str]:
+    """The ROS arguments of a node's realtime set-up: its thread_priority and cpu_dma_latency."""
+    return ["-p", f"thread_priority:={priority}", "-p", f"cpu_dma_latency:={cpu_latency}"]
 MINUTE_PREFIX = "realtime minute "
 
 
@@ -60,7 +67,7 @@ def soak_realtime(minutes: float, sample_s: float) -> dict[str, Any]:
         tmp = Path(tmp_)
         env = _env(domain, tmp)
         stats = tmp / "stats.json"
-        priority = ["-p", f"thread_priority:={REALTIME_PRIORITY}"]
+        priority = realtime_args()
         ctl = start("controller", [str(BIN / "controller_node"), "--ros-args", *REALTIME_LAW, *priority], env, tmp)
         sim = start(
             "sim",
