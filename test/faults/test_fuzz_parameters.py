@@ -8,6 +8,7 @@ A few sets go through the real services of running node processes (test_fuzz_pro
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator
 from typing import Any
 
@@ -155,6 +156,9 @@ def test_a_set_that_breaks_a_check_numerically_is_refused_not_a_crash(controller
     # TDE stability analysis into numpy's LinAlgError, which escaped the parameter callback;
     # through the parameter service that stopped the controller.
     before = _snapshot(controller, sorted(specs(CONTROLLER_NODE)))
-    result = controller.set_parameters_atomically([Parameter("control_period", value=5e-324)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # the overflow is the reason, not a warning
+        result = controller.set_parameters_atomically([Parameter("control_period", value=5e-324)])
     assert not result.successful and "cannot be used" in result.reason
+    assert "FloatingPointError: overflow" in result.reason
     assert _snapshot(controller, sorted(specs(CONTROLLER_NODE))) == before

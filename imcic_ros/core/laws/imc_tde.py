@@ -96,8 +96,11 @@ def loop_matrix(
 def loop_spectral_radius(
     ratio: float, beta: float, kappa: float, period: float, contact: float = 0.0, mass_over_md: float = 0.0
 ) -> float:
-    """max |eig(A)| of `loop_matrix`: < 1 is stable."""
-    return float(np.max(np.abs(np.linalg.eigvals(loop_matrix(ratio, beta, kappa, period, contact, mass_over_md)))))
+    """max |eig(A)| of `loop_matrix`: < 1 is stable. Arithmetic that overflows (a period of
+    5e-324 s, say) raises FloatingPointError instead of going on with inf."""
+    with np.errstate(over="raise", divide="raise", invalid="raise"):
+        a = loop_matrix(ratio, beta, kappa, period, contact, mass_over_md)
+    return float(np.max(np.abs(np.linalg.eigvals(a))))
 
 
 @functools.lru_cache(maxsize=64)
