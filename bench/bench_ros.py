@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -61,10 +62,14 @@ LONG_PERIOD_S = 1.2e-3  # a period of the 1 kHz loop longer than this is late
 def bare_loop(seconds: float, period: float = 1e-3) -> dict[str, float]:
     """A bare Python loop at 1/period for `seconds`: sleep until 0.2 ms before each deadline,
     then spin to it, as tight as Python gets; the schedule restarts after a period lost, as the
-    simulator's does. Its share of periods over LONG_PERIOD_S is the machine's floor."""
+    simulator's does. Its share of periods over LONG_PERIOD_S is the machine's floor (the
+    issue's). Also the share of ticks it missed: a period d over LONG_PERIOD_S passed
+    ceil((d − LONG_PERIOD_S)/period) ticks by, the way a controller stalled for d leaves that
+    many of the simulator's steps without a fresh command (a pause of 8 ms is one long period
+    of the loop, but ~7 late steps of the nodes)."""
     clock = time.perf_counter
     next_tick = start_t = clock()
-    last, periods, long_, worst = start_t, 0, 0, 0.0
+    last, periods, long_, missed, worst = start_t, 0, 0, 0, 0.0
     while last - start_t < seconds:
         next_tick += period
         rest = next_tick - clock() - 2e-4
@@ -74,10 +79,13 @@ def bare_loop(seconds: float, period: float = 1e-3) -> dict[str, float]:
             pass
         now = clock()
         d = now - last
-        periods, long_, worst, last = periods + 1, long_ + (d > LONG_PERIOD_S), max(worst, d), now
+        if d > LONG_PERIOD_S:
+            long_, missed = long_ + 1, missed + math.ceil((d - LONG_PERIOD_S) / period)
+        periods, worst, last = periods + 1, max(worst, d), now
         if now - next_tick > period:
             next_tick = now
-    return {"periods": periods, "long_share": long_ / periods, "worst_ms": worst * 1e3}
+    due = round(seconds / period)
+    return {"periods": periods, "long_share": long_ / periods, "missed_share": missed / due, "worst_ms": worst * 1e3}
 
 
 def run_nodes(
@@ -202,12 +210,12 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
     )
     print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s, nodes under {nodes_at}, each beside bare "
           f"Python loops of {seconds:g} s")
-    print("| run | bare loop, normal: periods > 1.2 ms | bare loop, as the nodes | worst period ms | "
+    print("| run | bare loop, normal: periods > 1.2 ms | bare loop, as the nodes | its ticks missed | worst period ms | "
           "sim: late steps | overruns | latency p50 µs | p99 µs | late ≤ 2× bare: normal / as the nodes |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     prio_args = realtime_args(priority, cpu_latency)
     as_nodes = priority or cpu_latency >= 0
-    normal_shares, bare_shares, late_shares, p50s = [], [], [], []
+    normal_shares, bare_shares, missed_shares, late_shares, p50s = [], [], [], [], []
     for i in range(1, runs + 1):
         normal = bare_loop(seconds)
         with scheduled(priority, cpu_latency) as why_not:
@@ -225,10 +233,12 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
         late = 1.0 - rt["fresh_share"]
         normal_shares.append(normal["long_share"])
         bare_shares.append(bare["long_share"])
+        missed_shares.append(bare["missed_share"])
         late_shares.append(late)
         p50s.append(rt["command_latency_p50_us"])
         print(
-            f"| {i} | {normal['long_share']:.2%} | {bare['long_share']:.2%} | {bare['worst_ms']:.1f} | {late:.2%} "
+            f"| {i} | {normal['long_share']:.2%} | {bare['long_share']:.2%} | {bare['missed_share']:.2%} | "
+            f"{bare['worst_ms']:.1f} | {late:.2%} "
             f"({rt['late_steps']} of {rt['controlled_steps']}) | {rt['overruns']} | "
             f"{rt['command_latency_p50_us']:.0f} | {rt['command_latency_p99_us']:.0f} | "
             f"{'yes' if late <= 2 * normal['long_share'] else 'no'} / "
@@ -237,12 +247,16 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
         )
     fresh = 1 - statistics.median(late_shares)
     print(f"\nmin / median / max over {runs} runs: bare loop's long periods, normal scheduler "
-          f"{_spread(normal_shares)}, as the nodes {_spread(bare_shares)}; simulator's late steps "
+          f"{_spread(normal_shares)}, as the nodes {_spread(bare_shares)} (ticks missed {_spread(missed_shares)}); "
+          f"simulator's late steps "
           f"{_spread(late_shares)} (fresh in the median {fresh:.2%}); "
           f"latency p50 {min(p50s):.0f} / {statistics.median(p50s):.0f} / {max(p50s):.0f} µs")
     for name, shares in (("under the normal scheduler", normal_shares), ("scheduled as the nodes", bare_shares)):
         within = sum(late <= 2 * bare for late, bare in zip(late_shares, shares))
         print(f"runs whose late share is at most twice the bare loop's ({name}): {within} of {runs}")
+    within = sum(late <= 2 * missed for late, missed in zip(late_shares, missed_shares))
+    print(f"runs whose late share is at most twice the ticks the bare loop missed (scheduled as the nodes): "
+          f"{within} of {runs}")
 
 
 def lockstep(domain: int) -> None:
