@@ -210,8 +210,9 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
     )
     print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s, nodes under {nodes_at}, each beside bare "
           f"Python loops of {seconds:g} s")
-    print("| run | bare loop, normal: periods > 1.2 ms | bare loop, as the nodes | its ticks missed | worst period ms | "
-          "sim: late steps | overruns | latency p50 µs | p99 µs | late ≤ 2× bare: normal / as the nodes |")
+    print("| run | bare loop, normal: periods > 1.2 ms | bare loop, as the nodes | its ticks missed | "
+          "worst period ms | sim: late steps | overruns | latency p50 µs | p99 µs | "
+          "late ≤ 2× bare: normal / as the nodes |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     prio_args = realtime_args(priority, cpu_latency)
     as_nodes = priority or cpu_latency >= 0
