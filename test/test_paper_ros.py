@@ -30,9 +30,10 @@ EXPERIMENTS = [
 ]
 
 #: Report fields that say where the figures came from (the bag, which holds one more sample:
-#: t = DURATION, so the free phase of these short runs, all of the run, ends 1 ms later), and
-#: the in-process runner's own count of saturated steps.
-PROVENANCE = {"bag", "segment", "t_start", "t_end", "notes", "samples", "duration_s", "phases", "saturated_steps"}
+#: t = DURATION, so the free phase of these short runs, all of the run, ends 1 ms later).
+#: saturated_steps is compared (the bag's count from its torques, the runner's the controller's:
+#: 0 in both here; test_runner has a run that saturates).
+PROVENANCE = {"bag", "segment", "t_start", "t_end", "notes", "samples", "duration_s", "phases"}
 
 
 def test_two_composed_sessions_side_by_side_give_the_in_process_figures(

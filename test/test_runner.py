@@ -19,6 +19,8 @@ from typing import Any
 
 import pytest
 
+from imcic_ros.analysis.report import saturated_count
+from imcic_ros.bags.reader import analyze_bag
 from imcic_ros.errors import ImcicError, ParameterError
 from imcic_ros.experiment import (
     Change,
@@ -32,6 +34,7 @@ from imcic_ros.experiment import (
     run,
     run_experiment,
 )
+from imcic_ros.paper import Experiment, run_in_process
 
 REPO = Path(__file__).resolve().parents[1]
 ros = pytest.mark.ros
@@ -312,6 +315,25 @@ def test_a_short_recorded_run_applies_its_changes_and_leaves_no_process(
         ("/imcic_controller", {"law": "pb_ic"}),
     ]
     assert 1.0 <= events[1][0] < 1.5, events  # the controller's clock: sim time
+
+
+@ros
+def test_a_bag_reports_the_saturated_steps_that_the_controller_counted(
+    tmp_path: Path, started: list[subprocess.Popen[bytes]]
+) -> None:
+    # At effort_limit 2 N·m PB-IC saturates through much of the first move (from t = 1 s).
+    ctl, sim = {"law": "pb_ic", "effort_limit": 2.0}, {"duration": 2.0}
+    result = run_experiment(tmp_path / "run", controller=ctl, sim=sim, record=True, progress=False)
+    assert_all_gone(started, 3)
+    assert result.ok and result.bag is not None
+    (report,) = analyze_bag(result.bag)
+    offline, samples = run_in_process(Experiment("saturating", "laws", ctl, sim))
+    assert offline.saturated_steps is not None and offline.saturated_steps > 500
+    # The node counts one step more: its answer to the state at t = 2 s, which nothing applies.
+    counted = re.search(r"saturated_steps=(\d+) ", result.log("controller"))
+    assert counted and int(counted.group(1)) in (offline.saturated_steps, offline.saturated_steps + 1)
+    # The bag holds the state at t = 2 s too, whose τ is the last one repeated (reader.py).
+    assert report.saturated_steps == offline.saturated_steps + saturated_count(samples.tau[-1:], 2.0)
 
 
 @ros

@@ -42,10 +42,12 @@ def test_a_run_given_in_blocks_reports_what_analyze_reports_of_it_at_once(
     run: Samples, block: int, pieces: int
 ) -> None:
     imp = Impedance()
-    want = analyze(run, imp, contact_threshold=0.5)
-    got = _streamed(run, block, pieces, imp, contact_threshold=0.5).report()
+    limit = 0.8 * float(np.max(np.abs(run.tau)))  # some samples at or over it, most under
+    want = analyze(run, imp, contact_threshold=0.5, effort_limit=limit)
+    got = _streamed(run, block, pieces, imp, contact_threshold=0.5, effort_limit=limit).report()
     assert want.first_contact_s is not None and want.phases.rest and want.phases.slide
     assert want.sigma_true is not None and want.sigma_true.contact.rms is not None
+    assert want.saturated_steps == int(np.count_nonzero(np.max(np.abs(run.tau), axis=1) >= limit)) > 0
     assert got.to_json() == want.to_json()
 
 

@@ -31,7 +31,7 @@ from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.samples import Samples
 from imcic_ros.errors import AnalysisError
 
-__all__ = ["ByPhase", "PhaseStats", "Report", "analyze"]
+__all__ = ["ByPhase", "PhaseStats", "Report", "analyze", "saturated_count"]
 
 T = TypeVar("T")
 Vec2 = tuple[float, float]  # [x, y]
@@ -151,7 +151,9 @@ class Report:
     samples: int  # number of samples analysed
     duration_s: float  # s
     max_abs_torque_nm: Vec2 | None = None  # max |τ| per joint, N·m, where the samples have τ
-    saturated_steps: int | None = None  # steps at the effort limit (the in-process runs)
+    #: steps at the effort limit: the controller's own count in-process; from a bag, the samples
+    #: whose applied τ is at ±effort_limit on a joint (`analyze`'s `effort_limit`)
+    saturated_steps: int | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The JSON object of the report (`imcic analyze --json`, the "runs" of paper.json):
@@ -261,6 +263,7 @@ def analyze(
     *,
     contact_threshold: float = 0.0,
     windows: TaskWindows | None = DEFAULT_TASK_WINDOWS,
+    effort_limit: float | None = None,
 ) -> Report:
     """The report of one run's samples, without the run's metadata (set it on the report with
     `dataclasses.replace`).
@@ -268,7 +271,9 @@ def analyze(
     `impedance` is the desired impedance σ is measured against; contact is
     F_e,y > `contact_threshold` (N); `windows` are the task's (default: the scenario's default
     task; None: no knot beyond the wall). `sigma_true` is reported when the samples hold the
-    truth, over the same phases (those of the measured contact).
+    truth, over the same phases (those of the measured contact). With `effort_limit` (N·m, the
+    controller's), `saturated_steps` counts the samples whose τ reached ±effort_limit on either
+    joint: the controller clips a torque beyond it to exactly the limit.
     """
     if not (math.isfinite(contact_threshold) and contact_threshold >= 0.0):
         raise AnalysisError(f"contact threshold must be a finite number >= 0 N, got {contact_threshold!r}")
@@ -287,10 +292,12 @@ def analyze(
     if samples.has_truth:
         sig_true = samples.sigma_true(impedance)
         sigma_true = ByPhase.of(lambda p: _stats(sig_true[phases[p]], finite_only=True))
-    torque = None
+    torque, saturated = None, None
     if len(samples.tau) == len(t):
         tau_max = np.max(np.abs(samples.tau), axis=0)
         torque = (float(tau_max[0]), float(tau_max[1]))
+        if effort_limit is not None:
+            saturated = saturated_count(samples.tau, effort_limit)
     return Report(
         impedance=impedance,
         max_free_deviation_mm=float(np.max(dev[free]) * 1e3) if np.any(free) else None,
@@ -306,4 +313,10 @@ def analyze(
         samples=len(t),
         duration_s=float(t[-1] - t[0] + dt),
         max_abs_torque_nm=torque,
+        saturated_steps=saturated,
     )
+
+
+def saturated_count(tau: NDArray[np.float64], effort_limit: float) -> int:
+    """Rows of τ (N·m, one row a step) at ±`effort_limit` or beyond on either joint."""
+    return int(np.count_nonzero(np.any(np.abs(tau) >= effort_limit, axis=1)))

@@ -26,7 +26,7 @@ from imcic_ros.analysis.phases import (
     contact_intervals,
     phase_intervals,
 )
-from imcic_ros.analysis.report import ByPhase, PhaseStats, Report, analyze
+from imcic_ros.analysis.report import ByPhase, PhaseStats, Report, analyze, saturated_count
 from imcic_ros.core.impedance import Impedance, impedance_error
 from imcic_ros.core.samples import Samples
 from imcic_ros.errors import AnalysisError
@@ -113,8 +113,8 @@ class _Stats:
 
 
 class StreamingAnalysis:
-    """`analyze(samples, impedance, contact_threshold=..., windows=...)` of samples given block
-    by block (`add`, in time order), then `report()`. `truth`: the samples carry x_true, dx_true,
+    """`analyze(samples, impedance, contact_threshold=..., windows=..., effort_limit=...)` of
+    samples given block by block (`add`, in time order), then `report()`. `truth`: the samples carry x_true, dx_true,
     f_true (NaN rows where a sample has none), as `Samples.has_truth`; `block`: samples analysed at
     a time (default BLOCK)."""
 
@@ -126,8 +126,10 @@ class StreamingAnalysis:
         windows: TaskWindows | None = DEFAULT_TASK_WINDOWS,
         truth: bool = False,
         block: int | None = None,
+        effort_limit: float | None = None,
     ) -> None:
         self.impedance, self.threshold, self.windows, self.truth = impedance, contact_threshold, windows, truth
+        self.effort_limit = effort_limit
         self.block = max(4, BLOCK if block is None else block)
         self._held: list[Block] = []  # samples not analysed yet
         self._held_n = 0
@@ -148,6 +150,7 @@ class StreamingAnalysis:
         self._intervals: list[tuple[float, float]] = []
         self._open: tuple[float, float] | None = None  # a contact interval still running
         self._tau_max: Array | None = None
+        self._saturated: int | None = None
 
     def add(self, block: Block) -> None:
         """The next samples of the run (after every sample given before)."""
@@ -166,7 +169,13 @@ class StreamingAnalysis:
                 raise AnalysisError(f"a run needs at least 3 samples to be analysed, got {self.n}")
             b = _join(self._held)
             samples = Samples(*b)
-            return analyze(samples, self.impedance, contact_threshold=self.threshold, windows=self.windows)
+            return analyze(
+                samples,
+                self.impedance,
+                contact_threshold=self.threshold,
+                windows=self.windows,
+                effort_limit=self.effort_limit,
+            )
         self._analyse(final=True)
         if self._uniform is not None:
             raise NotStreamable("the sample times are exactly uniform: np.gradient takes its other formula")
@@ -195,6 +204,7 @@ class StreamingAnalysis:
             samples=self.n,
             duration_s=float(self.t_last - first + dt),
             max_abs_torque_nm=None if tau is None else (float(tau[0]), float(tau[1])),
+            saturated_steps=self._saturated,
         )
 
     def _analyse(self, final: bool) -> None:
@@ -261,6 +271,8 @@ class StreamingAnalysis:
         if len(b.tau) == len(t):
             mx = np.max(np.abs(b.tau), axis=0)
             self._tau_max = mx if self._tau_max is None else np.max(np.stack([self._tau_max, mx]), axis=0)
+            if self.effort_limit is not None:
+                self._saturated = (self._saturated or 0) + saturated_count(b.tau, self.effort_limit)
 
     def _phase_masks(self, t: Array) -> dict[str, NDArray[np.bool_]]:
         """impact, contact, rest and slide of samples at `t`: the phases as `analyze` cuts them

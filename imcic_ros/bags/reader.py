@@ -393,6 +393,7 @@ def _segment_settings(ctl: dict[str, Any], sim: dict[str, Any], contact_threshol
     return {
         "contact_threshold": contact_threshold_from(sim) if contact_threshold is None else contact_threshold,
         "windows": task_windows_from(ctl, sim),
+        "effort_limit": float(ctl["effort_limit"]),
     }
 
 
