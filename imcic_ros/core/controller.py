@@ -71,7 +71,10 @@ class Settings:
         of 5e-324 s overflowed the TDE stability analysis into numpy's LinAlgError, which
         escaped the parameter callback and, through the parameter service, stopped the node)."""
         try:
-            return cls._build(dict(values))
+            # Overflow, division by zero and NaN in a check raise (FloatingPointError) rather than
+            # warn and go on with inf: a fuzzed tiny Md or period reached three such places.
+            with np.errstate(over="raise", divide="raise", invalid="raise"):
+                return cls._build(dict(values))
         except ImcicError:
             raise
         except (ArithmeticError, ValueError) as err:

@@ -161,4 +161,8 @@ def test_a_set_that_breaks_a_check_numerically_is_refused_not_a_crash(controller
         result = controller.set_parameters_atomically([Parameter("control_period", value=5e-324)])
     assert not result.successful and "cannot be used" in result.reason
     assert "FloatingPointError: overflow" in result.reason
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        result = controller.set_parameters_atomically([Parameter("impedance.mass", value=[5e-324, 20.0])])
+    assert not result.successful and "FloatingPointError: overflow" in result.reason
     assert _snapshot(controller, sorted(specs(CONTROLLER_NODE))) == before

@@ -236,7 +236,8 @@ class ImcTde(ControlLaw):
         gains = cls.gains_of(config)
         ratios = []
         for i in range(2):
-            beta, kappa = float(imp.damping[i] / imp.mass[i]), float(imp.stiffness[i] / imp.mass[i])
+            with np.errstate(over="raise", divide="raise", invalid="raise"):  # a tiny Md: FloatingPointError
+                beta, kappa = float(imp.damping[i] / imp.mass[i]), float(imp.stiffness[i] / imp.mass[i])
             if gains.estimator == "paper":
                 ratios.append(stable_mass_ratios(beta, kappa, config.period))
             else:
