@@ -96,11 +96,8 @@ def loop_matrix(
 def loop_spectral_radius(
     ratio: float, beta: float, kappa: float, period: float, contact: float = 0.0, mass_over_md: float = 0.0
 ) -> float:
-    """max |eig(A)| of `loop_matrix`: < 1 is stable. Arithmetic that overflows (a period of
-    5e-324 s, say) raises FloatingPointError instead of going on with inf."""
-    with np.errstate(over="raise", divide="raise", invalid="raise"):
-        a = loop_matrix(ratio, beta, kappa, period, contact, mass_over_md)
-    return float(np.max(np.abs(np.linalg.eigvals(a))))
+    """max |eig(A)| of `loop_matrix`: < 1 is stable."""
+    return float(np.max(np.abs(np.linalg.eigvals(loop_matrix(ratio, beta, kappa, period, contact, mass_over_md)))))
 
 
 @functools.lru_cache(maxsize=64)
@@ -236,8 +233,7 @@ class ImcTde(ControlLaw):
         gains = cls.gains_of(config)
         ratios = []
         for i in range(2):
-            with np.errstate(over="raise", divide="raise", invalid="raise"):  # a tiny Md: FloatingPointError
-                beta, kappa = float(imp.damping[i] / imp.mass[i]), float(imp.stiffness[i] / imp.mass[i])
+            beta, kappa = float(imp.damping[i] / imp.mass[i]), float(imp.stiffness[i] / imp.mass[i])
             if gains.estimator == "paper":
                 ratios.append(stable_mass_ratios(beta, kappa, config.period))
             else:
