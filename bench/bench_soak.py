@@ -34,12 +34,12 @@ REALTIME_LAW = ["-p", "law:=pb_ic", "-p", "pb_ic.kp:=[4900.0, 4900.0]", "-p", "p
 REALTIME_PRIORITY = 50
 #: Their cpu_dma_latency, µs (0: idle CPUs poll rather than halt; imcic_ros.nodes.scheduling).
 REALTIME_CPU_LATENCY = 0
+MINUTE_PREFIX = "realtime minute "
 
 
 def realtime_args(priority: int = REALTIME_PRIORITY, cpu_latency: int = REALTIME_CPU_LATENCY) -> list[str]:
     """The ROS arguments of a node's realtime set-up: its thread_priority and cpu_dma_latency."""
     return ["-p", f"thread_priority:={priority}", "-p", f"cpu_dma_latency:={cpu_latency}"]
-MINUTE_PREFIX = "realtime minute "
 
 
 def rss_mb(pid: int) -> float | None:
@@ -67,13 +67,13 @@ def soak_realtime(minutes: float, sample_s: float) -> dict[str, Any]:
         tmp = Path(tmp_)
         env = _env(domain, tmp)
         stats = tmp / "stats.json"
-        priority = realtime_args()
-        ctl = start("controller", [str(BIN / "controller_node"), "--ros-args", *REALTIME_LAW, *priority], env, tmp)
+        set_up = realtime_args()
+        ctl = start("controller", [str(BIN / "controller_node"), "--ros-args", *REALTIME_LAW, *set_up], env, tmp)
         sim = start(
             "sim",
             [
                 str(BIN / "sim_node"), "--ros-args", "-p", "mode:=realtime", "-p", f"duration:={duration}",
-                "-p", f"stats_file:={stats}", *priority,
+                "-p", f"stats_file:={stats}", *set_up,
             ],
             env,
             tmp,

@@ -114,9 +114,9 @@ class _Stats:
 
 class StreamingAnalysis:
     """`analyze(samples, impedance, contact_threshold=..., windows=..., effort_limit=...)` of
-    samples given block by block (`add`, in time order), then `report()`. `truth`: the samples carry x_true, dx_true,
-    f_true (NaN rows where a sample has none), as `Samples.has_truth`; `block`: samples analysed at
-    a time (default BLOCK)."""
+    samples given block by block (`add`, in time order), then `report()`. `truth`: the samples
+    carry x_true, dx_true, f_true (NaN rows where a sample has none), as `Samples.has_truth`;
+    `block`: samples analysed at a time (default BLOCK)."""
 
     def __init__(
         self,
