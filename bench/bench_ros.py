@@ -6,13 +6,18 @@
   final state of the ROS run against the in-process runner (the nodes add transport only).
 - realtime at 1 kHz, `--runs` runs of `--seconds` (default 10 of 20 s, issue 11 item 3): per run
   the share of late steps (no fresh command) of sim_node + controller_node (PB-IC at the gains
-  tuned for one period of delay: the proposed law diverges under realtime's delay), beside the
-  machine's own floor measured in the same invocation just before it: a bare Python 1 kHz loop
-  (sleep, then spin to the deadline) for the same time, and its share of periods over 1.2 ms,
-  once on the machine as it is (the normal scheduler, its CPU power management untouched: the
-  issue's floor) and once set up as the nodes run (both nodes at `thread_priority` `--priority`,
-  default 50: SCHED_FIFO, and `cpu_dma_latency` `--cpu-latency`, default 0 µs: idle CPUs poll;
-  imcic_ros.nodes.scheduling; the second bare loop is the stricter floor they are held to);
+  tuned for one period of delay: the proposed law diverges under realtime's delay), beside three
+  floors measured in the same invocation:
+  * before it, a bare Python 1 kHz loop (sleep, then spin to the deadline) for the same time,
+    and its share of periods over 1.2 ms, once on the machine as it is (the normal scheduler,
+    its CPU power management untouched: the issue's floor) and once set up as the nodes run
+    (both nodes at `thread_priority` `--priority`, default 50: SCHED_FIFO, and `cpu_dma_latency`
+    `--cpu-latency`, default 0 µs: idle CPUs poll; imcic_ros.nodes.scheduling);
+  * before it, the bare rclpy pair (bench.realtime_floor): two minimal processes set up as the
+    nodes, one message each way at 1 kHz, its late share counted as the simulator counts its own;
+  * beside it, a watcher per CPU (bench.host_pauses): the machine's pauses during the run itself,
+    and with the nodes' step marks on (imcic_ros.nodes.trace), how many of the late steps
+    overlap one (the machine's) and how many do not (the nodes' own);
   min / median / max of each over the runs, and the state-to-command latency.
 Targets: lockstep >= 70 % of the floor and >= 1000 steps/s; realtime late share at most twice
 the bare loop's share of long periods in every run, and >= 99 % fresh in the median.
@@ -43,6 +48,8 @@ import numpy as np
 
 from bench.bench_soak import REALTIME_CPU_LATENCY, REALTIME_LAW, REALTIME_PRIORITY, realtime_args
 from bench.floor import measure_floor
+from bench.host_pauses import Pauses, explain, late_steps, watching
+from bench.realtime_floor import measure_realtime_floor
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.sim_time import from_stamp, to_stamp
@@ -200,63 +207,96 @@ def scheduled(priority: int, cpu_latency: int = -1) -> Iterator[str | None]:
             release_cpu_latency()
 
 
+def beside_run(domain: int, seconds: float, prio_args: list[str]) -> tuple[dict[str, Any], Pauses, np.ndarray]:
+    """One realtime run with a watcher on each CPU beside it (bench.host_pauses) and the nodes'
+    step marks on: the simulator's stats, the machine's pauses, and the late steps found in
+    the marks ((begin, end) monotonic ns)."""
+    with tempfile.TemporaryDirectory(prefix="realtime-") as tmp, watching() as watchers:
+        rt = run_nodes(
+            domain, ["-p", "mode:=realtime", *prio_args], seconds, ["--ros-args", *REALTIME_LAW, *prio_args],
+            trace=Path(tmp),
+        )
+        marks = load_trace(Path(tmp) / f"{SIM_NODE}.npz")
+    assert watchers.pauses is not None
+    return rt, watchers.pauses, late_steps(marks.get("state_out_begin", {}), marks.get("command_in", {}))
+
+
 def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency: int) -> None:
-    """`runs` realtime runs of `seconds`, each after bare loops of the same length: the machine
-    as it is (the normal scheduler, its power management untouched), and as the nodes run
-    (SCHED_FIFO at their `thread_priority`, the CPU wake-up latency of their `cpu_dma_latency`
-    held), the floor that the nodes are held to."""
+    """`runs` realtime runs of `seconds`, each after bare loops of the same length (the machine
+    as it is: the normal scheduler, its power management untouched; and as the nodes run:
+    SCHED_FIFO at their `thread_priority`, the CPU wake-up latency of their `cpu_dma_latency`
+    held), and with a watcher on each CPU beside it (bench.host_pauses): the late steps that
+    overlap a pause of the machine, and those that do not."""
     nodes_at = (f"SCHED_FIFO {priority} (thread_priority)" if priority else "the normal scheduler") + (
         f", cpu_dma_latency {cpu_latency} µs" if cpu_latency >= 0 else ""
     )
-    print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s, nodes under {nodes_at}, each beside bare "
-          f"Python loops of {seconds:g} s")
-    print("| run | bare loop, normal: periods > 1.2 ms | bare loop, as the nodes | its ticks missed | "
-          "worst period ms | sim: late steps | overruns | latency p50 µs | p99 µs | "
-          "late ≤ 2× bare: normal / as the nodes |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s, nodes under {nodes_at}, each after bare "
+          f"Python loops of {seconds:g} s and beside a watcher per CPU")
+    print("| run | before: bare loop, normal: periods > 1.2 ms | as the nodes | its ticks missed | "
+          "rclpy pair: late steps | its p50 / p99 µs | "
+          "beside: periods > 1.2 ms, worse CPU | ticks missed, any CPU | worst pause ms | "
+          "sim: late steps | of them in a pause | not in one | overruns | latency p50 µs | p99 µs | "
+          "late ≤ 2× bare: normal / as the nodes / beside / rclpy pair |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     prio_args = realtime_args(priority, cpu_latency)
     as_nodes = priority or cpu_latency >= 0
-    normal_shares, bare_shares, missed_shares, late_shares, p50s = [], [], [], [], []
+    rows: dict[str, list[float]] = {
+        k: [] for k in ("normal", "bare", "missed", "rclpy", "beside", "beside_missed", "late", "unexplained", "p50")
+    }
     for i in range(1, runs + 1):
         normal = bare_loop(seconds)
         with scheduled(priority, cpu_latency) as why_not:
             if why_not:
                 raise SystemExit(f"bench_ros: --priority {priority} --cpu-latency {cpu_latency}: {why_not}")
             bare = bare_loop(seconds) if as_nodes else normal
-        rt = run_nodes(
-            domain, ["-p", "mode:=realtime", *prio_args], seconds, ["--ros-args", *REALTIME_LAW, *prio_args]
-        )
+        pair = measure_realtime_floor(seconds, priority, cpu_latency, domain)
+        rt, pauses, late = beside_run(domain, seconds, prio_args)
         if priority and rt.get("scheduling") != f"SCHED_FIFO {priority}":
             raise SystemExit(f"bench_ros: the simulator ran under {rt.get('scheduling')}, not SCHED_FIFO {priority}")
         if cpu_latency >= 0 and rt.get("cpu_dma_latency_us") != cpu_latency:
             held = rt.get("cpu_dma_latency_us")
             raise SystemExit(f"bench_ros: the simulator ran at a CPU wake-up latency of {held} µs, not {cpu_latency}")
-        late = 1.0 - rt["fresh_share"]
-        normal_shares.append(normal["long_share"])
-        bare_shares.append(bare["long_share"])
-        missed_shares.append(bare["missed_share"])
-        late_shares.append(late)
-        p50s.append(rt["command_latency_p50_us"])
+        n, late_n = rt["controlled_steps"], rt["late_steps"]
+        in_pause = explain(late, pauses.windows())
+        beside = max(pauses.long_share(cpu) for cpu in pauses.periods)
+        worst = max((float(v.max()) for v in pauses.lengths_ns.values() if v.size), default=0.0) / 1e6
+        share = 1.0 - rt["fresh_share"]
+        for key, value in (
+            ("normal", normal["long_share"]), ("bare", bare["long_share"]), ("missed", bare["missed_share"]),
+            ("rclpy", pair["late_share"]),
+            ("beside", beside), ("beside_missed", pauses.missed_share_any(seconds)), ("late", share),
+            ("unexplained", (len(late) - in_pause) / n if n else 0.0), ("p50", rt["command_latency_p50_us"]),
+        ):
+            rows[key].append(value)
+        floors = (normal["long_share"], bare["long_share"], beside, pair["late_share"])
+        verdicts = " / ".join("yes" if share <= 2 * floor else "no" for floor in floors)
         print(
             f"| {i} | {normal['long_share']:.2%} | {bare['long_share']:.2%} | {bare['missed_share']:.2%} | "
-            f"{bare['worst_ms']:.1f} | {late:.2%} "
-            f"({rt['late_steps']} of {rt['controlled_steps']}) | {rt['overruns']} | "
-            f"{rt['command_latency_p50_us']:.0f} | {rt['command_latency_p99_us']:.0f} | "
-            f"{'yes' if late <= 2 * normal['long_share'] else 'no'} / "
-            f"{'yes' if late <= 2 * bare['long_share'] else 'no'} |",
+            f"{pair['late_share']:.2%} ({pair['late_steps']} of {pair['steps']}) | "
+            f"{pair['p50_us']:.0f} / {pair['p99_us']:.0f} | {beside:.2%} | {rows['beside_missed'][-1]:.2%} | "
+            f"{worst:.1f} | {share:.2%} ({late_n} of {n}; "
+            f"{len(late)} in the marks) | {in_pause} | {len(late) - in_pause} ({rows['unexplained'][-1]:.3%}) | "
+            f"{rt['overruns']} | {rt['command_latency_p50_us']:.0f} | {rt['command_latency_p99_us']:.0f} | "
+            f"{verdicts} |",
             flush=True,
         )
-    fresh = 1 - statistics.median(late_shares)
-    print(f"\nmin / median / max over {runs} runs: bare loop's long periods, normal scheduler "
-          f"{_spread(normal_shares)}, as the nodes {_spread(bare_shares)} (ticks missed {_spread(missed_shares)}); "
-          f"simulator's late steps "
-          f"{_spread(late_shares)} (fresh in the median {fresh:.2%}); "
+    p50s = rows["p50"]
+    print(f"\nmin / median / max over {runs} runs: before, the bare loop's long periods under the normal scheduler "
+          f"{_spread(rows['normal'])}, as the nodes {_spread(rows['bare'])} (ticks missed {_spread(rows['missed'])}); "
+          f"the rclpy pair's late steps {_spread(rows['rclpy'])}; "
+          f"beside, the worse CPU's long periods {_spread(rows['beside'])} (ticks missed on any CPU "
+          f"{_spread(rows['beside_missed'])}); simulator's late steps {_spread(rows['late'])} (fresh in the median "
+          f"{1 - statistics.median(rows['late']):.2%}), not in a pause of the machine {_spread(rows['unexplained'])}; "
           f"latency p50 {min(p50s):.0f} / {statistics.median(p50s):.0f} / {max(p50s):.0f} µs")
-    for name, shares in (("under the normal scheduler", normal_shares), ("scheduled as the nodes", bare_shares)):
-        within = sum(late <= 2 * bare for late, bare in zip(late_shares, shares))
-        print(f"runs whose late share is at most twice the bare loop's ({name}): {within} of {runs}")
-    within = sum(late <= 2 * missed for late, missed in zip(late_shares, missed_shares))
-    print(f"runs whose late share is at most twice the ticks the bare loop missed (scheduled as the nodes): "
+    for name, key in (
+        ("before, under the normal scheduler", "normal"), ("before, scheduled as the nodes", "bare"),
+        ("before, the ticks it missed (scheduled as the nodes)", "missed"), ("beside, the worse CPU", "beside"),
+        ("beside, the ticks missed on any CPU", "beside_missed"), ("the rclpy pair's late steps", "rclpy"),
+    ):
+        within = sum(late <= 2 * floor for late, floor in zip(rows["late"], rows[key]))
+        print(f"runs whose late share is at most twice the bare loop's long periods ({name}): {within} of {runs}")
+    within = sum(pair <= 2 * bare for pair, bare in zip(rows["rclpy"], rows["bare"]))
+    print(f"runs in which the rclpy pair's late share is at most twice the bare loop's (scheduled as the nodes): "
           f"{within} of {runs}")
 
 

@@ -246,22 +246,35 @@ def measure_floor(
         env.update(ROS_LOG_DIR=str(Path(tmp) / "ros_log"), PYTHONUNBUFFERED="1")
         env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
         child = [sys.executable, script, "--parent-pid", str(os.getpid())]
-        procs = [start("controller", [*child, "--role", "controller", "--controller", controller], env, Path(tmp))]
-        try:
-            sim = start("sim", [*child, "--role", "sim", "--variant", variant, "--n", str(n)], env, Path(tmp))
-            procs.append(sim)
-            deadline = time.monotonic() + DISCOVERY_TIMEOUT_S + 30.0 + n * 0.05
-            while sim.popen.poll() is None and time.monotonic() < deadline:
-                time.sleep(0.05)
-            out = sim.log.read_text(errors="replace")
-            lines = [line for line in out.splitlines() if line.startswith(RESULT_PREFIX)]
-            if sim.popen.returncode != 0 or not lines:
-                raise RuntimeError(f"sim ({variant}) rc={sim.popen.returncode}\n{out[-3000:]}\n{procs[0].tail()}")
-        finally:
-            stop(procs)
-    result: dict[str, Any] = json.loads(lines[-1][len(RESULT_PREFIX) :])
+        result = run_pair(
+            [*child, "--role", "controller", "--controller", controller],
+            [*child, "--role", "sim", "--variant", variant, "--n", str(n)],
+            env, Path(tmp), DISCOVERY_TIMEOUT_S + 30.0 + n * 0.05, f"sim ({variant})",
+        )
     result.update(controller=controller, domain_id=domain)
     return result
+
+
+def run_pair(
+    controller: list[str], sim: list[str], env: dict[str, str], logs: Path, timeout: float, what: str
+) -> dict[str, Any]:
+    """Start the `controller` command, then the `sim` command, wait up to `timeout` s for the sim
+    to end, and return the JSON of its last RESULT_PREFIX line; both stopped by PID, even on
+    error. RuntimeError with both outputs if the sim failed."""
+    procs = [start("controller", controller, env, logs)]
+    try:
+        sim_proc = start("sim", sim, env, logs)
+        procs.append(sim_proc)
+        deadline = time.monotonic() + timeout
+        while sim_proc.popen.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        out = sim_proc.log.read_text(errors="replace")
+        lines = [line for line in out.splitlines() if line.startswith(RESULT_PREFIX)]
+        if sim_proc.popen.returncode != 0 or not lines:
+            raise RuntimeError(f"{what} rc={sim_proc.popen.returncode}\n{out[-3000:]}\n{procs[0].tail()}")
+    finally:
+        stop(procs)
+    return dict(json.loads(lines[-1][len(RESULT_PREFIX) :]))
 
 
 def main(argv: list[str] | None = None) -> None:
