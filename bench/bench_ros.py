@@ -234,14 +234,15 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
           f"Python loops of {seconds:g} s and beside a watcher per CPU")
     print("| run | before: bare loop, normal: periods > 1.2 ms | as the nodes | its ticks missed | "
           "rclpy pair: late steps | its p50 / p99 µs | "
-          "beside: periods > 1.2 ms, worse CPU | ticks missed, any CPU | worst pause ms | "
+          "beside: periods > 1.2 ms, worse CPU | ticks missed, any CPU | worst pause ms | steal, per CPU | "
           "sim: late steps | of them in a pause | not in one | overruns | latency p50 µs | p99 µs | "
           "late ≤ 2× bare: normal / as the nodes / beside / rclpy pair |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     prio_args = realtime_args(priority, cpu_latency)
     as_nodes = priority or cpu_latency >= 0
     rows: dict[str, list[float]] = {
-        k: [] for k in ("normal", "bare", "missed", "rclpy", "beside", "beside_missed", "late", "unexplained", "p50")
+        k: []
+        for k in ("normal", "bare", "missed", "rclpy", "beside", "beside_missed", "steal", "late", "unexplained", "p50")
     }
     for i in range(1, runs + 1):
         normal = bare_loop(seconds)
@@ -263,18 +264,19 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
         share = 1.0 - rt["fresh_share"]
         for key, value in (
             ("normal", normal["long_share"]), ("bare", bare["long_share"]), ("missed", bare["missed_share"]),
-            ("rclpy", pair["late_share"]),
+            ("rclpy", pair["late_share"]), ("steal", max(pauses.steal.values(), default=0.0)),
             ("beside", beside), ("beside_missed", pauses.missed_share_any(seconds)), ("late", share),
             ("unexplained", (len(late) - in_pause) / n if n else 0.0), ("p50", rt["command_latency_p50_us"]),
         ):
             rows[key].append(value)
         floors = (normal["long_share"], bare["long_share"], beside, pair["late_share"])
+        steal = " / ".join(f"{v:.2%}" for v in pauses.steal.values()) or "–"
         verdicts = " / ".join("yes" if share <= 2 * floor else "no" for floor in floors)
         print(
             f"| {i} | {normal['long_share']:.2%} | {bare['long_share']:.2%} | {bare['missed_share']:.2%} | "
             f"{pair['late_share']:.2%} ({pair['late_steps']} of {pair['steps']}) | "
             f"{pair['p50_us']:.0f} / {pair['p99_us']:.0f} | {beside:.2%} | {rows['beside_missed'][-1]:.2%} | "
-            f"{worst:.1f} | {share:.2%} ({late_n} of {n}; "
+            f"{worst:.1f} | {steal} | {share:.2%} ({late_n} of {n}; "
             f"{len(late)} in the marks) | {in_pause} | {len(late) - in_pause} ({rows['unexplained'][-1]:.3%}) | "
             f"{rt['overruns']} | {rt['command_latency_p50_us']:.0f} | {rt['command_latency_p99_us']:.0f} | "
             f"{verdicts} |",
@@ -285,7 +287,8 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
           f"{_spread(rows['normal'])}, as the nodes {_spread(rows['bare'])} (ticks missed {_spread(rows['missed'])}); "
           f"the rclpy pair's late steps {_spread(rows['rclpy'])}; "
           f"beside, the worse CPU's long periods {_spread(rows['beside'])} (ticks missed on any CPU "
-          f"{_spread(rows['beside_missed'])}); simulator's late steps {_spread(rows['late'])} (fresh in the median "
+          f"{_spread(rows['beside_missed'])}, steal on the worse CPU {_spread(rows['steal'])}); "
+          f"simulator's late steps {_spread(rows['late'])} (fresh in the median "
           f"{1 - statistics.median(rows['late']):.2%}), not in a pause of the machine {_spread(rows['unexplained'])}; "
           f"latency p50 {min(p50s):.0f} / {statistics.median(p50s):.0f} / {max(p50s):.0f} µs")
     for name, key in (

@@ -28,7 +28,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +50,9 @@ class Pauses:
     periods: dict[int, int]
     starts_ns: dict[int, np.ndarray]  # CLOCK_MONOTONIC ns at which each long period began
     lengths_ns: dict[int, np.ndarray]
+    #: per CPU, the share of the block's wall time that the hypervisor ran something else on it
+    #: (the "steal" of /proc/stat: time slices too short to show as a long period add up there)
+    steal: dict[int, float] = field(default_factory=dict)
 
     def long_share(self, cpu: int) -> float:
         return len(self.lengths_ns[cpu]) / max(self.periods[cpu], 1)
@@ -78,6 +81,21 @@ class Pauses:
             else:
                 merged.append([begin, end])
         return np.asarray(merged, dtype=np.int64).reshape(-1, 2)
+
+
+def cpu_steal_ticks(stat: Path = Path("/proc/stat")) -> dict[int, int]:
+    """Per CPU, the clock ticks (USER_HZ) of steal so far: the 8th value of its /proc/stat line;
+    {} where the kernel does not say."""
+    out: dict[int, int] = {}
+    try:
+        lines = stat.read_text().splitlines()
+    except OSError:
+        return out
+    for line in lines:
+        name, *values = line.split()
+        if name.startswith("cpu") and name[3:].isdigit() and len(values) >= 8:
+            out[int(name[3:])] = int(values[7])
+    return out
 
 
 def watch(cpu: int, priority: int, out: Path) -> None:
@@ -141,9 +159,13 @@ def watching(priority: int = PRIORITY) -> Iterator[Watchers]:
                 if time.monotonic() > deadline or not all(p.running() for p in procs):
                     raise RuntimeError(f"the CPU watchers did not start: {[p.tail() for p in procs]}")
                 time.sleep(0.05)
+            steal0, t0 = cpu_steal_ticks(), time.monotonic()
             yield watchers
         finally:
+            steal1, t1 = cpu_steal_ticks(), time.monotonic()
             stop(procs)
+        hz = os.sysconf("SC_CLK_TCK")
+        steal = {cpu: (steal1[cpu] - steal0[cpu]) / hz / (t1 - t0) for cpu in cpus if cpu in steal0 and cpu in steal1}
         periods, starts, lengths = {}, {}, {}
         for cpu in cpus:
             path = folder / f"{cpu}.npz"
@@ -152,7 +174,7 @@ def watching(priority: int = PRIORITY) -> Iterator[Watchers]:
                 raise RuntimeError(f"the watcher of CPU {cpu} wrote nothing: {log}")
             with np.load(path) as data:
                 periods[cpu], starts[cpu], lengths[cpu] = int(data["periods"]), data["starts"], data["lengths"]
-        watchers.pauses = Pauses(periods, starts, lengths)
+        watchers.pauses = Pauses(periods, starts, lengths, steal)
 
 
 def late_steps(state_out: dict[int, int], command_in: dict[int, int]) -> np.ndarray:

@@ -7,10 +7,11 @@ from __future__ import annotations
 import os
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 
-from bench.host_pauses import LONG_PERIOD_S, Pauses, explain, late_steps, watching
+from bench.host_pauses import LONG_PERIOD_S, Pauses, cpu_steal_ticks, explain, late_steps, watching
 
 MS = 1_000_000
 
@@ -76,3 +77,16 @@ def test_the_watchers_run_on_every_cpu_and_see_a_stopped_watcher_as_a_pause_of_i
         assert 200 <= pauses.periods[cpu] <= 1000, pauses.periods
         assert all(n > LONG_PERIOD_S * 1e9 for n in pauses.lengths_ns[cpu])
     assert pauses.lengths_ns[cpus[0]].max() >= 50 * MS, pauses.lengths_ns
+    assert all(0.0 <= v < 1.0 for v in pauses.steal.values()), pauses.steal
+
+
+def test_steal_is_read_per_cpu_from_the_eighth_value_of_proc_stat(tmp_path: Path) -> None:
+    stat = tmp_path / "stat"
+    stat.write_text(
+        "cpu  135982 0 36825 462821 442 0 263 2451 0 0\n"
+        "cpu0 60046 0 18392 239217 119 0 55 1196 0 0\n"
+        "cpu1 76384 0 18486 224096 324 0 208 1255 0 0\n"
+        "intr 1 2 3\n"
+    )
+    assert cpu_steal_ticks(stat) == {0: 1196, 1: 1255}
+    assert cpu_steal_ticks(tmp_path / "missing") == {}
