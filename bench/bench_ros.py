@@ -48,7 +48,7 @@ import numpy as np
 
 from bench.bench_soak import REALTIME_CPU_LATENCY, REALTIME_LAW, REALTIME_PRIORITY, realtime_args
 from bench.floor import measure_floor
-from bench.host_pauses import Pauses, explain, late_steps, watching
+from bench.host_pauses import LONG_PERIOD_S, Pauses, explain, late_steps, watching
 from bench.realtime_floor import measure_realtime_floor
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
@@ -61,9 +61,6 @@ from imcic_ros.nodes.trace import load as load_trace
 from sim_node.world import world_from_parameters
 
 BIN = Path(sys.prefix) / "bin"
-
-
-LONG_PERIOD_S = 1.2e-3  # a period of the 1 kHz loop longer than this is late
 
 
 def bare_loop(seconds: float, period: float = 1e-3) -> dict[str, float]:
@@ -297,7 +294,7 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
         ("beside, the ticks missed on any CPU", "beside_missed"), ("the rclpy pair's late steps", "rclpy"),
     ):
         within = sum(late <= 2 * floor for late, floor in zip(rows["late"], rows[key]))
-        print(f"runs whose late share is at most twice the bare loop's long periods ({name}): {within} of {runs}")
+        print(f"runs whose late share is at most twice the floor ({name}): {within} of {runs}")
     within = sum(pair <= 2 * bare for pair, bare in zip(rows["rclpy"], rows["bare"]))
     print(f"runs in which the rclpy pair's late share is at most twice the bare loop's (scheduled as the nodes): "
           f"{within} of {runs}")

@@ -241,10 +241,7 @@ def measure_floor(
         raise ValueError(f"variant must be one of {VARIANTS} and controller one of {CONTROLLERS}")
     script = str(Path(__file__).resolve())
     with tempfile.TemporaryDirectory(prefix="floor-") as tmp, reserved_domain(domain_id) as domain:
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        env.pop("ROS_LOCALHOST_ONLY", None)
-        env.update(ROS_LOG_DIR=str(Path(tmp) / "ros_log"), PYTHONUNBUFFERED="1")
-        env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+        env = child_env(domain, Path(tmp))
         child = [sys.executable, script, "--parent-pid", str(os.getpid())]
         result = run_pair(
             [*child, "--role", "controller", "--controller", controller],
@@ -253,6 +250,16 @@ def measure_floor(
         )
     result.update(controller=controller, domain_id=domain)
     return result
+
+
+def child_env(domain: int, folder: Path) -> dict[str, str]:
+    """The environment of a floor's children: this one on ROS domain `domain` with localhost
+    discovery, the ROS logs in `folder`, unbuffered output (their RESULT line)."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.update(ROS_LOG_DIR=str(folder / "ros_log"), PYTHONUNBUFFERED="1")
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    return env
 
 
 def run_pair(

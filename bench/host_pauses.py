@@ -35,7 +35,7 @@ import numpy as np
 
 from imcic_ros.experiment.processes import Process, start, stop
 
-#: A period of a 1 kHz loop longer than this is a long one (bench_ros.LONG_PERIOD_S, the issue's).
+#: A period of a 1 kHz loop longer than this is a long one (the issue's; bench_ros.bare_loop's too).
 LONG_PERIOD_S = 1.2e-3
 PERIOD_NS = 1_000_000
 #: SCHED_FIFO priority of the watchers: above the nodes' (thread_priority 50, receive threads 51).
@@ -58,16 +58,14 @@ class Pauses:
         return len(self.lengths_ns[cpu]) / max(self.periods[cpu], 1)
 
     def missed_share(self, cpu: int, seconds: float) -> float:
-        """The ticks a long period swallowed, as bench_ros.bare_loop counts them, over the ticks due."""
-        extra = (self.lengths_ns[cpu] - LONG_PERIOD_S * 1e9) / PERIOD_NS
-        return float(np.ceil(extra).sum()) / round(seconds * 1e3)
+        """The ticks the long periods of `cpu` swallowed over the ticks due in `seconds`."""
+        return _missed_share(self.lengths_ns[cpu], seconds)
 
     def missed_share_any(self, seconds: float) -> float:
         """missed_share of the merged long periods of all CPUs: the ticks during which some CPU
         was paused (the nodes run on all of them)."""
         w = self.windows()
-        extra = (w[:, 1] - w[:, 0] - LONG_PERIOD_S * 1e9) / PERIOD_NS
-        return float(np.ceil(np.maximum(extra, 0.0)).sum()) / round(seconds * 1e3)
+        return _missed_share(w[:, 1] - w[:, 0], seconds)
 
     def windows(self) -> np.ndarray:
         """Every long period of every CPU as (begin, end) ns, merged where they overlap."""
@@ -81,6 +79,13 @@ class Pauses:
             else:
                 merged.append([begin, end])
         return np.asarray(merged, dtype=np.int64).reshape(-1, 2)
+
+
+def _missed_share(lengths_ns: np.ndarray, seconds: float) -> float:
+    """ceil((length − LONG_PERIOD_S) / period) ticks per long period, as bench_ros.bare_loop
+    counts them, over the ticks due in `seconds`."""
+    extra = (lengths_ns - LONG_PERIOD_S * 1e9) / PERIOD_NS
+    return float(np.ceil(np.maximum(extra, 0.0)).sum()) / round(seconds * 1e3)
 
 
 def cpu_steal_ticks(stat: Path = Path("/proc/stat")) -> dict[int, int]:

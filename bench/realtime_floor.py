@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench.floor import DISCOVERY_TIMEOUT_S, RESULT_PREFIX, _percentile, _watch_parent, run_pair
+from bench.floor import DISCOVERY_TIMEOUT_S, RESULT_PREFIX, _percentile, _watch_parent, child_env, run_pair
 from imcic_ros.experiment import reserved_domain
 
 STATE_TOPIC = "floor_rt/state"
@@ -40,10 +40,11 @@ PERIOD_S = 1e-3
 def _set_up(priority: int, cpu_latency: int) -> None:
     from imcic_ros.nodes.scheduling import hold_cpu_latency, set_thread_priority
 
-    for why_not in (hold_cpu_latency(cpu_latency) if cpu_latency >= 0 else None,
-                    set_thread_priority(priority) if priority else None):
-        if why_not:
-            raise SystemExit(f"realtime_floor: {why_not}")
+    why_not = hold_cpu_latency(cpu_latency) if cpu_latency >= 0 else None
+    if why_not is None and priority:
+        why_not = set_thread_priority(priority)
+    if why_not:
+        raise SystemExit(f"realtime_floor: {why_not}")
 
 
 def _qos() -> Any:
@@ -82,14 +83,13 @@ def run_sim(seconds: float, priority: int, cpu_latency: int) -> dict[str, Any]:
     rclpy.init(domain_id=int(os.environ["ROS_DOMAIN_ID"]))
     node = rclpy.create_node("floor_rt_sim")
     pub = node.create_publisher(UInt64, STATE_TOPIC, _qos())
-    answered = [0, 0]  # answers so far, wall time of the last (perf_counter_ns)
+    answered = [0]  # answers so far
     published_at: dict[int, int] = {}
     latencies: list[int] = []
 
     def on_answer(msg: UInt64) -> None:
         now = time.perf_counter_ns()
         answered[0] += 1
-        answered[1] = now
         sent = published_at.pop(msg.data, None)
         if sent is not None:
             latencies.append(now - sent)
@@ -135,7 +135,6 @@ def run_sim(seconds: float, priority: int, cpu_latency: int) -> dict[str, Any]:
                 next_tick = clock()
             count = answered[0]
             steps, late, seen = steps + 1, late + (count == seen), count
-        published_at.clear()
     finally:
         stop.set()
         spinner.join(timeout=2.0)
@@ -161,10 +160,7 @@ def measure_realtime_floor(
     answer latency p50_us/p99_us/mean_us. Raises RuntimeError with the children's output if
     the sim fails."""
     with tempfile.TemporaryDirectory(prefix="rt-floor-") as tmp, reserved_domain(domain_id) as domain:
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        env.pop("ROS_LOCALHOST_ONLY", None)
-        env.update(ROS_LOG_DIR=str(Path(tmp) / "ros_log"), PYTHONUNBUFFERED="1")
-        env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+        env = child_env(domain, Path(tmp))
         child = [sys.executable, "-m", "bench.realtime_floor", "--parent-pid", str(os.getpid()),
                  "--priority", str(priority), "--cpu-latency", str(cpu_latency)]
         return run_pair(
