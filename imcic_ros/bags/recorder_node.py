@@ -130,6 +130,15 @@ class RecorderNode(Node):
                 self.get_logger().warning(f"not recording {topic}: {msgtype} is not installed ({err})")
         self.bag: BagWriter | None = BagWriter(Path(values["output"])) if values["output"] else None
         self.unrecorded = 0  # messages that came while no bag was open
+        # Log times: on sim time, the /clock recorded before each message in the order the
+        # messages arrived (what the node's clock said when it came, without one clock reading
+        # per message); on system time, when the middleware received it.
+        # The recorded /clock is the node's time source too (SimClock: no second reader of it;
+        # made before the readers below, so that the TimeSource's own reader is gone before the
+        # recorded one exists and the node never has two).
+        clock = self.resolve_topic_name(CLOCK)
+        self._clock_topic = clock if clock in classes else None
+        self._sim_clock = SimClock(self, read=self._clock_topic is None)
         # The sensor topics last. The simulator starts the run once its /joint_states and
         # /ft_sensor/wrench have their readers matched, and DDS announces a participant's
         # readers in the order they are created, over a reliable channel: when the simulator
@@ -138,13 +147,6 @@ class RecorderNode(Node):
         # was discovered a moment too late.
         sensors = {self.resolve_topic_name(t) for t in (JOINT_STATES, WRENCH)}
         self._intake = RawIntake(self, sorted(classes.items(), key=lambda item: item[0] in sensors), RECORD_QOS)
-        # Log times: on sim time, the /clock recorded before each message in the order the
-        # messages arrived (what the node's clock said when it came, without one clock reading
-        # per message); on system time, when the middleware received it.
-        # The recorded /clock is the node's time source too (SimClock: no second reader of it).
-        clock = self.resolve_topic_name(CLOCK)
-        self._clock_topic = clock if clock in classes else None
-        self._sim_clock = SimClock(self, read=self._clock_topic is None)
         self._sim_ns: int | None = None  # the last /clock taken in, ns
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(INTAKE_PERIOD_S, self._take_in, clock=steady)
