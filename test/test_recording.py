@@ -203,6 +203,11 @@ def test_recorder_and_controller_each_read_the_clock_once_and_follow_it(
     assert probe.spin_until(lambda: {"imcic_recorder", "imcic_controller"} <= set(readers()), 20.0), readers()
     probe.spin_for(0.5)
     assert readers()["imcic_recorder"] == 1 and readers()["imcic_controller"] == 1, readers()
+    # The change is made once the recorder has the controller's parameters (and so has long
+    # met the node): a change it has not subscribed for yet would be nowhere in the bag.
+    assert probe.spin_until(
+        lambda: "recorded the parameters of /imcic_controller" in start_process.log(rec), 30.0
+    ), start_process.log(rec)
     events = probe.record(ParameterEvent, "/parameter_events")
     msg = Clock()
     msg.clock.sec, msg.clock.nanosec = 7, 250_000_000

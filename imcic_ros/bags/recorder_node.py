@@ -154,7 +154,7 @@ class RecorderNode(Node):
         self._last_flush = time.monotonic()
         self._broken = False  # a write failed: the bag cannot be closed cleanly
         self.create_timer(self._flush_period, self._flush_idle, clock=steady)
-        self._snapshots: dict[str, Any] = {}  # node → pending future / True when written
+        self._snapshots: dict[str, _ParameterSnapshot] = {}  # node → its snapshot, pending or done
         if PARAMETER_EVENTS in classes:
             self.create_timer(0.1, self._snapshot_parameters, clock=steady)
         self._classes = classes
@@ -259,6 +259,8 @@ class RecorderNode(Node):
         for node in (qualified(self.get_namespace(), n) for n in SNAPSHOT_NODES):
             if node in names and node not in self._snapshots:
                 self._snapshots[node] = _ParameterSnapshot(self, node)
+        for snapshot in self._snapshots.values():
+            snapshot.poll()
 
     def write_event(self, node: str, values: dict[str, Any]) -> None:
         """Write `values` (name → rcl_interfaces ParameterValue) as `node`'s ParameterEvent.
@@ -390,23 +392,47 @@ class RecorderNode(Node):
 
 
 class _ParameterSnapshot:
-    """list_parameters → get_parameters of one node, then one ParameterEvent into the bag."""
+    """list_parameters → get_parameters of one node, then one ParameterEvent into the bag.
+
+    A request sent before the node's parameter services are matched is lost without a word
+    (DDS keeps no request for a reader it has not met), and its answer never comes: on a
+    loaded machine a node can be in the graph a good while before its services are. So the
+    snapshot asks only once both services are ready, from the recorder's timer (`poll`), and
+    asks again when no answer has come within ASK_AGAIN_S."""
+
+    ASK_AGAIN_S = 2.0
 
     def __init__(self, recorder: RecorderNode, node: str) -> None:
         self.recorder, self.node, self.bag = recorder, node, recorder.bag
         self.lister = recorder.create_client(ListParameters, f"{node}/list_parameters")
         self.getter = recorder.create_client(GetParameters, f"{node}/get_parameters")
         self.names: list[str] = []
-        self.lister.call_async(ListParameters.Request()).add_done_callback(self._listed)
+        self.asked_at: float | None = None
+        self.done = False
+        self.poll()
+
+    def poll(self) -> None:
+        """Ask (again) if due: not asked yet, or no answer for ASK_AGAIN_S."""
+        if self.done or (self.asked_at is not None and time.monotonic() - self.asked_at < self.ASK_AGAIN_S):
+            return
+        if self.lister.service_is_ready() and self.getter.service_is_ready():
+            self.asked_at = time.monotonic()
+            self.lister.call_async(ListParameters.Request()).add_done_callback(self._listed)
 
     def _listed(self, future: Any) -> None:
+        if self.done:
+            return
         self.names = list(future.result().result.names)
         self.getter.call_async(GetParameters.Request(names=self.names)).add_done_callback(self._got)
 
     def _got(self, future: Any) -> None:
+        if self.done:
+            return  # an answer to a request asked again
+        self.done = True
         # Into the bag it was made for: after a switch of `output` the next bag makes its own.
         if self.recorder.bag is self.bag:
             self.recorder.write_event(self.node, dict(zip(self.names, future.result().values)))
+            self.recorder.get_logger().info(f"recorded the parameters of {self.node}")
 
 
 def _message_class(msgtype: str) -> type:
