@@ -305,10 +305,17 @@ def test_a_signal_stops_the_replay_cleanly_and_the_recorded_qos_is_offered(
     cmd = [sys.executable, "-c", ignore + RUNNER, "replay", str(bag), "--wait-for-subscribers", "20", "--quiet"]
     proc = start_process(cmd, env=ros_env, name="replay")
     assert probe.spin_until(lambda: len(states) >= 20, 30.0), start_process.log(proc)
-    offered = {
-        topic: [i for i in probe.node.get_publishers_info_by_topic(topic) if i.node_name == NODE_NAME]
-        for topic in (JS, WRENCH)
-    }
+
+    def offered_now() -> dict[str, list[Any]]:
+        return {
+            topic: [i for i in probe.node.get_publishers_info_by_topic(topic) if i.node_name == NODE_NAME]
+            for topic in (JS, WRENCH)
+        }
+
+    # Each publisher is discovered on its own: the joint states flowing says nothing yet of
+    # the wrench's publisher in this node's graph (a loaded machine showed that gap).
+    assert probe.spin_until(lambda: all(offered_now().values()), 10.0), offered_now()
+    offered = offered_now()
     assert offered[WRENCH][0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
     assert offered[WRENCH][0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert offered[JS][0].qos_profile.reliability == ReliabilityPolicy.RELIABLE
