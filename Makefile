@@ -2,7 +2,7 @@
 # that holds ROS 2 Jazzy from PyPI; nothing has to be installed by hand.
 #
 #   make venv    create .venv, install requirements-dev.txt and this package
-#   make test    run the test suite (pytest -q test), without the long tests
+#   make test    run the test suite (pytest -q test), without the long tests: TEST_WORKERS (2) in parallel, then the serial ones
 #   make test-long  the long tests (soaks) and the fuzz tests with many examples; not in CI
 #   make lint    ruff + mypy + the import-linter layer contracts (.importlinter)
 #   make demo    reproduce the paper into results/paper (ROS 2 nodes) and results/realistic (demo-offline: in-process)
@@ -58,8 +58,17 @@ $(PKG_STAMP): $(DEPS_STAMP) $(PKG_INPUTS)
 	rm -rf build imcic_ros.egg-info
 	@touch $@
 
+# Two phases: every test but the `serial` ones in TEST_WORKERS processes side by side (each
+# ROS test has a DDS domain of its own), then the `serial` ones (wall-clock bounds, the 1 kHz
+# realtime loop) one at a time on a machine that nothing else of the suite loads. Both phases
+# run whatever the first gives; the exit code is the first failure's. A module whose fixtures
+# must exist once (test_ros2cli) keeps to one worker (`xdist_group`, --dist loadgroup).
+TEST_WORKERS ?= 2
 test: venv
-	$(ROS_ENV) $(VPY) -m pytest -q -m "not long" --durations=25 test
+	@rc=0; \
+	$(ROS_ENV) $(VPY) -m pytest -q -m "not long and not serial" -n $(TEST_WORKERS) --dist loadgroup --durations=25 test || rc=$$?; \
+	$(ROS_ENV) $(VPY) -m pytest -q -m "serial and not long" --durations=10 test || { r=$$?; [ $$rc -ne 0 ] || rc=$$r; }; \
+	exit $$rc
 
 # The long tests (marker `long`: soaks), then the fuzz tests of test/faults with many more
 # examples: about 20 min here; not in CI.

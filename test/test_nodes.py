@@ -155,6 +155,7 @@ def test_sim_waits_in_lockstep_then_steps_once_per_command_then_times_out_to_zer
     assert "dropped a command of 2 values [nan, 0.0]" in log and "dropped a malformed command" in log
 
 
+@pytest.mark.serial  # a 1 kHz wall-clock loop
 def test_realtime_sim_publishes_every_topic_every_millisecond_and_holds_then_drops_the_command(
     probe: Probe, ros_env: dict[str, str], start_process: Any
 ) -> None:

@@ -121,6 +121,7 @@ def test_recorded_run_reads_back_everywhere_and_its_analysis_equals_the_in_proce
             assert got == pytest.approx(want, rel=1e-9), (phase, stat)
 
 
+@pytest.mark.serial  # a bound in wall-clock time
 def test_bag_of_a_sigkilled_recorder_is_recovered_and_loses_at_most_one_second(
     probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
 ) -> None:

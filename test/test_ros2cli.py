@@ -23,7 +23,9 @@ from typing import Any
 import pytest
 from test_install import PKG, clean_env, copy_source, run
 
-pytestmark = [pytest.mark.ros, pytest.mark.install, pytest.mark.timeout(900)]
+# One xdist worker for the module: its fixtures install ros2cli into the test venv and build a
+# workspace, once (`make test` runs the suite in two processes).
+pytestmark = [pytest.mark.ros, pytest.mark.install, pytest.mark.timeout(900), pytest.mark.xdist_group("ros2cli")]
 
 REPO = Path(__file__).resolve().parents[1]
 DEV_VENV = Path(sys.prefix)

@@ -42,6 +42,9 @@ print(json.dumps({"why": why, "during": during, "back": back, "after": after}))
 FIFO, OTHER = os.SCHED_FIFO, os.SCHED_OTHER
 NO_SYS_NICE = ["setpriv", "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice"]
 
+#: These run nodes under SCHED_FIFO in the realtime loop: alone, not beside other tests.
+pytestmark = pytest.mark.serial
+
 
 def _child(priority: int, prefix: list[str] | None = None) -> dict[str, Any]:
     out = subprocess.run(

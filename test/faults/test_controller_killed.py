@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.nodes.wire import read_joint_state
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.serial]  # wall-clock bounds: run alone
 
 COMMAND_TIMEOUT_S = 0.1  # the simulator's default
 PERIOD_S = 0.001

@@ -9,7 +9,7 @@ import pytest
 from ros_probe import Probe, exe
 from std_msgs.msg import Float64MultiArray
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.serial]  # wall-clock bounds: run alone
 
 REALTIME = ["--ros-args", "-p", "mode:=realtime", "-p", "duration:=0.0"]
 
