@@ -175,6 +175,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--priority", type=int, default=50)
     parser.add_argument("--cpu-latency", type=int, default=0)
+    parser.add_argument(
+        "--runs", type=int, default=0,
+        help="0: one run, its figures as JSON; N: N runs, each after a bare loop set up the same way, as a table",
+    )
     parser.add_argument("--parent-pid", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.role != "bench" and args.parent_pid is not None:
@@ -183,8 +187,43 @@ def main(argv: list[str] | None = None) -> None:
         run_controller(args.priority, args.cpu_latency)
     elif args.role == "sim":
         print(RESULT_PREFIX + json.dumps(run_sim(args.seconds, args.priority, args.cpu_latency)), flush=True)
+    elif args.runs:
+        against_bare_loop(args.runs, args.seconds, args.priority, args.cpu_latency)
     else:
         print(json.dumps(measure_realtime_floor(args.seconds, args.priority, args.cpu_latency)))
+
+
+def against_bare_loop(runs: int, seconds: float, priority: int, cpu_latency: int) -> None:
+    """`runs` runs, each a bare Python loop set up as the pair (bench_ros.bare_loop under
+    bench_ros.scheduled) and then the pair, `seconds` each: is the pair itself within issue 11's
+    goal (late share at most twice the loop's periods over 1.2 ms) in every run? A table, then
+    min / median / max and the count."""
+    from bench.bench_ros import bare_loop, scheduled  # bench_ros imports this module
+
+    print("| run | bare loop: periods > 1.2 ms (worst) | rclpy pair: late steps | p50 / p99 µs | within 2× |")
+    print("| --- | --- | --- | --- | --- |")
+    loops, pairs, within = [], [], 0
+    for i in range(1, runs + 1):
+        with scheduled(priority, cpu_latency) as why_not:
+            if why_not:
+                raise SystemExit(f"realtime_floor: {why_not}")
+            loop = bare_loop(seconds)
+        pair = measure_realtime_floor(seconds, priority, cpu_latency)
+        ok = pair["late_share"] <= 2 * loop["long_share"]
+        within += ok
+        loops.append(loop["long_share"])
+        pairs.append(pair["late_share"])
+        print(
+            f"| {i} | {loop['long_share']:.3%} ({loop['worst_ms']:.1f} ms) | {pair['late_steps']} of {pair['steps']} "
+            f"({pair['late_share']:.3%}) | {pair['p50_us']:.0f} / {pair['p99_us']:.0f} | {'yes' if ok else 'no'} |",
+            flush=True,
+        )
+
+    def spread(v: list[float]) -> str:
+        return f"{min(v):.3%} / {statistics.median(v):.3%} / {max(v):.3%}"
+
+    print(f"bare loop {spread(loops)}, rclpy pair {spread(pairs)} (min / median / max); "
+          f"the pair within 2× of the loop in {within} of {runs} runs")
 
 
 if __name__ == "__main__":
