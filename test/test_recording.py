@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import signal
 import statistics
+import time
 from pathlib import Path
 from typing import Any
 
@@ -201,14 +202,26 @@ def test_recorder_and_controller_each_read_the_clock_once_and_follow_it(
             counts[info.node_name] = counts.get(info.node_name, 0) + 1
         return counts
 
-    assert probe.spin_until(lambda: {"imcic_recorder", "imcic_controller"} <= set(readers()), 20.0), readers()
-    probe.spin_for(0.5)
-    assert readers()["imcic_recorder"] == 1 and readers()["imcic_controller"] == 1, readers()
-    # The change is made once the recorder has the controller's parameters (and so has long
-    # met the node): a change it has not subscribed for yet would be nowhere in the bag.
+    # Each node is in the graph with the TimeSource's /clock reader first, which its SimClock
+    # then removes and replaces; the probe hears of each change on its own, and under load a
+    # moment apart. So the count is read once the nodes are up (the recorder has the
+    # controller's parameters: it runs, and has long met the node) and the /clock readers of
+    # the graph have stayed the same for a second.
     assert probe.spin_until(
         lambda: "recorded the parameters of /imcic_controller" in start_process.log(rec), 30.0
     ), start_process.log(rec)
+    seen: dict[str, Any] = {"readers": None, "since": 0.0}
+
+    def settled() -> bool:
+        now = sorted((i.node_name, bytes(i.endpoint_gid)) for i in probe.node.get_subscriptions_info_by_topic("/clock"))
+        if now != seen["readers"]:
+            seen.update(readers=now, since=time.monotonic())
+        return {"imcic_recorder", "imcic_controller"} <= set(readers()) and time.monotonic() - seen["since"] >= 1.0
+
+    assert probe.spin_until(settled, 30.0), readers()
+    assert readers()["imcic_recorder"] == 1 and readers()["imcic_controller"] == 1, readers()
+    # The change is made now that the recorder has the controller's parameters: a change made
+    # before it subscribed would be nowhere in the bag.
     events = probe.record(ParameterEvent, "/parameter_events")
     msg = Clock()
     msg.clock.sec, msg.clock.nanosec = 7, 250_000_000
