@@ -49,13 +49,13 @@ import numpy as np
 from bench.bench_soak import REALTIME_CPU_LATENCY, REALTIME_LAW, REALTIME_PRIORITY, realtime_args
 from bench.floor import measure_floor
 from bench.host_pauses import LONG_PERIOD_S, Pauses, explain, late_steps, watching
-from bench.realtime_floor import measure_realtime_floor
+from bench.realtime_floor import measure_realtime_floor, set_up
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.experiment import reserved_domain
 from imcic_ros.experiment.processes import start, stop
-from imcic_ros.nodes.scheduling import hold_cpu_latency, release_cpu_latency, set_thread_priority
+from imcic_ros.nodes.scheduling import release_cpu_latency, set_thread_priority
 from imcic_ros.nodes.trace import ENV as TRACE_ENV
 from imcic_ros.nodes.trace import load as load_trace
 from sim_node.world import world_from_parameters
@@ -190,11 +190,7 @@ def scheduled(priority: int, cpu_latency: int = -1) -> Iterator[str | None]:
     """This process under SCHED_FIFO `priority` (0: unchanged) and holding a CPU wake-up
     latency of `cpu_latency` µs (-1: none) for the block, as a node with these parameters;
     yields why not, if it could not be."""
-    why_not = hold_cpu_latency(cpu_latency) if cpu_latency >= 0 else None
-    if why_not is None and priority:
-        why_not = set_thread_priority(priority)
-        if why_not is not None:
-            release_cpu_latency()
+    why_not = set_up(priority, cpu_latency)
     try:
         yield why_not
     finally:

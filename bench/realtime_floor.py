@@ -37,12 +37,22 @@ ANSWER_TOPIC = "floor_rt/answer"
 PERIOD_S = 1e-3
 
 
-def _set_up(priority: int, cpu_latency: int) -> None:
-    from imcic_ros.nodes.scheduling import hold_cpu_latency, set_thread_priority
+def set_up(priority: int, cpu_latency: int) -> str | None:
+    """This process held to a CPU wake-up latency of `cpu_latency` µs (-1: none), then every
+    thread under SCHED_FIFO `priority` (0: unchanged), as a node with these parameters; why
+    not, if either could not be (the latency request is then released again)."""
+    from imcic_ros.nodes.scheduling import hold_cpu_latency, release_cpu_latency, set_thread_priority
 
     why_not = hold_cpu_latency(cpu_latency) if cpu_latency >= 0 else None
     if why_not is None and priority:
         why_not = set_thread_priority(priority)
+        if why_not is not None:
+            release_cpu_latency()
+    return why_not
+
+
+def _set_up(priority: int, cpu_latency: int) -> None:
+    why_not = set_up(priority, cpu_latency)
     if why_not:
         raise SystemExit(f"realtime_floor: {why_not}")
 
