@@ -216,7 +216,8 @@ def test_recorder_and_controller_each_read_the_clock_once_and_follow_it(
         now = sorted((i.node_name, bytes(i.endpoint_gid)) for i in probe.node.get_subscriptions_info_by_topic("/clock"))
         if now != seen["readers"]:
             seen.update(readers=now, since=time.monotonic())
-        return {"imcic_recorder", "imcic_controller"} <= set(readers()) and time.monotonic() - seen["since"] >= 1.0
+        nodes = {name for name, _ in now}
+        return {"imcic_recorder", "imcic_controller"} <= nodes and time.monotonic() - seen["since"] >= 1.0
 
     assert probe.spin_until(settled, 30.0), readers()
     assert readers()["imcic_recorder"] == 1 and readers()["imcic_controller"] == 1, readers()

@@ -408,8 +408,7 @@ class _ParameterSnapshot:
         self.getter = recorder.create_client(GetParameters, f"{node}/get_parameters")
         self.names: list[str] = []
         self.asked_at: float | None = None
-        self.done = False
-        self.poll()
+        self.done = False  # the recorder's timer polls it from now on
 
     def poll(self) -> None:
         """Ask (again) if due: not asked yet, or no answer for ASK_AGAIN_S."""
