@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 from imcic_ros.experiment import reserved_domain
 from imcic_ros.experiment.processes import start, stop
+from imcic_ros.nodes.ros_adapter import use_dds_profile
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -254,8 +255,12 @@ def measure_floor(
 
 def child_env(domain: int, folder: Path) -> dict[str, str]:
     """The environment of a floor's children: this one on ROS domain `domain` with localhost
-    discovery, the ROS logs in `folder`, unbuffered output (their RESULT line)."""
+    discovery, the ROS logs in `folder`, unbuffered output (their RESULT line), and the nodes'
+    Fast DDS profile (unless the user chose one, as for the nodes): a floor is what two rclpy
+    processes do under the middleware settings the nodes run with (their data over UDP, not
+    shared memory, costs the bare pair ~15 % of its round trips here)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    use_dds_profile(env)
     env.pop("ROS_LOCALHOST_ONLY", None)
     env.update(ROS_LOG_DIR=str(folder / "ros_log"), PYTHONUNBUFFERED="1")
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
