@@ -12,13 +12,14 @@ from setuptools import find_packages, setup
 package_name = 'imcic_ros'
 
 # Executables: `ros2 run imcic_ros NAME` and console scripts of the same name.
-# To add one, uncomment (or add) a single line here.
+# To add one, uncomment (or add) a single line here. The nodes start in imcic_ros/console.py
+# (a Ctrl-C while they import and build themselves is a quiet stop too).
 CONSOLE_SCRIPTS = [
     'imcic = imcic_ros.cli:main',
-    'sim_node = sim_node.node:main',
-    'controller_node = imcic_ros.nodes.controller_node:main',
-    'recorder_node = imcic_ros.bags.recorder_node:main',
-    'composed_nodes = imcic_ros.composed:main',
+    'sim_node = imcic_ros.console:sim_node',
+    'controller_node = imcic_ros.console:controller_node',
+    'recorder_node = imcic_ros.console:recorder_node',
+    'composed_nodes = imcic_ros.console:composed_nodes',
 ]
 
 setup(

@@ -395,6 +395,25 @@ def test_a_start_up_parameter_that_cannot_be_is_refused_with_its_reason(
 
 
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("node", ["sim_node", "controller_node"])
+def test_a_node_stopped_while_it_starts_exits_quietly(
+    node: str, sig: str, ros_env: dict[str, str], start_process: Any
+) -> None:
+    """Ctrl-C (or SIGTERM) while the node still imports rclpy and numba and builds itself (its
+    first 1-2 s): exit code 0 and no traceback, as later in its run. It was a KeyboardInterrupt
+    traceback of 11-39 lines and exit code -2 for SIGINT, and SIGTERM killed it (-15)."""
+    import signal
+
+    for delay in (0.05, 0.3, 0.7, 1.2, 2.0):
+        proc = start_process(exe(node), env=ros_env, name=f"{node}-{delay}")
+        time.sleep(delay)
+        proc.send_signal(getattr(signal, sig))
+        rc = proc.wait(timeout=20)
+        log = start_process.log(proc)
+        assert rc == 0 and "Traceback" not in log and "KeyboardInterrupt" not in log, (delay, rc, log)
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_nodes_stopped_mid_run_exit_quietly(
     sig: str, probe: Probe, ros_env: dict[str, str], start_process: Any
 ) -> None:

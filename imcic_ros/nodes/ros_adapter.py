@@ -288,15 +288,21 @@ def run_node(
     RCLError = rclpy_implementation.RCLError  # rclpy exports no name for it
 
     use_dds_profile()
-    if own_signals:
-        from rclpy.signals import SignalHandlerOptions
-
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    else:
-        rclpy.init(args=argv)
+    # From here on SIGINT and SIGTERM are a KeyboardInterrupt, which ends the node cleanly
+    # below (the console scripts ended it at once before: imcic_ros/console.py); the node's
+    # run() notes them instead while it runs (own_signals).
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.default_int_handler)
     node = None
     others: list[Any] = []
     try:
+        # Inside the try: a Ctrl-C in rclpy.init still shuts the context down (finally).
+        if own_signals:
+            from rclpy.signals import SignalHandlerOptions
+
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        else:
+            rclpy.init(args=argv)
         if companions is not None:
             others = list(companions())
         node = factory()
