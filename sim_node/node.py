@@ -44,7 +44,6 @@ from typing import Any
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -79,6 +78,7 @@ from imcic_ros.nodes.ros_adapter import (
     signals_noted,
     spin_for,
     to_python,
+    unacknowledged,
     usage,
 )
 from imcic_ros.nodes.scheduling import cpu_latency_in_force, schedule_node
@@ -416,16 +416,9 @@ class SimNode(Node):
 
     def _flush(self) -> None:
         """At the end of a run, wait until every reader has the last states, or FLUSH_TIMEOUT_S
-        in all: a reader that is behind (a recorder on a busy machine) would otherwise lose the
-        tail of the run when this process and its writers go away. One deadline for all the
-        publishers, in short slices, and a publisher whose readers have all gone (a reader that
-        was killed leaves when discovery drops it) is not waited for."""
-        pending = [self.wrench_pub, self.joint_pub, self.clock_pub, self.truth_pub, self.markers.publisher]
-        deadline = time.monotonic() + FLUSH_TIMEOUT_S
-        slice_ = Duration(seconds=0.05)
-        while pending and self._ok() and time.monotonic() < deadline:
-            pending = [p for p in pending if p.get_subscription_count() > 0 and not p.wait_for_all_acked(slice_)]
-        for pub in pending:
+        in all (ros_adapter.unacknowledged)."""
+        publishers = [self.wrench_pub, self.joint_pub, self.clock_pub, self.truth_pub, self.markers.publisher]
+        for pub in unacknowledged(publishers, FLUSH_TIMEOUT_S, self._ok):
             self._warn(f"flush {pub.topic_name}", f"{pub.topic_name}: not every reader acknowledged the last states")
 
     def _run_lockstep(self, executor: Executor) -> None:

@@ -226,7 +226,12 @@ def run_experiment(
             if bar is not None:
                 bar.close()
             try:
-                stop(procs)
+                # The recorder last: the controller, at exit, waits until its readers have
+                # acknowledged its last answers (one sent again after a lost UDP datagram too).
+                try:
+                    stop([p for p in procs if p.name != "recorder"])
+                finally:
+                    stop([p for p in procs if p.name == "recorder"])
             finally:
                 monitor.close()
         wall = time.monotonic() - started

@@ -31,6 +31,7 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
+import rclpy
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock
@@ -68,6 +69,7 @@ from imcic_ros.nodes.ros_adapter import (
     run_node,
     sim_time_overrides,
     to_python,
+    unacknowledged,
     usage,
 )
 from imcic_ros.nodes.scheduling import schedule_node
@@ -88,6 +90,7 @@ __all__ = ["ControllerNode", "main"]
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 SUBSCRIBE_CHECK_S = 0.01  # how often a controller waiting for its readers looks again, wall clock
 SILENCE_CHECK_S = 0.02  # how often the controller looks whether states still come, wall clock
+FLUSH_TIMEOUT_S = 2.0  # longest wait at exit for the readers' acknowledgements of the last answers
 PENDING = 64  # measurements waiting for their other half (joint state or wrench), at most
 
 
@@ -371,6 +374,13 @@ class ControllerNode(Node):
         super().destroy_node()
 
     def close(self) -> None:
+        """At exit: wait (FLUSH_TIMEOUT_S at most) until the readers have every answer, so
+        that a recorder still gets the last commands, references and σ, then log the counters."""
+        def ok() -> bool:
+            return bool(rclpy.ok(context=self.context))
+
+        for pub in unacknowledged([self.cmd_pub, self.ref_pub, self.sigma_pub], FLUSH_TIMEOUT_S, ok):
+            self.log.warning(f"{pub.topic_name}: not every reader acknowledged the last answers")
         c = dict(self.counters, saturated_steps=self.core.saturated_steps, faults=self.core.faults)
         self.log.info("stats " + " ".join(f"{k}={v}" for k, v in c.items()))
         self.trace.save()

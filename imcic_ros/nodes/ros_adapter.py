@@ -47,6 +47,7 @@ __all__ = [
     "stamp_msg",
     "stamp_seconds",
     "to_python",
+    "unacknowledged",
     "usage",
     "use_dds_profile",
     "warn_if_clock_not_followed",
@@ -166,6 +167,23 @@ def spin_for(executor: Any, seconds: float = SPIN_TIMEOUT_S) -> None:
 #: The Fast DDS XML profile of the nodes: see the comment in the file.
 DDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
 _PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def unacknowledged(publishers: Sequence[Any], timeout_s: float, ok: Callable[[], bool]) -> list[Any]:
+    """Wait until every reader of each of `publishers` has acknowledged what it was sent, or
+    `timeout_s` in all (while `ok()`); return the publishers still waiting. A reader that is
+    behind (a recorder on a busy machine, or one whose UDP datagram was dropped and is sent
+    again at the writer's next heartbeat) would otherwise lose the tail of the run when the
+    writer's process goes away. One deadline for all, in short slices; a publisher whose
+    readers have all gone (a killed reader leaves when discovery drops it) is not waited for."""
+    from rclpy.duration import Duration
+
+    pending = list(publishers)
+    deadline = time.monotonic() + timeout_s
+    slice_ = Duration(seconds=0.05)
+    while pending and ok() and time.monotonic() < deadline:
+        pending = [p for p in pending if p.get_subscription_count() > 0 and not p.wait_for_all_acked(slice_)]
+    return pending
 
 
 def use_dds_profile(environ: MutableMapping[str, str] = os.environ) -> bool:
