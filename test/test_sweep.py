@@ -183,11 +183,15 @@ def test_a_local_cluster_and_a_dask_scheduler_with_two_workers_give_the_same_tab
 def test_a_killed_sweep_runs_only_the_missing_configurations(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    # 36 runs of ~0.1 s: the kill after the third result must land before the last one. With
+    # 12 it did not once in CI (2026-12-21, all 12 done): the test process, one of two busy
+    # ones on two CPUs, looked again only after the sweep had finished.
+    n = 36
     out = tmp_path / "sweep"
     args = [
         "sweep",
         "--set",
-        "sim:payload_mass=[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]",
+        f"sim:payload_mass={list(range(n))}",
         "--set",
         "controller:law=pb_ic",
     ]
@@ -209,13 +213,13 @@ def test_a_killed_sweep_runs_only_the_missing_configurations(
         os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its LocalCluster's processes
         proc.wait(timeout=10)
     done = {k: (out / "cache" / k[:2] / f"{k}.json").stat().st_mtime_ns for k in cache.keys()}
-    assert 3 <= len(done) < 12, f"the sweep was not killed midway: {len(done)} results"
+    assert 3 <= len(done) < n, f"the sweep was not killed midway: {len(done)} results"
 
     assert main(args) == 0
-    assert f"12 runs ({12 - len(done)} run now, {len(done)} from the cache, 0 failed" in capsys.readouterr().out
+    assert f"{n} runs ({n - len(done)} run now, {len(done)} from the cache, 0 failed" in capsys.readouterr().out
     assert {k: (out / "cache" / k[:2] / f"{k}.json").stat().st_mtime_ns for k in done} == done  # not run again
     table = read_table(out / "runs.parquet").to_pydict()
-    assert table["sim.payload_mass"] == [float(m) for m in range(12)] and all(e is None for e in table["error"])
+    assert table["sim.payload_mass"] == [float(m) for m in range(n)] and all(e is None for e in table["error"])
 
 
 def test_sweep_help_documents_the_grid_and_the_outputs(capsys: pytest.CaptureFixture[str]) -> None:
