@@ -122,6 +122,16 @@ def stop(procs: Sequence[Process], steps: Sequence[tuple[signal.Signals, float]]
             raise RunError(f"{p.name} (pid {p.popen.pid}) survived SIGKILL")
 
 
+def stop_recorder_last(procs: Sequence[Process]) -> None:
+    """`stop` the processes of a run, the recorder after the others: the controller, at exit,
+    waits until its readers have acknowledged its last answers (over UDP one may have to be
+    sent again), which a recorder stopped at the same moment would not take any more."""
+    try:
+        stop([p for p in procs if p.name != "recorder"])
+    finally:
+        stop([p for p in procs if p.name == "recorder"])
+
+
 def interrupt(signum: int, frame: Any) -> None:
     """A signal handler that raises KeyboardInterrupt, so that `finally` clean-ups run."""
     raise KeyboardInterrupt(f"signal {signum}")

@@ -50,7 +50,7 @@ from imcic_ros.experiment.changes import AppliedChange, Change, ChangeRefusedErr
 from imcic_ros.experiment.domains import reserved_domain
 from imcic_ros.experiment.executables import how_started, node_command
 from imcic_ros.experiment.monitor import POLL_S, Monitor
-from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop
+from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop_recorder_last
 from imcic_ros.interface import (
     COMMANDS,
     IMPEDANCE_ERROR,
@@ -226,12 +226,7 @@ def run_experiment(
             if bar is not None:
                 bar.close()
             try:
-                # The recorder last: the controller, at exit, waits until its readers have
-                # acknowledged its last answers (one sent again after a lost UDP datagram too).
-                try:
-                    stop([p for p in procs if p.name != "recorder"])
-                finally:
-                    stop([p for p in procs if p.name == "recorder"])
+                stop_recorder_last(procs)
             finally:
                 monitor.close()
         wall = time.monotonic() - started

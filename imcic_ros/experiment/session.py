@@ -49,7 +49,7 @@ from imcic_ros.experiment.changes import AppliedChange, Change, check_changes
 from imcic_ros.experiment.domains import reserved_domain
 from imcic_ros.experiment.executables import how_started, node_command
 from imcic_ros.experiment.monitor import Monitor
-from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop
+from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop_recorder_last
 from imcic_ros.experiment.run import (
     CALL_TIMEOUT_S,
     RunResult,
@@ -165,7 +165,7 @@ class Session:
             env = node_environment(self.domain_id, self.log_dir)
             self.monitor = Monitor(self.domain_id, self.log_dir, self.namespace, follow_clock)
             self._stack.callback(self.monitor.close)
-            self._stack.callback(lambda: stop(self._procs))
+            self._stack.callback(lambda: stop_recorder_last(self._procs))
             for name, cmd in self.commands.items():
                 self._procs.append(start(name, cmd, env, self.log_dir, how_started(cmd)))
             # Each node's process: the one process of a composed session for all three.
