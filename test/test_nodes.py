@@ -394,18 +394,37 @@ def test_a_start_up_parameter_that_cannot_be_is_refused_with_its_reason(
     assert reason in log and "Traceback" not in log, log
 
 
+def _wait_until_it_catches(proc: Any, signum: int, timeout: float) -> None:
+    """Wait until process PROC has a handler of its own for SIGNUM (bit SIGNUM - 1 of SigCgt in
+    /proc/PID/status). Python never catches SIGTERM by itself, and an exec resets the mask, so
+    for SIGTERM this is the moment the program's own code first ran in its final process."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, f"process {proc.pid} exited with {proc.returncode} before it caught {signum}"
+        status = Path(f"/proc/{proc.pid}/status").read_text()
+        caught = int(status.split("SigCgt:", 1)[1].split()[0], 16)
+        if caught >> (signum - 1) & 1:
+            return
+        time.sleep(0.002)
+    raise AssertionError(f"process {proc.pid} caught no signal {signum} within {timeout} s")
+
+
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 @pytest.mark.parametrize("node", ["sim_node", "controller_node"])
 def test_a_node_stopped_while_it_starts_exits_quietly(
     node: str, sig: str, ros_env: dict[str, str], start_process: Any
 ) -> None:
     """Ctrl-C (or SIGTERM) while the node still imports rclpy and numba and builds itself (its
-    first 1-2 s): exit code 0 and no traceback, as later in its run. It was a KeyboardInterrupt
-    traceback of 11-39 lines and exit code -2 for SIGINT, and SIGTERM killed it (-15)."""
+    first 1-2 s): exit code 0 and no traceback, as later in its run.
+
+    The delays count from the moment the program's own code runs (its console script has taken
+    SIGTERM over), not from the fork: a signal that lands while the interpreter itself starts
+    (its `site` import, the ROS wheels' re-exec) is Python's, before any code of the project."""
     import signal
 
     for delay in (0.05, 0.3, 0.7, 1.2, 2.0):
         proc = start_process(exe(node), env=ros_env, name=f"{node}-{delay}")
+        _wait_until_it_catches(proc, signal.SIGTERM, timeout=60.0)
         time.sleep(delay)
         proc.send_signal(getattr(signal, sig))
         rc = proc.wait(timeout=20)
