@@ -1,0 +1,130 @@
+"""The force/torque sensor chain between the measured wrench and the F_e the law reads.
+
+    F_e = LPF( R(q1 + q2)^{wrench.frame} · (F_measured − ft.offset) )
+
+- `ft.offset` [x, y] (N) is the sensor's bias in its own frame; `~/tare` sets it to the mean
+  of the last `ft.tare_samples` measurements taken at rest in free space.
+- `wrench.frame`: `base` (the force is already in base_link, as the simulator publishes it) or
+  `tool` (a sensor at the tip whose x axis is along link 2: rotated by q1 + q2 into base_link).
+- `ft.filter_cutoff` (Hz, 0 = off): a second-order Butterworth low-pass (ζ = 1/√2), discretised
+  with the bilinear transform pre-warped at the cutoff, on each base-frame axis. It starts at
+  the first sample it sees (no start-up transient) and again after `reset`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable
+
+from imcic_ros.core.arm import Pair
+from imcic_ros.errors import ParameterError
+
+__all__ = ["WRENCH_FRAMES", "ForceSensorChain", "LowPass2", "TareError", "tool_to_base"]
+
+#: `wrench.frame` values.
+WRENCH_FRAMES: tuple[str, ...] = ("base", "tool")
+
+
+class TareError(ParameterError):
+    """A tare that cannot be taken now (inactive, in contact, too few samples)."""
+
+
+def tool_to_base(f: Pair, q1: float, q2: float) -> Pair:
+    """A planar force in the tool frame (x along link 2) expressed in base_link: R(q1 + q2) f."""
+    c, s = math.cos(q1 + q2), math.sin(q1 + q2)
+    return (c * f[0] - s * f[1], s * f[0] + c * f[1])
+
+
+class LowPass2:
+    """Second-order Butterworth low-pass of cutoff `cutoff_hz` at sample period `period` (s),
+    one biquad per axis (transposed direct form II)."""
+
+    def __init__(self, cutoff_hz: float, period: float) -> None:
+        nyquist = 0.5 / period
+        if not 0.0 < cutoff_hz < nyquist:
+            raise ParameterError(
+                f"ft.filter_cutoff {cutoff_hz:g} Hz must lie between 0 and the Nyquist frequency "
+                f"{nyquist:g} Hz of the control period {period:g} s (0 turns the filter off)"
+            )
+        k = math.tan(math.pi * cutoff_hz * period)  # pre-warped ω_c·T/2
+        q = 1.0 / math.sqrt(2.0)
+        norm = 1.0 / (1.0 + k / q + k * k)
+        self.b = (k * k * norm, 2.0 * k * k * norm, k * k * norm)
+        self.a = (2.0 * (k * k - 1.0) * norm, (1.0 - k / q + k * k) * norm)
+        self._z: list[list[float]] | None = None
+
+    def reset(self) -> None:
+        self._z = None
+
+    def __call__(self, f: Pair) -> Pair:
+        b0, b1, b2 = self.b
+        a1, a2 = self.a
+        if self._z is None:  # at rest at the first sample: y = x for all the past
+            self._z = [[x * (1.0 - b0), x * (b2 - a2)] for x in f]
+        out = []
+        for i, x in enumerate(f):
+            z = self._z[i]
+            y = b0 * x + z[0]
+            z[0] = b1 * x - a1 * y + z[1]
+            z[1] = b2 * x - a2 * y
+            out.append(y)
+        return (out[0], out[1])
+
+
+class ForceSensorChain:
+    """Offset, frame and filter of the measured force; keeps the raw samples a tare averages."""
+
+    def __init__(self, offset: Iterable[float], frame: str, cutoff_hz: float, period: float, tare_samples: int) -> None:
+        if frame not in WRENCH_FRAMES:
+            raise ParameterError(f"wrench.frame {frame!r} is not one of {', '.join(WRENCH_FRAMES)}")
+        ox, oy = (float(v) for v in offset)
+        if not (math.isfinite(ox) and math.isfinite(oy)):
+            raise ParameterError(f"ft.offset must be finite, got [{ox}, {oy}] N")
+        self.offset: Pair = (ox, oy)
+        self.frame = frame
+        self.filter = LowPass2(cutoff_hz, period) if cutoff_hz > 0.0 else None
+        self.tare_samples = int(tare_samples)
+        self._raw: deque[Pair] = deque(maxlen=self.tare_samples)
+
+    def reconfigured(self, offset: Iterable[float], frame: str, cutoff_hz: float, period: float, tare_samples: int) -> ForceSensorChain:
+        """A chain with new settings that keeps this one's raw samples (and filter state when the
+        filter is unchanged), so that a parameter change is no force step."""
+        new = ForceSensorChain(offset, frame, cutoff_hz, period, tare_samples)
+        new._raw.extend(self._raw)
+        if self.filter is not None and new.filter is not None and new.filter.b == self.filter.b and frame == self.frame:
+            new.filter = self.filter
+        return new
+
+    def reset(self) -> None:
+        """Forget the filter state (the next sample starts it) and the samples of a tare."""
+        self._raw.clear()
+        if self.filter is not None:
+            self.filter.reset()
+
+    def __call__(self, f: Pair, q: Pair) -> Pair:
+        """F_e in base_link (N) of a measured force f (N, in the sensor's frame) at joints q (rad)."""
+        self._raw.append(f)
+        g = (f[0] - self.offset[0], f[1] - self.offset[1])
+        if self.frame == "tool":
+            g = tool_to_base(g, q[0], q[1])
+        return self.filter(g) if self.filter is not None else g
+
+    def tare(self, max_force: float) -> Pair:
+        """The offset a tare sets: the mean of the last `tare_samples` raw samples. Raises
+        TareError, changing nothing, when there are fewer or when the force left after the
+        present offset exceeds `max_force` (N): the tip is then in contact, and a tare would
+        take the contact force for the sensor's bias."""
+        n = len(self._raw)
+        if n < self.tare_samples:
+            raise TareError(f"a tare needs {self.tare_samples} force samples (ft.tare_samples), {n} came so far")
+        mx = math.fsum(f[0] for f in self._raw) / n
+        my = math.fsum(f[1] for f in self._raw) / n
+        residual = math.hypot(mx - self.offset[0], my - self.offset[1])
+        if residual > max_force:
+            raise TareError(
+                f"refused: the measured force is {residual:.2f} N after the present offset, above "
+                f"ft.tare_max_force {max_force:g} N: the tip is in contact (or the sensor's bias is larger "
+                "than that bound); move the tip into free space, at rest, and tare again"
+            )
+        return (mx, my)

@@ -1,0 +1,229 @@
+"""Where the controller's reference x_d(t) comes from (parameter `reference.source`).
+
+Every source runs on *task time*: seconds since the controller was activated (its first
+commanded state after activation), on whatever clock stamps the states, so that a driver's
+wall-clock stamps (~1.7e9 s) and the simulator's sim time (from 0) give the same task.
+
+- `task`: the scripted knots (`trajectory.*`). When the measured tip is farther than
+  `reference.approach_tolerance` (m) from the first knot at activation, a minimum-jerk move of
+  `reference.approach_time` (s) from where the tip is to the first knot comes first, and the
+  task's clock starts when it ends. The paper's runs start at the first knot: no approach, and
+  task time is the simulator's time itself.
+- `hold`: the tip pose at activation, at rest.
+- `target`: a point given on `~/target`, reached by a minimum-jerk move whose peak speed is at
+  most `reference.max_speed` (m/s); a new target re-plans from the reference's present
+  position, velocity and acceleration, so x_d stays twice differentiable.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import Any
+
+from imcic_ros.core.arm import ArmModel, Pair
+from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
+from imcic_ros.errors import ParameterError, WorkspaceError
+
+__all__ = [
+    "REFERENCE_SOURCES",
+    "HoldReference",
+    "QuinticMove",
+    "ReferenceSource",
+    "TargetReference",
+    "TaskReference",
+    "reference_source",
+]
+
+#: Shortest move to a target, s: a target a hair away is still reached smoothly.
+MIN_MOVE_TIME_S = 0.05
+#: Peak speed of a rest-to-rest minimum-jerk move over distance d in time T is 1.875·d/T.
+MIN_JERK_PEAK = 1.875
+
+
+class QuinticMove:
+    """x(τ) on τ ∈ [0, T] from (p0, v0, a0) to (p1, 0, 0), per axis the quintic that matches
+    position, velocity and acceleration at both ends; with v0 = a0 = 0 the minimum-jerk
+    profile p0 + (p1 − p0)(10s³ − 15s⁴ + 6s⁵), s = τ/T. Before 0 it is at p0, after T at p1."""
+
+    def __init__(self, p0: Pair, p1: Pair, duration: float, v0: Pair = (0.0, 0.0), a0: Pair = (0.0, 0.0)) -> None:
+        if not duration > 0.0:
+            raise ParameterError(f"a move needs a positive duration, got {duration} s")
+        self.p0, self.p1, self.duration = p0, p1, float(duration)
+        T = self.duration
+        self._coeffs = []
+        for i in (0, 1):
+            # x(τ) = c0 + c1 τ + c2 τ² + c3 τ³ + c4 τ⁴ + c5 τ⁵ with x(T) = p1, ẋ(T) = ẍ(T) = 0.
+            c0, c1, c2 = p0[i], v0[i], 0.5 * a0[i]
+            h = p1[i] - c0 - c1 * T - c2 * T * T  # what the cubic-and-up terms must add at T
+            hv = -c1 - 2.0 * c2 * T
+            ha = -2.0 * c2
+            c3 = (10.0 * h - 4.0 * hv * T + 0.5 * ha * T * T) / T**3
+            c4 = (-15.0 * h + 7.0 * hv * T - ha * T * T) / T**4
+            c5 = (6.0 * h - 3.0 * hv * T + 0.5 * ha * T * T) / T**5
+            self._coeffs.append((c0, c1, c2, c3, c4, c5))
+
+    def __call__(self, tau: float) -> ReferencePoint:
+        if tau >= self.duration:
+            return ReferencePoint(self.p1, (0.0, 0.0), (0.0, 0.0))
+        tau = max(tau, 0.0)
+        x, v, a = [], [], []
+        for c0, c1, c2, c3, c4, c5 in self._coeffs:
+            x.append(c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5)))))
+            v.append(c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5))))
+            a.append(2.0 * c2 + tau * (6.0 * c3 + tau * (12.0 * c4 + tau * 20.0 * c5)))
+        return ReferencePoint((x[0], x[1]), (v[0], v[1]), (a[0], a[1]))
+
+    def peak_speed(self, samples: int = 64) -> float:
+        """The largest |ẋ| over the move, m/s (sampled)."""
+        return max(math.hypot(*self(self.duration * k / samples).dx) for k in range(samples + 1))
+
+
+class ReferenceSource(ABC):
+    """x_d on task time. `start` is called at activation with the time t0 of the first state
+    the controller commands (s, the states' clock) and the measured tip x (m)."""
+
+    name: str = ""
+
+    def __init__(self) -> None:
+        self.t0: float | None = None
+
+    @property
+    def started(self) -> bool:
+        return self.t0 is not None
+
+    def start(self, t0: float, x: Pair) -> None:
+        self.t0 = float(t0)
+
+    def task_time(self, t: float) -> float:
+        """Seconds of the task at state time t (s); negative during an approach."""
+        assert self.t0 is not None, "start() the reference source first"
+        return t - self.t0
+
+    @abstractmethod
+    def __call__(self, t: float) -> ReferencePoint:
+        """x_d, ẋ_d, ẍ_d at state time t (s)."""
+
+
+class TaskReference(ReferenceSource):
+    """The scripted task, after an approach to its first knot when the tip starts away from it."""
+
+    name = "task"
+
+    def __init__(self, trajectory: MinimumJerkTrajectory, approach_time: float, approach_tolerance: float) -> None:
+        super().__init__()
+        self.trajectory = trajectory
+        self.approach_time = float(approach_time)
+        self.approach_tolerance = float(approach_tolerance)
+        self.approach: QuinticMove | None = None
+
+    def start(self, t0: float, x: Pair) -> None:
+        super().start(t0, x)
+        first = (float(self.trajectory.points[0][0]), float(self.trajectory.points[0][1]))
+        far = math.hypot(x[0] - first[0], x[1] - first[1]) > self.approach_tolerance
+        self.approach = QuinticMove(x, first, self.approach_time) if far else None
+
+    def task_time(self, t: float) -> float:
+        lead = self.approach.duration if self.approach is not None else 0.0
+        return super().task_time(t) - lead
+
+    def __call__(self, t: float) -> ReferencePoint:
+        assert self.t0 is not None, "start() the reference source first"
+        if self.approach is None:
+            return self.trajectory(t - self.t0)
+        tau = t - self.t0
+        if tau < self.approach.duration:
+            return self.approach(tau)
+        return self.trajectory(tau - self.approach.duration)
+
+
+class HoldReference(ReferenceSource):
+    """The tip pose at activation, at rest."""
+
+    name = "hold"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.pose: Pair = (0.0, 0.0)
+
+    def start(self, t0: float, x: Pair) -> None:
+        super().start(t0, x)
+        self.pose = (float(x[0]), float(x[1]))
+
+    def __call__(self, t: float) -> ReferencePoint:
+        return ReferencePoint(self.pose, (0.0, 0.0), (0.0, 0.0))
+
+
+class TargetReference(ReferenceSource):
+    """Holds the pose at activation until a target comes, then moves to each target in turn."""
+
+    name = "target"
+
+    def __init__(self, model: ArmModel, max_speed: float, margin: float = 1e-3) -> None:
+        super().__init__()
+        self.model = model
+        self.max_speed = float(max_speed)
+        self.margin = margin
+        self.move: QuinticMove | None = None
+        self.move_start = 0.0
+        self.target: Pair | None = None
+
+    def start(self, t0: float, x: Pair) -> None:
+        super().start(t0, x)
+        self.move = QuinticMove((float(x[0]), float(x[1])), (float(x[0]), float(x[1])), MIN_MOVE_TIME_S)
+        self.move_start = float(t0)
+        self.target = None
+
+    def check_target(self, p: Pair) -> Pair:
+        """The target as floats; raises WorkspaceError (saying why) for a NaN or out-of-reach one."""
+        x, y = float(p[0]), float(p[1])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise WorkspaceError(f"target ({x}, {y}) m is not a finite point")
+        l1, l2 = self.model.link_lengths
+        r_min, r_max = abs(l1 - l2) + self.margin, l1 + l2 - self.margin
+        r = math.hypot(x, y)
+        if not r_min <= r <= r_max:
+            raise WorkspaceError(
+                f"target ({x:.4f}, {y:.4f}) m is out of reach: its distance {r:.4f} m from the base "
+                f"must lie in [{r_min:.4f}, {r_max:.4f}] m"
+            )
+        return (x, y)
+
+    def set_target(self, p: Pair, t: float) -> float:
+        """Move to p from state time t on; returns the move's duration, s. Raises
+        WorkspaceError and changes nothing for a target the arm cannot reach."""
+        goal = self.check_target(p)
+        assert self.move is not None and self.t0 is not None, "start() the reference source first"
+        now = self(t)
+        d = math.hypot(goal[0] - now.x[0], goal[1] - now.x[1])
+        duration = max(MIN_JERK_PEAK * d / self.max_speed, MIN_MOVE_TIME_S)
+        move = QuinticMove(now.x, goal, duration, now.dx, now.ddx)
+        for _ in range(20):  # a move that starts in motion can overshoot the rest-to-rest bound
+            peak = move.peak_speed()
+            if peak <= self.max_speed * 1.001:
+                break
+            duration *= peak / self.max_speed
+            move = QuinticMove(now.x, goal, duration, now.dx, now.ddx)
+        self.move, self.move_start, self.target = move, float(t), goal
+        return duration
+
+    def __call__(self, t: float) -> ReferencePoint:
+        assert self.move is not None, "start() the reference source first"
+        return self.move(t - self.move_start)
+
+
+#: `reference.source` value → what builds the source from the controller's parameters.
+REFERENCE_SOURCES: tuple[str, ...] = ("task", "hold", "target")
+
+
+def reference_source(values: Mapping[str, Any], trajectory: MinimumJerkTrajectory, model: ArmModel) -> ReferenceSource:
+    """The source that `reference.source` names; raises ParameterError listing the known ones."""
+    name = values["reference.source"]
+    if name == "task":
+        return TaskReference(trajectory, values["reference.approach_time"], values["reference.approach_tolerance"])
+    if name == "hold":
+        return HoldReference()
+    if name == "target":
+        return TargetReference(model, values["reference.max_speed"])
+    raise ParameterError(f"reference.source {name!r} is not one of {', '.join(REFERENCE_SOURCES)}")

@@ -1,0 +1,73 @@
+"""The F/T chain: offset, tare, tool frame and the second-order low-pass."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from imcic_ros.core.force_sensor import ForceSensorChain, LowPass2, TareError, tool_to_base
+from imcic_ros.errors import ParameterError
+
+
+def test_the_low_pass_has_unit_dc_gain_and_minus_3_db_at_its_cutoff() -> None:
+    period, fc = 1e-3, 20.0
+    for f_hz, gain in ((0.01, 1.0), (fc, 1.0 / math.sqrt(2.0))):
+        lp = LowPass2(fc, period)
+        n = 20_000
+        t = np.arange(n) * period
+        u = np.sin(2 * math.pi * f_hz * t) if f_hz > 0.1 else np.ones(n)
+        y = np.array([lp((float(v), 0.0))[0] for v in u])
+        amp = np.max(np.abs(y[n // 2:])) if f_hz > 0.1 else y[-1]
+        assert amp == pytest.approx(gain, rel=2e-3)
+
+
+def test_the_low_pass_starts_at_its_first_sample_without_a_transient() -> None:
+    lp = LowPass2(5.0, 1e-3)
+    outs = [lp((4.0, -2.0)) for _ in range(50)]
+    np.testing.assert_allclose(outs, [(4.0, -2.0)] * 50, rtol=1e-12)
+
+
+@pytest.mark.parametrize("cutoff", [-1.0, 500.0, 800.0])
+def test_a_cutoff_at_or_above_nyquist_is_refused(cutoff: float) -> None:
+    with pytest.raises(ParameterError, match="Nyquist"):
+        LowPass2(cutoff, 1e-3)
+
+
+def test_tool_frame_forces_are_rotated_by_q1_plus_q2() -> None:
+    np.testing.assert_allclose(tool_to_base((1.0, 0.0), 0.3, math.pi / 2 - 0.3), (0.0, 1.0), atol=1e-15)
+    chain = ForceSensorChain((0.0, 0.0), "tool", 0.0, 1e-3, 10)
+    np.testing.assert_allclose(chain((0.0, 2.0), (math.pi, 0.0)), (0.0, -2.0), atol=1e-12)
+
+
+def test_a_tare_at_rest_takes_the_bias_and_leaves_under_a_tenth_of_a_newton() -> None:
+    rng = np.random.default_rng(1)
+    chain = ForceSensorChain((0.0, 0.0), "base", 0.0, 1e-3, 200)
+    bias = (5.0, -3.0)
+    for _ in range(300):
+        chain((bias[0] + rng.normal(0, 0.3), bias[1] + rng.normal(0, 0.3)), (0.1, 0.2))
+    offset = chain.tare(max_force=10.0)
+    chain = chain.reconfigured(offset, "base", 0.0, 1e-3, 200)
+    after = np.array([chain((bias[0] + rng.normal(0, 0.3), bias[1] + rng.normal(0, 0.3)), (0.1, 0.2)) for _ in range(500)])
+    assert np.hypot(*after.mean(axis=0)) < 0.1
+
+
+def test_a_tare_in_contact_or_with_too_few_samples_is_refused_and_changes_nothing() -> None:
+    chain = ForceSensorChain((1.0, 0.0), "base", 0.0, 1e-3, 50)
+    for _ in range(10):
+        chain((0.0, 40.0), (0.1, 0.2))
+    with pytest.raises(TareError, match="needs 50"):
+        chain.tare(10.0)
+    for _ in range(50):
+        chain((0.0, 40.0), (0.1, 0.2))
+    with pytest.raises(TareError, match="in contact"):
+        chain.tare(10.0)
+    assert chain.offset == (1.0, 0.0)
+
+
+def test_an_unknown_frame_or_a_nan_offset_is_refused() -> None:
+    with pytest.raises(ParameterError, match="wrench.frame 'sensor'"):
+        ForceSensorChain((0.0, 0.0), "sensor", 0.0, 1e-3, 10)
+    with pytest.raises(ParameterError, match="finite"):
+        ForceSensorChain((math.nan, 0.0), "base", 0.0, 1e-3, 10)
