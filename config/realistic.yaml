@@ -69,3 +69,17 @@ imcic_controller:
     trajectory.times: [0.0, 1.0, 5.0, 6.0, 15.0, 16.0, 19.0, 20.0]
     trajectory.x: [0.3, 0.3, 0.3, 0.3, -0.1, -0.1, -0.1, -0.1]
     trajectory.y: [0.25, 0.25, 0.48, 0.48, 0.48, 0.48, 0.25, 0.25]
+    autostart: true
+    joints: [joint1, joint2]
+    reference.source: task
+    reference.approach_time: 3.0
+    reference.approach_tolerance: 0.005
+    reference.max_speed: 0.1
+    wrench.frame: base
+    wrench.pairing: stamp
+    wrench.max_age: 0.01
+    effort_feedback: applied
+    ft.offset: [0.0, 0.0]
+    ft.tare_samples: 200
+    ft.tare_max_force: 10.0
+    ft.filter_cutoff: 0.0

@@ -10,6 +10,11 @@ the very same object, so a ROS run and an offline run differ only in how the num
   measurement and the torque applied over the last period, at the next step.
 - The torque is saturated at `effort_limit`; the law is told what was really applied
   (so TDE does not wind up), and saturated steps are counted.
+- Activation (`activate`, and the first step of a new controller) starts the law bumplessly from
+  the measured state and the reference source (`reference.source`, core/reference.py) from the
+  measured tip: task time runs from the first state commanded after it.
+- The measured force goes through the F/T chain (`ft.*`, `wrench.frame`, core/force_sensor.py)
+  before the law reads it.
 """
 
 from __future__ import annotations
@@ -23,9 +28,11 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from imcic_ros.core.arm import ArmModel, Pair, Vec2
+from imcic_ros.core.force_sensor import ForceSensorChain
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.laws import LAWS, ArmState, ControlLaw, LawConfig, law_class
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
+from imcic_ros.core.reference import ReferenceSource, TargetReference, reference_source
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
 from imcic_ros.errors import ImcicError, ParameterError
 
@@ -63,6 +70,7 @@ class Settings:
     trajectory: MinimumJerkTrajectory
     effort_limit: float
     state_timeout: float
+    force_chain: ForceSensorChain
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> Settings:
@@ -105,7 +113,17 @@ class Settings:
         # person who typed it is looking.
         for law in LAWS.values():
             law.check(config)
-        return cls(v, cls_.name, config, trajectory, float(v["effort_limit"]), float(v["state_timeout"]))
+        reference_source(v, trajectory, model)  # an unknown source is refused here
+        chain = ForceSensorChain(
+            v["ft.offset"], v["wrench.frame"], float(v["ft.filter_cutoff"]), float(v["control_period"]),
+            int(v["ft.tare_samples"]),
+        )
+        return cls(v, cls_.name, config, trajectory, float(v["effort_limit"]), float(v["state_timeout"]), chain)
+
+    def reference_changed(self, other: Settings) -> bool:
+        """Whether `other` builds another reference source than these settings do."""
+        keys = [k for k in self.values if k.startswith(("reference.", "trajectory."))]
+        return any(self.values[k] != other.values[k] for k in keys) or self.law_config.model != other.law_config.model
 
 
 class ControlOutput(NamedTuple):
@@ -124,6 +142,8 @@ class ImpedanceController:
         self.settings = Settings.from_parameters(merge(CONTROLLER_NODE, defaults(CONTROLLER_NODE), values or {}))
         self.law: ControlLaw = law_class(self.settings.law_name)(self.settings.law_config)
         self._needs_reset = True
+        self.force = self.settings.force_chain
+        self.reference: ReferenceSource = self._new_reference(self.settings)
         self.prev_state: ArmState | None = None
         self.last_state: ArmState | None = None  # the one before prev_state, for live_sigma
         self.tau_prev: Pair = (0.0, 0.0)
@@ -144,19 +164,60 @@ class ImpedanceController:
         self.apply(self.check_parameters(changes))
 
     def apply(self, new: Settings) -> None:
-        """Switch to already-checked settings (see `check_parameters`)."""
-        if new.law_name != self.settings.law_name:
+        """Switch to already-checked settings (see `check_parameters`). A new reference source
+        (or new knots) starts at the next step from the reference in use, or from the measured
+        tip before the first step."""
+        old = self.settings
+        if new.law_name != old.law_name:
             self.law = law_class(new.law_name)(new.law_config)
             self._needs_reset = True
         else:
             self.law.configure(new.law_config)
+        v = new.values
+        self.force = self.force.reconfigured(
+            v["ft.offset"], v["wrench.frame"], float(v["ft.filter_cutoff"]), float(v["control_period"]),
+            int(v["ft.tare_samples"]),
+        )
+        if old.reference_changed(new):
+            self.reference = self._new_reference(new)
         self.settings = new
 
+    @staticmethod
+    def _new_reference(settings: Settings) -> ReferenceSource:
+        return reference_source(settings.values, settings.trajectory, settings.law_config.model)
+
+    def activate(self) -> None:
+        """Start afresh at the next step (`reset`): the law bumplessly from the measured state
+        and zero torque (what an inactive controller commands), the reference source from the
+        measured tip, task time from that step's stamp."""
+        self.reset()
+
+    def set_target(self, p: Pair, t: float | None = None) -> float:
+        """A new `~/target` (m, base frame) for `reference.source` target, from state time t (s;
+        the last state's when None); returns the move's duration. Raises ParameterError when
+        the source is another, WorkspaceError for a point out of reach; changes nothing then."""
+        ref = self.reference
+        if not isinstance(ref, TargetReference):
+            raise ParameterError(
+                f"a target is followed only with reference.source target, not {self.settings.values['reference.source']}"
+            )
+        when = t if t is not None else (self.prev_state.t if self.prev_state is not None else None)
+        if when is None or not ref.started:
+            raise ParameterError("a target is taken once the controller has commanded a state (it is not active yet)")
+        return ref.set_target(p, when)
+
+    def task_time(self, t: float) -> float:
+        """Seconds of the task at state time t (before the first step: t itself)."""
+        return self.reference.task_time(t) if self.reference.started else t
+
     def reset(self) -> None:
-        """Forget the past: the next step starts the law afresh, as at start-up."""
+        """Forget the past: the next step starts the law afresh, as at start-up, and the
+        reference source anew from the measured tip (task time from that step)."""
         self.prev_state = None
         self.tau_prev = (0.0, 0.0)
         self._needs_reset = True
+        self.force.reset()
+        self.reference = self._new_reference(self.settings)
 
     def resync(self, tau_applied: Pair) -> None:
         """The arm was not driven by this controller's last commands (it stalled, and the
@@ -174,7 +235,9 @@ class ImpedanceController:
         if self._needs_reset:
             self.law.reset(state, self.tau_prev, self.prev_state)
             self._needs_reset = False
-        ref = s.trajectory(state.t)
+        if not self.reference.started:
+            self.reference.start(state.t, (float(state.x[0]), float(state.x[1])))
+        ref = self.reference(state.t)
         t0, t1 = self.law.update(state, ref)
         if not (math.isfinite(t0) and math.isfinite(t1)):
             # A law can only produce this at a kinematic singularity; send nothing harmful and
@@ -219,5 +282,8 @@ class ImpedanceController:
         return np.array(sigma)
 
     def measure(self, t: float, q: Vec2 | Pair, dq: Vec2 | Pair, f_ext: Vec2 | Pair) -> ArmState:
-        """The ArmState of a joint measurement, through the controller's kinematics."""
-        return ArmState.measure(self.settings.law_config.model, t, q, dq, f_ext)
+        """The ArmState of a joint measurement, through the controller's kinematics; the
+        measured force `f_ext` (N, in the sensor's frame) goes through the F/T chain first."""
+        qp = (float(q[0]), float(q[1]))
+        f = self.force((float(f_ext[0]), float(f_ext[1])), qp)
+        return ArmState.measure(self.settings.law_config.model, t, q, dq, f)

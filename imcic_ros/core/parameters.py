@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from imcic_ros.core.laws import LAWS, ControlLaw
+from imcic_ros.core.arm_contract_params import ARM_CONTRACT_PARAMS
 from imcic_ros.core.paramspec import ParamSpec, validate
 from imcic_ros.core.paramspec import double as _d
 from imcic_ros.core.paramspec import double_array as _a
@@ -161,7 +162,7 @@ def controller_params(laws: Mapping[str, type[ControlLaw]] = LAWS) -> tuple[Para
         "law", "string", "imc_tde", "-", "the impedance control law", choices=tuple(laws), choice_error=UnknownLawError
     )
     own = tuple(spec for cls in laws.values() for spec in cls.parameters)
-    return (law, *_CONTROLLER_HEAD, *own, *_CONTROLLER_TAIL)
+    return (law, *_CONTROLLER_HEAD, *own, *_CONTROLLER_TAIL, *ARM_CONTRACT_PARAMS)
 
 
 #: Parameters of the controller node, from the law registry `LAWS`.

@@ -117,7 +117,12 @@ def validate(spec: ParamSpec, value: Any) -> Any:
             or not all(isinstance(v, str) for v in value)
         ):
             raise ParameterError(f"{spec.name} must be a list of strings, got {value!r}")
-        return list(value)
+        names = list(value)
+        if spec.length is not None and len(names) != spec.length:
+            raise ParameterError(f"{spec.name} must have {spec.length} names, got {len(names)}: {names!r}")
+        if len(set(names)) != len(names):
+            raise ParameterError(f"{spec.name} must name each one once, got {names!r}")
+        return names
     if spec.kind == "bool":
         if not isinstance(value, bool):
             raise ParameterError(f"{spec.name} must be true or false, got {value!r}")
