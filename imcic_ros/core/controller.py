@@ -199,7 +199,8 @@ class ImpedanceController:
         ref = self.reference
         if not isinstance(ref, TargetReference):
             raise ParameterError(
-                f"a target is followed only with reference.source target, not {self.settings.values['reference.source']}"
+                "a target is followed only with reference.source target, not "
+                f"{self.settings.values['reference.source']}"
             )
         when = t if t is not None else (self.prev_state.t if self.prev_state is not None else None)
         if when is None or not ref.started:

@@ -87,7 +87,9 @@ class ForceSensorChain:
         self.tare_samples = int(tare_samples)
         self._raw: deque[Pair] = deque(maxlen=self.tare_samples)
 
-    def reconfigured(self, offset: Iterable[float], frame: str, cutoff_hz: float, period: float, tare_samples: int) -> ForceSensorChain:
+    def reconfigured(
+        self, offset: Iterable[float], frame: str, cutoff_hz: float, period: float, tare_samples: int
+    ) -> ForceSensorChain:
         """A chain with new settings that keeps this one's raw samples (and filter state when the
         filter is unchanged), so that a parameter change is no force step."""
         new = ForceSensorChain(offset, frame, cutoff_hz, period, tare_samples)

@@ -12,8 +12,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from imcic_ros.core.laws import LAWS, ControlLaw
 from imcic_ros.core.arm_contract_params import ARM_CONTRACT_PARAMS
+from imcic_ros.core.laws import LAWS, ControlLaw
 from imcic_ros.core.paramspec import ParamSpec, validate
 from imcic_ros.core.paramspec import double as _d
 from imcic_ros.core.paramspec import double_array as _a

@@ -1,62 +1,61 @@
-"""`controller_node` (node `imcic_controller`): the controller core behind ROS 2 topics.
+"""`controller_node` (node `imcic_controller`): the controller core behind ROS 2 topics, as a
+lifecycle node that can drive the simulator or a ros2_control arm.
 
-read → update → write: a /joint_states message and the /ft_sensor/wrench of the same stamp
-make one measurement; the core (`controller.ImpedanceController`, the very object the
-in-process runner uses) turns it into τ, published on /effort_controller/commands
-(Float64MultiArray [τ1, τ2], N·m), with the reference in use on /imcic/reference
-(trajectory_msgs/JointTrajectory, joints "x" and "y", one point with x_d, ẋ_d, ẍ_d) and the
-live σ of eq. (46) on /imcic/impedance_error (Vector3Stamped, N; z = 0). Everything is
-stamped with the measurement's sim time; the node runs on sim time (/clock).
-The topic names are relative: under `-r __ns:=/arm2` the node reads /arm2/joint_states and
-writes /arm2/effort_controller/commands (with `-r /clock:=/arm2/clock` for its clock).
+read → update → write: a /joint_states message (the two `joints`, matched by name) and a
+/ft_sensor/wrench (`wrench.pairing`: the same stamp, or the newest within `wrench.max_age`) make
+one measurement; the core (`controller.ImpedanceController`, the very object the in-process
+runner uses) turns it into τ, published on /effort_controller/commands (Float64MultiArray
+[τ1, τ2], N·m), with the reference in use on /imcic/reference (trajectory_msgs/JointTrajectory,
+joints "x" and "y", one point with x_d, ẋ_d, ẍ_d, time_from_start = task time) and the live σ of
+eq. (46) on /imcic/impedance_error (Vector3Stamped, N; z = 0), stamped with the state's stamp.
 
-Bad input never reaches the law: a state with NaN or inf, the wrong number of values or
-without joint1 and joint2, a wrench with non-finite values, is dropped with a throttled
-warning and counted; a measurement older than `state_timeout` (sim time, against /clock)
-gets no command. A repeated state (same stamp, e.g. the simulator re-sending its first
-state while it waits for a controller) is answered with the command already computed for it.
-With `wait_for_subscribers` N > 0 the node subscribes to the states only once its three
-publishers have N readers matched in all, so that a simulator that waits for its own
-subscribers starts when no reader of the answers can miss the first ones.
-Parameter changes go through the core's atomic check: a rejected set leaves every parameter as
-it was and the reason, naming the parameter and its allowed range, goes back to the caller
-(what `ros2 param set` prints).
+Lifecycle (`ros2 lifecycle set /imcic_controller ...`): configure subscribes; activate starts the
+law bumplessly from the measured state and the reference (`reference.source`) from the measured
+tip, task time from there; deactivate commands [0, 0] at once and answers every state with
+[0, 0] until activated again. `autostart` (default) configures and activates at start-up.
+A safe stop: [0, 0] is published, and waited for until its readers acknowledge it, on
+deactivate, shutdown, SIGINT/SIGTERM and a law fault, and when no state has come for
+`state_timeout` (wall clock); the node then stays silent until states return. A forward
+command controller holds the last command it got, so the last command is always [0, 0].
+
+Time: the node runs on sim time (/clock) by default; `use_sim_time` from the command line or a
+parameter file is honoured (false beside a real arm). The staleness check compares a state's
+stamp with the node's clock.
+
+Bad input never reaches the law: a state with NaN or inf, without the two joints, a wrench with
+non-finite values, a target out of reach, is dropped or refused with a throttled warning and
+counted. Parameter changes go through the core's atomic check: a rejected set leaves every
+parameter as it was, and the reason goes back to the caller (what `ros2 param set` prints).
 """
 
 from __future__ import annotations
 
 import sys
 import time
-from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
 import rclpy
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
-from imcic_ros.core.sim_time import from_stamp, stamp_ns
 from imcic_ros.errors import ImcicError
-from imcic_ros.interface import (
-    BASE_FRAME,
-    COMMANDS,
-    IMPEDANCE_ERROR,
-    JOINT_NAMES,
-    JOINT_STATES,
-    REFERENCE,
-    WRENCH,
-    command_label,
-)
+from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, REFERENCE, WRENCH, command_label
+from imcic_ros.nodes.controller_health import ControllerHealth
+from imcic_ros.nodes.controller_requests import follow_target, tare
+from imcic_ros.nodes.measurements import JointMap, Measurement, Pairing, StampKey
 from imcic_ros.nodes.ros_adapter import (
     LATEST_QOS,
     QOS,
@@ -67,7 +66,6 @@ from imcic_ros.nodes.ros_adapter import (
     finite,
     read_message,
     run_node,
-    sim_time_overrides,
     to_python,
     unacknowledged,
     usage,
@@ -89,74 +87,110 @@ __all__ = ["ControllerNode", "main"]
 
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 SUBSCRIBE_CHECK_S = 0.01  # how often a controller waiting for its readers looks again, wall clock
-SILENCE_CHECK_S = 0.02  # how often the controller looks whether states still come, wall clock
-FLUSH_TIMEOUT_S = 2.0  # longest wait at exit for the readers' acknowledgements of the last answers
-PENDING = 64  # measurements waiting for their other half (joint state or wrench), at most
+SILENCE_CHECK_S = 0.01  # how often the controller looks whether states still come, wall clock
+FLUSH_TIMEOUT_S = 2.0  # longest wait for the readers' acknowledgement of a zero command or the last answers
+FAULT_FLUSH_S = 0.05  # the same after a law fault, inside the control loop
+ZERO: Pair = (0.0, 0.0)
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     """The impedance laws at every measurement."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CONTROLLER_NODE, **kwargs)
+        # Sim time unless the command line or a parameter file says otherwise: rclpy keeps the
+        # overrides it was given (both kinds) in this attribute and offers no public query.
+        if "use_sim_time" not in getattr(self, "_parameter_overrides", {}):
+            self.set_parameters([Parameter("use_sim_time", value=True)])
         self.log = FastLog(self.get_logger())  # rclpy's logger, without its ms-long caller lookup
         declare(self, CONTROLLER_PARAMS)
-        names = specs(CONTROLLER_NODE)
-        given = {name: to_python(self.get_parameter(name).value) for name in names}
-        self.core = ImpedanceController(given)
+        given = {name: to_python(self.get_parameter(name).value) for name in specs(CONTROLLER_NODE)}
+        self.core = ImpedanceController(given)  # a start-up value that cannot be ends the node here
         self.scheduling = schedule_node(self.log, int(given["thread_priority"]), int(given["cpu_dma_latency"]))
+        self.sim_clock = SimClock(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        qos = QOS
-        self.cmd_pub = self.create_publisher(Float64MultiArray, COMMANDS, qos)
-        self.ref_pub = self.create_publisher(JointTrajectory, REFERENCE, qos)
-        self.sigma_pub = self.create_publisher(Vector3Stamped, IMPEDANCE_ERROR, qos)
-        steady = RosClock(clock_type=ClockType.STEADY_TIME)
-        # The sensor subscriptions wait for `wait_for_subscribers` readers of the answers: the
-        # simulator takes no step before it has matched them, and a reader that this node's
-        # writers matched a moment after the first step (DDS matches each writer-reader pair on
-        # its own, from each side) would lose the first answers: a recorder's bag would lack them.
-        self._state_sub: Any = None
-        self._wrench_sub: Any = None
+        # rclpy's standard QoS overrides (qos_overrides./TOPIC.publisher.reliability, ...) for the
+        # topics a driver's configuration decides: the commands, the states and the wrench.
+        self._overrides = QoSOverridingOptions.with_default_policies()
+        self.cmd_pub = self.create_publisher(Float64MultiArray, COMMANDS, QOS, qos_overriding_options=self._overrides)
+        self.ref_pub = self.create_publisher(JointTrajectory, REFERENCE, QOS)
+        self.sigma_pub = self.create_publisher(Vector3Stamped, IMPEDANCE_ERROR, QOS)
+        self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.state_sub: Any = None
+        self.wrench_sub: Any = None
         self._readers_wanted = int(given["wait_for_subscribers"])
-        self._subscribe_timer = None
+        self._subscribe_timer: Any = None
+        self.joints = JointMap(given["joints"])
+        self.pairing = Pairing(given["wrench.pairing"], given["wrench.max_age"])
+        self.active = False
+        self._cmd = b""  # the last command sent
+        self._commanded = False  # a command other than zero went out since the last zero
+        self._last_key: StampKey | None = None
+        self._epoch_s = 0  # whole seconds subtracted from wall-clock stamps (exact float task time)
+        self._source = self.get_fully_qualified_name()
+        self.last_state_wall: float | None = None
+        self._arrived = 0.0  # perf_counter at the newest state's arrival
+        self.silent = False
+        self._ref = ReferenceWriter(("x", "y"), BASE_FRAME)
+        self._sigma = Vector3StampedWriter(BASE_FRAME)
+        self._warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
+        self.health = ControllerHealth(self, self._warn)
+        self.counters = self.health.counters
+        self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
+        self.create_timer(SILENCE_CHECK_S, self._watch_states, clock=self._steady)
+        self.create_service(Trigger, "~/tare", lambda req, res: tare(self, res))
+        self.create_subscription(PointStamped, "~/target", lambda msg: follow_target(self, msg), 10)
+        if given["autostart"]:
+            self.trigger_configure()
+            self.trigger_activate()
+
+    # ---- lifecycle ------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         if self._readers_notified():
             self._subscribe()
         else:
-            self._subscribe_timer = self.create_timer(SUBSCRIBE_CHECK_S, self._subscribe_when_read, clock=steady)
-        self._joints: OrderedDict[tuple[int, int], tuple[Pair, Pair, Pair | None]] = OrderedDict()
-        self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
-        self._last_key: tuple[int, int] | None = None
-        # Messages are built once and refilled: constructing a Header costs more than the law.
-        # and published as CDR bytes (imcic_ros.nodes.wire): rclpy's conversion of the message
-        # objects costs more than the law. Each command says whose it is and which state it
-        # answers (interface.command_label): the simulator applies no other.
-        self._cmd = b""  # the last command sent
-        self._source = self.get_fully_qualified_name()
-        self._next_intruder_check = 0.0
-        # A simulator that stops, dies or stalls sends no state and no clock: watched on the
-        # wall clock (sim time stands still with it), said once, and once again when states return.
-        self._last_state_wall: float | None = None
-        self._silent = False
-        self.create_timer(SILENCE_CHECK_S, self._watch_states, clock=steady)
-        # Sim time for the staleness check, read from /clock when a state comes (not one
-        # executor callback per /clock, as rclpy's TimeSource would have it).
-        self.sim_clock = SimClock(self)
-        self._ref = ReferenceWriter(("x", "y"), BASE_FRAME)
-        self._sigma = Vector3StampedWriter(BASE_FRAME)
-        # Every state and wrench received is counted once: taken (states, wrenches) or dropped.
-        self.counters = {
-            "states": 0,
-            "wrenches": 0,
-            "steps": 0,
-            "dropped_states": 0,
-            "dropped_wrenches": 0,
-            "stale": 0,
-            "repeated": 0,
-            "restarts": 0,
-            "resyncs": 0,
-        }
-        self._warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
-        self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
+            self._subscribe_timer = self.create_timer(SUBSCRIBE_CHECK_S, self._subscribe_when_read, clock=self._steady)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.core.activate()
+        self.active = True
+        self.log.info(f"active: {self.core.settings.law_name}, reference {self.core.values['reference.source']}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self.safe_stop("deactivated")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._unsubscribe()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self.safe_stop("shut down")
+        self._unsubscribe()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self.safe_stop("error")
+        return TransitionCallbackReturn.SUCCESS
+
+    def safe_stop(self, why: str, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
+        """Command [0, 0] (answering the last state) and wait until its readers have it."""
+        if not self._commanded:
+            return
+        self._publish_command(self._last_key or (0, 0), ZERO)
+        self._commanded = False
+        self.counters["zero_stops"] += 1
+
+        def ok() -> bool:
+            return bool(rclpy.ok(context=self.context))
+
+        late = unacknowledged([self.cmd_pub], timeout_s, ok)
+        self.log.info(f"{why}: commanded zero torque" + (" (not acknowledged by every reader)" if late else ""))
 
     # ---- parameters -----------------------------------------------------------------------
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
@@ -171,6 +205,7 @@ class ControllerNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         previous = self.core.settings.law_name
         self.core.apply(settings)
+        self.pairing.configure(settings.values["wrench.pairing"], settings.values["wrench.max_age"])
         if settings.law_name != previous:
             self.log.info(f"law {previous} -> {settings.law_name} (bumpless, from the next measurement)")
         return SetParametersResult(successful=True)
@@ -182,200 +217,183 @@ class ControllerNode(Node):
         return sum(p.get_subscription_count() for p in pubs) >= self._readers_wanted
 
     def _subscribe(self) -> None:
-        """Subscribe to the states and wrenches. Raw: the bytes are read by
-        imcic_ros.nodes.wire, not turned into rclpy message objects (which costs more than the
-        law, see there)."""
-        self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True)
-        self._wrench_sub = self.create_subscription(WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True)
+        """Subscribe to the states and wrenches, raw: the bytes are read by the wire readers."""
+        o = self._overrides
+        self.state_sub = self.create_subscription(
+            JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True, qos_overriding_options=o
+        )
+        self.wrench_sub = self.create_subscription(
+            WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True, qos_overriding_options=o
+        )
+
+    def _unsubscribe(self) -> None:
+        for sub in (self.state_sub, self.wrench_sub):
+            if sub is not None:
+                self.destroy_subscription(sub)
+        self.state_sub = self.wrench_sub = None
+        if self._subscribe_timer is not None:
+            self.destroy_timer(self._subscribe_timer)
+            self._subscribe_timer = None
 
     def _subscribe_when_read(self) -> None:
         if self._subscribe_timer is None:
             return  # a tick the executor had queued before the timer went (EventsExecutor)
         if not self._readers_notified():
-            self._warn(
-                "readers",
-                f"waiting for {self._readers_wanted} reader(s) of {self.cmd_pub.topic_name}, "
-                f"{self.ref_pub.topic_name} and {self.sigma_pub.topic_name} in all (wait_for_subscribers) "
-                "before taking states",
-            )
+            self._warn("readers", f"waiting for {self._readers_wanted} reader(s) of the answers in all "
+                                  "(wait_for_subscribers) before taking states")
             return
         self.destroy_timer(self._subscribe_timer)
         self._subscribe_timer = None
         self._subscribe()
 
-    def _drop(self, counter: str, key: str, text: str) -> None:
-        """Count a dropped input and say why (throttled per kind)."""
-        self.counters[counter] += 1
-        self._warn(key, text)
-
-    def _check_for_intruders(self) -> None:
-        """Once a second (wall clock): a second publisher of the states or the wrench is a fault."""
-        now = time.monotonic()
-        if now < self._next_intruder_check:
-            return
-        self._next_intruder_check = now + WARN_PERIOD_S
-        for sub in (self._state_sub, self._wrench_sub):
-            if sub.get_publisher_count() > 1:
-                infos = self.get_publishers_info_by_topic(sub.topic_name)
-                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
-                self._warn(
-                    f"intruder {sub.topic_name}",
-                    f"{len(names)} publishers on {sub.topic_name} ({', '.join(names)}): one simulator is expected; "
-                    "the others' messages are taken as the arm's",
-                )
-
     def _watch_states(self) -> None:
+        """Every SILENCE_CHECK_S (wall clock): states lost for `state_timeout` → zero torque, once."""
         self.sim_clock.sync()  # the node's clock follows /clock (within this period)
-        last = self._last_state_wall
-        if last is None or self._silent:
+        self.health.tick()
+        last = self.last_state_wall
+        if last is None or self.silent:
             return
         silence = time.monotonic() - last
-        if silence > max(self.core.settings.state_timeout, SILENCE_CHECK_S):
-            self._silent = True
-            self.log.warning(
-                f"no state from the simulator for {silence:.3f} s (state_timeout "
-                f"{self.core.settings.state_timeout:g} s): it ended its run (holding until a reset), "
-                "stopped, died or stalls; no command is sent"
-            )
+        timeout = self.core.settings.state_timeout
+        if silence > timeout:
+            self.silent = True
+            self.log.warning(f"no state for {silence:.3f} s (state_timeout {timeout:g} s): the arm's driver or "
+                             "the simulator stopped, died or stalls; zero torque until states return")
+            self.safe_stop("states lost", timeout_s=0.2)
 
     def _on_joint_state(self, raw: bytes) -> None:
         arrived_ns = time.monotonic_ns() if self.trace.enabled else 0
-        self._last_state_wall = time.monotonic()
-        if self._silent:
-            self._silent = False
-            self.log.info("states again from the simulator")
-        self._check_for_intruders()
+        self.last_state_wall = time.monotonic()
+        self._arrived = time.perf_counter()
         try:
             msg = read_message(raw, read_joint_state, JointState, JointStateSample.of)
         except WireError as err:
-            self._drop("dropped_states", "malformed state", f"dropped a malformed joint state: {err}")
-            return
-        names = msg.name
-        try:
-            i, j = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
-            q, dq = (msg.position[i], msg.position[j]), (msg.velocity[i], msg.velocity[j])
-        except (ValueError, IndexError):
-            self._drop(
-                "dropped_states",
-                "names",
-                f"dropped a joint state with names {list(names[:4])}, {len(msg.position)} positions, "
-                f"{len(msg.velocity)} velocities: need position and velocity of {', '.join(JOINT_NAMES)}",
+            return self.health.drop("dropped_states", "malformed state", f"dropped a malformed joint state: {err}")
+        index = self.joints.index(msg.name)
+        if index is None or max(index) >= min(len(msg.position), len(msg.velocity)):
+            return self.health.drop(
+                "dropped_states", "names",
+                f"dropped a joint state with names {list(msg.name[:6])}, {len(msg.position)} positions, "
+                f"{len(msg.velocity)} velocities: need position and velocity of "
+                f"{', '.join(self.joints.joints)} (joints)",
             )
-            return
+        i, j = index
+        q, dq = (msg.position[i], msg.position[j]), (msg.velocity[i], msg.velocity[j])
         if not (finite(q) and finite(dq)):
-            self._drop("dropped_states", "nan", f"dropped a joint state with non-finite values q={q} dq={dq}")
-            return
+            text = f"dropped a joint state with non-finite values q={q} dq={dq}"
+            return self.health.drop("dropped_states", "nan", text)
+        if self.silent:
+            self.silent = False
+            self.log.info("states again: the law starts again, bumplessly, from zero torque")
+            self.core.resync(ZERO)
         self.counters["states"] += 1
         key = (msg.sec, msg.nanosec)
-        applied = (msg.effort[i], msg.effort[j]) if len(msg.effort) > max(i, j) else None
-        self._joints[key] = (q, dq, applied)
+        feedback = self.core.values["effort_feedback"] == "applied" and len(msg.effort) > max(i, j)
+        applied = (msg.effort[i], msg.effort[j]) if feedback else None
         if self.trace.enabled:
-            self.trace.mark("state_in", stamp_ns(msg.sec, msg.nanosec), arrived_ns)
-        self._match(key)
+            self.trace.mark("state_in", msg.sec * 1_000_000_000 + msg.nanosec, arrived_ns)
+        self._take(self.pairing.add_state(key, q, dq, applied))
 
     def _on_wrench(self, raw: bytes) -> None:
-        arrived_ns = time.monotonic_ns() if self.trace.enabled else 0
         try:
             msg = read_message(raw, read_wrench_stamped, WrenchStamped, WrenchSample.of)
         except WireError as err:
-            self._drop("dropped_wrenches", "malformed wrench", f"dropped a malformed wrench: {err}")
-            return
+            return self.health.drop("dropped_wrenches", "malformed wrench", f"dropped a malformed wrench: {err}")
         fe = msg.force[:2]
         if not finite(fe):
-            self._drop("dropped_wrenches", "wrench", f"dropped a wrench with non-finite force {list(msg.force)}")
-            return
+            text = f"dropped a wrench with non-finite force {list(msg.force)}"
+            return self.health.drop("dropped_wrenches", "wrench", text)
         self.counters["wrenches"] += 1
-        key = (msg.sec, msg.nanosec)
-        if self.trace.enabled:
-            self.trace.mark("wrench_in", stamp_ns(msg.sec, msg.nanosec), arrived_ns)
-        self._wrenches[key] = (fe[0], fe[1])
-        self._match(key)
+        self._take(self.pairing.add_wrench((msg.sec, msg.nanosec), (fe[0], fe[1])))
 
-    def _match(self, key: tuple[int, int]) -> None:
-        for buf in (self._joints, self._wrenches):
-            while len(buf) > PENDING:
-                buf.popitem(last=False)
-        if key not in self._joints or key not in self._wrenches:
+    def _take(self, m: Measurement | None) -> None:
+        if m is None:
+            self.health.unpaired(self.pairing)
             return
-        (q, dq, applied), fe = self._joints.pop(key), self._wrenches.pop(key)
-        # Drop what is older than this measurement: it can no longer be completed usefully.
-        for buf in (self._joints, self._wrenches):
-            for k in [k for k in buf if k < key]:
-                del buf[k]
-        restarted = False
-        if self._last_key is not None and key < self._last_key:
-            restarted = True
-            # Time went back: the simulator was reset (or restarted). The law starts again from
-            # this measurement, as at start-up; nothing of the old run is carried over.
-            self.log.info(
-                f"the simulator's time went back from {from_stamp(*self._last_key):.3f} s to "
-                f"{from_stamp(*key):.3f} s (reset or restarted): the law starts again"
-            )
+        key, last = m.key, self._last_key
+        restarted = last is not None and key < last
+        if last is not None and key < last:
+            # Time went back: the simulator was reset (or restarted). The law and the reference
+            # start again from this measurement, as at start-up.
+            self.log.info(f"the states' time went back from {last[0]}.{last[1]:09d} to {key[0]}.{key[1]:09d} s "
+                          "(reset or restarted): the law starts again")
             self.core.reset()
+            self.pairing.clear()
             self._last_key = None
             self.counters["restarts"] += 1
-        if self._last_key is not None and key == self._last_key:
+        elif last is not None and key == last:
             self.counters["repeated"] += 1
             self.cmd_pub.publish(self._cmd)
             return
-        if self._last_key is not None and self._missed(key, applied):
-            # Steps went by without this controller's commands (it stalled, and the simulator
-            # applied zero torque): start again from the torque really applied.
-            assert applied is not None
-            self.log.info(
-                f"steps without my commands before t = {from_stamp(*key):.3f} s (applied {applied} N·m): "
-                "the law starts again, bumplessly, from the applied torque"
-            )
-            self.core.resync(applied)
+        elif last is not None and self._missed(m):
+            assert m.applied is not None
+            self.log.info(f"steps without my commands before {key[0]}.{key[1]:09d} s (applied {m.applied} N·m): "
+                          "the law starts again, bumplessly, from the applied torque")
+            self.core.resync(m.applied)
             self.counters["resyncs"] += 1
-        t = from_stamp(*key)
-        now_ns = self.sim_clock.now_ns() if self.sim_clock.active else self.get_clock().now().nanoseconds
-        now = 0.0 if now_ns is None else now_ns * 1e-9  # no /clock yet: as rclpy's clock, 0
-        # Right after a reset the clock may still show the old time (it comes after the states).
-        if now - t > self.core.settings.state_timeout and not restarted:
+        if self._last_key is None and not self.sim_clock.active and key[0] > 0:
+            self._epoch_s = key[0]  # a wall clock: task time in exact floats from here
+        age = self.health.age_s(key)
+        if age is not None and age > self.core.settings.state_timeout and not restarted:
             self.counters["stale"] += 1
-            self._warn(
-                "stale",
-                f"no command from a state {now - t:.3f} s old (state_timeout {self.core.settings.state_timeout:g} s)",
-            )
+            self._warn("stale", f"no command from a state {age:.3f} s old (state_timeout "
+                                f"{self.core.settings.state_timeout:g} s, on the node's clock)")
             return
-        self._control(key, t, q, dq, fe)
+        if not self.active:
+            self._publish_command(key, ZERO)
+            self._last_key = key
+            return
+        self._control(m)
 
-    def _missed(self, key: tuple[int, int], applied: Pair | None) -> bool:
+    def _missed(self, m: Measurement) -> bool:
         """More than one period since the last state answered, and what was applied over the
-        last period is not the last command: the arm was driven by something else meanwhile
-        (a zero-order hold of the last command, as in realtime, is not a miss)."""
+        last period is not the last command: the arm was driven by something else meanwhile."""
         assert self._last_key is not None
-        gap_s = from_stamp(*key) - from_stamp(*self._last_key)
+        gap_ns = (m.key[0] - self._last_key[0]) * 1_000_000_000 + m.key[1] - self._last_key[1]
         period = self.core.settings.law_config.period
-        return applied is not None and gap_s > 1.5 * period and applied != self.core.tau_prev
+        return m.applied is not None and gap_ns * 1e-9 > 1.5 * period and m.applied != self.core.tau_prev
 
     # ---- update and output --------------------------------------------------------------
-    def _control(self, key: tuple[int, int], t: float, q: Pair, dq: Pair, fe: Pair) -> None:
-        core = self.core
-        state = core.measure(t, q, dq, fe)
-        out = core.step(state)
-        sec, nanosec = key
-        self._cmd = write_labelled_float64_array(command_label(self._source, sec, nanosec), out.tau)
-        if self.trace.enabled:
-            self.trace.mark("command_out_begin", stamp_ns(sec, nanosec))
+    def _publish_command(self, key: StampKey, tau: Pair) -> None:
+        self._cmd = write_labelled_float64_array(command_label(self._source, *key), tau)
         self.cmd_pub.publish(self._cmd)
+
+    def _control(self, m: Measurement) -> None:
+        core = self.core
+        sec, nanosec = m.key
+        t = (sec - self._epoch_s) + nanosec * 1e-9
+        state = core.measure(t, m.q, m.dq, m.force)
+        faults = core.faults
+        out = core.step(state)
         if self.trace.enabled:
-            self.trace.mark("command_out", stamp_ns(sec, nanosec))
-        self._last_key = key
+            self.trace.mark("command_out_begin", sec * 1_000_000_000 + nanosec)
+        self._publish_command(m.key, out.tau)
+        self._commanded = out.tau != ZERO
+        self.health.latency(time.perf_counter() - self._arrived)
+        if self.trace.enabled:
+            self.trace.mark("command_out", sec * 1_000_000_000 + nanosec)
+        self._last_key = m.key
         self.counters["steps"] += 1
         r = out.reference
-        self.ref_pub.publish(self._ref.write(sec, nanosec, r.x, r.dx, r.ddx))
+        task_ns = round(core.task_time(t) * 1e9)
+        self.ref_pub.publish(self._ref.write(sec, nanosec, r.x, r.dx, r.ddx, task_ns))
         sigma = core.live_sigma(state, r)
         self.sigma_pub.publish(self._sigma.write(sec, nanosec, (float(sigma[0]), float(sigma[1]), 0.0)))
+        if core.faults != faults:
+            self.log.error(f"law fault at {sec}.{nanosec:09d} s (non-finite torque): zero torque, the law restarts")
+            self._commanded = True
+            self.safe_stop("law fault", timeout_s=FAULT_FLUSH_S)
 
     def destroy_node(self) -> None:
         self.sim_clock.destroy()
         super().destroy_node()
 
     def close(self) -> None:
-        """At exit: wait (FLUSH_TIMEOUT_S at most) until the readers have every answer, so
-        that a recorder still gets the last commands, references and σ, then log the counters."""
+        """At exit (SIGINT, SIGTERM, the end of a composition): zero torque, then wait
+        (FLUSH_TIMEOUT_S at most) until the readers have every answer, then log the counters."""
+        self.active = False
+        self.safe_stop("stopping")
+
         def ok() -> bool:
             return bool(rclpy.ok(context=self.context))
 
@@ -388,15 +406,11 @@ class ControllerNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run imcic_ros controller_node [--ros-args ...]`; runs on sim time unless
-    `use_sim_time` is given on the command line."""
+    `use_sim_time` is given on the command line or in a parameter file."""
     argv = list(sys.argv if args is None else args)
     return run_node(
-        lambda: ControllerNode(parameter_overrides=sim_time_overrides(argv)),
+        ControllerNode,
         argv,
         usage(__doc__ or "", CONTROLLER_NODE, CONTROLLER_PARAMS),
         own_signals=True,  # a quiet Ctrl-C: the spin loop stops, no callback is cut off
     )
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -102,6 +102,8 @@ class ReferenceSample(NamedTuple):
     positions: tuple[float, ...]
     velocities: tuple[float, ...]
     accelerations: tuple[float, ...]
+    #: the last point's time_from_start, ns: the task time of the controller's reference
+    task_ns: int | None = None
 
     @classmethod
     def of(cls, msg: Any) -> ReferenceSample:
@@ -115,6 +117,7 @@ class ReferenceSample(NamedTuple):
             tuple(float(v) for v in p.positions),
             tuple(float(v) for v in p.velocities),
             tuple(float(v) for v in p.accelerations),
+            int(msg.points[-1].time_from_start.sec) * 1_000_000_000 + int(msg.points[-1].time_from_start.nanosec),
         )
 
 
@@ -280,7 +283,7 @@ def read_reference(raw: bytes) -> ReferenceSample:
     if known is not None:
         v, (n_pos, n_vel) = known
         acc = 2 + n_pos + n_vel
-        return ReferenceSample(v[0], v[1], v[2 : 2 + n_pos], v[2 + n_pos : acc], v[acc:])
+        return ReferenceSample(v[0], v[1], v[2 : 2 + n_pos], v[2 + n_pos : acc], v[acc:], _last_duration_ns(raw))
     r = _Reader(raw)
     sec, nanosec = r.stamp()
     r.string()  # header.frame_id
@@ -291,7 +294,16 @@ def read_reference(raw: bytes) -> ReferenceSample:
     blocks: list[tuple[int, int]] = []
     values = _double_sequences(r, 3, parts, blocks)  # the first point's positions, velocities, accelerations
     _REFERENCES.learn(r, parts, blocks, (len(values[0]), len(values[1])))
-    return ReferenceSample(sec, nanosec, *values)
+    positions, velocities, accelerations = values
+    return ReferenceSample(sec, nanosec, positions, velocities, accelerations, _last_duration_ns(raw))
+
+
+def _last_duration_ns(raw: bytes) -> int:
+    """A JointTrajectory's last point's time_from_start, ns: its last 8 bytes (int32 sec,
+    uint32 nanosec, 4-aligned), before the padding that the encapsulation options count."""
+    end = len(raw) - (raw[3] & 3)
+    sec, nanosec = struct.unpack_from("<iI" if raw[1] & 1 else ">iI", raw, end - 8)
+    return sec * 1_000_000_000 + nanosec
 
 
 def read_stamp_ns(raw: bytes) -> int:
@@ -439,7 +451,7 @@ class ClockWriter:
 
 class ReferenceWriter:
     """trajectory_msgs/JointTrajectory of one point: positions, velocities, accelerations of
-    the named joints (no efforts, time_from_start 0), in `frame_id`."""
+    the named joints (no efforts), in `frame_id`; its time_from_start is the task time (ns)."""
 
     def __init__(self, joint_names: tuple[str, ...], frame_id: str) -> None:
         n = len(joint_names)
@@ -447,10 +459,12 @@ class ReferenceWriter:
         for name in joint_names:
             layout.string(name)
         layout.const("I", 1, 4).doubles(n).doubles(n).doubles(n).const("I", 0, 4)  # one point; no effort
-        self._packer = layout.const("i", 0, 4).const("I", 0, 4).compile()  # time_from_start
+        self._packer = layout.var("i", 4).var("I", 4).compile()  # time_from_start
 
-    def write(self, sec: int, nanosec: int, x: Any, dx: Any, ddx: Any) -> bytes:
-        return self._packer.pack(sec, nanosec, *x, *dx, *ddx)
+    def write(self, sec: int, nanosec: int, x: Any, dx: Any, ddx: Any, task_ns: int | None = None) -> bytes:
+        """The message; `task_ns` (default: the stamp itself) is the point's time_from_start."""
+        task_sec, task_nanosec = divmod(sec * 1_000_000_000 + nanosec if task_ns is None else task_ns, 1_000_000_000)
+        return self._packer.pack(sec, nanosec, *x, *dx, *ddx, task_sec, task_nanosec)
 
 
 class MarkerArrayWriter:

@@ -1,0 +1,48 @@
+"""What the controller is asked while it runs, besides its parameters: `~/tare`
+(std_srvs/srv/Trigger: the mean of the latest `ft.tare_samples` forces becomes `ft.offset`) and
+`~/target` (geometry_msgs/msg/PointStamped in base_link, for `reference.source` target). A
+request that cannot be met is refused with the reason and changes nothing."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rclpy.parameter import Parameter
+
+from imcic_ros.core.force_sensor import TareError
+from imcic_ros.errors import ImcicError
+from imcic_ros.interface import BASE_FRAME
+
+__all__ = ["follow_target", "tare"]
+
+
+def tare(node: Any, response: Any) -> Any:
+    """Answer a `~/tare` request of the controller `node` in the Trigger `response`."""
+    try:
+        if not node.active:
+            raise TareError("refused: the controller is not active (a tare reads the force at rest, while it holds)")
+        offset = node.core.force.tare(float(node.core.values["ft.tare_max_force"]))
+    except TareError as err:
+        response.success, response.message = False, str(err)
+        node.log.warning(f"tare {err}" if str(err).startswith("refused") else f"tare refused: {err}")
+        return response
+    # Through the parameter: `ros2 param get` shows it, and the recorder's /parameter_events has it.
+    result = node.set_parameters([Parameter("ft.offset", value=[offset[0], offset[1]])])[0]
+    response.success = result.successful
+    response.message = f"ft.offset = [{offset[0]:.4f}, {offset[1]:.4f}] N" if result.successful else result.reason
+    node.log.info(f"tare: {response.message}")
+    return response
+
+
+def follow_target(node: Any, msg: Any) -> None:
+    """Take a `~/target` PointStamped for the controller `node`, or refuse it with a warning."""
+    x, y, frame = msg.point.x, msg.point.y, msg.header.frame_id
+    try:
+        if frame not in ("", BASE_FRAME):
+            raise ImcicError(f"its frame is {frame!r}; a target is a point in {BASE_FRAME} (or with no frame id)")
+        duration = node.core.set_target((x, y))
+    except ImcicError as err:
+        node.counters["refused_targets"] += 1
+        node.log.warning(f"target ({x}, {y}) m refused: {err}")
+        return
+    node.log.info(f"target ({x:.4f}, {y:.4f}) m: a move of {duration:.2f} s")
