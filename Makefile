@@ -7,6 +7,8 @@
 #   make lint    ruff + mypy + the import-linter layer contracts (.importlinter)
 #   make demo    reproduce the paper into results/paper (ROS 2 nodes) and results/realistic (demo-offline: in-process)
 #   make bench   run the benchmarks (bench/run_all.py)
+#   make docs    build the documentation site (mkdocs build --strict) into site/
+#   make docs-generate  write the generated docs: parameters, results tables (from make demo's results/), figures
 #   make sweep   the robustness map of the four laws and the observer variant (imcic sweep, examples/sweep_robustness.yaml) into results/sweep
 #   make clean   remove .venv and build artefacts
 
@@ -32,7 +34,7 @@ ROS_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) \
 PKG_INPUTS := setup.py setup.cfg package.xml resource/imcic_ros $(wildcard config/*.yaml config/*.json) \
               $(shell find imcic_ros sim_node -name '*.py' -o -name '*.yaml' -o -name "*.xml" 2>/dev/null)
 
-.PHONY: venv test lint demo demo-offline bench sweep clean
+.PHONY: venv test lint docs docs-generate demo demo-offline bench sweep clean
 
 venv: $(PKG_STAMP)
 
@@ -78,9 +80,18 @@ test-long: venv
 	$(ROS_ENV) IMCIC_FUZZ_EXAMPLES=2000 IMCIC_FUZZ_PROCESS_EXAMPLES=60 $(VPY) -m pytest -q --timeout 1800 $(FUZZ_TESTS)
 
 lint: venv
-	$(VENV)/bin/ruff check imcic_ros sim_node test bench examples
+	$(VENV)/bin/ruff check imcic_ros sim_node test bench examples tools
 	$(VENV)/bin/mypy imcic_ros sim_node
 	$(VENV)/bin/lint-imports --no-cache
+
+# The site: docs/ and mkdocs.yml into site/ (git-ignored); --strict makes a broken link an error.
+docs: venv
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet --site-dir site
+
+# docs/parameters.md from `imcic params --markdown`; the results tables of docs/results.md and
+# README.md, and the figures in docs/images/, from the reports of `make demo` (results/).
+docs-generate: venv
+	$(ROS_ENV) $(VPY) tools/generate_docs.py --results results
 
 # The paper profile through the real nodes, one recorded bag per run, into results/paper; the
 # realistic profile in-process (the lockstep test shows the two runners identical) into
@@ -102,5 +113,5 @@ sweep: venv
 	  --heatmap sim:payload_mass sim:sensors.encoder_resolution sim:actuator.delay_steps
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache site
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
