@@ -1,4 +1,4 @@
-# The robustness map of `make sweep` (README, "Robustness map"): `imcic sweep --profile realistic
+# The robustness map of `make sweep` (docs/sweep.md): `imcic sweep --profile realistic
 # --grid examples/sweep_robustness.yaml --out results/sweep`. 5 laws x 7 payloads x 4 model errors
 # x 3 encoders x 3 delays = 1,260 runs of the 20 s task (bench_sweep's map), each from the
 # `realistic` profile (its F/T sensor, 0.1 N noise and 1/8 N resolution, and its tuned gains), with

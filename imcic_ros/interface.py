@@ -1,4 +1,4 @@
-"""The public face of imcic_ros on the ROS graph (INTERFACE.md), in one place: node names,
+"""The public face of imcic_ros on the ROS graph (docs/interface.md), in one place: node names,
 topic names, their message types, joint names, frames and QoS. Plain constants (no ROS
 import), so that the ROS-free core, the nodes, the recorder and the bag reader all use the
 same names.
@@ -62,7 +62,7 @@ IMPEDANCE_ERROR = "imcic/impedance_error"
 GROUND_TRUTH = "imcic/ground_truth"
 MARKERS = "imcic/markers"
 
-#: topic → ROS message type, for every topic of INTERFACE.md.
+#: topic → ROS message type, for every topic of docs/interface.md.
 MESSAGE_TYPES: dict[str, str] = {
     JOINT_STATES: "sensor_msgs/msg/JointState",
     WRENCH: "geometry_msgs/msg/WrenchStamped",
@@ -102,8 +102,8 @@ class TopicQos:
 
 
 #: What every publisher of the loop offers: reliable, 10,000 deep (a reader that falls behind
-#: by up to ten seconds of states catches up instead of losing them: a recorder on a machine
-#: loaded by other jobs fell more than the 1,000 of an earlier depth behind and lost ~1 %).
+#: by up to ten seconds of states catches up instead of losing them; a recorder on a machine
+#: loaded by other jobs can fall more than 1,000 messages behind).
 SENSOR_QOS = TopicQos(10_000)
 #: What the controller reads with: the newest state only (a controller that falls behind
 #: skips to it instead of working through stale states).
@@ -167,8 +167,8 @@ def namespace_of(topic: str, name: str) -> str | None:
 def command_label(source: str, sec: int, nanosec: int) -> str:
     """The label the controller writes into its command's layout (`layout.dim[0].label`): the
     node it comes from and the stamp of the state it answers, e.g. "/imcic_controller 12.345000000".
-    The simulator applies only commands labelled by its controller (the Security section of the
-    README says what this does and does not protect against)."""
+    The simulator applies only commands labelled by its controller (docs/interface.md, "Whose
+    commands move the arm", says what this does and does not protect against)."""
     return f"{source} {sec}.{nanosec:09d}"
 
 

@@ -17,7 +17,7 @@ payload, the controller's 10 % mass error, the scenario's task.
   (laws/im_ic.py) ẋ_r − ẋ = a_r·L, so Kv·L > 1 would command more than the impedance model's
   own acceleration: the inner loop would no longer track the model but amplify it (J keeps
   falling up to Kv = 3·10⁴ in `paper`, where IM-IC stops resembling the paper's IM-IC). Kv is
-  therefore bounded by the reading, Kv·L ≤ 1, and the README says so;
+  therefore bounded by the reading, Kv·L ≤ 1, and docs/results.md says so;
 - proposed: the effective TDE gain g·M̄x ∈ {0.25, 0.3, … 0.95, 1.05, 1.1} × the upper end of
   the stable range that the controller checks (2.62 kg with the scenario's model; M̄x = that / g;
   the last two the controller refuses), and the low-pass λ ∈ {0 (off), 3000, 1000, 300} rad/s

@@ -357,7 +357,7 @@ def test_partial_or_misshapen_truth_is_refused() -> None:
 
 # --- the typed report and its JSON -------------------------------------------------------------
 
-#: INTERFACE.md "Reports": the keys of a run's report (profile and sigma_true where known).
+#: docs/interface.md, "Reports": the keys of a run's report (profile and sigma_true where known).
 INTERFACE_KEYS = {
     "law",
     "payload_mass",

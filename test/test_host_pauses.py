@@ -1,6 +1,6 @@
 """bench/host_pauses.py: the late steps found in the simulator's step marks, the machine's
 pauses seen by the CPU watchers, and which late steps those pauses explain (the realtime
-benchmark's attribution, issue 11 item 3)."""
+benchmark's attribution)."""
 
 from __future__ import annotations
 

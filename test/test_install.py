@@ -1,4 +1,4 @@
-"""The package installs both ways INTERFACE.md promises:
+"""The package installs both ways that docs/interface.md promises:
 
 - `pip install .` into a fresh Python 3.11 venv holding ROS 2 Jazzy from PyPI;
 - `colcon build` in a workspace, giving the ros2-run layout (lib/imcic_ros/NAME).

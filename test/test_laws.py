@@ -140,7 +140,7 @@ def test_proposed_law_keeps_sigma_small_under_model_error_and_payload(payload: f
     assert report["max_free_deviation_mm"] < 0.01
     assert report["contact_lost_s"] == 0.0
     # With stiction the arm sticks and slips: tenths of a newton in free space, about one in
-    # contact (the smoothed friction of earlier versions gave 0.005 N, a damper TDE cancels).
+    # contact (a smoothed friction with too large a v_s gives 0.005 N: a damper that TDE cancels).
     assert max(report["sigma"]["free"]["rms"]) < 0.2
     assert max(report["sigma"]["contact"]["rms"]) < 2.0
 

@@ -1,8 +1,9 @@
 """The real `ros2` command line against this package, as a ROS 2 user drives it.
 
-`ros2` is the user's where one is on PATH, else the upstream ros2cli (jazzy) from
-../shared/vendor, installed into the test venv once (`install-ros2cli`); a clone without
-../shared and without ROS 2 skips these tests and says why. The package is colcon-built into
+`ros2` is the user's where one is on PATH, else the upstream ros2cli (jazzy) from the
+`shared/vendor` folder beside the checkout (VENDOR), installed into the test venv once
+(`install-ros2cli`); a clone without that folder and without ROS 2 skips these tests and says
+why. The package is colcon-built into
 a temporary workspace (`source install/setup.bash`, then `ros2 run imcic_ros NAME`), and the
 pip-installed package of the test venv stands for a `pip install .` into a ROS environment.
 """

@@ -183,9 +183,8 @@ def test_a_local_cluster_and_a_dask_scheduler_with_two_workers_give_the_same_tab
 def test_a_killed_sweep_runs_only_the_missing_configurations(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # 36 runs of ~0.1 s: the kill after the third result must land before the last one. With
-    # 12 it did not once in CI (2026-12-21, all 12 done): the test process, one of two busy
-    # ones on two CPUs, looked again only after the sweep had finished.
+    # 36 runs of ~0.1 s: the kill after the third result must land before the last one, also
+    # when the test process is one of two busy ones on two CPUs and looks again only late.
     n = 36
     out = tmp_path / "sweep"
     args = [

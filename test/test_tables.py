@@ -53,7 +53,7 @@ def test_paper_tables_put_each_run_beside_the_papers_figures() -> None:
     imp = replace(_report(0.25), name="imc_tde_impedance_c", group="impedance", law="imc_tde", payload_mass=0.0)
     md = paper_tables([laws, variant, imp], PAPER)
     lines = md.splitlines()
-    assert lines[0] == "# Paper reproduction (SCENARIO.md experiments 1 and 2), profile: paper"
+    assert lines[0] == "# Paper reproduction (docs/scenario.md experiments 1 and 2), profile: paper"
     head = next(line for line in lines if line.startswith("| law |"))
     assert head.count("|") - 1 == 6 + len(PHASES) + 1 and "σ_true" not in md  # ideal sensors: no σ_true
     row = next(line for line in lines if line.startswith("| Prop |"))

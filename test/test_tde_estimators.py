@@ -134,7 +134,7 @@ def test_the_observer_beats_tuned_pb_ic_under_the_realistic_profile_with_the_pay
     its tuned gains has a smaller true σ in contact than PB-IC tuned under the same profile on
     both axes (measured 0.59 / 1.22 against 4.1 / 8.4 N), a smaller measured σ too, no ringing
     at rest (true σ < 1 N: 0.39 / 0.75), and loses the wall for a fraction of PB-IC's time
-    (0.023 against 1.75 s: at a reversal of joint 2, README)."""
+    (0.023 against 1.75 s: at a reversal of joint 2, docs/results.md)."""
     prof = profile("realistic")
     sim = {**prof.sim, "payload_mass": 6.0}
     pb = _report(simulate({**prof.controller, "law": "pb_ic"}, sim))

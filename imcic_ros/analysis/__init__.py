@@ -1,5 +1,5 @@
-"""Reports of runs: the phases and contact (`phases`), σ per phase and the figures of
-INTERFACE.md's "Reports" (`report`), their tables (`tables`), plots (`plots`) and videos
+"""Reports of runs: the phases and contact (`phases`), σ per phase and the report
+figures of docs/interface.md (`report`), their tables (`tables`), plots (`plots`) and videos
 (`animate`), from `Samples` (imcic_ros.core.samples)."""
 
 from __future__ import annotations

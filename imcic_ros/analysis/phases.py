@@ -4,7 +4,7 @@ Contact means F_e,y > the contact threshold: 0 N for ideal sensors; for a noisy,
 force signal `default_contact_threshold` (5 σ_noise + one resolution step), so that noise in
 free space is not taken for the first contact.
 
-Phases (INTERFACE.md, SCENARIO.md), all as half-open time intervals [start, end) in s:
+Phases (docs/interface.md, docs/scenario.md), all as half-open time intervals [start, end) in s:
 `free` before the first contact; `impact` the first 0.5 s of contact; `contact` from 0.5 s
 after the first contact to the end of the slide; inside the task, `rest` (pressed against the
 wall without sliding: approach end → slide start, slide end → retract start) and `slide`

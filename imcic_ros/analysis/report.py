@@ -1,4 +1,4 @@
-"""σ (eq. (46)) and the figures of INTERFACE.md's "Reports", from arrays of recorded samples.
+"""σ (eq. (46)) and the report figures of docs/interface.md, from arrays of recorded samples.
 
 The same code serves the in-process runner and recorded bags: both hand over `Samples`.
 `analyze` returns a typed `Report` (σ per phase as `ByPhase[PhaseStats]`); its producers add
@@ -115,7 +115,7 @@ _OPTIONAL_KEYS = (*_RUN_KEYS, "notes", "sigma_true", "max_abs_torque_nm", "satur
 
 @dataclass(frozen=True, kw_only=True)
 class Report:
-    """The report of one run (INTERFACE.md "Reports"), its fields in the order of its JSON.
+    """The report of one run (docs/interface.md, "Reports"), its fields in the order of its JSON.
 
     The run's metadata is None where its producer does not know it, and its key is then left
     out of the JSON: `analyze` knows the samples only; `imcic_ros.paper` adds name, group, law,
@@ -157,7 +157,7 @@ class Report:
 
     def to_json(self) -> dict[str, Any]:
         """The JSON object of the report (`imcic analyze --json`, the "runs" of paper.json):
-        INTERFACE.md's keys and the fields above; a field of the run, `notes`, `sigma_true`,
+        the report keys of docs/interface.md and the fields above; a field of the run, `notes`, `sigma_true`,
         `max_abs_torque_nm` or `saturated_steps` that is None is left out, any other None is
         null."""
         out: dict[str, Any] = {k: v for k in _RUN_KEYS if (v := getattr(self, k)) is not None}

@@ -1,5 +1,5 @@
 """Every Markdown table of the project's reports, rendered from `Report`s: the paper's
-(`paper_tables`: SCENARIO.md's experiments 1 and 2 beside the paper's own figures, which the
+(`paper_tables`: experiments 1 and 2 of docs/scenario.md beside the paper's own figures, which the
 caller passes in) and the recorded runs' (`bag_table`: one row per segment of a bag)."""
 
 from __future__ import annotations
@@ -64,7 +64,8 @@ def paper_tables(reports: Sequence[Report], paper_figures: Mapping[str, Mapping[
     σ is also given from the true state (σ_true)."""
     profile = [r.profile if r.profile is not None else "paper" for r in reports]
     truth = any(p != "paper" and r.sigma_true is not None for p, r in zip(profile, reports))
-    lines = [f"# Paper reproduction (SCENARIO.md experiments 1 and 2), profile: {', '.join(sorted(set(profile)))}", ""]
+    title = f"# Paper reproduction (docs/scenario.md experiments 1 and 2), profile: {', '.join(sorted(set(profile)))}"
+    lines = [title, ""]
     laws = [r for r in reports if r.group == "laws"]
     if laws:
         lines += [

@@ -1,6 +1,6 @@
 """`imcic`: the command-line tool; each command has `--help`.
 
-imcic paper    SCENARIO.md's experiments under a profile (offline or through the nodes)  cli/runs.py
+imcic paper    the paper's experiments under a profile (offline or through the nodes)     cli/runs.py
 imcic run      one experiment through the ROS 2 nodes, recorded and analysed             cli/runs.py
 imcic tune     the gain-tuning procedure (tuning.py)                                     cli/runs.py
 imcic sweep    a grid of configurations in-process on Dask: a table, a summary, maps     cli/sweep.py

@@ -34,7 +34,7 @@ result per configuration hash and package version: a sweep run again, interrupte
 runs only what is missing).
 
 examples:
-  imcic sweep --grid config/sweep_robustness.yaml --out results/sweep
+  imcic sweep --grid examples/sweep_robustness.yaml --out results/sweep
   imcic sweep --set controller:law=[pb_ic,imc_tde] --set sim:payload_mass=[0,5,10] --duration 8 --out /tmp/s
   imcic sweep --grid grid.yaml --out big --scheduler tcp://10.0.0.5:8786
 """

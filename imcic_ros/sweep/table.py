@@ -10,7 +10,7 @@ Columns, in order:
   its JSON text;
 - `model_mass_error_pct`: 100·(1 − Σ model.link_masses / Σ arm.link_masses), the controller's
   model error (10 % by default), derived from the two parameters;
-- every figure of the report (INTERFACE.md "Reports") that is a number: `max_free_deviation_mm`,
+- every figure of the report (docs/interface.md, "Reports") that is a number: `max_free_deviation_mm`,
   `first_contact_s`, `contact_threshold_n`, `impact_force_n`, `contact_lost_s`, `samples`,
   `duration_s`, `saturated_steps`, `max_abs_torque_nm[0|1]`, and `sigma.PHASE.STAT.AXIS`,
   `sigma_true.PHASE.STAT.AXIS` (STAT rms | max, AXIS x | y) with `.norm` = √(x² + y²) for rms.

@@ -1,4 +1,4 @@
-"""Hypothesis strategies and settings shared by the fuzz tests of test/faults (issue 11).
+"""Hypothesis strategies and settings shared by the fuzz tests of test/faults.
 
 `FAST`: many examples of the pure-Python layer in-process; `PROCESS`: a few against real node
 processes; `in_process`: a node of the project in the test's own rclpy context. In CI (`CI`

@@ -50,10 +50,9 @@ def test_a_stalled_controller_starts_again_from_the_applied_torque(
         name="sim",
     )
     # A stall at 7 s of sim time, sliding along the wall; again at 8.5 and 10 s if the simulator
-    # stepped no zero torque meanwhile. Its loop was once held up for most of a stall by its
-    # first warning (rclpy's logger looking up its caller: the nodes log through FastLog now;
-    # README, Reliability). The bumpless restart is what this test is about; a hold-up is
-    # counted, not hidden: at most two of three.
+    # stepped no zero torque meanwhile (a loaded machine can hold its loop up for most of a
+    # stall). The bumpless restart is what this test is about; a hold-up is counted, not
+    # hidden: at most two of three.
     for attempt, at in enumerate((7.0, 8.5, 10.0)):
         assert probe.spin_until(lambda at=at: bool(newest) and _t(newest[-1]) >= at, 120.0)
         ctl.send_signal(signal.SIGSTOP)

@@ -1,4 +1,4 @@
-"""Truncated and bit-flipped bags into `imcic analyze` and `imcic replay` (issue 11): a clear
+"""Truncated and bit-flipped bags into `imcic analyze` and `imcic replay`: a clear
 error (exit code 2 and the reason), or a result that says it was recovered, or exactly the
 intact bag's result; never a traceback, never a different figure without a word."""
 

@@ -1,5 +1,5 @@
 """The topic and parameter fuzzing of test_fuzz_topics.py / test_fuzz_parameters.py, a few
-examples against real node processes (issue 11): raw CDR from the probe's publishers, parameter
+examples against real node processes: raw CDR from the probe's publishers, parameter
 sets through the nodes' parameter services. The processes survive everything, their torques
 stay finite, the simulator counts every command it received, and they exit cleanly at the end."""
 

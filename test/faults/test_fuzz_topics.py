@@ -1,4 +1,4 @@
-"""Random and mutated CDR on every topic the nodes subscribe to (issue 11), in-process: the
+"""Random and mutated CDR on every topic the nodes subscribe to, in-process: the
 wire readers, and the controller's and the simulator's own callbacks fed the raw bytes as
 their raw subscriptions would. No exception escapes, no NaN/inf torque leaves either node, and
 the counters account for every message (taken or dropped, each counted once)."""

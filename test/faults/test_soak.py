@@ -1,5 +1,5 @@
 """A realtime run of some minutes (marker `long`: `make test-long`): the nodes' memory stays
-flat and the simulator reports each minute (issue 11; the hour-equivalent figures come from
+flat and the simulator reports each minute (the hour-equivalent figures come from
 bench/bench_soak.py)."""
 
 from __future__ import annotations

@@ -109,7 +109,7 @@ def elapsed(config: LawConfig, t: float, t_prev: float | None) -> float:
 
 
 def model_based_torque(model: ArmModel, state: ArmState, u: Pair) -> Pair:
-    """Eq. (5) with the typos read as SCENARIO.md says: τ = M̂ J⁻¹(u − J̇q̇) + N̂(q, q̇) + Jᵀ F_e.
+    """Eq. (5) with the typos read as docs/scenario.md says: τ = M̂ J⁻¹(u − J̇q̇) + N̂(q, q̇) + Jᵀ F_e.
 
     M̂ and N̂ come from the controller's `model` (no friction terms, no payload). A singular J
     gives non-finite torques, which the controller turns into a safe zero command.

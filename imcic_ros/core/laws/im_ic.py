@@ -1,6 +1,6 @@
 """IM-IC: instantaneous-model impedance control (Valency & Zacksenhouse 2003).
 
-*Assumed* (SCENARIO.md): the paper does not give IM-IC's equations. This project's reading:
+*Assumed* (docs/scenario.md): the paper does not give IM-IC's equations. This project's reading:
 at every step the impedance model is re-started from the measured state, so the command is
 one step of (8) from (x, ẋ):
     a_r = u_d of (6),  ẋ_r = ẋ + a_r L,  x_r = x + ẋ L + a_r L²/2,

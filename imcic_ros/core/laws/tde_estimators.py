@@ -1,6 +1,6 @@
 """Variants of the proposed law's estimate for real sensors: `tde.estimator` of `imc_tde`.
 
-Why the published law diverges on a real arm (measured: `realistic` profile, README). TDE (24)
+Why the published law diverges on a real arm (measured: the `realistic` profile, docs/results.md). TDE (24)
 reads Ĥ_k = F_{u,k−1} − M̄x ẍ_{k−1}: the force of the last period against the acceleration of
 the last period. That holds only if the acceleration was *produced* by F_{u,k−1}. With an
 actuation delay of d periods (a bus that writes the command one cycle after it read the
@@ -58,7 +58,7 @@ so that for m = M̄x the estimate converges to H − F_c: the sum is still H, th
 consistent, and with ĉ = 0 it is the variant without it.
 
 The cost of the filters: the estimate lags its disturbance by ≈ 1/λ, so in the ideal case the
-observer is not the published law (README gives both); `delay_aware` at d = 0, `sampled` is,
+observer is not the published law (docs/results.md compares them); `delay_aware` at d = 0, `sampled` is,
 to rounding.
 """
 
