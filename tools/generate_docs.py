@@ -145,7 +145,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="write nothing; exit 1 if a page would change")
     args = parser.parse_args(argv)
 
-    reports = {p: read_json(args.results / p / "paper.json") for p in PROFILES if (args.results / p / "paper.json").is_file()}
+    found = {p: args.results / p / "paper.json" for p in PROFILES}
+    reports = {p: read_json(path) for p, path in found.items() if path.is_file()}
     pages = {ROOT / "docs" / "parameters.md": parameters_page()}
     for path, make in ((ROOT / "docs" / "results.md", results_page), (ROOT / "README.md", readme)):
         pages[path] = make(path.read_text(), reports)
