@@ -27,7 +27,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from imcic_ros.core.arm import ArmModel, Pair, Vec2
+from imcic_ros.core.arm import ArmModel, Pair, Vec2, pair
 from imcic_ros.core.force_sensor import ForceSensorChain
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.laws import LAWS, ArmState, ControlLaw, LawConfig, law_class
@@ -237,7 +237,7 @@ class ImpedanceController:
             self.law.reset(state, self.tau_prev, self.prev_state)
             self._needs_reset = False
         if not self.reference.started:
-            self.reference.start(state.t, (float(state.x[0]), float(state.x[1])))
+            self.reference.start(state.t, pair(state.x), pair(state.dx))
         ref = self.reference(state.t)
         t0, t1 = self.law.update(state, ref)
         if not (math.isfinite(t0) and math.isfinite(t1)):

@@ -2,14 +2,18 @@
 
 Every source runs on *task time*: seconds since the controller was activated (its first
 commanded state after activation), on whatever clock stamps the states, so that a driver's
-wall-clock stamps (~1.7e9 s) and the simulator's sim time (from 0) give the same task.
+wall-clock stamps (~1.7e9 s) and the simulator's sim time (from 0) give the same task. Every
+source starts where the tip is, at the tip's velocity (x_d = x, ẋ_d = ẋ), so that activation
+is bumpless for the law; a moving tip is brought to rest by a minimum-jerk stop first (*assumed*:
+a stop of STOP_TIME_S or longer, at most STOP_DECELERATION on average).
 
 - `task`: the scripted knots (`trajectory.*`). When the measured tip is farther than
-  `reference.approach_tolerance` (m) from the first knot at activation, a minimum-jerk move of
+  `reference.approach_tolerance` (m) from the first knot at activation, or moving faster than
+  APPROACH_SPEED_TOLERANCE, a minimum-jerk move of
   `reference.approach_time` (s) from where the tip is to the first knot comes first, and the
   task's clock starts when it ends. The paper's runs start at the first knot: no approach, and
   task time is the simulator's time itself.
-- `hold`: the tip pose at activation, at rest.
+- `hold`: the tip pose at activation (where a moving tip comes to rest), at rest.
 - `target`: a point given on `~/target`, reached by a minimum-jerk move whose peak speed is at
   most `reference.max_speed` (m/s); a new target re-plans from the reference's present
   position, velocity and acceleration, so x_d stays twice differentiable.
@@ -40,6 +44,12 @@ __all__ = [
 MIN_MOVE_TIME_S = 0.05
 #: Peak speed of a rest-to-rest minimum-jerk move over distance d in time T is 1.875·d/T.
 MIN_JERK_PEAK = 1.875
+#: A tip faster than this at activation (m/s) is moving: the task begins with an approach.
+APPROACH_SPEED_TOLERANCE = 1e-3
+#: The stop of a tip moving at activation: at least this long (s), at most this deceleration
+#: on average (m/s²); it ends |ẋ|·T/2 ahead, where a linear deceleration would.
+STOP_TIME_S = 0.2
+STOP_DECELERATION = 0.5
 
 
 class QuinticMove:
@@ -93,7 +103,7 @@ class ReferenceSource(ABC):
     def started(self) -> bool:
         return self.t0 is not None
 
-    def start(self, t0: float, x: Pair) -> None:
+    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0)) -> None:
         self.t0 = float(t0)
 
     def task_time(self, t: float) -> float:
@@ -118,11 +128,12 @@ class TaskReference(ReferenceSource):
         self.approach_tolerance = float(approach_tolerance)
         self.approach: QuinticMove | None = None
 
-    def start(self, t0: float, x: Pair) -> None:
-        super().start(t0, x)
+    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0)) -> None:
+        super().start(t0, x, dx)
         first = (float(self.trajectory.points[0][0]), float(self.trajectory.points[0][1]))
         far = math.hypot(x[0] - first[0], x[1] - first[1]) > self.approach_tolerance
-        self.approach = QuinticMove(x, first, self.approach_time) if far else None
+        moving = math.hypot(dx[0], dx[1]) > APPROACH_SPEED_TOLERANCE
+        self.approach = QuinticMove(x, first, self.approach_time, dx) if far or moving else None
 
     def task_time(self, t: float) -> float:
         lead = self.approach.duration if self.approach is not None else 0.0
@@ -145,14 +156,20 @@ class HoldReference(ReferenceSource):
 
     def __init__(self) -> None:
         super().__init__()
-        self.pose: Pair = (0.0, 0.0)
+        self.stop: QuinticMove | None = None
 
-    def start(self, t0: float, x: Pair) -> None:
-        super().start(t0, x)
-        self.pose = (float(x[0]), float(x[1]))
+    @property
+    def pose(self) -> Pair:
+        assert self.stop is not None, "start() the reference source first"
+        return self.stop.p1
+
+    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0)) -> None:
+        super().start(t0, x, dx)
+        self.stop = stopping(x, dx)
 
     def __call__(self, t: float) -> ReferencePoint:
-        return ReferencePoint(self.pose, (0.0, 0.0), (0.0, 0.0))
+        assert self.stop is not None and self.t0 is not None, "start() the reference source first"
+        return self.stop(t - self.t0)
 
 
 class TargetReference(ReferenceSource):
@@ -169,9 +186,9 @@ class TargetReference(ReferenceSource):
         self.move_start = 0.0
         self.target: Pair | None = None
 
-    def start(self, t0: float, x: Pair) -> None:
-        super().start(t0, x)
-        self.move = QuinticMove((float(x[0]), float(x[1])), (float(x[0]), float(x[1])), MIN_MOVE_TIME_S)
+    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0)) -> None:
+        super().start(t0, x, dx)
+        self.move = stopping(x, dx)
         self.move_start = float(t0)
         self.target = None
 
@@ -211,6 +228,15 @@ class TargetReference(ReferenceSource):
     def __call__(self, t: float) -> ReferencePoint:
         assert self.move is not None, "start() the reference source first"
         return self.move(t - self.move_start)
+
+
+def stopping(x: Pair, dx: Pair) -> QuinticMove:
+    """From (x, ẋ) to rest |ẋ|·T/2 ahead in T ≥ STOP_TIME_S (at rest: stay at x)."""
+    x = (float(x[0]), float(x[1]))
+    speed = math.hypot(dx[0], dx[1])
+    duration = max(STOP_TIME_S, speed / STOP_DECELERATION)
+    end = (x[0] + 0.5 * dx[0] * duration, x[1] + 0.5 * dx[1] * duration)
+    return QuinticMove(x, end, duration, (float(dx[0]), float(dx[1])))
 
 
 #: `reference.source` value → what builds the source from the controller's parameters.
