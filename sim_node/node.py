@@ -35,10 +35,8 @@ Realtime also logs each minute's fresh share, late steps, overruns and latency
 from __future__ import annotations
 
 import json
-import threading
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -53,7 +51,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from imcic_ros.core.arm import Pair
-from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names, specs
+from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names
 from imcic_ros.core.sim_time import stamp_ns, to_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import (
@@ -67,18 +65,14 @@ from imcic_ros.interface import (
 )
 from imcic_ros.nodes.ros_adapter import (
     QOS,
-    SPIN_TIMEOUT_S,
     FastLog,
     ThrottledWarnings,
     declare,
-    finite,
     make_executor,
     read_message,
     run_node,
     signals_noted,
-    spin_for,
     to_python,
-    unacknowledged,
     usage,
 )
 from imcic_ros.nodes.scheduling import cpu_latency_in_force, schedule_node
@@ -90,32 +84,25 @@ from imcic_ros.nodes.wire import (
     WrenchStampedWriter,
     read_labelled_float64_array,
 )
-from sim_node.commands import CommandGate
+from sim_node.command_gate import MAX_COMMAND, CommandGate, describe_publishers, valid_torques
 from sim_node.markers import MarkerPublisher
-from sim_node.stats import DurationHistogram
+from sim_node.pacing import run_all
+from sim_node.stats import RunStats
 from sim_node.world import world_from_parameters
 
 __all__ = ["JOINT_NAMES", "SimNode", "main"]
 
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
-#: N·m: the largest torque a controller can command (the top of its `effort_limit` range); a
-#: command beyond it is no torque but a fault, and applied it made the world NaN for good (a
-#: mutated command of -4e69 N·m with a valid label, found by test/faults/test_fuzz_processes.py).
-MAX_COMMAND = float(specs(CONTROLLER_NODE)["effort_limit"].maximum or 0.0)
-#: the node name rmw_dds_common gives an endpoint whose participant's graph message (its
-#: nodes' names) has not arrived yet: it can come after the endpoint's first messages
-UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
-REPORT_PERIOD_S = 60.0  # realtime: the loop's health is logged this often (wall clock)
-FLUSH_TIMEOUT_S = 5.0  # longest wait for the readers' acknowledgements at the end of a run
 
 
 class SimNode(Node):
-    """The simulated arm and wall at `rate_hz`."""
+    """The simulated arm and wall at `rate_hz`: the ROS wiring (parameters, topics, ~/reset)
+    around the world; the runs and the loops that step it are sim_node.pacing's."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(SIM_NODE, **kwargs)
         self.log = FastLog(self.get_logger())  # rclpy's logger, without its ms-long caller lookup
-        self._signals: list[int] = []  # SIGINT/SIGTERM noted while run() runs
+        self.signals: list[int] = []  # SIGINT/SIGTERM noted while run() runs
         declare(self, SIM_PARAMS)
         given = {s.name: to_python(self.get_parameter(s.name).value) for s in SIM_PARAMS}
         self.values = merge(SIM_NODE, defaults(SIM_NODE), given)
@@ -144,8 +131,8 @@ class SimNode(Node):
         # Raw: read by imcic_ros.nodes.wire, not built into an rclpy message (17 µs of the loop).
         self.command_sub = self.create_subscription(Float64MultiArray, COMMANDS, self._on_command, QOS, raw=True)
         # ~/reset: back to the initial state at t = 0 (the controller sees time go back and
-        # starts its law again), done between two steps by the loop that steps.
-        self._reset_pending = False
+        # starts its law again), done between two steps by the loop that steps (sim_node.reset).
+        self.reset_pending = False
         self.create_service(Trigger, "~/reset", self._on_reset)
         # The arm for Foxglove/RViz, every MARKER_PERIOD_S of sim time.
         self.markers = MarkerPublisher(
@@ -161,37 +148,16 @@ class SimNode(Node):
         self.command_count = 0
         self.command_wall_time = 0.0
         self.run_index = 1  # the run under way: 1 at start-up, + 1 at each reset after a hold
-        self.stats: dict[str, Any] = {
-            **self._run_head(),
-            "steps": 0,
-            "fresh_steps": 0,
-            "controlled_steps": 0,
-            "late_steps": 0,
-            "zero_torque_steps": 0,
-            "rejected_commands": 0,
-            "foreign_commands": 0,
-            "stale_commands": 0,
-            "commands": 0,
-            "overruns": 0,
-            "resets": 0,
-            "command_losses": 0,
-        }
-        self._counters = {k: v for k, v in self.stats.items() if isinstance(v, int) and k != "run"}
-        self._periods = DurationHistogram()
-        self._latency = DurationHistogram()
-        self._report_latency = DurationHistogram()  # realtime: since the last minute's report
+        self.stats = RunStats(self.run_head())
         self._published_at = 0.0
-        self._first_step_wall: float | None = None
-        self._stats_written = False
-        self._lost_command_wall = 0.0  # command_wall_time of the last command that was timed out
-        self._warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
-        # /joint_states and /imcic/ground_truth (effort: the true F_e [x, y], N; INTERFACE.md).
+        self.warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
+        # /joint_states and /imcic/ground_truth (effort: the true F_e [x, y], N; docs/interface.md).
         self._joint = JointStateWriter(JOINT_NAMES)
         self._wrench = WrenchStampedWriter(BASE_FRAME)
         self._clock_cdr = ClockWriter()
         self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
 
-    def _run_head(self) -> dict[str, Any]:
+    def run_head(self) -> dict[str, Any]:
         """What the stats of a run start with: the mode, the scheduling, the CPU wake-up latency
         the machine is held to (µs, 2,000,000,000: none; None: unreadable), the run's number."""
         return {
@@ -224,12 +190,12 @@ class SimNode(Node):
                 lambda m: (tuple(d.label for d in m.layout.dim), tuple(m.data)),
             )
         except WireError as err:
-            self.stats["rejected_commands"] += 1
-            self._warn("malformed command", f"dropped a malformed command: {err}")
+            self.stats.counts["rejected_commands"] += 1
+            self.warn("malformed command", f"dropped a malformed command: {err}")
             return
-        if len(data) != 2 or not finite(data) or max(abs(data[0]), abs(data[1])) > MAX_COMMAND:
-            self.stats["rejected_commands"] += 1
-            self._warn(
+        if not valid_torques(data):
+            self.stats.counts["rejected_commands"] += 1
+            self.warn(
                 "command",
                 f"dropped a command of {len(data)} values {list(data[:4])}: need 2 finite torques within "
                 f"±{MAX_COMMAND:g} N·m",
@@ -239,16 +205,13 @@ class SimNode(Node):
             return
         self.command = (data[0], data[1])
         self.command_count += 1
-        self.stats["commands"] += 1
         self.command_wall_time = time.perf_counter()
-        latency = self.command_wall_time - self._published_at
-        self._latency.add(latency)
-        self._report_latency.add(latency)
+        self.stats.command(self.command_wall_time - self._published_at)
         if self.trace.enabled:
             self.trace.mark("command_in", self.gate.applied_ns if self.gate.source else self._published_ns, arrived_ns)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        self._reset_pending = True
+        self.reset_pending = True
         response.success = True
         response.message = (
             f"{self.get_fully_qualified_name()} goes back to its initial state at t = 0 before it publishes "
@@ -256,30 +219,18 @@ class SimNode(Node):
         )
         return response
 
-    def _reset_if_asked(self) -> bool:
-        """Do a reset that ~/reset asked for: the world at its initial state, t = 0 (sim time
-        restarts with it), sensors and actuators emptied, no command in force."""
-        if not self._reset_pending:
-            return False
-        self._reset_pending = False
-        self.log.info(f"reset at t = {self.plant.t:.3f} s: back to the initial state, t = 0")
-        self.world.reset()
-        self.command = None
-        self.gate.reset()
-        self.stats["resets"] += 1
-        return True
-
     def _from_controller(self, labels: tuple[str, ...]) -> bool:
-        """Apply this command? (sim_node.commands); counts and reports the others."""
+        """Apply this command? (sim_node.command_gate); counts and reports the others."""
         verdict = self.gate.verdict(labels, self.values["mode"] == "lockstep", self._published_ns)
+        counts = self.stats.counts
         if verdict == "stale":
-            self.stats["stale_commands"] += 1  # an answer to an earlier state: the step is gone
+            counts["stale_commands"] += 1  # an answer to an earlier state: the step is gone
         elif verdict == "foreign":
-            self.stats["foreign_commands"] += 1
-            if self._warn.due("foreign"):
-                self._warn(
+            counts["foreign_commands"] += 1
+            if self.warn.due("foreign"):
+                self.warn(
                     "foreign",
-                    f"refused {self.stats['foreign_commands']} command(s) that are not {self.gate.source}'s "
+                    f"refused {counts['foreign_commands']} command(s) that are not {self.gate.source}'s "
                     f"(label {labels[0] if labels else 'none'!r}); {self._command_publishers()}",
                 )
         return verdict == "apply"
@@ -288,7 +239,7 @@ class SimNode(Node):
         topic = self.command_sub.topic_name
         return describe_publishers(topic, self.get_publishers_info_by_topic(topic))
 
-    # ---- the loop -----------------------------------------------------------------------
+    # ---- what the loops do --------------------------------------------------------------
     def publish_state(self) -> None:
         """/ft_sensor/wrench, /joint_states, then /clock of the current step: the controller
         needs the first two to answer, so they go first (the clock only dates them); then
@@ -311,39 +262,24 @@ class SimNode(Node):
         if self.markers.due(self.plant.steps):
             self.markers.at_step(self.plant.steps, sec, nanosec, truth.q, truth.f_ext)
 
-    def _note_command_loss(self, now: float) -> None:
-        """The first zero-torque step after the commands stopped (a controller killed, stalled,
-        or late): `command_losses` counts them, `zero_torque_after_s` is the longest wall time
-        from the last command to that step (bound: command_timeout + one period, README's
-        reliability table)."""
-        if self.command_wall_time <= self._lost_command_wall:
-            return  # the same loss, a later step of it
-        self._lost_command_wall = self.command_wall_time
-        self.stats["command_losses"] += 1
-        gap = now - self.command_wall_time
-        self.stats["zero_torque_after_s"] = max(gap, self.stats.get("zero_torque_after_s", 0.0))
+    def publish_clock(self) -> None:
+        """/clock alone, at the world's time (after a reset: 0)."""
+        self.clock_pub.publish(self._clock_cdr.write(*to_stamp(self.plant.t)))
 
-    def _finished(self) -> bool:
+    def finished(self) -> bool:
+        """The run has reached its `duration` (never, for 0)."""
         return self.duration > 0.0 and self.plant.t >= self.duration - 0.5 * self.period
 
-    def _step(self, tau: Pair | None, fresh: bool) -> None:
-        if self._first_step_wall is None:
-            self._first_step_wall = time.perf_counter()
-        if tau is None:
-            self.stats["zero_torque_steps"] += 1
-            tau = (0.0, 0.0)
-        self.stats["fresh_steps"] += int(fresh)
-        self.stats["steps"] += 1
-        if self.command_count > 0:
-            # From the first command on: a step without a fresh one is a late command.
-            self.stats["controlled_steps"] += 1
-            self.stats["late_steps"] += int(not fresh)
-        self.world.step(tau)
+    def step(self, tau: Pair | None, fresh: bool) -> None:
+        """Integrate one period with `tau` (None: zero torque), a `fresh` command or not."""
+        self.stats.step(tau is None, fresh, self.command_count > 0)
+        self.world.step((0.0, 0.0) if tau is None else tau)
 
-    def _ok(self) -> bool:
+    def ok(self) -> bool:
         """Go on: no SIGINT or SIGTERM has come and the context is up."""
-        return not self._signals and rclpy.ok(context=self.context)
+        return not self.signals and rclpy.ok(context=self.context)
 
+    # ---- the run ------------------------------------------------------------------------
     def run(self, executor: Executor | None = None) -> None:
         """Run until `duration`, SIGINT/SIGTERM or shutdown; with `hold_at_end`, hold after
         each run until ~/reset starts the next one. The signals are only noted (run_node's
@@ -358,181 +294,12 @@ class SimNode(Node):
             executor = make_executor(self.context)
         executor.add_node(self)
         try:
-            with signals_noted() as self._signals:
-                self._run_all(executor)
+            with signals_noted() as self.signals:
+                run_all(self, executor)
         finally:
             executor.remove_node(self)
             if own:
                 executor.shutdown()
-
-    def _run_all(self, executor: Executor) -> None:
-        while self._wait_for_subscribers(executor):
-            if self.values["mode"] == "lockstep":
-                self._run_lockstep(executor)
-            else:
-                self._run_realtime(executor)
-            if not self._finished():
-                return  # stopped
-            self._flush()
-            self.write_stats()
-            if not self.values["hold_at_end"] or not self._hold(executor):
-                return
-
-    def _wait_for_subscribers(self, executor: Executor) -> bool:
-        """Spin until /joint_states and /ft_sensor/wrench each have `wait_for_subscribers`
-        readers matched; False if shut down first. Both topics: discovery matches each endpoint
-        on its own, and a controller whose wrench subscription is not matched yet would miss
-        the first states."""
-        wanted = int(self.values["wait_for_subscribers"])
-        sensors = (self.joint_pub, self.wrench_pub)
-        while self._ok() and min(p.get_subscription_count() for p in sensors) < wanted:
-            topics = " and ".join(p.topic_name for p in sensors)
-            self._warn("subscribers", f"waiting for {wanted} subscriber(s) of {topics}")
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-        return self._ok()
-
-    def _hold(self, executor: Executor) -> bool:
-        """After a run: publish nothing, answer services and parameters, until ~/reset (True:
-        the world is back at t = 0 and the next run's counters start) or shutdown (False).
-
-        The clock goes back to 0 at the reset, before the next run waits for its subscribers:
-        every node's time (the recorder's log times, the controller's parameter events) is
-        then the new run's from its first moment."""
-        self.log.info(
-            f"run {self.run_index} ended at t = {self.plant.t:.3f} s: holding until {self.get_name()}/reset"
-        )
-        while not self._reset_pending and self._ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-        if not self._reset_if_asked():
-            return False
-        self.run_index += 1
-        self.stats = {**self._run_head(), **dict.fromkeys(self._counters, 0)}
-        self._periods, self._latency = DurationHistogram(), DurationHistogram()
-        self._first_step_wall = None
-        self._stats_written = False
-        self.command_count = 0
-        self.clock_pub.publish(self._clock_cdr.write(*to_stamp(self.plant.t)))
-        return True
-
-    def _flush(self) -> None:
-        """At the end of a run, wait until every reader has the last states, or FLUSH_TIMEOUT_S
-        in all (ros_adapter.unacknowledged)."""
-        publishers = [self.wrench_pub, self.joint_pub, self.clock_pub, self.truth_pub, self.markers.publisher]
-        for pub in unacknowledged(publishers, FLUSH_TIMEOUT_S, self._ok):
-            self._warn(f"flush {pub.topic_name}", f"{pub.topic_name}: not every reader acknowledged the last states")
-
-    def _run_lockstep(self, executor: Executor) -> None:
-        waiting_for_controller = True
-        while self._ok():
-            self.publish_state()
-            if self._finished():
-                return
-            seen = self.command_count
-            deadline = time.perf_counter() + self.command_timeout
-            # A constant timeout keeps rclpy's executor working through every ready entity
-            # (a new timeout each call restarts it at the first one, and the parameter
-            # services would starve behind the command subscription). The context is asked
-            # at every 8th turn only (~5 µs a call, several turns a step); a signal at each.
-            turns = 0
-            while (
-                self.command_count == seen
-                and not self._reset_pending
-                and not self._signals
-                and (turns % 8 or rclpy.ok(context=self.context))
-                and time.perf_counter() < deadline
-            ):
-                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-                turns += 1
-            if self.command_count == seen and not self._ok():
-                # Stopped while waiting: no step without the command. (Composed, one signal
-                # stops the controller as well, and its answer will not come: a zero-torque
-                # step here would put a last state that no law made into the bag.)
-                return
-            if self._reset_if_asked():
-                waiting_for_controller = True  # state 0 again, and again until answered
-                continue
-            if self.command_count != seen:
-                waiting_for_controller = False
-                self._step(self.command, True)
-            elif waiting_for_controller:
-                self._warn("waiting", f"lockstep: waiting for a controller on {self.command_sub.topic_name}")
-            else:
-                # Zero torque first, then say so: no log call, however quick (FastLog: rclpy's
-                # own logger took 0.1-0.2 s for a first call here), comes before the safe torque.
-                self._note_command_loss(time.perf_counter())
-                self._step(None, False)
-                self._warn("timeout", f"lockstep: no command for {self.command_timeout:g} s: stepping with zero torque")
-
-    def _run_realtime(self, executor: Executor) -> None:
-        # Callbacks in a thread of their own; this loop only keeps time, steps and publishes.
-        stop = threading.Event()
-        spinner = threading.Thread(target=self._spin, args=(executor, stop), daemon=True)
-        spinner.start()
-        try:
-            self._realtime_loop()
-        finally:
-            stop.set()  # the node is destroyed after this: the spinner must be gone first
-            spinner.join(timeout=2.0)
-
-    def _report(self, index: int, since: dict[str, int]) -> None:
-        """Realtime: one log line a minute, `realtime minute N {json}`, with the fresh-command
-        share, the late and zero-torque steps, the overruns and the state-to-command latency
-        (p50/p99, µs) of that minute alone, so that a long run shows drift (bench/bench_soak.py)."""
-        s, hist = self.stats, self._report_latency
-        self._report_latency = DurationHistogram()
-        d = {k: s[k] - since.get(k, 0) for k in ("controlled_steps", "late_steps", "overruns", "zero_torque_steps")}
-        since.update({k: s[k] for k in d})
-        n = d["controlled_steps"]
-        d["fresh_share"] = (n - d["late_steps"]) / n if n else None
-        if hist.count:
-            d["latency_p50_us"], d["latency_p99_us"] = hist.percentile(50), hist.percentile(99)
-        self.log.info(f"realtime minute {index} " + json.dumps(d))
-
-    def _realtime_loop(self) -> None:
-        seen = self.command_count
-        next_tick = time.perf_counter()
-        last_tick = None
-        report_at, minute = next_tick + REPORT_PERIOD_S, 0
-        since: dict[str, int] = {}
-        while self._ok():
-            if next_tick >= report_at:
-                minute += 1
-                self._report(minute, since)
-                report_at += REPORT_PERIOD_S
-            self._reset_if_asked()
-            self.publish_state()
-            if self._finished():
-                return
-            next_tick += self.period
-            remaining = next_tick - time.perf_counter()
-            if remaining > 0.0:
-                time.sleep(remaining)
-            elif remaining < -self.period:
-                # More than a period behind: start the schedule again from now rather than
-                # publish a burst of states faster than rate_hz, which no controller can follow.
-                self.stats["overruns"] += 1
-                next_tick = time.perf_counter()
-            now = time.perf_counter()
-            if last_tick is not None:
-                self._periods.add(now - last_tick)
-            last_tick = now
-            count = self.command_count
-            fresh, seen = count != seen, count
-            command = self.command
-            stale = command is None or now - self.command_wall_time > self.command_timeout
-            lost = stale and command is not None
-            if lost:
-                self._note_command_loss(now)
-            self._step(None if stale else command, fresh)
-            if lost:  # after the step, as in lockstep
-                self._warn("timeout", f"realtime: no command for {self.command_timeout:g} s: applying zero torque")
-
-    def _spin(self, executor: Executor, stop: threading.Event) -> None:
-        try:
-            while not stop.is_set() and self._ok():
-                spin_for(executor)
-        except Exception:
-            return
 
     def destroy_node(self) -> None:
         self.markers.destroy()
@@ -541,48 +308,23 @@ class SimNode(Node):
     def close(self) -> None:
         """Log the counters of the run under way (and write them to `stats_file`), unless the
         run's end has already done it."""
-        if not self._stats_written:
+        if not self.stats.written:
             self.write_stats()
         self.trace.save()
 
     def write_stats(self) -> None:
-        """Log the counters of the current run and write them to `stats_file` (atomically: a
-        reader sees the previous run's file or this one, never half of one)."""
-        s = self.stats
-        n = s["controlled_steps"]
-        s["fresh_share"] = (n - s["late_steps"]) / n if n else None
-        s["sim_time_s"] = self.plant.t
-        for name, hist in (("command_latency", self._latency), ("period", self._periods)):
-            if hist.count:
-                s[f"{name}_p50_us"], s[f"{name}_p99_us"] = hist.percentile(50), hist.percentile(99)
-        s["final_q"], s["final_dq"] = self.plant.q.tolist(), self.plant.dq.tolist()
-        if self._first_step_wall is not None and s["steps"]:
-            s["wall_s"] = time.perf_counter() - self._first_step_wall
-            s["steps_per_s"] = s["steps"] / s["wall_s"]
+        """Log the counters of the current run and write them to `stats_file`."""
+        s = self.stats.summary(self.plant.t, self.plant.q.tolist(), self.plant.dq.tolist())
         if s["foreign_commands"]:  # said again at the end, when the graph knows every node by name
             self.log.warning(
                 f"refused {s['foreign_commands']} command(s) in all that are not {self.gate.source}'s; "
                 f"{self._command_publishers()}"
             )
         self.log.info("stats " + json.dumps(s))
-        self._stats_written = True
+        self.stats.written = True
         path = str(self.values.get("stats_file", ""))
         if path:
-            tmp = Path(f"{path}.tmp")
-            tmp.write_text(json.dumps(s, indent=2) + "\n")
-            tmp.replace(path)
-
-
-def describe_publishers(topic: str, infos: Sequence[Any]) -> str:
-    """Who publishes on `topic`, by node, for the warnings about foreign commands. A
-    publisher's node is known only once its participant's graph message has arrived, which
-    can be after its first messages: such a one is said to be not discovered yet."""
-    names = sorted(
-        "a node not discovered yet" if i.node_name == UNKNOWN_NODE_NAME
-        else f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-        for i in infos
-    )
-    return f"publishers on {topic}: {', '.join(names) or 'none left'}"
+            RunStats.write(path, s)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -1,10 +1,35 @@
-"""The simulator's timing statistics: bounded in memory however long it runs."""
+"""The simulator's counters and timings of a run (its `stats` log line and `stats_file`, as
+the node's help describes them), bounded in memory however long it runs. ROS-free: the node
+reports what happens to it."""
 
 from __future__ import annotations
 
+import json
+import time
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 
-__all__ = ["DurationHistogram"]
+__all__ = ["COUNTERS", "DurationHistogram", "RunStats"]
+
+#: The counters of a run, each 0 at its start.
+COUNTERS = (
+    "steps",
+    "fresh_steps",
+    "controlled_steps",
+    "late_steps",
+    "zero_torque_steps",
+    "rejected_commands",
+    "foreign_commands",
+    "stale_commands",
+    "commands",
+    "overruns",
+    "resets",
+    "command_losses",
+)
+#: The counters of the realtime loop's report of each minute (`RunStats.minute`).
+MINUTE_COUNTERS = ("controlled_steps", "late_steps", "overruns", "zero_torque_steps")
 
 
 class DurationHistogram:
@@ -25,3 +50,92 @@ class DurationHistogram:
         """The p-th percentile, µs (the lower edge of its bin)."""
         cum = np.cumsum(self.counts)
         return float(np.searchsorted(cum, p / 100.0 * self.count))
+
+
+class RunStats:
+    """The stats of the run under way: `counts` (the run's head, e.g. its mode and number, then
+    COUNTERS), the loop's periods and the state-to-command latencies."""
+
+    def __init__(self, head: dict[str, Any]) -> None:
+        self.minute_latency = DurationHistogram()  # realtime: since the last minute's report
+        self.lost_command_wall = 0.0  # the wall time of the last command that was timed out
+        self.new_run(head)
+
+    def new_run(self, head: dict[str, Any]) -> None:
+        """Start the counters and timings of a run that `head` describes."""
+        self.counts: dict[str, Any] = {**head, **dict.fromkeys(COUNTERS, 0)}
+        self.periods = DurationHistogram()
+        self.latency = DurationHistogram()
+        self.first_step_wall: float | None = None
+        self.written = False
+
+    def command(self, latency: float) -> None:
+        """A command applied, `latency` s after the state it answers was published."""
+        self.counts["commands"] += 1
+        self.latency.add(latency)
+        self.minute_latency.add(latency)
+
+    def step(self, zero_torque: bool, fresh: bool, controlled: bool) -> None:
+        """A step: with zero torque (no command in force), with a `fresh` command (one that
+        arrived since the last step), `controlled` (a command has come since the run began:
+        a step without a fresh one is then a late command)."""
+        if self.first_step_wall is None:
+            self.first_step_wall = time.perf_counter()
+        c = self.counts
+        c["zero_torque_steps"] += int(zero_torque)
+        c["fresh_steps"] += int(fresh)
+        c["steps"] += 1
+        if controlled:
+            c["controlled_steps"] += 1
+            c["late_steps"] += int(not fresh)
+
+    def command_loss(self, now: float, last_command_wall: float) -> None:
+        """A zero-torque step at wall time `now` because the commands stopped (a controller
+        killed, stalled, or late) after the one at `last_command_wall`: `command_losses` counts
+        the losses (the later steps of one are the same loss), `zero_torque_after_s` is the
+        longest wall time from the last command to the first step of a loss (bound:
+        command_timeout + one period, README's reliability table)."""
+        if last_command_wall <= self.lost_command_wall:
+            return
+        self.lost_command_wall = last_command_wall
+        self.counts["command_losses"] += 1
+        gap = now - last_command_wall
+        self.counts["zero_torque_after_s"] = max(gap, self.counts.get("zero_torque_after_s", 0.0))
+
+    def minute(self, since: dict[str, int]) -> dict[str, Any]:
+        """Realtime: the fresh-command share, the late and zero-torque steps, the overruns and
+        the state-to-command latency (p50/p99, µs) since the last report, whose counts `since`
+        holds (and is brought up to now), so that a long run shows drift (bench/bench_soak.py)."""
+        c, hist = self.counts, self.minute_latency
+        self.minute_latency = DurationHistogram()
+        d: dict[str, Any] = {k: c[k] - since.get(k, 0) for k in MINUTE_COUNTERS}
+        since.update({k: c[k] for k in MINUTE_COUNTERS})
+        n = d["controlled_steps"]
+        d["fresh_share"] = (n - d["late_steps"]) / n if n else None
+        if hist.count:
+            d["latency_p50_us"], d["latency_p99_us"] = hist.percentile(50), hist.percentile(99)
+        return d
+
+    def summary(self, sim_time: float, q: list[float], dq: list[float]) -> dict[str, Any]:
+        """The counts with what is derived from them at the end of a run: the fresh share, the
+        sim time, the percentiles, the final state, the wall time and the steps per second."""
+        s = self.counts
+        n = s["controlled_steps"]
+        s["fresh_share"] = (n - s["late_steps"]) / n if n else None
+        s["sim_time_s"] = sim_time
+        for name, hist in (("command_latency", self.latency), ("period", self.periods)):
+            if hist.count:
+                s[f"{name}_p50_us"], s[f"{name}_p99_us"] = hist.percentile(50), hist.percentile(99)
+        s["final_q"], s["final_dq"] = q, dq
+        if self.first_step_wall is not None and s["steps"]:
+            s["wall_s"] = time.perf_counter() - self.first_step_wall
+            s["steps_per_s"] = s["steps"] / s["wall_s"]
+        return s
+
+    @staticmethod
+    def write(path: str, summary: dict[str, Any]) -> None:
+        """`summary` as JSON into `path`, atomically: a reader sees the previous run's file or
+        this one, never half of one."""
+        tmp = Path(f"{path}.tmp")
+        tmp.write_text(json.dumps(summary, indent=2) + "\n")
+        tmp.replace(path)

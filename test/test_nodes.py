@@ -22,8 +22,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults
 from imcic_ros.nodes.ros_adapter import DDS_PROFILE, use_dds_profile
-from sim_node.node import DurationHistogram
 from sim_node.simulation import simulate
+from sim_node.stats import DurationHistogram
 
 pytestmark = pytest.mark.ros
 

@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.interface import command_label
 from imcic_ros.nodes.wire import WireError, read_joint_state, read_labelled_float64_array, read_wrench_stamped
-from sim_node.node import MAX_COMMAND
+from sim_node.command_gate import MAX_COMMAND
 
 SEC = st.integers(-(2**31), 2**31 - 1)
 NANOSEC = st.integers(0, 2**32 - 1)
@@ -213,18 +213,18 @@ def test_the_simulator_counts_every_command_once_and_holds_only_finite_torques(
     sim: Any, messages: list[bytes]
 ) -> None:
     keys = ("commands", "rejected_commands", "foreign_commands", "stale_commands")
-    before = sum(sim.stats[k] for k in keys)
+    before = sum(sim.stats.counts[k] for k in keys)
     for raw in messages:
         sim._on_command(raw)
-    assert sum(sim.stats[k] for k in keys) - before == len(messages)
+    assert sum(sim.stats.counts[k] for k in keys) - before == len(messages)
     assert sim.command is None or (len(sim.command) == 2 and all(abs(v) <= MAX_COMMAND for v in sim.command))
 
 
 def test_a_huge_torque_with_a_valid_label_is_refused_not_applied(sim: Any) -> None:
     # Found by test_fuzz_processes.py: a mutated command of -4.35e69 N·m that kept the
     # controller's label was applied and made the simulated world NaN for good.
-    before = sim.stats["rejected_commands"]
+    before = sim.stats.counts["rejected_commands"]
     sim._on_command(_command([command_label("/imcic_controller", 0, 0)], [-4.35e69, 134.66]))
-    assert sim.stats["rejected_commands"] == before + 1 and sim.command is None
+    assert sim.stats.counts["rejected_commands"] == before + 1 and sim.command is None
     sim._on_command(_command([command_label("/imcic_controller", 0, 0)], [-MAX_COMMAND, 134.66]))
     assert sim.command == (-MAX_COMMAND, 134.66)
