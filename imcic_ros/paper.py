@@ -40,7 +40,7 @@ from imcic_ros.core.parameters import SIM_NODE, runtime_names
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
 from imcic_ros.experiment import Session
-from sim_node.compiled import simulate_compiled
+from sim_node.compiled import simulate_compiled, warn_uncompiled
 from sim_node.simulation import simulate
 
 __all__ = [
@@ -165,7 +165,10 @@ def run_offline(
 ) -> list[tuple[Report, Samples]]:
     """Run every experiment in-process (`jobs` processes); (report, samples) in order.
     `compiled`: through the compiled loop (sim_node.compiled: the same runs to the last bit,
-    test/test_compiled.py), ~10x faster once numba has compiled it (~8 s, once: it caches)."""
+    test/test_compiled.py), ~10x faster once numba has compiled it (~8 s, once: it caches); a
+    law without a compiled twin runs uncompiled, and a warning says so."""
+    if compiled:
+        warn_uncompiled(e.law for e in exps)
     one = partial(run_in_process, compiled=compiled)
     if jobs <= 1:
         out = []

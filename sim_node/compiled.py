@@ -13,25 +13,36 @@ sample and the counters on a spread of configurations):
   blocks `SensorChain._normals` draws;
 - what the loop does not carry is left to the single-run runner: a run with events, or one whose
   law gave a non-finite torque (the controller restarts the law then, with numpy), is re-run by
-  `simulate` (`simulate_compiled` says which it did in `Run.compiled`).
+  `simulate`, and a run of a law without a twin in `compiled_laws.py` (COMPILED_LAWS: a law
+  added to the registry is one file and one line, and runs uncompiled) is `simulate`'s from the
+  start (`simulate_compiled` says which it did in `Run.compiled`). Whoever chooses this runner
+  for many runs says which laws run uncompiled with `warn_uncompiled`, once.
 """
 
 from __future__ import annotations
 
+import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
 from numba import njit
 
-from imcic_ros.core.laws import DbIc, ImcTde, ImIc, PbIc
+from imcic_ros.core.laws import ControlLaw, DbIc, ImcTde, ImIc, PbIc, law_class
+from imcic_ros.errors import UnknownLawError
 from sim_node import compiled_laws as cl
 from sim_node.dynamics import rk4_period, stick_slip_period, tip_state
 from sim_node.sensors import NOISE_BLOCK, VELOCITY_ESTIMATES
 from sim_node.simulation import Run, SetUp, finish, python_step, set_up, simulate
 
-__all__ = ["simulate_compiled"]
+__all__ = ["COMPILED_LAWS", "simulate_compiled", "uncompiled_laws", "warn_uncompiled"]
+
+log = logging.getLogger(__name__)
+
+#: The laws that `_loop` carries (their twins in compiled_laws.py), by class: a subclass is
+#: another law, which may compute otherwise.
+COMPILED_LAWS: tuple[type[ControlLaw], ...] = (DbIc, PbIc, ImIc, ImcTde)
 
 # Sensor parameters `p` (float64 array).
 P_STEP, P_VEL, P_ALPHA, P_QN, P_VN, P_FN, P_FRES, P_DELAY, P_IDEAL, P_L = range(10)
@@ -46,6 +57,8 @@ def simulate_compiled(
 ) -> Run:
     """`simulation.simulate` without events, compiled (module docstring); the same Run."""
     setup = set_up(controller_values, sim_values, duration)
+    if type(setup.controller.law) not in COMPILED_LAWS:
+        return _fallback(controller_values, sim_values, duration)
     python_step(setup, 0, [])
     if setup.steps > 1:
         if setup.controller.faults or not _run_loop(setup):
@@ -61,6 +74,34 @@ def _fallback(
     run = simulate(controller_values, sim_values, duration)
     run.compiled = False
     return run
+
+
+def uncompiled_laws(laws: Iterable[str]) -> list[str]:
+    """The registered laws among `laws` (names, in order, each once) that the compiled loop
+    does not carry; an unknown name is left to the run, which refuses it."""
+    out: list[str] = []
+    for name in dict.fromkeys(laws):
+        try:
+            cls = law_class(name)
+        except UnknownLawError:
+            continue
+        if cls not in COMPILED_LAWS:
+            out.append(name)
+    return out
+
+
+def warn_uncompiled(laws: Iterable[str]) -> list[str]:
+    """Say in one log line (a warning) which of `laws` run uncompiled, and why; returns them."""
+    slow = uncompiled_laws(laws)
+    if slow:
+        log.warning(
+            "%s: no compiled twin in sim_node/compiled_laws.py (only %s have one), so %s runs go uncompiled "
+            "through the Python runner (sim_node.simulation): the same runs, about 10x slower",
+            ", ".join(slow),
+            ", ".join(cls.name for cls in COMPILED_LAWS),
+            "its" if len(slow) == 1 else "their",
+        )
+    return slow
 
 
 def _law_code(setup: SetUp) -> int:

@@ -1,6 +1,7 @@
 """Running a sweep's configurations on Dask, each once: the compiled in-process runner per
-configuration (sim_node/compiled.py: the single-run runner's runs to the bit, ~20x faster), a
-batch of them per Dask task, results cached by configuration, a failed run a result with its error.
+configuration (sim_node/compiled.py: the single-run runner's runs to the bit, ~20x faster; a law
+without a compiled twin runs uncompiled, which a warning says once), a batch of them per Dask
+task, results cached by configuration, a failed run a result with its error.
 
 Where the runs go is Dask's business: a `dask.distributed.LocalCluster` of this machine's cores by
 default (`workers` processes of one thread each: a run is pure Python), or any running cluster
@@ -18,16 +19,17 @@ import logging
 import os
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from imcic_ros.errors import ImcicError, SweepError
+from imcic_ros.errors import ImcicError, ParameterError, SweepError
 from imcic_ros.paper import Experiment, run_in_process
 from imcic_ros.sweep.cache import ResultCache, package_salt
 from imcic_ros.sweep.grid import Configuration
+from sim_node.compiled import warn_uncompiled
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -167,6 +169,7 @@ def run_all(
     if todo:
         from distributed import as_completed
 
+        warn_uncompiled(_laws(todo.values()))
         with dask_client(scheduler, workers) as client:
             _check_workers(client, salt)
             pending = list(todo)
@@ -201,6 +204,15 @@ def run_all(
             raise SweepError(f"the result of run {key} is missing from the cache {cache.folder}")
         stored_results.append(stored)
     return Outcome(stored_results, keys, len(todo), unique - len(todo), salt)
+
+
+def _laws(configs: Iterable[Configuration]) -> Iterator[str]:
+    """The law of each configuration that validates (a refused one runs into its error)."""
+    for config in configs:
+        try:
+            yield str(config.values()[0]["law"])
+        except ParameterError:
+            continue
 
 
 def default_cache(out_dir: Path) -> ResultCache:
