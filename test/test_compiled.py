@@ -2,14 +2,19 @@
 single-run runner's runs to the last bit: every recorded sample and every counter, on a spread
 of configurations (every law and estimator, delays, quantised encoders, velocity estimates,
 noise, payloads, model error, friction models, saturation); a run it cannot carry is handed
-back to the single-run runner; a sweep row is the same through either."""
+back to the single-run runner; a sweep row is the same through either; a law added to the
+registry alone, without a compiled twin, runs uncompiled in `imcic sweep` and `imcic paper
+--offline`, which say so once."""
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from task_spring import in_fresh_interpreter
 
 from imcic_ros.core.profiles import profile
 from imcic_ros.paper import Experiment, run_in_process
@@ -136,3 +141,84 @@ def test_a_batch_is_its_configurations_one_by_one() -> None:
         alone = run_configuration(config)
         assert got["report"] == alone["report"]
         assert got["error"] == alone["error"]
+
+
+#: The registry with TaskSpring (test/task_spring.py), then a run of it, `imcic sweep` on an
+#: in-process Dask cluster (whose workers share the registry) and `imcic paper --offline`, into
+#: the folder argv[1]; prints what the warnings of sim_node.compiled said after each.
+NEW_LAW_RUNS = """
+import json, logging, sys
+from pathlib import Path
+
+import task_spring
+
+task_spring.register()
+
+import numpy as np
+from distributed import LocalCluster
+
+from imcic_ros.cli import main
+from imcic_ros.sweep import read_table
+from sim_node.compiled import simulate_compiled
+from sim_node.simulation import simulate
+
+said = []
+
+
+class Said(logging.Handler):
+    def emit(self, record):
+        said.append(record.getMessage())
+
+
+logging.getLogger("sim_node.compiled").addHandler(Said())
+out = Path(sys.argv[1])
+ctl = {"law": "task_spring"}
+fast, slow = simulate_compiled(ctl, {}, 0.5), simulate(ctl, {}, 0.5)
+same = all(np.array_equal(getattr(fast.samples, k), getattr(slow.samples, k)) for k in ("t", "x", "f_ext", "tau"))
+after_run = list(said)
+with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    sweep_rc = main([
+        "sweep", "--set", "controller:law=[task_spring, db_ic]", "--set", "sim:payload_mass=[0, 6]",
+        "--duration", "5", "--out", str(out / "sweep"), "--scheduler", cluster.scheduler_address,
+        "--no-plots", "--quiet",
+    ])
+after_sweep = list(said)
+paper_rc = main([
+    "paper", "--offline", "--laws", "task_spring", "--out", str(out / "paper"), "--json", str(out / "paper.json"),
+    "--no-plots", "--quiet",
+])
+table = read_table(out / "sweep" / "runs.parquet").to_pydict()
+print(json.dumps({
+    "compiled": fast.compiled,
+    "same": same,
+    "after_run": after_run,
+    "sweep_rc": sweep_rc,
+    "after_sweep": after_sweep[len(after_run):],
+    "paper_rc": paper_rc,
+    "after_paper": said[len(after_sweep):],
+    "sweep": {k: table[k] for k in ("controller.law", "error", "sigma.free.rms.norm", "sigma.contact.rms.norm")},
+    "paper": json.loads((out / "paper.json").read_text())["runs"],
+}))
+"""
+
+
+def test_a_law_without_a_compiled_twin_runs_uncompiled_in_a_sweep_and_the_offline_paper(tmp_path: Path) -> None:
+    out = in_fresh_interpreter(NEW_LAW_RUNS, str(tmp_path))
+    assert out["compiled"] is False and out["same"], "simulate_compiled hands the run to simulate"
+    assert out["after_run"] == [], "a single run says nothing: Run.compiled says it"
+    assert out["sweep_rc"] == 0 and out["paper_rc"] == 0
+    for said in (out["after_sweep"], out["after_paper"]):
+        assert len(said) == 1, said
+        assert said[0].startswith("task_spring: no compiled twin in sim_node/compiled_laws.py"), said
+        assert "db_ic" not in said[0].split(":")[0] and "uncompiled" in said[0]
+    sweep = out["sweep"]
+    assert sorted(sweep["controller.law"]) == ["db_ic", "db_ic", "task_spring", "task_spring"]
+    assert not any(sweep["error"])
+    assert all(math.isfinite(v) for v in sweep["sigma.free.rms.norm"]), sweep
+    spring = [i for i, law in enumerate(sweep["controller.law"]) if law == "task_spring"]
+    assert all(math.isfinite(sweep["sigma.contact.rms.norm"][i]) for i in spring), sweep
+    runs = out["paper"]
+    assert [r["law"] for r in runs] == ["task_spring", "task_spring"]
+    for r in runs:
+        for phase in ("free", "impact", "contact"):
+            assert all(math.isfinite(v) for v in r["sigma"][phase]["rms"]), (r["name"], phase, r["sigma"])

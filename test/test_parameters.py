@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
+from task_spring import in_fresh_interpreter
 
 from imcic_ros.cli import parameter_file
 from imcic_ros.core.laws import LAWS, DbIc, registry
@@ -142,41 +139,15 @@ def test_a_law_added_to_a_registry_adds_its_parameters_and_its_law_choice() -> N
         validate(_Spring.parameters[0], [0.0, 1.0])
 
 
-#: A fifth law as a user would write it, registered with the one registry line, in a fresh
-#: interpreter, before anything reads the registry: nothing else in the project is edited.
+#: A fifth law as a user would write it (test/task_spring.py), registered with the one registry
+#: line, in a fresh interpreter, before anything reads the registry: nothing else in the project
+#: is edited.
 FIFTH_LAW = '''
-import json, sys
+import json
 
-import imcic_ros.core.laws as laws
-from imcic_ros.core.laws import ControlLaw
-from imcic_ros.core.paramspec import double_array
+import task_spring
 
-assert "imcic_ros.core.parameters" not in sys.modules, "the registry must be complete before it is read"
-
-
-class TaskSpring(ControlLaw):
-    """tau = J^T K (x_d - x): a task-space spring."""
-
-    name = "task_spring"
-    summary = "a task-space spring (a test of the registry)"
-    title = "task spring"
-    color = "tab:purple"
-    parameters = (double_array("task_spring.k", (100.0, 100.0), "N/m", "task stiffness K", 0.0, 1e6, True),)
-
-    @classmethod
-    def gains_of(cls, config):
-        return tuple(cls.parameter_values(config)["task_spring.k"])
-
-    def reset(self, state, tau_prev, prev_state=None):
-        """Static: nothing to start."""
-
-    def update(self, state, ref):
-        k, (j00, j01), (j10, j11) = self.gains, *state.jac
-        f0, f1 = k[0] * (ref.x[0] - state.x[0]), k[1] * (ref.x[1] - state.x[1])
-        return (j00 * f0 + j10 * f1, j01 * f0 + j11 * f1)
-
-
-laws.LAWS = laws.registry(*laws.LAWS.values(), TaskSpring)
+task_spring.register()
 
 from imcic_ros.analysis.plots import law_style
 from imcic_ros.cli import build_parser, parameter_file
@@ -199,7 +170,7 @@ print(json.dumps({
     "choices": list(specs(CONTROLLER_NODE)["law"].choices),
     "descriptor": [d.name, d.description, d.additional_constraints, d.read_only],
     "runtime": "task_spring.k" in runtime_names(CONTROLLER_NODE),
-    "file": "task_spring.k: [100.0, 100.0]" in parameter_file() and "task_spring.k" in parameter_file("realistic"),
+    "file": "task_spring.k: [2000.0, 2000.0]" in parameter_file() and "task_spring.k" in parameter_file("realistic"),
     "gains": ctl.law.gains,
     "refused": refused,
     "steps": run.controller.steps,
@@ -212,12 +183,7 @@ print(json.dumps({
 
 
 def test_a_fifth_law_is_one_class_and_one_registry_line_and_its_parameters_follow() -> None:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.run(
-        [sys.executable, "-c", FIFTH_LAW], capture_output=True, text=True, env=env, cwd=ROOT, timeout=300
-    )
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    out = in_fresh_interpreter(FIFTH_LAW)
     assert out["choices"] == [*LAWS, "task_spring"]
     assert out["descriptor"] == [
         "task_spring.k",
@@ -226,7 +192,7 @@ def test_a_fifth_law_is_one_class_and_one_registry_line_and_its_parameters_follo
         False,
     ]
     assert out["runtime"] and out["file"] and out["paper"]
-    assert out["gains"] == [400.0, 300.0]
+    assert out["gains"] == [[400.0, 300.0], [200.0, 200.0]]
     assert "task_spring.k[0] = -1.0 is out of range" in out["refused"]
     assert out["steps"] > 100
     assert out["cli"] == "task_spring" and out["label"] == "task spring"
