@@ -68,7 +68,7 @@ class Probe:
     def wait_for_subscribers(self, publisher: Any, count: int = 1, timeout: float = 20.0) -> None:
         assert self.spin_until(lambda: publisher.get_subscription_count() >= count, timeout), "no subscriber"
 
-    def _call(self, srv_type: type, name: str, request: Any, timeout: float = 20.0) -> Any:
+    def call(self, srv_type: type, name: str, request: Any, timeout: float = 20.0) -> Any:
         client = self.node.create_client(srv_type, name)
         try:
             assert self.spin_until(client.service_is_ready, timeout), f"service {name} did not appear"
@@ -83,12 +83,12 @@ class Probe:
         params: Sequence[ParameterMsg] = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
         if atomic:
             req = SetParametersAtomically.Request(parameters=list(params))
-            return [self._call(SetParametersAtomically, f"/{node_name}/set_parameters_atomically", req).result]
+            return [self.call(SetParametersAtomically, f"/{node_name}/set_parameters_atomically", req).result]
         req = SetParameters.Request(parameters=list(params))
-        return list(self._call(SetParameters, f"/{node_name}/set_parameters", req).results)
+        return list(self.call(SetParameters, f"/{node_name}/set_parameters", req).results)
 
     def get_parameters(self, node_name: str, names: list[str]) -> list[Any]:
-        res = self._call(GetParameters, f"/{node_name}/get_parameters", GetParameters.Request(names=names))
+        res = self.call(GetParameters, f"/{node_name}/get_parameters", GetParameters.Request(names=names))
         return [Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value for n, v in zip(names, res.values)]
 
     def close(self) -> None:

@@ -73,6 +73,7 @@ class Pairing:
         self.paired = 0
         self.unpaired = 0
         self._last_unpaired_state: StampKey | None = None
+        self._last_unpaired_gap_ns: int | None = None  # its stamp minus the newest wrench's then
 
     def configure(self, mode: str, max_age_s: float) -> None:
         """New settings from the next state on; what waits for its other half is kept."""
@@ -91,8 +92,7 @@ class Pairing:
             if w is not None and abs(key_ns(key) - key_ns(w[0])) <= self.max_age_ns:
                 self.paired += 1
                 return Measurement(key, q, dq, applied, w[1])
-            self.unpaired += 1
-            self._last_unpaired_state = key
+            self._unpaired(key)
             return None
         self._states[key] = (q, dq, applied)
         return self._match(key)
@@ -107,8 +107,7 @@ class Pairing:
 
     def _match(self, key: StampKey) -> Measurement | None:
         while len(self._states) > PENDING:
-            self._last_unpaired_state = self._states.popitem(last=False)[0]
-            self.unpaired += 1
+            self._unpaired(self._states.popitem(last=False)[0])
         while len(self._wrenches) > PENDING:
             self._wrenches.popitem(last=False)
         if key not in self._states or key not in self._wrenches:
@@ -116,14 +115,19 @@ class Pairing:
         (q, dq, applied), force = self._states.pop(key), self._wrenches.pop(key)
         # What is older than this measurement can no longer be completed usefully: a state
         # dropped so is one the controller never commands (counted as unpaired).
-        stale_states = [k for k in self._states if k < key]
-        self.unpaired += len(stale_states)
-        for k in stale_states:
+        for k in [k for k in self._states if k < key]:
             del self._states[k]
+            self._unpaired(k)
         for k in [k for k in self._wrenches if k < key]:
             del self._wrenches[k]
         self.paired += 1
         return Measurement(key, q, dq, applied, force)
+
+    def _unpaired(self, key: StampKey) -> None:
+        self.unpaired += 1
+        self._last_unpaired_state = key
+        w = self._newest_wrench
+        self._last_unpaired_gap_ns = None if w is None else key_ns(key) - key_ns(w[0])
 
     def waiting_states(self) -> int:
         """States (stamp pairing) still waiting for their wrench."""
@@ -131,22 +135,17 @@ class Pairing:
 
     def unpaired_reason(self) -> str:
         """Why states go unpaired, in words that say what to change."""
-        w = self._newest_wrench
-        s = self._last_unpaired_state
-        if s is None and self._states:
-            s = next(reversed(self._states))
-        if w is None:
+        gap = self._last_unpaired_gap_ns
+        if self._newest_wrench is None or gap is None:
             return "no wrench has come: is the F/T sensor's topic (remapped onto ft_sensor/wrench) published?"
-        if s is None:
-            return "no state is waiting"
-        off_ms = (key_ns(s) - key_ns(w[0])) / 1e6
+        off_ms = gap / 1e6
         if self.mode == "stamp":
             return (
-                f"no wrench has the stamp of a state (wrench.pairing stamp): the newest wrench is {off_ms:+.3f} ms "
-                "from the newest state; a stand-alone F/T driver stamps on its own clock: set wrench.pairing:=latest "
+                f"no wrench has the stamp of a state (wrench.pairing stamp): the state is {off_ms:+.3f} ms from "
+                "the newest wrench; a stand-alone F/T driver stamps on its own clock: set wrench.pairing:=latest "
                 "(with wrench.max_age)"
             )
         return (
-            f"the newest wrench is {off_ms:+.3f} ms from the state, more than wrench.max_age "
+            f"the state is {off_ms:+.3f} ms from the newest wrench, more than wrench.max_age "
             f"{self.max_age_ns / 1e6:g} ms: the F/T sensor is slower than that or has stopped"
         )
