@@ -10,7 +10,7 @@ k-1), /ft_sensor/wrench (F_e), /clock, /imcic/reference (x_d, ẋ_d, ẍ_d), /im
 20 ms /imcic/markers; at the start each node's parameters as the recorder's snapshot
 (ParameterEvent with new_parameters), and each scheduled parameter change as the node's own
 event (changed_parameters, stamped with sim time). The bytes are the nodes' own CDR writers
-(`imcic_ros.nodes.wire`), the offered QoS that a recorder of the real nodes records (reliable,
+(`imcic_ros.wire`), the offered QoS that a recorder of the real nodes records (reliable,
 volatile, history and depth as rmw reports them: unknown, 0), the log time is the stamp.
 
 `tiles` > 1 repeats the run back to back, time running on (its changes with it, and at the
@@ -47,7 +47,7 @@ from imcic_ros.interface import (
     command_label,
     qualified,
 )
-from imcic_ros.nodes.wire import (
+from imcic_ros.wire import (
     ClockWriter,
     JointStateWriter,
     ReferenceWriter,

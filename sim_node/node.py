@@ -83,7 +83,7 @@ from imcic_ros.nodes.ros_adapter import (
 )
 from imcic_ros.nodes.scheduling import cpu_latency_in_force, schedule_node
 from imcic_ros.nodes.trace import StepTrace
-from imcic_ros.nodes.wire import (
+from imcic_ros.wire import (
     ClockWriter,
     JointStateWriter,
     WireError,

@@ -1,4 +1,4 @@
-"""imcic_ros.nodes.wire against rclpy's own serialization: the same fields from the same bytes, and a
+"""imcic_ros.wire against rclpy's own serialization: the same fields from the same bytes, and a
 clear WireError (never another exception, never made-up values) for anything malformed."""
 
 from __future__ import annotations
@@ -14,9 +14,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from imcic_ros.nodes import wire
 from imcic_ros.nodes.ros_adapter import read_message
-from imcic_ros.nodes.wire import (
+from imcic_ros.wire import (
     JointStateSample,
     ReferenceSample,
     UnsupportedEncoding,
@@ -25,6 +24,7 @@ from imcic_ros.nodes.wire import (
     read_joint_state,
     read_reference,
     read_wrench_stamped,
+    readers,
 )
 
 
@@ -178,8 +178,8 @@ def test_truncated_or_corrupted_payloads_raise_wire_error_or_decode_unchanged(re
 def _field_by_field(reader, raw: bytes) -> str:  # type: ignore[no-untyped-def]
     """repr of what `reader` makes of `raw` with no layout learned (or of the error's type):
     repr, so that NaNs compare equal."""
-    for layouts in (wire._JOINT_STATES, wire._WRENCHES, wire._REFERENCES):
-        layouts._known.clear()
+    for layouts in (readers.JOINT_STATE_LAYOUTS, readers.WRENCH_LAYOUTS, readers.REFERENCE_LAYOUTS):
+        layouts.forget()
     try:
         return repr(reader(raw))
     except WireError as err:
@@ -203,7 +203,9 @@ def _wrench(frame: str) -> WrenchStamped:
 )
 def test_a_learned_layout_reads_exactly_what_field_by_field_reading_reads(reader, msg) -> None:  # type: ignore[no-untyped-def]
     raw = serialize_message(msg)
-    layouts = {read_joint_state: wire._JOINT_STATES, read_wrench_stamped: wire._WRENCHES}.get(reader, wire._REFERENCES)
+    layouts = {read_joint_state: readers.JOINT_STATE_LAYOUTS, read_wrench_stamped: readers.WRENCH_LAYOUTS}.get(
+        reader, readers.REFERENCE_LAYOUTS
+    )
     want = _field_by_field(reader, raw)  # learns the layout of raw
     assert layouts.read(raw) is not None  # ... which the next read uses
     assert repr(reader(raw)) == want
@@ -245,7 +247,7 @@ def _written_cases() -> list[tuple[bytes, object]]:
     from rosgraph_msgs.msg import Clock
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from imcic_ros.nodes.wire import (
+    from imcic_ros.wire import (
         ClockWriter,
         JointStateWriter,
         ReferenceWriter,
@@ -315,7 +317,7 @@ def test_written_messages_decode_to_the_same_message_in_rclpy_and_in_rosbags() -
 
 
 def test_written_state_and_command_read_back_with_the_readers() -> None:
-    from imcic_ros.nodes.wire import JointStateWriter, read_labelled_float64_array, write_labelled_float64_array
+    from imcic_ros.wire import JointStateWriter, read_labelled_float64_array, write_labelled_float64_array
 
     raw = JointStateWriter(("joint1", "joint2")).write(3, 4, (0.1, 0.2), (0.3, 0.4), (0.5, 0.6))
     assert read_joint_state(raw) == JointStateSample(3, 4, ("joint1", "joint2"), (0.1, 0.2), (0.3, 0.4), (0.5, 0.6))

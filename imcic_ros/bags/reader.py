@@ -39,7 +39,7 @@ from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
 from imcic_ros.core.profiles import profile_of
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import JOINT_NAMES, PARAMETER_EVENTS, qualified, validated_namespace
-from imcic_ros.nodes.wire import (
+from imcic_ros.wire import (
     JointStateSample,
     ReferenceSample,
     UnsupportedEncoding,
@@ -105,7 +105,7 @@ def _value(v: Any) -> Any:
 
 
 def _read(reader: Any, raw: bytes, msgtype: str, read: Callable[[bytes], T], convert: Callable[[Any], T], t: int) -> T:
-    """A sensor message read by `imcic_ros.nodes.wire` (2.5-8x faster than rosbags' deserializer, and
+    """A sensor message read by `imcic_ros.wire` (2.5-8x faster than rosbags' deserializer, and
     it accepts the trailing padding that rosbags rejects), other encodings through rosbags."""
     try:
         try:

@@ -74,7 +74,7 @@ from imcic_ros.nodes.ros_adapter import (
     to_python,
     usage,
 )
-from imcic_ros.nodes.wire import WireError, read_stamp_ns
+from imcic_ros.wire import WireError, read_stamp_ns
 
 __all__ = ["RecorderNode", "main"]
 

@@ -74,7 +74,7 @@ from imcic_ros.nodes.ros_adapter import (
 )
 from imcic_ros.nodes.scheduling import schedule_node
 from imcic_ros.nodes.trace import StepTrace
-from imcic_ros.nodes.wire import (
+from imcic_ros.wire import (
     JointStateSample,
     ReferenceWriter,
     Vector3StampedWriter,
@@ -127,7 +127,7 @@ class ControllerNode(Node):
         self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
         self._last_key: tuple[int, int] | None = None
         # Messages are built once and refilled: constructing a Header costs more than the law.
-        # and published as CDR bytes (imcic_ros.nodes.wire): rclpy's conversion of the message
+        # and published as CDR bytes (imcic_ros.wire): rclpy's conversion of the message
         # objects costs more than the law. Each command says whose it is and which state it
         # answers (interface.command_label): the simulator applies no other.
         self._cmd = b""  # the last command sent
@@ -183,7 +183,7 @@ class ControllerNode(Node):
 
     def _subscribe(self) -> None:
         """Subscribe to the states and wrenches. Raw: the bytes are read by
-        imcic_ros.nodes.wire, not turned into rclpy message objects (which costs more than the
+        imcic_ros.wire, not turned into rclpy message objects (which costs more than the
         law, see there)."""
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True)
         self._wrench_sub = self.create_subscription(WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True)

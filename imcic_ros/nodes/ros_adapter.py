@@ -25,7 +25,7 @@ from imcic_ros.core.parameters import ParamSpec
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import CLOCK, TopicQos, qualified
-from imcic_ros.nodes.wire import UnsupportedEncoding, WireError, read_stamp_ns
+from imcic_ros.wire import UnsupportedEncoding, WireError, read_stamp_ns
 
 T = TypeVar("T")
 
@@ -125,7 +125,7 @@ def stamp_msg(msg_stamp: Any, t: float) -> None:
 
 
 def read_message(raw: bytes, read: Callable[[bytes], T], msg_type: type, convert: Callable[[Any], T]) -> T:
-    """The fields of a raw subscription's payload, read by an `imcic_ros.nodes.wire` reader; a payload
+    """The fields of a raw subscription's payload, read by an `imcic_ros.wire` reader; a payload
     in an encoding that the reader does not handle goes through rclpy's own deserialization
     into `msg_type` and `convert` (slower, every encoding). Raises WireError if malformed."""
     try:

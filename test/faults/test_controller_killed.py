@@ -24,7 +24,7 @@ from ros_probe import RECORD_QOS, Probe, exe
 from sensor_msgs.msg import JointState
 
 from imcic_ros.core.arm import ArmModel
-from imcic_ros.nodes.wire import read_joint_state
+from imcic_ros.wire import read_joint_state
 
 pytestmark = [pytest.mark.ros, pytest.mark.serial]  # wall-clock bounds: run alone
 

@@ -24,7 +24,7 @@ from test_fuzz_topics import _command, commands, or_mutated, plausible
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, specs, validate
 from imcic_ros.interface import command_label
-from imcic_ros.nodes.wire import read_joint_state, read_labelled_float64_array
+from imcic_ros.wire import read_joint_state, read_labelled_float64_array
 
 pytestmark = pytest.mark.ros
 

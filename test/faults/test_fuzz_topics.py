@@ -22,7 +22,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.interface import command_label
-from imcic_ros.nodes.wire import WireError, read_joint_state, read_labelled_float64_array, read_wrench_stamped
+from imcic_ros.wire import WireError, read_joint_state, read_labelled_float64_array, read_wrench_stamped
 from sim_node.node import MAX_COMMAND
 
 SEC = st.integers(-(2**31), 2**31 - 1)
