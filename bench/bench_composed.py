@@ -45,7 +45,8 @@ def compose(out: Path, duration: float) -> dict[str, object]:
 
     from imcic_ros.bags.recorder_node import RecorderNode
     from imcic_ros.nodes.controller_node import ControllerNode
-    from imcic_ros.nodes.ros_adapter import make_executor, use_dds_profile
+    from imcic_ros.nodes.dds import use_dds_profile
+    from imcic_ros.nodes.executor import make_executor
     from sim_node.node import SimNode
 
     use_dds_profile()

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 from imcic_ros.experiment import reserved_domain
 from imcic_ros.experiment.processes import start, stop
-from imcic_ros.nodes.ros_adapter import use_dds_profile
+from imcic_ros.nodes.dds import use_dds_profile
 
 if TYPE_CHECKING:
     from rclpy.node import Node

@@ -39,7 +39,8 @@ from imcic_ros.core.parameters import (
     SIM_PARAMS,
 )
 from imcic_ros.nodes.controller_node import ControllerNode
-from imcic_ros.nodes.ros_adapter import run_node, sim_time_overrides, usage
+from imcic_ros.nodes.process import run_node, usage
+from imcic_ros.nodes.sim_clock import sim_time_overrides
 from sim_node.node import SimNode
 
 __all__ = ["main"]

@@ -22,7 +22,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from imcic_ros.interface import BASE_FRAME, FORCE_ARROW_M_PER_N, MARKERS, REFERENCE
-from imcic_ros.nodes.ros_adapter import QOS
+from imcic_ros.nodes.qos import QOS
 from imcic_ros.wire import MarkerArrayWriter
 
 __all__ = ["MARKER_PERIOD_S", "ArmMarkers", "MarkerPublisher"]

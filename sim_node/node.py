@@ -65,22 +65,13 @@ from imcic_ros.interface import (
     JOINT_STATES,
     WRENCH,
 )
-from imcic_ros.nodes.ros_adapter import (
-    QOS,
-    SPIN_TIMEOUT_S,
-    FastLog,
-    ThrottledWarnings,
-    declare,
-    finite,
-    make_executor,
-    read_message,
-    run_node,
-    signals_noted,
-    spin_for,
-    to_python,
-    unacknowledged,
-    usage,
-)
+from imcic_ros.nodes.dds import unacknowledged
+from imcic_ros.nodes.executor import SPIN_TIMEOUT_S, make_executor, spin_for
+from imcic_ros.nodes.intake import finite, read_message
+from imcic_ros.nodes.log import FastLog, ThrottledWarnings
+from imcic_ros.nodes.process import run_node, signals_noted, usage
+from imcic_ros.nodes.qos import QOS
+from imcic_ros.nodes.ros_parameters import declare, to_python
 from imcic_ros.nodes.scheduling import cpu_latency_in_force, schedule_node
 from imcic_ros.nodes.trace import StepTrace
 from imcic_ros.wire import (

@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from imcic_ros.nodes.ros_adapter import QOS
+from imcic_ros.nodes.qos import QOS
 
 #: The probe records with a deep history: it is slower than the nodes and must lose nothing.
 RECORD_QOS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)

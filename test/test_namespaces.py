@@ -260,7 +260,7 @@ def test_a_node_on_sim_time_in_a_namespace_warns_without_the_clock_remap(ros_env
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from imcic_ros.nodes.ros_adapter import warn_if_clock_not_followed
+    from imcic_ros.nodes.sim_clock import warn_if_clock_not_followed
 
     results = {}
     for name, args in (("plain", []), ("remapped", ["-r", "/clock:=/arm2/clock"])):

@@ -21,7 +21,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults
-from imcic_ros.nodes.ros_adapter import DDS_PROFILE, use_dds_profile
+from imcic_ros.nodes.dds import DDS_PROFILE, use_dds_profile
 from sim_node.node import DurationHistogram
 from sim_node.simulation import simulate
 
@@ -493,7 +493,7 @@ def test_fast_log_says_what_rclpy_logger_says(ros_env: dict[str, str], tmp_path:
     script = tmp_path / "log.py"
     script.write_text(
         "import rclpy\n"
-        "from imcic_ros.nodes.ros_adapter import FastLog\n"
+        "from imcic_ros.nodes.log import FastLog\n"
         "rclpy.init()\n"
         "node = rclpy.create_node('logcheck')\n"
         "node.get_logger().warning('through rclpy')\n"

@@ -183,7 +183,7 @@ from imcic_ros.cli import build_parser, parameter_file
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, runtime_names, specs
 from imcic_ros.errors import ParameterError
-from imcic_ros.nodes.ros_adapter import descriptor
+from imcic_ros.nodes.ros_parameters import descriptor
 from imcic_ros.paper import Experiment, experiments
 from sim_node.simulation import simulate
 

@@ -189,7 +189,7 @@ def test_recorder_and_controller_each_read_the_clock_once_and_follow_it(
 ) -> None:
     """rclpy's TimeSource would give each node a /clock reader of its own, with a Python
     callback per message; the recorder reads /clock for the bag, and that reader is its clock
-    (nodes.ros_adapter.SimClock): one reader per node. Their node clocks still follow /clock:
+    (nodes.sim_clock.SimClock): one reader per node. Their node clocks still follow /clock:
     the recorder's snapshot of the parameters and the controller's /parameter_events carry
     the sim time."""
     rec = start_process([*exe("recorder_node"), "--ros-args", "-p", f"output:={tmp_path / 'bag'}"], env=ros_env)

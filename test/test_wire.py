@@ -14,7 +14,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from imcic_ros.nodes.ros_adapter import read_message
+from imcic_ros.nodes.intake import read_message
 from imcic_ros.wire import (
     JointStateSample,
     ReferenceSample,

@@ -6,8 +6,8 @@ the QoS each topic's publishers offered, and log times in sim time (the node run
 like `ros2 bag record --use-sim-time`): each message is logged at the last /clock that arrived
 before it. Its readers are reliable with a deep history, so a recorder that falls behind
 catches up instead of losing messages, and it takes what has arrived every INTAKE_PERIOD_S in
-one batch, in the order of arrival (`ros_adapter.RawIntake`), not one executor callback per
-message; the /clock it records is its clock too (`ros_adapter.SimClock`: no second reader of
+one batch, in the order of arrival (`nodes.intake.RawIntake`), not one executor callback per
+message; the /clock it records is its clock too (`nodes.sim_clock.SimClock`: no second reader of
 /clock, as rclpy's TimeSource would add). Every `flush_period` (wall
 clock) the pending data goes to the operating system: a SIGKILL loses at most that much, and
 `imcic analyze` recovers the bag. SIGINT and SIGTERM close it cleanly (summary, footer,
@@ -61,19 +61,11 @@ from imcic_ros.interface import (
     WRENCH,
     qualified,
 )
-from imcic_ros.nodes.ros_adapter import (
-    RawIntake,
-    SimClock,
-    declare,
-    make_executor,
-    run_node,
-    signals_noted,
-    sim_time_overrides,
-    spin,
-    spin_for,
-    to_python,
-    usage,
-)
+from imcic_ros.nodes.executor import make_executor, spin, spin_for
+from imcic_ros.nodes.intake import RawIntake
+from imcic_ros.nodes.process import run_node, signals_noted, usage
+from imcic_ros.nodes.ros_parameters import declare, to_python
+from imcic_ros.nodes.sim_clock import SimClock, sim_time_overrides
 from imcic_ros.wire import WireError, read_stamp_ns
 
 __all__ = ["RecorderNode", "main"]

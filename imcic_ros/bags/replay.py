@@ -134,12 +134,12 @@ def replay_qos(profiles: Sequence[Qos]) -> QoSProfile:
 
     Best effort if any recorded offer was, transient local only if every one was (as ros2 bag
     play adapts); history and depth as recorded. Without a recorded profile, or where a field was not
-    recorded (unknown, system default), ros_adapter.QOS's: reliable, volatile, keep last
+    recorded (unknown, system default), nodes.qos.QOS's: reliable, volatile, keep last
     10,000. Deadline, lifespan and liveliness stay at their defaults.
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    from imcic_ros.nodes.ros_adapter import QOS
+    from imcic_ros.nodes.qos import QOS
 
     if not profiles:
         return QoSProfile(history=QOS.history, depth=QOS.depth, reliability=QOS.reliability, durability=QOS.durability)
@@ -240,7 +240,8 @@ def _play(
     from rclpy.executors import ExternalShutdownException
     from rosgraph_msgs.msg import Clock
 
-    from imcic_ros.nodes.ros_adapter import QOS, use_dds_profile
+    from imcic_ros.nodes.dds import use_dds_profile
+    from imcic_ros.nodes.qos import QOS
 
     counts = {topic: 0 for topic, _ in plan.msg_types}
     if plan.synth_clock:

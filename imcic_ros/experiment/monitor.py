@@ -12,7 +12,7 @@ from imcic_ros.core.sim_time import NS_PER_S, from_stamp
 from imcic_ros.experiment.changes import NODES, Change, NodeKey
 from imcic_ros.experiment.domains import environ
 from imcic_ros.interface import CLOCK, JOINT_STATES, REFERENCE, WRENCH, qualified, validated_namespace
-from imcic_ros.nodes.ros_adapter import RawIntake
+from imcic_ros.nodes.intake import RawIntake
 from imcic_ros.wire import WireError, read_stamp_ns
 
 __all__ = ["POLL_S", "RUN_NODE", "Monitor"]

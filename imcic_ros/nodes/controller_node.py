@@ -57,22 +57,14 @@ from imcic_ros.interface import (
     WRENCH,
     command_label,
 )
-from imcic_ros.nodes.ros_adapter import (
-    LATEST_QOS,
-    QOS,
-    FastLog,
-    SimClock,
-    ThrottledWarnings,
-    declare,
-    finite,
-    read_message,
-    run_node,
-    sim_time_overrides,
-    to_python,
-    unacknowledged,
-    usage,
-)
+from imcic_ros.nodes.dds import unacknowledged
+from imcic_ros.nodes.intake import finite, read_message
+from imcic_ros.nodes.log import FastLog, ThrottledWarnings
+from imcic_ros.nodes.process import run_node, usage
+from imcic_ros.nodes.qos import LATEST_QOS, QOS
+from imcic_ros.nodes.ros_parameters import declare, to_python
 from imcic_ros.nodes.scheduling import schedule_node
+from imcic_ros.nodes.sim_clock import SimClock, sim_time_overrides
 from imcic_ros.nodes.trace import StepTrace
 from imcic_ros.wire import (
     JointStateSample,

@@ -20,7 +20,7 @@ from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, ParamSpec, runtime_names, specs, validate
-from imcic_ros.nodes.ros_adapter import to_python
+from imcic_ros.nodes.ros_parameters import to_python
 
 INT64 = st.integers(-(2**63), 2**63 - 1)
 
