@@ -43,10 +43,10 @@ def compose(out: Path, duration: float) -> dict[str, object]:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from imcic_ros.bags.recorder_node import RecorderNode
     from imcic_ros.nodes.controller_node import ControllerNode
     from imcic_ros.nodes.dds import use_dds_profile
     from imcic_ros.nodes.executor import make_executor
+    from imcic_ros.nodes.recorder_node import RecorderNode
     from sim_node.node import SimNode
 
     use_dds_profile()

@@ -29,7 +29,6 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from imcic_ros.bags.recorder_node import RecorderNode
 from imcic_ros.core.parameters import (
     CONTROLLER_NODE,
     CONTROLLER_PARAMS,
@@ -40,6 +39,7 @@ from imcic_ros.core.parameters import (
 )
 from imcic_ros.nodes.controller_node import ControllerNode
 from imcic_ros.nodes.process import run_node, usage
+from imcic_ros.nodes.recorder_node import RecorderNode
 from imcic_ros.nodes.sim_clock import sim_time_overrides
 from sim_node.node import SimNode
 

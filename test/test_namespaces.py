@@ -86,8 +86,8 @@ def test_recorded_topics_are_relative_but_the_graphs_own_are_global() -> None:
 
 
 def test_every_node_says_how_to_move_it_into_a_namespace(capsys: pytest.CaptureFixture[str]) -> None:
-    from imcic_ros.bags.recorder_node import main as recorder_main
     from imcic_ros.nodes.controller_node import main as controller_main
+    from imcic_ros.nodes.recorder_node import main as recorder_main
     from sim_node.node import main as sim_main
 
     for main in (sim_main, controller_main, recorder_main):
@@ -244,11 +244,12 @@ def test_imcic_analyze_asks_for_the_namespace_and_passes_it_on(
 def test_a_replay_generates_the_clock_of_the_bags_namespace(tmp_path: Path) -> None:
     from rosbags.rosbag2 import Reader
 
-    from imcic_ros.bags.replay import _plan
+    from imcic_ros.bags.replay_plan import plan_replay
+    from imcic_ros.nodes.replay_node import message_type
 
     path = _bag(tmp_path / "bag", {"/arm2": 0.2}, {})
     with Reader(path) as reader:
-        plan = _plan(path, reader, 0.0, None, True)
+        plan = plan_replay(path, reader, 0.0, None, True, message_type)
     assert plan.synth_clock and plan.clock_topic == "/arm2/clock"
     assert {topic for topic, _ in plan.msg_types} == {*run_topics("/arm2"), PARAMETER_EVENTS}
 

@@ -25,10 +25,10 @@ from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from imcic_ros.bags.replay import NODE_NAME, replay, replay_qos
 from imcic_ros.cli import build_parser
 from imcic_ros.errors import ImcicError, ParameterError
 from imcic_ros.interface import SENSOR_QOS
+from imcic_ros.nodes.replay_node import NODE_NAME, replay, replay_qos
 
 JS, WRENCH, CLOCK = "/joint_states", "/ft_sensor/wrench", "/clock"
 T0_NS = 500_000_000  # the test bags start at sim time 0.5 s, not 0
@@ -261,7 +261,7 @@ def test_the_replay_keeps_the_recorded_timeline_scaled_by_the_rate(
     last message goes out at its recorded time / rate after the first, and none before its
     time, so the waits add up to the span / rate less the real time the publishing took (at
     most), and never to more than the span / rate."""
-    import imcic_ros.bags.replay as replay_module
+    import imcic_ros.nodes.replay_node as replay_module
 
     bag = tmp_path / "run"
     write_bag(bag, steps=601, step_ns=10 * STEP_NS)  # 6 s of sim time

@@ -1,2 +1,3 @@
-"""Runs as rosbag2 bags: the recorder node and the bag writer, reading (with recovery and
-segments) and replay."""
+"""Runs as rosbag2 bags, on the file side only (no node, no rclpy): the bag writer
+(`writer`), opening and recovery (`recovery`), reading and analysing a run (`reader`) and the
+plan of a replay (`replay_plan`). The nodes that record and replay bags are in imcic_ros.nodes."""

@@ -11,7 +11,10 @@ from typing import Any
 
 from imcic_ros.cli.common import progress
 
-__all__ = ["add_parsers"]
+__all__ = ["BAR_FORMAT", "add_parsers"]
+
+#: The progress bar of `imcic replay`, over sim time.
+BAR_FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]"
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
@@ -67,8 +70,8 @@ def _cmd_animate(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     """`imcic replay`: replay() with a progress bar (again and again with --loop), then what
     was published. SIGTERM stops it as cleanly as SIGINT (signals reach the main thread only)."""
-    from imcic_ros.bags.replay import BAR_FORMAT, replay
     from imcic_ros.experiment.processes import sigterm_as_interrupt
+    from imcic_ros.nodes.replay_node import replay
 
     if args.clock_hz is not None:
         print(

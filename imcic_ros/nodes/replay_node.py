@@ -3,10 +3,10 @@
 
 The recorded CDR bytes go out unchanged (no deserialise/serialise round trip) on the topics
 as recorded (a run recorded under the namespace /arm2 goes out on /arm2/joint_states ... and
-its clock on /arm2/clock), each topic with the QoS its publisher offered when it was recorded.
-Log times are sim time (the
-recorder runs with use_sim_time), so a message logged at t goes out at wall time
-(t − t_first − start)/rate after the replay begins.
+its clock on /arm2/clock), each topic with the QoS its publisher offered when it was recorded,
+from node `imcic_replay`. Log times are sim time (the recorder runs with use_sim_time), so a
+message logged at t goes out at wall time (t − t_first − start)/rate after the replay begins.
+What is published is planned from the bag first (`bags.replay_plan`).
 """
 
 from __future__ import annotations
@@ -15,30 +15,24 @@ import importlib
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rosbags.interfaces import Connection, ConnectionExtRosbag2, Qos, QosDurability, QosHistory, QosReliability
-from rosbags.rosbag2 import Reader, ReaderError
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosReliability
+from rosbags.rosbag2 import Reader
 
-from imcic_ros.bags.reader import BagError, open_bag
-from imcic_ros.bags.writer import run_namespaces
+from imcic_ros.bags.replay_plan import ReplayPlan, open_reader, plan_replay
 from imcic_ros.core.sim_time import NS_PER_S
-from imcic_ros.errors import ImcicError, ParameterError
-from imcic_ros.interface import CLOCK, MESSAGE_TYPES, qualified
+from imcic_ros.errors import ParameterError
 
 if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.qos import QoSProfile
 
-__all__ = ["BAR_FORMAT", "CLOCK_TOPIC", "NODE_NAME", "replay", "replay_qos"]
+__all__ = ["NODE_NAME", "message_type", "replay", "replay_qos"]
 
 #: Name of the node that publishes the replayed topics.
 NODE_NAME = "imcic_replay"
-#: The clock of a run in the root namespace; a bag of a run under /arm2 has /arm2/clock.
-CLOCK_TOPIC = qualified("", CLOCK)
-CLOCK_TYPE = MESSAGE_TYPES[CLOCK]
 
 #: Wall time between two progress reports, s.
 PROGRESS_INTERVAL_S = 0.1
@@ -48,25 +42,6 @@ ACK_TIMEOUT_S = 5.0
 #: Once a first subscriber has matched, how long its other subscriptions may still take to
 #: match, s: discovery brings a participant's endpoints within a few ms of each other.
 DISCOVERY_SETTLE_S = 0.5
-#: The progress bar of `imcic replay`, over sim time.
-BAR_FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]"
-
-
-@dataclass
-class _Plan:
-    """What to publish: the connections to read, a publisher key per connection, and times in ns."""
-
-    connections: list[Connection]
-    key_of: dict[int, tuple[str, str]]  # connection id → (topic, msgtype)
-    msg_types: dict[tuple[str, str], type]
-    qos: dict[tuple[str, str], QoSProfile]
-    synth_clock: bool  # publish a clock from each message's log time
-    first_ns: int  # log time of the bag's first message
-    begin_ns: int  # first_ns + start
-    last_ns: int  # log time of the bag's last message
-    clock_topic: str = CLOCK_TOPIC  # where the generated clock goes: the run's namespace's clock
-    skipped: list[str] = field(default_factory=list)  # topics whose message type is not installed
-    notes: list[str] = field(default_factory=list)  # what opening the bag had to say (a recovery)
 
 
 def replay(
@@ -106,27 +81,13 @@ def replay(
         raise ParameterError(f"wait_for_subscribers = {wait_for_subscribers} s must be ≥ 0")
     bag = Path(bag)
     notes: list[str] = []
-    reader = _open_reader(bag, notes)
+    reader = open_reader(bag, notes)
     try:
-        plan = _plan(bag, reader, start, topics, clock)
+        plan = plan_replay(bag, reader, start, topics, clock, message_type)
         plan.notes = notes
         return _play(reader, plan, rate, progress, context, wait_for_subscribers)
     finally:
         reader.close()
-
-
-def _open_reader(bag: Path, notes: list[str]) -> Reader:
-    """An open rosbags Reader of the bag folder `bag`, recovered first (`open_bag`) if its
-    recorder was killed; what the recovery says goes into `notes`."""
-    folder, note = open_bag(bag)
-    if note:
-        notes.append(note)
-    reader = Reader(folder)
-    try:
-        reader.open()
-    except (ReaderError, OSError, ValueError, KeyError) as err:
-        raise BagError(f"cannot read the bag at {folder}: {err}") from err
-    return reader
 
 
 def replay_qos(profiles: Sequence[Qos]) -> QoSProfile:
@@ -160,7 +121,7 @@ def replay_qos(profiles: Sequence[Qos]) -> QoSProfile:
     )
 
 
-def _message_type(msgtype: str) -> type | None:
+def message_type(msgtype: str) -> type | None:
     """The Python class of `pkg/msg/Name`, or None if that package is not installed."""
     package, _, name = msgtype.rpartition("/")
     try:
@@ -170,66 +131,9 @@ def _message_type(msgtype: str) -> type | None:
     return cls if isinstance(cls, type) else None
 
 
-def _plan(bag: Path, reader: Reader, start: float, topics: Sequence[str] | None, clock: bool) -> _Plan:
-    """Check the request against the bag; raise before anything is published."""
-    conns = list(reader.connections)
-    recorded = sorted({c.topic for c in conns})
-    clocks = {c.topic for c in conns if c.msgtype == CLOCK_TYPE}  # /clock, or /arm2/clock ...
-    if not conns or reader.end_time <= reader.start_time:
-        raise BagError(f"the bag at {bag} holds no messages")
-    first_ns, last_ns = reader.start_time, reader.end_time - 1  # rosbags' end_time is after the last
-    duration = (last_ns - first_ns) / NS_PER_S
-    begin_ns = first_ns + round(start * NS_PER_S)
-    if begin_ns > last_ns:
-        raise ParameterError(f"start = {start} s is past the bag's end: it holds {duration:.3f} s of sim time")
-    if topics is not None:
-        if not topics:
-            raise ParameterError(f"no topics given; the bag holds {', '.join(recorded)}")
-        unknown = sorted(set(topics) - set(recorded))
-        if unknown:
-            raise ParameterError(
-                f"topic{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} not in the bag; "
-                f"it holds {', '.join(recorded)}"
-            )
-        if not clock and clocks & set(topics):
-            named = ", ".join(sorted(clocks & set(topics)))
-            raise ParameterError(f"{named} is among the topics but the clock is switched off (--no-clock)")
-        wanted = set(topics)
-    else:
-        wanted = set(recorded) - (clocks if not clock else set())
-    # A generated clock goes where the run's own clock was: the namespace of its run topics.
-    namespaces = run_namespaces(recorded)
-    clock_topic = qualified(namespaces[0], CLOCK) if len(namespaces) == 1 else CLOCK_TOPIC
-    plan = _Plan([], {}, {}, {}, False, first_ns, begin_ns, last_ns, clock_topic)
-    for conn in conns:
-        if conn.topic not in wanted:
-            continue
-        key = (conn.topic, conn.msgtype)
-        if key not in plan.msg_types:
-            cls = _message_type(conn.msgtype)
-            if cls is None:
-                if topics is not None:
-                    raise ImcicError(
-                        f"cannot publish {conn.topic}: its message type {conn.msgtype} is not installed; "
-                        "install its package or leave the topic out of --topics"
-                    )
-                plan.skipped.append(f"{conn.topic} ({conn.msgtype})")
-                continue
-            plan.msg_types[key] = cls
-            profiles: list[Qos] = []
-            for c in conns:
-                if (c.topic, c.msgtype) == key and isinstance(c.ext, ConnectionExtRosbag2):
-                    profiles.extend(c.ext.offered_qos_profiles)
-            plan.qos[key] = replay_qos(profiles)
-        plan.connections.append(conn)
-        plan.key_of[conn.id] = key
-    plan.synth_clock = clock and not any(m == CLOCK_TYPE for _, m in plan.msg_types)
-    return plan
-
-
 def _play(
     reader: Reader,
-    plan: _Plan,
+    plan: ReplayPlan,
     rate: float,
     progress: Callable[[float, float], None] | None,
     context: Context | None,
@@ -261,7 +165,10 @@ def _play(
             log.warning(note)
         for skipped in plan.skipped:
             log.warning(f"not replaying {skipped}: message type not installed")
-        pubs = {key: node.create_publisher(plan.msg_types[key], key[0], plan.qos[key]) for key in plan.msg_types}
+        pubs = {
+            key: node.create_publisher(plan.msg_types[key], key[0], replay_qos(plan.profiles[key]))
+            for key in plan.msg_types
+        }
         pub_of = {cid: pubs[key] for cid, key in plan.key_of.items()}
         topic_of = {cid: key[0] for cid, key in plan.key_of.items()}
         clock_pub = node.create_publisher(Clock, plan.clock_topic, QOS) if plan.synth_clock else None

@@ -1,6 +1,6 @@
 """`recorder_node` (node `imcic_recorder`): writes a run to a rosbag2 MCAP bag.
 
-Records every topic of INTERFACE.md plus /parameter_events and /rosout (parameter `topics`)
+Records every topic of docs/interface.md plus /parameter_events and /rosout (parameter `topics`)
 into the bag folder `output` (which must not exist), as the raw CDR bytes it receives, with
 the QoS each topic's publishers offered, and log times in sim time (the node runs on /clock,
 like `ros2 bag record --use-sim-time`): each message is logged at the last /clock that arrived
@@ -39,10 +39,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -53,16 +51,15 @@ from imcic_ros.core.parameters import RECORDER_NODE, RECORDER_PARAMS, merge, run
 from imcic_ros.errors import ImcicError, ParameterError
 from imcic_ros.interface import (
     CLOCK,
-    CONTROLLER_NODE,
     JOINT_STATES,
     PARAMETER_EVENTS,
     RECORDED_TOPICS,
-    SIM_NODE,
     WRENCH,
     qualified,
 )
 from imcic_ros.nodes.executor import make_executor, spin, spin_for
 from imcic_ros.nodes.intake import RawIntake
+from imcic_ros.nodes.parameter_snapshot import SNAPSHOT_NODES, ParameterSnapshot, parameter_event
 from imcic_ros.nodes.process import run_node, signals_noted, usage
 from imcic_ros.nodes.ros_parameters import declare, to_python
 from imcic_ros.nodes.sim_clock import SimClock, sim_time_overrides
@@ -89,11 +86,6 @@ SWITCH_MAX_S = 2.0
 #: (wall s), DRAIN_MAX_S at most (less than the runners' 5 s before they send SIGTERM).
 DRAIN_QUIET_S = 0.2
 DRAIN_MAX_S = 4.0
-
-#: The nodes whose parameters a run's analysis needs (law, impedance, kinematics, payload),
-#: relative: the recorder looks for them in its own namespace.
-SNAPSHOT_NODES = (CONTROLLER_NODE, SIM_NODE)
-
 
 class RecorderNode(Node):
     """Subscribes to the run's topics and writes what arrives."""
@@ -146,7 +138,7 @@ class RecorderNode(Node):
         self._last_flush = time.monotonic()
         self._broken = False  # a write failed: the bag cannot be closed cleanly
         self.create_timer(self._flush_period, self._flush_idle, clock=steady)
-        self._snapshots: dict[str, _ParameterSnapshot] = {}  # node → its snapshot, pending or done
+        self._snapshots: dict[str, ParameterSnapshot] = {}  # node → its snapshot, pending or done
         if PARAMETER_EVENTS in classes:
             self.create_timer(0.1, self._snapshot_parameters, clock=steady)
         self._classes = classes
@@ -238,60 +230,23 @@ class RecorderNode(Node):
             self.get_logger().info(f"recording {len(self._classes)} topics to {bag.path}")
 
     def _snapshot_parameters(self) -> None:
-        """Record every parameter of the run's nodes as they are when the recorder finds them.
-
-        A node announces its parameters on /parameter_events once, when it declares them,
-        usually before any recorder is matched; so the recorder asks each node of the run (in
-        its own namespace) for them (what `ros2 param dump` does) and writes the answer as that
-        node's ParameterEvent with `new_parameters`, as the node itself would have. Later
-        changes arrive as usual."""
+        """Record every parameter of the run's nodes as they are when the recorder finds them
+        (`parameter_snapshot`)."""
         if self.bag is None:
             return
         names = {qualified(ns, n) for n, ns in self.get_node_names_and_namespaces()}
         for node in (qualified(self.get_namespace(), n) for n in SNAPSHOT_NODES):
             if node in names and node not in self._snapshots:
-                self._snapshots[node] = _ParameterSnapshot(self, node)
+                self._snapshots[node] = ParameterSnapshot(self, node)
         for snapshot in self._snapshots.values():
             snapshot.poll()
 
     def write_event(self, node: str, values: dict[str, Any]) -> None:
-        """Write `values` (name → rcl_interfaces ParameterValue) as `node`'s ParameterEvent.
-
-        Serialised with rosbags' own CDR (plain XCDR1, as on the wire), which every bag
-        reader decodes."""
+        """Write `values` (name → rcl_interfaces ParameterValue) as `node`'s ParameterEvent."""
         if self.bag is None:
             return
-        ts = self.bag.types
-        pv = ts.types["rcl_interfaces/msg/ParameterValue"]
-        params = [
-            ts.types["rcl_interfaces/msg/Parameter"](
-                name=name,
-                value=pv(
-                    type=v.type,
-                    bool_value=v.bool_value,
-                    integer_value=v.integer_value,
-                    double_value=v.double_value,
-                    string_value=v.string_value,
-                    byte_array_value=np.frombuffer(b"".join(v.byte_array_value), dtype=np.uint8),
-                    bool_array_value=np.array(v.bool_array_value, dtype=bool),
-                    integer_array_value=np.array(v.integer_array_value, dtype=np.int64),
-                    double_array_value=np.array(v.double_array_value, dtype=np.float64),
-                    string_array_value=list(v.string_array_value),
-                ),
-            )
-            for name, v in values.items()
-        ]
         stamp_ns = self._log_time()
-        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-        event = ts.types["rcl_interfaces/msg/ParameterEvent"](
-            stamp=ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
-            node=node,
-            new_parameters=params,
-            changed_parameters=[],
-            deleted_parameters=[],
-        )
-        data = bytes(ts.serialize_cdr(event, "rcl_interfaces/msg/ParameterEvent"))
-        self._on_message(PARAMETER_EVENTS, data, stamp_ns)
+        self._on_message(PARAMETER_EVENTS, parameter_event(self.bag.types, node, values, stamp_ns), stamp_ns)
 
     def _take_in(self) -> None:
         """Write every message that has arrived since the last call, in the order of arrival."""
@@ -381,49 +336,6 @@ class RecorderNode(Node):
             self.get_logger().error(f"{bag.path} left open ({err}): `imcic analyze` recovers what it holds")
             return
         self.get_logger().info(f"closed {bag.path}: " + " ".join(f"{k}={v}" for k, v in counts.items()))
-
-
-class _ParameterSnapshot:
-    """list_parameters → get_parameters of one node, then one ParameterEvent into the bag.
-
-    A request sent before the node's parameter services are matched is lost without a word
-    (DDS keeps no request for a reader it has not met), and its answer never comes: on a
-    loaded machine a node can be in the graph a good while before its services are. So the
-    snapshot asks only once both services are ready, from the recorder's timer (`poll`), and
-    asks again when no answer has come within ASK_AGAIN_S."""
-
-    ASK_AGAIN_S = 2.0
-
-    def __init__(self, recorder: RecorderNode, node: str) -> None:
-        self.recorder, self.node, self.bag = recorder, node, recorder.bag
-        self.lister = recorder.create_client(ListParameters, f"{node}/list_parameters")
-        self.getter = recorder.create_client(GetParameters, f"{node}/get_parameters")
-        self.names: list[str] = []
-        self.asked_at: float | None = None
-        self.done = False  # the recorder's timer polls it from now on
-
-    def poll(self) -> None:
-        """Ask (again) if due: not asked yet, or no answer for ASK_AGAIN_S."""
-        if self.done or (self.asked_at is not None and time.monotonic() - self.asked_at < self.ASK_AGAIN_S):
-            return
-        if self.lister.service_is_ready() and self.getter.service_is_ready():
-            self.asked_at = time.monotonic()
-            self.lister.call_async(ListParameters.Request()).add_done_callback(self._listed)
-
-    def _listed(self, future: Any) -> None:
-        if self.done:
-            return
-        self.names = list(future.result().result.names)
-        self.getter.call_async(GetParameters.Request(names=self.names)).add_done_callback(self._got)
-
-    def _got(self, future: Any) -> None:
-        if self.done:
-            return  # an answer to a request asked again
-        self.done = True
-        # Into the bag it was made for: after a switch of `output` the next bag makes its own.
-        if self.recorder.bag is self.bag:
-            self.recorder.write_event(self.node, dict(zip(self.names, future.result().values)))
-            self.recorder.get_logger().info(f"recorded the parameters of {self.node}")
 
 
 def _message_class(msgtype: str) -> type:
