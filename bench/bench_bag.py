@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from imcic_ros.bags.reader import analyze_bag, read_recording
+from imcic_ros.bags import analyze_bag, read_recording
 from imcic_ros.bags.writer import RUN_TOPICS, typestore
 from imcic_ros.experiment import reserved_domain
 from imcic_ros.experiment.processes import start, stop

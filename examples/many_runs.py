@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from imcic_ros.bags.reader import analyze_bag
+from imcic_ros.bags import analyze_bag
 from imcic_ros.experiment import Session
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("runs") / time.strftime("many-%Y%m%d-%H%M%S")

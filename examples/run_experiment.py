@@ -45,7 +45,7 @@ print(f"bag: {result.bag}\nlogs: {result.log_dir}")
 
 # The figures of the paper, from the bag alone: one report per segment between changes.
 try:
-    from imcic_ros.bags.reader import analyze_bag
+    from imcic_ros.bags import analyze_bag
 except ImportError:
     print(f"to analyse the run: imcic analyze {result.bag}")
 else:

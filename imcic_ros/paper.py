@@ -34,7 +34,7 @@ import numpy as np
 
 from imcic_ros.analysis import Report, Samples, analyze, contact_threshold_from, task_windows_from
 from imcic_ros.analysis.tables import paper_tables
-from imcic_ros.bags.reader import analyze_segments
+from imcic_ros.bags import analyze_segments
 from imcic_ros.core.laws import LAWS
 from imcic_ros.core.parameters import SIM_NODE, runtime_names
 from imcic_ros.core.profiles import profile as get_profile

@@ -1,4 +1,4 @@
-"""Bags written here with the project's BagWriter and read back by `imcic_ros.bags.reader`: the ground
+"""Bags written here with the project's BagWriter and read back by `imcic_ros.bags`: the ground
 truth when the bag has it, the contact threshold and the task windows from the recorded
 parameters, and older bags without /imcic/ground_truth. No ROS process: rosbags only."""
 
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from imcic_ros.analysis import Report, Samples, TaskWindows, analyze, default_contact_threshold
-from imcic_ros.bags.reader import BagError, analyze_bag, analyze_segments
+from imcic_ros.bags import BagError, analyze_bag, analyze_segments
 from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, TOPICS, BagWriter, typestore
 from imcic_ros.cli import main
 from imcic_ros.core.arm import ArmModel

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from imcic_ros.bags.reader import BagError, read_recording
+from imcic_ros.bags import BagError, read_recording
 from imcic_ros.bags.writer import (
     GROUND_TRUTH_TOPIC,
     RUN_TOPICS,
@@ -223,7 +223,7 @@ def test_a_bag_with_runs_under_two_namespaces_needs_one_named(tmp_path: Path) ->
 def test_imcic_analyze_asks_for_the_namespace_and_passes_it_on(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import imcic_ros.bags.reader as reader
+    import imcic_ros.bags.analyze as analyze
     from imcic_ros.cli import main
 
     path = _bag(tmp_path / "bag", {"/arm1": 0.1, "/arm2": 0.2}, {"/arm2/imcic_controller": {"law": "pb_ic"}})
@@ -235,7 +235,7 @@ def test_imcic_analyze_asks_for_the_namespace_and_passes_it_on(
         asked.append(namespace)
         return []
 
-    monkeypatch.setattr(reader, "analyze_bag", analyze_bag)
+    monkeypatch.setattr(analyze, "analyze_bag", analyze_bag)
     assert main(["analyze", str(path), "--namespace", "/arm2", "--json"]) == 0
     assert main(["analyze", str(path), "--json"]) == 0
     assert asked == ["/arm2", None]

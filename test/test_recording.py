@@ -16,7 +16,7 @@ from ros_probe import Probe, exe
 from rosgraph_msgs.msg import Clock
 
 from imcic_ros.analysis import analyze
-from imcic_ros.bags.reader import BagError, analyze_bag, open_bag
+from imcic_ros.bags import BagError, analyze_bag, open_bag
 from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, TOPICS, typestore
 from imcic_ros.core.impedance import Impedance
 from sim_node.simulation import simulate

@@ -370,7 +370,7 @@ def test_bad_input_gives_a_clear_error_and_publishes_nothing(
 
 @pytest.mark.ros
 def test_bag_without_metadata_is_recovered_or_refused(ros_env: dict[str, str], ros_node: Any, tmp_path: Path) -> None:
-    """A recorder that was SIGKILLed leaves no metadata.yaml: imcic_ros.bags.reader.open_bag recovers
+    """A recorder that was SIGKILLed leaves no metadata.yaml: imcic_ros.bags.open_bag recovers
     such a bag before it is replayed."""
     bag = tmp_path / "killed"
     write_bag(bag, steps=10)

@@ -20,7 +20,7 @@ from typing import Any
 import pytest
 
 from imcic_ros.analysis.report import saturated_count
-from imcic_ros.bags.reader import analyze_bag
+from imcic_ros.bags import analyze_bag
 from imcic_ros.errors import ImcicError, ParameterError
 from imcic_ros.experiment import (
     Change,

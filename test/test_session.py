@@ -11,7 +11,7 @@ import yaml
 from ros_probe import Probe, exe
 
 from imcic_ros.analysis import analyze, contact_threshold_from, task_windows_from
-from imcic_ros.bags.reader import analyze_segments
+from imcic_ros.bags import analyze_segments
 from imcic_ros.errors import ParameterError
 from imcic_ros.experiment import Session
 from sim_node.simulation import simulate

@@ -120,16 +120,17 @@ def test_a_bag_read_block_by_block_reports_what_the_whole_run_in_memory_reports(
     switched_bag: Path, monkeypatch: pytest.MonkeyPatch, block: int, pair_every: int
 ) -> None:
     from imcic_ros.analysis import streaming
-    from imcic_ros.bags import reader
+    from imcic_ros.bags import analyze_bag, analyze_segments
+    from imcic_ros.bags import streaming as bag_streaming
 
     monkeypatch.setattr(streaming, "BLOCK", block)
-    monkeypatch.setattr(reader, "_PAIR_EVERY", pair_every)
-    want = [r for r, _ in reader.analyze_segments(switched_bag)]
+    monkeypatch.setattr(bag_streaming, "PAIR_EVERY", pair_every)
+    want = [r for r, _ in analyze_segments(switched_bag)]
     assert [(r.law, r.payload_mass) for r in want] == [("imc_tde", 0.0), ("pb_ic", 0.0), ("pb_ic", 3.0)]
     assert want[0].first_contact_s is not None and want[0].phases.rest and want[2].phases.slide
-    got = reader._analyze_streaming(switched_bag, None, None)  # not the fallback
+    got = bag_streaming.analyze_streaming(switched_bag, None, None)  # not the fallback
     assert [r.to_json() for r in got] == [r.to_json() for r in want]
-    assert reader.analyze_bag(switched_bag) == got
+    assert analyze_bag(switched_bag) == got
 
 
 def test_a_bag_whose_stamps_go_back_is_analysed_in_memory_with_the_same_reports(
@@ -138,7 +139,7 @@ def test_a_bag_whose_stamps_go_back_is_analysed_in_memory_with_the_same_reports(
     from rosbags.rosbag2 import Reader
 
     from bench.synthetic_bag import simulate_and_write
-    from imcic_ros.bags import reader
+    from imcic_ros.bags import analyze_bag, analyze_segments, streaming
     from imcic_ros.bags.writer import BagWriter
 
     src, bag = tmp_path / "src", tmp_path / "late"
@@ -154,7 +155,7 @@ def test_a_bag_whose_stamps_go_back_is_analysed_in_memory_with_the_same_reports(
             out.write(topic, t, raw)
     out.write(late[0], 1_500_000_000, late[2])  # the reference of 0.1 s logged at 1.5 s
     out.close()
-    monkeypatch.setattr(reader, "_PAIR_EVERY", 100)
-    with pytest.raises(reader._NotInOrder):
-        reader._analyze_streaming(bag, None, None)
-    assert reader.analyze_bag(bag) == [r for r, _ in reader.analyze_segments(bag)]
+    monkeypatch.setattr(streaming, "PAIR_EVERY", 100)
+    with pytest.raises(streaming.NotInOrder):
+        streaming.analyze_streaming(bag, None, None)
+    assert analyze_bag(bag) == [r for r, _ in analyze_segments(bag)]

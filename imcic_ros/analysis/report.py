@@ -120,7 +120,7 @@ class Report:
     The run's metadata is None where its producer does not know it, and its key is then left
     out of the JSON: `analyze` knows the samples only; `imcic_ros.paper` adds name, group, law,
     payload_mass, label, profile (and saturated_steps offline); a bag's segments
-    (`imcic_ros.bags.reader`) bag, name, segment, t_start, t_end, group, law, payload_mass,
+    (`imcic_ros.bags.timeline.segment_report`) bag, name, segment, t_start, t_end, group, law, payload_mass,
     label, notes. Set them with `dataclasses.replace`.
     """
 

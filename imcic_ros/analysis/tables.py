@@ -127,7 +127,7 @@ def paper_tables(reports: Sequence[Report], paper_figures: Mapping[str, Mapping[
 
 
 def bag_table(reports: Sequence[Report]) -> str:
-    """The reports of recorded runs (their segments, `imcic_ros.bags.reader.analyze_segments`)
+    """The reports of recorded runs (their segments, `imcic_ros.bags.analyze_segments`)
     side by side, as Markdown: one row per segment, t its span of sim time in s."""
     rows = [
         "| run | law | payload kg | t s | max free deviation mm | impact force N | contact lost 6–15 s | "

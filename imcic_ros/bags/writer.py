@@ -4,7 +4,7 @@ The bag is written with rosbags (`version=9`, MCAP storage, the ROS 2 Jazzy type
 raw CDR bytes the recorder receives: nothing is deserialised on the way in. A writer that
 is never closed (SIGKILL) leaves an MCAP file without summary and no metadata.yaml; so that
 such a bag loses at most its last moments, `flush` closes the pending chunk and hands it to
-the operating system, and the recorder calls it every `flush_period`. `imcic_ros.bags.reader`
+the operating system, and the recorder calls it every `flush_period`. `imcic_ros.bags.recovery`
 recovers such a bag on reading.
 """
 
@@ -61,7 +61,7 @@ def ground_truth_topic(namespace: str = "") -> str:
 GROUND_TRUTH_TOPIC = ground_truth_topic()
 RUN_TOPICS = run_topics()
 
-#: topic → type of a run in the root namespace: every topic of INTERFACE.md, plus the
+#: topic → type of a run in the root namespace: every topic of docs/interface.md, plus the
 #: parameter events and the log (`topic_type` answers for any namespace).
 TOPICS: Mapping[str, str] = MappingProxyType({qualified("", name): t for name, t in RECORDED_TOPICS.items()})
 
@@ -87,7 +87,7 @@ def run_namespaces(topics: Iterable[str]) -> list[str]:
 
 #: metadata.yaml custom_data key: "CRC-32 (hex) size" of the bag's MCAP file as it was closed.
 #: rosbags writes its chunks without CRCs, so without it a flipped bit on the disk or in a copy
-#: reads back as another number and changes a figure without a word (found by
+#: reads back as another number and changes a figure without a word (checked by
 #: test/faults/test_fuzz_bags.py); the reader checks it (bags.recovery.open_bag).
 CHECKSUM_KEY = "imcic.mcap_crc32"
 

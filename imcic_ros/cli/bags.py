@@ -21,16 +21,16 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     import json
 
     from imcic_ros.analysis.tables import bag_table
-    from imcic_ros.bags import reader
+    from imcic_ros.bags import analyze
 
     results: list[Any] = []
     for bag in args.bags:
         # The plots need every sample in memory; the reports alone are read block by block.
         parts: list[Any]
         if args.plots:
-            parts = reader.analyze_segments(bag, args.contact_threshold, args.namespace)
+            parts = analyze.analyze_segments(bag, args.contact_threshold, args.namespace)
         else:
-            parts = [(r, None) for r in reader.analyze_bag(bag, args.contact_threshold, args.namespace)]
+            parts = [(r, None) for r in analyze.analyze_bag(bag, args.contact_threshold, args.namespace)]
         for note in {n for r, _ in parts for n in r.notes or ()}:
             print(f"imcic analyze: {note}", file=sys.stderr)
         results.extend(parts)
@@ -49,7 +49,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 def _cmd_animate(args: argparse.Namespace) -> int:
     from imcic_ros.analysis.animate import ArmDrawing, animate
-    from imcic_ros.bags.reader import read_recording, segments
+    from imcic_ros.bags import read_recording, segments
     from imcic_ros.core.impedance import Impedance
 
     rec = read_recording(args.bag, namespace=args.namespace)

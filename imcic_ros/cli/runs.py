@@ -87,7 +87,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import json
 
     from imcic_ros.analysis.tables import bag_table
-    from imcic_ros.bags.reader import analyze_bag
+    from imcic_ros.bags import analyze_bag
     from imcic_ros.experiment import Change, run_experiment, user_domain_id
 
     ctl: dict[str, Any] = {}

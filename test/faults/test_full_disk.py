@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 from ros_probe import exe
 
-from imcic_ros.bags.reader import read_recording
+from imcic_ros.bags import read_recording
 
 pytestmark = pytest.mark.ros
 

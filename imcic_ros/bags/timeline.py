@@ -1,0 +1,171 @@
+"""The parameter timeline of a recorded run, and its segments.
+
+The parameters come from /parameter_events: the recorder's snapshot of each node's parameters
+(new_parameters) and every change since (changed_parameters). A run splits into segments at
+each change of a controller parameter or of the payload; each is analysed with the law,
+impedance and payload in force (`analysis.analyze`), absolute times kept, its task windows from
+the recorded `trajectory.*` and `wall.y`, and its contact threshold from the recorded
+force-sensor noise and resolution unless one is given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imcic_ros.analysis import Report, contact_threshold_from, task_windows_from
+from imcic_ros.core.arm import ArmModel
+from imcic_ros.core.impedance import Impedance
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
+from imcic_ros.core.profiles import profile_of
+from imcic_ros.core.sim_time import NS_PER_S as NS
+from imcic_ros.interface import qualified
+
+__all__ = [
+    "arm_of",
+    "impedance_of",
+    "parameter_timeline",
+    "segment_report",
+    "segment_settings",
+    "segment_spans",
+]
+
+
+_CONTROLLER, _SIM = f"/{CONTROLLER_NODE}", f"/{SIM_NODE}"
+#: Changes of these do not change the behaviour under study: they start no new segment.
+_NO_SEGMENT = {"use_sim_time", "state_timeout", "stats_file", "command_timeout"}
+
+
+def _value(v: Any) -> Any:
+    """A decoded rcl_interfaces/ParameterValue as plain Python."""
+    kind = int(v.type)
+    fields = {
+        1: "bool_value",
+        2: "integer_value",
+        3: "double_value",
+        4: "string_value",
+        6: "bool_array_value",
+        7: "integer_array_value",
+        8: "double_array_value",
+        9: "string_array_value",
+    }
+    if kind not in fields:
+        return None
+    out = getattr(v, fields[kind])
+    return out.tolist() if isinstance(out, np.ndarray) else (list(out) if isinstance(out, list) else out)
+
+
+def parameter_timeline(
+    events: list[tuple[int, Any]], ns: str, note: str | None
+) -> tuple[dict[str, dict[str, Any]], list[tuple[float, str, dict[str, Any]]], list[str]]:
+    """(parameters at the start, changes (t s, node, values), notes) of the run's nodes from the
+    bag's /parameter_events (t_log ns, message); `note` is the recovery's, if any."""
+    parameters: dict[str, dict[str, Any]] = {_CONTROLLER: {}, _SIM: {}}
+    changes: list[tuple[float, str, dict[str, Any]]] = []
+    # /parameter_events is global: only the run's own nodes count, kept under their root names.
+    own = {qualified(ns, CONTROLLER_NODE): _CONTROLLER, qualified(ns, SIM_NODE): _SIM}
+    for t_log, ev in sorted(events, key=lambda e: e[0]):  # in the order they were recorded
+        node = own.get(ev.node)
+        if node is None:
+            continue
+        new = {p.name: _value(p.value) for p in ev.new_parameters}
+        changed = {p.name: _value(p.value) for p in ev.changed_parameters}
+        # Declarations (a node announces its parameters in several events) and the recorder's
+        # snapshot both arrive as new_parameters: together they are the starting values.
+        parameters[node].update(new)
+        if changed:
+            # The controller stamps its events with sim time (use_sim_time): exact. The
+            # simulator's own clock is the wall clock, so its changes are dated by the
+            # recorder's (sim-time) log time, which lags under load.
+            t_change = _ns(ev.stamp) if node == _CONTROLLER and _ns(ev.stamp) > 0 else t_log
+            changes.append((t_change / NS, node, changed))
+    changes.sort(key=lambda c: c[0])
+    notes = [note] if note else []
+    for node, name in ((_CONTROLLER, CONTROLLER_NODE), (_SIM, SIM_NODE)):
+        if not parameters[node]:
+            notes.append(f"no parameters of {qualified(ns, name)} in the bag: its defaults are assumed")
+            parameters[node] = defaults(name)
+    return parameters, changes, notes
+
+
+def _ns(stamp: Any) -> int:
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+def arm_of(parameters: dict[str, dict[str, Any]]) -> ArmModel:
+    """The kinematics recorded in the simulator's parameters."""
+    sim = {**defaults(SIM_NODE), **parameters[_SIM]}
+    return ArmModel(tuple(sim["arm.link_lengths"]), tuple(sim["arm.link_masses"]))
+
+
+def segment_spans(
+    parameters: dict[str, dict[str, Any]],
+    changes: list[tuple[float, str, dict[str, Any]]],
+    t0: float,
+    t_end: float,
+) -> list[tuple[float, float, dict[str, Any], dict[str, Any]]]:
+    """(start, end, controller parameters, sim parameters) between behaviour changes of a run
+    whose samples span [t0, t_end)."""
+    ctl = {**defaults(CONTROLLER_NODE), **parameters[_CONTROLLER]}
+    sim = {**defaults(SIM_NODE), **parameters[_SIM]}
+    out = []
+    start = t0
+    for t, node, changed in changes:
+        if t >= t_end:
+            break  # after the last sample (the run's end, or the next run of a session)
+        relevant = {k: v for k, v in changed.items() if k not in _NO_SEGMENT}
+        if node == _SIM:
+            relevant = {k: v for k, v in relevant.items() if k == "payload_mass"}
+        if not relevant or t <= t0:
+            (ctl if node == _CONTROLLER else sim).update(changed)
+            continue
+        out.append((start, t, dict(ctl), dict(sim)))
+        (ctl if node == _CONTROLLER else sim).update(changed)
+        start = t
+    out.append((start, t_end, dict(ctl), dict(sim)))
+    return out
+
+
+def segment_settings(ctl: dict[str, Any], sim: dict[str, Any], contact_threshold: float | None) -> dict[str, Any]:
+    """The keywords of `analyze` for a segment run with `ctl` and `sim`."""
+    return {
+        "contact_threshold": contact_threshold_from(sim) if contact_threshold is None else contact_threshold,
+        "windows": task_windows_from(ctl, sim),
+        "effort_limit": float(ctl["effort_limit"]),
+    }
+
+
+def impedance_of(ctl: dict[str, Any]) -> Impedance:
+    return Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"])
+
+
+def segment_report(
+    report: Report,
+    folder: Path,
+    parts: int,
+    i: int,
+    span: tuple[float, float],
+    ctl: dict[str, Any],
+    sim: dict[str, Any],
+    notes: list[str],
+) -> Report:
+    """`report` of segment `i` of `parts` with the run's metadata; `span`: (start, last sample) s."""
+    # `imcic run` and `imcic paper` put the bag in RUN/bag: the run's name is the folder's.
+    name = folder.parent.name if folder.name == "bag" else folder.name
+    return replace(
+        report,
+        bag=str(folder),
+        name=name if parts == 1 else f"{name}#{i}",
+        segment=i,
+        t_start=span[0],
+        t_end=span[1],
+        group="bag",
+        law=str(ctl["law"]),
+        payload_mass=float(sim["payload_mass"]),
+        label=str(ctl["law"]),
+        profile=profile_of(sim),
+        notes=tuple(notes),
+    )
