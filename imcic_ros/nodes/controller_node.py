@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import sys
 import time
-from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
@@ -60,6 +59,7 @@ from imcic_ros.interface import (
 from imcic_ros.nodes.dds import unacknowledged
 from imcic_ros.nodes.intake import finite, read_message
 from imcic_ros.nodes.log import FastLog, ThrottledWarnings
+from imcic_ros.nodes.pairing import MeasurementPairing
 from imcic_ros.nodes.process import run_node, usage
 from imcic_ros.nodes.qos import LATEST_QOS, QOS
 from imcic_ros.nodes.ros_parameters import declare, to_python
@@ -83,7 +83,6 @@ WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 SUBSCRIBE_CHECK_S = 0.01  # how often a controller waiting for its readers looks again, wall clock
 SILENCE_CHECK_S = 0.02  # how often the controller looks whether states still come, wall clock
 FLUSH_TIMEOUT_S = 2.0  # longest wait at exit for the readers' acknowledgements of the last answers
-PENDING = 64  # measurements waiting for their other half (joint state or wrench), at most
 
 
 class ControllerNode(Node):
@@ -115,13 +114,11 @@ class ControllerNode(Node):
             self._subscribe()
         else:
             self._subscribe_timer = self.create_timer(SUBSCRIBE_CHECK_S, self._subscribe_when_read, clock=steady)
-        self._joints: OrderedDict[tuple[int, int], tuple[Pair, Pair, Pair | None]] = OrderedDict()
-        self._wrenches: OrderedDict[tuple[int, int], Pair] = OrderedDict()
+        self._pairs = MeasurementPairing()
         self._last_key: tuple[int, int] | None = None
-        # Messages are built once and refilled: constructing a Header costs more than the law.
-        # and published as CDR bytes (imcic_ros.wire): rclpy's conversion of the message
-        # objects costs more than the law. Each command says whose it is and which state it
-        # answers (interface.command_label): the simulator applies no other.
+        # The answers are published as CDR bytes (imcic_ros.wire): rclpy's conversion of the
+        # message objects costs more than the law. Each command says whose it is and which state
+        # it answers (interface.command_label): the simulator applies no other.
         self._cmd = b""  # the last command sent
         self._source = self.get_fully_qualified_name()
         self._next_intruder_check = 0.0
@@ -260,7 +257,7 @@ class ControllerNode(Node):
         self.counters["states"] += 1
         key = (msg.sec, msg.nanosec)
         applied = (msg.effort[i], msg.effort[j]) if len(msg.effort) > max(i, j) else None
-        self._joints[key] = (q, dq, applied)
+        self._pairs.add_joints(key, (q, dq, applied))
         if self.trace.enabled:
             self.trace.mark("state_in", stamp_ns(msg.sec, msg.nanosec), arrived_ns)
         self._match(key)
@@ -280,20 +277,14 @@ class ControllerNode(Node):
         key = (msg.sec, msg.nanosec)
         if self.trace.enabled:
             self.trace.mark("wrench_in", stamp_ns(msg.sec, msg.nanosec), arrived_ns)
-        self._wrenches[key] = (fe[0], fe[1])
+        self._pairs.add_wrench(key, (fe[0], fe[1]))
         self._match(key)
 
     def _match(self, key: tuple[int, int]) -> None:
-        for buf in (self._joints, self._wrenches):
-            while len(buf) > PENDING:
-                buf.popitem(last=False)
-        if key not in self._joints or key not in self._wrenches:
+        measurement = self._pairs.take(key)
+        if measurement is None:
             return
-        (q, dq, applied), fe = self._joints.pop(key), self._wrenches.pop(key)
-        # Drop what is older than this measurement: it can no longer be completed usefully.
-        for buf in (self._joints, self._wrenches):
-            for k in [k for k in buf if k < key]:
-                del buf[k]
+        (q, dq, applied), fe = measurement
         restarted = False
         if self._last_key is not None and key < self._last_key:
             restarted = True
