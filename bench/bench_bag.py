@@ -1,4 +1,4 @@
-"""Benchmark: recording and analysing a run (issue 4).
+"""Benchmark: recording and analysing a run.
 
 - records the 20 s scenario through the nodes (sim, controller, recorder, lockstep) and
   compares what the simulator published with what the bag holds (drops);

@@ -1,4 +1,4 @@
-"""Benchmark: the three nodes of a recorded lockstep run composed in one process (issue 10).
+"""Benchmark: the three nodes of a recorded lockstep run composed in one process.
 
 An experiment, not a feature of the package: SimNode, ControllerNode and RecorderNode on one
 EventsExecutor in one process, as a component container would hold them, talking over the same

@@ -7,9 +7,9 @@ waits for the answer; a "controller" answers each state with a std_msgs/Float64M
 depth 10, no time source, parameters or logging beyond rclpy's own: whatever a real pair does on
 top only makes it slower. Two set-ups, the ones the nodes could use: `spin_once` (the sim waits
 in SingleThreadedExecutor.spin_once, the controller in rclpy.spin) and `events_spin_once` (both
-on rclpy's EventsExecutor, always with a timeout: its spin() busy-waits in this rclpy). An
-earlier study of other waits (a MultiThreadedExecutor thread with an Event, a raw wait set)
-found them no faster and some stalling for seconds; its conclusion is in the README.
+on rclpy's EventsExecutor, always with a timeout: its spin() busy-waits in this rclpy). Other
+waits (a MultiThreadedExecutor thread with an Event, a raw wait set) are no faster and some
+stall for seconds (README).
 
 The children are started by `measure_floor` with the project's process helpers
 (imcic_ros.experiment.processes), on a locked ROS_DOMAIN_ID with localhost discovery, and

@@ -1,4 +1,4 @@
-"""SCENARIO.md's experiments 1 and 2 under a named profile, their reports and the results folder.
+"""docs/scenario.md's experiments 1 and 2 under a named profile, their reports and the results folder.
 
 Experiment 1 (Section IV-B): the four laws under the controller's 10 % mass error, without
 and with the 6 kg payload (carried from t = 0, unknown to the controller), plus PB-IC at the
@@ -8,7 +8,7 @@ sets, no payload (*assumed*: the paper does not say whether Fig. 10 carries the 
 Every run is made under one profile (imcic_ros/profiles.py: `paper` or `realistic`), whose
 name each report carries.
 
-The results folder of a profile holds `paper.json` ({"runs": [...]}, INTERFACE.md's keys),
+The results folder of a profile holds `paper.json` ({"runs": [...]}, docs/interface.md's keys),
 `paper.md` (the tables beside the paper's figures) and `fig7_paths.png` …
 `fig10_impedance_sets.png`. The same writer serves the offline runs and the runs recorded
 through ROS.
@@ -109,7 +109,7 @@ class Experiment:
 
 
 def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> list[Experiment]:
-    """Experiments 1 and 2 of SCENARIO.md under `profile` (12 runs with all four laws), plus
+    """Experiments 1 and 2 of docs/scenario.md under `profile` (12 runs with all four laws), plus
     PB-IC at the paper's gains and each of the profile's variants of the proposed law
     (`Profile.variants`), with and without the payload (2 runs each)."""
     get_profile(profile)

@@ -322,7 +322,7 @@ def test_the_nodes_use_the_project_dds_profile_unless_the_user_chose_one() -> No
         assert not use_dds_profile(mine) and mine == {variable: "/home/me/dds.xml"}
 
 
-#: The profile as it was before the nodes' locator list (its writer section alone): the control.
+#: The profile without the nodes' locator list (its writer section alone): the control.
 _WRITER_ONLY_PROFILE = re.sub(r"\s*<participant .*?</participant>", "", DDS_PROFILE.read_text(), flags=re.S)
 
 
@@ -336,8 +336,8 @@ def test_the_nodes_exchange_their_data_over_udp_not_a_shared_memory_port(
     profile: str, ros_env: dict[str, str], start_process: Any, tmp_path: Path
 ) -> None:
     """A reader SIGKILLed while it held its shared-memory port's lock stops every writer to it
-    for Fast DDS's 1 s lock timeout, inside publish() (fastdds_profile.xml): the simulator took
-    no zero-torque step after its controller was killed. With the project's profile the nodes
+    for Fast DDS's 1 s lock timeout, inside publish() (fastdds_profile.xml): the simulator would
+    take no zero-torque step after its controller is killed. With the project's profile the nodes
     map no such port and still run; without its locator list (the control) they do map them."""
     env = dict(ros_env)
     if profile == "writer_section_only":

@@ -128,8 +128,8 @@ def test_bag_of_a_sigkilled_recorder_is_recovered_and_loses_at_most_one_second(
 ) -> None:
     # In realtime at 100 Hz of wall clock, which the recorder keeps up with even on a busy
     # machine: what it loses is then its own unflushed data (flush_period, 0.5 s). Behind a
-    # loop that runs faster than it records (lockstep, or 1 kHz on a loaded machine: 1.2 s in
-    # one CI run), it also loses what had not reached it yet (README).
+    # loop that runs faster than it records (lockstep, or 1 kHz on a loaded machine: over a
+    # second), it also loses what had not reached it yet (README).
     bag = tmp_path / "killed"
     clocks = probe.record(Clock, "/clock")
     rec, (_ctl, _sim) = _record(start_process, ros_env, bag, 8.0, "-p", "mode:=realtime", "-p", "rate_hz:=100.0")

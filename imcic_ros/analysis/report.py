@@ -1,4 +1,4 @@
-"""σ (eq. (46)) and the figures of INTERFACE.md's "Reports", from arrays of recorded samples.
+"""σ (eq. (46)) and the figures of docs/interface.md's "Reports", from arrays of recorded samples.
 
 The same code serves the in-process runner and recorded bags: both hand over `Samples`.
 `analyze` returns a typed `Report` (σ per phase as `ByPhase[PhaseStats]`); its producers add
@@ -115,7 +115,7 @@ _OPTIONAL_KEYS = (*_RUN_KEYS, "notes", "sigma_true", "max_abs_torque_nm", "satur
 
 @dataclass(frozen=True, kw_only=True)
 class Report:
-    """The report of one run (INTERFACE.md "Reports"), its fields in the order of its JSON.
+    """The report of one run (docs/interface.md "Reports"), its fields in the order of its JSON.
 
     The run's metadata is None where its producer does not know it, and its key is then left
     out of the JSON: `analyze` knows the samples only; `imcic_ros.paper` adds name, group, law,
@@ -157,7 +157,7 @@ class Report:
 
     def to_json(self) -> dict[str, Any]:
         """The JSON object of the report (`imcic analyze --json`, the "runs" of paper.json):
-        INTERFACE.md's keys and the fields above; a field of the run, `notes`, `sigma_true`,
+        docs/interface.md's keys and the fields above; a field of the run, `notes`, `sigma_true`,
         `max_abs_torque_nm` or `saturated_steps` that is None is left out, any other None is
         null."""
         out: dict[str, Any] = {k: v for k in _RUN_KEYS if (v := getattr(self, k)) is not None}
@@ -234,7 +234,7 @@ class Report:
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise AnalysisError(f"not a report: {type(err).__name__} {err} (write it with Report.to_json)") from err
 
-    # The reports were dicts before they were typed: scripts written against them read on.
+    # Scripts that read a report as a dict (report["law"]) read on.
     def __getitem__(self, key: str) -> Any:
         """`to_json()[key]`, the JSON value: the dict access of the untyped reports, kept for
         scripts written against them (new code reads the attributes)."""

@@ -1,5 +1,5 @@
 """Every Markdown table of the project's reports, rendered from `Report`s: the paper's
-(`paper_tables`: SCENARIO.md's experiments 1 and 2 beside the paper's own figures, which the
+(`paper_tables`: docs/scenario.md's experiments 1 and 2 beside the paper's own figures, which the
 caller passes in) and the recorded runs' (`bag_table`: one row per segment of a bag)."""
 
 from __future__ import annotations

@@ -126,7 +126,7 @@ def add_parsers(sub: Any) -> None:
     """`imcic paper`, `imcic run`, `imcic tune`."""
     laws = tuple(LAWS)
 
-    p = sub.add_parser("paper", help="reproduce the paper's Section IV (SCENARIO.md experiments 1 and 2)")
+    p = sub.add_parser("paper", help="reproduce the paper's Section IV (docs/scenario.md experiments 1 and 2)")
     p.add_argument(
         "--offline",
         action="store_true",

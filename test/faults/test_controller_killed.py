@@ -3,9 +3,9 @@ latest `command_timeout` + one period after the last command (a product bound, w
 
 The time is the simulator's own measurement (`zero_torque_after_s` in its stats: the wall time
 in its loop from the arrival of the last command to the first zero-torque step), asserted with
-a margin of 25 ms for this noisy 2-core VM (a bare Python loop pauses for 4-14 ms here, issue
-11). The probe checks from the outside, on every state the simulator published (the probe falls
-behind a 1 kHz run, so its receipt times say nothing; it kills on the newest state, read from a
+a margin of 25 ms for a noisy 2-core VM (a bare Python loop pauses for 4-14 ms on one). The
+probe checks from the outside, on every state the simulator published (the probe falls behind
+a 1 kHz run, so its receipt times say nothing; it kills on the newest state, read from a
 keep-last-1 subscription, and catches up before the simulator is stopped): the last state
 with torque was in contact, and every state after it carries zero torque.
 """
@@ -87,7 +87,7 @@ def test_a_killed_controller_leaves_zero_torque_within_the_command_timeout_and_a
     if mode == "lockstep":  # one step per command_timeout from now on: 1 s shows it
         probe.spin_for(1.0)
         caught_up = probe.spin_until(lambda: _stamp_s(states[-1]) >= _stamp_s(newest[-1]) - 0.002, 120.0)
-        # (SIGINT mid-publish was a traceback and exit code 1: run_node now takes it as the stop it is)
+        # (run_node takes a SIGINT mid-publish as the stop it is, not a traceback and exit code 1)
         assert start_process.stop(sim) == 0, "the simulator stops cleanly on SIGINT"
     else:
         assert probe.spin_until(lambda: sim.poll() is not None, 60.0) and sim.returncode == 0

@@ -1,4 +1,4 @@
-"""Random parameter sets on both nodes (issue 11): random names, types, lengths and values,
+"""Random parameter sets on both nodes: random names, types, lengths and values,
 NaN, inf and huge numbers, in sets of one to four. In-process through the very call that the
 parameter services make (`set_parameters_atomically`; the service turns a
 ParameterNotDeclaredException into a refusal and lets anything else crash the node), so many

@@ -1,5 +1,5 @@
 """The topic and parameter fuzzing of test_fuzz_topics.py / test_fuzz_parameters.py, a few
-examples against real node processes (issue 11): raw CDR from the probe's publishers, parameter
+examples against real node processes: raw CDR from the probe's publishers, parameter
 sets through the nodes' parameter services. The processes survive everything, their torques
 stay finite, the simulator counts every command it received, and they exit cleanly at the end."""
 
@@ -113,7 +113,7 @@ def test_the_simulator_process_counts_every_command_it_received_and_keeps_finite
                                  data.draw(st.lists(st.floats(-300.0, 300.0), min_size=2, max_size=2)))
                 raw = data.draw(st.one_of(st.just(valid), mutated(valid)))
             # Never an empty payload: Fast DDS delivers nothing more of a writer after one
-            # (measured: 1 of 100 commands counted after an empty one), so the count would stop;
+            # (about 1 of 100 commands counted after an empty one), so the count would stop;
             # the in-process fuzzing feeds empty ones to the callbacks.
             pub.publish(raw or b"\x00")
             sent += 1

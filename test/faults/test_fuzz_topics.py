@@ -1,4 +1,4 @@
-"""Random and mutated CDR on every topic the nodes subscribe to (issue 11), in-process: the
+"""Random and mutated CDR on every topic the nodes subscribe to, in-process: the
 wire readers, and the controller's and the simulator's own callbacks fed the raw bytes as
 their raw subscriptions would. No exception escapes, no NaN/inf torque leaves either node, and
 the counters account for every message (taken or dropped, each counted once)."""
@@ -221,8 +221,8 @@ def test_the_simulator_counts_every_command_once_and_holds_only_finite_torques(
 
 
 def test_a_huge_torque_with_a_valid_label_is_refused_not_applied(sim: Any) -> None:
-    # Found by test_fuzz_processes.py: a mutated command of -4.35e69 N·m that kept the
-    # controller's label was applied and made the simulated world NaN for good.
+    # A mutated command of -4.35e69 N·m that keeps the controller's label (test_fuzz_processes.py
+    # makes such ones) would make the simulated world NaN for good if it were applied.
     before = sim.stats["rejected_commands"]
     sim._on_command(_command([command_label("/imcic_controller", 0, 0)], [-4.35e69, 134.66]))
     assert sim.stats["rejected_commands"] == before + 1 and sim.command is None
