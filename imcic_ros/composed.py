@@ -29,7 +29,6 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from imcic_ros.bags.recorder_node import RecorderNode
 from imcic_ros.core.parameters import (
     CONTROLLER_NODE,
     CONTROLLER_PARAMS,
@@ -39,7 +38,9 @@ from imcic_ros.core.parameters import (
     SIM_PARAMS,
 )
 from imcic_ros.nodes.controller_node import ControllerNode
-from imcic_ros.nodes.ros_adapter import run_node, sim_time_overrides, usage
+from imcic_ros.nodes.process import run_node, usage
+from imcic_ros.nodes.recorder_node import RecorderNode
+from imcic_ros.nodes.sim_clock import sim_time_overrides
 from sim_node.node import SimNode
 
 __all__ = ["main"]

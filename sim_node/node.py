@@ -63,21 +63,15 @@ from imcic_ros.interface import (
     JOINT_STATES,
     WRENCH,
 )
-from imcic_ros.nodes.ros_adapter import (
-    QOS,
-    FastLog,
-    ThrottledWarnings,
-    declare,
-    make_executor,
-    read_message,
-    run_node,
-    signals_noted,
-    to_python,
-    usage,
-)
+from imcic_ros.nodes.executor import make_executor
+from imcic_ros.nodes.intake import read_message
+from imcic_ros.nodes.log import FastLog, ThrottledWarnings
+from imcic_ros.nodes.process import run_node, signals_noted, usage
+from imcic_ros.nodes.qos import QOS
+from imcic_ros.nodes.ros_parameters import declare, to_python
 from imcic_ros.nodes.scheduling import cpu_latency_in_force, schedule_node
 from imcic_ros.nodes.trace import StepTrace
-from imcic_ros.nodes.wire import (
+from imcic_ros.wire import (
     ClockWriter,
     JointStateWriter,
     WireError,
@@ -128,7 +122,7 @@ class SimNode(Node):
         self.joint_pub = self.create_publisher(JointState, JOINT_STATES, QOS)
         self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH, QOS)
         self.truth_pub = self.create_publisher(JointState, GROUND_TRUTH, QOS)
-        # Raw: read by imcic_ros.nodes.wire, not built into an rclpy message (17 µs of the loop).
+        # Raw: read by imcic_ros.wire, not built into an rclpy message (17 µs of the loop).
         self.command_sub = self.create_subscription(Float64MultiArray, COMMANDS, self._on_command, QOS, raw=True)
         # ~/reset: back to the initial state at t = 0 (the controller sees time go back and
         # starts its law again), done between two steps by the loop that steps (sim_node.reset).
@@ -244,7 +238,7 @@ class SimNode(Node):
         """/ft_sensor/wrench, /joint_states, then /clock of the current step: the controller
         needs the first two to answer, so they go first (the clock only dates them); then
         /imcic/ground_truth, which only the recorder reads. Each is published as its CDR bytes
-        (imcic_ros.nodes.wire): rclpy's conversion of a message object would cost more than
+        (imcic_ros.wire): rclpy's conversion of a message object would cost more than
         the step itself."""
         self._published_at = time.perf_counter()
         m = self.world.measurement()

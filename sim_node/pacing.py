@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING
 
 import rclpy
 
-from imcic_ros.nodes.ros_adapter import SPIN_TIMEOUT_S, spin_for, unacknowledged
+from imcic_ros.nodes.dds import unacknowledged
+from imcic_ros.nodes.executor import SPIN_TIMEOUT_S, spin_for
 from sim_node.reset import hold, reset_if_asked
 
 if TYPE_CHECKING:
@@ -62,7 +63,7 @@ def _wait_for_subscribers(sim: SimNode, executor: Executor) -> bool:
 
 def _flush(sim: SimNode) -> None:
     """At the end of a run, wait until every reader has the last states, or FLUSH_TIMEOUT_S
-    in all (ros_adapter.unacknowledged)."""
+    in all (nodes.dds.unacknowledged)."""
     publishers = [sim.wrench_pub, sim.joint_pub, sim.clock_pub, sim.truth_pub, sim.markers.publisher]
     for pub in unacknowledged(publishers, FLUSH_TIMEOUT_S, sim.ok):
         sim.warn(f"flush {pub.topic_name}", f"{pub.topic_name}: not every reader acknowledged the last states")

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from imcic_ros.bags.reader import BagError, read_recording
+from imcic_ros.bags import BagError, read_recording
 from imcic_ros.bags.writer import (
     GROUND_TRUTH_TOPIC,
     RUN_TOPICS,
@@ -86,8 +86,8 @@ def test_recorded_topics_are_relative_but_the_graphs_own_are_global() -> None:
 
 
 def test_every_node_says_how_to_move_it_into_a_namespace(capsys: pytest.CaptureFixture[str]) -> None:
-    from imcic_ros.bags.recorder_node import main as recorder_main
     from imcic_ros.nodes.controller_node import main as controller_main
+    from imcic_ros.nodes.recorder_node import main as recorder_main
     from sim_node.node import main as sim_main
 
     for main in (sim_main, controller_main, recorder_main):
@@ -223,7 +223,7 @@ def test_a_bag_with_runs_under_two_namespaces_needs_one_named(tmp_path: Path) ->
 def test_imcic_analyze_asks_for_the_namespace_and_passes_it_on(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import imcic_ros.bags.reader as reader
+    import imcic_ros.bags.analyze as analyze
     from imcic_ros.cli import main
 
     path = _bag(tmp_path / "bag", {"/arm1": 0.1, "/arm2": 0.2}, {"/arm2/imcic_controller": {"law": "pb_ic"}})
@@ -235,7 +235,7 @@ def test_imcic_analyze_asks_for_the_namespace_and_passes_it_on(
         asked.append(namespace)
         return []
 
-    monkeypatch.setattr(reader, "analyze_bag", analyze_bag)
+    monkeypatch.setattr(analyze, "analyze_bag", analyze_bag)
     assert main(["analyze", str(path), "--namespace", "/arm2", "--json"]) == 0
     assert main(["analyze", str(path), "--json"]) == 0
     assert asked == ["/arm2", None]
@@ -244,11 +244,12 @@ def test_imcic_analyze_asks_for_the_namespace_and_passes_it_on(
 def test_a_replay_generates_the_clock_of_the_bags_namespace(tmp_path: Path) -> None:
     from rosbags.rosbag2 import Reader
 
-    from imcic_ros.bags.replay import _plan
+    from imcic_ros.bags.replay_plan import plan_replay
+    from imcic_ros.nodes.replay_node import message_type
 
     path = _bag(tmp_path / "bag", {"/arm2": 0.2}, {})
     with Reader(path) as reader:
-        plan = _plan(path, reader, 0.0, None, True)
+        plan = plan_replay(path, reader, 0.0, None, True, message_type)
     assert plan.synth_clock and plan.clock_topic == "/arm2/clock"
     assert {topic for topic, _ in plan.msg_types} == {*run_topics("/arm2"), PARAMETER_EVENTS}
 
@@ -260,7 +261,7 @@ def test_a_node_on_sim_time_in_a_namespace_warns_without_the_clock_remap(ros_env
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from imcic_ros.nodes.ros_adapter import warn_if_clock_not_followed
+    from imcic_ros.nodes.sim_clock import warn_if_clock_not_followed
 
     results = {}
     for name, args in (("plain", []), ("remapped", ["-r", "/clock:=/arm2/clock"])):

@@ -120,7 +120,7 @@ class Report:
     The run's metadata is None where its producer does not know it, and its key is then left
     out of the JSON: `analyze` knows the samples only; `imcic_ros.paper` adds name, group, law,
     payload_mass, label, profile (and saturated_steps offline); a bag's segments
-    (`imcic_ros.bags.reader`) bag, name, segment, t_start, t_end, group, law, payload_mass,
+    (`imcic_ros.bags.timeline.segment_report`) bag, name, segment, t_start, t_end, group, law, payload_mass,
     label, notes. Set them with `dataclasses.replace`.
     """
 
@@ -234,7 +234,7 @@ class Report:
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise AnalysisError(f"not a report: {type(err).__name__} {err} (write it with Report.to_json)") from err
 
-    # The reports were dicts before they were typed: scripts written against them read on.
+    # Scripts that read a report as a dict (report["law"]) read on.
     def __getitem__(self, key: str) -> Any:
         """`to_json()[key]`, the JSON value: the dict access of the untyped reports, kept for
         scripts written against them (new code reads the attributes)."""
