@@ -1,4 +1,4 @@
-"""Benchmark: recording and analysing a run (issue 4).
+"""Benchmark: recording and analysing a run.
 
 - records the 20 s scenario through the nodes (sim, controller, recorder, lockstep) and
   compares what the simulator published with what the bag holds (drops);
@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from imcic_ros.bags.reader import analyze_bag, read_recording
+from imcic_ros.bags import analyze_bag, read_recording
 from imcic_ros.bags.writer import RUN_TOPICS, typestore
 from imcic_ros.experiment import reserved_domain
 from imcic_ros.experiment.processes import start, stop

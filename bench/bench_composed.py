@@ -1,4 +1,4 @@
-"""Benchmark: the three nodes of a recorded lockstep run composed in one process (issue 10).
+"""Benchmark: the three nodes of a recorded lockstep run composed in one process.
 
 An experiment, not a feature of the package: SimNode, ControllerNode and RecorderNode on one
 EventsExecutor in one process, as a component container would hold them, talking over the same
@@ -43,9 +43,10 @@ def compose(out: Path, duration: float) -> dict[str, object]:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from imcic_ros.bags.recorder_node import RecorderNode
     from imcic_ros.nodes.controller_node import ControllerNode
-    from imcic_ros.nodes.ros_adapter import make_executor, use_dds_profile
+    from imcic_ros.nodes.dds import use_dds_profile
+    from imcic_ros.nodes.executor import make_executor
+    from imcic_ros.nodes.recorder_node import RecorderNode
     from sim_node.node import SimNode
 
     use_dds_profile()

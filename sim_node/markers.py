@@ -22,8 +22,8 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from imcic_ros.interface import BASE_FRAME, FORCE_ARROW_M_PER_N, MARKERS, REFERENCE
-from imcic_ros.nodes.ros_adapter import QOS
-from imcic_ros.nodes.wire import MarkerArrayWriter
+from imcic_ros.nodes.qos import QOS
+from imcic_ros.wire import MarkerArrayWriter
 
 __all__ = ["MARKER_PERIOD_S", "ArmMarkers", "MarkerPublisher"]
 
@@ -110,7 +110,7 @@ class ArmMarkers:
         f_ext: tuple[float, float],
         reference: tuple[float, float] | None,
     ) -> bytes:
-        """`update`'s array as its CDR bytes (imcic_ros.nodes.wire.MarkerArrayWriter)."""
+        """`update`'s array as its CDR bytes (imcic_ros.wire.MarkerArrayWriter)."""
         return self._writer.write(sec, nanosec, self.geometry(q, f_ext, reference))
 
 

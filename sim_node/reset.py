@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from imcic_ros.nodes.ros_adapter import SPIN_TIMEOUT_S
+from imcic_ros.nodes.executor import SPIN_TIMEOUT_S
 
 if TYPE_CHECKING:
     from rclpy.executors import Executor

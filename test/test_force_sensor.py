@@ -49,7 +49,9 @@ def test_a_tare_at_rest_takes_the_bias_and_leaves_under_a_tenth_of_a_newton() ->
         chain((bias[0] + rng.normal(0, 0.3), bias[1] + rng.normal(0, 0.3)), (0.1, 0.2))
     offset = chain.tare(max_force=10.0)
     chain = chain.reconfigured(offset, "base", 0.0, 1e-3, 200)
-    after = np.array([chain((bias[0] + rng.normal(0, 0.3), bias[1] + rng.normal(0, 0.3)), (0.1, 0.2)) for _ in range(500)])
+    after = np.array(
+        [chain((bias[0] + rng.normal(0, 0.3), bias[1] + rng.normal(0, 0.3)), (0.1, 0.2)) for _ in range(500)]
+    )
     assert np.hypot(*after.mean(axis=0)) < 0.1
 
 
@@ -67,7 +69,7 @@ def test_a_tare_in_contact_or_with_too_few_samples_is_refused_and_changes_nothin
 
 
 def test_an_unknown_frame_or_a_nan_offset_is_refused() -> None:
-    with pytest.raises(ParameterError, match="wrench.frame 'sensor'"):
+    with pytest.raises(ParameterError, match=r"wrench\.frame 'sensor'"):
         ForceSensorChain((0.0, 0.0), "sensor", 0.0, 1e-3, 10)
     with pytest.raises(ParameterError, match="finite"):
         ForceSensorChain((math.nan, 0.0), "base", 0.0, 1e-3, 10)

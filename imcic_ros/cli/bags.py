@@ -11,23 +11,26 @@ from typing import Any
 
 from imcic_ros.cli.common import progress
 
-__all__ = ["add_parsers"]
+__all__ = ["BAR_FORMAT", "add_parsers"]
+
+#: The progress bar of `imcic replay`, over sim time.
+BAR_FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]"
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
     import json
 
     from imcic_ros.analysis.tables import bag_table
-    from imcic_ros.bags import reader
+    from imcic_ros.bags import analyze
 
     results: list[Any] = []
     for bag in args.bags:
         # The plots need every sample in memory; the reports alone are read block by block.
         parts: list[Any]
         if args.plots:
-            parts = reader.analyze_segments(bag, args.contact_threshold, args.namespace)
+            parts = analyze.analyze_segments(bag, args.contact_threshold, args.namespace)
         else:
-            parts = [(r, None) for r in reader.analyze_bag(bag, args.contact_threshold, args.namespace)]
+            parts = [(r, None) for r in analyze.analyze_bag(bag, args.contact_threshold, args.namespace)]
         for note in {n for r, _ in parts for n in r.notes or ()}:
             print(f"imcic analyze: {note}", file=sys.stderr)
         results.extend(parts)
@@ -46,7 +49,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 def _cmd_animate(args: argparse.Namespace) -> int:
     from imcic_ros.analysis.animate import ArmDrawing, animate
-    from imcic_ros.bags.reader import read_recording, segments
+    from imcic_ros.bags import read_recording, segments
     from imcic_ros.core.impedance import Impedance
 
     rec = read_recording(args.bag, namespace=args.namespace)
@@ -67,8 +70,8 @@ def _cmd_animate(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     """`imcic replay`: replay() with a progress bar (again and again with --loop), then what
     was published. SIGTERM stops it as cleanly as SIGINT (signals reach the main thread only)."""
-    from imcic_ros.bags.replay import BAR_FORMAT, replay
     from imcic_ros.experiment.processes import sigterm_as_interrupt
+    from imcic_ros.nodes.replay_node import replay
 
     if args.clock_hz is not None:
         print(

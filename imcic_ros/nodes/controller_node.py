@@ -55,24 +55,17 @@ from imcic_ros.errors import ImcicError
 from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, REFERENCE, WRENCH, command_label
 from imcic_ros.nodes.controller_health import ControllerHealth
 from imcic_ros.nodes.controller_requests import follow_target, tare
+from imcic_ros.nodes.dds import unacknowledged
+from imcic_ros.nodes.intake import finite, read_message
+from imcic_ros.nodes.log import FastLog, ThrottledWarnings
 from imcic_ros.nodes.measurements import JointMap, Measurement, Pairing, StampKey
-from imcic_ros.nodes.ros_adapter import (
-    LATEST_QOS,
-    QOS,
-    FastLog,
-    SimClock,
-    ThrottledWarnings,
-    declare,
-    finite,
-    read_message,
-    run_node,
-    to_python,
-    unacknowledged,
-    usage,
-)
+from imcic_ros.nodes.process import run_node, usage
+from imcic_ros.nodes.qos import LATEST_QOS, QOS
+from imcic_ros.nodes.ros_parameters import declare, to_python
 from imcic_ros.nodes.scheduling import schedule_node
+from imcic_ros.nodes.sim_clock import SimClock
 from imcic_ros.nodes.trace import StepTrace
-from imcic_ros.nodes.wire import (
+from imcic_ros.wire import (
     JointStateSample,
     ReferenceWriter,
     Vector3StampedWriter,

@@ -24,7 +24,7 @@ from test_fuzz_topics import _command, commands, or_mutated, plausible
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, specs, validate
 from imcic_ros.interface import command_label
-from imcic_ros.nodes.wire import read_joint_state, read_labelled_float64_array
+from imcic_ros.wire import read_joint_state, read_labelled_float64_array
 
 pytestmark = pytest.mark.ros
 
@@ -113,7 +113,7 @@ def test_the_simulator_process_counts_every_command_it_received_and_keeps_finite
                                  data.draw(st.lists(st.floats(-300.0, 300.0), min_size=2, max_size=2)))
                 raw = data.draw(st.one_of(st.just(valid), mutated(valid)))
             # Never an empty payload: Fast DDS delivers nothing more of a writer after one
-            # (measured: 1 of 100 commands counted after an empty one), so the count would stop;
+            # (about 1 of 100 commands counted after an empty one), so the count would stop;
             # the in-process fuzzing feeds empty ones to the callbacks.
             pub.publish(raw or b"\x00")
             sent += 1
