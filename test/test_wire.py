@@ -18,6 +18,7 @@ from imcic_ros.nodes.intake import read_message
 from imcic_ros.wire import (
     JointStateSample,
     ReferenceSample,
+    ReferenceWriter,
     UnsupportedEncoding,
     WireError,
     read_float64_array,
@@ -325,3 +326,15 @@ def test_written_state_and_command_read_back_with_the_readers() -> None:
         ("/c 1.000000002",),
         (1.5, -2.5),
     )
+
+
+@pytest.mark.parametrize("task_ns", [0, 1_500_000_000, -2_250_000_000])
+def test_the_reference_carries_the_task_time_in_its_time_from_start(task_ns: int) -> None:
+    from rclpy.serialization import deserialize_message
+
+    raw = ReferenceWriter(("x", "y"), "base_link").write(7, 999_000_000, (0.3, 0.25), (0.1, 0.0), (0.0, 2.0), task_ns)
+    msg = deserialize_message(raw, JointTrajectory)
+    duration = msg.points[0].time_from_start
+    assert duration.sec * 1_000_000_000 + duration.nanosec == task_ns
+    for _ in range(2):  # field by field, then through the learned layout
+        assert read_reference(raw).task_ns == task_ns == ReferenceSample.of(msg).task_ns

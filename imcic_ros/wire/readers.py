@@ -200,9 +200,10 @@ def read_reference(raw: bytes) -> ReferenceSample:
     controller's /imcic/reference); WireError for one without points."""
     known = REFERENCE_LAYOUTS.read(raw)
     if known is not None:
-        v, (n_pos, n_vel) = known
+        v, (n_pos, n_vel, at) = known
         acc = 2 + n_pos + n_vel
-        return ReferenceSample(v[0], v[1], v[2 : 2 + n_pos], v[2 + n_pos : acc], v[acc:], _last_duration_ns(raw))
+        sec, nanosec = struct.unpack_from(("<" if raw[1] == 1 else ">") + "iI", raw, at)
+        return ReferenceSample(v[0], v[1], v[2 : 2 + n_pos], v[2 + n_pos : acc], v[acc:], sec * 1_000_000_000 + nanosec)
     r = _Reader(raw)
     sec, nanosec = r.stamp()
     r.string()  # header.frame_id
@@ -212,17 +213,15 @@ def read_reference(raw: bytes) -> ReferenceSample:
     parts: list[tuple[int, int]] = [(_HEADER + 8, r.pos - _HEADER - 8)]  # frame id, names, point count
     blocks: list[tuple[int, int]] = []
     values = _double_sequences(r, 3, parts, blocks)  # the first point's positions, velocities, accelerations
-    REFERENCE_LAYOUTS.learn(r, parts, blocks, (len(values[0]), len(values[1])))
+    r._align(4)
+    parts.append((r.pos, 4))  # the first point's effort count: it moves time_from_start
+    r.doubles()  # the first point's efforts
+    r._align(4)
+    at = r.pos  # the first point's time_from_start
+    task_sec, task_nanosec = r.stamp()
+    REFERENCE_LAYOUTS.learn(r, parts, blocks, (len(values[0]), len(values[1]), at))
     positions, velocities, accelerations = values
-    return ReferenceSample(sec, nanosec, positions, velocities, accelerations, _last_duration_ns(raw))
-
-
-def _last_duration_ns(raw: bytes) -> int:
-    """A JointTrajectory's last point's time_from_start, ns: its last 8 bytes (int32 sec,
-    uint32 nanosec, 4-aligned), before the padding that the encapsulation options count."""
-    end = len(raw) - (raw[3] & 3)
-    sec, nanosec = struct.unpack_from("<iI" if raw[1] & 1 else ">iI", raw, end - 8)
-    return sec * 1_000_000_000 + nanosec
+    return ReferenceSample(sec, nanosec, positions, velocities, accelerations, task_sec * 1_000_000_000 + task_nanosec)
 
 
 def read_stamp_ns(raw: bytes) -> int:

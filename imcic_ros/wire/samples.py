@@ -68,8 +68,8 @@ class ReferenceSample(NamedTuple):
     positions: tuple[float, ...]
     velocities: tuple[float, ...]
     accelerations: tuple[float, ...]
-    #: the last point's time_from_start, ns: the task time of the controller's reference
-    task_ns: int | None = None
+    #: the first point's time_from_start, ns: the task time of the controller's reference
+    task_ns: int = 0
 
     @classmethod
     def of(cls, msg: Any) -> ReferenceSample:
@@ -83,5 +83,5 @@ class ReferenceSample(NamedTuple):
             tuple(float(v) for v in p.positions),
             tuple(float(v) for v in p.velocities),
             tuple(float(v) for v in p.accelerations),
-            int(msg.points[-1].time_from_start.sec) * 1_000_000_000 + int(msg.points[-1].time_from_start.nanosec),
+            int(p.time_from_start.sec) * 1_000_000_000 + int(p.time_from_start.nanosec),
         )

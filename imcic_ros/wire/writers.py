@@ -146,9 +146,9 @@ class ReferenceWriter:
         layout.const("I", 1, 4).doubles(n).doubles(n).doubles(n).const("I", 0, 4)  # one point; no effort
         self._packer = layout.var("i", 4).var("I", 4).compile()  # time_from_start
 
-    def write(self, sec: int, nanosec: int, x: Any, dx: Any, ddx: Any, task_ns: int | None = None) -> bytes:
-        """The message; `task_ns` (default: the stamp itself) is the point's time_from_start."""
-        task_sec, task_nanosec = divmod(sec * 1_000_000_000 + nanosec if task_ns is None else task_ns, 1_000_000_000)
+    def write(self, sec: int, nanosec: int, x: Any, dx: Any, ddx: Any, task_ns: int = 0) -> bytes:
+        """The message; `task_ns` is the point's time_from_start."""
+        task_sec, task_nanosec = divmod(task_ns, 1_000_000_000)
         return self._packer.pack(sec, nanosec, *x, *dx, *ddx, task_sec, task_nanosec)
 
 
