@@ -1,8 +1,9 @@
 """The machinery of a parameter declaration: `ParamSpec`, its two shorthands and `validate`.
 
 The declarations themselves live with what they configure: a law's gains on its class
-(`ControlLaw.parameters`), everything else in `imcic_ros.core.parameters`. This module
-imports nothing of the project but its errors, so that both can use it.
+(`ControlLaw.parameters`), everything else in the package `imcic_ros.core.parameters`, one
+module per node. This module imports nothing of the project but its errors, so that both can
+use it. `ParamSpec`, `double` and `double_array` take every field by keyword.
 """
 
 from __future__ import annotations
@@ -61,31 +62,51 @@ def double(
     name: str,
     default: float,
     unit: str,
-    desc: str,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_excl: bool = False,
+    description: str,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    minimum_exclusive: bool = False,
     read_only: bool = False,
 ) -> ParamSpec:
-    """A `double` parameter bounded by [lo, hi] ((lo, hi] with `lo_excl`)."""
-    return ParamSpec(name, "double", float(default), unit, desc, lo, hi, lo_excl, read_only=read_only)
+    """A `double` parameter bounded by [minimum, maximum] ((minimum, maximum] with
+    `minimum_exclusive`)."""
+    return ParamSpec(
+        name=name,
+        kind="double",
+        default=float(default),
+        unit=unit,
+        description=description,
+        minimum=minimum,
+        maximum=maximum,
+        minimum_exclusive=minimum_exclusive,
+        read_only=read_only,
+    )
 
 
 def double_array(
     name: str,
     default: Iterable[float],
     unit: str,
-    desc: str,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_excl: bool = False,
+    description: str,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    minimum_exclusive: bool = False,
     length: int | None = 2,
     read_only: bool = False,
 ) -> ParamSpec:
     """A `double_array` parameter of `length` values (None: any non-empty length), each bounded
     as in `double`; by default two, [x, y]."""
     return ParamSpec(
-        name, "double_array", [float(v) for v in default], unit, desc, lo, hi, lo_excl, length, read_only=read_only
+        name=name,
+        kind="double_array",
+        default=[float(v) for v in default],
+        unit=unit,
+        description=description,
+        minimum=minimum,
+        maximum=maximum,
+        minimum_exclusive=minimum_exclusive,
+        length=length,
+        read_only=read_only,
     )
 
 
