@@ -1,187 +1,28 @@
-"""SCENARIO.md's experiments 1 and 2 under a named profile, their reports and the results folder.
-
-Experiment 1 (Section IV-B): the four laws under the controller's 10 % mass error, without
-and with the 6 kg payload (carried from t = 0, unknown to the controller), plus PB-IC at the
-paper's gains (ωn = 100 rad/s, ζ = 1: the gains whose free-space deviation is the paper's
-0.6 mm, labelled as such). Experiment 2 (Section IV-C): the proposed law under four impedance
-sets, no payload (*assumed*: the paper does not say whether Fig. 10 carries the payload).
-Every run is made under one profile (imcic_ros/profiles.py: `paper` or `realistic`), whose
-name each report carries.
-
-The results folder of a profile holds `paper.json` ({"runs": [...]}, INTERFACE.md's keys),
-`paper.md` (the tables beside the paper's figures) and `fig7_paths.png` …
-`fig10_impedance_sets.png`. The same writer serves the offline runs and the runs recorded
-through ROS.
-"""
+"""The paper's experiments through the real nodes: lockstep runs recorded one bag each, in
+`experiment.Session`s side by side in worker processes, each bag analysed alone."""
 
 from __future__ import annotations
 
 import contextlib
-import json
 import multiprocessing
 import pickle
 import queue
 import signal
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field, replace
-from functools import partial
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from imcic_ros.analysis import Report, Samples, analyze, contact_threshold_from, task_windows_from
-from imcic_ros.analysis.tables import paper_tables
+from imcic_ros.analysis import Report, Samples
 from imcic_ros.bags.reader import analyze_segments
-from imcic_ros.core.laws import LAWS
 from imcic_ros.core.parameters import SIM_NODE, runtime_names
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
 from imcic_ros.experiment import Session
-from sim_node.compiled import simulate_compiled
-from sim_node.simulation import simulate
+from imcic_ros.paper.definitions import Experiment
 
-__all__ = [
-    "PAPER_FIGURES",
-    "Experiment",
-    "experiments",
-    "markdown",
-    "read_json",
-    "run_in_process",
-    "run_offline",
-    "run_ros",
-    "write_json",
-    "write_results",
-]
-
-#: The paper's own figures (its trajectory differs from ours: compare order and ratios).
-PAPER_FIGURES: dict[str, Any] = {
-    "max_free_deviation_mm": {"db_ic": 56.04, "im_ic": 55.97, "pb_ic": 0.6, "imc_tde": 0.02},
-    "impact_force_n_payload": {"pb_ic": 75.6, "imc_tde": 60.2},
-    "keeps_contact_6_15_payload": {"db_ic": False, "im_ic": False, "pb_ic": False, "imc_tde": True},
-}
-
-#: PB-IC at the inner-loop gains whose free-space deviation is the paper's Table 1 0.6 mm.
-PB_IC_PAPER_GAINS = {"pb_ic.kp": [1e4, 1e4], "pb_ic.kv": [200.0, 200.0]}
-PB_IC_PAPER_LABEL = "PB-IC, paper gains (ωn = 100 rad/s: the paper's 0.6 mm)"
-
-IMPEDANCE_SETS: dict[str, tuple[float, float]] = {
-    # name: (Bd N·s/m, Kd N/m), Md = 20 kg; (b) is *assumed* (cut from the paper's text).
-    "a": (900.0, 400.0),
-    "b": (900.0, 1000.0),
-    "c": (1200.0, 1000.0),
-    "d": (1200.0, 2000.0),
-}
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """One run: a name, its group ("laws" or "impedance"), the profile it runs under and the
-    parameter overrides on top of the profile's."""
-
-    name: str
-    group: str
-    controller: dict[str, Any]
-    sim: dict[str, Any] = field(default_factory=dict)
-    label: str = ""
-    profile: str = "paper"
-
-    def values(self) -> tuple[dict[str, Any], dict[str, Any]]:
-        """(controller, simulator) overrides: the profile's, then the experiment's."""
-        p = get_profile(self.profile)
-        return {**p.controller, **self.controller}, {**p.sim, **self.sim}
-
-    @property
-    def law(self) -> str:
-        return str(self.controller["law"])
-
-    @property
-    def title(self) -> str:
-        """The report's label: `label`, else the law's `title` (its name if unregistered)."""
-        cls = LAWS.get(self.law)
-        return self.label or (cls.title if cls else self.law)
-
-    @property
-    def payload_mass(self) -> float:
-        return float(self.sim.get("payload_mass", 0.0))
-
-
-def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> list[Experiment]:
-    """Experiments 1 and 2 of SCENARIO.md under `profile` (12 runs with all four laws), plus
-    PB-IC at the paper's gains and each of the profile's variants of the proposed law
-    (`Profile.variants`), with and without the payload (2 runs each)."""
-    get_profile(profile)
-    out = []
-    for payload in (0.0, 6.0):
-        sim = {"payload_mass": payload}
-        for law in laws:
-            out.append(Experiment(f"{law}_payload{payload:g}", "laws", {"law": law}, sim, profile=profile))
-        if "pb_ic" in laws:
-            ctl = {"law": "pb_ic", **PB_IC_PAPER_GAINS}
-            name = f"pb_ic_wn100_payload{payload:g}"
-            out.append(Experiment(name, "laws", ctl, sim, PB_IC_PAPER_LABEL, profile=profile))
-        if "imc_tde" in laws:
-            # The profile's variants of the proposed law (e.g. the observer estimate, tuned for
-            # the realistic profile's sensors), beside the law as published.
-            for variant, overrides in get_profile(profile).variants.items():
-                ctl = {"law": "imc_tde", **overrides}
-                label = f"proposed, {overrides.get('tde.estimator', variant)} estimate ({variant})"
-                out.append(Experiment(f"{variant}_payload{payload:g}", "laws", ctl, sim, label, profile=profile))
-    if "imc_tde" in laws:
-        for key, (bd, kd) in IMPEDANCE_SETS.items():
-            ctl = {"law": "imc_tde", "impedance.damping": [bd, bd], "impedance.stiffness": [kd, kd]}
-            out.append(Experiment(f"imc_tde_impedance_{key}", "impedance", ctl, profile=profile))
-    return out
-
-
-def run_in_process(exp: Experiment, compiled: bool = False) -> tuple[Report, Samples]:
-    """One experiment in-process (sim_node.simulation) and its report, with the run's metadata;
-    `compiled`: through the compiled loop (sim_node.compiled), the same run ~10x faster."""
-    ctl, sim = exp.values()
-    run = simulate_compiled(ctl, sim) if compiled else simulate(ctl, sim)
-    imp = run.controller.settings.law_config.impedance
-    windows = task_windows_from(run.controller.values, run.sim_values)
-    report = analyze(run.samples, imp, contact_threshold=contact_threshold_from(run.sim_values), windows=windows)
-    report = replace(
-        report,
-        name=exp.name,
-        group=exp.group,
-        law=exp.law,
-        payload_mass=exp.payload_mass,
-        label=exp.title,
-        profile=exp.profile,
-        saturated_steps=run.controller.saturated_steps,
-    )
-    return report, run.samples
-
-
-def run_offline(
-    exps: Sequence[Experiment],
-    jobs: int = 2,
-    progress: Callable[[int, int], None] | None = None,
-    compiled: bool = True,
-) -> list[tuple[Report, Samples]]:
-    """Run every experiment in-process (`jobs` processes); (report, samples) in order.
-    `compiled`: through the compiled loop (sim_node.compiled: the same runs to the last bit,
-    test/test_compiled.py), ~10x faster once numba has compiled it (~8 s, once: it caches)."""
-    one = partial(run_in_process, compiled=compiled)
-    if jobs <= 1:
-        out = []
-        for i, e in enumerate(exps):
-            out.append(one(e))
-            if progress:
-                progress(i + 1, len(exps))
-        return out
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        out = []
-        for i, res in enumerate(pool.map(one, exps)):
-            out.append(res)
-            if progress:
-                progress(i + 1, len(exps))
-        return out
-
+__all__ = ["LOCKSTEP_COMMAND_TIMEOUT_S", "WORKER_STOP_S", "run_ros"]
 
 #: How long a lockstep run of `imcic paper` waits for each command, wall s.
 LOCKSTEP_COMMAND_TIMEOUT_S = 10.0
@@ -373,52 +214,3 @@ def _gather(
             if w.is_alive():
                 w.kill()
             w.join()
-
-
-def markdown(reports: Sequence[Report]) -> str:
-    """The results as Markdown (`analysis.tables.paper_tables`) beside PAPER_FIGURES."""
-    return paper_tables(reports, PAPER_FIGURES)
-
-
-def write_json(path: Path, reports: Sequence[Report]) -> Path:
-    """{"runs": [each report's `to_json()`], "paper": PAPER_FIGURES} into `path`."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    runs = [r.to_json() for r in reports]
-    path.write_text(json.dumps({"runs": runs, "paper": PAPER_FIGURES}, indent=2, default=_json_default) + "\n")
-    return path
-
-
-def read_json(path: Path) -> list[Report]:
-    """The reports of a file that `write_json` wrote (paper.json)."""
-    try:
-        runs = json.loads(path.read_text())["runs"]
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ImcicError(f'{path} is not a paper.json with its reports under "runs": {err}') from err
-    return [Report.from_json(r) for r in runs]
-
-
-def write_results(
-    out_dir: Path, results: Sequence[tuple[Report, Samples]], json_path: Path | None = None, plots: bool = True
-) -> dict[str, Path]:
-    """Write paper.json, paper.md and the figures into `out_dir`; returns what was written."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    reports = [r for r, _ in results]
-    written: dict[str, Path] = {}
-    for path in {out_dir / "paper.json", *([json_path] if json_path else [])}:
-        written[str(path)] = write_json(path, reports)
-    md = out_dir / "paper.md"
-    md.write_text(markdown(reports))
-    written["paper.md"] = md
-    if plots:
-        from imcic_ros.analysis.plots import paper_figures
-
-        written.update(paper_figures(out_dir, results))
-    return written
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
