@@ -469,7 +469,7 @@ def test_the_controller_waits_for_the_readers_of_its_answers_that_the_run_starts
     """Simulator (commands) + the recorder's readers among its topics + the runner's of the
     reference; a params file that narrows the recorder's topics narrows the count, so that
     the controller never waits for a reader that nobody starts."""
-    from imcic_ros.experiment.run import controller_readers, recorder_topics
+    from imcic_ros.experiment.recording import controller_readers, recorder_topics
 
     assert controller_readers(recorder_topics(None), follow_clock=True) == 5
     assert controller_readers(recorder_topics(None), follow_clock=False) == 4

@@ -1,8 +1,9 @@
 """Experiments through the real nodes, as a user's script runs them (`run_experiment`), one
 module per job: finding the executables (`executables`), their command lines (`arguments`),
 a ROS_DOMAIN_ID of their own (`domains`), the processes (`processes`), the changes applied
-while they run (`changes`), the runner's own node (`monitor`), the run itself (`run`) and
-many runs through one set of nodes (`session`)."""
+while they run (`changes`), the runner's own node (`monitor`), following a run as sim time
+passes (`follow`), its recording and the check of its bag (`recording`), the run itself
+(`run`) and many runs through one set of nodes (`session`)."""
 
 from __future__ import annotations
 

@@ -6,7 +6,8 @@ has `ros2` (a sourced ROS 2 plus a venv, or ros2cli next to the PyPI wheels) reg
 package in the index too, but its executables are console scripts in `bin/`: `ros2 run`
 answers "No executable found" there. So: `ros2 run` where both hold, else the installed file
 itself (`lib/imcic_ros/NAME` of a colcon install without `ros2` on PATH, or the console
-script next to this interpreter). `how_started` says which, for the run's log.
+script next to this interpreter). `how_started` says which, for the run's log, and
+`node_environment` gives the environment the nodes of a run start in.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 
 from imcic_ros.errors import ExecutableNotFoundError
 
-__all__ = ["PACKAGE", "how_started", "node_command"]
+__all__ = ["PACKAGE", "how_started", "node_command", "node_environment"]
 
 PACKAGE = "imcic_ros"
 
@@ -62,6 +63,21 @@ def how_started(cmd: list[str]) -> str:
     if Path(cmd[0]).parent.name == PACKAGE and Path(cmd[0]).parent.parent.name == "lib":
         return f"started as {cmd[0]} (a colcon install; no `ros2` on PATH)"
     return f"started as the console script {cmd[0]} (a pip install: `ros2 run` would find no executable)"
+
+
+def node_environment(domain: int, logs: Path) -> dict[str, str]:
+    """The environment of a run's node processes: this one's, on ROS_DOMAIN_ID `domain` with
+    localhost discovery, ROS's own logs under `logs`/ros, unbuffered output."""
+    env = dict(os.environ)
+    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy, conflicts with the range
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    env.update(
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_LOG_DIR=str(logs / "ros"),
+        PYTHONUNBUFFERED="1",
+    )
+    return env
 
 
 def _executable(path: Path) -> bool:

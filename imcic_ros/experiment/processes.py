@@ -59,6 +59,10 @@ class Process:
         except OSError:
             return ""
 
+    def exit_message(self, when: str) -> str:
+        """How the process exited, `when` (e.g. "at start-up"), with the tail of its log."""
+        return f"{self.name} exited with code {self.popen.returncode} {when}; {self.log}:\n{self.tail()}"
+
 
 def group_alive(pgid: int) -> bool:
     """True while any process of group `pgid` exists (zombies are reaped slowly here)."""

@@ -47,21 +47,12 @@ from imcic_ros.errors import ParameterError, RunError
 from imcic_ros.experiment.arguments import file_parameters, known_parameters, node_parameter_file, ros_arguments
 from imcic_ros.experiment.changes import AppliedChange, Change, check_changes
 from imcic_ros.experiment.domains import reserved_domain
-from imcic_ros.experiment.executables import how_started, node_command
+from imcic_ros.experiment.executables import how_started, node_command, node_environment
+from imcic_ros.experiment.follow import CALL_TIMEOUT_S, follow, progress_bar, wait_for_last_answer
 from imcic_ros.experiment.monitor import Monitor
 from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop_recorder_last
-from imcic_ros.experiment.run import (
-    CALL_TIMEOUT_S,
-    RunResult,
-    _exited,
-    _follow,
-    _progress_bar,
-    _wait_for_last_answer,
-    check_bag,
-    controller_readers,
-    node_environment,
-    recorder_topics,
-)
+from imcic_ros.experiment.recording import check_bag, controller_readers, recorder_topics
+from imcic_ros.experiment.run import RunResult
 from imcic_ros.interface import namespace_arguments, qualified, validated_namespace
 
 __all__ = ["Session"]
@@ -256,15 +247,15 @@ class Session:
                 monitor.sim_time = None
             out.mkdir(parents=True, exist_ok=True)
             monitor.open_gate()  # the simulator's last awaited subscriber: the run starts now
-            bar = _progress_bar(self.duration, progress)
+            bar = progress_bar(self.duration, progress)
             run_index = self.runs + 1
-            _follow(
+            follow(
                 monitor, self._by_name, schedule, applied, self.duration, deadline, bar, lambda: self._ended(run_index)
             )
             stats = self._stats()
             if bag is not None:
                 if self.follow_clock:
-                    _wait_for_last_answer(monitor, self._by_name["controller"], self.duration)
+                    wait_for_last_answer(monitor, self._by_name["controller"], self.duration)
                 # (Without the clock, the controller's last answer, a moment after the state, is
                 # still in time for the switch, which waits for a pause of the traffic; check_bag
                 # refuses a bag that lacks it.)
@@ -299,7 +290,7 @@ class Session:
     def _alive(self, when: str) -> None:
         for p in self._procs:
             if p.popen.poll() is not None:
-                raise RunError(_exited(p, when))
+                raise RunError(p.exit_message(when))
 
     def _call(self, send: Any, what: str, deadline: float) -> Any:
         """Send a request once its service is up (`send()` returns its future, or None while
@@ -344,7 +335,7 @@ class Session:
         state was acknowledged by every reader). RunError if it exited."""
         sim = self._by_name["sim"]
         if sim.popen.poll() is not None:
-            raise RunError(_exited(sim, f"during run {run_index} of the session"))
+            raise RunError(sim.exit_message(f"during run {run_index} of the session"))
         now = self.monitor.sim_time
         if self.follow_clock and (now is None or now < self.duration - 1e-6):
             return False

@@ -1,0 +1,82 @@
+"""What a run records and how the recording is checked: the recorder's topics, the readers of
+the controller's answers that a run waits for, the wait until the recorder has written what it
+received, and the check that the closed bag holds every state of the run.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from imcic_ros.core.parameters import RECORDER_NODE
+from imcic_ros.errors import RunError
+from imcic_ros.experiment.arguments import file_parameters
+from imcic_ros.experiment.processes import Process
+from imcic_ros.interface import COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, RECORDED_TOPICS, REFERENCE, qualified
+
+__all__ = ["QUIET_S", "SETTLE_MAX_S", "check_bag", "controller_readers", "recorder_topics", "wait_until_written"]
+
+#: After the simulator's exit the recorder is stopped once its bag has not grown for QUIET_S
+#: (it hands its data to the OS every flush_period, 0.5 s by default), or after SETTLE_MAX_S.
+QUIET_S = 1.0
+SETTLE_MAX_S = 60.0
+
+
+def recorder_topics(params_file: Path | None) -> list[str]:
+    """The topics the recorder of a run records: its `topics` in `params_file`, else the default."""
+    given = file_parameters(params_file, RECORDER_NODE).get("topics") if params_file else None
+    return [str(t) for t in given] if isinstance(given, list) else list(RECORDED_TOPICS)
+
+
+def controller_readers(recorded: Sequence[str] | None, follow_clock: bool) -> int:
+    """The controller's `wait_for_subscribers` in a run: the readers of its answers that the
+    run starts, in all: the simulator's of the commands, the recorder's of those of the
+    commands, the reference and σ among its topics `recorded` (None: no recorder), the
+    runner's of the reference (`follow_clock`, Monitor). A topic named in another form than
+    the recorder's own (an absolute name under a namespace) is not counted: too few readers
+    only shorten the wait, too many would make it endless."""
+    names = {t.lstrip("/") for t in recorded or ()}
+    recorder = sum(1 for topic in (COMMANDS, REFERENCE, IMPEDANCE_ERROR) if topic in names)
+    return 1 + recorder + (1 if follow_clock else 0)
+
+
+def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log: Path) -> None:
+    """RunError unless the closed bag holds every state the simulator published (steps + 1:
+    t = 0 too) and, in lockstep, the controller's answer to each: a bag that lost messages
+    (a recorder that fell further behind than the publishers' history) would give other
+    figures than the run had. `log`: the recorder's log, named in the error."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, KeyError, TypeError, yaml.YAMLError) as err:
+        raise RunError(f"the recorder left no finished bag at {bag} ({err}); see {log}") from err
+    counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in info["topics_with_message_count"]}
+    wanted = {qualified(namespace, JOINT_STATES): int(stats["steps"]) + 1}
+    if stats.get("mode") == "lockstep":
+        wanted[qualified(namespace, REFERENCE)] = int(stats["steps"]) + 1
+    short = {t: (counts.get(t, 0), n) for t, n in wanted.items() if counts.get(t, 0) < n}
+    if short:
+        text = ", ".join(f"{t}: {got} of {n}" for t, (got, n) in short.items())
+        raise RunError(f"the bag {bag} lost messages of the run ({text}); see {log}")
+
+
+def _bag_size(bag: Path) -> int:
+    try:
+        return sum(f.stat().st_size for f in bag.iterdir() if f.is_file())
+    except OSError:
+        return 0
+
+
+def wait_until_written(bag: Path, recorder: Sequence[Process]) -> None:
+    """Wait until the recorder has written what it received: its bag stops growing."""
+    size, quiet_since, end = _bag_size(bag), time.monotonic(), time.monotonic() + SETTLE_MAX_S
+    while time.monotonic() - quiet_since < QUIET_S and time.monotonic() < end:
+        if any(p.popen.poll() is not None for p in recorder):
+            return
+        time.sleep(0.1)
+        now_size = _bag_size(bag)
+        if now_size != size:
+            size, quiet_since = now_size, time.monotonic()
