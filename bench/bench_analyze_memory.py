@@ -1,9 +1,9 @@
-"""Benchmark: the memory and time of `imcic analyze` against the sim time of the bag (issue 11:
+"""Benchmark: the memory and time of `imcic analyze` against the sim time of the bag (target:
 RSS <= 300 MB on the bag of an hour, flat against duration). `python -m bench.bench_analyze_memory`
 (`--durations 20 120 600 3600`, the default); prints a table; asserts nothing.
 
-The bags are made in-process (`bench.synthetic_bag`: the 20 s scenario simulated once and tiled
-to each duration, written as the recorder writes a lockstep run: every topic, ~8 messages a
+The bags are made in-process (`imcic_ros.synthetic_bag`: the 20 s scenario simulated once and
+tiled to each duration, written as the recorder writes a lockstep run: every topic, ~8 messages a
 step, ~0.95 MB per s of sim time), into `--dir` (default: a temporary folder), and deleted
 afterwards unless `--keep`. Each analysis runs in a process of its own (`python -m
 imcic_ros.cli analyze BAG --json`, this checkout's sources), its peak RSS from the kernel
@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench.synthetic_bag import simulate_and_write
+from imcic_ros.synthetic_bag import simulate_and_write
 
 ROOT = Path(__file__).resolve().parent.parent
 TILE_S = 20.0  # the scenario: free motion, impact, rest, slide, retract

@@ -15,7 +15,7 @@
     `--cpu-latency`, default 0 µs: idle CPUs poll; imcic_ros.nodes.scheduling);
   * before it, the bare rclpy pair (bench.realtime_floor): two minimal processes set up as the
     nodes, one message each way at 1 kHz, its late share counted as the simulator counts its own;
-  * beside it, a watcher per CPU (bench.host_pauses): the machine's pauses during the run itself,
+  * beside it, a watcher per CPU (imcic_ros.experiment.host_pauses): the machine's pauses during the run itself,
     and with the nodes' step marks on (imcic_ros.nodes.trace), how many of the late steps
     overlap one (the machine's) and how many do not (the nodes' own);
   min / median / max of each over the runs, and the state-to-command latency.
@@ -46,15 +46,15 @@ from typing import Any
 
 import numpy as np
 
-from bench.bench_soak import REALTIME_CPU_LATENCY, REALTIME_LAW, REALTIME_PRIORITY, realtime_args
 from bench.floor import measure_floor
-from bench.host_pauses import LONG_PERIOD_S, Pauses, explain, late_steps, watching
 from bench.realtime_floor import measure_realtime_floor, set_up
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.experiment import reserved_domain
+from imcic_ros.experiment.host_pauses import LONG_PERIOD_S, Pauses, explain, late_steps, watching
 from imcic_ros.experiment.processes import start, stop
+from imcic_ros.experiment.soak import REALTIME_CPU_LATENCY, REALTIME_LAW, REALTIME_PRIORITY, realtime_args
 from imcic_ros.nodes.scheduling import release_cpu_latency, set_thread_priority
 from imcic_ros.nodes.trace import ENV as TRACE_ENV
 from imcic_ros.nodes.trace import load as load_trace
@@ -201,7 +201,7 @@ def scheduled(priority: int, cpu_latency: int = -1) -> Iterator[str | None]:
 
 
 def beside_run(domain: int, seconds: float, prio_args: list[str]) -> tuple[dict[str, Any], Pauses, np.ndarray]:
-    """One realtime run with a watcher on each CPU beside it (bench.host_pauses) and the nodes'
+    """One realtime run with a watcher on each CPU beside it (imcic_ros.experiment.host_pauses) and the nodes'
     step marks on: the simulator's stats, the machine's pauses, and the late steps found in
     the marks ((begin, end) monotonic ns)."""
     with tempfile.TemporaryDirectory(prefix="realtime-") as tmp, watching() as watchers:
@@ -218,7 +218,7 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
     """`runs` realtime runs of `seconds`, each after bare loops of the same length (the machine
     as it is: the normal scheduler, its power management untouched; and as the nodes run:
     SCHED_FIFO at their `thread_priority`, the CPU wake-up latency of their `cpu_dma_latency`
-    held), and with a watcher on each CPU beside it (bench.host_pauses): the late steps that
+    held), and with a watcher on each CPU beside it (imcic_ros.experiment.host_pauses): the late steps that
     overlap a pause of the machine, and those that do not."""
     nodes_at = (f"SCHED_FIFO {priority} (thread_priority)" if priority else "the normal scheduler") + (
         f", cpu_dma_latency {cpu_latency} µs" if cpu_latency >= 0 else ""

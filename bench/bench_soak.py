@@ -1,23 +1,22 @@
-"""Benchmark: the hour-equivalent soak of issue 11 (`python -m bench.bench_soak`; in `make bench`,
-not in CI). Prints figures; asserts nothing.
+"""Benchmark: the hour-equivalent soak (`python -m bench.bench_soak`; in `make bench`, not in
+CI). Prints figures; asserts nothing.
 
-- realtime: sim_node at 1 kHz with controller_node (PB-IC at the gains tuned for one period of
-  delay, as realtime needs) for `--minutes` (default 10); the RSS of each node every
-  `--sample-s` (10 s) from /proc; growth = last sample against the one at the end of the first
-  minute (start-up done), target < 5 %; the simulator's own minute reports (fresh-command share,
-  late steps, overruns, state-to-command latency p50/p99 of each minute).
+- realtime: sim_node at 1 kHz with controller_node (`imcic_ros.experiment.soak.soak_realtime`:
+  PB-IC at the gains tuned for one period of delay, as realtime needs) for `--minutes` (default
+  10); the RSS of each node every `--sample-s` (10 s) from /proc; growth = last sample against
+  the one at the end of the first minute (start-up done), target < 5 %; the simulator's own
+  minute reports (fresh-command share, late steps, overruns, state-to-command latency p50/p99 of
+  each minute).
 - lockstep: `imcic run` for `--steps` steps (default 3.6 M = 1 h of sim time) with the recorder;
   every state in the bag (its /joint_states count against the simulator's steps); the peak RSS
   of `imcic analyze` on that bag (target <= 300 MB), in a process of its own.
-`--minutes 1 --steps 200000` is the short version (about 7 min here).
+`--minutes 1 --steps 200000` is the short version.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -25,73 +24,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from imcic_ros.experiment import reserved_domain
-from imcic_ros.experiment.processes import start, stop
+from imcic_ros.experiment.soak import soak_realtime
 
 BIN = Path(sys.prefix) / "bin"
-REALTIME_LAW = ["-p", "law:=pb_ic", "-p", "pb_ic.kp:=[4900.0, 4900.0]", "-p", "pb_ic.kv:=[98.0, 98.0]"]
-#: The nodes' thread_priority in the realtime benchmarks (SCHED_FIFO; imcic_ros.nodes.scheduling).
-REALTIME_PRIORITY = 50
-#: Their cpu_dma_latency, µs (0: idle CPUs poll rather than halt; imcic_ros.nodes.scheduling).
-REALTIME_CPU_LATENCY = 0
-MINUTE_PREFIX = "realtime minute "
-
-
-def realtime_args(priority: int = REALTIME_PRIORITY, cpu_latency: int = REALTIME_CPU_LATENCY) -> list[str]:
-    """The ROS arguments of a node's realtime set-up: its thread_priority and cpu_dma_latency."""
-    return ["-p", f"thread_priority:={priority}", "-p", f"cpu_dma_latency:={cpu_latency}"]
-
-
-def rss_mb(pid: int) -> float | None:
-    """Resident set size of process `pid`, MB (None once it is gone)."""
-    try:
-        text = Path(f"/proc/{pid}/status").read_text()
-    except OSError:
-        return None
-    m = re.search(r"^VmRSS:\s+(\d+) kB", text, re.MULTILINE)
-    return int(m.group(1)) / 1024 if m else None
-
-
-def _env(domain: int, tmp: Path) -> dict[str, str]:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    env.update(ROS_LOG_DIR=str(tmp / "ros_log"), PYTHONUNBUFFERED="1")
-    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    return env
-
-
-def soak_realtime(minutes: float, sample_s: float) -> dict[str, Any]:
-    """The realtime soak: RSS samples of both nodes, the simulator's minute reports and stats."""
-    duration = 60.0 * minutes
-    with tempfile.TemporaryDirectory(prefix="soak-rt-") as tmp_, reserved_domain(None) as domain:
-        tmp = Path(tmp_)
-        env = _env(domain, tmp)
-        stats = tmp / "stats.json"
-        set_up = realtime_args()
-        ctl = start("controller", [str(BIN / "controller_node"), "--ros-args", *REALTIME_LAW, *set_up], env, tmp)
-        sim = start(
-            "sim",
-            [
-                str(BIN / "sim_node"), "--ros-args", "-p", "mode:=realtime", "-p", f"duration:={duration}",
-                "-p", f"stats_file:={stats}", *set_up,
-            ],
-            env,
-            tmp,
-        )
-        samples: list[tuple[float, float | None, float | None]] = []
-        try:
-            began = time.monotonic()
-            while sim.popen.poll() is None and time.monotonic() - began < duration + 120.0:
-                samples.append((time.monotonic() - began, rss_mb(sim.popen.pid), rss_mb(ctl.popen.pid)))
-                deadline = time.monotonic() + sample_s
-                while sim.popen.poll() is None and time.monotonic() < deadline:
-                    time.sleep(0.2)
-        finally:
-            stop([sim, ctl])
-        log = sim.log.read_text(errors="replace")
-        minutes_ = [json.loads(line.split(MINUTE_PREFIX, 1)[1].split(" ", 1)[1])
-                    for line in log.splitlines() if MINUTE_PREFIX in line]
-        return {"samples": samples, "minutes": minutes_, "stats": json.loads(stats.read_text())}
 
 
 def soak_lockstep(steps: int, keep: Path | None = None) -> dict[str, Any]:

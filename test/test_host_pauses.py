@@ -1,6 +1,6 @@
-"""bench/host_pauses.py: the late steps found in the simulator's step marks, the machine's
-pauses seen by the CPU watchers, and which late steps those pauses explain (the realtime
-benchmark's attribution, issue 11 item 3)."""
+"""imcic_ros.experiment.host_pauses: the late steps found in the simulator's step marks, the
+machine's pauses seen by the CPU watchers, and which late steps those pauses explain (the
+realtime benchmark's attribution)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.host_pauses import LONG_PERIOD_S, Pauses, cpu_steal_ticks, explain, late_steps, watching
+from imcic_ros.experiment.host_pauses import LONG_PERIOD_S, Pauses, cpu_steal_ticks, explain, late_steps, watching
 
 MS = 1_000_000
 

@@ -93,10 +93,10 @@ def test_the_median_of_counted_periods_is_np_median(periods: list[float]) -> Non
 
 @pytest.fixture(scope="module")
 def switched_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The scenario's 20 s written as the recorder writes it (bench.synthetic_bag), with a law
+    """The scenario's 20 s written as the recorder writes it (imcic_ros.synthetic_bag), with a law
     switch in the rest (5.5 s) and a payload change in the slide (9 s): three segments, contact,
     rest and slide."""
-    from bench.synthetic_bag import simulate_and_write
+    from imcic_ros.synthetic_bag import simulate_and_write
     from sim_node.simulation import Event
 
     bag = tmp_path_factory.mktemp("streaming") / "switched"
@@ -137,9 +137,9 @@ def test_a_bag_whose_stamps_go_back_is_analysed_in_memory_with_the_same_reports(
 ) -> None:
     from rosbags.rosbag2 import Reader
 
-    from bench.synthetic_bag import simulate_and_write
     from imcic_ros.bags import reader
     from imcic_ros.bags.writer import BagWriter
+    from imcic_ros.synthetic_bag import simulate_and_write
 
     src, bag = tmp_path / "src", tmp_path / "late"
     simulate_and_write(src, 2.0, markers=False)

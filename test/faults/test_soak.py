@@ -1,12 +1,12 @@
 """A realtime run of some minutes (marker `long`: `make test-long`): the nodes' memory stays
-flat and the simulator reports each minute (issue 11; the hour-equivalent figures come from
+flat and the simulator reports each minute (the hour-equivalent figures come from
 bench/bench_soak.py)."""
 
 from __future__ import annotations
 
 import pytest
 
-from bench.bench_soak import soak_realtime
+from imcic_ros.experiment.soak import soak_realtime
 
 pytestmark = [pytest.mark.ros, pytest.mark.long]
 

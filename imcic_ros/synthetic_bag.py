@@ -1,6 +1,6 @@
 """Bags of any length without running the ROS nodes for it: an in-process run (sim_node.simulation)
 written as the recorder writes a lockstep run, for the analysis' memory and speed benchmarks and
-its tests (`python -m bench.synthetic_bag OUT --duration 600` writes one).
+its tests (`python -m imcic_ros.synthetic_bag OUT --duration 600` writes one).
 
 What is written, per step k (t_k = k ms): /joint_states (q, q̇, the effort applied after state
 k-1), /ft_sensor/wrench (F_e), /clock, /imcic/reference (x_d, ẋ_d, ẍ_d), /imcic/impedance_error

@@ -1,20 +1,21 @@
-"""The machine's pauses, watched while the nodes run (bench_ros.py's realtime part, issue 11
-item 3): which late steps of the 1 kHz loop the machine explains, and which are the project's.
+"""The machine's pauses, watched while the nodes run: which late steps of the realtime 1 kHz
+loop the machine explains, and which are the project's.
 
-A bare loop measured before a run sees another stretch of time than the run: on these shared
-VMs the share of long periods of a bare 1 kHz loop went from 0.06 % to 3.54 % between the runs
-of one invocation, so a ratio of a run's late share to it says as much about the host's minute
-as about the nodes. Here a bare loop runs *beside* the nodes instead, one per CPU, the whole time:
-a process pinned to the CPU (sched_setaffinity) at SCHED_FIFO `PRIORITY` (above the nodes'
-threads: it preempts them for the microseconds of its wake-up and is never kept waiting by
-them), which sleeps to each 1 ms deadline (no spinning: the nodes need the CPUs) and keeps
-every period over LONG_PERIOD_S as (start, length) on CLOCK_MONOTONIC, the clock of the nodes'
-step marks (imcic_ros.nodes.trace). A period that long, in a process that nothing on the guest
-can hold off, is the machine's: the hypervisor took the vCPU away, or the kernel did not let go
-of it.
+A bare loop measured before a run sees another stretch of time than the run: on a shared VM the
+share of long periods of a bare 1 kHz loop changes from one run to the next, so a ratio of a
+run's late share to it says as much about the host's minute as about the nodes. Here a bare loop
+runs *beside* the nodes instead, one per CPU, the whole time: a process pinned to the CPU
+(sched_setaffinity) at SCHED_FIFO `PRIORITY` (above the nodes' threads: it preempts them for the
+microseconds of its wake-up and is never kept waiting by them), which sleeps to each 1 ms
+deadline (no spinning: the nodes need the CPUs) and keeps every period over LONG_PERIOD_S as
+(start, length) on CLOCK_MONOTONIC, the clock of the nodes' step marks (imcic_ros.nodes.trace).
+A period that long, in a process that nothing on the guest can hold off, is the machine's: the
+hypervisor took the vCPU away, or the kernel did not let go of it.
 
-`late_steps(marks)` finds the simulator's late steps in its step marks, `explain` splits them
-into those that overlap a pause of either CPU and those that do not (the project's).
+`watching()` runs the watchers for a block (`python -m imcic_ros.experiment.host_pauses` is one
+watcher), `late_steps(marks)` finds the simulator's late steps in its step marks, `explain`
+splits them into those that overlap a pause of either CPU and those that do not (the project's).
+The realtime benchmark (bench/bench_ros.py) reports both.
 """
 
 from __future__ import annotations
@@ -35,7 +36,20 @@ import numpy as np
 
 from imcic_ros.experiment.processes import Process, start, stop
 
-#: A period of a 1 kHz loop longer than this is a long one (the issue's; bench_ros.bare_loop's too).
+__all__ = [
+    "LONG_PERIOD_S",
+    "PERIOD_NS",
+    "PRIORITY",
+    "Pauses",
+    "Watchers",
+    "cpu_steal_ticks",
+    "explain",
+    "late_steps",
+    "watch",
+    "watching",
+]
+
+#: A period of a 1 kHz loop longer than this is a long one (the benchmarks' bare loops count them too).
 LONG_PERIOD_S = 1.2e-3
 PERIOD_NS = 1_000_000
 #: SCHED_FIFO priority of the watchers: above the nodes' (thread_priority 50, receive threads 51).
@@ -82,8 +96,8 @@ class Pauses:
 
 
 def _missed_share(lengths_ns: np.ndarray, seconds: float) -> float:
-    """ceil((length − LONG_PERIOD_S) / period) ticks per long period, as bench_ros.bare_loop
-    counts them, over the ticks due in `seconds`."""
+    """ceil((length − LONG_PERIOD_S) / period) ticks per long period, as the benchmarks'
+    bare loops count them, over the ticks due in `seconds`."""
     extra = (lengths_ns - LONG_PERIOD_S * 1e9) / PERIOD_NS
     return float(np.ceil(np.maximum(extra, 0.0)).sum()) / round(seconds * 1e3)
 
@@ -151,10 +165,14 @@ def watching(priority: int = PRIORITY) -> Iterator[Watchers]:
     cpus = sorted(os.sched_getaffinity(0))
     with tempfile.TemporaryDirectory(prefix="host-pauses-") as tmp:
         folder = Path(tmp)
+        watcher = [sys.executable, "-m", "imcic_ros.experiment.host_pauses", "--priority", str(priority)]
         procs = [
-            start(f"watch-cpu{cpu}", [sys.executable, "-m", "bench.host_pauses", "--cpu", str(cpu),
-                                      "--priority", str(priority), "--out", str(folder / f"{cpu}.npz")],
-                  os.environ, folder)
+            start(
+                f"watch-cpu{cpu}",
+                [*watcher, "--cpu", str(cpu), "--out", str(folder / f"{cpu}.npz")],
+                os.environ,
+                folder,
+            )
             for cpu in cpus
         ]
         watchers = Watchers(procs)
