@@ -1,4 +1,4 @@
-"""Benchmark: the three nodes of a recorded lockstep run composed in one process (issue 10).
+"""Benchmark: the three nodes of a recorded lockstep run composed in one process.
 
 An experiment, not a feature of the package: SimNode, ControllerNode and RecorderNode on one
 EventsExecutor in one process, as a component container would hold them, talking over the same
@@ -121,9 +121,9 @@ def main(argv: list[str] | None = None) -> None:
         print(f"| {i + 1} | {r['steps_per_s']:,} | {r['wall_s']} | {r['cpu_per_step_us']} | {r['in_the_bag']:,} |")
     print(f"\nall together: {sum(int(r['steps_per_s']) for r in results):,} steps/s")
     if args.duration == 20.0:
-        from bench.bench_ros import _final_in_process
+        from bench.bench_ros import final_in_process
 
-        q, _ = _final_in_process()
+        q, _ = final_in_process()
         same = all(r["final_q"] == q for r in results)
         print(f"final state equal to the in-process runner's, to the bit: {'yes' if same else 'NO'}")
 

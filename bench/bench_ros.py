@@ -1,23 +1,23 @@
-"""Benchmark: the ROS 2 nodes (issue 3).
+"""Benchmark: the ROS 2 nodes.
 
 - lockstep: steps per second of sim_node + controller_node on the whole 20 s scenario, beside
   the bare rclpy round-trip rate of two minimal processes measured in the same run
-  (bench/rclpy_floor.py: the standard executor, and EventsExecutor on both sides); and the
+  (bench/floor.py: the standard executor, and EventsExecutor on both sides); and the
   final state of the ROS run against the in-process runner (the nodes add transport only).
-- realtime at 1 kHz, `--runs` runs of `--seconds` (default 10 of 20 s, issue 11 item 3): per run
-  the share of late steps (no fresh command) of sim_node + controller_node (PB-IC at the gains
-  tuned for one period of delay: the proposed law diverges under realtime's delay), beside three
-  floors measured in the same invocation:
-  * before it, a bare Python 1 kHz loop (sleep, then spin to the deadline) for the same time,
-    and its share of periods over 1.2 ms, once on the machine as it is (the normal scheduler,
-    its CPU power management untouched: the issue's floor) and once set up as the nodes run
+- realtime at 1 kHz, `--runs` runs of `--seconds` (default 10 of 20 s): per run the share of
+  late steps (no fresh command) of sim_node + controller_node (PB-IC at the gains tuned for one
+  period of delay: the proposed law diverges under realtime's delay), beside three floors
+  measured in the same invocation:
+  * before it, a bare Python 1 kHz loop (bench.bare_loop: sleep, then spin to the deadline) for
+    the same time, and its share of periods over 1.2 ms, once on the machine as it is (the
+    normal scheduler, its CPU power management untouched) and once set up as the nodes run
     (both nodes at `thread_priority` `--priority`, default 50: SCHED_FIFO, and `cpu_dma_latency`
     `--cpu-latency`, default 0 µs: idle CPUs poll; imcic_ros.nodes.scheduling);
   * before it, the bare rclpy pair (bench.realtime_floor): two minimal processes set up as the
     nodes, one message each way at 1 kHz, its late share counted as the simulator counts its own;
-  * beside it, a watcher per CPU (imcic_ros.experiment.host_pauses): the machine's pauses during the run itself,
-    and with the nodes' step marks on (imcic_ros.nodes.trace), how many of the late steps
-    overlap one (the machine's) and how many do not (the nodes' own);
+  * beside it, a watcher per CPU (imcic_ros.experiment.host_pauses): the machine's pauses during
+    the run itself, and with the nodes' step marks on (imcic_ros.nodes.trace), how many of the
+    late steps overlap one (the machine's) and how many do not (the nodes' own);
   min / median / max of each over the runs, and the state-to-command latency.
 Targets: lockstep >= 70 % of the floor and >= 1000 steps/s; realtime late share at most twice
 the bare loop's share of long periods in every run, and >= 99 % fresh in the median.
@@ -32,64 +32,32 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bench.bare_loop import bare_loop, scheduled
 from bench.floor import measure_floor
-from bench.realtime_floor import measure_realtime_floor, set_up
+from bench.realtime_floor import measure_realtime_floor
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.experiment import reserved_domain
-from imcic_ros.experiment.host_pauses import LONG_PERIOD_S, Pauses, explain, late_steps, watching
+from imcic_ros.experiment.host_pauses import Pauses, explain, late_steps, watching
 from imcic_ros.experiment.processes import start, stop
 from imcic_ros.experiment.soak import REALTIME_CPU_LATENCY, REALTIME_LAW, REALTIME_PRIORITY, realtime_args
-from imcic_ros.nodes.scheduling import release_cpu_latency, set_thread_priority
 from imcic_ros.nodes.trace import ENV as TRACE_ENV
 from imcic_ros.nodes.trace import load as load_trace
 from sim_node.world import world_from_parameters
 
 BIN = Path(sys.prefix) / "bin"
-
-
-def bare_loop(seconds: float, period: float = 1e-3) -> dict[str, float]:
-    """A bare Python loop at 1/period for `seconds`: sleep until 0.2 ms before each deadline,
-    then spin to it, as tight as Python gets; the schedule restarts after a period lost, as the
-    simulator's does. Its share of periods over LONG_PERIOD_S is the machine's floor (the
-    issue's). Also the share of ticks it missed: a period d over LONG_PERIOD_S passed
-    ceil((d − LONG_PERIOD_S)/period) ticks by, the way a controller stalled for d leaves that
-    many of the simulator's steps without a fresh command (a pause of 8 ms is one long period
-    of the loop, but ~7 late steps of the nodes)."""
-    clock = time.perf_counter
-    next_tick = start_t = clock()
-    last, periods, long_, missed, worst = start_t, 0, 0, 0, 0.0
-    while last - start_t < seconds:
-        next_tick += period
-        rest = next_tick - clock() - 2e-4
-        if rest > 0.0:
-            time.sleep(rest)
-        while clock() < next_tick:
-            pass
-        now = clock()
-        d = now - last
-        if d > LONG_PERIOD_S:
-            long_, missed = long_ + 1, missed + math.ceil((d - LONG_PERIOD_S) / period)
-        periods, worst, last = periods + 1, max(worst, d), now
-        if now - next_tick > period:
-            next_tick = now
-    due = round(seconds / period)
-    return {"periods": periods, "long_share": long_ / periods, "missed_share": missed / due, "worst_ms": worst * 1e3}
 
 
 def run_nodes(
@@ -183,21 +151,6 @@ def budget(domain: int, seconds: float, priority: int, cpu_latency: int) -> None
 
 def _spread(values: list[float]) -> str:
     return f"{min(values):.2%} / {statistics.median(values):.2%} / {max(values):.2%}"
-
-
-@contextmanager
-def scheduled(priority: int, cpu_latency: int = -1) -> Iterator[str | None]:
-    """This process under SCHED_FIFO `priority` (0: unchanged) and holding a CPU wake-up
-    latency of `cpu_latency` µs (-1: none) for the block, as a node with these parameters;
-    yields why not, if it could not be."""
-    why_not = set_up(priority, cpu_latency)
-    try:
-        yield why_not
-    finally:
-        if why_not is None:
-            if priority:
-                set_thread_priority(0)
-            release_cpu_latency()
 
 
 def beside_run(domain: int, seconds: float, prio_args: list[str]) -> tuple[dict[str, Any], Pauses, np.ndarray]:
@@ -302,7 +255,7 @@ def lockstep(domain: int) -> None:
     began = time.perf_counter()
     lock = run_nodes(domain, [], 20.0)
     wall = time.perf_counter() - began
-    q, dq = _final_in_process()
+    q, dq = final_in_process()
     same = lock["final_q"] == q and lock["final_dq"] == dq
     rate = lock["steps_per_s"]
     print("## lockstep, 20 s scenario (imc_tde)")
@@ -360,7 +313,7 @@ def main(argv: list[str] | None = None) -> None:
             realtime(domain, args.runs, args.seconds, args.priority, args.cpu_latency)
 
 
-def _final_in_process() -> tuple[list[float], list[float]]:
+def final_in_process() -> tuple[list[float], list[float]]:
     """q, q̇ after the last of the 20000 steps (the sim stops after stepping to t = 20 s)."""
     ctl, world = ImpedanceController(), world_from_parameters({})
     for _ in range(20000):

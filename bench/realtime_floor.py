@@ -1,5 +1,5 @@
-"""The bare rclpy floor of the realtime 1 kHz loop (bench_ros.py's realtime part, issue 11
-item 3): what two minimal rclpy processes set up as the nodes achieve on this machine.
+"""The bare rclpy floor of the realtime 1 kHz loop (bench_ros.py's realtime part): what two
+minimal rclpy processes set up as the nodes achieve on this machine.
 
 A "sim" process publishes a std_msgs/UInt64 (the step number) every 1 ms from a loop that
 sleeps to each deadline, as sim_node's realtime loop does, and counts a step late when no
@@ -29,26 +29,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench.floor import DISCOVERY_TIMEOUT_S, RESULT_PREFIX, _percentile, _watch_parent, child_env, run_pair
+from bench.bare_loop import bare_loop, scheduled, set_up
+from bench.floor import DISCOVERY_TIMEOUT_S, RESULT_PREFIX, child_env, percentile, run_pair, watch_parent
 from imcic_ros.experiment import reserved_domain
 
 STATE_TOPIC = "floor_rt/state"
 ANSWER_TOPIC = "floor_rt/answer"
 PERIOD_S = 1e-3
-
-
-def set_up(priority: int, cpu_latency: int) -> str | None:
-    """This process held to a CPU wake-up latency of `cpu_latency` µs (-1: none), then every
-    thread under SCHED_FIFO `priority` (0: unchanged), as a node with these parameters; why
-    not, if either could not be (the latency request is then released again)."""
-    from imcic_ros.nodes.scheduling import hold_cpu_latency, release_cpu_latency, set_thread_priority
-
-    why_not = hold_cpu_latency(cpu_latency) if cpu_latency >= 0 else None
-    if why_not is None and priority:
-        why_not = set_thread_priority(priority)
-        if why_not is not None:
-            release_cpu_latency()
-    return why_not
 
 
 def _set_up(priority: int, cpu_latency: int) -> None:
@@ -157,8 +144,8 @@ def run_sim(seconds: float, priority: int, cpu_latency: int) -> dict[str, Any]:
         "late_steps": late,
         "late_share": late / max(steps, 1),
         "overruns": overruns,
-        "p50_us": _percentile(lat, 50) / 1e3 if lat else float("nan"),
-        "p99_us": _percentile(lat, 99) / 1e3 if lat else float("nan"),
+        "p50_us": percentile(lat, 50) / 1e3 if lat else float("nan"),
+        "p99_us": percentile(lat, 99) / 1e3 if lat else float("nan"),
         "mean_us": statistics.fmean(lat) / 1e3 if lat else float("nan"),
     }
 
@@ -192,7 +179,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--parent-pid", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.role != "bench" and args.parent_pid is not None:
-        _watch_parent(args.parent_pid)
+        watch_parent(args.parent_pid)
     if args.role == "controller":
         run_controller(args.priority, args.cpu_latency)
     elif args.role == "sim":
@@ -204,12 +191,10 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def against_bare_loop(runs: int, seconds: float, priority: int, cpu_latency: int) -> None:
-    """`runs` runs, each a bare Python loop set up as the pair (bench_ros.bare_loop under
-    bench_ros.scheduled) and then the pair, `seconds` each: is the pair itself within issue 11's
-    goal (late share at most twice the loop's periods over 1.2 ms) in every run? A table, then
-    min / median / max and the count."""
-    from bench.bench_ros import bare_loop, scheduled  # bench_ros imports this module
-
+    """`runs` runs, each a bare Python loop set up as the pair (bare_loop under scheduled) and
+    then the pair, `seconds` each: is the pair itself within the realtime target (late share at
+    most twice the loop's periods over 1.2 ms) in every run? A table, then min / median / max
+    and the count."""
     print("| run | bare loop: periods > 1.2 ms (worst) | rclpy pair: late steps | p50 / p99 µs | within 2× |")
     print("| --- | --- | --- | --- | --- |")
     loops, pairs, within = [], [], 0
