@@ -38,10 +38,10 @@ def test_run_refuses_a_malformed_assignment(bad: str, capsys: pytest.CaptureFixt
 
 
 def test_run_parses_timed_changes_with_yaml_values() -> None:
-    from imcic_ros.cli.runs import _timed_assignment
+    from imcic_ros.cli.runs import timed_assignment
 
-    assert _timed_assignment("10:controller:tde.mbar=[2.0, 2.0]") == (10.0, "controller", "tde.mbar", [2.0, 2.0])
-    assert _timed_assignment("2.5:sim:payload_mass=6") == (2.5, "sim", "payload_mass", 6)
+    assert timed_assignment("10:controller:tde.mbar=[2.0, 2.0]") == (10.0, "controller", "tde.mbar", [2.0, 2.0])
+    assert timed_assignment("2.5:sim:payload_mass=6") == (2.5, "sim", "payload_mass", 6)
 
 
 def test_unknown_law_on_the_command_line_is_refused(capsys: pytest.CaptureFixture[str]) -> None:

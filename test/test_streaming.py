@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from imcic_ros.analysis import Samples, TaskWindows, analyze
-from imcic_ros.analysis.streaming import Block, NotStreamable, StreamingAnalysis, _gradient, _median
+from imcic_ros.analysis.streaming import Block, NotStreamable, StreamingAnalysis, counted_median, nonuniform_gradient
 from imcic_ros.core.impedance import Impedance
 from sim_node.simulation import simulate
 
@@ -83,12 +83,12 @@ def test_the_differences_are_np_gradients_bit_for_bit(steps: list[float], values
     if n < 3 or len(set(np.diff(t).tolist())) == 1:
         return
     f = np.column_stack([values[:n], values[::-1][:n]])
-    assert np.array_equal(_gradient(f, t), np.gradient(f, t, axis=0, edge_order=2))
+    assert np.array_equal(nonuniform_gradient(f, t), np.gradient(f, t, axis=0, edge_order=2))
 
 
 @given(st.lists(st.sampled_from([1e-3, 0.0009999999999999998, 0.0010000000000000009, 2e-3]), min_size=1))
 def test_the_median_of_counted_periods_is_np_median(periods: list[float]) -> None:
-    assert _median(Counter(periods)) == float(np.median(periods))
+    assert counted_median(Counter(periods)) == float(np.median(periods))
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,15 @@ from matplotlib.ticker import NullLocator
 from imcic_ros.analysis import Report, Samples
 from imcic_ros.core.laws import LAWS
 
-__all__ = ["PAPER_FIGURES", "law_style", "paper_figures", "run_figures", "save_figure"]
+__all__ = [
+    "ENVELOPE_BUCKETS",
+    "PAPER_FIGURES",
+    "law_style",
+    "line_envelope",
+    "paper_figures",
+    "run_figures",
+    "save_figure",
+]
 
 FLOOR = 1e-4  # N: |σ| is drawn on a log axis; exact zeros are lifted to this floor
 
@@ -30,11 +38,11 @@ def law_style(law: str) -> dict[str, Any]:
     return {"color": cls.color, "label": cls.title} if cls else {"color": None, "label": law}
 
 
-#: Buckets of `_envelope`: about two per pixel column of a 6-inch axis at 110 dpi.
+#: Buckets of `line_envelope`: about two per pixel column of a 6-inch axis at 110 dpi.
 ENVELOPE_BUCKETS = 1500
 
 
-def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE_BUCKETS) -> tuple[np.ndarray, np.ndarray]:
+def line_envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE_BUCKETS) -> tuple[np.ndarray, np.ndarray]:
     """The points of (t, y) a line plot needs at figure resolution: the lowest and the highest
     sample of each of `buckets` equal runs of samples, in time order (the tail that does not
     fill a bucket as it is). A 20 s run has 20,000 samples, 13 to a bucket: the drawing is the
@@ -52,9 +60,9 @@ def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE_BUCKETS) -> 
 
 
 def _log_line(ax: Any, t: np.ndarray, y: np.ndarray, **style: Any) -> None:
-    """|σ| on a log axis: its envelope (`_envelope`), decades only (minor ticks on a log axis
+    """|σ| on a log axis: its envelope (`line_envelope`), decades only (minor ticks on a log axis
     of many decades cost a second a figure and show nothing readable)."""
-    ax.semilogy(*_envelope(np.asarray(t), np.asarray(y)), **style)
+    ax.semilogy(*line_envelope(np.asarray(t), np.asarray(y)), **style)
     ax.yaxis.set_minor_locator(NullLocator())
 
 

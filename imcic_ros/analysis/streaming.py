@@ -31,7 +31,7 @@ from imcic_ros.core.impedance import Impedance, impedance_error
 from imcic_ros.core.samples import Samples
 from imcic_ros.errors import AnalysisError
 
-__all__ = ["BLOCK", "Block", "NotStreamable", "StreamingAnalysis"]
+__all__ = ["BLOCK", "Block", "NotStreamable", "StreamingAnalysis", "counted_median", "nonuniform_gradient"]
 
 BLOCK = 65_536  # samples analysed at a time (~10 MB of arrays)
 Array = NDArray[np.float64]
@@ -66,7 +66,7 @@ def _rows(b: Block, sel: slice) -> Block:
     return Block(*(a[sel] if len(a) else a for a in b))
 
 
-def _gradient(f: Array, t: Array) -> Array:
+def nonuniform_gradient(f: Array, t: Array) -> Array:
     """np.gradient(f, t, axis=0, edge_order=2) with its formula for non-uniform spacing."""
     h = np.diff(t)
     out = np.empty_like(f)
@@ -76,9 +76,7 @@ def _gradient(f: Array, t: Array) -> Array:
     c = dx1 / (dx2 * (dx1 + dx2))
     out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
     d1, d2 = h[0], h[1]
-    out[0] = (
-        -(2.0 * d1 + d2) / (d1 * (d1 + d2)) * f[0] + (d1 + d2) / (d1 * d2) * f[1] + -d1 / (d2 * (d1 + d2)) * f[2]
-    )
+    out[0] = -(2.0 * d1 + d2) / (d1 * (d1 + d2)) * f[0] + (d1 + d2) / (d1 * d2) * f[1] + -d1 / (d2 * (d1 + d2)) * f[2]
     d1, d2 = h[-2], h[-1]
     out[-1] = (
         d2 / (d1 * (d1 + d2)) * f[-3] + -(d2 + d1) / (d1 * d2) * f[-2] + (2.0 * d2 + d1) / (d2 * (d1 + d2)) * f[-1]
@@ -180,7 +178,7 @@ class StreamingAnalysis:
         if self._uniform is not None:
             raise NotStreamable("the sample times are exactly uniform: np.gradient takes its other formula")
         assert self.t0 is not None
-        dt = _median(self._periods)
+        dt = counted_median(self._periods)
         first, t_c = self.t0, self._contact_t
         windows = self.windows
         spans = phase_intervals(first, self.t_last + dt, t_c, windows)
@@ -219,8 +217,8 @@ class StreamingAnalysis:
         if len(window.t) < 3:
             raise AnalysisError(f"a run needs at least 3 samples to be analysed, got {self.n}")
         self._streamed = True
-        ddx = _gradient(window.dx, window.t)[k:end]
-        ddx_true = _gradient(window.dx_true, window.t)[k:end] if self.truth else None
+        ddx = nonuniform_gradient(window.dx, window.t)[k:end]
+        ddx_true = nonuniform_gradient(window.dx_true, window.t)[k:end] if self.truth else None
         self._periods.update(np.diff(window.t[max(k - 1, 0) : end]).tolist())
         self._update(_rows(window, slice(k, end)), ddx, ddx_true)
         self._context = _rows(window, slice(max(end - 2, 0), end))
@@ -309,7 +307,7 @@ class StreamingAnalysis:
         self._intervals.extend(runs)
 
 
-def _median(counts: Counter[float]) -> float:
+def counted_median(counts: Counter[float]) -> float:
     """np.median of the values counted in `counts`."""
     values = sorted(counts)
     n = sum(counts.values())

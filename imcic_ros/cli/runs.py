@@ -14,7 +14,7 @@ from imcic_ros.cli.common import progress
 from imcic_ros.core.laws import LAWS
 from imcic_ros.core.profiles import PROFILES
 
-__all__ = ["add_parsers"]
+__all__ = ["add_parsers", "timed_assignment"]
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
@@ -74,7 +74,7 @@ def _assignment(text: str) -> tuple[str, str, Any]:
     return node, name, yaml.safe_load(value)
 
 
-def _timed_assignment(text: str) -> tuple[float, str, str, Any]:
+def timed_assignment(text: str) -> tuple[float, str, str, Any]:
     """T:NODE:NAME=VALUE, T in s of sim time."""
     t, _, rest = text.partition(":")
     try:
@@ -126,7 +126,7 @@ def add_parsers(sub: Any) -> None:
     """`imcic paper`, `imcic run`, `imcic tune`."""
     laws = tuple(LAWS)
 
-    p = sub.add_parser("paper", help="reproduce the paper's Section IV (SCENARIO.md experiments 1 and 2)")
+    p = sub.add_parser("paper", help="reproduce the paper's Section IV (docs/scenario.md experiments 1 and 2)")
     p.add_argument(
         "--offline",
         action="store_true",
@@ -174,7 +174,7 @@ def add_parsers(sub: Any) -> None:
     )
     p.add_argument(
         "--at",
-        type=_timed_assignment,
+        type=timed_assignment,
         action="append",
         default=[],
         metavar="T:NODE:NAME=VALUE",
