@@ -121,7 +121,7 @@ _TAIL: tuple[ParamSpec, ...] = (
         minimum=0.0,
         maximum=1e5,
         length=None,
-        description="knot times of the minimum-jerk task (assumed, SCENARIO.md)",
+        description="knot times of the minimum-jerk task (assumed, docs/scenario.md)",
     ),
     double_array(
         name="trajectory.x",
