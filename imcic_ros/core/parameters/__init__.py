@@ -3,8 +3,9 @@
 The ROS nodes build their ParameterDescriptors from these, `validate` (`paramspec.py`)
 enforces them, `config/scenario.yaml` is generated from them (`imcic params --write`), and the
 in-process runner reads the same values, so nothing repeats a default or a bound. One module
-per node holds its table (`controller`, `simulator`, `recorder`); the process-scheduling
-parameters both the controller and the simulator list are declared in `scheduling`. A law's
+per node holds its table (`controller`, `simulator`, `recorder`), the simulator's sensor and
+actuator chain one of its own (`sensors`); the process-scheduling parameters both the
+controller and the simulator list are declared in `scheduling`. A law's
 own gains are declared on its class (`ControlLaw.parameters`) and join the controller's, in
 registry order. Defaults are docs/scenario.md's; those the paper does not give are marked
 *assumed*. This module looks a node's table up by the node's name.

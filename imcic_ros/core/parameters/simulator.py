@@ -1,9 +1,11 @@
 """The simulator node's parameters: the stepping, the arm, the wall, friction, the integrator,
-the sensors and actuator, the run's start and end, and the process scheduling."""
+the run's start, the sensors and actuator (`sensors`), the run's end, and the process
+scheduling (`scheduling`)."""
 
 from __future__ import annotations
 
 from imcic_ros.core.parameters.scheduling import cpu_dma_latency, thread_priority
+from imcic_ros.core.parameters.sensors import SENSOR_PARAMS
 from imcic_ros.core.paramspec import ParamSpec, double, double_array
 from imcic_ros.interface import CONTROLLER_NODE
 
@@ -177,104 +179,7 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         read_only=True,
         description="wall-clock time without a command after which zero torque is applied",
     ),
-    ParamSpec(
-        name="sensors.encoder_resolution",
-        kind="integer",
-        default=0,
-        unit="counts/rev",
-        minimum=0,
-        maximum=2**40,
-        read_only=True,
-        description="joint encoders: counts per revolution, angles reported as floor(q/step)*step; 0 = ideal",
-    ),
-    ParamSpec(
-        name="sensors.velocity",
-        kind="string",
-        default="ideal",
-        unit="-",
-        choices=("ideal", "difference", "filtered"),
-        read_only=True,
-        description=(
-            "joint velocity: ideal (true, plus noise.velocity), difference (of the reported angles over L), "
-            "filtered (that difference through a first-order low-pass at sensors.velocity_cutoff)"
-        ),
-    ),
-    double(
-        name="sensors.velocity_cutoff",
-        default=100.0,
-        unit="Hz",
-        minimum=0.0,
-        maximum=1e5,
-        minimum_exclusive=True,
-        read_only=True,
-        description="cut-off of the velocity low-pass (sensors.velocity = filtered)",
-    ),
-    double(
-        name="noise.position",
-        default=0.0,
-        unit="rad",
-        minimum=0.0,
-        maximum=1.0,
-        read_only=True,
-        description="std of the joint-angle noise (before the encoder)",
-    ),
-    double(
-        name="noise.velocity",
-        default=0.0,
-        unit="rad/s",
-        minimum=0.0,
-        maximum=100.0,
-        read_only=True,
-        description="std of the joint-velocity noise (sensors.velocity = ideal only)",
-    ),
-    double(
-        name="noise.force",
-        default=0.0,
-        unit="N",
-        minimum=0.0,
-        maximum=1e4,
-        read_only=True,
-        description="std of the force-sensor noise, each axis",
-    ),
-    double(
-        name="sensors.force_resolution",
-        default=0.0,
-        unit="N",
-        minimum=0.0,
-        maximum=1e3,
-        read_only=True,
-        description="force-sensor resolution: F_e reported rounded to this step; 0 = ideal",
-    ),
-    ParamSpec(
-        name="sensors.delay_steps",
-        kind="integer",
-        default=0,
-        unit="periods",
-        minimum=0,
-        maximum=1000,
-        read_only=True,
-        description="measurements are published this many periods after they were taken (stamped when published)",
-    ),
-    ParamSpec(
-        name="actuator.delay_steps",
-        kind="integer",
-        default=0,
-        unit="periods",
-        minimum=0,
-        maximum=1000,
-        read_only=True,
-        description="commands are applied this many periods after the state they answer",
-    ),
-    ParamSpec(
-        name="noise.seed",
-        kind="integer",
-        default=0,
-        unit="-",
-        minimum=0,
-        maximum=2**31 - 1,
-        read_only=True,
-        description="seed of the noise generator",
-    ),
+    *SENSOR_PARAMS,
     ParamSpec(
         name="wait_for_subscribers",
         kind="integer",
