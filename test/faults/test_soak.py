@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from bench.bench_soak import soak_realtime
+from imcic_ros.experiment.soak import soak_realtime
 
 pytestmark = [pytest.mark.ros, pytest.mark.long]
 
