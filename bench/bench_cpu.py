@@ -1,5 +1,5 @@
 """Benchmark: where the CPU of a recorded lockstep step goes, process by process and thread by
-thread (issue 10: "measure where the recorder's cost goes first").
+thread: where the recorder's cost goes first.
 
 One `Session` (simulator, controller, recorder, and this process as the runner), a first run
 to warm up, then `--runs` runs of `--duration` s of sim time of the `paper` profile's first

@@ -1,6 +1,6 @@
 """Benchmark: the in-process runner and `imcic paper --offline`.
 
-Targets (issue 2): a 20 s run in <= 1 s (20x real time) per law; the whole offline
+Targets: a 20 s run in <= 1 s (20x real time) per law; the whole offline
 reproduction (14 runs, with figures) in under a minute on a 2-core machine.
 Prints figures; asserts nothing.
 """

@@ -1,4 +1,4 @@
-"""Benchmark: many recorded runs through one set of nodes (issue 10, item 4).
+"""Benchmark: many recorded runs through one set of nodes.
 
 The same experiments of the `paper` profile run twice: each through three fresh processes
 (`run_experiment`), then all through one `Session`; per run the wall time, the recorded

@@ -1,4 +1,4 @@
-"""Benchmark: `imcic sweep` throughput, runs of the 20 s task per second (issue 12).
+"""Benchmark: `imcic sweep` throughput, runs of the 20 s task per second.
 
 Rows, each on configurations spread over the robustness map (every law, sensor, delay, model
 error and payload), min / median / max over repeats, each with a fresh cache:
@@ -13,7 +13,7 @@ error and payload), min / median / max over repeats, each with a fresh cache:
   the compiled runner, a batch of configurations per task;
 - the map: the robustness grid of `make sweep` (examples/sweep_robustness.yaml, 1,260 runs) through
   `imcic_ros.sweep.sweep` on a LocalCluster of 2 processes, cluster start-up, table and plots
-  included; target (issue 12) <= 120 s per 1,000 runs.
+  included; target <= 120 s per 1,000 runs.
 Prints figures; asserts nothing. `python -m bench.bench_sweep [--repeats N] [--runs N]
 [--map-repeats N] [--no-map] [--map-out DIR]` from the checkout.
 """

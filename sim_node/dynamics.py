@@ -11,7 +11,7 @@ import math
 
 from numba import njit
 
-__all__ = ["Coefficients", "joint_acceleration", "rk4_period", "stick_slip_period", "tip_state"]
+__all__ = ["Coefficients", "joint_acceleration", "mode_acceleration", "rk4_period", "stick_slip_period", "tip_state"]
 
 Coefficients = tuple[
     float, float, float, float, float, float, float, float, float, float, float, float, float, float, float
@@ -160,7 +160,7 @@ def _select_mode(c: Coefficients, q1: float, q2: float, w1: float, w2: float, t1
 
 
 @njit(cache=True)
-def _mode_acceleration(
+def mode_acceleration(
     c: Coefficients, s1: int, s2: int, q1: float, q2: float, w1: float, w2: float, t1: float, t2: float
 ) -> tuple[float, float]:
     m11, m12, m22, r1, r2 = _terms(c, q1, q2, w1, w2, t1, t2)
@@ -174,13 +174,13 @@ def _rk4_mode(
 ) -> tuple[float, float, float, float]:
     """One RK4 step of size h in fixed joint modes (a stuck joint's q and q̇ do not move)."""
     hh = 0.5 * h
-    k1a, k1b = _mode_acceleration(c, s1, s2, q1, q2, w1, w2, t1, t2)
+    k1a, k1b = mode_acceleration(c, s1, s2, q1, q2, w1, w2, t1, t2)
     v2a, v2b = w1 + hh * k1a, w2 + hh * k1b
-    k2a, k2b = _mode_acceleration(c, s1, s2, q1 + hh * w1, q2 + hh * w2, v2a, v2b, t1, t2)
+    k2a, k2b = mode_acceleration(c, s1, s2, q1 + hh * w1, q2 + hh * w2, v2a, v2b, t1, t2)
     v3a, v3b = w1 + hh * k2a, w2 + hh * k2b
-    k3a, k3b = _mode_acceleration(c, s1, s2, q1 + hh * v2a, q2 + hh * v2b, v3a, v3b, t1, t2)
+    k3a, k3b = mode_acceleration(c, s1, s2, q1 + hh * v2a, q2 + hh * v2b, v3a, v3b, t1, t2)
     v4a, v4b = w1 + h * k3a, w2 + h * k3b
-    k4a, k4b = _mode_acceleration(c, s1, s2, q1 + h * v3a, q2 + h * v3b, v4a, v4b, t1, t2)
+    k4a, k4b = mode_acceleration(c, s1, s2, q1 + h * v3a, q2 + h * v3b, v4a, v4b, t1, t2)
     return (
         q1 + h / 6.0 * (w1 + 2.0 * v2a + 2.0 * v3a + v4a),
         q2 + h / 6.0 * (w2 + 2.0 * v2b + 2.0 * v3b + v4b),

@@ -4,7 +4,7 @@ over one control period at a time with the torque held constant (zero-order hold
 Friction (`friction.model`):
 - `stick_slip` (default): Coulomb friction with stiction, τ_f ∈ c·Sign(q̇) + b·q̇. A joint at
   rest stays exactly at rest while the friction torque that holds it, found from the dynamics
-  with that joint locked, is within ±c (SCENARIO.md: "a joint at rest stays at rest until
+  with that joint locked, is within ±c (docs/scenario.md: "a joint at rest stays at rest until
   the torque on it exceeds c"); a sliding joint feels c·sign(q̇) + b·q̇. Integrated event by
   event: RK4 within a mode (each joint stuck, or sliding one way), the instants where a
   sliding joint's velocity reaches zero or a stuck joint's holding torque reaches c located

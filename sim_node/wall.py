@@ -1,4 +1,4 @@
-"""The wall: the line y = y_wall, unilateral and frictionless (SCENARIO.md)."""
+"""The wall: the line y = y_wall, unilateral and frictionless (docs/scenario.md)."""
 
 from __future__ import annotations
 

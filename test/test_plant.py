@@ -11,7 +11,7 @@ import pytest
 
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.errors import ParameterError
-from sim_node.dynamics import _mode_acceleration, joint_acceleration
+from sim_node.dynamics import joint_acceleration, mode_acceleration
 from sim_node.plant import (
     Friction,
     Plant,
@@ -50,7 +50,7 @@ def test_compiled_dynamics_equal_the_arm_model_with_friction_and_wall() -> None:
                 got = [f(c, *args) for f in (joint_acceleration, joint_acceleration.py_func)]
             else:  # both joints sliding: the modes are the signs of q̇
                 modes = (int(np.sign(dq[0])), int(np.sign(dq[1])))
-                got = [f(c, *modes, *args) for f in (_mode_acceleration, _mode_acceleration.py_func)]
+                got = [f(c, *modes, *args) for f in (mode_acceleration, mode_acceleration.py_func)]
             for g in got:
                 np.testing.assert_allclose(g, expected, rtol=1e-9, atol=1e-9)
 

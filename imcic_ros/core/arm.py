@@ -4,7 +4,7 @@ Both the simulator (the plant's truth) and the controllers (their own, possibly 
 use this one file; they differ only in the `ArmModel` they are given.
 
 Conventions: joint angles q (rad) measured from the base x axis (q1) and from link 1 (q2);
-tip position x = [x, y] (m) in the base frame; links are uniform rods (*assumed*, SCENARIO.md):
+tip position x = [x, y] (m) in the base frame; links are uniform rods (*assumed*, docs/scenario.md):
 centre of mass at mid-link, inertia m·l²/12 about it; an optional point payload at the tip.
 Gravity, when not zero, acts along −y (the arm is then in a vertical plane).
 

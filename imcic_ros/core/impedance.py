@@ -48,7 +48,7 @@ class Impedance:
         object.__setattr__(self, "stiffness", _diag("stiffness", stiffness, False))
 
     def as_dict(self) -> dict[str, list[float]]:
-        """The INTERFACE.md report form {"mass": [..], "damping": [..], "stiffness": [..]}."""
+        """The report form of docs/interface.md, {"mass": [..], "damping": [..], "stiffness": [..]}."""
         return {k: [float(v) for v in getattr(self, k)] for k in ("mass", "damping", "stiffness")}
 
     def __eq__(self, other: object) -> bool:

@@ -1,6 +1,6 @@
 """The desired tip trajectory x_d(t): minimum-jerk (quintic) segments between waypoints.
 
-The paper's Fig. 6 is not in the text; SCENARIO.md fixes a task of knots (t_i, p_i): between
+The paper's Fig. 6 is not in the text; docs/scenario.md fixes a task of knots (t_i, p_i): between
 consecutive knots the tip moves from p_i to p_{i+1} along a straight line with the quintic
 profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ (zero velocity and acceleration at both ends); equal
 consecutive points make a hold. Before the first knot and after the last, x_d rests.
