@@ -1,0 +1,47 @@
+"""The tree's own rules: every module of the package holds one job (at most MAX_LINES lines),
+and the tests use the package through its public names, never the benchmarks."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("imcic_ros", "sim_node")
+#: A module longer than this holds more than one job (docs/architecture.md).
+MAX_LINES = 400
+
+
+def _modules(*folders: str) -> list[Path]:
+    return sorted(p for f in folders for p in (ROOT / f).rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def test_no_module_of_the_package_is_over_400_lines() -> None:
+    long = {str(p.relative_to(ROOT)): n for p in _modules(*PACKAGES) if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    assert not long, f"split these along their seams: {long}"
+
+
+def _imports(path: Path) -> list[tuple[str, list[str]]]:
+    """(module, names) of every import in `path`, at any depth (function-level ones too)."""
+    found: list[tuple[str, list[str]]] = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.append((node.module, [a.name for a in node.names]))
+        elif isinstance(node, ast.Import):
+            found.extend((a.name, []) for a in node.names)
+    return found
+
+
+def test_no_test_imports_a_benchmark_or_a_private_name_of_the_package() -> None:
+    bad = []
+    for path in _modules("test"):
+        for module, names in _imports(path):
+            top = module.split(".")[0]
+            if top == "bench":
+                bad.append(f"{path.relative_to(ROOT)}: imports {module}")
+            elif top in PACKAGES:
+                parts = module.split(".") + names
+                private = [p for p in parts if p.startswith("_") and not p.startswith("__")]
+                if private:
+                    bad.append(f"{path.relative_to(ROOT)}: {module} {', '.join(private)}")
+    assert not bad, "\n".join(bad)
