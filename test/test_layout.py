@@ -17,7 +17,8 @@ def _modules(*folders: str) -> list[Path]:
 
 
 def test_no_module_of_the_package_is_over_400_lines() -> None:
-    long = {str(p.relative_to(ROOT)): n for p in _modules(*PACKAGES) if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    lines = {str(p.relative_to(ROOT)): len(p.read_text().splitlines()) for p in _modules(*PACKAGES)}
+    long = {name: n for name, n in lines.items() if n > MAX_LINES}
     assert not long, f"split these along their seams: {long}"
 
 
