@@ -51,7 +51,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from imcic_ros.core.arm import Pair
-from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names
+from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names, specs
 from imcic_ros.core.sim_time import stamp_ns, to_stamp
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import (
@@ -108,11 +108,12 @@ class SimNode(Node):
         self._runtime = runtime_names(SIM_NODE)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         priority = int(self.values["thread_priority"])
-        if priority and self.values["mode"] != "realtime":
-            self.log.warning(
-                f"thread_priority {priority} is for realtime mode: a lockstep run is paced by its controller, "
-                "and a priority simulator would only take turns from a recorder; running under the normal scheduler"
-            )
+        if self.values["mode"] != "realtime":
+            if priority not in (0, specs(SIM_NODE)["thread_priority"].default):
+                self.log.warning(
+                    f"thread_priority {priority} is for realtime mode: a lockstep run is paced by its controller, "
+                    "and a priority simulator would only take turns from a recorder; running under the normal scheduler"
+                )
             priority = 0
         self.scheduling = schedule_node(self.log, priority, int(self.values["cpu_dma_latency"]))
 

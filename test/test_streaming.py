@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from imcic_ros.analysis import Samples, TaskWindows, analyze
-from imcic_ros.analysis.streaming import Block, NotStreamable, StreamingAnalysis, _gradient, _median
+from imcic_ros.analysis.streaming import Block, NotStreamable, StreamingAnalysis, counted_median, nonuniform_gradient
 from imcic_ros.core.impedance import Impedance
 from sim_node.simulation import simulate
 
@@ -83,20 +83,20 @@ def test_the_differences_are_np_gradients_bit_for_bit(steps: list[float], values
     if n < 3 or len(set(np.diff(t).tolist())) == 1:
         return
     f = np.column_stack([values[:n], values[::-1][:n]])
-    assert np.array_equal(_gradient(f, t), np.gradient(f, t, axis=0, edge_order=2))
+    assert np.array_equal(nonuniform_gradient(f, t), np.gradient(f, t, axis=0, edge_order=2))
 
 
 @given(st.lists(st.sampled_from([1e-3, 0.0009999999999999998, 0.0010000000000000009, 2e-3]), min_size=1))
 def test_the_median_of_counted_periods_is_np_median(periods: list[float]) -> None:
-    assert _median(Counter(periods)) == float(np.median(periods))
+    assert counted_median(Counter(periods)) == float(np.median(periods))
 
 
 @pytest.fixture(scope="module")
 def switched_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The scenario's 20 s written as the recorder writes it (bench.synthetic_bag), with a law
+    """The scenario's 20 s written as the recorder writes it (imcic_ros.synthetic_bag), with a law
     switch in the rest (5.5 s) and a payload change in the slide (9 s): three segments, contact,
     rest and slide."""
-    from bench.synthetic_bag import simulate_and_write
+    from imcic_ros.synthetic_bag import simulate_and_write
     from sim_node.simulation import Event
 
     bag = tmp_path_factory.mktemp("streaming") / "switched"
@@ -138,9 +138,9 @@ def test_a_bag_whose_stamps_go_back_is_analysed_in_memory_with_the_same_reports(
 ) -> None:
     from rosbags.rosbag2 import Reader
 
-    from bench.synthetic_bag import simulate_and_write
     from imcic_ros.bags import analyze_bag, analyze_segments, streaming
     from imcic_ros.bags.writer import BagWriter
+    from imcic_ros.synthetic_bag import simulate_and_write
 
     src, bag = tmp_path / "src", tmp_path / "late"
     simulate_and_write(src, 2.0, markers=False)

@@ -84,6 +84,7 @@ SILENCE_CHECK_S = 0.01  # how often the controller looks whether states still co
 FLUSH_TIMEOUT_S = 2.0  # longest wait for the readers' acknowledgement of a zero command or the last answers
 FAULT_FLUSH_S = 0.05  # the same after a law fault, inside the control loop
 ZERO: Pair = (0.0, 0.0)
+AUTO_PRIORITY = 50  # thread_priority -1 on wall time: the controller_manager's own default
 
 
 class ControllerNode(LifecycleNode):
@@ -99,7 +100,10 @@ class ControllerNode(LifecycleNode):
         declare(self, CONTROLLER_PARAMS)
         given = {name: to_python(self.get_parameter(name).value) for name in specs(CONTROLLER_NODE)}
         self.core = ImpedanceController(given)  # a start-up value that cannot be ends the node here
-        self.scheduling = schedule_node(self.log, int(given["thread_priority"]), int(given["cpu_dma_latency"]))
+        priority = int(given["thread_priority"])
+        if priority < 0:  # auto: as the controller_manager beside a driver, none beside a simulator
+            priority = 0 if self.get_parameter("use_sim_time").value else AUTO_PRIORITY
+        self.scheduling = schedule_node(self.log, priority, int(given["cpu_dma_latency"]))
         self.sim_clock = SimClock(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # rclpy's standard QoS overrides (qos_overrides./TOPIC.publisher.reliability, ...) for the

@@ -10,14 +10,14 @@ from imcic_ros.core.paramspec import ParamSpec
 from imcic_ros.core.reference import REFERENCE_SOURCES
 from imcic_ros.interface import JOINT_NAMES
 
-__all__ = ["ARM_CONTRACT_PARAMS", "EFFORT_FEEDBACK", "WRENCH_PAIRINGS"]
+__all__ = ["EFFORT_FEEDBACK", "REAL_ARM_PARAMS", "WRENCH_PAIRINGS"]
 
 #: `wrench.pairing` values.
 WRENCH_PAIRINGS: tuple[str, ...] = ("stamp", "latest")
 #: `effort_feedback` values.
 EFFORT_FEEDBACK: tuple[str, ...] = ("applied", "measured")
 
-ARM_CONTRACT_PARAMS: tuple[ParamSpec, ...] = (
+REAL_ARM_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         name="autostart",
         kind="bool",
