@@ -195,3 +195,77 @@ def test_pip_installed_package_in_a_ros_environment_runs_without_ros2_run(
         first = (out / "logs" / f"{name}.log").read_text().splitlines()[0]
         assert first.startswith(f"$ {DEV_VENV / 'bin'}/"), first
     assert "| imc_tde |" in proc.stdout, proc.stdout
+
+
+def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
+    ros2: Path, workspace: Path, ros_env: dict[str, str], start_process: Any, probe: Any, tmp_path: Path
+) -> None:
+    """`ros2 lifecycle set /imcic_controller deactivate`: every command is [0, 0] from the next
+    period and none other until `activate`; activated again, the law starts from the measured
+    state: its first command is within 1 N·m of the zero-torque step's."""
+    from std_msgs.msg import Float64MultiArray
+
+    env = _shell_env(ros2, ros_env)
+    commands: list[tuple[float, ...]] = []
+    probe.node.create_subscription(Float64MultiArray, "/effort_controller/commands",
+                                   lambda m: commands.append(tuple(m.data)), 100_000)
+    # A slow move in free space, the whole test long: the law always has something to do.
+    params = tmp_path / "slow.yaml"
+    params.write_text(
+        "imcic_controller:\n  ros__parameters:\n"
+        "    trajectory.times: [0.0, 60.0]\n    trajectory.x: [0.30, 0.20]\n    trajectory.y: [0.25, 0.32]\n"
+    )
+    start_process(_sourced(workspace, f"exec ros2 run imcic_ros controller_node --ros-args --params-file {params}"),
+                  env=env, name="controller")
+    start_process(
+        _sourced(workspace, "exec ros2 run imcic_ros sim_node --ros-args -p mode:=realtime -p duration:=0.0"),
+        env=env,
+        name="sim",
+    )
+    assert probe.spin_until(lambda: len(commands) > 500, 120.0)
+
+    def lifecycle(verb: str, expect: str) -> str:
+        def call() -> tuple[bool, str]:
+            out = _ros2(workspace, env, f"lifecycle {verb} /imcic_controller")
+            probe.spin_for(0.01)
+            return expect in out, out
+        return _until(call)
+
+    lifecycle("get", "active [3]")
+    lifecycle("set deactivate", "Transitioning successful")
+    deactivated = len(commands)
+    lifecycle("get", "inactive [2]")
+    probe.spin_for(1.0)
+    activating = len(commands)
+    lifecycle("set activate", "Transitioning successful")
+    assert probe.spin_until(lambda: len(commands) > activating + 200, 30.0)
+    first_zero = commands.index((0.0, 0.0), max(0, deactivated - 200))
+    assert first_zero <= deactivated, "no zero command by the time the transition had returned"
+    assert any(c != (0.0, 0.0) for c in commands[:first_zero]), "it never commanded anything else before"
+    inactive = commands[first_zero:activating]
+    assert len(inactive) > 500 and all(c == (0.0, 0.0) for c in inactive), "a command other than [0, 0] while inactive"
+    resumed = next(c for c in commands[activating:] if c != (0.0, 0.0))
+    assert max(abs(v) for v in resumed) < 1.0, resumed
+
+
+def test_ros2_topic_echo_shows_both_nodes_diagnostics(
+    ros2: Path, workspace: Path, ros_env: dict[str, str], start_process: Any
+) -> None:
+    env = _shell_env(ros2, ros_env)
+    start_process(_sourced(workspace, "exec ros2 run imcic_ros controller_node"), env=env, name="controller")
+    start_process(
+        _sourced(workspace, "exec ros2 run imcic_ros sim_node --ros-args -p mode:=realtime -p duration:=0.0"),
+        env=env,
+        name="sim",
+    )
+
+    def echo() -> tuple[bool, str]:
+        proc = subprocess.run(
+            _sourced(workspace, "timeout -s INT 6 ros2 topic echo /diagnostics diagnostic_msgs/msg/DiagnosticArray"),
+            env=env, capture_output=True, text=True, timeout=60, check=False,
+        )
+        out = proc.stdout
+        return "name: 'imcic_controller: control loop'" in out and "name: 'imcic_sim" in out, out + proc.stderr
+
+    out = _until(echo, timeout=120.0)
+    assert "key: paired_share" in out and "key: steps" in out, out
