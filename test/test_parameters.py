@@ -52,6 +52,8 @@ def test_unknown_profile_lists_the_known_ones() -> None:
 
 def test_every_config_file_is_a_loadable_ros_parameter_file_of_known_parameters() -> None:
     for path in CONFIG.glob("*.yaml"):
+        if path.name == "ros2_control.yaml":  # ros2_control's nodes: test_ros2_control_files.py
+            continue
         doc = yaml.safe_load(path.read_text())
         for node, body in doc.items():
             table = specs(node)
