@@ -32,6 +32,7 @@ ROS_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) \
 # and the ament index marker would be missing: the package is installed normally and
 # reinstalled (a few seconds) whenever one of its inputs changes.
 PKG_INPUTS := setup.py setup.cfg package.xml resource/imcic_ros $(wildcard config/*.yaml config/*.json) \
+              $(wildcard urdf/*.urdf launch/*.launch.py) \
               $(shell find imcic_ros sim_node -name '*.py' -o -name '*.yaml' -o -name "*.xml" 2>/dev/null)
 
 .PHONY: venv test lint docs docs-generate demo demo-offline bench sweep clean

@@ -33,7 +33,11 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        # The profiles, config/ros2_control.yaml and the Foxglove layout.
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml') + glob('config/*.json'))),
+        # For a full ROS 2 install: the arm's URDF and `ros2 launch imcic_ros NAME.launch.py`.
+        ('share/' + package_name + '/urdf', sorted(glob('urdf/*.urdf'))),
+        ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     python_requires='>=3.10',
     install_requires=[
