@@ -68,6 +68,13 @@ def config_files() -> list[str]:
     return sorted(p.name for p in (REPO / 'config').glob('*.yaml'))
 
 
+def share_files() -> list[str]:
+    """The files for a full ROS 2 install, relative to share/imcic_ros: config/*.yaml (the
+    profiles and ros2_control.yaml), the URDF and the launch files."""
+    return [f'config/{name}' for name in config_files()] + sorted(
+        str(p.relative_to(REPO)) for p in [*REPO.glob('urdf/*.urdf'), *REPO.glob('launch/*.launch.py')])
+
+
 def test_pip_install_into_fresh_venv(tmp_path: Path) -> None:
     src = copy_source(tmp_path / 'src')
     venv = tmp_path / 'venv'
@@ -91,8 +98,8 @@ def test_pip_install_into_fresh_venv(tmp_path: Path) -> None:
     share = venv / 'share' / PKG
     assert (share / 'package.xml').is_file()
     assert (venv / 'share/ament_index/resource_index/packages' / PKG).is_file()
-    for name in config_files():
-        assert (share / 'config' / name).is_file(), name
+    for name in share_files():
+        assert (share / name).is_file(), name
     for exe in EXECUTABLES:
         run([str(venv / 'bin' / exe), '--help'], tmp_path, env)
 
@@ -124,8 +131,8 @@ def test_colcon_build_in_workspace(tmp_path: Path) -> None:
         assert os.access(prefix / 'lib' / PKG / exe, os.X_OK), exe
     assert (prefix / 'share/ament_index/resource_index/packages' / PKG).is_file()
     assert (prefix / 'share' / PKG / 'package.xml').is_file()
-    for name in config_files():
-        assert (prefix / 'share' / PKG / 'config' / name).is_file(), name
+    for name in share_files():
+        assert (prefix / 'share' / PKG / name).is_file(), name
 
     # After sourcing: the prefix is on AMENT_PREFIX_PATH, and what `ros2 run imcic_ros
     # NAME` does (find the package prefix, run lib/imcic_ros/NAME) works.
