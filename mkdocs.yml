@@ -14,6 +14,7 @@ nav:
   - Getting started: index.md
   - Nodes, topics and services: interface.md
   - Parameters: parameters.md
+  - On a real arm: real-arm.md
   - The scenario: scenario.md
   - Results: results.md
   - Robustness maps: sweep.md

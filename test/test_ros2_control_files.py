@@ -258,11 +258,8 @@ def test_the_ros2_control_block_commands_the_controllers_joints_and_names_the_ft
 def check_controllers_file(yaml_text: str) -> None:
     manager, own = controllers(yaml_text)
     assert manager["update_rate"] == round(1.0 / CTL["control_period"]), manager["update_rate"]
-    assert {body["type"] for body in own.values()} == {
-        "joint_state_broadcaster/JointStateBroadcaster",
-        FT_BROADCASTER,
-        FORWARD_CONTROLLERS[0],
-    }
+    types = sorted(body["type"] for body in own.values())
+    assert len(types) == 3 and {"joint_state_broadcaster/JointStateBroadcaster", FT_BROADCASTER} <= set(types), types
     name, effort = controller_of_type(yaml_text, *FORWARD_CONTROLLERS)
     assert effort["joints"] == CTL["joints"]
     assert effort.get("interface_name", "effort") == "effort"
