@@ -10,7 +10,7 @@ from typing import Any
 from imcic_ros.nodes.diagnostics import DIAGNOSTICS_PERIOD_S, Diagnostics
 from imcic_ros.nodes.measurements import Pairing, StampKey
 
-__all__ = ["COUNTERS", "NO_CLOCK_WARNING_S", "ControllerHealth"]
+__all__ = ["COUNTERS", "NO_CLOCK_WARNING_S", "SILENCE_CHECK_S", "ControllerHealth"]
 
 #: Every state and wrench received is counted once: taken (states, wrenches) or dropped.
 COUNTERS = (
@@ -19,6 +19,10 @@ COUNTERS = (
 )
 #: On sim time, states for this long (wall clock) without a /clock: a warning.
 NO_CLOCK_WARNING_S = 1.0
+#: How often the node looks whether states still come, s (wall clock).
+SILENCE_CHECK_S = 0.01
+#: The longest wait for the acknowledgement of the zero command after states are lost, s.
+LOST_FLUSH_S = 0.2
 #: Below this share of paired states (over one diagnostics period) the status is WARN.
 PAIRED_SHARE_OK = 0.99
 
@@ -69,6 +73,25 @@ class ControllerHealth:
         else:
             now_ns = node.get_clock().now().nanoseconds
         return (now_ns - (key[0] * 1_000_000_000 + key[1])) * 1e-9
+
+    def watch(self) -> None:
+        """Every SILENCE_CHECK_S (wall clock): states lost for `state_timeout` → zero torque,
+        once; the warnings and the /diagnostics status when due."""
+        node = self.node
+        node.sim_clock.sync()  # the node's clock follows /clock (within this period)
+        self.tick()
+        last = node.last_state_wall
+        if last is None or node.silent:
+            return
+        silence = time.monotonic() - last
+        timeout = node.core.settings.state_timeout
+        if silence > timeout:
+            node.silent = True
+            node.log.warning(
+                f"no state for {silence:.3f} s (state_timeout {timeout:g} s): the arm's driver or the "
+                "simulator stopped, died or stalls; zero torque until states return"
+            )
+            node.safe_stop("states lost", timeout_s=LOST_FLUSH_S)
 
     def tick(self) -> None:
         now = time.monotonic()

@@ -18,9 +18,8 @@ deactivate, shutdown, SIGINT/SIGTERM and a law fault, and when no state has come
 `state_timeout` (wall clock); the node then stays silent until states return. A forward
 command controller holds the last command it got, so the last command is always [0, 0].
 
-Time: the node runs on sim time (/clock) by default; `use_sim_time` from the command line or a
-parameter file is honoured (false beside a real arm). The staleness check compares a state's
-stamp with the node's clock.
+Time: sim time (/clock) by default; `use_sim_time` from the command line or a parameter file
+is honoured (false beside a real arm). A state older than `state_timeout` gets no command.
 
 Bad input never reaches the law: a state with NaN or inf, without the two joints, a wrench with
 non-finite values, a target out of reach, is dropped or refused with a throttled warning and
@@ -53,7 +52,7 @@ from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, REFERENCE, WRENCH, command_label
-from imcic_ros.nodes.controller_health import ControllerHealth
+from imcic_ros.nodes.controller_health import SILENCE_CHECK_S, ControllerHealth
 from imcic_ros.nodes.controller_requests import follow_target, tare
 from imcic_ros.nodes.dds import unacknowledged
 from imcic_ros.nodes.intake import finite, read_message
@@ -63,7 +62,7 @@ from imcic_ros.nodes.process import run_node, usage
 from imcic_ros.nodes.qos import LATEST_QOS, QOS
 from imcic_ros.nodes.ros_parameters import declare, to_python
 from imcic_ros.nodes.scheduling import schedule_node
-from imcic_ros.nodes.sim_clock import SimClock
+from imcic_ros.nodes.sim_clock import SimClock, default_to_sim_time
 from imcic_ros.nodes.trace import StepTrace
 from imcic_ros.wire import (
     JointStateSample,
@@ -80,11 +79,9 @@ __all__ = ["ControllerNode", "main"]
 
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 SUBSCRIBE_CHECK_S = 0.01  # how often a controller waiting for its readers looks again, wall clock
-SILENCE_CHECK_S = 0.01  # how often the controller looks whether states still come, wall clock
 FLUSH_TIMEOUT_S = 2.0  # longest wait for the readers' acknowledgement of a zero command or the last answers
 FAULT_FLUSH_S = 0.05  # the same after a law fault, inside the control loop
 ZERO: Pair = (0.0, 0.0)
-AUTO_PRIORITY = 50  # thread_priority -1 on wall time: the controller_manager's own default
 
 
 class ControllerNode(LifecycleNode):
@@ -92,18 +89,12 @@ class ControllerNode(LifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(CONTROLLER_NODE, **kwargs)
-        # Sim time unless the command line or a parameter file says otherwise: rclpy keeps the
-        # overrides it was given (both kinds) in this attribute and offers no public query.
-        if "use_sim_time" not in getattr(self, "_parameter_overrides", {}):
-            self.set_parameters([Parameter("use_sim_time", value=True)])
+        default_to_sim_time(self)
         self.log = FastLog(self.get_logger())  # rclpy's logger, without its ms-long caller lookup
         declare(self, CONTROLLER_PARAMS)
         given = {name: to_python(self.get_parameter(name).value) for name in specs(CONTROLLER_NODE)}
         self.core = ImpedanceController(given)  # a start-up value that cannot be ends the node here
-        priority = int(given["thread_priority"])
-        if priority < 0:  # auto: as the controller_manager beside a driver, none beside a simulator
-            priority = 0 if self.get_parameter("use_sim_time").value else AUTO_PRIORITY
-        self.scheduling = schedule_node(self.log, priority, int(given["cpu_dma_latency"]))
+        self.scheduling = schedule_node(self.log, int(given["thread_priority"]), int(given["cpu_dma_latency"]))
         self.sim_clock = SimClock(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # rclpy's standard QoS overrides (qos_overrides./TOPIC.publisher.reliability, ...) for the
@@ -134,7 +125,7 @@ class ControllerNode(LifecycleNode):
         self.health = ControllerHealth(self, self._warn)
         self.counters = self.health.counters
         self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
-        self.create_timer(SILENCE_CHECK_S, self._watch_states, clock=self._steady)
+        self.create_timer(SILENCE_CHECK_S, self.health.watch, clock=self._steady)
         self.create_service(Trigger, "~/tare", lambda req, res: tare(self, res))
         self.create_subscription(PointStamped, "~/target", lambda msg: follow_target(self, msg), 10)
         if given["autostart"]:
@@ -242,21 +233,6 @@ class ControllerNode(LifecycleNode):
         self.destroy_timer(self._subscribe_timer)
         self._subscribe_timer = None
         self._subscribe()
-
-    def _watch_states(self) -> None:
-        """Every SILENCE_CHECK_S (wall clock): states lost for `state_timeout` → zero torque, once."""
-        self.sim_clock.sync()  # the node's clock follows /clock (within this period)
-        self.health.tick()
-        last = self.last_state_wall
-        if last is None or self.silent:
-            return
-        silence = time.monotonic() - last
-        timeout = self.core.settings.state_timeout
-        if silence > timeout:
-            self.silent = True
-            self.log.warning(f"no state for {silence:.3f} s (state_timeout {timeout:g} s): the arm's driver or "
-                             "the simulator stopped, died or stalls; zero torque until states return")
-            self.safe_stop("states lost", timeout_s=0.2)
 
     def _on_joint_state(self, raw: bytes) -> None:
         arrived_ns = time.monotonic_ns() if self.trace.enabled else 0

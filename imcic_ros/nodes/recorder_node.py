@@ -62,7 +62,7 @@ from imcic_ros.nodes.intake import RawIntake
 from imcic_ros.nodes.parameter_snapshot import SNAPSHOT_NODES, ParameterSnapshot, parameter_event
 from imcic_ros.nodes.process import run_node, signals_noted, usage
 from imcic_ros.nodes.ros_parameters import declare, to_python
-from imcic_ros.nodes.sim_clock import SimClock, sim_time_overrides
+from imcic_ros.nodes.sim_clock import SimClock, default_to_sim_time
 from imcic_ros.wire import WireError, read_stamp_ns
 
 __all__ = ["RecorderNode", "main"]
@@ -92,6 +92,7 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(RECORDER_NODE, **kwargs)
+        default_to_sim_time(self)
         declare(self, RECORDER_PARAMS)
         values = {s.name: validate(s, to_python(self.get_parameter(s.name).value)) for s in RECORDER_PARAMS}
         self.values = values
@@ -347,10 +348,10 @@ def _message_class(msgtype: str) -> type:
 
 def main(args: Sequence[str] | None = None) -> int:
     """`ros2 run imcic_ros recorder_node --ros-args -p output:=BAG`; runs on sim time unless
-    `use_sim_time` is given on the command line."""
+    `use_sim_time` is given on the command line or in a parameter file."""
     argv = list(sys.argv if args is None else args)
     return run_node(
-        lambda: RecorderNode(parameter_overrides=sim_time_overrides(argv)),
+        RecorderNode,
         argv,
         usage(__doc__ or "", RECORDER_NODE, RECORDER_PARAMS),
         own_signals=True,

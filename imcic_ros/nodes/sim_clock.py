@@ -13,7 +13,7 @@ from imcic_ros.interface import CLOCK, qualified
 from imcic_ros.nodes.intake import RawIntake
 from imcic_ros.wire import WireError, read_stamp_ns
 
-__all__ = ["SimClock", "sim_time_overrides", "warn_if_clock_not_followed"]
+__all__ = ["SimClock", "default_to_sim_time", "sim_time_overrides", "warn_if_clock_not_followed"]
 
 
 def sim_time_overrides(argv: Sequence[str]) -> list[Any]:
@@ -22,6 +22,17 @@ def sim_time_overrides(argv: Sequence[str]) -> list[Any]:
     from rclpy.parameter import Parameter
 
     return [] if any("use_sim_time" in a for a in argv) else [Parameter("use_sim_time", value=True)]
+
+
+def default_to_sim_time(node: Any) -> None:
+    """`use_sim_time: true` for a node whose command line and parameter files leave it unset:
+    a run beside the simulator lives on /clock, and a parameter file that says false (beside a
+    driver) is honoured. rclpy keeps the overrides it was given, of both kinds, in this
+    attribute and offers no public query."""
+    from rclpy.parameter import Parameter
+
+    if "use_sim_time" not in getattr(node, "_parameter_overrides", {}):
+        node.set_parameters([Parameter("use_sim_time", value=True)])
 
 
 def warn_if_clock_not_followed(node: Any) -> bool:

@@ -98,11 +98,7 @@ _TAIL: tuple[ParamSpec, ...] = (
         minimum_exclusive=True,
         description="no command is sent from a state older than this (sim time)",
     ),
-    thread_priority(
-        "beside a driver or a realtime simulator",
-        default=-1,
-        auto="50 on wall time (use_sim_time false: beside a driver), the normal scheduler on sim time",
-    ),
+    thread_priority("as the controller_manager beside a driver; beside a realtime simulator too"),
     cpu_dma_latency("machine-wide: either node's request serves both"),
     ParamSpec(
         name="wait_for_subscribers",

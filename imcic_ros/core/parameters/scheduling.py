@@ -15,21 +15,19 @@ from imcic_ros.core.paramspec import ParamSpec
 __all__ = ["cpu_dma_latency", "thread_priority"]
 
 
-def thread_priority(what: str, default: int = 50, auto: str = "") -> ParamSpec:
+def thread_priority(what: str) -> ParamSpec:
     """A node's `thread_priority`, 0 = the normal scheduler; `what` says what it means for
-    that node; `auto`, when given, what -1 means (then the default). 50 is the priority that
-    ros2_control's controller_manager asks for."""
+    that node. The default, 50, is the priority that ros2_control's controller_manager asks for."""
     return ParamSpec(
         name="thread_priority",
         kind="integer",
-        default=default,
+        default=50,
         unit="-",
-        minimum=-1 if auto else 0,
+        minimum=0,
         maximum=99,
         read_only=True,
         description=(
-            (f"-1: {auto}; " if auto else "")
-            + "0: the normal scheduler; 1-99: every thread of the process under SCHED_FIFO at this priority, "
+            "0: the normal scheduler; 1-99: every thread of the process under SCHED_FIFO at this priority, "
             f"set at start-up ({what}); needs root, CAP_SYS_NICE or an rtprio limit, else a warning and "
             "the normal scheduler"
         ),
