@@ -35,6 +35,14 @@ imcic_sim:
     stats_file: ''
     thread_priority: 0
     cpu_dma_latency: -1
+    clock: sim
+    joints: [joint1, joint2]
+    sensors.joint_order: model
+    sensors.effort: applied
+    noise.effort: 0.0
+    sensors.force_bias: [0.0, 0.0]
+    sensors.wrench_frame: base
+    sensors.wrench_stamp_offset: 0.0
 imcic_controller:
   ros__parameters:
     law: imc_tde

@@ -38,6 +38,7 @@ __all__ = [
     "ROSOUT",
     "SENSOR_QOS",
     "SIM_NODE",
+    "TOOL_FRAME",
     "WRENCH",
     "TopicQos",
     "clock_remap",
@@ -91,6 +92,8 @@ JOINT_NAMES = ("joint1", "joint2")
 #: How long the F_e arrow is drawn, m per N, in the markers and in `imcic animate`.
 FORCE_ARROW_M_PER_N = 0.002
 BASE_FRAME = "base_link"
+#: The frame of a wrench measured at the tool (the simulator's `sensors.wrench_frame: tool`).
+TOOL_FRAME = "tool0"
 
 
 @dataclass(frozen=True)

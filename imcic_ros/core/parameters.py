@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from imcic_ros.core.arm_contract_params import ARM_CONTRACT_PARAMS
+from imcic_ros.core.driver_params import DRIVER_PARAMS
 from imcic_ros.core.laws import LAWS, ControlLaw
 from imcic_ros.core.paramspec import ParamSpec, validate
 from imcic_ros.core.paramspec import double as _d
@@ -376,6 +377,7 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     ),
     _thread_priority("in realtime mode only: a lockstep run waits for its controller anyway"),
     _cpu_dma_latency("machine-wide: either node's request serves both"),
+    *DRIVER_PARAMS,
 )
 
 #: Parameters of the recorder node. `topics` default: every topic of INTERFACE.md plus the
