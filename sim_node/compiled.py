@@ -16,7 +16,11 @@ sample and the counters on a spread of configurations):
   `simulate`, and a run of a law without a twin in `compiled_laws.py` (COMPILED_LAWS: a law
   added to the registry is one file and one line, and runs uncompiled) is `simulate`'s from the
   start (`simulate_compiled` says which it did in `Run.compiled`). Whoever chooses this runner
-  for many runs says which laws run uncompiled with `warn_uncompiled`, once.
+  for many runs says which laws run uncompiled with `warn_uncompiled`, once;
+- the loop's controller reads the force as the sensors give it and follows the task from t = 0:
+  a controller whose F/T chain is not the identity (`ft.offset`, `wrench.frame: tool`,
+  `ft.filter_cutoff`), or whose reference is not the task without an approach, is `simulate`'s
+  as well.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from imcic_ros.core.laws import ControlLaw, DbIc, ImcTde, ImIc, PbIc, law_class
+from imcic_ros.core.reference import TaskReference
 from imcic_ros.errors import UnknownLawError
 from sim_node import compiled_laws as cl
 from sim_node.dynamics import rk4_period, stick_slip_period, tip_state
@@ -45,7 +50,7 @@ log = logging.getLogger(__name__)
 COMPILED_LAWS: tuple[type[ControlLaw], ...] = (DbIc, PbIc, ImIc, ImcTde)
 
 # Sensor parameters `p` (float64 array).
-P_STEP, P_VEL, P_ALPHA, P_QN, P_VN, P_FN, P_FRES, P_DELAY, P_IDEAL, P_L = range(10)
+P_STEP, P_VEL, P_ALPHA, P_QN, P_VN, P_FN, P_FRES, P_DELAY, P_IDEAL, P_L, P_TOOL, P_BX, P_BY = range(13)
 # Status of `_loop`.
 OK, FAULT = 0, 1
 
@@ -60,6 +65,8 @@ def simulate_compiled(
     if type(setup.controller.law) not in COMPILED_LAWS:
         return _fallback(controller_values, sim_values, duration)
     python_step(setup, 0, [])
+    if not _carried(setup):
+        return _fallback(controller_values, sim_values, duration)
     if setup.steps > 1:
         if setup.controller.faults or not _run_loop(setup):
             return _fallback(controller_values, sim_values, duration)
@@ -74,6 +81,16 @@ def _fallback(
     run = simulate(controller_values, sim_values, duration)
     run.compiled = False
     return run
+
+
+def _carried(setup: SetUp) -> bool:
+    """Does `_loop` carry this controller after its first step: the force read as measured, the
+    task's knots from t = 0 (module docstring)?"""
+    ctl = setup.controller
+    chain, ref = ctl.force, ctl.reference
+    identity = chain.offset == (0.0, 0.0) and chain.frame == "base" and chain.filter is None
+    plain_task = isinstance(ref, TaskReference) and ref.approach is None and ref.t0 == 0.0
+    return identity and plain_task
 
 
 def uncompiled_laws(laws: Iterable[str]) -> list[str]:
@@ -165,7 +182,7 @@ def _noise(setup: SetUp) -> np.ndarray:
     the blocks of `SensorChain._normals`."""
     chain = setup.world.sensors
     p = chain.params
-    k = 2 * sum(1 for std in (p.position_noise, p.velocity_noise_used, p.force_noise) if std)
+    k = p.noise_columns
     if not (p.noisy and not p.ideal):
         return np.zeros((setup.steps, 0))
     rng = np.random.default_rng(p.seed)
@@ -179,11 +196,12 @@ def _run_loop(setup: SetUp) -> bool:
     world, ctl = setup.world, setup.controller
     plant, chain, act = world.plant, world.sensors, world.actuator
     sp = chain.params
-    p = np.zeros(10)
+    p = np.zeros(13)
     p[P_STEP], p[P_VEL] = sp.encoder_step, VELOCITY_ESTIMATES.index(sp.velocity)
     p[P_ALPHA], p[P_QN], p[P_VN] = chain._alpha, sp.position_noise, sp.velocity_noise_used
     p[P_FN], p[P_FRES], p[P_DELAY] = sp.force_noise, sp.force_resolution, sp.delay_steps
     p[P_IDEAL], p[P_L] = 1.0 if sp.ideal else 0.0, chain.period
+    p[P_TOOL], (p[P_BX], p[P_BY]) = 1.0 if sp.wrench_frame == "tool" else 0.0, sp.force_bias
     # The sensor chain's memory: the last reported angles, the filtered velocity and the queue
     # of delayed measurements (q, q̇, F_e per entry, oldest first).
     q_prev = chain._q_prev if chain._q_prev is not None else (0.0, 0.0)
@@ -291,6 +309,11 @@ def _loop(
                     v0, v1 = mem[2], mem[3]
             mem[0], mem[1] = s0, s1
             g0, g1 = 0.0, fy
+            if p[P_TOOL] != 0.0:  # force_sensor.base_to_tool at the true angles
+                cs, sn = math.cos(q1 + q2), math.sin(q1 + q2)
+                g0, g1 = cs * g0 + sn * g1, -sn * g0 + cs * g1
+            if p[P_BX] != 0.0 or p[P_BY] != 0.0:
+                g0, g1 = g0 + p[P_BX], g1 + p[P_BY]
             if p[P_FN] != 0.0:
                 std = p[P_FN]
                 g0, g1 = g0 + (0.0 + std * noise[k, i]), g1 + (0.0 + std * noise[k, i + 1])

@@ -10,8 +10,12 @@ Per control period k, from the true state (q, q̇, F_e) at t_k:
   without a velocity observer gives it; `filtered` that difference through a first-order
   low-pass of cut-off f_c (sensors.velocity_cutoff, Hz), v_k = v_{k−1} + α(d_k − v_{k−1}),
   α = 1 − exp(−2π f_c L), which lags the true velocity by about 1/(2π f_c) s;
-- F_e: F_e + n_F (noise.force, N std, each axis), then quantised to the sensor's resolution
-  (sensors.force_resolution, N, 0 = ideal), rounded to the nearest step;
+- F_e: in the sensor's frame (sensors.wrench_frame: `base`, base_link, or `tool`, rotated by
+  −(q1 + q2) at the true angles, where the sensor at the tip is), plus the sensor's bias
+  (sensors.force_bias, N, in its frame), + n_F (noise.force, N std, each axis), then quantised
+  to the sensor's resolution (sensors.force_resolution, N, 0 = ideal), rounded to the nearest step;
+- effort (sensors.effort): `applied` the torque applied over the last period, `measured` a
+  driver's reading of it, + n_τ (noise.effort, N·m std, each joint);
 - delay (sensors.delay_steps = d): what is published at t_k is what was sensed at t_{k−d}
   (the first d periods repeat the first measurement). It is stamped t_k, the time at which
   it becomes available, as a driver stamps what it receives: a controller that reads the
@@ -22,6 +26,8 @@ before the first). A real 1 kHz loop that samples at t_k and writes its command 
 bus cycle has a = 1; the lockstep loop without delay has a = 0.
 Noise comes from one generator seeded with noise.seed and is drawn the same number of times
 every period, so a lockstep run is repeatable to the bit.
+What the sensors publish beyond these numbers (the joints' names and order, the wrench's frame
+name and stamp, the clock) is the simulator node's: the in-process runner has no messages.
 """
 
 from __future__ import annotations
@@ -29,13 +35,15 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Any
 
 import numpy as np
 
 from imcic_ros.core.arm import Pair
+from imcic_ros.core.driver_params import EFFORT_SENSORS
+from imcic_ros.core.force_sensor import WRENCH_FRAMES, base_to_tool
 from imcic_ros.errors import ParameterError
 from sim_node.plant import Measurement
 
@@ -59,16 +67,27 @@ class SensorParams:
     force_resolution: float = 0.0  # N, 0 = ideal
     delay_steps: int = 0
     seed: int = 0
+    force_bias: Pair = (0.0, 0.0)  # N, in the sensor's frame
+    wrench_frame: str = "base"
+    effort: str = "applied"
+    effort_noise: float = 0.0  # N·m std, `measured` only
 
     def __post_init__(self) -> None:
-        if self.velocity not in VELOCITY_ESTIMATES:
-            raise ParameterError(
-                f"sensors.velocity = {self.velocity!r} is not allowed: one of {', '.join(VELOCITY_ESTIMATES)}"
-            )
-        for name in ("velocity_cutoff", "position_noise", "velocity_noise", "force_noise", "force_resolution"):
+        for name, choice, allowed in (
+            ("sensors.velocity", self.velocity, VELOCITY_ESTIMATES),
+            ("sensors.wrench_frame", self.wrench_frame, WRENCH_FRAMES),
+            ("sensors.effort", self.effort, EFFORT_SENSORS),
+        ):
+            if choice not in allowed:
+                raise ParameterError(f"{name} = {choice!r} is not allowed: one of {', '.join(allowed)}")
+        for name in (
+            "velocity_cutoff", "position_noise", "velocity_noise", "force_noise", "force_resolution", "effort_noise"
+        ):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
                 raise ParameterError(f"sensor parameter {name} must be finite and >= 0, got {value}")
+        if len(self.force_bias) != 2 or not all(math.isfinite(b) for b in self.force_bias):
+            raise ParameterError(f"sensors.force_bias must be two finite forces, got {self.force_bias!r}")
         if self.velocity == "filtered" and not self.velocity_cutoff > 0.0:
             raise ParameterError("sensors.velocity_cutoff must be > 0 Hz with sensors.velocity = filtered")
         if int(self.encoder_resolution) < 0 or int(self.delay_steps) < 0:
@@ -87,6 +106,10 @@ class SensorParams:
             force_resolution=float(v["sensors.force_resolution"]),
             delay_steps=int(v["sensors.delay_steps"]),
             seed=int(v["noise.seed"]),
+            force_bias=(float(v["sensors.force_bias"][0]), float(v["sensors.force_bias"][1])),
+            wrench_frame=str(v["sensors.wrench_frame"]),
+            effort=str(v["sensors.effort"]),
+            effort_noise=float(v["noise.effort"]),
         )
 
     @cached_property
@@ -95,9 +118,20 @@ class SensorParams:
         return self.velocity_noise if self.velocity == "ideal" else 0.0
 
     @cached_property
+    def effort_noise_used(self) -> float:
+        """noise.effort where it applies (sensors.effort = measured), else 0."""
+        return self.effort_noise if self.effort == "measured" else 0.0
+
+    @cached_property
     def noisy(self) -> bool:
         """Does any signal get noise?"""
-        return bool(self.position_noise or self.velocity_noise_used or self.force_noise)
+        return bool(self.noise_columns)
+
+    @cached_property
+    def noise_columns(self) -> int:
+        """Standard normals drawn per period: two per noisy signal."""
+        stds = (self.position_noise, self.velocity_noise_used, self.force_noise, self.effort_noise_used)
+        return 2 * sum(1 for std in stds if std)
 
     @property
     def encoder_step(self) -> float:
@@ -115,6 +149,9 @@ class SensorParams:
             and self.force_noise == 0.0
             and self.force_resolution == 0.0
             and self.delay_steps == 0
+            and self.force_bias == (0.0, 0.0)
+            and self.wrench_frame == "base"
+            and self.effort_noise_used == 0.0
         )
 
 
@@ -143,14 +180,17 @@ class SensorChain:
         self._v_filt: Pair = (0.0, 0.0)
         self._queue: deque[Measurement] = deque()
 
+    def set_force_bias(self, bias: Pair) -> None:
+        """The F/T sensor's bias from the next period on (it drifts while the arm runs)."""
+        self.params = replace(self.params, force_bias=(float(bias[0]), float(bias[1])))
+
     def _normals(self) -> list[float]:
         """This period's standard normals, two per noisy signal in the order position, velocity,
-        force: the generator's stream in the order in which `rng.normal(0, std, 2)` per signal
-        would draw it, taken NOISE_BLOCK periods at a time (one call instead of one per signal
-        and period)."""
+        force, effort: the generator's stream in the order in which `rng.normal(0, std, 2)` per
+        signal would draw it, taken NOISE_BLOCK periods at a time (one call instead of one per
+        signal and period)."""
         if not self._noise:
-            p = self.params
-            k = 2 * sum(1 for std in (p.position_noise, p.velocity_noise_used, p.force_noise) if std)
+            k = self.params.noise_columns
             self._noise = self._rng.standard_normal((NOISE_BLOCK, k)).tolist()[::-1]
         return self._noise.pop()
 
@@ -190,13 +230,23 @@ class SensorChain:
                 dq = diff
         self._q_prev = q
         f = truth.f_ext
+        if p.wrench_frame == "tool":
+            f = base_to_tool(f, truth.q[0], truth.q[1])
+        bx, by = p.force_bias
+        if bx or by:
+            f = (f[0] + bx, f[1] + by)
         if p.force_noise:
             std = p.force_noise
             f = (f[0] + (0.0 + std * z[i]), f[1] + (0.0 + std * z[i + 1]))
+            i += 2
         if p.force_resolution:
             r = p.force_resolution
             f = (_quantised(f[0], r, round), _quantised(f[1], r, round))
-        sensed = Measurement(truth.t, q, dq, truth.tau, f)
+        tau = truth.tau
+        if p.effort_noise_used:
+            std = p.effort_noise_used
+            tau = (tau[0] + (0.0 + std * z[i]), tau[1] + (0.0 + std * z[i + 1]))
+        sensed = Measurement(truth.t, q, dq, tau, f)
         if not p.delay_steps:
             return sensed
         queue = self._queue

@@ -4,6 +4,11 @@ Timing is that of the ROS lockstep mode: at step k the plant is measured, the co
 computes τ_k from that measurement, and the plant integrates [t_k, t_k + L] with τ_k held.
 Parameter changes scheduled at sim time t take effect at the first step with t_k ≥ t, as a
 `ros2 param set` answered between two steps would.
+
+The sensor chain is the node's (sim_node/sensors.py: the force's frame and bias, the effort's
+noise); what only messages carry is not modelled here: `clock` (the steps are the time),
+`joints` and `sensors.joint_order` (names), and `sensors.wrench_stamp_offset` (a state and
+its wrench are paired by the step, not by their stamps).
 """
 
 from __future__ import annotations
@@ -119,7 +124,7 @@ def python_step(setup: SetUp, k: int, pending: list[Event]) -> dict[str, Any]:
                     f"not {', '.join(sorted(set(ev.changes) - runtime))} (read-only)"
                 )
             sim = merge(SIM_NODE, sim, ev.changes)
-            world.set_payload(sim["payload_mass"])
+            world.set_runtime(sim)
     state = controller.measure(t_k, m.q, m.dq, m.f_ext)
     out = controller.step(state)
     ref = out.reference

@@ -66,8 +66,13 @@ class World:
         self.observe()  # the sensors sample every period, read or not
         self.plant.step(self.actuator.apply(command))
 
-    def set_payload(self, payload_mass: float) -> None:
-        self.plant.set_payload(payload_mass)
+    def set_runtime(self, values: Mapping[str, Any]) -> None:
+        """The simulator's parameters that may change while it runs (`runtime_names`), from the
+        next period on: the payload and the F/T sensor's bias."""
+        self.plant.set_payload(float(values["payload_mass"]))
+        bias = values["sensors.force_bias"]
+        if tuple(bias) != self.sensors.params.force_bias:
+            self.sensors.set_force_bias((float(bias[0]), float(bias[1])))
 
     def reset(self) -> None:
         """Back to the initial state at t = 0, sensors and actuators emptied."""

@@ -1,10 +1,11 @@
 """The compiled runner (sim_node/compiled.py, laws in sim_node/compiled_laws.py) gives the
 single-run runner's runs to the last bit: every recorded sample and every counter, on a spread
 of configurations (every law and estimator, delays, quantised encoders, velocity estimates,
-noise, payloads, model error, friction models, saturation); a run it cannot carry is handed
-back to the single-run runner; a sweep row is the same through either; a law added to the
-registry alone, without a compiled twin, runs uncompiled in `imcic sweep` and `imcic paper
---offline`, which say so once."""
+noise, a tool-frame F/T sensor with a bias, payloads, model error, friction models,
+saturation); a run it cannot carry (a law fault, a controller with an F/T chain or a reference
+the loop does not carry) is handed back to the single-run runner; a sweep row is the same
+through either; a law added to the registry alone, without a compiled twin, runs uncompiled in
+`imcic sweep` and `imcic paper --offline`, which say so once."""
 
 from __future__ import annotations
 
@@ -67,6 +68,18 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "imc_tde_gravity": ({"law": "imc_tde", "model.gravity": 9.81}, {"gravity": 9.81, "payload_mass": 1.0}),
     "pb_ic_saturated": ({"law": "pb_ic", "effort_limit": 15.0}, {"payload_mass": 4.0}),
     "imc_tde_saturated": ({"law": "imc_tde", "effort_limit": 15.0}, {"payload_mass": 4.0}),
+    # The controller takes the sensor's reading as base_link's: the sensor chain alone is tested.
+    "imc_tde_tool_frame_sensor_with_bias": (
+        {"law": "imc_tde"},
+        {
+            "sensors.wrench_frame": "tool",
+            "sensors.force_bias": [1.5, -2.0],
+            "noise.force": 0.1,
+            "sensors.effort": "measured",
+            "noise.effort": 0.05,
+            "noise.seed": 5,
+        },
+    ),
     "imc_tde_observer_saturated": (
         {**REAL.controller, "law": "imc_tde", **OBSERVER, "effort_limit": 12.0, "tde.coulomb": [1.0, 1.0]},
         dict(REAL.sim),
@@ -120,6 +133,27 @@ def test_a_law_fault_hands_the_run_back_to_the_single_run_runner(monkeypatch: py
     fast = simulate_compiled(ctl, sim, 2.0)
     assert not fast.compiled
     assert_same_run(simulate(ctl, sim, 2.0), fast)
+
+
+@pytest.mark.parametrize(
+    "ctl, sim",
+    [
+        (
+            {"wrench.frame": "tool", "ft.offset": [1.5, -2.0]},
+            {"sensors.wrench_frame": "tool", "sensors.force_bias": [1.5, -2.0]},
+        ),
+        ({"ft.filter_cutoff": 50.0}, {}),
+        ({}, {"initial_position": [0.10, 0.25]}),  # an approach to the first knot
+        ({"reference.source": "hold"}, {}),
+    ],
+)
+def test_a_controller_the_loop_does_not_carry_runs_in_the_single_run_runner(
+    ctl: dict[str, Any], sim: dict[str, Any]
+) -> None:
+    """The loop's controller reads the force as measured and follows the task from t = 0."""
+    fast = simulate_compiled({"law": "imc_tde", **ctl}, sim, 1.0)
+    assert not fast.compiled
+    assert_same_run(simulate({"law": "imc_tde", **ctl}, sim, 1.0), fast)
 
 
 def test_a_refused_configuration_is_a_row_with_its_error() -> None:

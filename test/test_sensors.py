@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from imcic_ros.core.force_sensor import tool_to_base
 from imcic_ros.errors import ParameterError
 from sim_node.plant import Measurement
 from sim_node.sensors import ActuatorDelay, SensorChain, SensorParams
@@ -150,3 +151,54 @@ def test_world_applies_commands_through_the_actuator_delay() -> None:
     np.testing.assert_array_equal(late.truth().tau, [10.0, 5.0])
     assert np.linalg.norm(late.plant.dq) > 0.0
     np.testing.assert_allclose(late.plant.dq, now.plant.dq, rtol=1e-12)
+
+
+def test_a_tool_frame_sensor_reports_the_force_rotated_by_the_arm_plus_its_bias() -> None:
+    chain = SensorChain(SensorParams(wrench_frame="tool", force_bias=(1.5, -2.0)), L)
+    q = np.array([0.4, 1.1])
+    f = np.array([3.0, 40.0])
+    sensed = chain.sense(_truth(0, q, f=f))
+    c, s = math.cos(q[0] + q[1]), math.sin(q[0] + q[1])
+    # R(−(q1 + q2)) F_e + bias; the controller's tool_to_base of (reading − offset) gives F_e back.
+    np.testing.assert_allclose(sensed.f_ext, [c * 3.0 + s * 40.0 + 1.5, -s * 3.0 + c * 40.0 - 2.0], rtol=1e-12)
+    back = tool_to_base((sensed.f_ext[0] - 1.5, sensed.f_ext[1] + 2.0), q[0], q[1])
+    np.testing.assert_allclose(back, f, rtol=1e-12)
+    np.testing.assert_array_equal(sensed.q, q)  # nothing else of an ideal chain changes
+    assert not SensorParams(force_bias=(0.0, 0.1)).ideal and not SensorParams(wrench_frame="tool").ideal
+
+
+def test_a_measured_effort_is_the_applied_torque_plus_its_noise() -> None:
+    chain = SensorChain(SensorParams(effort="measured", effort_noise=0.05, force_noise=0.2, seed=2), L)
+    tau = (4.0, -1.5)
+    truth = [Measurement(k * L, (0.1, 0.2), (0.0, 0.0), tau, (0.0, 0.0)) for k in range(20000)]
+    sensed = [chain.sense(m) for m in truth]
+    err = np.array([m.tau for m in sensed]) - tau
+    np.testing.assert_allclose(err.mean(axis=0), [0.0, 0.0], atol=2e-3)
+    np.testing.assert_allclose(err.std(axis=0), [0.05, 0.05], rtol=0.03)
+    # Each period draws the force's two normals, then the effort's, from the one stream.
+    z = np.random.default_rng(2).standard_normal((3, 4))
+    np.testing.assert_array_equal([m.f_ext for m in sensed[:3]], 0.0 + 0.2 * z[:, :2])
+    np.testing.assert_array_equal([m.tau for m in sensed[:3]], tau + (0.0 + 0.05 * z[:, 2:]))
+    # noise.effort applies to a measured effort only; an applied one is the torque itself.
+    assert SensorParams(effort_noise=0.05).ideal
+    assert SensorChain(SensorParams(effort="measured"), L).sense(truth[0]) is truth[0]
+
+
+def test_bad_driver_sensor_parameters_raise() -> None:
+    with pytest.raises(ParameterError, match="one of base, tool"):
+        SensorParams(wrench_frame="world")
+    with pytest.raises(ParameterError, match="one of applied, measured"):
+        SensorParams(effort="estimated")
+    with pytest.raises(ParameterError, match="force_bias"):
+        SensorParams(force_bias=(math.nan, 0.0))
+
+
+def test_a_bias_set_while_running_is_in_the_next_period_and_the_payload_with_it() -> None:
+    world = world_from_parameters({"sensors.force_bias": [0.0, 0.0]})
+    assert world.measurement().f_ext == (0.0, 0.0)
+    values = {"payload_mass": 2.0, "sensors.force_bias": [0.5, -0.25]}
+    world.set_runtime(values)
+    assert world.measurement().f_ext == (0.0, 0.0)  # this period was sensed already
+    world.step((0.0, 0.0))
+    assert world.measurement().f_ext == (0.5, -0.25)
+    assert world.plant.params.arm.payload_mass == 2.0

@@ -20,7 +20,7 @@ from collections.abc import Iterable
 from imcic_ros.core.arm import Pair
 from imcic_ros.errors import ParameterError
 
-__all__ = ["WRENCH_FRAMES", "ForceSensorChain", "LowPass2", "TareError", "tool_to_base"]
+__all__ = ["WRENCH_FRAMES", "ForceSensorChain", "LowPass2", "TareError", "base_to_tool", "tool_to_base"]
 
 #: `wrench.frame` values.
 WRENCH_FRAMES: tuple[str, ...] = ("base", "tool")
@@ -34,6 +34,13 @@ def tool_to_base(f: Pair, q1: float, q2: float) -> Pair:
     """A planar force in the tool frame (x along link 2) expressed in base_link: R(q1 + q2) f."""
     c, s = math.cos(q1 + q2), math.sin(q1 + q2)
     return (c * f[0] - s * f[1], s * f[0] + c * f[1])
+
+
+def base_to_tool(f: Pair, q1: float, q2: float) -> Pair:
+    """A planar force in base_link expressed in the tool frame: R(−(q1 + q2)) f, what a sensor
+    at the tip reports (the inverse of `tool_to_base`)."""
+    c, s = math.cos(q1 + q2), math.sin(q1 + q2)
+    return (c * f[0] + s * f[1], -s * f[0] + c * f[1])
 
 
 class LowPass2:
