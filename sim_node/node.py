@@ -4,7 +4,17 @@ Publishes, at every step k, /clock, /ft_sensor/wrench (F_e, frame base_link) and
 /joint_states (joint1, joint2: position, velocity, the effort applied over the last period),
 all stamped with sim time t_k = k·L; applies the torques of /effort_controller/commands.
 The names are relative: under `-r __ns:=/arm2` the node publishes /arm2/joint_states, ...,
-/arm2/clock and reads /arm2/effort_controller/commands.
+/arm2/clock and reads /arm2/effort_controller/commands; `-r ft_sensor/wrench:=NAME` moves
+the wrench alone.
+
+As a stand-in for an arm's driver (profile config/driver.yaml): `clock: wall` (realtime
+only) stamps every message with the system time and publishes no /clock; `joints` names the
+joints, `sensors.joint_order: reversed` lists the elbow first; `sensors.effort: measured`
+adds `noise.effort` to the effort; `sensors.force_bias`, `sensors.wrench_frame: tool` and
+`sensors.wrench_stamp_offset` make the wrench an F/T sensor's at the tip on its own clock.
+/diagnostics carries the status "imcic_sim: simulation" once a second of wall time: its
+counters, OK, WARN (late or zero-torque steps in the last second) or ERROR (no command for
+`command_timeout`).
 
 - `mode: lockstep` (default): state k is published, then step k+1 is integrated only once a
   command has arrived after it (the one answering state k), so a run is deterministic and as
@@ -40,29 +50,19 @@ from collections.abc import Sequence
 from typing import Any
 
 import rclpy
-from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from imcic_ros.core.arm import Pair
-from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names
-from imcic_ros.core.sim_time import stamp_ns, to_stamp
+from imcic_ros.core.driver_params import check_driver_values
+from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names, specs
+from imcic_ros.core.sim_time import stamp_ns
 from imcic_ros.errors import ImcicError
-from imcic_ros.interface import (
-    BASE_FRAME,
-    CLOCK,
-    COMMANDS,
-    GROUND_TRUTH,
-    JOINT_NAMES,
-    JOINT_STATES,
-    WRENCH,
-)
+from imcic_ros.interface import COMMANDS, JOINT_NAMES
 from imcic_ros.nodes.ros_adapter import (
     QOS,
     FastLog,
@@ -77,16 +77,12 @@ from imcic_ros.nodes.ros_adapter import (
 )
 from imcic_ros.nodes.scheduling import cpu_latency_in_force, schedule_node
 from imcic_ros.nodes.trace import StepTrace
-from imcic_ros.nodes.wire import (
-    ClockWriter,
-    JointStateWriter,
-    WireError,
-    WrenchStampedWriter,
-    read_labelled_float64_array,
-)
+from imcic_ros.nodes.wire import WireError, read_labelled_float64_array
 from sim_node.command_gate import MAX_COMMAND, CommandGate, describe_publishers, valid_torques
+from sim_node.health import SimHealth
 from sim_node.markers import MarkerPublisher
 from sim_node.pacing import run_all
+from sim_node.publishing import StatePublisher
 from sim_node.stats import RunStats
 from sim_node.world import world_from_parameters
 
@@ -106,6 +102,7 @@ class SimNode(Node):
         declare(self, SIM_PARAMS)
         given = {s.name: to_python(self.get_parameter(s.name).value) for s in SIM_PARAMS}
         self.values = merge(SIM_NODE, defaults(SIM_NODE), given)
+        check_driver_values(self.values)
         self.world = world_from_parameters(self.values)
         self.plant = self.world.plant
         self.period = self.world.period
@@ -122,12 +119,8 @@ class SimNode(Node):
             priority = 0
         self.scheduling = schedule_node(self.log, priority, int(self.values["cpu_dma_latency"]))
 
-        # Relative, the clock too: in a namespace the run's clock is NS/clock, and every node of
-        # the run follows it with `-r /clock:=NS/clock` (interface.clock_remap).
-        self.clock_pub = self.create_publisher(Clock, CLOCK, QOS)
-        self.joint_pub = self.create_publisher(JointState, JOINT_STATES, QOS)
-        self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH, QOS)
-        self.truth_pub = self.create_publisher(JointState, GROUND_TRUTH, QOS)
+        self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
+        self.out = StatePublisher(self, self.values, self.trace)
         # Raw: read by imcic_ros.nodes.wire, not built into an rclpy message (17 µs of the loop).
         self.command_sub = self.create_subscription(Float64MultiArray, COMMANDS, self._on_command, QOS, raw=True)
         # ~/reset: back to the initial state at t = 0 (the controller sees time go back and
@@ -149,13 +142,10 @@ class SimNode(Node):
         self.command_wall_time = 0.0
         self.run_index = 1  # the run under way: 1 at start-up, + 1 at each reset after a hold
         self.stats = RunStats(self.run_head())
+        self.holding = False  # between two runs (hold_at_end): no command is due
         self._published_at = 0.0
         self.warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
-        # /joint_states and /imcic/ground_truth (effort: the true F_e [x, y], N; docs/interface.md).
-        self._joint = JointStateWriter(JOINT_NAMES)
-        self._wrench = WrenchStampedWriter(BASE_FRAME)
-        self._clock_cdr = ClockWriter()
-        self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
+        self.health = SimHealth(self)
 
     def run_head(self) -> dict[str, Any]:
         """What the stats of a run start with: the mode, the scheduling, the CPU wake-up latency
@@ -174,9 +164,13 @@ class SimNode(Node):
             new = merge(SIM_NODE, self.values, changes)
         except ImcicError as err:
             return SetParametersResult(successful=False, reason=str(err))
-        if "payload_mass" in changes:
-            self.world.set_payload(new["payload_mass"])
-            self.log.info(f"payload_mass = {new['payload_mass']:g} kg from t = {self.plant.t:.3f} s")
+        if changes:
+            self.world.set_runtime(new)
+            self.out.set_wrench_stamp_offset(new["sensors.wrench_stamp_offset"])
+        for name in sorted(changes):
+            value = new[name]
+            shown = f"{value:g}" if isinstance(value, float) else str(value)
+            self.log.info(f"{name} = {shown} {specs(SIM_NODE)[name].unit} from t = {self.plant.t:.3f} s")
         self.values = new
         return SetParametersResult(successful=True)
 
@@ -241,30 +235,17 @@ class SimNode(Node):
 
     # ---- what the loops do --------------------------------------------------------------
     def publish_state(self) -> None:
-        """/ft_sensor/wrench, /joint_states, then /clock of the current step: the controller
-        needs the first two to answer, so they go first (the clock only dates them); then
-        /imcic/ground_truth, which only the recorder reads. Each is published as its CDR bytes
-        (imcic_ros.nodes.wire): rclpy's conversion of a message object would cost more than
-        the step itself."""
+        """The current step's messages (sim_node.publishing), then the markers when due."""
         self._published_at = time.perf_counter()
-        m = self.world.measurement()
-        sec, nanosec = to_stamp(m.t)
+        m, truth = self.world.observe()
+        sec, nanosec = self.out.publish(m, truth)
         self._published_ns = stamp_ns(sec, nanosec)
-        if self.trace.enabled:
-            self.trace.mark("state_out_begin", self._published_ns)
-        self.wrench_pub.publish(self._wrench.write(sec, nanosec, (m.f_ext[0], m.f_ext[1], 0.0)))
-        self.joint_pub.publish(self._joint.write(sec, nanosec, m.q, m.dq, m.tau))
-        if self.trace.enabled:
-            self.trace.mark("state_out", self._published_ns)
-        self.clock_pub.publish(self._clock_cdr.write(sec, nanosec))
-        truth = self.world.truth()
-        self.truth_pub.publish(self._joint.write(sec, nanosec, truth.q, truth.dq, truth.f_ext))
         if self.markers.due(self.plant.steps):
             self.markers.at_step(self.plant.steps, sec, nanosec, truth.q, truth.f_ext)
 
     def publish_clock(self) -> None:
-        """/clock alone, at the world's time (after a reset: 0)."""
-        self.clock_pub.publish(self._clock_cdr.write(*to_stamp(self.plant.t)))
+        """/clock alone, at the world's time (after a reset: 0); none on the wall clock."""
+        self.out.publish_clock(self.plant.t)
 
     def finished(self) -> bool:
         """The run has reached its `duration` (never, for 0)."""
@@ -302,6 +283,7 @@ class SimNode(Node):
                 executor.shutdown()
 
     def destroy_node(self) -> None:
+        self.health.destroy()
         self.markers.destroy()
         super().destroy_node()
 

@@ -52,7 +52,7 @@ def _wait_for_subscribers(sim: SimNode, executor: Executor) -> bool:
     on its own, and a controller whose wrench subscription is not matched yet would miss
     the first states."""
     wanted = int(sim.values["wait_for_subscribers"])
-    sensors = (sim.joint_pub, sim.wrench_pub)
+    sensors = sim.out.sensor_publishers
     while sim.ok() and min(p.get_subscription_count() for p in sensors) < wanted:
         topics = " and ".join(p.topic_name for p in sensors)
         sim.warn("subscribers", f"waiting for {wanted} subscriber(s) of {topics}")
@@ -63,7 +63,7 @@ def _wait_for_subscribers(sim: SimNode, executor: Executor) -> bool:
 def _flush(sim: SimNode) -> None:
     """At the end of a run, wait until every reader has the last states, or FLUSH_TIMEOUT_S
     in all (ros_adapter.unacknowledged)."""
-    publishers = [sim.wrench_pub, sim.joint_pub, sim.clock_pub, sim.truth_pub, sim.markers.publisher]
+    publishers = [*sim.out.publishers, sim.markers.publisher]
     for pub in unacknowledged(publishers, FLUSH_TIMEOUT_S, sim.ok):
         sim.warn(f"flush {pub.topic_name}", f"{pub.topic_name}: not every reader acknowledged the last states")
 

@@ -38,8 +38,10 @@ def hold(sim: SimNode, executor: Executor) -> bool:
     every node's time (the recorder's log times, the controller's parameter events) is
     then the new run's from its first moment."""
     sim.log.info(f"run {sim.run_index} ended at t = {sim.plant.t:.3f} s: holding until {sim.get_name()}/reset")
+    sim.holding = True
     while not sim.reset_pending and sim.ok():
         executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+    sim.holding = False
     if not reset_if_asked(sim):
         return False
     sim.run_index += 1

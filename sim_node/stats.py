@@ -1,17 +1,17 @@
 """The simulator's counters and timings of a run (its `stats` log line and `stats_file`, as
-the node's help describes them), bounded in memory however long it runs. ROS-free: the node
-reports what happens to it."""
+the node's help describes them, and its health once a period for /diagnostics), bounded in
+memory however long it runs. ROS-free: the node reports what happens to it."""
 
 from __future__ import annotations
 
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["COUNTERS", "DurationHistogram", "RunStats"]
+__all__ = ["COUNTERS", "DurationHistogram", "Health", "RunStats"]
 
 #: The counters of a run, each 0 at its start.
 COUNTERS = (
@@ -30,6 +30,18 @@ COUNTERS = (
 )
 #: The counters of the realtime loop's report of each minute (`RunStats.minute`).
 MINUTE_COUNTERS = ("controlled_steps", "late_steps", "overruns", "zero_torque_steps")
+#: The counters whose change over a health period decides its level (`RunStats.health`).
+PERIOD_COUNTERS = ("steps", "late_steps", "zero_torque_steps", "command_losses")
+#: Latencies kept for one health period at most (ten seconds of a 1 kHz loop).
+PERIOD_LATENCIES = 10_000
+
+
+class Health(NamedTuple):
+    """A health report: level (OK, WARN or ERROR), what it means, the values behind it."""
+
+    level: str
+    message: str
+    values: dict[str, Any]
 
 
 class DurationHistogram:
@@ -58,6 +70,9 @@ class RunStats:
 
     def __init__(self, head: dict[str, Any]) -> None:
         self.minute_latency = DurationHistogram()  # realtime: since the last minute's report
+        # Since the last health report, in seconds: a few hundred sorted at 1 Hz cost tens of
+        # µs, where a histogram's percentiles cost milliseconds of the realtime loop's GIL.
+        self.period_latency: list[float] = []
         self.lost_command_wall = 0.0  # the wall time of the last command that was timed out
         self.new_run(head)
 
@@ -68,12 +83,15 @@ class RunStats:
         self.latency = DurationHistogram()
         self.first_step_wall: float | None = None
         self.written = False
+        self._period_base = dict.fromkeys(PERIOD_COUNTERS, 0)
 
     def command(self, latency: float) -> None:
         """A command applied, `latency` s after the state it answers was published."""
         self.counts["commands"] += 1
         self.latency.add(latency)
         self.minute_latency.add(latency)
+        if len(self.period_latency) < PERIOD_LATENCIES:
+            self.period_latency.append(latency)
 
     def step(self, zero_torque: bool, fresh: bool, controlled: bool) -> None:
         """A step: with zero torque (no command in force), with a `fresh` command (one that
@@ -115,6 +133,42 @@ class RunStats:
         if hist.count:
             d["latency_p50_us"], d["latency_p99_us"] = hist.percentile(50), hist.percentile(99)
         return d
+
+    def health(self, commanded: bool, command_age: float, timeout: float, running: bool = True) -> Health:
+        """The health since the last report: ERROR when the commands stopped (a command loss in
+        the period, or, once `commanded`, the latest command older than `timeout` s); WARN when
+        steps were late or stepped with zero torque; else OK. `running`: False between runs (a
+        hold), when no command is due. Values: the run's counters, its fresh share, and the
+        period's steps and state-to-command latency (p50/p99, µs)."""
+        c, base = self.counts, self._period_base
+        d = {k: c[k] - base[k] for k in PERIOD_COUNTERS}
+        self._period_base = {k: c[k] for k in PERIOD_COUNTERS}
+        lat, self.period_latency = sorted(self.period_latency), []
+        n = c["controlled_steps"]
+        values: dict[str, Any] = {
+            "run": c.get("run", 1),
+            "steps": c["steps"],
+            "fresh_share": (n - c["late_steps"]) / n if n else "none",
+            "zero_torque_steps": c["zero_torque_steps"],
+            "command_losses": c["command_losses"],
+            "late_steps": c["late_steps"],
+            "commands": c["commands"],
+            "period_steps": d["steps"],
+            "latency_p50_us": 1e6 * lat[len(lat) // 2] if lat else "none",
+            "latency_p99_us": 1e6 * lat[min(len(lat) - 1, (99 * len(lat)) // 100)] if lat else "none",
+        }
+        if not running:
+            return Health("OK", "run ended: holding until ~/reset", values)
+        if d["command_losses"] or (commanded and command_age > timeout):
+            return Health("ERROR", f"no command for command_timeout ({timeout:g} s): zero torque", values)
+        if d["late_steps"] or d["zero_torque_steps"]:
+            what = "waiting for a controller" if not commanded else "commands late"
+            return Health(
+                "WARN",
+                f"{what}: {d['late_steps']} late and {d['zero_torque_steps']} zero-torque steps in the last period",
+                values,
+            )
+        return Health("OK", "stepping" if commanded else "waiting for a controller", values)
 
     def summary(self, sim_time: float, q: list[float], dq: list[float]) -> dict[str, Any]:
         """The counts with what is derived from them at the end of a run: the fresh share, the
