@@ -37,6 +37,7 @@ from imcic_ros.analysis.tables import paper_tables
 from imcic_ros.bags.reader import analyze_segments
 from imcic_ros.core.laws import LAWS
 from imcic_ros.core.parameters import SIM_NODE, runtime_names
+from imcic_ros.core.profiles import experiment_profile
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
 from imcic_ros.experiment import Session
@@ -112,7 +113,7 @@ def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> li
     """Experiments 1 and 2 of docs/scenario.md under `profile` (12 runs with all four laws), plus
     PB-IC at the paper's gains and each of the profile's variants of the proposed law
     (`Profile.variants`), with and without the payload (2 runs each)."""
-    get_profile(profile)
+    experiment_profile(profile)
     out = []
     for payload in (0.0, 6.0):
         sim = {"payload_mass": payload}

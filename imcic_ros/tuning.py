@@ -54,6 +54,7 @@ from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.laws import ImcTde, law_class
 from imcic_ros.core.laws.imc_tde import filter_gain
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
+from imcic_ros.core.profiles import experiment_profile
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
 from sim_node.simulation import simulate
@@ -249,7 +250,7 @@ def tune(
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, TuningResult]:
     """law → its scored grid under `profile`, for `laws` (default: every law with a grid)."""
-    get_profile(profile)  # an unknown name fails before any run
+    experiment_profile(profile)  # an unknown name fails before any run
     grid = candidates(laws, profile)
     results: list[tuple[float, Report | None]] = []
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -22,7 +23,7 @@ from imcic_ros.core.parameters import (
     validate,
 )
 from imcic_ros.core.paramspec import double_array
-from imcic_ros.core.profiles import profile
+from imcic_ros.core.profiles import EXPERIMENT_PROFILES, ROS_PARAMETERS, Profile, experiment_profile, profile
 from imcic_ros.errors import ParameterError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,13 +34,30 @@ def test_config_scenario_yaml_is_the_declared_defaults() -> None:
     assert (CONFIG / "scenario.yaml").read_text() == parameter_file(), "run `imcic params --write config/scenario.yaml`"
 
 
-@pytest.mark.parametrize("name", ["paper", "realistic"])
+@pytest.mark.parametrize("name", ["paper", "realistic", "driver"])
 def test_config_profile_files_are_the_declared_profiles(name: str) -> None:
     text = (CONFIG / f"{name}.yaml").read_text()
     assert text == parameter_file(name), f"run `imcic params --profile {name} --write config/{name}.yaml`"
     doc = yaml.safe_load(text)
     for node in (SIM_NODE, CONTROLLER_NODE):  # loadable as it is: every value valid
-        merge(node, defaults(node), doc[node]["ros__parameters"])
+        own = {k: v for k, v in doc[node]["ros__parameters"].items() if k not in ROS_PARAMETERS}
+        merge(node, defaults(node), own)
+
+
+def test_the_driver_profile_runs_beside_a_driver_and_is_no_experiment_profile() -> None:
+    doc = yaml.safe_load((CONFIG / "driver.yaml").read_text())
+    sim, ctl = doc[SIM_NODE]["ros__parameters"], doc[CONTROLLER_NODE]["ros__parameters"]
+    assert (sim["mode"], sim["clock"], sim["sensors.effort"]) == ("realtime", "wall", "measured")
+    assert sim["joints"] == ctl["joints"] == ["shoulder", "elbow"]
+    assert ctl["use_sim_time"] is False and ctl["wrench.pairing"] == "latest" and ctl["effort_feedback"] == "measured"
+    first = (ctl["trajectory.x"][0], ctl["trajectory.y"][0])
+    start = sim["initial_position"]
+    assert math.isclose(math.dist(start, first), 0.2) and start[1] < sim["wall.y"] - 0.1
+    assert "driver" not in EXPERIMENT_PROFILES and {"paper", "realistic"} <= set(EXPERIMENT_PROFILES)
+    with pytest.raises(ParameterError, match="not a condition of the paper's experiments"):
+        experiment_profile("driver")
+    with pytest.raises(ParameterError, match="rclpy's own parameters"):
+        Profile("lab", "a profile", ros={CONTROLLER_NODE: {"law": "db_ic"}})
 
 
 def test_unknown_profile_lists_the_known_ones() -> None:
@@ -53,7 +71,8 @@ def test_every_config_file_is_a_loadable_ros_parameter_file_of_known_parameters(
         for node, body in doc.items():
             table = specs(node)
             for name, value in body["ros__parameters"].items():
-                validate(table[name], value)
+                if name not in ROS_PARAMETERS:
+                    validate(table[name], value)
 
 
 def test_every_default_satisfies_its_own_declaration() -> None:

@@ -12,7 +12,7 @@ import yaml
 
 from imcic_ros.cli.common import progress
 from imcic_ros.core.laws import LAWS
-from imcic_ros.core.profiles import PROFILES
+from imcic_ros.core.profiles import EXPERIMENT_PROFILES
 
 __all__ = ["add_parsers"]
 
@@ -21,7 +21,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     from imcic_ros.analysis import Report
     from imcic_ros.paper import experiments, markdown, run_offline, run_ros, write_json, write_results
 
-    names = list(PROFILES) if args.profile == "all" else [args.profile]
+    names = list(EXPERIMENT_PROFILES) if args.profile == "all" else [args.profile]
     how = "offline" if args.offline else "ROS 2 nodes"
     reports: list[Report] = []
     for name in names:
@@ -134,7 +134,7 @@ def add_parsers(sub: Any) -> None:
     )
     p.add_argument(
         "--profile",
-        choices=(*PROFILES, "all"),
+        choices=(*EXPERIMENT_PROFILES, "all"),
         default="paper",
         help="the conditions (imcic_ros/profiles.py): paper (ideal sensors, the default), realistic, or all",
     )
@@ -203,7 +203,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument(
         "--laws", nargs="+", choices=laws, help="laws to tune (default: every law with a grid in imcic_ros/tuning.py)"
     )
-    p.add_argument("--profile", choices=tuple(PROFILES), default="paper", help="the conditions to tune under")
+    p.add_argument("--profile", choices=EXPERIMENT_PROFILES, default="paper", help="the conditions to tune under")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_tune)

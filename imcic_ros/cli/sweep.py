@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from imcic_ros.cli.common import progress
-from imcic_ros.core.profiles import PROFILES
+from imcic_ros.core.profiles import EXPERIMENT_PROFILES
 
 __all__ = ["add_parsers"]
 
@@ -113,7 +113,7 @@ def add_parsers(sub: Any) -> None:
     )
     p.add_argument(
         "--profile",
-        choices=tuple(PROFILES),
+        choices=EXPERIMENT_PROFILES,
         default="paper",
         help="the base every run starts from (imcic_ros/core/profiles.py; default: paper)",
     )

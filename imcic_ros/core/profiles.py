@@ -15,8 +15,18 @@
   - the controller's gains tuned under this profile (`imcic tune --profile realistic`);
   - variant `imc_tde_observer`: the proposed law with the observer estimate of
     core/laws/tde_estimators.py, matched to this arm's delay and velocity, tuned under it.
+- `driver`: the simulator as a stand-in for a ros2_control arm's driver, the controller as it
+  runs beside one: realtime on the wall clock (no /clock, `use_sim_time` false), the joints
+  named `shoulder` and `elbow`, a measured effort with 0.05 N·m of noise (never taken as the
+  torque applied), the F/T sensor's bias zero (a test sets one) in base_link, paired with the
+  newest state; the `realistic` sensors and the proposed law's observer variant tuned under
+  them; the arm at rest 0.2 m from the task's first knot, which the controller approaches.
+  It runs until stopped, publishing from the start as a driver does. Not a condition of the
+  paper's experiments (`imcic paper`, `imcic tune`, `imcic sweep` do not offer it): its runs
+  are paced by the wall clock, not reproducible step for step.
 `profile_values` gives the overrides; `profile_file` the full parameter file of both nodes
-(config/paper.yaml, config/realistic.yaml are generated from it: `imcic params --profile NAME`).
+(config/paper.yaml, config/realistic.yaml, config/driver.yaml are generated from it:
+`imcic params --profile NAME`).
 """
 
 from __future__ import annotations
@@ -32,7 +42,21 @@ import yaml
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults, merge
 from imcic_ros.errors import ParameterError
 
-__all__ = ["NOT_THE_WORLD", "PROFILES", "Profile", "profile", "profile_file", "profile_of"]
+__all__ = [
+    "EXPERIMENT_PROFILES",
+    "NOT_THE_WORLD",
+    "PROFILES",
+    "ROS_PARAMETERS",
+    "Profile",
+    "experiment_profile",
+    "profile",
+    "profile_file",
+    "profile_of",
+]
+
+#: Parameters that rclpy declares on every node, which a profile's file may set for a node
+#: (`Profile.ros`) beside the node's own.
+ROS_PARAMETERS = frozenset({"use_sim_time"})
 
 
 @dataclass(frozen=True)
@@ -47,12 +71,51 @@ class Profile:
     #: applied on top of `controller` (e.g. the proposed law's estimator for real sensors). They
     #: are not part of the profile's parameter file: a run asks for one by its overrides.
     variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    #: node name → rclpy's own parameters (ROS_PARAMETERS) for it, written into the file first.
+    ros: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    #: The paper's experiments run under this profile (imcic paper, tune, sweep).
+    experiments: bool = True
+
+    def __post_init__(self) -> None:
+        for node, params in self.ros.items():
+            if set(params) - ROS_PARAMETERS:
+                raise ParameterError(
+                    f"profile {self.name}: {', '.join(sorted(set(params) - ROS_PARAMETERS))} of {node} are not "
+                    f"rclpy's own parameters ({', '.join(sorted(ROS_PARAMETERS))})"
+                )
 
     def values(self, node: str) -> dict[str, Any]:
         """Every parameter of `node` under this profile (validated)."""
         overrides = self.sim if node == SIM_NODE else self.controller
         return merge(node, defaults(node), overrides)
 
+
+#: The `realistic` profile's sensors and actuators, which the `driver` profile shares.
+_REALISTIC_SIM: Mapping[str, Any] = MappingProxyType(
+    {
+        "sensors.encoder_resolution": 2**20,
+        "sensors.velocity": "difference",
+        "noise.force": 0.1,
+        "sensors.force_resolution": 0.125,
+        "actuator.delay_steps": 1,
+        "noise.seed": 1,
+    }
+)
+#: The gains tuned under the `realistic` profile's sensors (see there).
+_REALISTIC_GAINS: Mapping[str, Any] = MappingProxyType({"pb_ic.kp": [4900.0, 4900.0], "pb_ic.kv": [98.0, 98.0]})
+#: The proposed law with the observer estimate, tuned under the `realistic` sensors (see there).
+_OBSERVER_VARIANT: Mapping[str, Any] = MappingProxyType(
+    {
+        "tde.estimator": "observer",
+        "tde.delay_steps": 1,
+        "tde.velocity_model": "difference",
+        "tde.mbar": [3.5, 3.5],
+        "tde.observer_cutoff": 1.0,
+        "tde.imc_cutoff": 400.0,
+    }
+)
+#: The joint names of the `driver` profile, the simulator's and the controller's.
+_DRIVER_JOINTS = ["shoulder", "elbow"]
 
 PROFILES: Mapping[str, Profile] = MappingProxyType(
     {
@@ -64,37 +127,51 @@ PROFILES: Mapping[str, Profile] = MappingProxyType(
             "realistic",
             "a real arm's sensors: 20-bit encoders, velocity by differencing, a 1/8 N F/T sensor "
             "with 0.1 N noise, one period of actuation delay; gains tuned under it",
-            sim={
-                "sensors.encoder_resolution": 2**20,
-                "sensors.velocity": "difference",
-                "noise.force": 0.1,
-                "sensors.force_resolution": 0.125,
-                "actuator.delay_steps": 1,
-                "noise.seed": 1,
-            },
+            sim=_REALISTIC_SIM,
             # `imcic tune --profile realistic`: PB-IC ωn = 70 rad/s, ζ = 0.7; IM-IC as in `paper`;
             # no TDE gain of the grid is stable under the period of delay with the published
             # estimate, so the proposed law keeps the `paper` profile's M̄x and diverges (README,
             # "Results"); the variant below is the one that survives.
-            controller={"pb_ic.kp": [4900.0, 4900.0], "pb_ic.kv": [98.0, 98.0]},
+            controller=_REALISTIC_GAINS,
             # The proposed law with the observer estimate of core/laws/tde_estimators.py, matched
             # to this profile's arm (one period of actuation delay, differenced velocity), its
             # gains tuned under it (`imcic tune --profile realistic --laws imc_tde`, README).
-            variants={
-                "imc_tde_observer": MappingProxyType(
-                    {
-                        "tde.estimator": "observer",
-                        "tde.delay_steps": 1,
-                        "tde.velocity_model": "difference",
-                        "tde.mbar": [3.5, 3.5],
-                        "tde.observer_cutoff": 1.0,
-                        "tde.imc_cutoff": 400.0,
-                    }
-                )
+            variants={"imc_tde_observer": _OBSERVER_VARIANT},
+        ),
+        "driver": Profile(
+            "driver",
+            "the simulator as a ros2_control arm's driver (realtime on the wall clock, joints shoulder and "
+            "elbow, a measured effort, the realistic sensors) and the controller beside it (no sim time, the "
+            "newest wrench, the observer variant); the arm at rest 0.2 m from the task's first knot",
+            sim={
+                "mode": "realtime",
+                "clock": "wall",
+                "duration": 0.0,
+                "wait_for_subscribers": 0,
+                # (0.10, 0.25): 0.2 m along x from the first knot (0.30, 0.25), 0.2 m from the wall.
+                "initial_position": [0.10, 0.25],
+                **_REALISTIC_SIM,
+                "joints": _DRIVER_JOINTS,
+                "sensors.effort": "measured",
+                "noise.effort": 0.05,
+                "sensors.force_bias": [0.0, 0.0],
+                "sensors.wrench_frame": "base",
             },
+            controller={
+                **_REALISTIC_GAINS,
+                **_OBSERVER_VARIANT,
+                "joints": _DRIVER_JOINTS,
+                "wrench.pairing": "latest",
+                "effort_feedback": "measured",
+            },
+            ros={CONTROLLER_NODE: {"use_sim_time": False}},
+            experiments=False,
         ),
     }
 )
+
+#: The profiles the paper's experiments run under, in order.
+EXPERIMENT_PROFILES: tuple[str, ...] = tuple(name for name, p in PROFILES.items() if p.experiments)
 
 
 #: Simulator parameters that say how a run is carried out or what it studies, not in what
@@ -110,6 +187,9 @@ NOT_THE_WORLD = frozenset(
         "command_source",
         "hold_at_end",
         "stats_file",
+        "clock",
+        "joints",
+        "sensors.joint_order",
     }
 )
 
@@ -133,6 +213,18 @@ def profile(name: str) -> Profile:
         raise ParameterError(f"unknown profile {name!r}; known: {', '.join(PROFILES)}") from None
 
 
+def experiment_profile(name: str) -> Profile:
+    """The profile called `name` if the paper's experiments run under it (EXPERIMENT_PROFILES);
+    ParameterError saying why otherwise."""
+    p = profile(name)
+    if not p.experiments:
+        raise ParameterError(
+            f"the {name} profile is not a condition of the paper's experiments (its runs are paced by the "
+            f"wall clock, not reproducible step for step); those run under: {', '.join(EXPERIMENT_PROFILES)}"
+        )
+    return p
+
+
 def profile_file(name: str | None = None) -> str:
     """A ROS parameter file (`node_name: ros__parameters:`) of both nodes with every parameter:
     the defaults (name None, config/scenario.yaml) or the profile's values."""
@@ -150,5 +242,7 @@ def profile_file(name: str | None = None) -> str:
             f"# imcic_ros/profiles.py: every parameter of the `{name}` profile:\n{summary}"
             "# Edit the profile, not this file.\n"
         )
-        doc = {node: {"ros__parameters": p.values(node)} for node in (SIM_NODE, CONTROLLER_NODE)}
+        doc = {
+            node: {"ros__parameters": {**p.ros.get(node, {}), **p.values(node)}} for node in (SIM_NODE, CONTROLLER_NODE)
+        }
     return header + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100)

@@ -38,6 +38,7 @@ from typing import Any
 import yaml
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, merge, specs
+from imcic_ros.core.profiles import experiment_profile
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ParameterError, SweepError
 
@@ -214,7 +215,7 @@ def configurations(
 ) -> list[Configuration]:
     """The runs of a list design (each crossed with `axes`), or the cross product of `axes`
     alone; the first axis varies slowest. A parameter on two axes is an error."""
-    get_profile(profile)
+    experiment_profile(profile)
     seen: set[tuple[str, str]] = set()
     for axis in axes:
         for n in axis.names:
