@@ -61,8 +61,8 @@ declarations, not this page. -->
 Every parameter of both nodes, as the code declares it: its default, unit, the values it
 accepts and what it does. A value outside its range is refused when it is set, with the reason;
 `ros2 param describe` shows the same ranges and descriptions. `config/scenario.yaml` holds every
-parameter at its default, `config/paper.yaml` and `config/realistic.yaml` the two profiles
-(`imcic params [--profile NAME] --write FILE` writes them).
+parameter at its default, `config/paper.yaml`, `config/realistic.yaml` and `config/driver.yaml`
+the profiles (`imcic params [--profile NAME] --write FILE` writes them).
 
 """
 
