@@ -5,7 +5,7 @@ and with the 6 kg payload (carried from t = 0, unknown to the controller), plus 
 paper's gains (ωn = 100 rad/s, ζ = 1: the gains whose free-space deviation is the paper's
 0.6 mm, labelled as such). Experiment 2 (Section IV-C): the proposed law under four impedance
 sets, no payload (*assumed*: the paper does not say whether Fig. 10 carries the payload).
-Every run is made under one profile (imcic_ros/profiles.py: `paper` or `realistic`), whose
+Every run is made under one profile (imcic_ros/core/profiles.py: `paper` or `realistic`), whose
 name each report carries.
 
 The results folder of a profile holds `paper.json` ({"runs": [...]}, docs/interface.md's keys),

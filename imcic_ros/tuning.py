@@ -2,7 +2,7 @@
 10 % model error" (Section IV-A) without saying how; this is how this project does it.
 
 Procedure (deterministic; `imcic tune --profile NAME` runs it): each law is tuned under the
-profile it will run in (imcic_ros/profiles.py: sensors, noise, quantisation, delay), no
+profile it will run in (imcic_ros/core/profiles.py: sensors, noise, quantisation, delay), no
 payload, the controller's 10 % mass error, the scenario's task.
 - objective J = √(mean over the run of σx² + σy²), N, with σ from the TRUE state of the arm
   (`/imcic/ground_truth`; the measured σ of a noisy profile is mostly the noise of the

@@ -1,6 +1,6 @@
 """The sensor and actuator chain between the true arm and the controller (*assumed*: the
 paper's simulation is silent about it; the `paper` profile makes it ideal, the `realistic`
-profile gives it the values of a real arm of this size, see imcic_ros/profiles.py).
+profile gives it the values of a real arm of this size, see imcic_ros/core/profiles.py).
 
 Per control period k, from the true state (q, q̇, F_e) at t_k:
 - joint angles: q + n_q (noise.position, rad std), then an absolute encoder of N counts per

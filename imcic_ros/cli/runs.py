@@ -136,7 +136,7 @@ def add_parsers(sub: Any) -> None:
         "--profile",
         choices=(*EXPERIMENT_PROFILES, "all"),
         default="paper",
-        help="the conditions (imcic_ros/profiles.py): paper (ideal sensors, the default), realistic, or all",
+        help="the conditions (imcic_ros/core/profiles.py): paper (ideal sensors, the default), realistic, or all",
     )
     p.add_argument(
         "--out", default="results", help="results folder; each profile writes OUT/PROFILE (default: results)"
