@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from imcic_ros.core.laws import LAWS
+from imcic_ros.core.profiles import experiment_profile
 from imcic_ros.core.profiles import profile as get_profile
 
 __all__ = ["IMPEDANCE_SETS", "PAPER_FIGURES", "PB_IC_PAPER_GAINS", "PB_IC_PAPER_LABEL", "Experiment", "experiments"]
@@ -77,7 +78,7 @@ def experiments(laws: Sequence[str] = tuple(LAWS), profile: str = "paper") -> li
     """Experiments 1 and 2 of docs/scenario.md under `profile` (12 runs with all four laws), plus
     PB-IC at the paper's gains and each of the profile's variants of the proposed law
     (`Profile.variants`), with and without the payload (2 runs each)."""
-    get_profile(profile)
+    experiment_profile(profile)
     out = []
     for payload in (0.0, 6.0):
         sim = {"payload_mass": payload}

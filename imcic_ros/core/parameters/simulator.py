@@ -4,6 +4,7 @@ scheduling (`scheduling`)."""
 
 from __future__ import annotations
 
+from imcic_ros.core.parameters.driver import DRIVER_PARAMS
 from imcic_ros.core.parameters.scheduling import cpu_dma_latency, thread_priority
 from imcic_ros.core.parameters.sensors import SENSOR_PARAMS
 from imcic_ros.core.paramspec import ParamSpec, double, double_array
@@ -225,4 +226,5 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     ),
     thread_priority("in realtime mode only: a lockstep run waits for its controller anyway"),
     cpu_dma_latency("machine-wide: either node's request serves both"),
+    *DRIVER_PARAMS,
 )
