@@ -33,7 +33,7 @@ imcic_sim:
     command_source: imcic_controller
     hold_at_end: false
     stats_file: ''
-    thread_priority: 50
+    thread_priority: -1
     cpu_dma_latency: -1
     clock: sim
     joints: [joint1, joint2]
@@ -68,7 +68,7 @@ imcic_controller:
     model.gravity: 0.0
     effort_limit: 300.0
     state_timeout: 0.05
-    thread_priority: 50
+    thread_priority: -1
     cpu_dma_latency: -1
     wait_for_subscribers: 0
     trajectory.times: [0.0, 1.0, 5.0, 6.0, 15.0, 16.0, 19.0, 20.0]

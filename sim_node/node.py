@@ -106,7 +106,7 @@ class SimNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         priority = int(self.values["thread_priority"])
         if self.values["mode"] != "realtime":
-            if priority not in (0, specs(SIM_NODE)["thread_priority"].default):
+            if priority > 0:
                 self.log.warning(
                     f"thread_priority {priority} is for realtime mode: a lockstep run is paced by its controller, "
                     "and a priority simulator would only take turns from a recorder; running under the normal scheduler"

@@ -116,7 +116,9 @@ def test_every_law_realises_the_impedance_with_a_perfect_model_and_no_friction(l
 
 def test_db_ic_with_a_perfect_model_follows_the_closed_form_mass_spring_damper() -> None:
     # x_d holds at 1 cm above the start: the tip must obey Md ë + Bd ė + Kd e = 0, e(0) = 1 cm.
-    ctl = {"law": "db_ic", **PERFECT_MODEL, "trajectory.times": [0.0], "trajectory.x": [0.30], "trajectory.y": [0.26]}
+    # A step: no approach (reference.approach_tolerance 1 m), the reference is at the knot at once.
+    ctl = {"law": "db_ic", **PERFECT_MODEL, "trajectory.times": [0.0], "trajectory.x": [0.30], "trajectory.y": [0.26],
+           "reference.approach_tolerance": 1.0}
     run = simulate(ctl, {**NO_FRICTION, "initial_position": [0.30, 0.25]}, duration=2.0)
     m, b, k = 20.0, 900.0, 400.0
     r1, r2 = np.roots([m, b, k])

@@ -81,7 +81,15 @@ def _analyze(bag: Path) -> list[dict[str, Any]]:
 def _biased_run(probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path, bias: float) -> Any:
     """Lockstep: hold at the first knot with a bias of `bias` N along y on the F/T sensor, tare,
     then the task. Returns (drift before, drift after the tare (m), offset, the task's report)."""
-    states = probe.record(JointState, "/joint_states")
+    states = probe.messages.get("/joint_states")  # the test's second run: the same subscription
+    if states is None:
+        states = probe.record(JointState, "/joint_states")
+    while True:  # what the probe still has of an earlier run, taken in before it is forgotten
+        n = len(states)
+        probe.spin_for(0.5)
+        if len(states) == n:
+            break
+    states.clear()
     bag = tmp_path / f"bias{bias:g}"
     params = tmp_path / f"bias{bias:g}.yaml"
     params.write_text(yaml.safe_dump({

@@ -260,3 +260,30 @@ def test_nodes_hold_their_cpu_dma_latency_while_they_run_and_say_so(
     os.killpg(ctl.pid, signal.SIGKILL)  # its own session: the group is the node alone
     ctl.wait(timeout=10)
     assert _in_force() == before
+
+
+@pytest.mark.parametrize("text, expected", [("1\n", True), ("0\n", False), (None, False)])
+def test_a_real_time_kernel_is_told_by_sys_kernel_realtime(text: str | None, expected: bool, tmp_path: Path) -> None:
+    from imcic_ros.nodes.scheduling import has_realtime_kernel
+
+    flag = tmp_path / "realtime"
+    if text is not None:
+        flag.write_text(text)
+    assert has_realtime_kernel(flag) is expected
+
+
+@pytest.mark.ros
+def test_by_default_a_node_asks_for_sched_fifo_only_on_a_real_time_kernel(
+    ros_env: dict[str, str], start_process: Any
+) -> None:
+    """thread_priority -1, as the controller_manager: SCHED_FIFO 50 on a PREEMPT_RT kernel, the
+    normal scheduler and a warning elsewhere."""
+    from imcic_ros.nodes.scheduling import has_realtime_kernel
+
+    ctl = start_process(exe("controller_node"), env=ros_env, name="controller")
+    if has_realtime_kernel():
+        assert _wait_for(lambda: "under SCHED_FIFO 50" in start_process.log(ctl), 30.0), start_process.log(ctl)
+        assert (FIFO, 50) in _policies(ctl.pid)
+    else:
+        assert _wait_for(lambda: "no real-time kernel" in start_process.log(ctl), 30.0), start_process.log(ctl)
+        assert _policies(ctl.pid) == {(OTHER, 0)}

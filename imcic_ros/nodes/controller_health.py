@@ -85,13 +85,23 @@ class ControllerHealth:
             return
         silence = time.monotonic() - last
         timeout = node.core.settings.state_timeout
-        if silence > timeout:
-            node.silent = True
+        if silence <= timeout:
+            return
+        node.silent = True
+        if node.sim_clock.active:
+            # On sim time the node's clock stands still with the simulator: a pause of the
+            # simulation (a loaded machine, a lockstep run waiting) is no lost arm. Said, not acted on.
             node.log.warning(
-                f"no state for {silence:.3f} s (state_timeout {timeout:g} s): the arm's driver or the "
-                "simulator stopped, died or stalls; zero torque until states return"
+                f"no state for {silence:.3f} s of wall clock (state_timeout {timeout:g} s): the simulator ended "
+                "its run (holding until a reset), stopped, died or stalls; sim time stands still with it"
             )
-            node.safe_stop("states lost", timeout_s=LOST_FLUSH_S)
+            return
+        node.log.warning(
+            f"no state for {silence:.3f} s (state_timeout {timeout:g} s): the arm's driver stopped, died or "
+            "stalls; zero torque until states return"
+        )
+        node.lost = True
+        node.safe_stop("states lost", timeout_s=LOST_FLUSH_S)
 
     def tick(self) -> None:
         now = time.monotonic()

@@ -118,7 +118,8 @@ class ControllerNode(LifecycleNode):
         self._source = self.get_fully_qualified_name()
         self.last_state_wall: float | None = None
         self._arrived = 0.0  # perf_counter at the newest state's arrival
-        self.silent = False
+        self.silent = False  # no state for state_timeout (wall clock)
+        self.lost = False  # ... and zero torque commanded for it (on wall time)
         self._ref = ReferenceWriter(("x", "y"), BASE_FRAME)
         self._sigma = Vector3StampedWriter(BASE_FRAME)
         self._warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
@@ -257,8 +258,12 @@ class ControllerNode(LifecycleNode):
             return self.health.drop("dropped_states", "nan", text)
         if self.silent:
             self.silent = False
-            self.log.info("states again: the law starts again, bumplessly, from zero torque")
-            self.core.resync(ZERO)
+            if self.lost:  # it commanded zero torque meanwhile
+                self.lost = False
+                self.log.info("states again: the law starts again, bumplessly, from zero torque")
+                self.core.resync(ZERO)
+            else:
+                self.log.info("states again")
         self.counters["states"] += 1
         key = (msg.sec, msg.nanosec)
         feedback = self.core.values["effort_feedback"] == "applied" and len(msg.effort) > max(i, j)
@@ -268,6 +273,7 @@ class ControllerNode(LifecycleNode):
         self._take(self.pairing.add_state(key, q, dq, applied))
 
     def _on_wrench(self, raw: bytes) -> None:
+        arrived_ns = time.monotonic_ns() if self.trace.enabled else 0
         try:
             msg = read_message(raw, read_wrench_stamped, WrenchStamped, WrenchSample.of)
         except WireError as err:
@@ -277,6 +283,8 @@ class ControllerNode(LifecycleNode):
             text = f"dropped a wrench with non-finite force {list(msg.force)}"
             return self.health.drop("dropped_wrenches", "wrench", text)
         self.counters["wrenches"] += 1
+        if self.trace.enabled:
+            self.trace.mark("wrench_in", msg.sec * 1_000_000_000 + msg.nanosec, arrived_ns)
         self._take(self.pairing.add_wrench((msg.sec, msg.nanosec), (fe[0], fe[1])))
 
     def _take(self, m: Measurement | None) -> None:

@@ -42,6 +42,7 @@ __all__ = [
     "RECEIVE_THREADS",
     "cpu_latency_in_force",
     "describe",
+    "has_realtime_kernel",
     "hold_cpu_latency",
     "release_cpu_latency",
     "schedule_node",
@@ -50,6 +51,8 @@ __all__ = [
 
 #: The highest SCHED_FIFO priority on Linux.
 MAX_PRIORITY = 99
+#: What `thread_priority` -1 asks for on a real-time kernel: the controller_manager's default.
+AUTO_PRIORITY = 50
 
 #: Fast DDS's threads that take messages in from the transports (named so by Fast DDS 2.14:
 #: `dds.shm.PORT`, `dds.udp.PORT`; not `dds.shm.wdog`, its watchdog). They run one priority
@@ -180,11 +183,31 @@ def describe() -> str:
     )
 
 
+def has_realtime_kernel(flag: Path = Path("/sys/kernel/realtime")) -> bool:
+    """True on a PREEMPT_RT kernel (its /sys/kernel/realtime reads 1), as ros2_control's
+    realtime_tools decides."""
+    try:
+        return flag.read_text().strip() == "1"
+    except OSError:
+        return False
+
+
 def schedule_node(logger: Any, priority: int, cpu_latency_us: int = -1) -> str:
     """A node's `thread_priority` and `cpu_dma_latency` at start-up: applied
     (`set_thread_priority`, `hold_cpu_latency`), said in the node's log (info when done, a
-    warning with the reason when not); returns the scheduling in force (`describe`). 0 and -1
-    change nothing and say nothing."""
+    warning with the reason when not); returns the scheduling in force (`describe`).
+    `thread_priority` -1 is the controller_manager's rule: SCHED_FIFO AUTO_PRIORITY on a
+    real-time kernel, else the normal scheduler and a warning that says so; 0 and
+    `cpu_dma_latency` -1 change nothing and say nothing."""
+    if priority < 0:
+        if has_realtime_kernel():
+            priority = AUTO_PRIORITY
+        else:
+            priority = 0
+            logger.warning(
+                "no real-time kernel on this machine (/sys/kernel/realtime): the normal scheduler, as the "
+                f"controller_manager does; thread_priority 1-{MAX_PRIORITY} asks for SCHED_FIFO all the same"
+            )
     if cpu_latency_us >= 0:
         why_not = hold_cpu_latency(cpu_latency_us)
         if why_not is None:

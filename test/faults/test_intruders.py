@@ -91,4 +91,4 @@ def test_the_controller_reports_a_second_state_publisher(
         log = start_process.log(ctl)
         if "publishers on /joint_states" in log:
             break
-    assert "2 publishers on /joint_states" in log and "one simulator is expected" in log, log
+    assert "2 publishers on /joint_states" in log and "one driver or simulator is expected" in log, log

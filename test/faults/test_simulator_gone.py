@@ -23,7 +23,7 @@ def test_a_killed_simulator_is_reported_and_a_new_one_is_taken_up(
     assert probe.spin_until(lambda: len(commands) > 200, 60.0)
     sim.send_signal(signal.SIGKILL)
     sim.wait(timeout=10)
-    assert probe.spin_until(lambda: "no state from the simulator" in start_process.log(ctl), 10.0)
+    assert probe.spin_until(lambda: "no state for" in start_process.log(ctl), 10.0)
     probe.spin_for(0.5)
     after_kill = len(commands)
     probe.spin_for(1.0)
@@ -32,4 +32,4 @@ def test_a_killed_simulator_is_reported_and_a_new_one_is_taken_up(
     start_process([*exe("sim_node"), *REALTIME], env=ros_env, name="sim2")
     assert probe.spin_until(lambda: len(commands) > after_kill + 200, 60.0)
     log = start_process.log(ctl)
-    assert "states again from the simulator" in log and "time went back" in log
+    assert "states again" in log and "time went back" in log

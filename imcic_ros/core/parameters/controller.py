@@ -98,7 +98,7 @@ _TAIL: tuple[ParamSpec, ...] = (
         minimum_exclusive=True,
         description="no command is sent from a state older than this (sim time)",
     ),
-    thread_priority("as the controller_manager beside a driver; beside a realtime simulator too"),
+    thread_priority("beside a driver or a realtime simulator; in lockstep it only takes turns"),
     cpu_dma_latency("machine-wide: either node's request serves both"),
     ParamSpec(
         name="wait_for_subscribers",

@@ -16,20 +16,22 @@ __all__ = ["cpu_dma_latency", "thread_priority"]
 
 
 def thread_priority(what: str) -> ParamSpec:
-    """A node's `thread_priority`, 0 = the normal scheduler; `what` says what it means for
-    that node. The default, 50, is the priority that ros2_control's controller_manager asks for."""
+    """A node's `thread_priority`: -1 (the default) SCHED_FIFO 50 on a real-time kernel and the
+    normal scheduler elsewhere, as ros2_control's controller_manager does; `what` says what it
+    means for that node."""
     return ParamSpec(
         name="thread_priority",
         kind="integer",
-        default=50,
+        default=-1,
         unit="-",
-        minimum=0,
+        minimum=-1,
         maximum=99,
         read_only=True,
         description=(
-            "0: the normal scheduler; 1-99: every thread of the process under SCHED_FIFO at this priority, "
-            f"set at start-up ({what}); needs root, CAP_SYS_NICE or an rtprio limit, else a warning and "
-            "the normal scheduler"
+            "-1: SCHED_FIFO 50 on a real-time (PREEMPT_RT) kernel, else the normal scheduler and a warning, "
+            "as the controller_manager; 0: the normal scheduler; 1-99: every thread of the process under "
+            f"SCHED_FIFO at this priority, set at start-up ({what}); needs root, CAP_SYS_NICE or an rtprio "
+            "limit, else a warning and the normal scheduler"
         ),
     )
 
