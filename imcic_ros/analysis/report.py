@@ -94,7 +94,19 @@ class ByPhase(Mapping[str, T], Generic[T]):
 
 
 #: The run's metadata with a plain JSON value, in the order of the JSON (notes follow them).
-_RUN_KEYS = ("bag", "name", "segment", "t_start", "t_end", "group", "law", "payload_mass", "label", "profile")
+_RUN_KEYS = (
+    "bag",
+    "name",
+    "segment",
+    "t_start",
+    "t_end",
+    "task_origin_s",
+    "group",
+    "law",
+    "payload_mass",
+    "label",
+    "profile",
+)
 #: The keys that `to_json` always writes (their value may be null).
 _FIGURE_KEYS = (
     "impedance",
@@ -120,16 +132,19 @@ class Report:
     The run's metadata is None where its producer does not know it, and its key is then left
     out of the JSON: `analyze` knows the samples only; `imcic_ros.paper` adds name, group, law,
     payload_mass, label, profile (and saturated_steps offline); a bag's segments
-    (`imcic_ros.bags.timeline.segment_report`) bag, name, segment, t_start, t_end, group, law, payload_mass,
-    label, notes. Set them with `dataclasses.replace`.
+    (`imcic_ros.bags.timeline.segment_report`) bag, name, segment, t_start, t_end, task_origin_s (a run
+    on task time), group, law, payload_mass, label, notes. Set them with `dataclasses.replace`.
     """
 
     # --- the run: None = not known, left out of the JSON
     bag: str | None = None  # the bag folder the segment was read from
     name: str | None = None
     segment: int | None = None  # index of the segment between parameter changes
-    t_start: float | None = None  # s, sim time: the segment's first sample
-    t_end: float | None = None  # s, sim time: the segment's last sample
+    t_start: float | None = None  # s, the samples' time (sim time, or task time): the segment's first sample
+    t_end: float | None = None  # s, the samples' time: the segment's last sample
+    #: s of stamp, the stamp of task time 0 where the samples' time is the controller's task time
+    #: (a run beside an arm's driver: its stamps are the wall clock's); None where it is the stamps'
+    task_origin_s: float | None = None
     group: str | None = None  # "laws", "impedance" (the paper's experiments 1, 2) or "bag"
     law: str | None = None
     payload_mass: float | None = None  # kg
@@ -209,6 +224,7 @@ class Report:
                 segment=opt("segment", int),
                 t_start=opt("t_start", float),
                 t_end=opt("t_end", float),
+                task_origin_s=opt("task_origin_s", float),
                 group=opt("group", str),
                 law=opt("law", str),
                 payload_mass=opt("payload_mass", float),

@@ -47,5 +47,7 @@ def analyze_segments(
             continue
         report = analyze(part, impedance_of(ctl), **segment_settings(ctl, sim, contact_threshold))
         span = (start, min(end, float(rec.samples.t[-1])))
-        reports.append((segment_report(report, rec.path, len(parts), i, span, ctl, sim, rec.notes), part))
+        reports.append(
+            (segment_report(report, rec.path, len(parts), i, span, ctl, sim, rec.notes, rec.task_origin_ns), part)
+        )
     return reports

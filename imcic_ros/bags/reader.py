@@ -1,10 +1,16 @@
 """Reading a recorded run: opening (and recovering) its bag and decoding it into samples,
 with its parameter timeline (`timeline`).
 
-- The samples pair /joint_states, /ft_sensor/wrench and /imcic/reference by stamp; x and ẋ
-  come from the joint state through the kinematics recorded in the simulator's parameters
-  (`arm.link_lengths`); τ_k is the effort of state k+1 (the torque applied after state k).
-  When the bag has /imcic/ground_truth (optional: older bags do not), the truth of each
+- The parameter events are read first (a small topic): the controller's parameters say how it
+  read its measurements (`controller_inputs`): the joints' names, the wrench pairing, the F/T
+  offset and frame, and the task time of its references.
+- The samples pair /joint_states, /imcic/reference (stamped with the state it answers) and
+  /ft_sensor/wrench: by stamp, or with `wrench.pairing` latest the nearest wrench within
+  `wrench.max_age`; x and ẋ come from the joint state through the kinematics recorded in the
+  simulator's parameters (`arm.link_lengths`); F_e is the force in base_link after
+  `ft.offset`; τ_k is the effort of state k+1 (the torque applied after state k); t is the
+  stamp's time, or the task time where the references carry one that is not the stamp.
+- When the bag has /imcic/ground_truth (optional: older bags do not), the truth of each
   sample is the message of the same stamp: x_true, ẋ_true from its q, q̇ through the same
   kinematics, F_e,true from its effort [x, y]; a sample without one has NaN truth.
 - A bag whose recorder was killed is recovered first (`bags.recovery.open_bag`).
@@ -24,13 +30,14 @@ from typing import Any, TypeVar
 import numpy as np
 
 from imcic_ros.analysis import Samples
+from imcic_ros.bags.controller_inputs import ControllerInputs, TaskClock, base_forces, filtered, joint_indices
 from imcic_ros.bags.recovery import BagError, open_bag
 from imcic_ros.bags.timeline import arm_of, parameter_timeline, segment_spans
 from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, ground_truth_topic, run_namespaces, run_topics, typestore
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.sim_time import NS_PER_S as NS
 from imcic_ros.errors import ImcicError
-from imcic_ros.interface import JOINT_NAMES, PARAMETER_EVENTS, validated_namespace
+from imcic_ros.interface import PARAMETER_EVENTS, validated_namespace
 from imcic_ros.wire import (
     JointStateSample,
     ReferenceSample,
@@ -50,6 +57,7 @@ __all__ = [
     "RunTopics",
     "read_recording",
     "require_samples",
+    "run_notes",
     "segments",
     "stamp_times",
 ]
@@ -69,6 +77,7 @@ class Recording:
     recovered: bool = False
     notes: list[str] = field(default_factory=list)
     namespace: str = ""  # the namespace of the run's topics and nodes ("" for the root)
+    task_origin_ns: int = 0  # the stamp (ns) of task time 0 when t is the task time, else 0
 
 
 def _read(reader: Any, raw: bytes, msgtype: str, read: Callable[[bytes], T], convert: Callable[[Any], T], t: int) -> T:
@@ -93,58 +102,83 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
     from rosbags.highlevel import AnyReader
 
     folder, note = open_bag(path)
-    store = typestore()
     rows = {kind: _Rows(width) for kind, width in WIDTHS.items()}
-    events: list[tuple[int, Any]] = []
     try:
-        with AnyReader([folder], default_typestore=store) as reader:
-            run = RunTopics(folder, reader, namespace)
-            for conn, t_log, raw in reader.messages(connections=[*run.sensor_connections, *run.event_connections]):
-                if conn.topic == PARAMETER_EVENTS:
-                    events.append((t_log, reader.deserialize(raw, conn.msgtype)))
-                else:
-                    kind, stamp, row = run.decode(reader, conn, t_log, raw)
-                    rows[kind].add(stamp, row)
+        with AnyReader([folder], default_typestore=typestore()) as reader:
+            run = RunTopics(folder, reader, namespace, note)
+            for conn, t_log, raw in reader.messages(connections=run.sensor_connections):
+                kind, stamp, row = run.decode(reader, conn, t_log, raw)
+                rows[kind].add(stamp, row)
     except ImcicError:
         raise
     except Exception as err:  # rosbags' own errors: a broken or foreign file
         raise BagError(f"cannot read {folder}: {err}") from err
     ns, counts, truth_topic = run.namespace, run.counts, run.truth_topic
     (jt, jv), (wt, wv), (rt, rv) = rows["joints"].table(), rows["wrench"].table(), rows["reference"].table()
-    keys = np.intersect1d(np.intersect1d(jt, wt, assume_unique=True), rt, assume_unique=True)
+    keys, at_wrench, unpaired = run.inputs.paired(jt, wt, rt)
     require_samples(folder, len(keys))
-    parameters, changes, notes = parameter_timeline(events, ns, note)
+    r = rv[np.searchsorted(rt, keys)]
+    clock = TaskClock()
+    clock.see(keys, r[:, 6])
+    parameters, changes, notes = run.timeline(clock.origin)
     arm = arm_of(parameters)
-    t = stamp_times(keys)
-    js_rows, r = jv[np.searchsorted(jt, keys)], rv[np.searchsorted(rt, keys)]
+    t = stamp_times(keys - clock.origin if clock.origin else keys)
+    js_rows = jv[np.searchsorted(jt, keys)]
     q, dq, effort = js_rows[:, 0:2].copy(), js_rows[:, 2:4].copy(), js_rows[:, 4:6]
     x, dx = arm.tip_states(q, dq)
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
+    f_ext = base_forces(wv[at_wrench], q, t, parameters, changes)
+    notes += run_notes(run.inputs, parameters, changes, clock, unpaired, len(keys))
     truth = _truth(arm, keys, rows["truth"], notes, truth_topic)
     samples = Samples(
         t,
         x,
         dx,
-        wv[np.searchsorted(wt, keys)],
+        f_ext,
         r[:, 0:2].copy(),
         r[:, 2:4].copy(),
         r[:, 4:6].copy(),
         tau,
         *truth,
     )
-    return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes, ns)
+    return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes, ns, clock.origin)
+
+
+def run_notes(
+    inputs: ControllerInputs,
+    parameters: dict[str, dict[str, Any]],
+    changes: list[tuple[float, str, dict[str, Any]]],
+    clock: TaskClock,
+    unpaired: int,
+    samples: int,
+) -> list[str]:
+    """What a report says of how the controller's inputs were rebuilt, where it is not plain."""
+    notes = []
+    if unpaired:
+        notes.append(
+            f"{unpaired} of {samples + unpaired} answered states have no recorded wrench within wrench.max_age "
+            f"{inputs.window_ns or 0:d} ns: left out"
+        )
+    if filtered(parameters, changes):
+        notes.append("the controller low-passed its force (ft.filter_cutoff): sigma uses the unfiltered force")
+    if (note := clock.note()) is not None:
+        notes.append(note)
+    return notes
 
 
 #: The rows kept of each sensor topic: joints (q, q̇, effort), wrench (F_e x, y), reference
-#: (x_d, ẋ_d, ẍ_d), truth (q, q̇, F_e of /imcic/ground_truth).
-WIDTHS = {"joints": 6, "wrench": 2, "reference": 6, "truth": 6}
+#: (x_d, ẋ_d, ẍ_d, task time ns: exact up to 2^53 ns, 104 days), truth (q, q̇, F_e of
+#: /imcic/ground_truth).
+WIDTHS = {"joints": 6, "wrench": 2, "reference": 7, "truth": 6}
 
 
 class RunTopics:
-    """The run's topics in an open bag: its namespace, connections and counts, and the decoding
-    of its sensor messages into (kind, stamp ns, row)."""
+    """The run's topics in an open bag: its namespace, connections and counts, its parameter
+    events (read at once: the decoding needs the controller's `joints`), how the controller
+    read its inputs, and the decoding of its sensor messages into (kind, stamp ns, row).
+    `note`: the recovery's, if any."""
 
-    def __init__(self, folder: Path, reader: Any, namespace: str | None) -> None:
+    def __init__(self, folder: Path, reader: Any, namespace: str | None, note: str | None = None) -> None:
         topics = {c.topic for c in reader.connections}
         ns = _run_namespace(folder, topics, namespace)
         missing = [t for t in run_topics(ns) if t not in topics]
@@ -161,18 +195,30 @@ class RunTopics:
         self.sensor_connections = [c for c in reader.connections if c.topic in self.kinds]
         self.event_connections = [c for c in reader.connections if c.topic == PARAMETER_EVENTS]
         self.has_truth = any(c.topic == self.truth_topic and c.msgcount for c in reader.connections)
+        self.events = [
+            (t_log, reader.deserialize(raw, conn.msgtype))
+            for conn, t_log, raw in reader.messages(connections=self.event_connections)
+        ] if self.event_connections else []
+        self._note = note
+        self.inputs = ControllerInputs.of(*self.timeline()[:2])
+
+    def timeline(
+        self, origin_ns: int = 0
+    ) -> tuple[dict[str, dict[str, Any]], list[tuple[float, str, dict[str, Any]]], list[str]]:
+        """`timeline.parameter_timeline` of the run, its changes timed from `origin_ns`."""
+        return parameter_timeline(self.events, self.namespace, self._note, origin_ns)
 
     def decode(self, reader: Any, conn: Any, t_log: int, raw: bytes) -> tuple[str, int, Sequence[float]]:
         """(kind, stamp ns, row) of one message of the run's sensor topics."""
         kind = self.kinds[conn.topic]
         if kind == "joints":
             js = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
-            i, j = _joints(js, conn.topic, t_log)
+            i, j = _joints(js, self.inputs.joints, conn.topic, t_log)
             row = (js.position[i], js.position[j], js.velocity[i], js.velocity[j], js.effort[i], js.effort[j])
             return kind, js.sec * NS + js.nanosec, row
         if kind == "truth":
             gt = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
-            i, j = _joints(gt, conn.topic, t_log)
+            i, j = _joints(gt, self.inputs.truth_joints, conn.topic, t_log)
             if len(gt.effort) < 2:
                 raise BagError(
                     f"a {conn.topic} message logged at {t_log / NS:.3f} s has {len(gt.effort)} efforts: "
@@ -184,8 +230,8 @@ class RunTopics:
             w = _read(reader, raw, conn.msgtype, read_wrench_stamped, WrenchSample.of, t_log)
             return kind, w.sec * NS + w.nanosec, w.force[:2]
         p = _read(reader, raw, conn.msgtype, read_reference, ReferenceSample.of, t_log)
-        ref = (*p.positions[:2], *p.velocities[:2], *p.accelerations[:2])
-        if len(ref) != 6:
+        ref = (*p.positions[:2], *p.velocities[:2], *p.accelerations[:2], float(p.task_ns))
+        if len(ref) != 7:
             raise BagError(
                 f"a {conn.topic} message logged at {t_log / NS:.3f} s holds {ref}: need x, y of the "
                 "reference's positions, velocities and accelerations"
@@ -218,14 +264,16 @@ def _run_namespace(folder: Path, topics: set[str], namespace: str | None) -> str
     return found[0] if found else ""
 
 
-def _joints(js: JointStateSample, topic: str, t_log: int) -> tuple[int, int]:
-    """The indices of joint1 and joint2 (interface.JOINT_NAMES) in a joint state message."""
-    try:
-        return js.name.index(JOINT_NAMES[0]), js.name.index(JOINT_NAMES[1])
-    except ValueError:
+def _joints(js: JointStateSample, joints: tuple[str, str], topic: str, t_log: int) -> tuple[int, int]:
+    """The indices of the run's two `joints` (the node's `joints` parameter, joint1 and joint2
+    by default) in a joint state message."""
+    found = joint_indices(js.name, joints)
+    if found is None:
         raise BagError(
-            f"a {topic} message logged at {t_log / NS:.3f} s names {list(js.name)}, not {' and '.join(JOINT_NAMES)}"
-        ) from None
+            f"a {topic} message logged at {t_log / NS:.3f} s names {list(js.name)}, not {' and '.join(joints)} "
+            "(the `joints` parameter of the node that publishes it)"
+        )
+    return found
 
 
 class _Rows:

@@ -10,6 +10,7 @@ force-sensor noise and resolution unless one is given.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -26,11 +27,14 @@ from imcic_ros.interface import qualified
 
 __all__ = [
     "arm_of",
+    "controller_changes",
+    "controller_values",
     "impedance_of",
     "parameter_timeline",
     "segment_report",
     "segment_settings",
     "segment_spans",
+    "sim_values",
 ]
 
 
@@ -59,10 +63,12 @@ def _value(v: Any) -> Any:
 
 
 def parameter_timeline(
-    events: list[tuple[int, Any]], ns: str, note: str | None
+    events: list[tuple[int, Any]], ns: str, note: str | None, origin_ns: int = 0
 ) -> tuple[dict[str, dict[str, Any]], list[tuple[float, str, dict[str, Any]]], list[str]]:
     """(parameters at the start, changes (t s, node, values), notes) of the run's nodes from the
-    bag's /parameter_events (t_log ns, message); `note` is the recovery's, if any."""
+    bag's /parameter_events (t_log ns, message); `note` is the recovery's, if any. The changes
+    are timed from `origin_ns` (ns of stamp): the task origin of a run whose samples are on
+    task time (`controller_inputs.TaskClock`), 0 for the stamps' own time."""
     parameters: dict[str, dict[str, Any]] = {_CONTROLLER: {}, _SIM: {}}
     changes: list[tuple[float, str, dict[str, Any]]] = []
     # /parameter_events is global: only the run's own nodes count, kept under their root names.
@@ -81,7 +87,7 @@ def parameter_timeline(
             # simulator's own clock is the wall clock, so its changes are dated by the
             # recorder's (sim-time) log time, which lags under load.
             t_change = _ns(ev.stamp) if node == _CONTROLLER and _ns(ev.stamp) > 0 else t_log
-            changes.append((t_change / NS, node, changed))
+            changes.append(((t_change - origin_ns) / NS, node, changed))
     changes.sort(key=lambda c: c[0])
     notes = [note] if note else []
     for node, name in ((_CONTROLLER, CONTROLLER_NODE), (_SIM, SIM_NODE)):
@@ -95,9 +101,24 @@ def _ns(stamp: Any) -> int:
     return int(stamp.sec) * NS + int(stamp.nanosec)
 
 
+def controller_values(parameters: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The controller's parameters at the start: the recorded ones over the defaults."""
+    return {**defaults(CONTROLLER_NODE), **parameters[_CONTROLLER]}
+
+
+def sim_values(parameters: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The simulator's parameters at the start: the recorded ones over the defaults."""
+    return {**defaults(SIM_NODE), **parameters[_SIM]}
+
+
+def controller_changes(changes: Sequence[tuple[float, str, dict[str, Any]]]) -> list[tuple[float, dict[str, Any]]]:
+    """(t s, changed values) of the controller's changes, in time order."""
+    return [(t, changed) for t, node, changed in changes if node == _CONTROLLER]
+
+
 def arm_of(parameters: dict[str, dict[str, Any]]) -> ArmModel:
     """The kinematics recorded in the simulator's parameters."""
-    sim = {**defaults(SIM_NODE), **parameters[_SIM]}
+    sim = sim_values(parameters)
     return ArmModel(tuple(sim["arm.link_lengths"]), tuple(sim["arm.link_masses"]))
 
 
@@ -109,8 +130,7 @@ def segment_spans(
 ) -> list[tuple[float, float, dict[str, Any], dict[str, Any]]]:
     """(start, end, controller parameters, sim parameters) between behaviour changes of a run
     whose samples span [t0, t_end)."""
-    ctl = {**defaults(CONTROLLER_NODE), **parameters[_CONTROLLER]}
-    sim = {**defaults(SIM_NODE), **parameters[_SIM]}
+    ctl, sim = controller_values(parameters), sim_values(parameters)
     out = []
     start = t0
     for t, node, changed in changes:
@@ -151,8 +171,11 @@ def segment_report(
     ctl: dict[str, Any],
     sim: dict[str, Any],
     notes: list[str],
+    task_origin_ns: int = 0,
 ) -> Report:
-    """`report` of segment `i` of `parts` with the run's metadata; `span`: (start, last sample) s."""
+    """`report` of segment `i` of `parts` with the run's metadata; `span`: (start, last sample) s;
+    `task_origin_ns`: the stamp of task time 0 when the samples' time is the task time (0: the
+    stamps' own time, and no `task_origin_s`)."""
     # `imcic run` and `imcic paper` put the bag in RUN/bag: the run's name is the folder's.
     name = folder.parent.name if folder.name == "bag" else folder.name
     return replace(
@@ -162,6 +185,7 @@ def segment_report(
         segment=i,
         t_start=span[0],
         t_end=span[1],
+        task_origin_s=task_origin_ns / NS if task_origin_ns else None,
         group="bag",
         law=str(ctl["law"]),
         payload_mass=float(sim["payload_mass"]),

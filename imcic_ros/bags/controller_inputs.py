@@ -1,0 +1,171 @@
+"""What the controller read, rebuilt from a recorded run's parameters, so that σ is computed
+from the measurements the controller used when it ran beside an arm's driver:
+
+- joints: /joint_states is read by the names of the controller's `joints` parameter, in any
+  order in the message; /imcic/ground_truth by the simulator's `joints` (JOINT_NAMES when it
+  records none).
+- wrench pairing: with `wrench.pairing` stamp a state goes with the wrench of its very stamp.
+  With latest the controller took the newest wrench it had received within `wrench.max_age`
+  of the state's stamp, either side; which wrench had arrived when the state came is not in
+  the bag, so the NEAREST wrench within max_age (the older of two equally near) is assumed:
+  the controller's own when the F/T driver publishes at least as often as the states come and
+  its stamps are off theirs by less than half its period. A run whose pairing or max_age
+  changes is paired by the nearest within its largest max_age wherever it pairs by latest.
+- force: F_e = R(q1 + q2)^{wrench.frame} · (F − ft.offset) with the values in force at each
+  sample (a ~/tare changes ft.offset through a parameter event), as core.force_sensor does.
+  The low-pass (`ft.filter_cutoff`) is not modelled: the force is the unfiltered one, and a
+  note says so.
+- task time: the reference's time_from_start is the controller's task time (0 in bags recorded
+  before it was written, the stamp itself in the simulator's own runs). `TaskClock` finds the
+  stamp of task time 0 (the task origin) from the references: the samples' time is then the
+  stamp minus it, so that the task windows line up with the task.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from imcic_ros.bags.timeline import controller_changes, controller_values, sim_values
+from imcic_ros.core.sim_time import NS_PER_S as NS
+from imcic_ros.interface import JOINT_NAMES
+
+__all__ = ["ControllerInputs", "TaskClock", "base_forces", "filtered", "joint_indices", "nearest_within"]
+
+Change = tuple[float, str, dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class ControllerInputs:
+    """How the run's controller read its measurements: the joints' names (of the states and of
+    the ground truth) and the wrench pairing window (None: the same stamp)."""
+
+    joints: tuple[str, str]
+    truth_joints: tuple[str, str]
+    window_ns: int | None
+
+    @classmethod
+    def of(cls, parameters: dict[str, dict[str, Any]], changes: Sequence[Change]) -> ControllerInputs:
+        """The inputs of a run with these parameters at the start and changes since."""
+        ctl = controller_values(parameters)
+        settings = [ctl, *(c for _, c in controller_changes(changes))]
+        ages = [float(s.get("wrench.max_age", ctl["wrench.max_age"])) for s in settings]
+        latest = any(s.get("wrench.pairing") == "latest" for s in settings)
+        joints = _pair(ctl["joints"])
+        truth = _pair(sim_values(parameters).get("joints", JOINT_NAMES))
+        return cls(joints, truth, round(max(ages) * NS) if latest else None)
+
+    def paired(
+        self, states: np.ndarray, wrenches: np.ndarray, references: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """(the samples' stamps, the index of each one's wrench in `wrenches`, the answered
+        states left without a wrench) of the sorted unique stamps of the states, wrenches and
+        references: by stamp, or the nearest wrench within the window."""
+        if self.window_ns is None:
+            keys = np.intersect1d(np.intersect1d(states, wrenches, assume_unique=True), references, assume_unique=True)
+            return keys, np.searchsorted(wrenches, keys), 0
+        answered = np.intersect1d(states, references, assume_unique=True)
+        at, found = nearest_within(wrenches, answered, self.window_ns)
+        return answered[found], at[found], int(np.count_nonzero(~found))
+
+
+def _pair(names: Sequence[str]) -> tuple[str, str]:
+    return (str(names[0]), str(names[1]))
+
+
+def joint_indices(names: Sequence[str], joints: tuple[str, str]) -> tuple[int, int] | None:
+    """(i, j) of the two `joints` in a message's `names`, None when one is missing."""
+    try:
+        return names.index(joints[0]), names.index(joints[1])
+    except ValueError:
+        return None
+
+
+def nearest_within(stamps: np.ndarray, keys: np.ndarray, window_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    """(index into the sorted `stamps` of the nearest to each key, whether it is within
+    `window_ns` of it); of two equally near, the older."""
+    if not len(stamps):
+        return np.zeros(len(keys), dtype=np.int64), np.zeros(len(keys), dtype=bool)
+    after = np.minimum(np.searchsorted(stamps, keys), len(stamps) - 1)
+    before = np.maximum(after - 1, 0)
+    take_before = np.abs(keys - stamps[before]) <= np.abs(stamps[after] - keys)
+    at = np.where(take_before, before, after)
+    return at, np.abs(stamps[at] - keys) <= window_ns
+
+
+def base_forces(
+    raw: np.ndarray, q: np.ndarray, t: np.ndarray, parameters: dict[str, dict[str, Any]], changes: Sequence[Change]
+) -> np.ndarray:
+    """The forces (n, 2) in base_link after the offset of the recorded forces `raw` (n, 2, the
+    sensor's frame) at joints `q` (n, 2) and times `t` (n,), on the time of `changes`: each
+    sample with the `ft.offset` and `wrench.frame` in force at its time. With the defaults
+    (offset 0, frame base) `raw` itself, the floats as recorded."""
+    ctl = controller_values(parameters)
+    n = len(t)
+    offset = np.tile(np.asarray(ctl["ft.offset"], dtype=float), (n, 1))
+    tool = np.full(n, ctl["wrench.frame"] == "tool")
+    for t_change, changed in controller_changes(changes):
+        now = t >= t_change
+        if "ft.offset" in changed:
+            offset[now] = np.asarray(changed["ft.offset"], dtype=float)
+        if "wrench.frame" in changed:
+            tool[now] = changed["wrench.frame"] == "tool"
+    if not np.any(offset) and not np.any(tool):
+        return raw
+    f = raw - offset
+    if np.any(tool):
+        angle = q[tool, 0] + q[tool, 1]
+        c, s = np.cos(angle), np.sin(angle)
+        fx, fy = f[tool, 0], f[tool, 1]
+        f[tool] = np.column_stack([c * fx - s * fy, s * fx + c * fy])  # core.force_sensor.tool_to_base
+    return f
+
+
+def filtered(parameters: dict[str, dict[str, Any]], changes: Sequence[Change]) -> bool:
+    """Whether the controller low-passed its force (`ft.filter_cutoff` > 0) at some time."""
+    settings = [controller_values(parameters), *(c for _, c in controller_changes(changes))]
+    return any(float(s.get("ft.filter_cutoff", 0.0)) > 0.0 for s in settings)
+
+
+class TaskClock:
+    """The stamp of task time 0 of a run, from its references seen in stamp order: the stamp
+    minus the task time (time_from_start) of the first reference whose task time is not 0
+    (a task time of exactly 0 is also what a bag recorded before it was written holds). 0 when
+    every task time is 0 (such a bag) or equals the stamp (the simulator's own runs): the
+    samples' time is then the stamp, as it always was. `restarts` counts the later changes of
+    the origin (a re-activation or a reset of the controller); the first origin is kept."""
+
+    def __init__(self) -> None:
+        self.origin_ns: int | None = None  # None until a reference with a task time has come
+        self.restarts = 0
+        self._last: int | None = None
+
+    def see(self, keys: np.ndarray, task_ns: np.ndarray) -> None:
+        """References at stamps `keys` (ns) with task times `task_ns` (ns)."""
+        timed = task_ns != 0
+        if not np.any(timed):
+            return
+        origins = keys[timed] - task_ns[timed].astype(np.int64)
+        if self.origin_ns is None:
+            self.origin_ns = int(origins[0])
+        if self._last is not None:
+            self.restarts += int(origins[0] != self._last)
+        self.restarts += int(np.count_nonzero(np.diff(origins)))
+        self._last = int(origins[-1])
+
+    @property
+    def origin(self) -> int:
+        """The origin, ns of stamp (0: the samples keep the stamps' time)."""
+        return self.origin_ns or 0
+
+    def note(self) -> str | None:
+        """What a report says of the task time, if anything."""
+        if not self.restarts:
+            return None
+        return (
+            f"the task time restarted {self.restarts} time(s) (a re-activation or a reset of the controller): "
+            f"t is the time of the first task, from {self.origin / NS:.9f} s of stamp"
+        )
