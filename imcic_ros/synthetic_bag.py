@@ -3,15 +3,19 @@ written as the recorder writes a lockstep run, for the analysis' memory and spee
 its tests (`python -m imcic_ros.synthetic_bag OUT --duration 600` writes one).
 
 What is written, per step k (t_k = k ms): /joint_states (q, q̇, the effort applied after state
-k-1), /ft_sensor/wrench (F_e), /clock, /imcic/reference (x_d, ẋ_d, ẍ_d), /imcic/impedance_error
-(σ of eq. (46) as the analysis computes it, standing in for the controller's live one),
-/effort_controller/commands (τ_k, labelled as the controller labels it), /imcic/ground_truth
-(the measured q, q̇ and the true F_e: the truth itself for the default, ideal sensors) and every
-20 ms /imcic/markers; at the start each node's parameters as the recorder's snapshot
+k-1), /ft_sensor/wrench (F_e), /clock, /imcic/reference (x_d, ẋ_d, ẍ_d, task time t_k),
+/imcic/impedance_error (σ of eq. (46) as the analysis computes it, standing in for the
+controller's live one), /effort_controller/commands (τ_k, labelled as the controller labels
+it), /imcic/ground_truth (the measured q, q̇ and the true F_e: the truth itself for the default,
+ideal sensors) and every 20 ms /imcic/markers; at the start each node's parameters as the recorder's snapshot
 (ParameterEvent with new_parameters), and each scheduled parameter change as the node's own
 event (changed_parameters, stamped with sim time). The bytes are the nodes' own CDR writers
 (`imcic_ros.wire`), the offered QoS that a recorder of the real nodes records (reliable,
 volatile, history and depth as rmw reports them: unknown, 0), the log time is the stamp.
+
+`driver` (a `DriverLayout`) writes the run as one recorded beside an arm's driver would be: the
+joints by other names and in another order, stamps on the wall clock, the wrench stamped apart
+from the state, a biased force in the tool frame, the task time starting after an approach.
 
 `tiles` > 1 repeats the run back to back, time running on (its changes with it, and at the
 start of each repeat a change back to the first values): an hour of sim time from 20 s of
@@ -24,6 +28,7 @@ import argparse
 import sys
 import time
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +62,7 @@ from imcic_ros.wire import (
 )
 from sim_node.simulation import Event, Run, simulate
 
-__all__ = ["RECORDED_QOS", "parameter_event", "simulate_and_write", "write_run"]
+__all__ = ["RECORDED_QOS", "DriverLayout", "parameter_event", "simulate_and_write", "write_run"]
 
 NS = 1_000_000_000
 _FOREVER = QosTime(9223372036, 854775807)
@@ -123,6 +128,44 @@ def parameter_event(store: Any, node: str, values: Mapping[str, Any], *, changed
     return bytes(store.serialize_cdr(event, "rcl_interfaces/msg/ParameterEvent"))
 
 
+@dataclass(frozen=True)
+class DriverLayout:
+    """How `write_run` writes a run; the defaults are the simulator's own lockstep run."""
+
+    joints: tuple[str, str] = JOINT_NAMES  # the names of the shoulder and the elbow (states and truth)
+    elbow_first: bool = False  # the messages list the elbow first
+    stamp_offset_ns: int = 0  # added to every stamp and log time (a wall clock: ~1.7e18)
+    wrench_offset_ns: int = 0  # the wrench's stamp minus its state's (the values are the step's)
+    force_bias: tuple[float, float] = (0.0, 0.0)  # N, the F/T sensor's bias in its own frame
+    tool_frame: bool = False  # the force in the tool frame (x along link 2): rotated by -(q1 + q2)
+    task_start_ns: int = 0  # the references' time_from_start is the run's time minus this
+    #: (t s, bias N): from the run's time t on, the bias is this, and the controller's ft.offset
+    #: becomes it there (a drift, then a ~/tare)
+    tare: tuple[float, tuple[float, float]] | None = None
+
+    def measured(self, t: np.ndarray, q: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """The published forces (n, 2) of the true F_e `f` (n, 2, base_link) at times `t`, joints `q`."""
+        bias = np.tile(np.asarray(self.force_bias, dtype=float), (len(t), 1))
+        if self.tare is not None:
+            bias[t >= self.tare[0]] = self.tare[1]
+        if not self.tool_frame and not np.any(bias):
+            return f  # the floats as simulated
+        if self.tool_frame:
+            c, s = np.cos(q[:, 0] + q[:, 1]), np.sin(q[:, 0] + q[:, 1])
+            f = np.column_stack([c * f[:, 0] + s * f[:, 1], -s * f[:, 0] + c * f[:, 1]])
+        return f + bias
+
+    def events(self) -> list[Event]:
+        """The controller's parameter changes of the layout (the tare's ft.offset)."""
+        if self.tare is None:
+            return []
+        return [Event(self.tare[0], "controller", {"ft.offset": list(self.tare[1])})]
+
+    def ordered(self, pair: Sequence[float]) -> Sequence[float]:
+        """A (shoulder, elbow) pair in the messages' order."""
+        return (pair[1], pair[0]) if self.elbow_first else pair
+
+
 def _markers(link_lengths: Sequence[float], wall_y: float) -> Any:
     """(q, f, xd, sec, nanosec) → the simulator's MarkerArray CDR (sim_node.markers.ArmMarkers.write)."""
     from sim_node.markers import ArmMarkers
@@ -143,11 +186,13 @@ def write_run(
     tiles: int = 1,
     namespace: str = "",
     markers: bool = True,
+    driver: DriverLayout = DriverLayout(),
 ) -> Path:
     """The in-process `run` as the bag a recorder of the nodes would have written, at `path`;
     `tiles` times over, back to back (the module's docstring). `start`: each node's parameters
     ("controller", "sim") as the run started, where its events changed them (default: the run's
-    final values, right for a run without events)."""
+    final values, right for a run without events). `driver`: how the nodes stamp and name what
+    they publish (the controller's parameters that read it go in `start`)."""
     s = run.samples
     n = len(s.t)
     sigma = s.sigma(run.controller.settings.law_config.impedance)
@@ -168,44 +213,52 @@ def write_run(
     started = {"controller": dict(run.controller.values), "sim": dict(run.sim_values)}
     for node, values in (start or {}).items():
         started[node].update(values)
-    bag.write(PARAMETER_EVENTS, 0, parameter_event(store, sim_node, started["sim"]))
-    bag.write(PARAMETER_EVENTS, 0, parameter_event(store, ctl_node, started["controller"]))
+    wall = driver.stamp_offset_ns
+    bag.write(PARAMETER_EVENTS, wall, parameter_event(store, sim_node, started["sim"]))
+    bag.write(PARAMETER_EVENTS, wall, parameter_event(store, ctl_node, started["controller"]))
     nodes = {"controller": ctl_node, "sim": sim_node}
-    changed = {node: sorted({k for ev in run.events if ev.node == node for k in ev.changes}) for node in nodes}
-    joint, truth = JointStateWriter(JOINT_NAMES), JointStateWriter(JOINT_NAMES)
+    events = sorted([*run.events, *driver.events()], key=lambda e: e.t)
+    changed = {node: sorted({k for ev in events if ev.node == node for k in ev.changes}) for node in nodes}
+    joint = truth = JointStateWriter(tuple(driver.ordered(driver.joints)))
     wrench, clock = WrenchStampedWriter(BASE_FRAME), ClockWriter()
     ref, err = ReferenceWriter(("x", "y"), BASE_FRAME), Vector3StampedWriter(BASE_FRAME)
     marker = _markers(run.sim_values["arm.link_lengths"], float(run.sim_values["wall.y"])) if markers else None
-    rows = [tuple(map(tuple, a.tolist())) for a in (run.q, run.dq, s.f_ext, s.xd, s.dxd, s.ddxd, s.tau, sigma)]
-    f_true = tuple(map(tuple, s.f_true.tolist())) if s.has_truth else rows[2]
+    measured = driver.measured(s.t, run.q, s.f_ext)
+    rows = [tuple(map(tuple, a.tolist())) for a in (run.q, run.dq, measured, s.xd, s.dxd, s.ddxd, s.tau, sigma)]
+    f_true = tuple(map(tuple, (s.f_true if s.has_truth else s.f_ext).tolist()))
     q, dq, fe, xd, dxd, ddxd, tau, sig = rows
     zero = (0.0, 0.0)
     write = bag.write
     js_t, wr_t, cl_t, ref_t, err_t, cmd_t, gt_t, mk_t = (topic[k] for k in topic)
+    order = driver.ordered
     for tile in range(tiles):
         offset = tile * tile_ns
-        pending = sorted(run.events, key=lambda e: e.t)
-        if tile and run.events:  # back to the first values, as the run started
+        pending = list(events)
+        if tile and events:  # back to the first values, as the run started
             for node, names in changed.items():
                 if names:
                     back = {k: started[node][k] for k in names}
                     write(
-                        PARAMETER_EVENTS, offset, parameter_event(store, nodes[node], back, changed=True, t_ns=offset)
+                        PARAMETER_EVENTS,
+                        wall + offset,
+                        parameter_event(store, nodes[node], back, changed=True, t_ns=wall + offset),
                     )
         for k in range(n):
-            t_ns = int(stamps[k]) + offset
+            t_ns = int(stamps[k]) + offset + wall
             while pending and pending[0].t * NS <= stamps[k] + 1e3:
                 ev = pending.pop(0)
                 write(
                     PARAMETER_EVENTS, t_ns, parameter_event(store, nodes[ev.node], ev.changes, changed=True, t_ns=t_ns)
                 )
             sec, nanosec = divmod(t_ns, NS)
-            write(wr_t, t_ns, wrench.write(sec, nanosec, (*fe[k], 0.0)))
-            write(js_t, t_ns, joint.write(sec, nanosec, q[k], dq[k], tau[k - 1] if k else zero))
+            w_ns = t_ns + driver.wrench_offset_ns
+            write(wr_t, w_ns, wrench.write(*divmod(w_ns, NS), (*fe[k], 0.0)))
+            write(js_t, t_ns, joint.write(sec, nanosec, order(q[k]), order(dq[k]), order(tau[k - 1] if k else zero)))
             write(cl_t, t_ns, clock.write(sec, nanosec))
-            write(gt_t, t_ns, truth.write(sec, nanosec, q[k], dq[k], f_true[k]))
+            write(gt_t, t_ns, truth.write(sec, nanosec, order(q[k]), order(dq[k]), f_true[k]))
             write(cmd_t, t_ns, write_labelled_float64_array(command_label(ctl_node, sec, nanosec), tau[k]))
-            write(ref_t, t_ns, ref.write(sec, nanosec, xd[k], dxd[k], ddxd[k]))
+            task_ns = t_ns - wall - driver.task_start_ns
+            write(ref_t, t_ns, ref.write(sec, nanosec, xd[k], dxd[k], ddxd[k], task_ns))
             write(err_t, t_ns, err.write(sec, nanosec, (*sig[k], 0.0)))
             if marker is not None and k % MARKER_EVERY == 0:
                 write(mk_t, t_ns, marker(q[k], fe[k], xd[k], sec, nanosec))

@@ -39,8 +39,18 @@ __all__ = [
 
 
 _CONTROLLER, _SIM = f"/{CONTROLLER_NODE}", f"/{SIM_NODE}"
-#: Changes of these do not change the behaviour under study: they start no new segment.
-_NO_SEGMENT = {"use_sim_time", "state_timeout", "stats_file", "command_timeout"}
+#: Changes of these do not change the behaviour under study: they start no new segment. A tare
+#: (ft.offset) corrects the sensor's bias, and the analysis subtracts it sample by sample
+#: (`controller_inputs.base_forces`).
+_NO_SEGMENT = {
+    "use_sim_time",
+    "state_timeout",
+    "stats_file",
+    "command_timeout",
+    "ft.offset",
+    "ft.tare_samples",
+    "ft.tare_max_force",
+}
 
 
 def _value(v: Any) -> Any:
