@@ -30,7 +30,7 @@ import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -65,6 +65,7 @@ from sim_node.simulation import Event, Run, simulate
 __all__ = ["RECORDED_QOS", "DriverLayout", "parameter_event", "simulate_and_write", "write_run"]
 
 NS = 1_000_000_000
+T = TypeVar("T")
 _FOREVER = QosTime(9223372036, 854775807)
 #: What the recorder records as the offered QoS of each of the nodes' publishers.
 RECORDED_QOS = Qos(
@@ -161,7 +162,7 @@ class DriverLayout:
             return []
         return [Event(self.tare[0], "controller", {"ft.offset": list(self.tare[1])})]
 
-    def ordered(self, pair: Sequence[float]) -> Sequence[float]:
+    def ordered(self, pair: Sequence[T]) -> Sequence[T]:
         """A (shoulder, elbow) pair in the messages' order."""
         return (pair[1], pair[0]) if self.elbow_first else pair
 
