@@ -60,7 +60,7 @@ def _both_paths(bag: Path, monkeypatch: pytest.MonkeyPatch) -> list[list[dict[st
     from imcic_ros.bags import streaming as bag_streaming
 
     monkeypatch.setattr(streaming, "BLOCK", 4096)
-    monkeypatch.setattr(bag_streaming, "PAIR_EVERY", 3000)
+    monkeypatch.setattr(bag_streaming, "PAIR_EVERY", 2999)  # takes fall between any two messages of a step
     whole = [r.to_json() for r, _ in analyze_segments(bag)]
     streamed = [r.to_json() for r in bag_streaming.analyze_streaming(bag, None, None)]
     return [whole, streamed]
@@ -128,13 +128,15 @@ def test_wall_clock_stamps_are_analysed_on_the_task_time_of_the_references(
     np.testing.assert_array_equal(rec.samples.t, run.samples.t)  # the task time, exactly
 
 
+@pytest.mark.parametrize("offset_ns", [300_000, -300_000])
 def test_a_wrench_stamped_apart_is_paired_with_the_nearest_within_max_age(
-    run: Run, plain: list[dict[str, Any]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    run: Run, plain: list[dict[str, Any]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, offset_ns: int
 ) -> None:
-    layout = DriverLayout(wrench_offset_ns=300_000)
+    # On the wall clock: a stamp is never before 0, and the wrench of the first state may be earlier.
+    layout = DriverLayout(stamp_offset_ns=WALL, wrench_offset_ns=offset_ns)
     bag = _driver_bag(tmp_path, run, layout, {"wrench.pairing": "latest", "wrench.max_age": 0.01})
     for reports in _both_paths(bag, monkeypatch):
-        _assert_reports_match(reports, plain)
+        _assert_reports_match(reports, plain, origin_s=WALL / NS)
         assert reports[0]["samples"] == plain[0]["samples"]
     by_stamp = _driver_bag(tmp_path / "stamp", run, layout)  # wrench.pairing stamp: no state has its wrench
     with pytest.raises(BagError, match="0 complete measurements"):
