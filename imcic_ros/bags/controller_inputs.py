@@ -9,8 +9,9 @@ from the measurements the controller used when it ran beside an arm's driver:
   of the state's stamp, either side; which wrench had arrived when the state came is not in
   the bag, so the NEAREST wrench within max_age (the older of two equally near) is assumed:
   the controller's own when the F/T driver publishes at least as often as the states come and
-  its stamps are off theirs by less than half its period. A run whose pairing or max_age
-  changes is paired by the nearest within its largest max_age wherever it pairs by latest.
+  its stamps are off theirs by less than half its period. A run with some part paired by
+  latest is paired throughout by the nearest within its largest max_age (in a part paired by
+  stamp, the nearest wrench of a state the controller answered is the one of its stamp).
 - force: F_e = R(q1 + q2)^{wrench.frame} · (F − ft.offset) with the values in force at each
   sample (a ~/tare changes ft.offset through a parameter event), as core.force_sensor does.
   The low-pass (`ft.filter_cutoff`) is not modelled: the force is the unfiltered one, and a
@@ -33,7 +34,7 @@ from imcic_ros.bags.timeline import controller_changes, controller_values, sim_v
 from imcic_ros.core.sim_time import NS_PER_S as NS
 from imcic_ros.interface import JOINT_NAMES
 
-__all__ = ["ControllerInputs", "TaskClock", "base_forces", "filtered", "joint_indices", "nearest_within"]
+__all__ = ["ControllerInputs", "TaskClock", "base_forces", "input_notes", "joint_indices", "nearest_within"]
 
 Change = tuple[float, str, dict[str, Any]]
 
@@ -124,10 +125,32 @@ def base_forces(
     return f
 
 
-def filtered(parameters: dict[str, dict[str, Any]], changes: Sequence[Change]) -> bool:
+def _filtered(parameters: dict[str, dict[str, Any]], changes: Sequence[Change]) -> bool:
     """Whether the controller low-passed its force (`ft.filter_cutoff` > 0) at some time."""
     settings = [controller_values(parameters), *(c for _, c in controller_changes(changes))]
     return any(float(s.get("ft.filter_cutoff", 0.0)) > 0.0 for s in settings)
+
+
+def input_notes(
+    inputs: ControllerInputs,
+    parameters: dict[str, dict[str, Any]],
+    changes: Sequence[Change],
+    clock: TaskClock,
+    unpaired: int,
+    samples: int,
+) -> list[str]:
+    """What a report says of how the controller's inputs were rebuilt, where it is not plain."""
+    notes = []
+    if unpaired:
+        notes.append(
+            f"{unpaired} of {samples + unpaired} answered states have no recorded wrench within wrench.max_age "
+            f"{(inputs.window_ns or 0) / 1e6:g} ms: left out"
+        )
+    if _filtered(parameters, changes):
+        notes.append("the controller low-passed its force (ft.filter_cutoff): sigma uses the unfiltered force")
+    if (note := clock.note()) is not None:
+        notes.append(note)
+    return notes
 
 
 class TaskClock:
@@ -135,7 +158,7 @@ class TaskClock:
     minus the task time (time_from_start) of the first reference whose task time is not 0
     (a task time of exactly 0 is also what a bag recorded before it was written holds). 0 when
     every task time is 0 (such a bag) or equals the stamp (the simulator's own runs): the
-    samples' time is then the stamp, as it always was. `restarts` counts the later changes of
+    samples' time is then the stamp. `restarts` counts the later changes of
     the origin (a re-activation or a reset of the controller); the first origin is kept."""
 
     def __init__(self) -> None:

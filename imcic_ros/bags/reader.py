@@ -30,7 +30,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from imcic_ros.analysis import Samples
-from imcic_ros.bags.controller_inputs import ControllerInputs, TaskClock, base_forces, filtered, joint_indices
+from imcic_ros.bags.controller_inputs import ControllerInputs, TaskClock, base_forces, input_notes, joint_indices
 from imcic_ros.bags.recovery import BagError, open_bag
 from imcic_ros.bags.timeline import arm_of, parameter_timeline, segment_spans
 from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, ground_truth_topic, run_namespaces, run_topics, typestore
@@ -57,7 +57,6 @@ __all__ = [
     "RunTopics",
     "read_recording",
     "require_samples",
-    "run_notes",
     "segments",
     "stamp_times",
 ]
@@ -128,7 +127,7 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
     x, dx = arm.tip_states(q, dq)
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
     f_ext = base_forces(wv[at_wrench], q, t, parameters, changes)
-    notes += run_notes(run.inputs, parameters, changes, clock, unpaired, len(keys))
+    notes += input_notes(run.inputs, parameters, changes, clock, unpaired, len(keys))
     truth = _truth(arm, keys, rows["truth"], notes, truth_topic)
     samples = Samples(
         t,
@@ -142,28 +141,6 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
         *truth,
     )
     return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes, ns, clock.origin)
-
-
-def run_notes(
-    inputs: ControllerInputs,
-    parameters: dict[str, dict[str, Any]],
-    changes: list[tuple[float, str, dict[str, Any]]],
-    clock: TaskClock,
-    unpaired: int,
-    samples: int,
-) -> list[str]:
-    """What a report says of how the controller's inputs were rebuilt, where it is not plain."""
-    notes = []
-    if unpaired:
-        notes.append(
-            f"{unpaired} of {samples + unpaired} answered states have no recorded wrench within wrench.max_age "
-            f"{inputs.window_ns or 0:d} ns: left out"
-        )
-    if filtered(parameters, changes):
-        notes.append("the controller low-passed its force (ft.filter_cutoff): sigma uses the unfiltered force")
-    if (note := clock.note()) is not None:
-        notes.append(note)
-    return notes
 
 
 #: The rows kept of each sensor topic: joints (q, q̇, effort), wrench (F_e x, y), reference

@@ -16,8 +16,8 @@ import numpy as np
 
 from imcic_ros.analysis import Report
 from imcic_ros.analysis.streaming import Block, NotStreamable, StreamingAnalysis
-from imcic_ros.bags.controller_inputs import ControllerInputs, TaskClock, base_forces
-from imcic_ros.bags.reader import WIDTHS, RunTopics, require_samples, run_notes, stamp_times
+from imcic_ros.bags.controller_inputs import ControllerInputs, TaskClock, base_forces, input_notes
+from imcic_ros.bags.reader import WIDTHS, RunTopics, require_samples, stamp_times
 from imcic_ros.bags.recovery import BagError, open_bag
 from imcic_ros.bags.timeline import arm_of, impedance_of, segment_report, segment_settings, segment_spans
 from imcic_ros.bags.writer import typestore
@@ -205,7 +205,7 @@ def analyze_streaming(path: Path | str, contact_threshold: float | None, namespa
         raise BagError(f"cannot read {folder}: {err}") from err
     require_samples(folder, pairing.samples)
     parameters, changes, notes = parts.parameters, parts.changes, parts.notes
-    notes += run_notes(run.inputs, parameters, changes, parts.clock, pairing.unpaired, pairing.samples)
+    notes += input_notes(run.inputs, parameters, changes, parts.clock, pairing.unpaired, pairing.samples)
     if pairing.truth_missing:
         notes.append(
             f"{run.truth_topic} has no message for {pairing.truth_missing} of {pairing.samples} samples: "
