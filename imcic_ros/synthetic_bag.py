@@ -15,7 +15,8 @@ volatile, history and depth as rmw reports them: unknown, 0), the log time is th
 
 `driver` (a `DriverLayout`) writes the run as one recorded beside an arm's driver would be: the
 joints by other names and in another order, stamps on the wall clock, the wrench stamped apart
-from the state, a biased force in the tool frame, the task time starting after an approach.
+from the state, a biased force in the tool frame, the task time starting after an approach or
+a hold.
 
 `tiles` > 1 repeats the run back to back, time running on (its changes with it, and at the
 start of each repeat a change back to the first values): an hour of sim time from 20 s of
@@ -140,6 +141,9 @@ class DriverLayout:
     force_bias: tuple[float, float] = (0.0, 0.0)  # N, the F/T sensor's bias in its own frame
     tool_frame: bool = False  # the force in the tool frame (x along link 2): rotated by -(q1 + q2)
     task_start_ns: int = 0  # the references' time_from_start is the run's time minus this
+    #: s: the controller holds (reference.source hold) until this time of the run, then the
+    #: task starts there (reference.source task: its time_from_start from 0 again)
+    hold_until: float | None = None
     #: (t s, bias N): from the run's time t on, the bias is this, and the controller's ft.offset
     #: becomes it there (a drift, then a ~/tare)
     tare: tuple[float, tuple[float, float]] | None = None
@@ -157,10 +161,19 @@ class DriverLayout:
         return f + bias
 
     def events(self) -> list[Event]:
-        """The controller's parameter changes of the layout (the tare's ft.offset)."""
-        if self.tare is None:
-            return []
-        return [Event(self.tare[0], "controller", {"ft.offset": list(self.tare[1])})]
+        """The controller's parameter changes of the layout (the tare's ft.offset, the task's start)."""
+        out = []
+        if self.tare is not None:
+            out.append(Event(self.tare[0], "controller", {"ft.offset": list(self.tare[1])}))
+        if self.hold_until is not None:
+            out.append(Event(self.hold_until, "controller", {"reference.source": "task"}))
+        return out
+
+    def task_ns(self, run_ns: int) -> int:
+        """The task time of the reference at the run's time `run_ns`."""
+        if self.hold_until is not None and run_ns >= round(self.hold_until * NS):
+            return run_ns - round(self.hold_until * NS)
+        return run_ns - self.task_start_ns
 
     def ordered(self, pair: Sequence[T]) -> Sequence[T]:
         """A (shoulder, elbow) pair in the messages' order."""
@@ -258,8 +271,7 @@ def write_run(
             write(cl_t, t_ns, clock.write(sec, nanosec))
             write(gt_t, t_ns, truth.write(sec, nanosec, order(q[k]), order(dq[k]), f_true[k]))
             write(cmd_t, t_ns, write_labelled_float64_array(command_label(ctl_node, sec, nanosec), tau[k]))
-            task_ns = t_ns - wall - driver.task_start_ns
-            write(ref_t, t_ns, ref.write(sec, nanosec, xd[k], dxd[k], ddxd[k], task_ns))
+            write(ref_t, t_ns, ref.write(sec, nanosec, xd[k], dxd[k], ddxd[k], driver.task_ns(t_ns - wall)))
             write(err_t, t_ns, err.write(sec, nanosec, (*sig[k], 0.0)))
             if marker is not None and k % MARKER_EVERY == 0:
                 write(mk_t, t_ns, marker(q[k], fe[k], xd[k], sec, nanosec))

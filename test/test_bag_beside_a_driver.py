@@ -7,15 +7,19 @@ path, within float rounding. Each feature has its own test."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from imcic_ros.bags import BagError, analyze_segments, read_recording
+from imcic_ros.analysis import analyze, task_windows_from
+from imcic_ros.analysis.streaming import NotStreamable
+from imcic_ros.bags import BagError, analyze_bag, analyze_segments, read_recording
 from imcic_ros.bags.controller_inputs import TaskClock
-from imcic_ros.core.parameters import CONTROLLER_NODE, defaults
+from imcic_ros.core.impedance import Impedance
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
 from imcic_ros.core.sim_time import NS_PER_S as NS
 from imcic_ros.synthetic_bag import DriverLayout, write_run
 from sim_node.simulation import Run, simulate
@@ -25,6 +29,8 @@ WALL = 1_700_000_000 * NS  # a wall clock's stamps
 NAMES = ("shoulder", "elbow")
 #: Keys that name the bag, not the run.
 _FILE_KEYS = ("bag", "name")
+#: The segment's metadata, which `analyze` alone does not know.
+_RUN_KEYS = ("segment", "t_start", "t_end", "group", "law", "payload_mass", "label", "profile", "notes")
 
 
 @pytest.fixture(scope="module")
@@ -54,16 +60,30 @@ def _driver_bag(
     return write_run(tmp_path / "bag", run, start, markers=False, driver=layout)
 
 
-def _both_paths(bag: Path, monkeypatch: pytest.MonkeyPatch) -> list[list[dict[str, Any]]]:
-    """The reports of `bag` read whole and block by block (small blocks, no fallback)."""
+def _both_paths(bag: Path, monkeypatch: pytest.MonkeyPatch, streams: bool = True) -> list[list[dict[str, Any]]]:
+    """The reports of `bag` read whole and block by block (small blocks; no fallback unless
+    `streams` is false, when the streaming path must refuse it for `analyze_bag` to read it whole)."""
     from imcic_ros.analysis import streaming
     from imcic_ros.bags import streaming as bag_streaming
 
     monkeypatch.setattr(streaming, "BLOCK", 4096)
     monkeypatch.setattr(bag_streaming, "PAIR_EVERY", 2999)  # takes fall between any two messages of a step
     whole = [r.to_json() for r, _ in analyze_segments(bag)]
+    if not streams:
+        with pytest.raises(NotStreamable):
+            bag_streaming.analyze_streaming(bag, None, None)
+        return [whole, [r.to_json() for r in analyze_bag(bag)]]
     streamed = [r.to_json() for r in bag_streaming.analyze_streaming(bag, None, None)]
     return [whole, streamed]
+
+
+def _trimmed_task(ctl: dict[str, Any]) -> dict[str, Any]:
+    """The default task without its first knot (the rest at it), its times 1 s earlier."""
+    return {
+        "trajectory.times": [t - 1.0 for t in ctl["trajectory.times"][1:]],
+        "trajectory.x": ctl["trajectory.x"][1:],
+        "trajectory.y": ctl["trajectory.y"][1:],
+    }
 
 
 def _leaves(value: Any, path: str = "") -> dict[str, Any]:
@@ -189,19 +209,38 @@ def test_an_approach_before_the_task_is_free_motion_at_negative_task_time(
 ) -> None:
     # The run's first second (the arm at rest at the first knot) stands for an approach: the task
     # is the plain one without its first knot, its times 1 s earlier, and starts at the run's 1 s.
-    ctl = defaults(CONTROLLER_NODE)
-    task = {
-        "trajectory.times": [t - 1.0 for t in ctl["trajectory.times"][1:]],
-        "trajectory.x": ctl["trajectory.x"][1:],
-        "trajectory.y": ctl["trajectory.y"][1:],
-        "reference.approach_time": 1.0,
-    }
+    task = {**_trimmed_task(defaults(CONTROLLER_NODE)), "reference.approach_time": 1.0}
     bag = _driver_bag(tmp_path, run, DriverLayout(stamp_offset_ns=WALL, task_start_ns=NS), task)
     for reports in _both_paths(bag, monkeypatch):
         _assert_reports_match(reports, plain, origin_s=(WALL + NS) / NS, dt=-1.0)
         assert reports[0]["t_start"] == -1.0 and reports[0]["phases"]["free"][0][0] == -1.0
     rec = read_recording(bag)
     assert np.count_nonzero(rec.samples.t < 0.0) == 1000  # the approach's samples, all of them analysed
+
+
+def test_a_task_started_after_a_hold_is_its_segments_time(
+    run: Run, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The controller holds for the run's first second, then runs the plain task without its
+    # first knot (its times 1 s earlier): on sim time, as the simulator's own run would be.
+    ctl = defaults(CONTROLLER_NODE)
+    task = _trimmed_task(ctl)
+    bag = _driver_bag(tmp_path, run, DriverLayout(hold_until=1.0), {**task, "reference.source": "hold"})
+    for reports in _both_paths(bag, monkeypatch, streams=False):  # a task started again: not streamed
+        assert [r["segment"] for r in reports] == [0, 1]
+        hold, done = reports
+        assert "task_origin_s" not in hold and hold["t_start"] == 0.0  # the hold: the stamps' time
+        assert done["task_origin_s"] == 1.0 and done["t_start"] == 0.0
+        assert any("restarted 1" in note for note in done["notes"])
+        later = run.samples.slice(1.0, np.inf)
+        offline = analyze(
+            replace(later, t=later.t - 1.0),
+            Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"]),
+            windows=task_windows_from({**ctl, **task}, defaults(SIM_NODE)),
+            effort_limit=float(ctl["effort_limit"]),
+        ).to_json()
+        _assert_reports_match([done], [offline | {k: done[k] for k in (*_FILE_KEYS, *_RUN_KEYS)}], origin_s=1.0)
+        assert done["task_windows"]["approach_end"] == 4.0 and done["phases"]["slide"] == [[5.0, 14.0]]
 
 
 def test_a_low_passed_force_is_said_in_the_notes(run: Run, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -222,3 +261,5 @@ def test_the_task_origin_is_the_stamp_of_task_time_zero_and_none_for_the_simulat
     assert beside.origin == WALL + 2_000_000 and beside.restarts == 0
     beside.see(keys + 10_000_000, (keys - WALL).astype(float))  # activated again
     assert beside.origin == WALL + 2_000_000 and beside.restarts == 1 and "restarted 1" in (beside.note() or "")
+    assert beside.origin_at(WALL + 9_000_000) == WALL + 2_000_000  # the first task's
+    assert beside.origin_at(WALL + 11_000_000) == WALL + 10_000_000  # the second's

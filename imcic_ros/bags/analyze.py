@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 from imcic_ros.analysis import Report, Samples, analyze
@@ -10,6 +11,7 @@ from imcic_ros.analysis.streaming import NotStreamable
 from imcic_ros.bags.reader import read_recording, segments
 from imcic_ros.bags.streaming import NotInOrder, analyze_streaming
 from imcic_ros.bags.timeline import impedance_of, segment_report, segment_settings
+from imcic_ros.core.sim_time import NS_PER_S as NS
 
 __all__ = ["analyze_bag", "analyze_segments"]
 
@@ -26,7 +28,8 @@ def analyze_bag(
     sensor topics, paired and analysed block by block (`bags.streaming`): the memory does not
     grow with the run, and the reports are those of `analyze_segments`, bit for bit. A bag whose
     stamps go back in time on a topic, or whose samples come exactly evenly spaced, is analysed
-    by `analyze_segments` instead (the same reports, the memory of the whole run)."""
+    by `analyze_segments` instead (the same reports, the memory of the whole run), and so is one
+    whose task starts again (each segment is on the time of its own task)."""
     try:
         return analyze_streaming(path, contact_threshold, namespace)
     except (NotInOrder, NotStreamable):
@@ -45,9 +48,14 @@ def analyze_segments(
         part = rec.samples.slice(start, end)
         if len(part.t) < 3:
             continue
-        report = analyze(part, impedance_of(ctl), **segment_settings(ctl, sim, contact_threshold))
         span = (start, min(end, float(rec.samples.t[-1])))
-        reports.append(
-            (segment_report(report, rec.path, len(parts), i, span, ctl, sim, rec.notes, rec.task_origin_ns), part)
-        )
+        # A segment is on the time of the task in force at its last sample: a task started
+        # again (a new reference source, a re-activation) moves its time.
+        origin = rec.task.origin_at(rec.task.origin + round(float(part.t[-1]) * NS))
+        if origin != rec.task.origin:
+            shift = (origin - rec.task.origin) / NS
+            part = replace(part, t=part.t - shift)
+            span = (span[0] - shift, span[1] - shift)
+        report = analyze(part, impedance_of(ctl), **segment_settings(ctl, sim, contact_threshold))
+        reports.append((segment_report(report, rec.path, len(parts), i, span, ctl, sim, rec.notes, origin), part))
     return reports

@@ -19,7 +19,8 @@ from the measurements the controller used when it ran beside an arm's driver:
 - task time: the reference's time_from_start is the controller's task time (0 in bags recorded
   before it was written, the stamp itself in the simulator's own runs). `TaskClock` finds the
   stamp of task time 0 (the task origin) from the references: the samples' time is then the
-  stamp minus it, so that the task windows line up with the task.
+  stamp minus it, so that the task windows line up with the task; a segment in which a task
+  started again is reported on the time of that task.
 """
 
 from __future__ import annotations
@@ -154,41 +155,51 @@ def input_notes(
 
 
 class TaskClock:
-    """The stamp of task time 0 of a run, from its references seen in stamp order: the stamp
-    minus the task time (time_from_start) of the first reference whose task time is not 0
-    (a task time of exactly 0 is also what a bag recorded before it was written holds). 0 when
-    every task time is 0 (such a bag) or equals the stamp (the simulator's own runs): the
-    samples' time is then the stamp. `restarts` counts the later changes of
-    the origin (a re-activation or a reset of the controller); the first origin is kept."""
+    """The tasks of a run from its references seen in stamp order: the stamp of task time 0 of
+    each (its origin), the stamp minus the task time (time_from_start) of its references whose
+    task time is not 0 (a task time of exactly 0 is also what a bag recorded before it was
+    written holds). `origin`, the first task's, is the run's: its samples' time is the stamp
+    minus it. It is 0 when every task time is 0 (such a bag) or equals the stamp (the
+    simulator's own runs): the samples' time is then the stamp. A task starts again at a
+    re-activation, a reset or a new reference source of the controller (`restarts`)."""
 
     def __init__(self) -> None:
-        self.origin_ns: int | None = None  # None until a reference with a task time has come
-        self.restarts = 0
-        self._last: int | None = None
+        self.tasks: list[tuple[int, int]] = []  # (stamp of its first reference, origin), ns
 
     def see(self, keys: np.ndarray, task_ns: np.ndarray) -> None:
         """References at stamps `keys` (ns) with task times `task_ns` (ns)."""
         timed = task_ns != 0
         if not np.any(timed):
             return
-        origins = keys[timed] - task_ns[timed].astype(np.int64)
-        if self.origin_ns is None:
-            self.origin_ns = int(origins[0])
-        if self._last is not None:
-            self.restarts += int(origins[0] != self._last)
-        self.restarts += int(np.count_nonzero(np.diff(origins)))
-        self._last = int(origins[-1])
+        stamps = keys[timed]
+        origins = stamps - task_ns[timed].astype(np.int64)
+        for i in [0, *(np.flatnonzero(np.diff(origins)) + 1).tolist()]:
+            if not self.tasks or self.tasks[-1][1] != origins[i]:
+                self.tasks.append((int(stamps[i]), int(origins[i])))
 
     @property
     def origin(self) -> int:
-        """The origin, ns of stamp (0: the samples keep the stamps' time)."""
-        return self.origin_ns or 0
+        """The run's origin, ns of stamp: the first task's (0: the samples keep the stamps' time)."""
+        return self.tasks[0][1] if self.tasks else 0
+
+    @property
+    def restarts(self) -> int:
+        return max(len(self.tasks) - 1, 0)
+
+    def origin_at(self, stamp_ns: int) -> int:
+        """The origin of the task in force at a stamp (the first task's before it)."""
+        origin = self.origin
+        for first, o in self.tasks:
+            if first > stamp_ns:
+                break
+            origin = o
+        return origin
 
     def note(self) -> str | None:
         """What a report says of the task time, if anything."""
         if not self.restarts:
             return None
         return (
-            f"the task time restarted {self.restarts} time(s) (a re-activation or a reset of the controller): "
-            f"t is the time of the first task, from {self.origin / NS:.9f} s of stamp"
+            f"the task time restarted {self.restarts} time(s) (a re-activation, a reset or a new reference source "
+            "of the controller): each segment is on the task time of the task in force at its last sample"
         )

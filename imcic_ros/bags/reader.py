@@ -76,7 +76,12 @@ class Recording:
     recovered: bool = False
     notes: list[str] = field(default_factory=list)
     namespace: str = ""  # the namespace of the run's topics and nodes ("" for the root)
-    task_origin_ns: int = 0  # the stamp (ns) of task time 0 when t is the task time, else 0
+    task: TaskClock = field(default_factory=TaskClock)  # the tasks of the run (their origins)
+
+    @property
+    def task_origin_ns(self) -> int:
+        """The stamp (ns) of the samples' time 0: the first task's origin, 0 for the stamps' time."""
+        return self.task.origin
 
 
 def _read(reader: Any, raw: bytes, msgtype: str, read: Callable[[bytes], T], convert: Callable[[Any], T], t: int) -> T:
@@ -140,7 +145,7 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
         tau,
         *truth,
     )
-    return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes, ns, clock.origin)
+    return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes, ns, clock)
 
 
 #: The rows kept of each sensor topic: joints (q, q̇, effort), wrench (F_e x, y), reference

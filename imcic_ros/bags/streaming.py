@@ -3,8 +3,8 @@
 pairs them), routed into the run's segments and analysed as they come (`SegmentStreams`,
 `analysis.streaming.StreamingAnalysis`), so that the memory does not grow with the run. A bag
 whose stamps go back in time on a topic raises `NotInOrder`; one whose first block holds no
-task time that a later block does raises `NotStreamable` (the origin of the samples' time must
-be known from the first block on)."""
+task time that a later block does, or whose task starts again, raises `NotStreamable` (the
+samples' time must be known from the first block on)."""
 
 from __future__ import annotations
 
@@ -173,6 +173,8 @@ class SegmentStreams:
                 self.parameters, self.changes, self.notes = self.run.timeline(self.origin)
         elif self.clock.origin != self.origin:
             raise NotStreamable("the task time starts after the first block: the samples' time is the whole run's")
+        if self.clock.restarts:
+            raise NotStreamable("the task starts again: each segment is on the time of its own task")
         return self.origin
 
     def flush(self) -> None:
