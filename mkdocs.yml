@@ -14,6 +14,7 @@ nav:
   - Getting started: index.md
   - Nodes, topics and services: interface.md
   - Parameters: parameters.md
+  - On a real arm: real-arm.md
   - The scenario: scenario.md
   - Results: results.md
   - Robustness maps: sweep.md
@@ -36,8 +37,4 @@ markdown_extensions:
   - toc:
       permalink: true
   - admonition
-  - pymdownx.superfences:
-      custom_fences:
-        - name: mermaid
-          class: mermaid
-          format: !!python/name:pymdownx.superfences.fence_code_format
+  - pymdownx.superfences

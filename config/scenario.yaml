@@ -35,6 +35,14 @@ imcic_sim:
     stats_file: ''
     thread_priority: 50
     cpu_dma_latency: -1
+    clock: sim
+    joints: [joint1, joint2]
+    sensors.joint_order: model
+    sensors.effort: applied
+    noise.effort: 0.0
+    sensors.force_bias: [0.0, 0.0]
+    sensors.wrench_frame: base
+    sensors.wrench_stamp_offset: 0.0
 imcic_controller:
   ros__parameters:
     law: imc_tde
@@ -60,7 +68,7 @@ imcic_controller:
     model.gravity: 0.0
     effort_limit: 300.0
     state_timeout: 0.05
-    thread_priority: -1
+    thread_priority: 50
     cpu_dma_latency: -1
     wait_for_subscribers: 0
     trajectory.times: [0.0, 1.0, 5.0, 6.0, 15.0, 16.0, 19.0, 20.0]
