@@ -144,9 +144,9 @@ def generate_launch_description() -> LaunchDescription:
             ),
             DeclareLaunchArgument(
                 "thread_priority",
-                default_value="0",
-                description="imcic_controller's SCHED_FIFO priority (0: the normal scheduler; 50 beside the "
-                "controller manager's own 50)",
+                default_value="-1",
+                description="imcic_controller's SCHED_FIFO priority (-1: 50 on a real-time kernel, as the "
+                "controller manager; 0: the normal scheduler; 1-99: that priority on any kernel)",
             ),
             DeclareLaunchArgument(
                 "cpu_dma_latency",
