@@ -273,3 +273,24 @@ def test_bad_targets_and_a_tare_in_contact_are_refused_with_the_reason_and_chang
     answer = probe.call(Trigger, "/imcic_controller/tare", Trigger.Request())
     assert answer.success, answer
     np.testing.assert_allclose(probe.get_parameters(CONTROLLER_NODE, ["ft.offset"])[0], (1.5, -4.0), atol=1e-9)
+
+
+def test_the_standard_qos_overrides_set_the_subscriptions_and_the_command_publisher(
+    probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    """rclpy's `qos_overrides./TOPIC.subscription|publisher.POLICY` parameters, as a driver's
+    configuration sets them (a best-effort joint_state_broadcaster, say)."""
+    from rclpy.qos import ReliabilityPolicy
+
+    _controller(start_process, ros_env, "-p", "qos_overrides./joint_states.subscription.reliability:=best_effort",
+                "-p", "qos_overrides./effort_controller/commands.publisher.depth:=3")
+
+    def subs() -> list[Any]:
+        found = probe.node.get_subscriptions_info_by_topic("/joint_states")
+        return [i for i in found if i.node_name == CONTROLLER_NODE]
+
+    assert probe.spin_until(lambda: bool(subs()), 60.0)
+    assert subs()[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+    # A history depth is the writer's own (discovery does not carry it): its parameter says it.
+    depth = probe.get_parameters(CONTROLLER_NODE, ["qos_overrides./effort_controller/commands.publisher.depth"])
+    assert depth == [3]
