@@ -143,14 +143,19 @@ def paired_share(logs: Path, seconds: float = 5.0) -> tuple[int, int]:
     with reserved_domain(None) as domain:
         n = Node(domain)
         _driver(n, 500.0, offset_ns=300_000)
+        cmds = _commands(n)
         ctl = processes.start("paired", [str(BIN / "controller_node"), "--ros-args", *DRIVER_ARGS,
                                          "-p", "reference.source:=hold"], _env(domain, logs), logs)
         try:
+            n.spin_until(lambda: bool(cmds), 120.0)  # the controller is up
             n.spin_until(lambda: False, seconds)
         finally:
             processes.stop([ctl])
             n.close()
-    line = ctl.log.read_text().split("stats ", 1)[1].splitlines()[0]
+    text = ctl.log.read_text()
+    if "stats " not in text:
+        raise SystemExit(f"the controller logged no stats:\n{text[-2000:]}")
+    line = text.split("stats ", 1)[1].splitlines()[0]
     stats = dict(kv.split("=") for kv in line.split())
     return int(stats["states"]), int(stats["steps"])
 
@@ -183,7 +188,13 @@ def approach(logs: Path) -> dict[str, float]:
         procs = [processes.start("sim", [str(BIN / "sim_node"), *args], env, logs),
                  processes.start("approach", [str(BIN / "controller_node"), *args], env, logs)]
         try:
-            n.spin_until(lambda: bool(cmds) and cmds[-1][0] - cmds[0][0] > (t_a + 1.0) * 1e9, 120.0)
+            def done() -> bool:
+                if not (cmds and states):
+                    return False
+                last = states[-1].header.stamp
+                return bool(last.sec * 1_000_000_000 + last.nanosec - cmds[0][0] > (t_a + 1.0) * 1e9)
+
+            n.spin_until(done, 120.0)
         finally:
             processes.stop(procs)
             n.close()
