@@ -10,7 +10,7 @@
 
 Each part runs on a ROS domain of its own. Prints figures; asserts nothing.
 
-    python -m bench.bench_real_arm [--stops 10]
+    python -m bench.bench_real_arm [--repeats 10]
 """
 
 from __future__ import annotations
@@ -210,11 +210,11 @@ def approach(logs: Path) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--stops", type=int, default=10, help="how often the driver's states stop")
+    ap.add_argument("--repeats", type=int, default=10, help="how often the driver's states stop")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-real-arm-") as tmp:
         logs = Path(tmp)
-        delays, timeout = safe_stop(args.stops, logs)
+        delays, timeout = safe_stop(args.repeats, logs)
         took, commanded = paired_share(logs)
         a = approach(logs)
     ms = [1e3 * d for d in delays]

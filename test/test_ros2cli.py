@@ -226,7 +226,9 @@ def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
 
     def lifecycle(verb: str, expect: str) -> str:
         def call() -> tuple[bool, str]:
-            out = _ros2(workspace, env, f"lifecycle {verb} /imcic_controller")
+            # Without a daemon, each call discovers the graph anew: give it the time a loaded
+            # machine needs to see the node (the default 0.5 s can miss it).
+            out = _ros2(workspace, env, f"lifecycle {verb} --no-daemon --spin-time 5 /imcic_controller", 120.0)
             probe.spin_for(0.01)
             return expect in out, out
         return _until(call)
@@ -261,7 +263,7 @@ def test_ros2_topic_echo_shows_both_nodes_diagnostics(
 
     def echo() -> tuple[bool, str]:
         proc = subprocess.run(
-            _sourced(workspace, "timeout -s INT 6 ros2 topic echo /diagnostics diagnostic_msgs/msg/DiagnosticArray"),
+            _sourced(workspace, "timeout -s INT 12 ros2 topic echo --no-daemon /diagnostics diagnostic_msgs/msg/DiagnosticArray"),
             env=env, capture_output=True, text=True, timeout=60, check=False,
         )
         out = proc.stdout
