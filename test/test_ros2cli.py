@@ -263,7 +263,8 @@ def test_ros2_topic_echo_shows_both_nodes_diagnostics(
 
     def echo() -> tuple[bool, str]:
         proc = subprocess.run(
-            _sourced(workspace, "timeout -s INT 12 ros2 topic echo --no-daemon /diagnostics diagnostic_msgs/msg/DiagnosticArray"),
+            _sourced(workspace, "timeout -s INT 12 ros2 topic echo --no-daemon /diagnostics "
+                                "diagnostic_msgs/msg/DiagnosticArray"),
             env=env, capture_output=True, text=True, timeout=60, check=False,
         )
         out = proc.stdout
