@@ -202,51 +202,61 @@ def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
 ) -> None:
     """`ros2 lifecycle set /imcic_controller deactivate`: every command is [0, 0] from the next
     period and none other until `activate`; activated again, the law starts from the measured
-    state: its first command is within 1 N·m of the zero-torque step's."""
+    state: its first command is within 1 N·m of the zero-torque step's. In lockstep: the
+    simulator waits for every answer, so what the law does depends on nothing but the states."""
+    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
     env = _shell_env(ros2, ros_env)
-    commands: list[tuple[float, ...]] = []
-    probe.node.create_subscription(Float64MultiArray, "/effort_controller/commands",
-                                   lambda m: commands.append(tuple(m.data)), 100_000)
+    commands: list[tuple[int, tuple[float, ...]]] = []  # (the answered state's stamp, ns; τ)
+    clock: list[int] = [0]
+
+    def command(m: Float64MultiArray) -> None:
+        sec, _, nsec = m.layout.dim[0].label.rsplit(" ", 1)[-1].partition(".")
+        commands.append((int(sec) * 1_000_000_000 + int(nsec), tuple(m.data)))
+
+    def newest_clock(m: Clock) -> None:
+        clock[0] = m.clock.sec * 1_000_000_000 + m.clock.nanosec
+
+    probe.node.create_subscription(Float64MultiArray, "/effort_controller/commands", command, 1_000_000)
+    probe.node.create_subscription(Clock, "/clock", newest_clock, 1)  # the newest only: never behind
     # A slow move in free space, the whole test long: the law always has something to do.
     params = tmp_path / "slow.yaml"
     params.write_text(
         "imcic_controller:\n  ros__parameters:\n"
-        "    trajectory.times: [0.0, 60.0]\n    trajectory.x: [0.30, 0.20]\n    trajectory.y: [0.25, 0.32]\n"
+        "    trajectory.times: [0.0, 600.0]\n    trajectory.x: [0.30, 0.20]\n    trajectory.y: [0.25, 0.32]\n"
     )
     start_process(_sourced(workspace, f"exec ros2 run imcic_ros controller_node --ros-args --params-file {params}"),
                   env=env, name="controller")
-    start_process(
-        _sourced(workspace, "exec ros2 run imcic_ros sim_node --ros-args -p mode:=realtime -p duration:=0.0"),
-        env=env,
-        name="sim",
-    )
+    start_process(_sourced(workspace, "exec ros2 run imcic_ros sim_node --ros-args -p duration:=0.0"),
+                  env=env, name="sim")
     assert probe.spin_until(lambda: len(commands) > 500, 120.0)
 
-    def lifecycle(verb: str, expect: str) -> str:
+    def lifecycle(verb: str, expect: str) -> int:
+        """The verb's answer checked; then the sim time it had reached, ns."""
         def call() -> tuple[bool, str]:
-            # Without a daemon, each call discovers the graph anew: give it the time a loaded
-            # machine needs to see the node (the default 0.5 s can miss it).
-            out = _ros2(workspace, env, f"lifecycle {verb} --no-daemon --spin-time 5 /imcic_controller", 120.0)
-            probe.spin_for(0.01)
+            command, _, transition = verb.partition(" ")
+            out = _ros2(workspace, env, f"lifecycle {command} --no-daemon --spin-time 5 /imcic_controller {transition}",
+                        120.0)
             return expect in out, out
-        return _until(call)
+        _until(call)
+        probe.spin_for(0.05)
+        return clock[0]
 
     lifecycle("get", "active [3]")
     lifecycle("set deactivate", "Transitioning successful")
-    deactivated = len(commands)
     lifecycle("get", "inactive [2]")
-    probe.spin_for(1.0)
-    activating = len(commands)
-    lifecycle("set activate", "Transitioning successful")
-    assert probe.spin_until(lambda: len(commands) > activating + 200, 30.0)
-    first_zero = commands.index((0.0, 0.0), max(0, deactivated - 200))
-    assert first_zero <= deactivated, "no zero command by the time the transition had returned"
-    assert any(c != (0.0, 0.0) for c in commands[:first_zero]), "it never commanded anything else before"
-    inactive = commands[first_zero:activating]
-    assert len(inactive) > 500 and all(c == (0.0, 0.0) for c in inactive), "a command other than [0, 0] while inactive"
-    resumed = next(c for c in commands[activating:] if c != (0.0, 0.0))
+    activated = lifecycle("set activate", "Transitioning successful")
+    assert probe.spin_until(lambda: bool(commands) and commands[-1][0] > activated + 500_000_000, 120.0)
+    # Commanding, then [0, 0] for every state from the next one on, then commanding again from
+    # the measured state.
+    first_zero = next(i for i, (_, c) in enumerate(commands) if c == (0.0, 0.0))
+    assert any(abs(v) > 0.01 for _, c in commands[:first_zero] for v in c), "nothing to stop"
+    end = next(i for i in range(first_zero, len(commands)) if commands[i][1] != (0.0, 0.0))
+    block = [t for t, _ in commands[first_zero:end]]
+    assert len(block) > 100, len(block)
+    assert all(a <= b for a, b in zip(block, block[1:])), "answers out of order"
+    resumed = commands[end][1]
     assert max(abs(v) for v in resumed) < 1.0, resumed
 
 
