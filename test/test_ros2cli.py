@@ -255,7 +255,7 @@ def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
     end = next(i for i in range(first_zero, len(commands)) if commands[i][1] != (0.0, 0.0))
     block = [t for t, _ in commands[first_zero:end]]
     assert len(block) > 100, len(block)
-    assert all(a <= b for a, b in zip(block, block[1:])), "answers out of order"
+    assert block == sorted(block), "answers out of order"
     resumed = commands[end][1]
     assert max(abs(v) for v in resumed) < 1.0, resumed
 
