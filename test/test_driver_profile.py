@@ -261,6 +261,8 @@ def test_the_controller_beside_the_driver_commands_the_arm_to_the_tasks_first_kn
         return float(np.linalg.norm(ARM.forward_kinematics(np.array(q)) - knot))
 
     assert distance(truth[0]) == pytest.approx(0.2, abs=1e-6)  # at rest where the profile starts it
-    path = [distance(raw) for raw in truth[first::100]]
+    # The approach and the task's first hold (1 s); then the task moves away from the knot.
+    steps = round((CONTROLLER["reference.approach_time"] + 1.0) * SIM["rate_hz"])
+    path = [distance(raw) for raw in truth[first : first + steps : 100]]
     assert all(b <= a + 0.005 for a, b in itertools.pairwise(path)), path  # toward the knot all the way
     assert path[-1] < 0.1, path

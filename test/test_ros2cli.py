@@ -204,22 +204,16 @@ def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
     period and none other until `activate`; activated again, the law starts from the measured
     state: its first command is within 1 N·m of the zero-torque step's. In lockstep: the
     simulator waits for every answer, so what the law does depends on nothing but the states."""
-    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
     env = _shell_env(ros2, ros_env)
     commands: list[tuple[int, tuple[float, ...]]] = []  # (the answered state's stamp, ns; τ)
-    clock: list[int] = [0]
 
     def command(m: Float64MultiArray) -> None:
         sec, _, nsec = m.layout.dim[0].label.rsplit(" ", 1)[-1].partition(".")
         commands.append((int(sec) * 1_000_000_000 + int(nsec), tuple(m.data)))
 
-    def newest_clock(m: Clock) -> None:
-        clock[0] = m.clock.sec * 1_000_000_000 + m.clock.nanosec
-
     probe.node.create_subscription(Float64MultiArray, "/effort_controller/commands", command, 1_000_000)
-    probe.node.create_subscription(Clock, "/clock", newest_clock, 1)  # the newest only: never behind
     # A slow move in free space, the whole test long: the law always has something to do.
     params = tmp_path / "slow.yaml"
     params.write_text(
@@ -232,27 +226,32 @@ def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
                   env=env, name="sim")
     assert probe.spin_until(lambda: len(commands) > 500, 120.0)
 
-    def lifecycle(verb: str, expect: str) -> int:
-        """The verb's answer checked; then the sim time it had reached, ns."""
+    def lifecycle(verb: str, expect: str) -> None:
+        """`ros2 lifecycle VERB`, retried until its answer holds `expect`."""
         def call() -> tuple[bool, str]:
             command, _, transition = verb.partition(" ")
             out = _ros2(workspace, env, f"lifecycle {command} --no-daemon --spin-time 5 /imcic_controller {transition}",
                         120.0)
             return expect in out, out
         _until(call)
-        probe.spin_for(0.05)
-        return clock[0]
 
     lifecycle("get", "active [3]")
     lifecycle("set deactivate", "Transitioning successful")
     lifecycle("get", "inactive [2]")
-    activated = lifecycle("set activate", "Transitioning successful")
-    assert probe.spin_until(lambda: bool(commands) and commands[-1][0] > activated + 500_000_000, 120.0)
-    # Commanding, then [0, 0] for every state from the next one on, then commanding again from
-    # the measured state.
+    lifecycle("set activate", "Transitioning successful")
+
+    def resumed() -> int | None:
+        """The index of the first command after the block of zeros, once the probe has it."""
+        zero = next((i for i, (_, c) in enumerate(commands) if c == (0.0, 0.0)), None)
+        if zero is None:
+            return None
+        return next((i for i in range(zero, len(commands)) if commands[i][1] != (0.0, 0.0)), None)
+
+    assert probe.spin_until(lambda: resumed() is not None, 180.0), "no command after the activation"
     first_zero = next(i for i, (_, c) in enumerate(commands) if c == (0.0, 0.0))
     assert any(abs(v) > 0.01 for _, c in commands[:first_zero] for v in c), "nothing to stop"
-    end = next(i for i in range(first_zero, len(commands)) if commands[i][1] != (0.0, 0.0))
+    end = resumed()
+    assert end is not None
     block = [t for t, _ in commands[first_zero:end]]
     assert len(block) > 100, len(block)
     assert block == sorted(block), "answers out of order"
