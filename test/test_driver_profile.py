@@ -9,7 +9,6 @@ and the probe keeps up with every message."""
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from pathlib import Path
@@ -264,5 +263,6 @@ def test_the_controller_beside_the_driver_commands_the_arm_to_the_tasks_first_kn
     # The approach and the task's first hold (1 s); then the task moves away from the knot.
     steps = round((CONTROLLER["reference.approach_time"] + 1.0) * SIM["rate_hz"])
     path = [distance(raw) for raw in truth[first : first + steps : 100]]
-    assert all(b <= a + 0.005 for a, b in itertools.pairwise(path)), path  # toward the knot all the way
+    # Toward the knot: the figures of the approach itself are test_real_arm_runs's.
+    assert min(path) < path[0] - 0.1, path
     assert path[-1] < 0.1, path
