@@ -48,7 +48,7 @@ def test_a_tare_at_rest_takes_the_bias_and_leaves_under_a_tenth_of_a_newton() ->
     for _ in range(300):
         chain((bias[0] + rng.normal(0, 0.3), bias[1] + rng.normal(0, 0.3)), (0.1, 0.2))
     offset = chain.tare(max_force=10.0)
-    chain = chain.reconfigured(offset, "base", 0.0, 1e-3, 200)
+    chain = chain.continued_by(ForceSensorChain(offset, "base", 0.0, 1e-3, 200))
     after = np.array(
         [chain((bias[0] + rng.normal(0, 0.3), bias[1] + rng.normal(0, 0.3)), (0.1, 0.2)) for _ in range(500)]
     )

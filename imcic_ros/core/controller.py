@@ -173,11 +173,7 @@ class ImpedanceController:
             self._needs_reset = True
         else:
             self.law.configure(new.law_config)
-        v = new.values
-        self.force = self.force.reconfigured(
-            v["ft.offset"], v["wrench.frame"], float(v["ft.filter_cutoff"]), float(v["control_period"]),
-            int(v["ft.tare_samples"]),
-        )
+        self.force = self.force.continued_by(new.force_chain)
         if old.reference_changed(new):
             self.reference = self._new_reference(new)
         self.settings = new

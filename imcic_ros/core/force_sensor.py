@@ -94,14 +94,14 @@ class ForceSensorChain:
         self.tare_samples = int(tare_samples)
         self._raw: deque[Pair] = deque(maxlen=self.tare_samples)
 
-    def reconfigured(
-        self, offset: Iterable[float], frame: str, cutoff_hz: float, period: float, tare_samples: int
-    ) -> ForceSensorChain:
-        """A chain with new settings that keeps this one's raw samples (and filter state when the
-        filter is unchanged), so that a parameter change is no force step."""
-        new = ForceSensorChain(offset, frame, cutoff_hz, period, tare_samples)
+    def continued_by(self, new: ForceSensorChain) -> ForceSensorChain:
+        """`new` (a chain of other settings) with this one's raw samples, and its filter state
+        when the filter and frame are unchanged, so that a parameter change is no force step."""
+        if new is self:
+            return self
         new._raw.extend(self._raw)
-        if self.filter is not None and new.filter is not None and new.filter.b == self.filter.b and frame == self.frame:
+        same = self.filter is not None and new.filter is not None and new.filter.b == self.filter.b
+        if same and new.frame == self.frame:
             new.filter = self.filter
         return new
 
