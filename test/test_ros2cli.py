@@ -86,6 +86,21 @@ def _ros2(workspace: Path, env: dict[str, str], command: str, timeout: float = 6
     return proc.stdout + proc.stderr
 
 
+def _ros2_spinning(probe: Any, workspace: Path, env: dict[str, str], command: str, timeout: float = 60.0) -> str:
+    """`_ros2`, with the probe spinning meanwhile: a probe left unspun for the seconds a CLI call
+    takes lets its reader's history overflow, and it loses messages in the middle of a stream."""
+    with subprocess.Popen(_sourced(workspace, f"ros2 {command}"), env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL) as proc:
+        try:
+            if not probe.spin_until(lambda: proc.poll() is not None, timeout):
+                raise AssertionError(f"`ros2 {command}` did not end within {timeout:g} s")
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        out, _ = proc.communicate()
+    return str(out)
+
+
 def _until(check: Any, timeout: float = 60.0) -> str:
     """Retry `check()` (a CLI call that discovers the graph anew each time) until it returns text."""
     deadline, last = time.monotonic() + timeout, ""
@@ -202,16 +217,25 @@ def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
 ) -> None:
     """`ros2 lifecycle set /imcic_controller deactivate`: every command is [0, 0] from the next
     period and none other until `activate`; activated again, the law starts from the measured
-    state: its first command is within 2 N·m (below the joints' Coulomb friction) of zero. In lockstep: the
+    state: its first command is within 1 N·m of the zero-torque step's. In lockstep: the
     simulator waits for every answer, so what the law does depends on nothing but the states."""
     from std_msgs.msg import Float64MultiArray
 
     env = _shell_env(ros2, ros_env)
     commands: list[tuple[int, tuple[float, ...]]] = []  # (the answered state's stamp, ns; τ)
+    # Where the first [0, 0] and the first command after that block are, kept as they come: the
+    # probe takes one message per spin, and a predicate that scanned the list at each spin would
+    # let it fall behind the 1 kHz stream until its reader's history overflows.
+    marks: dict[str, int] = {}
 
     def command(m: Float64MultiArray) -> None:
         sec, _, nsec = m.layout.dim[0].label.rsplit(" ", 1)[-1].partition(".")
-        commands.append((int(sec) * 1_000_000_000 + int(nsec), tuple(m.data)))
+        c = tuple(m.data)
+        commands.append((int(sec) * 1_000_000_000 + int(nsec), c))
+        if "zero" not in marks and c == (0.0, 0.0):
+            marks["zero"] = len(commands) - 1
+        elif "zero" in marks and "resumed" not in marks and c != (0.0, 0.0):
+            marks["resumed"] = len(commands) - 1
 
     probe.node.create_subscription(Float64MultiArray, "/effort_controller/commands", command, 1_000_000)
     # A slow move in free space, the whole test long: the law always has something to do.
@@ -230,8 +254,8 @@ def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
         """`ros2 lifecycle VERB`, retried until its answer holds `expect`."""
         def call() -> tuple[bool, str]:
             command, _, transition = verb.partition(" ")
-            out = _ros2(workspace, env, f"lifecycle {command} --no-daemon --spin-time 5 /imcic_controller {transition}",
-                        120.0)
+            out = _ros2_spinning(probe, workspace, env,
+                                 f"lifecycle {command} --no-daemon --spin-time 5 /imcic_controller {transition}", 120.0)
             return expect in out, out
         _until(call)
 
@@ -240,26 +264,17 @@ def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
     lifecycle("get", "inactive [2]")
     lifecycle("set activate", "Transitioning successful")
 
-    def resumed() -> int | None:
-        """The index of the first command after the block of zeros, once the probe has it."""
-        zero = next((i for i, (_, c) in enumerate(commands) if c == (0.0, 0.0)), None)
-        if zero is None:
-            return None
-        return next((i for i in range(zero, len(commands)) if commands[i][1] != (0.0, 0.0)), None)
-
-    assert probe.spin_until(lambda: resumed() is not None, 180.0), "no command after the activation"
-    first_zero = next(i for i, (_, c) in enumerate(commands) if c == (0.0, 0.0))
+    assert probe.spin_until(lambda: "resumed" in marks, 180.0), "no command after the activation"
+    first_zero, end = marks["zero"], marks["resumed"]
     assert any(abs(v) > 0.01 for _, c in commands[:first_zero] for v in c), "nothing to stop"
-    end = resumed()
-    assert end is not None
     block = [t for t, _ in commands[first_zero:end]]
     assert len(block) > 100, len(block)
     assert block == sorted(block), "answers out of order"
+    # The command after the block answers the state after the block's last: it is the law's
+    # first after activation, not one the probe took later.
+    assert commands[end][0] - commands[end - 1][0] == 1_000_000, (commands[end - 1], commands[end])
     resumed = commands[end][1]
-    # Measured 0.0-1.3 N·m, depending on where the transitions fall: the law starting from the
-    # measured state meets the joints' Coulomb friction (2.0 / 3.08 N·m) at once. The bound is
-    # that friction: no jump beyond what holding the arm's state costs.
-    assert max(abs(v) for v in resumed) < 2.0, resumed
+    assert max(abs(v) for v in resumed) < 1.0, resumed
 
 
 def test_ros2_topic_echo_shows_both_nodes_diagnostics(
