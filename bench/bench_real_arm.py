@@ -186,7 +186,10 @@ def approach(logs: Path) -> dict[str, float]:
         env = _env(domain, logs)
         args = ["--ros-args", "--params-file", str(driver)]
         procs = [processes.start("sim", [str(BIN / "sim_node"), *args], env, logs),
-                 processes.start("approach", [str(BIN / "controller_node"), *args], env, logs)]
+                 # No state taken until both readers of the commands (the simulator's and
+                 # this node's) are matched: the first command taken here is the first sent.
+                 processes.start("approach", [str(BIN / "controller_node"), *args, "-p", "wait_for_subscribers:=2"],
+                                 env, logs)]
         try:
             def done() -> bool:
                 if not (cmds and states):

@@ -55,7 +55,10 @@ def test_started_away_from_the_first_knot_the_arm_is_brought_to_it_gently_then_r
 
     probe.node.create_subscription(Float64MultiArray, "/effort_controller/commands", take, 100_000)
     start_process([*exe("sim_node"), "--ros-args", "--params-file", str(DRIVER)], env=ros_env, name="sim")
-    start_process([*exe("controller_node"), "--ros-args", "--params-file", str(DRIVER)], env=ros_env, name="controller")
+    # The controller takes no state until both readers of its commands, the simulator's and the
+    # probe's, are matched: the first command the probe gets is then the controller's first.
+    ctl_args = ["--ros-args", "--params-file", str(DRIVER), "-p", "wait_for_subscribers:=2"]
+    start_process([*exe("controller_node"), *ctl_args], env=ros_env, name="controller")
     assert probe.spin_until(lambda: bool(commands) and commands[-1][0] - commands[0][0] > (approach + 2.5) * 1e9, 120.0)
     t0 = commands[0][0]
     first = commands[0][1]
