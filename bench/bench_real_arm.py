@@ -181,16 +181,18 @@ def approach(logs: Path) -> dict[str, float]:
             sec, _, nsec = m.layout.dim[0].label.rsplit(" ", 1)[-1].partition(".")
             cmds.append((int(sec) * 1_000_000_000 + int(nsec), tuple(m.data)))
 
-        n.node.create_subscription(Float64MultiArray, "/effort_controller/commands", take, 100_000)
+        sub = n.node.create_subscription(Float64MultiArray, "/effort_controller/commands", take, 100_000)
         n.node.create_subscription(JointState, "/joint_states", states.append, 100_000)
         env = _env(domain, logs)
         args = ["--ros-args", "--params-file", str(driver)]
-        procs = [processes.start("sim", [str(BIN / "sim_node"), *args], env, logs),
-                 # No state taken until both readers of the commands (the simulator's and
-                 # this node's) are matched: the first command taken here is the first sent.
-                 processes.start("approach", [str(BIN / "controller_node"), *args, "-p", "wait_for_subscribers:=2"],
+        # The first command taken here must be the controller's first: it takes no state until
+        # both readers of its commands (the simulator's and this node's) are matched on its
+        # side, and the simulator starts once this node knows the controller's publisher.
+        procs = [processes.start("approach", [str(BIN / "controller_node"), *args, "-p", "wait_for_subscribers:=2"],
                                  env, logs)]
         try:
+            n.spin_until(lambda: sub.get_publisher_count() >= 1, 60.0)
+            procs.append(processes.start("sim", [str(BIN / "sim_node"), *args], env, logs))
             def done() -> bool:
                 if not (cmds and states):
                     return False

@@ -53,12 +53,15 @@ def test_started_away_from_the_first_knot_the_arm_is_brought_to_it_gently_then_r
         sec, _, nsec = m.layout.dim[0].label.rsplit(" ", 1)[-1].partition(".")
         commands.append((int(sec) * 1_000_000_000 + int(nsec), tuple(m.data)))
 
-    probe.node.create_subscription(Float64MultiArray, "/effort_controller/commands", take, 100_000)
-    start_process([*exe("sim_node"), "--ros-args", "--params-file", str(DRIVER)], env=ros_env, name="sim")
-    # The controller takes no state until both readers of its commands, the simulator's and the
-    # probe's, are matched: the first command the probe gets is then the controller's first.
+    sub = probe.node.create_subscription(Float64MultiArray, "/effort_controller/commands", take, 100_000)
+    # The first command the probe gets must be the controller's first. Discovery matches each
+    # side on its own, and a reader drops what comes before it knows the writer: the controller
+    # takes no state until both readers of its commands (the simulator's and the probe's) are
+    # matched on its side, and the states come only once the probe knows the controller.
     ctl_args = ["--ros-args", "--params-file", str(DRIVER), "-p", "wait_for_subscribers:=2"]
     start_process([*exe("controller_node"), *ctl_args], env=ros_env, name="controller")
+    assert probe.spin_until(lambda: sub.get_publisher_count() >= 1, 60.0), "the controller's commands never appeared"
+    start_process([*exe("sim_node"), "--ros-args", "--params-file", str(DRIVER)], env=ros_env, name="sim")
     assert probe.spin_until(lambda: bool(commands) and commands[-1][0] - commands[0][0] > (approach + 2.5) * 1e9, 120.0)
     t0 = commands[0][0]
     first = commands[0][1]
