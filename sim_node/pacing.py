@@ -5,7 +5,10 @@ with `hold_at_end`, holds until a reset starts the next run. It steps in one of 
 - lockstep: state k is published, then step k+1 is integrated once the command answering it
   has arrived; the callbacks run in this loop, between the steps;
 - realtime: a wall-clock loop at `rate_hz` with the latest command held; the callbacks run in
-  a thread of their own, and this loop only keeps time, steps and publishes.
+  a thread of their own, and this loop only keeps time, steps and publishes. A loop more than a
+  period late starts its schedule again from now; on `clock` wall (the states stamped with the
+  wall clock, as a driver stamps them) the periods it missed pass first, unpublished, with the
+  command held, so that the arm's time stays the stamps' time.
 """
 
 from __future__ import annotations
@@ -149,7 +152,15 @@ def _realtime_loop(sim: SimNode) -> None:
             # More than a period behind: start the schedule again from now rather than
             # publish a burst of states faster than rate_hz, which no controller can follow.
             sim.stats.counts["overruns"] += 1
-            next_tick = time.perf_counter()
+            if sim.out.wall:
+                # On the wall clock the arm does not wait for its driver: the periods missed
+                # pass with the command held (zero once stale), unpublished, so that the states'
+                # wall-clock stamps stay the arm's own time.
+                missed = int(-remaining / sim.period)
+                _pass_unpublished(sim, missed)
+                next_tick += missed * sim.period
+            else:
+                next_tick = time.perf_counter()
         now = time.perf_counter()
         if last_tick is not None:
             sim.stats.periods.add(now - last_tick)
@@ -164,6 +175,15 @@ def _realtime_loop(sim: SimNode) -> None:
         sim.step(None if stale else command, fresh)
         if lost:  # after the step, as in lockstep
             sim.warn("timeout", f"realtime: no command for {sim.command_timeout:g} s: applying zero torque")
+
+
+def _pass_unpublished(sim: SimNode, periods: int) -> None:
+    """`periods` steps with the latest command as it stands (no fresh one), zero torque once it
+    is older than `command_timeout`, and no state published."""
+    for _ in range(periods):
+        command = sim.command
+        stale = command is None or time.perf_counter() - sim.command_wall_time > sim.command_timeout
+        sim.step(None if stale else command, False)
 
 
 def _spin(sim: SimNode, executor: Executor, stop: threading.Event) -> None:

@@ -9,7 +9,10 @@ and the probe keeps up with every message."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import signal
 import time
 from pathlib import Path
 from typing import Any
@@ -266,3 +269,30 @@ def test_the_controller_beside_the_driver_commands_the_arm_to_the_tasks_first_kn
     # Toward the knot: the figures of the approach itself are test_real_arm_runs's.
     assert min(path) < path[0] - 0.1, path
     assert path[-1] < 0.1, path
+
+
+def test_on_the_wall_clock_the_arm_does_not_wait_for_a_stalled_driver(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    """A driver stalled for 0.5 s (SIGSTOP): the periods it missed pass as the arm's time, with
+    the command held and no state published, so that the states' wall-clock stamps stay the
+    arm's own time: at the end sim time and the run's wall time differ by far less than
+    the stall."""
+    stats = tmp_path / "stats.json"
+    states = probe.record(JointState, "/joint_states")
+    sim = _sim(start_process, ros_env, "duration:=3.0", f"stats_file:={stats}")
+    assert probe.spin_until(lambda: len(states) > 200, 60.0), start_process.log(sim)
+    os.kill(sim.pid, signal.SIGSTOP)
+    try:
+        time.sleep(0.5)
+    finally:
+        os.kill(sim.pid, signal.SIGCONT)
+    assert probe.spin_until(lambda: stats.exists(), 60.0), start_process.log(sim)
+    run = json.loads(stats.read_text())
+    assert run["overruns"] >= 1, run
+    assert run["sim_time_s"] == pytest.approx(3.0, abs=0.0015), run
+    # Measured 0.06-0.09 s with the stall passed as the arm's time (the run's end is in wall_s
+    # too), 0.6 s when the arm waited for the driver.
+    assert abs(run["wall_s"] - run["sim_time_s"]) < 0.25, run
+    gaps = np.diff(sorted(stamp_ns(m) for m in states)) * 1e-9
+    assert gaps.max() > 0.4, "the stall left no gap in the states"
