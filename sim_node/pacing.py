@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import threading
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 
@@ -167,8 +167,7 @@ def _realtime_loop(sim: SimNode) -> None:
         last_tick = now
         count = sim.command_count
         fresh, seen = count != seen, count
-        command = sim.command
-        stale = command is None or now - sim.command_wall_time > sim.command_timeout
+        command, stale = _held_command(sim, now)
         lost = stale and command is not None
         if lost:
             sim.stats.command_loss(now, sim.command_wall_time)
@@ -177,12 +176,18 @@ def _realtime_loop(sim: SimNode) -> None:
             sim.warn("timeout", f"realtime: no command for {sim.command_timeout:g} s: applying zero torque")
 
 
+def _held_command(sim: SimNode, now: float) -> tuple[Any, bool]:
+    """The latest command, and whether it is stale at `now` (none yet, or older than
+    `command_timeout`): a stale one is not applied, zero torque is."""
+    command = sim.command
+    return command, command is None or now - sim.command_wall_time > sim.command_timeout
+
+
 def _pass_unpublished(sim: SimNode, periods: int) -> None:
     """`periods` steps with the latest command as it stands (no fresh one), zero torque once it
-    is older than `command_timeout`, and no state published."""
+    is stale, and no state published."""
     for _ in range(periods):
-        command = sim.command
-        stale = command is None or time.perf_counter() - sim.command_wall_time > sim.command_timeout
+        command, stale = _held_command(sim, time.perf_counter())
         sim.step(None if stale else command, False)
 
 
