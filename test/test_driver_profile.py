@@ -230,9 +230,10 @@ def test_the_controller_beside_the_driver_commands_the_arm_to_the_tasks_first_kn
     """Both nodes from config/driver.yaml, the wrench on ros2_control's topic (standard remaps of
     the relative name): the controller matches the joints by name, pairs each state with the
     newest wrench on the wall clock and moves the tip from 0.2 m away toward the first knot over
-    reference.approach_time. The probe keeps the raw bytes (it must not take the CPU from the
-    1 kHz loop) and decodes a few. On a loaded machine the loop falls behind the wall clock and
-    the tip lags the approach: the bound is half the way, where an idle machine gets to the knot."""
+    reference.approach_time. The probe keeps the raw bytes while the nodes run (it must not take
+    the CPU from the 1 kHz loop) and decodes them after the approach. On a loaded machine the
+    loop falls behind the wall clock and the tip lags the approach: the bound is half the way,
+    where an idle machine gets to the knot."""
     commands: list[bytes] = []
     truth: list[bytes] = []
     wrenches: list[bytes] = []
@@ -250,25 +251,35 @@ def test_the_controller_beside_the_driver_commands_the_arm_to_the_tasks_first_kn
         env=ros_env, name="controller",
     )
     assert probe.spin_until(lambda: bool(commands), 60.0), start_process.log(controller)
-    first = len(truth)  # about where the controller took over
+    approach = float(CONTROLLER["reference.approach_time"])
     started = time.monotonic()
-    probe.spin_until(lambda: time.monotonic() - started > CONTROLLER["reference.approach_time"] + 1.5, 30.0)
+    probe.spin_until(lambda: time.monotonic() - started > approach + 1.5, 30.0)
+    knot = np.array([CONTROLLER["trajectory.x"][0], CONTROLLER["trajectory.y"][0]])
+
+    def distance(m: JointState) -> float:
+        return float(np.linalg.norm(ARM.forward_kinematics(np.array(m.position)) - knot))
+
+    rest = deserialize_message(truth[0], JointState)
+    assert distance(rest) == pytest.approx(0.2, abs=1e-6)  # at rest where the profile starts it
+    # The takeover, dated by the arm itself: its first true state off the rest position. The
+    # probe cannot date it: discovery matches the probe with the controller on its own time, and
+    # the commands before that never reach the probe.
+    moved = next((i for i, raw in enumerate(truth)
+                  if not np.array_equal(deserialize_message(raw, JointState).position, rest.position)), None)
+    assert moved is not None, "the arm never left its rest position"
+    # The approach and the task's first hold (1 s), on the states' stamps; then the task moves
+    # away from the knot. A probe behind the stream catches up first.
+    end = stamp_ns(deserialize_message(truth[moved], JointState)) + round((approach + 1.0) * 1e9)
+    assert probe.spin_until(lambda: stamp_ns(deserialize_message(truth[-1], JointState)) >= end, 30.0)
     assert sim.poll() is None and controller.poll() is None
     assert probe.node.count_publishers("/ft_sensor/wrench") == 0
     assert len(commands) > 1000, start_process.log(sim)
-    knot = np.array([CONTROLLER["trajectory.x"][0], CONTROLLER["trajectory.y"][0]])
-
-    def distance(raw: bytes) -> float:
-        q = deserialize_message(raw, JointState).position
-        return float(np.linalg.norm(ARM.forward_kinematics(np.array(q)) - knot))
-
-    assert distance(truth[0]) == pytest.approx(0.2, abs=1e-6)  # at rest where the profile starts it
-    # The approach and the task's first hold (1 s); then the task moves away from the knot.
-    steps = round((CONTROLLER["reference.approach_time"] + 1.0) * SIM["rate_hz"])
-    path = [distance(raw) for raw in truth[first : first + steps : 100]]
+    states = [deserialize_message(raw, JointState) for raw in truth[moved:]]
+    window = [distance(m) for m in states if stamp_ns(m) <= end]
+    path = window[::100]
     # Toward the knot: the figures of the approach itself are test_real_arm_runs's.
     assert min(path) < path[0] - 0.1, path
-    assert path[-1] < 0.1, path
+    assert window[-1] < 0.1, path
 
 
 def test_on_the_wall_clock_the_arm_does_not_wait_for_a_stalled_driver(
