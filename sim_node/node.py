@@ -242,9 +242,9 @@ class SimNode(Node):
         """/clock alone, at the world's time (after a reset: 0); none on the wall clock."""
         self.out.publish_clock(self.plant.t)
 
-    def finished(self) -> bool:
-        """The run has reached its `duration` (never, for 0)."""
-        return self.duration > 0.0 and self.plant.t >= self.duration - 0.5 * self.period
+    def finished(self, after: int = 0) -> bool:
+        """The run has reached its `duration` (never, for 0), or will have `after` steps on."""
+        return self.duration > 0.0 and self.plant.t + after * self.period >= self.duration - 0.5 * self.period
 
     def step(self, tau: Pair | None, fresh: bool) -> None:
         """Integrate one period with `tau` (None: zero torque), a `fresh` command or not."""

@@ -8,7 +8,7 @@ with `hold_at_end`, holds until a reset starts the next run. It steps in one of 
   a thread of their own, and this loop only keeps time, steps and publishes. A loop more than a
   period late starts its schedule again from now; on `clock` wall (the states stamped with the
   wall clock, as a driver stamps them) the periods it missed pass first, unpublished, with the
-  command held, so that the arm's time stays the stamps' time.
+  command held and up to the run's last step, so that the arm's time stays the stamps' time.
 """
 
 from __future__ import annotations
@@ -185,8 +185,10 @@ def _held_command(sim: SimNode, now: float) -> tuple[Any, bool]:
 
 def _pass_unpublished(sim: SimNode, periods: int) -> None:
     """`periods` steps with the latest command as it stands (no fresh one), zero torque once it
-    is stale, and no state published."""
+    is stale, and no state published; never the run's last step, whose state is published."""
     for _ in range(periods):
+        if sim.finished(after=1):
+            return
         command, stale = _held_command(sim, time.perf_counter())
         sim.step(None if stale else command, False)
 

@@ -307,3 +307,29 @@ def test_on_the_wall_clock_the_arm_does_not_wait_for_a_stalled_driver(
     assert abs(run["wall_s"] - run["sim_time_s"]) < 0.25, run
     gaps = np.diff(sorted(stamp_ns(m) for m in states)) * 1e-9
     assert gaps.max() > 0.4, "the stall left no gap in the states"
+
+
+def test_a_driver_stalled_past_its_duration_ends_the_run_at_the_duration_with_its_last_state(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    """A driver stalled (SIGSTOP) until after its run's wall-clock end: the periods it missed
+    pass up to the run's last step and no further, and that step's state is published. (The run
+    is long enough for the probe to be matched with the simulator well before its end.)"""
+    stats = tmp_path / "stats.json"
+    states = probe.record(JointState, "/joint_states")
+    truth = probe.record(JointState, "/imcic/ground_truth")
+    sim = _sim(start_process, ros_env, "duration:=2.0", f"stats_file:={stats}")
+    assert probe.spin_until(lambda: len(states) > 200, 60.0), start_process.log(sim)
+    os.kill(sim.pid, signal.SIGSTOP)
+    try:
+        time.sleep(2.5)  # from at least 0.2 s: past the end
+    finally:
+        os.kill(sim.pid, signal.SIGCONT)
+    assert probe.spin_until(lambda: stats.exists(), 60.0), start_process.log(sim)
+    run = json.loads(stats.read_text())
+    assert run["overruns"] >= 1 and run["wall_s"] > 2.5, run
+    assert (run["steps"], run["sim_time_s"]) == (2000, pytest.approx(2.0, abs=1e-9)), run
+    assert probe.spin_until(lambda: sim.poll() is not None, 30.0) and sim.returncode == 0
+    probe.spin_for(0.2)
+    assert list(truth[-1].position) == pytest.approx(run["final_q"], abs=1e-12), (truth[-1], run)
+    assert stamp_ns(states[-1]) == stamp_ns(truth[-1])
