@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import time
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,6 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults
-from imcic_ros.nodes.dds import DDS_PROFILE, use_dds_profile
 from sim_node.simulation import simulate
 from sim_node.stats import DurationHistogram
 
@@ -311,59 +309,6 @@ def test_a_controller_waiting_for_the_readers_of_its_answers_takes_no_state_befo
     assert probe.spin_until(lambda: len(commands) == len(references) == len(sigmas) == 1, 10.0)
     assert [_key(m) for m in references] == [0]
     assert ctl.poll() is None
-
-
-def test_the_nodes_use_the_project_dds_profile_unless_the_user_chose_one() -> None:
-    env: dict[str, str] = {}
-    assert use_dds_profile(env) and env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(DDS_PROFILE)
-    assert "<heartbeatPeriod>" in DDS_PROFILE.read_text()
-    for variable in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
-        mine = {variable: "/home/me/dds.xml"}
-        assert not use_dds_profile(mine) and mine == {variable: "/home/me/dds.xml"}
-
-
-#: The project's profile without the nodes' locator list (its writer section alone): the control.
-_WRITER_ONLY_PROFILE = re.sub(r"\s*<participant .*?</participant>", "", DDS_PROFILE.read_text(), flags=re.S)
-
-
-def _shared_memory_ports(pid: int) -> set[str]:
-    """The Fast DDS shared-memory ports process `pid` has mapped: its own and those it writes to."""
-    return set(re.findall(r"/dev/shm/(fastrtps_port\d+)", Path(f"/proc/{pid}/maps").read_text()))
-
-
-@pytest.mark.parametrize("profile", ["project", "writer_section_only"])
-def test_the_nodes_exchange_their_data_over_udp_not_a_shared_memory_port(
-    profile: str, ros_env: dict[str, str], start_process: Any, tmp_path: Path
-) -> None:
-    """A reader SIGKILLed while it holds its shared-memory port's lock stops every writer to it
-    for Fast DDS's 1 s lock timeout, inside publish() (fastdds_profile.xml): a simulator stuck
-    there takes no zero-torque step when its controller is killed. With the project's profile
-    the nodes map no such port and still run; without its locator list (the control) they do
-    map them."""
-    env = dict(ros_env)
-    if profile == "writer_section_only":
-        assert "<participant" not in _WRITER_ONLY_PROFILE and "<heartbeatPeriod>" in _WRITER_ONLY_PROFILE
-        (tmp_path / "profile.xml").write_text(_WRITER_ONLY_PROFILE)
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(tmp_path / "profile.xml")
-    stats = tmp_path / "sim_stats.json"
-    ctl = start_process([*exe("controller_node")], env=env, name="controller")
-    sim = start_process(
-        [*exe("sim_node"), "--ros-args", "-p", "duration:=0.5", "-p", "hold_at_end:=true",
-         "-p", f"stats_file:={stats}"],
-        env=env,
-        name="sim",
-    )
-    deadline = time.monotonic() + 60.0
-    while not stats.exists() and sim.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert stats.exists(), start_process.log(sim)
-    run = json.loads(stats.read_text())
-    assert run["steps"] == run["fresh_steps"] == 500, run  # they talked: every step had its command
-    ports = {"sim": _shared_memory_ports(sim.pid), "controller": _shared_memory_ports(ctl.pid)}
-    if profile == "project":
-        assert ports == {"sim": set(), "controller": set()}
-    else:
-        assert ports["sim"] and ports["controller"], ports
 
 
 def test_duration_histogram_percentiles_match_numpy_to_the_microsecond() -> None:

@@ -2,7 +2,7 @@
 <!--
   Fast DDS settings of every imcic_ros node (imcic_ros.nodes.dds.use_dds_profile points
   FASTRTPS_DEFAULT_PROFILES_FILE here unless the user has set a profile file of their own).
-  The QoS comes from the nodes' code; this file sets two things.
+  The QoS comes from the nodes' code; this file sets three things.
 
   defaultUnicastLocatorList: the nodes' data (every topic and service) goes over UDPv4, never
   through a shared-memory port. Under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, which every run of
@@ -17,8 +17,8 @@
   controller is SIGKILLed right after a state would take no step, not even a zero-torque one,
   for over a second (test/faults/test_controller_killed.py). A locator list of the participant's
   own is what rmw_fastrtps keeps: with it a node maps no /dev/shm/fastrtps_port* file at all
-  (discovery included; test_nodes.py checks it, with this file's writer section alone as the
-  control) and sends its data with sendto. Address 0.0.0.0: Fast DDS puts the interfaces the
+  (discovery included; test/test_dds_profile.py checks it, with this file less its locator list
+  as the control) and sends its data with sendto. Address 0.0.0.0: Fast DDS puts the interfaces the
   transport allows in its place, the loopback under LOCALHOST, every interface under SUBNET, so
   that a node on another host still reaches these (with 127.0.0.1 it would not). The price is
   about 10 % of the lockstep steps per second against shared memory (bench/bench_ros.py); at
@@ -32,6 +32,16 @@
   about once a second (the acknowledgement of a large batch at once), and ~0.7 % of the realtime
   steps miss their command. At 100 ms the batches stay small and those stalls go
   (bench/bench_ros.py).
+
+  resourceLimitsQos max_samples -1 (writers and readers): the history the QoS asks for is the
+  history in force. Fast DDS caps every writer's and reader's history at 5,000 samples
+  (max_samples) whatever the depth, and rmw_fastrtps does not lift the cap: the nodes' keep
+  last 10,000 (nodes/qos.py) was 5 s at 1 kHz, not 10 s. A reader whose process is more than
+  5,000 samples behind (a recorder or a test probe on a busy machine) lost the newer samples
+  for good: its full history refuses them, it never acknowledges them, and the writer moves
+  on. With the cap lifted, each history holds its depth: a reader that falls behind by up to
+  its depth loses nothing, and one further behind loses the oldest (test/test_dds_profile.py
+  checks both, with this file less its resourceLimitsQos as the control).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -47,6 +57,11 @@
       </rtps>
     </participant>
     <data_writer profile_name="imcic_ros_writer" is_default_profile="true">
+      <topic>
+        <resourceLimitsQos>
+          <max_samples>-1</max_samples>
+        </resourceLimitsQos>
+      </topic>
       <times>
         <heartbeatPeriod>
           <sec>0</sec>
@@ -54,5 +69,12 @@
         </heartbeatPeriod>
       </times>
     </data_writer>
+    <data_reader profile_name="imcic_ros_reader" is_default_profile="true">
+      <topic>
+        <resourceLimitsQos>
+          <max_samples>-1</max_samples>
+        </resourceLimitsQos>
+      </topic>
+    </data_reader>
   </profiles>
 </dds>

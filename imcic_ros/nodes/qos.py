@@ -22,8 +22,9 @@ def qos_profile(qos: TopicQos) -> QoSProfile:
 #: recorder, a test probe) by up to ten seconds at 1 kHz catch up without a loss, as a reliable
 #: writer overwrites unacknowledged samples once its history is full (a shallower history loses
 #: samples to a reader on a busy machine). Its cost, a periodic stall, is taken away by the
-#: heartbeat of `dds.DDS_PROFILE`. A loss that still happens is not silent: the runners compare
-#: the bag with what the simulator published.
+#: heartbeat of `dds.DDS_PROFILE`, which also makes the depth the history in force (Fast DDS
+#: caps a history at 5,000 samples by default). A loss that still happens is not silent: the
+#: runners compare the bag with what the simulator published.
 QOS = qos_profile(interface.SENSOR_QOS)
 
 #: What the controller reads with (interface.LATEST_QOS): the newest state only. In lockstep
