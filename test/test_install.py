@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from imcic_ros.nodes.dds import DDS_PROFILE
+
 pytestmark = [pytest.mark.install, pytest.mark.timeout(600)]
 
 REPO = Path(__file__).resolve().parents[1]
@@ -48,6 +50,8 @@ def clean_env(**extra: str) -> dict[str, str]:
     env['PATH'] = os.pathsep.join(
         p for p in env.get('PATH', '').split(os.pathsep)
         if p and Path(p).resolve() != (DEV_VENV / 'bin').resolve())
+    if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(DDS_PROFILE):
+        del env['FASTRTPS_DEFAULT_PROFILES_FILE']  # set by conftest for the probe, not the user's
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', MPLBACKEND='Agg')
     env.update(extra)
     return env

@@ -165,17 +165,22 @@ def test_ros2_run_nodes_params_describe_and_topic_hz(
     with ThreadPoolExecutor(max_workers=2) as pool:
         for calls in [pool.submit(controller_calls), pool.submit(sim_calls)]:
             calls.result()
-    # The 1 kHz stream, as `ros2 topic hz` sees it (a loose bound: these machines are noisy).
-    hz = subprocess.run(
-        _sourced(workspace, "timeout -s INT 8 ros2 topic hz /joint_states --window 2000"),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
+    # The 1 kHz stream, as `ros2 topic hz` sees it (a loose bound: these machines are noisy),
+    # once the CLI is up: its start-up and discovery take seconds on a loaded machine, so the
+    # rate checked is its third report or a later one, not whatever a fixed time allowed.
+    hz = start_process(
+        _sourced(workspace, "exec ros2 topic hz /joint_states --window 2000"),
+        env={**env, "PYTHONUNBUFFERED": "1"},
+        name="hz",
     )
-    rates = [float(r) for r in re.findall(r"average rate: ([0-9.]+)", hz.stdout)]
-    assert rates and 500.0 < rates[-1] < 1500.0, hz.stdout + hz.stderr
+
+    def reports() -> tuple[bool, str]:
+        out = start_process.log(hz)
+        return len(re.findall(r"average rate: ", out)) >= 3, out
+
+    out = _until(reports, timeout=90.0)
+    rates = [float(r) for r in re.findall(r"average rate: ([0-9.]+)", out)]
+    assert 500.0 < rates[-1] < 1500.0, out
 
 
 def test_ros2_run_imcic_run_records_and_analyses_a_bag(
