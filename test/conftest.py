@@ -43,7 +43,7 @@ from imcic_ros.errors import RunError
 # One machine-wide reservation per ROS_DOMAIN_ID (domain_coordinator), shared with `imcic run`
 # and the benchmarks, so that parallel tests and runs on this machine never share a DDS domain.
 from imcic_ros.experiment import processes, reserved_domain
-from imcic_ros.nodes.dds import DDS_PROFILE, use_dds_profile
+from imcic_ros.nodes.dds import use_dds_profile
 
 # The test's own nodes (the probe) run with the nodes' Fast DDS profile, as a recorder does:
 # its transport, and histories as deep as their QoS (Fast DDS's defaults cap a reader at 5,000
@@ -54,6 +54,8 @@ use_dds_profile(os.environ)
 
 @pytest.fixture
 def ros_env(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Iterator[dict[str, str]]:
+    from ros_probe import without_probe_profile
+
     with reserved_domain(None) as domain:
         monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
         env = dict(os.environ)
@@ -65,9 +67,7 @@ def ros_env(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Iterator[dict[st
             PYTHONUNBUFFERED='1',
         )
         env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy, conflicts with the range
-        if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(DDS_PROFILE):
-            del env['FASTRTPS_DEFAULT_PROFILES_FILE']  # the nodes' own default, which they set
-        yield env
+        yield without_probe_profile(env)
 
 
 @pytest.fixture

@@ -19,6 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from imcic_ros.nodes.dds import DDS_PROFILE
 from imcic_ros.nodes.qos import QOS
 
 #: The probe records with a deep history: it is slower than the nodes and must lose nothing.
@@ -30,6 +31,15 @@ BIN = Path(sys.prefix) / "bin"
 def stamp_ns(msg: Any) -> int:
     """The header stamp of `msg`, ns."""
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def without_probe_profile(env: dict[str, str]) -> dict[str, str]:
+    """`env` less the DDS profile variable that conftest sets for the probe, so that a child
+    process (a node, the CLI, a user's shell) chooses its profile itself, as it would outside
+    the tests. A profile the user set is kept."""
+    if env.get("FASTRTPS_DEFAULT_PROFILES_FILE") == str(DDS_PROFILE):
+        del env["FASTRTPS_DEFAULT_PROFILES_FILE"]
+    return env
 
 
 def exe(name: str) -> list[str]:

@@ -15,8 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from imcic_ros.nodes.dds import DDS_PROFILE
+from ros_probe import without_probe_profile
 
 pytestmark = [pytest.mark.install, pytest.mark.timeout(600)]
 
@@ -50,8 +49,7 @@ def clean_env(**extra: str) -> dict[str, str]:
     env['PATH'] = os.pathsep.join(
         p for p in env.get('PATH', '').split(os.pathsep)
         if p and Path(p).resolve() != (DEV_VENV / 'bin').resolve())
-    if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(DDS_PROFILE):
-        del env['FASTRTPS_DEFAULT_PROFILES_FILE']  # set by conftest for the probe, not the user's
+    without_probe_profile(env)
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', MPLBACKEND='Agg')
     env.update(extra)
     return env
