@@ -29,8 +29,14 @@ def test_the_nodes_use_the_project_dds_profile_unless_the_user_chose_one() -> No
         assert not use_dds_profile(mine) and mine == {variable: "/home/me/dds.xml"}
 
 
-#: The project's profile without the nodes' locator list: the control.
-_WITHOUT_LOCATORS = re.sub(r"\s*<participant .*?</participant>", "", DDS_PROFILE.read_text(), flags=re.S)
+def _env_with_profile_less(section: str, tag: str, env: dict[str, str], tmp_path: Path) -> dict[str, str]:
+    """`env` with Fast DDS pointed at the project's profile less `section` (a regex over the
+    file): a control. The section, whose opening element is `tag`, must be gone, and the rest
+    of the profile (its heartbeat period) still there."""
+    text = re.sub(section, "", DDS_PROFILE.read_text(), flags=re.S)
+    assert f"<{tag}" not in text and "<heartbeatPeriod>" in text
+    (tmp_path / "profile.xml").write_text(text)
+    return {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(tmp_path / "profile.xml")}
 
 
 def _shared_memory_ports(pid: int) -> set[str]:
@@ -48,10 +54,8 @@ def test_the_nodes_exchange_their_data_over_udp_not_a_shared_memory_port(
     the nodes map no such port and still run; without its locator list (the control) they do
     map them."""
     env = dict(ros_env)
-    if profile == "without_locator_list":
-        assert "<participant" not in _WITHOUT_LOCATORS and "<heartbeatPeriod>" in _WITHOUT_LOCATORS
-        (tmp_path / "profile.xml").write_text(_WITHOUT_LOCATORS)
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(tmp_path / "profile.xml")
+    if profile == "without_locator_list":  # the nodes' participant profile is their locator list
+        env = _env_with_profile_less(r"\s*<participant .*?</participant>", "participant", env, tmp_path)
     stats = tmp_path / "sim_stats.json"
     ctl = start_process([*exe("controller_node")], env=env, name="controller")
     sim = start_process(
@@ -80,9 +84,6 @@ def test_the_nodes_exchange_their_data_over_udp_not_a_shared_memory_port(
     else:
         assert ports["sim"] and ports["controller"], ports
 
-
-#: The project's profile without its resource limits: Fast DDS's 5,000-sample cap, the control.
-_WITHOUT_LIMITS = re.sub(r"\s*<topic>\s*<resourceLimitsQos>.*?</topic>", "", DDS_PROFILE.read_text(), flags=re.S)
 
 #: One process, a writer and a reader of the nodes' QoS: COUNT messages published while the
 #: reader takes none (a recorder or probe that has fallen behind), then everything it can take.
@@ -135,10 +136,8 @@ def test_a_reader_behind_by_up_to_its_depth_loses_nothing_and_further_behind_los
     acknowledged, and lost."""
     depth = SENSOR_QOS.depth
     env = dict(ros_env)
-    if profile == "without_resource_limits":
-        assert "<resourceLimitsQos>" not in _WITHOUT_LIMITS and "<heartbeatPeriod>" in _WITHOUT_LIMITS
-        (tmp_path / "profile.xml").write_text(_WITHOUT_LIMITS)
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(tmp_path / "profile.xml")
+    if profile == "without_resource_limits":  # Fast DDS's 5,000-sample cap
+        env = _env_with_profile_less(r"\s*<topic>\s*<resourceLimitsQos>.*?</topic>", "resourceLimitsQos", env, tmp_path)
     ack_timeout = "30.0" if profile == "project" else "5.0"
     done = subprocess.run(
         [sys.executable, "-c", _FALL_BEHIND, str(count), ack_timeout],

@@ -53,6 +53,16 @@ def _by_stamp(messages: list[Any]) -> dict[int, Any]:
     return {stamp_ns(m): m for m in messages}
 
 
+def _stall(process: Any, seconds: float) -> None:
+    """Stop `process` (SIGSTOP) for `seconds`, as a driver whose host stalls; it goes on after
+    (SIGCONT) whatever interrupts the wait."""
+    os.kill(process.pid, signal.SIGSTOP)
+    try:
+        time.sleep(seconds)
+    finally:
+        os.kill(process.pid, signal.SIGCONT)
+
+
 def _command(tau: tuple[float, float]) -> Float64MultiArray:
     return Float64MultiArray(data=list(tau))
 
@@ -293,11 +303,7 @@ def test_on_the_wall_clock_the_arm_does_not_wait_for_a_stalled_driver(
     states = probe.record(JointState, "/joint_states")
     sim = _sim(start_process, ros_env, "duration:=3.0", f"stats_file:={stats}")
     assert probe.spin_until(lambda: len(states) > 200, 60.0), start_process.log(sim)
-    os.kill(sim.pid, signal.SIGSTOP)
-    try:
-        time.sleep(0.5)
-    finally:
-        os.kill(sim.pid, signal.SIGCONT)
+    _stall(sim, 0.5)
     assert probe.spin_until(lambda: stats.exists(), 60.0), start_process.log(sim)
     run = json.loads(stats.read_text())
     assert run["overruns"] >= 1, run
@@ -320,11 +326,7 @@ def test_a_driver_stalled_past_its_duration_ends_the_run_at_the_duration_with_it
     truth = probe.record(JointState, "/imcic/ground_truth")
     sim = _sim(start_process, ros_env, "duration:=2.0", f"stats_file:={stats}")
     assert probe.spin_until(lambda: len(states) > 200, 60.0), start_process.log(sim)
-    os.kill(sim.pid, signal.SIGSTOP)
-    try:
-        time.sleep(2.5)  # from at least 0.2 s: past the end
-    finally:
-        os.kill(sim.pid, signal.SIGCONT)
+    _stall(sim, 2.5)  # from at least 0.2 s: past the end
     assert probe.spin_until(lambda: stats.exists(), 60.0), start_process.log(sim)
     run = json.loads(stats.read_text())
     assert run["overruns"] >= 1 and run["wall_s"] > 2.5, run
