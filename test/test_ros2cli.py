@@ -72,28 +72,20 @@ def _sourced(workspace: Path, command: str) -> list[str]:
     return ["bash", "-c", f"source {workspace}/install/setup.bash && {command}"]
 
 
-def _ros2(workspace: Path, env: dict[str, str], command: str, timeout: float = 60.0) -> str:
-    """`ros2 COMMAND` in the sourced workspace; its stdout + stderr."""
-    proc = subprocess.run(
-        _sourced(workspace, f"ros2 {command}"),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        stdin=subprocess.DEVNULL,
-        check=False,
-    )
-    return proc.stdout + proc.stderr
-
-
-def _ros2_spinning(probe: Any, workspace: Path, env: dict[str, str], command: str, timeout: float = 60.0) -> str:
-    """`_ros2`, with the probe spinning meanwhile: a probe left unspun for the seconds a CLI call
-    takes lets its reader's history overflow, and it loses messages in the middle of a stream."""
-    with subprocess.Popen(_sourced(workspace, f"ros2 {command}"), env=env, stdout=subprocess.PIPE,
+def _ros2(workspace: Path, env: dict[str, str], command: str, timeout: float = 60.0, probe: Any = None) -> str:
+    """`ros2 COMMAND` in the sourced workspace; its stdout and stderr. With `probe`, the probe
+    spins meanwhile: a probe left unspun for the seconds a CLI call takes lets its reader's
+    history overflow, and it loses messages in the middle of a stream."""
+    with subprocess.Popen(_sourced(workspace, f"exec ros2 {command}"), env=env, stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL) as proc:
         try:
+            if probe is None:
+                out, _ = proc.communicate(timeout=timeout)
+                return str(out)
             if not probe.spin_until(lambda: proc.poll() is not None, timeout):
                 raise AssertionError(f"`ros2 {command}` did not end within {timeout:g} s")
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"`ros2 {command}` did not end within {timeout:g} s") from None
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -259,8 +251,8 @@ def test_ros2_lifecycle_deactivate_commands_zero_and_activate_again_is_bumpless(
         """`ros2 lifecycle VERB`, retried until its answer holds `expect`."""
         def call() -> tuple[bool, str]:
             command, _, transition = verb.partition(" ")
-            out = _ros2_spinning(probe, workspace, env,
-                                 f"lifecycle {command} --no-daemon --spin-time 5 /imcic_controller {transition}", 120.0)
+            out = _ros2(workspace, env, f"lifecycle {command} --no-daemon --spin-time 5 /imcic_controller {transition}",
+                        120.0, probe=probe)
             return expect in out, out
         _until(call)
 
