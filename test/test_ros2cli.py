@@ -79,17 +79,14 @@ def _ros2(workspace: Path, env: dict[str, str], command: str, timeout: float = 6
     with subprocess.Popen(_sourced(workspace, f"exec ros2 {command}"), env=env, stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL) as proc:
         try:
-            if probe is None:
-                out, _ = proc.communicate(timeout=timeout)
-                return str(out)
-            if not probe.spin_until(lambda: proc.poll() is not None, timeout):
-                raise AssertionError(f"`ros2 {command}` did not end within {timeout:g} s")
+            if probe is not None and not probe.spin_until(lambda: proc.poll() is not None, timeout):
+                raise subprocess.TimeoutExpired(command, timeout)
+            out, _ = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
             raise AssertionError(f"`ros2 {command}` did not end within {timeout:g} s") from None
         finally:
             if proc.poll() is None:
                 proc.kill()
-        out, _ = proc.communicate()
     return str(out)
 
 
