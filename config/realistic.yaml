@@ -69,8 +69,6 @@ imcic_controller:
     model.link_masses: [10.05, 6.14]
     model.link_lengths: [0.35, 0.294]
     model.gravity: 0.0
-    effort_limit: 300.0
-    state_timeout: 0.05
     thread_priority: -1
     cpu_dma_latency: -1
     wait_for_subscribers: 0
@@ -91,3 +89,11 @@ imcic_controller:
     ft.tare_samples: 200
     ft.tare_max_force: 10.0
     ft.filter_cutoff: 0.0
+    effort_limit: [300.0, 300.0]
+    effort_rate_limit: 0.0
+    state_timeout: 0.05
+    safety.max_tracking_error: 0.0
+    safety.max_saturated_time: 0.0
+    safety.max_speed: 0.0
+    joint_limits.lower: [-1.5707963, 0.05]
+    joint_limits.upper: [1.5707963, 3.0915927]

@@ -50,24 +50,22 @@ imcic_controller:
     impedance.mass: [20.0, 20.0]
     impedance.damping: [900.0, 900.0]
     impedance.stiffness: [400.0, 400.0]
-    pb_ic.kp: [360000.0, 360000.0]
-    pb_ic.kv: [1800.0, 1800.0]
+    pb_ic.kp: [4900.0, 4900.0]
+    pb_ic.kv: [98.0, 98.0]
     im_ic.kp: [30000.0, 30000.0]
     im_ic.kv: [1000.0, 1000.0]
-    tde.mbar: [2.485, 2.485]
+    tde.mbar: [3.5, 3.5]
     tde.lpf_cutoff: 0.0
-    tde.estimator: paper
-    tde.delay_steps: 0
-    tde.velocity_model: sampled
-    tde.observer_cutoff: 0.0
-    tde.imc_cutoff: 0.0
+    tde.estimator: observer
+    tde.delay_steps: 1
+    tde.velocity_model: difference
+    tde.observer_cutoff: 1.0
+    tde.imc_cutoff: 400.0
     tde.coulomb: [0.0, 0.0]
     tde.coulomb_velocity: 0.01
     model.link_masses: [10.05, 6.14]
     model.link_lengths: [0.35, 0.294]
     model.gravity: 0.0
-    effort_limit: 300.0
-    state_timeout: 0.05
     thread_priority: -1
     cpu_dma_latency: -1
     wait_for_subscribers: 0
@@ -88,3 +86,11 @@ imcic_controller:
     ft.tare_samples: 200
     ft.tare_max_force: 10.0
     ft.filter_cutoff: 0.0
+    effort_limit: [100.0, 100.0]
+    effort_rate_limit: 5000.0
+    state_timeout: 0.05
+    safety.max_tracking_error: 0.05
+    safety.max_saturated_time: 0.1
+    safety.max_speed: 0.5
+    joint_limits.lower: [-1.5707963, 0.05]
+    joint_limits.upper: [1.5707963, 3.0915927]

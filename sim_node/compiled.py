@@ -85,12 +85,15 @@ def _fallback(
 
 def _carried(setup: SetUp) -> bool:
     """Does `_loop` carry this controller after its first step: the force read as measured, the
-    task's knots from t = 0 (module docstring)?"""
+    task's knots from t = 0, one torque limit, no rate limit and no guard (module docstring)?"""
     ctl = setup.controller
     chain, ref = ctl.force, ctl.reference
     identity = chain.offset == (0.0, 0.0) and chain.frame == "base" and chain.filter is None
     plain_task = isinstance(ref, TaskReference) and ref.approach is None and ref.t0 == 0.0
-    return identity and plain_task
+    # The loop saturates at one limit for both joints, with neither a rate limit nor the guard.
+    limits = ctl.settings.limits
+    plain_limits = limits.effort[0] == limits.effort[1] and limits.rate == 0.0 and ctl.guard.off
+    return identity and plain_task and plain_limits and ctl.breach is None
 
 
 def uncompiled_laws(laws: Iterable[str]) -> list[str]:
@@ -231,7 +234,7 @@ def _run_loop(setup: SetUp) -> bool:
         np.asarray(traj.times, dtype=float),
         segments,
         ends,
-        float(ctl.settings.effort_limit),
+        float(ctl.settings.limits.effort[0]),
         setup.rec,
         counts,
     )

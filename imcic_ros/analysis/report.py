@@ -12,7 +12,7 @@ hold, is the second-order central difference of ẋ (one-sided at the ends).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Generic, TypeVar
 
@@ -279,7 +279,7 @@ def analyze(
     *,
     contact_threshold: float = 0.0,
     windows: TaskWindows | None = DEFAULT_TASK_WINDOWS,
-    effort_limit: float | None = None,
+    effort_limit: float | Sequence[float] | None = None,
 ) -> Report:
     """The report of one run's samples, without the run's metadata (set it on the report with
     `dataclasses.replace`).
@@ -333,6 +333,7 @@ def analyze(
     )
 
 
-def saturated_count(tau: NDArray[np.float64], effort_limit: float) -> int:
-    """Rows of τ (N·m, one row a step) at ±`effort_limit` or beyond on either joint."""
-    return int(np.count_nonzero(np.any(np.abs(tau) >= effort_limit, axis=1)))
+def saturated_count(tau: NDArray[np.float64], effort_limit: float | Sequence[float]) -> int:
+    """Rows of τ (N·m, one row a step) at ±`effort_limit` (one for all joints, or one per joint)
+    or beyond on either joint."""
+    return int(np.count_nonzero(np.any(np.abs(tau) >= np.asarray(effort_limit, dtype=float), axis=1)))

@@ -13,6 +13,7 @@ that fits in one block is handed to `analyze` itself.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -124,7 +125,7 @@ class StreamingAnalysis:
         windows: TaskWindows | None = DEFAULT_TASK_WINDOWS,
         truth: bool = False,
         block: int | None = None,
-        effort_limit: float | None = None,
+        effort_limit: float | Sequence[float] | None = None,
     ) -> None:
         self.impedance, self.threshold, self.windows, self.truth = impedance, contact_threshold, windows, truth
         self.effort_limit = effort_limit

@@ -159,12 +159,21 @@ def segment_spans(
     return out
 
 
+def per_joint(limit: Any) -> tuple[float, ...]:
+    """An `effort_limit` as recorded (N·m: one number for all joints, or one per joint) per joint."""
+    if isinstance(limit, (int, float)):
+        return (float(limit), float(limit))
+    values = tuple(float(v) for v in limit)
+    return values * 2 if len(values) == 1 else values
+
+
 def segment_settings(ctl: dict[str, Any], sim: dict[str, Any], contact_threshold: float | None) -> dict[str, Any]:
     """The keywords of `analyze` for a segment run with `ctl` and `sim`."""
     return {
         "contact_threshold": contact_threshold_from(sim) if contact_threshold is None else contact_threshold,
         "windows": task_windows_from(ctl, sim),
-        "effort_limit": float(ctl["effort_limit"]),
+        # One number in a bag recorded before the limit was per joint, a list after.
+        "effort_limit": per_joint(ctl["effort_limit"]),
     }
 
 

@@ -8,17 +8,25 @@ the very same object, so a ROS run and an offline run differ only in how the num
   applies all of it from the next step on or raises and changes nothing.
 - A law switch is bumpless: the new law is `reset` from the measured state, the previous
   measurement and the torque applied over the last period, at the next step.
-- The torque is saturated at `effort_limit`; the law is told what was really applied
-  (so TDE does not wind up), and saturated steps are counted.
+- The torque is saturated per joint at `effort_limit` and moved at most `effort_rate_limit`
+  from the last command (core/safety.py); the law is told what was really applied (so TDE does
+  not wind up), and saturated steps are counted.
+- The guard (`safety.*`, core/safety.py) stops a law that runs away: on a breach the step
+  commands zero, `breach` says why, and every later step commands zero until `activate`.
 - Activation (`activate`, and the first step of a new controller) starts the law bumplessly from
   the measured state and the reference source (`reference.source`, core/reference.py) from the
-  measured tip: task time runs from the first state commanded after it.
+  measured tip: task time runs from the first state commanded after it. The poses the source
+  will ask for (a hold pose, an approach) are checked then (joint limits, the laws' stability):
+  one that fails is a breach too, before any torque.
+- A parameter change while running continues the reference in use (reference.continue_source):
+  x_d never jumps.
 - The measured force goes through the F/T chain (`ft.*`, `wrench.frame`, core/force_sensor.py)
   before the law reads it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Mapping
@@ -31,12 +39,44 @@ from imcic_ros.core.arm import ArmModel, Pair, Vec2, pair
 from imcic_ros.core.force_sensor import ForceSensorChain
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.laws import LAWS, ArmState, ControlLaw, LawConfig, law_class
+from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
-from imcic_ros.core.reference import ReferenceSource, TargetReference, reference_source
+from imcic_ros.core.reference import (
+    HoldReference,
+    ReferenceSource,
+    TargetReference,
+    TaskReference,
+    continue_source,
+    reference_source,
+)
+from imcic_ros.core.safety import Breach, Guard, Limits, PoseCheck, inertia_range, segment
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
 from imcic_ros.errors import ImcicError, ParameterError
 
 __all__ = ["ControlOutput", "ImpedanceController", "Settings", "operational_inertia_range"]
+
+
+def task_path(trajectory: MinimumJerkTrajectory, samples: int = 400) -> np.ndarray:
+    """x_d at `samples` instants along the task, m: (samples, 2)."""
+    t = np.linspace(trajectory.times[0], trajectory.times[-1], samples)
+    return trajectory.sample(t)[0]
+
+
+def _knots(trajectory: MinimumJerkTrajectory) -> tuple[tuple[float, float, float], ...]:
+    return tuple((float(t), float(p[0]), float(p[1])) for t, p in zip(trajectory.times, trajectory.points))
+
+
+@functools.lru_cache(maxsize=32)
+def _task_joints_cached(
+    lengths: tuple[float, float], knots: tuple[tuple[float, float, float], ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(x_d (400, 2) m, q (400, 2) rad) along the task, by inverse kinematics (q2 > 0)."""
+    model = ArmModel(lengths, (1.0, 1.0), 0.0, 0.0)
+    traj = MinimumJerkTrajectory([k[0] for k in knots], [k[1] for k in knots], [k[2] for k in knots])
+    xd = task_path(traj)
+    q = np.array([model.inverse_kinematics(p) for p in xd])
+    xd.flags.writeable = q.flags.writeable = False
+    return xd, q
 
 
 @functools.lru_cache(maxsize=32)
@@ -47,17 +87,27 @@ def _min_inertia_cached(
     knots: tuple[tuple[float, float, float], ...],
 ) -> tuple[float, float]:
     model = ArmModel(lengths, masses, 0.0, gravity)
-    traj = MinimumJerkTrajectory([k[0] for k in knots], [k[1] for k in knots], [k[2] for k in knots])
-    t = np.linspace(traj.times[0], traj.times[-1], 400)
-    xd, _, _ = traj.sample(t)
-    eig = np.array([np.linalg.eigvalsh(model.operational_inertia(model.inverse_kinematics(p))) for p in xd])
-    return float(eig[:, 0].min()), float(eig[:, 1].max())
+    _, q = _task_joints_cached(lengths, knots)
+    return inertia_range(model, q)
 
 
 def operational_inertia_range(model: ArmModel, trajectory: MinimumJerkTrajectory) -> tuple[float, float]:
     """(smallest, largest) eigenvalue of M_x = J⁻ᵀ M J⁻¹ along the task (q2 > 0 branch), kg."""
-    knots = tuple((t, float(p[0]), float(p[1])) for t, p in zip(trajectory.times, trajectory.points))
-    return _min_inertia_cached(model.link_lengths, model.link_masses, model.gravity, knots)
+    return _min_inertia_cached(model.link_lengths, model.link_masses, model.gravity, _knots(trajectory))
+
+
+def _check_task_joints(model: ArmModel, trajectory: MinimumJerkTrajectory, lower: Pair, upper: Pair) -> None:
+    """ParameterError naming the first point of the task whose joints leave the limits."""
+    xd, q = _task_joints_cached(model.link_lengths, _knots(trajectory))
+    for i in range(2):
+        bad = np.flatnonzero((q[:, i] < lower[i]) | (q[:, i] > upper[i]))
+        if bad.size:
+            k = int(bad[0])
+            raise ParameterError(
+                f"trajectory: the task passes ({xd[k, 0]:.4f}, {xd[k, 1]:.4f}) m, which needs q{i + 1} = "
+                f"{q[k, i]:.3f} rad, outside joint_limits [{lower[i]:g}, {upper[i]:g}] rad: move the knots or "
+                "widen joint_limits.lower/upper"
+            )
 
 
 @dataclass(frozen=True)
@@ -68,9 +118,10 @@ class Settings:
     law_name: str
     law_config: LawConfig
     trajectory: MinimumJerkTrajectory
-    effort_limit: float
+    limits: Limits
     state_timeout: float
     force_chain: ForceSensorChain
+    poses: PoseCheck
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> Settings:
@@ -113,26 +164,50 @@ class Settings:
         # person who typed it is looking.
         for law in LAWS.values():
             law.check(config)
+        lower, upper = pair(v["joint_limits.lower"]), pair(v["joint_limits.upper"])
+        if not (lower[0] < upper[0] and lower[1] < upper[1]):
+            raise ParameterError(
+                f"joint_limits.lower {list(lower)} must lie below joint_limits.upper {list(upper)} rad"
+            )
+        _check_task_joints(model, trajectory, lower, upper)
         reference_source(v, trajectory, model)  # an unknown source is refused here
         chain = ForceSensorChain(
             v["ft.offset"], v["wrench.frame"], float(v["ft.filter_cutoff"]), float(v["control_period"]),
             int(v["ft.tare_samples"]),
         )
-        return cls(v, cls_.name, config, trajectory, float(v["effort_limit"]), float(v["state_timeout"]), chain)
 
-    def reference_changed(self, other: Settings) -> bool:
-        """Whether `other` builds another reference source than these settings do."""
-        keys = [k for k in self.values if k.startswith(("reference.", "trajectory."))]
-        return any(self.values[k] != other.values[k] for k in keys) or self.law_config.model != other.law_config.model
+        def stable(inertia: tuple[float, float]) -> None:
+            for law in LAWS.values():
+                law.check(dataclasses.replace(config, operational_inertia=inertia))
+
+        poses = PoseCheck(model, lower, upper, stable)
+        limits = Limits.from_values(v)
+        return cls(v, cls_.name, config, trajectory, limits, float(v["state_timeout"]), chain, poses)
+
+    def check_start(self, source: ReferenceSource) -> None:
+        """Raise (WorkspaceError, UnstableGainError) unless the poses that a just-started
+        `source` will ask for before the task's own path (a hold pose and the stop to it, an
+        approach) are inside the joint limits and the laws' stability range."""
+        if isinstance(source, TaskReference) and source.approach is not None:
+            a = source.approach
+            self.poses.check(segment(a.p0, a.p1), "the approach to the task's first knot")
+        elif isinstance(source, HoldReference) and source.stop is not None:
+            self.poses.check(segment(source.stop.p0, source.stop.p1), "the hold pose")
+        elif isinstance(source, TargetReference) and source.move is not None:
+            self.poses.check(segment(source.move.p0, source.move.p1), "the pose held until a target comes")
 
 
 class ControlOutput(NamedTuple):
-    """What one step produces: the torque to apply (N·m, after saturation), the reference in
-    use and whether τ was saturated."""
+    """What one step produces: the torque to apply (N·m, after the limits), the reference in
+    use, whether τ was saturated, and the guard's breach when this step stopped the law."""
 
     tau: Pair
     reference: ReferencePoint
     saturated: bool
+    breach: Breach | None = None
+
+
+ZERO: Pair = (0.0, 0.0)
 
 
 class ImpedanceController:
@@ -147,6 +222,10 @@ class ImpedanceController:
         self.prev_state: ArmState | None = None
         self.last_state: ArmState | None = None  # the one before prev_state, for live_sigma
         self.tau_prev: Pair = (0.0, 0.0)
+        self.guard = Guard(self.settings.values)
+        #: Why the guard stopped the law (None while it runs): zero torque until `activate`.
+        self.breach: Breach | None = None
+        self._ref_t: float | None = None  # state time of the last reference in use, s
         self.steps = 0
         self.saturated_steps = 0
         self.faults = 0
@@ -164,18 +243,21 @@ class ImpedanceController:
         self.apply(self.check_parameters(changes))
 
     def apply(self, new: Settings) -> None:
-        """Switch to already-checked settings (see `check_parameters`). A new reference source
-        (or new knots) starts at the next step from the reference in use, or from the measured
-        tip before the first step."""
+        """Switch to already-checked settings (see `check_parameters`). The reference goes on
+        from the reference in use (`reference.continue_source`: a new source or new knots start
+        from its position, velocity and acceleration), or starts from the measured tip at the
+        next step before the first; raises (and changes nothing) when the poses a new source
+        would start with are refused (`Settings.check_start`)."""
         old = self.settings
+        reference = continue_source(self.reference, self._new_reference(new), self._ref_t, new.check_start)
         if new.law_name != old.law_name:
             self.law = law_class(new.law_name)(new.law_config)
             self._needs_reset = True
         else:
             self.law.configure(new.law_config)
         self.force = self.force.continued_by(new.force_chain)
-        if old.reference_changed(new):
-            self.reference = self._new_reference(new)
+        self.reference = reference
+        self.guard.configure(new.values)
         self.settings = new
 
     @staticmethod
@@ -191,7 +273,9 @@ class ImpedanceController:
     def set_target(self, p: Pair, t: float | None = None) -> float:
         """A new `~/target` (m, base frame) for `reference.source` target, from state time t (s;
         the last state's when None); returns the move's duration. Raises ParameterError when
-        the source is another, WorkspaceError for a point out of reach; changes nothing then."""
+        the source is another, WorkspaceError for a point out of reach or a move that needs a
+        joint beyond `joint_limits`, UnstableGainError where the laws are not stable; changes
+        nothing then."""
         ref = self.reference
         if not isinstance(ref, TargetReference):
             raise ParameterError(
@@ -201,7 +285,10 @@ class ImpedanceController:
         when = t if t is not None else (self.prev_state.t if self.prev_state is not None else None)
         if when is None or not ref.started:
             raise ParameterError("a target is taken once the controller has commanded a state (it is not active yet)")
-        return ref.set_target(p, when)
+        goal = ref.check_target(p)
+        what = f"the move to the target ({goal[0]:.4f}, {goal[1]:.4f}) m"
+        self.settings.poses.check(segment(ref(when).x, goal), what)
+        return ref.set_target(goal, when)
 
     def task_time(self, t: float) -> float:
         """Seconds of the task at state time t (before the first step: t itself)."""
@@ -215,6 +302,9 @@ class ImpedanceController:
         self._needs_reset = True
         self.force.reset()
         self.reference = self._new_reference(self.settings)
+        self._ref_t = None
+        self.guard.reset()
+        self.breach = None
 
     def resync(self, tau_applied: Pair) -> None:
         """The arm was not driven by this controller's last commands (it stalled, and the
@@ -225,6 +315,7 @@ class ImpedanceController:
         self.prev_state = None
         self.tau_prev = (float(tau_applied[0]), float(tau_applied[1]))
         self._needs_reset = True
+        self.guard.reset()
 
     def step(self, state: ArmState) -> ControlOutput:
         """τ_k for the measurement at step k."""
@@ -234,7 +325,14 @@ class ImpedanceController:
             self._needs_reset = False
         if not self.reference.started:
             self.reference.start(state.t, pair(state.x), pair(state.dx))
+            try:
+                s.check_start(self.reference)
+            except ImcicError as err:
+                self.breach = Breach("reference", math.nan, math.nan, state.t, str(err))
         ref = self.reference(state.t)
+        self._ref_t = state.t
+        if self.breach is not None:
+            return self._commanded(state, ZERO, ControlOutput(ZERO, ref, False, self.breach))
         t0, t1 = self.law.update(state, ref)
         if not (math.isfinite(t0) and math.isfinite(t1)):
             # A law can only produce this at a kinematic singularity; send nothing harmful and
@@ -242,18 +340,23 @@ class ImpedanceController:
             self.faults += 1
             t0, t1 = 0.0, 0.0
             self._needs_reset = True
-        limit = s.effort_limit
-        saturated = abs(t0) > limit or abs(t1) > limit
+        dt = elapsed(s.law_config, state.t, self.prev_state.t if self.prev_state is not None else None)
+        tau, saturated, limited = s.limits.apply((t0, t1), self.tau_prev, dt)
         if saturated:
-            t0, t1 = min(max(t0, -limit), limit), min(max(t1, -limit), limit)
             self.saturated_steps += 1
-            self.law.applied((t0, t1))
-        tau = (t0, t1)
+        if saturated or limited:
+            self.law.applied(tau)
+        breach = self.guard.check(state.t, state.x, state.dx, ref.x, saturated, s.law_config.period)
+        if breach is not None:
+            self.breach, tau = breach, ZERO
+        return self._commanded(state, tau, ControlOutput(tau, ref, saturated, breach))
+
+    def _commanded(self, state: ArmState, tau: Pair, out: ControlOutput) -> ControlOutput:
         self.last_state = self.prev_state
         self.prev_state = state
         self.tau_prev = tau
         self.steps += 1
-        return ControlOutput(tau, ref, saturated)
+        return out
 
     def live_sigma(self, state: ArmState, ref: ReferencePoint) -> Vec2:
         """σ of eq. (46) at the step just taken, with ẍ ≈ (ẋ_k − ẋ_{k−1})/Δt: what the

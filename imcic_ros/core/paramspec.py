@@ -38,6 +38,9 @@ class ParamSpec:
     read_only: bool = False
     #: raised for a value outside `choices` (the `law` parameter raises UnknownLawError)
     choice_error: type[ParameterError] = ParameterError
+    #: a `double_array` that also takes one number, meaning that value for every element (ROS:
+    #: a dynamically typed parameter, so that `effort_limit: 100.0` and `[100.0, 80.0]` both load)
+    scalar_ok: bool = False
 
     def range_text(self) -> str:
         """The allowed values in words, e.g. '(0, 100] kg' or 'one of db_ic, pb_ic'."""
@@ -53,7 +56,10 @@ class ParamSpec:
         hi = "inf" if self.maximum is None else f"{self.maximum:g}"
         left = "(" if (self.minimum is None or self.minimum_exclusive) else "["
         right = ")" if self.maximum is None else "]"
-        size = f"{self.length} values, each in " if self.length else ""
+        if self.scalar_ok:
+            size = f"one value, or {self.length} (one per joint), each in " if self.length else "values, each in "
+        else:
+            size = f"{self.length} values, each in " if self.length else ""
         unit = f" {self.unit}" if self.unit and self.unit != "-" else ""
         return f"{size}{left}{lo}, {hi}{right}{unit}"
 
@@ -93,9 +99,10 @@ def double_array(
     minimum_exclusive: bool = False,
     length: int | None = 2,
     read_only: bool = False,
+    scalar_ok: bool = False,
 ) -> ParamSpec:
     """A `double_array` parameter of `length` values (None: any non-empty length), each bounded
-    as in `double`; by default two, [x, y]."""
+    as in `double`; by default two, [x, y]. `scalar_ok`: one number stands for all of them."""
     return ParamSpec(
         name=name,
         kind="double_array",
@@ -107,6 +114,7 @@ def double_array(
         minimum_exclusive=minimum_exclusive,
         length=length,
         read_only=read_only,
+        scalar_ok=scalar_ok,
     )
 
 
@@ -154,9 +162,13 @@ def validate(spec: ParamSpec, value: Any) -> Any:
         return int(_number(spec, value, ""))
     if spec.kind == "double":
         return _number(spec, value, "")
+    if spec.scalar_ok and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return [_number(spec, value, "")] * (spec.length or 1)
     if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
         raise ParameterError(f"{spec.name} must be a list of numbers, got {value!r}")
     items = list(value)
+    if spec.scalar_ok and len(items) == 1:  # [v]: v for every element
+        return [_number(spec, items[0], "[0]")] * (spec.length or 1)
     if spec.length is not None and len(items) != spec.length:
         raise ParameterError(f"{spec.name} must have {spec.length} values, got {len(items)}: {items!r}")
     if not items:

@@ -1,7 +1,12 @@
 """The named profiles: the conditions a run is made under, as parameter overrides of both nodes.
 
 - `paper`: the paper's conditions (Section IV): ideal sensors and actuators, no delay, the
-  plant's friction as Coulomb with stiction + viscous; the parameter defaults are this profile.
+  plant's friction as Coulomb with stiction + viscous; the simulator's defaults are this
+  profile's world. The controller's defaults are for an arm beside its driver (the observer
+  estimate for one period of delay, PB-IC's gains tuned under real sensors, the guard on, a
+  100 N·m limit and a rate limit); the profile names every controller setting of the paper's
+  study that differs from them (`PAPER_CONTROLLER`: the published estimate, the gains tuned under
+  ideal sensors, the guard and the rate limit off, 300 N·m), so its runs are studied to their end.
 - `realistic` (*assumed*: values of a real arm of this size, each stated here):
   - joint encoders: 20-bit absolute on the joint side (2²⁰ counts/rev, 6.0 µrad, ≈ 3.8 µm at the
     tip at full reach), as on the output side of a harmonic drive;
@@ -45,6 +50,7 @@ from imcic_ros.errors import ParameterError
 __all__ = [
     "EXPERIMENT_PROFILES",
     "NOT_THE_WORLD",
+    "PAPER_CONTROLLER",
     "PROFILES",
     "ROS_PARAMETERS",
     "Profile",
@@ -90,6 +96,27 @@ class Profile:
         return merge(node, defaults(node), overrides)
 
 
+#: The controller settings of the paper's study where they differ from the defaults (which are
+#: for an arm beside its driver): the published estimate (24), (45), M̄x and PB-IC's gains tuned
+#: under ideal sensors (`imcic tune`), the joint torque at 300 N·m with neither a rate limit
+#: nor the guard, so that a diverging law is studied to its end.
+PAPER_CONTROLLER: Mapping[str, Any] = MappingProxyType(
+    {
+        "pb_ic.kp": [360000.0, 360000.0],
+        "pb_ic.kv": [1800.0, 1800.0],
+        "tde.mbar": [2.485, 2.485],
+        "tde.estimator": "paper",
+        "tde.delay_steps": 0,
+        "tde.velocity_model": "sampled",
+        "tde.observer_cutoff": 0.0,
+        "tde.imc_cutoff": 0.0,
+        "effort_limit": [300.0, 300.0],
+        "effort_rate_limit": 0.0,
+        "safety.max_tracking_error": 0.0,
+        "safety.max_saturated_time": 0.0,
+        "safety.max_speed": 0.0,
+    }
+)
 #: The `realistic` profile's sensors and actuators, which the `driver` profile shares.
 _REALISTIC_SIM: Mapping[str, Any] = MappingProxyType(
     {
@@ -121,7 +148,9 @@ PROFILES: Mapping[str, Profile] = MappingProxyType(
     {
         "paper": Profile(
             "paper",
-            "the paper's conditions: ideal sensors, no delay, Coulomb friction with stiction",
+            "the paper's conditions: ideal sensors, no delay, Coulomb friction with stiction; the published "
+            "estimate and the gains tuned under them, the guard and the rate limit off",
+            controller=PAPER_CONTROLLER,
         ),
         "realistic": Profile(
             "realistic",
@@ -132,7 +161,7 @@ PROFILES: Mapping[str, Profile] = MappingProxyType(
             # no TDE gain of the grid is stable under the period of delay with the published
             # estimate, so the proposed law keeps the `paper` profile's M̄x and diverges (README,
             # "Results"); the variant below is the one that survives.
-            controller=_REALISTIC_GAINS,
+            controller={**PAPER_CONTROLLER, **_REALISTIC_GAINS},
             # The proposed law with the observer estimate of core/laws/tde_estimators.py, matched
             # to this profile's arm (one period of actuation delay, differenced velocity), its
             # gains tuned under it (`imcic tune --profile realistic --laws imc_tde`, README).
@@ -157,9 +186,8 @@ PROFILES: Mapping[str, Profile] = MappingProxyType(
                 "sensors.force_bias": [0.0, 0.0],
                 "sensors.wrench_frame": "base",
             },
+            # The controller's defaults are for this: only what the driver decides is set.
             controller={
-                **_REALISTIC_GAINS,
-                **_OBSERVER_VARIANT,
                 "joints": _DRIVER_JOINTS,
                 "wrench.pairing": "latest",
                 "effort_feedback": "measured",

@@ -9,22 +9,30 @@ a stop of STOP_TIME_S or longer, at most STOP_DECELERATION on average).
 
 - `task`: the scripted knots (`trajectory.*`). When the measured tip is farther than
   `reference.approach_tolerance` (m) from the first knot at activation, or moving faster than
-  APPROACH_SPEED_TOLERANCE, a minimum-jerk move of
-  `reference.approach_time` (s) from where the tip is to the first knot comes first, and the
-  task's clock starts when it ends. The paper's runs start at the first knot: no approach, and
-  task time is the simulator's time itself.
+  APPROACH_SPEED_TOLERANCE, a minimum-jerk move from where the tip is to the first knot comes
+  first, and the task's clock starts when it ends. The move takes `reference.approach_time`
+  (s), or longer where that would be faster than `reference.max_speed` (m/s) at its peak. The
+  paper's runs start at the first knot: no approach, and task time is the simulator's time.
 - `hold`: the tip pose at activation (where a moving tip comes to rest), at rest.
 - `target`: a point given on `~/target`, reached by a minimum-jerk move whose peak speed is at
   most `reference.max_speed` (m/s); a new target re-plans from the reference's present
   position, velocity and acceleration, so x_d stays twice differentiable.
+
+A change of the settings while a source runs never makes x_d jump (`continue_source`): what
+the change does not touch goes on as it was (a new `reference.max_speed` is the next move's; a
+new approach time is the next approach's); a new source, or new knots, starts from the
+reference in use (its position, velocity and acceleration), as a new target does: `task`
+then approaches its first knot from there.
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
+
+import numpy as np
 
 from imcic_ros.core.arm import ArmModel, Pair
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
@@ -37,6 +45,8 @@ __all__ = [
     "ReferenceSource",
     "TargetReference",
     "TaskReference",
+    "continue_source",
+    "move_within",
     "reference_source",
 ]
 
@@ -103,8 +113,18 @@ class ReferenceSource(ABC):
     def started(self) -> bool:
         return self.t0 is not None
 
-    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0)) -> None:
+    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0), ddx: Pair = (0.0, 0.0)) -> None:
+        """From state time t0 (s) at x (m), ẋ (m/s), ẍ (m/s²): the measured tip at activation, or
+        the reference in use when a source takes over from another."""
         self.t0 = float(t0)
+
+    def carries(self, new: ReferenceSource, t: float) -> bool:
+        """Whether this running source can go on under `new`'s settings (same kind, nothing it
+        is using changed) rather than `new` taking over at state time t (s)."""
+        return False
+
+    def adopt(self, new: ReferenceSource) -> None:  # noqa: B027 - optional hook, no-op by default
+        """Take `new`'s settings for what is still to come (see `carries`)."""
 
     def task_time(self, t: float) -> float:
         """Seconds of the task at state time t (s); negative during an approach."""
@@ -121,19 +141,43 @@ class TaskReference(ReferenceSource):
 
     name = "task"
 
-    def __init__(self, trajectory: MinimumJerkTrajectory, approach_time: float, approach_tolerance: float) -> None:
+    def __init__(
+        self,
+        trajectory: MinimumJerkTrajectory,
+        approach_time: float,
+        approach_tolerance: float,
+        max_speed: float = math.inf,
+    ) -> None:
         super().__init__()
         self.trajectory = trajectory
         self.approach_time = float(approach_time)
         self.approach_tolerance = float(approach_tolerance)
+        self.max_speed = float(max_speed)
         self.approach: QuinticMove | None = None
 
-    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0)) -> None:
-        super().start(t0, x, dx)
-        first = (float(self.trajectory.points[0][0]), float(self.trajectory.points[0][1]))
+    @property
+    def first_knot(self) -> Pair:
+        return (float(self.trajectory.points[0][0]), float(self.trajectory.points[0][1]))
+
+    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0), ddx: Pair = (0.0, 0.0)) -> None:
+        super().start(t0, x, dx, ddx)
+        first = self.first_knot
         far = math.hypot(x[0] - first[0], x[1] - first[1]) > self.approach_tolerance
         moving = math.hypot(dx[0], dx[1]) > APPROACH_SPEED_TOLERANCE
-        self.approach = QuinticMove(x, first, self.approach_time, dx) if far or moving else None
+        self.approach = move_within(x, first, self.approach_time, self.max_speed, dx, ddx) if far or moving else None
+
+    def carries(self, new: ReferenceSource, t: float) -> bool:
+        if not isinstance(new, TaskReference) or not _same_knots(self.trajectory, new.trajectory):
+            return False
+        approaching = self.approach is not None and self.task_time(t) < 0.0
+        same = (new.approach_time, new.approach_tolerance, new.max_speed) == (
+            self.approach_time, self.approach_tolerance, self.max_speed)
+        return same or not approaching
+
+    def adopt(self, new: ReferenceSource) -> None:
+        assert isinstance(new, TaskReference)
+        self.approach_time, self.approach_tolerance, self.max_speed = (
+            new.approach_time, new.approach_tolerance, new.max_speed)
 
     def task_time(self, t: float) -> float:
         lead = self.approach.duration if self.approach is not None else 0.0
@@ -163,9 +207,12 @@ class HoldReference(ReferenceSource):
         assert self.stop is not None, "start() the reference source first"
         return self.stop.p1
 
-    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0)) -> None:
-        super().start(t0, x, dx)
-        self.stop = stopping(x, dx)
+    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0), ddx: Pair = (0.0, 0.0)) -> None:
+        super().start(t0, x, dx, ddx)
+        self.stop = stopping(x, dx, ddx)
+
+    def carries(self, new: ReferenceSource, t: float) -> bool:
+        return isinstance(new, HoldReference)
 
     def __call__(self, t: float) -> ReferencePoint:
         assert self.stop is not None and self.t0 is not None, "start() the reference source first"
@@ -186,11 +233,18 @@ class TargetReference(ReferenceSource):
         self.move_start = 0.0
         self.target: Pair | None = None
 
-    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0)) -> None:
-        super().start(t0, x, dx)
-        self.move = stopping(x, dx)
+    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0), ddx: Pair = (0.0, 0.0)) -> None:
+        super().start(t0, x, dx, ddx)
+        self.move = stopping(x, dx, ddx)
         self.move_start = float(t0)
         self.target = None
+
+    def carries(self, new: ReferenceSource, t: float) -> bool:
+        return isinstance(new, TargetReference)
+
+    def adopt(self, new: ReferenceSource) -> None:
+        assert isinstance(new, TargetReference)
+        self.model, self.max_speed, self.margin = new.model, new.max_speed, new.margin
 
     def check_target(self, p: Pair) -> Pair:
         """The target as floats; raises WorkspaceError (saying why) for a NaN or out-of-reach one."""
@@ -213,30 +267,44 @@ class TargetReference(ReferenceSource):
         goal = self.check_target(p)
         assert self.move is not None and self.t0 is not None, "start() the reference source first"
         now = self(t)
-        d = math.hypot(goal[0] - now.x[0], goal[1] - now.x[1])
-        duration = max(MIN_JERK_PEAK * d / self.max_speed, MIN_MOVE_TIME_S)
-        move = QuinticMove(now.x, goal, duration, now.dx, now.ddx)
-        for _ in range(20):  # a move that starts in motion can overshoot the rest-to-rest bound
-            peak = move.peak_speed()
-            if peak <= self.max_speed * 1.001:
-                break
-            duration *= peak / self.max_speed
-            move = QuinticMove(now.x, goal, duration, now.dx, now.ddx)
+        move = move_within(now.x, goal, MIN_MOVE_TIME_S, self.max_speed, now.dx, now.ddx)
         self.move, self.move_start, self.target = move, float(t), goal
-        return duration
+        return move.duration
 
     def __call__(self, t: float) -> ReferencePoint:
         assert self.move is not None, "start() the reference source first"
         return self.move(t - self.move_start)
 
 
-def stopping(x: Pair, dx: Pair) -> QuinticMove:
-    """From (x, ẋ) to rest |ẋ|·T/2 ahead in T ≥ STOP_TIME_S (at rest: stay at x)."""
+def move_within(
+    p0: Pair, p1: Pair, duration: float, max_speed: float, v0: Pair = (0.0, 0.0), a0: Pair = (0.0, 0.0)
+) -> QuinticMove:
+    """The quintic move from (p0, v0, a0) to rest at p1 that takes at least `duration` (s) and
+    peaks at no more than `max_speed` (m/s; inf: no bound)."""
+    d = math.hypot(p1[0] - p0[0], p1[1] - p0[1])
+    if math.isfinite(max_speed):
+        duration = max(duration, MIN_JERK_PEAK * d / max_speed)
+    move = QuinticMove(p0, p1, duration, v0, a0)
+    for _ in range(20):  # a move that starts in motion can overshoot the rest-to-rest bound
+        peak = move.peak_speed()
+        if peak <= max_speed * 1.001:
+            break
+        duration *= peak / max_speed
+        move = QuinticMove(p0, p1, duration, v0, a0)
+    return move
+
+
+def stopping(x: Pair, dx: Pair, ddx: Pair = (0.0, 0.0)) -> QuinticMove:
+    """From (x, ẋ, ẍ) to rest |ẋ|·T/2 ahead in T ≥ STOP_TIME_S (at rest: stay at x)."""
     x = (float(x[0]), float(x[1]))
     speed = math.hypot(dx[0], dx[1])
     duration = max(STOP_TIME_S, speed / STOP_DECELERATION)
     end = (x[0] + 0.5 * dx[0] * duration, x[1] + 0.5 * dx[1] * duration)
-    return QuinticMove(x, end, duration, (float(dx[0]), float(dx[1])))
+    return QuinticMove(x, end, duration, (float(dx[0]), float(dx[1])), (float(ddx[0]), float(ddx[1])))
+
+
+def _same_knots(a: MinimumJerkTrajectory, b: MinimumJerkTrajectory) -> bool:
+    return bool(np.array_equal(a.times, b.times) and np.array_equal(a.points, b.points))
 
 
 #: `reference.source` value → what builds the source from the controller's parameters.
@@ -247,9 +315,35 @@ def reference_source(values: Mapping[str, Any], trajectory: MinimumJerkTrajector
     """The source that `reference.source` names; raises ParameterError listing the known ones."""
     name = values["reference.source"]
     if name == "task":
-        return TaskReference(trajectory, values["reference.approach_time"], values["reference.approach_tolerance"])
+        return TaskReference(
+            trajectory, values["reference.approach_time"], values["reference.approach_tolerance"],
+            values["reference.max_speed"],
+        )
     if name == "hold":
         return HoldReference()
     if name == "target":
         return TargetReference(model, values["reference.max_speed"])
     raise ParameterError(f"reference.source {name!r} is not one of {', '.join(REFERENCE_SOURCES)}")
+
+
+def continue_source(
+    old: ReferenceSource,
+    new: ReferenceSource,
+    t: float | None,
+    check: Callable[[ReferenceSource], None] = lambda source: None,
+) -> ReferenceSource:
+    """The source to run from state time t (s, the last state commanded) on when the settings
+    change from those that built `old` to those that built `new` (not started): `old` itself,
+    with `new`'s settings for what is to come, where it `carries` them; else `new`, started from
+    `old`'s reference at t (position, velocity, acceleration), so that x_d does not jump, once
+    `check(new)` has passed (it raises to refuse). Before `old` has started (t None): `new`, to
+    start at the next step from the measured tip."""
+    if not old.started or t is None:
+        return new
+    if old.carries(new, t):
+        old.adopt(new)
+        return old
+    r = old(t)
+    new.start(t, r.x, r.dx, r.ddx)
+    check(new)
+    return new

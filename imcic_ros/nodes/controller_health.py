@@ -1,6 +1,6 @@
 """The controller node's health: its counters, the throttled warnings about its input (dropped,
-unpaired, stale states; a second publisher of them; sim time without /clock), and its
-/diagnostics status once a second."""
+unpaired, stale states; a second publisher of them or of the commands; sim time without
+/clock), the watchdog on what is commanded, and its /diagnostics status once a second."""
 
 from __future__ import annotations
 
@@ -43,14 +43,20 @@ class ControllerHealth:
         self._clock_ns: int | None = None
         self._clock_seen = time.monotonic()
         self._next_intruder_check = 0.0
+        #: Why the newest input made no command (what the watchdog names when commands stop).
+        self.cause = "no state has come"
+        #: The other publishers on the command topic (node names), found once a second.
+        self.command_intruders: list[str] = []
 
     def drop(self, counter: str, key: str, text: str) -> None:
         """Count a dropped input and say why (throttled per kind)."""
         self.counters[counter] += 1
+        self.cause = text
         self.warn(key, text)
 
     def unpaired(self, pairing: Pairing) -> None:
         """A state (or wrench) that made no measurement: said once a second when states go unpaired."""
+        self.cause = f"states unpaired: {pairing.unpaired_reason()}"
         if pairing.unpaired and self.warn.due("unpaired"):
             self.warn("unpaired", f"{pairing.unpaired} of {pairing.paired + pairing.unpaired} states unpaired so far: "
                                   f"{pairing.unpaired_reason()}")
@@ -74,12 +80,21 @@ class ControllerHealth:
             now_ns = node.get_clock().now().nanoseconds
         return (now_ns - (key[0] * 1_000_000_000 + key[1])) * 1e-9
 
+    def clock_s(self) -> float | None:
+        """The node's clock, s: sim time on sim time (None before /clock), else the steady clock."""
+        node = self.node
+        if node.sim_clock.active:
+            now_ns = node.sim_clock.now_ns()
+            return None if now_ns is None else now_ns * 1e-9
+        return time.monotonic()
+
     def watch(self) -> None:
-        """Every SILENCE_CHECK_S (wall clock): states lost for `state_timeout` → zero torque,
-        once; the warnings and the /diagnostics status when due."""
+        """Every SILENCE_CHECK_S (wall clock): the watchdog (`watch_commands`), the silence of the
+        states said once, the warnings and the /diagnostics status when due."""
         node = self.node
         node.sim_clock.sync()  # the node's clock follows /clock (within this period)
         self.tick()
+        self.watch_commands()
         last = node.last_state_wall
         if last is None or node.silent:
             return
@@ -88,6 +103,7 @@ class ControllerHealth:
         if silence <= timeout:
             return
         node.silent = True
+        self.cause = f"no state for {silence:.3f} s"
         if node.sim_clock.active:
             # On sim time the node's clock stands still with the simulator: a pause of the
             # simulation (a loaded machine, a lockstep run waiting) is no lost arm. Said, not acted on.
@@ -97,11 +113,26 @@ class ControllerHealth:
             )
             return
         node.log.warning(
-            f"no state for {silence:.3f} s (state_timeout {timeout:g} s): the arm's driver stopped, died or "
-            "stalls; zero torque until states return"
+            f"no state for {silence:.3f} s (state_timeout {timeout:g} s): the arm's driver stopped, died or stalls"
         )
-        node.lost = True
-        node.safe_stop("states lost", timeout_s=LOST_FLUSH_S)
+
+    def watch_commands(self) -> None:
+        """While active: no command for `state_timeout` on the node's clock, whatever the cause,
+        is zero torque (once, acknowledged) and an ERROR naming the cause; the node's `_control`
+        starts the law again from zero torque with the next paired measurement."""
+        node = self.node
+        if not node.active or node.lost or node.command_clock is None:
+            return
+        now = self.clock_s()
+        timeout = node.core.settings.state_timeout
+        if now is None or now - node.command_clock <= timeout:
+            return
+        node.lost, node.lost_cause = True, self.cause
+        node.log.error(
+            f"no command for {now - node.command_clock:.3f} s (state_timeout {timeout:g} s): {self.cause}; "
+            "zero torque until paired inputs return"
+        )
+        node.safe_stop("no command", timeout_s=LOST_FLUSH_S)
 
     def tick(self) -> None:
         now = time.monotonic()
@@ -121,8 +152,20 @@ class ControllerHealth:
             self.report()
 
     def _check_for_intruders(self) -> None:
-        """A second publisher of the states or the wrench is a fault."""
+        """A second publisher of the states or the wrench is a fault; another node publishing
+        on the command topic is an ERROR (two controllers drive one arm)."""
         node = self.node
+        if node.count_publishers(node.cmd_pub.topic_name) > 1:
+            me = node.get_fully_qualified_name()
+            infos = node.get_publishers_info_by_topic(node.cmd_pub.topic_name)
+            names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+            others = [n for n in names if n != me] or names[1:]
+            if others != self.command_intruders:
+                node.log.error(f"another publisher on {node.cmd_pub.topic_name}: {', '.join(others)}: two "
+                               "controllers command one arm; stop the other one")
+            self.command_intruders = others
+        else:
+            self.command_intruders = []
         for sub in (node.state_sub, node.wrench_sub):
             if sub is not None and sub.get_publisher_count() > 1:
                 infos = node.get_publishers_info_by_topic(sub.topic_name)
@@ -144,8 +187,15 @@ class ControllerHealth:
         max_ms = 1e3 * self._latency_max
         self._latency_sum, self._latency_max, self._latency_n = 0.0, 0.0, 0
         c = self.counters
-        if node.silent:
-            level, message = "ERROR", "states lost: no state for state_timeout, zero torque commanded"
+        if self.command_intruders:
+            level, message = "ERROR", (f"another publisher on {node.cmd_pub.topic_name}: "
+                                       f"{', '.join(self.command_intruders)}")
+        elif node.breach is not None and not node.active:
+            level, message = "ERROR", f"stopped by {node.breach.limit}: {node.breach.text}; inactive until activated"
+        elif node.lost:
+            level, message = "ERROR", f"no command for state_timeout, zero torque commanded: {node.lost_cause}"
+        elif node.silent and not node.sim_clock.active:
+            level, message = "ERROR", "states lost: no state for state_timeout"
         elif not node.active:
             level, message = "OK", "inactive: answering every state with zero torque"
         elif share < PAIRED_SHARE_OK:
@@ -166,4 +216,7 @@ class ControllerHealth:
             saturated_steps=node.core.saturated_steps,
             faults=node.core.faults,
         )
+        if node.breach is not None:
+            values.update(breach_limit=node.breach.limit, breach_value=node.breach.value,
+                          breach_threshold=node.breach.threshold, breach_t=node.breach.t)
         self.diagnostics.publish(level, message, values)

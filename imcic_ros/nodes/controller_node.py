@@ -14,9 +14,17 @@ law bumplessly from the measured state and the reference (`reference.source`) fr
 tip, task time from there; deactivate commands [0, 0] at once and answers every state with
 [0, 0] until activated again. `autostart` (default) configures and activates at start-up.
 A safe stop: [0, 0] is published, and waited for until its readers acknowledge it, on
-deactivate, shutdown, SIGINT/SIGTERM and a law fault, and when no state has come for
-`state_timeout` (wall clock); the node then stays silent until states return. A forward
-command controller holds the last command it got, so the last command is always [0, 0].
+deactivate, shutdown, SIGINT/SIGTERM and a law fault, and, while active, when no command has
+gone out for `state_timeout` on the node's clock, whatever the cause (no state, no wrench, a
+NaN or stale one, states that do not pair or name other joints): an ERROR that names the cause,
+then the law starts again bumplessly from zero torque when a paired measurement returns. A
+forward command controller holds the last command it got, so the last command is always [0, 0].
+
+The guard (`safety.*`, core/safety.py) and a reference that asks for a pose outside the joint
+limits or the laws' stability range stop the law: [0, 0], the node goes to inactive, and
+/diagnostics says which limit and the values (ERROR) until it is activated again.
+`effort_limit` changes only while inactive. A second publisher on the command topic is an
+ERROR on /diagnostics that names its node.
 
 Time: sim time (/clock) by default; `use_sim_time` from the command line or a parameter file
 is honoured (false beside a real arm). A state older than `state_timeout` gets no command.
@@ -36,11 +44,9 @@ from typing import Any
 
 import rclpy
 from geometry_msgs.msg import PointStamped, Vector3Stamped, WrenchStamped
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -50,10 +56,10 @@ from trajectory_msgs.msg import JointTrajectory
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
-from imcic_ros.errors import ImcicError
+from imcic_ros.core.safety import Breach
 from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, REFERENCE, WRENCH, command_label
 from imcic_ros.nodes.controller_health import SILENCE_CHECK_S, ControllerHealth
-from imcic_ros.nodes.controller_requests import follow_target, tare
+from imcic_ros.nodes.controller_requests import follow_target, set_parameters, tare
 from imcic_ros.nodes.dds import unacknowledged
 from imcic_ros.nodes.intake import finite, read_message
 from imcic_ros.nodes.log import FastLog, ThrottledWarnings
@@ -96,7 +102,7 @@ class ControllerNode(LifecycleNode):
         self.core = ImpedanceController(given)  # a start-up value that cannot be ends the node here
         self.scheduling = schedule_node(self.log, int(given["thread_priority"]), int(given["cpu_dma_latency"]))
         self.sim_clock = SimClock(self)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(lambda params: set_parameters(self, params))
         # rclpy's standard QoS overrides (qos_overrides./TOPIC.publisher.reliability, ...) for the
         # topics a driver's configuration decides: the commands, the states and the wrench.
         self._overrides = QoSOverridingOptions.with_default_policies()
@@ -119,7 +125,10 @@ class ControllerNode(LifecycleNode):
         self.last_state_wall: float | None = None
         self._arrived = 0.0  # perf_counter at the newest state's arrival
         self.silent = False  # no state for state_timeout (wall clock)
-        self.lost = False  # ... and zero torque commanded for it (on wall time)
+        self.lost = False  # no command for state_timeout while active: zero torque commanded
+        self.lost_cause = ""  # ... and why
+        self.command_clock: float | None = None  # the node's clock (s) at the last command while active
+        self.breach: Breach | None = None  # why the guard stopped the law (until activated)
         self._ref = ReferenceWriter(("x", "y"), BASE_FRAME)
         self._sigma = Vector3StampedWriter(BASE_FRAME)
         self._warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
@@ -143,6 +152,9 @@ class ControllerNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.core.activate()
+        self.breach = None
+        self.lost = False
+        self.command_clock = None
         self.active = True
         self.log.info(f"active: {self.core.settings.law_name}, reference {self.core.values['reference.source']}")
         return TransitionCallbackReturn.SUCCESS
@@ -180,24 +192,6 @@ class ControllerNode(LifecycleNode):
 
         late = unacknowledged([self.cmd_pub], timeout_s, ok)
         self.log.info(f"{why}: commanded zero torque" + (" (not acknowledged by every reader)" if late else ""))
-
-    # ---- parameters -----------------------------------------------------------------------
-    def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
-        self.sim_clock.sync()  # the node's clock to the newest /clock: it stamps /parameter_events
-        names = specs(CONTROLLER_NODE)
-        changes = {p.name: to_python(p.value) for p in params if p.name in names}
-        if not changes:
-            return SetParametersResult(successful=True)
-        try:
-            settings = self.core.check_parameters(changes)
-        except ImcicError as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        previous = self.core.settings.law_name
-        self.core.apply(settings)
-        self.pairing.configure(settings.values["wrench.pairing"], settings.values["wrench.max_age"])
-        if settings.law_name != previous:
-            self.log.info(f"law {previous} -> {settings.law_name} (bumpless, from the next measurement)")
-        return SetParametersResult(successful=True)
 
     # ---- input ----------------------------------------------------------------------------
     def _readers_notified(self) -> bool:
@@ -258,12 +252,7 @@ class ControllerNode(LifecycleNode):
             return self.health.drop("dropped_states", "nan", text)
         if self.silent:
             self.silent = False
-            if self.lost:  # it commanded zero torque meanwhile
-                self.lost = False
-                self.log.info("states again: the law starts again, bumplessly, from zero torque")
-                self.core.resync(ZERO)
-            else:
-                self.log.info("states again")
+            self.log.info("states again")
         self.counters["states"] += 1
         key = (msg.sec, msg.nanosec)
         feedback = self.core.values["effort_feedback"] == "applied" and len(msg.effort) > max(i, j)
@@ -316,10 +305,9 @@ class ControllerNode(LifecycleNode):
             self._epoch_s = key[0]  # a wall clock: task time in exact floats from here
         age = self.health.age_s(key)
         if age is not None and age > self.core.settings.state_timeout and not restarted:
-            self.counters["stale"] += 1
-            self._warn("stale", f"no command from a state {age:.3f} s old (state_timeout "
-                                f"{self.core.settings.state_timeout:g} s, on the node's clock)")
-            return
+            text = f"no command from a state {age:.3f} s old (state_timeout {self.core.settings.state_timeout:g} s, " \
+                   "on the node's clock)"
+            return self.health.drop("stale", "stale", text)
         if not self.active:
             self._publish_command(key, ZERO)
             self._last_key = key
@@ -341,6 +329,10 @@ class ControllerNode(LifecycleNode):
 
     def _control(self, m: Measurement) -> None:
         core = self.core
+        if self.lost:  # zero torque was commanded meanwhile: the law starts again from it
+            self.lost = False
+            self.log.info("paired inputs again: the law starts again, bumplessly, from zero torque")
+            core.resync(ZERO)
         sec, nanosec = m.key
         t = (sec - self._epoch_s) + nanosec * 1e-9
         state = core.measure(t, m.q, m.dq, m.force)
@@ -350,6 +342,7 @@ class ControllerNode(LifecycleNode):
             self.trace.mark("command_out_begin", sec * 1_000_000_000 + nanosec)
         self._publish_command(m.key, out.tau)
         self._commanded = out.tau != ZERO
+        self.command_clock = self.health.clock_s()
         self.health.latency(time.perf_counter() - self._arrived)
         if self.trace.enabled:
             self.trace.mark("command_out", sec * 1_000_000_000 + nanosec)
@@ -364,6 +357,18 @@ class ControllerNode(LifecycleNode):
             self.log.error(f"law fault at {sec}.{nanosec:09d} s (non-finite torque): zero torque, the law restarts")
             self._commanded = True
             self.safe_stop("law fault", timeout_s=FAULT_FLUSH_S)
+        if out.breach is not None:
+            self._stop_for(out.breach)
+
+    def _stop_for(self, breach: Breach) -> None:
+        """The guard stopped the law: zero torque went out with this step; say why, and go
+        inactive (the zero again, acknowledged) until someone activates the node again."""
+        self.breach = breach
+        self.log.error(f"stopped by {breach.limit} at {breach.t:.3f} s: {breach.text}; zero torque, inactive "
+                       "until `ros2 lifecycle set /imcic_controller activate`")
+        self._commanded = True  # the deactivation's safe stop sends the zero again and waits for it
+        self.trigger_deactivate()
+        self.health.report()  # the reason on /diagnostics now, not at the next second
 
     def destroy_node(self) -> None:
         self.sim_clock.destroy()

@@ -1,19 +1,52 @@
-"""What the controller is asked while it runs, besides its parameters: `~/tare`
-(std_srvs/srv/Trigger: the mean of the latest `ft.tare_samples` forces becomes `ft.offset`) and
-`~/target` (geometry_msgs/msg/PointStamped in base_link, for `reference.source` target). A
-request that cannot be met is refused with the reason and changes nothing."""
+"""What the controller is asked while it runs: a parameter set (through the core's atomic
+check; `effort_limit` only while inactive), `~/tare` (std_srvs/srv/Trigger: the mean of the
+latest `ft.tare_samples` forces becomes `ft.offset`) and `~/target`
+(geometry_msgs/msg/PointStamped in base_link, for `reference.source` target). A request that
+cannot be met is refused with the reason and changes nothing."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 
 from imcic_ros.core.force_sensor import TareError
+from imcic_ros.core.parameters import CONTROLLER_NODE, specs
+from imcic_ros.core.parameters.safety import WHILE_INACTIVE
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import BASE_FRAME
+from imcic_ros.nodes.ros_parameters import to_python
 
-__all__ = ["follow_target", "tare"]
+__all__ = ["follow_target", "set_parameters", "tare"]
+
+
+def set_parameters(node: Any, params: Sequence[Parameter]) -> SetParametersResult:
+    """The controller `node`'s parameter callback: all of `params` or none, with the reason
+    (what `ros2 param set` prints)."""
+    node.sim_clock.sync()  # the node's clock to the newest /clock: it stamps /parameter_events
+    names = specs(CONTROLLER_NODE)
+    changes = {p.name: to_python(p.value) for p in params if p.name in names}
+    if not changes:
+        return SetParametersResult(successful=True)
+    try:
+        settings = node.core.check_parameters(changes)
+        frozen = [n for n in sorted(WHILE_INACTIVE) if settings.values[n] != node.core.values[n]]
+        if frozen and node.active:
+            return SetParametersResult(
+                successful=False,
+                reason=f"{', '.join(frozen)} can change only while the controller is inactive "
+                "(ros2 lifecycle set /imcic_controller deactivate, set it, then activate)",
+            )
+        previous = node.core.settings.law_name
+        node.core.apply(settings)
+    except ImcicError as err:
+        return SetParametersResult(successful=False, reason=str(err))
+    node.pairing.configure(settings.values["wrench.pairing"], settings.values["wrench.max_age"])
+    if settings.law_name != previous:
+        node.log.info(f"law {previous} -> {settings.law_name} (bumpless, from the next measurement)")
+    return SetParametersResult(successful=True)
 
 
 def tare(node: Any, response: Any) -> Any:

@@ -16,9 +16,10 @@ linearised loop of this law around a point mass m is stable only for r_min < g·
 M̄x is therefore checked against r_max times the smallest and r_min times the largest
 eigenvalue of the operational-space inertia M_x along the task, from the controller's model.
 
-`tde.estimator` = `paper` (the default) is the law above, unchanged. `delay_aware` and
-`observer` replace the estimate of (24) and the correction of (45) by the variants of
-`tde_estimators.py` (an actuation delay of `tde.delay_steps` periods, the velocity model
+`tde.estimator` = `paper` (the `paper` profile's) is the law above, unchanged. `delay_aware` and
+`observer` (the default, with one period of delay: stable beside a real arm's driver) replace
+the estimate of (24) and the correction of (45) by the variants of `tde_estimators.py` (an
+actuation delay of `tde.delay_steps` periods, the velocity model
 `tde.velocity_model`, low-passes `tde.observer_cutoff`, `tde.imc_cutoff`), which keep the law
 stable and accurate under real sensors; their stable range of M̄x is computed from their own
 linearised loop. All of them can change at runtime; a change of estimator starts the new one
@@ -131,9 +132,10 @@ class ImcTde(ControlLaw):
     parameters = (
         double_array(
             "tde.mbar",
-            (2.485, 2.485),
+            (3.5, 3.5),
             "kg",
-            "TDE gain M-bar_x of (33), diagonal [x, y], tuned (imcic tune); "
+            "TDE gain M-bar_x of (33), diagonal [x, y], tuned (imcic tune; the paper profile's 2.485 under ideal "
+            "sensors); "
             "must stay below the stability limit (4/3 of the smallest operational inertia; "
             "tde.estimator delay_aware and observer: the range of their own loop)",
             0.0,
@@ -146,7 +148,7 @@ class ImcTde(ControlLaw):
         ParamSpec(
             "tde.estimator",
             "string",
-            "paper",
+            "observer",
             "-",
             "TDE estimate and IMC correction: paper ((24), (45) as published), delay_aware (the force and "
             "internal model that produced the measured acceleration, tde.delay_steps, tde.velocity_model), "
@@ -156,7 +158,7 @@ class ImcTde(ControlLaw):
         ParamSpec(
             "tde.delay_steps",
             "integer",
-            0,
+            1,
             "periods",
             "periods from a measurement to the application of the command answering it, as delay_aware "
             "and observer assume (the arm's actuator.delay_steps + sensors.delay_steps)",
@@ -166,7 +168,7 @@ class ImcTde(ControlLaw):
         ParamSpec(
             "tde.velocity_model",
             "string",
-            "sampled",
+            "difference",
             "-",
             "what delay_aware and observer take the measured velocity for: sampled (the velocity at the "
             "sample) or difference (the backward difference of the angles over L)",
@@ -174,7 +176,7 @@ class ImcTde(ControlLaw):
         ),
         double(
             "tde.observer_cutoff",
-            0.0,
+            1.0,
             "rad/s",
             "observer: cut-off of the second-order low-pass on the TDE estimate (force and acceleration "
             "alike); 0 = off",
@@ -183,7 +185,7 @@ class ImcTde(ControlLaw):
         ),
         double(
             "tde.imc_cutoff",
-            0.0,
+            400.0,
             "rad/s",
             "observer: cut-off of the second-order low-pass on the IMC correction of (45); 0 = off",
             0.0,

@@ -59,18 +59,19 @@ class PbIc(ControlLaw):
     parameters = (
         double_array(
             "pb_ic.kp",
-            (360000.0, 360000.0),
+            (4900.0, 4900.0),
             "1/s^2",
-            "PB-IC inner-loop stiffness Kp of (10), tuned (imcic tune)",
+            "PB-IC inner-loop stiffness Kp of (10), tuned (imcic tune --profile realistic: stable with a period "
+            "of delay; the paper profile's 360000 under ideal sensors)",
             0.0,
             1e8,
             True,
         ),
         double_array(
             "pb_ic.kv",
-            (1800.0, 1800.0),
+            (98.0, 98.0),
             "1/s",
-            "PB-IC inner-loop damping Kv of (10), tuned (imcic tune)",
+            "PB-IC inner-loop damping Kv of (10), tuned (imcic tune --profile realistic; the paper profile's 1800)",
             0.0,
             1e5,
             True,

@@ -1,6 +1,6 @@
 """The controller node's parameters: the law, the period and the impedance, every law's own
 gains (declared on its class, `ControlLaw.parameters`, joined here in registry order), then the
-model, the limits, the process scheduling and the task."""
+model, the process scheduling and the task, the real-arm settings and the limits and guard."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from collections.abc import Mapping
 
 from imcic_ros.core.laws import LAWS, ControlLaw
 from imcic_ros.core.parameters.real_arm import REAL_ARM_PARAMS
+from imcic_ros.core.parameters.safety import SAFETY_PARAMS
 from imcic_ros.core.parameters.scheduling import cpu_dma_latency, thread_priority
 from imcic_ros.core.paramspec import ParamSpec, double, double_array
 from imcic_ros.errors import UnknownLawError
@@ -80,24 +81,6 @@ _TAIL: tuple[ParamSpec, ...] = (
         maximum=20.0,
         description="gravity of the controller's model, along -y (assumed 0: horizontal arm)",
     ),
-    double(
-        name="effort_limit",
-        default=300.0,
-        unit="N*m",
-        minimum=0.0,
-        maximum=1e4,
-        minimum_exclusive=True,
-        description="joint torque saturation, both joints (assumed)",
-    ),
-    double(
-        name="state_timeout",
-        default=0.05,
-        unit="s",
-        minimum=0.0,
-        maximum=10.0,
-        minimum_exclusive=True,
-        description="no command is sent from a state older than this (sim time)",
-    ),
     thread_priority("beside a driver or a realtime simulator; in lockstep it only takes turns"),
     cpu_dma_latency("machine-wide: either node's request serves both"),
     ParamSpec(
@@ -160,7 +143,7 @@ def controller_params(laws: Mapping[str, type[ControlLaw]] = LAWS) -> tuple[Para
         description="the impedance control law",
     )
     own = tuple(spec for cls in laws.values() for spec in cls.parameters)
-    return (law, *_HEAD, *own, *_TAIL, *REAL_ARM_PARAMS)
+    return (law, *_HEAD, *own, *_TAIL, *REAL_ARM_PARAMS, *SAFETY_PARAMS)
 
 
 #: Parameters of the controller node, from the law registry `LAWS`.

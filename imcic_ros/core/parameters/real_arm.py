@@ -51,7 +51,8 @@ REAL_ARM_PARAMS: tuple[ParamSpec, ...] = (
         kind="double",
         default=3.0,
         unit="s",
-        description="duration of the minimum-jerk move from the measured tip to the task's first knot",
+        description="shortest duration of the minimum-jerk move from the measured tip to the task's first knot "
+        "(longer where reference.max_speed asks)",
         minimum=0.0,
         maximum=600.0,
         minimum_exclusive=True,
@@ -70,7 +71,8 @@ REAL_ARM_PARAMS: tuple[ParamSpec, ...] = (
         kind="double",
         default=0.1,
         unit="m/s",
-        description="peak tip speed of the minimum-jerk move to a ~/target",
+        description="peak tip speed of a minimum-jerk move: the approach to the task's first knot (which takes "
+        "longer than reference.approach_time where needed) and the move to a ~/target",
         minimum=0.0,
         maximum=10.0,
         minimum_exclusive=True,

@@ -1,0 +1,165 @@
+"""What stands between a law and the arm: per-joint torque limits, a rate limit, the guard that
+stops a law that runs away, and the check of the poses a reference may ask for.
+
+- `Limits.apply`: τ clamped per joint to `effort_limit`, then moved at most
+  `effort_rate_limit`·Δt from the last command (Δt: the time between the two states). A stop
+  is not rate limited: zero goes out at once.
+- `Guard`: the reflexes an arm's own controller has. The tip farther than
+  `safety.max_tracking_error` from its reference, faster than `safety.max_speed`, or a joint
+  at its torque limit for longer than `safety.max_saturated_time` is a `Breach`; the
+  controller then commands zero and waits to be activated again.
+- `PoseCheck`: the inverse kinematics (elbow q2 > 0) of every point a reference will pass must
+  lie inside `joint_limits.*`, and the operational-space inertia there inside what the laws'
+  stability checks allow (the TDE window on g·M̄x): the task along its path, a target along the
+  straight move to it, a hold pose and an approach at activation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from imcic_ros.core.arm import ArmModel, Pair
+from imcic_ros.errors import ImcicError, ParameterError, WorkspaceError
+
+__all__ = ["Breach", "Guard", "Limits", "PoseCheck", "inertia_range", "segment"]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """effort: N·m per joint; rate: N·m/s (0 = off)."""
+
+    effort: Pair
+    rate: float
+
+    @classmethod
+    def from_values(cls, v: Mapping[str, Any]) -> Limits:
+        e = [float(x) for x in v["effort_limit"]]
+        if len(e) != 2:
+            raise ParameterError(f"effort_limit needs one value or one per joint (2), got {len(e)}: {e}")
+        return cls((e[0], e[1]), float(v["effort_rate_limit"]))
+
+    def apply(self, tau: Pair, last: Pair, dt: float) -> tuple[Pair, bool, bool]:
+        """(τ within the limits, whether a joint was saturated, whether the rate limit bound)."""
+        (t0, t1), (l0, l1) = tau, self.effort
+        saturated = abs(t0) > l0 or abs(t1) > l1
+        if saturated:
+            t0, t1 = min(max(t0, -l0), l0), min(max(t1, -l1), l1)
+        if self.rate <= 0.0:
+            return (t0, t1), saturated, False
+        step = self.rate * dt
+        r0 = min(max(t0, last[0] - step), last[0] + step)
+        r1 = min(max(t1, last[1] - step), last[1] + step)
+        return (r0, r1), saturated, (r0, r1) != (t0, t1)
+
+
+@dataclass(frozen=True)
+class Breach:
+    """Why the guard stopped the law: `limit` (the parameter's name), the value it saw and the
+    threshold, at state time t (s); `text` says it in words."""
+
+    limit: str
+    value: float
+    threshold: float
+    t: float
+    text: str
+
+
+class Guard:
+    """The guard's state between steps: how long the torque has been saturated."""
+
+    def __init__(self, values: Mapping[str, Any]) -> None:
+        self.configure(values)
+        self.saturated_since: float | None = None
+
+    def configure(self, values: Mapping[str, Any]) -> None:
+        self.max_error = float(values["safety.max_tracking_error"])
+        self.max_saturated = float(values["safety.max_saturated_time"])
+        self.max_speed = float(values["safety.max_speed"])
+
+    @property
+    def off(self) -> bool:
+        return self.max_error == 0.0 and self.max_saturated == 0.0 and self.max_speed == 0.0
+
+    def reset(self) -> None:
+        self.saturated_since = None
+
+    def check(self, t: float, x: Pair, dx: Pair, xd: Pair, saturated: bool, period: float) -> Breach | None:
+        """The first limit that the step at state time t (s) breaks, or None. A run of saturated
+        commands counts from one period before its first (a single saturated step lasts L)."""
+        if self.max_error > 0.0:
+            err = math.hypot(x[0] - xd[0], x[1] - xd[1])
+            if err > self.max_error:
+                return Breach("safety.max_tracking_error", err, self.max_error, t,
+                              f"the tip is {1e3 * err:.1f} mm from its reference (safety.max_tracking_error "
+                              f"{1e3 * self.max_error:g} mm)")
+        if self.max_speed > 0.0:
+            speed = math.hypot(dx[0], dx[1])
+            if speed > self.max_speed:
+                return Breach("safety.max_speed", speed, self.max_speed, t,
+                              f"the tip moves at {speed:.3f} m/s (safety.max_speed {self.max_speed:g} m/s)")
+        if not saturated:
+            self.saturated_since = None
+            return None
+        if self.saturated_since is None:
+            self.saturated_since = t - period
+        held = t - self.saturated_since
+        # A hair of tolerance: sums of periods in floats land 1e-16 s either side of the limit.
+        if self.max_saturated > 0.0 and held > self.max_saturated + 1e-9:
+            return Breach("safety.max_saturated_time", held, self.max_saturated, t,
+                          f"the torque has been at effort_limit for {held:.3f} s (safety.max_saturated_time "
+                          f"{self.max_saturated:g} s)")
+        return None
+
+
+def inertia_range(model: ArmModel, joints: Iterable[np.ndarray]) -> tuple[float, float]:
+    """(smallest, largest) eigenvalue of M_x = J⁻ᵀ M J⁻¹ over the joint angles `joints`, kg."""
+    eig = np.array([np.linalg.eigvalsh(model.operational_inertia(q)) for q in joints])
+    return float(eig[:, 0].min()), float(eig[:, 1].max())
+
+
+@dataclass(frozen=True)
+class PoseCheck:
+    """Checks poses against the joint limits (rad, [q1, q2]) and the laws' stability checks.
+    `stable(lo, hi)` raises an ImcicError when an operational-space inertia range (kg) is
+    outside what the laws allow (controller.Settings gives it)."""
+
+    model: ArmModel
+    lower: Pair
+    upper: Pair
+    stable: Callable[[tuple[float, float]], None]
+
+    def joints(self, points: Iterable[Pair], what: str) -> list[np.ndarray]:
+        """The inverse kinematics of every point; WorkspaceError naming `what` and the first point
+        that is out of reach or needs a joint beyond its limit."""
+        out = []
+        for p in points:
+            q = self.model.inverse_kinematics(np.asarray(p, dtype=float))
+            for i in range(2):
+                if not self.lower[i] <= q[i] <= self.upper[i]:
+                    raise WorkspaceError(
+                        f"{what} passes ({p[0]:.4f}, {p[1]:.4f}) m, which needs q{i + 1} = {q[i]:.3f} rad, outside "
+                        f"joint_limits [{self.lower[i]:g}, {self.upper[i]:g}] rad"
+                    )
+            out.append(q)
+        return out
+
+    def check(self, points: Iterable[Pair], what: str) -> None:
+        """Raise (WorkspaceError or the laws' UnstableGainError, with `what` in the reason) unless
+        every point is reachable within the joint limits and the laws are stable there."""
+        qs = self.joints(points, what)
+        if not qs:
+            return
+        try:
+            self.stable(inertia_range(self.model, qs))
+        except ImcicError as err:
+            raise type(err)(f"{what}: {err}") from err
+
+
+def segment(a: Pair, b: Pair, n: int = 32) -> list[Pair]:
+    """n + 1 points along the straight line from a to b (a minimum-jerk move's path)."""
+    return [(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n) for k in range(n + 1)]
