@@ -29,6 +29,7 @@ import yaml
 
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
+from imcic_ros.core.reference import rest_to_rest_time
 from imcic_ros.experiment import processes, reserved_domain
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -170,7 +171,9 @@ def approach(logs: Path) -> dict[str, float]:
     profile = yaml.safe_load(driver.read_text())
     names = profile["imcic_controller"]["ros__parameters"]["joints"]
     ctl = profile["imcic_controller"]["ros__parameters"]
-    t_a = float(ctl.get("reference.approach_time", CTL["reference.approach_time"]))
+    # reference.approach_time, or longer where reference.max_speed asks (the profile starts 0.2 m away).
+    t_a = rest_to_rest_time(0.2, float(ctl.get("reference.approach_time", CTL["reference.approach_time"])),
+                            float(ctl.get("reference.max_speed", CTL["reference.max_speed"])))
     arm = ArmModel(tuple(SIM["arm.link_lengths"]), tuple(SIM["arm.link_masses"]), 0.0, 0.0)
     with reserved_domain(None) as domain:
         n = Node(domain)

@@ -30,6 +30,7 @@ from std_msgs.msg import Float64MultiArray
 
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.force_sensor import base_to_tool
+from imcic_ros.core.reference import rest_to_rest_time
 
 pytestmark = pytest.mark.ros
 
@@ -261,7 +262,10 @@ def test_the_controller_beside_the_driver_commands_the_arm_to_the_tasks_first_kn
         env=ros_env, name="controller",
     )
     assert probe.spin_until(lambda: bool(commands), 60.0), start_process.log(controller)
-    approach = float(CONTROLLER["reference.approach_time"])
+    # reference.approach_time, or longer where reference.max_speed asks.
+    approach = rest_to_rest_time(
+        0.2, float(CONTROLLER["reference.approach_time"]), float(CONTROLLER["reference.max_speed"])
+    )
     started = time.monotonic()
     probe.spin_until(lambda: time.monotonic() - started > approach + 1.5, 30.0)
     knot = np.array([CONTROLLER["trajectory.x"][0], CONTROLLER["trajectory.y"][0]])

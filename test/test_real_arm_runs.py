@@ -20,6 +20,7 @@ from std_srvs.srv import Trigger
 
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
+from imcic_ros.core.reference import rest_to_rest_time
 
 pytestmark = pytest.mark.ros
 
@@ -43,9 +44,11 @@ def test_started_away_from_the_first_knot_the_arm_is_brought_to_it_gently_then_r
 ) -> None:
     ctl_params = PROFILE["imcic_controller"]["ros__parameters"]
     names = tuple(ctl_params["joints"])
-    approach = float(ctl_params.get("reference.approach_time", CTL["reference.approach_time"]))
     start = np.asarray(PROFILE["imcic_sim"]["ros__parameters"]["initial_position"])
     assert np.hypot(*(start - FIRST_KNOT)) == pytest.approx(0.2, abs=1e-9), "the profile starts 0.2 m away"
+    # reference.approach_time, or longer where reference.max_speed asks (0.2 m at 0.1 m/s: 3.75 s).
+    approach = rest_to_rest_time(0.2, float(ctl_params.get("reference.approach_time", CTL["reference.approach_time"])),
+                                 float(ctl_params.get("reference.max_speed", CTL["reference.max_speed"])))
     states = probe.record(JointState, "/joint_states")
     commands: list[tuple[int, tuple[float, ...]]] = []
 

@@ -48,6 +48,7 @@ __all__ = [
     "continue_source",
     "move_within",
     "reference_source",
+    "rest_to_rest_time",
 ]
 
 #: Shortest move to a target, s: a target a hair away is still reached smoothly.
@@ -276,14 +277,18 @@ class TargetReference(ReferenceSource):
         return self.move(t - self.move_start)
 
 
+def rest_to_rest_time(distance: float, duration: float, max_speed: float) -> float:
+    """How long a minimum-jerk move from rest to rest over `distance` (m) takes: `duration`
+    (s), or longer where that would peak above `max_speed` (m/s)."""
+    return max(duration, MIN_JERK_PEAK * distance / max_speed) if math.isfinite(max_speed) else duration
+
+
 def move_within(
     p0: Pair, p1: Pair, duration: float, max_speed: float, v0: Pair = (0.0, 0.0), a0: Pair = (0.0, 0.0)
 ) -> QuinticMove:
     """The quintic move from (p0, v0, a0) to rest at p1 that takes at least `duration` (s) and
     peaks at no more than `max_speed` (m/s; inf: no bound)."""
-    d = math.hypot(p1[0] - p0[0], p1[1] - p0[1])
-    if math.isfinite(max_speed):
-        duration = max(duration, MIN_JERK_PEAK * d / max_speed)
+    duration = rest_to_rest_time(math.hypot(p1[0] - p0[0], p1[1] - p0[1]), duration, max_speed)
     move = QuinticMove(p0, p1, duration, v0, a0)
     for _ in range(20):  # a move that starts in motion can overshoot the rest-to-rest bound
         peak = move.peak_speed()

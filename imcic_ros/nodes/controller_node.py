@@ -20,11 +20,8 @@ NaN or stale one, states that do not pair or name other joints): an ERROR that n
 then the law starts again bumplessly from zero torque when a paired measurement returns. A
 forward command controller holds the last command it got, so the last command is always [0, 0].
 
-The guard (`safety.*`, core/safety.py) and a reference that asks for a pose outside the joint
-limits or the laws' stability range stop the law: [0, 0], the node goes to inactive, and
-/diagnostics says which limit and the values (ERROR) until it is activated again.
-`effort_limit` changes only while inactive. A second publisher on the command topic is an
-ERROR on /diagnostics that names its node.
+The guard (`safety.*`, core/safety.py), or a pose outside the joint limits or the laws'
+stability range, stops the law: [0, 0], inactive, the limit and values on /diagnostics (ERROR).
 
 Time: sim time (/clock) by default; `use_sim_time` from the command line or a parameter file
 is honoured (false beside a real arm). A state older than `state_timeout` gets no command.
