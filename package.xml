@@ -25,8 +25,9 @@
   <exec_depend>domain_coordinator</exec_depend>
   <!-- launch/*.launch.py, on a full ROS 2 install (the ROS wheels of requirements.txt hold none):
        ros2_control_node and its spawners, the URDF's mock_components/GenericSystem
-       (hardware_interface), robot_state_publisher, and the three controllers of
-       config/ros2_control.yaml. -->
+       (hardware_interface), robot_state_publisher, the three controllers of
+       config/ros2_control.yaml, and ros2controlcli, whose `ros2 control switch_controllers`
+       deactivates effort_controller when imcic_controller exits. -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>robot_state_publisher</exec_depend>
@@ -34,7 +35,8 @@
   <exec_depend>hardware_interface</exec_depend>
   <exec_depend>joint_state_broadcaster</exec_depend>
   <exec_depend>force_torque_sensor_broadcaster</exec_depend>
-  <exec_depend>forward_command_controller</exec_depend>
+  <exec_depend>effort_controllers</exec_depend>
+  <exec_depend>ros2controlcli</exec_depend>
   <!-- Python packages with rosdep keys -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

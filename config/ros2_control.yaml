@@ -6,7 +6,9 @@
 #   force_torque_sensor_broadcaster  /force_torque_sensor_broadcaster/wrench, remapped onto the
 #                                    controller's ft_sensor/wrench
 #   effort_controller                /effort_controller/commands: [tau1, tau2] N*m, in the order
-#                                    of `joints`; holds the last command it got
+#                                    of `joints`; holds the last command it got while active and
+#                                    zeros its joints' efforts when deactivated, which the launch
+#                                    does when imcic_controller exits
 controller_manager:
   ros__parameters:
     # One read-update-write cycle per control period: 1 / control_period (0.001 s).
@@ -19,8 +21,10 @@ controller_manager:
       type: joint_state_broadcaster/JointStateBroadcaster
     force_torque_sensor_broadcaster:
       type: force_torque_sensor_broadcaster/ForceTorqueSensorBroadcaster
+    # A forward controller on the effort interfaces: unlike ForwardCommandController, which leaves
+    # the last command in place, it writes zero to every joint on deactivation.
     effort_controller:
-      type: forward_command_controller/ForwardCommandController
+      type: effort_controllers/JointGroupEffortController
 
 force_torque_sensor_broadcaster:
   ros__parameters:
@@ -29,9 +33,10 @@ force_torque_sensor_broadcaster:
     # The tip's frame, x along link 2: imcic_controller reads it with wrench.frame tool.
     frame_id: tool_link
 
+# `joints` is the one parameter it needs: the type sets the forward controller's interface_name
+# to effort itself, over any value given here.
 effort_controller:
   ros__parameters:
     joints:
       - joint1
       - joint2
-    interface_name: effort

@@ -8,9 +8,12 @@ Starts, from the package's share folder:
   are active, of effort_controller;
 - once effort_controller is active, imcic_controller on the wall clock, pairing each state with
   the newest wrench, reading the driver's effort as measured, the force in the tool frame, and
-  /force_torque_sensor_broadcaster/wrench as its ft_sensor/wrench.
+  /force_torque_sensor_broadcaster/wrench as its ft_sensor/wrench; its reference holds the pose
+  at activation unless an argument or the params_file says otherwise.
 
 A spawner that fails stops the launch: imcic_controller never starts without its command path.
+When imcic_controller exits, for any reason, the launch deactivates effort_controller, which
+zeros the joints' efforts.
 Arguments (`ros2 launch imcic_ros real_arm.launch.py --show-args`): the reference source,
 autostart, a parameter file for the controller's gains, its realtime settings, and the URDF and
 controllers file of another arm. docs/real-arm.md walks through it.
@@ -22,7 +25,14 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction, RegisterEventHandler, Shutdown
+from launch.actions import (
+    DeclareLaunchArgument,
+    ExecuteProcess,
+    LogInfo,
+    OpaqueFunction,
+    RegisterEventHandler,
+    Shutdown,
+)
 from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
@@ -30,6 +40,17 @@ from launch_ros.parameter_descriptions import ParameterValue
 
 SHARE = get_package_share_directory("imcic_ros")
 CONTROLLER_MANAGER = "/controller_manager"
+EFFORT_CONTROLLER = "effort_controller"
+
+#: The arguments that set a parameter of imcic_controller only when they are given: argument ->
+#: (parameter, type of its value). Not given (the default ""), the params_file decides, or else
+#: the launch's own setting below, or else the node's default.
+GIVEN_ONLY: dict[str, tuple[str, type]] = {
+    "reference_source": ("reference.source", str),
+    "autostart": ("autostart", bool),
+    "thread_priority": ("thread_priority", int),
+    "cpu_dma_latency": ("cpu_dma_latency", int),
+}
 
 
 def _after(spawner: Node, then: list, what: str) -> RegisterEventHandler:
@@ -46,12 +67,53 @@ def _after(spawner: Node, then: list, what: str) -> RegisterEventHandler:
     return RegisterEventHandler(OnProcessExit(target_action=spawner, on_exit=on_exit))
 
 
+def _stop_on_exit(controller: Node) -> RegisterEventHandler:
+    """Deactivate effort_controller once `controller` has exited, whatever ended it (a crash,
+    SIGKILL, a normal exit): JointGroupEffortController zeros its joints' efforts on
+    deactivation, where the last command would otherwise stay applied.
+
+    `ros2 control switch_controllers --deactivate` (ros2controlcli) calls the controller
+    manager's switch_controller service with BEST_EFFORT strictness and keeps the controller
+    loaded: `ros2 control switch_controllers --activate effort_controller` brings it back before
+    the next controller node starts. The controller_manager's `unspawner` would also unload it,
+    so that only a new spawner could bring it back. Launch starts no process once it is itself
+    shutting down (Ctrl-C): the controller's own zero command on SIGINT and the controller
+    manager's stop cover that case."""
+    deactivate = ExecuteProcess(
+        cmd=[
+            "ros2",
+            "control",
+            "switch_controllers",
+            "--deactivate",
+            EFFORT_CONTROLLER,
+            "--controller-manager",
+            CONTROLLER_MANAGER,
+        ],
+        output="both",
+    )
+
+    def on_exit(event, _context):
+        return [
+            LogInfo(
+                msg=f"imcic_controller exited (code {event.returncode}): deactivating {EFFORT_CONTROLLER}, zero torque"
+            ),
+            deactivate,
+        ]
+
+    return RegisterEventHandler(OnProcessExit(target_action=controller, on_exit=on_exit))
+
+
 def _nodes(context) -> list:
     urdf = LaunchConfiguration("urdf").perform(context)
     controllers = LaunchConfiguration("controllers").perform(context)
     params_file = LaunchConfiguration("params_file").perform(context)
     with open(urdf, encoding="utf-8") as f:
         description = ParameterValue(f.read(), value_type=str)
+    given = {}
+    for argument, (parameter, kind) in GIVEN_ONLY.items():
+        value = LaunchConfiguration(argument).perform(context)
+        if value:
+            given[parameter] = ParameterValue(value, value_type=kind)
 
     control_node = Node(
         package="controller_manager",
@@ -83,15 +145,16 @@ def _nodes(context) -> list:
     effort = Node(
         package="controller_manager",
         executable="spawner",
-        arguments=["effort_controller", "--controller-manager", CONTROLLER_MANAGER, "--param-file", controllers],
+        arguments=[EFFORT_CONTROLLER, "--controller-manager", CONTROLLER_MANAGER, "--param-file", controllers],
         output="both",
     )
     controller = Node(
         package="imcic_ros",
         executable="controller_node",
         name="imcic_controller",
+        # In launch_ros a later entry wins: the launch's fixed settings first, so that a
+        # params_file overrides them, then only the arguments that were given.
         parameters=[
-            *([params_file] if params_file else []),
             {
                 # The driver's clock: no /clock beside a ros2_control arm.
                 "use_sim_time": False,
@@ -101,11 +164,11 @@ def _nodes(context) -> list:
                 "wrench.frame": "tool",
                 # A driver's effort is a reading, never the torque the law commanded.
                 "effort_feedback": "measured",
-                "reference.source": LaunchConfiguration("reference_source"),
-                "autostart": ParameterValue(LaunchConfiguration("autostart"), value_type=bool),
-                "thread_priority": ParameterValue(LaunchConfiguration("thread_priority"), value_type=int),
-                "cpu_dma_latency": ParameterValue(LaunchConfiguration("cpu_dma_latency"), value_type=int),
+                # Nothing moves the arm before the user has tared and chosen the reference.
+                "reference.source": "hold",
             },
+            *([params_file] if params_file else []),
+            given,
         ],
         remappings=[("ft_sensor/wrench", "/force_torque_sensor_broadcaster/wrench")],
         output="screen",
@@ -115,7 +178,7 @@ def _nodes(context) -> list:
         state_publisher,
         broadcasters,
         _after(broadcasters, [effort], "the broadcasters"),
-        _after(effort, [controller], "effort_controller"),
+        _after(effort, [controller, _stop_on_exit(controller)], EFFORT_CONTROLLER),
     ]
 
 
@@ -124,34 +187,38 @@ def generate_launch_description() -> LaunchDescription:
         [
             DeclareLaunchArgument(
                 "reference_source",
-                default_value="task",
-                choices=["task", "hold", "target"],
-                description="imcic_controller's reference.source: the scripted task, the pose at activation, "
-                "or ~/target",
+                default_value="",
+                choices=["", "task", "hold", "target"],
+                description="imcic_controller's reference.source: the scripted task, the pose at activation "
+                "(hold), or ~/target; not given: the params_file's, else hold",
             ),
             DeclareLaunchArgument(
                 "autostart",
-                default_value="true",
-                choices=["true", "false"],
+                default_value="",
+                choices=["", "true", "false"],
                 description="configure and activate imcic_controller at start; false: it waits for "
-                "`ros2 lifecycle set /imcic_controller configure` and `activate`",
+                "`ros2 lifecycle set /imcic_controller configure` and `activate`; not given: the "
+                "params_file's, else true",
             ),
             DeclareLaunchArgument(
                 "params_file",
                 default_value="",
-                description="a parameter file for imcic_controller (law, gains, impedance, task, ft.*), "
-                "read before this launch file's own settings; empty: the defaults",
+                description="a parameter file for imcic_controller (law, gains, impedance, task, ft.*); it "
+                "overrides this launch file's fixed settings, and the arguments given override it; "
+                "empty: none",
             ),
             DeclareLaunchArgument(
                 "thread_priority",
-                default_value="-1",
+                default_value="",
                 description="imcic_controller's SCHED_FIFO priority (-1: 50 on a real-time kernel, as the "
-                "controller manager; 0: the normal scheduler; 1-99: that priority on any kernel)",
+                "controller manager; 0: the normal scheduler; 1-99: that priority on any kernel); not "
+                "given: the params_file's, else -1",
             ),
             DeclareLaunchArgument(
                 "cpu_dma_latency",
-                default_value="-1",
-                description="imcic_controller's PM QoS request in us (-1: none; 0 on a dedicated machine)",
+                default_value="",
+                description="imcic_controller's PM QoS request in us (-1: none; 0 on a dedicated machine); "
+                "not given: the params_file's, else -1",
             ),
             DeclareLaunchArgument(
                 "urdf",

@@ -53,10 +53,9 @@ NODE_TOPICS: dict[str, set[str]] = {
     SIM_NODE: {JOINT_STATES, WRENCH, COMMANDS, CLOCK, GROUND_TRUTH, MARKERS, REFERENCE},
     RECORDER_NODE: {t.lstrip("/") for t in RECORDED_TOPICS} | {CLOCK},
 }
-FORWARD_CONTROLLERS = (
-    "forward_command_controller/ForwardCommandController",
-    "effort_controllers/JointGroupEffortController",
-)
+#: The effort controller's type: a forward controller that zeros its joints' efforts when it is
+#: deactivated (ForwardCommandController holds the last command).
+EFFORT_GROUP = "effort_controllers/JointGroupEffortController"
 FT_BROADCASTER = "force_torque_sensor_broadcaster/ForceTorqueSensorBroadcaster"
 FT_AXES = [f"{kind}.{axis}" for kind in ("force", "torque") for axis in "xyz"]
 #: The spawner's options that take a value (`ros2 run controller_manager spawner -h`).
@@ -110,11 +109,39 @@ def task_path() -> tuple[np.ndarray, np.ndarray]:
     return task_joint_path()
 
 
+def module_constants(tree: ast.Module) -> dict[str, Any]:
+    """name → value of every module-level `NAME = <literal>` of a launch file."""
+    out = {}
+    for n in tree.body:
+        if isinstance(n, ast.Assign) and len(n.targets) == 1 and isinstance(n.targets[0], ast.Name):
+            try:
+                out[n.targets[0].id] = ast.literal_eval(n.value)
+            except ValueError:  # computed at launch time
+                continue
+    return out
+
+
+def strings(value: ast.expr | None, constants: dict[str, Any]) -> list[str | None]:
+    """The items of a list literal, each a string constant or a module constant's value; None
+    for an item computed at launch time."""
+    out: list[str | None] = []
+    for item in getattr(value, "elts", []):
+        if isinstance(item, ast.Constant) and isinstance(item.value, str):
+            out.append(item.value)
+        elif isinstance(item, ast.Name) and isinstance(constants.get(item.id), str):
+            out.append(constants[item.id])
+        else:
+            out.append(None)
+    return out
+
+
 class Launched:
     """A `Node(...)` of a launch file: its keyword arguments as syntax trees."""
 
-    def __init__(self, call: ast.Call) -> None:
+    def __init__(self, call: ast.Call, constants: dict[str, Any]) -> None:
+        self.call = call
         self.kw = {k.arg: k.value for k in call.keywords if k.arg}
+        self.constants = constants
 
     def literal(self, key: str) -> Any:
         return ast.literal_eval(self.kw[key]) if key in self.kw else None
@@ -140,8 +167,7 @@ class Launched:
 
     def spawned(self) -> list[str]:
         """The controllers a spawner's `arguments` name (its options and their values left out)."""
-        value = self.kw.get("arguments")
-        args = [a.value if isinstance(a, ast.Constant) else None for a in getattr(value, "elts", [])]
+        args = strings(self.kw.get("arguments"), self.constants)
         return [
             a
             for i, a in enumerate(args)
@@ -154,14 +180,19 @@ def launched(source: str) -> list[Launched]:
     tree = ast.parse(source)
     compile(tree, "<launch>", "exec")  # valid Python, as `ros2 launch` executes it
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
-    return [Launched(c) for c in calls if isinstance(c.func, ast.Name) and c.func.id == "Node"]
+    constants = module_constants(tree)
+    return [Launched(c, constants) for c in calls if called(c, "Node")]
+
+
+def called(node: ast.AST, name: str) -> bool:
+    return isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == name
 
 
 def launch_arguments(source: str) -> dict[str, dict[str, Any]]:
     """name → the literal keyword arguments (default_value, choices) of each DeclareLaunchArgument."""
     out = {}
     for n in ast.walk(ast.parse(source)):
-        if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "DeclareLaunchArgument":
+        if called(n, "DeclareLaunchArgument"):
             name = ast.literal_eval(n.args[0])
             kw = {}
             for k in n.keywords:
@@ -244,6 +275,14 @@ def check_ros2_control_block(urdf_text: str, yaml_text: str) -> None:
     _, ft = controller_of_type(yaml_text, FT_BROADCASTER)
     assert sensor.get("name") == ft["sensor_name"]
     assert sensor.findtext("param[@name='frame_id']") == ft["frame_id"]
+    # mock_components leaves a state without initial_value at NaN, and the controller drops every
+    # state and wrench that holds one.
+    for owner in (*block.findall("joint"), sensor):
+        for state in owner.findall("state_interface"):
+            text = state.findtext("param[@name='initial_value']")
+            where = f"{owner.get('name')}/{state.get('name')}"
+            assert text is not None, f'{where}: give it <param name="initial_value">'
+            assert math.isfinite(float(text)), f"{where}: initial_value {text} is not a finite number"
     # That frame is the tip: the child of the fixed joint at the end of link 2.
     robot = URDF.from_xml_string(urdf_text)
     tip = [j for j in robot.joints if j.child == ft["frame_id"]]
@@ -260,9 +299,10 @@ def check_controllers_file(yaml_text: str) -> None:
     assert manager["update_rate"] == round(1.0 / CTL["control_period"]), manager["update_rate"]
     types = sorted(body["type"] for body in own.values())
     assert len(types) == 3 and {"joint_state_broadcaster/JointStateBroadcaster", FT_BROADCASTER} <= set(types), types
-    name, effort = controller_of_type(yaml_text, *FORWARD_CONTROLLERS)
+    name, effort = controller_of_type(yaml_text, EFFORT_GROUP)
     assert effort["joints"] == CTL["joints"]
-    assert effort.get("interface_name", "effort") == "effort"
+    # The type sets interface_name to effort over any value of the file: one there would mislead.
+    assert set(effort) == {"type", "joints"}, f"{name}: only `joints`, got {sorted(effort)}"
     assert f"{name}/commands" == COMMANDS, "the forward controller listens on ~/commands"
 
 
@@ -299,18 +339,144 @@ def check_launch_file(source: str, yaml_text: str) -> tuple[set[str], set[str]]:
     return names, spawned
 
 
+#: The type names of GIVEN_ONLY's values → the parameters' kinds.
+LAUNCH_KINDS = {"str": "string", "bool": "bool", "int": "integer"}
+#: `ros2 control switch_controllers`: the verb of ros2controlcli, its options that take a value.
+SWITCH = ["ros2", "control", "switch_controllers"]
+
+
+def given_only(tree: ast.Module) -> dict[str, tuple[str, str]]:
+    """real_arm.launch.py's GIVEN_ONLY: argument → (parameter, the name of its value's type)."""
+    for n in tree.body:
+        target = n.target if isinstance(n, ast.AnnAssign) else n.targets[0] if isinstance(n, ast.Assign) else None
+        if isinstance(target, ast.Name) and target.id == "GIVEN_ONLY" and isinstance(n.value, ast.Dict):
+            out = {}
+            for key, value in zip(n.value.keys, n.value.values, strict=True):
+                assert isinstance(key, ast.Constant) and isinstance(value, ast.Tuple), ast.dump(value)
+                parameter, kind = value.elts
+                assert isinstance(kind, ast.Name), ast.dump(kind)
+                out[key.value] = (ast.literal_eval(parameter), kind.id)
+            return out
+    raise AssertionError("GIVEN_ONLY: the arguments that set a parameter only when they are given")
+
+
+def given_variable(tree: ast.Module) -> str:
+    """The dict that a `for argument, ... in GIVEN_ONLY.items()` fills only `if` the argument's
+    value (`LaunchConfiguration(argument)`) is not empty."""
+    for loop in ast.walk(tree):
+        if not (isinstance(loop, ast.For) and "GIVEN_ONLY" in ast.unparse(loop.iter)):
+            continue
+        argument = ast.unparse(loop.target.elts[0] if isinstance(loop.target, ast.Tuple) else loop.target)
+        values = {
+            n.targets[0].id
+            for n in loop.body
+            if isinstance(n, ast.Assign)
+            and isinstance(n.targets[0], ast.Name)
+            and f"LaunchConfiguration({argument})" in ast.unparse(n.value)
+        }
+        for branch in loop.body:
+            if isinstance(branch, ast.If) and ast.unparse(branch.test) in values:
+                for n in branch.body:
+                    if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Subscript):
+                        assert isinstance(n.targets[0].value, ast.Name)
+                        return n.targets[0].value.id
+    raise AssertionError("a `for` over GIVEN_ONLY that sets a parameter only if its argument's value is not empty")
+
+
+def parameter_order(node: Launched, given: str) -> list[str]:
+    """What each item of the node's `parameters=[...]` is: the fixed settings (a dict literal),
+    the params_file, or the arguments given."""
+    value = node.kw.get("parameters")
+    out = []
+    for item in value.elts if isinstance(value, ast.List) else ():
+        names = {n.id for n in ast.walk(item) if isinstance(n, ast.Name)}
+        out.append(
+            "fixed"
+            if isinstance(item, ast.Dict)
+            else "params_file"
+            if "params_file" in names
+            else "given"
+            if names == {given}
+            else ast.unparse(item)
+        )
+    return out
+
+
+def stops_on_exit(tree: ast.Module, constants: dict[str, Any]) -> list[tuple[Launched, list[str | None]]]:
+    """(the node, the command) of each function that runs a command from an OnProcessExit of
+    the node it is called with."""
+    nodes = {
+        n.targets[0].id: Launched(n.value, constants)
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Name) and called(n.value, "Node")
+    }
+    out = []
+    for f in [n for n in tree.body if isinstance(n, ast.FunctionDef)]:
+        exits = [c for c in ast.walk(f) if called(c, "OnProcessExit")]
+        runs = [c for c in ast.walk(f) if called(c, "ExecuteProcess")]
+        if not (exits and runs):
+            continue
+        targets = [k.value for c in exits for k in c.keywords if k.arg == "target_action"]
+        assert [t.id for t in targets if isinstance(t, ast.Name)] == [f.args.args[0].arg], ast.unparse(f)
+        for call in [c for c in ast.walk(tree) if called(c, f.name)]:
+            (node,) = call.args
+            assert isinstance(node, ast.Name) and node.id in nodes, ast.unparse(call)
+            for run in runs:
+                out.append((nodes[node.id], strings(next(k.value for k in run.keywords if k.arg == "cmd"), constants)))
+    return out
+
+
+def option(args: list[str | None], *names: str) -> list[str | None]:
+    """The values that follow the first of `names` in `args`, up to the next option."""
+    at = next((i for i, a in enumerate(args) if a in names), None)
+    if at is None:
+        return []
+    rest = args[at + 1 :]
+    end = next((i for i, a in enumerate(rest) if isinstance(a, str) and a.startswith("-")), len(rest))
+    return rest[:end]
+
+
 def check_real_arm(source: str, yaml_text: str) -> None:
     assert check_launch_file(source, yaml_text) == ({CONTROLLER_NODE}, set(controllers(yaml_text)[1]))
+    tree = ast.parse(source)
     (controller,) = [n for n in launched(source) if n.literal("name") == CONTROLLER_NODE]
-    given = {k: v.value for k, v in controller.parameters().items() if isinstance(v, ast.Constant)}
-    assert given["use_sim_time"] is False
-    assert given["wrench.pairing"] == "latest" and given["effort_feedback"] == "measured"
+    fixed = {k: v.value for k, v in controller.parameters().items() if isinstance(v, ast.Constant)}
+    assert fixed["use_sim_time"] is False
+    assert fixed["wrench.pairing"] == "latest" and fixed["effort_feedback"] == "measured"
+    assert fixed["reference.source"] == "hold", "nothing moves the arm before the user has chosen the reference"
     assert dict(controller.remappings()).get(WRENCH), "the broadcaster's wrench remapped onto ft_sensor/wrench"
-    args = launch_arguments(source)
-    source_spec = specs(CONTROLLER_NODE)["reference.source"]
-    assert args["reference_source"]["default_value"] == source_spec.default
-    assert set(args["reference_source"]["choices"]) == set(source_spec.choices or ())
-    assert args["autostart"]["default_value"] == str(CTL["autostart"]).lower()
+    # launch_ros: a later entry wins. The params_file overrides the fixed settings, the
+    # arguments given override both.
+    order = parameter_order(controller, given_variable(tree))
+    assert order == ["fixed", "params_file", "given"], order
+
+    args, table = launch_arguments(source), specs(CONTROLLER_NODE)
+    for argument, (parameter, kind) in given_only(tree).items():
+        assert parameter in table, f"{argument} sets {parameter!r}, which imcic_controller does not have"
+        spec = table[parameter]
+        assert LAUNCH_KINDS.get(kind) == spec.kind, (parameter, kind, spec.kind)
+        assert args[argument]["default_value"] == "", f"{argument}: default '' (not given), so the params_file decides"
+        values = list(spec.choices or ()) or (["true", "false"] if spec.kind == "bool" else [])
+        if values:
+            assert set(args[argument]["choices"]) == {"", *values}, (argument, args[argument]["choices"])
+        assert parameter not in fixed or parameter == "reference.source", f"{parameter}: set by {argument} only"
+
+    # imcic_controller's exit, for any reason, deactivates the effort controller, which zeros
+    # the joints' efforts; through the controller manager that the spawners use.
+    effort_name, _ = controller_of_type(yaml_text, EFFORT_GROUP)
+    managers = {
+        tuple(option(strings(n.kw.get("arguments"), n.constants), "-c", "--controller-manager"))
+        for n in launched(source)
+        if n.literal("executable") == "spawner"
+    }
+    stops = [
+        cmd for node, cmd in stops_on_exit(tree, module_constants(tree)) if node.literal("name") == CONTROLLER_NODE
+    ]
+    assert len(stops) == 1, f"one OnProcessExit of {CONTROLLER_NODE} that deactivates {effort_name}, got {stops}"
+    (cmd,) = stops
+    assert cmd[: len(SWITCH)] == SWITCH, cmd
+    assert option(cmd, "--deactivate") == [effort_name] and not option(cmd, "--activate"), cmd
+    assert managers == {tuple(option(cmd, "-c", "--controller-manager"))}, (managers, cmd)
 
 
 def check_sim_launch(source: str, yaml_text: str) -> None:
@@ -353,6 +519,9 @@ def _real_arm(text: str) -> None:
     check_real_arm(text, CONTROL_FILE.read_text())
 
 
+_cm = check_controllers_file
+
+
 def _sim_launch(text: str) -> None:
     check_sim_launch(text, CONTROL_FILE.read_text())
 
@@ -367,13 +536,29 @@ WRONG: dict[str, tuple[Path, str, str, Callable[[str], None]]] = {
     "a velocity limit": (URDF_FILE, 'velocity="2.0"', 'velocity="0.5"', _urdf),
     "a position command": (URDF_FILE, 'command_interface name="effort"', 'command_interface name="position"', _urdf),
     "the sensor's frame": (URDF_FILE, ">tool_link</param>", ">link2</param>", _urdf),
+    "a state without an initial value": (URDF_FILE, '<param name="initial_value">0.0</param>', "", _urdf),
+    "a NaN initial value": (URDF_FILE, '"initial_value">0.0<', '"initial_value">nan<', _urdf),
     "the update rate": (CONTROL_FILE, "update_rate: 1000", "update_rate: 500", check_controllers_file),
     "the command topic": (CONTROL_FILE, "effort_controller", "torque_controller", check_controllers_file),
     "the controller's joints": (CONTROL_FILE, "      - joint2\n", "      - joint3\n", check_controllers_file),
+    "a holding controller": (CONTROL_FILE, "effort_controllers/JointGroupEffort", "forward_command_controller/x", _cm),
+    "an overridden parameter": (CONTROL_FILE, "- joint2\n", "- joint2\n    interface_name: velocity\n", _cm),
     "an unknown parameter": (REAL_ARM, '"wrench.pairing": "latest"', '"wrench.pair": "latest"', _real_arm),
     "an invalid value": (REAL_ARM, '"effort_feedback": "measured"', '"effort_feedback": "read"', _real_arm),
     "a remap onto no topic": (REAL_ARM, '("ft_sensor/wrench", ', '("ft/wrench", ', _real_arm),
     "a controller not configured": (REAL_ARM, '"force_torque_sensor_broadcaster",\n', '"ft_broadcaster",\n', _real_arm),
+    "a moving default reference": (REAL_ARM, '"reference.source": "hold"', '"reference.source": "task"', _real_arm),
+    "a default": (REAL_ARM, 'priority",\n                default_value="', 'priority", default_value="-1', _real_arm),
+    "an argument's choice the node lacks": (REAL_ARM, '"hold", "target"]', '"hold", "goal"]', _real_arm),
+    "an argument onto no parameter": (REAL_ARM, '("cpu_dma_latency", int)', '("dma_latency", int)', _real_arm),
+    "an argument of the wrong type": (REAL_ARM, '("thread_priority", int)', '("thread_priority", str)', _real_arm),
+    "an argument set whether given or not": (REAL_ARM, "        if value:\n    ", "        if True:\n    ", _real_arm),
+    "params_file first": (REAL_ARM, "[\n            {\n", "[\n            params_file,\n            {\n", _real_arm),
+    "the params_file last": (REAL_ARM, "given,\n", "given,\n            params_file,\n", _real_arm),
+    "no stop on the controller's exit": (REAL_ARM, '"--deactivate",', '"--activate",', _real_arm),
+    "another controller stopped": (REAL_ARM, '",\n            EFFORT_CONTROLLER', '", "x"', _real_arm),
+    "a stop on another process's exit": (REAL_ARM, "_stop_on_exit(controller)", "_stop_on_exit(effort)", _real_arm),
+    "a stop through another manager": (REAL_ARM, "CONTROLLER_MANAGER,\n        ],", '"/cm",\n        ],', _real_arm),
     "a node name": (SIM_LAUNCH, 'name="imcic_sim"', 'name="sim"', _sim_launch),
     "a recorder parameter": (SIM_LAUNCH, '{"output": bag}', '{"bag": bag}', _sim_launch),
 }

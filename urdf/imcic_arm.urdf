@@ -89,7 +89,9 @@
     <!-- Per joint: the torque the controller commands (bounded by the effort limit) and the
          angle, velocity and torque that joint_state_broadcaster publishes on /joint_states.
          The initial angles are the task's start, the inverse kinematics of the simulator's
-         initial_position (0.30, 0.25) m with q2 > 0: on the mock the controller starts there. -->
+         initial_position (0.30, 0.25) m with q2 > 0: on the mock the controller starts there.
+         Every state interface has an initial_value: mock_components leaves one without it at
+         NaN, and the controller drops every state or wrench that holds a NaN. -->
     <joint name="joint1">
       <command_interface name="effort">
         <param name="min">-300.0</param>
@@ -98,8 +100,12 @@
       <state_interface name="position">
         <param name="initial_value">-0.11483951</param>
       </state_interface>
-      <state_interface name="velocity"/>
-      <state_interface name="effort"/>
+      <state_interface name="velocity">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+      <state_interface name="effort">
+        <param name="initial_value">0.0</param>
+      </state_interface>
     </joint>
     <joint name="joint2">
       <command_interface name="effort">
@@ -109,18 +115,35 @@
       <state_interface name="position">
         <param name="initial_value">1.84858254</param>
       </state_interface>
-      <state_interface name="velocity"/>
-      <state_interface name="effort"/>
+      <state_interface name="velocity">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+      <state_interface name="effort">
+        <param name="initial_value">0.0</param>
+      </state_interface>
     </joint>
     <!-- The six axes that force_torque_sensor_broadcaster reads as ft_sensor/force.x ... and
-         publishes in frame_id tool_link (config/ros2_control.yaml). -->
+         publishes in frame_id tool_link (config/ros2_control.yaml); zero on the mock, the
+         unloaded sensor in free space. -->
     <sensor name="ft_sensor">
-      <state_interface name="force.x"/>
-      <state_interface name="force.y"/>
-      <state_interface name="force.z"/>
-      <state_interface name="torque.x"/>
-      <state_interface name="torque.y"/>
-      <state_interface name="torque.z"/>
+      <state_interface name="force.x">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+      <state_interface name="force.y">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+      <state_interface name="force.z">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+      <state_interface name="torque.x">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+      <state_interface name="torque.y">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+      <state_interface name="torque.z">
+        <param name="initial_value">0.0</param>
+      </state_interface>
       <param name="frame_id">tool_link</param>
     </sensor>
   </ros2_control>
