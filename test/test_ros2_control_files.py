@@ -233,7 +233,9 @@ def check_urdf_limits(urdf_text: str, task: tuple[np.ndarray, np.ndarray]) -> No
     q, dq = task
     for k, name in enumerate(CTL["joints"]):
         limit = robot.joint_map[name].limit
-        assert limit.effort == CTL["effort_limit"], (name, limit.effort)
+        # The controller saturates below the arm's own limit, and its joint limits are the URDF's.
+        assert CTL["effort_limit"][k] <= limit.effort, (name, limit.effort, CTL["effort_limit"])
+        assert (CTL["joint_limits.lower"][k], CTL["joint_limits.upper"][k]) == (limit.lower, limit.upper), name
         assert limit.lower < q[:, k].min() and q[:, k].max() < limit.upper, (name, q[:, k].min(), q[:, k].max())
         # The velocity limit leaves the task a factor 2 at least: a limiter never acts on it.
         assert 2.0 * np.abs(dq[:, k]).max() < limit.velocity, (name, np.abs(dq[:, k]).max())
@@ -250,6 +252,7 @@ def test_the_urdf_joint_limits_hold_the_task_and_the_effort_limit(task_path: tup
 # ---- (b) the <ros2_control> block --------------------------------------------------------------
 def check_ros2_control_block(urdf_text: str, yaml_text: str) -> None:
     root = ET.fromstring(urdf_text)
+    robot = URDF.from_xml_string(urdf_text)
     (block,) = root.findall("ros2_control")
     assert (block.findtext("hardware/plugin") or "").strip(), "a hardware plugin"
     start = {}
@@ -261,7 +264,8 @@ def check_ros2_control_block(urdf_text: str, yaml_text: str) -> None:
         cmd = joint.find("command_interface")
         assert cmd is not None
         bounds = {p.get("name"): float(p.text or "nan") for p in cmd.findall("param")}
-        assert bounds == {"min": -CTL["effort_limit"], "max": CTL["effort_limit"]}, bounds
+        effort = robot.joint_map[joint.get("name")].limit.effort
+        assert bounds == {"min": -effort, "max": effort}, bounds  # the hardware's clamp: the arm's own limit
         initial = joint.find("state_interface[@name='position']/param[@name='initial_value']")
         start[joint.get("name")] = float(initial.text or "nan") if initial is not None else math.nan
     assert list(start) == list(CTL["joints"]), "effort commands for exactly the controller's joints, in order"
