@@ -237,7 +237,7 @@ def test_a_task_started_after_a_hold_is_its_segments_time(
             replace(later, t=later.t - 1.0),
             Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"]),
             windows=task_windows_from({**ctl, **task}, defaults(SIM_NODE)),
-            effort_limit=float(ctl["effort_limit"]),
+            effort_limit=ctl["effort_limit"],  # N·m per joint
         ).to_json()
         _assert_reports_match([done], [offline | {k: done[k] for k in (*_FILE_KEYS, *_RUN_KEYS)}], origin_s=1.0)
         assert done["task_windows"]["approach_end"] == 4.0 and done["phases"]["slide"] == [[5.0, 14.0]]

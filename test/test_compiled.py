@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from task_spring import in_fresh_interpreter
 
-from imcic_ros.core.profiles import profile
+from imcic_ros.core.profiles import PAPER_CONTROLLER, profile
 from imcic_ros.paper import Experiment, run_in_process
 from imcic_ros.sweep import Configuration, run_batch, run_configuration
 from sim_node import compiled
@@ -40,11 +40,13 @@ NOISY = {
     "noise.seed": 7,
 }
 
+#: The loop carries one torque limit, neither a rate limit nor the guard (compiled._carried): every
+#: case runs under the paper's controller settings (the `realistic` profile's include them).
 CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
-    "db_ic_paper": ({"law": "db_ic"}, {}),
-    "pb_ic_payload_6": ({"law": "pb_ic"}, {"payload_mass": 6.0}),
-    "im_ic_model_error": ({"law": "im_ic", **MODEL_ERROR}, {"payload_mass": 2.0}),
-    "imc_tde_paper": ({"law": "imc_tde"}, {"payload_mass": 10.0}),
+    "db_ic_paper": ({**PAPER_CONTROLLER, "law": "db_ic"}, {}),
+    "pb_ic_payload_6": ({**PAPER_CONTROLLER, "law": "pb_ic"}, {"payload_mass": 6.0}),
+    "im_ic_model_error": ({**PAPER_CONTROLLER, "law": "im_ic", **MODEL_ERROR}, {"payload_mass": 2.0}),
+    "imc_tde_paper": ({**PAPER_CONTROLLER, "law": "imc_tde"}, {"payload_mass": 10.0}),
     "imc_tde_realistic_delay_1": ({**REAL.controller, "law": "imc_tde"}, dict(REAL.sim)),
     "imc_tde_observer_realistic": (
         {**REAL.controller, "law": "imc_tde", **OBSERVER},
@@ -55,22 +57,37 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
         {**REAL.sim, "sensors.encoder_resolution": 131072, "actuator.delay_steps": 2, "noise.seed": 3},
     ),
     "imc_tde_delay_aware_coulomb": (
-        {"law": "imc_tde", "tde.estimator": "delay_aware", "tde.delay_steps": 1, "tde.coulomb": [2.0, 3.0]},
+        {
+            **PAPER_CONTROLLER,
+            "law": "imc_tde",
+            "tde.estimator": "delay_aware",
+            "tde.delay_steps": 1,
+            "tde.coulomb": [2.0, 3.0],
+        },
         {"actuator.delay_steps": 1},
     ),
     "imc_tde_delay_aware_difference": (
-        {"law": "imc_tde", "tde.estimator": "delay_aware", "tde.velocity_model": "difference"},
+        {**PAPER_CONTROLLER, "law": "imc_tde", "tde.estimator": "delay_aware", "tde.velocity_model": "difference"},
         {"sensors.velocity": "difference", "sensors.encoder_resolution": 1048576},
     ),
     "pb_ic_noisy_sensors_delay_2": ({**REAL.controller, "law": "pb_ic"}, {**NOISY, "actuator.delay_steps": 2}),
-    "db_ic_filtered_velocity": ({"law": "db_ic"}, {"sensors.velocity": "filtered", "noise.force": 0.1}),
-    "im_ic_tanh_friction": ({"law": "im_ic"}, {"friction.model": "tanh", "friction.smoothing_velocity": 0.05}),
-    "imc_tde_gravity": ({"law": "imc_tde", "model.gravity": 9.81}, {"gravity": 9.81, "payload_mass": 1.0}),
-    "pb_ic_saturated": ({"law": "pb_ic", "effort_limit": 15.0}, {"payload_mass": 4.0}),
-    "imc_tde_saturated": ({"law": "imc_tde", "effort_limit": 15.0}, {"payload_mass": 4.0}),
+    "db_ic_filtered_velocity": (
+        {**PAPER_CONTROLLER, "law": "db_ic"},
+        {"sensors.velocity": "filtered", "noise.force": 0.1},
+    ),
+    "im_ic_tanh_friction": (
+        {**PAPER_CONTROLLER, "law": "im_ic"},
+        {"friction.model": "tanh", "friction.smoothing_velocity": 0.05},
+    ),
+    "imc_tde_gravity": (
+        {**PAPER_CONTROLLER, "law": "imc_tde", "model.gravity": 9.81},
+        {"gravity": 9.81, "payload_mass": 1.0},
+    ),
+    "pb_ic_saturated": ({**PAPER_CONTROLLER, "law": "pb_ic", "effort_limit": [15.0, 15.0]}, {"payload_mass": 4.0}),
+    "imc_tde_saturated": ({**PAPER_CONTROLLER, "law": "imc_tde", "effort_limit": [15.0, 15.0]}, {"payload_mass": 4.0}),
     # The controller takes the sensor's reading as base_link's: the sensor chain alone is tested.
     "imc_tde_tool_frame_sensor_with_bias": (
-        {"law": "imc_tde"},
+        {**PAPER_CONTROLLER, "law": "imc_tde"},
         {
             "sensors.wrench_frame": "tool",
             "sensors.force_bias": [1.5, -2.0],
@@ -81,7 +98,7 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
         },
     ),
     "imc_tde_observer_saturated": (
-        {**REAL.controller, "law": "imc_tde", **OBSERVER, "effort_limit": 12.0, "tde.coulomb": [1.0, 1.0]},
+        {**REAL.controller, "law": "imc_tde", **OBSERVER, "effort_limit": [12.0, 12.0], "tde.coulomb": [1.0, 1.0]},
         dict(REAL.sim),
     ),
 }
@@ -129,7 +146,8 @@ def test_a_law_fault_hands_the_run_back_to_the_single_run_runner(monkeypatch: py
         return g
 
     monkeypatch.setattr(compiled, "_gains", nan_gain)
-    ctl, sim = {"law": "imc_tde"}, {"payload_mass": 6.0}
+    # The paper's settings, which the loop carries: it is the fault that hands the run back.
+    ctl, sim = {**PAPER_CONTROLLER, "law": "imc_tde"}, {"payload_mass": 6.0}
     fast = simulate_compiled(ctl, sim, 2.0)
     assert not fast.compiled
     assert_same_run(simulate(ctl, sim, 2.0), fast)
@@ -150,10 +168,12 @@ def test_a_law_fault_hands_the_run_back_to_the_single_run_runner(monkeypatch: py
 def test_a_controller_the_loop_does_not_carry_runs_in_the_single_run_runner(
     ctl: dict[str, Any], sim: dict[str, Any]
 ) -> None:
-    """The loop's controller reads the force as measured and follows the task from t = 0."""
-    fast = simulate_compiled({"law": "imc_tde", **ctl}, sim, 1.0)
+    """The loop's controller reads the force as measured and follows the task from t = 0 (under
+    the paper's settings, which it carries otherwise: each case is handed back for its own reason)."""
+    ctl = {**PAPER_CONTROLLER, "law": "imc_tde", **ctl}
+    fast = simulate_compiled(ctl, sim, 1.0)
     assert not fast.compiled
-    assert_same_run(simulate({"law": "imc_tde", **ctl}, sim, 1.0), fast)
+    assert_same_run(simulate(ctl, sim, 1.0), fast)
 
 
 def test_a_refused_configuration_is_a_row_with_its_error() -> None:

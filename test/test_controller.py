@@ -9,6 +9,7 @@ import pytest
 
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.impedance import impedance_error
+from imcic_ros.core.profiles import PAPER_CONTROLLER
 from imcic_ros.errors import ParameterError, UnknownLawError, UnstableGainError
 
 
@@ -26,7 +27,8 @@ def test_defaults_build_the_proposed_law() -> None:
         ({"impedance.damping": [900.0]}, ParameterError, "must have 2 values"),
         ({"pb_ic.kp": "high"}, ParameterError, "list of numbers"),
         ({"effort_limit": math.nan}, ParameterError, "finite"),
-        ({"tde.mbar": [5.0, 5.0]}, UnstableGainError, "cannot be stable"),
+        # Beyond the stable range of every estimator (the defaults' observer allows up to 8.5 kg).
+        ({"tde.mbar": [20.0, 20.0]}, UnstableGainError, "cannot be stable"),
         ({"trajectory.y": [0.25, 0.25, 0.9, 0.9, 0.9, 0.9, 0.25, 0.25]}, ParameterError, "out of reach"),
         ({"no.such": 1.0}, ParameterError, "has no parameter 'no.such'"),
     ],
@@ -50,8 +52,9 @@ def test_a_set_with_one_bad_value_is_rejected_whole() -> None:
 
 
 def test_combination_that_is_only_valid_together_is_accepted_atomically() -> None:
-    # 3 kg alone is unstable; with the filter (g = 1/3 at 500 rad/s) it is 1 kg effective.
-    ctl = ImpedanceController()
+    # 3 kg alone is unstable with the published estimate; with the filter (g = 1/3 at 500 rad/s)
+    # it is 1 kg effective.
+    ctl = ImpedanceController(PAPER_CONTROLLER)
     ctl.set_parameters({"tde.mbar": [3.0, 3.0], "tde.lpf_cutoff": 500.0})
     assert ctl.values["tde.mbar"] == [3.0, 3.0]
     with pytest.raises(UnstableGainError):
@@ -71,12 +74,30 @@ def test_gain_change_keeps_the_law_and_its_state_and_a_law_change_replaces_it() 
 
 
 def test_non_finite_law_output_becomes_zero_torque_and_a_fault() -> None:
-    ctl = ImpedanceController({"law": "db_ic"})
-    # Fully stretched arm: J is singular, DB-IC's J⁻¹ does not exist.
+    # The tracking-error guard off: the zero torque must come from the fault, not from a breach
+    # (the singular pose is far from the reference).
+    ctl = ImpedanceController({"law": "db_ic", "safety.max_tracking_error": 0.0})
+    # A normal start at a reachable pose ...
+    assert ctl.step(ctl.measure(0.499, np.array([0.5, 1.5]), np.zeros(2), np.zeros(2))).breach is None
+    assert ctl.faults == 0
+    # ... then the fully stretched arm: J is singular, DB-IC's J⁻¹ does not exist.
     state = ctl.measure(0.5, np.array([0.3, 0.0]), np.array([0.1, 0.0]), np.zeros(2))
     out = ctl.step(state)
     assert out.tau == (0.0, 0.0)
+    assert out.breach is None and ctl.breach is None
     assert ctl.faults == 1
+
+
+def test_a_start_out_of_reach_is_a_reference_breach_before_the_law_runs() -> None:
+    ctl = ImpedanceController({"law": "db_ic"})
+    # Activated at the fully stretched arm: the approach to the first knot starts out of reach.
+    out = ctl.step(ctl.measure(0.5, np.array([0.3, 0.0]), np.array([0.1, 0.0]), np.zeros(2)))
+    assert out.tau == (0.0, 0.0)
+    assert out.breach is not None and out.breach.limit == "reference" and "out of reach" in out.breach.text
+    assert ctl.breach == out.breach and ctl.faults == 0  # the law never ran
+    # Stopped, also at a reachable pose (until activated again: test_safety).
+    assert ctl.step(ctl.measure(0.501, np.array([0.5, 1.5]), np.zeros(2), np.zeros(2))).tau == (0.0, 0.0)
+    assert ctl.breach is not None and ctl.faults == 0
 
 
 def test_live_sigma_is_the_impedance_error_of_the_step_just_taken() -> None:
@@ -106,7 +127,8 @@ def _stalled_run(resync: bool, stall_at: float = 7.0, zero_steps: int = 5) -> tu
     from imcic_ros.core.sim_time import from_stamp, to_stamp
     from sim_node.world import world_from_parameters
 
-    ctl, world = ImpedanceController(), world_from_parameters({})
+    # The paper's settings: no rate limit, which would bound the jump this measures.
+    ctl, world = ImpedanceController(PAPER_CONTROLLER), world_from_parameters({})
     taus: list[tuple[float, float]] = []
     resume = stall_at + zero_steps * 1e-3
     while world.t < resume + 0.01:

@@ -12,6 +12,7 @@ from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.laws import LAWS, DbIc, ImcTde, ImIc, LawConfig, PbIc, law_class, registry
 from imcic_ros.core.laws.imc_tde import loop_spectral_radius, stable_mass_ratios
 from imcic_ros.core.laws.pb_ic import InnerLoopGains
+from imcic_ros.core.profiles import PAPER_CONTROLLER
 from imcic_ros.errors import ImcicError, ParameterError, UnknownLawError, UnstableGainError
 from sim_node.simulation import Event, simulate
 
@@ -137,7 +138,7 @@ def test_db_ic_sigma_is_near_zero_with_a_perfect_model() -> None:
 
 @pytest.mark.parametrize("payload", [0.0, 6.0])
 def test_proposed_law_keeps_sigma_small_under_model_error_and_payload(payload: float) -> None:
-    run = simulate({"law": "imc_tde"}, {"payload_mass": payload})
+    run = simulate({**PAPER_CONTROLLER, "law": "imc_tde"}, {"payload_mass": payload})
     report = analyze(run.samples, Impedance())
     assert report["max_free_deviation_mm"] < 0.01
     assert report["contact_lost_s"] == 0.0
@@ -148,8 +149,8 @@ def test_proposed_law_keeps_sigma_small_under_model_error_and_payload(payload: f
 
 
 def test_model_error_and_friction_ruin_db_ic_but_not_the_proposed_law() -> None:
-    db = analyze(simulate({"law": "db_ic"}, {}, duration=5.0).samples, Impedance())
-    tde = analyze(simulate({"law": "imc_tde"}, {}, duration=5.0).samples, Impedance())
+    db = analyze(simulate({**PAPER_CONTROLLER, "law": "db_ic"}, {}, duration=5.0).samples, Impedance())
+    tde = analyze(simulate({**PAPER_CONTROLLER, "law": "imc_tde"}, {}, duration=5.0).samples, Impedance())
     assert db["max_free_deviation_mm"] > 10.0
     assert tde["max_free_deviation_mm"] < 1e-3 * db["max_free_deviation_mm"]
 
@@ -161,7 +162,9 @@ def test_tde_stable_range_is_four_thirds_at_the_top_and_bl_at_the_bottom() -> No
 
 
 def test_tde_gain_outside_the_stable_range_is_rejected_with_the_range() -> None:
-    ctl = ImpedanceController()
+    # The range of the published estimate (24), (45): the paper's settings, not the defaults'
+    # observer for one period of delay.
+    ctl = ImpedanceController(PAPER_CONTROLLER)
     with pytest.raises(UnstableGainError, match=r"must lie in \(0\.\d+, 2\.6\d*\) kg"):
         ctl.set_parameters({"tde.mbar": [3.0, 3.0]})
     with pytest.raises(UnstableGainError, match="outruns"):
@@ -176,12 +179,13 @@ def test_tde_above_its_limit_really_diverges_and_below_it_does_not() -> None:
     # fake inertia range and run the true arm in free space.
     def peak_torque(mbar: float) -> float:
         ctl = {
+            **PAPER_CONTROLLER,
             "law": "imc_tde",
             "tde.mbar": [mbar, mbar],
             "trajectory.times": [0.0, 1.0],
             "trajectory.x": [0.30, 0.30],
             "trajectory.y": [0.25, 0.30],
-            "effort_limit": 1e4,
+            "effort_limit": [1e4, 1e4],
         }
         original = ImcTde.check
         try:
@@ -222,8 +226,8 @@ def test_switch_to_a_static_law_commands_exactly_what_that_law_commands() -> Non
 
 
 def test_effort_limit_saturates_and_is_counted_and_tde_does_not_wind_up() -> None:
-    run = simulate({"law": "imc_tde", "effort_limit": 8.0}, {}, duration=8.0)
-    free = simulate({"law": "imc_tde"}, {}, duration=8.0)
+    run = simulate({**PAPER_CONTROLLER, "law": "imc_tde", "effort_limit": [8.0, 8.0]}, {}, duration=8.0)
+    free = simulate({**PAPER_CONTROLLER, "law": "imc_tde"}, {}, duration=8.0)
     assert np.max(np.abs(run.samples.tau)) <= 8.0
     assert run.controller.saturated_steps > 0
     assert np.max(np.abs(run.samples.slice(0.0, 3.9).tau)) < 8.0  # only the impact saturates

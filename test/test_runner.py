@@ -21,6 +21,7 @@ import pytest
 
 from imcic_ros.analysis.report import saturated_count
 from imcic_ros.bags import analyze_bag
+from imcic_ros.core.profiles import PAPER_CONTROLLER
 from imcic_ros.errors import ImcicError, ParameterError
 from imcic_ros.experiment import (
     Change,
@@ -321,8 +322,9 @@ def test_a_short_recorded_run_applies_its_changes_and_leaves_no_process(
 def test_a_bag_reports_the_saturated_steps_that_the_controller_counted(
     tmp_path: Path, started: list[subprocess.Popen[bytes]]
 ) -> None:
-    # At effort_limit 2 N·m PB-IC saturates through much of the first move (from t = 1 s).
-    ctl, sim = {"law": "pb_ic", "effort_limit": 2.0}, {"duration": 2.0}
+    # At effort_limit 2 N·m PB-IC saturates through much of the first move (from t = 1 s): under
+    # the paper's settings (the `paper` profile of the offline run), with no guard to stop it.
+    ctl, sim = {**PAPER_CONTROLLER, "law": "pb_ic", "effort_limit": [2.0, 2.0]}, {"duration": 2.0}
     result = run_experiment(tmp_path / "run", controller=ctl, sim=sim, record=True, progress=False)
     assert_all_gone(started, 3)
     assert result.ok and result.bag is not None
@@ -333,7 +335,7 @@ def test_a_bag_reports_the_saturated_steps_that_the_controller_counted(
     counted = re.search(r"saturated_steps=(\d+) ", result.log("controller"))
     assert counted and int(counted.group(1)) in (offline.saturated_steps, offline.saturated_steps + 1)
     # The bag holds the state at t = 2 s too, whose τ is the last one repeated (reader.py).
-    assert report.saturated_steps == offline.saturated_steps + saturated_count(samples.tau[-1:], 2.0)
+    assert report.saturated_steps == offline.saturated_steps + saturated_count(samples.tau[-1:], ctl["effort_limit"])
 
 
 @ros

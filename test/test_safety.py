@@ -270,3 +270,17 @@ def test_a_hold_pose_outside_the_tde_window_stops_the_controller_before_any_torq
 def test_the_simulator_defaults_start_where_the_default_task_does() -> None:
     sim = defaults(SIM_NODE)
     assert sim["initial_position"] == [CTL["trajectory.x"][0], CTL["trajectory.y"][0]]
+
+
+def test_a_law_fault_commands_zero_at_once_not_through_the_rate_limit() -> None:
+    # A sizeable command, then a singular state: DB-IC's J⁻¹ does not exist there. The zero of a
+    # fault is a stop: it goes out at once, whatever the last command was.
+    ctl = ImpedanceController({"law": "db_ic", "safety.max_tracking_error": 0.0})
+    q = np.array([0.5, 1.5])
+    t, tau = 0.0, (0.0, 0.0)
+    for k in range(200):  # a growing force on the tip: the torque ramps up at the rate limit
+        t = k * 1e-3
+        tau = ctl.step(ctl.measure(t, q, np.zeros(2), np.array([0.0, 2.0 * k]))).tau
+    assert max(abs(v) for v in tau) > 10.0, tau
+    out = ctl.step(ctl.measure(t + 1e-3, np.array([0.3, 0.0]), np.zeros(2), np.zeros(2)))
+    assert ctl.faults == 1 and out.tau == (0.0, 0.0)

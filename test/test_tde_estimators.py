@@ -19,7 +19,7 @@ from imcic_ros.core.laws.tde_estimators import (
     estimator_spectral_radius,
     estimator_stable_ratios,
 )
-from imcic_ros.core.profiles import profile
+from imcic_ros.core.profiles import PAPER_CONTROLLER, profile
 from imcic_ros.errors import ParameterError, UnstableGainError
 from sim_node.simulation import Event, Run, simulate
 
@@ -113,8 +113,8 @@ def test_delay_aware_without_delay_is_the_published_law_with_ideal_sensors() -> 
     published law's torques to 1e-6 N·m (measured 1e-8: rounding, the same equations
     rearranged), the arm's path to 1e-12 m, and every figure of the report to 1e-9."""
     sim = {"payload_mass": 6.0}
-    paper = simulate({"law": "imc_tde"}, sim)
-    variant = simulate({"law": "imc_tde", "tde.estimator": "delay_aware"}, sim)
+    paper = simulate({**PAPER_CONTROLLER, "law": "imc_tde"}, sim)
+    variant = simulate({**PAPER_CONTROLLER, "law": "imc_tde", "tde.estimator": "delay_aware"}, sim)
     assert np.max(np.abs(variant.samples.tau - paper.samples.tau)) < 1e-6
     assert np.max(np.abs(variant.samples.x_true - paper.samples.x_true)) < 1e-12
     a, b = _report(paper), _report(variant)
@@ -122,7 +122,7 @@ def test_delay_aware_without_delay_is_the_published_law_with_ideal_sensors() -> 
     for phase in ("free", "contact", "rest", "slide"):
         np.testing.assert_allclose(b.sigma_true[phase].rms, a.sigma_true[phase].rms, rtol=1e-9)
     # The observer with both cut-offs 0 is delay_aware, step for step.
-    off = simulate({"law": "imc_tde", "tde.estimator": "observer"}, sim, duration=6.0)
+    off = simulate({**PAPER_CONTROLLER, "law": "imc_tde", "tde.estimator": "observer"}, sim, duration=6.0)
     np.testing.assert_array_equal(off.samples.tau, variant.samples.slice(0.0, 6.0 - 1e-9).tau)
 
 
@@ -170,7 +170,7 @@ def test_an_observer_set_meets_all_three_goals_of_issue_12_with_the_payload() ->
 
 
 def test_estimator_parameters_are_validated_and_the_observers_range_is_its_own() -> None:
-    ctl = ImpedanceController()
+    ctl = ImpedanceController(PAPER_CONTROLLER)  # from the published estimate
     with pytest.raises(ParameterError, match="paper, delay_aware, observer"):
         ctl.set_parameters({"tde.estimator": "kalman"})
     with pytest.raises(ParameterError, match="sampled, difference"):
@@ -191,7 +191,7 @@ def test_estimator_parameters_are_validated_and_the_observers_range_is_its_own()
 @pytest.mark.parametrize(("before", "after"), [("paper", "delay_aware"), ("delay_aware", "paper")])
 def test_switching_the_estimator_mid_contact_is_bumpless(before: str, after: str) -> None:
     run = simulate(
-        {"law": "imc_tde", "tde.estimator": before},
+        {**PAPER_CONTROLLER, "law": "imc_tde", "tde.estimator": before},
         {},
         duration=10.5,
         events=[Event(10.0, "controller", {"tde.estimator": after})],

@@ -335,11 +335,11 @@ class ImpedanceController:
             return self._commanded(state, ZERO, ControlOutput(ZERO, ref, False, self.breach))
         t0, t1 = self.law.update(state, ref)
         if not (math.isfinite(t0) and math.isfinite(t1)):
-            # A law can only produce this at a kinematic singularity; send nothing harmful and
-            # start the law again from the next measurement.
+            # A law can only produce this at a kinematic singularity; send zero at once (a stop
+            # is not rate limited) and start the law again from the next measurement.
             self.faults += 1
-            t0, t1 = 0.0, 0.0
             self._needs_reset = True
+            return self._commanded(state, ZERO, ControlOutput(ZERO, ref, False, None))
         dt = elapsed(s.law_config, state.t, self.prev_state.t if self.prev_state is not None else None)
         tau, saturated, limited = s.limits.apply((t0, t1), self.tau_prev, dt)
         if saturated:

@@ -3,7 +3,8 @@ NaN, inf and huge numbers, in sets of one to four. In-process through the very c
 parameter services make (`set_parameters_atomically`; the service turns a
 ParameterNotDeclaredException into a refusal and lets anything else crash the node), so many
 examples; a rejected set leaves every parameter as it was, an accepted one leaves every
-parameter within its declared range and the node's working copy equal to its parameters.
+parameter within its declared range and the node's working copy equal to its parameters (as
+their specs read them: one number for a per-joint `effort_limit` is that number for each joint).
 A few sets go through the real services of running node processes (test_fuzz_processes.py)."""
 
 from __future__ import annotations
@@ -123,8 +124,8 @@ def _check_set(node: Any, node_name: str, working: Any, items: list[tuple[str, A
     table = specs(node_name)
     for name in names:
         value = to_python(node.get_parameter(name).value)
-        validate(table[name], value)  # raises if out of its declared range
-        assert working()[name] == value, f"{name}: the node works with {working()[name]!r}, its parameter is {value!r}"
+        meant = validate(table[name], value)  # raises if out of its declared range
+        assert working()[name] == meant, f"{name}: the node works with {working()[name]!r}, its parameter is {value!r}"
 
 
 @pytest.fixture(params=[CONTROLLER_NODE, SIM_NODE])
@@ -149,6 +150,20 @@ def test_a_random_parameter_set_is_refused_whole_or_applied_within_range(node: A
 def controller(ros_node: Any) -> Iterator[Any]:
     with in_process(CONTROLLER_NODE, ros_node.context) as n:
         yield n
+
+
+@pytest.mark.parametrize("value", [100.0, [100.0], 100])
+def test_one_number_for_the_per_joint_effort_limit_is_kept_as_given_and_worked_with_per_joint(
+    controller: Any, value: Any
+) -> None:
+    # Found by the fuzzing above: the default's one value per joint given as one number is
+    # accepted while active (it changes nothing); the parameter keeps the ROS type it was given
+    # in (dynamic typing), the controller works with the value for each joint.
+    result = controller.set_parameters_atomically([Parameter("effort_limit", value=value)])
+    assert result.successful, result.reason
+    assert to_python(controller.get_parameter("effort_limit").value) == value
+    assert _working(controller)["effort_limit"] == [100.0, 100.0]
+    assert controller.core.settings.limits.effort == (100.0, 100.0)
 
 
 def test_a_set_that_breaks_a_check_numerically_is_refused_not_a_crash(controller: Any) -> None:

@@ -183,9 +183,9 @@ def test_the_controller_takes_or_drops_every_message_and_commands_only_finite_sa
     assert (c["wrenches"] + c["dropped_wrenches"]) - (before["wrenches"] + before["dropped_wrenches"]) == (
         len(messages) - n_states
     )
-    limit = controller.core.settings.effort_limit
+    limits = controller.core.settings.limits.effort  # N·m, per joint
     for tau in controller.cmd_pub.data[sent:]:
-        assert len(tau) == 2 and all(math.isfinite(v) and abs(v) <= limit for v in tau), tau
+        assert len(tau) == 2 and all(math.isfinite(v) and abs(v) <= lim for v, lim in zip(tau, limits)), tau
 
 
 def _labelled(stamp_ns: int, source: str) -> st.SearchStrategy[bytes]:
