@@ -186,7 +186,7 @@ def test_parameters_are_set_and_refused_through_the_parameter_services(
     assert all(r.successful for r in ok), [r.reason for r in ok]
     assert _plain(probe.get_parameters("imcic_controller", ["law", "pb_ic.kp"])) == ["pb_ic", [4e4, 4e4]]
 
-    bad = probe.set_parameters("imcic_controller", {"tde.mbar": [5.0, 5.0]})
+    bad = probe.set_parameters("imcic_controller", {"tde.mbar": [20.0, 20.0]})
     assert not bad[0].successful and "tde.mbar" in bad[0].reason and "must lie in" in bad[0].reason
     bad = probe.set_parameters("imcic_controller", {"law": "pid"})
     assert not bad[0].successful and "one of db_ic, pb_ic, im_ic, imc_tde" in bad[0].reason
