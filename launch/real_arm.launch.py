@@ -111,8 +111,10 @@ def _nodes(context) -> list:
         description = ParameterValue(f.read(), value_type=str)
     given = {}
     for argument, (parameter, kind) in GIVEN_ONLY.items():
-        value = LaunchConfiguration(argument).perform(context)
-        if value:
+        value = LaunchConfiguration(argument)
+        # A substitution, not the performed string: ParameterValue converts it to `kind` (a
+        # plain "50" is refused for int).
+        if value.perform(context):
             given[parameter] = ParameterValue(value, value_type=kind)
 
     control_node = Node(

@@ -139,7 +139,6 @@ class Launched:
     """A `Node(...)` of a launch file: its keyword arguments as syntax trees."""
 
     def __init__(self, call: ast.Call, constants: dict[str, Any]) -> None:
-        self.call = call
         self.kw = {k.arg: k.value for k in call.keywords if k.arg}
         self.constants = constants
 
@@ -362,7 +361,8 @@ def given_only(tree: ast.Module) -> dict[str, tuple[str, str]]:
 
 def given_variable(tree: ast.Module) -> str:
     """The dict that a `for argument, ... in GIVEN_ONLY.items()` fills only `if` the argument's
-    value (`LaunchConfiguration(argument)`) is not empty."""
+    value (`LaunchConfiguration(argument)`) is not empty, each with a ParameterValue of that
+    substitution (launch_ros refuses a plain string for an int or a bool)."""
     for loop in ast.walk(tree):
         if not (isinstance(loop, ast.For) and "GIVEN_ONLY" in ast.unparse(loop.iter)):
             continue
@@ -374,11 +374,16 @@ def given_variable(tree: ast.Module) -> str:
             and isinstance(n.targets[0], ast.Name)
             and f"LaunchConfiguration({argument})" in ast.unparse(n.value)
         }
+        tests = {*values, *(f"{v}.perform(context)" for v in values)}
         for branch in loop.body:
-            if isinstance(branch, ast.If) and ast.unparse(branch.test) in values:
+            if isinstance(branch, ast.If) and ast.unparse(branch.test) in tests:
                 for n in branch.body:
                     if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Subscript):
                         assert isinstance(n.targets[0].value, ast.Name)
+                        typed = n.value
+                        assert called(typed, "ParameterValue") and ast.unparse(typed.args[0]) in values, (
+                            f"{ast.unparse(n)}: a ParameterValue of the LaunchConfiguration, converted at launch"
+                        )
                         return n.targets[0].value.id
     raise AssertionError("a `for` over GIVEN_ONLY that sets a parameter only if its argument's value is not empty")
 
@@ -552,7 +557,13 @@ WRONG: dict[str, tuple[Path, str, str, Callable[[str], None]]] = {
     "an argument's choice the node lacks": (REAL_ARM, '"hold", "target"]', '"hold", "goal"]', _real_arm),
     "an argument onto no parameter": (REAL_ARM, '("cpu_dma_latency", int)', '("dma_latency", int)', _real_arm),
     "an argument of the wrong type": (REAL_ARM, '("thread_priority", int)', '("thread_priority", str)', _real_arm),
-    "an argument set whether given or not": (REAL_ARM, "        if value:\n    ", "        if True:\n    ", _real_arm),
+    "a string for an int": (
+        REAL_ARM,
+        "ParameterValue(value, value_type",
+        "ParameterValue(str(value), value_type",
+        _real_arm,
+    ),
+    "an argument set whether given or not": (REAL_ARM, "if value.perform(context):", "if True:", _real_arm),
     "params_file first": (REAL_ARM, "[\n            {\n", "[\n            params_file,\n            {\n", _real_arm),
     "the params_file last": (REAL_ARM, "given,\n", "given,\n            params_file,\n", _real_arm),
     "no stop on the controller's exit": (REAL_ARM, '"--deactivate",', '"--activate",', _real_arm),
