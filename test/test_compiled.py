@@ -236,6 +236,7 @@ print(json.dumps({
 """
 
 
+@pytest.mark.process  # a Python child with the registry patched
 def test_a_law_without_a_compiled_twin_runs_uncompiled_in_a_sweep_and_the_offline_paper(tmp_path: Path) -> None:
     out = in_fresh_interpreter(NEW_LAW_RUNS, str(tmp_path))
     assert out["compiled"] is False and out["same"], "simulate_compiled hands the run to simulate"

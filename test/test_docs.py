@@ -130,6 +130,7 @@ def test_docstrings_and_comments_are_told_from_code(tmp_path: Path) -> None:
 OUTSIDE = re.compile(r"\.\./shared|(?<![\w/])(?:" + "SCENARIO" + "|" + "INTERFACE" + r")\.md")
 
 
+@pytest.mark.process  # git ls-files
 def test_no_file_cites_the_specifications_outside_the_repository() -> None:
     """The scenario and the interface are docs/scenario.md and docs/interface.md; nothing in
     the repository points at files beside it."""
@@ -174,6 +175,7 @@ def test_the_readme_is_a_front_door() -> None:
         assert command in text
 
 
+@pytest.mark.process  # run_offline(jobs=2): a process pool
 @pytest.mark.parametrize("profile", ["paper", "realistic"])
 def test_the_results_tables_are_those_of_a_fresh_run(profile: str) -> None:
     """Every table of docs/results.md, and the README's headline table, equal the tables of a
@@ -190,6 +192,7 @@ def test_the_results_tables_are_those_of_a_fresh_run(profile: str) -> None:
         assert gen.headline_table(reports) in readme, "README.md: the headline table is stale (make docs-generate)"
 
 
+@pytest.mark.process  # mkdocs build
 def test_the_site_builds_strictly(tmp_path: Path) -> None:
     mkdocs = Path(sys.executable).parent / "mkdocs"
     if not mkdocs.exists():

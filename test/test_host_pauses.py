@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from imcic_ros.experiment.host_pauses import LONG_PERIOD_S, Pauses, cpu_steal_ticks, explain, late_steps, watching
 
@@ -62,6 +63,7 @@ def test_pauses_of_the_two_cpus_merge_where_they_overlap_and_count_the_ticks_the
     assert LONG_PERIOD_S == 1.2e-3
 
 
+@pytest.mark.process  # python -m imcic_ros.experiment.host_pauses
 def test_the_watchers_run_on_every_cpu_and_see_a_stopped_watcher_as_a_pause_of_its_cpu() -> None:
     cpus = sorted(os.sched_getaffinity(0))
     with watching(priority=0) as watchers:

@@ -89,7 +89,8 @@ def test_frames_come_every_frame_period_of_sim_time() -> None:
     assert len(idx) == 100 and np.allclose(np.diff(t[idx]), 0.02)
 
 
-@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+# imageio writes an .mp4 through an ffmpeg child process, a .gif in-process.
+@pytest.mark.parametrize("suffix", [".gif", pytest.param(".mp4", marks=pytest.mark.process)])
 def test_animate_writes_a_video_of_the_run(tmp_path: Path, suffix: str) -> None:
     run = simulate({"law": "imc_tde"}, {}, duration=0.5)
     out = animate(

@@ -14,6 +14,9 @@ from imcic_ros.paper import read_json
 
 Runs = dict[str, Report]
 
+# Every test reads the fixture's `imcic paper --offline`, whose runs go to a process pool.
+pytestmark = pytest.mark.process
+
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Runs]]:

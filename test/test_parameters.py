@@ -203,6 +203,7 @@ print(json.dumps({
 '''
 
 
+@pytest.mark.process  # a Python child with the fifth law registered
 def test_a_fifth_law_is_one_class_and_one_registry_line_and_its_parameters_follow() -> None:
     out = in_fresh_interpreter(FIFTH_LAW)
     assert out["choices"] == [*LAWS, "task_spring"]

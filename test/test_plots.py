@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from imcic_ros.analysis.plots import line_envelope
 
@@ -29,6 +30,7 @@ def test_a_short_series_is_drawn_as_it_is() -> None:
     assert te is t and ye is y
 
 
+@pytest.mark.process  # a process pool of two
 def test_the_paper_figures_drawn_in_two_processes_are_the_same_files(tmp_path) -> None:  # type: ignore[no-untyped-def]
     from imcic_ros.analysis.plots import PAPER_FIGURES, paper_figures
     from imcic_ros.paper import Experiment, run_in_process

@@ -62,8 +62,10 @@ def _fifo_allowed() -> bool:
     return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
 
 
+# A string condition is evaluated when a test that needs it is set up, not at collection: a run
+# that deselects these tests (make check) starts no probe process.
 needs_fifo = pytest.mark.skipif(
-    not _fifo_allowed(), reason="this user may not use SCHED_FIFO (needs root, CAP_SYS_NICE or ulimit -r)"
+    "not _fifo_allowed()", reason="this user may not use SCHED_FIFO (needs root, CAP_SYS_NICE or ulimit -r)"
 )
 needs_setpriv = pytest.mark.skipif(
     shutil.which("setpriv") is None or os.geteuid() != 0, reason="needs root and setpriv to drop CAP_SYS_NICE"

@@ -123,6 +123,7 @@ def _columns_expected() -> int:
     return n
 
 
+@pytest.mark.process  # a dask scheduler, its workers and a LocalCluster's
 def test_a_local_cluster_and_a_dask_scheduler_with_two_workers_give_the_same_table(
     tmp_path: Path, start_process: object
 ) -> None:
@@ -180,6 +181,7 @@ def test_a_local_cluster_and_a_dask_scheduler_with_two_workers_give_the_same_tab
     assert (out / "curves_contact_lost.png").stat().st_size > 10_000
 
 
+@pytest.mark.process  # `imcic sweep` as a child, killed
 def test_a_killed_sweep_runs_only_the_missing_configurations(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
