@@ -24,6 +24,7 @@ nav:
   - Reliability: reliability.md
   - Architecture: architecture.md
   - Adding a law: adding-a-law.md
+  - Developing: developing.md
 
 validation:
   links:
