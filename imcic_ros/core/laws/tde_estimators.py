@@ -197,36 +197,29 @@ def estimator_loop_matrix(
     d, n = settings.delay_steps, settings.delay_steps + 2
     size = 8 + 2 * n
     L = period
-    cols = []
-    for z in np.eye(size):
-        x, dx, x_prev, dxm_prev, h1, h, e1, e = z[:8]
-        forces, models = z[8 : 8 + n], z[8 + n :]
-        dxm = (x - x_prev) / L if settings.difference else dx
-        a_prev = (dxm - dxm_prev) / L
-        w_prev = beta * dxm_prev + kappa * x_prev
-        v_d = -contact * mass_over_md * x  # the reference at 0: −Md⁻¹F_e only
-        if paper:
-            h1 = h = forces[0] - ratio * a_prev
-            e1 = e = a_prev + w_prev - models[0]
-        else:
-            fw = 0.5 * (forces[d] + forces[d + 1]) if settings.difference else forces[d]
-            vw = 0.5 * (models[d] + models[d + 1]) if settings.difference else models[d]
-            h1, h = _lowpass2(h1, h, fw - ratio * a_prev, settings.observer_gain)
-            e1, e = _lowpass2(e1, e, a_prev + w_prev - vw, settings.imc_gain)
-        v = v_d - e
-        f = h + ratio * (v - beta * dxm - kappa * x)
-        applied = f if d == 0 else forces[d - 1]
-        acc = applied - contact * x
-        cols.append(
-            np.concatenate(
-                [
-                    [x + dx * L + 0.5 * acc * L * L, dx + acc * L, x, dxm, h1, h, e1, e],
-                    [f, *forces[:-1]],
-                    [v, *models[:-1]],
-                ]
-            )
-        )
-    return np.array(cols).T
+    # The map is linear: its image of every basis vector at once, one row of A per component
+    # (the same arithmetic, element for element, as one basis vector at a time).
+    z = np.eye(size)
+    x, dx, x_prev, dxm_prev, h1, h, e1, e = (row.copy() for row in z[:8])
+    forces, models = z[8 : 8 + n], z[8 + n :]
+    dxm = (x - x_prev) / L if settings.difference else dx
+    a_prev = (dxm - dxm_prev) / L
+    w_prev = beta * dxm_prev + kappa * x_prev
+    v_d = -contact * mass_over_md * x  # the reference at 0: −Md⁻¹F_e only
+    if paper:
+        h1 = h = forces[0] - ratio * a_prev
+        e1 = e = a_prev + w_prev - models[0]
+    else:
+        fw = 0.5 * (forces[d] + forces[d + 1]) if settings.difference else forces[d]
+        vw = 0.5 * (models[d] + models[d + 1]) if settings.difference else models[d]
+        h1, h = _lowpass2(h1, h, fw - ratio * a_prev, settings.observer_gain)
+        e1, e = _lowpass2(e1, e, a_prev + w_prev - vw, settings.imc_gain)
+    v = v_d - e
+    f = h + ratio * (v - beta * dxm - kappa * x)
+    applied = f if d == 0 else forces[d - 1]
+    acc = applied - contact * x
+    rows = [x + dx * L + 0.5 * acc * L * L, dx + acc * L, x, dxm, h1, h, e1, e, f, *forces[:-1], v, *models[:-1]]
+    return np.array(rows)
 
 
 def estimator_spectral_radius(
