@@ -45,6 +45,7 @@ class ControllerHealth:
         self._next_intruder_check = 0.0
         #: Why the newest input made no command (what the watchdog names when commands stop).
         self.cause = "no state has come"
+        self._wrench_dropped = ("", -float("inf"))  # the newest dropped wrench's reason and time
         #: The other publishers on the command topic (node names), found once a second.
         self.command_intruders: list[str] = []
 
@@ -52,11 +53,16 @@ class ControllerHealth:
         """Count a dropped input and say why (throttled per kind)."""
         self.counters[counter] += 1
         self.cause = text
+        if counter == "dropped_wrenches":
+            self._wrench_dropped = (text, time.monotonic())
         self.warn(key, text)
 
     def unpaired(self, pairing: Pairing) -> None:
         """A state (or wrench) that made no measurement: said once a second when states go unpaired."""
         self.cause = f"states unpaired: {pairing.unpaired_reason()}"
+        text, when = self._wrench_dropped
+        if time.monotonic() - when < 2.0 * self.node.core.settings.state_timeout:
+            self.cause += f" (the wrenches are dropped: {text})"
         if pairing.unpaired and self.warn.due("unpaired"):
             self.warn("unpaired", f"{pairing.unpaired} of {pairing.paired + pairing.unpaired} states unpaired so far: "
                                   f"{pairing.unpaired_reason()}")
@@ -89,12 +95,17 @@ class ControllerHealth:
         return time.monotonic()
 
     def watch(self) -> None:
-        """Every SILENCE_CHECK_S (wall clock): the watchdog (`watch_commands`), the silence of the
-        states said once, the warnings and the /diagnostics status when due."""
+        """Every SILENCE_CHECK_S (wall clock): the warnings and the /diagnostics status when due,
+        the silence of the states said once, and the watchdog (`watch_commands`)."""
         node = self.node
         node.sim_clock.sync()  # the node's clock follows /clock (within this period)
         self.tick()
+        self.watch_states()
         self.watch_commands()
+
+    def watch_states(self) -> None:
+        """No state for `state_timeout` (wall clock): said once, and the cause the watchdog names."""
+        node = self.node
         last = node.last_state_wall
         if last is None or node.silent:
             return

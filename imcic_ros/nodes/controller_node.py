@@ -151,7 +151,7 @@ class ControllerNode(LifecycleNode):
         self.core.activate()
         self.breach = None
         self.lost = False
-        self.command_clock = None
+        self.command_clock = self.health.clock_s()  # the watchdog counts from activation
         self.active = True
         self.log.info(f"active: {self.core.settings.law_name}, reference {self.core.values['reference.source']}")
         return TransitionCallbackReturn.SUCCESS
