@@ -157,7 +157,7 @@ def test_states_that_stop_give_zero_torque_within_state_timeout_and_silence_unti
         assert len(commands) == silent, "commands while no state comes"
         commands.clear()
     assert max(delays) <= timeout + 0.02, delays
-    assert "zero torque until states return" in start_process.log(ctl)
+    assert "no state for" in (log := start_process.log(ctl)) and "zero torque until paired inputs return" in log, log
 
 
 @pytest.mark.parametrize("pairing", ["latest", "stamp"])
@@ -243,7 +243,10 @@ def test_bad_targets_and_a_tare_in_contact_are_refused_with_the_reason_and_chang
     refs = probe.record(JointTrajectory, "/imcic/reference")
     driver = Driver(probe)
     driver.force = (0.0, 40.0)  # pressing on something: in contact
-    ctl = _controller(start_process, ros_env, *DRIVER_ARGS, "-p", "reference.source:=target")
+    # The stand-in's arm never moves, so the law winds up to effort_limit against the 40 N and
+    # the guard would stop it after safety.max_saturated_time: off here, where refusals are tested.
+    ctl = _controller(start_process, ros_env, *DRIVER_ARGS, "-p", "reference.source:=target",
+                      "-p", "safety.max_saturated_time:=0.0")
     assert probe.spin_until(lambda: len(refs) > 50, 60.0)
     held = tuple(refs[-1].points[0].positions)
     target = probe.publisher(PointStamped, "/imcic_controller/target")

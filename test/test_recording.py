@@ -151,7 +151,8 @@ def test_law_switch_recorded_mid_run_is_analysed_as_two_segments(
 ) -> None:
     bag = tmp_path / "switch"
     clocks = probe.record(Clock, "/clock")
-    rec, (_ctl, sim) = _record(start_process, ros_env, bag, 6.0, "-p", "payload_mass:=6.0")
+    # 10 s: the probe, behind the 1 kHz /clock on a loaded machine, may hear 4 s when the run is at 6.
+    rec, (_ctl, sim) = _record(start_process, ros_env, bag, 10.0, "-p", "payload_mass:=6.0")
     assert probe.spin_until(lambda: bool(clocks) and clocks[-1].clock.sec >= 4, 120.0)
     assert probe.set_parameters("imcic_controller", {"law": "pb_ic"})[0].successful
     assert sim.wait(timeout=120) == 0
@@ -161,7 +162,7 @@ def test_law_switch_recorded_mid_run_is_analysed_as_two_segments(
     assert [r.payload_mass for r in reports] == [6.0, 6.0]
     assert [r.segment for r in reports] == [0, 1] and reports[0].t_end is not None
     assert 4.0 <= reports[0].t_end == pytest.approx(reports[1].t_start, abs=2e-3)
-    assert reports[0].first_contact_s == pytest.approx(3.904, abs=2e-3)
+    assert reports[0].first_contact_s == pytest.approx(3.907, abs=2e-3)  # the default law's, in-process too
     # In contact from the switch to the end: one contact interval spanning the segment.
     assert len(reports[1].contact_intervals) == 1
 
@@ -229,7 +230,7 @@ def test_recorder_and_controller_each_read_the_clock_once_and_follow_it(
     for _ in range(20):  # best effort on the controller's side: a few, to be sure one arrives
         clock.publish(msg)
         probe.spin_for(0.05)
-    assert probe.set_parameters("imcic_controller", {"effort_limit": 150.0})[0].successful
+    assert probe.set_parameters("imcic_controller", {"effort_rate_limit": 4000.0})[0].successful
     assert probe.spin_until(lambda: any(e.node == "/imcic_controller" and e.changed_parameters for e in events), 10.0)
     (event,) = [e for e in events if e.node == "/imcic_controller" and e.changed_parameters]
     assert (event.stamp.sec, event.stamp.nanosec) == (7, 250_000_000)

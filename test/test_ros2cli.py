@@ -135,7 +135,7 @@ def test_ros2_run_nodes_params_describe_and_topic_hz(
         # Refused with the reason the person who typed it needs (ros2 param set still exits 0).
         out = param("set --no-daemon /imcic_controller law pid", "Setting parameter failed")
         assert "one of db_ic, pb_ic, im_ic, imc_tde" in out, out
-        out = param("set --no-daemon /imcic_controller tde.mbar '[5.0, 5.0]'", "Setting parameter failed")
+        out = param("set --no-daemon /imcic_controller tde.mbar '[20.0, 20.0]'", "Setting parameter failed")
         assert "must lie in" in out, out
         param("get --no-daemon /imcic_controller law", "String value is: pb_ic")  # set, then unchanged by the refusals
 

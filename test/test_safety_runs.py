@@ -19,10 +19,11 @@ import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from ros_probe import Probe, exe
+from ros_probe import Probe, exe, stamp_ns
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults
@@ -112,7 +113,7 @@ def test_with_no_parameter_file_the_controller_holds_and_the_watchdog_zeroes_a_l
     delays = [1e3 * float(v) for v in stops]
     assert len(delays) == 10, log[-3000:]
     print(f"watchdog: zero torque {_figures(delays)} ms after the last command (state_timeout {1e3 * TIMEOUT:g} ms)")
-    assert 1e3 * TIMEOUT < min(delays) and max(delays) <= 1e3 * TIMEOUT + 20.0
+    assert 1e3 * TIMEOUT <= min(delays) and max(delays) <= 1e3 * TIMEOUT + 20.0  # the log's 3 decimals
 
     # A second publisher on the command topic: an ERROR that names its node.
     rogue = probe.node.create_publisher(Float64MultiArray, "/effort_controller/commands", 10)
@@ -136,8 +137,9 @@ def test_a_law_that_runs_away_is_stopped_by_the_guard(
              "-p", "tde.mbar:=[2.485, 2.485]"]
     commands, _ = _start(start_process, ros_env, probe, *README_LINE, *paper, "-p", "reference.source:=hold")
 
-    def error() -> DiagnosticStatus | None:
-        return next((s for m in diagnostics for s in m.status if s.level == DiagnosticStatus.ERROR), None)
+    def error() -> DiagnosticStatus | None:  # the guard's (an ERROR before the driver's states is another)
+        return next((s for m in diagnostics for s in m.status
+                     if s.level == DiagnosticStatus.ERROR and s.message.startswith("stopped by")), None)
 
     assert probe.spin_until(lambda: error() is not None, 30.0), "the guard never tripped"
     status = error()
@@ -154,3 +156,71 @@ def test_a_law_that_runs_away_is_stopped_by_the_guard(
     assert trip_ms <= 20.0
     probe.spin_for(1.0)
     assert all(tau == (0.0, 0.0) for _, _, tau in commands.since(stop)), "torque after the stop"
+
+
+def test_parameter_changes_in_contact_leave_the_reference_where_it_is(
+    probe: Probe, ros_env: dict[str, str], start_process: Any
+) -> None:
+    # The task beside the driver: an approach from 0.2 m away, then the knots, pushing on the
+    # wall from 6 s of task time. Mid-slide, `ros2 param set` of reference.max_speed,
+    # reference.approach_time and one knot (what the parameter services get from the CLI): x_d
+    # goes on its course, and every command stays within the rate limit of the one before.
+    references = probe.record(JointTrajectory, "/imcic/reference")
+    truth = probe.record(JointState, "/imcic/ground_truth")  # effort: the true F_e [x, y]
+    commands, _ = _start(start_process, ros_env, probe, *README_LINE)
+
+    def task_time() -> float:
+        p = references[-1].points[0].time_from_start if references else None
+        return -1.0 if p is None else p.sec + p.nanosec * 1e-9
+
+    assert probe.spin_until(lambda: task_time() > 8.0, 60.0), task_time()
+    knots = list(defaults(CONTROLLER_NODE)["trajectory.x"])
+    knots[-1] = -0.05
+    figures = []
+    for change in ({"reference.max_speed": 0.3}, {"reference.approach_time": 1.0}, {"trajectory.x": knots}):
+        before = len(references)
+        assert probe.set_parameters("imcic_controller", change)[0].successful
+        probe.spin_for(0.3)
+        # How far x_d moves off its own course at the change: the change of its velocity between
+        # two consecutive periods, times a period (the driver's stamps are its wall clock, about
+        # 1 ms apart; where the probe missed a reference the pair is skipped).
+        window = references[before - 50:]
+        t = 1e-9 * np.array([stamp_ns(r) for r in window])
+        xd = np.array([[r.points[0].positions[0], r.points[0].positions[1]] for r in window])
+        dt = np.diff(t)
+        v = np.diff(xd, axis=0) / np.maximum(dt, 1e-6)[:, None]
+        near = (dt[:-1] > 0.5e-3) & (dt[:-1] < 2e-3) & (dt[1:] > 0.5e-3) & (dt[1:] < 2e-3)
+        assert near.sum() > 100, "the probe missed most references"
+        steps = np.hypot(*(np.diff(v, axis=0)[near] * 1e-3).T)
+        # The true contact force (before the F/T sensor's noise and quantisation) over the 100 ms
+        # after the change against the 50 ms before it.
+        t_change = stamp_ns(references[before])
+        tw = np.array([stamp_ns(w) for w in truth])
+        fy = np.array([w.effort[1] for w in truth])
+        f0 = float(fy[(tw < t_change) & (tw >= t_change - 50_000_000)].mean())
+        after = fy[(tw >= t_change) & (tw < t_change + 100_000_000)]
+        rel = float(np.abs(after - f0).max() / f0)
+        # The realtime run's own fluctuation: the same figure over the 100 ms before, from the
+        # 50 ms before those (the stick-slip of the slide and a loop on a shared machine move
+        # the true force by 5-10 % without any change).
+        c0 = float(fy[(tw < t_change - 100_000_000) & (tw >= t_change - 150_000_000)].mean())
+        own = float(np.abs(fy[(tw >= t_change - 100_000_000) & (tw < t_change)] - c0).max() / c0)
+        figures.append((next(iter(change)), 1e3 * float(steps.max()), rel, own))
+        assert steps.max() < 1e-4, (change, steps.max())
+        # The force is reported, not bounded, here: the realtime run's own fluctuation is as large
+        # as the bound; test_safety.py bounds it (5 %) on the same task in-process, step for step.
+        assert f0 > 5.0 and after.size > 50, "not in contact, or no state heard"
+    print("\n" + "; ".join(f"{name}: x_d off its course by {mm:.5f} mm at most, force within {100 * rel:.1f} % "
+                           f"(the 100 ms before: {100 * own:.1f} %)" for name, mm, rel, own in figures))
+    # Every command within effort_rate_limit of the one before, over the time between the states
+    # they answer (a command the probe missed makes that time longer, the bound with it).
+    largest = max(abs(v) for _, _, tau in commands.got for v in tau)
+    stamps = np.array([c[1] for c in commands.got], dtype=float) * 1e-9
+    taus = np.array([c[2] for c in commands.got])
+    dt = np.diff(stamps)
+    keep = dt > 0.0
+    step = np.abs(np.diff(taus, axis=0)).max(axis=1)[keep]
+    rate = defaults(CONTROLLER_NODE)["effort_rate_limit"]
+    print(f"largest command {largest:.2f} N*m; largest step {step.max():.3f} N*m, "
+          f"{100 * float((step / (rate * dt[keep])).max()):.0f} % of the rate limit over its period")
+    assert np.all(step <= rate * dt[keep] * 1.001 + 1e-9)
