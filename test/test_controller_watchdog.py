@@ -6,6 +6,7 @@ zero torque when paired inputs return."""
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -47,6 +48,8 @@ def controller(ros_node: Any) -> Iterator[ControllerNode]:
         yield node
     finally:
         node.destroy_node()
+        del node
+        gc.collect()  # its reference cycles go now, not in a process forked later from this one
 
 
 def _last_command(node: ControllerNode) -> tuple[float, ...]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -86,6 +87,12 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]], jobs
     if jobs <= 1:
         return _draw(out_dir, results, set(PAPER_FIGURES))
     _forked = results
+    # The children must not collect what they inherit: a process that has held ROS nodes (a test
+    # process, a script) leaves objects whose finalisers touch the middleware's threads, which a
+    # forked child does not have (a segfault in the child's garbage collection). gc.freeze puts
+    # everything that exists now out of the collector's reach until unfreeze.
+    gc.collect()
+    gc.freeze()
     try:
         with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("fork")) as pool:
             futures = [pool.submit(_draw_forked, out_dir, set(half)) for half in _HALVES]
@@ -93,6 +100,7 @@ def paper_figures(out_dir: Path, results: Sequence[tuple[Report, Samples]], jobs
             for future in futures:
                 written.update(future.result())
     finally:
+        gc.unfreeze()
         _forked = ()
     return {name: written[name] for name in PAPER_FIGURES if name in written}
 
