@@ -324,11 +324,13 @@ def test_a_driver_stalled_past_its_duration_ends_the_run_at_the_duration_with_it
 ) -> None:
     """A driver stalled (SIGSTOP) until after its run's wall-clock end: the periods it missed
     pass up to the run's last step and no further, and that step's state is published. (The run
-    is long enough for the probe to be matched with the simulator well before its end.)"""
+    starts once the probe reads its states and wrenches: on a loaded machine discovery alone can
+    outlast a 2 s run.)"""
     stats = tmp_path / "stats.json"
     states = probe.record(JointState, "/joint_states")
     truth = probe.record(JointState, "/imcic/ground_truth")
-    sim = _sim(start_process, ros_env, "duration:=2.0", f"stats_file:={stats}")
+    probe.record(WrenchStamped, "/ft_sensor/wrench")
+    sim = _sim(start_process, ros_env, "duration:=2.0", f"stats_file:={stats}", "wait_for_subscribers:=1")
     assert probe.spin_until(lambda: len(states) > 200, 60.0), start_process.log(sim)
     _stall(sim, 2.5)  # from at least 0.2 s: past the end
     assert probe.spin_until(lambda: stats.exists(), 60.0), start_process.log(sim)
