@@ -215,9 +215,9 @@ def test_parameter_changes_in_contact_leave_the_reference_where_it_is(
     # Every command within effort_rate_limit of the one before, over the time between the states
     # they answer (a command the probe missed makes that time longer, the bound with it).
     largest = max(abs(v) for _, _, tau in commands.got for v in tau)
-    stamps = np.array([c[1] for c in commands.got], dtype=float) * 1e-9
+    stamps = np.array([c[1] for c in commands.got], dtype=np.int64)  # ns: a float of 1.8e18 ns is 256 ns coarse
     taus = np.array([c[2] for c in commands.got])
-    dt = np.diff(stamps)
+    dt = np.diff(stamps) * 1e-9
     # A stop (the watchdog's zero after a pause of the machine) goes to zero at once, by design.
     keep = (dt > 0.0) & ~np.all(taus[1:] == 0.0, axis=1)
     step = np.abs(np.diff(taus, axis=0)).max(axis=1)[keep]
