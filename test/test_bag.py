@@ -302,3 +302,27 @@ def test_a_bag_cut_anywhere_is_recovered_up_to_the_cut_or_refused_with_a_bag_err
             kept.append(-1)
         shutil.rmtree(cut)
     assert any(n > 0 for n in kept)  # most cuts keep a prefix of the run
+
+
+def test_a_nodes_own_use_sim_time_at_start_is_a_starting_value_not_a_change_of_the_run() -> None:
+    # A recorder up before the controller hears rclpy's `use_sim_time` being set as the node
+    # starts as a "changed" event; the run's changes are only what someone changed later.
+    from types import SimpleNamespace as NS
+
+    from imcic_ros.bags.timeline import parameter_timeline
+
+    def param(name: str, kind: int, **value: Any) -> NS:
+        return NS(name=name, value=NS(type=kind, **value))
+
+    def event(stamp_s: int, new: list[NS], changed: list[NS]) -> NS:
+        return NS(node="/imcic_controller", new_parameters=new, changed_parameters=changed,
+                  stamp=NS(sec=stamp_s, nanosec=0))
+
+    events = [
+        (1, event(1_798_000_000, [], [param("use_sim_time", 1, bool_value=True)])),
+        (2, event(0, [param("law", 4, string_value="imc_tde")], [])),
+        (3, event(2, [], [param("state_timeout", 3, double_value=0.5)])),
+    ]
+    parameters, changes, _ = parameter_timeline(events, "/", None)
+    assert parameters["/imcic_controller"]["use_sim_time"] is True
+    assert changes == [(2.0, "/imcic_controller", {"state_timeout": 0.5})]

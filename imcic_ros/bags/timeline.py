@@ -21,7 +21,7 @@ from imcic_ros.analysis import Report, contact_threshold_from, task_windows_from
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
-from imcic_ros.core.profiles import profile_of
+from imcic_ros.core.profiles import ROS_PARAMETERS, profile_of
 from imcic_ros.core.sim_time import NS_PER_S as NS
 from imcic_ros.interface import qualified
 
@@ -90,7 +90,11 @@ def parameter_timeline(
         new = {p.name: _value(p.value) for p in ev.new_parameters}
         changed = {p.name: _value(p.value) for p in ev.changed_parameters}
         # Declarations (a node announces its parameters in several events) and the recorder's
-        # snapshot both arrive as new_parameters: together they are the starting values.
+        # snapshot both arrive as new_parameters: together they are the starting values. So does
+        # rclpy's own `use_sim_time`, which a node sets on itself as it starts (a recorder that
+        # is up before it hears that as a change): a starting value, not a change of the run.
+        new.update({k: v for k, v in changed.items() if k in ROS_PARAMETERS})
+        changed = {k: v for k, v in changed.items() if k not in ROS_PARAMETERS}
         parameters[node].update(new)
         if changed:
             # The controller stamps its events with sim time (use_sim_time): exact. The
