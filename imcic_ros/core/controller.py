@@ -49,7 +49,7 @@ from imcic_ros.core.reference import (
     continue_source,
     reference_source,
 )
-from imcic_ros.core.safety import Breach, Guard, Limits, PoseCheck, inertia_range, segment
+from imcic_ros.core.safety import Breach, Guard, Limits, PoseCheck, inertia_range, joint_limit_violation, segment
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
 from imcic_ros.errors import ImcicError, ParameterError
 
@@ -98,16 +98,9 @@ def operational_inertia_range(model: ArmModel, trajectory: MinimumJerkTrajectory
 
 def _check_task_joints(model: ArmModel, trajectory: MinimumJerkTrajectory, lower: Pair, upper: Pair) -> None:
     """ParameterError naming the first point of the task whose joints leave the limits."""
-    xd, q = _task_joints_cached(model.link_lengths, _knots(trajectory))
-    for i in range(2):
-        bad = np.flatnonzero((q[:, i] < lower[i]) | (q[:, i] > upper[i]))
-        if bad.size:
-            k = int(bad[0])
-            raise ParameterError(
-                f"trajectory: the task passes ({xd[k, 0]:.4f}, {xd[k, 1]:.4f}) m, which needs q{i + 1} = "
-                f"{q[k, i]:.3f} rad, outside joint_limits [{lower[i]:g}, {upper[i]:g}] rad: move the knots or "
-                "widen joint_limits.lower/upper"
-            )
+    where = joint_limit_violation(*_task_joints_cached(model.link_lengths, _knots(trajectory)), lower, upper)
+    if where is not None:
+        raise ParameterError(f"trajectory: the task {where}: move the knots or widen joint_limits.lower/upper")
 
 
 @dataclass(frozen=True)

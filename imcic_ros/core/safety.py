@@ -26,7 +26,7 @@ import numpy as np
 from imcic_ros.core.arm import ArmModel, Pair
 from imcic_ros.errors import ImcicError, ParameterError, WorkspaceError
 
-__all__ = ["Breach", "Guard", "Limits", "PoseCheck", "inertia_range", "segment"]
+__all__ = ["Breach", "Guard", "Limits", "PoseCheck", "inertia_range", "joint_limit_violation", "segment"]
 
 
 @dataclass(frozen=True)
@@ -116,6 +116,21 @@ class Guard:
         return None
 
 
+def joint_limit_violation(points: np.ndarray, q: np.ndarray, lower: Pair, upper: Pair) -> str | None:
+    """Where the first of `points` (m, (n, 2)) whose joint angles `q` (rad, (n, 2)) leave
+    [lower, upper] is, in words ("passes (x, y) m, which needs q1 = … rad, outside …"); None if
+    none does."""
+    for i in range(2):
+        bad = np.flatnonzero((q[:, i] < lower[i]) | (q[:, i] > upper[i]))
+        if bad.size:
+            k = int(bad[0])
+            return (
+                f"passes ({points[k, 0]:.4f}, {points[k, 1]:.4f}) m, which needs q{i + 1} = {q[k, i]:.3f} rad, "
+                f"outside joint_limits [{lower[i]:g}, {upper[i]:g}] rad"
+            )
+    return None
+
+
 def inertia_range(model: ArmModel, joints: Iterable[np.ndarray]) -> tuple[float, float]:
     """(smallest, largest) eigenvalue of M_x = J⁻ᵀ M J⁻¹ over the joint angles `joints`, kg."""
     eig = np.array([np.linalg.eigvalsh(model.operational_inertia(q)) for q in joints])
@@ -136,17 +151,12 @@ class PoseCheck:
     def joints(self, points: Iterable[Pair], what: str) -> list[np.ndarray]:
         """The inverse kinematics of every point; WorkspaceError naming `what` and the first point
         that is out of reach or needs a joint beyond its limit."""
-        out = []
-        for p in points:
-            q = self.model.inverse_kinematics(np.asarray(p, dtype=float))
-            for i in range(2):
-                if not self.lower[i] <= q[i] <= self.upper[i]:
-                    raise WorkspaceError(
-                        f"{what} passes ({p[0]:.4f}, {p[1]:.4f}) m, which needs q{i + 1} = {q[i]:.3f} rad, outside "
-                        f"joint_limits [{self.lower[i]:g}, {self.upper[i]:g}] rad"
-                    )
-            out.append(q)
-        return out
+        xy = np.array([(float(p[0]), float(p[1])) for p in points]).reshape(-1, 2)
+        q = np.array([self.model.inverse_kinematics(p) for p in xy]).reshape(-1, 2)
+        where = joint_limit_violation(xy, q, self.lower, self.upper)
+        if where is not None:
+            raise WorkspaceError(f"{what} {where}")
+        return list(q)
 
     def check(self, points: Iterable[Pair], what: str) -> None:
         """Raise (WorkspaceError or the laws' UnstableGainError, with `what` in the reason) unless
