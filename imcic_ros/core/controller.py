@@ -41,19 +41,12 @@ from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.laws import LAWS, ArmState, ControlLaw, LawConfig, law_class
 from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
-from imcic_ros.core.reference import (
-    HoldReference,
-    ReferenceSource,
-    TargetReference,
-    TaskReference,
-    continue_source,
-    reference_source,
-)
+from imcic_ros.core.reference import ReferenceSource, TargetReference, continue_source, reference_source
 from imcic_ros.core.safety import Breach, Guard, Limits, PoseCheck, inertia_range, joint_limit_violation, segment
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
 from imcic_ros.errors import ImcicError, ParameterError
 
-__all__ = ["ControlOutput", "ImpedanceController", "Settings", "operational_inertia_range"]
+__all__ = ["ZERO", "ControlOutput", "ImpedanceController", "Settings", "operational_inertia_range"]
 
 
 def task_path(trajectory: MinimumJerkTrajectory, samples: int = 400) -> np.ndarray:
@@ -152,11 +145,14 @@ class Settings:
             gains={spec.name: v[spec.name] for law in LAWS.values() for spec in law.parameters},
         )
         cls_ = law_class(v["law"])
-        # Every law's check runs, not only the selected one's: a set that would make a later
-        # switch impossible (an unstable tde.mbar while running pb_ic) is refused now, when the
-        # person who typed it is looking.
-        for law in LAWS.values():
-            law.check(config)
+        def stable(inertia: tuple[float, float]) -> None:
+            # Every law's check runs, not only the selected one's: a set that would make a later
+            # switch impossible (an unstable tde.mbar while running pb_ic) is refused now, when
+            # the person who typed it is looking.
+            for law in LAWS.values():
+                law.check(dataclasses.replace(config, operational_inertia=inertia))
+
+        stable(config.operational_inertia)  # along the task
         lower, upper = pair(v["joint_limits.lower"]), pair(v["joint_limits.upper"])
         if not (lower[0] < upper[0] and lower[1] < upper[1]):
             raise ParameterError(
@@ -168,11 +164,6 @@ class Settings:
             v["ft.offset"], v["wrench.frame"], float(v["ft.filter_cutoff"]), float(v["control_period"]),
             int(v["ft.tare_samples"]),
         )
-
-        def stable(inertia: tuple[float, float]) -> None:
-            for law in LAWS.values():
-                law.check(dataclasses.replace(config, operational_inertia=inertia))
-
         poses = PoseCheck(model, lower, upper, stable)
         limits = Limits.from_values(v)
         return cls(v, cls_.name, config, trajectory, limits, float(v["state_timeout"]), chain, poses)
@@ -181,13 +172,10 @@ class Settings:
         """Raise (WorkspaceError, UnstableGainError) unless the poses that a just-started
         `source` will ask for before the task's own path (a hold pose and the stop to it, an
         approach) are inside the joint limits and the laws' stability range."""
-        if isinstance(source, TaskReference) and source.approach is not None:
-            a = source.approach
-            self.poses.check(segment(a.p0, a.p1), "the approach to the task's first knot")
-        elif isinstance(source, HoldReference) and source.stop is not None:
-            self.poses.check(segment(source.stop.p0, source.stop.p1), "the hold pose")
-        elif isinstance(source, TargetReference) and source.move is not None:
-            self.poses.check(segment(source.move.p0, source.move.p1), "the pose held until a target comes")
+        opening = source.opening()
+        if opening is not None:
+            move, what = opening
+            self.poses.check(segment(move.p0, move.p1), what)
 
 
 class ControlOutput(NamedTuple):
@@ -325,14 +313,14 @@ class ImpedanceController:
         ref = self.reference(state.t)
         self._ref_t = state.t
         if self.breach is not None:
-            return self._commanded(state, ZERO, ControlOutput(ZERO, ref, False, self.breach))
+            return self._commanded(state, ControlOutput(ZERO, ref, False, self.breach))
         t0, t1 = self.law.update(state, ref)
         if not (math.isfinite(t0) and math.isfinite(t1)):
             # A law can only produce this at a kinematic singularity; send zero at once (a stop
             # is not rate limited) and start the law again from the next measurement.
             self.faults += 1
             self._needs_reset = True
-            return self._commanded(state, ZERO, ControlOutput(ZERO, ref, False, None))
+            return self._commanded(state, ControlOutput(ZERO, ref, False, None))
         dt = elapsed(s.law_config, state.t, self.prev_state.t if self.prev_state is not None else None)
         tau, saturated, limited = s.limits.apply((t0, t1), self.tau_prev, dt)
         if saturated:
@@ -342,12 +330,12 @@ class ImpedanceController:
         breach = self.guard.check(state.t, state.x, state.dx, ref.x, saturated, s.law_config.period)
         if breach is not None:
             self.breach, tau = breach, ZERO
-        return self._commanded(state, tau, ControlOutput(tau, ref, saturated, breach))
+        return self._commanded(state, ControlOutput(tau, ref, saturated, breach))
 
-    def _commanded(self, state: ArmState, tau: Pair, out: ControlOutput) -> ControlOutput:
+    def _commanded(self, state: ArmState, out: ControlOutput) -> ControlOutput:
         self.last_state = self.prev_state
         self.prev_state = state
-        self.tau_prev = tau
+        self.tau_prev = out.tau
         self.steps += 1
         return out
 

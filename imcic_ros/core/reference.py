@@ -119,6 +119,11 @@ class ReferenceSource(ABC):
         the reference in use when a source takes over from another."""
         self.t0 = float(t0)
 
+    def opening(self) -> tuple[QuinticMove, str] | None:
+        """The move a just-started source makes first (an approach, a stop) and what a refusal
+        calls it; None if it makes none."""
+        return None
+
     def carries(self, new: ReferenceSource, t: float) -> bool:
         """Whether this running source can go on under `new`'s settings (same kind, nothing it
         is using changed) rather than `new` taking over at state time t (s)."""
@@ -167,6 +172,9 @@ class TaskReference(ReferenceSource):
         moving = math.hypot(dx[0], dx[1]) > APPROACH_SPEED_TOLERANCE
         self.approach = move_within(x, first, self.approach_time, self.max_speed, dx, ddx) if far or moving else None
 
+    def opening(self) -> tuple[QuinticMove, str] | None:
+        return None if self.approach is None else (self.approach, "the approach to the task's first knot")
+
     def carries(self, new: ReferenceSource, t: float) -> bool:
         if not isinstance(new, TaskReference) or not _same_knots(self.trajectory, new.trajectory):
             return False
@@ -212,6 +220,9 @@ class HoldReference(ReferenceSource):
         super().start(t0, x, dx, ddx)
         self.stop = stopping(x, dx, ddx)
 
+    def opening(self) -> tuple[QuinticMove, str] | None:
+        return None if self.stop is None else (self.stop, "the hold pose")
+
     def carries(self, new: ReferenceSource, t: float) -> bool:
         return isinstance(new, HoldReference)
 
@@ -239,6 +250,9 @@ class TargetReference(ReferenceSource):
         self.move = stopping(x, dx, ddx)
         self.move_start = float(t0)
         self.target = None
+
+    def opening(self) -> tuple[QuinticMove, str] | None:
+        return None if self.move is None else (self.move, "the pose held until a target comes")
 
     def carries(self, new: ReferenceSource, t: float) -> bool:
         return isinstance(new, TargetReference)

@@ -51,7 +51,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.arm import Pair
-from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.controller import ZERO, ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
 from imcic_ros.core.safety import Breach
 from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, REFERENCE, WRENCH, command_label
@@ -84,7 +84,6 @@ WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 SUBSCRIBE_CHECK_S = 0.01  # how often a controller waiting for its readers looks again, wall clock
 FLUSH_TIMEOUT_S = 2.0  # longest wait for the readers' acknowledgement of a zero command or the last answers
 FAULT_FLUSH_S = 0.05  # the same after a law fault, inside the control loop
-ZERO: Pair = (0.0, 0.0)
 
 
 class ControllerNode(LifecycleNode):
