@@ -20,7 +20,7 @@ import numpy as np
 from imcic_ros.analysis import Report, contact_threshold_from, task_windows_from
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.impedance import Impedance
-from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults, specs, validate
 from imcic_ros.core.profiles import ROS_PARAMETERS, profile_of
 from imcic_ros.core.sim_time import NS_PER_S as NS
 from imcic_ros.interface import qualified
@@ -163,21 +163,14 @@ def segment_spans(
     return out
 
 
-def per_joint(limit: Any) -> tuple[float, ...]:
-    """An `effort_limit` as recorded (N·m: one number for all joints, or one per joint) per joint."""
-    if isinstance(limit, (int, float)):
-        return (float(limit), float(limit))
-    values = tuple(float(v) for v in limit)
-    return values * 2 if len(values) == 1 else values
-
-
 def segment_settings(ctl: dict[str, Any], sim: dict[str, Any], contact_threshold: float | None) -> dict[str, Any]:
     """The keywords of `analyze` for a segment run with `ctl` and `sim`."""
     return {
         "contact_threshold": contact_threshold_from(sim) if contact_threshold is None else contact_threshold,
         "windows": task_windows_from(ctl, sim),
-        # One number in a bag recorded before the limit was per joint, a list after.
-        "effort_limit": per_joint(ctl["effort_limit"]),
+        # One number in a bag recorded before the limit was per joint, a list after: read as
+        # the parameter reads either.
+        "effort_limit": validate(specs(CONTROLLER_NODE)["effort_limit"], ctl["effort_limit"]),
     }
 
 

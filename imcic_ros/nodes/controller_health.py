@@ -167,10 +167,8 @@ class ControllerHealth:
         on the command topic is an ERROR (two controllers drive one arm)."""
         node = self.node
         if node.count_publishers(node.cmd_pub.topic_name) > 1:
-            me = node.get_fully_qualified_name()
-            infos = node.get_publishers_info_by_topic(node.cmd_pub.topic_name)
-            names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
-            others = [n for n in names if n != me] or names[1:]
+            names = self._publishers(node.cmd_pub.topic_name)
+            others = [n for n in names if n != node.get_fully_qualified_name()] or names[1:]
             if others != self.command_intruders:
                 node.log.error(f"another publisher on {node.cmd_pub.topic_name}: {', '.join(others)}: two "
                                "controllers command one arm; stop the other one")
@@ -179,13 +177,17 @@ class ControllerHealth:
             self.command_intruders = []
         for sub in (node.state_sub, node.wrench_sub):
             if sub is not None and sub.get_publisher_count() > 1:
-                infos = node.get_publishers_info_by_topic(sub.topic_name)
-                names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+                names = self._publishers(sub.topic_name)
                 self.warn(
                     f"intruder {sub.topic_name}",
                     f"{len(names)} publishers on {sub.topic_name} ({', '.join(names)}): one driver or simulator "
                     "is expected; the others' messages are taken as the arm's",
                 )
+
+    def _publishers(self, topic: str) -> list[str]:
+        """The full names of the nodes publishing on `topic`, sorted."""
+        infos = self.node.get_publishers_info_by_topic(topic)
+        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
 
     def report(self) -> None:
         """One /diagnostics status: the counters, the paired share and latency of the last period."""
