@@ -43,6 +43,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <!-- pinocchio: a serial arm's model from its URDF (pip: pin) -->
+  <exec_depend>pinocchio</exec_depend>
   <!-- Without a rosdep key (install them with pip, pinned in requirements.txt):
        rosbags (bag writing and reading), mcap (reading a bag whose recorder was killed),
        imageio-ffmpeg (the ffmpeg binary for `imcic animate` MP4 videos),

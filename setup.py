@@ -51,6 +51,7 @@ setup(
         'numba>=0.68,<0.69',
         'dask[distributed]>=2026.1,<2027',  # `imcic sweep`: a LocalCluster or any Dask cluster
         'pyarrow>=20,<27',  # `imcic sweep`: runs.parquet and runs.csv
+        'pin>=4.1,<5',  # pinocchio: a serial arm's model from its URDF (imcic_ros/core/robot)
     ],
     # ROS 2 itself (rclpy, the message packages, domain_coordinator) is not listed here: it
     # comes from a ROS 2 install or from the ros-jazzy-* wheels of requirements.txt.
