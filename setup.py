@@ -35,8 +35,9 @@ setup(
         ('share/' + package_name, ['package.xml']),
         # The profiles, config/ros2_control.yaml and the Foxglove layout.
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml') + glob('config/*.json'))),
-        # For a full ROS 2 install: the arm's URDF and `ros2 launch imcic_ros NAME.launch.py`.
-        ('share/' + package_name + '/urdf', sorted(glob('urdf/*.urdf'))),
+        # The arms' URDFs (with the licences of the Panda's and the UR5's) and, for a full ROS 2
+        # install, `ros2 launch imcic_ros NAME.launch.py`.
+        ('share/' + package_name + '/urdf', sorted(glob('urdf/*.urdf') + glob('urdf/LICENSE.*'))),
         ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     python_requires='>=3.10',

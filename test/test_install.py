@@ -72,9 +72,10 @@ def config_files() -> list[str]:
 
 def share_files() -> list[str]:
     """The files for a full ROS 2 install, relative to share/imcic_ros: config/*.yaml (the
-    profiles and ros2_control.yaml), the URDF and the launch files."""
+    profiles and ros2_control.yaml), the URDFs with their licences and the launch files."""
     return [f'config/{name}' for name in config_files()] + sorted(
-        str(p.relative_to(REPO)) for p in [*REPO.glob('urdf/*.urdf'), *REPO.glob('launch/*.launch.py')])
+        str(p.relative_to(REPO)) for p in [*REPO.glob('urdf/*.urdf'), *REPO.glob('urdf/LICENSE.*'),
+                                            *REPO.glob('launch/*.launch.py')])
 
 
 def test_pip_install_into_fresh_venv(tmp_path: Path) -> None:
