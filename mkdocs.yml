@@ -23,6 +23,7 @@ nav:
   - Speed: speed.md
   - Reliability: reliability.md
   - Architecture: architecture.md
+  - A robot from its URDF: robot-model.md
   - Adding a law: adding-a-law.md
   - Developing: developing.md
 
