@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from imcic_ros.core.robot.description import UrdfDescription, read_description
+from imcic_ros.core.robot.description import read_description
 from imcic_ros.errors import ParameterError
 
 __all__ = ["Chain", "build_chain"]
@@ -117,7 +117,7 @@ def _check_inertia(chain: Chain, source: str) -> None:
 
 def build_chain(
     urdf: str, source: str, base_frame: str, tool_frame: str, locked_joints: Mapping[str, float]
-) -> tuple[Chain, UrdfDescription]:
+) -> Chain:
     """The chain of `urdf` from `base_frame` to `tool_frame` with `locked_joints` (name →
     position, rad or m) locked. Every error is a ParameterError that names the culprit."""
     description = read_description(urdf, source)
@@ -171,4 +171,4 @@ def build_chain(
         continuous=tuple(model.joints[j].nq == 2 for j in range(1, model.njoints)),
     )
     _check_inertia(chain, source)
-    return chain, description
+    return chain

@@ -131,7 +131,7 @@ class UrdfArm:
     ) -> None:
         text, source = _urdf_text(urdf)
         locked = dict(locked_joints or {})
-        chain, _ = build_chain(text, source, base_frame, tool_frame, locked)
+        chain = build_chain(text, source, base_frame, tool_frame, locked)
         self._set(chain, base_frame, tool_frame, locked, _finite_vector(gravity, 3, "gravity", "m/s²"),
                   payload_mass, mass_scale)
 
