@@ -35,8 +35,9 @@ setup(
         ('share/' + package_name, ['package.xml']),
         # The profiles, config/ros2_control.yaml and the Foxglove layout.
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml') + glob('config/*.json'))),
-        # For a full ROS 2 install: the arm's URDF and `ros2 launch imcic_ros NAME.launch.py`.
-        ('share/' + package_name + '/urdf', sorted(glob('urdf/*.urdf'))),
+        # The arms' URDFs (with the licences of the Panda's and the UR5's) and, for a full ROS 2
+        # install, `ros2 launch imcic_ros NAME.launch.py`.
+        ('share/' + package_name + '/urdf', sorted(glob('urdf/*.urdf') + glob('urdf/LICENSE.*'))),
         ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     python_requires='>=3.10',
@@ -51,6 +52,7 @@ setup(
         'numba>=0.68,<0.69',
         'dask[distributed]>=2026.1,<2027',  # `imcic sweep`: a LocalCluster or any Dask cluster
         'pyarrow>=20,<27',  # `imcic sweep`: runs.parquet and runs.csv
+        'pin>=4.1,<5',  # pinocchio: a serial arm's model from its URDF (imcic_ros/core/robot)
     ],
     # ROS 2 itself (rclpy, the message packages, domain_coordinator) is not listed here: it
     # comes from a ROS 2 install or from the ros-jazzy-* wheels of requirements.txt.
