@@ -94,18 +94,22 @@ class OperationalSpace(NamedTuple):
 
 
 def _capped_inverse(inverse_inertia: Mat, floor: float) -> tuple[Mat, bool]:
-    """(Λ, capped) of Λ⁻¹ (m, m): its inverse, with every eigenvalue below `floor` raised to it."""
+    """(Λ, capped) of Λ⁻¹ (m, m): its inverse, with every eigenvalue of Λ⁻¹ below `floor` raised
+    to it (every eigenvalue of Λ above 1/floor lowered to it)."""
     try:
-        # Every eigenvalue ≥ floor exactly when Λ⁻¹ − floor·I is positive semi-definite: one
-        # Cholesky decides it, and the common, well-conditioned case needs no eigenvalues.
-        np.linalg.cholesky(inverse_inertia - floor * np.eye(inverse_inertia.shape[0]))
-        return cast(Mat, np.linalg.inv(inverse_inertia)), False
-    except np.linalg.LinAlgError:
-        pass
+        inertia = cast(Mat, np.linalg.inv(inverse_inertia))
+        # Λ is positive definite, so its trace bounds its largest eigenvalue: below the limit no
+        # eigenvalue can be capped, and the common, well-conditioned case needs no eigenvalues.
+        if float(np.trace(inertia)) * floor <= 1.0:
+            return inertia, False
+    except np.linalg.LinAlgError:  # exactly singular
+        inertia = np.full_like(inverse_inertia, np.nan)
     try:
         mu, v = np.linalg.eigh(inverse_inertia)
     except np.linalg.LinAlgError:  # non-finite entries
         return np.full_like(inverse_inertia, np.nan), True
+    if float(mu[0]) >= floor:
+        return inertia, False
     return (v / np.maximum(mu, floor)) @ v.T, True
 
 
