@@ -224,6 +224,17 @@ def test_a_singular_task_is_capped_continuously_and_non_finite_input_stays_non_f
     a, b = space_at(float(edge)), space_at(float(edge) + 1e-4)
     assert a.capped and not b.capped
     assert np.abs(a.inertia - b.inertia).max() < 1e-2 * DEFAULT_INERTIA_LIMIT
+    # A limit between Λ's largest eigenvalue and its trace caps nothing: Λ stays exact.
+    model, q = ArmModel(), np.array([0.3, 1.0])
+    exact = model.operational_inertia(q)
+    largest = float(np.max(np.linalg.eigvalsh(exact)))
+    assert largest * 1.001 < np.trace(exact)
+    near = operational_space(model.mass_matrix(q), model.jacobian(q), inertia_limit=largest * 1.001)
+    assert not near.capped
+    np.testing.assert_allclose(near.inertia, exact, rtol=1e-12, atol=1e-12 * largest)
+    below = operational_space(model.mass_matrix(q), model.jacobian(q), inertia_limit=largest * 0.5)
+    assert below.capped
+    np.testing.assert_allclose(np.linalg.eigvalsh(below.inertia), [np.min(np.linalg.eigvalsh(exact)), largest * 0.5])
     broken = operational_space(np.full((2, 2), np.nan), np.eye(2))
     assert not np.any(np.isfinite(broken.inertia))
 
