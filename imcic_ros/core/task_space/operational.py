@@ -100,7 +100,7 @@ def _capped_inverse(inverse_inertia: Mat, floor: float) -> tuple[Mat, bool]:
         inertia = cast(Mat, np.linalg.inv(inverse_inertia))
         # Λ is positive definite, so its trace bounds its largest eigenvalue: below the limit no
         # eigenvalue can be capped, and the common, well-conditioned case needs no eigenvalues.
-        if float(np.trace(inertia)) * floor <= 1.0:
+        if sum(inertia.diagonal().tolist()) * floor <= 1.0:
             return inertia, False
     except np.linalg.LinAlgError:  # exactly singular
         inertia = np.full_like(inverse_inertia, np.nan)
