@@ -77,7 +77,11 @@ def main() -> None:
     planar = PlanarArm(ArmModel())
     q2 = np.array([0.3, 1.2])
     planar_task = TaskSpace("planar")
-    rows.append(("PlanarArm, planar: operational_space_of", lambda: planar_task.operational_space_of(planar, q2)))
+    near = np.array([0.3, 0.01])  # 0.01 rad from the stretched-out singularity: Λ capped
+    rows += [
+        ("PlanarArm, planar: operational_space_of", lambda: planar_task.operational_space_of(planar, q2)),
+        ("PlanarArm, planar, capped: operational_space_of", lambda: planar_task.operational_space_of(planar, near)),
+    ]
     width = max(len(name) for name, _ in rows)
     print(f"{'µs per call':<{width}}  {'min':>7}  {'median':>7}")
     for name, f in rows:
