@@ -17,6 +17,7 @@ from imcic_ros.core import memo
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.laws.tde_estimators import estimator_stable_ratios
 from imcic_ros.errors import UnstableGainError
+from imcic_ros.nodes import parameter_checks
 from imcic_ros.nodes.parameter_checks import CheckWorker
 
 DRIVER = Path(__file__).resolve().parents[1] / "config" / "driver.yaml"
@@ -102,6 +103,25 @@ def test_the_worker_does_the_slow_part_and_the_nodes_check_then_computes_none_of
     assert pid is not None and not Path(f"/proc/{pid}").exists(), "close left the worker running"
     assert worker.warm(core.values, {"impedance.stiffness": [1.0, 2.0]}) == 0
     assert worker.news() == "", "a worker closed on purpose is no news"
+
+
+def test_a_late_answer_is_not_waited_for_and_is_taken_with_the_next_request(monkeypatch: pytest.MonkeyPatch) -> None:
+    core = _driver_controller()
+    worker = CheckWorker()
+    try:
+        assert worker.warm(core.values, {"impedance.damping": [41.0, 43.0]}) >= 1  # started
+        monkeypatch.setattr(parameter_checks, "ANSWER_TIMEOUT_S", 0.0)
+        late = {"impedance.damping": [47.0, 53.0]}
+        assert worker.warm(core.values, late) == 0, "waited for the answer"
+        monkeypatch.setattr(parameter_checks, "ANSWER_TIMEOUT_S", 10.0)
+        # Both answers now: the late one's two analyses and this one's (already kept: none).
+        with _calls(estimator_stable_ratios) as seen:
+            assert worker.warm(core.values, late) >= 2
+            core.check_parameters(late)
+        assert seen == []
+        assert not worker.gone
+    finally:
+        worker.close()
 
 
 def test_a_worker_that_dies_is_said_once_and_the_check_goes_on_alone() -> None:

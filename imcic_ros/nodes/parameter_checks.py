@@ -4,11 +4,11 @@ A parameter set is checked on the node's parameter thread (nodes/parameter_threa
 the thread that answers the states. Python runs one thread at a time, so a check that computes
 for 20 ms there (the TDE stability analysis of a new impedance, core/memo.py) would still take
 the interpreter from the control thread for most of those 20 ms. The check is first done here,
-in a process of its own that imports only the ROS-free core: it returns the results of the slow
-functions it computed (`memo.recording`), the node's own check then finds them kept
-(`memo.absorb`) and takes ~0.3 ms, and the parameter thread waits for the worker without the
-interpreter. The node's own check stays the one that decides: a worker that is not there, is
-slow to start or dies only makes the check slower, never different.
+in a process of its own that imports only the ROS-free core, at a lower priority: it returns the
+results of the slow functions it computed (`memo.recording`), the node's own check then finds
+them kept (`memo.absorb`) and takes ~0.3 ms, and the parameter thread waits for the worker
+without the interpreter. The node's own check stays the one that decides: a worker that is not
+there, is late (ANSWER_TIMEOUT_S) or dies only makes the check slower, never different.
 
 The worker reads requests from one pipe and writes answers to another, each a 4-byte length
 and a pickle: (values, changes) in, the recorded entries out. It ends at the end of its input,
@@ -30,12 +30,15 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["START_TIMEOUT_S", "CheckWorker"]
+__all__ = ["ANSWER_TIMEOUT_S", "WORKER_NICE", "CheckWorker"]
 
-#: Longest wait for the worker's answer to the first request (it imports numpy and the core
-#: first, ~1 s here) and to any later one, s; past it the node checks alone.
-START_TIMEOUT_S = 30.0
-ANSWER_TIMEOUT_S = 10.0
+#: Longest wait for the worker's answer, s: past it the node's own check computes what is
+#: missing (~20 ms on the parameter thread), and the late answer is taken with the next request.
+#: The first answer comes after the worker's imports (~1 s here).
+ANSWER_TIMEOUT_S = 1.0
+#: The worker's nice value: it yields the CPU to the control loop and a driver, without being
+#: starved on a busy machine (SCHED_IDLE was: a set then waited for its first answer > 20 s).
+WORKER_NICE = 10
 _HEADER = struct.Struct("!I")
 
 
@@ -46,30 +49,30 @@ def _write(fd: int, obj: Any) -> None:
         view = view[os.write(fd, view) :]
 
 
-def _read_exactly(fd: int, n: int, deadline: float | None) -> bytes | None:
-    """n bytes from fd, or None at its end or past `deadline` (time.monotonic)."""
+def _read_exactly(fd: int, n: int) -> bytes:
+    """n bytes from fd; EOFError at its end."""
     chunks, left = [], n
     while left:
-        if deadline is not None:
-            wait = deadline - time.monotonic()
-            if wait <= 0 or not select.select([fd], [], [], wait)[0]:
-                return None
         chunk = os.read(fd, left)
         if not chunk:
-            return None
+            raise EOFError
         chunks.append(chunk)
         left -= len(chunk)
     return b"".join(chunks)
 
 
 def _read(fd: int, deadline: float | None = None) -> Any:
-    header = _read_exactly(fd, _HEADER.size, deadline)
-    if header is None:
-        raise EOFError
-    body = _read_exactly(fd, _HEADER.unpack(header)[0], deadline)
-    if body is None:
-        raise EOFError
-    return pickle.loads(body)
+    """The next message from fd, or `_LATE` if none has begun by `deadline` (time.monotonic; a
+    message that has begun is read whole: the writer writes it at once)."""
+    if deadline is not None:
+        wait = deadline - time.monotonic()
+        if wait <= 0 or not select.select([fd], [], [], wait)[0]:
+            return _LATE
+    size = _HEADER.unpack(_read_exactly(fd, _HEADER.size))[0]
+    return pickle.loads(_read_exactly(fd, size))
+
+
+_LATE = object()
 
 
 class CheckWorker:
@@ -85,8 +88,8 @@ class CheckWorker:
         )
         os.close(request_r)
         os.close(answer_w)
-        self._answered = False  # the first answer (after the worker's imports) has come
         self._lock = threading.Lock()
+        self._waiting = 0  # requests sent whose answers have not been read
         #: Why the worker is no longer used ("" while it is).
         self.gone = ""
         self._told = False
@@ -96,22 +99,28 @@ class CheckWorker:
         return None if self._proc is None else self._proc.pid
 
     def warm(self, values: Mapping[str, Any], changes: Mapping[str, Any]) -> int:
-        """Have the worker check `changes` over `values` and keep what it computed; returns the
-        number of results taken (0 when it is gone: the caller's check then computes them)."""
+        """Have the worker check `changes` over `values` and keep what it computed, waiting
+        ANSWER_TIMEOUT_S at most; returns the number of results taken (also those of earlier,
+        late answers). 0 when it is gone or late: the caller's check then computes them."""
         from imcic_ros.core.memo import absorb
 
         with self._lock:
             if self.gone:
                 return 0
-            timeout = ANSWER_TIMEOUT_S if self._answered else START_TIMEOUT_S
+            taken = 0
             try:
                 _write(self._request_w, (dict(values), dict(changes)))
-                entries = _read(self._answer_r, time.monotonic() + timeout)
+                self._waiting += 1
+                deadline = time.monotonic() + ANSWER_TIMEOUT_S
+                while self._waiting:
+                    entries = _read(self._answer_r, deadline)
+                    if entries is _LATE:
+                        break
+                    self._waiting -= 1
+                    taken += absorb(entries)
             except (OSError, EOFError, pickle.UnpicklingError) as err:
-                self._end(f"no answer within {timeout:g} s" if isinstance(err, EOFError) else str(err))
-                return 0
-            self._answered = True
-        return absorb(entries)
+                self._end(str(err) or type(err).__name__)
+        return taken
 
     def news(self) -> str:
         """Why the worker went, the first time it is asked after it went ("" otherwise, and
@@ -146,16 +155,11 @@ class CheckWorker:
 
 
 def _yield_the_cpu() -> None:
-    """Run only on a CPU that nothing else wants (SCHED_IDLE, else the lowest nice): on a
-    machine whose cores the control loop and a driver keep busy, the worker's 20 ms of
-    eigenvalues must not take a core from them."""
+    """Yield the CPU to the node's threads and a driver (WORKER_NICE)."""
     try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    except (AttributeError, OSError):
-        try:
-            os.nice(19)
-        except OSError:
-            pass
+        os.nice(WORKER_NICE)
+    except OSError:
+        pass
 
 
 def _serve(request_fd: int, answer_fd: int) -> None:
