@@ -11,15 +11,14 @@ usual.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.node import Node
 
 from imcic_ros.interface import CONTROLLER_NODE, SIM_NODE
-
-if TYPE_CHECKING:
-    from imcic_ros.nodes.recorder_node import RecorderNode
 
 __all__ = ["SNAPSHOT_NODES", "ParameterSnapshot", "parameter_event"]
 
@@ -69,12 +68,16 @@ class ParameterSnapshot:
     (DDS keeps no request for a reader it has not met), and its answer never comes: on a
     loaded machine a node can be in the graph a good while before its services are. So the
     snapshot asks only once both services are ready, from the recorder's timer (`poll`), and
-    asks again when no answer has come within ASK_AGAIN_S."""
+    asks again when no answer has come within ASK_AGAIN_S.
+
+    `recorder` asks (its clients, its logger); `write` takes the answer (the node's name, name →
+    rcl_interfaces ParameterValue) and says whether it went into the bag the snapshot was made
+    for."""
 
     ASK_AGAIN_S = 2.0
 
-    def __init__(self, recorder: RecorderNode, node: str) -> None:
-        self.recorder, self.node, self.bag = recorder, node, recorder.bag
+    def __init__(self, recorder: Node, node: str, write: Callable[[str, dict[str, Any]], bool]) -> None:
+        self.recorder, self.node, self.write = recorder, node, write
         self.lister = recorder.create_client(ListParameters, f"{node}/list_parameters")
         self.getter = recorder.create_client(GetParameters, f"{node}/get_parameters")
         self.names: list[str] = []
@@ -99,7 +102,5 @@ class ParameterSnapshot:
         if self.done:
             return  # an answer to a request asked again
         self.done = True
-        # Into the bag it was made for: after a switch of `output` the next bag makes its own.
-        if self.recorder.bag is self.bag:
-            self.recorder.write_event(self.node, dict(zip(self.names, future.result().values)))
+        if self.write(self.node, dict(zip(self.names, future.result().values))):
             self.recorder.get_logger().info(f"recorded the parameters of {self.node}")

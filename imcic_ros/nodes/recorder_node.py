@@ -36,6 +36,7 @@ import json
 import sys
 import time
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -238,9 +239,17 @@ class RecorderNode(Node):
         names = {qualified(ns, n) for n, ns in self.get_node_names_and_namespaces()}
         for node in (qualified(self.get_namespace(), n) for n in SNAPSHOT_NODES):
             if node in names and node not in self._snapshots:
-                self._snapshots[node] = ParameterSnapshot(self, node)
+                self._snapshots[node] = ParameterSnapshot(self, node, partial(self._write_snapshot, self.bag))
         for snapshot in self._snapshots.values():
             snapshot.poll()
+
+    def _write_snapshot(self, bag: BagWriter, node: str, values: dict[str, Any]) -> bool:
+        """A snapshot's answer into the bag it was made for (True), or nowhere: after a switch of
+        `output` the next bag makes its own."""
+        if self.bag is not bag:
+            return False
+        self.write_event(node, values)
+        return True
 
     def write_event(self, node: str, values: dict[str, Any]) -> None:
         """Write `values` (name → rcl_interfaces ParameterValue) as `node`'s ParameterEvent."""
