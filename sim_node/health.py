@@ -6,14 +6,11 @@ steps, or in the realtime loop's callback thread."""
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
 
 from rclpy.clock import Clock, ClockType
 
 from imcic_ros.nodes.diagnostics import DIAGNOSTICS_PERIOD_S, Diagnostics
-
-if TYPE_CHECKING:
-    from sim_node.node import SimNode
+from sim_node.loop_host import LoopHost
 
 __all__ = ["SimHealth"]
 
@@ -21,7 +18,7 @@ __all__ = ["SimHealth"]
 class SimHealth:
     """Publishes the health of `sim` every DIAGNOSTICS_PERIOD_S (steady clock)."""
 
-    def __init__(self, sim: SimNode) -> None:
+    def __init__(self, sim: LoopHost) -> None:
         self.sim = sim
         self.diagnostics = Diagnostics(sim, f"{sim.get_name()}: simulation")
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)

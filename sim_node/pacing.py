@@ -22,12 +22,11 @@ import rclpy
 
 from imcic_ros.nodes.dds import unacknowledged
 from imcic_ros.nodes.executor import SPIN_TIMEOUT_S, spin_for
+from sim_node.loop_host import LoopHost
 from sim_node.reset import hold, reset_if_asked
 
 if TYPE_CHECKING:
     from rclpy.executors import Executor
-
-    from sim_node.node import SimNode
 
 __all__ = ["FLUSH_TIMEOUT_S", "REPORT_PERIOD_S", "run_all", "run_lockstep", "run_realtime"]
 
@@ -35,7 +34,7 @@ REPORT_PERIOD_S = 60.0  # realtime: the loop's health is logged this often (wall
 FLUSH_TIMEOUT_S = 5.0  # longest wait for the readers' acknowledgements at the end of a run
 
 
-def run_all(sim: SimNode, executor: Executor) -> None:
+def run_all(sim: LoopHost, executor: Executor) -> None:
     """Run after run (one without `hold_at_end`) until a stop."""
     while _wait_for_subscribers(sim, executor):
         if sim.values["mode"] == "lockstep":
@@ -50,7 +49,7 @@ def run_all(sim: SimNode, executor: Executor) -> None:
             return
 
 
-def _wait_for_subscribers(sim: SimNode, executor: Executor) -> bool:
+def _wait_for_subscribers(sim: LoopHost, executor: Executor) -> bool:
     """Spin until /joint_states and /ft_sensor/wrench each have `wait_for_subscribers`
     readers matched; False if shut down first. Both topics: discovery matches each endpoint
     on its own, and a controller whose wrench subscription is not matched yet would miss
@@ -64,7 +63,7 @@ def _wait_for_subscribers(sim: SimNode, executor: Executor) -> bool:
     return sim.ok()
 
 
-def _flush(sim: SimNode) -> None:
+def _flush(sim: LoopHost) -> None:
     """At the end of a run, wait until every reader has the last states, or FLUSH_TIMEOUT_S
     in all (nodes.dds.unacknowledged)."""
     publishers = [*sim.out.publishers, sim.markers.publisher]
@@ -72,7 +71,7 @@ def _flush(sim: SimNode) -> None:
         sim.warn(f"flush {pub.topic_name}", f"{pub.topic_name}: not every reader acknowledged the last states")
 
 
-def run_lockstep(sim: SimNode, executor: Executor) -> None:
+def run_lockstep(sim: LoopHost, executor: Executor) -> None:
     """Publish a state, wait for the command answering it, step; until the run's end, a stop
     or a reset (which starts it again at state 0)."""
     waiting_for_controller = True
@@ -117,7 +116,7 @@ def run_lockstep(sim: SimNode, executor: Executor) -> None:
             sim.warn("timeout", f"lockstep: no command for {sim.command_timeout:g} s: stepping with zero torque")
 
 
-def run_realtime(sim: SimNode, executor: Executor) -> None:
+def run_realtime(sim: LoopHost, executor: Executor) -> None:
     """The realtime loop until the run's end or a stop, the callbacks in a thread of their own."""
     stop = threading.Event()
     spinner = threading.Thread(target=_spin, args=(sim, executor, stop), daemon=True)
@@ -129,7 +128,7 @@ def run_realtime(sim: SimNode, executor: Executor) -> None:
         spinner.join(timeout=2.0)
 
 
-def _realtime_loop(sim: SimNode) -> None:
+def _realtime_loop(sim: LoopHost) -> None:
     seen = sim.command_count
     next_tick = time.perf_counter()
     last_tick = None
@@ -176,14 +175,14 @@ def _realtime_loop(sim: SimNode) -> None:
             sim.warn("timeout", f"realtime: no command for {sim.command_timeout:g} s: applying zero torque")
 
 
-def _held_command(sim: SimNode, now: float) -> tuple[Any, bool]:
+def _held_command(sim: LoopHost, now: float) -> tuple[Any, bool]:
     """The latest command, and whether it is stale at `now` (none yet, or older than
     `command_timeout`): a stale one is not applied, zero torque is."""
     command = sim.command
     return command, command is None or now - sim.command_wall_time > sim.command_timeout
 
 
-def _pass_unpublished(sim: SimNode, periods: int) -> None:
+def _pass_unpublished(sim: LoopHost, periods: int) -> None:
     """`periods` steps with the latest command as it stands (no fresh one), zero torque once it
     is stale, and no state published; never the run's last step, whose state is published."""
     for _ in range(periods):
@@ -193,7 +192,7 @@ def _pass_unpublished(sim: SimNode, periods: int) -> None:
         sim.step(None if stale else command, False)
 
 
-def _spin(sim: SimNode, executor: Executor, stop: threading.Event) -> None:
+def _spin(sim: LoopHost, executor: Executor, stop: threading.Event) -> None:
     try:
         while not stop.is_set() and sim.ok():
             spin_for(executor)

@@ -7,16 +7,15 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from imcic_ros.nodes.executor import SPIN_TIMEOUT_S
+from sim_node.loop_host import LoopHost
 
 if TYPE_CHECKING:
     from rclpy.executors import Executor
 
-    from sim_node.node import SimNode
-
 __all__ = ["hold", "reset_if_asked"]
 
 
-def reset_if_asked(sim: SimNode) -> bool:
+def reset_if_asked(sim: LoopHost) -> bool:
     """Do a reset that ~/reset asked for: the world at its initial state, t = 0 (sim time
     restarts with it), sensors and actuators emptied, no command in force."""
     if not sim.reset_pending:
@@ -30,7 +29,7 @@ def reset_if_asked(sim: SimNode) -> bool:
     return True
 
 
-def hold(sim: SimNode, executor: Executor) -> bool:
+def hold(sim: LoopHost, executor: Executor) -> bool:
     """After a run: publish nothing, answer services and parameters, until ~/reset (True:
     the world is back at t = 0 and the next run's counters start) or shutdown (False).
 
