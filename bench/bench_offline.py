@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from imcic_ros.core.laws import LAWS
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 
 
 def runner(repeats: int = 3) -> dict[str, float]:

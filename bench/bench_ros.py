@@ -55,7 +55,7 @@ from imcic_ros.experiment.processes import start, stop
 from imcic_ros.experiment.soak import REALTIME_CPU_LATENCY, REALTIME_LAW, REALTIME_PRIORITY, realtime_args
 from imcic_ros.nodes.trace import ENV as TRACE_ENV
 from imcic_ros.nodes.trace import load as load_trace
-from sim_node.world import world_from_parameters
+from imcic_ros.sim.world import world_from_parameters
 
 BIN = Path(sys.prefix) / "bin"
 

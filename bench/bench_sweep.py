@@ -32,11 +32,11 @@ import numpy as np
 from numba import njit
 
 from imcic_ros.paper import Experiment, run_in_process
+from imcic_ros.sim.dynamics import rk4_period, stick_slip_period
+from imcic_ros.sim.simulation import set_up
 from imcic_ros.sweep import Axis, Configuration, ResultCache, configurations, read_grid, run_all, sweep
 from imcic_ros.sweep.grid import swept_names
 from sim_node.compiled import simulate_compiled
-from sim_node.dynamics import rk4_period, stick_slip_period
-from sim_node.simulation import set_up
 
 GRID = Path(__file__).resolve().parents[1] / "examples" / "sweep_robustness.yaml"
 #: The heatmaps of `make sweep`.

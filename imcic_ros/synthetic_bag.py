@@ -1,4 +1,4 @@
-"""Bags of any length without running the ROS nodes for it: an in-process run (sim_node.simulation)
+"""Bags of any length without running the ROS nodes for it: an in-process run (imcic_ros.sim.simulation)
 written as the recorder writes a lockstep run, for the analysis' memory and speed benchmarks and
 its tests (`python -m imcic_ros.synthetic_bag OUT --duration 600` writes one).
 
@@ -53,6 +53,7 @@ from imcic_ros.interface import (
     command_label,
     qualified,
 )
+from imcic_ros.sim.simulation import Event, Run, simulate
 from imcic_ros.wire import (
     ClockWriter,
     JointStateWriter,
@@ -61,7 +62,6 @@ from imcic_ros.wire import (
     WrenchStampedWriter,
     write_labelled_float64_array,
 )
-from sim_node.simulation import Event, Run, simulate
 
 __all__ = ["RECORDED_QOS", "DriverLayout", "parameter_event", "simulate_and_write", "write_run"]
 
@@ -290,7 +290,7 @@ def simulate_and_write(
     namespace: str = "",
     markers: bool = True,
 ) -> Run:
-    """Simulate `duration` s in-process (`sim_node.simulation.simulate`) and write it with
+    """Simulate `duration` s in-process (`imcic_ros.sim.simulation.simulate`) and write it with
     `write_run`; returns the run."""
     events = tuple(events)
     run = simulate(controller or {}, sim or {}, duration=duration, events=events)

@@ -57,7 +57,7 @@ from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.profiles import experiment_profile
 from imcic_ros.core.profiles import profile as get_profile
 from imcic_ros.errors import ImcicError
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 
 __all__ = ["GRIDS", "PB_IC_OMEGAS", "Candidate", "TuningResult", "candidates", "score", "tune"]
 

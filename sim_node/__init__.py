@@ -1,3 +1,5 @@
-"""sim_node: the simulated two-link arm against a stiff wall (the plant's truth)."""
+"""sim_node: the simulator node, the simulated arm of imcic_ros.sim (the plant's truth) behind
+ROS 2 topics: its loops, reset, stats, command gate, messages and markers; and the in-process
+runner's compiled twin (compiled.py, compiled_laws.py)."""
 
 from __future__ import annotations

@@ -36,10 +36,10 @@ from numba import njit
 from imcic_ros.core.laws import ControlLaw, DbIc, ImcTde, ImIc, PbIc, law_class
 from imcic_ros.core.reference import TaskReference
 from imcic_ros.errors import UnknownLawError
+from imcic_ros.sim.dynamics import rk4_period, stick_slip_period, tip_state
+from imcic_ros.sim.sensors import NOISE_BLOCK, VELOCITY_ESTIMATES
+from imcic_ros.sim.simulation import Run, SetUp, finish, python_step, set_up, simulate
 from sim_node import compiled_laws as cl
-from sim_node.dynamics import rk4_period, stick_slip_period, tip_state
-from sim_node.sensors import NOISE_BLOCK, VELOCITY_ESTIMATES
-from sim_node.simulation import Run, SetUp, finish, python_step, set_up, simulate
 
 __all__ = ["COMPILED_LAWS", "simulate_compiled", "uncompiled_laws", "warn_uncompiled"]
 
@@ -116,7 +116,7 @@ def warn_uncompiled(laws: Iterable[str]) -> list[str]:
     if slow:
         log.warning(
             "%s: no compiled twin in sim_node/compiled_laws.py (only %s have one), so %s runs go uncompiled "
-            "through the Python runner (sim_node.simulation): the same runs, about 10x slower",
+            "through the Python runner (imcic_ros.sim.simulation): the same runs, about 10x slower",
             ", ".join(slow),
             ", ".join(cls.name for cls in COMPILED_LAWS),
             "its" if len(slow) == 1 else "their",

@@ -16,12 +16,12 @@ from rclpy.timer import Timer
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.nodes.log import FastLog, ThrottledWarnings
+from imcic_ros.sim.plant import Plant
+from imcic_ros.sim.world import World
 from sim_node.command_gate import CommandGate
 from sim_node.markers import MarkerPublisher
-from sim_node.plant import Plant
 from sim_node.publishing import StatePublisher
 from sim_node.stats import RunStats
-from sim_node.world import World
 
 __all__ = ["LoopHost"]
 

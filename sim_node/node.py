@@ -71,6 +71,7 @@ from imcic_ros.nodes.qos import QOS
 from imcic_ros.nodes.ros_parameters import declare, to_python
 from imcic_ros.nodes.scheduling import cpu_latency_in_force, schedule_node
 from imcic_ros.nodes.trace import StepTrace
+from imcic_ros.sim.world import world_from_parameters
 from imcic_ros.wire import WireError, read_labelled_float64_array
 from sim_node.command_gate import MAX_COMMAND, CommandGate, describe_publishers, valid_torques
 from sim_node.health import SimHealth
@@ -78,7 +79,6 @@ from sim_node.markers import MarkerPublisher
 from sim_node.pacing import run_all
 from sim_node.publishing import StatePublisher
 from sim_node.stats import RunStats
-from sim_node.world import world_from_parameters
 
 __all__ = ["JOINT_NAMES", "SimNode", "main"]
 

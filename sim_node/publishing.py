@@ -31,8 +31,8 @@ from imcic_ros.core.sim_time import NS_PER_S, stamp_ns, to_stamp
 from imcic_ros.interface import BASE_FRAME, CLOCK, GROUND_TRUTH, JOINT_STATES, TOOL_FRAME, WRENCH
 from imcic_ros.nodes.qos import QOS
 from imcic_ros.nodes.trace import StepTrace
+from imcic_ros.sim.plant import Measurement
 from imcic_ros.wire import ClockWriter, JointStateWriter, WrenchStampedWriter
-from sim_node.plant import Measurement
 
 __all__ = ["StatePublisher"]
 

@@ -21,8 +21,8 @@ from imcic_ros.bags.controller_inputs import TaskClock
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
 from imcic_ros.core.sim_time import NS_PER_S as NS
+from imcic_ros.sim.simulation import Run, simulate
 from imcic_ros.synthetic_bag import DriverLayout, write_run
-from sim_node.simulation import Run, simulate
 
 DURATION = 16.5  # s: free motion, impact, contact, rest, the slide (6–15 s) and the hold after it
 WALL = 1_700_000_000 * NS  # a wall clock's stamps

@@ -19,11 +19,11 @@ from task_spring import in_fresh_interpreter
 
 from imcic_ros.core.profiles import PAPER_CONTROLLER, profile
 from imcic_ros.paper import Experiment, run_in_process
+from imcic_ros.sim.simulation import Run, simulate
 from imcic_ros.sweep import Configuration, run_batch, run_configuration
 from sim_node import compiled
 from sim_node import compiled_laws as cl
 from sim_node.compiled import simulate_compiled
-from sim_node.simulation import Run, simulate
 
 REAL = profile("realistic")
 OBSERVER = dict(REAL.variants["imc_tde_observer"])
@@ -214,7 +214,7 @@ from distributed import LocalCluster
 from imcic_ros.cli import main
 from imcic_ros.sweep import read_table
 from sim_node.compiled import simulate_compiled
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 
 said = []
 

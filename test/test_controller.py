@@ -125,7 +125,7 @@ def _stalled_run(resync: bool, stall_at: float = 7.0, zero_steps: int = 5) -> tu
     """The lockstep loop in-process with the controller stalled for `zero_steps` periods at
     `stall_at` (the simulator applies zero torque); (first-command jump, typical step before), N·m."""
     from imcic_ros.core.sim_time import from_stamp, to_stamp
-    from sim_node.world import world_from_parameters
+    from imcic_ros.sim.world import world_from_parameters
 
     # The paper's settings: no rate limit, which would bound the jump this measures.
     ctl, world = ImpedanceController(PAPER_CONTROLLER), world_from_parameters({})

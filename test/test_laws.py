@@ -14,7 +14,7 @@ from imcic_ros.core.laws.imc_tde import loop_spectral_radius, stable_mass_ratios
 from imcic_ros.core.laws.pb_ic import InnerLoopGains
 from imcic_ros.core.profiles import PAPER_CONTROLLER
 from imcic_ros.errors import ImcicError, ParameterError, UnknownLawError, UnstableGainError
-from sim_node.simulation import Event, simulate
+from imcic_ros.sim.simulation import Event, simulate
 
 PERFECT_MODEL = {"model.link_masses": [11.17, 6.82]}
 NO_FRICTION = {"friction.coulomb": [0.0, 0.0], "friction.viscous": [0.0, 0.0]}

@@ -17,8 +17,8 @@ from imcic_ros.analysis.animate import ArmDrawing, animate, frame_indices
 from imcic_ros.cli import main
 from imcic_ros.experiment import run_experiment
 from imcic_ros.interface import BASE_FRAME
+from imcic_ros.sim.simulation import simulate
 from sim_node.markers import MARKER_PERIOD_S
-from sim_node.simulation import simulate
 
 REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / "config" / "foxglove_layout.json"

@@ -370,6 +370,6 @@ def test_two_experiments_in_one_domain_under_two_namespaces_do_not_see_each_othe
 
 def simulate_run(controller: dict[str, Any], sim: dict[str, Any]) -> Any:
     """The in-process run of the same parameters: t = 0 … 1.5 s, the states that the bag holds."""
-    from sim_node.simulation import simulate
+    from imcic_ros.sim.simulation import simulate
 
     return simulate(controller, {k: v for k, v in sim.items() if k != "duration"}, duration=1.501)

@@ -20,7 +20,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 from sim_node.stats import DurationHistogram
 
 pytestmark = pytest.mark.ros

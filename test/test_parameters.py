@@ -177,7 +177,7 @@ from imcic_ros.core.parameters import CONTROLLER_NODE, runtime_names, specs
 from imcic_ros.errors import ParameterError
 from imcic_ros.nodes.ros_parameters import descriptor
 from imcic_ros.paper import Experiment, experiments
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 
 d = descriptor(specs(CONTROLLER_NODE)["task_spring.k"])
 ctl = ImpedanceController({"law": "task_spring", "task_spring.k": [400.0, 300.0]})

@@ -11,8 +11,8 @@ import pytest
 
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.errors import ParameterError
-from sim_node.dynamics import joint_acceleration, mode_acceleration
-from sim_node.plant import (
+from imcic_ros.sim.dynamics import joint_acceleration, mode_acceleration
+from imcic_ros.sim.plant import (
     Friction,
     Plant,
     PlantParams,
@@ -20,7 +20,7 @@ from sim_node.plant import (
     check_substeps,
     plant_from_parameters,
 )
-from sim_node.wall import Wall
+from imcic_ros.sim.wall import Wall
 
 RNG = np.random.default_rng(3)
 NO_FRICTION = Friction((0.0, 0.0), (0.0, 0.0))

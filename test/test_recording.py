@@ -19,7 +19,7 @@ from imcic_ros.analysis import analyze
 from imcic_ros.bags import BagError, analyze_bag, open_bag
 from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, TOPICS, typestore
 from imcic_ros.core.impedance import Impedance
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 
 pytestmark = pytest.mark.ros
 

@@ -12,7 +12,7 @@ from ros_probe import Probe, exe, stamp_ns
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 
 pytestmark = pytest.mark.ros
 

@@ -16,7 +16,7 @@ from imcic_ros.core.reference import HoldReference, TaskReference, continue_sour
 from imcic_ros.core.safety import Guard, Limits
 from imcic_ros.core.trajectory import MinimumJerkTrajectory
 from imcic_ros.errors import ParameterError, UnstableGainError, WorkspaceError
-from sim_node.simulation import Event, simulate
+from imcic_ros.sim.simulation import Event, simulate
 
 CTL = defaults(CONTROLLER_NODE)
 REALISTIC = dict(PROFILES["realistic"].sim)

@@ -10,9 +10,9 @@ import pytest
 
 from imcic_ros.core.force_sensor import tool_to_base
 from imcic_ros.errors import ParameterError
-from sim_node.plant import Measurement
-from sim_node.sensors import ActuatorDelay, SensorChain, SensorParams
-from sim_node.world import world_from_parameters
+from imcic_ros.sim.plant import Measurement
+from imcic_ros.sim.sensors import ActuatorDelay, SensorChain, SensorParams
+from imcic_ros.sim.world import world_from_parameters
 
 L = 1e-3
 

@@ -14,7 +14,7 @@ from imcic_ros.analysis import analyze, contact_threshold_from, task_windows_fro
 from imcic_ros.bags import analyze_segments
 from imcic_ros.errors import ParameterError
 from imcic_ros.experiment import Session
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 
 pytestmark = pytest.mark.ros
 

@@ -7,8 +7,8 @@ from typing import Any
 import pytest
 
 from imcic_ros.analysis import analyze
-from sim_node.simulation import simulate
-from sim_node.world import world_from_parameters
+from imcic_ros.sim.simulation import simulate
+from imcic_ros.sim.world import world_from_parameters
 
 PB_IC_PAPER_GAINS = {"law": "pb_ic", "pb_ic.kp": [1e4, 1e4], "pb_ic.kv": [200.0, 200.0]}
 

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from imcic_ros.analysis import Samples, TaskWindows, analyze
 from imcic_ros.analysis.streaming import Block, NotStreamable, StreamingAnalysis, counted_median, nonuniform_gradient
 from imcic_ros.core.impedance import Impedance
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 
 
 @pytest.fixture(scope="module")
@@ -96,8 +96,8 @@ def switched_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The scenario's 20 s written as the recorder writes it (imcic_ros.synthetic_bag), with a law
     switch in the rest (5.5 s) and a payload change in the slide (9 s): three segments, contact,
     rest and slide."""
+    from imcic_ros.sim.simulation import Event
     from imcic_ros.synthetic_bag import simulate_and_write
-    from sim_node.simulation import Event
 
     bag = tmp_path_factory.mktemp("streaming") / "switched"
     events = [Event(5.5, "controller", {"law": "pb_ic"}), Event(9.0, "sim", {"payload_mass": 3.0})]

@@ -21,7 +21,7 @@ from imcic_ros.core.laws.tde_estimators import (
 )
 from imcic_ros.core.profiles import PAPER_CONTROLLER, profile
 from imcic_ros.errors import ParameterError, UnstableGainError
-from sim_node.simulation import Event, Run, simulate
+from imcic_ros.sim.simulation import Event, Run, simulate
 
 L = 0.001
 BETA, KAPPA = 45.0, 20.0  # Bd/Md, Kd/Md of the scenario

@@ -10,14 +10,14 @@ from functools import partial
 
 from imcic_ros.analysis import Report, Samples, analyze, contact_threshold_from, task_windows_from
 from imcic_ros.paper.definitions import Experiment
+from imcic_ros.sim.simulation import simulate
 from sim_node.compiled import simulate_compiled, warn_uncompiled
-from sim_node.simulation import simulate
 
 __all__ = ["run_in_process", "run_offline"]
 
 
 def run_in_process(exp: Experiment, compiled: bool = False) -> tuple[Report, Samples]:
-    """One experiment in-process (sim_node.simulation) and its report, with the run's metadata;
+    """One experiment in-process (imcic_ros.sim.simulation) and its report, with the run's metadata;
     `compiled`: through the compiled loop (sim_node.compiled), the same run ~10x faster."""
     ctl, sim = exp.values()
     run = simulate_compiled(ctl, sim) if compiled else simulate(ctl, sim)

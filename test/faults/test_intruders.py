@@ -15,8 +15,8 @@ from std_msgs.msg import Float64MultiArray
 
 from imcic_ros.experiment import run_experiment
 from imcic_ros.interface import command_label, parse_command_label
+from imcic_ros.sim.simulation import simulate
 from sim_node.command_gate import UNKNOWN_NODE_NAME, describe_publishers
-from sim_node.simulation import simulate
 
 pytestmark = pytest.mark.ros
 

@@ -5,7 +5,7 @@ computes τ_k from that measurement, and the plant integrates [t_k, t_k + L] wit
 Parameter changes scheduled at sim time t take effect at the first step with t_k ≥ t, as a
 `ros2 param set` answered between two steps would.
 
-The sensor chain is the node's (sim_node/sensors.py: the force's frame and bias, the effort's
+The sensor chain is the node's (imcic_ros/sim/sensors.py: the force's frame and bias, the effort's
 noise); what only messages carry is not modelled here: `clock` (the steps are the time),
 `joints` and `sensors.joint_order` (names), and `sensors.wrench_stamp_offset` (a state and
 its wrench are paired by the step, not by their stamps).
@@ -25,7 +25,7 @@ from imcic_ros.core.parameters import SIM_NODE, defaults, merge, runtime_names
 from imcic_ros.core.samples import Samples
 from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.errors import ParameterError
-from sim_node.world import World, world_from_parameters
+from imcic_ros.sim.world import World, world_from_parameters
 
 __all__ = ["Event", "Run", "SetUp", "finish", "python_step", "set_up", "simulate"]
 

@@ -17,8 +17,8 @@ import numpy as np
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.parameters import SIM_NODE, defaults, merge
-from sim_node.plant import Measurement, Plant, plant_params
-from sim_node.sensors import ActuatorDelay, SensorChain, SensorParams
+from imcic_ros.sim.plant import Measurement, Plant, plant_params
+from imcic_ros.sim.sensors import ActuatorDelay, SensorChain, SensorParams
 
 __all__ = ["World", "world_from_parameters"]
 

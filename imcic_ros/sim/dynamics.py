@@ -2,7 +2,7 @@
 an in-process run of the 20 s task must take well under a second, and the right-hand side
 runs several times per millisecond. The same functions run uncompiled through `.py_func`, and
 the tests cross-check them against `ArmModel.mass_matrix` / `coriolis`, `Friction.torque` and
-`Wall.normal_force`. See `sim_node/plant.py` for the friction models and the choice of step.
+`Wall.normal_force`. See `imcic_ros/sim/plant.py` for the friction models and the choice of step.
 """
 
 from __future__ import annotations

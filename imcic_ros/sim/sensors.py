@@ -45,7 +45,7 @@ from imcic_ros.core.arm import Pair
 from imcic_ros.core.force_sensor import WRENCH_FRAMES, base_to_tool
 from imcic_ros.core.parameters.driver import EFFORT_SENSORS
 from imcic_ros.errors import ParameterError
-from sim_node.plant import Measurement
+from imcic_ros.sim.plant import Measurement
 
 __all__ = ["VELOCITY_ESTIMATES", "ActuatorDelay", "SensorChain", "SensorParams"]
 

@@ -26,7 +26,7 @@ stability region (|R(λh)| > 1 for some λ) is refused with the reason (`check_s
 With the defaults the stiffest mode is the wall (√(Ke/m) ≈ 2.6e2 rad/s) and two steps of
 0.5 ms are used; `tanh` at v_s = 1e-3 rad/s has a real mode near −2.7e4 1/s and needs 55.
 
-The right-hand side and both integrators are in `sim_node/dynamics.py`, in plain floats
+The right-hand side and both integrators are in `imcic_ros/sim/dynamics.py`, in plain floats
 compiled with numba.
 """
 
@@ -42,8 +42,8 @@ import numpy as np
 from imcic_ros.core.arm import ArmModel, Pair, Vec2, pair
 from imcic_ros.core.parameters import SIM_NODE, defaults, merge
 from imcic_ros.errors import ParameterError
-from sim_node.dynamics import Coefficients, rk4_period, stick_slip_period, tip_state
-from sim_node.wall import Wall
+from imcic_ros.sim.dynamics import Coefficients, rk4_period, stick_slip_period, tip_state
+from imcic_ros.sim.wall import Wall
 
 __all__ = [
     "FRICTION_MODELS",
@@ -122,7 +122,7 @@ class Measurement(NamedTuple):
     """A state of the arm at time t (s): joint angles q (rad), velocities dq (rad/s), the
     torque applied over the last period tau (N·m) and F_e (N), the force of the tip on the wall,
     each as a float pair (`arm.Pair`: a 1 kHz loop pays ~1 µs per numpy operation on a 2-vector).
-    The plant gives the truth; `sim_node.sensors` turns it into what the sensors report."""
+    The plant gives the truth; `imcic_ros.sim.sensors` turns it into what the sensors report."""
 
     t: float
     q: Pair
