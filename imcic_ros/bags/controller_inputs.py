@@ -1,21 +1,18 @@
 """What the controller read, rebuilt from a recorded run's parameters, so that σ is computed
-from the measurements the controller used when it ran beside an arm's driver:
+from the measurements the controller used when it ran beside an arm's driver. The rules are
+core's, the controller node's own (core/measurements.py, core/force_sensor.py):
 
-- joints: /joint_states is read by the names of the controller's `joints` parameter, in any
-  order in the message; /imcic/ground_truth by the simulator's `joints` (JOINT_NAMES when it
-  records none).
-- wrench pairing: with `wrench.pairing` stamp a state goes with the wrench of its very stamp.
-  With latest the controller took the newest wrench it had received within `wrench.max_age`
-  of the state's stamp, either side; which wrench had arrived when the state came is not in
-  the bag, so the NEAREST wrench within max_age (the older of two equally near) is assumed:
-  the controller's own when the F/T driver publishes at least as often as the states come and
-  its stamps are off theirs by less than half its period. A run with some part paired by
-  latest is paired throughout by the nearest within its largest max_age (in a part paired by
-  stamp, the nearest wrench of a state the controller answered is the one of its stamp).
-- force: F_e = R(q1 + q2)^{wrench.frame} · (F − ft.offset) with the values in force at each
-  sample (a ~/tare changes ft.offset through a parameter event), as core.force_sensor does.
-  The low-pass (`ft.filter_cutoff`) is not modelled: the force is the unfiltered one, and a
-  note says so.
+- joints: /joint_states is read by the names of the controller's `joints` parameter
+  (`JointMap`); /imcic/ground_truth by the simulator's `joints` (JOINT_NAMES when it records
+  none).
+- wrench pairing: `paired_stamps`, by stamp or, with `wrench.pairing` latest, the nearest
+  wrench within `wrench.max_age` (a bag does not keep which wrench had arrived when a state
+  came). A run with some part paired by latest is paired throughout by the nearest within its
+  largest max_age (in a part paired by stamp, the nearest wrench of a state the controller
+  answered is the one of its stamp).
+- force: `sensor_to_base`, F_e = R(q1 + q2)^{wrench.frame} · (F − ft.offset), with the values
+  in force at each sample (a ~/tare changes ft.offset through a parameter event). The low-pass
+  (`ft.filter_cutoff`) is not modelled: the force is the unfiltered one, and a note says so.
 - task time: the reference's time_from_start is the controller's task time (0 in bags recorded
   before it was written, the stamp itself in the simulator's own runs). `TaskClock` finds the
   stamp of task time 0 (the task origin) from the references: the samples' time is then the
@@ -32,10 +29,11 @@ from typing import Any
 import numpy as np
 
 from imcic_ros.bags.timeline import controller_changes, controller_values, sim_values
-from imcic_ros.core.sim_time import NS_PER_S as NS
+from imcic_ros.core.force_sensor import sensor_to_base
+from imcic_ros.core.measurements import JointMap, max_age_ns, paired_stamps
 from imcic_ros.interface import JOINT_NAMES
 
-__all__ = ["ControllerInputs", "TaskClock", "base_forces", "input_notes", "joint_indices", "nearest_within"]
+__all__ = ["ControllerInputs", "TaskClock", "base_forces", "input_notes"]
 
 Change = tuple[float, str, dict[str, Any]]
 
@@ -58,44 +56,22 @@ class ControllerInputs:
         latest = any(s.get("wrench.pairing") == "latest" for s in settings)
         joints = _pair(ctl["joints"])
         truth = _pair(sim_values(parameters).get("joints", JOINT_NAMES))
-        return cls(joints, truth, round(max(ages) * NS) if latest else None)
+        return cls(joints, truth, max_age_ns(max(ages)) if latest else None)
 
     def paired(
         self, states: np.ndarray, wrenches: np.ndarray, references: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, int]:
-        """(the samples' stamps, the index of each one's wrench in `wrenches`, the answered
-        states left without a wrench) of the sorted unique stamps of the states, wrenches and
-        references: by stamp, or the nearest wrench within the window."""
-        if self.window_ns is None:
-            keys = np.intersect1d(np.intersect1d(states, wrenches, assume_unique=True), references, assume_unique=True)
-            return keys, np.searchsorted(wrenches, keys), 0
-        answered = np.intersect1d(states, references, assume_unique=True)
-        at, found = nearest_within(wrenches, answered, self.window_ns)
-        return answered[found], at[found], int(np.count_nonzero(~found))
+        """`core.measurements.paired_stamps` of the sorted unique stamps of the states, the
+        wrenches and the references (the states the controller answered), in this run's window."""
+        return paired_stamps(states, wrenches, references, self.window_ns)
+
+    def joint_maps(self) -> tuple[JointMap, JointMap]:
+        """The maps of the states' joints and of the ground truth's."""
+        return JointMap(self.joints), JointMap(self.truth_joints)
 
 
 def _pair(names: Sequence[str]) -> tuple[str, str]:
     return (str(names[0]), str(names[1]))
-
-
-def joint_indices(names: Sequence[str], joints: tuple[str, str]) -> tuple[int, int] | None:
-    """(i, j) of the two `joints` in a message's `names`, None when one is missing."""
-    try:
-        return names.index(joints[0]), names.index(joints[1])
-    except ValueError:
-        return None
-
-
-def nearest_within(stamps: np.ndarray, keys: np.ndarray, window_ns: int) -> tuple[np.ndarray, np.ndarray]:
-    """(index into the sorted `stamps` of the nearest to each key, whether it is within
-    `window_ns` of it); of two equally near, the older."""
-    if not len(stamps):
-        return np.zeros(len(keys), dtype=np.int64), np.zeros(len(keys), dtype=bool)
-    after = np.minimum(np.searchsorted(stamps, keys), len(stamps) - 1)
-    before = np.maximum(after - 1, 0)
-    take_before = np.abs(keys - stamps[before]) <= np.abs(stamps[after] - keys)
-    at = np.where(take_before, before, after)
-    return at, np.abs(stamps[at] - keys) <= window_ns
 
 
 def base_forces(
@@ -117,13 +93,12 @@ def base_forces(
             tool[now] = changed["wrench.frame"] == "tool"
     if not np.any(offset) and not np.any(tool):
         return raw
-    f = raw - offset
-    if np.any(tool):
-        angle = q[tool, 0] + q[tool, 1]
-        c, s = np.cos(angle), np.sin(angle)
-        fx, fy = f[tool, 0], f[tool, 1]
-        f[tool] = np.column_stack([c * fx - s * fy, s * fx + c * fy])  # core.force_sensor.tool_to_base
-    return f
+    rows = zip(raw.tolist(), q.tolist(), offset.tolist(), tool.tolist())
+    f = [
+        sensor_to_base((fx, fy), (q1, q2), (ox, oy), "tool" if t else "base")
+        for (fx, fy), (q1, q2), (ox, oy), t in rows
+    ]
+    return np.array(f, dtype=float).reshape(-1, 2)
 
 
 def _filtered(parameters: dict[str, dict[str, Any]], changes: Sequence[Change]) -> bool:

@@ -30,11 +30,12 @@ from typing import Any, TypeVar
 import numpy as np
 
 from imcic_ros.analysis import Samples
-from imcic_ros.bags.controller_inputs import ControllerInputs, TaskClock, base_forces, input_notes, joint_indices
+from imcic_ros.bags.controller_inputs import ControllerInputs, TaskClock, base_forces, input_notes
 from imcic_ros.bags.recovery import BagError, open_bag
 from imcic_ros.bags.timeline import arm_of, parameter_timeline, segment_spans
 from imcic_ros.bags.writer import GROUND_TRUTH_TOPIC, ground_truth_topic, run_namespaces, run_topics, typestore
 from imcic_ros.core.arm import ArmModel
+from imcic_ros.core.measurements import JointMap
 from imcic_ros.core.sim_time import NS_PER_S as NS
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import PARAMETER_EVENTS, validated_namespace
@@ -183,6 +184,7 @@ class RunTopics:
         ] if self.event_connections else []
         self._note = note
         self.inputs = ControllerInputs.of(*self.timeline()[:2])
+        self._joints, self._truth_joints = self.inputs.joint_maps()
 
     def timeline(
         self, origin_ns: int = 0
@@ -195,12 +197,12 @@ class RunTopics:
         kind = self.kinds[conn.topic]
         if kind == "joints":
             js = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
-            i, j = _joints(js, self.inputs.joints, conn.topic, t_log)
+            i, j = _joints(js, self._joints, conn.topic, t_log)
             row = (js.position[i], js.position[j], js.velocity[i], js.velocity[j], js.effort[i], js.effort[j])
             return kind, js.sec * NS + js.nanosec, row
         if kind == "truth":
             gt = _read(reader, raw, conn.msgtype, read_joint_state, JointStateSample.of, t_log)
-            i, j = _joints(gt, self.inputs.truth_joints, conn.topic, t_log)
+            i, j = _joints(gt, self._truth_joints, conn.topic, t_log)
             if len(gt.effort) < 2:
                 raise BagError(
                     f"a {conn.topic} message logged at {t_log / NS:.3f} s has {len(gt.effort)} efforts: "
@@ -246,14 +248,15 @@ def _run_namespace(folder: Path, topics: set[str], namespace: str | None) -> str
     return found[0] if found else ""
 
 
-def _joints(js: JointStateSample, joints: tuple[str, str], topic: str, t_log: int) -> tuple[int, int]:
-    """The indices of the run's two `joints` (the node's `joints` parameter, joint1 and joint2
-    by default) in a joint state message."""
-    found = joint_indices(js.name, joints)
+def _joints(js: JointStateSample, joints: JointMap, topic: str, t_log: int) -> tuple[int, int]:
+    """The indices of the run's two joints (the node's `joints` parameter, joint1 and joint2
+    by default) in a joint state message, found as the controller finds them."""
+    found = joints.measured(js.name, len(js.position), len(js.velocity))
     if found is None:
         raise BagError(
-            f"a {topic} message logged at {t_log / NS:.3f} s names {list(js.name)}, not {' and '.join(joints)} "
-            "(the `joints` parameter of the node that publishes it)"
+            f"a {topic} message logged at {t_log / NS:.3f} s names {list(js.name)} with {len(js.position)} "
+            f"positions and {len(js.velocity)} velocities: need position and velocity of "
+            f"{' and '.join(joints.joints)} (the `joints` parameter of the node that publishes it)"
         )
     return found
 

@@ -20,7 +20,15 @@ from collections.abc import Iterable
 from imcic_ros.core.arm import Pair
 from imcic_ros.errors import ParameterError
 
-__all__ = ["WRENCH_FRAMES", "ForceSensorChain", "LowPass2", "TareError", "base_to_tool", "tool_to_base"]
+__all__ = [
+    "WRENCH_FRAMES",
+    "ForceSensorChain",
+    "LowPass2",
+    "TareError",
+    "base_to_tool",
+    "sensor_to_base",
+    "tool_to_base",
+]
 
 #: `wrench.frame` values.
 WRENCH_FRAMES: tuple[str, ...] = ("base", "tool")
@@ -41,6 +49,14 @@ def base_to_tool(f: Pair, q1: float, q2: float) -> Pair:
     at the tip reports (the inverse of `tool_to_base`)."""
     c, s = math.cos(q1 + q2), math.sin(q1 + q2)
     return (c * f[0] + s * f[1], -s * f[0] + c * f[1])
+
+
+def sensor_to_base(f: Pair, q: Pair, offset: Pair, frame: str) -> Pair:
+    """The chain before its low-pass: R(q1 + q2)^{frame} · (f − offset), in base_link (N), of a
+    measured force f (N, in the sensor's frame) at joints q (rad) with `ft.offset` and
+    `wrench.frame` as given. The node's chain and the bag reader's rebuilt forces are this."""
+    g = (f[0] - offset[0], f[1] - offset[1])
+    return tool_to_base(g, q[0], q[1]) if frame == "tool" else g
 
 
 class LowPass2:
@@ -114,9 +130,7 @@ class ForceSensorChain:
     def __call__(self, f: Pair, q: Pair) -> Pair:
         """F_e in base_link (N) of a measured force f (N, in the sensor's frame) at joints q (rad)."""
         self._raw.append(f)
-        g = (f[0] - self.offset[0], f[1] - self.offset[1])
-        if self.frame == "tool":
-            g = tool_to_base(g, q[0], q[1])
+        g = sensor_to_base(f, q, self.offset, self.frame)
         return self.filter(g) if self.filter is not None else g
 
     def tare(self, max_force: float) -> Pair:

@@ -7,8 +7,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from imcic_ros.core.measurements import Pairing, StampKey
 from imcic_ros.nodes.diagnostics import DIAGNOSTICS_PERIOD_S, Diagnostics
-from imcic_ros.nodes.measurements import Pairing, StampKey
 
 __all__ = ["COUNTERS", "NO_CLOCK_WARNING_S", "SILENCE_CHECK_S", "ControllerHealth"]
 

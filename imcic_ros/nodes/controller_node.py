@@ -52,6 +52,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.controller import ZERO, ImpedanceController
+from imcic_ros.core.measurements import JointMap, Measurement, Pairing, StampKey
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
 from imcic_ros.core.safety import Breach
 from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, REFERENCE, WRENCH, command_label
@@ -60,7 +61,6 @@ from imcic_ros.nodes.controller_requests import follow_target, set_parameters, t
 from imcic_ros.nodes.dds import unacknowledged
 from imcic_ros.nodes.intake import finite, read_message
 from imcic_ros.nodes.log import FastLog, ThrottledWarnings
-from imcic_ros.nodes.measurements import JointMap, Measurement, Pairing, StampKey
 from imcic_ros.nodes.process import run_node, usage
 from imcic_ros.nodes.qos import LATEST_QOS, QOS
 from imcic_ros.nodes.ros_parameters import declare, to_python
@@ -233,8 +233,8 @@ class ControllerNode(LifecycleNode):
             msg = read_message(raw, read_joint_state, JointState, JointStateSample.of)
         except WireError as err:
             return self.health.drop("dropped_states", "malformed state", f"dropped a malformed joint state: {err}")
-        index = self.joints.index(msg.name)
-        if index is None or max(index) >= min(len(msg.position), len(msg.velocity)):
+        index = self.joints.measured(msg.name, len(msg.position), len(msg.velocity))
+        if index is None:
             return self.health.drop(
                 "dropped_states", "names",
                 f"dropped a joint state with names {list(msg.name[:6])}, {len(msg.position)} positions, "

@@ -1,12 +1,25 @@
-"""From a driver's messages to the controller's measurements: the two joints by name, and a
-joint state paired with a wrench (`wrench.pairing`). ROS-free: the node hands over the decoded
-fields; stamps are (sec, nanosec) keys.
+"""What the controller measures, from a driver's messages: the two joints by name, and a joint
+state paired with a wrench (`wrench.pairing`); the F/T chain that follows is
+core/force_sensor.py's. The controller node reads its inputs with these, and the bag reader
+rebuilds them from a recording with the same rules (bags/controller_inputs.py). ROS-free: the
+caller hands over the decoded fields; stamps are (sec, nanosec) keys, or ns in arrays.
 
+- joints: the model's joints (the `joints` parameter, in the model's order) are found in a
+  JointState's names, in any order; the first of a repeated name counts. A state without
+  them, or with fewer positions or velocities than their places, is not a measurement.
 - `stamp`: a state and the wrench of the very same stamp make one measurement, whichever
   comes first (the simulator publishes both at each step: lockstep).
-- `latest`: each state is paired with the newest wrench whose stamp is within `max_age` (s)
-  of the state's, either side (a stand-alone F/T driver samples on its own clock).
+- `latest`: each state is paired with the newest wrench (by stamp) received so far whose stamp
+  is within `max_age` (s) of the state's, either side (a stand-alone F/T driver samples on its
+  own clock).
 A state that finds no wrench is counted as unpaired; `unpaired_reason` says why in words.
+
+`Pairing` pairs messages as they arrive (the node). `paired_stamps` pairs the sorted stamps of
+a record (a bag), in which the order of arrival is not kept: by stamp it is the same rule (of
+the states the controller answered, each had the wrench of its stamp); for `latest` it takes
+the nearest wrench within `max_age` (the older of two equally near), the controller's own when
+the F/T driver publishes at least as often as the states come and its stamps are off theirs by
+less than half its period.
 """
 
 from __future__ import annotations
@@ -15,9 +28,20 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from imcic_ros.core.arm import Pair
 
-__all__ = ["JointMap", "Measurement", "Pairing", "StampKey"]
+__all__ = [
+    "JointMap",
+    "Measurement",
+    "Pairing",
+    "StampKey",
+    "joint_indices",
+    "max_age_ns",
+    "nearest_within",
+    "paired_stamps",
+]
 
 StampKey = tuple[int, int]  # (sec, nanosec)
 #: Halves waiting for their other half (stamp pairing), at most, per kind.
@@ -27,6 +51,19 @@ NS = 1_000_000_000
 
 def key_ns(key: StampKey) -> int:
     return key[0] * NS + key[1]
+
+
+def max_age_ns(max_age_s: float) -> int:
+    """`wrench.max_age` (s) as the ns that a state's and its wrench's stamps may differ by."""
+    return round(max_age_s * NS)
+
+
+def joint_indices(names: Sequence[str], joints: Sequence[str]) -> tuple[int, int] | None:
+    """(i, j) of the two `joints` in a message's `names`, None when one is missing."""
+    try:
+        return names.index(joints[0]), names.index(joints[1])
+    except ValueError:
+        return None
 
 
 class JointMap:
@@ -42,11 +79,16 @@ class JointMap:
         """(i, j) of the two joints in `names`, or None when one is missing."""
         if names != self._names:
             self._names = list(names)
-            try:
-                self._index = (self._names.index(self.joints[0]), self._names.index(self.joints[1]))
-            except ValueError:
-                self._index = None
+            self._index = joint_indices(self._names, self.joints)
         return self._index
+
+    def measured(self, names: Sequence[str], positions: int, velocities: int) -> tuple[int, int] | None:
+        """(i, j) of a state with these names and as many positions and velocities, None when
+        it is no measurement of the two joints."""
+        index = self.index(names)
+        if index is None or max(index) >= min(positions, velocities):
+            return None
+        return index
 
 
 @dataclass(frozen=True)
@@ -66,7 +108,7 @@ class Pairing:
 
     def __init__(self, mode: str, max_age_s: float) -> None:
         self.mode = mode
-        self.max_age_ns = round(max_age_s * NS)
+        self.max_age_ns = max_age_ns(max_age_s)
         self._states: OrderedDict[StampKey, tuple[Pair, Pair, Pair | None]] = OrderedDict()
         self._wrenches: OrderedDict[StampKey, Pair] = OrderedDict()
         self._newest_wrench: tuple[StampKey, Pair] | None = None
@@ -78,7 +120,7 @@ class Pairing:
     def configure(self, mode: str, max_age_s: float) -> None:
         """New settings from the next state on; what waits for its other half is kept."""
         self.mode = mode
-        self.max_age_ns = round(max_age_s * NS)
+        self.max_age_ns = max_age_ns(max_age_s)
 
     def clear(self) -> None:
         """Forget every waiting half (the states' time went back)."""
@@ -149,3 +191,30 @@ class Pairing:
             f"the state is {off_ms:+.3f} ms from the newest wrench, more than wrench.max_age "
             f"{self.max_age_ns / 1e6:g} ms: the F/T sensor is slower than that or has stopped"
         )
+
+
+def nearest_within(stamps: np.ndarray, keys: np.ndarray, window_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    """(index into the sorted `stamps` of the nearest to each key, whether it is within
+    `window_ns` of it); of two equally near, the older."""
+    if not len(stamps):
+        return np.zeros(len(keys), dtype=np.int64), np.zeros(len(keys), dtype=bool)
+    after = np.minimum(np.searchsorted(stamps, keys), len(stamps) - 1)
+    before = np.maximum(after - 1, 0)
+    take_before = np.abs(keys - stamps[before]) <= np.abs(stamps[after] - keys)
+    at = np.where(take_before, before, after)
+    return at, np.abs(stamps[at] - keys) <= window_ns
+
+
+def paired_stamps(
+    states: np.ndarray, wrenches: np.ndarray, answered: np.ndarray, window_ns: int | None
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The pairing of a record (see the module docstring): (the stamps of the measurements, the
+    index of each one's wrench in `wrenches`, the answered states left without a wrench) of the
+    sorted unique stamps (ns) of the states, the wrenches and the states the controller
+    `answered`; by stamp (`window_ns` None), or the nearest wrench within `window_ns`."""
+    if window_ns is None:
+        keys = np.intersect1d(np.intersect1d(states, wrenches, assume_unique=True), answered, assume_unique=True)
+        return keys, np.searchsorted(wrenches, keys), 0
+    states = np.intersect1d(states, answered, assume_unique=True)
+    at, found = nearest_within(wrenches, states, window_ns)
+    return states[found], at[found], int(np.count_nonzero(~found))
