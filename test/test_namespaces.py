@@ -25,7 +25,7 @@ from imcic_ros.bags.writer import (
 )
 from imcic_ros.core.sim_time import to_stamp
 from imcic_ros.errors import ParameterError
-from imcic_ros.experiment import Change, run, run_experiment
+from imcic_ros.experiment import Change, run_experiment, session
 from imcic_ros.interface import (
     PARAMETER_EVENTS,
     RECORDED_TOPICS,
@@ -101,8 +101,8 @@ def test_a_bad_namespace_stops_a_run_before_anything_starts(tmp_path: Path, monk
     def refuse(*args: Any, **kwargs: Any) -> Any:
         raise AssertionError("a process was started")
 
-    monkeypatch.setattr(run, "start", refuse)
-    monkeypatch.setattr(run, "Monitor", refuse)
+    monkeypatch.setattr(session, "start", refuse)
+    monkeypatch.setattr(session, "Monitor", refuse)
     with pytest.raises(ParameterError, match="namespace '/arm 2' has the name 'arm 2'"):
         run_experiment(tmp_path / "run", sim={"duration": 1.5}, namespace="/arm 2")
     assert not (tmp_path / "run").exists()

@@ -32,8 +32,8 @@ from imcic_ros.experiment import (
     node_command,
     reserved_domain,
     ros_arguments,
-    run,
     run_experiment,
+    session,
 )
 from imcic_ros.paper import Experiment, run_in_process
 
@@ -43,16 +43,17 @@ ros = pytest.mark.ros
 
 @pytest.fixture
 def started(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[subprocess.Popen[bytes]]]:
-    """The processes that run_experiment starts (SIGKILLed at teardown should one remain)."""
+    """The processes that run_experiment (its one-run Session) starts (SIGKILLed at teardown
+    should one remain)."""
     procs: list[subprocess.Popen[bytes]] = []
-    real = run.start
+    real = session.start
 
     def start(*args: Any, **kwargs: Any) -> Any:
         p = real(*args, **kwargs)
         procs.append(p.popen)
         return p
 
-    monkeypatch.setattr(run, "start", start)
+    monkeypatch.setattr(session, "start", start)
     yield procs
     for p in procs:
         try:
@@ -81,8 +82,8 @@ def nothing_starts(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*args: Any, **kwargs: Any) -> Any:
         raise AssertionError("a process was started")
 
-    monkeypatch.setattr(run, "start", refuse)
-    monkeypatch.setattr(run, "Monitor", refuse)
+    monkeypatch.setattr(session, "start", refuse)
+    monkeypatch.setattr(session, "Monitor", refuse)
 
 
 # ---- node_command ---------------------------------------------------------------------------
@@ -225,8 +226,9 @@ def test_a_parameter_file_without_end_is_refused_before_anything_starts(tmp_path
     [
         ({"controller": {"law": "pid"}}, "one of db_ic, pb_ic, im_ic, imc_tde"),
         ({"controller": {"no_such": 1.0}}, "has no parameter 'no_such'"),
-        ({"sim": {"stats_file": "x.json"}}, "set by run_experiment"),
-        ({"controller": {"wait_for_subscribers": 2}}, "wait_for_subscribers is set by run_experiment"),
+        ({"sim": {"stats_file": "x.json"}}, "stats_file is set by the runner itself"),
+        ({"sim": {"hold_at_end": True}}, "hold_at_end is set by the runner itself"),
+        ({"controller": {"wait_for_subscribers": 2}}, "wait_for_subscribers is set by the runner itself"),
         ({"changes": [Change(1.5, "sim", {"payload_mass": 6.0})]}, "at or after the end"),
         ({"changes": [Change(0.5, "sim", {"wall.stiffness": 1e4})]}, "cannot change while it runs"),
         ({"changes": [Change(0.5, "controller", {"tde.mbar": 9.0})]}, "must be a list of numbers"),
@@ -309,8 +311,9 @@ def test_a_short_recorded_run_applies_its_changes_and_leaves_no_process(
     # The nodes say so in their logs ...
     assert re.search(r"payload_mass = 6 kg from t = 0\.[5-9]\d\d s", result.log("sim")), result.log("sim")
     assert "law imc_tde -> pb_ic" in result.log("controller")
-    # ... and /parameter_events in the bag tells when.
-    events = _parameter_events(result.bag)
+    # ... and /parameter_events in the bag tells when (beside the recorder's own `output`, which
+    # opens the run's bag and closes it, as in every run of a session).
+    events = [e for e in _parameter_events(result.bag) if e[1] != "/imcic_recorder"]
     assert [(node, changed) for _, node, changed in events] == [
         ("/imcic_sim", {"payload_mass": 6.0}),
         ("/imcic_controller", {"law": "pb_ic"}),
@@ -357,15 +360,18 @@ def test_the_parameter_file_reaches_both_nodes_and_the_overrides_win(
         progress=False,
     )
     assert_all_gone(started, 2)
-    # The file's mode and law, but the duration, stats_file and wait_for_subscribers of the runner.
+    # The file's mode and law, but the duration, and the stats_file, hold_at_end and
+    # wait_for_subscribers of the runner (a one-run session).
     assert result.sim_stats["mode"] == "realtime" and result.sim_stats["steps"] == 500
     assert result.duration == 0.5
     assert "law pb_ic -> db_ic" in result.log("controller")
-    assert result.commands["sim"][-6:] == [
+    assert result.commands["sim"][-8:] == [
         "-p",
         "duration:=0.5",
         "-p",
         f"stats_file:='{tmp_path / 'run' / 'sim_stats.json'}'",
+        "-p",
+        "hold_at_end:=true",
         "-p",
         "wait_for_subscribers:=2",
     ]
@@ -410,15 +416,15 @@ INTERRUPTED = textwrap.dedent(
     """
     import sys
     from pathlib import Path
-    from imcic_ros.experiment import run
+    from imcic_ros.experiment import run_experiment, session
 
-    real = run.start
+    real = session.start
     def start(*args, **kwargs):
         p = real(*args, **kwargs)
         print("pid", p.popen.pid, flush=True)
         return p
-    run.start = start
-    run.run_experiment(Path(sys.argv[1]), sim={"duration": 60.0}, record=True, progress=False)
+    session.start = start
+    run_experiment(Path(sys.argv[1]), sim={"duration": 60.0}, record=True, progress=False)
     """
 )
 

@@ -107,7 +107,7 @@ def test_recorder_output_switches_bags_and_refuses_a_path_that_exists(
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"sim": {"wait_for_subscribers": 1}}, "sim parameter wait_for_subscribers is set by the session"),
+        ({"sim": {"wait_for_subscribers": 1}}, "sim parameter wait_for_subscribers is set by the runner"),
         ({"controller": {"wait_for_subscribers": 1}}, "controller parameter wait_for_subscribers is set by"),
     ],
 )

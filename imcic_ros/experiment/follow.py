@@ -1,6 +1,6 @@
-"""The runner following a run through the real nodes, shared by `run_experiment` and
-`Session`: it waits for the nodes' services, applies the scheduled changes as sim time passes
-them, moves the progress bar on and waits for the controller's answer to the last state.
+"""The runner following a run of a `Session` through the real nodes: it applies the scheduled
+changes as sim time passes them, moves the progress bar on and waits for the controller's
+answer to the last state.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import Any
 
 from imcic_ros.core.sim_time import NS_PER_S
 from imcic_ros.errors import RunError
-from imcic_ros.experiment.changes import AppliedChange, Change, ChangeRefusedError, NodeKey
+from imcic_ros.experiment.changes import AppliedChange, Change, ChangeRefusedError
 from imcic_ros.experiment.monitor import POLL_S, Monitor
 from imcic_ros.experiment.processes import Process
 
@@ -22,7 +22,6 @@ __all__ = [
     "follow",
     "progress_bar",
     "wait_for_last_answer",
-    "wait_for_service",
 ]
 
 CALL_TIMEOUT_S = 20.0  # longest wait for a set_parameters answer, wall clock
@@ -43,17 +42,6 @@ def progress_bar(duration: float, enabled: bool) -> Any:
         file=sys.stderr,
         bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]",
     )
-
-
-def wait_for_service(monitor: Monitor, procs: Sequence[Process], key: NodeKey, deadline: float) -> None:
-    """Spin until the set_parameters service of node `key` is found."""
-    while not monitor.ready(key):
-        monitor.spin()
-        for p in procs:
-            if p.popen.poll() is not None:
-                raise RunError(p.exit_message("at start-up"))
-        if time.monotonic() > deadline:
-            raise RunError(f"{monitor.node_name(key)}/set_parameters did not appear within the timeout")
 
 
 def wait_for_last_answer(monitor: Monitor, controller: Process, duration: float) -> None:

@@ -1,11 +1,10 @@
 """What a run records and how the recording is checked: the recorder's topics, the readers of
-the controller's answers that a run waits for, the wait until the recorder has written what it
-received, and the check that the closed bag holds every state of the run.
+the controller's answers that a run waits for, and the check that the closed bag holds every
+state of the run.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -13,15 +12,9 @@ from typing import Any
 from imcic_ros.core.parameters import RECORDER_NODE
 from imcic_ros.errors import RunError
 from imcic_ros.experiment.arguments import file_parameters
-from imcic_ros.experiment.processes import Process
 from imcic_ros.interface import COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, RECORDED_TOPICS, REFERENCE, qualified
 
-__all__ = ["QUIET_S", "SETTLE_MAX_S", "check_bag", "controller_readers", "recorder_topics", "wait_until_written"]
-
-#: After the simulator's exit the recorder is stopped once its bag has not grown for QUIET_S
-#: (it hands its data to the OS every flush_period, 0.5 s by default), or after SETTLE_MAX_S.
-QUIET_S = 1.0
-SETTLE_MAX_S = 60.0
+__all__ = ["check_bag", "controller_readers", "recorder_topics"]
 
 
 def recorder_topics(params_file: Path | None) -> list[str]:
@@ -61,22 +54,3 @@ def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log: Path) ->
     if short:
         text = ", ".join(f"{t}: {got} of {n}" for t, (got, n) in short.items())
         raise RunError(f"the bag {bag} lost messages of the run ({text}); see {log}")
-
-
-def _bag_size(bag: Path) -> int:
-    try:
-        return sum(f.stat().st_size for f in bag.iterdir() if f.is_file())
-    except OSError:
-        return 0
-
-
-def wait_until_written(bag: Path, recorder: Sequence[Process]) -> None:
-    """Wait until the recorder has written what it received: its bag stops growing."""
-    size, quiet_since, end = _bag_size(bag), time.monotonic(), time.monotonic() + SETTLE_MAX_S
-    while time.monotonic() - quiet_since < QUIET_S and time.monotonic() < end:
-        if any(p.popen.poll() is not None for p in recorder):
-            return
-        time.sleep(0.1)
-        now_size = _bag_size(bag)
-        if now_size != size:
-            size, quiet_since = now_size, time.monotonic()

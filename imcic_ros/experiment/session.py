@@ -42,17 +42,18 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from imcic_ros.core.parameters import CONTROLLER_NODE, RECORDER_NODE, SIM_NODE, defaults, merge, runtime_names
-from imcic_ros.errors import ParameterError, RunError
-from imcic_ros.experiment.arguments import file_parameters, known_parameters, node_parameter_file, ros_arguments
-from imcic_ros.experiment.changes import AppliedChange, Change, check_changes
+from imcic_ros.core.parameters import CONTROLLER_NODE, RECORDER_NODE, SIM_NODE, runtime_names
+from imcic_ros.errors import RunError
+from imcic_ros.experiment.arguments import node_parameter_file, ros_arguments
+from imcic_ros.experiment.changes import AppliedChange, Change
+from imcic_ros.experiment.checks import CheckedRun, checked_run, start_values
 from imcic_ros.experiment.domains import reserved_domain
 from imcic_ros.experiment.executables import how_started, node_command, node_environment
 from imcic_ros.experiment.follow import CALL_TIMEOUT_S, follow, progress_bar, wait_for_last_answer
 from imcic_ros.experiment.monitor import Monitor
 from imcic_ros.experiment.processes import Process, sigterm_as_interrupt, start, stop_recorder_last
 from imcic_ros.experiment.recording import check_bag, controller_readers, recorder_topics
-from imcic_ros.experiment.run import RunResult
+from imcic_ros.experiment.result import RunResult
 from imcic_ros.interface import namespace_arguments, qualified, validated_namespace
 
 __all__ = ["Session"]
@@ -70,7 +71,11 @@ class Session:
     as in `run_experiment`. `follow_clock` False: the runner reads neither the clock nor the
     controller's answers (Monitor), and a run ends when the simulator has written its stats;
     its runs then take no timed changes and show no progress bar. Use it as a context manager,
-    or call `close()`: every process started is stopped, by its PID, whatever happened."""
+    or call `close()`: every process started is stopped, by its PID, whatever happened.
+
+    The checks of the start-up values are made here, before anything starts (ParameterError);
+    with `start` False the processes start at `start()` (`run_experiment`: a one-run session
+    whose run is checked too before they start)."""
 
     def __init__(
         self,
@@ -83,33 +88,19 @@ class Session:
         namespace: str = "",
         composed: bool = False,
         follow_clock: bool = True,
+        start: bool = True,
     ) -> None:
         self.out = Path(out).absolute()
         self.composed = composed
         self.follow_clock = follow_clock
         self.namespace = validated_namespace(namespace)
         self.record = record
-        if params_file is not None:
-            params_file = Path(params_file).absolute()
-            if not params_file.is_file():
-                raise ParameterError(f"parameter file {params_file} does not exist")
-        file_sim = known_parameters(SIM_NODE, file_parameters(params_file, SIM_NODE)) if params_file else {}
-        file_ctl = (
-            known_parameters(CONTROLLER_NODE, file_parameters(params_file, CONTROLLER_NODE)) if params_file else {}
-        )
-        for reserved in ("stats_file", "wait_for_subscribers", "hold_at_end"):
-            if reserved in sim:
-                raise ParameterError(f"sim parameter {reserved} is set by the session itself")
-        if "wait_for_subscribers" in controller:
-            raise ParameterError("controller parameter wait_for_subscribers is set by the session itself")
+        values = start_values(controller, sim, params_file)
+        params_file, sim, controller = values.params_file, values.sim, values.controller
+        self.start_values = values  #: what `checks.checked_run` checks a run against
         #: Every parameter's value at start-up: what each run starts from.
-        self.sim_values = merge(SIM_NODE, merge(SIM_NODE, defaults(SIM_NODE), file_sim), sim)
-        self.controller_values = merge(
-            CONTROLLER_NODE, merge(CONTROLLER_NODE, defaults(CONTROLLER_NODE), file_ctl), controller
-        )
-        self.duration = float(self.sim_values["duration"])
-        if not self.duration > 0:
-            raise ParameterError(f"duration = {self.duration!r} s: a session's runs need a duration > 0")
+        self.sim_values, self.controller_values = values.sim_values, values.controller_values
+        self.duration = values.duration
 
         self.stats_path = self.out / "sim_stats.json"
         self.log_dir = self.out / "logs"
@@ -148,10 +139,20 @@ class Session:
         self._failed: str | None = None
         self._procs: list[Process] = []
         self._stack = contextlib.ExitStack()
+        self.domain_id = -1  # until start()
+        self._domain_id = domain_id
+        if start:
+            self.start()
+
+    def start(self) -> None:
+        """Start the session's processes, on a ROS_DOMAIN_ID of their own."""
+        if self._procs:
+            raise RunError("this session has started already")
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.stats_path.unlink(missing_ok=True)
+        follow_clock, composed = self.follow_clock, self.composed
         try:
-            self.domain_id = self._stack.enter_context(reserved_domain(domain_id))
+            self.domain_id = self._stack.enter_context(reserved_domain(self._domain_id))
             self._stack.enter_context(sigterm_as_interrupt())
             env = node_environment(self.domain_id, self.log_dir)
             self.monitor = Monitor(self.domain_id, self.log_dir, self.namespace, follow_clock)
@@ -182,10 +183,13 @@ class Session:
     ) -> None:
         self.close()
 
-    def close(self) -> dict[str, int]:
+    def close(self, check: bool = False) -> dict[str, int]:
         """Stop every process (SIGINT: the recorder closes an open bag) and free the domain;
-        the exit code per process."""
+        the exit code per process. `check`: RunError for a process that exited with another."""
         self._stack.close()
+        for p in self._procs:
+            if check and p.popen.returncode != 0:
+                raise RunError(p.exit_message("when the runner stopped it"))
         return {p.name: int(p.popen.returncode) for p in self._procs if p.popen.returncode is not None}
 
     # ---- one run ----------------------------------------------------------------------
@@ -200,29 +204,20 @@ class Session:
     ) -> RunResult:
         """One run of `duration` s of sim time into `out` (out/bag, out/sim_stats.json):
         `controller` and `sim` on top of the session's start-up values, `changes` as in
-        `run_experiment`. Raises ParameterError (nothing started) for a bad value or one of
-        the simulator's read-only parameters that differs from the session's; RunError if a
-        node fails (the session is then unusable: close it)."""
-        if self._failed:
-            raise RunError(f"this session failed ({self._failed}): close it and start another")
-        out = Path(out).absolute()
-        bag = out / "bag" if self.record else None
-        if bag is not None and bag.exists():
-            raise ParameterError(f"{bag} exists already: give each run a new out folder")
-        ctl_values = merge(CONTROLLER_NODE, self.controller_values, controller)
-        sim_values = merge(SIM_NODE, self.sim_values, sim)
+        `run_experiment`, within `timeout` wall s (60 + 10 × duration). Raises ParameterError
+        (nothing started) for what `checks.checked_run` refuses; RunError if a node fails (the session
+        is then unusable: close it)."""
+        self._usable()
+        values, record, follow_clock = self.start_values, self.record, self.follow_clock
+        run = checked_run(values, record, follow_clock, out, controller, sim, changes, progress, timeout)
+        return self.run_checked(run)
+
+    def run_checked(self, run: CheckedRun) -> RunResult:
+        """The run that `checks.checked_run` checked (see `run`)."""
+        self._usable()
+        out, bag, ctl_values, sim_values, schedule = run.out, run.bag, run.controller, run.sim, run.schedule
         sim_runtime, ctl_runtime = runtime_names(SIM_NODE), runtime_names(CONTROLLER_NODE)
-        fixed = sorted(k for k in sim_values if k not in sim_runtime and sim_values[k] != self.sim_values[k])
-        fixed += sorted(k for k in ctl_values if k not in ctl_runtime and ctl_values[k] != self.controller_values[k])
-        if fixed:
-            raise ParameterError(
-                f"{', '.join(fixed)} cannot change between the runs of a session (read-only): start another session"
-            )
-        schedule = check_changes(changes, self.duration)
-        if not self.follow_clock and (schedule or progress):
-            raise ParameterError("timed changes and a progress bar need the sim time: a session with follow_clock")
-        if timeout is None:
-            timeout = 60.0 + 10.0 * self.duration
+        progress, timeout = run.progress, run.timeout
         started = time.monotonic()
         deadline = started + timeout
         applied: list[AppliedChange] = []
@@ -287,6 +282,10 @@ class Session:
         )
 
     # ---- helpers ------------------------------------------------------------------------
+    def _usable(self) -> None:
+        if self._failed:
+            raise RunError(f"this session failed ({self._failed}): close it and start another")
+
     def _alive(self, when: str) -> None:
         for p in self._procs:
             if p.popen.poll() is not None:
@@ -303,22 +302,24 @@ class Session:
                 self.monitor.spin()
                 self._alive(f"before the runner could {what}")
                 if time.monotonic() > end:
-                    raise RunError(f"could not {what}: its service did not appear; logs in {self.log_dir}")
+                    late = _past(deadline)
+                    raise RunError(f"could not {what}: its service did not appear{late}; logs in {self.log_dir}")
         end = min(deadline, time.monotonic() + CALL_TIMEOUT_S)
         while not future.done():
             self.monitor.spin()
             self._alive(f"while the runner waited to {what}")
             if time.monotonic() > end:
-                raise RunError(f"no answer when the runner tried to {what}; logs in {self.log_dir}")
+                raise RunError(f"no answer when the runner tried to {what}{_past(deadline)}; logs in {self.log_dir}")
         return future.result()
 
     def _spin_until(self, done: Any, what: str, deadline: float) -> None:
+        """Spin until `done()`; RunError after CALL_TIMEOUT_S or at the deadline."""
         end = min(deadline, time.monotonic() + CALL_TIMEOUT_S)
         while not done():
             self.monitor.spin()
             self._alive(f"while the runner waited to {what}")
             if time.monotonic() > end:
-                raise RunError(f"the runner did not {what} in time; logs in {self.log_dir}")
+                raise RunError(f"the runner did not {what} in time{_past(deadline)}; logs in {self.log_dir}")
 
     def _set(self, node: str, params: Mapping[str, Any], deadline: float) -> None:
         """Set `params` on `node` all at once; RunError with the node's reason if refused."""
@@ -348,3 +349,8 @@ class Session:
             return dict(json.loads(self.stats_path.read_text()))
         except (OSError, ValueError) as err:
             raise RunError(f"the simulator wrote no stats to {self.stats_path}: {err}") from err
+
+
+def _past(deadline: float) -> str:
+    """What an error adds when the run's deadline, not a wait's own bound, has passed."""
+    return " within the run's timeout" if time.monotonic() > deadline else ""
