@@ -98,6 +98,8 @@ def test_the_joints_are_found_by_name_and_need_a_position_and_a_velocity() -> No
     assert joints.measured(["elbow", "shoulder"], 2, 1) is None  # no velocity of the shoulder
     assert joints.measured(["elbow", "wrist"], 2, 2) is None
     assert joints.index(["shoulder", "elbow", "shoulder"]) == (0, 1)  # the first of a repeated name
+    names = ("wrist", "elbow", "shoulder")
+    assert joints.index(names) == (2, 1) and joints.index(tuple(names)) == (2, 1)  # cached, the same
 
 
 def test_the_bags_forces_are_the_node_chains_bit_for_bit() -> None:

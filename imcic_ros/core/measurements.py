@@ -78,7 +78,7 @@ class JointMap:
     def index(self, names: Sequence[str]) -> tuple[int, int] | None:
         """(i, j) of the two joints in `names`, or None when one is missing."""
         if names != self._names:
-            self._names = list(names)
+            self._names = tuple(names)  # as the wire's samples hold them: the next tuple compares equal
             self._index = joint_indices(self._names, self.joints)
         return self._index
 
