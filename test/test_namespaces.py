@@ -25,7 +25,7 @@ from imcic_ros.bags.writer import (
 )
 from imcic_ros.core.sim_time import to_stamp
 from imcic_ros.errors import ParameterError
-from imcic_ros.experiment import Change, run, run_experiment
+from imcic_ros.experiment import Change, run_experiment, session
 from imcic_ros.interface import (
     PARAMETER_EVENTS,
     RECORDED_TOPICS,
@@ -101,8 +101,8 @@ def test_a_bad_namespace_stops_a_run_before_anything_starts(tmp_path: Path, monk
     def refuse(*args: Any, **kwargs: Any) -> Any:
         raise AssertionError("a process was started")
 
-    monkeypatch.setattr(run, "start", refuse)
-    monkeypatch.setattr(run, "Monitor", refuse)
+    monkeypatch.setattr(session, "start", refuse)
+    monkeypatch.setattr(session, "Monitor", refuse)
     with pytest.raises(ParameterError, match="namespace '/arm 2' has the name 'arm 2'"):
         run_experiment(tmp_path / "run", sim={"duration": 1.5}, namespace="/arm 2")
     assert not (tmp_path / "run").exists()
@@ -370,6 +370,6 @@ def test_two_experiments_in_one_domain_under_two_namespaces_do_not_see_each_othe
 
 def simulate_run(controller: dict[str, Any], sim: dict[str, Any]) -> Any:
     """The in-process run of the same parameters: t = 0 … 1.5 s, the states that the bag holds."""
-    from sim_node.simulation import simulate
+    from imcic_ros.sim.simulation import simulate
 
     return simulate(controller, {k: v for k, v in sim.items() if k != "duration"}, duration=1.501)

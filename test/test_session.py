@@ -14,7 +14,7 @@ from imcic_ros.analysis import analyze, contact_threshold_from, task_windows_fro
 from imcic_ros.bags import analyze_segments
 from imcic_ros.errors import ParameterError
 from imcic_ros.experiment import Session
-from sim_node.simulation import simulate
+from imcic_ros.sim.simulation import simulate
 
 pytestmark = pytest.mark.ros
 
@@ -107,7 +107,7 @@ def test_recorder_output_switches_bags_and_refuses_a_path_that_exists(
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"sim": {"wait_for_subscribers": 1}}, "sim parameter wait_for_subscribers is set by the session"),
+        ({"sim": {"wait_for_subscribers": 1}}, "sim parameter wait_for_subscribers is set by the runner"),
         ({"controller": {"wait_for_subscribers": 1}}, "controller parameter wait_for_subscribers is set by"),
     ],
 )
