@@ -1,0 +1,244 @@
+"""The equations of motion of a URDF arm against a wall plane, and their two integrators.
+
+    M(q) q̈ + C(q, q̇) q̇ + g(q) = τ − τ_f(q̇) − J_pᵀ F_e
+
+J_p (3, n) is the linear part of the tool's Jacobian, F_e the wall's `WallPlane.force` at the
+tool's origin, τ_f the joint friction (`JointFriction`). The scheme is the planar simulator's
+(sim_node/plant.py and sim_node/dynamics.py), joint by joint:
+
+- `tanh`: classical RK4 on q̈ = ABA(q, q̇, τ − c·tanh(q̇/v_s) − b·q̇ − J_pᵀ F_e).
+- `stick_slip`: RK4 within a mode (each joint stuck, sliding forwards or backwards, or free
+  when c = 0); the instant where a sliding joint's velocity reaches zero, a stuck joint's
+  holding torque exceeds c or the tool crosses the plane is located by bisection, the modes
+  chosen anew there, and the rest of the step integrated. The modes of the joints at rest are
+  the solution of the set-valued law (a box complementarity problem, unique for a positive
+  definite M): found by an active-set search, checked, with the planar plant's enumeration
+  as the fallback.
+
+A mode with every joint sliding or free is integrated by pinocchio's ABA; one with a stuck
+joint solves the free joints' block of M(q) (CRBA), the stuck ones' q̈ being zero.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imcic_ros.core.robot.contact import WallPlane
+from imcic_ros.core.robot.friction import JointFriction
+from imcic_ros.core.robot.urdf_arm import UrdfArm
+
+__all__ = ["BWD", "FREE", "FWD", "STUCK", "PlantDynamics"]
+
+Vec = NDArray[np.float64]
+Modes = NDArray[np.int64]
+
+#: Joint modes: sliding forwards / backwards (the sign of the Coulomb torque), stuck, or
+#: free (a joint without Coulomb friction never sticks).
+FWD, BWD, STUCK, FREE = 1, -1, 0, 2
+_MAX_EVENTS = 16  # per RK4 step; beyond that the step is taken as it is
+_BISECTIONS = 30  # locates an event to 2⁻³⁰ of a step
+
+
+class _Mode(NamedTuple):
+    """Joint modes s (n,) and what the right-hand side needs of them, computed once per mode."""
+
+    s: Modes
+    stuck: NDArray[np.bool_]
+    move: NDArray[np.bool_]
+    sliding: NDArray[np.bool_]
+    coulomb: Vec  # ±c of the sliding joints, 0 elsewhere, N·m
+    any_stuck: bool
+    any_move: bool
+    any_sliding: bool
+
+
+class PlantDynamics:
+    """The right-hand side of one arm, wall and friction, and the RK4 steps over a period."""
+
+    def __init__(self, arm: UrdfArm, wall: WallPlane | None, friction: JointFriction) -> None:
+        self.arm, self.wall, self.friction = arm, wall, friction
+        self._c = np.array(friction.coulomb)
+        self._b = np.array(friction.viscous)
+        self._inv_vs = 1.0 / friction.smoothing_velocity
+        self._sticky = self._c > 0.0
+        self.stick_slip = friction.model == "stick_slip"
+
+    # ---- the forces ----------------------------------------------------------------------
+    def tool(self, q: Vec, w: Vec) -> tuple[Vec, Vec, Vec]:
+        """(p (3,) m, v (3,) m/s, F_e (3,) N) of the tool at the state (q, q̇)."""
+        p = np.array(self.arm.forward_kinematics(q)[0])
+        j = self.arm.jacobian(q)[:3]  # (3, n)
+        v = j @ w
+        f = self.wall.force(p, v) if self.wall is not None else np.zeros(3)
+        return p, v, f
+
+    def beyond(self, q: Vec) -> bool:
+        """Is the tool's origin beyond the wall's surface?"""
+        return self.wall is not None and self.wall.depth(self.arm.forward_kinematics(q)[0]) > 0.0
+
+    def applied(self, q: Vec, w: Vec, tau: Vec) -> Vec:
+        """u = τ − b·q̇ − J_pᵀ F_e (n,): every generalised force but h and the Coulomb torque."""
+        u = tau - self._b * w
+        wall = self.wall
+        if wall is not None:
+            p = self.arm.forward_kinematics(q)[0]
+            if wall.depth(p) > 0.0:
+                p = np.array(p)
+                j = self.arm.jacobian(q)[:3]  # (3, n)
+                f = wall.force(p, j @ w)
+                if f.any():
+                    u = u - j.T @ f
+        return u
+
+    # ---- smoothed friction ---------------------------------------------------------------
+    def acceleration_tanh(self, q: Vec, w: Vec, tau: Vec) -> Vec:
+        """q̈ with the Coulomb torque c·tanh(q̇/v_s)."""
+        u = self.applied(q, w, tau) - self._c * np.tanh(w * self._inv_vs)
+        return np.asarray(self.arm.forward_dynamics(q, w, u))
+
+    # ---- stick–slip ----------------------------------------------------------------------
+    def _mode(self, s: Modes) -> _Mode:
+        sliding = (s == FWD) | (s == BWD)
+        stuck = s == STUCK
+        return _Mode(s, stuck, ~stuck, sliding, np.where(sliding, self._c * s, 0.0), bool(stuck.any()),
+                     not stuck.all(), bool(sliding.any()))
+
+    def _mode_dynamics(self, mode: _Mode, q: Vec, w: Vec, u: Vec) -> tuple[Vec, Vec]:
+        """(q̈, holding torque) in a mode: a stuck joint has q̈ = 0 and needs the holding
+        friction torque (N·m, 0 for the others); a sliding one feels ±c; a free one none."""
+        f, stuck, move = mode.coulomb, mode.stuck, mode.move
+        n = len(f)
+        if not mode.any_stuck:
+            return np.asarray(self.arm.forward_dynamics(q, w, u - f)), np.zeros(n)
+        r = u - self.arm.nonlinear_torque(q, w)
+        acc, hold = np.zeros(n), np.zeros(n)
+        if mode.any_move:
+            m = self.arm.mass_matrix(q)
+            mf = m[np.ix_(move, move)]
+            if mf.shape == (1, 1):
+                acc[move] = (r[move] - f[move]) / mf[0, 0]
+            else:
+                acc[move] = np.linalg.solve(mf, r[move] - f[move])
+            hold[stuck] = r[stuck] - m[np.ix_(stuck, move)] @ acc[move]
+        else:
+            hold[stuck] = r[stuck]
+        return acc, hold
+
+    def _mode_acceleration(self, mode: _Mode, q: Vec, w: Vec, tau: Vec) -> Vec:
+        if not mode.any_move:
+            return np.zeros(len(mode.s))
+        return self._mode_dynamics(mode, q, w, self.applied(q, w, tau))[0]
+
+    def _consistent(self, s: Modes, w: Vec, acc: Vec, hold: Vec, rest: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Per joint at rest: does its mode agree with the set-valued Coulomb law?"""
+        return np.where(s == STUCK, np.abs(hold) <= self._c, s * acc > 0.0) | ~rest
+
+    def select_mode(self, q: Vec, w: Vec, tau: Vec) -> Modes:
+        """The joint modes at this state: sliding joints keep their direction; for the joints at
+        rest the consistent combination of stuck / sliding forwards / backwards."""
+        s = np.where(~self._sticky, FREE, np.where(w > 0.0, FWD, np.where(w < 0.0, BWD, STUCK))).astype(np.int64)
+        rest = self._sticky & (w == 0.0)
+        if not rest.any():
+            return s
+        u = self.applied(q, w, tau)
+        # Active set: from every joint at rest stuck, flip the worst violation until none is left.
+        trial = s.copy()
+        for _ in range(3 * int(rest.sum()) + 3):
+            acc, hold = self._mode_dynamics(self._mode(trial), q, w, u)
+            if self._consistent(trial, w, acc, hold, rest).all():
+                return trial
+            excess = np.where(trial == STUCK, np.abs(hold) - self._c, -trial * acc)
+            excess[~rest] = -np.inf
+            k = int(np.argmax(excess))
+            trial[k] = (FWD if hold[k] > 0.0 else BWD) if trial[k] == STUCK else STUCK
+        # The planar plant's enumeration: stuck, forwards, backwards per joint at rest, in order.
+        idx = np.flatnonzero(rest)
+        for combo in itertools.product((STUCK, FWD, BWD), repeat=len(idx)):
+            trial[idx] = combo
+            acc, hold = self._mode_dynamics(self._mode(trial), q, w, u)
+            if self._consistent(trial, w, acc, hold, rest).all():
+                return trial
+        # Only at a boundary, by rounding: release a joint at rest towards its unbalanced torque.
+        r = u - self.arm.nonlinear_torque(q, w)
+        free = rest & (np.abs(r) > self._c)
+        s[free] = np.where(r[free] > 0.0, FWD, BWD)
+        return s
+
+    def _rk4_mode(self, s: _Mode, q: Vec, w: Vec, tau: Vec, h: float) -> tuple[Vec, Vec]:
+        """One RK4 step of size h (s) in fixed joint modes (a stuck joint does not move)."""
+        acc = self._mode_acceleration
+        hh = 0.5 * h
+        k1 = acc(s, q, w, tau)
+        v2 = w + hh * k1
+        k2 = acc(s, q + hh * w, v2, tau)
+        v3 = w + hh * k2
+        k3 = acc(s, q + hh * v2, v3, tau)
+        v4 = w + h * k3
+        k4 = acc(s, q + h * v3, v4, tau)
+        return q + h / 6.0 * (w + 2.0 * v2 + 2.0 * v3 + v4), w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _mode_ends(self, mode: _Mode, inside: bool, q: Vec, w: Vec, tau: Vec) -> bool:
+        """Has the mode ended by this state? A sliding joint reached or passed zero velocity, a
+        stuck joint needs more than c to stay stuck, or the tool crossed the plane (`inside`:
+        it was beyond it when the mode began; the kink of the wall force is located too, or it
+        would cost RK4 its order at every contact)."""
+        if self.beyond(q) != inside:
+            return True
+        sliding = mode.sliding
+        if mode.any_sliding and np.any(mode.s[sliding] * w[sliding] <= 0.0):
+            return True
+        if not mode.any_stuck:
+            return False
+        stuck = mode.stuck
+        _, hold = self._mode_dynamics(mode, q, w, self.applied(q, w, tau))
+        return bool(np.any(np.abs(hold[stuck]) > self._c[stuck]))
+
+    # ---- one period ----------------------------------------------------------------------
+    def period(self, q: Vec, w: Vec, tau: Vec, h: float, steps: int) -> tuple[Vec, Vec]:
+        """`steps` RK4 steps of size h (s) from (q, q̇) with τ (n,) held; returns (q, q̇)."""
+        if not self.stick_slip:
+            return self._rk4_tanh(q, w, tau, h, steps)
+        for _ in range(steps):
+            left = h
+            for event in range(_MAX_EVENTS + 1):
+                s = self._mode(self.select_mode(q, w, tau))
+                inside = self.beyond(q)
+                e_q, e_w = self._rk4_mode(s, q, w, tau, left)
+                if event == _MAX_EVENTS or not self._mode_ends(s, inside, e_q, e_w, tau):
+                    q, w = e_q, e_w
+                    break
+                lo, hi = 0.0, 1.0
+                for _b in range(_BISECTIONS):
+                    mid = 0.5 * (lo + hi)
+                    f_q, f_w = self._rk4_mode(s, q, w, tau, mid * left)
+                    if self._mode_ends(s, inside, f_q, f_w, tau):
+                        hi = mid
+                    else:
+                        lo = mid
+                q, w = self._rk4_mode(s, q, w, tau, hi * left)
+                if s.any_sliding:
+                    w = np.where(s.sliding & (s.s * w <= 0.0), 0.0, w)
+                left -= hi * left
+                if left <= 0.0:
+                    break
+        return q, w
+
+    def _rk4_tanh(self, q: Vec, w: Vec, tau: Vec, h: float, steps: int) -> tuple[Vec, Vec]:
+        acc = self.acceleration_tanh
+        hh = 0.5 * h
+        for _ in range(steps):
+            k1 = acc(q, w, tau)
+            v2 = w + hh * k1
+            k2 = acc(q + hh * w, v2, tau)
+            v3 = w + hh * k2
+            k3 = acc(q + hh * v2, v3, tau)
+            v4 = w + h * k3
+            k4 = acc(q + h * v3, v4, tau)
+            q = q + h / 6.0 * (w + 2.0 * v2 + 2.0 * v3 + v4)
+            w = w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return q, w
+
