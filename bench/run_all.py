@@ -11,6 +11,7 @@ from pathlib import Path
 
 BENCHES = [
     "bench.bench_offline",
+    "bench.bench_urdf_plant",
     "bench.bench_ros",
     "bench.bench_bag",
     "bench.bench_session",
