@@ -33,6 +33,12 @@ __all__ = ["WallPlane"]
 Vec = NDArray[np.float64]
 
 
+def _xyz(v: Vec | Sequence[float]) -> list[float]:
+    """A 3-vector as Python floats: the same IEEE arithmetic as numpy's, a tenth of the cost
+    per operation on scalars."""
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+
+
 def _vector3(value: Sequence[float], name: str) -> tuple[float, float, float]:
     v = tuple(float(x) for x in value)
     if len(v) != 3 or not all(math.isfinite(x) for x in v):
@@ -73,28 +79,29 @@ class WallPlane:
 
     def depth(self, p: Vec) -> float:
         """The penetration d = (a − p)·n of the point p (3,), m: > 0 beyond the surface."""
-        a, n = self.point, self.normal
-        return (a[0] - p[0]) * n[0] + (a[1] - p[1]) * n[1] + (a[2] - p[2]) * n[2]
+        a, n, (x, y, z) = self.point, self.normal, _xyz(p)
+        return (a[0] - x) * n[0] + (a[1] - y) * n[1] + (a[2] - z) * n[2]
 
     def force(self, p: Vec, v: Vec) -> Vec:
         """F_e (3,), N, base frame, for the tool at p (3,) m moving at v (3,) m/s: zero unless
         the tool is beyond the surface."""
-        out = np.zeros(3)
         d = self.depth(p)
         if d <= 0.0:
-            return out
+            return np.zeros(3)
         n = self.normal
-        vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+        vx, vy, vz = _xyz(v)
+        vn = vx * n[0] + vy * n[1] + vz * n[2]
         fn = max(0.0, self.stiffness * d + self.damping * -vn)
-        out[0], out[1], out[2] = -n[0] * fn, -n[1] * fn, -n[2] * fn
+        out = [-n[0] * fn, -n[1] * fn, -n[2] * fn]
         if self.friction and fn > 0.0:
-            vt = np.asarray(v, dtype=np.float64) - vn * np.asarray(n)
-            speed = math.sqrt(float(vt @ vt))
+            vt = (vx - vn * n[0], vy - vn * n[1], vz - vn * n[2])
+            speed = math.sqrt(vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2])
             if speed > 0.0:
                 # The tool drags the wall along its sliding direction; the wall's friction on
                 # the tool, −F_e, opposes it.
-                out += (self.friction * fn * math.tanh(speed / self.friction_velocity) / speed) * vt
-        return out
+                k = self.friction * fn * math.tanh(speed / self.friction_velocity) / speed
+                out = [out[i] + k * vt[i] for i in range(3)]
+        return np.array(out)
 
     def potential_energy(self, p: Vec) -> float:
         """Energy stored in the wall's spring with the tool at p, J."""

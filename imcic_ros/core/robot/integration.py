@@ -65,6 +65,9 @@ class PlantDynamics:
         self._b = np.array(friction.viscous)
         self._inv_vs = 1.0 / friction.smoothing_velocity
         self._sticky = self._c > 0.0
+        self._any_sticky = bool(self._sticky.any())
+        self._all_free = np.full(arm.dof, FREE, dtype=np.int64)
+        self._modes: dict[bytes, _Mode] = {}
         self.stick_slip = friction.model == "stick_slip"
 
     # ---- the forces ----------------------------------------------------------------------
@@ -102,10 +105,18 @@ class PlantDynamics:
 
     # ---- stick–slip ----------------------------------------------------------------------
     def _mode(self, s: Modes) -> _Mode:
-        sliding = (s == FWD) | (s == BWD)
-        stuck = s == STUCK
-        return _Mode(s, stuck, ~stuck, sliding, np.where(sliding, self._c * s, 0.0), bool(stuck.any()),
-                     not stuck.all(), bool(sliding.any()))
+        """The `_Mode` of s, kept: a run meets few combinations."""
+        key = s.tobytes()
+        mode = self._modes.get(key)
+        if mode is None:
+            s = s.copy()
+            sliding = (s == FWD) | (s == BWD)
+            stuck = s == STUCK
+            mode = _Mode(s, stuck, ~stuck, sliding, np.where(sliding, self._c * s, 0.0), bool(stuck.any()),
+                         not stuck.all(), bool(sliding.any()))
+            if len(self._modes) < 4096:
+                self._modes[key] = mode
+        return mode
 
     def _mode_dynamics(self, mode: _Mode, q: Vec, w: Vec, u: Vec) -> tuple[Vec, Vec]:
         """(q̈, holding torque) in a mode: a stuck joint has q̈ = 0 and needs the holding
@@ -140,6 +151,8 @@ class PlantDynamics:
     def select_mode(self, q: Vec, w: Vec, tau: Vec) -> Modes:
         """The joint modes at this state: sliding joints keep their direction; for the joints at
         rest the consistent combination of stuck / sliding forwards / backwards."""
+        if not self._any_sticky:
+            return self._all_free
         s = np.where(~self._sticky, FREE, np.where(w > 0.0, FWD, np.where(w < 0.0, BWD, STUCK))).astype(np.int64)
         rest = self._sticky & (w == 0.0)
         if not rest.any():
