@@ -150,7 +150,7 @@ def test_the_automatic_substeps_are_the_planar_plants_on_the_planar_arm() -> Non
         params = PlantParams(arm=ArmModel(), wall=wall)
         closed, plant = planar_pair(params, np.array([0.5, 1.2]))
         automatic = UrdfPlant(plant.arm, wall=plant.wall, friction=plant.friction)
-        assert abs(automatic.substeps - closed.substeps) <= 1
+        assert automatic.substeps == closed.substeps
 
 
 # ---- physics on the Panda -----------------------------------------------------------------
@@ -163,7 +163,7 @@ def test_kinetic_energy_is_kept_without_friction_wall_command_and_gravity() -> N
         plant.step(np.zeros(7))
         drift = max(drift, abs(plant.kinetic_energy() - e0))
     assert drift < 1e-8 * e0
-    assert plant.t == pytest.approx(1.0, abs=1e-12)
+    assert plant.t == 1.0 and plant.steps == 1000
 
 
 def test_with_gravity_the_gravity_torque_holds_the_arm_still() -> None:

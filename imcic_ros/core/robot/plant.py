@@ -186,7 +186,8 @@ class UrdfPlant:
         self._q = _vector(q0, n, "q0")
         self._dq = np.zeros(n) if dq0 is None else _vector(dq0, n, "dq0")
         self._tau = np.zeros(n)
-        self.t, self.steps = 0.0, 0
+        self.steps = 0
+        self._periods, self._other = 0, 0.0  # steps of one period, and the time of the others, s
         self._sensors.reset()
         self._cache = None
         self._reading = None
@@ -202,12 +203,20 @@ class UrdfPlant:
         n = self.substeps if dt == self.period else max(1, math.ceil(dt * self.substeps / self.period - 1e-9))
         self._q, self._dq = self._dynamics.period(self._q, self._dq, tau, dt / n, n)
         self._tau = tau
-        self.t += dt
+        if dt == self.period:
+            self._periods += 1
+        else:
+            self._other += dt
         self.steps += 1
         self._cache = None
         return self.state()
 
     # ---- the truth -----------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Sim time, s: k·L over the steps of one period (no accumulated rounding), plus the others."""
+        return self._periods * self.period + self._other
+
     def state(self) -> PlantState:
         """The true state now."""
         if self._cache is None:
