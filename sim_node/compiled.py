@@ -209,7 +209,7 @@ def _run_loop(setup: SetUp) -> bool:
     # of delayed measurements (q, q̇, F_e per entry, oldest first).
     q_prev = chain._q_prev if chain._q_prev is not None else (0.0, 0.0)
     mem = np.array([*q_prev, *chain._v_filt])
-    queue = np.array([(*m.q, *m.dq, *m.f_ext) for m in chain._queue], dtype=float).reshape(-1, 6)
+    queue = np.array([(*m.q, *m.dq, *m.f_ext) for m in chain._delayed.pending()], dtype=float).reshape(-1, 6)
     actq = np.array(list(act._queue), dtype=float).reshape(-1, 2)
     traj = ctl.settings.trajectory
     segments = np.array(traj._segments, dtype=float).reshape(-1, 6)

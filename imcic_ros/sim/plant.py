@@ -55,6 +55,7 @@ __all__ = [
     "check_substeps",
     "plant_from_parameters",
     "plant_params",
+    "rk4_instability",
     "stiffest_eigenvalues",
 ]
 
@@ -183,18 +184,26 @@ def check_substeps(params: PlantParams) -> None:
     """Raise ParameterError if an explicit `substeps` puts a mode outside RK4's stability region."""
     if not params.substeps:
         return
-    h = params.period / int(params.substeps)
-    lam = stiffest_eigenvalues(params)
-    lam = lam[lam.real <= 0.0]  # a growing mode is the physics (e.g. gravity), not the integrator
+    unstable = rk4_instability(stiffest_eigenvalues(params), params.period / int(params.substeps))
+    if unstable:
+        raise ParameterError(
+            f"integrator.substeps = {params.substeps} is unstable: {unstable} (friction.model = "
+            f"{params.friction.model}). Use at least {auto_substeps(params)} substeps, or 0 to choose them "
+            "from the parameters."
+        )
+
+
+def rk4_instability(lam: np.ndarray, h: float) -> str:
+    """Why RK4 steps of h (s) are unstable for the modes `lam` (1/s), or "" when they are not (a
+    growing mode, Re λ > 0, is the physics, e.g. gravity, not the integrator)."""
+    lam = lam[lam.real <= 0.0]
     gain = _rk4_gain(lam * h)
     if np.all(gain <= 1.0 + 1e-12):
-        return
+        return ""
     worst = lam[int(np.argmax(gain))]
-    raise ParameterError(
-        f"integrator.substeps = {params.substeps} is unstable: a step of {h * 1e3:.4g} ms puts the stiffest mode "
-        f"(λ = {worst.real:.4g}{worst.imag:+.4g}j 1/s, friction.model = {params.friction.model}) outside the RK4 "
-        f"stability region (|R(λh)| = {float(np.max(gain)):.3g} > 1). Use at least {auto_substeps(params)} "
-        "substeps, or 0 to choose them from the parameters."
+    return (
+        f"a step of {h * 1e3:.4g} ms puts the stiffest mode (λ = {worst.real:.4g}{worst.imag:+.4g}j 1/s) outside "
+        f"the RK4 stability region (|R(λh)| = {float(np.max(gain)):.3g} > 1)"
     )
 
 

@@ -37,7 +37,7 @@ from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
@@ -47,11 +47,35 @@ from imcic_ros.core.parameters.driver import EFFORT_SENSORS
 from imcic_ros.errors import ParameterError
 from imcic_ros.sim.plant import Measurement
 
-__all__ = ["VELOCITY_ESTIMATES", "ActuatorDelay", "SensorChain", "SensorParams"]
+__all__ = ["VELOCITY_ESTIMATES", "ActuatorDelay", "DelayLine", "SensorChain", "SensorParams", "check_sensor_values"]
 
 VELOCITY_ESTIMATES = ("ideal", "difference", "filtered")
+T = TypeVar("T")
 #: Periods of noise drawn from the generator at a time (`SensorChain._normals`).
 NOISE_BLOCK = 1024
+
+
+def check_sensor_values(
+    params: Any, choices: tuple[tuple[str, str, tuple[str, ...]], ...], non_negative: tuple[str, ...]
+) -> None:
+    """The checks every sensor chain's parameters share (this one's and the URDF plant's,
+    sim/urdf/sensors.py): `velocity` and `effort` among theirs (and `choices`), the numbers
+    named in `non_negative` finite and >= 0, the velocity filter's cut-off, the counts."""
+    for name, choice, allowed in (
+        ("sensors.velocity", params.velocity, VELOCITY_ESTIMATES),
+        *choices,
+        ("sensors.effort", params.effort, EFFORT_SENSORS),
+    ):
+        if choice not in allowed:
+            raise ParameterError(f"{name} = {choice!r} is not allowed: one of {', '.join(allowed)}")
+    for name in non_negative:
+        value = float(getattr(params, name))
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ParameterError(f"sensor parameter {name} must be finite and >= 0, got {value}")
+    if params.velocity == "filtered" and not params.velocity_cutoff > 0.0:
+        raise ParameterError("sensors.velocity_cutoff must be > 0 Hz with sensors.velocity = filtered")
+    if int(params.encoder_resolution) < 0 or int(params.delay_steps) < 0:
+        raise ParameterError("sensors.encoder_resolution and sensors.delay_steps must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -73,25 +97,13 @@ class SensorParams:
     effort_noise: float = 0.0  # N·m std, `measured` only
 
     def __post_init__(self) -> None:
-        for name, choice, allowed in (
-            ("sensors.velocity", self.velocity, VELOCITY_ESTIMATES),
-            ("sensors.wrench_frame", self.wrench_frame, WRENCH_FRAMES),
-            ("sensors.effort", self.effort, EFFORT_SENSORS),
-        ):
-            if choice not in allowed:
-                raise ParameterError(f"{name} = {choice!r} is not allowed: one of {', '.join(allowed)}")
-        for name in (
-            "velocity_cutoff", "position_noise", "velocity_noise", "force_noise", "force_resolution", "effort_noise"
-        ):
-            value = float(getattr(self, name))
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ParameterError(f"sensor parameter {name} must be finite and >= 0, got {value}")
+        check_sensor_values(
+            self,
+            (("sensors.wrench_frame", self.wrench_frame, WRENCH_FRAMES),),
+            ("velocity_cutoff", "position_noise", "velocity_noise", "force_noise", "force_resolution", "effort_noise"),
+        )
         if len(self.force_bias) != 2 or not all(math.isfinite(b) for b in self.force_bias):
             raise ParameterError(f"sensors.force_bias must be two finite forces, got {self.force_bias!r}")
-        if self.velocity == "filtered" and not self.velocity_cutoff > 0.0:
-            raise ParameterError("sensors.velocity_cutoff must be > 0 Hz with sensors.velocity = filtered")
-        if int(self.encoder_resolution) < 0 or int(self.delay_steps) < 0:
-            raise ParameterError("sensors.encoder_resolution and sensors.delay_steps must be >= 0")
 
     @classmethod
     def from_parameters(cls, v: Mapping[str, Any]) -> SensorParams:
@@ -178,7 +190,7 @@ class SensorChain:
         self._noise: list[list[float]] = []  # standard normals of the periods to come, last first
         self._q_prev: Pair | None = None
         self._v_filt: Pair = (0.0, 0.0)
-        self._queue: deque[Measurement] = deque()
+        self._delayed: DelayLine[Measurement] = DelayLine(int(self.params.delay_steps))
 
     def set_force_bias(self, bias: Pair) -> None:
         """The F/T sensor's bias from the next period on (it drifts while the arm runs)."""
@@ -249,12 +261,29 @@ class SensorChain:
         sensed = Measurement(truth.t, q, dq, tau, f)
         if not p.delay_steps:
             return sensed
-        queue = self._queue
-        if not queue:
-            queue.extend([sensed] * p.delay_steps)
-        queue.append(sensed)
-        old = queue.popleft()
+        old = self._delayed(sensed)
         return Measurement(truth.t, old.q, old.dq, old.tau, old.f_ext)
+
+
+class DelayLine(Generic[T]):
+    """What was given `steps` calls ago; the first item until there is one that old (the
+    sensors' `delay_steps`: a delayed sensor starts at its first reading)."""
+
+    def __init__(self, steps: int) -> None:
+        self.steps = steps
+        self._queue: deque[T] = deque()
+
+    def __call__(self, item: T) -> T:
+        if not self.steps:
+            return item
+        if not self._queue:
+            self._queue.extend([item] * self.steps)
+        self._queue.append(item)
+        return self._queue.popleft()
+
+    def pending(self) -> list[T]:
+        """The items still to come out, oldest first."""
+        return list(self._queue)
 
 
 class ActuatorDelay:

@@ -2,7 +2,8 @@
 
 `UrdfArm` is the model object (docs/robot-model.md): the chain from a base frame to a tool
 frame, the other movable joints locked. `planar_arm_urdf` writes the paper's planar arm
-(`ArmModel`) as a URDF. The package imports numpy, pinocchio and the standard library only.
+(`ArmModel`) as a URDF. The package imports numpy, pinocchio and the standard library only;
+the simulated plant of such an arm is the simulator's (`imcic_ros.sim.urdf`).
 """
 
 from __future__ import annotations
