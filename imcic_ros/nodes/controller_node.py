@@ -30,17 +30,16 @@ Bad input never reaches the law: a state with NaN or inf, without the two joints
 non-finite values, a target out of reach, is dropped or refused with a throttled warning and
 counted. Parameter changes go through the core's atomic check: a rejected set leaves every
 parameter as it was, and the reason goes back to the caller (what `ros2 param set` prints).
-Sets and `~/tare` are served off the control path (parameter_thread.py, parameter_checks.py).
 """
 
 from __future__ import annotations
 
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from typing import Any
 
+import rclpy
 from geometry_msgs.msg import PointStamped, Vector3Stamped, WrenchStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -59,11 +58,9 @@ from imcic_ros.core.safety import Breach
 from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, REFERENCE, WRENCH, command_label
 from imcic_ros.nodes.controller_health import SILENCE_CHECK_S, ControllerHealth
 from imcic_ros.nodes.controller_requests import follow_target, set_parameters, tare
-from imcic_ros.nodes.controller_stops import FLUSH_TIMEOUT_S, close, safe_stop, stop_for
+from imcic_ros.nodes.dds import unacknowledged
 from imcic_ros.nodes.intake import finite, read_message
 from imcic_ros.nodes.log import FastLog, ThrottledWarnings
-from imcic_ros.nodes.parameter_checks import CheckWorker
-from imcic_ros.nodes.parameter_thread import ParameterThread, locked, locked_call
 from imcic_ros.nodes.process import run_node, usage
 from imcic_ros.nodes.qos import LATEST_QOS, QOS
 from imcic_ros.nodes.ros_parameters import declare, to_python
@@ -85,6 +82,7 @@ __all__ = ["ControllerNode", "main"]
 
 WARN_PERIOD_S = 1.0  # throttle of repeated warnings, wall clock
 SUBSCRIBE_CHECK_S = 0.01  # how often a controller waiting for its readers looks again, wall clock
+FLUSH_TIMEOUT_S = 2.0  # longest wait for the readers' acknowledgement of a zero command or the last answers
 FAULT_FLUSH_S = 0.05  # the same after a law fault, inside the control loop
 
 
@@ -92,13 +90,7 @@ class ControllerNode(LifecycleNode):
     """The impedance laws at every measurement."""
 
     def __init__(self, **kwargs: Any) -> None:
-        # The parameter services are served from a thread of their own (ParameterThread, below).
-        super().__init__(CONTROLLER_NODE, **{"start_parameter_services": False, **kwargs})
-        #: Held by every callback that reads or changes the core, on either thread; a parameter
-        #: check runs outside it and only the switch to its settings holds it.
-        self.lock = threading.RLock()
-        self._parameter_sets = threading.Lock()  # one parameter set at a time, from either thread
-        self.checks = CheckWorker()  # starts now: it imports the core while the node declares
+        super().__init__(CONTROLLER_NODE, **kwargs)
         default_to_sim_time(self)
         self.log = FastLog(self.get_logger())  # rclpy's logger, without its ms-long caller lookup
         declare(self, CONTROLLER_PARAMS)
@@ -139,27 +131,14 @@ class ControllerNode(LifecycleNode):
         self.health = ControllerHealth(self, self._warn)
         self.counters = self.health.counters
         self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
-        self.create_timer(SILENCE_CHECK_S, self._locked(self.health.watch), clock=self._steady)
-        self.create_subscription(PointStamped, "~/target", self._locked(lambda msg: follow_target(self, msg)), 10)
-        # Requests that may compute for milliseconds are served from a thread of their own:
-        # parameter sets (their slow part in the worker process) and ~/tare, which sets ft.offset.
-        self.parameter_thread = ParameterThread(self)
-        self.parameter_thread.create_service(Trigger, "tare", lambda req, res: tare(self, res))
+        self.create_timer(SILENCE_CHECK_S, self.health.watch, clock=self._steady)
+        self.create_service(Trigger, "~/tare", lambda req, res: tare(self, res))
+        self.create_subscription(PointStamped, "~/target", lambda msg: follow_target(self, msg), 10)
         if given["autostart"]:
             self.trigger_configure()
             self.trigger_activate()
 
-    def _locked(self, callback: Any) -> Any:
-        return lambda *args: locked_call(self.lock, callback, *args)
-
-    def set_parameters(self, parameter_list: Any) -> Any:
-        return locked_call(self._parameter_sets, super().set_parameters, parameter_list)
-
-    def set_parameters_atomically(self, parameter_list: Any) -> Any:
-        return locked_call(self._parameter_sets, super().set_parameters_atomically, parameter_list)
-
     # ---- lifecycle ------------------------------------------------------------------------
-    @locked
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         if self._readers_notified():
             self._subscribe()
@@ -167,7 +146,6 @@ class ControllerNode(LifecycleNode):
             self._subscribe_timer = self.create_timer(SUBSCRIBE_CHECK_S, self._subscribe_when_read, clock=self._steady)
         return TransitionCallbackReturn.SUCCESS
 
-    @locked
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.core.activate()
         self.breach = None
@@ -177,25 +155,21 @@ class ControllerNode(LifecycleNode):
         self.log.info(f"active: {self.core.settings.law_name}, reference {self.core.values['reference.source']}")
         return TransitionCallbackReturn.SUCCESS
 
-    @locked
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = False
         self.safe_stop("deactivated")
         return TransitionCallbackReturn.SUCCESS
 
-    @locked
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._unsubscribe()
         return TransitionCallbackReturn.SUCCESS
 
-    @locked
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = False
         self.safe_stop("shut down")
         self._unsubscribe()
         return TransitionCallbackReturn.SUCCESS
 
-    @locked
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.active = False
         self.safe_stop("error")
@@ -203,7 +177,17 @@ class ControllerNode(LifecycleNode):
 
     def safe_stop(self, why: str, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
         """Command [0, 0] (answering the last state) and wait until its readers have it."""
-        safe_stop(self, why, timeout_s)
+        if not self._commanded:
+            return
+        self._publish_command(self._last_key or (0, 0), ZERO)
+        self._commanded = False
+        self.counters["zero_stops"] += 1
+
+        def ok() -> bool:
+            return bool(rclpy.ok(context=self.context))
+
+        late = unacknowledged([self.cmd_pub], timeout_s, ok)
+        self.log.info(f"{why}: commanded zero torque" + (" (not acknowledged by every reader)" if late else ""))
 
     # ---- input ----------------------------------------------------------------------------
     def _readers_notified(self) -> bool:
@@ -215,10 +199,10 @@ class ControllerNode(LifecycleNode):
         """Subscribe to the states and wrenches, raw: the bytes are read by the wire readers."""
         o = self._overrides
         self.state_sub = self.create_subscription(
-            JointState, JOINT_STATES, self._locked(self._on_joint_state), LATEST_QOS, raw=True, qos_overriding_options=o
+            JointState, JOINT_STATES, self._on_joint_state, LATEST_QOS, raw=True, qos_overriding_options=o
         )
         self.wrench_sub = self.create_subscription(
-            WrenchStamped, WRENCH, self._locked(self._on_wrench), LATEST_QOS, raw=True, qos_overriding_options=o
+            WrenchStamped, WRENCH, self._on_wrench, LATEST_QOS, raw=True, qos_overriding_options=o
         )
 
     def _unsubscribe(self) -> None:
@@ -370,18 +354,36 @@ class ControllerNode(LifecycleNode):
             self._commanded = True
             self.safe_stop("law fault", timeout_s=FAULT_FLUSH_S)
         if out.breach is not None:
-            stop_for(self, out.breach)
+            self._stop_for(out.breach)
+
+    def _stop_for(self, breach: Breach) -> None:
+        """The guard stopped the law: zero torque went out with this step; say why, and go
+        inactive (the zero again, acknowledged) until someone activates the node again."""
+        self.breach = breach
+        self.log.error(f"stopped by {breach.limit} at {breach.t:.3f} s: {breach.text}; zero torque, inactive "
+                       "until `ros2 lifecycle set /imcic_controller activate`")
+        self._commanded = True  # the deactivation's safe stop sends the zero again and waits for it
+        self.trigger_deactivate()
+        self.health.report()  # the reason on /diagnostics now, not at the next second
 
     def destroy_node(self) -> None:
-        self.parameter_thread.close()
-        self.checks.close()
         self.sim_clock.destroy()
         super().destroy_node()
 
     def close(self) -> None:
-        """At exit (SIGINT, SIGTERM, the end of a composition): zero torque, the last answers
-        acknowledged, the counters logged (`controller_stops.close`)."""
-        close(self)
+        """At exit (SIGINT, SIGTERM, the end of a composition): zero torque, then wait
+        (FLUSH_TIMEOUT_S at most) until the readers have every answer, then log the counters."""
+        self.active = False
+        self.safe_stop("stopping")
+
+        def ok() -> bool:
+            return bool(rclpy.ok(context=self.context))
+
+        for pub in unacknowledged([self.cmd_pub, self.ref_pub, self.sigma_pub], FLUSH_TIMEOUT_S, ok):
+            self.log.warning(f"{pub.topic_name}: not every reader acknowledged the last answers")
+        c = dict(self.counters, saturated_steps=self.core.saturated_steps, faults=self.core.faults)
+        self.log.info("stats " + " ".join(f"{k}={v}" for k, v in c.items()))
+        self.trace.save()
 
 
 def main(args: Sequence[str] | None = None) -> int:

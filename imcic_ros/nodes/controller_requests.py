@@ -25,38 +25,25 @@ __all__ = ["follow_target", "set_parameters", "tare"]
 def set_parameters(node: Any, params: Sequence[Parameter]) -> SetParametersResult:
     """The controller `node`'s parameter callback: all of `params` or none, with the reason
     (what `ros2 param set` prints)."""
-    with node.lock:
-        node.sim_clock.sync()  # the node's clock to the newest /clock: it stamps /parameter_events
+    node.sim_clock.sync()  # the node's clock to the newest /clock: it stamps /parameter_events
     names = specs(CONTROLLER_NODE)
     changes = {p.name: to_python(p.value) for p in params if p.name in names}
     if not changes:
         return SetParametersResult(successful=True)
     try:
-        # The check (milliseconds for a new impedance) runs outside the node's lock: on the
-        # parameter thread (nodes/parameter_thread.py) the commands go on meanwhile. Only the
-        # switch to the checked settings holds it, and checks again if they moved meanwhile.
-        base = node.core.settings
-        node.checks.warm(base.values, changes)  # the slow part, in the worker process
-        gone = node.checks.news()
-        if gone:
-            node.log.warning(f"parameter checks now run on the parameter thread alone (slower; the commands "
-                             f"may wait for the interpreter meanwhile): the check worker is gone: {gone}")
         settings = node.core.check_parameters(changes)
-        with node.lock:
-            if node.core.settings is not base:
-                settings = node.core.check_parameters(changes)
-            frozen = [n for n in sorted(WHILE_INACTIVE) if settings.values[n] != node.core.values[n]]
-            if frozen and node.active:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"{', '.join(frozen)} can change only while the controller is inactive "
-                    "(ros2 lifecycle set /imcic_controller deactivate, set it, then activate)",
-                )
-            previous = node.core.settings.law_name
-            node.core.apply(settings)
-            node.pairing.configure(settings.values["wrench.pairing"], settings.values["wrench.max_age"])
+        frozen = [n for n in sorted(WHILE_INACTIVE) if settings.values[n] != node.core.values[n]]
+        if frozen and node.active:
+            return SetParametersResult(
+                successful=False,
+                reason=f"{', '.join(frozen)} can change only while the controller is inactive "
+                "(ros2 lifecycle set /imcic_controller deactivate, set it, then activate)",
+            )
+        previous = node.core.settings.law_name
+        node.core.apply(settings)
     except ImcicError as err:
         return SetParametersResult(successful=False, reason=str(err))
+    node.pairing.configure(settings.values["wrench.pairing"], settings.values["wrench.max_age"])
     if settings.law_name != previous:
         node.log.info(f"law {previous} -> {settings.law_name} (bumpless, from the next measurement)")
     return SetParametersResult(successful=True)
@@ -65,12 +52,9 @@ def set_parameters(node: Any, params: Sequence[Parameter]) -> SetParametersResul
 def tare(node: Any, response: Any) -> Any:
     """Answer a `~/tare` request of the controller `node` in the Trigger `response`."""
     try:
-        with node.lock:  # not while setting the parameter below: its check takes the lock itself
-            if not node.active:
-                raise TareError(
-                    "refused: the controller is not active (a tare reads the force at rest, while it holds)"
-                )
-            offset = node.core.force.tare(float(node.core.values["ft.tare_max_force"]))
+        if not node.active:
+            raise TareError("refused: the controller is not active (a tare reads the force at rest, while it holds)")
+        offset = node.core.force.tare(float(node.core.values["ft.tare_max_force"]))
     except TareError as err:
         response.success, response.message = False, str(err)
         node.log.warning(f"tare {err}" if str(err).startswith("refused") else f"tare refused: {err}")
