@@ -106,6 +106,17 @@ def test_the_cache_key_is_the_full_configuration() -> None:
     assert plain.key(salt) != plain.key(salt + " other version")
 
 
+def test_the_cache_salt_covers_the_paper_experiments_and_refuses_a_missing_source(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from imcic_ros.sweep import cache
+
+    assert "paper" in cache._SOURCES  # sweep/run.py runs imcic_ros.paper's experiments
+    monkeypatch.setattr(cache, "_SOURCES", (*cache._SOURCES, "paper.py"))
+    with pytest.raises(RuntimeError, match=r"paper\.py"):
+        package_salt()
+
+
 def test_a_refused_or_failed_configuration_is_a_result_with_its_error() -> None:
     unstable = run_configuration(Configuration("paper", {"law": "imc_tde", "tde.mbar": [5.0, 5.0]}, {}, 0.1))
     assert unstable["report"] is None and unstable["error"].startswith("UnstableGainError: tde.mbar = [5.0, 5.0] kg")

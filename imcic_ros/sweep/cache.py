@@ -22,14 +22,18 @@ import sim_node
 
 __all__ = ["ResultCache", "package_salt"]
 
-#: The sources a run's result depends on: the maths, the simulated arm, the analysis and the runner.
-_SOURCES = ("core", "sim", "analysis", "paper.py", "sweep/run.py")
+#: The sources a run's result depends on: the maths, the simulated arm, the analysis, the paper's
+#: experiments (`paper/`, which the runner builds its runs with) and the runner.
+_SOURCES = ("core", "sim", "analysis", "paper", "sweep/run.py")
 
 
 def package_salt() -> str:
     """`imcic_ros <version> <digest>`: the digest of the files in _SOURCES and of sim_node (the
     runner's compiled twin), as they are now (read anew at each call: a few ms)."""
     root = Path(imcic_ros.__file__).parent
+    missing = [name for name in _SOURCES if not (root / name).exists()]
+    if missing:  # a source moved or renamed would otherwise leave the key blind to its changes
+        raise RuntimeError(f"sweep cache: the sources {missing} of a run's result are not in {root}")
     files = [p for name in _SOURCES for p in sorted((root / name).rglob("*.py")) if (root / name).is_dir()]
     files += [root / name for name in _SOURCES if (root / name).is_file()]
     files += sorted(Path(sim_node.__file__).parent.rglob("*.py"))
