@@ -92,8 +92,9 @@ JOINT_NAMES = ("joint1", "joint2")
 #: How long the F_e arrow is drawn, m per N, in the markers and in `imcic animate`.
 FORCE_ARROW_M_PER_N = 0.002
 BASE_FRAME = "base_link"
-#: The frame of a wrench measured at the tool (the simulator's `sensors.wrench_frame: tool`).
-TOOL_FRAME = "tool0"
+#: The frame of a wrench measured at the tool (the simulator's `sensors.wrench_frame: tool`): the
+#: tool link of urdf/imcic_arm.urdf, where ros2_control's F/T sensor publishes too.
+TOOL_FRAME = "tool_link"
 
 
 @dataclass(frozen=True)

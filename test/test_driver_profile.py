@@ -31,6 +31,7 @@ from std_msgs.msg import Float64MultiArray
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.force_sensor import base_to_tool
 from imcic_ros.core.reference import rest_to_rest_time
+from imcic_ros.interface import TOOL_FRAME
 
 pytestmark = pytest.mark.ros
 
@@ -120,7 +121,7 @@ def test_the_wrench_carries_the_bias_the_tool_frame_and_a_stamp_of_its_own(
         commands.publish(_command(push))
         probe.spin_for(0.02)
     assert sim.poll() is None, start_process.log(sim)
-    assert all(w.header.frame_id == "tool0" for w in wrenches)
+    assert all(w.header.frame_id == TOOL_FRAME for w in wrenches)  # the URDF's tool link
     by_stamp = _by_stamp(truth)
     offset_ns = -4_000_000
     checked = 0
