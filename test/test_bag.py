@@ -304,6 +304,23 @@ def test_a_bag_cut_anywhere_is_recovered_up_to_the_cut_or_refused_with_a_bag_err
     assert any(n > 0 for n in kept)  # most cuts keep a prefix of the run
 
 
+def test_a_metadata_yaml_that_names_a_topic_otherwise_is_refused_and_the_bag_reads_again_without_it(
+    tmp_path: Path,
+) -> None:
+    # A reader takes the topics from metadata.yaml: one damaged letter in the ground truth's name
+    # (a bit flipped by a disk or a copy) lost sigma_true without a word.
+    bag = _write_bag(tmp_path / "run")
+    (intact,) = analyze_bag(bag)
+    assert intact.sigma_true is not None
+    meta = bag / "metadata.yaml"
+    meta.write_text(meta.read_text().replace(f"name: {GROUND_TRUTH_TOPIC}", "name: /imbic/ground_truth", 1))
+    with pytest.raises(BagError, match=r"does not list the topics of the bag's MCAP file.*/imbic/ground_truth"):
+        analyze_bag(bag)
+    meta.rename(bag / "metadata.yaml.damaged")  # as the message says: rebuilt from the MCAP file
+    (again,) = analyze_bag(bag)
+    assert again.sigma_true == intact.sigma_true and again.sigma == intact.sigma
+
+
 def test_a_nodes_own_use_sim_time_at_start_is_a_starting_value_not_a_change_of_the_run() -> None:
     # A recorder up before the controller hears rclpy's `use_sim_time` being set as the node
     # starts as a "changed" event; the run's changes are only what someone changed later.

@@ -12,6 +12,7 @@ import shutil
 import struct
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from imcic_ros.bags.writer import CHECKSUM_KEY, file_checksum, typestore
 from imcic_ros.errors import AnalysisError
@@ -95,6 +96,7 @@ def _verify(path: Path) -> None:
         names = list(info["relative_file_paths"])
     except (yaml.YAMLError, TypeError, KeyError, AttributeError, UnicodeDecodeError) as err:
         raise BagError(f"{path / 'metadata.yaml'} is not a rosbag2 metadata file: {err!r}") from err
+    _same_topics(path, info, names)
     if recorded is None:
         return
     if len(names) != 1 or not (path / str(names[0])).is_file():
@@ -104,4 +106,40 @@ def _verify(path: Path) -> None:
         raise BagError(
             f"{path / str(names[0])} has changed since it was recorded (CRC-32 and size {actual}, recorded "
             f"{recorded}): the file is damaged (a disk, a copy) and its figures cannot be trusted"
+        )
+
+
+def _same_topics(path: Path, info: dict[str, Any], names: list[Any]) -> None:
+    """BagError unless metadata.yaml lists the topics (name and type) that the MCAP files' own
+    channels have: a reader takes the topics from metadata.yaml, so a damaged name there would
+    hide that topic's messages (the ground truth, say) without a word. An MCAP without its
+    summary section is not compared (rosbags reads such a file as it can)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    try:
+        listed = {
+            (str(t["topic_metadata"]["name"]), str(t["topic_metadata"]["type"]))
+            for t in info.get("topics_with_message_count") or []
+        }
+    except (TypeError, KeyError) as err:
+        raise BagError(f"{path / 'metadata.yaml'} lists its topics in no form rosbag2 writes: {err!r}") from err
+    held: set[tuple[str, str]] = set()
+    for name in names:
+        try:
+            with (path / str(name)).open("rb") as f:
+                summary = make_reader(f).get_summary()
+        except (OSError, McapError, ValueError, struct.error):
+            return  # the checksum, or the reader, says what is wrong with the file itself
+        if summary is None:
+            return
+        schemas = {sid: schema.name for sid, schema in summary.schemas.items()}
+        held |= {(ch.topic, schemas.get(ch.schema_id, "")) for ch in summary.channels.values()}
+    if listed != held:
+        only_meta = ", ".join(f"{t} ({m})" for t, m in sorted(listed - held)) or "none"
+        only_mcap = ", ".join(f"{t} ({m})" for t, m in sorted(held - listed)) or "none"
+        raise BagError(
+            f"{path / 'metadata.yaml'} does not list the topics of the bag's MCAP file: listed there only "
+            f"{only_meta}; in the MCAP only {only_mcap}. metadata.yaml is damaged (move it away and the "
+            "bag is rebuilt from the MCAP file at the next read)"
         )
