@@ -52,6 +52,7 @@ __all__ = [
     "Plant",
     "PlantParams",
     "auto_substeps",
+    "check_friction_model",
     "check_substeps",
     "plant_from_parameters",
     "plant_params",
@@ -59,10 +60,21 @@ __all__ = [
     "stiffest_eigenvalues",
 ]
 
+#: `friction.model` values: event-located stiction, or Coulomb friction smoothed by tanh.
 FRICTION_MODELS = ("stick_slip", "tanh")
 #: |λ|·h of the stiffest mode that `integrator.substeps` = 0 aims for (RK4's stability
 #: boundary is at 2.6–2.8): results change by < 1 % when the step is halved (test_plant.py).
 AUTO_STEP_TARGET = 0.5
+
+
+def check_friction_model(smoothing_velocity: float, model: str, unit: str) -> None:
+    """ParameterError unless `model` is one of FRICTION_MODELS and v_s = `smoothing_velocity`
+    (in `unit`) is > 0: the checks of this plant's friction and of the URDF plant's
+    (sim/urdf/friction.py), which share the model."""
+    if not (math.isfinite(smoothing_velocity) and smoothing_velocity > 0.0):
+        raise ParameterError(f"friction.smoothing_velocity must be > 0{unit}, got {smoothing_velocity}")
+    if model not in FRICTION_MODELS:
+        raise ParameterError(f"friction.model = {model!r} is not allowed: one of {', '.join(FRICTION_MODELS)}")
 
 
 @dataclass(frozen=True)
@@ -82,10 +94,7 @@ class Friction:
             if len(pair) != 2 or not all(math.isfinite(v) and v >= 0.0 for v in pair):
                 raise ParameterError(f"friction.{name} must be two finite values >= 0, got {list(pair)}")
             object.__setattr__(self, name, pair)
-        if not (math.isfinite(self.smoothing_velocity) and self.smoothing_velocity > 0.0):
-            raise ParameterError(f"friction.smoothing_velocity must be > 0 rad/s, got {self.smoothing_velocity}")
-        if self.model not in FRICTION_MODELS:
-            raise ParameterError(f"friction.model = {self.model!r} is not allowed: one of {', '.join(FRICTION_MODELS)}")
+        check_friction_model(self.smoothing_velocity, self.model, " rad/s")
 
     def torque(self, dq: Vec2) -> Vec2:
         """τ_f(q̇), N·m, opposing the motion, for a joint that moves (the sliding branch;

@@ -18,11 +18,10 @@ from numpy.typing import NDArray
 
 from imcic_ros.core.robot.urdf_arm import UrdfArm
 from imcic_ros.errors import ParameterError
+from imcic_ros.sim.plant import FRICTION_MODELS, check_friction_model
 
 __all__ = ["FRICTION_MODELS", "JointFriction"]
 
-#: `model` values: event-located stiction, or Coulomb friction smoothed by tanh.
-FRICTION_MODELS = ("stick_slip", "tanh")
 
 
 def _per_joint(values: Sequence[float] | NDArray[np.float64], n: int, name: str) -> tuple[float, ...]:
@@ -47,10 +46,7 @@ class JointFriction:
         n = len(tuple(self.coulomb))
         object.__setattr__(self, "coulomb", _per_joint(self.coulomb, n, "coulomb"))
         object.__setattr__(self, "viscous", _per_joint(self.viscous, n, "viscous"))
-        if not (math.isfinite(self.smoothing_velocity) and self.smoothing_velocity > 0.0):
-            raise ParameterError(f"friction.smoothing_velocity must be > 0, got {self.smoothing_velocity}")
-        if self.model not in FRICTION_MODELS:
-            raise ParameterError(f"friction.model = {self.model!r} is not allowed: one of {', '.join(FRICTION_MODELS)}")
+        check_friction_model(self.smoothing_velocity, self.model, "")  # rad/s or m/s, per joint
 
     @property
     def dof(self) -> int:
