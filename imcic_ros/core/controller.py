@@ -27,7 +27,6 @@ the very same object, so a ROS run and an offline run differ only in how the num
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -40,6 +39,7 @@ from imcic_ros.core.force_sensor import ForceSensorChain
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.laws import LAWS, ArmState, ControlLaw, LawConfig, law_class
 from imcic_ros.core.laws.base import elapsed
+from imcic_ros.core.memo import memoized
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
 from imcic_ros.core.reference import ReferenceSource, TargetReference, continue_source, reference_source
 from imcic_ros.core.safety import Breach, Guard, Limits, PoseCheck, inertia_range, joint_limit_violation, segment
@@ -59,7 +59,7 @@ def _knots(trajectory: MinimumJerkTrajectory) -> tuple[tuple[float, float, float
     return tuple((float(t), float(p[0]), float(p[1])) for t, p in zip(trajectory.times, trajectory.points))
 
 
-@functools.lru_cache(maxsize=32)
+@memoized(maxsize=32)
 def _task_joints_cached(
     lengths: tuple[float, float], knots: tuple[tuple[float, float, float], ...]
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +72,7 @@ def _task_joints_cached(
     return xd, q
 
 
-@functools.lru_cache(maxsize=32)
+@memoized(maxsize=32)
 def _min_inertia_cached(
     lengths: tuple[float, float],
     masses: tuple[float, float],

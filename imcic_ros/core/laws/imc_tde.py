@@ -28,7 +28,6 @@ from the state the old one leaves (bumpless).
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -43,6 +42,7 @@ from imcic_ros.core.laws.tde_estimators import (
     coulomb_force,
     estimator_stable_ratios,
 )
+from imcic_ros.core.memo import memoized
 from imcic_ros.core.paramspec import ParamSpec, double, double_array
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import UnstableGainError
@@ -101,7 +101,7 @@ def loop_spectral_radius(
     return float(np.max(np.abs(np.linalg.eigvals(loop_matrix(ratio, beta, kappa, period, contact, mass_over_md)))))
 
 
-@functools.lru_cache(maxsize=64)
+@memoized(maxsize=64)
 def stable_mass_ratios(beta: float, kappa: float, period: float) -> tuple[float, float]:
     """(r_min, r_max): the linearised free-space loop is stable (spectral radius < 1) for
     r_min < g·M̄x/m < r_max. r_max ≈ 4/3 at L = 1 ms; r_min ≈ (Bd/Md)·L: too small an M̄x

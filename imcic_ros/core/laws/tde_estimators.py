@@ -64,13 +64,13 @@ to rounding.
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import NamedTuple
 
 import numpy as np
 
 from imcic_ros.core.arm import Pair
+from imcic_ros.core.memo import memoized
 
 __all__ = [
     "ESTIMATORS",
@@ -233,7 +233,7 @@ def estimator_spectral_radius(
 RATIO_CAP = 64.0
 
 
-@functools.lru_cache(maxsize=64)
+@memoized(maxsize=64)
 def estimator_stable_ratios(
     beta: float, kappa: float, period: float, settings: EstimatorSettings
 ) -> tuple[float, float]:
