@@ -165,3 +165,19 @@ def test_submit_does_not_wait_and_steps_are_checked_one_after_the_other() -> Non
     finally:
         worker.close()
 
+
+def test_a_prepared_set_is_used_only_for_the_same_changes_over_the_same_settings() -> None:
+    core = _driver_controller()
+    changes = {"impedance.stiffness": [541.0, 547.0]}
+    core.prepare(changes)
+    prepared = core.check_parameters(changes)
+    assert core.check_parameters(dict(changes)) is prepared
+    # Another value, the same value as another type, or settings changed meanwhile: checked again.
+    assert core.check_parameters({"impedance.stiffness": [541.0, 548.0]}) is not prepared
+    core.set_parameters({"impedance.damping": [41.0, 41.0]})
+    again = core.check_parameters(changes)
+    assert again is not prepared and list(again.values["impedance.damping"]) == [41.0, 41.0]
+    # A refused set is not kept: its check runs again and says why.
+    core.prepare({"tde.mbar": [40.0, 40.0]})
+    with pytest.raises(UnstableGainError):
+        core.check_parameters({"tde.mbar": [40.0, 40.0]})

@@ -210,6 +210,7 @@ class ImpedanceController:
         self.steps = 0
         self.saturated_steps = 0
         self.faults = 0
+        self._prepared: tuple[Settings, str, Settings] | None = None  # see `prepare`
 
     @property
     def values(self) -> Mapping[str, Any]:
@@ -217,7 +218,22 @@ class ImpedanceController:
 
     def check_parameters(self, changes: Mapping[str, Any]) -> Settings:
         """The settings that `changes` would give; raises ParameterError and changes nothing."""
+        prepared = self._prepared
+        if prepared is not None and prepared[0] is self.settings and prepared[1] == repr(sorted(changes.items())):
+            return prepared[2]
         return Settings.from_parameters(merge(CONTROLLER_NODE, self.settings.values, changes))
+
+    def prepare(self, changes: Mapping[str, Any]) -> None:
+        """Check `changes` now and keep the settings they give for a `check_parameters` of the
+        same changes over the same settings: a node checks a set between two steps and applies
+        it between the next two, each part shorter than a period. A refused set is not kept
+        (its check runs again and says why)."""
+        self._prepared = None
+        try:
+            settings = self.check_parameters(changes)
+        except ImcicError:
+            return
+        self._prepared = (self.settings, repr(sorted(changes.items())), settings)
 
     def set_parameters(self, changes: Mapping[str, Any]) -> None:
         """Apply `changes` atomically from the next step; raises ParameterError and changes nothing."""

@@ -14,11 +14,11 @@ law bumplessly from the measured state and the reference (`reference.source`) fr
 tip, task time from there; deactivate commands [0, 0] at once and answers every state with
 [0, 0] until activated again. `autostart` (default) configures and activates at start-up.
 A safe stop: [0, 0] is published, and waited for until its readers acknowledge it, on
-deactivate, shutdown, SIGINT/SIGTERM and a law fault, and, while active, when no command has
-gone out for `state_timeout` on the node's clock, whatever the cause (no state, no wrench, a
-NaN or stale one, states that do not pair or name other joints): an ERROR that names the cause,
-then the law starts again bumplessly from zero torque when a paired measurement returns. A
-forward command controller holds the last command it got, so the last command is always [0, 0].
+deactivate, shutdown, SIGINT/SIGTERM and a law fault, and, while active, when no command has gone
+out for `state_timeout` on the node's clock, whatever the cause (no state, no wrench, a NaN or
+stale one, states that do not pair or name other joints): an ERROR that names the cause, then the
+law starts again bumplessly from zero torque when a paired measurement returns. A forward command
+controller holds the last command it got, so the last command is always [0, 0].
 
 The guard (`safety.*`, core/safety.py), or a pose outside the joint limits or the laws'
 stability range, stops the law: [0, 0], inactive, the limit and values on /diagnostics (ERROR).
@@ -30,6 +30,7 @@ Bad input never reaches the law: a state with NaN or inf, without the two joints
 non-finite values, a target out of reach, is dropped or refused with a throttled warning and
 counted. Parameter changes go through the core's atomic check: a rejected set leaves every
 parameter as it was, and the reason goes back to the caller (what `ros2 param set` prints).
+Sets are answered between steps, their slow part in a worker process (parameter_sets.py).
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ from imcic_ros.nodes.controller_requests import follow_target, set_parameters, t
 from imcic_ros.nodes.dds import unacknowledged
 from imcic_ros.nodes.intake import finite, read_message
 from imcic_ros.nodes.log import FastLog, ThrottledWarnings
+from imcic_ros.nodes.parameter_sets import controller_parameter_sets
 from imcic_ros.nodes.process import run_node, usage
 from imcic_ros.nodes.qos import LATEST_QOS, QOS
 from imcic_ros.nodes.ros_parameters import declare, to_python
@@ -90,7 +92,7 @@ class ControllerNode(LifecycleNode):
     """The impedance laws at every measurement."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(CONTROLLER_NODE, **kwargs)
+        super().__init__(CONTROLLER_NODE, **{**kwargs, "start_parameter_services": False})  # parameter_sets
         default_to_sim_time(self)
         self.log = FastLog(self.get_logger())  # rclpy's logger, without its ms-long caller lookup
         declare(self, CONTROLLER_PARAMS)
@@ -99,6 +101,7 @@ class ControllerNode(LifecycleNode):
         self.scheduling = schedule_node(self.log, int(given["thread_priority"]), int(given["cpu_dma_latency"]))
         self.sim_clock = SimClock(self)
         self.add_on_set_parameters_callback(lambda params: set_parameters(self, params))
+        self.parameter_sets = controller_parameter_sets(self)  # answered between steps
         # rclpy's standard QoS overrides (qos_overrides./TOPIC.publisher.reliability, ...) for the
         # topics a driver's configuration decides: the commands, the states and the wrench.
         self._overrides = QoSOverridingOptions.with_default_policies()
@@ -175,6 +178,9 @@ class ControllerNode(LifecycleNode):
         self.safe_stop("error")
         return TransitionCallbackReturn.SUCCESS
 
+    def _ok(self) -> bool:
+        return bool(rclpy.ok(context=self.context))
+
     def safe_stop(self, why: str, timeout_s: float = FLUSH_TIMEOUT_S) -> None:
         """Command [0, 0] (answering the last state) and wait until its readers have it."""
         if not self._commanded:
@@ -183,10 +189,7 @@ class ControllerNode(LifecycleNode):
         self._commanded = False
         self.counters["zero_stops"] += 1
 
-        def ok() -> bool:
-            return bool(rclpy.ok(context=self.context))
-
-        late = unacknowledged([self.cmd_pub], timeout_s, ok)
+        late = unacknowledged([self.cmd_pub], timeout_s, self._ok)
         self.log.info(f"{why}: commanded zero torque" + (" (not acknowledged by every reader)" if late else ""))
 
     # ---- input ----------------------------------------------------------------------------
@@ -307,8 +310,9 @@ class ControllerNode(LifecycleNode):
         if not self.active:
             self._publish_command(key, ZERO)
             self._last_key = key
-            return
-        self._control(m)
+        else:
+            self._control(m)
+        self.parameter_sets.after_command()
 
     def _missed(self, m: Measurement) -> bool:
         """More than one period since the last state answered, and what was applied over the
@@ -367,6 +371,7 @@ class ControllerNode(LifecycleNode):
         self.health.report()  # the reason on /diagnostics now, not at the next second
 
     def destroy_node(self) -> None:
+        self.parameter_sets.close()
         self.sim_clock.destroy()
         super().destroy_node()
 
@@ -376,10 +381,7 @@ class ControllerNode(LifecycleNode):
         self.active = False
         self.safe_stop("stopping")
 
-        def ok() -> bool:
-            return bool(rclpy.ok(context=self.context))
-
-        for pub in unacknowledged([self.cmd_pub, self.ref_pub, self.sigma_pub], FLUSH_TIMEOUT_S, ok):
+        for pub in unacknowledged([self.cmd_pub, self.ref_pub, self.sigma_pub], FLUSH_TIMEOUT_S, self._ok):
             self.log.warning(f"{pub.topic_name}: not every reader acknowledged the last answers")
         c = dict(self.counters, saturated_steps=self.core.saturated_steps, faults=self.core.faults)
         self.log.info("stats " + " ".join(f"{k}={v}" for k, v in c.items()))
