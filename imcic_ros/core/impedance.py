@@ -1,7 +1,8 @@
 """The desired impedance (eq. (1)–(2)) and the impedance error σ (eq. (46)).
 
-Md, Bd, Kd are diagonal (the paper uses multiples of I); each is given by its diagonal
-[x, y]: mass in kg, damping in N·s/m, stiffness in N/m.
+Md, Bd, Kd are diagonal (the paper uses multiples of I); each is given by its diagonal, one
+value per task axis ([x, y] on the paper's planar arm; m values for a task of m coordinates):
+mass in kg, damping in N·s/m, stiffness in N/m.
 """
 
 from __future__ import annotations
@@ -20,18 +21,19 @@ __all__ = ["Impedance", "impedance_error"]
 
 def _diag(name: str, value: Sequence[float], strictly_positive: bool) -> NDArray[np.float64]:
     arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise ParameterError(f"impedance.{name} must be two finite numbers [x, y], got {list(arr)}")
+    if arr.size == 0 or not np.all(np.isfinite(arr)):
+        raise ParameterError(f"impedance.{name} must be finite numbers, one per task axis, got {list(arr)}")
     if strictly_positive and not np.all(arr > 0.0):
-        raise ParameterError(f"impedance.{name} must be > 0 on both axes, got {list(arr)}")
+        raise ParameterError(f"impedance.{name} must be > 0 on every axis, got {list(arr)}")
     if not strictly_positive and not np.all(arr >= 0.0):
-        raise ParameterError(f"impedance.{name} must be >= 0 on both axes, got {list(arr)}")
+        raise ParameterError(f"impedance.{name} must be >= 0 on every axis, got {list(arr)}")
     return arr
 
 
 @dataclass(frozen=True, eq=False)
 class Impedance:
-    """Md (kg), Bd (N·s/m), Kd (N/m), each a diagonal [x, y]. Defaults: Section IV-B."""
+    """Md (kg), Bd (N·s/m), Kd (N/m), each a diagonal, one value per task axis. Defaults:
+    Section IV-B, on the planar arm's two axes [x, y]."""
 
     mass: NDArray[np.float64]
     damping: NDArray[np.float64]
@@ -46,6 +48,17 @@ class Impedance:
         object.__setattr__(self, "mass", _diag("mass", mass, True))
         object.__setattr__(self, "damping", _diag("damping", damping, False))
         object.__setattr__(self, "stiffness", _diag("stiffness", stiffness, False))
+        sizes = {len(self.mass), len(self.damping), len(self.stiffness)}
+        if len(sizes) != 1:
+            raise ParameterError(
+                f"impedance.mass, damping and stiffness must have one value per task axis each, got "
+                f"{len(self.mass)}, {len(self.damping)} and {len(self.stiffness)} values"
+            )
+
+    @property
+    def axes(self) -> int:
+        """m, the number of task axes."""
+        return len(self.mass)
 
     def as_dict(self) -> dict[str, list[float]]:
         """The report form of docs/interface.md, {"mass": [..], "damping": [..], "stiffness": [..]}."""
@@ -80,7 +93,7 @@ def impedance_error(
 ) -> NDArray[np.float64]:
     """σ = Md(ẍd − ẍ) + Bd(ẋd − ẋ) + Kd(xd − x) − F_e, eq. (46), N.
 
-    Every argument is (2,) or (N, 2); σ has the broadcast shape. σ = 0 is the desired
+    Every argument is (m,) or (N, m) for the impedance's m axes; σ has the broadcast shape. σ = 0 is the desired
     impedance (1) realised exactly.
     """
     xd, dxd, ddxd = np.asarray(xd, float), np.asarray(dxd, float), np.asarray(ddxd, float)

@@ -17,7 +17,7 @@ stops a law that runs away, and the check of the poses a reference may ask for.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -88,17 +88,20 @@ class Guard:
     def reset(self) -> None:
         self.saturated_since = None
 
-    def check(self, t: float, x: Pair, dx: Pair, xd: Pair, saturated: bool, period: float) -> Breach | None:
-        """The first limit that the step at state time t (s) breaks, or None. A run of saturated
-        commands counts from one period before its first (a single saturated step lasts L)."""
+    def check(
+        self, t: float, x: Sequence[float], dx: Sequence[float], xd: Sequence[float], saturated: bool, period: float
+    ) -> Breach | None:
+        """The first limit that the step at state time t (s) breaks, or None, for the tool's
+        position x, velocity dx and reference xd on any number of task axes (m, m/s). A run of
+        saturated commands counts from one period before its first (a single one lasts L)."""
         if self.max_error > 0.0:
-            err = math.hypot(x[0] - xd[0], x[1] - xd[1])
+            err = math.dist(x, xd)
             if err > self.max_error:
                 return Breach("safety.max_tracking_error", err, self.max_error, t,
                               f"the tip is {1e3 * err:.1f} mm from its reference (safety.max_tracking_error "
                               f"{1e3 * self.max_error:g} mm)")
         if self.max_speed > 0.0:
-            speed = math.hypot(dx[0], dx[1])
+            speed = math.hypot(*dx)
             if speed > self.max_speed:
                 return Breach("safety.max_speed", speed, self.max_speed, t,
                               f"the tip moves at {speed:.3f} m/s (safety.max_speed {self.max_speed:g} m/s)")

@@ -10,6 +10,7 @@ and legends), `color` (figures) and `parameters`, the declarations of its own ga
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
@@ -18,32 +19,87 @@ from functools import cached_property
 from types import MappingProxyType
 from typing import Any, ClassVar, NamedTuple
 
-from imcic_ros.core.arm import ArmModel, Pair, PairMat, Vec2, pair
+import numpy as np
+
+from imcic_ros.core.arm import ArmModel, Pair, Vec2, pair, solve2
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.paramspec import ParamSpec, validate
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import ParameterError
 
-__all__ = ["ArmState", "ControlLaw", "LawConfig", "Pair", "elapsed", "model_based_torque"]
+__all__ = [
+    "ArmState",
+    "Axes",
+    "ControlLaw",
+    "LawConfig",
+    "Pair",
+    "axes",
+    "elapsed",
+    "model_based_torque",
+    "task_force",
+    "transpose_times",
+]
+
+#: One float per task axis (m of them; two on the paper's planar arm, where it is a `Pair`),
+#: or per joint (n).
+Axes = tuple[float, ...]
+
+
+def axes(v: Any) -> Axes:
+    """The floats of a vector (array, list or tuple), one per axis."""
+    return tuple(float(a) for a in (v.tolist() if isinstance(v, np.ndarray) else v))
+
+
+def transpose_times(jac: Any, f: Axes) -> Axes:
+    """Jᵀ f, (n,), for J as m rows of n floats and f (m,): each joint's sum over the axes in
+    axis order (on the planar arm the same two products and one sum as written out)."""
+    m = len(f)
+    out = []
+    for j in range(len(jac[0])):
+        t = jac[0][j] * f[0]
+        for i in range(1, m):
+            t += jac[i][j] * f[i]
+        out.append(t)
+    return tuple(out)
+
+
+def task_force(jac: Any, tau: Axes) -> Axes:
+    """F with Jᵀ F = τ, (m,): exact for a square J (m = n; in closed form for 2 × 2), and the
+    least-squares F for a redundant arm (n > m: the F whose Jᵀ F comes closest to τ, which
+    leaves out τ's null-space part). Non-finite at a singular J, which the controller turns
+    into a safe zero command."""
+    m, n = len(jac), len(jac[0])
+    if m == n == 2:
+        return pair(solve2(np.asarray(jac).T, np.asarray(tau, dtype=float)))
+    jt = np.asarray(jac, dtype=float).T  # (n, m)
+    if m == n:
+        try:
+            return axes(np.linalg.solve(jt, np.asarray(tau, dtype=float)))
+        except np.linalg.LinAlgError:
+            return (math.nan,) * m
+    return axes(np.linalg.lstsq(jt, np.asarray(tau, dtype=float), rcond=None)[0])
 
 
 class ArmState(NamedTuple):
     """The measurement at step k and its task-space image through the controller's kinematics,
-    as float pairs (see `arm.Pair`).
+    as tuples of floats: n per joint quantity, m per task quantity (on the paper's planar arm
+    n = m = 2: `arm.Pair`s).
 
-    t: time, s; q: joint angles, rad; dq: joint velocities, rad/s; f_ext: F_e, the force that
-    the tip exerts on the environment, N; x: tip position, m; dx = J q̇, m/s; jac: J as rows;
-    jdot_qdot: J̇q̇, m/s². Build it with `ArmState.measure`, once per step, for all consumers.
+    t: time, s; q: joint angles, rad (n,); dq: joint velocities, rad/s (n,); f_ext: F_e, the
+    force that the tool exerts on the environment, N (m,); x: tool position, m (m,); dx = J q̇,
+    m/s (m,); jac: J as m rows of n floats; jdot_qdot: J̇q̇, m/s² (m,). On the planar arm build it
+    with `ArmState.measure`, once per step, for all consumers; for another arm from its model's
+    kinematics (the task's rows of `UrdfArm.tool_state`).
     """
 
     t: float
-    q: Pair
-    dq: Pair
-    f_ext: Pair
-    x: Pair
-    dx: Pair
-    jac: PairMat
-    jdot_qdot: Pair
+    q: Axes
+    dq: Axes
+    f_ext: Axes
+    x: Axes
+    dx: Axes
+    jac: tuple[Axes, ...]
+    jdot_qdot: Axes
 
     @classmethod
     def measure(cls, model: ArmModel, t: float, q: Vec2 | Pair, dq: Vec2 | Pair, f_ext: Vec2 | Pair) -> ArmState:
@@ -82,19 +138,19 @@ class LawConfig:
     # Derived from the impedance, shared by every law: computed here and only here, as floats
     # per axis for the per-step maths. A law's own gains are derived in its `gains_of`.
     @cached_property
-    def damping_over_mass(self) -> Pair:
-        """Md⁻¹Bd, 1/s."""
-        return pair(self.impedance.damping / self.impedance.mass)
+    def damping_over_mass(self) -> Axes:
+        """Md⁻¹Bd, 1/s, per task axis."""
+        return axes(self.impedance.damping / self.impedance.mass)
 
     @cached_property
-    def stiffness_over_mass(self) -> Pair:
-        """Md⁻¹Kd, 1/s²."""
-        return pair(self.impedance.stiffness / self.impedance.mass)
+    def stiffness_over_mass(self) -> Axes:
+        """Md⁻¹Kd, 1/s², per task axis."""
+        return axes(self.impedance.stiffness / self.impedance.mass)
 
     @cached_property
-    def inverse_mass(self) -> Pair:
-        """Md⁻¹, 1/kg."""
-        return pair(1.0 / self.impedance.mass)
+    def inverse_mass(self) -> Axes:
+        """Md⁻¹, 1/kg, per task axis."""
+        return axes(1.0 / self.impedance.mass)
 
 
 def elapsed(config: LawConfig, t: float, t_prev: float | None) -> float:
@@ -153,6 +209,8 @@ class ControlLaw(ABC):
         ParameterError names a missing or invalid one."""
         values = {}
         for spec in cls.parameters:
+            if spec.name in cls.per_axis:  # one value per task axis: as many as the impedance has
+                spec = dataclasses.replace(spec, length=config.impedance.axes)
             if spec.name not in config.gains:
                 raise ParameterError(
                     f"the law {cls.name} needs its parameter {spec.name!r}, missing from LawConfig.gains: "
@@ -168,10 +226,21 @@ class ControlLaw(ABC):
         `parameter_values` (default: those values as they are)."""
         return cls.parameter_values(config)
 
+    #: The task axes the law's maths is written for (None: any number of them).
+    task_axes: ClassVar[int | None] = None
+    #: Its array parameters that hold one value per task axis (declared with the planar task's
+    #: two; a config of m axes takes m).
+    per_axis: ClassVar[frozenset[str]] = frozenset()
+
     @classmethod
     def check(cls, config: LawConfig) -> None:
         """Raise ParameterError if `config` cannot work for this law (default: its parameters
-        must be present and valid)."""
+        must be present and valid, on as many task axes as it is written for)."""
+        if cls.task_axes is not None and config.impedance.axes != cls.task_axes:
+            raise ParameterError(
+                f"the law {cls.name} is written for the planar arm's {cls.task_axes} task axes (its model-based "
+                f"torque is the closed form's), not {config.impedance.axes}: on this task use imc_tde"
+            )
         cls.gains_of(config)
 
     def configure(self, config: LawConfig) -> None:
@@ -181,14 +250,14 @@ class ControlLaw(ABC):
         self.gains = self.gains_of(config)
 
     @abstractmethod
-    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
+    def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
         """Start from the measured `state` as if the law had been running: `tau_prev` is the
         torque applied over the last period and `prev_state` the measurement before `state`
         (None at start-up, when the arm is taken to be at rest)."""
 
     @abstractmethod
-    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
+    def update(self, state: ArmState, ref: ReferencePoint) -> Axes:
         """τ_k, N·m, for measurement `state` and reference `ref` at step k."""
 
-    def applied(self, tau: Pair) -> None:  # noqa: B027 - optional hook, no-op by default
+    def applied(self, tau: Axes) -> None:  # noqa: B027 - optional hook, no-op by default
         """Told the torque that was really applied when it differs from `update`'s (saturation)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from imcic_ros.core.arm import Pair
-from imcic_ros.core.laws.base import ArmState, ControlLaw, LawConfig, model_based_torque
+from imcic_ros.core.laws.base import ArmState, Axes, ControlLaw, LawConfig, model_based_torque
 from imcic_ros.core.trajectory import ReferencePoint
 
 __all__ = ["DbIc", "impedance_acceleration"]
@@ -32,13 +32,14 @@ class DbIc(ControlLaw):
     """τ = M̂ J⁻¹(u_d − J̇q̇) + N̂ + Jᵀ F_e with u_d of (6): the desired impedance imposed through
     the controller's dynamic model. Exact with a perfect model; sensitive to model error (18)."""
 
+    task_axes = 2
     name = "db_ic"
     summary = "dynamics-based impedance control, eqs. (5)-(6)"
     title = "DB-IC"
     color = "tab:red"
     parameters = ()  # no gains of its own: the impedance and the model are all it uses
 
-    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
+    def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
         """DB-IC is static: nothing to initialise."""
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Pair:

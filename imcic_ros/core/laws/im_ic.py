@@ -14,7 +14,7 @@ about Bd/Md; PB-IC's large Kp cannot be reused here.
 from __future__ import annotations
 
 from imcic_ros.core.arm import Pair, pair
-from imcic_ros.core.laws.base import ArmState, ControlLaw, LawConfig, model_based_torque
+from imcic_ros.core.laws.base import ArmState, Axes, ControlLaw, LawConfig, model_based_torque
 from imcic_ros.core.laws.db_ic import impedance_acceleration
 from imcic_ros.core.laws.pb_ic import InnerLoopGains, inner_loop_acceleration
 from imcic_ros.core.paramspec import double_array
@@ -26,6 +26,7 @@ __all__ = ["ImIc"]
 class ImIc(ControlLaw):
     """PB-IC whose impedance model restarts from the measured state at every step."""
 
+    task_axes = 2
     name = "im_ic"
     summary = "instantaneous-model impedance control (assumed reading of Valency & Zacksenhouse)"
     title = "IM-IC"
@@ -57,7 +58,7 @@ class ImIc(ControlLaw):
         v = cls.parameter_values(config)
         return InnerLoopGains(pair(v["im_ic.kp"]), pair(v["im_ic.kv"]))
 
-    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
+    def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
         """The model is re-started from the measurement at every step: nothing to keep."""
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Pair:

@@ -32,8 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from imcic_ros.core.arm import Pair, PairMat, pair, solve2
-from imcic_ros.core.laws.base import ArmState, ControlLaw, LawConfig, elapsed
+from imcic_ros.core.laws.base import ArmState, Axes, ControlLaw, LawConfig, axes, elapsed, task_force, transpose_times
 from imcic_ros.core.laws.tde_estimators import (
     ESTIMATORS,
     VELOCITY_MODELS,
@@ -64,13 +63,13 @@ class TdeGains(NamedTuple):
     unused by `paper`); coulomb: ĉ per joint, N·m, and coulomb_velocity: v_c, rad/s, of the
     variants' friction compensation (`tde_estimators.coulomb_force`)."""
 
-    mbar: Pair
+    mbar: Axes
     lpf_cutoff: float
     filter_gain: float
-    effective_mbar: Pair
+    effective_mbar: Axes
     estimator: str = "paper"
     settings: EstimatorSettings = EstimatorSettings(0, False, 1.0, 1.0)
-    coulomb: Pair = (0.0, 0.0)
+    coulomb: Axes = (0.0, 0.0)
     coulomb_velocity: float = 0.01
 
 
@@ -129,6 +128,7 @@ class ImcTde(ControlLaw):
     summary = "proposed: IMC structure + time-delay estimation, eqs. (27), (33), (41)-(45)"
     title = "Proposed (IMC+TDE)"
     color = "tab:green"
+    per_axis = frozenset({"tde.mbar"})
     parameters = (
         double_array(
             "tde.mbar",
@@ -214,17 +214,18 @@ class ImcTde(ControlLaw):
 
     def __init__(self, config: LawConfig) -> None:
         super().__init__(config)
-        self.v_prev: Pair = (0.0, 0.0)
-        self.x_prev: Pair = (0.0, 0.0)
-        self.dx_prev: Pair = (0.0, 0.0)
-        self.f_prev: Pair = (0.0, 0.0)
+        m = config.impedance.axes
+        self.v_prev: Axes = (0.0,) * m
+        self.x_prev: Axes = (0.0,) * m
+        self.dx_prev: Axes = (0.0,) * m
+        self.f_prev: Axes = (0.0,) * m
         self.t_prev: float | None = None
-        self.jac: PairMat = ((1.0, 0.0), (0.0, 1.0))
+        self.jac: tuple[Axes, ...] = tuple(tuple(float(i == j) for j in range(m)) for i in range(m))
         # The variants' state (None while `paper` runs), and the estimate (ĥ, e) of the last step
         # of `paper`, from which a switch to a variant starts.
         self.matched: MatchedEstimator | None = None
-        self.last_estimate: tuple[Pair, Pair] = ((0.0, 0.0), (0.0, 0.0))
-        self.f_coulomb: Pair = (0.0, 0.0)  # F_c of the last step (tde.coulomb)
+        self.last_estimate: tuple[Axes, Axes] = ((0.0,) * m, (0.0,) * m)
+        self.f_coulomb: Axes = (0.0,) * m  # F_c of the last step (tde.coulomb)
 
     @classmethod
     def stable_range(cls, config: LawConfig) -> tuple[float, float]:
@@ -234,7 +235,7 @@ class ImcTde(ControlLaw):
         imp = config.impedance
         gains = cls.gains_of(config)
         ratios = []
-        for i in range(2):
+        for i in range(imp.axes):
             beta, kappa = float(imp.damping[i] / imp.mass[i]), float(imp.stiffness[i] / imp.mass[i])
             if gains.estimator == "paper":
                 ratios.append(stable_mass_ratios(beta, kappa, config.period))
@@ -246,7 +247,7 @@ class ImcTde(ControlLaw):
     @classmethod
     def gains_of(cls, config: LawConfig) -> TdeGains:
         v = cls.parameter_values(config)
-        mbar, cutoff = pair(v["tde.mbar"]), v["tde.lpf_cutoff"]
+        mbar, cutoff = axes(v["tde.mbar"]), v["tde.lpf_cutoff"]
         g = filter_gain(cutoff, config.period)
         estimator = v["tde.estimator"]
         observer = estimator == "observer"
@@ -256,8 +257,8 @@ class ImcTde(ControlLaw):
             filter_gain(v["tde.observer_cutoff"], config.period) if observer else 1.0,
             filter_gain(v["tde.imc_cutoff"], config.period) if observer else 1.0,
         )
-        coulomb = pair(v["tde.coulomb"]) if estimator != "paper" else (0.0, 0.0)
-        effective = (g * mbar[0], g * mbar[1])
+        coulomb = axes(v["tde.coulomb"]) if estimator != "paper" else (0.0, 0.0)
+        effective = tuple(g * b for b in mbar)
         return TdeGains(mbar, cutoff, g, effective, estimator, settings, coulomb, v["tde.coulomb_velocity"])
 
     @classmethod
@@ -289,29 +290,30 @@ class ImcTde(ControlLaw):
             "Choose tde.mbar (and tde.lpf_cutoff) inside that range."
         )
 
-    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
+    def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
         """Start with the internal model at the measured state, F_u continuing τ_prev.
 
         With v_{k−1} = a_{k−1} + Md⁻¹(Bd ẋ_{k−1} + Kd x_{k−1}) the first u_k equals DB-IC's u_d,
         and F_{u,k−1} = J⁻ᵀ τ_prev makes the first command continue the applied torque.
         """
         cfg = self.config
+        axis = range(len(state.x))
         if prev_state is None:
-            x_p, dx_p, a_prev = state.x, state.dx, (0.0, 0.0)
+            x_p, dx_p, a_prev = state.x, state.dx, (0.0,) * len(axis)
             self.t_prev = state.t - cfg.period
         else:
             x_p, dx_p, self.t_prev = prev_state.x, prev_state.dx, prev_state.t
             dt = elapsed(cfg, state.t, prev_state.t)
-            a_prev = ((state.dx[0] - dx_p[0]) / dt, (state.dx[1] - dx_p[1]) / dt)
+            a_prev = tuple((state.dx[i] - dx_p[i]) / dt for i in axis)
         b, k = cfg.damping_over_mass, cfg.stiffness_over_mass
         self.x_prev, self.dx_prev = x_p, dx_p
-        self.v_prev = (a_prev[0] + b[0] * dx_p[0] + k[0] * x_p[0], a_prev[1] + b[1] * dx_p[1] + k[1] * x_p[1])
+        self.v_prev = tuple(a_prev[i] + b[i] * dx_p[i] + k[i] * x_p[i] for i in axis)
         self.jac = state.jac
         self.matched = None
         self.applied(tau_prev)
         gm, f = self.gains.effective_mbar, self.f_prev
         # ĥ of (24) for the last period, e = 0: the internal model at the measured state.
-        self.last_estimate = ((f[0] - gm[0] * a_prev[0], f[1] - gm[1] * a_prev[1]), (0.0, 0.0))
+        self.last_estimate = (tuple(f[i] - gm[i] * a_prev[i] for i in axis), (0.0,) * len(axis))
         if self.gains.estimator != "paper":
             self._start_matched()
 
@@ -335,7 +337,7 @@ class ImcTde(ControlLaw):
         else:
             self.matched.configure(self.gains.settings)
 
-    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
+    def update(self, state: ArmState, ref: ReferencePoint) -> Axes:
         if self.matched is not None:
             return self._update_matched(state, ref, self.matched)
         cfg = self.config
@@ -344,8 +346,9 @@ class ImcTde(ControlLaw):
         x, dx, fe = state.x, state.dx, state.f_ext
         x_p, dx_p, v_p, f_p = self.x_prev, self.dx_prev, self.v_prev, self.f_prev
         dt = elapsed(cfg, state.t, self.t_prev)
-        v, f_u, h, e = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]
-        for i in (0, 1):  # Md, Bd, Kd and M̄x are diagonal: the axes are independent
+        m = len(x)
+        v, f_u, h, e = [0.0] * m, [0.0] * m, [0.0] * m, [0.0] * m
+        for i in range(m):  # Md, Bd, Kd and M̄x are diagonal: the axes are independent
             a_prev = (dx[i] - dx_p[i]) / dt
             # Md⁻¹(Bd ẋ + Kd x) at k−1 and at k: the internal-model terms of (45) and (27).
             w_prev = b[i] * dx_p[i] + k[i] * x_p[i]
@@ -355,13 +358,12 @@ class ImcTde(ControlLaw):
             f_u[i] = f_p[i] + gm[i] * (u - a_prev)  # (33), (43)
             # ĥ of (24) and the IMC error of (45), kept only for a switch to a variant estimator
             h[i], e[i] = f_p[i] - gm[i] * a_prev, a_prev + w_prev - v_p[i]
-        self.last_estimate = ((h[0], h[1]), (e[0], e[1]))
-        self.v_prev, self.f_prev = (v[0], v[1]), (f_u[0], f_u[1])
+        self.last_estimate = (tuple(h), tuple(e))
+        self.v_prev, self.f_prev = tuple(v), tuple(f_u)
         self.x_prev, self.dx_prev, self.t_prev, self.jac = x, dx, state.t, state.jac
-        (j00, j01), (j10, j11) = state.jac
-        return (j00 * f_u[0] + j10 * f_u[1], j01 * f_u[0] + j11 * f_u[1])  # τ = Jᵀ F_u
+        return transpose_times(state.jac, self.f_prev)  # τ = Jᵀ F_u
 
-    def _update_matched(self, state: ArmState, ref: ReferencePoint, est: MatchedEstimator) -> Pair:
+    def _update_matched(self, state: ArmState, ref: ReferencePoint, est: MatchedEstimator) -> Axes:
         """`delay_aware` and `observer` (tde_estimators.py): (24), (45), (27), (33) with the force
         and the internal model that produced the measured acceleration, ĥ and e low-passed.
 
@@ -374,26 +376,25 @@ class ImcTde(ControlLaw):
         x_p, dx_p = self.x_prev, self.dx_prev
         dt = elapsed(cfg, state.t, self.t_prev)
         c = self.gains.coulomb
-        fc = coulomb_force(state.jac, dxd, c, self.gains.coulomb_velocity) if c[0] or c[1] else (0.0, 0.0)
-        v, f_u, h, e = [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]
-        for i in (0, 1):
+        m = len(x)
+        fc = coulomb_force(state.jac, dxd, c, self.gains.coulomb_velocity) if any(c) else (0.0,) * m
+        v, f_u, h, e = [0.0] * m, [0.0] * m, [0.0] * m, [0.0] * m
+        for i in range(m):
             a_prev = (dx[i] - dx_p[i]) / dt
             w_prev = b[i] * dx_p[i] + k[i] * x_p[i]
             h[i], e[i] = est.estimate(a_prev, w_prev, gm[i], i)
             v[i] = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - e[i]  # (45)
             u = v[i] - (b[i] * dx[i] + k[i] * x[i])  # (27)
             f_u[i] = h[i] + gm[i] * u  # (33)
-        self.v_prev = (v[0], v[1])
-        est.push((f_u[0], f_u[1]), self.v_prev, (h[0], h[1]), (e[0], e[1]))  # the estimate's F_u − F_c
-        f_u[0], f_u[1] = f_u[0] + fc[0], f_u[1] + fc[1]  # friction-aware: F_c at once
-        self.f_prev, self.f_coulomb = (f_u[0], f_u[1]), fc
+        self.v_prev = tuple(v)
+        est.push(tuple(f_u), self.v_prev, tuple(h), tuple(e))  # the estimate's F_u − F_c
+        self.f_prev, self.f_coulomb = tuple(f_u[i] + fc[i] for i in range(m)), fc  # F_c at once
         self.x_prev, self.dx_prev, self.t_prev, self.jac = x, dx, state.t, state.jac
-        (j00, j01), (j10, j11) = state.jac
-        return (j00 * f_u[0] + j10 * f_u[1], j01 * f_u[0] + j11 * f_u[1])  # τ = Jᵀ F_u
+        return transpose_times(state.jac, self.f_prev)  # τ = Jᵀ F_u
 
-    def applied(self, tau: Pair) -> None:
-        """Saturation: TDE must remember the force really applied, F_u = J⁻ᵀ τ, or it winds up."""
-        self.f_prev = pair(solve2(np.asarray(self.jac).T, np.asarray(tau, dtype=float)))
+    def applied(self, tau: Axes) -> None:
+        """Saturation: TDE must remember the force really applied (Jᵀ F_u = τ) or it winds up."""
+        self.f_prev = task_force(self.jac, tau)
         if self.matched is not None:
             fc = self.f_coulomb
-            self.matched.applied((self.f_prev[0] - fc[0], self.f_prev[1] - fc[1]))
+            self.matched.applied(tuple(f - c for f, c in zip(self.f_prev, fc)))

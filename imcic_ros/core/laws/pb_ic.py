@@ -8,7 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from imcic_ros.core.arm import Pair, pair, solve2
-from imcic_ros.core.laws.base import ArmState, ControlLaw, LawConfig, elapsed, model_based_torque
+from imcic_ros.core.laws.base import ArmState, Axes, ControlLaw, LawConfig, elapsed, model_based_torque
 from imcic_ros.core.laws.db_ic import impedance_acceleration
 from imcic_ros.core.paramspec import double_array
 from imcic_ros.core.trajectory import ReferencePoint
@@ -52,6 +52,7 @@ class PbIc(ControlLaw):
     have built up itself to hold that torque, e.g. ~50 µm against the joint friction.
     """
 
+    task_axes = 2
     name = "pb_ic"
     summary = "position-based impedance control with an inner position loop, eqs. (8)-(10)"
     title = "PB-IC"
@@ -81,8 +82,8 @@ class PbIc(ControlLaw):
 
     def __init__(self, config: LawConfig) -> None:
         super().__init__(config)
-        self.xr: Pair = (0.0, 0.0)
-        self.dxr: Pair = (0.0, 0.0)
+        self.xr: Axes = (0.0, 0.0)
+        self.dxr: Axes = (0.0, 0.0)
         self._ddxr: Pair = (0.0, 0.0)  # ẍ_r of the last step, held until this one
         self._t_prev: float | None = None
         self._u_hold: Pair | None = None
@@ -92,7 +93,7 @@ class PbIc(ControlLaw):
         v = cls.parameter_values(config)
         return InnerLoopGains(pair(v["pb_ic.kp"]), pair(v["pb_ic.kv"]))
 
-    def reset(self, state: ArmState, tau_prev: Pair, prev_state: ArmState | None = None) -> None:
+    def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
         model = self.config.model
         # The u_p that eq. (5) maps to τ_prev: u = J M̂⁻¹(τ − N̂ − Jᵀ F_e) + J̇q̇. The offset δ
         # that produces it needs the reference, so it is placed at the first update.

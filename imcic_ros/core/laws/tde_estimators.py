@@ -69,7 +69,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from imcic_ros.core.arm import Pair
+from imcic_ros.core.laws.base import Axes
 from imcic_ros.core.memo import memoized
 
 __all__ = [
@@ -101,20 +101,30 @@ class EstimatorSettings(NamedTuple):
     imc_gain: float
 
 
-def coulomb_force(jac: tuple[Pair, Pair], dx_d: Pair, coulomb: Pair, velocity: float) -> Pair:
+def coulomb_force(jac: tuple[Axes, ...], dx_d: Axes, coulomb: Axes, velocity: float) -> Axes:
     """F_c = J⁻ᵀ (ĉ ⊙ tanh(J⁻¹ẋ_d / v_c)), N: the task-space force of the Coulomb friction that
     the reference's joint velocities meet (`jac` as rows, `dx_d` m/s, `coulomb` N·m per joint,
-    `velocity` v_c rad/s); zero at a singular J."""
-    (j00, j01), (j10, j11) = jac
-    det = j00 * j11 - j01 * j10
-    if det == 0.0:
-        return (0.0, 0.0)
-    qd0, qd1 = (j11 * dx_d[0] - j01 * dx_d[1]) / det, (j00 * dx_d[1] - j10 * dx_d[0]) / det
-    t0, t1 = coulomb[0] * math.tanh(qd0 / velocity), coulomb[1] * math.tanh(qd1 / velocity)
-    return ((j11 * t0 - j10 * t1) / det, (j00 * t1 - j01 * t0) / det)  # solves Jᵀ F = τ
+    `velocity` v_c rad/s); zero at a singular J. For a redundant arm J⁻¹ẋ_d is the
+    least-norm joint velocity and J⁻ᵀ the least-squares force (*assumed*: the friction of the
+    null-space motion is left to the posture)."""
+    m, n = len(jac), len(jac[0])
+    if m == n == 2:
+        (j00, j01), (j10, j11) = jac
+        det = j00 * j11 - j01 * j10
+        if det == 0.0:
+            return (0.0, 0.0)
+        qd0, qd1 = (j11 * dx_d[0] - j01 * dx_d[1]) / det, (j00 * dx_d[1] - j10 * dx_d[0]) / det
+        t0, t1 = coulomb[0] * math.tanh(qd0 / velocity), coulomb[1] * math.tanh(qd1 / velocity)
+        return ((j11 * t0 - j10 * t1) / det, (j00 * t1 - j01 * t0) / det)  # solves Jᵀ F = τ
+    j = np.asarray(jac, dtype=float)  # (m, n)
+    if np.linalg.matrix_rank(j) < m:
+        return (0.0,) * m
+    qd = np.linalg.lstsq(j, np.asarray(dx_d, dtype=float), rcond=None)[0]
+    tau = np.asarray(coulomb, dtype=float) * np.tanh(qd / velocity)
+    return tuple(float(f) for f in np.linalg.lstsq(j.T, tau, rcond=None)[0])
 
 
-def _matched(history: list[Pair], i: int, settings: EstimatorSettings) -> float:
+def _matched(history: list[Axes], i: int, settings: EstimatorSettings) -> float:
     """W X on axis i: `history[j]` holds X_{k−1−j}."""
     d = settings.delay_steps
     if settings.difference:
@@ -135,12 +145,12 @@ class MatchedEstimator:
     model outputs of the last d + 2 periods, and the (filtered) ĥ and e of the last step with
     the first sections of their low-passes."""
 
-    def __init__(self, settings: EstimatorSettings, f_prev: Pair, v_prev: Pair, h: Pair, e: Pair) -> None:
+    def __init__(self, settings: EstimatorSettings, f_prev: Axes, v_prev: Axes, h: Axes, e: Axes) -> None:
         """Start as if F_u had been `f_prev` and v `v_prev` for ever, with the estimate `h` (N)
         and the IMC error `e` (m/s²): the state the published law leaves (bumpless)."""
         self.settings = settings
-        self.forces: list[Pair] = [f_prev] * (settings.delay_steps + 2)
-        self.models: list[Pair] = [v_prev] * (settings.delay_steps + 2)
+        self.forces: list[Axes] = [f_prev] * (settings.delay_steps + 2)
+        self.models: list[Axes] = [v_prev] * (settings.delay_steps + 2)
         self.h, self.e = h, e
         self.h1, self.e1 = list(h), list(e)  # the first sections of the low-passes
 
@@ -161,7 +171,7 @@ class MatchedEstimator:
         self.e1[i], e = _lowpass2(self.e1[i], self.e[i], e_raw, s.imc_gain)
         return h, e
 
-    def push(self, f_u: Pair, v: Pair, h: Pair, e: Pair) -> None:
+    def push(self, f_u: Axes, v: Axes, h: Axes, e: Axes) -> None:
         """Record step k: F_u,k, v_k and the estimate."""
         self.forces.insert(0, f_u)
         self.forces.pop()
@@ -169,7 +179,7 @@ class MatchedEstimator:
         self.models.pop()
         self.h, self.e = h, e
 
-    def applied(self, f_u: Pair) -> None:
+    def applied(self, f_u: Axes) -> None:
         """Saturation: the force really commanded at the last step (no wind-up)."""
         self.forces[0] = f_u
 
