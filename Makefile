@@ -66,10 +66,11 @@ $(PKG_STAMP): $(DEPS_STAMP) $(PKG_INPUTS)
 # The tests that start no process of their own: pytest.ini's markers ros, install, serial, long and
 # process name every test that does (an in-process rclpy node is not a process and stays in).
 # test_bag_beside_a_driver is left out: each of its tests writes a 16.5 s run as a bag and
-# analyses it twice (in memory and streaming): as much CPU time as the rest; make test runs it.
+# analyses it twice (in memory and streaming): as much CPU time as the rest; test_task_run runs
+# the 20 s task on the Panda and the UR5 seven times (~50 s of CPU); make test runs both.
 TEST_WORKERS ?= 2
 CHECK_MARKERS := not ros and not install and not serial and not long and not process
-CHECK_LEFT_OUT := --ignore=test/test_bag_beside_a_driver.py
+CHECK_LEFT_OUT := --ignore=test/test_bag_beside_a_driver.py --ignore=test/test_task_run.py
 check: venv
 	$(ROS_ENV) $(VPY) -m pytest -q -m "$(CHECK_MARKERS)" $(CHECK_LEFT_OUT) -n $(TEST_WORKERS) test
 

@@ -136,8 +136,8 @@ def _gains(setup: SetUp) -> np.ndarray:
     law = setup.controller.law
     cfg = law.config
     g = np.zeros(cl.N_GAINS)
-    g[cl.G_L1], g[cl.G_L2] = cfg.model.link_lengths
-    g[cl.G_A1 : cl.G_G2 + 1] = cfg.model.coefficients
+    g[cl.G_L1], g[cl.G_L2] = cfg.planar_model.link_lengths
+    g[cl.G_A1 : cl.G_G2 + 1] = cfg.planar_model.coefficients
     g[cl.G_B0 : cl.G_B1 + 1] = cfg.damping_over_mass
     g[cl.G_K0 : cl.G_K1 + 1] = cfg.stiffness_over_mass
     g[cl.G_IM0 : cl.G_IM1 + 1] = cfg.inverse_mass

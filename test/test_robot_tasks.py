@@ -117,3 +117,10 @@ def test_a_task_is_refused_with_what_to_change() -> None:
         RobotTask(**{**fields, "normal": (0.0, 0.0, 0.0)}, slide=(0.0, -1.0, 0.0))
     with pytest.raises(ParameterError, match=r"unknown task\.space 'posture'"):
         RobotTask(**{**fields, "space": "posture"}, slide=(0.0, -1.0, 0.0))
+
+
+def test_the_robots_urdfs_are_found_where_the_package_runs_from() -> None:
+    from imcic_ros.core.robot.tasks import default_urdf_dir
+
+    where = default_urdf_dir()
+    assert all((where / task.urdf).is_file() for task in ROBOT_TASKS.values())

@@ -259,7 +259,7 @@ class ImpedanceController:
 
     @staticmethod
     def _new_reference(settings: Settings) -> ReferenceSource:
-        return reference_source(settings.values, settings.trajectory, settings.law_config.model)
+        return reference_source(settings.values, settings.trajectory, settings.law_config.planar_model)
 
     def activate(self) -> None:
         """Start afresh at the next step (`reset`): the law bumplessly from the measured state
@@ -383,4 +383,4 @@ class ImpedanceController:
         measured force `f_ext` (N, in the sensor's frame) goes through the F/T chain first."""
         qp = (float(q[0]), float(q[1]))
         f = self.force((float(f_ext[0]), float(f_ext[1])), qp)
-        return ArmState.measure(self.settings.law_config.model, t, q, dq, f)
+        return ArmState.measure(self.settings.law_config.planar_model, t, q, dq, f)

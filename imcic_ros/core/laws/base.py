@@ -112,17 +112,19 @@ class ArmState(NamedTuple):
 class LawConfig:
     """Everything a law may read: what all laws share, and the laws' own parameter values.
 
-    impedance: Md, Bd, Kd; model: the controller's arm model (kinematics for all laws, dynamics
-    for the model-based ones); period: control period L, s; operational_inertia: (smallest,
-    largest) eigenvalue of M_x along the task from `model`, kg, against which TDE's M̄x is
-    checked; gains: parameter name → value for the parameters the laws declare
-    (`ControlLaw.parameters`), every registered law's, so that any law's `check` can run on the
-    set. A law reads only its own, through `ControlLaw.gains_of`. The defaults live in the
-    parameter declarations; `controller.Settings.from_parameters` builds a LawConfig.
+    impedance: Md, Bd, Kd, one value per task axis; model: the controller's model of the planar
+    arm, whose closed form the model-based laws use (None for a law on another arm, which then
+    takes its kinematics from `ArmState` only: `imc_tde`); period: control period L, s;
+    operational_inertia: (smallest, largest) eigenvalue of M_x along the task from the
+    controller's model, kg, against which TDE's M̄x is checked; gains: parameter name → value
+    for the parameters the laws declare (`ControlLaw.parameters`), every registered law's, so
+    that any law's `check` can run on the set. A law reads only its own, through
+    `ControlLaw.gains_of`. The defaults live in the parameter declarations;
+    `controller.Settings.from_parameters` builds a LawConfig.
     """
 
     impedance: Impedance
-    model: ArmModel
+    model: ArmModel | None
     period: float
     operational_inertia: tuple[float, float]
     gains: Mapping[str, Any] = field(default_factory=dict)
@@ -134,6 +136,13 @@ class LawConfig:
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
             raise ParameterError(f"operational_inertia must be 0 < min <= max kg, got {self.operational_inertia}")
         object.__setattr__(self, "gains", MappingProxyType(dict(self.gains)))
+
+    @property
+    def planar_model(self) -> ArmModel:
+        """`model`, for the laws that need the planar arm's closed form; ParameterError without."""
+        if self.model is None:
+            raise ParameterError("this law needs the controller's model of the planar arm (LawConfig.model)")
+        return self.model
 
     # Derived from the impedance, shared by every law: computed here and only here, as floats
     # per axis for the per-step maths. A law's own gains are derived in its `gains_of`.
@@ -241,6 +250,8 @@ class ControlLaw(ABC):
                 f"the law {cls.name} is written for the planar arm's {cls.task_axes} task axes (its model-based "
                 f"torque is the closed form's), not {config.impedance.axes}: on this task use imc_tde"
             )
+        if cls.task_axes is not None:
+            _ = config.planar_model  # the closed form it needs: ParameterError without one
         cls.gains_of(config)
 
     def configure(self, config: LawConfig) -> None:

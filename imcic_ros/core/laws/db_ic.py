@@ -44,4 +44,4 @@ class DbIc(ControlLaw):
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
         u = impedance_acceleration(self.config, ref.x, ref.dx, ref.ddx, state.x, state.dx, state.f_ext)
-        return model_based_torque(self.config.model, state, u)
+        return model_based_torque(self.config.planar_model, state, u)

@@ -69,4 +69,4 @@ class ImIc(ControlLaw):
         dxr = (dx[0] + a_r[0] * L, dx[1] + a_r[1] * L)
         xr = (x[0] + dx[0] * L + 0.5 * a_r[0] * L * L, x[1] + dx[1] * L + 0.5 * a_r[1] * L * L)
         u = inner_loop_acceleration(self.gains, xr, dxr, a_r, x, dx)
-        return model_based_torque(cfg.model, state, u)
+        return model_based_torque(cfg.planar_model, state, u)

@@ -94,7 +94,7 @@ class PbIc(ControlLaw):
         return InnerLoopGains(pair(v["pb_ic.kp"]), pair(v["pb_ic.kv"]))
 
     def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
-        model = self.config.model
+        model = self.config.planar_model
         # The u_p that eq. (5) maps to τ_prev: u = J M̂⁻¹(τ − N̂ − Jᵀ F_e) + J̇q̇. The offset δ
         # that produces it needs the reference, so it is placed at the first update.
         q, dq, jac, fe = np.asarray(state.q), np.asarray(state.dq), np.asarray(state.jac), np.asarray(state.f_ext)
@@ -126,4 +126,4 @@ class PbIc(ControlLaw):
             self._u_hold = None
         u = inner_loop_acceleration(self.gains, xr, dxr, ddxr, x, dx)
         self.xr, self.dxr, self._ddxr, self._t_prev = xr, dxr, ddxr, state.t
-        return model_based_torque(cfg.model, state, u)
+        return model_based_torque(cfg.planar_model, state, u)

@@ -41,8 +41,10 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import MappingProxyType
 from typing import NamedTuple
 
@@ -64,6 +66,7 @@ __all__ = [
     "WALL_KNOTS",
     "RobotTask",
     "WallKnots",
+    "default_urdf_dir",
     "pointing_down",
     "position_inertia_range",
     "robot_task",
@@ -241,6 +244,19 @@ def robot_task(name: str) -> RobotTask:
         return ROBOT_TASKS[name]
     except KeyError:
         raise ParameterError(f"no task for the robot {name!r}; known robots: {', '.join(ROBOT_TASKS)}") from None
+
+
+def default_urdf_dir() -> Path:
+    """Where the robots' URDFs are: share/imcic_ros/urdf under the first ament prefix that has
+    it (AMENT_PREFIX_PATH, then this Python's prefix: a colcon install, a venv), else the
+    urdf/ of the source tree this package runs from. ParameterError if none has them."""
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
+    candidates = [Path(p) / "share" / "imcic_ros" / "urdf" for p in prefixes]
+    candidates.append(Path(__file__).resolve().parents[3] / "urdf")
+    for path in candidates:
+        if (path / PANDA.urdf).is_file():
+            return path
+    raise ParameterError(f"no urdf/ with the robots' files in {', '.join(map(str, candidates))}: install the package")
 
 
 def task_joints(task: RobotTask, arm: UrdfArm, samples: int = 400, margin: float = JOINT_MARGIN) -> Mat:
