@@ -17,9 +17,33 @@ from imcic_ros.core.profiles import EXPERIMENT_PROFILES
 __all__ = ["add_parsers", "timed_assignment"]
 
 
+def _cmd_robot(args: argparse.Namespace) -> int:
+    from imcic_ros.paper.robots import ROBOT_RUNS, ROBOTS, robot_markdown, run_robot, write_robot_results
+
+    if args.robot not in ROBOTS:
+        print(f"imcic paper: --robot {args.robot!r} is not a robot with a task; known: {', '.join(ROBOTS)}",
+              file=sys.stderr)
+        return 2
+    start = time.perf_counter()
+    update, close = progress(f"paper on the {args.robot} (in-process)", not args.quiet)
+    try:
+        update(0, len(ROBOT_RUNS))
+        results = run_robot(args.robot, args.urdf_dir, update)
+    finally:
+        close()
+    written = write_robot_results(Path(args.out) / args.robot, args.robot, results)
+    print(robot_markdown(args.robot, results))
+    elapsed = time.perf_counter() - start
+    print(f"\n{len(results)} runs in {elapsed:.1f} s (in-process); wrote {', '.join(map(str, written))}\n")
+    return 0
+
+
 def _cmd_paper(args: argparse.Namespace) -> int:
     from imcic_ros.analysis import Report
     from imcic_ros.paper import experiments, markdown, run_offline, run_ros, write_json, write_results
+
+    if args.robot is not None:
+        return _cmd_robot(args)
 
     names = list(EXPERIMENT_PROFILES) if args.profile == "all" else [args.profile]
     how = "offline" if args.offline else "ROS 2 nodes"
@@ -157,6 +181,12 @@ def add_parsers(sub: Any) -> None:
     )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--robot",
+        help="experiment 1 on this URDF arm instead, in-process: a robot of imcic_ros/core/robot/tasks.py "
+        "(the proposed law against a table; OUT/ROBOT/robot.json and robot.md)",
+    )
+    p.add_argument("--urdf-dir", help="with --robot: the folder of the robots' URDFs (default: the installed ones)")
     p.set_defaults(func=_cmd_paper)
 
     p = sub.add_parser("run", help="one experiment through the ROS 2 nodes, recorded and analysed")

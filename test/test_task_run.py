@@ -1,0 +1,74 @@
+"""The paper's experiment on the Panda and the UR5, in process (imcic_ros/sim/urdf/task_run.py):
+the proposed law on the tool's position against the table, with the 6 kg payload and the 10 %
+model error. Each run is the whole 20 s task (~5 s here): `make check` leaves this file out."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imcic_ros.core.robot.tasks import PANDA, UR5
+from imcic_ros.errors import ParameterError
+from imcic_ros.paper.robots import ROBOT_RUNS
+from imcic_ros.sim.urdf.task_run import TaskRunSettings, describe, run_task, task_metrics
+
+URDF = Path(__file__).resolve().parents[1] / "urdf"
+PAYLOAD = TaskRunSettings(payload_mass=6.0)
+
+
+@pytest.mark.parametrize("task", [PANDA, UR5], ids=lambda t: t.robot)
+def test_the_proposed_law_holds_the_impedance_on_the_arm_with_the_payload(task: object) -> None:
+    run = run_task(task, URDF, PAYLOAD)  # type: ignore[arg-type]
+    m = task_metrics(run, task)  # type: ignore[arg-type]
+    print(f"\n{task.robot}: g·M̄x {run.mbar:.3f} kg in Λ {run.inertia_range[0]:.3f}-{run.inertia_range[1]:.3f} kg\n"  # type: ignore[attr-defined]
+          + describe(m))
+    assert m.first_contact_s is not None and 3.5 < m.first_contact_s < 4.5
+    assert m.free_deviation_mm < 0.1
+    assert m.contact_lost_s == 0.0
+    # At rest against the table the impedance's equilibrium, Kd (x_d − x) = F_e along the normal.
+    rest = (run.t > 14.5) & (run.t < 15.0)
+    np.testing.assert_allclose(-run.f_ext[rest, 2], 400.0 * 0.03 * 1.5e5 / (1.5e5 + 400.0), rtol=0.01)
+    assert max(m.sigma_rms_contact) < 0.05 * 12.0
+
+
+def test_the_null_space_posture_does_not_load_the_task() -> None:
+    """The redundant Panda with and without its posture term: the same task σ (the posture acts
+    in the null space only), while without it the joints wander along the self-motion."""
+    with_posture = run_task(PANDA, URDF, PAYLOAD)
+    without = run_task(PANDA, URDF, replace(PAYLOAD, posture_stiffness=0.0, posture_damping=0.0))
+    a, b = task_metrics(with_posture, PANDA), task_metrics(without, PANDA)
+    rms_a, rms_b = np.linalg.norm(a.sigma_rms_contact), np.linalg.norm(b.sigma_rms_contact)
+    print(f"\ncontact σ RMS with the posture {rms_a:.5f} N, without {rms_b:.5f} N; joint travel "
+          f"{np.ptp(with_posture.q, axis=0).max():.3f} against {np.ptp(without.q, axis=0).max():.3f} rad")
+    assert abs(rms_a - rms_b) <= 0.01 * max(rms_a, rms_b) + 1e-3
+    assert abs(a.impact_force_n - b.impact_force_n) <= 0.01 * b.impact_force_n
+    assert np.ptp(with_posture.q, axis=0).max() < np.ptp(without.q, axis=0).max()
+
+
+def test_a_law_that_needs_the_planar_closed_form_is_refused_with_the_reason() -> None:
+    with pytest.raises(ParameterError, match="planar arm's 2 task axes"):
+        run_task(PANDA, URDF, replace(PAYLOAD, law="db_ic", duration=0.01))
+
+
+def test_imcic_paper_robot_writes_the_table_and_the_reports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from imcic_ros.cli import main
+
+    assert main(["paper", "--robot", "ur5", "--out", str(tmp_path), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "Experiment 1 on the ur5" in printed and "6 kg payload, joint friction" in printed
+    report = json.loads((tmp_path / "ur5" / "robot.json").read_text())
+    assert report["robot"] == "ur5" and [r["run"] for r in report["runs"]] == [label for label, _ in ROBOT_RUNS]
+    for r in report["runs"]:
+        assert r["contact_lost_s"] == 0.0 and r["free_deviation_mm"] < 0.1 and 3.5 < r["first_contact_s"] < 4.5
+    assert (tmp_path / "ur5" / "robot.md").read_text().startswith("## Experiment 1 on the ur5")
+
+
+def test_imcic_paper_refuses_a_robot_without_a_task(capsys: pytest.CaptureFixture[str]) -> None:
+    from imcic_ros.cli import main
+
+    assert main(["paper", "--robot", "kuka", "--quiet"]) == 2
+    assert "known: panda, ur5" in capsys.readouterr().err
