@@ -14,15 +14,23 @@ import pytest
 from imcic_ros.core.robot.tasks import PANDA, UR5
 from imcic_ros.errors import ParameterError
 from imcic_ros.paper.robots import ROBOT_RUNS
-from imcic_ros.sim.urdf.task_run import TaskRunSettings, describe, run_task, task_metrics
+from imcic_ros.sim.urdf.task_run import TaskRun, TaskRunSettings, describe, run_task, task_metrics
 
 URDF = Path(__file__).resolve().parents[1] / "urdf"
 PAYLOAD = TaskRunSettings(payload_mass=6.0)
 
 
+@pytest.fixture(scope="module")
+def panda_with_payload() -> TaskRun:
+    """The Panda's run with the payload, shared by the tests that read it (~5 s each)."""
+    return run_task(PANDA, URDF, PAYLOAD)
+
+
 @pytest.mark.parametrize("task", [PANDA, UR5], ids=lambda t: t.robot)
-def test_the_proposed_law_holds_the_impedance_on_the_arm_with_the_payload(task: object) -> None:
-    run = run_task(task, URDF, PAYLOAD)  # type: ignore[arg-type]
+def test_the_proposed_law_holds_the_impedance_on_the_arm_with_the_payload(
+    task: object, request: pytest.FixtureRequest
+) -> None:
+    run = request.getfixturevalue("panda_with_payload") if task is PANDA else run_task(task, URDF, PAYLOAD)  # type: ignore[arg-type]
     m = task_metrics(run, task)  # type: ignore[arg-type]
     print(f"\n{task.robot}: g·M̄x {run.mbar:.3f} kg in Λ {run.inertia_range[0]:.3f}-{run.inertia_range[1]:.3f} kg\n"  # type: ignore[attr-defined]
           + describe(m))
@@ -35,10 +43,10 @@ def test_the_proposed_law_holds_the_impedance_on_the_arm_with_the_payload(task: 
     assert max(m.sigma_rms_contact) < 0.05 * 12.0
 
 
-def test_the_null_space_posture_does_not_load_the_task() -> None:
+def test_the_null_space_posture_does_not_load_the_task(panda_with_payload: TaskRun) -> None:
     """The redundant Panda with and without its posture term: the same task σ (the posture acts
     in the null space only), while without it the joints wander along the self-motion."""
-    with_posture = run_task(PANDA, URDF, PAYLOAD)
+    with_posture = panda_with_payload
     without = run_task(PANDA, URDF, replace(PAYLOAD, posture_stiffness=0.0, posture_damping=0.0))
     a, b = task_metrics(with_posture, PANDA), task_metrics(without, PANDA)
     rms_a, rms_b = np.linalg.norm(a.sigma_rms_contact), np.linalg.norm(b.sigma_rms_contact)

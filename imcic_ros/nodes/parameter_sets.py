@@ -110,11 +110,6 @@ class DeferredParameterSets:
             self._services.append(Service(impl, srv_type, full, _never, group, qos_profile_parameters))
         self._timer = node.create_timer(POLL_S, self.poll, clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
-    @property
-    def pending(self) -> int:
-        """Requests taken and not yet answered."""
-        return len(self._pending)
-
     def poll(self) -> None:
         """The timer: take new requests; do a slice of the work unless the steps do it."""
         for service in self._services:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,7 +39,7 @@ from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.friction import JointFriction
 from imcic_ros.sim.urdf.plant import UrdfPlant
 
-__all__ = ["TaskMetrics", "TaskRun", "TaskRunSettings", "run_task", "task_metrics"]
+__all__ = ["TaskMetrics", "TaskRun", "TaskRunSettings", "describe", "run_task", "task_metrics"]
 
 Vec = NDArray[np.float64]
 
@@ -98,13 +98,20 @@ class TaskRun:
     inertia_range: tuple[float, float]
 
 
-def _reference(task: RobotTask, t: float) -> ReferencePoint:
-    w, dw, ddw = task.trajectory()(t)  # the wall coordinates (along, off)
+def _reference(task: RobotTask) -> Callable[[float], ReferencePoint]:
+    """x_d(t), ẋ_d, ẍ_d in the base frame: the task's trajectory of wall coordinates (along, off),
+    built once, mapped through the wall's point, slide and normal."""
+    trajectory = task.trajectory()
     c, n, u = np.array(task.wall_point), np.array(task.normal), np.array(task.slide)
     n, u = n / np.linalg.norm(n), u / np.linalg.norm(u)
-    return ReferencePoint(
-        tuple(c + w[0] * u + w[1] * n), tuple(dw[0] * u + dw[1] * n), tuple(ddw[0] * u + ddw[1] * n)
-    )
+
+    def at(t: float) -> ReferencePoint:
+        w, dw, ddw = trajectory(t)
+        return ReferencePoint(
+            tuple(c + w[0] * u + w[1] * n), tuple(dw[0] * u + dw[1] * n), tuple(ddw[0] * u + ddw[1] * n)
+        )
+
+    return at
 
 
 def run_task(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRunSettings | None = None) -> TaskRun:
@@ -140,6 +147,7 @@ def run_task(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRu
     out = {k: np.empty((steps + 1, w)) for k, w in
            (("q", n), ("dq", n), ("x", 3), ("dx", 3), ("xd", 3), ("dxd", 3), ("ddxd", 3), ("f_ext", 3), ("tau", n))}
     t_all: Vec = np.arange(steps + 1, dtype=np.float64) * s.period
+    reference = _reference(task)
     for k in range(steps + 1):
         p = plant.state()
         tool = model.tool_state(p.q, p.dq)
@@ -150,7 +158,7 @@ def run_task(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRu
                          tuple(tool.jacobian_dot_qdot[:3].tolist()))
         if k == 0:
             law.reset(state, (0.0,) * n)
-        ref = _reference(task, float(t_all[k]))
+        ref = reference(float(t_all[k]))
         tau = np.array(law.update(state, ref))
         if s.posture_stiffness or s.posture_damping:
             tau = tau + posture.torque(space.operational_space(model.mass_matrix(p.q), tool.jacobian), p.q, p.dq)
