@@ -126,6 +126,9 @@
          publishes in frame_id tool_link (config/ros2_control.yaml); zero on the mock, the
          unloaded sensor in free space. -->
     <sensor name="ft_sensor">
+      <!-- The frame the six axes are in, the tool's: real_arm.launch.py takes the chain's tool
+           frame and the broadcaster's frame_id from it. -->
+      <param name="frame_id">tool_link</param>
       <state_interface name="force.x">
         <param name="initial_value">0.0</param>
       </state_interface>
