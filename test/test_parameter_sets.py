@@ -2,7 +2,7 @@
 in nodes/parameter_checks.py's worker process), through processes: the controller beside the
 simulator's driver profile, its step marks on (IMCIC_STEP_TRACE), and ten impedance changes
 through its set_parameters service while it holds, each a new value whose stability check
-takes ~20 ms. The commands are not held back for the check: the longest gap between two
+takes ~5 ms. The commands are not held back for the check: the longest gap between two
 commands while a set is answered stays within a few periods of a window with no set (it was
 20-40 ms longer when the check ran in one executor callback)."""
 
@@ -47,7 +47,7 @@ def test_a_parameter_set_does_not_hold_the_commands_for_its_check(
     windows = []  # (sent, answered) of each set, monotonic ns
     for k in range(10):
         # New values on both axes each time: two stability analyses that no cache holds (about
-        # 10 ms each here), on the controller's one executor thread unless they are moved off it.
+        # 2.5 ms each here), on the controller's one executor thread unless they are moved off it.
         stiffness = [400.0 + 37.0 * (k + 1), 400.0 + 41.0 * (k + 1)]
         sent = time.monotonic_ns()
         future = client.call_async(SetParameters.Request(parameters=[

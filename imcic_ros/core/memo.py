@@ -1,6 +1,6 @@
 """The slow, pure parts of a parameter check, kept by their arguments.
 
-A new impedance costs the TDE stability analysis (a bisection over eigenvalues, ~10 ms per
+A new impedance costs the TDE stability analysis (a bisection over eigenvalues, ~1-3 ms per
 task axis here) and new knots an inverse kinematics along the task; the rest of a check takes
 ~0.3 ms. Each such function is `memoized`: its results are kept (least recently used first
 out) under a name, and can be handed from one process to another (`new_entries`, `absorb`),

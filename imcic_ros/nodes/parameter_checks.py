@@ -2,7 +2,7 @@
 
 A parameter set is answered on the control executor (nodes/parameter_sets.py), between two
 steps. Most of a check takes ~0.3 ms; the TDE stability analysis of a new impedance and the
-inverse kinematics along new knots take 10-20 ms (core/memo.py), twenty periods without a
+inverse kinematics along new knots take 3-20 ms (core/memo.py), as many periods without a
 command if done there. They are first done here, in a process of its own that imports only the
 ROS-free core, at a lower priority, while the executor goes on answering states: the worker
 returns the results of the slow functions it computed (`memo.recording`), the node absorbs them
@@ -35,7 +35,7 @@ from typing import Any
 __all__ = ["ANSWER_TIMEOUT_S", "WORKER_NICE", "CheckWorker"]
 
 #: Longest wait for the worker's answer, s: past it the node's own check computes what is
-#: missing (~20 ms on the parameter thread), and the late answer is taken with the next request.
+#: missing (3-20 ms on the control thread), and the late answer is taken with the next request.
 #: The first answer comes after the worker's imports (~1 s here).
 ANSWER_TIMEOUT_S = 1.0
 #: The worker's nice value: it yields the CPU to the control loop and a driver, without being

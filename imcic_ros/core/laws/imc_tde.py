@@ -6,24 +6,21 @@ Per step k, with a_{k−1} = (ẋ_k − ẋ_{k−1})/L the acceleration measured
     u_k   = v_k − Md⁻¹(Bd ẋ_k + Kd x_k)                                                            (27)
     F_u,k = F_u,k−1 + g M̄x (u_k − a_{k−1}),  g = λL/(1 + λL), g = 1 without the filter        (33), (43)
     τ_k   = Jᵀ F_u,k
-(45) is (28) + (36) with the internal model x_m eliminated, so the law keeps no model state;
-in (28) read v_new = ẍ_δ + Md⁻¹(Bd ẋ_δ + Kd x_δ − F_e), as (31) shows. No robot model is used
-beyond the kinematics (x, J).
+(45) is (28) + (36) with the internal model x_m eliminated: the law keeps no model state; in
+(28) read v_new = ẍ_δ + Md⁻¹(Bd ẋ_δ + Kd x_δ − F_e), as (31) shows. Only the kinematics (x, J).
 
-Stability of TDE: with a_{k−1} from velocity differences and the torque held over L, the
-linearised loop of this law around a point mass m is stable only for r_min < g·M̄x/m < r_max
-(r_max ≈ 4/3 at L = 1 ms, r_min ≈ (Bd/Md)·L; computed, not assumed, by `stable_mass_ratios`).
-M̄x is therefore checked against r_max times the smallest and r_min times the largest
-eigenvalue of the operational-space inertia M_x along the task, from the controller's model.
+Stability of TDE: with a_{k−1} from velocity differences and the torque held over L, this law's
+loop around a point mass m is stable only for r_min < g·M̄x/m < r_max (r_max ≈ 4/3 at L = 1 ms,
+r_min ≈ (Bd/Md)·L: `stable_mass_ratios`), so M̄x is checked against r_max times the smallest and
+r_min times the largest eigenvalue of the operational inertia M_x along the task.
 
 `tde.estimator` = `paper` (the `paper` profile's) is the law above, unchanged. `delay_aware` and
 `observer` (the default, with one period of delay: stable beside a real arm's driver) replace
 the estimate of (24) and the correction of (45) by the variants of `tde_estimators.py` (an
-actuation delay of `tde.delay_steps` periods, the velocity model
-`tde.velocity_model`, low-passes `tde.observer_cutoff`, `tde.imc_cutoff`), which keep the law
-stable and accurate under real sensors; their stable range of M̄x is computed from their own
-linearised loop. All of them can change at runtime; a change of estimator starts the new one
-from the state the old one leaves (bumpless).
+actuation delay of `tde.delay_steps` periods, the velocity model `tde.velocity_model`,
+low-passes `tde.observer_cutoff`, `tde.imc_cutoff`), stable and accurate under real sensors,
+with the stable range of M̄x of their own linearised loop. All can change at runtime; a new
+estimator starts from the state the old one leaves (bumpless).
 """
 
 from __future__ import annotations
@@ -34,12 +31,14 @@ import numpy as np
 
 from imcic_ros.core.laws.base import ArmState, Axes, ControlLaw, LawConfig, axes, elapsed, task_force, transpose_times
 from imcic_ros.core.laws.tde_estimators import (
+    EDGE_STEPS,
     ESTIMATORS,
     VELOCITY_MODELS,
     EstimatorSettings,
     MatchedEstimator,
     coulomb_force,
     estimator_stable_ratios,
+    ratio_map,
 )
 from imcic_ros.core.memo import memoized
 from imcic_ros.core.paramspec import ParamSpec, double, double_array
@@ -105,15 +104,16 @@ def stable_mass_ratios(beta: float, kappa: float, period: float) -> tuple[float,
     """(r_min, r_max): the linearised free-space loop is stable (spectral radius < 1) for
     r_min < g·M̄x/m < r_max. r_max ≈ 4/3 at L = 1 ms; r_min ≈ (Bd/Md)·L: too small an M̄x
     lets the IMC recursion (45) outrun the estimate. Found by bisection from r = 1."""
+    at = ratio_map(lambda r: loop_matrix(r, beta, kappa, period))
 
     def stable(r: float) -> bool:
-        return loop_spectral_radius(r, beta, kappa, period) < 1.0
+        return float(np.max(np.abs(np.linalg.eigvals(at(r))))) < 1.0
 
     if not stable(1.0):
         return (1.0, 1.0)
 
     def edge(inside: float, outside: float) -> float:
-        for _ in range(40):
+        for _ in range(EDGE_STEPS):
             mid = 0.5 * (inside + outside)
             inside, outside = (mid, outside) if stable(mid) else (inside, mid)
         return inside

@@ -65,6 +65,7 @@ to rounding.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -73,6 +74,7 @@ from imcic_ros.core.laws.base import Axes
 from imcic_ros.core.memo import memoized
 
 __all__ = [
+    "EDGE_STEPS",
     "ESTIMATORS",
     "VELOCITY_MODELS",
     "EstimatorSettings",
@@ -81,6 +83,7 @@ __all__ = [
     "estimator_loop_matrix",
     "estimator_spectral_radius",
     "estimator_stable_ratios",
+    "ratio_map",
 ]
 
 #: `tde.estimator`'s choices: the published estimate, and this module's two variants.
@@ -241,6 +244,18 @@ def estimator_spectral_radius(
 
 #: The largest M̄x/m searched for: beyond it the range is reported as open.
 RATIO_CAP = 64.0
+#: Bisection steps for an edge of a stable range: the edge to 2⁻²⁸ of its bracket (on a log
+#: scale for `estimator_stable_ratios`: about 1e-7 of the ratio), far finer than any use of it.
+EDGE_STEPS = 28
+
+
+def ratio_map(build: Callable[[float], np.ndarray]) -> Callable[[float], np.ndarray]:
+    """A loop matrix of the ratio r, `build(r)`, as A₀ + r·A₁ from two builds: every entry of
+    these maps is affine in r (it scales the estimate's correction once), so a bisection over r
+    builds the matrix twice, not at every step (equal to `build(r)` to rounding)."""
+    a0 = build(0.0)
+    a1 = build(1.0) - a0
+    return lambda r: a0 + r * a1
 
 
 @memoized(maxsize=64)
@@ -251,8 +266,10 @@ def estimator_stable_ratios(
     r_min < M̄x/m < r_max (r_max = RATIO_CAP when it is stable up to it). Found by bisection
     from the stable ratio nearest 1 of a logarithmic scan; (1, 1) when none is stable."""
 
+    at = ratio_map(lambda r: estimator_loop_matrix(r, beta, kappa, period, settings))
+
     def stable(r: float) -> bool:
-        return estimator_spectral_radius(r, beta, kappa, period, settings) < 1.0
+        return float(np.max(np.abs(np.linalg.eigvals(at(r))))) < 1.0
 
     scan = sorted(np.geomspace(1e-3, RATIO_CAP, 61), key=lambda r: abs(math.log(r)))
     start = next((float(r) for r in scan if stable(float(r))), None)
@@ -260,7 +277,7 @@ def estimator_stable_ratios(
         return (1.0, 1.0)
 
     def edge(inside: float, outside: float) -> float:
-        for _ in range(40):
+        for _ in range(EDGE_STEPS):
             mid = math.sqrt(inside * outside)
             inside, outside = (mid, outside) if stable(mid) else (inside, mid)
         return inside
