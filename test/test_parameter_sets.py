@@ -64,7 +64,8 @@ def test_a_parameter_set_does_not_hold_the_commands_for_its_check(
     # them: a set checked on the control thread holds every command back meanwhile (a gap as long
     # as the check), and the states that arrive then are dropped (the newest only is kept), so it
     # is the gaps between commands, not the answered states' latencies, that show it.
-    out = load(tmp_path / "imcic_controller.npz")["command_out"]
+    marks = load(tmp_path / "imcic_controller.npz")
+    out = marks["command_out"]
     sent_at = np.array(sorted(out.values()))
     gaps, gap_start, gap_end = np.diff(sent_at), sent_at[:-1], sent_at[1:]
 
@@ -80,6 +81,17 @@ def test_a_parameter_set_does_not_hold_the_commands_for_its_check(
           "(min / median / max of 10); the longest gap between two commands while a set is answered "
           f"{during.min():.2f} / {np.median(during):.2f} / {during.max():.2f} ms, in as long a window "
           f"with no set {outside.min():.2f} / {np.median(outside):.2f} / {outside.max():.2f} ms")
+    # Each slice of the sets' way on the control thread (parameter_sets.py), by phase: taking the
+    # request, waiting for the worker, the check, the apply.
+    begin, end, cpu = marks["set_slice_begin"], marks["set_slice_end"], marks["set_slice_cpu"]
+    for phase, what in enumerate(("take", "wait", "check", "apply")):
+        keys = [k for k in begin if k % 10 == phase]
+        wall = np.array([end[k] - begin[k] for k in keys]) * 1e-6
+        used = np.array([cpu[k] for k in keys]) * 1e-6
+        assert len(keys) >= (10 if phase != 1 else 0), (phase, len(keys))
+        if len(keys):
+            print(f"slice {what}: {len(keys)}, wall {np.median(wall):.3f} / {wall.max():.3f} ms, CPU "
+                  f"{np.median(used):.3f} / {used.max():.3f} ms (median / max)")
     # The machine pauses for several ms with no set at all, in either kind of window. Checked in
     # one executor callback, each of these sets left a gap as long as its check: 21-39 ms here.
     # In slices between the steps, with its slow part in the worker, the longest gap while a set

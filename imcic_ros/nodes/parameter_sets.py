@@ -2,10 +2,10 @@
 its control loop.
 
 rclpy answers a parameter service inside one executor callback: the node's parameter callback
-runs the whole check there, and a check that computes for 20 ms (the TDE stability analysis of
-a new impedance) holds twenty commands back. The nodes spin rclpy's EventsExecutor, which runs
-one callback at a time and takes no coroutine services, and a second Python thread would take
-the interpreter from the control loop for as long as it computes. So the two set services are
+runs the whole check there, and a check that computes for 5 ms (the TDE stability analysis of
+a new impedance on two axes) holds five commands back. The nodes spin rclpy's EventsExecutor,
+which runs one callback at a time and takes no coroutine services, and a second Python thread
+would take the interpreter from the control loop for as long as it computes. So the two set services are
 taken over here, on the node's own executor and in its one thread:
 
 1. a timer (POLL_S, steady clock) takes the waiting requests from the services, which the
@@ -92,6 +92,7 @@ class DeferredParameterSets:
         self._pending: deque[_Request] = deque()
         self._services: list[Any] = []  # rclpy Services of the two set types
         self._stepped = -1.0  # time.monotonic() of the last `after_command`
+        self._slices = 0  # slices done, for the step marks
         # rclpy's ParameterService makes the four reading services; the two set services are
         # made here, once: replacing services that rclpy had made would lose the requests that a
         # client sent to them in between (a client that saw them ready before they went).
@@ -132,7 +133,23 @@ class DeferredParameterSets:
             self.work()
 
     def work(self) -> None:
-        """One slice of the first request's way (each well under a period)."""
+        """One slice of the first request's way (each well under a period). With the node's
+        step marks on (its `trace`, IMCIC_STEP_TRACE), the k-th slice is marked under the key
+        10·k + phase: `set_slice_begin` and `set_slice_end` (monotonic ns) and `set_slice_cpu`
+        (the CPU ns the thread spent in it)."""
+        t0 = time.monotonic_ns()
+        c0 = time.thread_time_ns()
+        phase = self._pending[0].phase
+        self._work()
+        c1 = time.thread_time_ns()
+        trace = getattr(self._node, "trace", None)
+        if trace is not None and trace.enabled:
+            self._slices += 1
+            trace.mark("set_slice_begin", self._slices * 10 + phase, t0)
+            trace.mark("set_slice_end", self._slices * 10 + phase)
+            trace.mark("set_slice_cpu", self._slices * 10 + phase, c1 - c0)
+
+    def _work(self) -> None:
         first = self._pending[0]
         worker = self._worker
         if first.phase == 0:
