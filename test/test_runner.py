@@ -392,6 +392,21 @@ def test_a_refused_change_raises_with_the_reason_and_leaves_no_process(
 
 
 @ros
+def test_a_run_whose_guard_stops_the_law_says_so_and_keeps_the_bag(
+    tmp_path: Path, started: list[subprocess.Popen[bytes]]
+) -> None:
+    """The controller answers no state after its guard's stop: the run's error names the breach
+    (from the controller's log), not a recorder that lost messages."""
+    with pytest.raises(RunError) as err:
+        run_experiment(tmp_path / "run", controller={"safety.max_speed": 0.001}, sim={"duration": 2.0}, progress=False)
+    assert_all_gone(started, 3)
+    text = str(err.value)
+    assert text.startswith("the controller's guard stopped the law during the run (stopped by safety.max_speed"), text
+    assert "lost messages" not in text and "/imcic/reference" in text, text
+    assert (tmp_path / "run" / "bag" / "metadata.yaml").is_file(), "the bag of the run up to the stop is kept"
+
+
+@ros
 def test_a_node_that_refuses_its_start_up_parameters_fails_the_run_with_its_reason(
     tmp_path: Path, started: list[subprocess.Popen[bytes]]
 ) -> None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -67,6 +67,13 @@ class Breach:
     threshold: float
     t: float
     text: str
+
+    #: How the controller's log line for a breach begins (`stop_line`); a run's checks find it.
+    STOPPED_BY: ClassVar[str] = "stopped by "
+
+    def stop_line(self) -> str:
+        """The controller's log line for this breach."""
+        return f"{self.STOPPED_BY}{self.limit} at {self.t:.3f} s: {self.text}; zero torque, inactive"
 
 
 class Guard:

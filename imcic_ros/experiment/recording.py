@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from imcic_ros.core.parameters import RECORDER_NODE
+from imcic_ros.core.safety import Breach
 from imcic_ros.errors import RunError
 from imcic_ros.experiment.arguments import file_parameters
 from imcic_ros.interface import COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, RECORDED_TOPICS, REFERENCE, qualified
@@ -35,11 +36,15 @@ def controller_readers(recorded: Sequence[str] | None, follow_clock: bool) -> in
     return 1 + recorder + (1 if follow_clock else 0)
 
 
-def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log: Path) -> None:
+def check_bag(
+    bag: Path, stats: Mapping[str, Any], namespace: str, log: Path, controller_log: Path | None = None
+) -> None:
     """RunError unless the closed bag holds every state the simulator published (steps + 1:
     t = 0 too) and, in lockstep, the controller's answer to each: a bag that lost messages
     (a recorder that fell further behind than the publishers' history) would give other
-    figures than the run had. `log`: the recorder's log, named in the error."""
+    figures than the run had. `log`: the recorder's log, named in the error. A controller
+    whose guard stopped the law (its `controller_log` says so) answers no state after that:
+    the error then says that, with the guard's reason, not that the recorder lost them."""
     import yaml
 
     try:
@@ -53,4 +58,23 @@ def check_bag(bag: Path, stats: Mapping[str, Any], namespace: str, log: Path) ->
     short = {t: (counts.get(t, 0), n) for t, n in wanted.items() if counts.get(t, 0) < n}
     if short:
         text = ", ".join(f"{t}: {got} of {n}" for t, (got, n) in short.items())
+        stop = _guard_stop(controller_log)
+        if stop and qualified(namespace, JOINT_STATES) not in short:
+            raise RunError(
+                f"the controller's guard stopped the law during the run ({stop}): it answered no state after that "
+                f"({text}); the bag {bag} holds the run; see {controller_log}"
+            )
         raise RunError(f"the bag {bag} lost messages of the run ({text}); see {log}")
+
+
+def _guard_stop(log: Path | None) -> str:
+    """The controller's first guard stop in its `log` ("" if none, or no log)."""
+    try:
+        text = log.read_text(errors="replace") if log is not None else ""
+    except OSError:
+        return ""
+    for line in text.splitlines():
+        at = line.find(Breach.STOPPED_BY)
+        if at >= 0 and "zero torque" in line:
+            return line[at:].strip()
+    return ""

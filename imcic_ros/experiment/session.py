@@ -258,7 +258,7 @@ class Session:
                 # It closes the bag at the first pause of the traffic: once the run's last
                 # messages, still on their way, are in.
                 self._spin_until(lambda: (bag / "metadata.yaml").is_file(), "see the bag closed", deadline)
-                check_bag(bag, stats, self.namespace, self._by_name["recorder"].log)
+                check_bag(bag, stats, self.namespace, self._by_name["recorder"].log, self._by_name["controller"].log)
         except BaseException as err:
             self._failed = str(err).splitlines()[0] if str(err) else type(err).__name__
             raise

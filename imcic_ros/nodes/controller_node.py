@@ -364,8 +364,7 @@ class ControllerNode(LifecycleNode):
         """The guard stopped the law: zero torque went out with this step; say why, and go
         inactive (the zero again, acknowledged) until someone activates the node again."""
         self.breach = breach
-        self.log.error(f"stopped by {breach.limit} at {breach.t:.3f} s: {breach.text}; zero torque, inactive "
-                       "until `ros2 lifecycle set /imcic_controller activate`")
+        self.log.error(f"{breach.stop_line()} until `ros2 lifecycle set /imcic_controller activate`")
         self._commanded = True  # the deactivation's safe stop sends the zero again and waits for it
         self.trigger_deactivate()
         self.health.report()  # the reason on /diagnostics now, not at the next second
