@@ -73,6 +73,13 @@ def test_imcic_paper_robot_writes_the_table_and_the_reports(tmp_path: Path, caps
     for r in report["runs"]:
         assert r["contact_lost_s"] == 0.0 and r["free_deviation_mm"] < 0.1 and 3.5 < r["first_contact_s"] < 4.5
     assert (tmp_path / "ur5" / "robot.md").read_text().startswith("## Experiment 1 on the ur5")
+    # The paper's figures 7-9, drawn (a PNG of the figure's size, not an empty canvas).
+    from matplotlib.image import imread
+
+    for name in ("fig7_paths.png", "fig8_force.png", "fig9_sigma.png"):
+        image = imread(tmp_path / "ur5" / name)
+        assert image.shape[0] > 300 and image.shape[1] > 500, (name, image.shape)
+        assert image[..., :3].std() > 0.05, f"{name} has nothing drawn"
 
 
 def test_imcic_paper_refuses_a_robot_without_a_task(capsys: pytest.CaptureFixture[str]) -> None:

@@ -31,7 +31,7 @@ def _cmd_robot(args: argparse.Namespace) -> int:
         results = run_robot(args.robot, args.urdf_dir, update)
     finally:
         close()
-    written = write_robot_results(Path(args.out) / args.robot, args.robot, results)
+    written = write_robot_results(Path(args.out) / args.robot, args.robot, results, plots=not args.no_plots)
     print(robot_markdown(args.robot, results))
     elapsed = time.perf_counter() - start
     print(f"\n{len(results)} runs in {elapsed:.1f} s (in-process); wrote {', '.join(map(str, written))}\n")

@@ -15,11 +15,12 @@ import json
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
+from typing import NamedTuple
 
 from imcic_ros.core.robot.tasks import ROBOT_TASKS, default_urdf_dir, robot_task
-from imcic_ros.sim.urdf.task_run import TaskMetrics, TaskRunSettings, run_task, task_metrics
+from imcic_ros.sim.urdf.task_run import TaskMetrics, TaskRun, TaskRunSettings, run_task, task_metrics
 
-__all__ = ["ROBOTS", "ROBOT_RUNS", "robot_markdown", "run_robot", "write_robot_results"]
+__all__ = ["ROBOTS", "ROBOT_RUNS", "RobotResult", "robot_markdown", "run_robot", "write_robot_results"]
 
 #: The robots `--robot` takes: every task but the planar arm's (that is `imcic paper` itself).
 ROBOTS = tuple(name for name in ROBOT_TASKS if name != "planar")
@@ -32,16 +33,26 @@ ROBOT_RUNS: tuple[tuple[str, TaskRunSettings], ...] = (
 )
 
 
+class RobotResult(NamedTuple):
+    """One of ROBOT_RUNS on a robot: its label, the effective g·M̄x (kg), the paper's figures
+    of the run and the run's samples."""
+
+    label: str
+    mbar: float
+    metrics: TaskMetrics
+    run: TaskRun
+
+
 def run_robot(
     robot: str, urdf_dir: str | Path | None = None, progress: Callable[[int, int], None] | None = None
-) -> list[tuple[str, float, TaskMetrics]]:
-    """(label, effective g·M̄x in kg, metrics) of each of ROBOT_RUNS on `robot`."""
+) -> list[RobotResult]:
+    """Each of ROBOT_RUNS on `robot`."""
     task = robot_task(robot)
     where = default_urdf_dir() if urdf_dir is None else Path(urdf_dir)
     out = []
     for i, (label, settings) in enumerate(ROBOT_RUNS):
         run = run_task(task, where, settings)
-        out.append((label, run.mbar, task_metrics(run, task)))
+        out.append(RobotResult(label, run.mbar, task_metrics(run, task), run))
         if progress is not None:
             progress(i + 1, len(ROBOT_RUNS))
     return out
@@ -51,7 +62,7 @@ def _axes(values: Sequence[float]) -> str:
     return " / ".join(f"{v:.3g}" for v in values)
 
 
-def robot_markdown(robot: str, results: Sequence[tuple[str, float, TaskMetrics]]) -> str:
+def robot_markdown(robot: str, results: Sequence[RobotResult]) -> str:
     """The table of `run_robot`'s results, in the planar tables' columns (σ per base axis)."""
     lines = [
         f"## Experiment 1 on the {robot}: the proposed law, 10 % model error, the table task",
@@ -60,7 +71,7 @@ def robot_markdown(robot: str, results: Sequence[tuple[str, float, TaskMetrics]]
         "| σ free RMS x / y / z N | σ contact RMS x / y / z N | σ contact max x / y / z N |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for label, mbar, m in results:
+    for label, mbar, m, _ in results:
         first = "–" if m.first_contact_s is None else f"{m.first_contact_s:.3g}"
         lines.append(
             f"| {label} | {mbar:.3f} | {m.free_deviation_mm:.3g} | {m.impact_force_n:.3g} | {first} | "
@@ -70,11 +81,17 @@ def robot_markdown(robot: str, results: Sequence[tuple[str, float, TaskMetrics]]
     return "\n".join(lines)
 
 
-def write_robot_results(out: Path, robot: str, results: Sequence[tuple[str, float, TaskMetrics]]) -> list[Path]:
-    """OUT/robot.json ({"robot": NAME, "runs": [{"run", "mbar", metrics...}]}) and OUT/robot.md."""
+def write_robot_results(out: Path, robot: str, results: Sequence[RobotResult], plots: bool = True) -> list[Path]:
+    """OUT/robot.json ({"robot": NAME, "runs": [{"run", "mbar", metrics...}]}), OUT/robot.md
+    and, with `plots`, the figures 7-9 (paper/robot_figures.py)."""
     out.mkdir(parents=True, exist_ok=True)
-    runs = [{"run": label, "mbar": mbar, **asdict(m)} for label, mbar, m in results]
+    runs = [{"run": r.label, "mbar": r.mbar, **asdict(r.metrics)} for r in results]
     js, md = out / "robot.json", out / "robot.md"
     js.write_text(json.dumps({"robot": robot, "runs": runs}, indent=2) + "\n")
     md.write_text(robot_markdown(robot, results) + "\n")
-    return [js, md]
+    written = [js, md]
+    if plots:
+        from imcic_ros.paper.robot_figures import robot_figures
+
+        written += robot_figures(out, robot, robot_task(robot), [(r.label, r.run, r.metrics) for r in results])
+    return written

@@ -39,7 +39,7 @@ from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.friction import JointFriction
 from imcic_ros.sim.urdf.plant import UrdfPlant
 
-__all__ = ["TaskMetrics", "TaskRun", "TaskRunSettings", "describe", "run_task", "task_metrics"]
+__all__ = ["TaskMetrics", "TaskRun", "TaskRunSettings", "describe", "run_sigma", "run_task", "task_metrics"]
 
 Vec = NDArray[np.float64]
 
@@ -198,11 +198,17 @@ def _max(a: Vec) -> tuple[float, ...]:
     return tuple(float(v) for v in np.abs(a).max(axis=0)) if len(a) else (math.nan,) * a.shape[1]
 
 
+def run_sigma(run: TaskRun) -> Vec:
+    """σ of eq. (46) of `run` per base axis (steps + 1, 3), N; ẍ from the sampled velocity
+    (central differences)."""
+    ddx = np.gradient(run.dx, run.settings.period, axis=0)
+    return impedance_error(run.settings.impedance, run.xd, run.dxd, run.ddxd, run.x, run.dx, ddx, run.f_ext)
+
+
 def task_metrics(run: TaskRun, task: RobotTask) -> TaskMetrics:
-    """`TaskMetrics` of `run`; ẍ from the sampled velocity (central differences)."""
+    """`TaskMetrics` of `run` (σ: `run_sigma`)."""
     t, period = run.t, run.settings.period
-    ddx = np.gradient(run.dx, period, axis=0)
-    sigma = impedance_error(run.settings.impedance, run.xd, run.dxd, run.ddxd, run.x, run.dx, ddx, run.f_ext)
+    sigma = run_sigma(run)
     press = -(run.f_ext @ (np.array(task.normal) / np.linalg.norm(task.normal)))  # N, into the wall
     contact = press > 0.0
     first = float(t[np.argmax(contact)]) if contact.any() else None

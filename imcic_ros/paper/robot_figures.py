@@ -1,0 +1,104 @@
+"""The paper's figures 7-9 for `imcic paper --robot NAME`: the runs of experiment 1 on a URDF
+arm, drawn as the planar arm's are, in the wall's own coordinates.
+
+The planar figures show x along the wall and y toward it; here the same two axes are the
+task's slide direction u and its normal n (core/robot/tasks.py `RobotTask`), measured from the
+wall's point, so a figure of the Panda reads like the paper's. The third direction (n × u) is
+the one the planar arm has not; σ is drawn on the base frame's x, y and z, as the tables give it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from imcic_ros.analysis.plots import save_figure
+from imcic_ros.core.robot.tasks import RobotTask
+from imcic_ros.sim.urdf.task_run import (
+    IMPACT_S,
+    SLIDE_END_S,
+    SLIDE_START_S,
+    TaskMetrics,
+    TaskRun,
+    run_sigma,
+)
+
+__all__ = ["robot_figures"]
+
+#: The runs' colours, in ROBOT_RUNS's order.
+COLORS = ("tab:green", "tab:blue", "tab:red", "tab:purple")
+#: |σ| is drawn on a log axis; exact zeros are lifted to this floor, N (ideal sensors leave σ
+#: of the robots' runs at 1e-5-1e-3 N, below the planar figures' floor).
+FLOOR = 1e-8
+
+
+def _wall_axes(task: RobotTask) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(point, u, n): the wall's point (3,) m, the slide direction and the normal (unit)."""
+    n = np.asarray(task.normal, float)
+    u = np.asarray(task.slide, float)
+    return np.asarray(task.wall_point, float), u / np.linalg.norm(u), n / np.linalg.norm(n)
+
+
+def _press(run: TaskRun, n: np.ndarray) -> np.ndarray:
+    """The force into the wall, N (positive while pressing)."""
+    return -(run.f_ext @ n)
+
+
+def robot_figures(
+    out: Path, robot: str, task: RobotTask, runs: Sequence[tuple[str, TaskRun, TaskMetrics]]
+) -> list[Path]:
+    """OUT/fig7_paths.png, fig8_force.png and fig9_sigma.png of `runs` ((label, run, metrics)
+    each) on `robot`'s `task`."""
+    out.mkdir(parents=True, exist_ok=True)
+    p, u, n = _wall_axes(task)
+    styles: list[dict[str, Any]] = [
+        {"color": COLORS[i % len(COLORS)], "label": label} for i, (label, _, _) in enumerate(runs)
+    ]
+    written = []
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    first = runs[0][1]
+    ax.plot((first.xd - p) @ u, -((first.xd - p) @ n), "k--", lw=1, label="desired")
+    for (_, run, _), style in zip(runs, styles):
+        ax.plot((run.x - p) @ u, -((run.x - p) @ n), lw=1.2, **style)
+    ax.axhline(0.0, color="0.5", lw=3, alpha=0.5, label="wall")
+    ax.set(
+        xlabel="along the wall, u (m)",
+        ylabel="toward the wall, -n (m)",
+        title=f"Fig. 7 on the {robot}: the tool's path in the wall's plane of motion",
+    )
+    ax.legend(fontsize=8)
+    written.append(save_figure(fig, out / "fig7_paths.png"))
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    for (_, run, _), style in zip(runs, styles):
+        for a in axes:
+            a.plot(run.t, _press(run, n), lw=1, **style)
+    contacts = [m.first_contact_s for _, _, m in runs if m.first_contact_s is not None]
+    if contacts:
+        t_c = min(contacts)
+        axes[1].set_xlim(t_c - 0.05, t_c + IMPACT_S)
+    axes[0].set(xlabel="t (s)", ylabel="force into the wall (N)", title=f"Fig. 8 on the {robot}: contact force")
+    axes[1].set(xlabel="t (s)", ylabel="force into the wall (N)", title=f"the first {IMPACT_S:g} s of contact")
+    axes[0].axvspan(SLIDE_START_S, SLIDE_END_S, color="0.9", zorder=0, label="the slide")
+    axes[0].legend(fontsize=8)
+    written.append(save_figure(fig, out / "fig8_force.png"))
+
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    for (_, run, _), style in zip(runs, styles):
+        sigma = np.maximum(np.abs(run_sigma(run)), FLOOR)
+        for axis, a in enumerate(axes):
+            a.semilogy(run.t, sigma[:, axis], lw=0.7, **style)
+    for a, name in zip(axes, "xyz"):
+        a.set(ylabel=f"|σ_{name}| (N)")
+        if contacts:
+            a.axvline(min(contacts), color="0.4", lw=0.8, ls=":")
+    axes[0].set_title(f"Fig. 9 on the {robot}: the impedance error of eq. (46) on the base axes")
+    axes[-1].set_xlabel("t (s)")
+    axes[0].legend(fontsize=8)
+    written.append(save_figure(fig, out / "fig9_sigma.png"))
+    return written
