@@ -89,7 +89,10 @@ def test_no_command_for_state_timeout_is_zero_torque_with_the_cause_then_a_bumpl
 ) -> None:
     node = controller
     assert node.active
-    _run(node, 0.2, 20.0)  # a 20 N push on the tip: the law commands torque
+    # A 20 N push on the tip: the law commands torque (50 steps, however slow the machine).
+    end = time.monotonic() + 10.0
+    while node.counters["steps"] <= 50 and time.monotonic() < end:
+        _period(node, 20.0, ("joint1", "joint2"))
     assert node.counters["steps"] > 50 and _last_command(node) != (0.0, 0.0)
     broke = time.monotonic()
     looks = []
