@@ -7,16 +7,20 @@ sample and the counters on a spread of configurations):
   `simulation.python_step`, taken by the Python controller, so the laws' bumpless resets (numpy
   arithmetic) are theirs; the state the Python objects hold after it is copied into arrays;
 - steps 1 … n − 1 run in `_loop`: the world of `world.py` / `sensors.py` and the controller of
-  `core/controller.py` in the same float operations, the laws from `compiled_laws.py` (a second
-  implementation, pinned to core/laws by the test), the plant through the same compiled kernels
-  of `dynamics.py`; the sensor noise is the generator's stream drawn before the loop, in the
-  blocks `SensorChain._normals` draws;
+  `core/controller.py` in the same float operations; the arm's kinematics, the reference and
+  the laws are core's own kernels (`arm.planar_task_kinematics`, `trajectory.minimum_jerk`, each
+  law's `*_step`, the functions the Python classes call), compiled with numba by
+  `jit.jit_family`, with the law's gain and state rows (`ControlLaw.gain_rows`, `state_rows`)
+  as float64 arrays; the plant runs through the same compiled kernels of `dynamics.py`; the
+  sensor noise is the generator's stream drawn before the loop, in the blocks
+  `SensorChain._normals` draws;
 - what the loop does not carry is left to the single-run runner: a run with events, or one whose
   law gave a non-finite torque (the controller restarts the law then, with numpy), is re-run by
-  `simulate`, and a run of a law without a twin in `compiled_laws.py` (COMPILED_LAWS: a law
-  added to the registry is one file and one line, and runs uncompiled) is `simulate`'s from the
-  start (`simulate_compiled` says which it did in `Run.compiled`). Whoever chooses this runner
-  for many runs says which laws run uncompiled with `warn_uncompiled`, once;
+  `simulate`, and a run of a law whose kernel `_law_update` does not call (COMPILED_LAWS: a law
+  added to the registry is one file and one line, and runs uncompiled until its kernel is
+  called here) is `simulate`'s from the start (`simulate_compiled` says which it did in
+  `Run.compiled`). Whoever chooses this runner for many runs says which laws run uncompiled
+  with `warn_uncompiled`, once;
 - the loop's controller reads the force as the sensors give it and follows the task from t = 0:
   a controller whose F/T chain is not the identity (`ft.offset`, `wrench.frame: tool`,
   `ft.filter_cutoff`), or whose reference is not the task without an approach, is `simulate`'s
@@ -27,27 +31,37 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from numba import njit
 
-from imcic_ros.core.laws import ControlLaw, DbIc, ImcTde, ImIc, PbIc, law_class
+from imcic_ros.core.arm import planar_task_kinematics
+from imcic_ros.core.laws import ArmState, ControlLaw, DbIc, ImcTde, ImIc, PbIc, law_class
+from imcic_ros.core.laws.base import planar_task_force
+from imcic_ros.core.laws.db_ic import db_ic_step
+from imcic_ros.core.laws.im_ic import im_ic_step
+from imcic_ros.core.laws.imc_tde import imc_tde_applied, imc_tde_step
+from imcic_ros.core.laws.pb_ic import pb_ic_step
+from imcic_ros.core.laws.tde_estimators import G_COULOMB, G_CV, planar_coulomb_force
 from imcic_ros.core.reference import TaskReference
+from imcic_ros.core.trajectory import minimum_jerk
 from imcic_ros.errors import UnknownLawError
 from imcic_ros.sim.dynamics import rk4_period, stick_slip_period, tip_state
 from imcic_ros.sim.sensors import NOISE_BLOCK, VELOCITY_ESTIMATES
 from imcic_ros.sim.simulation import Run, SetUp, finish, python_step, set_up, simulate
-from sim_node import compiled_laws as cl
+from sim_node.jit import jit_family
 
 __all__ = ["COMPILED_LAWS", "simulate_compiled", "uncompiled_laws", "warn_uncompiled"]
 
 log = logging.getLogger(__name__)
 
-#: The laws that `_loop` carries (their twins in compiled_laws.py), by class: a subclass is
+#: The laws that `_loop` carries (`_law_update` calls their kernels), by class: a subclass is
 #: another law, which may compute otherwise.
 COMPILED_LAWS: tuple[type[ControlLaw], ...] = (DbIc, PbIc, ImIc, ImcTde)
+#: Law codes of `_law_update`, in the order of COMPILED_LAWS.
+DB_IC, PB_IC, IM_IC, IMC_TDE = range(4)
 
 # Sensor parameters `p` (float64 array).
 P_STEP, P_VEL, P_ALPHA, P_QN, P_VN, P_FN, P_FRES, P_DELAY, P_IDEAL, P_L, P_TOOL, P_BX, P_BY = range(13)
@@ -115,7 +129,7 @@ def warn_uncompiled(laws: Iterable[str]) -> list[str]:
     slow = uncompiled_laws(laws)
     if slow:
         log.warning(
-            "%s: no compiled twin in sim_node/compiled_laws.py (only %s have one), so %s runs go uncompiled "
+            "%s: not compiled by sim_node/compiled.py (only %s are), so %s runs go uncompiled "
             "through the Python runner (imcic_ros.sim.simulation): the same runs, about 10x slower",
             ", ".join(slow),
             ", ".join(cls.name for cls in COMPILED_LAWS),
@@ -124,60 +138,21 @@ def warn_uncompiled(laws: Iterable[str]) -> list[str]:
     return slow
 
 
-def _law_code(setup: SetUp) -> int:
+def _rows(rows: Sequence[Sequence[float]]) -> np.ndarray:
+    """Rows of floats as one float64 array, each row padded with zeros to the longest (the
+    kernels read a row only as far as it goes)."""
+    width = max((len(r) for r in rows), default=1) or 1
+    out = np.zeros((max(len(rows), 1), width))
+    for i, r in enumerate(rows):
+        out[i, : len(r)] = r
+    return out
+
+
+def _law_arrays(setup: SetUp) -> tuple[int, np.ndarray, np.ndarray]:
+    """The law's code, its gain rows and its state rows after step 0, as `_loop` takes them."""
     law = setup.controller.law
-    if isinstance(law, ImcTde):
-        return cl.IMC_TDE if law.matched is None else cl.IMC_TDE_MATCHED
-    return {DbIc: cl.DB_IC, PbIc: cl.PB_IC, ImIc: cl.IM_IC}[type(law)]
-
-
-def _gains(setup: SetUp) -> np.ndarray:
-    """The law's gains as `compiled_laws` reads them (G_*), from the Python law's own."""
-    law = setup.controller.law
-    cfg = law.config
-    g = np.zeros(cl.N_GAINS)
-    g[cl.G_L1], g[cl.G_L2] = cfg.planar_model.link_lengths
-    g[cl.G_A1 : cl.G_G2 + 1] = cfg.planar_model.coefficients
-    g[cl.G_B0 : cl.G_B1 + 1] = cfg.damping_over_mass
-    g[cl.G_K0 : cl.G_K1 + 1] = cfg.stiffness_over_mass
-    g[cl.G_IM0 : cl.G_IM1 + 1] = cfg.inverse_mass
-    g[cl.G_PERIOD] = cfg.period
-    if isinstance(law, (PbIc, ImIc)):
-        g[cl.G_KP0 : cl.G_KP1 + 1] = law.gains.kp
-        g[cl.G_KV0 : cl.G_KV1 + 1] = law.gains.kv
-    if isinstance(law, ImcTde):
-        tg = law.gains
-        g[cl.G_GM0 : cl.G_GM1 + 1] = tg.effective_mbar
-        g[cl.G_DELAY] = tg.settings.delay_steps
-        g[cl.G_DIFF] = 1.0 if tg.settings.difference else 0.0
-        g[cl.G_OBS], g[cl.G_IMC] = tg.settings.observer_gain, tg.settings.imc_gain
-        g[cl.G_C0 : cl.G_C1 + 1] = tg.coulomb
-        g[cl.G_CV] = tg.coulomb_velocity
-    return g
-
-
-def _law_state(setup: SetUp) -> np.ndarray:
-    """The Python law's state after step 0 as `compiled_laws` keeps it (S_*)."""
-    law = setup.controller.law
-    d = law.gains.settings.delay_steps if isinstance(law, ImcTde) and law.matched is not None else 0
-    s = np.zeros(cl.state_size(d))
-    if isinstance(law, PbIc):
-        s[cl.S_XR0 : cl.S_XR1 + 1], s[cl.S_DXR0 : cl.S_DXR1 + 1] = law.xr, law.dxr
-        s[cl.S_DDXR0 : cl.S_DDXR1 + 1], s[cl.S_TPREV] = law._ddxr, law._t_prev
-    elif isinstance(law, ImcTde):
-        s[cl.S_TPREV] = law.t_prev
-        s[cl.S_VP0 : cl.S_VP1 + 1], s[cl.S_XP0 : cl.S_XP1 + 1] = law.v_prev, law.x_prev
-        s[cl.S_DXP0 : cl.S_DXP1 + 1], s[cl.S_FP0 : cl.S_FP1 + 1] = law.dx_prev, law.f_prev
-        s[cl.S_J00 : cl.S_J11 + 1] = (*law.jac[0], *law.jac[1])
-        s[cl.S_FC0 : cl.S_FC1 + 1] = law.f_coulomb
-        est = law.matched
-        if est is not None:
-            s[cl.S_H0 : cl.S_H1 + 1], s[cl.S_E0 : cl.S_E1 + 1] = est.h, est.e
-            s[cl.S_H10 : cl.S_H11 + 1], s[cl.S_E10 : cl.S_E11 + 1] = est.h1, est.e1
-            n = d + 2
-            s[cl.S_HIST : cl.S_HIST + 2 * n] = np.ravel(est.forces)
-            s[cl.S_HIST + 2 * n : cl.S_HIST + 4 * n] = np.ravel(est.models)
-    return s
+    code = COMPILED_LAWS.index(type(law))
+    return code, _rows(law.gain_rows), _rows(getattr(law, "state_rows", ()))
 
 
 def _noise(setup: SetUp) -> np.ndarray:
@@ -213,10 +188,12 @@ def _run_loop(setup: SetUp) -> bool:
     actq = np.array(list(act._queue), dtype=float).reshape(-1, 2)
     traj = ctl.settings.trajectory
     segments = np.array(traj._segments, dtype=float).reshape(-1, 6)
-    ends = np.array([*traj._ends[0], *traj._ends[1]])
+    ends = np.array(traj._ends, dtype=float)
+    law, g, s = _law_arrays(setup)
+    l1, l2 = ctl.law.config.planar_model.link_lengths
     x = np.array(plant._x, dtype=float)
     counts = np.array([ctl.steps, ctl.saturated_steps, ctl.faults], dtype=np.int64)
-    status = _loop(
+    status = _LOOP(
         plant._c,
         1 if plant._kernel is stick_slip_period else 0,
         plant.params.period / plant.substeps,
@@ -228,9 +205,11 @@ def _run_loop(setup: SetUp) -> bool:
         mem,
         queue,
         actq,
-        _law_code(setup),
-        _gains(setup),
-        _law_state(setup),
+        law,
+        g,
+        s,
+        l1,
+        l2,
         np.asarray(traj.times, dtype=float),
         segments,
         ends,
@@ -260,10 +239,29 @@ def _quantised_round(x: float, step: float) -> float:
     return n * step if n != 0.0 else math.copysign(0.0, x) * step
 
 
-@njit(cache=True)
+def _law_update(law: int, g: Any, s: Any, state: ArmState, ref: Any, out: Any) -> None:
+    """τ_k of the law `law` (a code of COMPILED_LAWS) into out: its kernel, state rows s advanced."""
+    if law == DB_IC:
+        out[0], out[1] = db_ic_step(g, state, ref)
+    elif law == PB_IC:
+        out[0], out[1] = pb_ic_step(g, s, state, ref)
+    elif law == IM_IC:
+        out[0], out[1] = im_ic_step(g, state, ref)
+    else:  # as `ImcTde.update`: F_c of the reference when tde.coulomb is set
+        c = g[G_COULOMB]
+        f_c = planar_coulomb_force(state.jac, ref.dx, c, g[G_CV][0]) if c[0] != 0.0 or c[1] != 0.0 else (0.0, 0.0)
+        imc_tde_step(g, s, state, ref, f_c, out)
+
+
+def _law_applied(law: int, g: Any, s: Any, state: ArmState, t0: float, t1: float) -> None:
+    """The law's `applied` (saturation): imc_tde keeps F_u = J⁻ᵀ τ; the others keep nothing."""
+    if law == IMC_TDE:
+        imc_tde_applied(g, s, planar_task_force(state.jac, t0, t1))
+
+
 def _loop(
     c, stick_slip, h, substeps, period, x, p, noise, mem, queue, actq,
-    law, g, s, times, segments, ends, limit, rec, counts,
+    law, g, s, l1, l2, times, segments, ends, limit, rec, counts,
 ):  # type: ignore[no-untyped-def]  # fmt: skip
     """Steps 1 … n − 1 (module docstring); returns OK or FAULT."""
     n = rec.shape[0]
@@ -272,8 +270,7 @@ def _loop(
     d = int(p[P_DELAY])
     a = actq.shape[0]
     L = p[P_L]
-    m = np.empty(17)  # the measurement row: t, q, q̇, F_e, x, ẋ, J (rows), J̇q̇
-    r = np.empty(6)
+    tau = np.empty(2)
     head = 0  # the oldest entry of the measurement queue (a ring of d)
     ahead = 0  # the oldest command of the actuator queue (a ring of a)
     for k in range(1, n):
@@ -333,26 +330,24 @@ def _loop(
         # ---- the stamp, controller.measure -------------------------------------------------
         ns = np.int64(np.rint(t_true * 1e9))  # sim_time.to_stamp / from_stamp
         t_k = float(ns // 1_000_000_000) + float(ns % 1_000_000_000) * 1e-9
-        kin = cl.task_kinematics(g[cl.G_L1], g[cl.G_L2], mq0, mq1, mw0, mw1)
-        m[0], m[1], m[2], m[3], m[4], m[5], m[6] = t_k, mq0, mq1, mw0, mw1, mf0, mf1
-        for j in range(10):
-            m[7 + j] = kin[j]
+        x_k, dx_k, jac, jdqd = planar_task_kinematics(l1, l2, mq0, mq1, mw0, mw1)
+        state = ArmState(t_k, (mq0, mq1), (mw0, mw1), (mf0, mf1), x_k, dx_k, jac, jdqd)
         # ---- controller.step ---------------------------------------------------------------
-        cl.reference(times, segments, ends, t_k, r)
-        t0, t1 = cl.law_update(law, g, s, m, r)
+        ref = minimum_jerk(times, segments, ends, t_k)
+        _law_update(law, g, s, state, ref, tau)
+        t0, t1 = tau[0], tau[1]
         if not (math.isfinite(t0) and math.isfinite(t1)):
             return FAULT  # the controller restarts the law (numpy): the single-run runner's job
         if abs(t0) > limit or abs(t1) > limit:
             t0, t1 = min(max(t0, -limit), limit), min(max(t1, -limit), limit)
             counts[1] += 1
-            cl.law_applied(law, g, s, t0, t1)
+            _law_applied(law, g, s, state, t0, t1)
         counts[0] += 1
         row = rec[k]
-        row[0] = t_k
-        for j in range(10):
-            row[1 + j] = m[1 + j] if j < 6 else m[7 + j - 6]
-        row[11], row[12], row[13], row[14], row[15], row[16] = r[0], r[1], r[2], r[3], r[4], r[5]
-        row[17], row[18] = t0, t1
+        row[0], row[1], row[2], row[3], row[4], row[5], row[6] = t_k, mq0, mq1, mw0, mw1, mf0, mf1
+        row[7], row[8], row[9], row[10] = x_k[0], x_k[1], dx_k[0], dx_k[1]
+        row[11], row[12], row[13], row[14] = ref.x[0], ref.x[1], ref.dx[0], ref.dx[1]
+        row[15], row[16], row[17], row[18] = ref.ddx[0], ref.ddx[1], t0, t1
         row[19], row[20], row[21], row[22], row[23], row[24] = q1, q2, w1, w2, 0.0, fy
         # ---- world.step: actuator delay, plant.step ----------------------------------------
         u0, u1 = t0, t1
@@ -366,3 +361,7 @@ def _loop(
             e = rk4_period(c, q1, q2, w1, w2, u0, u1, h, substeps)
         x[0], x[1], x[2], x[3] = e[0], e[1], e[2], e[3]
     return OK
+
+
+#: `_loop` compiled with the kernels it calls (`jit.jit_family`).
+_LOOP = jit_family(_loop)["_loop"]

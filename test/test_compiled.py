@@ -1,11 +1,12 @@
-"""The compiled runner (sim_node/compiled.py, laws in sim_node/compiled_laws.py) gives the
-single-run runner's runs to the last bit: every recorded sample and every counter, on a spread
-of configurations (every law and estimator, delays, quantised encoders, velocity estimates,
-noise, a tool-frame F/T sensor with a bias, payloads, model error, friction models,
-saturation); a run it cannot carry (a law fault, a controller with an F/T chain or a reference
-the loop does not carry) is handed back to the single-run runner; a sweep row is the same
-through either; a law added to the registry alone, without a compiled twin, runs uncompiled in
-`imcic sweep` and `imcic paper --offline`, which say so once."""
+"""The compiled runner (sim_node/compiled.py: core's own law, arm and reference kernels compiled
+with numba) gives the single-run runner's runs to the last bit: every recorded sample and every
+counter, on a spread of configurations (every law and estimator, delays, quantised encoders,
+velocity estimates, noise, a tool-frame F/T sensor with a bias, payloads, model error, friction
+models, saturation): numba's float64 arithmetic is CPython's on the same code; a run it cannot
+carry (a law fault, a controller with an F/T chain or a reference the loop does not carry) is
+handed back to the single-run runner; a sweep row is the same through either; a law added to
+the registry alone, which the compiled loop does not call, runs uncompiled in `imcic sweep` and
+`imcic paper --offline`, which say so once."""
 
 from __future__ import annotations
 
@@ -17,12 +18,12 @@ import numpy as np
 import pytest
 from task_spring import in_fresh_interpreter
 
+from imcic_ros.core.laws.tde_estimators import G_GM
 from imcic_ros.core.profiles import PAPER_CONTROLLER, profile
 from imcic_ros.paper import Experiment, run_in_process
 from imcic_ros.sim.simulation import Run, simulate
 from imcic_ros.sweep import Configuration, run_batch, run_configuration
 from sim_node import compiled
-from sim_node import compiled_laws as cl
 from sim_node.compiled import simulate_compiled
 
 REAL = profile("realistic")
@@ -138,14 +139,14 @@ def test_the_whole_task_with_its_report_is_the_same() -> None:
 
 def test_a_law_fault_hands_the_run_back_to_the_single_run_runner(monkeypatch: pytest.MonkeyPatch) -> None:
     """A non-finite torque in the loop (here: a NaN gain) stops it; the run is then `simulate`'s."""
-    gains = compiled._gains
+    arrays = compiled._law_arrays
 
-    def nan_gain(setup: Any) -> np.ndarray:
-        g = gains(setup)
-        g[cl.G_GM0] = np.nan
-        return g
+    def nan_gain(setup: Any) -> tuple[int, np.ndarray, np.ndarray]:
+        law, g, s = arrays(setup)
+        g[G_GM] = np.nan
+        return law, g, s
 
-    monkeypatch.setattr(compiled, "_gains", nan_gain)
+    monkeypatch.setattr(compiled, "_law_arrays", nan_gain)
     # The paper's settings, which the loop carries: it is the fault that hands the run back.
     ctl, sim = {**PAPER_CONTROLLER, "law": "imc_tde"}, {"payload_mass": 6.0}
     fast = simulate_compiled(ctl, sim, 2.0)
@@ -257,14 +258,14 @@ print(json.dumps({
 
 
 @pytest.mark.process  # a Python child with the registry patched
-def test_a_law_without_a_compiled_twin_runs_uncompiled_in_a_sweep_and_the_offline_paper(tmp_path: Path) -> None:
+def test_a_law_the_compiled_loop_does_not_call_runs_uncompiled_in_a_sweep_and_the_offline_paper(tmp_path: Path) -> None:
     out = in_fresh_interpreter(NEW_LAW_RUNS, str(tmp_path))
     assert out["compiled"] is False and out["same"], "simulate_compiled hands the run to simulate"
     assert out["after_run"] == [], "a single run says nothing: Run.compiled says it"
     assert out["sweep_rc"] == 0 and out["paper_rc"] == 0
     for said in (out["after_sweep"], out["after_paper"]):
         assert len(said) == 1, said
-        assert said[0].startswith("task_spring: no compiled twin in sim_node/compiled_laws.py"), said
+        assert said[0].startswith("task_spring: not compiled by sim_node/compiled.py"), said
         assert "db_ic" not in said[0].split(":")[0] and "uncompiled" in said[0]
     sweep = out["sweep"]
     assert sorted(sweep["controller.law"]) == ["db_ic", "db_ic", "task_spring", "task_spring"]

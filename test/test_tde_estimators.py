@@ -61,7 +61,7 @@ def test_matched_estimate_of_a_constant_disturbance_is_exact_with_any_delay(dela
             h, _ = est.estimate(a_meas, 0.0, m, 0)
             errors.append(h - big_h)
             paper_errors.append(est.forces[0][0] - m * a_meas - big_h)  # (24) as published
-        est.push((float(f_k), float(f_k)), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+        est.push((float(f_k), float(f_k)), (0.0, 0.0))
         queue.append(float(f_k))
         acc = (queue.pop(0) - big_h) / m  # held over the period: exact integration
         x_prev, dxm_prev = x, dxm

@@ -25,7 +25,17 @@ from numpy.typing import NDArray
 
 from imcic_ros.errors import ParameterError, WorkspaceError
 
-__all__ = ["ArmModel", "Mat2", "Pair", "PairMat", "Vec2", "pair", "solve2"]
+__all__ = [
+    "ArmModel",
+    "Mat2",
+    "Pair",
+    "PairMat",
+    "Vec2",
+    "pair",
+    "planar_inverse_dynamics",
+    "planar_task_kinematics",
+    "solve2",
+]
 
 Vec2 = NDArray[np.float64]  # shape (2,)
 Mat2 = NDArray[np.float64]  # shape (2, 2)
@@ -54,6 +64,40 @@ def solve2(a: Mat2, b: Vec2) -> Vec2:
         return np.array([math.nan, math.nan])
     b0, b1 = float(b[0]), float(b[1])
     return np.array([(a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det])
+
+
+# ---- the per-step kernels ------------------------------------------------------------------
+# Plain functions of floats and sequences, math.* only: the Python laws call them with floats and
+# tuples, and the compiled runner (sim_node/compiled.py) compiles these same functions with numba.
+
+
+def planar_task_kinematics(
+    l1: float, l2: float, q1: float, q2: float, w1: float, w2: float
+) -> tuple[Pair, Pair, PairMat, Pair]:
+    """(x, ẋ = J q̇, J, J̇q̇) of the planar arm with links l1, l2 (m) at q (rad), q̇ (rad/s)."""
+    q12, w12 = q1 + q2, w1 + w2
+    c1, s1, c12, s12 = math.cos(q1), math.sin(q1), math.cos(q12), math.sin(q12)
+    return (
+        (l1 * c1 + l2 * c12, l1 * s1 + l2 * s12),
+        (-l1 * s1 * w1 - l2 * s12 * w12, l1 * c1 * w1 + l2 * c12 * w12),
+        ((-l1 * s1 - l2 * s12, -l2 * s12), (l1 * c1 + l2 * c12, l2 * c12)),
+        (-l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12, -l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12),
+    )
+
+
+def planar_inverse_dynamics(
+    coef: Sequence[float], q1: float, q2: float, w1: float, w2: float, u1: float, u2: float
+) -> tuple[float, float]:
+    """τ = M(q) q̈ + c(q, q̇) + g(q), N·m, of the planar arm with `ArmModel.coefficients` coef
+    (a1, a2, a3, g1, g2), for q, q̇, q̈ = u per joint."""
+    a1, a2, a3, g1, g2 = coef[0], coef[1], coef[2], coef[3], coef[4]
+    c2, h = math.cos(q2), a3 * math.sin(q2)
+    m12 = a2 + a3 * c2
+    gc12 = g2 * math.cos(q1 + q2)
+    return (
+        (a1 + a2 + 2.0 * a3 * c2) * u1 + m12 * u2 - h * w2 * (2.0 * w1 + w2) + g1 * math.cos(q1) + gc12,
+        m12 * u1 + a2 * u2 + h * w1 * w1 + gc12,
+    )
 
 
 @dataclass(frozen=True)
@@ -136,14 +180,7 @@ class ArmModel:
         l1, l2 = self.link_lengths
         q1, q2 = pair(q)
         w1, w2 = pair(dq)
-        q12, w12 = q1 + q2, w1 + w2
-        c1, s1, c12, s12 = math.cos(q1), math.sin(q1), math.cos(q12), math.sin(q12)
-        return (
-            (l1 * c1 + l2 * c12, l1 * s1 + l2 * s12),
-            (-l1 * s1 * w1 - l2 * s12 * w12, l1 * c1 * w1 + l2 * c12 * w12),
-            ((-l1 * s1 - l2 * s12, -l2 * s12), (l1 * c1 + l2 * c12, l2 * c12)),
-            (-l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12, -l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12),
-        )
+        return planar_task_kinematics(l1, l2, q1, q2, w1, w2)
 
     def tip_states(
         self, q: NDArray[np.float64], dq: NDArray[np.float64]
@@ -209,14 +246,7 @@ class ArmModel:
         self, q1: float, q2: float, w1: float, w2: float, u1: float, u2: float
     ) -> tuple[float, float]:
         """`inverse_dynamics` on plain floats (q, q̇, q̈ per joint): the per-step form."""
-        a1, a2, a3, g1, g2 = self._coef
-        c2, h = math.cos(q2), a3 * math.sin(q2)
-        m12 = a2 + a3 * c2
-        gc12 = g2 * math.cos(q1 + q2)
-        return (
-            (a1 + a2 + 2.0 * a3 * c2) * u1 + m12 * u2 - h * w2 * (2.0 * w1 + w2) + g1 * math.cos(q1) + gc12,
-            m12 * u1 + a2 * u2 + h * w1 * w1 + gc12,
-        )
+        return planar_inverse_dynamics(self._coef, q1, q2, w1, w2, u1, u2)
 
     def operational_inertia(self, q: Vec2) -> Mat2:
         """M_x = J⁻ᵀ M J⁻¹ (below eq. (4)), kg, shape (2, 2)."""

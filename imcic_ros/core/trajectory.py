@@ -10,9 +10,9 @@ The knots come from the controller's parameters `trajectory.times`, `trajectory.
 
 from __future__ import annotations
 
-import bisect
 import itertools
 import math
+from bisect import bisect_right
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -21,7 +21,7 @@ import numpy as np
 from imcic_ros.core.arm import ArmModel, Pair, pair
 from imcic_ros.errors import ParameterError, WorkspaceError
 
-__all__ = ["MinimumJerkTrajectory", "ReferencePoint"]
+__all__ = ["MinimumJerkTrajectory", "ReferencePoint", "minimum_jerk"]
 
 
 class ReferencePoint(NamedTuple):
@@ -30,6 +30,26 @@ class ReferencePoint(NamedTuple):
     x: Pair
     dx: Pair
     ddx: Pair
+
+
+def minimum_jerk(
+    times: Sequence[float], segments: Sequence[Sequence[float]], ends: Sequence[Sequence[float]], t: float
+) -> ReferencePoint:
+    """The reference at t (s) of knots `times` whose segments are rows (t0, T, x0, y0, Δx, Δy)
+    and whose first and last points are `ends`: the per-step kernel of `MinimumJerkTrajectory`
+    (floats and sequences, math only; sim_node/compiled.py compiles it with numba)."""
+    n = len(times)
+    if t <= times[0] or n == 1:
+        return ReferencePoint((ends[0][0], ends[0][1]), (0.0, 0.0), (0.0, 0.0))
+    if t >= times[n - 1]:
+        return ReferencePoint((ends[1][0], ends[1][1]), (0.0, 0.0), (0.0, 0.0))
+    seg = segments[bisect_right(times, t) - 1]
+    t0, T, x0, y0, ddx, ddy = seg[0], seg[1], seg[2], seg[3], seg[4], seg[5]
+    tau = (t - t0) / T
+    s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
+    ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / T
+    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (T * T)
+    return ReferencePoint((x0 + s * ddx, y0 + s * ddy), (ds * ddx, ds * ddy), (dds * ddx, dds * ddy))
 
 
 class MinimumJerkTrajectory:
@@ -62,17 +82,7 @@ class MinimumJerkTrajectory:
         return self.times[-1]
 
     def __call__(self, t: float) -> ReferencePoint:
-        times = self.times
-        if t <= times[0] or len(times) == 1:
-            return ReferencePoint(self._ends[0], (0.0, 0.0), (0.0, 0.0))
-        if t >= times[-1]:
-            return ReferencePoint(self._ends[1], (0.0, 0.0), (0.0, 0.0))
-        t0, T, x0, y0, ddx, ddy = self._segments[bisect.bisect_right(times, t) - 1]
-        tau = (t - t0) / T
-        s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
-        ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / T
-        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (T * T)
-        return ReferencePoint((x0 + s * ddx, y0 + s * ddy), (ds * ddx, ds * ddy), (dds * ddx, dds * ddy))
+        return minimum_jerk(self.times, self._segments, self._ends, t)
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x_d, ẋ_d, ẍ_d at every time in t, each of shape (len(t), 2)."""

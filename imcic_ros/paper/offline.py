@@ -46,7 +46,7 @@ def run_offline(
     """Run every experiment in-process (`jobs` processes); (report, samples) in order.
     `compiled`: through the compiled loop (sim_node.compiled: the same runs to the last bit,
     test/test_compiled.py), ~10x faster once numba has compiled it (~8 s, once: it caches); a
-    law without a compiled twin runs uncompiled, and a warning says so."""
+    law the compiled loop does not carry runs uncompiled, and a warning says so."""
     if compiled:
         warn_uncompiled(e.law for e in exps)
     one = partial(run_in_process, compiled=compiled)

@@ -29,7 +29,7 @@ _SOURCES = ("core", "sim", "analysis", "paper", "sweep/run.py")
 
 def package_salt() -> str:
     """`imcic_ros <version> <digest>`: the digest of the files in _SOURCES and of sim_node (the
-    runner's compiled twin), as they are now (read anew at each call: a few ms)."""
+    runner's compiled loop), as they are now (read anew at each call: a few ms)."""
     root = Path(imcic_ros.__file__).parent
     missing = [name for name in _SOURCES if not (root / name).exists()]
     if missing:  # a source moved or renamed would otherwise leave the key blind to its changes

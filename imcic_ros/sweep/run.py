@@ -1,6 +1,6 @@
 """Running a sweep's configurations on Dask, each once: the compiled in-process runner per
 configuration (sim_node/compiled.py: the single-run runner's runs to the bit, ~20x faster; a law
-without a compiled twin runs uncompiled, which a warning says once), a batch of them per Dask
+the compiled loop does not carry runs uncompiled, which a warning says once), a batch of them per Dask
 task, results cached by configuration, a failed run a result with its error.
 
 Where the runs go is Dask's business: a `dask.distributed.LocalCluster` of this machine's cores by

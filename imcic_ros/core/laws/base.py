@@ -6,6 +6,15 @@ measured state (used at start-up and whenever the controller switches to it mid-
 `configure` changes its gains without losing its internal state. A law class carries what is
 said about it elsewhere: its `name` (the `law` parameter's value), `summary`, `title` (tables
 and legends), `color` (figures) and `parameters`, the declarations of its own gains.
+
+Each law's per-step arithmetic is written once, as kernels: plain functions over floats and
+sequences, math.* only, no objects but the `ArmState` and `ReferencePoint` tuples. Their
+arguments are `g`, the gains as rows of floats (`ControlLaw.gain_rows`: the rows G_* below that
+every law shares, then the law's own), `s`, the law's state as rows of floats that the kernel
+advances in place (`state_rows`, the law's S_* rows), the measurement `state` and the reference
+`ref`. The law classes call them with tuples and lists (floats in CPython), and the compiled
+runner of sweeps (sim_node/compiled.py) compiles these same functions with numba and calls them
+with float64 arrays: the same IEEE operations in the same order, so the same bits.
 """
 
 from __future__ import annotations
@@ -21,13 +30,19 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from imcic_ros.core.arm import ArmModel, Pair, Vec2, pair, solve2
+from imcic_ros.core.arm import ArmModel, Pair, Vec2, pair, planar_inverse_dynamics
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.paramspec import ParamSpec, validate
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import ParameterError
 
 __all__ = [
+    "G_B",
+    "G_COEF",
+    "G_IM",
+    "G_K",
+    "G_OWN",
+    "G_PERIOD",
     "ArmState",
     "Axes",
     "ControlLaw",
@@ -35,7 +50,12 @@ __all__ = [
     "Pair",
     "axes",
     "elapsed",
+    "elapsed_since",
+    "joint_torques",
     "model_based_torque",
+    "planar_model_based_torque",
+    "planar_task_force",
+    "shared_gain_rows",
     "task_force",
     "transpose_times",
 ]
@@ -50,17 +70,38 @@ def axes(v: Any) -> Axes:
     return tuple(float(a) for a in (v.tolist() if isinstance(v, np.ndarray) else v))
 
 
-def transpose_times(jac: Any, f: Axes) -> Axes:
-    """Jᵀ f, (n,), for J as m rows of n floats and f (m,): each joint's sum over the axes in
-    axis order (on the planar arm the same two products and one sum as written out)."""
-    m = len(f)
-    out = []
+#: The gain rows every law's `gain_rows` starts with (`shared_gain_rows`): [L] (s), Md⁻¹Bd
+#: (1/s), Md⁻¹Kd (1/s²), Md⁻¹ (1/kg) per task axis, and the planar model's coefficients
+#: (a1, a2, a3, g1, g2) (zeros without one); a law's own rows follow from G_OWN.
+G_PERIOD, G_B, G_K, G_IM, G_COEF, G_OWN = 0, 1, 2, 3, 4, 5
+
+
+def joint_torques(jac: Any, f: Any, out: Any) -> None:
+    """Jᵀ f into out (n,), for J as m rows of n floats and f (m,): each joint's sum over the axes
+    in axis order (on the planar arm the same two products and one sum as written out)."""
+    m = len(jac)
     for j in range(len(jac[0])):
         t = jac[0][j] * f[0]
         for i in range(1, m):
             t += jac[i][j] * f[i]
-        out.append(t)
+        out[j] = t
+
+
+def transpose_times(jac: Any, f: Axes) -> Axes:
+    """Jᵀ f, (n,), for J as m rows of n floats and f (m,) (`joint_torques`)."""
+    out = [0.0] * len(jac[0])
+    joint_torques(jac, f, out)
     return tuple(out)
+
+
+def planar_task_force(jac: Any, t0: float, t1: float) -> Pair:
+    """F with Jᵀ F = τ for a 2 × 2 J (rows), in closed form (`arm.solve2` on Jᵀ); non-finite at
+    a singular J."""
+    a00, a01, a10, a11 = jac[0][0], jac[1][0], jac[0][1], jac[1][1]  # Jᵀ
+    det = a00 * a11 - a01 * a10
+    if det == 0.0:
+        return (math.nan, math.nan)
+    return ((a11 * t0 - a01 * t1) / det, (a00 * t1 - a10 * t0) / det)
 
 
 def task_force(jac: Any, tau: Axes) -> Axes:
@@ -70,7 +111,7 @@ def task_force(jac: Any, tau: Axes) -> Axes:
     into a safe zero command."""
     m, n = len(jac), len(jac[0])
     if m == n == 2:
-        return pair(solve2(np.asarray(jac).T, np.asarray(tau, dtype=float)))
+        return planar_task_force(jac, float(tau[0]), float(tau[1]))
     jt = np.asarray(jac, dtype=float).T  # (n, m)
     if m == n:
         try:
@@ -162,33 +203,49 @@ class LawConfig:
         return axes(1.0 / self.impedance.mass)
 
 
+def shared_gain_rows(config: LawConfig) -> tuple[tuple[float, ...], ...]:
+    """The rows G_PERIOD … G_COEF of every law's `gain_rows`."""
+    coef = config.model.coefficients if config.model is not None else (0.0,) * 5
+    return ((config.period,), config.damping_over_mass, config.stiffness_over_mass, config.inverse_mass, coef)
+
+
+def elapsed_since(period: float, t: float, t_prev: float) -> float:
+    """The time since the previous measurement, s: t − t_prev, or the control period L when
+    there is none (t_prev NaN) or the stamps do not advance (`elapsed`)."""
+    dt = t - t_prev
+    return dt if dt > 0.0 and math.isfinite(dt) else period
+
+
 def elapsed(config: LawConfig, t: float, t_prev: float | None) -> float:
     """The time since the previous measurement, s: t − t_prev, or L when there is none (or the
     stamps do not advance). Exactly L in lockstep; larger when a realtime controller skipped
     stale states, and then the laws must use it, not L, or a velocity difference over three
     periods is read as an acceleration over one."""
-    if t_prev is None:
-        return config.period
-    dt = t - t_prev
-    return dt if dt > 0.0 and math.isfinite(dt) else config.period
+    return elapsed_since(config.period, t, math.nan if t_prev is None else t_prev)
 
 
-def model_based_torque(model: ArmModel, state: ArmState, u: Pair) -> Pair:
-    """Eq. (5) with the typos read as docs/scenario.md says: τ = M̂ J⁻¹(u − J̇q̇) + N̂(q, q̇) + Jᵀ F_e.
+def planar_model_based_torque(coef: Any, state: ArmState, u0: float, u1: float) -> Pair:
+    """Eq. (5) with the typos read as docs/scenario.md says: τ = M̂ J⁻¹(u − J̇q̇) + N̂(q, q̇) + Jᵀ F_e,
+    for u = (u0, u1), m/s², on the planar arm of `ArmModel.coefficients` coef (g's G_COEF row).
 
-    M̂ and N̂ come from the controller's `model` (no friction terms, no payload). A singular J
+    M̂ and N̂ come from the controller's model (no friction terms, no payload). A singular J
     gives non-finite torques, which the controller turns into a safe zero command.
     """
-    (j00, j01), (j10, j11) = state.jac
-    jd0, jd1 = state.jdot_qdot
-    r0, r1 = u[0] - jd0, u[1] - jd1
+    jac, jdqd = state.jac, state.jdot_qdot
+    j00, j01, j10, j11 = jac[0][0], jac[0][1], jac[1][0], jac[1][1]
+    r0, r1 = u0 - jdqd[0], u1 - jdqd[1]
     det = j00 * j11 - j01 * j10
     if det == 0.0:
         return (math.nan, math.nan)
     qdd0, qdd1 = (j11 * r0 - j01 * r1) / det, (j00 * r1 - j10 * r0) / det
-    (q0, q1), (w0, w1), (f0, f1) = state.q, state.dq, state.f_ext
-    t0, t1 = model.inverse_dynamics_floats(q0, q1, w0, w1, qdd0, qdd1)
-    return (t0 + f0 * j00 + f1 * j10, t1 + f0 * j01 + f1 * j11)
+    q, dq, f = state.q, state.dq, state.f_ext
+    t0, t1 = planar_inverse_dynamics(coef, q[0], q[1], dq[0], dq[1], qdd0, qdd1)
+    return (t0 + f[0] * j00 + f[1] * j10, t1 + f[0] * j01 + f[1] * j11)
+
+
+def model_based_torque(model: ArmModel, state: ArmState, u: Pair) -> Pair:
+    """Eq. (5) with the controller's `model` (`planar_model_based_torque`)."""
+    return planar_model_based_torque(model.coefficients, state, u[0], u[1])
 
 
 class ControlLaw(ABC):
@@ -208,6 +265,9 @@ class ControlLaw(ABC):
 
     #: What `gains_of` derived from the current config, renewed by every `configure`.
     gains: Any
+    #: The gains as the law's kernels read them, rows of floats (module docstring), renewed by
+    #: every `configure` from `gain_rows_of`.
+    gain_rows: tuple[tuple[float, ...], ...]
 
     def __init__(self, config: LawConfig) -> None:
         self.configure(config)
@@ -259,6 +319,13 @@ class ControlLaw(ABC):
         self.check(config)
         self.config = config
         self.gains = self.gains_of(config)
+        self.gain_rows = self.gain_rows_of(config, self.gains)
+
+    @classmethod
+    def gain_rows_of(cls, config: LawConfig, gains: Any) -> tuple[tuple[float, ...], ...]:
+        """`gain_rows` for `config` and its `gains_of`: the shared rows (G_PERIOD … G_COEF), then
+        the law's own (default: none)."""
+        return shared_gain_rows(config)
 
     @abstractmethod
     def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:

@@ -3,29 +3,38 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from imcic_ros.core.arm import Pair
-from imcic_ros.core.laws.base import ArmState, Axes, ControlLaw, LawConfig, model_based_torque
+from imcic_ros.core.laws.base import (
+    G_B,
+    G_COEF,
+    G_IM,
+    G_K,
+    ArmState,
+    Axes,
+    ControlLaw,
+    planar_model_based_torque,
+)
 from imcic_ros.core.trajectory import ReferencePoint
 
-__all__ = ["DbIc", "impedance_acceleration"]
+__all__ = ["DbIc", "db_ic_step", "impedance_acceleration"]
 
 
 def impedance_acceleration(
-    config: LawConfig,
-    xd: Sequence[float],
-    dxd: Sequence[float],
-    ddxd: Sequence[float],
-    x: Sequence[float],
-    dx: Sequence[float],
-    f_ext: Sequence[float],
-) -> Pair:
-    """u_d = ẍ_d + Md⁻¹[Bd(ẋ_d − ẋ) + Kd(x_d − x) − F_e], eq. (6), m/s², per axis."""
-    b, k, im = config.damping_over_mass, config.stiffness_over_mass, config.inverse_mass
-    return (
-        ddxd[0] + b[0] * (dxd[0] - dx[0]) + k[0] * (xd[0] - x[0]) - im[0] * f_ext[0],
-        ddxd[1] + b[1] * (dxd[1] - dx[1]) + k[1] * (xd[1] - x[1]) - im[1] * f_ext[1],
-    )
+    g: Any, ref: ReferencePoint, x: Sequence[float], dx: Sequence[float], f_ext: Sequence[float], i: int
+) -> float:
+    """u_d = ẍ_d + Md⁻¹[Bd(ẋ_d − ẋ) + Kd(x_d − x) − F_e], eq. (6), m/s², on task axis i, for the
+    tool at x (m), ẋ (m/s) and the force F_e (N); Md⁻¹Bd, Md⁻¹Kd, Md⁻¹ from the gain rows g."""
+    return ref.ddx[i] + g[G_B][i] * (ref.dx[i] - dx[i]) + g[G_K][i] * (ref.x[i] - x[i]) - g[G_IM][i] * f_ext[i]
+
+
+def db_ic_step(g: Any, state: ArmState, ref: ReferencePoint) -> Pair:
+    """τ_k of DB-IC (the kernel of `DbIc.update`)."""
+    x, dx, f = state.x, state.dx, state.f_ext
+    u0 = impedance_acceleration(g, ref, x, dx, f, 0)
+    u1 = impedance_acceleration(g, ref, x, dx, f, 1)
+    return planar_model_based_torque(g[G_COEF], state, u0, u1)
 
 
 class DbIc(ControlLaw):
@@ -43,5 +52,4 @@ class DbIc(ControlLaw):
         """DB-IC is static: nothing to initialise."""
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
-        u = impedance_acceleration(self.config, ref.x, ref.dx, ref.ddx, state.x, state.dx, state.f_ext)
-        return model_based_torque(self.config.planar_model, state, u)
+        return db_ic_step(self.gain_rows, state, ref)

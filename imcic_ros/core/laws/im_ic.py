@@ -13,14 +13,30 @@ about Bd/Md; PB-IC's large Kp cannot be reused here.
 
 from __future__ import annotations
 
+from typing import Any
+
 from imcic_ros.core.arm import Pair, pair
-from imcic_ros.core.laws.base import ArmState, Axes, ControlLaw, LawConfig, model_based_torque
+from imcic_ros.core.laws.base import G_COEF, G_PERIOD, ArmState, Axes, ControlLaw, LawConfig, planar_model_based_torque
 from imcic_ros.core.laws.db_ic import impedance_acceleration
 from imcic_ros.core.laws.pb_ic import InnerLoopGains, inner_loop_acceleration
 from imcic_ros.core.paramspec import double_array
 from imcic_ros.core.trajectory import ReferencePoint
 
-__all__ = ["ImIc"]
+__all__ = ["ImIc", "im_ic_step"]
+
+
+def im_ic_step(g: Any, state: ArmState, ref: ReferencePoint) -> Pair:
+    """τ_k of IM-IC (the kernel of `ImIc.update`): one step of (8) from the measured state, tracked
+    by the inner loop (10) through (5); gain rows as PB-IC's (G_KP, G_KV)."""
+    L = g[G_PERIOD][0]
+    x, dx, fe = state.x, state.dx, state.f_ext
+    a0, a1 = impedance_acceleration(g, ref, x, dx, fe, 0), impedance_acceleration(g, ref, x, dx, fe, 1)
+    dxr = (dx[0] + a0 * L, dx[1] + a1 * L)
+    xr = (x[0] + dx[0] * L + 0.5 * a0 * L * L, x[1] + dx[1] * L + 0.5 * a1 * L * L)
+    a_r = (a0, a1)
+    u0 = inner_loop_acceleration(g, xr, dxr, a_r, x, dx, 0)
+    u1 = inner_loop_acceleration(g, xr, dxr, a_r, x, dx, 1)
+    return planar_model_based_torque(g[G_COEF], state, u0, u1)
 
 
 class ImIc(ControlLaw):
@@ -58,15 +74,12 @@ class ImIc(ControlLaw):
         v = cls.parameter_values(config)
         return InnerLoopGains(pair(v["im_ic.kp"]), pair(v["im_ic.kv"]))
 
+    @classmethod
+    def gain_rows_of(cls, config: LawConfig, gains: InnerLoopGains) -> tuple[tuple[float, ...], ...]:
+        return (*super().gain_rows_of(config, gains), gains.kp, gains.kv)
+
     def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
         """The model is re-started from the measurement at every step: nothing to keep."""
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
-        cfg = self.config
-        L = cfg.period
-        x, dx = state.x, state.dx
-        a_r = impedance_acceleration(cfg, ref.x, ref.dx, ref.ddx, x, dx, state.f_ext)
-        dxr = (dx[0] + a_r[0] * L, dx[1] + a_r[1] * L)
-        xr = (x[0] + dx[0] * L + 0.5 * a_r[0] * L * L, x[1] + dx[1] * L + 0.5 * a_r[1] * L * L)
-        u = inner_loop_acceleration(self.gains, xr, dxr, a_r, x, dx)
-        return model_based_torque(cfg.planar_model, state, u)
+        return im_ic_step(self.gain_rows, state, ref)

@@ -25,27 +25,63 @@ estimator starts from the state the old one leaves (bumpless).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
+from typing import Any, NamedTuple
 
-import numpy as np
-
-from imcic_ros.core.laws.base import ArmState, Axes, ControlLaw, LawConfig, axes, elapsed, task_force, transpose_times
+from imcic_ros.core.laws.base import (
+    G_B,
+    G_IM,
+    G_K,
+    G_PERIOD,
+    ArmState,
+    Axes,
+    ControlLaw,
+    LawConfig,
+    axes,
+    elapsed,
+    elapsed_since,
+    joint_torques,
+    task_force,
+)
+from imcic_ros.core.laws.imc_tde_stability import loop_matrix, loop_spectral_radius, stable_mass_ratios
 from imcic_ros.core.laws.tde_estimators import (
-    EDGE_STEPS,
     ESTIMATORS,
+    G_GM,
+    G_MATCHED,
+    S_DX,
+    S_E,
+    S_E1,
+    S_F,
+    S_FC,
+    S_H,
+    S_H1,
+    S_HEAD,
+    S_HIST,
+    S_T,
+    S_V,
+    S_X,
     VELOCITY_MODELS,
     EstimatorSettings,
-    MatchedEstimator,
     coulomb_force,
     estimator_stable_ratios,
-    ratio_map,
+    matched_step,
+    resize_histories,
+    start_histories,
 )
-from imcic_ros.core.memo import memoized
 from imcic_ros.core.paramspec import ParamSpec, double, double_array
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import UnstableGainError
 
-__all__ = ["ImcTde", "TdeGains", "filter_gain", "loop_matrix", "loop_spectral_radius", "stable_mass_ratios"]
+__all__ = [
+    "ImcTde",
+    "TdeGains",
+    "filter_gain",
+    "imc_tde_applied",
+    "imc_tde_step",
+    "loop_matrix",
+    "loop_spectral_radius",
+    "stable_mass_ratios",
+]
 
 
 def filter_gain(lpf_cutoff: float, period: float) -> float:
@@ -72,53 +108,49 @@ class TdeGains(NamedTuple):
     coulomb_velocity: float = 0.01
 
 
-def loop_matrix(
-    ratio: float, beta: float, kappa: float, period: float, contact: float = 0.0, mass_over_md: float = 0.0
-) -> np.ndarray:
-    """The one-step map z_{k+1} = A z_k of this law on one axis of a point mass m.
+def imc_tde_step(g: Any, s: Any, state: ArmState, ref: ReferencePoint, f_c: Any, out: Any) -> None:
+    """τ_k = Jᵀ F_u,k into out (one float per joint): the kernel of `ImcTde.update`, its state
+    rows s advanced in place; the published estimate, or a variant's (`matched_step`) when g
+    says so, with F_c = `f_c` (N per task axis, `tde_estimators.coulomb_force`; zeros without
+    tde.coulomb)."""
+    b, k, im, gm = g[G_B], g[G_K], g[G_IM], g[G_GM]
+    xd, dxd, ddxd = ref.x, ref.dx, ref.ddx
+    x, dx, fe = state.x, state.dx, state.f_ext
+    x_p, dx_p, v_p, f_p = s[S_X], s[S_DX], s[S_V], s[S_F]
+    dt = elapsed_since(g[G_PERIOD][0], state.t, s[S_T][0])
+    m = len(x)
+    if g[G_MATCHED][0] != 0.0:
+        matched_step(g, s, state, ref, f_c, dt)
+    else:
+        h, e = s[S_H], s[S_E]
+        for i in range(m):  # Md, Bd, Kd and M̄x are diagonal: the axes are independent
+            a_prev = (dx[i] - dx_p[i]) / dt
+            # Md⁻¹(Bd ẋ + Kd x) at k−1 and at k: the internal-model terms of (45) and (27).
+            w_prev = b[i] * dx_p[i] + k[i] * x_p[i]
+            w = b[i] * dx[i] + k[i] * x[i]
+            v = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - (a_prev + w_prev) + v_p[i]  # (45)
+            u = v - w  # (27)
+            f_u = f_p[i] + gm[i] * (u - a_prev)  # (33), (43)
+            # ĥ of (24) and the IMC error of (45), kept only for a switch to a variant estimator
+            h[i], e[i] = f_p[i] - gm[i] * a_prev, a_prev + w_prev - v_p[i]
+            v_p[i], f_p[i] = v, f_u
+    for i in range(m):
+        x_p[i], dx_p[i] = x[i], dx[i]
+    s[S_T][0] = state.t
+    joint_torques(state.jac, f_p, out)  # τ = Jᵀ F_u
 
-    z = [x, ẋ, x_{k−1}, ẋ_{k−1}, v_{k−1}, F_{u,k−1}/m]; ratio = g·M̄x/m; beta = Bd/Md (1/s);
-    kappa = Kd/Md (1/s²); contact = Ke/m (1/s²) of a wall at x = 0 pressed from the start
-    (0: free space), whose force F_e = Ke·x is measured and fed back; mass_over_md = m/Md.
-    Returns a (6, 6) matrix.
-    """
-    x, dx, x_prev, dx_prev, v_prev, f_prev = np.eye(6)
-    L = period
-    a_prev = (dx - dx_prev) / L
-    v = -contact * mass_over_md * x - (a_prev + beta * dx_prev + kappa * x_prev) + v_prev
-    u = v - beta * dx - kappa * x
-    f = f_prev + ratio * (u - a_prev)
-    acc = f - contact * x
-    return np.vstack([x + dx * L + 0.5 * acc * L * L, dx + acc * L, x, dx, v, f])
 
-
-def loop_spectral_radius(
-    ratio: float, beta: float, kappa: float, period: float, contact: float = 0.0, mass_over_md: float = 0.0
-) -> float:
-    """max |eig(A)| of `loop_matrix`: < 1 is stable."""
-    return float(np.max(np.abs(np.linalg.eigvals(loop_matrix(ratio, beta, kappa, period, contact, mass_over_md)))))
-
-
-@memoized(maxsize=64)
-def stable_mass_ratios(beta: float, kappa: float, period: float) -> tuple[float, float]:
-    """(r_min, r_max): the linearised free-space loop is stable (spectral radius < 1) for
-    r_min < g·M̄x/m < r_max. r_max ≈ 4/3 at L = 1 ms; r_min ≈ (Bd/Md)·L: too small an M̄x
-    lets the IMC recursion (45) outrun the estimate. Found by bisection from r = 1."""
-    at = ratio_map(lambda r: loop_matrix(r, beta, kappa, period))
-
-    def stable(r: float) -> bool:
-        return float(np.max(np.abs(np.linalg.eigvals(at(r))))) < 1.0
-
-    if not stable(1.0):
-        return (1.0, 1.0)
-
-    def edge(inside: float, outside: float) -> float:
-        for _ in range(EDGE_STEPS):
-            mid = 0.5 * (inside + outside)
-            inside, outside = (mid, outside) if stable(mid) else (inside, mid)
-        return inside
-
-    return (edge(1.0, 1e-9), edge(1.0, 4.0))
+def imc_tde_applied(g: Any, s: Any, f: Any) -> None:
+    """Saturation (the kernel of `ImcTde.applied`): F_u = `f`, the force really applied
+    (Jᵀ F_u = τ), into the state rows s, and into a variant's history as F_u − F_c."""
+    f_p = s[S_F]
+    m = len(f)
+    for i in range(m):
+        f_p[i] = f[i]
+    if g[G_MATCHED][0] != 0.0:
+        newest, fc = s[S_HIST + int(s[S_HEAD][0])], s[S_FC]
+        for i in range(m):
+            newest[i] = f[i] - fc[i]
 
 
 class ImcTde(ControlLaw):
@@ -215,17 +247,11 @@ class ImcTde(ControlLaw):
     def __init__(self, config: LawConfig) -> None:
         super().__init__(config)
         m = config.impedance.axes
-        self.v_prev: Axes = (0.0,) * m
-        self.x_prev: Axes = (0.0,) * m
-        self.dx_prev: Axes = (0.0,) * m
-        self.f_prev: Axes = (0.0,) * m
-        self.t_prev: float | None = None
+        #: The kernel's state rows (tde_estimators.S_*); `reset` starts them.
+        self.state_rows: list[list[float]] = [[math.nan], *([0.0] * m for _ in range(S_HEAD - 1)), [0.0]]
+        #: The entries of each of the variants' histories in the rows (0 while `paper` runs).
+        self.history = 0
         self.jac: tuple[Axes, ...] = tuple(tuple(float(i == j) for j in range(m)) for i in range(m))
-        # The variants' state (None while `paper` runs), and the estimate (ĥ, e) of the last step
-        # of `paper`, from which a switch to a variant starts.
-        self.matched: MatchedEstimator | None = None
-        self.last_estimate: tuple[Axes, Axes] = ((0.0,) * m, (0.0,) * m)
-        self.f_coulomb: Axes = (0.0,) * m  # F_c of the last step (tde.coulomb)
 
     @classmethod
     def stable_range(cls, config: LawConfig) -> tuple[float, float]:
@@ -260,6 +286,12 @@ class ImcTde(ControlLaw):
         coulomb = axes(v["tde.coulomb"]) if estimator != "paper" else (0.0, 0.0)
         effective = tuple(g * b for b in mbar)
         return TdeGains(mbar, cutoff, g, effective, estimator, settings, coulomb, v["tde.coulomb_velocity"])
+
+    @classmethod
+    def gain_rows_of(cls, config: LawConfig, gains: TdeGains) -> tuple[tuple[float, ...], ...]:
+        matched = (1.0 if gains.estimator != "paper" else 0.0,)
+        own = (gains.effective_mbar, matched, *gains.settings.gain_rows(), gains.coulomb, (gains.coulomb_velocity,))
+        return (*super().gain_rows_of(config, gains), *own)
 
     @classmethod
     def check(cls, config: LawConfig) -> None:
@@ -297,104 +329,60 @@ class ImcTde(ControlLaw):
         and F_{u,k−1} = J⁻ᵀ τ_prev makes the first command continue the applied torque.
         """
         cfg = self.config
-        axis = range(len(state.x))
+        m = len(state.x)
         if prev_state is None:
-            x_p, dx_p, a_prev = state.x, state.dx, (0.0,) * len(axis)
-            self.t_prev = state.t - cfg.period
+            x_p, dx_p, a_prev = state.x, state.dx, (0.0,) * m
+            t_prev = state.t - cfg.period
         else:
-            x_p, dx_p, self.t_prev = prev_state.x, prev_state.dx, prev_state.t
+            x_p, dx_p, t_prev = prev_state.x, prev_state.dx, prev_state.t
             dt = elapsed(cfg, state.t, prev_state.t)
-            a_prev = tuple((state.dx[i] - dx_p[i]) / dt for i in axis)
+            a_prev = tuple((state.dx[i] - dx_p[i]) / dt for i in range(m))
         b, k = cfg.damping_over_mass, cfg.stiffness_over_mass
-        self.x_prev, self.dx_prev = x_p, dx_p
-        self.v_prev = tuple(a_prev[i] + b[i] * dx_p[i] + k[i] * x_p[i] for i in axis)
+        v = [a_prev[i] + b[i] * dx_p[i] + k[i] * x_p[i] for i in range(m)]
         self.jac = state.jac
-        self.matched = None
-        self.applied(tau_prev)
-        gm, f = self.gains.effective_mbar, self.f_prev
+        f = task_force(state.jac, tau_prev)
+        gm = self.gains.effective_mbar
         # ĥ of (24) for the last period, e = 0: the internal model at the measured state.
-        self.last_estimate = (tuple(f[i] - gm[i] * a_prev[i] for i in axis), (0.0,) * len(axis))
+        h = [f[i] - gm[i] * a_prev[i] for i in range(m)]
+        zero = [0.0] * m
+        self.state_rows = [[t_prev], list(x_p), list(dx_p), v, list(f), zero, h, list(zero), list(zero)]
+        self.state_rows += [list(zero), [0.0]]
+        self.history = 0
         if self.gains.estimator != "paper":
             self._start_matched()
 
     def _start_matched(self) -> None:
         """The variant's state as the published law leaves it: F_u and v held, (ĥ, e) its last."""
-        h, e = self.last_estimate
-        self.matched = MatchedEstimator(self.gains.settings, self.f_prev, self.v_prev, h, e)
+        s = self.state_rows
+        s[S_H1], s[S_E1] = list(s[S_H]), list(s[S_E])
+        self.history = self.gains.settings.delay_steps + 2
+        start_histories(s, self.history, tuple(s[S_F]), tuple(s[S_V]))
 
     def configure(self, config: LawConfig) -> None:
         """New gains from the next step; a change of `tde.estimator` is bumpless (the new estimate
         starts from the forces, the internal model and the estimate that the old one leaves)."""
         super().configure(config)
-        if not hasattr(self, "matched"):  # from __init__: reset() starts the state
+        if not hasattr(self, "state_rows"):  # from __init__: reset() starts the state
             return
-        if self.gains.estimator == "paper":
-            if self.matched is not None:
-                self.last_estimate = (self.matched.h, self.matched.e)
-            self.matched = None
-        elif self.matched is None:
+        if self.gains.estimator == "paper":  # ĥ and e in the rows: the last estimate
+            del self.state_rows[S_HIST:]
+            self.history = 0
+        elif self.history == 0:
             self._start_matched()
         else:
-            self.matched.configure(self.gains.settings)
+            n = self.gains.settings.delay_steps + 2
+            resize_histories(self.state_rows, self.history, n)
+            self.history = n
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Axes:
-        if self.matched is not None:
-            return self._update_matched(state, ref, self.matched)
-        cfg = self.config
-        b, k, im, gm = cfg.damping_over_mass, cfg.stiffness_over_mass, cfg.inverse_mass, self.gains.effective_mbar
-        xd, dxd, ddxd = ref
-        x, dx, fe = state.x, state.dx, state.f_ext
-        x_p, dx_p, v_p, f_p = self.x_prev, self.dx_prev, self.v_prev, self.f_prev
-        dt = elapsed(cfg, state.t, self.t_prev)
-        m = len(x)
-        v, f_u, h, e = [0.0] * m, [0.0] * m, [0.0] * m, [0.0] * m
-        for i in range(m):  # Md, Bd, Kd and M̄x are diagonal: the axes are independent
-            a_prev = (dx[i] - dx_p[i]) / dt
-            # Md⁻¹(Bd ẋ + Kd x) at k−1 and at k: the internal-model terms of (45) and (27).
-            w_prev = b[i] * dx_p[i] + k[i] * x_p[i]
-            w = b[i] * dx[i] + k[i] * x[i]
-            v[i] = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - (a_prev + w_prev) + v_p[i]  # (45)
-            u = v[i] - w  # (27)
-            f_u[i] = f_p[i] + gm[i] * (u - a_prev)  # (33), (43)
-            # ĥ of (24) and the IMC error of (45), kept only for a switch to a variant estimator
-            h[i], e[i] = f_p[i] - gm[i] * a_prev, a_prev + w_prev - v_p[i]
-        self.last_estimate = (tuple(h), tuple(e))
-        self.v_prev, self.f_prev = tuple(v), tuple(f_u)
-        self.x_prev, self.dx_prev, self.t_prev, self.jac = x, dx, state.t, state.jac
-        return transpose_times(state.jac, self.f_prev)  # τ = Jᵀ F_u
-
-    def _update_matched(self, state: ArmState, ref: ReferencePoint, est: MatchedEstimator) -> Axes:
-        """`delay_aware` and `observer` (tde_estimators.py): (24), (45), (27), (33) with the force
-        and the internal model that produced the measured acceleration, ĥ and e low-passed.
-
-        The histories advance one entry per step: after skipped states (realtime) the delay is
-        counted in steps, not in time (*assumed*; lockstep runs never skip)."""
-        cfg = self.config
-        b, k, im, gm = cfg.damping_over_mass, cfg.stiffness_over_mass, cfg.inverse_mass, self.gains.effective_mbar
-        xd, dxd, ddxd = ref
-        x, dx, fe = state.x, state.dx, state.f_ext
-        x_p, dx_p = self.x_prev, self.dx_prev
-        dt = elapsed(cfg, state.t, self.t_prev)
-        c = self.gains.coulomb
-        m = len(x)
-        fc = coulomb_force(state.jac, dxd, c, self.gains.coulomb_velocity) if any(c) else (0.0,) * m
-        v, f_u, h, e = [0.0] * m, [0.0] * m, [0.0] * m, [0.0] * m
-        for i in range(m):
-            a_prev = (dx[i] - dx_p[i]) / dt
-            w_prev = b[i] * dx_p[i] + k[i] * x_p[i]
-            h[i], e[i] = est.estimate(a_prev, w_prev, gm[i], i)
-            v[i] = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - e[i]  # (45)
-            u = v[i] - (b[i] * dx[i] + k[i] * x[i])  # (27)
-            f_u[i] = h[i] + gm[i] * u  # (33)
-        self.v_prev = tuple(v)
-        est.push(tuple(f_u), self.v_prev, tuple(h), tuple(e))  # the estimate's F_u − F_c
-        self.f_prev, self.f_coulomb = tuple(f_u[i] + fc[i] for i in range(m)), fc  # F_c at once
-        self.x_prev, self.dx_prev, self.t_prev, self.jac = x, dx, state.t, state.jac
-        return transpose_times(state.jac, self.f_prev)  # τ = Jᵀ F_u
+        tg = self.gains
+        c = tg.coulomb
+        f_c = coulomb_force(state.jac, ref.dx, c, tg.coulomb_velocity) if any(c) else (0.0,) * len(state.x)
+        out = [0.0] * len(state.q)
+        imc_tde_step(self.gain_rows, self.state_rows, state, ref, f_c, out)
+        self.jac = state.jac
+        return tuple(out)
 
     def applied(self, tau: Axes) -> None:
         """Saturation: TDE must remember the force really applied (Jᵀ F_u = τ) or it winds up."""
-        self.f_prev = task_force(self.jac, tau)
-        if self.matched is not None:
-            fc = self.f_coulomb
-            self.matched.applied(tuple(f - c for f, c in zip(self.f_prev, fc)))
+        imc_tde_applied(self.gain_rows, self.state_rows, task_force(self.jac, tau))

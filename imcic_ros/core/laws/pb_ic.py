@@ -2,18 +2,36 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import NamedTuple
+import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from imcic_ros.core.arm import Pair, pair, solve2
-from imcic_ros.core.laws.base import ArmState, Axes, ControlLaw, LawConfig, elapsed, model_based_torque
+from imcic_ros.core.laws.base import (
+    G_COEF,
+    G_K,
+    G_OWN,
+    G_PERIOD,
+    ArmState,
+    Axes,
+    ControlLaw,
+    LawConfig,
+    elapsed_since,
+    planar_model_based_torque,
+)
 from imcic_ros.core.laws.db_ic import impedance_acceleration
 from imcic_ros.core.paramspec import double_array
 from imcic_ros.core.trajectory import ReferencePoint
 
-__all__ = ["InnerLoopGains", "PbIc", "inner_loop_acceleration"]
+__all__ = ["G_KP", "G_KV", "InnerLoopGains", "PbIc", "inner_loop_acceleration", "pb_ic_step"]
+
+#: The gain rows of an inner loop (10) after the shared ones: Kp (1/s²), Kv (1/s) per axis.
+G_KP, G_KV = G_OWN, G_OWN + 1
+#: PB-IC's state rows: the model's x_r (m), ẋ_r (m/s), ẍ_r of the last step (m/s², held until
+#: this one), [t of the last step] (s; NaN before the first), and [u_hold0, u_hold1, pending]:
+#: the bumpless offset's target u_p (m/s²) and 1.0 until the first step has placed it.
+S_XR, S_DXR, S_DDXR, S_T, S_HOLD = 0, 1, 2, 3, 4
 
 
 class InnerLoopGains(NamedTuple):
@@ -24,19 +42,43 @@ class InnerLoopGains(NamedTuple):
 
 
 def inner_loop_acceleration(
-    gains: InnerLoopGains,
-    xr: Sequence[float],
-    dxr: Sequence[float],
-    ddxr: Sequence[float],
-    x: Sequence[float],
-    dx: Sequence[float],
-) -> Pair:
-    """u_p = ẍ_r + Kv(ẋ_r − ẋ) + Kp(x_r − x), eq. (10), m/s², per axis; gains = (Kp, Kv)."""
-    kp, kv = gains
-    return (
-        ddxr[0] + kv[0] * (dxr[0] - dx[0]) + kp[0] * (xr[0] - x[0]),
-        ddxr[1] + kv[1] * (dxr[1] - dx[1]) + kp[1] * (xr[1] - x[1]),
-    )
+    g: Any, xr: Any, dxr: Any, ddxr: Any, x: Any, dx: Any, i: int
+) -> float:  # fmt: skip
+    """u_p = ẍ_r + Kv(ẋ_r − ẋ) + Kp(x_r − x), eq. (10), m/s², on axis i; Kp, Kv from g's G_KP,
+    G_KV rows."""
+    return ddxr[i] + g[G_KV][i] * (dxr[i] - dx[i]) + g[G_KP][i] * (xr[i] - x[i])
+
+
+def pb_ic_step(g: Any, s: Any, state: ArmState, ref: ReferencePoint) -> Pair:
+    """τ_k of PB-IC (the kernel of `PbIc.update`), its state rows s advanced in place."""
+    xr0, xr1, dxr0, dxr1 = s[S_XR][0], s[S_XR][1], s[S_DXR][0], s[S_DXR][1]
+    t_prev = s[S_T][0]
+    if not math.isnan(t_prev):  # the model (8) integrated over the interval, ẍ_r held
+        dt = elapsed_since(g[G_PERIOD][0], state.t, t_prev)
+        a = s[S_DDXR]
+        xr0, xr1 = xr0 + dxr0 * dt + 0.5 * a[0] * dt * dt, xr1 + dxr1 * dt + 0.5 * a[1] * dt * dt
+        dxr0, dxr1 = dxr0 + a[0] * dt, dxr1 + a[1] * dt
+    fe, dxr = state.f_ext, (dxr0, dxr1)
+    xr = (xr0, xr1)
+    ddxr0, ddxr1 = impedance_acceleration(g, ref, xr, dxr, fe, 0), impedance_acceleration(g, ref, xr, dxr, fe, 1)
+    hold = s[S_HOLD]
+    if hold[2] != 0.0:
+        # x_r = x + δ with ẋ_r = ẋ: u_p = ẍ_r(δ) + Kp δ = ẍ_r(0) + (Kp − Kd/Md) δ = u_hold,
+        # per axis; no offset on an axis whose inner loop is not stiffer than the model.
+        kp, k = g[G_KP], g[G_K]
+        gain0, gain1 = kp[0] - k[0], kp[1] - k[1]
+        delta0 = (hold[0] - ddxr0) / gain0 if gain0 > 0.0 else 0.0
+        delta1 = (hold[1] - ddxr1) / gain1 if gain1 > 0.0 else 0.0
+        xr = (xr0 + delta0, xr1 + delta1)
+        ddxr0, ddxr1 = impedance_acceleration(g, ref, xr, dxr, fe, 0), impedance_acceleration(g, ref, xr, dxr, fe, 1)
+        hold[2] = 0.0
+    ddxr = (ddxr0, ddxr1)
+    x, dx = state.x, state.dx
+    u0 = inner_loop_acceleration(g, xr, dxr, ddxr, x, dx, 0)
+    u1 = inner_loop_acceleration(g, xr, dxr, ddxr, x, dx, 1)
+    s[S_XR][0], s[S_XR][1], s[S_DXR][0], s[S_DXR][1] = xr[0], xr[1], dxr0, dxr1
+    s[S_DDXR][0], s[S_DDXR][1], s[S_T][0] = ddxr0, ddxr1, state.t
+    return planar_model_based_torque(g[G_COEF], state, u0, u1)
 
 
 class PbIc(ControlLaw):
@@ -82,16 +124,17 @@ class PbIc(ControlLaw):
 
     def __init__(self, config: LawConfig) -> None:
         super().__init__(config)
-        self.xr: Axes = (0.0, 0.0)
-        self.dxr: Axes = (0.0, 0.0)
-        self._ddxr: Pair = (0.0, 0.0)  # ẍ_r of the last step, held until this one
-        self._t_prev: float | None = None
-        self._u_hold: Pair | None = None
+        #: The kernel's state rows (S_*); `reset` starts them.
+        self.state_rows: list[list[float]] = [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [math.nan], [0.0, 0.0, 0.0]]
 
     @classmethod
     def gains_of(cls, config: LawConfig) -> InnerLoopGains:
         v = cls.parameter_values(config)
         return InnerLoopGains(pair(v["pb_ic.kp"]), pair(v["pb_ic.kv"]))
+
+    @classmethod
+    def gain_rows_of(cls, config: LawConfig, gains: InnerLoopGains) -> tuple[tuple[float, ...], ...]:
+        return (*super().gain_rows_of(config, gains), gains.kp, gains.kv)
 
     def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
         model = self.config.planar_model
@@ -99,31 +142,8 @@ class PbIc(ControlLaw):
         # that produces it needs the reference, so it is placed at the first update.
         q, dq, jac, fe = np.asarray(state.q), np.asarray(state.dq), np.asarray(state.jac), np.asarray(state.f_ext)
         rhs = np.asarray(tau_prev, dtype=float) - model.nonlinear_torque(q, dq) - jac.T @ fe
-        self._u_hold = pair(jac @ solve2(model.mass_matrix(q), rhs) + np.asarray(state.jdot_qdot))
-        self.xr, self.dxr = state.x, state.dx
-        self._ddxr, self._t_prev = (0.0, 0.0), None
+        u0, u1 = pair(jac @ solve2(model.mass_matrix(q), rhs) + np.asarray(state.jdot_qdot))
+        self.state_rows = [list(state.x), list(state.dx), [0.0, 0.0], [math.nan], [u0, u1, 1.0]]
 
     def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
-        cfg = self.config
-        xd, dxd, ddxd = ref
-        x, dx, fe = state.x, state.dx, state.f_ext
-        xr, dxr = self.xr, self.dxr
-        if self._t_prev is not None:
-            dt = elapsed(cfg, state.t, self._t_prev)
-            a = self._ddxr
-            xr = (xr[0] + dxr[0] * dt + 0.5 * a[0] * dt * dt, xr[1] + dxr[1] * dt + 0.5 * a[1] * dt * dt)
-            dxr = (dxr[0] + a[0] * dt, dxr[1] + a[1] * dt)
-        ddxr = impedance_acceleration(cfg, xd, dxd, ddxd, xr, dxr, fe)
-        if self._u_hold is not None:
-            # x_r = x + δ with ẋ_r = ẋ: u_p = ẍ_r(δ) + Kp δ = ẍ_r(0) + (Kp − Kd/Md) δ = u_hold,
-            # per axis; no offset on an axis whose inner loop is not stiffer than the model.
-            kp, k = self.gains.kp, cfg.stiffness_over_mass
-            gain = (kp[0] - k[0], kp[1] - k[1])
-            u_hold = self._u_hold
-            delta = [(u_hold[i] - ddxr[i]) / gain[i] if gain[i] > 0.0 else 0.0 for i in (0, 1)]
-            xr = (xr[0] + delta[0], xr[1] + delta[1])
-            ddxr = impedance_acceleration(cfg, xd, dxd, ddxd, xr, dxr, fe)
-            self._u_hold = None
-        u = inner_loop_acceleration(self.gains, xr, dxr, ddxr, x, dx)
-        self.xr, self.dxr, self._ddxr, self._t_prev = xr, dxr, ddxr, state.t
-        return model_based_torque(cfg.planar_model, state, u)
+        return pb_ic_step(self.gain_rows, self.state_rows, state, ref)

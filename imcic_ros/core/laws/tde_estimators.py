@@ -66,12 +66,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from imcic_ros.core.laws.base import Axes
+from imcic_ros.core.laws.base import G_B, G_IM, G_K, G_OWN, ArmState, Axes
 from imcic_ros.core.memo import memoized
+from imcic_ros.core.trajectory import ReferencePoint
 
 __all__ = [
     "EDGE_STEPS",
@@ -83,6 +84,11 @@ __all__ = [
     "estimator_loop_matrix",
     "estimator_spectral_radius",
     "estimator_stable_ratios",
+    "lowpass2",
+    "matched_estimate",
+    "matched_step",
+    "planar_coulomb_force",
+    "push_history",
     "ratio_map",
 ]
 
@@ -90,6 +96,19 @@ __all__ = [
 ESTIMATORS = ("paper", "delay_aware", "observer")
 #: `tde.velocity_model`'s choices: what the measured joint velocity is.
 VELOCITY_MODELS = ("sampled", "difference")
+
+# The proposed law's kernel rows (`imc_tde.ImcTde`), shared by its published step and by the
+# variants' estimate here. Gain rows after the shared ones: g·M̄x per axis (kg), [1.0 for a
+# variant, 0.0 for `paper`], [d], [1.0 for the `difference` velocity model], [α of ĥ's
+# sections], [α of e's], ĉ per joint (N·m), [v_c] (rad/s).
+G_GM, G_MATCHED, G_DELAY, G_DIFF, G_OBS, G_IMC, G_COULOMB, G_CV = range(G_OWN, G_OWN + 8)
+# State rows, each one float per task axis but the first: [t of the last step] (s; NaN before
+# the first), x_{k−1} (m), ẋ_{k−1} (m/s), v_{k−1} (m/s²), F_u,k−1 (N, as applied), F_c,k−1 (N),
+# ĥ and e of the last step (for `paper` its published estimate, the start of a switch), the
+# first sections of their low-passes, [the ring's head], then the variants' histories, d + 2
+# rows each: the forces F_u − F_c, then the models v; entry j (X_{k−1−j}) of a history at row
+# S_HIST + (head + j) mod (d + 2) of its block.
+S_T, S_X, S_DX, S_V, S_F, S_FC, S_H, S_E, S_H1, S_E1, S_HEAD, S_HIST = range(12)
 
 
 class EstimatorSettings(NamedTuple):
@@ -103,6 +122,21 @@ class EstimatorSettings(NamedTuple):
     observer_gain: float
     imc_gain: float
 
+    def gain_rows(self) -> tuple[tuple[float, ...], ...]:
+        """Its rows G_DELAY … G_IMC, in order."""
+        return ((float(self.delay_steps),), (1.0 if self.difference else 0.0,), (self.observer_gain,), (self.imc_gain,))
+
+
+def planar_coulomb_force(jac: Any, dx_d: Any, coulomb: Any, velocity: float) -> tuple[float, float]:
+    """`coulomb_force` for a 2 × 2 J, in closed form (the kernel)."""
+    j00, j01, j10, j11 = jac[0][0], jac[0][1], jac[1][0], jac[1][1]
+    det = j00 * j11 - j01 * j10
+    if det == 0.0:
+        return (0.0, 0.0)
+    qd0, qd1 = (j11 * dx_d[0] - j01 * dx_d[1]) / det, (j00 * dx_d[1] - j10 * dx_d[0]) / det
+    t0, t1 = coulomb[0] * math.tanh(qd0 / velocity), coulomb[1] * math.tanh(qd1 / velocity)
+    return ((j11 * t0 - j10 * t1) / det, (j00 * t1 - j01 * t0) / det)  # solves Jᵀ F = τ
+
 
 def coulomb_force(jac: tuple[Axes, ...], dx_d: Axes, coulomb: Axes, velocity: float) -> Axes:
     """F_c = J⁻ᵀ (ĉ ⊙ tanh(J⁻¹ẋ_d / v_c)), N: the task-space force of the Coulomb friction that
@@ -112,13 +146,7 @@ def coulomb_force(jac: tuple[Axes, ...], dx_d: Axes, coulomb: Axes, velocity: fl
     null-space motion is left to the posture)."""
     m, n = len(jac), len(jac[0])
     if m == n == 2:
-        (j00, j01), (j10, j11) = jac
-        det = j00 * j11 - j01 * j10
-        if det == 0.0:
-            return (0.0, 0.0)
-        qd0, qd1 = (j11 * dx_d[0] - j01 * dx_d[1]) / det, (j00 * dx_d[1] - j10 * dx_d[0]) / det
-        t0, t1 = coulomb[0] * math.tanh(qd0 / velocity), coulomb[1] * math.tanh(qd1 / velocity)
-        return ((j11 * t0 - j10 * t1) / det, (j00 * t1 - j01 * t0) / det)  # solves Jᵀ F = τ
+        return planar_coulomb_force(jac, dx_d, coulomb, velocity)
     j = np.asarray(jac, dtype=float)  # (m, n)
     if np.linalg.matrix_rank(j) < m:
         return (0.0,) * m
@@ -127,64 +155,120 @@ def coulomb_force(jac: tuple[Axes, ...], dx_d: Axes, coulomb: Axes, velocity: fl
     return tuple(float(f) for f in np.linalg.lstsq(j.T, tau, rcond=None)[0])
 
 
-def _matched(history: list[Axes], i: int, settings: EstimatorSettings) -> float:
-    """W X on axis i: `history[j]` holds X_{k−1−j}."""
-    d = settings.delay_steps
-    if settings.difference:
-        return 0.5 * (history[d][i] + history[d + 1][i])
-    return history[d][i]
-
-
-def _lowpass2(first: float, second: float, raw: float, alpha: float) -> tuple[float, float]:
-    """Two first-order sections of gain α in cascade: (first, second) after input `raw`."""
+def lowpass2(first: Any, second: Any, raw: Any, alpha: float) -> tuple[Any, Any]:
+    """Two first-order sections of gain α in cascade: (first, second) after input `raw` (floats,
+    or arrays of them)."""
     if alpha == 1.0:
         return raw, raw
     first += alpha * (raw - first)
     return first, second + alpha * (first - second)
 
 
+def matched_estimate(g: Any, s: Any, i: int, a_prev: float, w_prev: float, mbar: float) -> tuple[float, float]:
+    """(ĥ_k, e_k) on axis i for ẍ_{k−1} = `a_prev` (m/s²), Md⁻¹(Bd ẋ + Kd x)_{k−1} = `w_prev`
+    and the TDE gain `mbar` (kg): the module docstring's equations, filtered; kept in the state
+    rows s (S_H, S_E and their first sections)."""
+    d = int(g[G_DELAY][0])
+    n = d + 2
+    head = int(s[S_HEAD][0])
+    at, at1 = S_HIST + (head + d) % n, S_HIST + (head + d + 1) % n
+    if g[G_DIFF][0] != 0.0:  # W X: the history entries that acted
+        fw = 0.5 * (s[at][i] + s[at1][i])
+        vw = 0.5 * (s[n + at][i] + s[n + at1][i])
+    else:
+        fw = s[at][i]
+        vw = s[n + at][i]
+    h_raw = fw - mbar * a_prev  # (24), the force that acted
+    e_raw = a_prev + w_prev - vw  # x − x_m of (30), the model that acted
+    s[S_H1][i], h = lowpass2(s[S_H1][i], s[S_H][i], h_raw, g[G_OBS][0])
+    s[S_E1][i], e = lowpass2(s[S_E1][i], s[S_E][i], e_raw, g[G_IMC][0])
+    s[S_H][i], s[S_E][i] = h, e
+    return h, e
+
+
+def push_history(g: Any, s: Any, f_u: Any, v: Any, m: int) -> None:
+    """Record step k in the state rows s: F_u,k − F_c,k = `f_u` and v_k = `v` on m axes become
+    the newest entries of the histories (the oldest is dropped)."""
+    n = int(g[G_DELAY][0]) + 2
+    head = (int(s[S_HEAD][0]) + n - 1) % n
+    s[S_HEAD][0] = float(head)
+    fo, mo = s[S_HIST + head], s[S_HIST + n + head]
+    for i in range(m):
+        fo[i], mo[i] = f_u[i], v[i]
+
+
+def history(s: list[list[float]], n: int, block: int) -> list[Axes]:
+    """The history `block` (0: forces, 1: models) of the state rows s, newest first."""
+    head = int(s[S_HEAD][0])
+    return [tuple(s[S_HIST + block * n + (head + j) % n]) for j in range(n)]
+
+
+def start_histories(s: list[list[float]], n: int, f_prev: Axes, v_prev: Axes) -> None:
+    """The histories of n entries each as if F_u had been `f_prev` and v `v_prev` for ever."""
+    s[S_HEAD][0] = 0.0
+    s[S_HIST:] = [list(f_prev) for _ in range(n)] + [list(v_prev) for _ in range(n)]
+
+
+def resize_histories(s: list[list[float]], old: int, new: int) -> None:
+    """Histories of `old` entries made `new` long, padded with their oldest entry, newest first."""
+    forces, models = history(s, old, 0), history(s, old, 1)
+    s[S_HEAD][0] = 0.0
+    s[S_HIST:] = [list(h) for block in (forces, models) for h in (block + [block[-1]] * new)[:new]]
+
+
+def matched_step(g: Any, s: Any, state: ArmState, ref: ReferencePoint, f_c: Any, dt: float) -> None:
+    """The step of `imc_tde` with `delay_aware` or `observer` (its kernel, `dt` s after the last
+    step): (24), (45), (27), (33) with the force and the internal model that produced the
+    measured acceleration, ĥ and e low-passed; v_k and F_u,k into s, the histories advanced.
+
+    The histories advance one entry per step: after skipped states (realtime) the delay is
+    counted in steps, not in time (*assumed*; lockstep runs never skip)."""
+    b, k, im, gm = g[G_B], g[G_K], g[G_IM], g[G_GM]
+    xd, dxd, ddxd = ref.x, ref.dx, ref.ddx
+    x, dx, fe = state.x, state.dx, state.f_ext
+    x_p, dx_p, v_p, f_p = s[S_X], s[S_DX], s[S_V], s[S_F]
+    m = len(x)
+    for i in range(m):
+        a_prev = (dx[i] - dx_p[i]) / dt
+        w_prev = b[i] * dx_p[i] + k[i] * x_p[i]
+        h, e = matched_estimate(g, s, i, a_prev, w_prev, gm[i])
+        v = ddxd[i] + b[i] * dxd[i] + k[i] * xd[i] - im[i] * fe[i] - e  # (45)
+        u = v - (b[i] * dx[i] + k[i] * x[i])  # (27)
+        v_p[i], f_p[i] = v, h + gm[i] * u  # (33)
+    push_history(g, s, f_p, v_p, m)  # the estimate's F_u − F_c
+    fc_p = s[S_FC]
+    for i in range(m):
+        f_p[i] += f_c[i]  # F_c at once
+        fc_p[i] = f_c[i]
+
+
 class MatchedEstimator:
-    """The state of the `delay_aware` / `observer` estimate: the commanded forces and internal
-    model outputs of the last d + 2 periods, and the (filtered) ĥ and e of the last step with
-    the first sections of their low-passes."""
+    """The `delay_aware` / `observer` estimate alone, in state rows of its own (the law keeps it
+    in its own rows): the commanded forces and internal model outputs of the last d + 2 periods,
+    and the (filtered) ĥ and e of the last step with the first sections of their low-passes."""
 
     def __init__(self, settings: EstimatorSettings, f_prev: Axes, v_prev: Axes, h: Axes, e: Axes) -> None:
         """Start as if F_u had been `f_prev` and v `v_prev` for ever, with the estimate `h` (N)
         and the IMC error `e` (m/s²): the state the published law leaves (bumpless)."""
+        m = len(f_prev)
         self.settings = settings
-        self.forces: list[Axes] = [f_prev] * (settings.delay_steps + 2)
-        self.models: list[Axes] = [v_prev] * (settings.delay_steps + 2)
-        self.h, self.e = h, e
-        self.h1, self.e1 = list(h), list(e)  # the first sections of the low-passes
+        self.g = ((),) * G_DELAY + settings.gain_rows()
+        self.s: list[list[float]] = [[0.0] * m for _ in range(S_HIST)]
+        self.s[S_H], self.s[S_E], self.s[S_H1], self.s[S_E1] = list(h), list(e), list(h), list(e)
+        start_histories(self.s, settings.delay_steps + 2, f_prev, v_prev)
 
-    def configure(self, settings: EstimatorSettings) -> None:
-        """New settings from the next step; a longer history is padded with its oldest value."""
-        n = settings.delay_steps + 2
-        for hist in (self.forces, self.models):
-            hist[:] = (hist + [hist[-1]] * n)[:n]
-        self.settings = settings
+    @property
+    def forces(self) -> list[Axes]:
+        """F_u − F_c of the last d + 2 periods, newest first."""
+        return history(self.s, self.settings.delay_steps + 2, 0)
 
     def estimate(self, a_prev: float, w_prev: float, mbar: float, i: int) -> tuple[float, float]:
-        """(ĥ_k, e_k) on axis i for ẍ_{k−1} = `a_prev` (m/s²), Md⁻¹(Bd ẋ + Kd x)_{k−1} = `w_prev`
-        and the TDE gain `mbar` (kg): the module docstring's equations, filtered."""
-        s = self.settings
-        h_raw = _matched(self.forces, i, s) - mbar * a_prev  # (24), the force that acted
-        e_raw = a_prev + w_prev - _matched(self.models, i, s)  # x − x_m of (30), the model that acted
-        self.h1[i], h = _lowpass2(self.h1[i], self.h[i], h_raw, s.observer_gain)
-        self.e1[i], e = _lowpass2(self.e1[i], self.e[i], e_raw, s.imc_gain)
-        return h, e
+        """`matched_estimate` on axis i."""
+        return matched_estimate(self.g, self.s, i, a_prev, w_prev, mbar)
 
-    def push(self, f_u: Axes, v: Axes, h: Axes, e: Axes) -> None:
-        """Record step k: F_u,k, v_k and the estimate."""
-        self.forces.insert(0, f_u)
-        self.forces.pop()
-        self.models.insert(0, v)
-        self.models.pop()
-        self.h, self.e = h, e
-
-    def applied(self, f_u: Axes) -> None:
-        """Saturation: the force really commanded at the last step (no wind-up)."""
-        self.forces[0] = f_u
+    def push(self, f_u: Axes, v: Axes) -> None:
+        """Record step k: F_u,k and v_k (`push_history`)."""
+        push_history(self.g, self.s, f_u, v, len(f_u))
 
 
 def estimator_loop_matrix(
@@ -225,8 +309,8 @@ def estimator_loop_matrix(
     else:
         fw = 0.5 * (forces[d] + forces[d + 1]) if settings.difference else forces[d]
         vw = 0.5 * (models[d] + models[d + 1]) if settings.difference else models[d]
-        h1, h = _lowpass2(h1, h, fw - ratio * a_prev, settings.observer_gain)
-        e1, e = _lowpass2(e1, e, a_prev + w_prev - vw, settings.imc_gain)
+        h1, h = lowpass2(h1, h, fw - ratio * a_prev, settings.observer_gain)
+        e1, e = lowpass2(e1, e, a_prev + w_prev - vw, settings.imc_gain)
     v = v_d - e
     f = h + ratio * (v - beta * dxm - kappa * x)
     applied = f if d == 0 else forces[d - 1]
