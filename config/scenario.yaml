@@ -43,6 +43,16 @@ imcic_sim:
     sensors.force_bias: [0.0, 0.0]
     sensors.wrench_frame: base
     sensors.wrench_stamp_offset: 0.0
+    robot_description: ''
+    robot_description_file: ''
+    base_frame: ''
+    tool_frame: ''
+    locked_joints: []
+    task.space: planar
+    wall.point: []
+    wall.normal: []
+    initial_positions: []
+    arm.gravity: [0.0, 0.0, 0.0]
 imcic_controller:
   ros__parameters:
     law: imc_tde
@@ -94,3 +104,14 @@ imcic_controller:
     safety.max_speed: 0.5
     joint_limits.lower: [-1.5707963, 0.05]
     joint_limits.upper: [1.5707963, 3.0915927]
+    robot_description: ''
+    robot_description_file: ''
+    base_frame: ''
+    tool_frame: ''
+    locked_joints: []
+    task.space: planar
+    model.mass_scale: 1.0
+    nullspace.stiffness: [50.0]
+    nullspace.damping: [10.0]
+    nullspace.posture: []
+    trajectory.z: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]

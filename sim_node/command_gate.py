@@ -25,9 +25,10 @@ MAX_COMMAND = float(specs(CONTROLLER_NODE)["effort_limit"].maximum or 0.0)
 UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
 
 
-def valid_torques(data: Sequence[float]) -> bool:
-    """A command's values are torques: two of them, finite, within ±MAX_COMMAND."""
-    return len(data) == 2 and all(math.isfinite(v) for v in data) and max(abs(data[0]), abs(data[1])) <= MAX_COMMAND
+def valid_torques(data: Sequence[float], joints: int = 2) -> bool:
+    """A command's values are torques: one per joint (the planar arm's two), finite, within
+    ±MAX_COMMAND."""
+    return len(data) == joints and all(math.isfinite(v) and abs(v) <= MAX_COMMAND for v in data)
 
 
 class CommandGate:

@@ -16,6 +16,12 @@ adds `noise.effort` to the effort; `sensors.force_bias`, `sensors.wrench_frame: 
 counters, OK, WARN (late or zero-torque steps in the last second) or ERROR (no command for
 `command_timeout`).
 
+On a URDF arm (`robot_description` or `robot_description_file`, imcic_ros/sim/urdf/world.py):
+/joint_states names the URDF's chain joints, /ft_sensor/wrench is the six-axis F/T sensor's
+force and torque in `tool_frame`, a command holds one torque per joint, the wall is the plane
+`wall.point`, `wall.normal`, the start `initial_positions`; no markers. A URDF that cannot be
+ends the node at start, before any publisher, with the reason (exit code 2).
+
 - `mode: lockstep` (default): state k is published, then step k+1 is integrated only once a
   command has arrived after it (the one answering state k), so a run is deterministic and as
   fast as the loop allows. Until the first command ever arrives, the initial state is
@@ -60,6 +66,7 @@ from std_srvs.srv import Trigger
 from imcic_ros.core.arm import Pair
 from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, runtime_names, specs
 from imcic_ros.core.parameters.driver import check_driver_values
+from imcic_ros.core.robot.arm_setup import merge_arm, urdf_source
 from imcic_ros.core.sim_time import stamp_ns
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import COMMANDS, JOINT_NAMES
@@ -71,6 +78,7 @@ from imcic_ros.nodes.qos import QOS
 from imcic_ros.nodes.ros_parameters import declare, to_python
 from imcic_ros.nodes.scheduling import cpu_latency_in_force, schedule_node
 from imcic_ros.nodes.trace import StepTrace
+from imcic_ros.sim.urdf.world import arm_world_from_parameters
 from imcic_ros.sim.world import world_from_parameters
 from imcic_ros.wire import WireError, read_labelled_float64_array
 from sim_node.command_gate import MAX_COMMAND, CommandGate, describe_publishers, valid_torques
@@ -95,10 +103,14 @@ class SimNode(Node):
         self.signals: list[int] = []  # SIGINT/SIGTERM noted while run() runs
         declare(self, SIM_PARAMS)
         given = {s.name: to_python(self.get_parameter(s.name).value) for s in SIM_PARAMS}
-        self.values = merge(SIM_NODE, defaults(SIM_NODE), given)
+        #: A URDF arm (robot_description or robot_description_file) or the paper's planar arm.
+        self.urdf = urdf_source(given) is not None
+        fold = merge_arm if self.urdf else lambda table, base, changes, _: merge(SIM_NODE, base, changes)
+        self.values = fold(specs(SIM_NODE), defaults(SIM_NODE), given, SIM_NODE)
         check_driver_values(self.values)
-        self.world = world_from_parameters(self.values)
-        self.plant = self.world.plant
+        arm_world = arm_world_from_parameters(given) if self.urdf else None
+        self.world: Any = arm_world if arm_world is not None else world_from_parameters(self.values)
+        self.plant: Any = self.world.plant  # sim.plant.Plant, or sim.urdf's UrdfPlant
         self.period = self.world.period
         self.duration = float(self.values["duration"])
         self.command_timeout = float(self.values["command_timeout"])
@@ -115,7 +127,7 @@ class SimNode(Node):
         self.scheduling = schedule_node(self.log, priority, int(self.values["cpu_dma_latency"]))
 
         self.trace = StepTrace(self.get_fully_qualified_name())  # bench_ros --budget
-        self.out = StatePublisher(self, self.values, self.trace)
+        self.out = StatePublisher(self, self.values, self.trace, arm_world)
         # Raw: read by imcic_ros.wire, not built into an rclpy message (17 µs of the loop).
         self.command_sub = self.create_subscription(Float64MultiArray, COMMANDS, self._on_command, QOS, raw=True)
         # ~/reset: back to the initial state at t = 0 (the controller sees time go back and
@@ -182,17 +194,18 @@ class SimNode(Node):
             self.stats.counts["rejected_commands"] += 1
             self.warn("malformed command", f"dropped a malformed command: {err}")
             return
-        if not valid_torques(data):
+        joints = len(self.world.zero) if self.urdf else 2
+        if not valid_torques(data, joints):
             self.stats.counts["rejected_commands"] += 1
             self.warn(
                 "command",
-                f"dropped a command of {len(data)} values {list(data[:4])}: need 2 finite torques within "
+                f"dropped a command of {len(data)} values {list(data[:4])}: need {joints} finite torques within "
                 f"±{MAX_COMMAND:g} N·m",
             )
             return
         if not self._from_controller(labels):
             return
-        self.command = (data[0], data[1])
+        self.command = tuple(data)
         self.command_count += 1
         self.command_wall_time = time.perf_counter()
         self.stats.command(self.command_wall_time - self._published_at)
@@ -235,7 +248,7 @@ class SimNode(Node):
         m, truth = self.world.observe()
         sec, nanosec = self.out.publish(m, truth)
         self._published_ns = stamp_ns(sec, nanosec)
-        if self.markers.due(self.plant.steps):
+        if not self.urdf and self.markers.due(self.plant.steps):
             self.markers.at_step(self.plant.steps, sec, nanosec, truth.q, truth.f_ext)
 
     def publish_clock(self) -> None:
@@ -249,7 +262,7 @@ class SimNode(Node):
     def step(self, tau: Pair | None, fresh: bool) -> None:
         """Integrate one period with `tau` (None: zero torque), a `fresh` command or not."""
         self.stats.step(tau is None, fresh, self.command_count > 0)
-        self.world.step((0.0, 0.0) if tau is None else tau)
+        self.world.step((self.world.zero if self.urdf else (0.0, 0.0)) if tau is None else tau)
 
     def ok(self) -> bool:
         """Go on: no SIGINT or SIGTERM has come and the context is up."""

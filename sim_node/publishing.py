@@ -11,6 +11,9 @@
   clock; a stamp before 0 is 0), its values those of the step.
 - /imcic/ground_truth: the true q, q̇ of the `joints` in the model's order, effort the true
   F_e [x, y] in base_link; stamped as the state.
+- A URDF arm: /joint_states names the URDF's joints in chain order, /ft_sensor/wrench is the
+  six-axis F/T sensor's force and torque in `tool_frame`, /imcic/ground_truth's effort is the
+  true F_e [x, y, z] in the base frame, then zeros (one value per joint).
 Every topic name is relative: `--ros-args -r ft_sensor/wrench:=force_torque_sensor_broadcaster/wrench`
 moves the wrench where a ros2_control arm publishes it. Each message is written as its CDR
 bytes (imcic_ros.wire): rclpy's conversion of a message object would cost more than
@@ -32,6 +35,7 @@ from imcic_ros.interface import BASE_FRAME, CLOCK, GROUND_TRUTH, JOINT_STATES, T
 from imcic_ros.nodes.qos import QOS
 from imcic_ros.nodes.trace import StepTrace
 from imcic_ros.sim.plant import Measurement
+from imcic_ros.sim.urdf.world import ArmWorld
 from imcic_ros.wire import ClockWriter, JointStateWriter, WrenchStampedWriter
 
 __all__ = ["StatePublisher"]
@@ -40,7 +44,7 @@ __all__ = ["StatePublisher"]
 class StatePublisher:
     """The publishers of `node` and their messages, configured by the simulator's `values`."""
 
-    def __init__(self, node: Any, values: Mapping[str, Any], trace: StepTrace) -> None:
+    def __init__(self, node: Any, values: Mapping[str, Any], trace: StepTrace, arm: ArmWorld | None = None) -> None:
         self.trace = trace
         self.wall = values["clock"] == "wall"
         # Relative, the clock too: in a namespace the run's clock is NS/clock, and every node of
@@ -49,11 +53,18 @@ class StatePublisher:
         self.joint_pub = node.create_publisher(JointState, JOINT_STATES, QOS)
         self.wrench_pub = node.create_publisher(WrenchStamped, WRENCH, QOS)
         self.truth_pub = node.create_publisher(JointState, GROUND_TRUTH, QOS)
-        joints = tuple(values["joints"])
+        joints = tuple(values["joints"]) if arm is None else arm.joint_names
         self.reversed = values["sensors.joint_order"] == "reversed"
         self._joint = JointStateWriter(joints[::-1] if self.reversed else joints)
         self._truth = JointStateWriter(joints)
-        self._wrench = WrenchStampedWriter(TOOL_FRAME if values["sensors.wrench_frame"] == "tool" else BASE_FRAME)
+        if arm is not None:
+            frame = arm.plant.arm.tool_frame
+        else:
+            frame = TOOL_FRAME if values["sensors.wrench_frame"] == "tool" else BASE_FRAME
+        self._wrench = WrenchStampedWriter(frame)
+        #: A URDF arm: the six-axis wrench, and F_e [x, y, z] then zeros in the truth's effort.
+        self.arm = arm is not None
+        self._truth_pad = (0.0,) * max(0, len(joints) - 3)
         self._clock = ClockWriter()
         self.set_wrench_stamp_offset(float(values["sensors.wrench_stamp_offset"]))
 
@@ -86,7 +97,10 @@ class StatePublisher:
             trace.mark("state_out_begin", ns)
         f = m.f_ext
         w_sec, w_nanosec = divmod(max(0, ns + self.offset_ns), NS_PER_S) if self.offset_ns else (sec, nanosec)
-        self.wrench_pub.publish(self._wrench.write(w_sec, w_nanosec, (f[0], f[1], 0.0)))
+        if self.arm:
+            self.wrench_pub.publish(self._wrench.write(w_sec, w_nanosec, f, m.torque))  # type: ignore[attr-defined]
+        else:
+            self.wrench_pub.publish(self._wrench.write(w_sec, w_nanosec, (f[0], f[1], 0.0)))
         if self.reversed:
             q, dq, tau = m.q, m.dq, m.tau
             self.joint_pub.publish(self._joint.write(sec, nanosec, q[::-1], dq[::-1], tau[::-1]))
@@ -96,7 +110,8 @@ class StatePublisher:
             trace.mark("state_out", ns)
         if self.clock_pub is not None:
             self.clock_pub.publish(self._clock.write(sec, nanosec))
-        self.truth_pub.publish(self._truth.write(sec, nanosec, truth.q, truth.dq, truth.f_ext))
+        effort = (*truth.f_ext[: len(truth.q)], *self._truth_pad) if self.arm else truth.f_ext
+        self.truth_pub.publish(self._truth.write(sec, nanosec, truth.q, truth.dq, effort))
         return sec, nanosec
 
     def publish_clock(self, t: float) -> None:

@@ -258,7 +258,8 @@ def _joints(js: JointStateSample, joints: JointMap, topic: str, t_log: int) -> t
             f"positions and {len(js.velocity)} velocities: need position and velocity of "
             f"{' and '.join(joints.joints)} (the `joints` parameter of the node that publishes it)"
         )
-    return found
+    i, j = found[0], found[1]  # the planar arm's two
+    return i, j
 
 
 class _Rows:

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -41,8 +41,18 @@ from imcic_ros.core.laws import LAWS, ArmState, ControlLaw, LawConfig, law_class
 from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.memo import memoized
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
+from imcic_ros.core.prepared import PreparedCheck
 from imcic_ros.core.reference import ReferenceSource, TargetReference, continue_source, reference_source
-from imcic_ros.core.safety import Breach, Guard, Limits, PoseCheck, inertia_range, joint_limit_violation, segment
+from imcic_ros.core.safety import (
+    Breach,
+    Guard,
+    Limits,
+    PoseCheck,
+    inertia_range,
+    joint_limit_violation,
+    limited,
+    segment,
+)
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
 from imcic_ros.errors import ImcicError, ParameterError
 
@@ -194,8 +204,16 @@ ZERO: Pair = (0.0, 0.0)
 class ImpedanceController:
     """Runs the law selected by the `law` parameter on each measurement."""
 
+    #: The command of no torque, [0, 0] N·m.
+    zero: Pair = ZERO
+
     def __init__(self, values: Mapping[str, Any] | None = None) -> None:
         self.settings = Settings.from_parameters(merge(CONTROLLER_NODE, defaults(CONTROLLER_NODE), values or {}))
+        if self.settings.values["task.space"] != "planar":
+            raise ParameterError(
+                f"task.space {self.settings.values['task.space']} needs a URDF arm (robot_description or "
+                "robot_description_file); the paper's arm is planar"
+            )
         self.law: ControlLaw = law_class(self.settings.law_name)(self.settings.law_config)
         self._needs_reset = True
         self.force = self.settings.force_chain
@@ -210,7 +228,9 @@ class ImpedanceController:
         self.steps = 0
         self.saturated_steps = 0
         self.faults = 0
-        self._prepared: tuple[Settings, str, Settings] | None = None  # see `prepare`
+        self._prepared = PreparedCheck(
+            lambda changes: Settings.from_parameters(merge(CONTROLLER_NODE, self.settings.values, changes))
+        )
 
     @property
     def values(self) -> Mapping[str, Any]:
@@ -218,22 +238,12 @@ class ImpedanceController:
 
     def check_parameters(self, changes: Mapping[str, Any]) -> Settings:
         """The settings that `changes` would give; raises ParameterError and changes nothing."""
-        prepared = self._prepared
-        if prepared is not None and prepared[0] is self.settings and prepared[1] == repr(sorted(changes.items())):
-            return prepared[2]
-        return Settings.from_parameters(merge(CONTROLLER_NODE, self.settings.values, changes))
+        return self._prepared(self.settings, changes)
 
     def prepare(self, changes: Mapping[str, Any]) -> None:
         """Check `changes` now and keep the settings they give for a `check_parameters` of the
-        same changes over the same settings: a node checks a set between two steps and applies
-        it between the next two, each part shorter than a period. A refused set is not kept
-        (its check runs again and says why)."""
-        self._prepared = None
-        try:
-            settings = self.check_parameters(changes)
-        except ImcicError:
-            return
-        self._prepared = (self.settings, repr(sorted(changes.items())), settings)
+        same changes over the same settings (core/prepared.py)."""
+        self._prepared.prepare(self.settings, changes)
 
     def set_parameters(self, changes: Mapping[str, Any]) -> None:
         """Apply `changes` atomically from the next step; raises ParameterError and changes nothing."""
@@ -303,7 +313,7 @@ class ImpedanceController:
         self.guard.reset()
         self.breach = None
 
-    def resync(self, tau_applied: Pair) -> None:
+    def resync(self, tau_applied: Sequence[float]) -> None:
         """The arm was not driven by this controller's last commands (it stalled, and the
         simulator applied `tau_applied`, N·m, over the last period, e.g. zero torque): the next
         step starts the law bumplessly from the measured state and the torque really applied,
@@ -338,14 +348,12 @@ class ImpedanceController:
             self._needs_reset = True
             return self._commanded(state, ControlOutput(ZERO, ref, False, None))
         dt = elapsed(s.law_config, state.t, self.prev_state.t if self.prev_state is not None else None)
-        tau, saturated, limited = s.limits.apply((t0, t1), self.tau_prev, dt)
-        if saturated:
-            self.saturated_steps += 1
-        if saturated or limited:
-            self.law.applied(tau)
-        breach = self.guard.check(state.t, state.x, state.dx, ref.x, saturated, s.law_config.period)
+        out, saturated, breach = limited(s.limits, self.guard, self.law.applied, state.t, state.x, state.dx, ref.x,
+                                         (t0, t1), self.tau_prev, dt, s.law_config.period)
+        self.saturated_steps += saturated
+        tau: Pair = ZERO if breach is not None else (out[0], out[1])
         if breach is not None:
-            self.breach, tau = breach, ZERO
+            self.breach = breach
         return self._commanded(state, ControlOutput(tau, ref, saturated, breach))
 
     def _commanded(self, state: ArmState, out: ControlOutput) -> ControlOutput:

@@ -58,33 +58,35 @@ def max_age_ns(max_age_s: float) -> int:
     return round(max_age_s * NS)
 
 
-def joint_indices(names: Sequence[str], joints: Sequence[str]) -> tuple[int, int] | None:
-    """(i, j) of the two `joints` in a message's `names`, None when one is missing."""
+def joint_indices(names: Sequence[str], joints: Sequence[str]) -> tuple[int, ...] | None:
+    """The index of each of `joints` in a message's `names` ((i, j) for the planar arm's two),
+    None when one is missing."""
     try:
-        return names.index(joints[0]), names.index(joints[1])
+        return tuple(names.index(joint) for joint in joints)
     except ValueError:
         return None
 
 
 class JointMap:
-    """Where the model's two joints (`joints`, in the model's order) are in a JointState's
-    names; cached for the last list of names seen (a driver sends the same list every time)."""
+    """Where the model's joints (`joints`, in the model's order: the planar arm's two, or a URDF
+    chain's n) are in a JointState's names; cached for the last list of names seen (a driver
+    sends the same list every time)."""
 
     def __init__(self, joints: Sequence[str]) -> None:
         self.joints = tuple(joints)
         self._names: Sequence[str] | None = None
-        self._index: tuple[int, int] | None = None
+        self._index: tuple[int, ...] | None = None
 
-    def index(self, names: Sequence[str]) -> tuple[int, int] | None:
-        """(i, j) of the two joints in `names`, or None when one is missing."""
+    def index(self, names: Sequence[str]) -> tuple[int, ...] | None:
+        """The index of each joint in `names`, or None when one is missing."""
         if names != self._names:
             self._names = tuple(names)  # as the wire's samples hold them: the next tuple compares equal
             self._index = joint_indices(self._names, self.joints)
         return self._index
 
-    def measured(self, names: Sequence[str], positions: int, velocities: int) -> tuple[int, int] | None:
-        """(i, j) of a state with these names and as many positions and velocities, None when
-        it is no measurement of the two joints."""
+    def measured(self, names: Sequence[str], positions: int, velocities: int) -> tuple[int, ...] | None:
+        """The joints' indices in a state with these names and as many positions and
+        velocities, None when it is no measurement of every joint."""
         index = self.index(names)
         if index is None or max(index) >= min(positions, velocities):
             return None

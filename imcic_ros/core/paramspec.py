@@ -41,6 +41,9 @@ class ParamSpec:
     #: a `double_array` that also takes one number, meaning that value for every element (ROS:
     #: a dynamically typed parameter, so that `effort_limit: 100.0` and `[100.0, 80.0]` both load)
     scalar_ok: bool = False
+    #: an array that may also be empty, meaning "not given" (the declaration's description says
+    #: what stands in for it); ROS: dynamically typed, since an empty list has no element type
+    allow_empty: bool = False
 
     def range_text(self) -> str:
         """The allowed values in words, e.g. '(0, 100] kg' or 'one of db_ic, pb_ic'."""
@@ -51,7 +54,7 @@ class ParamSpec:
         if self.kind == "string":
             return "any text"
         if self.kind == "string_array":
-            return "a list of names"
+            return "a list of names" + (", or none" if self.allow_empty else "")
         lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
         hi = "inf" if self.maximum is None else f"{self.maximum:g}"
         left = "(" if (self.minimum is None or self.minimum_exclusive) else "["
@@ -61,7 +64,8 @@ class ParamSpec:
         else:
             size = f"{self.length} values, each in " if self.length else ""
         unit = f" {self.unit}" if self.unit and self.unit != "-" else ""
-        return f"{size}{left}{lo}, {hi}{right}{unit}"
+        empty = ", or none" if self.allow_empty else ""
+        return f"{size}{left}{lo}, {hi}{right}{unit}{empty}"
 
 
 def double(
@@ -100,9 +104,11 @@ def double_array(
     length: int | None = 2,
     read_only: bool = False,
     scalar_ok: bool = False,
+    allow_empty: bool = False,
 ) -> ParamSpec:
     """A `double_array` parameter of `length` values (None: any non-empty length), each bounded
-    as in `double`; by default two, [x, y]. `scalar_ok`: one number stands for all of them."""
+    as in `double`; by default two, [x, y]. `scalar_ok`: one number stands for all of them;
+    `allow_empty`: [] is allowed too (not given)."""
     return ParamSpec(
         name=name,
         kind="double_array",
@@ -115,6 +121,7 @@ def double_array(
         length=length,
         read_only=read_only,
         scalar_ok=scalar_ok,
+        allow_empty=allow_empty,
     )
 
 
@@ -139,6 +146,8 @@ def validate(spec: ParamSpec, value: Any) -> Any:
         if spec.choices and value not in spec.choices:
             raise spec.choice_error(f"{spec.name} = {value!r} is not allowed: {spec.range_text()}")
         return value
+    if spec.allow_empty and value is None:  # an empty list in a ROS parameter file loads as "not set"
+        return []
     if spec.kind == "string_array":
         if (
             isinstance(value, (str, bytes))
@@ -147,6 +156,8 @@ def validate(spec: ParamSpec, value: Any) -> Any:
         ):
             raise ParameterError(f"{spec.name} must be a list of strings, got {value!r}")
         names = list(value)
+        if spec.allow_empty and not names:
+            return names
         if spec.length is not None and len(names) != spec.length:
             raise ParameterError(f"{spec.name} must have {spec.length} names, got {len(names)}: {names!r}")
         if len(set(names)) != len(names):
@@ -167,6 +178,8 @@ def validate(spec: ParamSpec, value: Any) -> Any:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
         raise ParameterError(f"{spec.name} must be a list of numbers, got {value!r}")
     items = list(value)
+    if spec.allow_empty and not items:
+        return items
     if spec.scalar_ok and len(items) == 1:  # [v]: v for every element
         return [_number(spec, items[0], "[0]")] * (spec.length or 1)
     if spec.length is not None and len(items) != spec.length:

@@ -26,35 +26,55 @@ import numpy as np
 from imcic_ros.core.arm import ArmModel, Pair
 from imcic_ros.errors import ImcicError, ParameterError, WorkspaceError
 
-__all__ = ["Breach", "Guard", "Limits", "PoseCheck", "inertia_range", "joint_limit_violation", "segment"]
+__all__ = [
+    "Breach",
+    "Guard",
+    "Limits",
+    "PoseCheck",
+    "inertia_range",
+    "joint_limit_violation",
+    "limited",
+    "segment",
+]
 
 
 @dataclass(frozen=True)
 class Limits:
-    """effort: N·m per joint; rate: N·m/s (0 = off)."""
+    """effort: N·m per joint (the planar arm's two, or a URDF chain's n); rate: N·m/s (0 = off)."""
 
-    effort: Pair
+    effort: tuple[float, ...]
     rate: float
 
     @classmethod
-    def from_values(cls, v: Mapping[str, Any]) -> Limits:
+    def from_values(cls, v: Mapping[str, Any], joints: int = 2) -> Limits:
         e = [float(x) for x in v["effort_limit"]]
-        if len(e) != 2:
-            raise ParameterError(f"effort_limit needs one value or one per joint (2), got {len(e)}: {e}")
-        return cls((e[0], e[1]), float(v["effort_rate_limit"]))
+        if len(e) != joints:
+            raise ParameterError(f"effort_limit needs one value or one per joint ({joints}), got {len(e)}: {e}")
+        return cls(tuple(e), float(v["effort_rate_limit"]))
 
-    def apply(self, tau: Pair, last: Pair, dt: float) -> tuple[Pair, bool, bool]:
+    def apply(self, tau: Sequence[float], last: Sequence[float], dt: float) -> tuple[tuple[float, ...], bool, bool]:
         """(τ within the limits, whether a joint was saturated, whether the rate limit bound)."""
-        (t0, t1), (l0, l1) = tau, self.effort
-        saturated = abs(t0) > l0 or abs(t1) > l1
-        if saturated:
-            t0, t1 = min(max(t0, -l0), l0), min(max(t1, -l1), l1)
+        effort = self.effort
+        saturated = any(abs(t) > e for t, e in zip(tau, effort))
+        out = tuple(min(max(t, -e), e) for t, e in zip(tau, effort)) if saturated else tuple(tau)
         if self.rate <= 0.0:
-            return (t0, t1), saturated, False
+            return out, saturated, False
         step = self.rate * dt
-        r0 = min(max(t0, last[0] - step), last[0] + step)
-        r1 = min(max(t1, last[1] - step), last[1] + step)
-        return (r0, r1), saturated, (r0, r1) != (t0, t1)
+        limited = tuple(min(max(t, p - step), p + step) for t, p in zip(out, last))
+        return limited, saturated, limited != out
+
+
+def limited(
+    limits: Limits, guard: Guard, applied: Callable[[tuple[float, ...]], None], t: float, x: Sequence[float],
+    dx: Sequence[float], xd: Sequence[float], tau: Sequence[float], last: Sequence[float], dt: float, period: float,
+) -> tuple[tuple[float, ...], bool, Breach | None]:
+    """One step's law torque `tau` through the `limits` (from the `last` command, Δt = `dt`) and
+    the `guard` at state time t (tool x, ẋ and reference x_d on the task axes): (τ, saturated,
+    the breach or None). A law is told (`applied`) what was really applied when it differs."""
+    out, saturated, bound = limits.apply(tau, last, dt)
+    if saturated or bound:
+        applied(out)
+    return out, saturated, guard.check(t, x, dx, xd, saturated, period)
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,14 @@ runner uses) turns it into τ, published on /effort_controller/commands (Float64
 joints "x" and "y", one point with x_d, ẋ_d, ẍ_d, time_from_start = task time) and the live σ of
 eq. (46) on /imcic/impedance_error (Vector3Stamped, N; z = 0), stamped with the state's stamp.
 
+Any serial arm from its URDF (`robot_description` or `robot_description_file`, with
+`base_frame`, `tool_frame`, `locked_joints`, `task.space`; core/robot/arm_controller.py): the
+states name the URDF's joints (in any order), the wrench is the F/T sensor's in `tool_frame`,
+the command holds one torque per joint of the chain, the reference and σ one value per task
+axis. A URDF that cannot be ends the node at start, before any publisher (nodes/process.py:
+the reason, exit code 2); so does a first state without the chain's joints, before any
+command (nodes/controller_inputs.py). Without a URDF: the paper's planar arm, as above.
+
 Lifecycle (`ros2 lifecycle set /imcic_controller ...`): configure subscribes; activate starts the
 law bumplessly from the measured state and the reference (`reference.source`) from the measured
 tip, task time from there; deactivate commands [0, 0] at once and answers every state with
@@ -51,16 +59,15 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from imcic_ros.core.arm import Pair
-from imcic_ros.core.controller import ZERO, ImpedanceController
 from imcic_ros.core.measurements import JointMap, Measurement, Pairing, StampKey
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
+from imcic_ros.core.robot.arm_controller import ArmController, controller_for
 from imcic_ros.core.safety import Breach
 from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, REFERENCE, WRENCH, command_label
 from imcic_ros.nodes.controller_health import SILENCE_CHECK_S, ControllerHealth
+from imcic_ros.nodes.controller_inputs import on_joint_state, on_wrench
 from imcic_ros.nodes.controller_requests import follow_target, set_parameters, tare
 from imcic_ros.nodes.dds import unacknowledged
-from imcic_ros.nodes.intake import finite, read_message
 from imcic_ros.nodes.log import FastLog, ThrottledWarnings
 from imcic_ros.nodes.parameter_sets import controller_parameter_sets
 from imcic_ros.nodes.process import run_node, usage
@@ -69,16 +76,7 @@ from imcic_ros.nodes.ros_parameters import declare, to_python
 from imcic_ros.nodes.scheduling import schedule_node
 from imcic_ros.nodes.sim_clock import SimClock, default_to_sim_time
 from imcic_ros.nodes.trace import StepTrace
-from imcic_ros.wire import (
-    JointStateSample,
-    ReferenceWriter,
-    Vector3StampedWriter,
-    WireError,
-    WrenchSample,
-    read_joint_state,
-    read_wrench_stamped,
-    write_labelled_float64_array,
-)
+from imcic_ros.wire import ReferenceWriter, Vector3StampedWriter, write_labelled_float64_array
 
 __all__ = ["ControllerNode", "main"]
 
@@ -97,7 +95,8 @@ class ControllerNode(LifecycleNode):
         self.log = FastLog(self.get_logger())  # rclpy's logger, without its ms-long caller lookup
         declare(self, CONTROLLER_PARAMS)
         given = {name: to_python(self.get_parameter(name).value) for name in specs(CONTROLLER_NODE)}
-        self.core = ImpedanceController(given)  # a start-up value that cannot be ends the node here
+        self.core = controller_for(given)  # a start-up value (or URDF) that cannot be ends the node here
+        self.urdf = isinstance(self.core, ArmController)
         self.scheduling = schedule_node(self.log, int(given["thread_priority"]), int(given["cpu_dma_latency"]))
         self.sim_clock = SimClock(self)
         self.add_on_set_parameters_callback(lambda params: set_parameters(self, params))
@@ -113,7 +112,7 @@ class ControllerNode(LifecycleNode):
         self.wrench_sub: Any = None
         self._readers_wanted = int(given["wait_for_subscribers"])
         self._subscribe_timer: Any = None
-        self.joints = JointMap(given["joints"])
+        self.joints = JointMap(self.core.joint_names if isinstance(self.core, ArmController) else given["joints"])
         self.pairing = Pairing(given["wrench.pairing"], given["wrench.max_age"])
         self.active = False
         self._cmd = b""  # the last command sent
@@ -122,14 +121,16 @@ class ControllerNode(LifecycleNode):
         self._epoch_s = 0  # whole seconds subtracted from wall-clock stamps (exact float task time)
         self._source = self.get_fully_qualified_name()
         self.last_state_wall: float | None = None
-        self._arrived = 0.0  # perf_counter at the newest state's arrival
+        self.arrived = 0.0  # perf_counter at the newest state's arrival
         self.silent = False  # no state for state_timeout (wall clock)
         self.lost = False  # no command for state_timeout while active: zero torque commanded
         self.lost_cause = ""  # ... and why
         self.command_clock: float | None = None  # the node's clock (s) at the last command while active
         self.breach: Breach | None = None  # why the guard stopped the law (until activated)
-        self._ref = ReferenceWriter(("x", "y"), BASE_FRAME)
-        self._sigma = Vector3StampedWriter(BASE_FRAME)
+        arm = self.core if isinstance(self.core, ArmController) else None
+        frame = BASE_FRAME if arm is None else arm.settings.model.base_frame
+        self._ref = ReferenceWriter(("x", "y") if arm is None else arm.axis_names, frame)
+        self._sigma = Vector3StampedWriter(frame)
         self._warn = ThrottledWarnings(self.log, WARN_PERIOD_S)
         self.health = ControllerHealth(self, self._warn)
         self.counters = self.health.counters
@@ -185,7 +186,7 @@ class ControllerNode(LifecycleNode):
         """Command [0, 0] (answering the last state) and wait until its readers have it."""
         if not self._commanded:
             return
-        self._publish_command(self._last_key or (0, 0), ZERO)
+        self._publish_command(self._last_key or (0, 0), self.core.zero)
         self._commanded = False
         self.counters["zero_stops"] += 1
 
@@ -229,53 +230,12 @@ class ControllerNode(LifecycleNode):
         self._subscribe()
 
     def _on_joint_state(self, raw: bytes) -> None:
-        arrived_ns = time.monotonic_ns() if self.trace.enabled else 0
-        self.last_state_wall = time.monotonic()
-        self._arrived = time.perf_counter()
-        try:
-            msg = read_message(raw, read_joint_state, JointState, JointStateSample.of)
-        except WireError as err:
-            return self.health.drop("dropped_states", "malformed state", f"dropped a malformed joint state: {err}")
-        index = self.joints.measured(msg.name, len(msg.position), len(msg.velocity))
-        if index is None:
-            return self.health.drop(
-                "dropped_states", "names",
-                f"dropped a joint state with names {list(msg.name[:6])}, {len(msg.position)} positions, "
-                f"{len(msg.velocity)} velocities: need position and velocity of "
-                f"{', '.join(self.joints.joints)} (joints)",
-            )
-        i, j = index
-        q, dq = (msg.position[i], msg.position[j]), (msg.velocity[i], msg.velocity[j])
-        if not (finite(q) and finite(dq)):
-            text = f"dropped a joint state with non-finite values q={q} dq={dq}"
-            return self.health.drop("dropped_states", "nan", text)
-        if self.silent:
-            self.silent = False
-            self.log.info("states again")
-        self.counters["states"] += 1
-        key = (msg.sec, msg.nanosec)
-        feedback = self.core.values["effort_feedback"] == "applied" and len(msg.effort) > max(i, j)
-        applied = (msg.effort[i], msg.effort[j]) if feedback else None
-        if self.trace.enabled:
-            self.trace.mark("state_in", msg.sec * 1_000_000_000 + msg.nanosec, arrived_ns)
-        self._take(self.pairing.add_state(key, q, dq, applied))
+        on_joint_state(self, raw)
 
     def _on_wrench(self, raw: bytes) -> None:
-        arrived_ns = time.monotonic_ns() if self.trace.enabled else 0
-        try:
-            msg = read_message(raw, read_wrench_stamped, WrenchStamped, WrenchSample.of)
-        except WireError as err:
-            return self.health.drop("dropped_wrenches", "malformed wrench", f"dropped a malformed wrench: {err}")
-        fe = msg.force[:2]
-        if not finite(fe):
-            text = f"dropped a wrench with non-finite force {list(msg.force)}"
-            return self.health.drop("dropped_wrenches", "wrench", text)
-        self.counters["wrenches"] += 1
-        if self.trace.enabled:
-            self.trace.mark("wrench_in", msg.sec * 1_000_000_000 + msg.nanosec, arrived_ns)
-        self._take(self.pairing.add_wrench((msg.sec, msg.nanosec), (fe[0], fe[1])))
+        on_wrench(self, raw)
 
-    def _take(self, m: Measurement | None) -> None:
+    def take(self, m: Measurement | None) -> None:
         if m is None:
             self.health.unpaired(self.pairing)
             return
@@ -308,7 +268,7 @@ class ControllerNode(LifecycleNode):
                    "on the node's clock)"
             return self.health.drop("stale", "stale", text)
         if not self.active:
-            self._publish_command(key, ZERO)
+            self._publish_command(key, self.core.zero)
             self._last_key = key
         else:
             self._control(m)
@@ -323,7 +283,7 @@ class ControllerNode(LifecycleNode):
         return m.applied is not None and gap_ns * 1e-9 > 1.5 * period and m.applied != self.core.tau_prev
 
     # ---- update and output --------------------------------------------------------------
-    def _publish_command(self, key: StampKey, tau: Pair) -> None:
+    def _publish_command(self, key: StampKey, tau: tuple[float, ...]) -> None:
         self._cmd = write_labelled_float64_array(command_label(self._source, *key), tau)
         self.cmd_pub.publish(self._cmd)
 
@@ -332,7 +292,7 @@ class ControllerNode(LifecycleNode):
         if self.lost:  # zero torque was commanded meanwhile: the law starts again from it
             self.lost = False
             self.log.info("paired inputs again: the law starts again, bumplessly, from zero torque")
-            core.resync(ZERO)
+            core.resync(core.zero)
         sec, nanosec = m.key
         t = (sec - self._epoch_s) + nanosec * 1e-9
         state = core.measure(t, m.q, m.dq, m.force)
@@ -341,9 +301,9 @@ class ControllerNode(LifecycleNode):
         if self.trace.enabled:
             self.trace.mark("command_out_begin", sec * 1_000_000_000 + nanosec)
         self._publish_command(m.key, out.tau)
-        self._commanded = out.tau != ZERO
+        self._commanded = out.tau != core.zero
         self.command_clock = self.health.clock_s()
-        self.health.latency(time.perf_counter() - self._arrived)
+        self.health.latency(time.perf_counter() - self.arrived)
         if self.trace.enabled:
             self.trace.mark("command_out", sec * 1_000_000_000 + nanosec)
         self._last_key = m.key
@@ -352,7 +312,8 @@ class ControllerNode(LifecycleNode):
         task_ns = round(core.task_time(t) * 1e9)
         self.ref_pub.publish(self._ref.write(sec, nanosec, r.x, r.dx, r.ddx, task_ns))
         sigma = core.live_sigma(state, r)
-        self.sigma_pub.publish(self._sigma.write(sec, nanosec, (float(sigma[0]), float(sigma[1]), 0.0)))
+        s3 = (float(sigma[0]), float(sigma[1]), float(sigma[2]) if len(sigma) > 2 else 0.0)
+        self.sigma_pub.publish(self._sigma.write(sec, nanosec, s3))
         if core.faults != faults:
             self.log.error(f"law fault at {sec}.{nanosec:09d} s (non-finite torque): zero torque, the law restarts")
             self._commanded = True

@@ -31,8 +31,9 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
         description=f"{spec.description} [{spec.unit}]" if spec.unit != "-" else spec.description,
         additional_constraints=f"allowed: {spec.range_text()}",
         read_only=spec.read_only,
-        # One number or one per joint: the value's ROS type is the one it is given in.
-        dynamic_typing=spec.scalar_ok,
+        # One number or one per joint, or an empty list (no element type): the value's ROS type
+        # is the one it is given in.
+        dynamic_typing=spec.scalar_ok or spec.allow_empty,
     )
     if spec.kind == "double" and spec.minimum is not None and spec.maximum is not None:
         d.floating_point_range = [FloatingPointRange(from_value=spec.minimum, to_value=spec.maximum, step=0.0)]

@@ -200,12 +200,13 @@ class MarkerArrayWriter:
         return self._packer.pack(*values)
 
 
-def write_labelled_float64_array(label: str, data: tuple[float, float]) -> bytes:
-    """std_msgs/Float64MultiArray of two values with one dimension labelled `label` (size 2,
-    stride 2, data_offset 0): the controller's command (interface.command_label)."""
+def write_labelled_float64_array(label: str, data: Sequence[float]) -> bytes:
+    """std_msgs/Float64MultiArray of the values `data` (the planar arm's two, or one per joint)
+    with one dimension labelled `label` (size and stride len(data), data_offset 0): the
+    controller's command (interface.command_label)."""
     text = label.encode() + b"\0"
-    n = len(text)
+    n, k = len(text), len(data)
     pad = -(8 + n) % 4  # after the dim count and the label's length (4 + 4 bytes)
     after = 8 + n + pad + 12 + 4  # size, stride, data_offset, data length
     pad8 = -after % 8  # the doubles are 8-aligned
-    return struct.pack(f"<4sII{n}s{pad}xIIII{pad8}x2d", _LE_CDR, 1, n, text, 2, 2, 0, len(data), data[0], data[1])
+    return struct.pack(f"<4sII{n}s{pad}xIIII{pad8}x{k}d", _LE_CDR, 1, n, text, k, k, 0, k, *data)

@@ -67,9 +67,12 @@ def defaults(node: str) -> dict[str, Any]:
     return {s.name: (list(s.default) if isinstance(s.default, list) else s.default) for s in _BY_NODE[node]}
 
 
-def merge(node: str, base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
-    """`base` with `changes` applied, every change validated; unknown names are an error."""
-    table = specs(node)
+def merge(
+    node: str, base: Mapping[str, Any], changes: Mapping[str, Any], table: Mapping[str, ParamSpec] | None = None
+) -> dict[str, Any]:
+    """`base` with `changes` applied, every change validated (against `table`, default the
+    node's declarations); unknown names are an error."""
+    table = specs(node) if table is None else table
     out = dict(base)
     for name, value in changes.items():
         if name not in table:

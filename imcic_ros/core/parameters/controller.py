@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from imcic_ros.core.laws import LAWS, ControlLaw
+from imcic_ros.core.parameters.arm import ARM_PARAMS, CONTROLLER_ARM_PARAMS
 from imcic_ros.core.parameters.real_arm import REAL_ARM_PARAMS
 from imcic_ros.core.parameters.safety import SAFETY_PARAMS
 from imcic_ros.core.parameters.scheduling import cpu_dma_latency, thread_priority
@@ -33,7 +34,7 @@ _HEAD: tuple[ParamSpec, ...] = (
         minimum=0.0,
         maximum=1e4,
         minimum_exclusive=True,
-        description="desired mass Md, diagonal [x, y] (Section IV-B)",
+        description="desired mass Md, diagonal [x, y] (Section IV-B); a URDF arm: one, or one per task axis",
     ),
     double_array(
         name="impedance.damping",
@@ -41,7 +42,7 @@ _HEAD: tuple[ParamSpec, ...] = (
         unit="N*s/m",
         minimum=0.0,
         maximum=1e6,
-        description="desired damping Bd, diagonal [x, y]",
+        description="desired damping Bd, diagonal [x, y]; a URDF arm: one, or one per task axis",
     ),
     double_array(
         name="impedance.stiffness",
@@ -49,7 +50,7 @@ _HEAD: tuple[ParamSpec, ...] = (
         unit="N/m",
         minimum=0.0,
         maximum=1e7,
-        description="desired stiffness Kd, diagonal [x, y]",
+        description="desired stiffness Kd, diagonal [x, y]; a URDF arm: one, or one per task axis",
     ),
 )
 
@@ -114,7 +115,7 @@ _TAIL: tuple[ParamSpec, ...] = (
         minimum=-10.0,
         maximum=10.0,
         length=None,
-        description="knot x positions",
+        description="knot x positions (base frame)",
     ),
     double_array(
         name="trajectory.y",
@@ -143,7 +144,7 @@ def controller_params(laws: Mapping[str, type[ControlLaw]] = LAWS) -> tuple[Para
         description="the impedance control law",
     )
     own = tuple(spec for cls in laws.values() for spec in cls.parameters)
-    return (law, *_HEAD, *own, *_TAIL, *REAL_ARM_PARAMS, *SAFETY_PARAMS)
+    return (law, *_HEAD, *own, *_TAIL, *REAL_ARM_PARAMS, *SAFETY_PARAMS, *ARM_PARAMS, *CONTROLLER_ARM_PARAMS)
 
 
 #: Parameters of the controller node, from the law registry `LAWS`.

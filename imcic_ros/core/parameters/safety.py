@@ -21,8 +21,8 @@ SAFETY_PARAMS: tuple[ParamSpec, ...] = (
         maximum=1e4,
         minimum_exclusive=True,
         scalar_ok=True,
-        description="joint torque saturation per joint (one value: the same for both); changeable only "
-        "while the controller is inactive",
+        description="joint torque saturation per joint (one value: the same for every joint; a URDF arm: one, "
+        "or one per joint of its chain); changeable only while the controller is inactive",
     ),
     double(
         name="effort_rate_limit",

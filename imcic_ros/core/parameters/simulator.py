@@ -4,6 +4,7 @@ scheduling (`scheduling`)."""
 
 from __future__ import annotations
 
+from imcic_ros.core.parameters.arm import ARM_PARAMS, SIM_ARM_PARAMS
 from imcic_ros.core.parameters.driver import DRIVER_PARAMS
 from imcic_ros.core.parameters.scheduling import cpu_dma_latency, thread_priority
 from imcic_ros.core.parameters.sensors import SENSOR_PARAMS
@@ -115,7 +116,8 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         minimum=0.0,
         maximum=1e3,
         read_only=True,
-        description="Coulomb friction c per joint (also the stiction limit)",
+        description="Coulomb friction c per joint (also the stiction limit); a URDF arm: the friction of "
+        "the URDF's dynamics tags unless one value, or one per joint, is given",
     ),
     double_array(
         name="friction.viscous",
@@ -124,7 +126,7 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
         minimum=0.0,
         maximum=1e3,
         read_only=True,
-        description="viscous friction b per joint",
+        description="viscous friction b per joint; a URDF arm: the damping of the URDF's dynamics tags unless given",
     ),
     ParamSpec(
         name="friction.model",
@@ -227,4 +229,6 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     thread_priority("in realtime mode only: a lockstep run waits for its controller anyway"),
     cpu_dma_latency("machine-wide: either node's request serves both"),
     *DRIVER_PARAMS,
+    *ARM_PARAMS,
+    *SIM_ARM_PARAMS,
 )

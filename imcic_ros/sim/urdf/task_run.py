@@ -3,7 +3,10 @@ plant of the arm (`UrdfPlant`, its wall the task's plane) and a law, in one loop
 
 Timing is the planar runner's (imcic_ros/sim/simulation.py): at step k the plant is measured,
 the law computes τ_k from that measurement, and the plant integrates [t_k, t_k + L] with τ_k
-held. The sensors are ideal: the controller reads the true q, q̇ and F_e (base frame).
+held. The sensors are ideal (`UrdfPlant.read`): the controller reads the true q, q̇ and the
+six-axis F/T sensor's force in the tool frame. The controller is the controller node's core
+(`core.robot.ArmController`, with the parameters `controller_values` gives), so a lockstep run
+through the nodes with those parameters is this run.
 
 The controller's side: its model is the arm with every mass scaled by `mass_scale` (the
 paper's 10 % model error) and no payload; the task is the tool's position (`position`, m = 3),
@@ -19,27 +22,35 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from imcic_ros.core.impedance import Impedance, impedance_error
-from imcic_ros.core.laws import LawConfig, law_class
-from imcic_ros.core.laws.base import ArmState
 from imcic_ros.core.laws.imc_tde import stable_mass_ratios
-from imcic_ros.core.parameters import CONTROLLER_NODE, defaults
+from imcic_ros.core.robot.arm_controller import ArmController
 from imcic_ros.core.robot.tasks import RobotTask, position_inertia_range, task_joints
 from imcic_ros.core.robot.urdf_arm import UrdfArm
-from imcic_ros.core.task_space import NullspacePosture, TaskSpace
-from imcic_ros.core.trajectory import ReferencePoint
+from imcic_ros.core.sim_time import from_stamp, to_stamp
 from imcic_ros.errors import ParameterError
 from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.friction import JointFriction
 from imcic_ros.sim.urdf.plant import UrdfPlant
 
-__all__ = ["TaskMetrics", "TaskRun", "TaskRunSettings", "describe", "run_task", "task_metrics"]
+__all__ = [
+    "TaskMetrics",
+    "TaskRun",
+    "TaskRunSettings",
+    "TaskSetUp",
+    "controller_values",
+    "describe",
+    "run_task",
+    "set_up_task",
+    "task_metrics",
+]
 
 Vec = NDArray[np.float64]
 
@@ -98,41 +109,75 @@ class TaskRun:
     inertia_range: tuple[float, float]
 
 
-def _reference(task: RobotTask) -> Callable[[float], ReferencePoint]:
-    """x_d(t), ẋ_d, ẍ_d in the base frame: the task's trajectory of wall coordinates (along, off),
-    built once, mapped through the wall's point, slide and normal."""
-    trajectory = task.trajectory()
-    c, n, u = np.array(task.wall_point), np.array(task.normal), np.array(task.slide)
-    n, u = n / np.linalg.norm(n), u / np.linalg.norm(u)
+def controller_values(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRunSettings,
+                      mbar: float, posture: Sequence[float]) -> dict[str, Any]:
+    """The controller node's parameters of the run: the task's arm and knots (base frame), the
+    law with `mbar` (kg) on every axis and the posture `posture` (rad); no torque limit and no
+    guard (the in-process run has none)."""
+    s, imp = settings, settings.impedance
+    points = task.knot_points()
+    return {
+        "robot_description_file": os.path.join(os.fspath(urdf_dir), task.urdf),
+        "base_frame": task.base_frame,
+        "tool_frame": task.tool_frame,
+        "locked_joints": [f"{name}:{value!r}" for name, value in task.locked_joints.items()],
+        "task.space": "position",
+        "model.mass_scale": s.mass_scale,
+        "law": s.law,
+        "control_period": s.period,
+        "impedance.mass": [float(v) for v in imp.mass],
+        "impedance.damping": [float(v) for v in imp.damping],
+        "impedance.stiffness": [float(v) for v in imp.stiffness],
+        "tde.mbar": [mbar] * 3,
+        "tde.lpf_cutoff": 0.0,
+        "tde.estimator": "paper",
+        "nullspace.stiffness": [s.posture_stiffness],
+        "nullspace.damping": [s.posture_damping],
+        "nullspace.posture": [float(v) for v in posture],
+        "trajectory.times": list(task.knots.times),
+        "trajectory.x": points[:, 0].tolist(),
+        "trajectory.y": points[:, 1].tolist(),
+        "trajectory.z": points[:, 2].tolist(),
+        "wrench.frame": "tool",
+        "effort_limit": [1e4],
+        "effort_rate_limit": 0.0,
+        "safety.max_tracking_error": 0.0,
+        "safety.max_saturated_time": 0.0,
+        "safety.max_speed": 0.0,
+    }
 
-    def at(t: float) -> ReferencePoint:
-        w, dw, ddw = trajectory(t)
-        return ReferencePoint(
-            tuple(c + w[0] * u + w[1] * n), tuple(dw[0] * u + dw[1] * n), tuple(ddw[0] * u + ddw[1] * n)
-        )
 
-    return at
+@dataclass(frozen=True)
+class TaskSetUp:
+    """A run before its first step: the controller's parameters and core, the plant, the g·M̄x
+    (kg) and the model's inertia range along the task (kg), the steps."""
+
+    values: dict[str, Any]
+    controller: ArmController
+    plant: UrdfPlant
+    mbar: float
+    inertia_range: tuple[float, float]
+    steps: int
 
 
-def run_task(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRunSettings | None = None) -> TaskRun:
-    """The task's run with `settings` (default `TaskRunSettings()`); ParameterError for a law
-    that does not run on the task's axes, or gains it refuses."""
+def set_up_task(
+    task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRunSettings | None = None
+) -> TaskSetUp:
+    """The controller and the plant of the task's run (see `run_task`)."""
     s = settings or TaskRunSettings()
     true = UrdfArm(os.path.join(urdf_dir, task.urdf), base_frame=task.base_frame, tool_frame=task.tool_frame,
                    locked_joints=task.locked_joints, gravity=s.gravity)
     model = true.with_mass_scale(s.mass_scale)
-    space = TaskSpace("position")
     joints = task_joints(task, true)
     lo, hi = position_inertia_range(task, model, joints)
     imp = s.impedance
-    if imp.axes != space.dimension:
-        raise ParameterError(f"the impedance has {imp.axes} axes, the task {space.dimension}: give one value per axis")
+    if imp.axes != 3:
+        raise ParameterError(f"the impedance has {imp.axes} axes, the task 3: give one value per axis")
     r_hi = min(stable_mass_ratios(float(b / m), float(k / m), s.period)[1]
                for m, b, k in zip(imp.mass, imp.damping, imp.stiffness))
     mbar = s.mbar_fraction * r_hi * lo
-    gains = {**defaults(CONTROLLER_NODE), "tde.mbar": [mbar] * 3, "tde.lpf_cutoff": 0.0, "tde.estimator": "paper"}
-    config = LawConfig(imp, None, s.period, (lo, hi), gains)
-    law = law_class(s.law)(config)
+    values = controller_values(task, urdf_dir, s, mbar, joints[0])
+    controller = ArmController(values)
     plant_arm = true.with_payload(s.payload_mass) if s.payload_mass else true
     n = true.dof
     friction = JointFriction.of(
@@ -142,34 +187,38 @@ def run_task(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRu
     )
     plant = UrdfPlant(plant_arm, wall=WallPlane(point=task.wall_point, normal=task.normal), friction=friction,
                       period=s.period, q0=joints[0])
-    posture = NullspacePosture(joints[0], stiffness=s.posture_stiffness, damping=s.posture_damping)
     steps = round((task.knots.times[-1] if s.duration is None else s.duration) / s.period)
+    return TaskSetUp(values, controller, plant, mbar, (lo, hi), steps)
+
+
+def run_task(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRunSettings | None = None) -> TaskRun:
+    """The task's run with `settings` (default `TaskRunSettings()`); ParameterError for a law
+    that does not run on the task's axes, or gains it refuses. The controller is the node's
+    core (`ArmController`) reading the plant's ideal sensors as the controller node reads the
+    simulator's messages: q, q̇ of the joints, the F/T sensor's force in the tool frame, the
+    time of the step's stamp."""
+    s = settings or TaskRunSettings()
+    setup = set_up_task(task, urdf_dir, s)
+    controller, plant, steps = setup.controller, setup.plant, setup.steps
+    n = plant.arm.dof
     out = {k: np.empty((steps + 1, w)) for k, w in
            (("q", n), ("dq", n), ("x", 3), ("dx", 3), ("xd", 3), ("dxd", 3), ("ddxd", 3), ("f_ext", 3), ("tau", n))}
-    t_all: Vec = np.arange(steps + 1, dtype=np.float64) * s.period
-    reference = _reference(task)
+    t_all: Vec = np.empty(steps + 1)
     for k in range(steps + 1):
-        p = plant.state()
-        tool = model.tool_state(p.q, p.dq)
-        jac = tool.jacobian[:3]
-        x, dx = tool.position, tool.velocity[:3]
-        state = ArmState(float(t_all[k]), tuple(p.q.tolist()), tuple(p.dq.tolist()), tuple(p.contact_force.tolist()),
-                         tuple(x.tolist()), tuple(dx.tolist()), tuple(map(tuple, jac.tolist())),
-                         tuple(tool.jacobian_dot_qdot[:3].tolist()))
-        if k == 0:
-            law.reset(state, (0.0,) * n)
-        ref = reference(float(t_all[k]))
-        tau = np.array(law.update(state, ref))
-        if s.posture_stiffness or s.posture_damping:
-            tau = tau + posture.torque(space.operational_space(model.mass_matrix(p.q), tool.jacobian), p.q, p.dq)
-        for key, v in (("q", p.q), ("dq", p.dq), ("x", x), ("dx", dx), ("xd", ref.x), ("dxd", ref.dx),
-                       ("ddxd", ref.ddx), ("f_ext", p.contact_force), ("tau", tau)):
+        reading = plant.read()
+        t = from_stamp(*to_stamp(reading.t))  # as the controller node reads the stamp
+        state = controller.measure(t, reading.position, reading.velocity, reading.wrench)
+        step = controller.step(state)
+        ref, tau = step.reference, step.tau
+        t_all[k] = t
+        for key, v in (("q", state.q), ("dq", state.dq), ("x", state.x), ("dx", state.dx), ("xd", ref.x),
+                       ("dxd", ref.dx), ("ddxd", ref.ddx), ("f_ext", plant.contact_force()), ("tau", tau)):
             out[key][k] = v
-        if not np.all(np.isfinite(tau)):
-            raise ParameterError(f"the law {s.law} gave a non-finite torque at t = {t_all[k]:.3f} s")
+        if controller.faults:
+            raise ParameterError(f"the law {s.law} gave a non-finite torque at t = {t:.3f} s")
         if k < steps:
             plant.step(tau)
-    return TaskRun(t_all, settings=s, mbar=mbar, inertia_range=(lo, hi), **out)
+    return TaskRun(t_all, settings=s, mbar=setup.mbar, inertia_range=setup.inertia_range, **out)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,231 @@
+"""`ArmController`: the controller core on a URDF arm, one `step` per measurement.
+
+The counterpart of `controller.ImpedanceController` for any serial arm (core/robot/arm_settings.py
+builds its settings): the controller node runs it when `robot_description` (or `_file`) is set,
+and the in-process run of a robot's task (sim/urdf/task_run.py) runs the very same object, so a
+lockstep run through the nodes and the in-process run are the same arithmetic.
+
+Per step k, with the model's kinematics at the measured q (`measure`):
+- the wrench: the force of the six-axis F/T sensor, in the tool frame (`wrench.frame` tool, the
+  simulator's) rotated into the base frame by the model's R(q), or already in the base frame
+  (`wrench.frame` base); F_e is the force that the tool exerts on the wall;
+- x, ẋ = J q̇, J and J̇q̇: the task's rows of the tool frame's origin (`task.space`);
+- τ = the law's (imc_tde on the m task axes, τ = Jᵀ F) + the null-space posture's
+  N(−K_n (q − q_n) − B_n q̇) through the model's dynamically consistent projector;
+- τ clamped per joint to `effort_limit`, then moved at most `effort_rate_limit`·Δt from the last
+  command (the law is told what was applied); the guard (`safety.*`) on the task axes.
+
+The reference is the knots' (`reference.source` task), task time from the first step after
+activation; there is no approach from a tip that starts away from the first knot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imcic_ros.core.controller import ControlOutput, ImpedanceController
+from imcic_ros.core.force_sensor import TareError
+from imcic_ros.core.laws import ArmState, ControlLaw, law_class
+from imcic_ros.core.laws.base import elapsed
+from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
+from imcic_ros.core.prepared import PreparedCheck
+from imcic_ros.core.robot.arm_settings import ArmSettings
+from imcic_ros.core.robot.arm_setup import merge_arm, urdf_source
+from imcic_ros.core.robot.urdf_arm import ToolState
+from imcic_ros.core.safety import Breach, Guard, limited
+from imcic_ros.core.task_space import NullspacePosture
+from imcic_ros.core.trajectory import ReferencePoint
+from imcic_ros.errors import ParameterError
+
+__all__ = ["ArmController", "controller_for"]
+
+Vec = NDArray[np.float64]
+
+
+class _NoTare:
+    """The F/T chain's `tare` of the planar arm, which a URDF arm does not have yet."""
+
+    def tare(self, max_force: float) -> None:
+        raise TareError("refused: ~/tare is not taken on a URDF arm yet (zero the F/T sensor in its driver)")
+
+
+class ArmController:
+    """Runs the law selected by `law` on each measurement of a URDF arm (see the module)."""
+
+    def __init__(self, values: Mapping[str, Any]) -> None:
+        merged = merge_arm(specs(CONTROLLER_NODE), defaults(CONTROLLER_NODE), values, CONTROLLER_NODE)
+        self.settings = ArmSettings.from_parameters(merged)
+        s = self.settings
+        self.zero: tuple[float, ...] = (0.0,) * s.dof
+        self.law: ControlLaw = law_class(s.law_name)(s.law_config)
+        self.guard = Guard(s.values)
+        self.force = _NoTare()
+        self._prepared = PreparedCheck(self._check)
+        self.steps = self.saturated_steps = self.faults = 0
+        self._tool: ToolState | None = None
+        self._posture: NullspacePosture | None = None
+        self.reset()
+
+    @property
+    def values(self) -> Mapping[str, Any]:
+        return self.settings.values
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The chain's joints, base to tool: what a JointState must name."""
+        return self.settings.model.joint_names
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        """The task's coordinates: ("x", "y") or ("x", "y", "z")."""
+        return ("x", "y", "z")[: self.settings.space.dimension]
+
+    # ---- parameters ---------------------------------------------------------------------
+    def check_parameters(self, changes: Mapping[str, Any]) -> ArmSettings:
+        """The settings that `changes` would give; raises ParameterError and changes nothing.
+        The arm, its task space and the knots are read at start-up."""
+        return self._prepared(self.settings, changes)
+
+    def _check(self, changes: Mapping[str, Any]) -> ArmSettings:
+        merged = merge_arm(specs(CONTROLLER_NODE), self.settings.values, changes, CONTROLLER_NODE)
+        fixed = [name for name in changes if name.startswith(("trajectory.", "task.", "model.")) or name in
+                 ("robot_description", "robot_description_file", "base_frame", "tool_frame", "locked_joints")]
+        changed = [name for name in fixed if merged[name] != self.settings.values[name]]
+        if changed:
+            raise ParameterError(f"{', '.join(changed)}: read at start-up on a URDF arm (restart the controller)")
+        return ArmSettings.from_parameters(merged, previous=self.settings)
+
+    def prepare(self, changes: Mapping[str, Any]) -> None:
+        """Check `changes` now for a `check_parameters` of the same changes between two steps."""
+        self._prepared.prepare(self.settings, changes)
+
+    def set_parameters(self, changes: Mapping[str, Any]) -> None:
+        """Apply `changes` atomically from the next step; raises ParameterError and changes nothing."""
+        self.apply(self.check_parameters(changes))
+
+    def apply(self, new: ArmSettings) -> None:
+        """Switch to checked settings: a new law starts bumplessly at the next step, the same
+        law takes the new gains; the reference and the posture go on."""
+        if new.law_name != self.settings.law_name:
+            self.law = law_class(new.law_name)(new.law_config)
+            self._needs_reset = True
+        else:
+            self.law.configure(new.law_config)
+        self.guard.configure(new.values)
+        if self._posture is not None or new.posture is not None:
+            held = self._posture.posture if self._posture is not None else new.posture
+            self._posture = new.nullspace(held if new.posture is None else new.posture)  # type: ignore[arg-type]
+        self.settings = new
+
+    def set_target(self, p: Sequence[float], t: float | None = None) -> float:
+        raise ParameterError("~/target is not taken on a URDF arm yet (reference.source task only)")
+
+    # ---- the run ------------------------------------------------------------------------
+    def activate(self) -> None:
+        """Start afresh at the next step (`reset`)."""
+        self.reset()
+
+    def reset(self) -> None:
+        """The next step starts the law afresh, the reference at task time 0 and the posture
+        (unless `nullspace.posture` is given) at the measured q."""
+        self.prev_state: ArmState | None = None
+        self.last_state: ArmState | None = None
+        self.tau_prev: tuple[float, ...] = self.zero
+        self._needs_reset = True
+        self._t0: float | None = None
+        self._posture = None
+        self.guard.reset()
+        self.breach: Breach | None = None
+
+    def resync(self, tau_applied: Sequence[float]) -> None:
+        """The arm was not driven by the last commands: start the law again from the measured
+        state and the torque `tau_applied` (N·m) really applied."""
+        self.prev_state = None
+        self.tau_prev = tuple(float(t) for t in tau_applied)
+        self._needs_reset = True
+        self.guard.reset()
+
+    def task_time(self, t: float) -> float:
+        """Seconds of the task at state time t (before the first step: t itself)."""
+        return t if self._t0 is None else t - self._t0
+
+    def measure(self, t: float, q: Sequence[float] | Vec, dq: Sequence[float] | Vec,
+                wrench: Sequence[float] | Vec) -> ArmState:
+        """The ArmState of a measurement: q (n,) rad, q̇ (n,) rad/s in chain order, the F/T
+        sensor's force (wrench[:3], N) in `wrench.frame`; through the model's kinematics."""
+        s = self.settings
+        qa, dqa = np.asarray(q, dtype=np.float64), np.asarray(dq, dtype=np.float64)
+        tool = s.model.tool_state(qa, dqa)
+        self._tool = tool
+        f = np.asarray(wrench[:3], dtype=np.float64)
+        if s.values["wrench.frame"] == "tool":
+            f = tool.rotation @ f
+        m = s.space.dimension
+        return ArmState(float(t), tuple(qa.tolist()), tuple(dqa.tolist()), tuple(f[:m].tolist()),
+                        tuple(tool.position[:m].tolist()), tuple(tool.velocity[:m].tolist()),
+                        tuple(map(tuple, tool.jacobian[:m].tolist())), tuple(tool.jacobian_dot_qdot[:m].tolist()))
+
+    def step(self, state: ArmState) -> ControlOutput:
+        """τ_k (n,) for the measurement `state` (the last `measure`'s)."""
+        s = self.settings
+        if self._needs_reset:
+            self.law.reset(state, self.tau_prev, self.prev_state)
+            self._needs_reset = False
+        if self._t0 is None:
+            self._t0 = state.t
+            self._posture = s.nullspace(state.q)
+        ref = s.trajectory(state.t - self._t0)
+        if self.breach is not None:
+            return self._commanded(state, ControlOutput(self.zero, ref, False, self.breach))  # type: ignore[arg-type]
+        tau = np.array(self.law.update(state, ref))
+        if self._posture is not None:
+            assert self._tool is not None
+            q, dq = np.array(state.q), np.array(state.dq)
+            space = s.space.operational_space(s.model.mass_matrix(q), self._tool.jacobian)
+            tau = tau + self._posture.torque(space, q, dq)
+        values = tuple(tau.tolist())
+        if not all(math.isfinite(v) for v in values):
+            self.faults += 1
+            self._needs_reset = True
+            return self._commanded(state, ControlOutput(self.zero, ref, False, None))  # type: ignore[arg-type]
+        dt = elapsed(s.law_config, state.t, self.prev_state.t if self.prev_state is not None else None)
+        out, saturated, breach = limited(s.limits, self.guard, self.law.applied, state.t, state.x, state.dx, ref.x,
+                                         values, self.tau_prev, dt, s.law_config.period)
+        self.saturated_steps += saturated
+        if breach is not None:
+            self.breach, out = breach, self.zero
+        return self._commanded(state, ControlOutput(out, ref, saturated, breach))  # type: ignore[arg-type]
+
+    def _commanded(self, state: ArmState, out: ControlOutput) -> ControlOutput:
+        """Keep what the next step needs: the last two states and the torque commanded."""
+        self.last_state, self.prev_state, self.tau_prev = self.prev_state, state, tuple(out.tau)
+        self.steps += 1
+        return out
+
+    def live_sigma(self, state: ArmState, ref: ReferencePoint) -> Vec:
+        """σ of eq. (46) per task axis at the step just taken, ẍ ≈ (ẋ_k − ẋ_{k−1})/Δt."""
+        prev = self.last_state
+        m = len(state.x)
+        if prev is None:
+            ddx = [0.0] * m
+        else:
+            dt = state.t - prev.t
+            dt = dt if dt > 0.0 and math.isfinite(dt) else self.settings.law_config.period
+            ddx = [(state.dx[i] - prev.dx[i]) / dt for i in range(m)]
+        imp = self.settings.law_config.impedance
+        return np.array([
+            float(imp.mass[i]) * (float(ref.ddx[i]) - ddx[i]) + float(imp.damping[i]) * (float(ref.dx[i]) - state.dx[i])
+            + float(imp.stiffness[i]) * (float(ref.x[i]) - state.x[i]) - state.f_ext[i]
+            for i in range(m)
+        ])
+
+
+def controller_for(values: Mapping[str, Any]) -> ImpedanceController | ArmController:
+    """The controller core of a node's parameters: `ArmController` when `robot_description` or
+    `robot_description_file` names a URDF, else the paper's planar arm's `ImpedanceController`."""
+    return ArmController(values) if urdf_source(values) is not None else ImpedanceController(values)

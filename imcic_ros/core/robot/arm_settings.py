@@ -1,0 +1,200 @@
+"""`ArmSettings`: the controller's parameters on a URDF arm, checked and built once.
+
+What the controller of a URDF arm runs (core/robot/arm_controller.py) from its parameters:
+its model (the URDF's chain, every link's mass times `model.mass_scale`), the task space
+(`task.space`: `planar` x, y or `position` x, y, z of the tool frame's origin, base frame), the
+impedance and the laws' per-axis gains on its m axes, the knots' minimum-jerk reference
+(`trajectory.times`, `.x`, `.y` and, for `position`, `.z`), the null-space posture, the torque
+limits per joint, the guard.
+
+The laws' stability checks need the operational inertia along the task: the task's path (the
+400 samples `controller.task_path` takes) solved by inverse kinematics, from and toward
+`nullspace.posture` (else the middle of the joint limits), the tool's orientation held as there
+for an arm of six joints or more, every joint `JOINT_MARGIN` inside its URDF limits.
+
+Refused with the reason: the `pose` task space (the laws' orientation impedance is not taken
+by the nodes yet), a law written for the planar arm's closed form, a reference source other
+than `task`, the planar arm's F/T chain (`ft.*`), joint limits other than the URDF's.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imcic_ros.core.impedance import Impedance
+from imcic_ros.core.laws import LAWS, LawConfig, law_class
+from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
+from imcic_ros.core.robot.arm_setup import UrdfSource, arm_from_parameters, arm_specs, spread, urdf_source
+from imcic_ros.core.robot.inverse_kinematics import solve_ik, solve_ik_path
+from imcic_ros.core.robot.tasks import JOINT_MARGIN
+from imcic_ros.core.robot.urdf_arm import UrdfArm
+from imcic_ros.core.safety import Limits
+from imcic_ros.core.task_space import NullspacePosture, Pose, TaskSpace
+from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
+from imcic_ros.errors import ImcicError, ParameterError
+
+__all__ = ["ArmSettings", "KnotTrajectory"]
+
+Mat = NDArray[np.float64]
+#: Samples of the task's path for the stability check (as `controller.task_path`).
+PATH_SAMPLES = 400
+#: What a URDF arm does not take yet, and the value it must keep.
+_PLANAR_ONLY = ("reference.source", "ft.offset", "ft.filter_cutoff", "joint_limits.lower", "joint_limits.upper")
+
+
+class KnotTrajectory:
+    """x_d(t) through the knots on 2 (x, y) or 3 (x, y, z) axes, m: each axis the minimum-jerk
+    profile of `core.trajectory` (its arithmetic, axis by axis)."""
+
+    def __init__(self, times: Sequence[float], xs: Sequence[float], ys: Sequence[float],
+                 zs: Sequence[float] | None = None) -> None:
+        self._xy = MinimumJerkTrajectory(times, xs, ys)
+        if zs is not None and len(zs) != len(times):
+            raise ParameterError(
+                f"trajectory.z must have one value per knot ({len(times)}, as trajectory.times), got {len(zs)}"
+            )
+        self._z = None if zs is None else MinimumJerkTrajectory(times, zs, zs)
+        self.times = self._xy.times
+        self.axes = 2 if zs is None else 3
+
+    def __call__(self, t: float) -> ReferencePoint:
+        r = self._xy(t)
+        if self._z is None:
+            return r
+        z = self._z(t)
+        # ReferencePoint is typed for the planar task's pairs; its fields hold m floats here.
+        return ReferencePoint((*r.x, z.x[0]), (*r.dx, z.dx[0]), (*r.ddx, z.ddx[0]))  # type: ignore[arg-type]
+
+    def path(self, samples: int = PATH_SAMPLES) -> Mat:
+        """x_d (samples, 3), m, evenly in time from the first knot to the last (z = 0 on 2 axes)."""
+        out = np.zeros((samples, 3))
+        for i, t in enumerate(np.linspace(self.times[0], self.times[-1], samples)):
+            x = self(float(t)).x
+            out[i, : len(x)] = x
+        return out
+
+
+@functools.lru_cache(maxsize=16)
+def _inertia_range(arm: UrdfArm, kind: str, path: bytes, seed: tuple[float, ...]) -> tuple[float, float]:
+    """(smallest, largest) eigenvalue of the task's operational inertia along `path` (the
+    bytes of a (k, 3) array), kg; see the module."""
+    points = np.frombuffer(path).reshape(-1, 3)
+    space = TaskSpace(kind)
+    hold = TaskSpace("pose") if arm.dof >= 6 else space
+    rotation = arm.forward_kinematics(np.array(seed))[1] if hold.orientation else np.eye(3)
+    targets = [Pose(p, rotation) for p in points]
+    try:
+        q0 = solve_ik(arm, targets[0], seed, task=hold, posture=seed, margin=JOINT_MARGIN).q
+        joints = solve_ik_path(arm, targets, q0, task=hold, posture=seed, margin=JOINT_MARGIN)
+    except ImcicError as err:
+        raise type(err)(
+            f"trajectory: the task's path cannot be solved from nullspace.posture {list(seed)} rad, "
+            f"{JOINT_MARGIN} rad inside the URDF's joint limits ({err}): move the knots, or give a "
+            "nullspace.posture near the task"
+        ) from err
+    rows = space.rows
+    eig = np.array([np.linalg.eigvalsh(arm.operational_inertia(q, rows)) for q in joints])
+    return float(eig[:, 0].min()), float(eig[:, -1].max())
+
+
+def _seed(arm: UrdfArm, posture: Sequence[float]) -> tuple[float, ...]:
+    if posture:
+        return tuple(float(v) for v in posture)
+    lo, hi = arm.limits.position_lower, arm.limits.position_upper
+    mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+    return tuple(float(v) for v in mid)
+
+
+@dataclass(frozen=True, eq=False)
+class ArmSettings:
+    """A validated controller parameter set of a URDF arm and what is built from it: `values`
+    (the parameters, per-axis and per-joint arrays at full length), the law's name and config,
+    the model (mass-scaled) and its task space, the reference, the posture's gains and
+    posture (None: the posture at activation), the torque limits per joint and the state
+    timeout (s)."""
+
+    values: Mapping[str, Any]
+    source: UrdfSource
+    law_name: str
+    law_config: LawConfig
+    model: UrdfArm
+    space: TaskSpace
+    trajectory: KnotTrajectory
+    posture_gains: tuple[tuple[float, ...], tuple[float, ...]]
+    posture: tuple[float, ...] | None
+    limits: Limits
+    state_timeout: float
+
+    @property
+    def dof(self) -> int:
+        return self.model.dof
+
+    def nullspace(self, measured: Sequence[float]) -> NullspacePosture | None:
+        """The posture term (None when its gains are zero), about `posture` or `measured`."""
+        stiffness, damping = self.posture_gains
+        if not (any(stiffness) or any(damping)):
+            return None
+        return NullspacePosture(self.posture if self.posture is not None else measured, stiffness, damping)
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any], previous: ArmSettings | None = None) -> ArmSettings:
+        """Build and check everything; ParameterError (or a subclass) says what to change.
+        `previous`: the settings in force, whose arm is kept (a URDF changes with a restart)."""
+        table = arm_specs(specs(CONTROLLER_NODE))
+        v = dict(values)
+        source = previous.source if previous is not None else urdf_source(v)
+        if source is None:
+            raise ParameterError("no URDF: set robot_description or robot_description_file")
+        space = TaskSpace(str(v["task.space"]))
+        if space.orientation:
+            raise ParameterError(
+                "task.space pose is not taken by the controller node yet (the orientation's impedance); "
+                "use position (x, y, z) or planar (x, y)"
+            )
+        base = previous.model if previous is not None else arm_from_parameters(v, source)
+        model = base if previous is not None else base.with_mass_scale(float(v["model.mass_scale"]))
+        own = defaults(CONTROLLER_NODE)
+        for name in _PLANAR_ONLY:
+            if v[name] != own[name]:
+                raise ParameterError(
+                    f"{name} = {v[name]!r}: a URDF arm takes only its default {own[name]!r} for now "
+                    "(joint limits: the URDF's <limit>)"
+                )
+        m, n = space.dimension, model.dof
+        per_axis = ["impedance.mass", "impedance.damping", "impedance.stiffness"]
+        per_axis += sorted({name for law in LAWS.values() for name in law.per_axis})
+        for name in per_axis:
+            v[name] = spread(v, table, name, m, "task axis")
+        for name in ("effort_limit", "nullspace.stiffness", "nullspace.damping"):
+            v[name] = spread(v, table, name, n, "joint")
+        posture = tuple(float(x) for x in v["nullspace.posture"]) or None
+        if posture is not None and len(posture) != n:
+            raise ParameterError(f"nullspace.posture has {len(posture)} values and the arm {n} joints "
+                                 f"{list(model.joint_names)}: give one per joint, or none")
+        zs = v["trajectory.z"] if m == 3 else None
+        trajectory = KnotTrajectory(v["trajectory.times"], v["trajectory.x"], v["trajectory.y"], zs)
+        impedance = Impedance(v["impedance.mass"], v["impedance.damping"], v["impedance.stiffness"])
+        law = law_class(v["law"])
+        if law.task_axes is not None:  # a law of the planar closed form says so before any check
+            law.check(LawConfig(impedance, None, v["control_period"], (1.0, 1.0), {}))
+        path = trajectory.path()
+        inertia = _inertia_range(model, space.kind, path.tobytes(), _seed(model, v["nullspace.posture"]))
+        config = LawConfig(
+            impedance=impedance,
+            model=None,
+            period=v["control_period"],
+            operational_inertia=inertia,
+            gains={spec.name: v[spec.name] for law in LAWS.values() for spec in law.parameters},
+        )
+        law.check(config)
+        return cls(
+            v, source, law.name, config, model, space, trajectory,
+            (tuple(v["nullspace.stiffness"]), tuple(v["nullspace.damping"])), posture,
+            Limits.from_values(v, n), float(v["state_timeout"]),
+        )

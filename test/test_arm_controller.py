@@ -1,0 +1,163 @@
+"""The nodes' cores on a URDF arm, without ROS: the arm from the parameters (core/robot/arm_setup.py),
+the controller's settings and core (arm_settings.py, arm_controller.py) and the simulator's world
+(sim/urdf/world.py)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
+from imcic_ros.core.robot.arm_controller import ArmController, controller_for
+from imcic_ros.core.robot.arm_settings import KnotTrajectory
+from imcic_ros.core.robot.arm_setup import locked_joints, spread, urdf_source
+from imcic_ros.core.robot.tasks import PANDA, default_urdf_dir, task_joints
+from imcic_ros.core.trajectory import MinimumJerkTrajectory
+from imcic_ros.errors import ParameterError
+from imcic_ros.sim.urdf.task_run import TaskRunSettings, set_up_task
+from imcic_ros.sim.urdf.world import arm_world_from_parameters
+
+PANDA_FILE = str(default_urdf_dir() / "panda.urdf")
+FINGERS = ["panda_finger_joint1:0.02", "panda_finger_joint2:0.02"]
+CHAIN = {"robot_description_file": PANDA_FILE, "tool_frame": "panda_link8", "locked_joints": FINGERS}
+
+
+@pytest.fixture(scope="module")
+def panda_values() -> dict[str, Any]:
+    """The controller's parameters of the Panda's task (what run_task and the nodes run)."""
+    return set_up_task(PANDA, default_urdf_dir(), TaskRunSettings(duration=0.01)).values
+
+
+def test_locked_joints_are_name_colon_position_strings() -> None:
+    assert locked_joints(["a:0.02", "b:-1e-3", "ns:c:1"]) == {"a": 0.02, "b": -1e-3, "ns:c": 1.0}
+    for bad in (["a=0.02"], ["a:"], [":1"], ["a:nan"], ["a:1", "a:2"]):
+        with pytest.raises(ParameterError, match="locked_joints"):
+            locked_joints(bad)
+
+
+def test_no_urdf_is_the_planar_arm_and_two_urdfs_are_refused() -> None:
+    assert urdf_source(defaults(CONTROLLER_NODE)) is None
+    assert isinstance(controller_for({}), ImpedanceController)
+    with pytest.raises(ParameterError, match="both set"):
+        urdf_source({"robot_description": "<robot/>", "robot_description_file": PANDA_FILE})
+    with pytest.raises(ParameterError, match="cannot read"):
+        urdf_source({"robot_description_file": "/no/such.urdf"})
+    with pytest.raises(ParameterError, match="needs a URDF arm"):
+        ImpedanceController({"task.space": "position"})
+
+
+def test_a_value_per_axis_or_joint_spreads_one_value_or_a_uniform_default() -> None:
+    table = specs(CONTROLLER_NODE)
+    assert spread({"impedance.mass": [20.0, 20.0]}, table, "impedance.mass", 3, "task axis") == [20.0] * 3
+    assert spread({"impedance.mass": [5.0]}, table, "impedance.mass", 3, "task axis") == [5.0] * 3
+    assert spread({"impedance.mass": [1.0, 2.0, 3.0]}, table, "impedance.mass", 3, "task axis") == [1.0, 2.0, 3.0]
+    with pytest.raises(ParameterError, match="impedance.mass has 2 values: give one, or one per task axis"):
+        spread({"impedance.mass": [5.0, 6.0]}, table, "impedance.mass", 3, "task axis")
+
+
+def test_the_knots_on_three_axes_are_the_planar_profile_axis_by_axis() -> None:
+    times, xs, ys, zs = [0.0, 1.0, 3.0], [0.1, 0.3, 0.3], [0.2, 0.2, -0.1], [0.5, 0.4, 0.4]
+    knots, xy, zz = KnotTrajectory(times, xs, ys, zs), MinimumJerkTrajectory(times, xs, ys), \
+        MinimumJerkTrajectory(times, zs, zs)
+    for t in np.linspace(-0.5, 3.5, 41):
+        r, a, b = knots(float(t)), xy(float(t)), zz(float(t))
+        assert r.x == (*a.x, b.x[0]) and r.dx == (*a.dx, b.dx[0]) and r.ddx == (*a.ddx, b.ddx[0])
+    with pytest.raises(ParameterError, match="trajectory.z must have one value per knot"):
+        KnotTrajectory(times, xs, ys, zs[:2])
+
+
+@pytest.mark.parametrize(
+    "change, reason",
+    [
+        ({"task.space": "pose"}, "task.space pose is not taken"),
+        ({"law": "db_ic"}, "the law db_ic is written for the planar arm's 2 task axes"),
+        ({"effort_limit": [10.0, 20.0]}, "effort_limit has 2 values: give one, or one per joint (7)"),
+        ({"nullspace.posture": [0.0] * 6}, "nullspace.posture has 6 values and the arm 7 joints"),
+        ({"reference.source": "hold"}, "reference.source = 'hold': a URDF arm takes only its default"),
+        ({"tde.mbar": [50.0] * 3}, "cannot be stable"),
+        ({"tool_frame": ""}, "tool_frame is empty"),
+        ({"locked_joints": []}, "lock them with locked_joints ['name:position', ...]"),
+    ],
+)
+def test_a_controller_setting_a_urdf_arm_cannot_take_is_refused_with_the_reason(
+    panda_values: dict[str, Any], change: dict[str, Any], reason: str
+) -> None:
+    with pytest.raises(ParameterError) as err:
+        ArmController({**panda_values, **change})
+    assert reason in str(err.value)
+
+
+def test_the_gains_change_while_running_and_the_arm_and_knots_only_with_a_restart(
+    panda_values: dict[str, Any]
+) -> None:
+    core = ArmController(panda_values)
+    core.set_parameters({"impedance.stiffness": [500.0, 400.0, 300.0]})
+    assert list(core.settings.law_config.impedance.stiffness) == [500.0, 400.0, 300.0]
+    for change in ({"trajectory.z": [0.1] * 8}, {"tool_frame": "panda_link7"}, {"model.mass_scale": 1.0}):
+        with pytest.raises(ParameterError, match="read at start-up on a URDF arm"):
+            core.check_parameters(change)
+    with pytest.raises(ParameterError, match="cannot be stable"):
+        core.set_parameters({"tde.mbar": [50.0] * 3})
+    assert list(core.settings.law_config.impedance.stiffness) == [500.0, 400.0, 300.0]  # nothing changed
+
+
+def test_a_step_commands_one_torque_per_joint_and_the_posture_defaults_to_the_first_measured(
+    panda_values: dict[str, Any]
+) -> None:
+    values = {**panda_values, "nullspace.posture": []}
+    core = ArmController(values)
+    assert core.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8)) and core.zero == (0.0,) * 7
+    q0 = np.array(panda_values["nullspace.posture"]) + 0.01
+    # the wrench in the tool frame: rotated into the base frame by the model's R(q)
+    state = core.measure(0.0, q0, np.zeros(7), [0.0, 0.0, 5.0, 0.0, 0.0, 0.0])
+    rotation = core.settings.model.forward_kinematics(q0)[1]
+    np.testing.assert_allclose(state.f_ext, rotation @ [0.0, 0.0, 5.0], atol=1e-12)
+    out = core.step(state)
+    assert len(out.tau) == 7 and all(np.isfinite(out.tau)) and out.breach is None
+    assert core._posture is not None
+    np.testing.assert_array_equal(core._posture.posture, q0)
+    assert len(core.live_sigma(state, out.reference)) == 3
+
+
+def test_the_simulator_world_of_the_panda_starts_at_its_tasks_first_knot() -> None:
+    world = arm_world_from_parameters({**CHAIN, "task.space": "position"})
+    arm = PANDA.arm(default_urdf_dir())
+    np.testing.assert_array_equal(world.plant.q, task_joints(PANDA, arm)[0])
+    assert world.plant.wall is not None and world.plant.wall.normal == PANDA.normal
+    measured, truth = world.observe()
+    assert measured.q.shape == (7,) and measured.f_ext.shape == (3,) and measured.torque.shape == (3,)
+    world.step(world.zero)
+    assert world.plant.steps == 1
+    world.reset()
+    assert world.plant.steps == 0
+
+
+@pytest.mark.parametrize(
+    "change, reason",
+    [
+        ({"wall.point": [0.5, 0.0, 0.2]}, "wall.point and wall.normal come together"),
+        ({"initial_positions": [0.0] * 6}, "initial_positions has 6 values and the arm 7 joints"),
+        ({"friction.coulomb": [1.0, 2.0]}, "friction.coulomb has 2 values: give one, or one per joint (7)"),
+        ({"sensors.force_bias": [1.0, 0.0]}, "sensors.force_bias = [1.0, 0.0]: not taken on a URDF arm"),
+        ({"tool_frame": "panda_link9"}, "tool_frame 'panda_link9' is not a frame of"),
+    ],
+)
+def test_a_simulator_setting_a_urdf_arm_cannot_take_is_refused_with_the_reason(
+    change: dict[str, Any], reason: str
+) -> None:
+    with pytest.raises(ParameterError) as err:
+        arm_world_from_parameters({**CHAIN, **change})
+    assert reason in str(err.value)
+
+
+def test_an_arm_without_a_task_needs_its_initial_positions() -> None:
+    ur5 = str(default_urdf_dir() / "ur5.urdf")
+    with pytest.raises(ParameterError, match="initial_positions is empty: give the 6 joints' positions"):
+        arm_world_from_parameters({"robot_description_file": ur5, "tool_frame": "wrist_3_link"})
+    world = arm_world_from_parameters({"robot_description_file": ur5, "tool_frame": "wrist_3_link",
+                                       "initial_positions": [0.1] * 6})
+    assert world.plant.wall is None
+    np.testing.assert_array_equal(world.plant.q, [0.1] * 6)

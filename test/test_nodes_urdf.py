@@ -1,0 +1,164 @@
+"""Both nodes on a URDF arm, as real processes over ROS 2 (each test on its own ROS_DOMAIN_ID,
+localhost only, every process stopped by PID at teardown): the Panda through the nodes in
+lockstep is the in-process run of its task, and a URDF that cannot be ends a node at start
+with the culprit named."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from geometry_msgs.msg import WrenchStamped
+from ros_probe import Probe, exe
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from imcic_ros.core.robot.tasks import PANDA, default_urdf_dir
+from imcic_ros.interface import CONTROLLER_NODE, SIM_NODE
+from imcic_ros.sim.urdf.task_run import TaskRunSettings, run_task, set_up_task
+
+pytestmark = pytest.mark.ros
+
+DURATION_S = 4.5
+#: The Panda's run: its task with the paper's 6 kg payload, shortened to the free motion, the
+#: approach and the impact on the table (first contact at 3.904 s).
+SETTINGS = TaskRunSettings(payload_mass=6.0, duration=DURATION_S)
+
+
+def _key(msg: Any) -> int:
+    stamp = msg.header.stamp
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _params_file(path: Path, node: str, values: dict[str, Any]) -> Path:
+    path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}))
+    return path
+
+
+def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_bit(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    urdf_dir = default_urdf_dir()
+    setup = set_up_task(PANDA, urdf_dir, SETTINGS)
+    run = run_task(PANDA, urdf_dir, SETTINGS)
+    chain = {k: setup.values[k] for k in ("robot_description_file", "base_frame", "tool_frame", "locked_joints")}
+    controller = _params_file(tmp_path / "controller.yaml", CONTROLLER_NODE, setup.values)
+    stats = tmp_path / "sim.json"
+    sim_values = {
+        **chain,
+        "task.space": "position",
+        "payload_mass": SETTINGS.payload_mass,
+        "duration": DURATION_S,
+        "wall.point": list(PANDA.wall_point),
+        "wall.normal": list(PANDA.normal),
+        # initial_positions left empty: the Panda's task's first knot by inverse kinematics
+        "wait_for_subscribers": 2,
+        "stats_file": str(stats),
+        "command_timeout": 10.0,  # every command waited for, however loaded the machine
+    }
+    sim_file = _params_file(tmp_path / "sim.yaml", SIM_NODE, sim_values)
+    states = probe.record(JointState, "/joint_states")
+    wrenches = probe.record(WrenchStamped, "/ft_sensor/wrench")
+    commands = probe.record(Float64MultiArray, "/effort_controller/commands")
+    start_process([*exe("controller_node"), "--ros-args", "--params-file", str(controller)], env=ros_env,
+                  name="controller")
+    sim = start_process([*exe("sim_node"), "--ros-args", "--params-file", str(sim_file)], env=ros_env, name="sim")
+    assert probe.spin_until(lambda: sim.poll() is not None, 180.0), "the simulator did not finish"
+    assert sim.returncode == 0, start_process.log(sim)
+    steps = round(DURATION_S / SETTINGS.period)  # states 0 … steps are published and answered
+    last = steps * 1_000_000
+    assert probe.spin_until(lambda: bool(states) and _key(states[-1]) >= last, 60.0)
+    assert probe.spin_until(lambda: len({m.layout.dim[0].label for m in commands}) > steps, 30.0)
+    names = tuple(states[0].name)
+    assert names == setup.controller.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8))
+    got = {_key(m) // 1_000_000: m for m in states}
+    missing = sorted(set(range(steps + 1)) - set(got))
+    assert not missing, f"missing states {missing[:10]}"
+    ks = list(range(steps + 1))
+    # The nodes add transport, not behaviour: the same numbers, bit for bit.
+    np.testing.assert_array_equal(np.array([got[k].position for k in ks]), run.q)
+    np.testing.assert_array_equal(np.array([got[k].velocity for k in ks]), run.dq)
+    # Each state's effort is the torque applied over the period before it: τ_{k-1}.
+    np.testing.assert_array_equal(np.array([got[k].effort for k in ks[1:]]), run.tau[:steps])
+    answers: dict[str, Any] = {}
+    for m in commands:  # the first answer to each state (a repeated state is answered again)
+        answers.setdefault(m.layout.dim[0].label, m.data)
+    tau = np.array(list(answers.values()))
+    assert tau.shape == (steps + 1, 7)
+    np.testing.assert_array_equal(tau, run.tau)
+    assert {m.header.frame_id for m in wrenches} == {"panda_link8"}
+    assert np.linalg.norm(run.f_ext, axis=1).max() > 50.0, "the segment must include the impact"
+    s = json.loads(stats.read_text())
+    assert s["steps"] == steps and s["fresh_steps"] == steps and s["zero_torque_steps"] == 0
+    np.testing.assert_array_equal(s["final_q"], run.q[steps])
+    np.testing.assert_array_equal(s["final_dq"], run.dq[steps])
+
+
+_INERTIA = '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'
+
+
+def _two_links(second: str = _INERTIA, extra: str = "") -> str:
+    joint = ('<joint name="{0}" type="revolute"><parent link="{1}"/><child link="{2}"/><axis xyz="0 0 1"/>'
+             '<limit lower="-2" upper="2" effort="10" velocity="2"/></joint>')
+    return (f'<robot name="two"><link name="base">{_INERTIA}</link><link name="l1">{second}</link>'
+            f'<link name="l2">{_INERTIA}</link>{joint.format("j1", "base", "l1")}{joint.format("j2", "l1", "l2")}'
+            f'{extra}</robot>')
+
+
+BAD_URDFS = {
+    "xml": ({"robot_description": "<robot name='x'><link name='a'>", "tool_frame": "a"},
+            "robot_description is not readable XML: no element found: line 1"),
+    "tool frame": ({"robot_description_file": str(default_urdf_dir() / "panda.urdf"), "tool_frame": "flange",
+                    "locked_joints": ["panda_finger_joint1:0.02", "panda_finger_joint2:0.02"]},
+                   "tool_frame 'flange' is not a frame of"),
+    "closed chain": ({"robot_description": _two_links(extra='<joint name="j3" type="fixed"><parent link="base"/>'
+                                                           '<child link="l2"/></joint>'), "tool_frame": "l2"},
+                     "link 'l2' is the child of joints 'j2' and 'j3': a closed chain"),
+    "inertia": ({"robot_description": _two_links(second=""), "tool_frame": "l2"},
+                "link 'l1', moved by joint 'j1', has no inertia"),
+}
+
+
+@pytest.mark.parametrize("executable, node", [("sim_node", SIM_NODE), ("controller_node", CONTROLLER_NODE)])
+@pytest.mark.parametrize("case", sorted(BAD_URDFS))
+def test_a_urdf_that_cannot_be_ends_the_node_at_start_naming_the_culprit(
+    case: str, executable: str, node: str, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    values, reason = BAD_URDFS[case]
+    params = _params_file(tmp_path / "params.yaml", node, values)
+    proc = start_process([*exe(executable), "--ros-args", "--params-file", str(params)], env=ros_env, name=node)
+    assert proc.wait(timeout=60) == 2
+    log = start_process.log(proc)
+    assert reason in log and "Traceback" not in log, log
+    assert "active:" not in log and "stats" not in log, log  # nothing started: no law, no run
+
+
+def test_a_controller_whose_states_lack_the_urdf_joints_ends_before_any_command(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    setup = set_up_task(PANDA, default_urdf_dir(), SETTINGS)
+    params = _params_file(tmp_path / "controller.yaml", CONTROLLER_NODE, setup.values)
+    commands = probe.record(Float64MultiArray, "/effort_controller/commands")
+    states = probe.publisher(JointState, "/joint_states")
+    wrenches = probe.publisher(WrenchStamped, "/ft_sensor/wrench")
+    proc = start_process([*exe("controller_node"), "--ros-args", "--params-file", str(params)], env=ros_env,
+                         name="controller")
+
+    def publish() -> bool:
+        if proc.poll() is not None:
+            return True
+        w = WrenchStamped()
+        wrenches.publish(w)
+        js = JointState(name=["joint1", "joint2"], position=[0.0, 1.0], velocity=[0.0, 0.0])
+        states.publish(js)
+        return False
+
+    assert probe.spin_until(publish, 60.0), "the controller did not end"
+    assert proc.returncode == 2
+    log = start_process.log(proc)
+    assert "without panda_joint1, panda_joint2" in log and "Traceback" not in log, log
+    assert not commands
