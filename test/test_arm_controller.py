@@ -54,7 +54,7 @@ def test_a_value_per_axis_or_joint_spreads_one_value_or_a_uniform_default() -> N
     assert spread({"impedance.mass": [20.0, 20.0]}, table, "impedance.mass", 3, "task axis") == [20.0] * 3
     assert spread({"impedance.mass": [5.0]}, table, "impedance.mass", 3, "task axis") == [5.0] * 3
     assert spread({"impedance.mass": [1.0, 2.0, 3.0]}, table, "impedance.mass", 3, "task axis") == [1.0, 2.0, 3.0]
-    with pytest.raises(ParameterError, match="impedance.mass has 2 values: give one, or one per task axis"):
+    with pytest.raises(ParameterError, match=r"impedance\.mass has 2 values: give one, or one per task axis"):
         spread({"impedance.mass": [5.0, 6.0]}, table, "impedance.mass", 3, "task axis")
 
 
@@ -65,7 +65,7 @@ def test_the_knots_on_three_axes_are_the_planar_profile_axis_by_axis() -> None:
     for t in np.linspace(-0.5, 3.5, 41):
         r, a, b = knots(float(t)), xy(float(t)), zz(float(t))
         assert r.x == (*a.x, b.x[0]) and r.dx == (*a.dx, b.dx[0]) and r.ddx == (*a.ddx, b.ddx[0])
-    with pytest.raises(ParameterError, match="trajectory.z must have one value per knot"):
+    with pytest.raises(ParameterError, match=r"trajectory\.z must have one value per knot"):
         KnotTrajectory(times, xs, ys, zs[:2])
 
 
@@ -80,6 +80,9 @@ def test_the_knots_on_three_axes_are_the_planar_profile_axis_by_axis() -> None:
         ({"tde.mbar": [50.0] * 3}, "cannot be stable"),
         ({"tool_frame": ""}, "tool_frame is empty"),
         ({"locked_joints": []}, "lock them with locked_joints ['name:position', ...]"),
+        ({"joint_limits.lower": [-1.0, -1.0]}, "need one value per joint (7: panda_joint1"),
+        ({"joint_limits.lower": [-2.8] * 7, "joint_limits.upper": [2.8] * 5 + [2.3, 2.8]},
+         "which needs panda_joint6 = 2.3"),
     ],
 )
 def test_a_controller_setting_a_urdf_arm_cannot_take_is_refused_with_the_reason(
@@ -88,6 +91,11 @@ def test_a_controller_setting_a_urdf_arm_cannot_take_is_refused_with_the_reason(
     with pytest.raises(ParameterError) as err:
         ArmController({**panda_values, **change})
     assert reason in str(err.value)
+
+
+def test_joint_limits_of_the_arm_that_hold_the_task_are_taken(panda_values: dict[str, Any]) -> None:
+    ArmController({**panda_values, "joint_limits.lower": [-2.9] * 7, "joint_limits.upper": [2.9] * 3 + [-0.05]
+                   + [3.7] * 3})
 
 
 def test_the_gains_change_while_running_and_the_arm_and_knots_only_with_a_restart(
@@ -127,7 +135,7 @@ def test_the_simulator_world_of_the_panda_starts_at_its_tasks_first_knot() -> No
     arm = PANDA.arm(default_urdf_dir())
     np.testing.assert_array_equal(world.plant.q, task_joints(PANDA, arm)[0])
     assert world.plant.wall is not None and world.plant.wall.normal == PANDA.normal
-    measured, truth = world.observe()
+    measured, _ = world.observe()
     assert measured.q.shape == (7,) and measured.f_ext.shape == (3,) and measured.torque.shape == (3,)
     world.step(world.zero)
     assert world.plant.steps == 1
@@ -161,3 +169,31 @@ def test_an_arm_without_a_task_needs_its_initial_positions() -> None:
                                        "initial_positions": [0.1] * 6})
     assert world.plant.wall is None
     np.testing.assert_array_equal(world.plant.q, [0.1] * 6)
+
+
+def test_a_wrench_in_another_frame_than_wrench_frame_names_is_dropped(panda_values: dict[str, Any]) -> None:
+    from types import SimpleNamespace
+
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import serialize_message
+
+    from imcic_ros.nodes.controller_inputs import on_wrench
+
+    core = ArmController(panda_values)
+    assert core.wrench_frame == "panda_link8"
+    assert ArmController({**panda_values, "wrench.frame": "base"}).wrench_frame == "panda_link0"
+    dropped: list[str] = []
+    taken: list[Any] = []
+    node = SimpleNamespace(
+        urdf=True, core=core, trace=SimpleNamespace(enabled=False), counters={"wrenches": 0},
+        health=SimpleNamespace(drop=lambda counter, key, text: dropped.append(text)),
+        pairing=SimpleNamespace(add_wrench=lambda key, w: (key, w)), take=taken.append,
+    )
+    for frame in ("panda_link0", "panda_link8"):
+        msg = WrenchStamped()
+        msg.header.frame_id = frame
+        msg.wrench.force.z, msg.wrench.torque.x = -3.0, 0.5
+        on_wrench(node, serialize_message(msg))
+    assert len(dropped) == 1 and "dropped a wrench in frame 'panda_link0'" in dropped[0]
+    assert "set wrench.frame base" in dropped[0]
+    assert taken == [((0, 0), (0.0, 0.0, -3.0, 0.5, 0.0, 0.0))]

@@ -21,6 +21,7 @@ from imcic_ros.wire import (
     ReferenceWriter,
     UnsupportedEncoding,
     WireError,
+    WrenchSample,
     read_float64_array,
     read_joint_state,
     read_reference,
@@ -68,14 +69,17 @@ def test_a_negative_stamp_and_non_finite_values_are_read_as_they_are() -> None:
 
 
 @pytest.mark.parametrize("frame", ["", "x", "base_link", "tool0_frame"])
-def test_wrench_force_and_stamp_equal_what_rclpy_serialized(frame: str) -> None:
+def test_wrench_force_torque_frame_and_stamp_equal_what_rclpy_serialized(frame: str) -> None:
     msg = WrenchStamped()
     msg.header.frame_id = frame
     msg.header.stamp.sec, msg.header.stamp.nanosec = 7, 999_999_999
     msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = 1.5, -150.25, 3e-9
-    msg.wrench.torque.x = 42.0
-    s = read_wrench_stamped(serialize_message(msg))
-    assert (s.sec, s.nanosec, s.force) == (7, 999_999_999, (1.5, -150.25, 3e-9))
+    msg.wrench.torque.x, msg.wrench.torque.z = 42.0, -0.5
+    for _ in range(2):  # read field by field, then by the layout learned
+        s = read_wrench_stamped(serialize_message(msg))
+        assert (s.sec, s.nanosec, s.force) == (7, 999_999_999, (1.5, -150.25, 3e-9))
+        assert (s.torque, s.frame_id) == ((42.0, 0.0, -0.5), frame)
+        assert s == WrenchSample.of(msg)
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 5])

@@ -3,7 +3,8 @@ bytes, checked, and handed to the pairing (nodes/controller_node.py).
 
 A state must carry the position and velocity of every joint of the model (the planar arm's
 `joints`, or a URDF chain's joints by their URDF names, in any order); a wrench finite values.
-Anything else is dropped with a throttled warning and counted. On a URDF arm a first state
+Anything else is dropped with a throttled warning and counted, on a URDF arm also a wrench whose
+frame is not the one `wrench.frame` names (its `tool_frame` or its `base_frame`). On a URDF arm a first state
 that names other joints ends the node: its JointState and its URDF do not describe one arm,
 and no command has gone out yet.
 """
@@ -76,6 +77,12 @@ def on_wrench(node: Any, raw: bytes) -> None:
         msg = read_message(raw, read_wrench_stamped, WrenchStamped, WrenchSample.of)
     except WireError as err:
         return node.health.drop("dropped_wrenches", "malformed wrench", f"dropped a malformed wrench: {err}")
+    if node.urdf and msg.frame_id != node.core.wrench_frame:
+        frame = node.core.values["wrench.frame"]
+        text = (f"dropped a wrench in frame {msg.frame_id!r}: wrench.frame {frame} reads it in "
+                f"{node.core.wrench_frame!r} (set wrench.frame {'base' if frame == 'tool' else 'tool'} for a wrench "
+                "in the other end of the chain, or publish it in that frame)")
+        return node.health.drop("dropped_wrenches", "frame", text)
     fe = (*msg.force, *msg.torque) if node.urdf else msg.force[:2]
     if not finite(fe):
         text = f"dropped a wrench with non-finite force {list(msg.force)}" + (

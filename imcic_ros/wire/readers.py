@@ -181,18 +181,18 @@ def read_joint_state(raw: bytes) -> JointStateSample:
 
 
 def read_wrench_stamped(raw: bytes) -> WrenchSample:
-    """Stamp, force and torque of a serialized geometry_msgs/msg/WrenchStamped."""
+    """Stamp, force, torque and frame of a serialized geometry_msgs/msg/WrenchStamped."""
     known = WRENCH_LAYOUTS.read(raw)
     if known is not None:
-        v, _ = known
-        return WrenchSample(v[0], v[1], (v[2], v[3], v[4]), (v[5], v[6], v[7]))
+        v, frame = known
+        return WrenchSample(v[0], v[1], (v[2], v[3], v[4]), (v[5], v[6], v[7]), frame)
     r = _Reader(raw)
     sec, nanosec = r.stamp()
-    r.string()  # header.frame_id
+    frame = r.string()  # header.frame_id
     frame_end = r.pos
     fx, fy, fz, tx, ty, tz = r.doubles(6)  # wrench.force, wrench.torque
-    WRENCH_LAYOUTS.learn(r, [(_HEADER + 8, frame_end - _HEADER - 8)], [(r.pos - 48, 6)], None)
-    return WrenchSample(sec, nanosec, (fx, fy, fz), (tx, ty, tz))
+    WRENCH_LAYOUTS.learn(r, [(_HEADER + 8, frame_end - _HEADER - 8)], [(r.pos - 48, 6)], frame)
+    return WrenchSample(sec, nanosec, (fx, fy, fz), (tx, ty, tz), frame)
 
 
 def read_reference(raw: bytes) -> ReferenceSample:

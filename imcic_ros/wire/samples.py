@@ -46,20 +46,21 @@ class JointStateSample(NamedTuple):
 
 
 class WrenchSample(NamedTuple):
-    """geometry_msgs/WrenchStamped: stamp (sec, nanosec), force (x, y, z), N, and torque (x, y,
-    z), N·m."""
+    """geometry_msgs/WrenchStamped: stamp (sec, nanosec), force (x, y, z), N, torque (x, y, z),
+    N·m, and the header's frame_id."""
 
     sec: int
     nanosec: int
     force: tuple[float, float, float]
     torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    frame_id: str = ""
 
     @classmethod
     def of(cls, msg: Any) -> WrenchSample:
         """The same from a deserialized geometry_msgs/WrenchStamped (rclpy's or rosbags')."""
         stamp, f, m = msg.header.stamp, msg.wrench.force, msg.wrench.torque
         return cls(int(stamp.sec), int(stamp.nanosec), (float(f.x), float(f.y), float(f.z)),
-                   (float(m.x), float(m.y), float(m.z)))
+                   (float(m.x), float(m.y), float(m.z)), str(msg.header.frame_id))
 
 
 class ReferenceSample(NamedTuple):

@@ -81,6 +81,12 @@ class ArmController:
         return self.settings.model.joint_names
 
     @property
+    def wrench_frame(self) -> str:
+        """The frame a wrench must be in: `tool_frame` (`wrench.frame` tool) or `base_frame`."""
+        model = self.settings.model
+        return model.tool_frame if self.settings.values["wrench.frame"] == "tool" else model.base_frame
+
+    @property
     def axis_names(self) -> tuple[str, ...]:
         """The task's coordinates: ("x", "y") or ("x", "y", "z")."""
         return ("x", "y", "z")[: self.settings.space.dimension]

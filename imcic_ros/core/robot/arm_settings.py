@@ -12,9 +12,12 @@ The laws' stability checks need the operational inertia along the task: the task
 `nullspace.posture` (else the middle of the joint limits), the tool's orientation held as there
 for an arm of six joints or more, every joint `JOINT_MARGIN` inside its URDF limits.
 
+`joint_limits.lower` / `.upper`, one value per joint when given (at their defaults: the URDF's
+limits), must hold that path too.
+
 Refused with the reason: the `pose` task space (the laws' orientation impedance is not taken
 by the nodes yet), a law written for the planar arm's closed form, a reference source other
-than `task`, the planar arm's F/T chain (`ft.*`), joint limits other than the URDF's.
+than `task`, the planar arm's F/T chain (`ft.*`).
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ Mat = NDArray[np.float64]
 #: Samples of the task's path for the stability check (as `controller.task_path`).
 PATH_SAMPLES = 400
 #: What a URDF arm does not take yet, and the value it must keep.
-_PLANAR_ONLY = ("reference.source", "ft.offset", "ft.filter_cutoff", "joint_limits.lower", "joint_limits.upper")
+_PLANAR_ONLY = ("reference.source", "ft.offset", "ft.filter_cutoff")
 
 
 class KnotTrajectory:
@@ -81,9 +84,9 @@ class KnotTrajectory:
 
 
 @functools.lru_cache(maxsize=16)
-def _inertia_range(arm: UrdfArm, kind: str, path: bytes, seed: tuple[float, ...]) -> tuple[float, float]:
-    """(smallest, largest) eigenvalue of the task's operational inertia along `path` (the
-    bytes of a (k, 3) array), kg; see the module."""
+def _task_joints(arm: UrdfArm, kind: str, path: bytes, seed: tuple[float, ...]) -> tuple[Mat, tuple[float, float]]:
+    """The joints (k, n) along `path` (the bytes of a (k, 3) array, m) and the (smallest,
+    largest) eigenvalue of the task's operational inertia there, kg; see the module."""
     points = np.frombuffer(path).reshape(-1, 3)
     space = TaskSpace(kind)
     hold = TaskSpace("pose") if arm.dof >= 6 else space
@@ -100,7 +103,34 @@ def _inertia_range(arm: UrdfArm, kind: str, path: bytes, seed: tuple[float, ...]
         ) from err
     rows = space.rows
     eig = np.array([np.linalg.eigvalsh(arm.operational_inertia(q, rows)) for q in joints])
-    return float(eig[:, 0].min()), float(eig[:, -1].max())
+    joints.flags.writeable = False
+    return joints, (float(eig[:, 0].min()), float(eig[:, -1].max()))
+
+
+def _check_joint_limits(v: Mapping[str, Any], arm: UrdfArm, path: Mat, joints: Mat) -> None:
+    """`joint_limits.lower` / `.upper` (one value per joint; at their defaults: the URDF's, which
+    the inverse kinematics holds already) must hold the task's path; ParameterError names the
+    first point and joint that leave them."""
+    own = defaults(CONTROLLER_NODE)
+    if v["joint_limits.lower"] == own["joint_limits.lower"] and v["joint_limits.upper"] == own["joint_limits.upper"]:
+        return
+    n = arm.dof
+    lower, upper = np.array(v["joint_limits.lower"], dtype=float), np.array(v["joint_limits.upper"], dtype=float)
+    if lower.shape != (n,) or upper.shape != (n,):
+        raise ParameterError(f"joint_limits.lower and joint_limits.upper need one value per joint ({n}: "
+                             f"{', '.join(arm.joint_names)}), got {lower.size} and {upper.size}")
+    if not np.all(lower < upper):
+        raise ParameterError(f"joint_limits.lower {lower.tolist()} must lie below joint_limits.upper "
+                             f"{upper.tolist()} rad")
+    bad = np.argwhere((joints < lower) | (joints > upper))
+    if bad.size:
+        k, i = (int(x) for x in bad[0])
+        p = path[k]
+        raise ParameterError(
+            f"trajectory: the task passes ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m, which needs {arm.joint_names[i]} = "
+            f"{joints[k, i]:.3f} rad, outside joint_limits [{lower[i]:g}, {upper[i]:g}] rad: move the knots or "
+            "widen joint_limits.lower/upper"
+        )
 
 
 def _seed(arm: UrdfArm, posture: Sequence[float]) -> tuple[float, ...]:
@@ -162,10 +192,7 @@ class ArmSettings:
         own = defaults(CONTROLLER_NODE)
         for name in _PLANAR_ONLY:
             if v[name] != own[name]:
-                raise ParameterError(
-                    f"{name} = {v[name]!r}: a URDF arm takes only its default {own[name]!r} for now "
-                    "(joint limits: the URDF's <limit>)"
-                )
+                raise ParameterError(f"{name} = {v[name]!r}: a URDF arm takes only its default {own[name]!r} for now")
         m, n = space.dimension, model.dof
         per_axis = ["impedance.mass", "impedance.damping", "impedance.stiffness"]
         per_axis += sorted({name for law in LAWS.values() for name in law.per_axis})
@@ -184,7 +211,8 @@ class ArmSettings:
         if law.task_axes is not None:  # a law of the planar closed form says so before any check
             law.check(LawConfig(impedance, None, v["control_period"], (1.0, 1.0), {}))
         path = trajectory.path()
-        inertia = _inertia_range(model, space.kind, path.tobytes(), _seed(model, v["nullspace.posture"]))
+        joints, inertia = _task_joints(model, space.kind, path.tobytes(), _seed(model, v["nullspace.posture"]))
+        _check_joint_limits(v, model, path, joints)
         config = LawConfig(
             impedance=impedance,
             model=None,
