@@ -24,8 +24,9 @@ less than half its period.
 
 from __future__ import annotations
 
+import operator
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +59,15 @@ def max_age_ns(max_age_s: float) -> int:
     return round(max_age_s * NS)
 
 
+def _none(values: Sequence[float]) -> tuple[float, ...]:
+    raise ValueError("no joint names indexed yet")
+
+
+def _getter(index: tuple[int, ...]) -> Callable[[Sequence[float]], tuple[float, ...]]:
+    get = operator.itemgetter(*index)  # C: a tuple for two or more indices
+    return get if len(index) > 1 else lambda values: (get(values),)
+
+
 def joint_indices(names: Sequence[str], joints: Sequence[str]) -> tuple[int, ...] | None:
     """The index of each of `joints` in a message's `names` ((i, j) for the planar arm's two),
     None when one is missing."""
@@ -76,13 +86,21 @@ class JointMap:
         self.joints = tuple(joints)
         self._names: Sequence[str] | None = None
         self._index: tuple[int, ...] | None = None
+        self._pick: Callable[[Sequence[float]], tuple[float, ...]] = _none
 
     def index(self, names: Sequence[str]) -> tuple[int, ...] | None:
         """The index of each joint in `names`, or None when one is missing."""
         if names != self._names:
             self._names = tuple(names)  # as the wire's samples hold them: the next tuple compares equal
             self._index = joint_indices(self._names, self.joints)
+            self._pick = _none if self._index is None else _getter(self._index)
         return self._index
+
+    @property
+    def pick(self) -> Callable[[Sequence[float]], tuple[float, ...]]:
+        """The joints' values, in the model's order, of a sequence (positions, velocities,
+        efforts) in the order of the names last indexed."""
+        return self._pick
 
     def measured(self, names: Sequence[str], positions: int, velocities: int) -> tuple[int, ...] | None:
         """The joints' indices in a state with these names and as many positions and

@@ -55,6 +55,8 @@ class Limits:
     def apply(self, tau: Sequence[float], last: Sequence[float], dt: float) -> tuple[tuple[float, ...], bool, bool]:
         """(τ within the limits, whether a joint was saturated, whether the rate limit bound)."""
         effort = self.effort
+        if len(effort) == 2:
+            return self._apply_two(tau, last, dt)
         saturated = any(abs(t) > e for t, e in zip(tau, effort))
         out = tuple(min(max(t, -e), e) for t, e in zip(tau, effort)) if saturated else tuple(tau)
         if self.rate <= 0.0:
@@ -62,6 +64,22 @@ class Limits:
         step = self.rate * dt
         limited = tuple(min(max(t, p - step), p + step) for t, p in zip(out, last))
         return limited, saturated, limited != out
+
+    def _apply_two(
+        self, tau: Sequence[float], last: Sequence[float], dt: float
+    ) -> tuple[tuple[float, ...], bool, bool]:
+        """`apply` unrolled for the planar arm's two joints (the same arithmetic; the 1 kHz loop
+        pays ~1.4 µs for the generators of the general form)."""
+        (t0, t1), (l0, l1) = tau, self.effort
+        saturated = abs(t0) > l0 or abs(t1) > l1
+        if saturated:
+            t0, t1 = min(max(t0, -l0), l0), min(max(t1, -l1), l1)
+        if self.rate <= 0.0:
+            return (t0, t1), saturated, False
+        step = self.rate * dt
+        r0 = min(max(t0, last[0] - step), last[0] + step)
+        r1 = min(max(t1, last[1] - step), last[1] + step)
+        return (r0, r1), saturated, (r0, r1) != (t0, t1)
 
 
 def limited(

@@ -52,8 +52,8 @@ def on_joint_state(node: Any, raw: bytes) -> None:
     index = node.joints.measured(msg.name, len(msg.position), len(msg.velocity))
     if index is None:
         return _names_refused(node, msg)
-    position, velocity = msg.position, msg.velocity
-    q, dq = tuple(position[i] for i in index), tuple(velocity[i] for i in index)
+    pick = node.joints.pick
+    q, dq = pick(msg.position), pick(msg.velocity)
     if not (finite(q) and finite(dq)):
         text = f"dropped a joint state with non-finite values q={q} dq={dq}"
         return node.health.drop("dropped_states", "nan", text)
@@ -63,7 +63,7 @@ def on_joint_state(node: Any, raw: bytes) -> None:
     node.counters["states"] += 1
     key = (msg.sec, msg.nanosec)
     feedback = node.core.values["effort_feedback"] == "applied" and len(msg.effort) > max(index)
-    applied = tuple(msg.effort[i] for i in index) if feedback else None
+    applied = pick(msg.effort) if feedback else None
     if node.trace.enabled:
         node.trace.mark("state_in", msg.sec * 1_000_000_000 + msg.nanosec, arrived_ns)
     node.take(node.pairing.add_state(key, q, dq, applied))
