@@ -39,8 +39,9 @@ def _params_file(path: Path, node: str, values: dict[str, Any]) -> Path:
     return path
 
 
+@pytest.mark.parametrize("joint_order", ["model", "reversed"])  # the states' names in either order
 def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_bit(
-    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+    joint_order: str, probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
 ) -> None:
     urdf_dir = default_urdf_dir()
     setup = set_up_task(PANDA, urdf_dir, SETTINGS)
@@ -59,6 +60,7 @@ def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_b
         "wait_for_subscribers": 2,
         "stats_file": str(stats),
         "command_timeout": 10.0,  # every command waited for, however loaded the machine
+        "sensors.joint_order": joint_order,
     }
     sim_file = _params_file(tmp_path / "sim.yaml", SIM_NODE, sim_values)
     states = probe.record(JointState, "/joint_states")
@@ -73,17 +75,18 @@ def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_b
     last = steps * 1_000_000
     assert probe.spin_until(lambda: bool(states) and _key(states[-1]) >= last, 60.0)
     assert probe.spin_until(lambda: len({m.layout.dim[0].label for m in commands}) > steps, 30.0)
-    names = tuple(states[0].name)
+    order = slice(None, None, -1 if joint_order == "reversed" else 1)  # the chain's order from the states'
+    names = tuple(states[0].name)[order]
     assert names == setup.controller.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8))
     got = {_key(m) // 1_000_000: m for m in states}
     missing = sorted(set(range(steps + 1)) - set(got))
     assert not missing, f"missing states {missing[:10]}"
     ks = list(range(steps + 1))
     # The nodes add transport, not behaviour: the same numbers, bit for bit.
-    np.testing.assert_array_equal(np.array([got[k].position for k in ks]), run.q)
-    np.testing.assert_array_equal(np.array([got[k].velocity for k in ks]), run.dq)
+    np.testing.assert_array_equal(np.array([got[k].position[order] for k in ks]), run.q)
+    np.testing.assert_array_equal(np.array([got[k].velocity[order] for k in ks]), run.dq)
     # Each state's effort is the torque applied over the period before it: τ_{k-1}.
-    np.testing.assert_array_equal(np.array([got[k].effort for k in ks[1:]]), run.tau[:steps])
+    np.testing.assert_array_equal(np.array([got[k].effort[order] for k in ks[1:]]), run.tau[:steps])
     answers: dict[str, Any] = {}
     for m in commands:  # the first answer to each state (a repeated state is answered again)
         answers.setdefault(m.layout.dim[0].label, m.data)
