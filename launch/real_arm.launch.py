@@ -14,6 +14,16 @@ Starts, from the package's share folder:
 A spawner that fails stops the launch: imcic_controller never starts without its command path.
 When imcic_controller exits, for any reason, the launch deactivates effort_controller, which
 zeros the joints' efforts.
+
+The arm is the `urdf` argument's: its <ros2_control> block names the joints that take an effort
+(the chain's movable joints from `base_frame` to `tool_frame`) and the F/T sensor, and the
+launch writes them into a copy of the `controllers` file (effort_controller's `joints`, the
+broadcaster's `sensor_name` and `frame_id`), so that the URDF is the one place they are named.
+A URDF other than the package's planar arm also goes to imcic_controller as its
+`robot_description`, with the frames: the controller then takes its model, joints and limits
+from it. A block that does not fit (a joint of the chain without an effort interface, no F/T
+sensor, a tool frame that is not a link) stops the launch before anything starts, saying what
+to change (imcic_ros.core.robot.hardware).
 Arguments (`ros2 launch imcic_ros real_arm.launch.py --show-args`): the reference source,
 autostart, a parameter file for the controller's gains, its realtime settings, and the URDF and
 controllers file of another arm. docs/real-arm.md walks through it.
@@ -22,7 +32,9 @@ controllers file of another arm. docs/real-arm.md walks through it.
 from __future__ import annotations
 
 import os
+import tempfile
 
+import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import (
@@ -38,7 +50,12 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
+from imcic_ros.core.robot.hardware import read_hardware, with_hardware
+from imcic_ros.errors import ImcicError
+
 SHARE = get_package_share_directory("imcic_ros")
+#: The package's own arm, which imcic_controller knows in closed form (no robot_description).
+PLANAR_URDF = os.path.join(SHARE, "urdf", "imcic_arm.urdf")
 CONTROLLER_MANAGER = "/controller_manager"
 EFFORT_CONTROLLER = "effort_controller"
 
@@ -103,12 +120,35 @@ def _stop_on_exit(controller: Node) -> RegisterEventHandler:
     return RegisterEventHandler(OnProcessExit(target_action=controller, on_exit=on_exit))
 
 
+def _arm_controllers(urdf: str, text: str, controllers_file: str, context) -> tuple[str, dict]:
+    """The controllers file for the arm of `text` (a copy of `controllers_file` with the URDF's
+    joints and F/T sensor, in a temporary file) and imcic_controller's arm parameters."""
+    base = LaunchConfiguration("base_frame").perform(context)
+    tool = LaunchConfiguration("tool_frame").perform(context)
+    try:
+        hardware = read_hardware(text, urdf, base, tool)
+    except ImcicError as err:
+        raise RuntimeError(f"real_arm.launch.py: {err}") from err
+    with open(controllers_file, encoding="utf-8") as f:
+        derived = with_hardware(yaml.safe_load(f) or {}, hardware, EFFORT_CONTROLLER)
+    with tempfile.NamedTemporaryFile("w", prefix="imcic_controllers_", suffix=".yaml", delete=False) as out:
+        yaml.safe_dump(derived, out, sort_keys=False)
+    planar = os.path.exists(PLANAR_URDF) and os.path.samefile(urdf, PLANAR_URDF)
+    arm = {
+        "robot_description": ParameterValue(text, value_type=str),
+        "base_frame": hardware.base_frame,
+        "tool_frame": hardware.tool_frame,
+    }
+    return out.name, {} if planar else arm
+
+
 def _nodes(context) -> list:
     urdf = LaunchConfiguration("urdf").perform(context)
-    controllers = LaunchConfiguration("controllers").perform(context)
     params_file = LaunchConfiguration("params_file").perform(context)
     with open(urdf, encoding="utf-8") as f:
-        description = ParameterValue(f.read(), value_type=str)
+        text = f.read()
+    description = ParameterValue(text, value_type=str)
+    controllers, arm = _arm_controllers(urdf, text, LaunchConfiguration("controllers").perform(context), context)
     given = {}
     for argument, (parameter, kind) in GIVEN_ONLY.items():
         value = LaunchConfiguration(argument)
@@ -171,6 +211,8 @@ def _nodes(context) -> list:
             },
             *([params_file] if params_file else []),
             given,
+            # The arm is the urdf argument's, whatever a params_file says.
+            arm,
         ],
         remappings=[("ft_sensor/wrench", "/force_torque_sensor_broadcaster/wrench")],
         output="screen",
@@ -224,13 +266,27 @@ def generate_launch_description() -> LaunchDescription:
             ),
             DeclareLaunchArgument(
                 "urdf",
-                default_value=os.path.join(SHARE, "urdf", "imcic_arm.urdf"),
-                description="the robot description, with its <ros2_control> block",
+                default_value=PLANAR_URDF,
+                description="the robot description, with its <ros2_control> block (the driver's plugin, an "
+                "effort command interface per joint of the chain, a six-axis F/T <sensor>); another arm's "
+                "also goes to imcic_controller as robot_description",
+            ),
+            DeclareLaunchArgument(
+                "base_frame",
+                default_value="",
+                description="the chain's base link; empty: the URDF's root link",
+            ),
+            DeclareLaunchArgument(
+                "tool_frame",
+                default_value="",
+                description="the controlled point and the F/T sensor's frame; empty: the frame_id <param> of "
+                "the <ros2_control> block's sensor",
             ),
             DeclareLaunchArgument(
                 "controllers",
                 default_value=os.path.join(SHARE, "config", "ros2_control.yaml"),
-                description="the controller manager's and the controllers' parameters",
+                description="the controller manager's and the controllers' parameters; the effort "
+                "controller's joints and the F/T broadcaster's sensor come from the urdf",
             ),
             OpaqueFunction(function=_nodes),
         ]

@@ -457,7 +457,21 @@ def check_real_arm(source: str, yaml_text: str) -> None:
     # launch_ros: a later entry wins. The params_file overrides the fixed settings, the
     # arguments given override both.
     order = parameter_order(controller, given_variable(tree))
-    assert order == ["fixed", "params_file", "given"], order
+    assert order == ["fixed", "params_file", "given", "arm"], order
+    # The arm from the urdf argument (another than the planar one): its parameters are the
+    # controller's, and they come last, so that no params_file puts another arm beside it.
+    (arm,) = [
+        n.value
+        for f in ast.walk(tree)
+        if isinstance(f, ast.FunctionDef) and f.name == "_arm_controllers"
+        for n in ast.walk(f)
+        if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Name) and n.targets[0].id == "arm"
+    ]
+    assert isinstance(arm, ast.Dict), ast.dump(arm)
+    arm_names = [ast.literal_eval(k) for k in arm.keys if k is not None]
+    table = specs(CONTROLLER_NODE)
+    assert arm_names and all(name in table for name in arm_names), (arm_names, "imcic_controller's parameters")
+    assert {"robot_description", "base_frame", "tool_frame"} <= set(arm_names), arm_names
 
     args, table = launch_arguments(source), specs(CONTROLLER_NODE)
     for argument, (parameter, kind) in given_only(tree).items():
@@ -574,6 +588,8 @@ WRONG: dict[str, tuple[Path, str, str, Callable[[str], None]]] = {
     "another controller stopped": (REAL_ARM, '",\n            EFFORT_CONTROLLER', '", "x"', _real_arm),
     "a stop on another process's exit": (REAL_ARM, "_stop_on_exit(controller)", "_stop_on_exit(effort)", _real_arm),
     "a stop through another manager": (REAL_ARM, "CONTROLLER_MANAGER,\n        ],", '"/cm",\n        ],', _real_arm),
+    "the arm before the params_file": (REAL_ARM, "            arm,\n        ],", "        ],", _real_arm),
+    "an arm parameter the node lacks": (REAL_ARM, '"tool_frame": hardware', '"tool_link": hardware', _real_arm),
     "a node name": (SIM_LAUNCH, 'name="imcic_sim"', 'name="sim"', _sim_launch),
     "a recorder parameter": (SIM_LAUNCH, '{"output": bag}', '{"bag": bag}', _sim_launch),
 }
