@@ -76,7 +76,7 @@ def test_the_knots_on_three_axes_are_the_planar_profile_axis_by_axis() -> None:
         ({"law": "db_ic"}, "the law db_ic is written for the planar arm's 2 task axes"),
         ({"effort_limit": [10.0, 20.0]}, "effort_limit has 2 values: give one, or one per joint (7)"),
         ({"nullspace.posture": [0.0] * 6}, "nullspace.posture has 6 values and the arm 7 joints"),
-        ({"reference.source": "hold"}, "reference.source = 'hold': a URDF arm takes only its default"),
+        ({"reference.source": "target"}, "reference.source = 'target': a URDF arm takes task or hold"),
         ({"tde.mbar": [50.0] * 3}, "cannot be stable"),
         ({"tool_frame": ""}, "tool_frame is empty"),
         ({"locked_joints": []}, "lock them with locked_joints ['name:position', ...]"),
@@ -128,6 +128,36 @@ def test_a_step_commands_one_torque_per_joint_and_the_posture_defaults_to_the_fi
     assert core._posture is not None
     np.testing.assert_array_equal(core._posture.posture, q0)
     assert len(core.live_sigma(state, out.reference)) == 3
+
+
+def test_hold_keeps_the_tools_position_at_activation_and_changes_only_while_inactive(
+    panda_values: dict[str, Any]
+) -> None:
+    """reference.source hold (real_arm.launch.py's): x_d is the tool's position at the first step
+    after activation, at rest; the Panda in the simulator's plant, under gravity with an unknown
+    6 kg payload and a 10 % model error, holds it (the time-delay estimate takes up the weight),
+    and a new activation takes the pose then."""
+    settings = TaskRunSettings(payload_mass=6.0, gravity=(0.0, 0.0, -9.81), duration=1.0)
+    setup = set_up_task(PANDA, default_urdf_dir(), settings)
+    core, plant = ArmController({**setup.values, "reference.source": "hold"}), setup.plant
+    assert "reference.source" in core.while_inactive and "reference.source" not in ImpedanceController.while_inactive
+    held, drift = None, 0.0
+    for _ in range(1000):
+        reading = plant.read()
+        state = core.measure(reading.t, reading.position, reading.velocity, reading.wrench)
+        out = core.step(state)
+        if held is None:
+            held = np.array(state.x)
+        np.testing.assert_array_equal(out.reference.x, held)
+        assert out.reference.dx == (0.0, 0.0, 0.0) and out.reference.ddx == (0.0, 0.0, 0.0)
+        drift = max(drift, float(np.linalg.norm(np.array(state.x) - held)))
+        plant.step(out.tau)
+    assert held is not None and core.faults == 0 and core.breach is None
+    assert drift < 2e-4, f"the tool sagged {drift * 1e3:.3f} mm from the held position"  # 0.053 mm here
+    assert float(np.linalg.norm(np.array(state.x) - held)) < 1e-5, "and came back to it"
+    core.activate()  # a new activation holds where the tool is then
+    moved = core.measure(1.0, np.array(state.q) + 0.01, np.zeros(7), [0.0] * 6)
+    assert np.array(core.step(moved).reference.x) == pytest.approx(np.array(moved.x), abs=0.0)
 
 
 def test_the_simulator_world_of_the_panda_starts_at_its_tasks_first_knot() -> None:

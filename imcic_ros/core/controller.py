@@ -41,6 +41,7 @@ from imcic_ros.core.laws import LAWS, ArmState, ControlLaw, LawConfig, law_class
 from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.memo import memoized
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
+from imcic_ros.core.parameters.safety import WHILE_INACTIVE
 from imcic_ros.core.prepared import PreparedCheck
 from imcic_ros.core.reference import ReferenceSource, TargetReference, continue_source, reference_source
 from imcic_ros.core.safety import (
@@ -203,6 +204,9 @@ ZERO: Pair = (0.0, 0.0)
 
 class ImpedanceController:
     """Runs the law selected by the `law` parameter on each measurement."""
+
+    #: What a node changes only while this controller is inactive.
+    while_inactive: frozenset[str] = WHILE_INACTIVE
 
     #: The command of no torque, [0, 0] N·m.
     zero: Pair = ZERO

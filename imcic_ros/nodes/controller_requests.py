@@ -14,7 +14,6 @@ from rclpy.parameter import Parameter
 
 from imcic_ros.core.force_sensor import TareError
 from imcic_ros.core.parameters import CONTROLLER_NODE, specs
-from imcic_ros.core.parameters.safety import WHILE_INACTIVE
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import BASE_FRAME
 from imcic_ros.nodes.ros_parameters import to_python
@@ -32,7 +31,7 @@ def set_parameters(node: Any, params: Sequence[Parameter]) -> SetParametersResul
         return SetParametersResult(successful=True)
     try:
         settings = node.core.check_parameters(changes)
-        frozen = [n for n in sorted(WHILE_INACTIVE) if settings.values[n] != node.core.values[n]]
+        frozen = [n for n in sorted(node.core.while_inactive) if settings.values[n] != node.core.values[n]]
         if frozen and node.active:
             return SetParametersResult(
                 successful=False,

@@ -16,7 +16,9 @@ Per step k, with the model's kinematics at the measured q (`measure`):
   command (the law is told what was applied); the guard (`safety.*`) on the task axes.
 
 The reference is the knots' (`reference.source` task), task time from the first step after
-activation; there is no approach from a tip that starts away from the first knot.
+activation, with no approach from a tip that starts away from the first knot; or the tool's
+position at that first step, held at rest (`hold`: what real_arm.launch.py starts with). The
+source is read at start-up and at each activation: a change while active is refused.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from imcic_ros.core.force_sensor import TareError
 from imcic_ros.core.laws import ArmState, ControlLaw, law_class
 from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
+from imcic_ros.core.parameters.safety import WHILE_INACTIVE
 from imcic_ros.core.prepared import PreparedCheck
 from imcic_ros.core.robot.arm_settings import ArmSettings
 from imcic_ros.core.robot.arm_setup import merge_arm, urdf_source
@@ -57,6 +60,10 @@ class _NoTare:
 class ArmController:
     """Runs the law selected by `law` on each measurement of a URDF arm (see the module)."""
 
+    #: What a node changes only while this controller is inactive: the planar arm's, and the
+    #: reference source (a new one starts at the next activation, from the pose there).
+    while_inactive: frozenset[str] = WHILE_INACTIVE | {"reference.source"}
+
     def __init__(self, values: Mapping[str, Any]) -> None:
         merged = merge_arm(specs(CONTROLLER_NODE), defaults(CONTROLLER_NODE), values, CONTROLLER_NODE)
         self.settings = ArmSettings.from_parameters(merged)
@@ -66,6 +73,7 @@ class ArmController:
         self.guard = Guard(s.values)
         self.force = _NoTare()
         self._prepared = PreparedCheck(self._check)
+        self._hold: ReferencePoint | None = None
         self.steps = self.saturated_steps = self.faults = 0
         self._tool: ToolState | None = None
         self._posture: NullspacePosture | None = None
@@ -104,6 +112,7 @@ class ArmController:
         changed = [name for name in fixed if merged[name] != self.settings.values[name]]
         if changed:
             raise ParameterError(f"{', '.join(changed)}: read at start-up on a URDF arm (restart the controller)")
+
         return ArmSettings.from_parameters(merged, previous=self.settings)
 
     def prepare(self, changes: Mapping[str, Any]) -> None:
@@ -144,6 +153,7 @@ class ArmController:
         self.tau_prev: tuple[float, ...] = self.zero
         self._needs_reset = True
         self._t0: float | None = None
+        self._hold = None
         self._posture = None
         self.guard.reset()
         self.breach: Breach | None = None
@@ -185,7 +195,10 @@ class ArmController:
         if self._t0 is None:
             self._t0 = state.t
             self._posture = s.nullspace(state.q)
-        ref = s.trajectory(state.t - self._t0)
+            if s.values["reference.source"] == "hold":
+                still = (0.0,) * len(state.x)
+                self._hold = ReferencePoint(state.x, still, still)  # type: ignore[arg-type]
+        ref = self._hold if self._hold is not None else s.trajectory(state.t - self._t0)
         if self.breach is not None:
             return self._commanded(state, ControlOutput(self.zero, ref, False, self.breach))  # type: ignore[arg-type]
         tau = np.array(self.law.update(state, ref))

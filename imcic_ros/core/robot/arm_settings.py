@@ -17,7 +17,7 @@ limits), must hold that path too.
 
 Refused with the reason: the `pose` task space (the laws' orientation impedance is not taken
 by the nodes yet), a law written for the planar arm's closed form, a reference source other
-than `task`, the planar arm's F/T chain (`ft.*`).
+than `task` or `hold` (URDF_SOURCES), the planar arm's F/T chain (`ft.*`).
 """
 
 from __future__ import annotations
@@ -48,7 +48,9 @@ Mat = NDArray[np.float64]
 #: Samples of the task's path for the stability check (as `controller.task_path`).
 PATH_SAMPLES = 400
 #: What a URDF arm does not take yet, and the value it must keep.
-_PLANAR_ONLY = ("reference.source", "ft.offset", "ft.filter_cutoff")
+_PLANAR_ONLY = ("ft.offset", "ft.filter_cutoff")
+#: The `reference.source`s a URDF arm takes: the knots, or the pose at activation.
+URDF_SOURCES = ("task", "hold")
 
 
 class KnotTrajectory:
@@ -193,6 +195,10 @@ class ArmSettings:
         for name in _PLANAR_ONLY:
             if v[name] != own[name]:
                 raise ParameterError(f"{name} = {v[name]!r}: a URDF arm takes only its default {own[name]!r} for now")
+        if v["reference.source"] not in URDF_SOURCES:
+            raise ParameterError(
+                f"reference.source = {v['reference.source']!r}: a URDF arm takes {' or '.join(URDF_SOURCES)} for now"
+            )
         m, n = space.dimension, model.dof
         per_axis = ["impedance.mass", "impedance.damping", "impedance.stiffness"]
         per_axis += sorted({name for law in LAWS.values() for name in law.per_axis})
