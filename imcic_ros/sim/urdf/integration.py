@@ -41,19 +41,40 @@ Modes = NDArray[np.int64]
 FWD, BWD, STUCK, FREE = 1, -1, 0, 2
 _MAX_EVENTS = 16  # per RK4 step; beyond that the step is taken as it is
 _BISECTIONS = 30  # locates an event to 2⁻³⁰ of a step
+_KEPT = 64  # configurations whose terms are kept (`_Terms`): a period meets a few, a bisection ~120
 
 
 class _Mode(NamedTuple):
     """Joint modes s (n,) and what the right-hand side needs of them, computed once per mode."""
 
     s: Modes
-    stuck: NDArray[np.bool_]
-    move: NDArray[np.bool_]
+    key: bytes  # s.tobytes()
+    stuck: NDArray[np.int64]  # the stuck joints' indices
+    move: NDArray[np.int64]  # the others'
     sliding: NDArray[np.bool_]
     coulomb: Vec  # ±c of the sliding joints, 0 elsewhere, N·m
     any_stuck: bool
     any_move: bool
     any_sliding: bool
+    block: tuple[NDArray[np.int64], NDArray[np.int64]]  # M[block]: the moving joints' block of M
+    coupling: tuple[NDArray[np.int64], NDArray[np.int64]]  # M[coupling]: rows stuck, columns moving
+
+
+class _Terms:
+    """What the right-hand side needs of pinocchio at one configuration q, each computed once:
+    the tool's position and depth, J_p, M, and h at one q̇. The integrator meets each state
+    several times (the mode search and RK4's first stage, the bisections' common start, the
+    end of a period and the next one's start), always with the same values: kept, the
+    results are those of computing anew, bit for bit."""
+
+    __slots__ = ("depth", "h", "h_key", "jacobian", "mass", "position")
+
+    def __init__(self, position: Vec, depth: float) -> None:
+        self.position, self.depth = position, depth
+        self.jacobian: Vec | None = None
+        self.mass: Vec | None = None
+        self.h: Vec | None = None
+        self.h_key = b""
 
 
 class PlantDynamics:
@@ -69,30 +90,64 @@ class PlantDynamics:
         self._all_free = np.full(arm.dof, FREE, dtype=np.int64)
         self._modes: dict[bytes, _Mode] = {}
         self.stick_slip = friction.model == "stick_slip"
+        self._terms: dict[bytes, _Terms] = {}
+        # RK4's first stage as the mode search left it: (mode key, q, q̇, τ, q̈), the arrays
+        # held, compared by identity (`_first_stage`); emptied at each period's start.
+        self._k1: tuple[bytes, Vec, Vec, Vec, Vec] | None = None
+
+    # ---- pinocchio's terms, each once per configuration ------------------------------------
+    def _at(self, q: Vec) -> _Terms:
+        key = q.tobytes()
+        terms = self._terms.get(key)
+        if terms is None:
+            if len(self._terms) >= _KEPT:
+                self._terms.clear()
+            p = np.array(self.arm.forward_kinematics(q)[0])
+            terms = _Terms(p, self.wall.depth(p) if self.wall is not None else -np.inf)
+            self._terms[key] = terms
+        return terms
+
+    def _jacobian(self, q: Vec, terms: _Terms) -> Vec:
+        """J_p (3, n) at q."""
+        if terms.jacobian is None:
+            terms.jacobian = self.arm.jacobian(q)[:3]
+        return terms.jacobian
+
+    def _mass(self, q: Vec, terms: _Terms) -> Vec:
+        """M (n, n) at q."""
+        if terms.mass is None:
+            terms.mass = self.arm.mass_matrix(q)
+        return terms.mass
+
+    def _nonlinear(self, q: Vec, w: Vec, terms: _Terms) -> Vec:
+        """h (n,) at (q, q̇)."""
+        key = w.tobytes()
+        if terms.h is None or terms.h_key != key:
+            terms.h, terms.h_key = self.arm.nonlinear_torque(q, w), key
+        return terms.h
 
     # ---- the forces ----------------------------------------------------------------------
     def tool(self, q: Vec, w: Vec) -> tuple[Vec, Vec, Vec]:
         """(p (3,) m, v (3,) m/s, F_e (3,) N) of the tool at the state (q, q̇)."""
-        p = np.array(self.arm.forward_kinematics(q)[0])
-        j = self.arm.jacobian(q)[:3]  # (3, n)
-        v = j @ w
+        terms = self._at(q)
+        p = terms.position.copy()
+        v = self._jacobian(q, terms) @ w
         f = self.wall.force(p, v) if self.wall is not None else np.zeros(3)
         return p, v, f
 
     def beyond(self, q: Vec) -> bool:
         """Is the tool's origin beyond the wall's surface?"""
-        return self.wall is not None and self.wall.depth(self.arm.forward_kinematics(q)[0]) > 0.0
+        return self.wall is not None and self._at(q).depth > 0.0
 
     def applied(self, q: Vec, w: Vec, tau: Vec) -> Vec:
         """u = τ − b·q̇ − J_pᵀ F_e (n,): every generalised force but h and the Coulomb torque."""
         u = tau - self._b * w
         wall = self.wall
         if wall is not None:
-            p = self.arm.forward_kinematics(q)[0]
-            if wall.depth(p) > 0.0:
-                p = np.array(p)
-                j = self.arm.jacobian(q)[:3]  # (3, n)
-                f = wall.force(p, j @ w)
+            terms = self._at(q)
+            if terms.depth > 0.0:
+                j = self._jacobian(q, terms)  # (3, n)
+                f = wall.force(terms.position, j @ w)
                 if f.any():
                     u = u - j.T @ f
         return u
@@ -112,8 +167,9 @@ class PlantDynamics:
             s = s.copy()
             sliding = (s == FWD) | (s == BWD)
             stuck = s == STUCK
-            mode = _Mode(s, stuck, ~stuck, sliding, np.where(sliding, self._c * s, 0.0), bool(stuck.any()),
-                         not stuck.all(), bool(sliding.any()))
+            stuck_i, move_i = np.flatnonzero(stuck), np.flatnonzero(~stuck)
+            mode = _Mode(s, key, stuck_i, move_i, sliding, np.where(sliding, self._c * s, 0.0), bool(stuck.any()),
+                         not stuck.all(), bool(sliding.any()), np.ix_(move_i, move_i), np.ix_(stuck_i, move_i))
             if len(self._modes) < 4096:
                 self._modes[key] = mode
         return mode
@@ -125,16 +181,17 @@ class PlantDynamics:
         n = len(f)
         if not mode.any_stuck:
             return np.asarray(self.arm.forward_dynamics(q, w, u - f)), np.zeros(n)
-        r = u - self.arm.nonlinear_torque(q, w)
+        terms = self._at(q)
+        r = u - self._nonlinear(q, w, terms)
         acc, hold = np.zeros(n), np.zeros(n)
         if mode.any_move:
-            m = self.arm.mass_matrix(q)
-            mf = m[np.ix_(move, move)]
+            m = self._mass(q, terms)
+            mf = m[mode.block]
             if mf.shape == (1, 1):
                 acc[move] = (r[move] - f[move]) / mf[0, 0]
             else:
                 acc[move] = np.linalg.solve(mf, r[move] - f[move])
-            hold[stuck] = r[stuck] - m[np.ix_(stuck, move)] @ acc[move]
+            hold[stuck] = r[stuck] - m[mode.coupling] @ acc[move]
         else:
             hold[stuck] = r[stuck]
         return acc, hold
@@ -161,8 +218,10 @@ class PlantDynamics:
         # Active set: from every joint at rest stuck, flip the worst violation until none is left.
         trial = s.copy()
         for _ in range(3 * int(rest.sum()) + 3):
-            acc, hold = self._mode_dynamics(self._mode(trial), q, w, u)
+            mode = self._mode(trial)
+            acc, hold = self._mode_dynamics(mode, q, w, u)
             if self._consistent(trial, w, acc, hold, rest).all():
+                self._k1 = (mode.key, q, w, tau, acc)  # RK4's first stage in this mode
                 return trial
             excess = np.where(trial == STUCK, np.abs(hold) - self._c, -trial * acc)
             excess[~rest] = -np.inf
@@ -185,7 +244,7 @@ class PlantDynamics:
         """One RK4 step of size h (s) in fixed joint modes (a stuck joint does not move)."""
         acc = self._mode_acceleration
         hh = 0.5 * h
-        k1 = acc(s, q, w, tau)
+        k1 = self._first_stage(s, q, w, tau)
         v2 = w + hh * k1
         k2 = acc(s, q + hh * w, v2, tau)
         v3 = w + hh * k2
@@ -193,6 +252,16 @@ class PlantDynamics:
         v4 = w + h * k3
         k4 = acc(s, q + h * v3, v4, tau)
         return q + h / 6.0 * (w + 2.0 * v2 + 2.0 * v3 + v4), w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _first_stage(self, mode: _Mode, q: Vec, w: Vec, tau: Vec) -> Vec:
+        """q̈ at the start of an RK4 step: the mode search's, or that of the last step from the
+        same state (a bisection's every trial starts there), or computed."""
+        kept = self._k1
+        if kept is not None and kept[0] == mode.key and kept[1] is q and kept[2] is w and kept[3] is tau:
+            return kept[4]
+        acc = self._mode_acceleration(mode, q, w, tau)
+        self._k1 = (mode.key, q, w, tau, acc)
+        return acc
 
     def _mode_ends(self, mode: _Mode, inside: bool, q: Vec, w: Vec, tau: Vec) -> bool:
         """Has the mode ended by this state? A sliding joint reached or passed zero velocity, a
@@ -215,6 +284,7 @@ class PlantDynamics:
         """`steps` RK4 steps of size h (s) from (q, q̇) with τ (n,) held; returns (q, q̇)."""
         if not self.stick_slip:
             return self._rk4_tanh(q, w, tau, h, steps)
+        self._k1 = None
         for _ in range(steps):
             left = h
             for event in range(_MAX_EVENTS + 1):
