@@ -114,8 +114,8 @@ def _timed(timers: _Timers) -> Iterator[None]:
         (UrdfPlant, "state", "sensors: the plant's state (tool p, v, F_e)"),
         (UrdfArm, "tool_state", "controller's kinematics (tool_state)"),
         (law, "update", "law: imc_tde update"),
-        (UrdfArm, "mass_matrix", "task space: M"),
-        (TaskSpace, "operational_space", "task space: Λ, J̄"),
+        (UrdfArm, "mass_matrix_inverse", "task space: M⁻¹"),
+        (TaskSpace, "operational_space_from_inverse", "task space: Λ, J̄"),
         (NullspacePosture, "torque", "task space: posture torque"),
     ]
     saved = [(owner, attr, owner.__dict__[attr]) for owner, attr, _ in patches]

@@ -24,6 +24,7 @@ from imcic_ros.core.task_space import (
     TaskSpace,
     compensated_torque,
     operational_space,
+    operational_space_from_inverse,
     rotation_exp,
     rotation_log,
 )
@@ -187,6 +188,27 @@ def test_the_operational_inertia_is_urdf_arms(panda: UrdfArm, kind: str) -> None
         inertia = task.operational_space_of(panda, q).inertia
         np.testing.assert_allclose(inertia, panda.operational_inertia(q, rows=task.rows), rtol=RTOL,
                                    atol=RTOL * np.abs(inertia).max())
+
+
+@pytest.mark.parametrize("kind", list(TASK_SPACES))
+def test_the_operational_space_from_m_inverse_is_the_one_from_m(panda: UrdfArm, kind: str) -> None:
+    """From pinocchio's M⁻¹ (one product) as from M (a solve), the position task's Λ by its
+    adjugate: the same quantities to rounding, capped alike near a singularity."""
+    task = TaskSpace(kind)
+    for q, _ in random_states(panda, 20, seed=6):
+        jac = panda.jacobian(q)
+        np.testing.assert_allclose(panda.mass_matrix_inverse(q) @ panda.mass_matrix(q), np.eye(7), atol=1e-9)
+        a = task.operational_space(panda.mass_matrix(q), jac)
+        b = task.operational_space_from_inverse(panda.mass_matrix_inverse(q), jac)
+        assert a.capped == b.capped
+        for x, y in zip(a[1:4], b[1:4]):
+            np.testing.assert_allclose(y, x, rtol=1e-8, atol=1e-8 * np.abs(x).max())
+    # exactly singular Λ⁻¹ (3 × 3): capped, finite
+    jac = np.zeros((3, 7))
+    jac[0, 0] = jac[1, 1] = 1.0
+    singular = operational_space_from_inverse(np.eye(7), jac)
+    assert singular.capped and np.all(np.isfinite(singular.inertia))
+    np.testing.assert_allclose(np.linalg.eigvalsh(singular.inertia), [1.0, 1.0, DEFAULT_INERTIA_LIMIT])
 
 
 @pytest.mark.parametrize("kind", list(TASK_SPACES))

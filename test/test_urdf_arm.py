@@ -133,6 +133,7 @@ def test_the_ur5_has_six_joints_and_its_base_frames_differ_by_a_half_turn() -> N
     for q, dq in states(arm, 10):
         np.testing.assert_allclose(turned.forward_kinematics(q)[0], half_turn @ arm.forward_kinematics(q)[0],
                                    atol=1e-12)
+        np.testing.assert_array_equal(turned.tool_position(q), turned.forward_kinematics(q)[0])
         np.testing.assert_allclose(turned.forward_kinematics(q)[1], half_turn @ arm.forward_kinematics(q)[1],
                                    atol=1e-12)
         for ours, theirs in ((turned.jacobian(q), arm.jacobian(q)),
@@ -166,6 +167,8 @@ def test_the_dynamics_are_consistent(make) -> None:
         mass = arm.mass_matrix(q)
         np.testing.assert_allclose(mass, mass.T, atol=1e-14)
         assert np.linalg.eigvalsh(mass)[0] > 0.0
+        np.testing.assert_allclose(arm.mass_matrix_inverse(q), np.linalg.inv(mass), rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(arm.tool_position(q), arm.forward_kinematics(q)[0])
         qdd = rng.uniform(-3.0, 3.0, arm.dof)
         tau = arm.inverse_dynamics(q, dq, qdd)
         np.testing.assert_allclose(tau, mass @ qdd + arm.nonlinear_torque(q, dq), atol=1e-10)

@@ -256,6 +256,12 @@ class UrdfArm:
         pin.forwardKinematics(self._model, self._data, self._q(q))
         return self._pose()
 
+    def tool_position(self, q: Vec) -> Vec:
+        """The tool's position (3,) m in the base frame: `forward_kinematics` without the rotation."""
+        pin.forwardKinematics(self._model, self._data, self._q(q))
+        p = pin.updateFramePlacement(self._model, self._data, self._fid).translation
+        return p if self._base_is_world else self._rbt @ (p - self._chain.base_position)
+
     def jacobian(self, q: Vec) -> Mat:
         """J(q), (6, n): [linear; angular] velocity of the tool frame = J q̇, base orientation."""
         return self._to_base(pin.computeFrameJacobian(self._model, self._data, self._q(q), self._fid, _LWA))
@@ -283,6 +289,10 @@ class UrdfArm:
     def mass_matrix(self, q: Vec) -> Mat:
         """M(q), (n, n), symmetric positive definite, kg·m² (kg for a prismatic joint)."""
         return pin.crba(self._model, self._data, self._q(q))
+
+    def mass_matrix_inverse(self, q: Vec) -> Mat:
+        """M(q)⁻¹, (n, n), symmetric, from ABA's recursion (no factorisation of M)."""
+        return pin.computeMinverse(self._model, self._data, self._q(q))
 
     def nonlinear_torque(self, q: Vec, dq: Vec) -> Vec:
         """h(q, q̇) = C(q, q̇) q̇ + g(q), (n,): the paper's N_θ without friction."""

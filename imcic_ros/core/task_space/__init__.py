@@ -3,10 +3,10 @@
 `TaskSpace` (the `task.space` kinds `planar`, `position`, `pose`) takes the task's rows of
 the tool's 6 × n Jacobian and J̇q̇ and gives the task error x − x_d and its rate, with the
 log-map orientation error for `pose`. `operational_space` gives Λ, J̄ and the null-space
-projector from a model's M and J; `NullspacePosture` the posture torque of a redundant arm;
-`compensated_torque` eq. (5) in any dimension. `PlanarArm` makes the paper's closed-form arm
-a model object like `UrdfArm`. docs/scenario.md ("Task space of any dimension") derives them.
-Imports numpy and the standard library only.
+projector from a model's M and J (`operational_space_from_inverse` from M⁻¹); `NullspacePosture`
+the posture torque of a redundant arm; `compensated_torque` eq. (5) in any dimension.
+`PlanarArm` makes the paper's closed-form arm a model object like `UrdfArm`. docs/scenario.md
+("Task space of any dimension") derives them. Imports numpy and the standard library only.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from imcic_ros.core.task_space.operational import (
     OperationalSpace,
     compensated_torque,
     operational_space,
+    operational_space_from_inverse,
 )
 from imcic_ros.core.task_space.planar import PlanarArm
 from imcic_ros.core.task_space.rotation import rotation_exp, rotation_log
@@ -34,6 +35,7 @@ __all__ = [
     "TaskSpace",
     "compensated_torque",
     "operational_space",
+    "operational_space_from_inverse",
     "rotation_exp",
     "rotation_log",
 ]

@@ -41,6 +41,7 @@ __all__ = [
     "OperationalSpace",
     "compensated_torque",
     "operational_space",
+    "operational_space_from_inverse",
 ]
 
 Vec = NDArray[np.float64]
@@ -93,11 +94,29 @@ class OperationalSpace(NamedTuple):
         return np.eye(n) - self.jacobian.T @ self.inverse.T
 
 
+def _inverse(a: Mat) -> Mat:
+    """a⁻¹ (m, m); numpy's LinAlgError for an exactly singular a. A 3 × 3 (the position task's Λ⁻¹)
+    by its adjugate in floats: numpy's inv costs about ten times that arithmetic on it."""
+    if a.shape != (3, 3):
+        return cast(Mat, np.linalg.inv(a))
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a.tolist()
+    c00, c01, c02 = a11 * a22 - a12 * a21, a12 * a20 - a10 * a22, a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if det == 0.0:
+        raise np.linalg.LinAlgError("Singular matrix")
+    k = 1.0 / det
+    return np.array([
+        [c00 * k, (a02 * a21 - a01 * a22) * k, (a01 * a12 - a02 * a11) * k],
+        [c01 * k, (a00 * a22 - a02 * a20) * k, (a02 * a10 - a00 * a12) * k],
+        [c02 * k, (a01 * a20 - a00 * a21) * k, (a00 * a11 - a01 * a10) * k],
+    ])
+
+
 def _capped_inverse(inverse_inertia: Mat, floor: float) -> tuple[Mat, bool]:
     """(Λ, capped) of Λ⁻¹ (m, m): its inverse, with every eigenvalue of Λ⁻¹ below `floor` raised
     to it (every eigenvalue of Λ above 1/floor lowered to it)."""
     try:
-        inertia = cast(Mat, np.linalg.inv(inverse_inertia))
+        inertia = _inverse(inverse_inertia)
         # Λ is positive definite, so its trace bounds its largest eigenvalue: below the limit no
         # eigenvalue can be capped, and the common, well-conditioned case needs no eigenvalues.
         if sum(inertia.diagonal().tolist()) * floor <= 1.0:
@@ -118,8 +137,19 @@ def operational_space(
 ) -> OperationalSpace:
     """Λ and J̄ of the task Jacobian `jacobian` J (m, n) on an arm of mass matrix M (n, n),
     Λ capped at `inertia_limit` kg (kg·m²) as the module says."""
-    m_inv_jt = cast(Mat, np.linalg.solve(mass_matrix, jacobian.T))  # (n, m)
-    inertia, capped = _capped_inverse(jacobian @ m_inv_jt, 1.0 / inertia_limit)
+    return _from_m_inv_jt(jacobian, cast(Mat, np.linalg.solve(mass_matrix, jacobian.T)), inertia_limit)
+
+
+def operational_space_from_inverse(
+    mass_inverse: Mat, jacobian: Mat, inertia_limit: float = DEFAULT_INERTIA_LIMIT
+) -> OperationalSpace:
+    """`operational_space` from M⁻¹ (n, n) instead of M (`UrdfArm.mass_matrix_inverse`, from
+    ABA's recursion): one product M⁻¹Jᵀ instead of a solve, the same quantities to rounding."""
+    return _from_m_inv_jt(jacobian, mass_inverse @ jacobian.T, inertia_limit)
+
+
+def _from_m_inv_jt(jacobian: Mat, m_inv_jt: Mat, inertia_limit: float) -> OperationalSpace:
+    inertia, capped = _capped_inverse(jacobian @ m_inv_jt, 1.0 / inertia_limit)  # m_inv_jt: (n, m)
     return OperationalSpace(jacobian, m_inv_jt, inertia, m_inv_jt @ inertia, capped)
 
 

@@ -29,6 +29,7 @@ from imcic_ros.core.task_space.operational import (
     DynamicsModel,
     OperationalSpace,
     operational_space,
+    operational_space_from_inverse,
 )
 from imcic_ros.core.task_space.rotation import rotation_exp, rotation_log
 from imcic_ros.errors import ParameterError
@@ -150,6 +151,10 @@ class TaskSpace:
     def operational_space(self, mass_matrix: Mat, jacobian: Mat) -> OperationalSpace:
         """Λ, J̄ and N of this task for M (n, n) and the tool's 6 × n Jacobian."""
         return operational_space(mass_matrix, jacobian[: self.dimension], self.inertia_limit)
+
+    def operational_space_from_inverse(self, mass_inverse: Mat, jacobian: Mat) -> OperationalSpace:
+        """`operational_space` from M⁻¹ (n, n) and the tool's 6 × n Jacobian."""
+        return operational_space_from_inverse(mass_inverse, jacobian[: self.dimension], self.inertia_limit)
 
     def operational_space_of(self, model: DynamicsModel, q: Vec) -> OperationalSpace:
         """`operational_space` from a model object's M(q) and J(q)."""

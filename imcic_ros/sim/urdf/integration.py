@@ -16,12 +16,12 @@ tool's origin, τ_f the joint friction (`JointFriction`). The scheme is the plan
   as the fallback.
 
 A mode with every joint sliding or free is integrated by pinocchio's ABA; one with a stuck
-joint solves the free joints' block of M(q) (CRBA), the stuck ones' q̈ being zero.
+joint solves the free joints' block of M(q) (CRBA; `joint_modes.py`, compiled), the stuck ones'
+q̈ being zero.
 """
 
 from __future__ import annotations
 
-import itertools
 from typing import NamedTuple
 
 import numpy as np
@@ -30,15 +30,14 @@ from numpy.typing import NDArray
 from imcic_ros.core.robot.urdf_arm import UrdfArm
 from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.friction import JointFriction
+from imcic_ros.sim.urdf.joint_modes import BWD, FREE, FWD, STUCK, initial_modes, rest_modes, stuck_mode_dynamics
+from imcic_ros.sim.urdf.rk4 import combine, stage
 
 __all__ = ["BWD", "FREE", "FWD", "STUCK", "PlantDynamics"]
 
 Vec = NDArray[np.float64]
 Modes = NDArray[np.int64]
 
-#: Joint modes: sliding forwards / backwards (the sign of the Coulomb torque), stuck, or
-#: free (a joint without Coulomb friction never sticks).
-FWD, BWD, STUCK, FREE = 1, -1, 0, 2
 _MAX_EVENTS = 16  # per RK4 step; beyond that the step is taken as it is
 _BISECTIONS = 30  # locates an event to 2⁻³⁰ of a step
 _KEPT = 64  # configurations whose terms are kept (`_Terms`): a period meets a few, a bisection ~120
@@ -56,8 +55,6 @@ class _Mode(NamedTuple):
     any_stuck: bool
     any_move: bool
     any_sliding: bool
-    block: tuple[NDArray[np.int64], NDArray[np.int64]]  # M[block]: the moving joints' block of M
-    coupling: tuple[NDArray[np.int64], NDArray[np.int64]]  # M[coupling]: rows stuck, columns moving
 
 
 class _Terms:
@@ -102,7 +99,7 @@ class PlantDynamics:
         if terms is None:
             if len(self._terms) >= _KEPT:
                 self._terms.clear()
-            p = np.array(self.arm.forward_kinematics(q)[0])
+            p = self.arm.tool_position(q)
             terms = _Terms(p, self.wall.depth(p) if self.wall is not None else -np.inf)
             self._terms[key] = terms
         return terms
@@ -169,7 +166,7 @@ class PlantDynamics:
             stuck = s == STUCK
             stuck_i, move_i = np.flatnonzero(stuck), np.flatnonzero(~stuck)
             mode = _Mode(s, key, stuck_i, move_i, sliding, np.where(sliding, self._c * s, 0.0), bool(stuck.any()),
-                         not stuck.all(), bool(sliding.any()), np.ix_(move_i, move_i), np.ix_(stuck_i, move_i))
+                         not stuck.all(), bool(sliding.any()))
             if len(self._modes) < 4096:
                 self._modes[key] = mode
         return mode
@@ -183,75 +180,51 @@ class PlantDynamics:
             return np.asarray(self.arm.forward_dynamics(q, w, u - f)), np.zeros(n)
         terms = self._at(q)
         r = u - self._nonlinear(q, w, terms)
-        acc, hold = np.zeros(n), np.zeros(n)
         if mode.any_move:
-            m = self._mass(q, terms)
-            mf = m[mode.block]
-            if mf.shape == (1, 1):
-                acc[move] = (r[move] - f[move]) / mf[0, 0]
-            else:
-                acc[move] = np.linalg.solve(mf, r[move] - f[move])
-            hold[stuck] = r[stuck] - m[mode.coupling] @ acc[move]
-        else:
-            hold[stuck] = r[stuck]
+            return stuck_mode_dynamics(self._mass(q, terms), r, f, move, stuck)
+        acc, hold = np.zeros(n), np.zeros(n)
+        hold[stuck] = r[stuck]
         return acc, hold
 
     def _mode_acceleration(self, mode: _Mode, q: Vec, w: Vec, tau: Vec) -> Vec:
+        """q̈ in a mode (`_mode_dynamics`' first half)."""
         if not mode.any_move:
             return np.zeros(len(mode.s))
+        if not mode.any_stuck:
+            u = self.applied(q, w, tau)
+            return self.arm.forward_dynamics(q, w, u - mode.coulomb if mode.any_sliding else u)
         return self._mode_dynamics(mode, q, w, self.applied(q, w, tau))[0]
-
-    def _consistent(self, s: Modes, w: Vec, acc: Vec, hold: Vec, rest: NDArray[np.bool_]) -> NDArray[np.bool_]:
-        """Per joint at rest: does its mode agree with the set-valued Coulomb law?"""
-        return np.where(s == STUCK, np.abs(hold) <= self._c, s * acc > 0.0) | ~rest
 
     def select_mode(self, q: Vec, w: Vec, tau: Vec) -> Modes:
         """The joint modes at this state: sliding joints keep their direction; for the joints at
-        rest the consistent combination of stuck / sliding forwards / backwards."""
+        rest the consistent combination of stuck / sliding forwards / backwards
+        (`joint_modes.rest_modes`)."""
         if not self._any_sticky:
             return self._all_free
-        s = np.where(~self._sticky, FREE, np.where(w > 0.0, FWD, np.where(w < 0.0, BWD, STUCK))).astype(np.int64)
-        rest = self._sticky & (w == 0.0)
-        if not rest.any():
+        s, rest, any_rest = initial_modes(w, self._sticky)
+        if not any_rest:
             return s
-        u = self.applied(q, w, tau)
-        # Active set: from every joint at rest stuck, flip the worst violation until none is left.
-        trial = s.copy()
-        for _ in range(3 * int(rest.sum()) + 3):
-            mode = self._mode(trial)
-            acc, hold = self._mode_dynamics(mode, q, w, u)
-            if self._consistent(trial, w, acc, hold, rest).all():
-                self._k1 = (mode.key, q, w, tau, acc)  # RK4's first stage in this mode
-                return trial
-            excess = np.where(trial == STUCK, np.abs(hold) - self._c, -trial * acc)
-            excess[~rest] = -np.inf
-            k = int(np.argmax(excess))
-            trial[k] = (FWD if hold[k] > 0.0 else BWD) if trial[k] == STUCK else STUCK
-        # The planar plant's enumeration: stuck, forwards, backwards per joint at rest, in order.
-        idx = np.flatnonzero(rest)
-        for combo in itertools.product((STUCK, FWD, BWD), repeat=len(idx)):
-            trial[idx] = combo
-            acc, hold = self._mode_dynamics(self._mode(trial), q, w, u)
-            if self._consistent(trial, w, acc, hold, rest).all():
-                return trial
-        # Only at a boundary, by rounding: release a joint at rest towards its unbalanced torque.
-        r = u - self.arm.nonlinear_torque(q, w)
-        free = rest & (np.abs(r) > self._c)
-        s[free] = np.where(r[free] > 0.0, FWD, BWD)
-        return s
+        terms = self._at(q)
+        r = self.applied(q, w, tau) - self._nonlinear(q, w, terms)
+        modes, acc, found = rest_modes(self._mass(q, terms), r, self._c, s, rest)
+        if found:
+            mode = self._mode(modes)
+            if mode.any_stuck:  # q̈ as `_mode_dynamics` gives it: RK4's first stage in this mode
+                self._k1 = (mode.key, q, w, tau, acc)
+        return modes
 
     def _rk4_mode(self, s: _Mode, q: Vec, w: Vec, tau: Vec, h: float) -> tuple[Vec, Vec]:
         """One RK4 step of size h (s) in fixed joint modes (a stuck joint does not move)."""
         acc = self._mode_acceleration
         hh = 0.5 * h
         k1 = self._first_stage(s, q, w, tau)
-        v2 = w + hh * k1
-        k2 = acc(s, q + hh * w, v2, tau)
-        v3 = w + hh * k2
-        k3 = acc(s, q + hh * v2, v3, tau)
-        v4 = w + h * k3
-        k4 = acc(s, q + h * v3, v4, tau)
-        return q + h / 6.0 * (w + 2.0 * v2 + 2.0 * v3 + v4), w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        q2, v2 = stage(q, w, w, k1, hh)
+        k2 = acc(s, q2, v2, tau)
+        q3, v3 = stage(q, w, v2, k2, hh)
+        k3 = acc(s, q3, v3, tau)
+        q4, v4 = stage(q, w, v3, k3, h)
+        k4 = acc(s, q4, v4, tau)
+        return combine(q, w, v2, v3, v4, k1, k2, k3, k4, h)
 
     def _first_stage(self, mode: _Mode, q: Vec, w: Vec, tau: Vec) -> Vec:
         """q̈ at the start of an RK4 step: the mode search's, or that of the last step from the
@@ -315,13 +288,12 @@ class PlantDynamics:
         hh = 0.5 * h
         for _ in range(steps):
             k1 = acc(q, w, tau)
-            v2 = w + hh * k1
-            k2 = acc(q + hh * w, v2, tau)
-            v3 = w + hh * k2
-            k3 = acc(q + hh * v2, v3, tau)
-            v4 = w + h * k3
-            k4 = acc(q + h * v3, v4, tau)
-            q = q + h / 6.0 * (w + 2.0 * v2 + 2.0 * v3 + v4)
-            w = w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            q2, v2 = stage(q, w, w, k1, hh)
+            k2 = acc(q2, v2, tau)
+            q3, v3 = stage(q, w, v2, k2, hh)
+            k3 = acc(q3, v3, tau)
+            q4, v4 = stage(q, w, v3, k3, h)
+            k4 = acc(q4, v4, tau)
+            q, w = combine(q, w, v2, v3, v4, k1, k2, k3, k4, h)
         return q, w
 

@@ -21,6 +21,7 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +50,8 @@ PAPER_IMPEDANCE_3D = Impedance((20.0,) * 3, (900.0,) * 3, (400.0,) * 3)
 #: before the slide to the slide's end.
 SLIDE_START_S, SLIDE_END_S = 6.0, 15.0
 IMPACT_S = 0.5  # the impact phase: the first 0.5 s of contact
+#: `TaskRun`'s sampled fields, in the order `run_task` samples them.
+_SAMPLED = ("q", "dq", "x", "dx", "xd", "dxd", "ddxd", "f_ext", "tau")
 
 
 @dataclass(frozen=True)
@@ -100,16 +103,20 @@ class TaskRun:
 
 def _reference(task: RobotTask) -> Callable[[float], ReferencePoint]:
     """x_d(t), ẋ_d, ẍ_d in the base frame: the task's trajectory of wall coordinates (along, off),
-    built once, mapped through the wall's point, slide and normal."""
+    built once, mapped through the wall's point c, slide u and normal n (x_d = c + along·u +
+    off·n), in floats: numpy's arithmetic, a tenth of its cost on 3-vectors."""
     trajectory = task.trajectory()
-    c, n, u = np.array(task.wall_point), np.array(task.normal), np.array(task.slide)
-    n, u = n / np.linalg.norm(n), u / np.linalg.norm(u)
+    n, u = np.array(task.normal), np.array(task.slide)
+    (c0, c1, c2), (n0, n1, n2), (u0, u1, u2) = task.wall_point, (n / np.linalg.norm(n)).tolist(), \
+        (u / np.linalg.norm(u)).tolist()
 
     def at(t: float) -> ReferencePoint:
-        w, dw, ddw = trajectory(t)
-        return ReferencePoint(
-            tuple(c + w[0] * u + w[1] * n), tuple(dw[0] * u + dw[1] * n), tuple(ddw[0] * u + ddw[1] * n)
-        )
+        (a, o), (da, do), (dda, ddo) = trajectory(t)
+        # Three axes in the planar task's ReferencePoint, whose fields are typed as pairs.
+        x: Any = (c0 + a * u0 + o * n0, c1 + a * u1 + o * n1, c2 + a * u2 + o * n2)
+        dx: Any = (da * u0 + do * n0, da * u1 + do * n1, da * u2 + do * n2)
+        ddx: Any = (dda * u0 + ddo * n0, dda * u1 + ddo * n1, dda * u2 + ddo * n2)
+        return ReferencePoint(x, dx, ddx)
 
     return at
 
@@ -144,31 +151,39 @@ def run_task(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRu
                       period=s.period, q0=joints[0])
     posture = NullspacePosture(joints[0], stiffness=s.posture_stiffness, damping=s.posture_damping)
     steps = round((task.knots.times[-1] if s.duration is None else s.duration) / s.period)
-    out = {k: np.empty((steps + 1, w)) for k, w in
-           (("q", n), ("dq", n), ("x", 3), ("dx", 3), ("xd", 3), ("dxd", 3), ("ddxd", 3), ("f_ext", 3), ("tau", n))}
     t_all: Vec = np.arange(steps + 1, dtype=np.float64) * s.period
     reference = _reference(task)
-    for k in range(steps + 1):
+    with_posture = bool(s.posture_stiffness or s.posture_damping)
+    samples: tuple[list[Vec | tuple[float, ...]], ...] = tuple([] for _ in _SAMPLED)
+    q_s, dq_s, x_s, dx_s, xd_s, dxd_s, ddxd_s, f_s, tau_s = samples
+    for k, t in enumerate(t_all.tolist()):
         p = plant.state()
         tool = model.tool_state(p.q, p.dq)
-        jac = tool.jacobian[:3]
         x, dx = tool.position, tool.velocity[:3]
-        state = ArmState(float(t_all[k]), tuple(p.q.tolist()), tuple(p.dq.tolist()), tuple(p.contact_force.tolist()),
-                         tuple(x.tolist()), tuple(dx.tolist()), tuple(map(tuple, jac.tolist())),
+        state = ArmState(t, tuple(p.q.tolist()), tuple(p.dq.tolist()), tuple(p.contact_force.tolist()),
+                         tuple(x.tolist()), tuple(dx.tolist()), tuple(map(tuple, tool.jacobian[:3].tolist())),
                          tuple(tool.jacobian_dot_qdot[:3].tolist()))
         if k == 0:
             law.reset(state, (0.0,) * n)
-        ref = reference(float(t_all[k]))
+        ref = reference(t)
         tau = np.array(law.update(state, ref))
-        if s.posture_stiffness or s.posture_damping:
-            tau = tau + posture.torque(space.operational_space(model.mass_matrix(p.q), tool.jacobian), p.q, p.dq)
-        for key, v in (("q", p.q), ("dq", p.dq), ("x", x), ("dx", dx), ("xd", ref.x), ("dxd", ref.dx),
-                       ("ddxd", ref.ddx), ("f_ext", p.contact_force), ("tau", tau)):
-            out[key][k] = v
-        if not np.all(np.isfinite(tau)):
-            raise ParameterError(f"the law {s.law} gave a non-finite torque at t = {t_all[k]:.3f} s")
+        if with_posture:
+            ops = space.operational_space_from_inverse(model.mass_matrix_inverse(p.q), tool.jacobian)
+            tau = tau + posture.torque(ops, p.q, p.dq)
+        q_s.append(p.q)
+        dq_s.append(p.dq)
+        x_s.append(x)
+        dx_s.append(dx)
+        xd_s.append(ref.x)
+        dxd_s.append(ref.dx)
+        ddxd_s.append(ref.ddx)
+        f_s.append(p.contact_force)
+        tau_s.append(tau)
+        if not np.isfinite(tau).all():
+            raise ParameterError(f"the law {s.law} gave a non-finite torque at t = {t:.3f} s")
         if k < steps:
             plant.step(tau)
+    out = {key: np.array(rows, dtype=np.float64) for key, rows in zip(_SAMPLED, samples)}
     return TaskRun(t_all, settings=s, mbar=mbar, inertia_range=(lo, hi), **out)
 
 
