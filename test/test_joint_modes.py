@@ -1,5 +1,5 @@
 """The compiled algebra of stick–slip joint modes (imcic_ros/sim/urdf/joint_modes.py) and of
-RK4's stages (imcic_ros/sim/urdf/rk4.py), compiled and uncompiled, against numpy."""
+RK4's stages (imcic_ros/sim/urdf/joint_vectors.py), compiled and uncompiled, against numpy."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from imcic_ros.sim.urdf import joint_modes, rk4
+from imcic_ros.sim.urdf import joint_modes, joint_vectors
 from imcic_ros.sim.urdf.joint_modes import BWD, FREE, FWD, STUCK
 
 
@@ -87,16 +87,23 @@ def test_the_modes_at_rest_are_the_consistent_combination(compiled: bool) -> Non
 
 
 @pytest.mark.parametrize("compiled", [True, False])
-def test_the_rk4_stages_are_numpys_to_the_bit(compiled: bool) -> None:
-    stage = rk4.stage if compiled else rk4.stage.py_func
-    combine = rk4.combine if compiled else rk4.combine.py_func
+def test_the_joint_vector_arithmetic_is_numpys_to_the_bit(compiled: bool) -> None:
+    """RK4's stages and end, the applied torque and the residual: numpy's expressions exactly."""
+    f = {name: getattr(joint_vectors, name) for name in ("stage", "combine", "applied_torque", "residual")}
+    if not compiled:
+        f = {name: g.py_func for name, g in f.items()}
     rng = np.random.default_rng(2)
     for _ in range(200):
-        q, w, v2, v3, v4, k1, k2, k3, k4 = (rng.normal(size=7) * 10.0 ** rng.uniform(-3, 3) for _ in range(9))
+        q, w, v2, v3, v4, k1, k2, k3, k4, b, h_nl = (rng.normal(size=7) * 10.0 ** rng.uniform(-3, 3)
+                                                     for _ in range(11))
         h = float(rng.uniform(1e-5, 1e-2))
         hh = 0.5 * h
-        for got, want in zip(stage(q, w, v2, k1, hh), (q + hh * v2, w + hh * k1)):
+        for got, want in zip(f["stage"](q, w, v2, k1, hh), (q + hh * v2, w + hh * k1)):
             np.testing.assert_array_equal(got, want)
         want_end = (q + h / 6.0 * (w + 2.0 * v2 + 2.0 * v3 + v4), w + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
-        for got, want in zip(combine(q, w, v2, v3, v4, k1, k2, k3, k4, h), want_end):
+        for got, want in zip(f["combine"](q, w, v2, v3, v4, k1, k2, k3, k4, h), want_end):
             np.testing.assert_array_equal(got, want)
+        jp, fw = rng.normal(size=(6, 7))[:3], rng.normal(size=3) * 100.0
+        u = (k1 - b * w) - jp.T @ fw
+        np.testing.assert_array_equal(f["applied_torque"](k1, b, w, jp, fw), u)
+        np.testing.assert_array_equal(f["residual"](k1, b, w, jp, fw, h_nl), u - h_nl)

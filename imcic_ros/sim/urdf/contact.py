@@ -85,7 +85,10 @@ class WallPlane:
     def force(self, p: Vec, v: Vec) -> Vec:
         """F_e (3,), N, base frame, for the tool at p (3,) m moving at v (3,) m/s: zero unless
         the tool is beyond the surface."""
-        d = self.depth(p)
+        return self.force_at_depth(self.depth(p), v)
+
+    def force_at_depth(self, d: float, v: Vec) -> Vec:
+        """`force` of a tool at penetration d (`depth`, m) moving at v (3,) m/s."""
         if d <= 0.0:
             return np.zeros(3)
         n = self.normal

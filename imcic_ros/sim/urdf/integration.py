@@ -30,8 +30,18 @@ from numpy.typing import NDArray
 from imcic_ros.core.robot.urdf_arm import UrdfArm
 from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.friction import JointFriction
-from imcic_ros.sim.urdf.joint_modes import BWD, FREE, FWD, STUCK, initial_modes, rest_modes, stuck_mode_dynamics
-from imcic_ros.sim.urdf.rk4 import combine, stage
+from imcic_ros.sim.urdf.joint_modes import (
+    BWD,
+    FREE,
+    FWD,
+    STUCK,
+    initial_modes,
+    rest_modes,
+    sliding_stopped,
+    slipping,
+    stuck_mode_dynamics,
+)
+from imcic_ros.sim.urdf.joint_vectors import applied_torque, combine, residual, stage
 
 __all__ = ["BWD", "FREE", "FWD", "STUCK", "PlantDynamics"]
 
@@ -88,6 +98,7 @@ class PlantDynamics:
         self._modes: dict[bytes, _Mode] = {}
         self.stick_slip = friction.model == "stick_slip"
         self._terms: dict[bytes, _Terms] = {}
+        self._no_jacobian, self._no_force = np.zeros((3, arm.dof)), np.zeros(3)  # off the wall
         # RK4's first stage as the mode search left it: (mode key, q, q̇, τ, q̈), the arrays
         # held, compared by identity (`_first_stage`); emptied at each period's start.
         self._k1: tuple[bytes, Vec, Vec, Vec, Vec] | None = None
@@ -138,16 +149,13 @@ class PlantDynamics:
 
     def applied(self, q: Vec, w: Vec, tau: Vec) -> Vec:
         """u = τ − b·q̇ − J_pᵀ F_e (n,): every generalised force but h and the Coulomb torque."""
-        u = tau - self._b * w
         wall = self.wall
         if wall is not None:
             terms = self._at(q)
             if terms.depth > 0.0:
                 j = self._jacobian(q, terms)  # (3, n)
-                f = wall.force(terms.position, j @ w)
-                if f.any():
-                    u = u - j.T @ f
-        return u
+                return applied_torque(tau, self._b, w, j, wall.force_at_depth(terms.depth, j @ w))
+        return applied_torque(tau, self._b, w, self._no_jacobian, self._no_force)
 
     # ---- smoothed friction ---------------------------------------------------------------
     def acceleration_tanh(self, q: Vec, w: Vec, tau: Vec) -> Vec:
@@ -171,29 +179,37 @@ class PlantDynamics:
                 self._modes[key] = mode
         return mode
 
-    def _mode_dynamics(self, mode: _Mode, q: Vec, w: Vec, u: Vec) -> tuple[Vec, Vec]:
+    def _residual(self, q: Vec, w: Vec, tau: Vec) -> Vec:
+        """r = τ − b·q̇ − J_pᵀ F_e − h(q, q̇) (n,): every generalised force but the Coulomb torque."""
+        terms = self._at(q)
+        h = self._nonlinear(q, w, terms)
+        if self.wall is not None and terms.depth > 0.0:
+            j = self._jacobian(q, terms)  # (3, n)
+            return residual(tau, self._b, w, j, self.wall.force_at_depth(terms.depth, j @ w), h)
+        return residual(tau, self._b, w, self._no_jacobian, self._no_force, h)
+
+    def _mode_dynamics(self, mode: _Mode, q: Vec, w: Vec, tau: Vec) -> tuple[Vec, Vec]:
         """(q̈, holding torque) in a mode: a stuck joint has q̈ = 0 and needs the holding
         friction torque (N·m, 0 for the others); a sliding one feels ±c; a free one none."""
         f, stuck, move = mode.coulomb, mode.stuck, mode.move
         n = len(f)
         if not mode.any_stuck:
-            return np.asarray(self.arm.forward_dynamics(q, w, u - f)), np.zeros(n)
-        terms = self._at(q)
-        r = u - self._nonlinear(q, w, terms)
+            return self._mode_acceleration(mode, q, w, tau), np.zeros(n)
+        r = self._residual(q, w, tau)
         if mode.any_move:
-            return stuck_mode_dynamics(self._mass(q, terms), r, f, move, stuck)
+            return stuck_mode_dynamics(self._mass(q, self._at(q)), r, f, move, stuck)
         acc, hold = np.zeros(n), np.zeros(n)
         hold[stuck] = r[stuck]
         return acc, hold
 
     def _mode_acceleration(self, mode: _Mode, q: Vec, w: Vec, tau: Vec) -> Vec:
-        """q̈ in a mode (`_mode_dynamics`' first half)."""
+        """q̈ in a mode: pinocchio's ABA without a stuck joint, else `stuck_mode_dynamics`."""
         if not mode.any_move:
             return np.zeros(len(mode.s))
         if not mode.any_stuck:
             u = self.applied(q, w, tau)
             return self.arm.forward_dynamics(q, w, u - mode.coulomb if mode.any_sliding else u)
-        return self._mode_dynamics(mode, q, w, self.applied(q, w, tau))[0]
+        return self._mode_dynamics(mode, q, w, tau)[0]
 
     def select_mode(self, q: Vec, w: Vec, tau: Vec) -> Modes:
         """The joint modes at this state: sliding joints keep their direction; for the joints at
@@ -204,9 +220,8 @@ class PlantDynamics:
         s, rest, any_rest = initial_modes(w, self._sticky)
         if not any_rest:
             return s
-        terms = self._at(q)
-        r = self.applied(q, w, tau) - self._nonlinear(q, w, terms)
-        modes, acc, found = rest_modes(self._mass(q, terms), r, self._c, s, rest)
+        r = self._residual(q, w, tau)
+        modes, acc, found = rest_modes(self._mass(q, self._at(q)), r, self._c, s, rest)
         if found:
             mode = self._mode(modes)
             if mode.any_stuck:  # q̈ as `_mode_dynamics` gives it: RK4's first stage in this mode
@@ -243,14 +258,11 @@ class PlantDynamics:
         would cost RK4 its order at every contact)."""
         if self.beyond(q) != inside:
             return True
-        sliding = mode.sliding
-        if mode.any_sliding and np.any(mode.s[sliding] * w[sliding] <= 0.0):
+        if mode.any_sliding and sliding_stopped(mode.s, w):
             return True
         if not mode.any_stuck:
             return False
-        stuck = mode.stuck
-        _, hold = self._mode_dynamics(mode, q, w, self.applied(q, w, tau))
-        return bool(np.any(np.abs(hold[stuck]) > self._c[stuck]))
+        return slipping(mode.s, self._mode_dynamics(mode, q, w, tau)[1], self._c)
 
     # ---- one period ----------------------------------------------------------------------
     def period(self, q: Vec, w: Vec, tau: Vec, h: float, steps: int) -> tuple[Vec, Vec]:

@@ -25,7 +25,17 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["BWD", "FREE", "FWD", "STUCK", "initial_modes", "rest_modes", "stuck_mode_dynamics"]
+__all__ = [
+    "BWD",
+    "FREE",
+    "FWD",
+    "STUCK",
+    "initial_modes",
+    "rest_modes",
+    "sliding_stopped",
+    "slipping",
+    "stuck_mode_dynamics",
+]
 
 Vec = NDArray[np.float64]
 Ints = NDArray[np.int64]
@@ -34,6 +44,24 @@ Bools = NDArray[np.bool_]
 #: Joint modes: sliding forwards / backwards (the sign of the Coulomb torque), stuck, or
 #: free (a joint without Coulomb friction never sticks).
 FWD, BWD, STUCK, FREE = 1, -1, 0, 2
+
+
+@njit(cache=True)
+def sliding_stopped(s: Ints, w: Vec) -> bool:  # pragma: no cover - compiled
+    """Has a sliding joint of the modes s reached or passed zero velocity?"""
+    for i in range(s.shape[0]):
+        if (s[i] == FWD or s[i] == BWD) and s[i] * w[i] <= 0.0:
+            return True
+    return False
+
+
+@njit(cache=True)
+def slipping(s: Ints, hold: Vec, c: Vec) -> bool:  # pragma: no cover - compiled
+    """Does a stuck joint of the modes s need more than its c to stay stuck?"""
+    for i in range(s.shape[0]):
+        if s[i] == STUCK and abs(hold[i]) > c[i]:
+            return True
+    return False
 
 
 @njit(cache=True)
