@@ -3,18 +3,18 @@ their speed against real time and against a floor measured beside them, and wher
 time goes.
 
 Speed: every case of ROBOT_RUNS (imcic_ros/paper/robots.py) on the Panda and the UR5,
-`--repeats` times, each run beside a floor of the same number of steps: the bare plant loop,
-one RK4 step of pinocchio's ABA per period on the same arm (`UrdfArm.forward_dynamics`, no wall,
-friction, events or controller), which no plant of that arm can beat in Python. Prints the
-wall time of a run, × real time (simulated over wall time), and the run's time over the floor's,
-min / median / max over the repeats.
+`--repeats` times (after a 50 ms run that loads numba's kernels), each run beside a floor of
+the same number of steps: the bare plant loop, one RK4 step of pinocchio's ABA per period on
+the same arm (`UrdfArm.forward_dynamics`, no wall, friction, events or controller), which no
+plant of that arm can beat in Python. Prints the wall time of a run, × real time (simulated
+over wall time), and the run's time over the floor's, min / median / max over the repeats.
 
 Breakdown (`--breakdown`): one run of a case with the top-level calls of its loop timed,
 µs per step: the plant's step, the plant's state (the ideal sensors: the tool's pose, twist and
 F_e), the controller's kinematics (`UrdfArm.tool_state`), the law's update, the task-space
-terms of the null-space posture (M, Λ, the projection), the reference, and the rest (the loop's
-bookkeeping: the law's state tuples, the samples). The timers add about 0.3 µs a call.
-Prints figures; asserts nothing.
+terms of the null-space posture (M or M⁻¹, Λ, the projection; M within the plant's step counts
+as the plant's), the reference, and the rest (set-up and the loop's bookkeeping: the law's
+state tuples, the samples). The timers add about 0.3 µs a call. Prints figures; asserts nothing.
 
     python -m bench.bench_task_run [--repeats 5] [--robots panda ur5] [--breakdown]
 """
@@ -22,6 +22,7 @@ Prints figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import os
 import statistics
@@ -69,6 +70,8 @@ def speed(robots: list[str], repeats: int) -> None:
     for robot in robots:
         task = robot_task(robot)
         duration = task.knots.times[-1]
+        # The first run of a process also loads numba's compiled kernels (about a second): not timed.
+        run_task(task, default_urdf_dir(), dataclasses.replace(ROBOT_RUNS[-1][1], duration=0.05))
         for label, settings in ROBOT_RUNS:
             walls, ratios = [], []
             for _ in range(repeats):
@@ -115,9 +118,12 @@ def _timed(timers: _Timers) -> Iterator[None]:
         (UrdfArm, "tool_state", "controller's kinematics (tool_state)"),
         (law, "update", "law: imc_tde update"),
         (UrdfArm, "mass_matrix_inverse", "task space: M⁻¹"),
+        (UrdfArm, "mass_matrix", "task space: M"),
         (TaskSpace, "operational_space_from_inverse", "task space: Λ, J̄"),
+        (TaskSpace, "operational_space", "task space: Λ, J̄"),
         (NullspacePosture, "torque", "task space: posture torque"),
     ]
+    patches = [p for p in patches if p[1] in p[0].__dict__]  # an older tree lacks some
     saved = [(owner, attr, owner.__dict__[attr]) for owner, attr, _ in patches]
     reference = task_run._reference
     try:

@@ -13,11 +13,13 @@ tool's origin, τ_f the joint friction (`JointFriction`). The scheme is the plan
   chosen anew there, and the rest of the step integrated. The modes of the joints at rest are
   the solution of the set-valued law (a box complementarity problem, unique for a positive
   definite M): found by an active-set search, checked, with the planar plant's enumeration
-  as the fallback.
+  as the fallback (`joint_modes.rest_modes`).
 
 A mode with every joint sliding or free is integrated by pinocchio's ABA; one with a stuck
-joint solves the free joints' block of M(q) (CRBA; `joint_modes.py`, compiled), the stuck ones'
-q̈ being zero.
+joint solves the free joints' block of M(q) (CRBA), the stuck ones' q̈ being zero. pinocchio
+gives the terms (FK, J_p, M, h, ABA), each once per configuration met (`_Terms`); the algebra
+around them is compiled with numba (`joint_modes.py`, `joint_vectors.py`): on 6- and 7-vectors
+a numpy call costs more than its arithmetic.
 """
 
 from __future__ import annotations
