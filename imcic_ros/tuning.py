@@ -36,6 +36,15 @@ the first in grid order: lower gains and no filter first); `imcic tune` prints t
 table and the rejected candidates, and says whether the winner lies on the edge of its grid
 (then the grid, not the loop, bounded it). The winners are the profile's gains (`profiles.py`; for
 `paper` the parameter defaults).
+
+A URDF arm (`imcic tune --robot NAME`, `tune_robot`): the task's runs in process
+(sim/urdf/task_run.py, ideal sensors, no payload, the model 10 % light), J the same over x, y, z
+of the base. The impedance is the paper's; the law's own gains are tuned in two stages: g·M̄x
+∈ TDE_FRACTIONS × the top of the stable window against the operational inertia along the task
+(the same M̄x on the three axes: the window's top is set by the smallest inertia, whatever the
+axis), then, at the winning M̄x, the null-space posture's (K_n, B_n) ∈ ROBOT_POSTURES. Each
+winner must also survive an exact model and frictionless joints (8 s), as above; the chosen
+values are `imcic_ros.paper.robots.ROBOT_GAINS`.
 """
 
 from __future__ import annotations
@@ -51,15 +60,29 @@ import numpy as np
 
 from imcic_ros.analysis import Report, analyze, contact_threshold_from
 from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.impedance import impedance_error
 from imcic_ros.core.laws import ImcTde, law_class
 from imcic_ros.core.laws.imc_tde import filter_gain
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.profiles import experiment_profile
 from imcic_ros.core.profiles import profile as get_profile
+from imcic_ros.core.robot.tasks import default_urdf_dir, robot_task
 from imcic_ros.errors import ImcicError
 from imcic_ros.sim.simulation import simulate
+from imcic_ros.sim.urdf.task_run import TaskRunSettings, run_task
 
-__all__ = ["GRIDS", "PB_IC_OMEGAS", "Candidate", "TuningResult", "candidates", "score", "tune"]
+__all__ = [
+    "GRIDS",
+    "PB_IC_OMEGAS",
+    "ROBOT_POSTURES",
+    "Candidate",
+    "TuningResult",
+    "candidates",
+    "robot_score",
+    "score",
+    "tune",
+    "tune_robot",
+]
 
 PB_IC_OMEGAS = (30.0, 50.0, 70.0, 100.0, 150.0, 200.0, 300.0, 400.0, 600.0, 800.0, 1000.0, 1300.0, 1600.0)
 PB_IC_ZETAS = (0.5, 0.7, 1.0, 1.5)
@@ -269,4 +292,85 @@ def tune(
             rejected.append(best[0])
             result = TuningResult(law, result.rows, result.order, tuple(rejected))
         out[law] = result
+    return out
+
+
+# ---- a URDF arm, in process --------------------------------------------------------------
+#: The null-space posture's candidates (K_n N·m/rad, B_n N·m·s/rad), softest first.
+ROBOT_POSTURES = ((10.0, 2.0), (20.0, 5.0), (50.0, 10.0), (100.0, 20.0), (200.0, 40.0))
+
+
+def robot_score(robot: str, settings: TaskRunSettings) -> float:
+    """J (N) of one in-process run of `robot`'s task with `settings`; +inf for a set the law
+    refuses or a run that diverges."""
+    try:
+        run = run_task(robot_task(robot), default_urdf_dir(), settings)
+    except ImcicError:
+        return math.inf
+    ddx = np.gradient(run.dx, settings.period, axis=0)
+    sigma = impedance_error(settings.impedance, run.xd, run.dxd, run.ddxd, run.x, run.dx, ddx, run.f_ext)
+    j = float(np.sqrt(np.mean(np.sum(sigma**2, axis=1))))
+    return j if math.isfinite(j) else math.inf
+
+
+def _robot_score_star(args: tuple[str, TaskRunSettings]) -> float:
+    return robot_score(*args)
+
+
+def _robot_stage(
+    robot: str, name: str, grid: Sequence[tuple[Candidate, TaskRunSettings]], pool: ProcessPoolExecutor,
+    progress: Callable[[], None],
+) -> tuple[TuningResult, dict[int, TaskRunSettings]]:
+    """The scored `grid`, its winner the first that is robust (an exact model, no friction)."""
+    js = []
+    for j in pool.map(_robot_score_star, [(robot, s) for _, s in grid]):
+        js.append(j)
+        progress()
+    settings = {id(c): s for c, s in grid}
+    rows = sorted(zip((c for c, _ in grid), js), key=lambda r: r[1])
+    result = TuningResult(name, rows, [c for c, _ in grid])
+    rejected: list[Candidate] = []
+    while (best := result.best) is not None:
+        s = settings[id(best[0])]
+        exact = replace(s, mass_scale=1.0, joint_coulomb=0.0, joint_viscous=0.0,
+                        duration=min(ROBUST_DURATION_S, s.duration or ROBUST_DURATION_S))
+        if robot_score(robot, exact) < 10.0 * best[1] + 1.0:
+            break
+        rejected.append(best[0])
+        result = TuningResult(name, result.rows, result.order, tuple(rejected))
+    return result, settings
+
+
+def tune_robot(
+    robot: str,
+    jobs: int = 2,
+    progress: Callable[[int, int], None] | None = None,
+    duration: float | None = None,
+    fractions: Sequence[float] = TDE_FRACTIONS,
+    postures: Sequence[tuple[float, float]] = ROBOT_POSTURES,
+) -> dict[str, TuningResult]:
+    """The two stages of the module's procedure for `robot` (a name of ROBOT_TASKS; runs of
+    `duration` s, None: the task's): "g·M̄x", then "posture" at its winner (absent if no
+    M̄x is stable)."""
+    robot_task(robot)  # an unknown robot fails before any run
+    base = TaskRunSettings(duration=duration)
+    total, done = len(fractions) + len(postures), [0]
+
+    def step() -> None:
+        done[0] += 1
+        if progress:
+            progress(done[0], total)
+
+    out = {}
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        grid = [(Candidate("imc_tde", {"mbar_fraction": f}, (i,), (len(fractions),)), replace(base, mbar_fraction=f))
+                for i, f in enumerate(fractions)]
+        out["g·M̄x"], settings = _robot_stage(robot, "g·M̄x", grid, pool, step)
+        best = out["g·M̄x"].best
+        if best is None:
+            return out
+        chosen = settings[id(best[0])]
+        grid = [(Candidate("imc_tde", {"posture_stiffness": k, "posture_damping": b}, (i,), (len(postures),)),
+                 replace(chosen, posture_stiffness=k, posture_damping=b)) for i, (k, b) in enumerate(postures)]
+        out["posture"], _ = _robot_stage(robot, "posture", grid, pool, step)
     return out

@@ -73,13 +73,25 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from imcic_ros.tuning import tune
+    from imcic_ros.tuning import tune, tune_robot
 
-    update, close = progress(f"tune ({args.profile})", not args.quiet)
-    table = tune(args.laws, profile=args.profile, jobs=args.jobs, progress=update)
+    if args.robot is not None:
+        from imcic_ros.paper.robots import ROBOTS
+
+        if args.robot not in ROBOTS:
+            print(f"imcic tune: --robot {args.robot!r} is not a robot with a task; known: {', '.join(ROBOTS)}",
+                  file=sys.stderr)
+            return 2
+    update, close = progress(f"tune ({args.robot or args.profile})", not args.quiet)
+    if args.robot is not None:
+        table = tune_robot(args.robot, jobs=args.jobs, progress=update)
+        where = f"on the {args.robot}, in process, the model 10 % light"
+    else:
+        table = tune(args.laws, profile=args.profile, jobs=args.jobs, progress=update)
+        where = f"under the {args.profile} profile"
     close()
     for law, result in table.items():
-        print(f"## {law} under the {args.profile} profile  (J = RMS |σ| of the true state over the run, N; best first)")
+        print(f"## {law} {where}  (J = RMS |σ| of the true state over the run, N; best first)")
         for cand, j in result.rows:
             print(f"  J = {j:9.4f}   {cand.label()}")
         for cand in result.rejected:
@@ -234,6 +246,8 @@ def add_parsers(sub: Any) -> None:
         "--laws", nargs="+", choices=laws, help="laws to tune (default: every law with a grid in imcic_ros/tuning.py)"
     )
     p.add_argument("--profile", choices=EXPERIMENT_PROFILES, default="paper", help="the conditions to tune under")
+    p.add_argument("--robot", help="tune the proposed law's M-bar and null-space posture on a URDF arm's task "
+                   "(panda, ur5), in process, instead of the planar laws")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_tune)

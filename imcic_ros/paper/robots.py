@@ -12,19 +12,29 @@ the robots' URDFs give none). Sensors are ideal, as in the `paper` profile.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
-from dataclasses import asdict
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, replace
 from pathlib import Path
+from types import MappingProxyType
+from typing import Any
 
 from imcic_ros.core.robot.tasks import ROBOT_TASKS, default_urdf_dir, robot_task
 from imcic_ros.sim.urdf.task_run import TaskMetrics, TaskRunSettings, run_task, task_metrics
 
-__all__ = ["ROBOTS", "ROBOT_RUNS", "robot_markdown", "run_robot", "write_robot_results"]
+__all__ = ["ROBOTS", "ROBOT_GAINS", "ROBOT_RUNS", "robot_markdown", "run_robot", "write_robot_results"]
 
 #: The robots `--robot` takes: every task but the planar arm's (that is `imcic paper` itself).
 ROBOTS = tuple(name for name in ROBOT_TASKS if name != "planar")
 
-#: The runs, by their label in the table.
+#: The law's own gains per robot, as `imcic tune --robot NAME` chose them (imcic_ros/tuning.py
+#: `tune_robot`; docs/results.md): g·M̄x as a fraction of the stable window's top along the
+#: task, and the null-space posture's K_n (N·m/rad) and B_n (N·m·s/rad); `TaskRunSettings` fields.
+ROBOT_GAINS: Mapping[str, Mapping[str, Any]] = MappingProxyType({
+    "panda": MappingProxyType({"mbar_fraction": 0.95, "posture_stiffness": 10.0, "posture_damping": 2.0}),
+    "ur5": MappingProxyType({"mbar_fraction": 0.95, "posture_stiffness": 10.0, "posture_damping": 2.0}),
+})
+
+#: The runs, by their label in the table (each with the robot's ROBOT_GAINS).
 ROBOT_RUNS: tuple[tuple[str, TaskRunSettings], ...] = (
     ("no payload", TaskRunSettings()),
     ("6 kg payload", TaskRunSettings(payload_mass=6.0)),
@@ -40,7 +50,7 @@ def run_robot(
     where = default_urdf_dir() if urdf_dir is None else Path(urdf_dir)
     out = []
     for i, (label, settings) in enumerate(ROBOT_RUNS):
-        run = run_task(task, where, settings)
+        run = run_task(task, where, replace(settings, **ROBOT_GAINS.get(robot, {})))
         out.append((label, run.mbar, task_metrics(run, task)))
         if progress is not None:
             progress(i + 1, len(ROBOT_RUNS))

@@ -11,8 +11,10 @@ the reference the task's knots in the base frame; a redundant arm holds its firs
 the null space (`NullspacePosture` through the model's dynamically consistent projector; the
 posture term adds no task force). The laws that run on any number of task axes run here
 (`imc_tde`). Its M̄x is `mbar_fraction` of the stable window's upper end along the task, from
-the model's position-task inertia (*assumed*: not tuned per arm; 0.95 is the fraction that
-`imcic tune` finds for the planar arm under the `paper` profile, its 2.485 kg).
+the model's position-task inertia; the fraction and the posture's gains are tuned per arm by
+`imcic tune --robot` (imcic_ros/tuning.py; `imcic_ros.paper.robots.ROBOT_GAINS`), the defaults
+here are the planar arm's fraction (0.95, its 2.485 kg under the `paper` profile) and a
+posture of 50 N·m/rad, 10 N·m·s/rad.
 """
 
 from __future__ import annotations
