@@ -2,12 +2,13 @@
 their speed against real time and against a floor measured beside them, and where a step's
 time goes.
 
-Speed: every case of ROBOT_RUNS (imcic_ros/paper/robots.py) on the Panda and the UR5,
-`--repeats` times (after a 50 ms run that loads numba's kernels), each run beside a floor of
-the same number of steps: the bare plant loop, one RK4 step of pinocchio's ABA per period on
-the same arm (`UrdfArm.forward_dynamics`, no wall, friction, events or controller), which no
-plant of that arm can beat in Python. Prints the wall time of a run, × real time (simulated
-over wall time), and the run's time over the floor's, min / median / max over the repeats.
+Speed: every case of ROBOT_RUNS with the robot's ROBOT_GAINS (imcic_ros/paper/robots.py, as
+`imcic paper --robot` runs them) on the Panda and the UR5, `--repeats` times (after a 50 ms run
+that loads numba's kernels), each run beside a floor of the same number of steps: the bare
+plant loop, one RK4 step of pinocchio's ABA per period on the same arm
+(`UrdfArm.forward_dynamics`, no wall, friction, events or controller), which no plant of that
+arm can beat in Python. Prints the wall time of a run, × real time (simulated over wall time),
+and the run's time over the floor's, min / median / max over the repeats.
 
 Breakdown (`--breakdown`): one run of a case with the top-level calls of its loop timed,
 µs per step: the plant's step, the plant's state (the ideal sensors: the tool's pose, twist and
@@ -37,7 +38,7 @@ from imcic_ros.core.laws import law_class
 from imcic_ros.core.robot.tasks import RobotTask, default_urdf_dir, robot_task, task_joints
 from imcic_ros.core.robot.urdf_arm import UrdfArm
 from imcic_ros.core.task_space import NullspacePosture, TaskSpace
-from imcic_ros.paper.robots import ROBOT_RUNS
+from imcic_ros.paper.robots import ROBOT_GAINS, ROBOT_RUNS
 from imcic_ros.sim.urdf import UrdfPlant, task_run
 from imcic_ros.sim.urdf.task_run import TaskRunSettings, run_task
 
@@ -72,7 +73,8 @@ def speed(robots: list[str], repeats: int) -> None:
         duration = task.knots.times[-1]
         # The first run of a process also loads numba's compiled kernels (about a second): not timed.
         run_task(task, default_urdf_dir(), dataclasses.replace(ROBOT_RUNS[-1][1], duration=0.05))
-        for label, settings in ROBOT_RUNS:
+        for label, case in ROBOT_RUNS:
+            settings = dataclasses.replace(case, **ROBOT_GAINS.get(robot, {}))  # as `imcic paper --robot`
             walls, ratios = [], []
             for _ in range(repeats):
                 t0 = time.perf_counter()
@@ -159,8 +161,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.breakdown:
         for robot in args.robots:
-            for label, settings in ROBOT_RUNS:
-                breakdown(robot, label, settings)
+            for label, case in ROBOT_RUNS:
+                breakdown(robot, label, dataclasses.replace(case, **ROBOT_GAINS.get(robot, {})))
         return
     speed(args.robots, args.repeats)
 
