@@ -12,6 +12,8 @@ from imcic_ros.paper.robots import ROBOT_GAINS, ROBOTS
 from imcic_ros.sim.urdf.task_run import TaskRunSettings
 from imcic_ros.tuning import robot_score, tune_robot
 
+pytestmark = pytest.mark.process  # the tuning scores its runs in a process pool
+
 DURATION = 1.2  # s: rest, then the approach in free space
 
 
