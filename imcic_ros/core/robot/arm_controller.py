@@ -205,7 +205,7 @@ class ArmController:
         if self._posture is not None:
             assert self._tool is not None
             q, dq = np.array(state.q), np.array(state.dq)
-            space = s.space.operational_space(s.model.mass_matrix(q), self._tool.jacobian)
+            space = s.space.operational_space_from_inverse(s.model.mass_matrix_inverse(q), self._tool.jacobian)
             tau = tau + self._posture.torque(space, q, dq)
         values = tuple(tau.tolist())
         if not all(math.isfinite(v) for v in values):
