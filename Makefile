@@ -112,6 +112,7 @@ docs-generate: venv
 demo: venv
 	$(ROS_ENV) $(VENV)/bin/imcic paper --profile paper --out results
 	$(ROS_ENV) $(VENV)/bin/imcic paper --profile realistic --offline --out results
+	$(ROS_ENV) $(VENV)/bin/imcic paper --robot panda --out results
 
 demo-offline: venv
 	$(ROS_ENV) $(VENV)/bin/imcic paper --offline --profile all --out results-offline

@@ -50,6 +50,7 @@ FIGURES = {
     "paper/fig7_paths.png": "paper_fig7_paths.png",
     "paper/fig10_impedance_sets.png": "paper_fig10_impedance_sets.png",
     "realistic/fig9_sigma.png": "realistic_fig9_sigma.png",
+    "panda/fig9_sigma.png": "panda_fig9_sigma.png",
 }
 
 PARAMETERS_HEADER = """\
