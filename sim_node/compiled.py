@@ -39,11 +39,11 @@ from numba import njit
 
 from imcic_ros.core.arm import planar_task_kinematics
 from imcic_ros.core.laws import ArmState, ControlLaw, DbIc, ImcTde, ImIc, PbIc, law_class
-from imcic_ros.core.laws.base import planar_task_force
-from imcic_ros.core.laws.db_ic import db_ic_step
-from imcic_ros.core.laws.im_ic import im_ic_step
+from imcic_ros.core.laws.base import G_COEF, planar_model_based_torque, planar_task_force
+from imcic_ros.core.laws.db_ic import db_ic_acceleration
+from imcic_ros.core.laws.im_ic import im_ic_acceleration
 from imcic_ros.core.laws.imc_tde import imc_tde_applied, imc_tde_step
-from imcic_ros.core.laws.pb_ic import pb_ic_step
+from imcic_ros.core.laws.pb_ic import pb_ic_acceleration
 from imcic_ros.core.laws.tde_estimators import G_COULOMB, G_CV, planar_coulomb_force
 from imcic_ros.core.reference import TaskReference
 from imcic_ros.core.trajectory import minimum_jerk
@@ -239,18 +239,22 @@ def _quantised_round(x: float, step: float) -> float:
     return n * step if n != 0.0 else math.copysign(0.0, x) * step
 
 
-def _law_update(law: int, g: Any, s: Any, state: ArmState, ref: Any, out: Any) -> None:
-    """τ_k of the law `law` (a code of COMPILED_LAWS) into out: its kernel, state rows s advanced."""
-    if law == DB_IC:
-        out[0], out[1] = db_ic_step(g, state, ref)
-    elif law == PB_IC:
-        out[0], out[1] = pb_ic_step(g, s, state, ref)
-    elif law == IM_IC:
-        out[0], out[1] = im_ic_step(g, state, ref)
-    else:  # as `ImcTde.update`: F_c of the reference when tde.coulomb is set
+def _law_update(law: int, g: Any, s: Any, state: ArmState, ref: Any, u: Any, out: Any) -> None:
+    """τ_k of the law `law` (a code of COMPILED_LAWS) into out: its kernel, state rows s advanced;
+    a model-based law's task acceleration into u, mapped by the closed form's eq. (5), as
+    `ModelBasedLaw.update` does on the planar arm."""
+    if law == IMC_TDE:  # as `ImcTde.update`: F_c of the reference when tde.coulomb is set
         c = g[G_COULOMB]
         f_c = planar_coulomb_force(state.jac, ref.dx, c, g[G_CV][0]) if c[0] != 0.0 or c[1] != 0.0 else (0.0, 0.0)
         imc_tde_step(g, s, state, ref, f_c, out)
+        return
+    if law == DB_IC:
+        db_ic_acceleration(g, state, ref, u)
+    elif law == PB_IC:
+        pb_ic_acceleration(g, s, state, ref, u)
+    else:
+        im_ic_acceleration(g, state, ref, u)
+    out[0], out[1] = planar_model_based_torque(g[G_COEF], state, u[0], u[1])
 
 
 def _law_applied(law: int, g: Any, s: Any, state: ArmState, t0: float, t1: float) -> None:
@@ -271,6 +275,7 @@ def _loop(
     a = actq.shape[0]
     L = p[P_L]
     tau = np.empty(2)
+    u = np.empty(2)  # a model-based law's task acceleration
     head = 0  # the oldest entry of the measurement queue (a ring of d)
     ahead = 0  # the oldest command of the actuator queue (a ring of a)
     for k in range(1, n):
@@ -334,7 +339,7 @@ def _loop(
         state = ArmState(t_k, (mq0, mq1), (mw0, mw1), (mf0, mf1), x_k, dx_k, jac, jdqd)
         # ---- controller.step ---------------------------------------------------------------
         ref = minimum_jerk(times, segments, ends, t_k)
-        _law_update(law, g, s, state, ref, tau)
+        _law_update(law, g, s, state, ref, u, tau)
         t0, t1 = tau[0], tau[1]
         if not (math.isfinite(t0) and math.isfinite(t1)):
             return FAULT  # the controller restarts the law (numpy): the single-run runner's job

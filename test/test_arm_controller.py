@@ -73,7 +73,6 @@ def test_the_knots_on_three_axes_are_the_planar_profile_axis_by_axis() -> None:
     "change, reason",
     [
         ({"task.space": "pose"}, "task.space pose is not taken"),
-        ({"law": "db_ic"}, "the law db_ic is written for the planar arm's 2 task axes"),
         ({"effort_limit": [10.0, 20.0]}, "effort_limit has 2 values: give one, or one per joint (7)"),
         ({"nullspace.posture": [0.0] * 6}, "nullspace.posture has 6 values and the arm 7 joints"),
         ({"reference.source": "target"}, "reference.source = 'target': a URDF arm takes task or hold"),
@@ -91,6 +90,12 @@ def test_a_controller_setting_a_urdf_arm_cannot_take_is_refused_with_the_reason(
     with pytest.raises(ParameterError) as err:
         ArmController({**panda_values, **change})
     assert reason in str(err.value)
+
+
+@pytest.mark.parametrize("law", ["db_ic", "pb_ic", "im_ic"])
+def test_the_model_based_laws_take_the_controllers_model_of_the_arm(panda_values: dict[str, Any], law: str) -> None:
+    ctl = ArmController({**panda_values, "law": law})
+    assert ctl.law.name == law and ctl.settings.law_config.model is ctl.settings.model  # eq. (5) in n-D through it
 
 
 def test_joint_limits_of_the_arm_that_hold_the_task_are_taken(panda_values: dict[str, Any]) -> None:

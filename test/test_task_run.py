@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from imcic_ros.core.robot.tasks import PANDA, UR5
-from imcic_ros.errors import ParameterError
 from imcic_ros.paper.robots import ROBOT_RUNS
 from imcic_ros.sim.urdf.task_run import TaskRun, TaskRunSettings, describe, run_task, task_metrics
 
@@ -57,9 +56,23 @@ def test_the_null_space_posture_does_not_load_the_task(panda_with_payload: TaskR
     assert np.ptp(with_posture.q, axis=0).max() < np.ptp(without.q, axis=0).max()
 
 
-def test_a_law_that_needs_the_planar_closed_form_is_refused_with_the_reason() -> None:
-    with pytest.raises(ParameterError, match="planar arm's 2 task axes"):
-        run_task(PANDA, URDF, replace(PAYLOAD, law="db_ic", duration=0.01))
+def test_every_law_runs_on_the_panda_and_ranks_as_on_the_planar_arm(panda_with_payload: TaskRun) -> None:
+    """The model-based laws through the controller's model object (eq. (5) in n-D, 10 % light,
+    without the payload): as on the planar arm (docs/results.md), DB-IC and IM-IC, which have no
+    position feedback around the model, leave the free motion by millimetres; PB-IC's inner loop
+    and the proposed law hold it to micrometres and keep the contact through the slide."""
+    metrics = {"imc_tde": task_metrics(panda_with_payload, PANDA)}
+    for law in ("db_ic", "pb_ic", "im_ic"):
+        metrics[law] = task_metrics(run_task(PANDA, URDF, replace(PAYLOAD, law=law)), PANDA)
+    for law, m in metrics.items():
+        print(f"\n{law}: " + describe(m).replace("\n", "; "))
+        assert m.first_contact_s is not None
+    for law in ("pb_ic", "imc_tde"):
+        assert metrics[law].free_deviation_mm < 0.01 and metrics[law].contact_lost_s == 0.0
+        assert max(metrics[law].sigma_rms_contact) < 0.01
+    for law in ("db_ic", "im_ic"):
+        assert metrics[law].free_deviation_mm > 100.0 * metrics["pb_ic"].free_deviation_mm
+        assert metrics[law].free_deviation_mm > 1.0
 
 
 def test_imcic_paper_robot_writes_the_table_and_the_reports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -26,9 +26,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from types import MappingProxyType
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 from imcic_ros.core.arm import ArmModel, Pair, Vec2, pair, planar_inverse_dynamics
 from imcic_ros.core.impedance import Impedance
@@ -46,6 +47,7 @@ __all__ = [
     "ArmState",
     "Axes",
     "ControlLaw",
+    "JointDynamics",
     "LawConfig",
     "Pair",
     "axes",
@@ -149,13 +151,24 @@ class ArmState(NamedTuple):
         return cls(float(t), q, dq, pair(f_ext), x, dx, jac, jdqd)
 
 
+class JointDynamics(Protocol):
+    """The controller's model of an arm as a model object (`UrdfArm`, `PlanarArm`): the joint-space
+    terms of eq. (3) at a state. The task's kinematics (x, ẋ, J, J̇q̇) come with the measurement
+    (`ArmState`), so M and h are all a model-based law asks of it."""
+
+    def mass_matrix(self, q: NDArray[np.float64]) -> NDArray[np.float64]: ...  # (n, n), kg·m²
+    def nonlinear_torque(self, q: NDArray[np.float64], dq: NDArray[np.float64]) -> NDArray[np.float64]: ...  # (n,)
+
+
 @dataclass(frozen=True)
 class LawConfig:
     """Everything a law may read: what all laws share, and the laws' own parameter values.
 
-    impedance: Md, Bd, Kd, one value per task axis; model: the controller's model of the planar
-    arm, whose closed form the model-based laws use (None for a law on another arm, which then
-    takes its kinematics from `ArmState` only: `imc_tde`); period: control period L, s;
+    impedance: Md, Bd, Kd, one value per task axis; model: the controller's model, which the
+    model-based laws (DB-IC, PB-IC, IM-IC) use for eq. (5): the planar arm's closed form
+    (`ArmModel`, on its 2 task axes, with the closed form's own float operations), or a model
+    object of any arm (`JointDynamics`: M and h; the kinematics come with `ArmState`), on any
+    number of task axes; None for a law that needs no model (`imc_tde`); period: control period L, s;
     operational_inertia: (smallest, largest) eigenvalue of M_x along the task from the
     controller's model, kg, against which TDE's M̄x is checked; gains: parameter name → value
     for the parameters the laws declare (`ControlLaw.parameters`), every registered law's, so
@@ -165,7 +178,7 @@ class LawConfig:
     """
 
     impedance: Impedance
-    model: ArmModel | None
+    model: ArmModel | JointDynamics | None
     period: float
     operational_inertia: tuple[float, float]
     gains: Mapping[str, Any] = field(default_factory=dict)
@@ -180,10 +193,15 @@ class LawConfig:
 
     @property
     def planar_model(self) -> ArmModel:
-        """`model`, for the laws that need the planar arm's closed form; ParameterError without."""
-        if self.model is None:
-            raise ParameterError("this law needs the controller's model of the planar arm (LawConfig.model)")
+        """`model`, for the users of the planar arm's closed form; ParameterError without one."""
+        if not isinstance(self.model, ArmModel):
+            raise ParameterError("this needs the controller's model of the planar arm (LawConfig.model, an ArmModel)")
         return self.model
+
+    @property
+    def closed_form(self) -> bool:
+        """Whether `model` is the planar arm's closed form (`ArmModel`), not a model object."""
+        return isinstance(self.model, ArmModel)
 
     # Derived from the impedance, shared by every law: computed here and only here, as floats
     # per axis for the per-step maths. A law's own gains are derived in its `gains_of`.
@@ -205,7 +223,7 @@ class LawConfig:
 
 def shared_gain_rows(config: LawConfig) -> tuple[tuple[float, ...], ...]:
     """The rows G_PERIOD … G_COEF of every law's `gain_rows`."""
-    coef = config.model.coefficients if config.model is not None else (0.0,) * 5
+    coef = config.model.coefficients if isinstance(config.model, ArmModel) else (0.0,) * 5
     return ((config.period,), config.damping_over_mass, config.stiffness_over_mass, config.inverse_mass, coef)
 
 
@@ -295,8 +313,8 @@ class ControlLaw(ABC):
         `parameter_values` (default: those values as they are)."""
         return cls.parameter_values(config)
 
-    #: The task axes the law's maths is written for (None: any number of them).
-    task_axes: ClassVar[int | None] = None
+    #: Whether the law's torque is eq. (5) through the controller's model (LawConfig.model).
+    model_based: ClassVar[bool] = False
     #: Its array parameters that hold one value per task axis (declared with the planar task's
     #: two; a config of m axes takes m).
     per_axis: ClassVar[frozenset[str]] = frozenset()
@@ -304,14 +322,22 @@ class ControlLaw(ABC):
     @classmethod
     def check(cls, config: LawConfig) -> None:
         """Raise ParameterError if `config` cannot work for this law (default: its parameters
-        must be present and valid, on as many task axes as it is written for)."""
-        if cls.task_axes is not None and config.impedance.axes != cls.task_axes:
-            raise ParameterError(
-                f"the law {cls.name} is written for the planar arm's {cls.task_axes} task axes (its model-based "
-                f"torque is the closed form's), not {config.impedance.axes}: on this task use imc_tde"
-            )
-        if cls.task_axes is not None:
-            _ = config.planar_model  # the closed form it needs: ParameterError without one
+        must be present and valid, one per task axis where they are per axis; a model-based law
+        needs a model: the planar closed form on its 2 task axes, or a model object)."""
+        if cls.model_based:
+            m = config.impedance.axes
+            if config.model is None:
+                raise ParameterError(
+                    f"the law {cls.name} computes its torque through the controller's model (eq. (5)), and "
+                    "LawConfig.model is None: give the arm's model (the planar ArmModel, or a model object such "
+                    "as UrdfArm), or use imc_tde, which needs none"
+                )
+            if config.closed_form and m != 2:
+                raise ParameterError(
+                    f"the law {cls.name} with the closed-form model is written for the planar arm's 2 task axes, "
+                    f"not {m}: give the arm as a model object (LawConfig.model = UrdfArm or PlanarArm), or use "
+                    "imc_tde"
+                )
         cls.gains_of(config)
 
     def configure(self, config: LawConfig) -> None:

@@ -5,20 +5,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from imcic_ros.core.arm import Pair
-from imcic_ros.core.laws.base import (
-    G_B,
-    G_COEF,
-    G_IM,
-    G_K,
-    ArmState,
-    Axes,
-    ControlLaw,
-    planar_model_based_torque,
-)
+from imcic_ros.core.laws.base import G_B, G_IM, G_K, ArmState, Axes
+from imcic_ros.core.laws.model_based import ModelBasedLaw
 from imcic_ros.core.trajectory import ReferencePoint
 
-__all__ = ["DbIc", "db_ic_step", "impedance_acceleration"]
+__all__ = ["DbIc", "db_ic_acceleration", "impedance_acceleration"]
 
 
 def impedance_acceleration(
@@ -29,19 +20,19 @@ def impedance_acceleration(
     return ref.ddx[i] + g[G_B][i] * (ref.dx[i] - dx[i]) + g[G_K][i] * (ref.x[i] - x[i]) - g[G_IM][i] * f_ext[i]
 
 
-def db_ic_step(g: Any, state: ArmState, ref: ReferencePoint) -> Pair:
-    """τ_k of DB-IC (the kernel of `DbIc.update`)."""
+def db_ic_acceleration(g: Any, state: ArmState, ref: ReferencePoint, u: Any) -> None:
+    """u_k of DB-IC into u (one float per task axis): u_d of (6) on every axis (the kernel of
+    `DbIc.acceleration`)."""
     x, dx, f = state.x, state.dx, state.f_ext
-    u0 = impedance_acceleration(g, ref, x, dx, f, 0)
-    u1 = impedance_acceleration(g, ref, x, dx, f, 1)
-    return planar_model_based_torque(g[G_COEF], state, u0, u1)
+    for i in range(len(x)):
+        u[i] = impedance_acceleration(g, ref, x, dx, f, i)
 
 
-class DbIc(ControlLaw):
+class DbIc(ModelBasedLaw):
     """τ = M̂ J⁻¹(u_d − J̇q̇) + N̂ + Jᵀ F_e with u_d of (6): the desired impedance imposed through
-    the controller's dynamic model. Exact with a perfect model; sensitive to model error (18)."""
+    the controller's dynamic model (in n-D: τ = Jᵀ[Λ̂(u_d − J̇q̇) + F_e] + ĥ). Exact with a perfect
+    model; sensitive to model error (18)."""
 
-    task_axes = 2
     name = "db_ic"
     summary = "dynamics-based impedance control, eqs. (5)-(6)"
     title = "DB-IC"
@@ -51,5 +42,5 @@ class DbIc(ControlLaw):
     def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
         """DB-IC is static: nothing to initialise."""
 
-    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
-        return db_ic_step(self.gain_rows, state, ref)
+    def acceleration(self, state: ArmState, ref: ReferencePoint, u: list[float]) -> None:
+        db_ic_acceleration(self.gain_rows, state, ref, u)

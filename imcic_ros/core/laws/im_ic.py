@@ -15,38 +15,37 @@ from __future__ import annotations
 
 from typing import Any
 
-from imcic_ros.core.arm import Pair, pair
-from imcic_ros.core.laws.base import G_COEF, G_PERIOD, ArmState, Axes, ControlLaw, LawConfig, planar_model_based_torque
+from imcic_ros.core.laws.base import G_PERIOD, ArmState, Axes, LawConfig, axes
 from imcic_ros.core.laws.db_ic import impedance_acceleration
+from imcic_ros.core.laws.model_based import ModelBasedLaw
 from imcic_ros.core.laws.pb_ic import InnerLoopGains, inner_loop_acceleration
 from imcic_ros.core.paramspec import double_array
 from imcic_ros.core.trajectory import ReferencePoint
 
-__all__ = ["ImIc", "im_ic_step"]
+__all__ = ["ImIc", "im_ic_acceleration"]
 
 
-def im_ic_step(g: Any, state: ArmState, ref: ReferencePoint) -> Pair:
-    """τ_k of IM-IC (the kernel of `ImIc.update`): one step of (8) from the measured state, tracked
-    by the inner loop (10) through (5); gain rows as PB-IC's (G_KP, G_KV)."""
+def im_ic_acceleration(g: Any, state: ArmState, ref: ReferencePoint, u: Any) -> None:
+    """u_k of IM-IC into u (one float per task axis; the kernel of `ImIc.acceleration`): one step
+    of (8) from the measured state, tracked by the inner loop (10); gain rows as PB-IC's (G_KP,
+    G_KV)."""
     L = g[G_PERIOD][0]
     x, dx, fe = state.x, state.dx, state.f_ext
-    a0, a1 = impedance_acceleration(g, ref, x, dx, fe, 0), impedance_acceleration(g, ref, x, dx, fe, 1)
-    dxr = (dx[0] + a0 * L, dx[1] + a1 * L)
-    xr = (x[0] + dx[0] * L + 0.5 * a0 * L * L, x[1] + dx[1] * L + 0.5 * a1 * L * L)
-    a_r = (a0, a1)
-    u0 = inner_loop_acceleration(g, xr, dxr, a_r, x, dx, 0)
-    u1 = inner_loop_acceleration(g, xr, dxr, a_r, x, dx, 1)
-    return planar_model_based_torque(g[G_COEF], state, u0, u1)
+    for i in range(len(x)):
+        a = impedance_acceleration(g, ref, x, dx, fe, i)
+        dxr = dx[i] + a * L
+        xr = x[i] + dx[i] * L + 0.5 * a * L * L
+        u[i] = inner_loop_acceleration(g, i, xr, dxr, a, x[i], dx[i])
 
 
-class ImIc(ControlLaw):
+class ImIc(ModelBasedLaw):
     """PB-IC whose impedance model restarts from the measured state at every step."""
 
-    task_axes = 2
     name = "im_ic"
     summary = "instantaneous-model impedance control (assumed reading of Valency & Zacksenhouse)"
     title = "IM-IC"
     color = "tab:orange"
+    per_axis = frozenset({"im_ic.kp", "im_ic.kv"})
     parameters = (
         double_array(
             "im_ic.kp",
@@ -72,7 +71,7 @@ class ImIc(ControlLaw):
     @classmethod
     def gains_of(cls, config: LawConfig) -> InnerLoopGains:
         v = cls.parameter_values(config)
-        return InnerLoopGains(pair(v["im_ic.kp"]), pair(v["im_ic.kv"]))
+        return InnerLoopGains(axes(v["im_ic.kp"]), axes(v["im_ic.kv"]))
 
     @classmethod
     def gain_rows_of(cls, config: LawConfig, gains: InnerLoopGains) -> tuple[tuple[float, ...], ...]:
@@ -81,5 +80,5 @@ class ImIc(ControlLaw):
     def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
         """The model is re-started from the measurement at every step: nothing to keep."""
 
-    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
-        return im_ic_step(self.gain_rows, state, ref)
+    def acceleration(self, state: ArmState, ref: ReferencePoint, u: list[float]) -> None:
+        im_ic_acceleration(self.gain_rows, state, ref, u)

@@ -5,83 +5,64 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
-import numpy as np
-
-from imcic_ros.core.arm import Pair, pair, solve2
-from imcic_ros.core.laws.base import (
-    G_COEF,
-    G_K,
-    G_OWN,
-    G_PERIOD,
-    ArmState,
-    Axes,
-    ControlLaw,
-    LawConfig,
-    elapsed_since,
-    planar_model_based_torque,
-)
+from imcic_ros.core.laws.base import G_K, G_OWN, G_PERIOD, ArmState, Axes, LawConfig, axes, elapsed_since
 from imcic_ros.core.laws.db_ic import impedance_acceleration
+from imcic_ros.core.laws.model_based import ModelBasedLaw, applied_acceleration
 from imcic_ros.core.paramspec import double_array
 from imcic_ros.core.trajectory import ReferencePoint
 
-__all__ = ["G_KP", "G_KV", "InnerLoopGains", "PbIc", "inner_loop_acceleration", "pb_ic_step"]
+__all__ = ["G_KP", "G_KV", "InnerLoopGains", "PbIc", "inner_loop_acceleration", "pb_ic_acceleration"]
 
 #: The gain rows of an inner loop (10) after the shared ones: Kp (1/s²), Kv (1/s) per axis.
 G_KP, G_KV = G_OWN, G_OWN + 1
-#: PB-IC's state rows: the model's x_r (m), ẋ_r (m/s), ẍ_r of the last step (m/s², held until
-#: this one), [t of the last step] (s; NaN before the first), and [u_hold0, u_hold1, pending]:
-#: the bumpless offset's target u_p (m/s²) and 1.0 until the first step has placed it.
+#: PB-IC's state rows, each one float per task axis (m): the model's x_r (m), ẋ_r (m/s), ẍ_r of
+#: the last step (m/s², held until this one), [t of the last step] (s; NaN before the first),
+#: and [u_hold per axis, pending]: the bumpless offset's target u_p (m/s²) and 1.0 until the
+#: first step has placed it.
 S_XR, S_DXR, S_DDXR, S_T, S_HOLD = 0, 1, 2, 3, 4
 
 
 class InnerLoopGains(NamedTuple):
-    """(Kp, Kv) of an inner loop (10), per axis [x, y]: stiffness 1/s², damping 1/s."""
+    """(Kp, Kv) of an inner loop (10), one per task axis: stiffness 1/s², damping 1/s."""
 
-    kp: Pair
-    kv: Pair
-
-
-def inner_loop_acceleration(
-    g: Any, xr: Any, dxr: Any, ddxr: Any, x: Any, dx: Any, i: int
-) -> float:  # fmt: skip
-    """u_p = ẍ_r + Kv(ẋ_r − ẋ) + Kp(x_r − x), eq. (10), m/s², on axis i; Kp, Kv from g's G_KP,
-    G_KV rows."""
-    return ddxr[i] + g[G_KV][i] * (dxr[i] - dx[i]) + g[G_KP][i] * (xr[i] - x[i])
+    kp: Axes
+    kv: Axes
 
 
-def pb_ic_step(g: Any, s: Any, state: ArmState, ref: ReferencePoint) -> Pair:
-    """τ_k of PB-IC (the kernel of `PbIc.update`), its state rows s advanced in place."""
-    xr0, xr1, dxr0, dxr1 = s[S_XR][0], s[S_XR][1], s[S_DXR][0], s[S_DXR][1]
+def inner_loop_acceleration(g: Any, i: int, xr: float, dxr: float, ddxr: float, x: float, dx: float) -> float:
+    """u_p = ẍ_r + Kv(ẋ_r − ẋ) + Kp(x_r − x), eq. (10), m/s², on task axis i, for the reference
+    (x_r, ẋ_r, ẍ_r) and the tool at (x, ẋ) on that axis; Kp, Kv from g's G_KP, G_KV rows."""
+    return ddxr + g[G_KV][i] * (dxr - dx) + g[G_KP][i] * (xr - x)
+
+
+def pb_ic_acceleration(g: Any, s: Any, state: ArmState, ref: ReferencePoint, u: Any) -> None:
+    """u_k of PB-IC into u (one float per task axis): the kernel of `PbIc.acceleration`, its state
+    rows s advanced in place."""
+    xr, dxr, ddxr, hold = s[S_XR], s[S_DXR], s[S_DDXR], s[S_HOLD]
+    x, dx, fe = state.x, state.dx, state.f_ext
+    m = len(x)
     t_prev = s[S_T][0]
     if not math.isnan(t_prev):  # the model (8) integrated over the interval, ẍ_r held
         dt = elapsed_since(g[G_PERIOD][0], state.t, t_prev)
-        a = s[S_DDXR]
-        xr0, xr1 = xr0 + dxr0 * dt + 0.5 * a[0] * dt * dt, xr1 + dxr1 * dt + 0.5 * a[1] * dt * dt
-        dxr0, dxr1 = dxr0 + a[0] * dt, dxr1 + a[1] * dt
-    fe, dxr = state.f_ext, (dxr0, dxr1)
-    xr = (xr0, xr1)
-    ddxr0, ddxr1 = impedance_acceleration(g, ref, xr, dxr, fe, 0), impedance_acceleration(g, ref, xr, dxr, fe, 1)
-    hold = s[S_HOLD]
-    if hold[2] != 0.0:
-        # x_r = x + δ with ẋ_r = ẋ: u_p = ẍ_r(δ) + Kp δ = ẍ_r(0) + (Kp − Kd/Md) δ = u_hold,
-        # per axis; no offset on an axis whose inner loop is not stiffer than the model.
-        kp, k = g[G_KP], g[G_K]
-        gain0, gain1 = kp[0] - k[0], kp[1] - k[1]
-        delta0 = (hold[0] - ddxr0) / gain0 if gain0 > 0.0 else 0.0
-        delta1 = (hold[1] - ddxr1) / gain1 if gain1 > 0.0 else 0.0
-        xr = (xr0 + delta0, xr1 + delta1)
-        ddxr0, ddxr1 = impedance_acceleration(g, ref, xr, dxr, fe, 0), impedance_acceleration(g, ref, xr, dxr, fe, 1)
-        hold[2] = 0.0
-    ddxr = (ddxr0, ddxr1)
-    x, dx = state.x, state.dx
-    u0 = inner_loop_acceleration(g, xr, dxr, ddxr, x, dx, 0)
-    u1 = inner_loop_acceleration(g, xr, dxr, ddxr, x, dx, 1)
-    s[S_XR][0], s[S_XR][1], s[S_DXR][0], s[S_DXR][1] = xr[0], xr[1], dxr0, dxr1
-    s[S_DDXR][0], s[S_DDXR][1], s[S_T][0] = ddxr0, ddxr1, state.t
-    return planar_model_based_torque(g[G_COEF], state, u0, u1)
+        for i in range(m):
+            xr[i] = xr[i] + dxr[i] * dt + 0.5 * ddxr[i] * dt * dt
+            dxr[i] = dxr[i] + ddxr[i] * dt
+    pending = hold[m] != 0.0
+    for i in range(m):
+        a = impedance_acceleration(g, ref, xr, dxr, fe, i)
+        if pending:
+            # x_r = x + δ with ẋ_r = ẋ: u_p = ẍ_r(δ) + Kp δ = ẍ_r(0) + (Kp − Kd/Md) δ = u_hold,
+            # per axis; no offset on an axis whose inner loop is not stiffer than the model.
+            gain = g[G_KP][i] - g[G_K][i]
+            xr[i] = xr[i] + ((hold[i] - a) / gain if gain > 0.0 else 0.0)
+            a = impedance_acceleration(g, ref, xr, dxr, fe, i)
+        ddxr[i] = a
+        u[i] = inner_loop_acceleration(g, i, xr[i], dxr[i], a, x[i], dx[i])
+    hold[m] = 0.0
+    s[S_T][0] = state.t
 
 
-class PbIc(ControlLaw):
+class PbIc(ModelBasedLaw):
     """The impedance model (8) turns F_e into a position command x_r = x_d − Z_d⁻¹ F_e (9),
     which the inner loop (10) tracks through the compensation of (5).
 
@@ -94,11 +75,11 @@ class PbIc(ControlLaw):
     have built up itself to hold that torque, e.g. ~50 µm against the joint friction.
     """
 
-    task_axes = 2
     name = "pb_ic"
     summary = "position-based impedance control with an inner position loop, eqs. (8)-(10)"
     title = "PB-IC"
     color = "tab:blue"
+    per_axis = frozenset({"pb_ic.kp", "pb_ic.kv"})
     parameters = (
         double_array(
             "pb_ic.kp",
@@ -124,26 +105,25 @@ class PbIc(ControlLaw):
 
     def __init__(self, config: LawConfig) -> None:
         super().__init__(config)
+        m = config.impedance.axes
         #: The kernel's state rows (S_*); `reset` starts them.
-        self.state_rows: list[list[float]] = [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [math.nan], [0.0, 0.0, 0.0]]
+        self.state_rows: list[list[float]] = [[0.0] * m, [0.0] * m, [0.0] * m, [math.nan], [0.0] * (m + 1)]
 
     @classmethod
     def gains_of(cls, config: LawConfig) -> InnerLoopGains:
         v = cls.parameter_values(config)
-        return InnerLoopGains(pair(v["pb_ic.kp"]), pair(v["pb_ic.kv"]))
+        return InnerLoopGains(axes(v["pb_ic.kp"]), axes(v["pb_ic.kv"]))
 
     @classmethod
     def gain_rows_of(cls, config: LawConfig, gains: InnerLoopGains) -> tuple[tuple[float, ...], ...]:
         return (*super().gain_rows_of(config, gains), gains.kp, gains.kv)
 
     def reset(self, state: ArmState, tau_prev: Axes, prev_state: ArmState | None = None) -> None:
-        model = self.config.planar_model
-        # The u_p that eq. (5) maps to τ_prev: u = J M̂⁻¹(τ − N̂ − Jᵀ F_e) + J̇q̇. The offset δ
-        # that produces it needs the reference, so it is placed at the first update.
-        q, dq, jac, fe = np.asarray(state.q), np.asarray(state.dq), np.asarray(state.jac), np.asarray(state.f_ext)
-        rhs = np.asarray(tau_prev, dtype=float) - model.nonlinear_torque(q, dq) - jac.T @ fe
-        u0, u1 = pair(jac @ solve2(model.mass_matrix(q), rhs) + np.asarray(state.jdot_qdot))
-        self.state_rows = [list(state.x), list(state.dx), [0.0, 0.0], [math.nan], [u0, u1, 1.0]]
+        # The u_p that eq. (5) maps to τ_prev (`applied_acceleration`). The offset δ that
+        # produces it needs the reference, so it is placed at the first update.
+        u_hold = applied_acceleration(self.config, state, tau_prev)
+        m = len(state.x)
+        self.state_rows = [list(state.x), list(state.dx), [0.0] * m, [math.nan], [*u_hold, 1.0]]
 
-    def update(self, state: ArmState, ref: ReferencePoint) -> Pair:
-        return pb_ic_step(self.gain_rows, self.state_rows, state, ref)
+    def acceleration(self, state: ArmState, ref: ReferencePoint, u: list[float]) -> None:
+        pb_ic_acceleration(self.gain_rows, self.state_rows, state, ref, u)

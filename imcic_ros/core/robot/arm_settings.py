@@ -16,8 +16,9 @@ for an arm of six joints or more, every joint `JOINT_MARGIN` inside its URDF lim
 limits), must hold that path too.
 
 Refused with the reason: the `pose` task space (the laws' orientation impedance is not taken
-by the nodes yet), a law written for the planar arm's closed form, a reference source other
-than `task` or `hold` (URDF_SOURCES), the planar arm's F/T chain (`ft.*`).
+by the nodes yet), a reference source other than `task` or `hold` (URDF_SOURCES), the planar
+arm's F/T chain (`ft.*`). The model-based laws take the controller's model (`model.mass_scale`
+times the URDF's masses) as their model object: eq. (5) in n-D (core/laws/model_based.py).
 """
 
 from __future__ import annotations
@@ -214,14 +215,12 @@ class ArmSettings:
         trajectory = KnotTrajectory(v["trajectory.times"], v["trajectory.x"], v["trajectory.y"], zs)
         impedance = Impedance(v["impedance.mass"], v["impedance.damping"], v["impedance.stiffness"])
         law = law_class(v["law"])
-        if law.task_axes is not None:  # a law of the planar closed form says so before any check
-            law.check(LawConfig(impedance, None, v["control_period"], (1.0, 1.0), {}))
         path = trajectory.path()
         joints, inertia = _task_joints(model, space.kind, path.tobytes(), _seed(model, v["nullspace.posture"]))
         _check_joint_limits(v, model, path, joints)
         config = LawConfig(
             impedance=impedance,
-            model=None,
+            model=model,  # the model-based laws' eq. (5) in n-D (core/laws/model_based.py)
             period=v["control_period"],
             operational_inertia=inertia,
             gains={spec.name: v[spec.name] for law in LAWS.values() for spec in law.parameters},

@@ -12,8 +12,9 @@ The controller's side: its model is the arm with every mass scaled by `mass_scal
 paper's 10 % model error) and no payload; the task is the tool's position (`position`, m = 3),
 the reference the task's knots in the base frame; a redundant arm holds its first posture in
 the null space (`NullspacePosture` through the model's dynamically consistent projector; the
-posture term adds no task force). The laws that run on any number of task axes run here
-(`imc_tde`). Its M̄x is `mbar_fraction` of the stable window's upper end along the task, from
+posture term adds no task force). Every law runs here, the model-based ones (DB-IC, PB-IC,
+IM-IC) through that model (eq. (5) in n-D), PB-IC with the `paper` profile's inner loop on every
+axis. IMC+TDE's M̄x is `mbar_fraction` of the stable window's upper end along the task, from
 the model's position-task inertia; the fraction and the posture's gains are tuned per arm by
 `imcic tune --robot` (imcic_ros/tuning.py; `imcic_ros.paper.robots.ROBOT_GAINS`), the defaults
 here are the planar arm's fraction (0.95, its 2.485 kg under the `paper` profile) and a
@@ -33,6 +34,7 @@ from numpy.typing import NDArray
 
 from imcic_ros.core.impedance import Impedance, impedance_error
 from imcic_ros.core.laws.imc_tde import stable_mass_ratios
+from imcic_ros.core.profiles import PAPER_CONTROLLER
 from imcic_ros.core.robot.arm_controller import ArmController
 from imcic_ros.core.robot.tasks import RobotTask, position_inertia_range, task_joints
 from imcic_ros.core.robot.urdf_arm import UrdfArm
@@ -67,7 +69,7 @@ IMPACT_S = 0.5  # the impact phase: the first 0.5 s of contact
 
 @dataclass(frozen=True)
 class TaskRunSettings:
-    """law: the `law` (one that runs on any number of task axes); impedance: Md, Bd, Kd per
+    """law: the `law` (any of the registry's); impedance: Md, Bd, Kd per
     task axis (kg, N·s/m, N/m; the paper's on each of x, y, z); payload_mass: the unknown
     payload at the tool, kg; mass_scale: the controller model's masses over the true ones;
     gravity: the plant's and the model's, m/s² (0: the paper's arm moves in a horizontal
@@ -134,6 +136,8 @@ def controller_values(task: RobotTask, urdf_dir: str | os.PathLike[str], setting
         "tde.mbar": [mbar] * 3,
         "tde.lpf_cutoff": 0.0,
         "tde.estimator": "paper",
+        "pb_ic.kp": [PAPER_CONTROLLER["pb_ic.kp"][0]],  # the `paper` profile's, tuned under ideal sensors as here
+        "pb_ic.kv": [PAPER_CONTROLLER["pb_ic.kv"][0]],
         "nullspace.stiffness": [s.posture_stiffness],
         "nullspace.damping": [s.posture_damping],
         "nullspace.posture": [float(v) for v in posture],
