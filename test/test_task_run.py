@@ -78,11 +78,14 @@ def test_every_law_runs_on_the_panda_and_ranks_as_on_the_planar_arm(panda_with_p
 def test_imcic_paper_robot_writes_the_table_and_the_reports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from imcic_ros.cli import main
 
-    assert main(["paper", "--robot", "ur5", "--out", str(tmp_path), "--quiet"]) == 0
+    assert main(["paper", "--robot", "ur5", "--laws", "pb_ic", "imc_tde", "--out", str(tmp_path), "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "Experiment 1 on the ur5" in printed and "6 kg payload, joint friction" in printed
+    assert "| PB-IC | no payload | – |" in printed and "| Proposed (IMC+TDE) | no payload | 3.497 |" in printed
     report = json.loads((tmp_path / "ur5" / "robot.json").read_text())
-    assert report["robot"] == "ur5" and [r["run"] for r in report["runs"]] == [label for label, _ in ROBOT_RUNS]
+    labels = [label for label, _ in ROBOT_RUNS]
+    assert report["robot"] == "ur5"
+    assert [(r["law"], r["run"]) for r in report["runs"]] == [(law, lb) for law in ("pb_ic", "imc_tde") for lb in labels]
     for r in report["runs"]:
         assert r["contact_lost_s"] == 0.0 and r["free_deviation_mm"] < 0.1 and 3.5 < r["first_contact_s"] < 4.5
     assert (tmp_path / "ur5" / "robot.md").read_text().startswith("## Experiment 1 on the ur5")

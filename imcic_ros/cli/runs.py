@@ -27,8 +27,8 @@ def _cmd_robot(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     update, close = progress(f"paper on the {args.robot} (in-process)", not args.quiet)
     try:
-        update(0, len(ROBOT_RUNS))
-        results = run_robot(args.robot, args.urdf_dir, update)
+        update(0, len(ROBOT_RUNS) * len(args.laws))
+        results = run_robot(args.robot, args.urdf_dir, update, laws=args.laws)
     finally:
         close()
     written = write_robot_results(Path(args.out) / args.robot, args.robot, results, plots=not args.no_plots)
@@ -196,7 +196,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument(
         "--robot",
         help="experiment 1 on this URDF arm instead, in-process: a robot of imcic_ros/core/robot/tasks.py "
-        "(the proposed law against a table; OUT/ROBOT/robot.json and robot.md)",
+        "(each of --laws against a table; OUT/ROBOT/robot.json, robot.md and Figs. 7-9)",
     )
     p.add_argument("--urdf-dir", help="with --robot: the folder of the robots' URDFs (default: the installed ones)")
     p.set_defaults(func=_cmd_paper)

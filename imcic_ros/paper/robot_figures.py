@@ -16,7 +16,7 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from imcic_ros.analysis.plots import save_figure
+from imcic_ros.analysis.plots import law_style, save_figure
 from imcic_ros.core.robot.tasks import RobotTask
 from imcic_ros.sim.urdf.task_run import (
     IMPACT_S,
@@ -49,21 +49,22 @@ def _press(run: TaskRun, n: np.ndarray) -> np.ndarray:
 
 
 def robot_figures(
-    out: Path, robot: str, task: RobotTask, runs: Sequence[tuple[str, TaskRun, TaskMetrics]]
+    out: Path, robot: str, task: RobotTask, runs: Sequence[tuple[str, TaskRun, TaskMetrics, str | None]]
 ) -> list[Path]:
-    """OUT/fig7_paths.png, fig8_force.png and fig9_sigma.png of `runs` ((label, run, metrics)
-    each) on `robot`'s `task`."""
+    """OUT/fig7_paths.png, fig8_force.png and fig9_sigma.png of `runs` ((label, run, metrics,
+    law) each: a law is drawn in its colour, a run without one in COLORS's) on `robot`'s `task`."""
     out.mkdir(parents=True, exist_ok=True)
     p, u, n = _wall_axes(task)
     styles: list[dict[str, Any]] = [
-        {"color": COLORS[i % len(COLORS)], "label": label} for i, (label, _, _) in enumerate(runs)
+        {**law_style(law), "label": label} if law is not None else {"color": COLORS[i % len(COLORS)], "label": label}
+        for i, (label, _, _, law) in enumerate(runs)
     ]
     written = []
 
     fig, ax = plt.subplots(figsize=(7, 5))
     first = runs[0][1]
     ax.plot((first.xd - p) @ u, -((first.xd - p) @ n), "k--", lw=1, label="desired")
-    for (_, run, _), style in zip(runs, styles):
+    for (_, run, _, _), style in zip(runs, styles):
         ax.plot((run.x - p) @ u, -((run.x - p) @ n), lw=1.2, **style)
     ax.axhline(0.0, color="0.5", lw=3, alpha=0.5, label="wall")
     ax.set(
@@ -75,10 +76,10 @@ def robot_figures(
     written.append(save_figure(fig, out / "fig7_paths.png"))
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    for (_, run, _), style in zip(runs, styles):
+    for (_, run, _, _), style in zip(runs, styles):
         for a in axes:
             a.plot(run.t, _press(run, n), lw=1, **style)
-    contacts = [m.first_contact_s for _, _, m in runs if m.first_contact_s is not None]
+    contacts = [m.first_contact_s for _, _, m, _ in runs if m.first_contact_s is not None]
     if contacts:
         t_c = min(contacts)
         axes[1].set_xlim(t_c - 0.05, t_c + IMPACT_S)
@@ -89,7 +90,7 @@ def robot_figures(
     written.append(save_figure(fig, out / "fig8_force.png"))
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
-    for (_, run, _), style in zip(runs, styles):
+    for (_, run, _, _), style in zip(runs, styles):
         sigma = np.maximum(np.abs(run_sigma(run)), FLOOR)
         for axis, a in enumerate(axes):
             a.semilogy(run.t, sigma[:, axis], lw=0.7, **style)
