@@ -85,7 +85,8 @@ def test_imcic_paper_robot_writes_the_table_and_the_reports(tmp_path: Path, caps
     report = json.loads((tmp_path / "ur5" / "robot.json").read_text())
     labels = [label for label, _ in ROBOT_RUNS]
     assert report["robot"] == "ur5"
-    assert [(r["law"], r["run"]) for r in report["runs"]] == [(law, lb) for law in ("pb_ic", "imc_tde") for lb in labels]
+    expected = [(law, label) for law in ("pb_ic", "imc_tde") for label in labels]
+    assert [(r["law"], r["run"]) for r in report["runs"]] == expected
     for r in report["runs"]:
         assert r["contact_lost_s"] == 0.0 and r["free_deviation_mm"] < 0.1 and 3.5 < r["first_contact_s"] < 4.5
     assert (tmp_path / "ur5" / "robot.md").read_text().startswith("## Experiment 1 on the ur5")
