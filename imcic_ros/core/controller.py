@@ -26,7 +26,6 @@ the very same object, so a ROS run and an offline run differ only in how the num
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -160,8 +159,9 @@ class Settings:
             # Every law's check runs, not only the selected one's: a set that would make a later
             # switch impossible (an unstable tde.mbar while running pb_ic) is refused now, when
             # the person who typed it is looking.
+            at = config.at_inertia(inertia)
             for law in LAWS.values():
-                law.check(dataclasses.replace(config, operational_inertia=inertia))
+                law.check(at)
 
         stable(config.operational_inertia)  # along the task
         lower, upper = pair(v["joint_limits.lower"]), pair(v["joint_limits.upper"])

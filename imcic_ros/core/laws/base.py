@@ -160,6 +160,18 @@ class JointDynamics(Protocol):
     def nonlinear_torque(self, q: NDArray[np.float64], dq: NDArray[np.float64]) -> NDArray[np.float64]: ...  # (n,)
 
 
+_AXES_SPECS: dict[tuple[str, int], ParamSpec] = {}
+
+
+def _on_axes(spec: ParamSpec, axes: int) -> ParamSpec:
+    """`spec` (a law's per-axis array parameter; parameter names are unique) with `axes` values,
+    made once per declaration and number of axes."""
+    key = (spec.name, axes)
+    if key not in _AXES_SPECS or _AXES_SPECS[key].default != spec.default:
+        _AXES_SPECS[key] = dataclasses.replace(spec, length=axes)
+    return _AXES_SPECS[key]
+
+
 @dataclass(frozen=True)
 class LawConfig:
     """Everything a law may read: what all laws share, and the laws' own parameter values.
@@ -190,6 +202,16 @@ class LawConfig:
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
             raise ParameterError(f"operational_inertia must be 0 < min <= max kg, got {self.operational_inertia}")
         object.__setattr__(self, "gains", MappingProxyType(dict(self.gains)))
+        # What the laws derive from this config, kept by `ControlLaw.derived` (the config is
+        # frozen: a change is a new config, with nothing kept yet).
+        object.__setattr__(self, "_derived", {})
+
+    def at_inertia(self, inertia: tuple[float, float]) -> LawConfig:
+        """This config with another `operational_inertia` (kg), for checking the laws at other
+        poses: the laws' gains do not depend on it, so what they derived is shared."""
+        other = dataclasses.replace(self, operational_inertia=inertia)
+        object.__setattr__(other, "_derived", self._derived)  # type: ignore[attr-defined]
+        return other
 
     @property
     def planar_model(self) -> ArmModel:
@@ -291,13 +313,23 @@ class ControlLaw(ABC):
         self.configure(config)
 
     @classmethod
+    def derived(cls, config: LawConfig) -> Any:
+        """`gains_of(config)`, computed once per law and config: a parameter check builds every
+        law's config and checks it several ways (the task, the poses, the switch to each law),
+        and a set is checked between two control steps."""
+        kept: dict[type, Any] = config._derived  # type: ignore[attr-defined]
+        if cls not in kept:
+            kept[cls] = cls.gains_of(config)
+        return kept[cls]
+
+    @classmethod
     def parameter_values(cls, config: LawConfig) -> dict[str, Any]:
         """This law's parameter values in `config.gains`, each validated against its declaration;
         ParameterError names a missing or invalid one."""
         values = {}
         for spec in cls.parameters:
             if spec.name in cls.per_axis:  # one value per task axis: as many as the impedance has
-                spec = dataclasses.replace(spec, length=config.impedance.axes)
+                spec = _on_axes(spec, config.impedance.axes)
             if spec.name not in config.gains:
                 raise ParameterError(
                     f"the law {cls.name} needs its parameter {spec.name!r}, missing from LawConfig.gains: "
@@ -338,13 +370,13 @@ class ControlLaw(ABC):
                     f"not {m}: give the arm as a model object (LawConfig.model = UrdfArm or PlanarArm), or use "
                     "imc_tde"
                 )
-        cls.gains_of(config)
+        cls.derived(config)
 
     def configure(self, config: LawConfig) -> None:
         """Take new gains from the next step on; the internal state is kept."""
         self.check(config)
         self.config = config
-        self.gains = self.gains_of(config)
+        self.gains = self.derived(config)
         self.gain_rows = self.gain_rows_of(config, self.gains)
 
     @classmethod

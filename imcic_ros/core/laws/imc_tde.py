@@ -259,7 +259,7 @@ class ImcTde(ControlLaw):
         r_min·max eig(M_x) and r_max·min eig(M_x) along the task, r from the linearised loop of
         the configured estimator (`stable_mass_ratios` for `paper`)."""
         imp = config.impedance
-        gains = cls.gains_of(config)
+        gains = cls.derived(config)
         ratios = []
         for i in range(imp.axes):
             beta, kappa = float(imp.damping[i] / imp.mass[i]), float(imp.stiffness[i] / imp.mass[i])
@@ -296,7 +296,7 @@ class ImcTde(ControlLaw):
     @classmethod
     def check(cls, config: LawConfig) -> None:
         """Refuse an M̄x (with its filter) outside `stable_range`: UnstableGainError gives the range."""
-        gains = cls.gains_of(config)
+        gains = cls.derived(config)
         g = gains.filter_gain
         lo_eff, hi_eff = g * min(gains.mbar), g * max(gains.mbar)
         lo, hi = cls.stable_range(config)
