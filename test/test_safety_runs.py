@@ -81,6 +81,8 @@ def test_with_no_parameter_file_the_controller_holds_and_the_watchdog_zeroes_a_l
 ) -> None:
     states = probe.record(JointState, "/joint_states")
     commands, controller = _start(start_process, ros_env, probe, *README_LINE, "-p", "reference.source:=hold")
+    # The probe's own reader of the states is discovered apart from the controller's.
+    assert probe.spin_until(lambda: len(states) > 100, 30.0), "the probe hears no /joint_states"
     answer = probe.call(Trigger, "/imcic_controller/tare", Trigger.Request())
     assert answer.success, answer.message
     held_from = time.monotonic()
