@@ -25,6 +25,7 @@ from imcic_ros.sim.urdf.task_run import (
     TaskMetrics,
     TaskRun,
     run_sigma,
+    wall_press,
 )
 
 __all__ = ["robot_figures"]
@@ -41,11 +42,6 @@ def _wall_axes(task: RobotTask) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     n = np.asarray(task.normal, float)
     u = np.asarray(task.slide, float)
     return np.asarray(task.wall_point, float), u / np.linalg.norm(u), n / np.linalg.norm(n)
-
-
-def _press(run: TaskRun, n: np.ndarray) -> np.ndarray:
-    """The force into the wall, N (positive while pressing)."""
-    return -(run.f_ext @ n)
 
 
 def robot_figures(
@@ -78,7 +74,7 @@ def robot_figures(
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     for (_, run, _, _), style in zip(runs, styles):
         for a in axes:
-            a.plot(run.t, _press(run, n), lw=1, **style)
+            a.plot(run.t, wall_press(run, task), lw=1, **style)
     contacts = [m.first_contact_s for _, _, m, _ in runs if m.first_contact_s is not None]
     if contacts:
         t_c = min(contacts)

@@ -55,6 +55,7 @@ __all__ = [
     "run_task",
     "set_up_task",
     "task_metrics",
+    "wall_press",
 ]
 
 Vec = NDArray[np.float64]
@@ -261,12 +262,17 @@ def run_sigma(run: TaskRun) -> Vec:
     return impedance_error(run.settings.impedance, run.xd, run.dxd, run.ddxd, run.x, run.dx, ddx, run.f_ext)
 
 
+def wall_press(run: TaskRun, task: RobotTask) -> Vec:
+    """The force of `run` into the task's wall along its normal (steps + 1,), N: positive while
+    the tool presses."""
+    return -(run.f_ext @ (np.array(task.normal) / np.linalg.norm(task.normal)))
+
+
 def task_metrics(run: TaskRun, task: RobotTask) -> TaskMetrics:
     """`TaskMetrics` of `run` (σ: `run_sigma`)."""
     t, period = run.t, run.settings.period
     sigma = run_sigma(run)
-    press = -(run.f_ext @ (np.array(task.normal) / np.linalg.norm(task.normal)))  # N, into the wall
-    contact = press > 0.0
+    contact = wall_press(run, task) > 0.0
     first = float(t[np.argmax(contact)]) if contact.any() else None
     free = t < (first if first is not None else math.inf)
     in_contact = (t >= first + IMPACT_S) & (t < SLIDE_END_S) if first is not None else np.zeros(len(t), bool)
