@@ -1,7 +1,8 @@
 """The package installs both ways that docs/interface.md promises:
 
 - `pip install .` into a fresh Python 3.11 venv holding ROS 2 Jazzy from PyPI;
-- `colcon build` in a workspace, giving the ros2-run layout (lib/imcic_ros/NAME).
+- `colcon build` in a workspace, giving the ros2-run layout (lib/imcic_ros/NAME): in
+  test_ros2cli.py, on the workspace its `ros2 run` tests use.
 
 Both work on a copy of the source tree, so the work tree gets no build/ or egg-info.
 """
@@ -119,37 +120,3 @@ def test_pip_install_into_fresh_venv(tmp_path: Path) -> None:
     assert Path(out[2]) == share
     assert not (site / 'site-packages' / 'test').exists()
     assert not (site / 'site-packages' / 'bench').exists()
-
-
-def test_colcon_build_in_workspace(tmp_path: Path) -> None:
-    ws = tmp_path / 'ws'
-    copy_source(ws / 'src' / PKG)
-    colcon = DEV_VENV / 'bin' / 'colcon'
-    # As in a ROS 2 shell: the ROS prefix (here the dev venv) on AMENT_PREFIX_PATH.
-    env = clean_env(AMENT_PREFIX_PATH=str(DEV_VENV))
-    run([str(colcon), 'build', '--event-handlers', 'console_direct+'], ws, env)
-
-    prefix = ws / 'install' / PKG
-    for exe in EXECUTABLES:
-        assert os.access(prefix / 'lib' / PKG / exe, os.X_OK), exe
-    assert (prefix / 'share/ament_index/resource_index/packages' / PKG).is_file()
-    assert (prefix / 'share' / PKG / 'package.xml').is_file()
-    for name in share_files():
-        assert (prefix / 'share' / PKG / name).is_file(), name
-
-    # After sourcing: the prefix is on AMENT_PREFIX_PATH, and what `ros2 run imcic_ros
-    # NAME` does (find the package prefix, run lib/imcic_ros/NAME) works.
-    script = (
-        'source install/setup.bash\n'
-        'echo "AMENT_PREFIX_PATH=$AMENT_PREFIX_PATH"\n'
-        f'pkg_prefix=$("{DEV_VENV}/bin/python" -c "from ament_index_python.packages '
-        f'import get_package_prefix as g; print(g(\'{PKG}\'))")\n'
-        'echo "PREFIX=$pkg_prefix"\n'
-        f'"{DEV_VENV}/bin/python" -c "import imcic_ros; print(\'MODULE=\' + imcic_ros.__file__)"\n'
-        + ''.join(f'"$pkg_prefix/lib/{PKG}/{exe}" --help >/dev/null\n' for exe in EXECUTABLES))
-    # (colcon's setup.bash does not survive `set -u`)
-    out = run(f'set -eo pipefail\n{script}', ws, env, shell=True).stdout
-    values = dict(line.split('=', 1) for line in out.splitlines() if '=' in line)
-    assert str(prefix) in values['AMENT_PREFIX_PATH'].split(os.pathsep)
-    assert Path(values['PREFIX']) == prefix
-    assert Path(values['MODULE']).is_relative_to(prefix)

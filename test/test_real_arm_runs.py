@@ -18,9 +18,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from imcic_ros.analysis import analyze, contact_threshold_from, task_windows_from
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
 from imcic_ros.core.reference import rest_to_rest_time
+from imcic_ros.sim.simulation import simulate
 
 pytestmark = pytest.mark.ros
 
@@ -135,6 +137,16 @@ def _biased_run(probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_p
     return before, after, list(offset), task
 
 
+def _in_process_task() -> dict[str, Any]:
+    """The task with no bias, from rest at its first knot, in process: the nodes in lockstep are
+    this run bit for bit (test_nodes.py), so it is the node run without a bias, for less time."""
+    run = simulate({}, {}, duration=CTL["trajectory.times"][-1] + 1.0)
+    imp = run.controller.settings.law_config.impedance
+    windows = task_windows_from(run.controller.values, run.sim_values)
+    report = analyze(run.samples, imp, contact_threshold=contact_threshold_from(run.sim_values), windows=windows)
+    return dict(report.to_json())
+
+
 @pytest.mark.timeout(900)
 def test_a_tare_takes_the_sensor_bias_and_the_task_runs_as_without_it(
     probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
@@ -147,7 +159,7 @@ def test_a_tare_takes_the_sensor_bias_and_the_task_runs_as_without_it(
     assert before == pytest.approx(5.0 / k, rel=0.06), before  # 97 % of the way after 3.6 time constants
     assert after < 1e-3, after
     assert abs(offset[1] - 5.0) < 0.1 and abs(offset[0]) < 0.1, offset
-    _, _, _, plain = _biased_run(probe, ros_env, start_process, tmp_path, 0.0)
+    plain = _in_process_task()
     assert biased["impact_force_n"] == pytest.approx(plain["impact_force_n"], rel=0.05)
     for phase in ("contact", "rest", "slide"):
         got, want = biased["sigma"][phase]["rms"], plain["sigma"][phase]["rms"]

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from test_install import PKG, clean_env, copy_source, run
+from test_install import PKG, clean_env, copy_source, run, share_files
 
 # One xdist worker for the module: its fixtures install ros2cli into the test venv and build a
 # workspace, once (`make test` runs the suite in two processes).
@@ -57,6 +57,38 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     copy_source(ws / "src" / PKG)
     run([str(DEV_VENV / "bin" / "colcon"), "build"], ws, clean_env(AMENT_PREFIX_PATH=str(DEV_VENV)))
     return ws
+
+
+def test_colcon_build_in_workspace(workspace: Path) -> None:
+    """`colcon build` (the `workspace` fixture's, as in a ROS 2 shell: the ROS prefix, here the
+    dev venv, on AMENT_PREFIX_PATH) gives the ros2-run layout; sourced, the package is found."""
+    ws = workspace
+    env = clean_env(AMENT_PREFIX_PATH=str(DEV_VENV))
+
+    prefix = ws / 'install' / PKG
+    for exe in EXECUTABLES:
+        assert os.access(prefix / 'lib' / PKG / exe, os.X_OK), exe
+    assert (prefix / 'share/ament_index/resource_index/packages' / PKG).is_file()
+    assert (prefix / 'share' / PKG / 'package.xml').is_file()
+    for name in share_files():
+        assert (prefix / 'share' / PKG / name).is_file(), name
+
+    # After sourcing: the prefix is on AMENT_PREFIX_PATH, and what `ros2 run imcic_ros
+    # NAME` does (find the package prefix, run lib/imcic_ros/NAME) works.
+    script = (
+        'source install/setup.bash\n'
+        'echo "AMENT_PREFIX_PATH=$AMENT_PREFIX_PATH"\n'
+        f'pkg_prefix=$("{DEV_VENV}/bin/python" -c "from ament_index_python.packages '
+        f'import get_package_prefix as g; print(g(\'{PKG}\'))")\n'
+        'echo "PREFIX=$pkg_prefix"\n'
+        f'"{DEV_VENV}/bin/python" -c "import imcic_ros; print(\'MODULE=\' + imcic_ros.__file__)"\n'
+        + ''.join(f'"$pkg_prefix/lib/{PKG}/{exe}" --help >/dev/null\n' for exe in EXECUTABLES))
+    # (colcon's setup.bash does not survive `set -u`)
+    out = run(f'set -eo pipefail\n{script}', ws, env, shell=True).stdout
+    values = dict(line.split('=', 1) for line in out.splitlines() if '=' in line)
+    assert str(prefix) in values['AMENT_PREFIX_PATH'].split(os.pathsep)
+    assert Path(values['PREFIX']) == prefix
+    assert Path(values['MODULE']).is_relative_to(prefix)
 
 
 def _shell_env(ros2: Path, ros_env: dict[str, str]) -> dict[str, str]:
