@@ -28,7 +28,7 @@ def _cmd_robot(args: argparse.Namespace) -> int:
     update, close = progress(f"paper on the {args.robot} (in-process)", not args.quiet)
     try:
         update(0, len(ROBOT_RUNS) * len(args.laws))
-        results = run_robot(args.robot, args.urdf_dir, update, laws=args.laws)
+        results = run_robot(args.robot, args.urdf_dir, update, laws=args.laws, jobs=args.jobs)
     finally:
         close()
     written = write_robot_results(Path(args.out) / args.robot, args.robot, results, plots=not args.no_plots)
@@ -183,7 +183,8 @@ def add_parsers(sub: Any) -> None:
         "--jobs",
         type=int,
         default=2,
-        help="parallel processes (default: 2); through the nodes, sessions side by side, each on a domain of its own",
+        help="parallel processes (default: 2); through the nodes, sessions side by side, each on a domain of its own; "
+        "with --robot, the in-process runs",
     )
     p.add_argument(
         "--separate-processes",

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, replace
+from functools import partial
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, NamedTuple
@@ -78,19 +80,37 @@ def run_robot(
     urdf_dir: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
     laws: Sequence[str] = ROBOT_LAWS,
+    jobs: int = 2,
 ) -> list[RobotResult]:
-    """Each of ROBOT_RUNS on `robot` with each of `laws`."""
-    task = robot_task(robot)
+    """Each of ROBOT_RUNS on `robot` with each of `laws`, in `jobs` processes (each run is
+    deterministic: the results do not depend on `jobs`), in the order law by law."""
+    robot_task(robot)  # an unknown robot is refused here, before any worker starts
     where = default_urdf_dir() if urdf_dir is None else Path(urdf_dir)
-    out = []
-    total = len(laws) * len(ROBOT_RUNS)
-    for law in laws:
-        for label, settings in ROBOT_RUNS:
-            run = run_task(task, where, replace(settings, law=law, **ROBOT_GAINS.get(robot, {})))
-            out.append(RobotResult(law, label, run.mbar, task_metrics(run, task), run))
+    cases = [(law, label, replace(settings, law=law, **ROBOT_GAINS.get(robot, {})))
+             for law in laws for label, settings in ROBOT_RUNS]
+    one = partial(_one_run, robot, where)
+    out: list[RobotResult] = []
+    if jobs <= 1:
+        runs: Iterable[RobotResult] = map(one, cases)
+        for result in runs:
+            out.append(result)
             if progress is not None:
-                progress(len(out), total)
+                progress(len(out), len(cases))
+        return out
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        for result in pool.map(one, cases):
+            out.append(result)
+            if progress is not None:
+                progress(len(out), len(cases))
     return out
+
+
+def _one_run(robot: str, where: Path, case: tuple[str, str, TaskRunSettings]) -> RobotResult:
+    """One case of `run_robot` (in a worker: the task is looked up by the robot's name)."""
+    law, label, settings = case
+    task = robot_task(robot)
+    run = run_task(task, where, settings)
+    return RobotResult(law, label, run.mbar, task_metrics(run, task), run)
 
 
 def _axes(values: Sequence[float]) -> str:
