@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from imcic_ros.core.arm import ArmModel, Pair, Vec2, pair, planar_inverse_dynamics
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.paramspec import ParamSpec, validate
+from imcic_ros.core.task_space.axis_groups import TaskInertia
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import ParameterError
 
@@ -97,8 +98,7 @@ def transpose_times(jac: Any, f: Axes) -> Axes:
 
 
 def planar_task_force(jac: Any, t0: float, t1: float) -> Pair:
-    """F with Jᵀ F = τ for a 2 × 2 J (rows), in closed form (`arm.solve2` on Jᵀ); non-finite at
-    a singular J."""
+    """F with Jᵀ F = τ for a 2 × 2 J (rows), in closed form (`arm.solve2` on Jᵀ); NaN at a singular J."""
     a00, a01, a10, a11 = jac[0][0], jac[1][0], jac[0][1], jac[1][1]  # Jᵀ
     det = a00 * a11 - a01 * a10
     if det == 0.0:
@@ -184,9 +184,9 @@ class LawConfig:
     operational_inertia: (smallest, largest) eigenvalue of M_x along the task from the
     controller's model, kg, against which TDE's M̄x is checked; gains: parameter name → value
     for the parameters the laws declare (`ControlLaw.parameters`), every registered law's, so
-    that any law's `check` can run on the set. A law reads only its own, through
-    `ControlLaw.gains_of`. The defaults live in the parameter declarations;
-    `controller.Settings.from_parameters` builds a LawConfig.
+    that any law's `check` can run on the set (a law reads its own: `ControlLaw.gains_of`);
+    task_inertia: Λ⁻¹ along a task whose axis groups differ in unit (`pose`; operational_inertia
+    then its translation's), None for another. `controller.Settings.from_parameters` builds one.
     """
 
     impedance: Impedance
@@ -194,6 +194,7 @@ class LawConfig:
     period: float
     operational_inertia: tuple[float, float]
     gains: Mapping[str, Any] = field(default_factory=dict)
+    task_inertia: TaskInertia | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.period) and 0.0 < self.period <= 0.1):

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
+from imcic_ros.core.laws import imc_tde_stability
 from imcic_ros.core.laws.base import (
     G_B,
     G_IM,
@@ -258,6 +259,14 @@ class ImcTde(ControlLaw):
         """(lowest, highest) effective g·M̄x, kg, that the controller's model shows stable:
         r_min·max eig(M_x) and r_max·min eig(M_x) along the task, r from the linearised loop of
         the configured estimator (`stable_mass_ratios` for `paper`)."""
+        ratios = cls.axis_ratios(config)
+        m_lo, m_hi = config.operational_inertia
+        return (max(r[0] for r in ratios) * m_hi, min(r[1] for r in ratios) * m_lo)
+
+    @classmethod
+    def axis_ratios(cls, config: LawConfig) -> list[tuple[float, float]]:
+        """(r_min, r_max) of g·M̄/m per task axis, from that axis's Md⁻¹Bd and Md⁻¹Kd and the
+        configured estimator's linearised loop."""
         imp = config.impedance
         gains = cls.derived(config)
         ratios = []
@@ -267,8 +276,7 @@ class ImcTde(ControlLaw):
                 ratios.append(stable_mass_ratios(beta, kappa, config.period))
             else:
                 ratios.append(estimator_stable_ratios(beta, kappa, config.period, gains.settings))
-        m_lo, m_hi = config.operational_inertia
-        return (max(r[0] for r in ratios) * m_hi, min(r[1] for r in ratios) * m_lo)
+        return ratios
 
     @classmethod
     def gains_of(cls, config: LawConfig) -> TdeGains:
@@ -297,6 +305,9 @@ class ImcTde(ControlLaw):
     def check(cls, config: LawConfig) -> None:
         """Refuse an M̄x (with its filter) outside `stable_range`: UnstableGainError gives the range."""
         gains = cls.derived(config)
+        if config.task_inertia is not None:  # a pose: per axis group, and their coupling
+            imc_tde_stability.check_axis_groups(config.task_inertia, gains, cls.axis_ratios(config))
+            return
         g = gains.filter_gain
         lo_eff, hi_eff = g * min(gains.mbar), g * max(gains.mbar)
         lo, hi = cls.stable_range(config)

@@ -53,9 +53,10 @@ ARM_PARAMS: tuple[ParamSpec, ...] = (
         read_only=True,
         choices=TASK_SPACE_CHOICES,
         description=(
-            "URDF arm: the task coordinates, planar (x, y of the tool), position (x, y, z) or pose (position "
-            "and orientation: not taken by the nodes yet); the impedance, tde.mbar and the trajectory take "
-            "one value per task axis"
+            "URDF arm: the task coordinates, planar (x, y of the tool), position (x, y, z) or pose (x, y, z and "
+            "the orientation error rx, ry, rz about the orientation at activation; in process only, the controller "
+            "node refuses it); the impedance, tde.mbar and the laws' gains take one value per task axis (a pose's "
+            "rotational ones in kg*m^2, N*m*s/rad, N*m/rad)"
         ),
     ),
 )
@@ -103,7 +104,7 @@ CONTROLLER_ARM_PARAMS: tuple[ParamSpec, ...] = (
         minimum=-10.0,
         maximum=10.0,
         length=None,
-        description="knot z positions (task.space position; the planar task has none)",
+        description="knot z positions (task.space position and pose; the planar task has none)",
     ),
 )
 

@@ -9,11 +9,14 @@ Per step k, with the model's kinematics at the measured q (`measure`):
 - the wrench: the force of the six-axis F/T sensor, in the tool frame (`wrench.frame` tool, the
   simulator's) rotated into the base frame by the model's R(q), or already in the base frame
   (`wrench.frame` base); F_e is the force that the tool exerts on the wall;
-- x, ẋ = J q̇, J and J̇q̇: the task's rows of the tool frame's origin (`task.space`);
+- x, ẋ = J q̇, J and J̇q̇: the task's rows of the tool frame's origin (`task.space`); for `pose`
+  rows 3:6 the orientation error e_R = log(R R_dᵀ) (rad, base frame) about the reference
+  orientation R_d, the tool's orientation at activation, its rate ω and the F/T sensor's moment
+  (N·m, base frame) as their F_e: every law runs them as task axes whose reference is 0;
 - τ = the law's (imc_tde on the m task axes, τ = Jᵀ F) + the null-space posture's
   N(−K_n (q − q_n) − B_n q̇) through the model's dynamically consistent projector;
 - τ clamped per joint to `effort_limit`, then moved at most `effort_rate_limit`·Δt from the last
-  command (the law is told what was applied); the guard (`safety.*`) on the task axes.
+  command (the law is told what was applied); the guard (`safety.*`) on the position axes.
 
 The reference is the knots' (`reference.source` task), task time from the first step after
 activation, with no approach from a tip that starts away from the first knot; or the tool's
@@ -41,7 +44,7 @@ from imcic_ros.core.robot.arm_settings import ArmSettings
 from imcic_ros.core.robot.arm_setup import merge_arm, urdf_source
 from imcic_ros.core.robot.urdf_arm import ToolState
 from imcic_ros.core.safety import Breach, Guard, limited
-from imcic_ros.core.task_space import NullspacePosture
+from imcic_ros.core.task_space import NullspacePosture, rotation_log
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import ParameterError
 
@@ -96,8 +99,8 @@ class ArmController:
 
     @property
     def axis_names(self) -> tuple[str, ...]:
-        """The task's coordinates: ("x", "y") or ("x", "y", "z")."""
-        return ("x", "y", "z")[: self.settings.space.dimension]
+        """The task's coordinates: ("x", "y"), ("x", "y", "z") or for a pose also ("rx", "ry", "rz")."""
+        return ("x", "y", "z", "rx", "ry", "rz")[: self.settings.space.dimension]
 
     # ---- parameters ---------------------------------------------------------------------
     def check_parameters(self, changes: Mapping[str, Any]) -> ArmSettings:
@@ -155,6 +158,7 @@ class ArmController:
         self._t0: float | None = None
         self._hold = None
         self._posture = None
+        self._rotation: Vec | None = None  # a pose's R_d, the tool's rotation at the first step
         self.guard.reset()
         self.breach: Breach | None = None
 
@@ -173,11 +177,14 @@ class ArmController:
     def measure(self, t: float, q: Sequence[float] | Vec, dq: Sequence[float] | Vec,
                 wrench: Sequence[float] | Vec) -> ArmState:
         """The ArmState of a measurement: q (n,) rad, q̇ (n,) rad/s in chain order, the F/T
-        sensor's force (wrench[:3], N) in `wrench.frame`; through the model's kinematics."""
+        sensor's force (wrench[:3], N) in `wrench.frame` (for a pose also its moment about the
+        tool's origin, wrench[3:6], N·m); through the model's kinematics."""
         s = self.settings
         qa, dqa = np.asarray(q, dtype=np.float64), np.asarray(dq, dtype=np.float64)
         tool = s.model.tool_state(qa, dqa)
         self._tool = tool
+        if s.space.orientation:
+            return self._measure_pose(float(t), qa, dqa, tool, wrench)
         f = np.asarray(wrench[:3], dtype=np.float64)
         if s.values["wrench.frame"] == "tool":
             f = tool.rotation @ f
@@ -185,6 +192,20 @@ class ArmController:
         return ArmState(float(t), tuple(qa.tolist()), tuple(dqa.tolist()), tuple(f[:m].tolist()),
                         tuple(tool.position[:m].tolist()), tuple(tool.velocity[:m].tolist()),
                         tuple(map(tuple, tool.jacobian[:m].tolist())), tuple(tool.jacobian_dot_qdot[:m].tolist()))
+
+    def _measure_pose(self, t: float, q: Vec, dq: Vec, tool: ToolState, wrench: Sequence[float] | Vec) -> ArmState:
+        """`measure` on a pose's six axes: [p; e_R], [v; ω], [F; M], J (6, n), J̇q̇ (6,); the first
+        measurement after activation sets R_d (module docstring)."""
+        w = np.asarray(wrench, dtype=np.float64)
+        if w.shape != (6,):
+            raise ParameterError(f"task.space pose needs the F/T sensor's wrench (6,): force and moment, got {w.size}")
+        if self._rotation is None:
+            self._rotation = tool.rotation.copy()
+        if self.settings.values["wrench.frame"] == "tool":
+            w = np.concatenate((tool.rotation @ w[:3], tool.rotation @ w[3:]))
+        x = (*tool.position.tolist(), *rotation_log(tool.rotation @ self._rotation.T).tolist())
+        return ArmState(t, tuple(q.tolist()), tuple(dq.tolist()), tuple(w.tolist()), x, tuple(tool.velocity.tolist()),
+                        tuple(map(tuple, tool.jacobian.tolist())), tuple(tool.jacobian_dot_qdot.tolist()))
 
     def step(self, state: ArmState) -> ControlOutput:
         """τ_k (n,) for the measurement `state` (the last `measure`'s)."""
@@ -197,7 +218,8 @@ class ArmController:
             self._posture = s.nullspace(state.q)
             if s.values["reference.source"] == "hold":
                 still = (0.0,) * len(state.x)
-                self._hold = ReferencePoint(state.x, still, still)  # type: ignore[arg-type]
+                held = state.x[:3] + still[3:]  # a pose's orientation: its error about R_d, 0
+                self._hold = ReferencePoint(held, still, still)  # type: ignore[arg-type]
         ref = self._hold if self._hold is not None else s.trajectory(state.t - self._t0)
         if self.breach is not None:
             return self._commanded(state, ControlOutput(self.zero, ref, False, self.breach))  # type: ignore[arg-type]
@@ -213,8 +235,9 @@ class ArmController:
             self._needs_reset = True
             return self._commanded(state, ControlOutput(self.zero, ref, False, None))  # type: ignore[arg-type]
         dt = elapsed(s.law_config, state.t, self.prev_state.t if self.prev_state is not None else None)
-        out, saturated, breach = limited(s.limits, self.guard, self.law.applied, state.t, state.x, state.dx, ref.x,
-                                         values, self.tau_prev, dt, s.law_config.period)
+        k = 3  # the guard's position axes (all of planar's and position's)
+        out, saturated, breach = limited(s.limits, self.guard, self.law.applied, state.t, state.x[:k], state.dx[:k],
+                                         ref.x[:k], values, self.tau_prev, dt, s.law_config.period)
         self.saturated_steps += saturated
         if breach is not None:
             self.breach, out = breach, self.zero
@@ -246,5 +269,14 @@ class ArmController:
 
 def controller_for(values: Mapping[str, Any]) -> ImpedanceController | ArmController:
     """The controller core of a node's parameters: `ArmController` when `robot_description` or
-    `robot_description_file` names a URDF, else the paper's planar arm's `ImpedanceController`."""
-    return ArmController(values) if urdf_source(values) is not None else ImpedanceController(values)
+    `robot_description_file` names a URDF, else the paper's planar arm's `ImpedanceController`.
+    ParameterError for `task.space` pose, which runs in process only (sim/urdf/task_run.py): the
+    node's measurement carries the F/T sensor's force, not its moment."""
+    if urdf_source(values) is None:
+        return ImpedanceController(values)
+    if values.get("task.space") == "pose":
+        raise ParameterError(
+            "task.space pose runs in process only (imcic_ros.sim.urdf.task_run, ArmController): the controller "
+            "node reads the F/T sensor's force, not its moment; use position (x, y, z) or planar (x, y)"
+        )
+    return ArmController(values)

@@ -2,22 +2,24 @@
 
 What the controller of a URDF arm runs (core/robot/arm_controller.py) from its parameters:
 its model (the URDF's chain, every link's mass times `model.mass_scale`), the task space
-(`task.space`: `planar` x, y or `position` x, y, z of the tool frame's origin, base frame), the
-impedance and the laws' per-axis gains on its m axes, the knots' minimum-jerk reference
-(`trajectory.times`, `.x`, `.y` and, for `position`, `.z`), the null-space posture, the torque
-limits per joint, the guard.
+(`task.space`: `planar` x, y or `position` x, y, z of the tool frame's origin, base frame, or
+`pose`: x, y, z and the orientation rx, ry, rz), the impedance and the laws' per-axis gains on
+its m axes (a pose's rotational ones in kg·m², N·m·s/rad, N·m/rad), the knots' minimum-jerk
+reference (`trajectory.times`, `.x`, `.y` and, for `position` and `pose`, `.z`; a pose's
+orientation is held where it is at activation), the null-space posture, the torque limits per
+joint, the guard.
 
 The laws' stability checks need the operational inertia along the task: the task's path (the
 400 samples `controller.task_path` takes) solved by inverse kinematics, from and toward
 `nullspace.posture` (else the middle of the joint limits), the tool's orientation held as there
-for an arm of six joints or more, every joint `JOINT_MARGIN` inside its URDF limits.
+for an arm of six joints or more, every joint `JOINT_MARGIN` inside its URDF limits. A pose's
+Λ has a translational and a rotational block, each with its own range (`TaskInertia`).
 
 `joint_limits.lower` / `.upper`, one value per joint when given (at their defaults: the URDF's
 limits), must hold that path too.
 
-Refused with the reason: the `pose` task space (the laws' orientation impedance is not taken
-by the nodes yet), a reference source other than `task` or `hold` (URDF_SOURCES), the planar
-arm's F/T chain (`ft.*`). The model-based laws take the controller's model (`model.mass_scale`
+Refused with the reason: a reference source other than `task` or `hold` (URDF_SOURCES), the
+planar arm's F/T chain (`ft.*`). The model-based laws take the controller's model (`model.mass_scale`
 times the URDF's masses) as their model object: eq. (5) in n-D (core/laws/model_based.py).
 """
 
@@ -39,7 +41,7 @@ from imcic_ros.core.robot.inverse_kinematics import solve_ik, solve_ik_path
 from imcic_ros.core.robot.tasks import JOINT_MARGIN
 from imcic_ros.core.robot.urdf_arm import UrdfArm
 from imcic_ros.core.safety import Limits
-from imcic_ros.core.task_space import NullspacePosture, Pose, TaskSpace
+from imcic_ros.core.task_space import NullspacePosture, Pose, TaskInertia, TaskSpace, pose_task_inertia
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
 from imcic_ros.errors import ImcicError, ParameterError
 
@@ -56,10 +58,11 @@ URDF_SOURCES = ("task", "hold")
 
 class KnotTrajectory:
     """x_d(t) through the knots on 2 (x, y) or 3 (x, y, z) axes, m: each axis the minimum-jerk
-    profile of `core.trajectory` (its arithmetic, axis by axis)."""
+    profile of `core.trajectory` (its arithmetic, axis by axis); with `orientation` three more,
+    rx, ry, rz at 0 (a pose's orientation held at its reference, whose error the rows carry)."""
 
     def __init__(self, times: Sequence[float], xs: Sequence[float], ys: Sequence[float],
-                 zs: Sequence[float] | None = None) -> None:
+                 zs: Sequence[float] | None = None, orientation: bool = False) -> None:
         self._xy = MinimumJerkTrajectory(times, xs, ys)
         if zs is not None and len(zs) != len(times):
             raise ParameterError(
@@ -67,29 +70,33 @@ class KnotTrajectory:
             )
         self._z = None if zs is None else MinimumJerkTrajectory(times, zs, zs)
         self.times = self._xy.times
-        self.axes = 2 if zs is None else 3
+        self.axes = (2 if zs is None else 3) + (3 if orientation else 0)
+        self._held = (0.0, 0.0, 0.0) if orientation else ()
 
     def __call__(self, t: float) -> ReferencePoint:
         r = self._xy(t)
         if self._z is None:
             return r
-        z = self._z(t)
+        z, h = self._z(t), self._held
         # ReferencePoint is typed for the planar task's pairs; its fields hold m floats here.
-        return ReferencePoint((*r.x, z.x[0]), (*r.dx, z.dx[0]), (*r.ddx, z.ddx[0]))  # type: ignore[arg-type]
+        return ReferencePoint((*r.x, z.x[0], *h), (*r.dx, z.dx[0], *h), (*r.ddx, z.ddx[0], *h))  # type: ignore[arg-type]
 
     def path(self, samples: int = PATH_SAMPLES) -> Mat:
         """x_d (samples, 3), m, evenly in time from the first knot to the last (z = 0 on 2 axes)."""
         out = np.zeros((samples, 3))
         for i, t in enumerate(np.linspace(self.times[0], self.times[-1], samples)):
-            x = self(float(t)).x
+            x = self(float(t)).x[:3]
             out[i, : len(x)] = x
         return out
 
 
 @functools.lru_cache(maxsize=16)
-def _task_joints(arm: UrdfArm, kind: str, path: bytes, seed: tuple[float, ...]) -> tuple[Mat, tuple[float, float]]:
-    """The joints (k, n) along `path` (the bytes of a (k, 3) array, m) and the (smallest,
-    largest) eigenvalue of the task's operational inertia there, kg; see the module."""
+def _task_joints(
+    arm: UrdfArm, kind: str, path: bytes, seed: tuple[float, ...]
+) -> tuple[Mat, tuple[float, float], TaskInertia | None]:
+    """The joints (k, n) along `path` (the bytes of a (k, 3) array, m), the (smallest, largest)
+    eigenvalue of the task's operational inertia there, kg (a pose's: its translational block's),
+    and for a pose its `TaskInertia`; see the module."""
     points = np.frombuffer(path).reshape(-1, 3)
     space = TaskSpace(kind)
     hold = TaskSpace("pose") if arm.dof >= 6 else space
@@ -104,10 +111,15 @@ def _task_joints(arm: UrdfArm, kind: str, path: bytes, seed: tuple[float, ...]) 
             f"{JOINT_MARGIN} rad inside the URDF's joint limits ({err}): move the knots, or give a "
             "nullspace.posture near the task"
         ) from err
+    joints.flags.writeable = False
+    if space.orientation:
+        jacobians = [arm.jacobian(q) for q in joints]
+        inertia = pose_task_inertia(np.array([j @ np.linalg.solve(arm.mass_matrix(q), j.T)
+                                              for q, j in zip(joints, jacobians)]))
+        return joints, inertia.groups[0].inertia, inertia
     rows = space.rows
     eig = np.array([np.linalg.eigvalsh(arm.operational_inertia(q, rows)) for q in joints])
-    joints.flags.writeable = False
-    return joints, (float(eig[:, 0].min()), float(eig[:, -1].max()))
+    return joints, (float(eig[:, 0].min()), float(eig[:, -1].max())), None
 
 
 def _check_joint_limits(v: Mapping[str, Any], arm: UrdfArm, path: Mat, joints: Mat) -> None:
@@ -185,11 +197,6 @@ class ArmSettings:
         if source is None:
             raise ParameterError("no URDF: set robot_description or robot_description_file")
         space = TaskSpace(str(v["task.space"]))
-        if space.orientation:
-            raise ParameterError(
-                "task.space pose is not taken by the controller node yet (the orientation's impedance); "
-                "use position (x, y, z) or planar (x, y)"
-            )
         base = previous.model if previous is not None else arm_from_parameters(v, source)
         model = base if previous is not None else base.with_mass_scale(float(v["model.mass_scale"]))
         own = defaults(CONTROLLER_NODE)
@@ -211,12 +218,12 @@ class ArmSettings:
         if posture is not None and len(posture) != n:
             raise ParameterError(f"nullspace.posture has {len(posture)} values and the arm {n} joints "
                                  f"{list(model.joint_names)}: give one per joint, or none")
-        zs = v["trajectory.z"] if m == 3 else None
-        trajectory = KnotTrajectory(v["trajectory.times"], v["trajectory.x"], v["trajectory.y"], zs)
+        zs = v["trajectory.z"] if m >= 3 else None
+        trajectory = KnotTrajectory(v["trajectory.times"], v["trajectory.x"], v["trajectory.y"], zs, space.orientation)
         impedance = Impedance(v["impedance.mass"], v["impedance.damping"], v["impedance.stiffness"])
         law = law_class(v["law"])
         path = trajectory.path()
-        joints, inertia = _task_joints(model, space.kind, path.tobytes(), _seed(model, v["nullspace.posture"]))
+        joints, inertia, groups = _task_joints(model, space.kind, path.tobytes(), _seed(model, v["nullspace.posture"]))
         _check_joint_limits(v, model, path, joints)
         config = LawConfig(
             impedance=impedance,
@@ -224,6 +231,7 @@ class ArmSettings:
             period=v["control_period"],
             operational_inertia=inertia,
             gains={spec.name: v[spec.name] for law in LAWS.values() for spec in law.parameters},
+            task_inertia=groups,
         )
         law.check(config)
         return cls(

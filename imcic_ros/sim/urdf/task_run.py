@@ -10,15 +10,19 @@ through the nodes with those parameters is this run.
 
 The controller's side: its model is the arm with every mass scaled by `mass_scale` (the
 paper's 10 % model error) and no payload; the task is the tool's position (`position`, m = 3),
-the reference the task's knots in the base frame; a redundant arm holds its first posture in
-the null space (`NullspacePosture` through the model's dynamically consistent projector; the
-posture term adds no task force). Every law runs here, the model-based ones (DB-IC, PB-IC,
-IM-IC) through that model (eq. (5) in n-D), PB-IC with the `paper` profile's inner loop on every
-axis. IMC+TDE's M̄x is `mbar_fraction` of the stable window's upper end along the task, from
-the model's position-task inertia; the fraction and the posture's gains are tuned per arm by
-`imcic tune --robot` (imcic_ros/tuning.py; `imcic_ros.paper.robots.ROBOT_GAINS`), the defaults
-here are the planar arm's fraction (0.95, its 2.485 kg under the `paper` profile) and a
-posture of 50 N·m/rad, 10 N·m·s/rad.
+or with `space` = pose also its orientation about the one at the start (m = 6, the rotational
+impedance `rotational_impedance`), the reference the task's knots in the base frame; a
+redundant arm holds its first posture in the null space (`NullspacePosture` through the
+model's dynamically consistent projector; the posture term adds no task force). Every law
+runs here, the model-based ones (DB-IC, PB-IC, IM-IC) through that model (eq. (5) in n-D),
+PB-IC with the `paper` profile's inner loop on every axis. IMC+TDE's M̄x is `mbar_fraction`
+of the stable window's upper end along the task, from the model's position-task inertia (a
+pose: M̄ ∝ each axis group's smallest eigenvalue, scaled so that the coupled modes' largest
+ratio is that fraction of the window's upper end, core/task_space/axis_groups.py); the
+fraction and the posture's gains are tuned per arm by `imcic tune --robot`
+(imcic_ros/tuning.py; `imcic_ros.paper.robots.ROBOT_GAINS`), the defaults here are the planar
+arm's fraction (0.95, its 2.485 kg under the `paper` profile) and a posture of 50 N·m/rad,
+10 N·m·s/rad.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from imcic_ros.core.robot.arm_controller import ArmController
 from imcic_ros.core.robot.tasks import RobotTask, position_inertia_range, task_joints
 from imcic_ros.core.robot.urdf_arm import UrdfArm
 from imcic_ros.core.sim_time import from_stamp, to_stamp
+from imcic_ros.core.task_space import TaskInertia, pose_task_inertia
 from imcic_ros.errors import ParameterError
 from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.friction import JointFriction
@@ -62,6 +67,10 @@ Vec = NDArray[np.float64]
 
 #: Section IV-B's impedance on each of the three position axes.
 PAPER_IMPEDANCE_3D = Impedance((20.0,) * 3, (900.0,) * 3, (400.0,) * 3)
+#: A pose's rotational impedance on rx, ry, rz (*assumed*; the paper's task has no orientation):
+#: Md 1 kg·m², Bd 45 N·m·s/rad, Kd 20 N·m/rad, the translational Md⁻¹Bd and Md⁻¹Kd (45 1/s,
+#: 20 1/s²), so that one TDE window holds every axis (core/task_space/axis_groups.py).
+ROTATIONAL_IMPEDANCE = Impedance((1.0,) * 3, (45.0,) * 3, (20.0,) * 3)
 #: The phases' edges of the task (s), as the planar task's: contact is kept from the hold
 #: before the slide to the slide's end.
 SLIDE_START_S, SLIDE_END_S = 6.0, 15.0
@@ -77,7 +86,9 @@ class TaskRunSettings:
     plane); joint_coulomb (N·m) and joint_viscous (N·m·s/rad): the plant's joint friction on
     every joint, with stiction (None: the URDF's `<dynamics friction damping>`);
     mbar_fraction: see the module; posture_stiffness (N·m/rad) and posture_damping
-    (N·m·s/rad): the null-space posture (0, 0: none); period: L, s; duration: s (None: the task's)."""
+    (N·m·s/rad): the null-space posture (0, 0: none); period: L, s; duration: s (None: the task's);
+    space: the `task.space`, position or pose; rotational_impedance: a pose's on rx, ry, rz
+    (kg·m², N·m·s/rad, N·m/rad)."""
 
     law: str = "imc_tde"
     impedance: Impedance = PAPER_IMPEDANCE_3D
@@ -91,6 +102,17 @@ class TaskRunSettings:
     posture_damping: float = 10.0
     period: float = 0.001
     duration: float | None = None
+    space: str = "position"
+    rotational_impedance: Impedance = ROTATIONAL_IMPEDANCE
+
+    @property
+    def task_impedance(self) -> Impedance:
+        """Md, Bd, Kd on every task axis: `impedance`, then for a pose `rotational_impedance`."""
+        if self.space != "pose":
+            return self.impedance
+        a, b = self.impedance, self.rotational_impedance
+        return Impedance([*a.mass.tolist(), *b.mass.tolist()], [*a.damping.tolist(), *b.damping.tolist()],
+                         [*a.stiffness.tolist(), *b.stiffness.tolist()])
 
 
 @dataclass(frozen=True)
@@ -98,7 +120,8 @@ class TaskRun:
     """One run's samples, one row per step: t (k,) s; q, dq (k, n); x, dx, xd, dxd, ddxd,
     f_ext (k, 3), base frame (f_ext: the tool's force on the wall); tau (k, n) N·m; and what the
     run was given: the settings, the effective g·M̄x (kg) and the model's inertia range along
-    the task (kg)."""
+    the task (kg); for a pose the orientation error e_R (k, 3), rad, base frame, the rotational
+    g·M̄ (kg·m²) and the model's rotational inertia range (kg·m²)."""
 
     t: Vec
     q: Vec
@@ -113,28 +136,32 @@ class TaskRun:
     settings: TaskRunSettings
     mbar: float
     inertia_range: tuple[float, float]
+    orientation_error: Vec | None = None
+    rotational_mbar: float | None = None
+    rotational_range: tuple[float, float] | None = None
 
 
 def controller_values(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRunSettings,
-                      mbar: float, posture: Sequence[float]) -> dict[str, Any]:
+                      mbar: float | Sequence[float], posture: Sequence[float]) -> dict[str, Any]:
     """The controller node's parameters of the run: the task's arm and knots (base frame), the
-    law with `mbar` (kg) on every axis and the posture `posture` (rad); no torque limit and no
-    guard (the in-process run has none)."""
-    s, imp = settings, settings.impedance
+    law with `mbar` (kg; one, or one per task axis) and the posture `posture` (rad); no torque
+    limit and no guard (the in-process run has none)."""
+    s, imp = settings, settings.task_impedance
+    m = imp.axes
     points = task.knot_points()
     return {
         "robot_description_file": os.path.join(os.fspath(urdf_dir), task.urdf),
         "base_frame": task.base_frame,
         "tool_frame": task.tool_frame,
         "locked_joints": [f"{name}:{value!r}" for name, value in task.locked_joints.items()],
-        "task.space": "position",
+        "task.space": s.space,
         "model.mass_scale": s.mass_scale,
         "law": s.law,
         "control_period": s.period,
         "impedance.mass": [float(v) for v in imp.mass],
         "impedance.damping": [float(v) for v in imp.damping],
         "impedance.stiffness": [float(v) for v in imp.stiffness],
-        "tde.mbar": [mbar] * 3,
+        "tde.mbar": [float(mbar)] * m if isinstance(mbar, float | int) else [float(v) for v in mbar],
         "tde.lpf_cutoff": 0.0,
         "tde.estimator": "paper",
         "pb_ic.kp": [PAPER_CONTROLLER["pb_ic.kp"][0]],  # the `paper` profile's, tuned under ideal sensors as here
@@ -155,10 +182,24 @@ def controller_values(task: RobotTask, urdf_dir: str | os.PathLike[str], setting
     }
 
 
+def _pose_mbar(inertia: TaskInertia, top: float) -> tuple[float, ...]:
+    """A pose's g·M̄ per axis (kg, kg·m²): each group's smallest eigenvalue of its block of Λ,
+    the rotational one times the factor (of a grid from 1/4 to 8) that keeps the coupled modes'
+    smallest ratio highest, all scaled so that their largest ratio is `top`."""
+    (t_lo, _), (r_lo, _) = (g.inertia for g in inertia.groups)
+    best: tuple[float, tuple[float, ...]] = (-math.inf, ())
+    for f in np.geomspace(0.25, 8.0, 31).tolist():
+        base = (t_lo,) * 3 + (f * r_lo,) * 3
+        lo, hi = inertia.ratios(base)
+        best = max(best, (lo / hi, tuple(top / hi * b for b in base)))
+    return best[1]
+
+
 @dataclass(frozen=True)
 class TaskSetUp:
     """A run before its first step: the controller's parameters and core, the plant, the g·M̄x
-    (kg) and the model's inertia range along the task (kg), the steps."""
+    (kg) and the model's inertia range along the task (kg), the steps; for a pose the model's
+    `TaskInertia` along the task and the per-axis g·M̄ (kg, kg·m²)."""
 
     values: dict[str, Any]
     controller: ArmController
@@ -166,6 +207,8 @@ class TaskSetUp:
     mbar: float
     inertia_range: tuple[float, float]
     steps: int
+    task_inertia: TaskInertia | None = None
+    axis_mbar: tuple[float, ...] = ()
 
 
 def set_up_task(
@@ -178,13 +221,20 @@ def set_up_task(
     model = true.with_mass_scale(s.mass_scale)
     joints = task_joints(task, true)
     lo, hi = position_inertia_range(task, model, joints)
-    imp = s.impedance
-    if imp.axes != 3:
-        raise ParameterError(f"the impedance has {imp.axes} axes, the task 3: give one value per axis")
+    if s.impedance.axes != 3 or s.rotational_impedance.axes != 3:
+        raise ParameterError("the impedance and the rotational impedance take 3 axes each: give one value per axis")
+    imp = s.task_impedance
     r_hi = min(stable_mass_ratios(float(b / m), float(k / m), s.period)[1]
                for m, b, k in zip(imp.mass, imp.damping, imp.stiffness))
     mbar = s.mbar_fraction * r_hi * lo
-    values = controller_values(task, urdf_dir, s, mbar, joints[0])
+    inertia: TaskInertia | None = None
+    axis_mbar: tuple[float, ...] = (mbar,) * 3
+    if s.space == "pose":
+        inertia = pose_task_inertia(np.array([j @ np.linalg.solve(model.mass_matrix(q), j.T)
+                                              for q, j in ((q, model.jacobian(q)) for q in joints)]))
+        axis_mbar = _pose_mbar(inertia, s.mbar_fraction * r_hi)
+        mbar, (lo, hi) = axis_mbar[0], inertia.groups[0].inertia
+    values = controller_values(task, urdf_dir, s, list(axis_mbar), joints[0])
     controller = ArmController(values)
     plant_arm = true.with_payload(s.payload_mass) if s.payload_mass else true
     n = true.dof
@@ -196,21 +246,24 @@ def set_up_task(
     plant = UrdfPlant(plant_arm, wall=WallPlane(point=task.wall_point, normal=task.normal), friction=friction,
                       period=s.period, q0=joints[0])
     steps = round((task.knots.times[-1] if s.duration is None else s.duration) / s.period)
-    return TaskSetUp(values, controller, plant, mbar, (lo, hi), steps)
+    return TaskSetUp(values, controller, plant, mbar, (lo, hi), steps, inertia, axis_mbar)
 
 
 def run_task(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRunSettings | None = None) -> TaskRun:
     """The task's run with `settings` (default `TaskRunSettings()`); ParameterError for a law
     that does not run on the task's axes, or gains it refuses. The controller is the node's
     core (`ArmController`) reading the plant's ideal sensors as the controller node reads the
-    simulator's messages: q, q̇ of the joints, the F/T sensor's force in the tool frame, the
-    time of the step's stamp."""
+    simulator's messages: q, q̇ of the joints, the F/T sensor's wrench in the tool frame, the
+    time of the step's stamp. x, ẋ and the reference are the position's rows (a pose's
+    orientation error is `TaskRun.orientation_error`)."""
     s = settings or TaskRunSettings()
     setup = set_up_task(task, urdf_dir, s)
     controller, plant, steps = setup.controller, setup.plant, setup.steps
     n = plant.arm.dof
     out = {k: np.empty((steps + 1, w)) for k, w in
            (("q", n), ("dq", n), ("x", 3), ("dx", 3), ("xd", 3), ("dxd", 3), ("ddxd", 3), ("f_ext", 3), ("tau", n))}
+    pose = s.space == "pose"
+    rot: Vec = np.empty((steps + 1, 3))
     t_all: Vec = np.empty(steps + 1)
     for k in range(steps + 1):
         reading = plant.read()
@@ -219,14 +272,19 @@ def run_task(task: RobotTask, urdf_dir: str | os.PathLike[str], settings: TaskRu
         step = controller.step(state)
         ref, tau = step.reference, step.tau
         t_all[k] = t
-        for key, v in (("q", state.q), ("dq", state.dq), ("x", state.x), ("dx", state.dx), ("xd", ref.x),
-                       ("dxd", ref.dx), ("ddxd", ref.ddx), ("f_ext", plant.contact_force()), ("tau", tau)):
+        for key, v in (("q", state.q), ("dq", state.dq), ("x", state.x[:3]), ("dx", state.dx[:3]), ("xd", ref.x[:3]),
+                       ("dxd", ref.dx[:3]), ("ddxd", ref.ddx[:3]), ("f_ext", plant.contact_force()), ("tau", tau)):
             out[key][k] = v
+        if pose:
+            rot[k] = state.x[3:]
         if controller.faults:
             raise ParameterError(f"the law {s.law} gave a non-finite torque at t = {t:.3f} s")
         if k < steps:
             plant.step(tau)
-    return TaskRun(t_all, settings=s, mbar=setup.mbar, inertia_range=setup.inertia_range, **out)
+    groups = setup.task_inertia.groups if setup.task_inertia is not None else None
+    return TaskRun(t_all, settings=s, mbar=setup.mbar, inertia_range=setup.inertia_range, **out,
+                   orientation_error=rot if groups else None, rotational_mbar=setup.axis_mbar[3] if groups else None,
+                   rotational_range=groups[1].inertia if groups else None)
 
 
 @dataclass(frozen=True)
