@@ -1,6 +1,7 @@
 """The paper's experiment on the Panda and the UR5, in process (imcic_ros/sim/urdf/task_run.py):
-the proposed law on the tool's position against the table, with the 6 kg payload and the 10 %
-model error. Each run is the whole 20 s task (~5 s here): `make check` leaves this file out."""
+the proposed law on the tool's position (and on the Panda its pose) against the table, with the
+6 kg payload and the 10 % model error. Each run is the whole 20 s task (~5 s here): `make check`
+leaves this file out (test_pose_task.py has the pose's short runs)."""
 
 from __future__ import annotations
 
@@ -12,17 +13,25 @@ import numpy as np
 import pytest
 
 from imcic_ros.core.robot.tasks import PANDA, UR5
+from imcic_ros.core.task_space import rotation_log
 from imcic_ros.paper.robots import ROBOT_RUNS
 from imcic_ros.sim.urdf.task_run import TaskRun, TaskRunSettings, describe, run_task, task_metrics
 
 URDF = Path(__file__).resolve().parents[1] / "urdf"
 PAYLOAD = TaskRunSettings(payload_mass=6.0)
+POSE = replace(PAYLOAD, space="pose")
 
 
 @pytest.fixture(scope="module")
 def panda_with_payload() -> TaskRun:
     """The Panda's run with the payload, shared by the tests that read it (~5 s each)."""
     return run_task(PANDA, URDF, PAYLOAD)
+
+
+@pytest.fixture(scope="module")
+def panda_pose_with_payload() -> TaskRun:
+    """The same run on the pose task (six axes, the orientation held about the start's)."""
+    return run_task(PANDA, URDF, POSE)
 
 
 @pytest.mark.parametrize("task", [PANDA, UR5], ids=lambda t: t.robot)
@@ -104,3 +113,43 @@ def test_imcic_paper_refuses_a_robot_without_a_task(capsys: pytest.CaptureFixtur
 
     assert main(["paper", "--robot", "kuka", "--quiet"]) == 2
     assert "known: panda, ur5" in capsys.readouterr().err
+
+
+def test_the_pose_task_holds_the_orientation_with_the_position_tasks_results(
+    panda_with_payload: TaskRun, panda_pose_with_payload: TaskRun
+) -> None:
+    """Free motion, impact on the table and the slide: the pose task holds the tool's orientation
+    within 1 mrad (a fingertip 0.1 m from the flange then moves under 0.1 mm, the free motion's
+    bound here), where the position task lets it turn by tenths of a radian, and its position
+    results are the position task's (paths within 0.01 mm, a tenth of that bound)."""
+    pose, position = panda_pose_with_payload, panda_with_payload
+    assert pose.orientation_error is not None and pose.rotational_mbar is not None
+    arm = PANDA.arm(URDF)
+    r0 = arm.forward_kinematics(position.q[0])[1]
+    drift = max(float(np.linalg.norm(rotation_log(arm.forward_kinematics(q)[1] @ r0.T))) for q in position.q[::20])
+    error = np.linalg.norm(pose.orientation_error, axis=1)
+    a, b = task_metrics(pose, PANDA), task_metrics(position, PANDA)
+    print(f"\npose: orientation error max {error.max():.3g} rad (RMS {np.sqrt(np.mean(error ** 2)):.3g}), the position "
+          f"task's turn {drift:.3f} rad; paths {1e3 * np.abs(pose.x - position.x).max():.5f} mm apart; g·M̄ "
+          f"{pose.mbar:.3f} kg, {pose.rotational_mbar:.5f} kg·m²\n" + describe(a))
+    assert error.max() < 1e-3 < 0.01 * drift
+    assert np.abs(pose.x - position.x).max() < 1e-5
+    assert a.first_contact_s == b.first_contact_s and a.contact_lost_s == 0.0 and a.free_deviation_mm < 0.1
+    assert abs(a.impact_force_n - b.impact_force_n) <= 0.01 * b.impact_force_n
+    assert max(a.sigma_rms_contact) < 0.05 * 12.0
+    rest = (pose.t > 14.5) & (pose.t < 15.0)
+    np.testing.assert_allclose(-pose.f_ext[rest, 2], 400.0 * 0.03 * 1.5e5 / (1.5e5 + 400.0), rtol=0.01)
+
+
+def test_the_null_space_posture_does_not_load_the_pose_task(panda_pose_with_payload: TaskRun) -> None:
+    """The Panda's pose task leaves a one-dimensional null space: the posture term changes the
+    task σ by under 1 %, and without it the elbow wanders along the self-motion."""
+    without = run_task(PANDA, URDF, replace(POSE, posture_stiffness=0.0, posture_damping=0.0))
+    a, b = task_metrics(panda_pose_with_payload, PANDA), task_metrics(without, PANDA)
+    rms_a, rms_b = np.linalg.norm(a.sigma_rms_contact), np.linalg.norm(b.sigma_rms_contact)
+    travel_a, travel_b = np.ptp(panda_pose_with_payload.q, axis=0).max(), np.ptp(without.q, axis=0).max()
+    print(f"\npose: contact σ RMS with the posture {rms_a:.6f} N, without {rms_b:.6f} N; joint travel {travel_a:.3f} "
+          f"against {travel_b:.3f} rad")
+    assert abs(rms_a - rms_b) <= 0.01 * max(rms_a, rms_b)
+    assert without.orientation_error is not None and np.abs(without.orientation_error).max() < 1e-3
+    assert travel_a < travel_b
