@@ -17,7 +17,7 @@ from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.robot.arm_controller import ArmController, controller_for
 from imcic_ros.core.robot.tasks import PANDA
 from imcic_ros.errors import ParameterError, UnstableGainError
-from imcic_ros.sim.urdf.task_run import TaskRunSettings, set_up_task
+from imcic_ros.sim.urdf.task_run import TaskRunSettings, TaskSetUp, set_up_task
 
 URDF = Path(__file__).resolve().parents[1] / "urdf"
 #: A stiffer rotational impedance than the task's (poles at −20 rad/s, double): the rest
@@ -33,14 +33,30 @@ def pose_values() -> dict[str, Any]:
     return set_up_task(PANDA, URDF, TaskRunSettings(space="pose", duration=0.01)).values
 
 
-def _at_rest_under_a_moment(law: str, seconds: float) -> tuple[np.ndarray, np.ndarray]:
+@pytest.fixture(scope="module")
+def pose_core(pose_values: dict[str, Any]) -> ArmController:
+    """The pose task's controller core, whose `check_parameters` checks a set on its arm."""
+    return ArmController(pose_values)
+
+
+@pytest.fixture(scope="module")
+def stiff_setup() -> TaskSetUp:
+    """The Panda's pose task with the payload and the STIFF rotational impedance, for 0.7 s (the
+    rest before the approach), whose plant and controller the equilibrium runs restart."""
+    return set_up_task(PANDA, URDF, TaskRunSettings(payload_mass=6.0, space="pose", rotational_impedance=STIFF,
+                                                    duration=0.7))
+
+
+def _at_rest_under_a_moment(setup: TaskSetUp, law: str) -> tuple[np.ndarray, np.ndarray]:
     """The orientation error e_R (k, 3), rad, and the measured F_e's moment (k, 3), N·m, of the
-    Panda (6 kg payload) at the task's first knot, its reference at rest, with the moment M_ENV
-    applied from t = 0: the plant gets the joint torque J_ωᵀ M_env (held over each period) and the
-    F/T sensor reads the tool's moment on the environment, −M_env, in the tool frame."""
-    setup = set_up_task(PANDA, URDF, TaskRunSettings(law=law, payload_mass=6.0, space="pose",
-                                                     rotational_impedance=STIFF, duration=seconds))
+    Panda (6 kg payload) at the task's first knot, its reference at rest, under `law` from rest,
+    with the moment M_ENV applied from t = 0: the plant gets the joint torque J_ωᵀ M_env (held
+    over each period) and the F/T sensor reads the tool's moment on the environment, −M_env, in
+    the tool frame."""
     controller, plant, arm = setup.controller, setup.plant, setup.plant.arm
+    plant.reset(np.array(setup.values["nullspace.posture"]))  # the first knot's joints, at rest
+    controller.set_parameters({"law": law})
+    controller.activate()
     errors, moments = [], []
     for k in range(setup.steps + 1):
         reading = plant.read()
@@ -57,10 +73,10 @@ def _at_rest_under_a_moment(law: str, seconds: float) -> tuple[np.ndarray, np.nd
 
 
 @pytest.mark.parametrize("law", ["imc_tde", "db_ic", "pb_ic", "im_ic"])
-def test_the_rest_equilibrium_holds_on_the_rotational_axes_under_a_moment(law: str) -> None:
+def test_the_rest_equilibrium_holds_on_the_rotational_axes_under_a_moment(stiff_setup: TaskSetUp, law: str) -> None:
     """Kd (x_d − x) = F_e on rx, ry, rz at rest: −Kd e_R = F_e, the moment of the tool on the
     environment, to 0.1 % of the moment, for every law (each one's fixed point at rest is u = 0)."""
-    errors, moments = _at_rest_under_a_moment(law, 0.7)
+    errors, moments = _at_rest_under_a_moment(stiff_setup, law)
     np.testing.assert_allclose(moments[-1], -M_ENV, rtol=1e-12, atol=1e-12)  # the sensor's moment, base frame
     held = -STIFF.stiffness * errors[-1]
     print(f"\n{law}: Kd·(−e_R) {held.tolist()} N·m against F_e {moments[-1].tolist()} N·m")
@@ -70,10 +86,10 @@ def test_the_rest_equilibrium_holds_on_the_rotational_axes_under_a_moment(law: s
 
 
 def test_the_pose_controller_has_six_axes_and_needs_the_moment(pose_values: dict[str, Any]) -> None:
-    core = ArmController(pose_values)
+    core = ArmController(pose_values)  # its own: the test steps it
     assert core.axis_names == ("x", "y", "z", "rx", "ry", "rz")
     assert core.settings.space.dimension == 6 and core.settings.law_config.impedance.axes == 6
-    q = set_up_task(PANDA, URDF, TaskRunSettings(space="pose", duration=0.01)).plant.q
+    q = np.array(pose_values["nullspace.posture"])  # the first knot's joints
     state = core.measure(0.0, q, np.zeros(7), np.zeros(6))
     assert len(state.x) == len(state.f_ext) == len(state.jac) == 6
     assert state.x[3:] == (0.0, 0.0, 0.0)  # R_d is the orientation at the first step
@@ -98,36 +114,42 @@ def test_the_controller_node_refuses_the_pose(pose_values: dict[str, Any]) -> No
     ],
 )
 def test_a_per_axis_value_of_the_wrong_length_is_refused(
-    pose_values: dict[str, Any], change: dict[str, Any], reason: str
+    pose_values: dict[str, Any], pose_core: ArmController, change: dict[str, Any], reason: str
 ) -> None:
     with pytest.raises(ParameterError, match=re.escape(reason)):
         ArmController({**pose_values, **change})
+    with pytest.raises(ParameterError, match=re.escape(reason)):
+        pose_core.check_parameters(change)
 
 
-def test_a_rotational_mbar_outside_its_window_is_refused_with_the_reason(pose_values: dict[str, Any]) -> None:
+def test_a_rotational_mbar_outside_its_window_is_refused_with_the_reason(
+    pose_values: dict[str, Any], pose_core: ArmController
+) -> None:
     """The rotational block of Λ along the task (kg·m²) has a range of its own: one M̄ for every
     axis, or a rotational M̄ in kg, is refused naming the rotational axes and their window."""
-    groups = ArmController(pose_values).settings.law_config.task_inertia.groups  # type: ignore[union-attr]
+    groups = pose_core.settings.law_config.task_inertia.groups  # type: ignore[union-attr]
     (t_lo, t_hi), (r_lo, r_hi) = groups[0].inertia, groups[1].inertia
     print(f"\nthe Panda's task: Λ translational {t_lo:.4f}-{t_hi:.4f} kg, rotational {r_lo:.5f}-{r_hi:.5f} kg·m²")
     assert groups[1].unit == "kg*m^2" and r_hi / r_lo > 10.0 and r_hi < 0.2 < t_lo
     translational = pose_values["tde.mbar"][:3]
     for rotational in ([0.05] * 3, [1e-4] * 3):
         with pytest.raises(UnstableGainError) as err:
-            ArmController({**pose_values, "tde.mbar": translational + rotational})
+            pose_core.check_parameters({"tde.mbar": translational + rotational})
         text = str(err.value)
         assert "on the rotational axes (rx, ry, rz)" in text and "kg*m^2" in text, text
         assert f"({r_lo:.4g} … {r_hi:.4g} kg*m^2)" in text
     with pytest.raises(UnstableGainError, match=r"on the translational axes \(x, y, z\)"):
-        ArmController({**pose_values, "tde.mbar": [50.0] * 3 + pose_values["tde.mbar"][3:]})
+        pose_core.check_parameters({"tde.mbar": [50.0] * 3 + pose_values["tde.mbar"][3:]})
+    with pytest.raises(UnstableGainError, match=r"on the rotational axes"):  # at start-up as well
+        ArmController({**pose_values, "tde.mbar": translational + [0.05] * 3})
 
 
 def test_each_group_inside_its_window_can_still_be_unstable_through_the_coupling(
-    pose_values: dict[str, Any]
+    pose_values: dict[str, Any], pose_core: ArmController
 ) -> None:
     """M̄ at 0.95 of each group's upper end passes each group's check, but the coupled modes of
     Λ⁻¹ g·M̄ reach beyond r_max: refused, and the ratio is the eigenvalue of Λ⁻¹ M̄ itself."""
-    core = ArmController(pose_values)
+    core = pose_core
     config = core.settings.law_config
     inertia = config.task_inertia
     assert inertia is not None
@@ -140,6 +162,6 @@ def test_each_group_inside_its_window_can_still_be_unstable_through_the_coupling
     hi = inertia.ratios(mbar)[1]
     assert hi > r_max
     with pytest.raises(UnstableGainError, match=rf"couple through the operational inertia.*reaches {hi:.3g}"):
-        ArmController({**pose_values, "tde.mbar": mbar})
-    ArmController(pose_values)  # the run's own M̄ keeps every mode inside
+        core.check_parameters({"tde.mbar": mbar})
+    core.check_parameters({"tde.mbar": pose_values["tde.mbar"]})  # the run's own M̄ keeps every mode inside
     assert inertia.ratios(pose_values["tde.mbar"])[1] < r_max
