@@ -167,8 +167,8 @@ class ImcTde(ControlLaw):
             "tde.mbar",
             (3.5, 3.5),
             "kg",
-            "TDE gain M-bar_x of (33), diagonal [x, y], tuned (imcic tune; the paper profile's 2.485 under ideal "
-            "sensors); "
+            "TDE gain M-bar_x of (33), diagonal [x, y] (a URDF arm: one, or one per task axis), tuned (imcic tune; "
+            "the paper profile's 2.485 under ideal sensors); "
             "must stay below the stability limit (4/3 of the smallest operational inertia; "
             "tde.estimator delay_aware and observer: the range of their own loop)",
             0.0,
