@@ -261,3 +261,22 @@ def test_a_joint_state_must_name_every_joint_of_the_chain() -> None:
         arm.joint_indices(["panda_joint1", "panda_joint3"])
     lacking = str(err.value).split(" lack ")[1].split(" of the arm")[0]
     assert lacking == "'panda_joint2', 'panda_joint4', 'panda_joint5', 'panda_joint6', 'panda_joint7'", lacking
+
+
+def test_the_joint_origins_are_the_arms_polyline_in_the_base_frame() -> None:
+    arm = ArmModel()
+    model = planar(arm)
+    l1, l2 = arm.link_lengths
+    for q, _ in states(model, 5):
+        elbow = [l1 * math.cos(q[0]), l1 * math.sin(q[0]), 0.0]
+        points = model.joint_origins(q)
+        # the base, joint 1 at the base, joint 2 at the elbow, the tool at the closed form's tip
+        np.testing.assert_allclose(points[:3], [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], elbow], atol=1e-12)
+        np.testing.assert_allclose(points[3, :2], arm.forward_kinematics(q), atol=1e-12)
+    turned, plain = ur5("base"), ur5()
+    for q, _ in states(plain, 5):
+        ours, theirs = turned.joint_origins(q), plain.joint_origins(q)
+        assert ours.shape == (8, 3)
+        np.testing.assert_array_equal(ours[-1], turned.tool_position(q))
+        # base is base_link turned by π about z, at the same origin
+        np.testing.assert_allclose(ours, theirs @ np.diag([-1.0, -1.0, 1.0]), atol=1e-12)

@@ -22,7 +22,8 @@ with its parameter timeline (`timeline`).
 from __future__ import annotations
 
 from array import array
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -58,6 +59,7 @@ __all__ = [
     "RunTopics",
     "read_recording",
     "require_samples",
+    "run_reader",
     "segments",
     "stamp_times",
 ]
@@ -104,20 +106,12 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
     /arm2/imcic_controller and /arm2/imcic_sim): `namespace` None finds it from the topics,
     and a bag with runs under several namespaces needs it said ("/arm2", "" for the root).
     The whole run is held in memory (~0.7 MB per s of sim time); `analyze.analyze_bag` is not."""
-    from rosbags.highlevel import AnyReader
-
-    folder, note = open_bag(path)
     rows = {kind: _Rows(width) for kind, width in WIDTHS.items()}
-    try:
-        with AnyReader([folder], default_typestore=typestore()) as reader:
-            run = RunTopics(folder, reader, namespace, note)
-            for conn, t_log, raw in reader.messages(connections=run.sensor_connections):
-                kind, stamp, row = run.decode(reader, conn, t_log, raw)
-                rows[kind].add(stamp, row)
-    except ImcicError:
-        raise
-    except Exception as err:  # rosbags' own errors: a broken or foreign file
-        raise BagError(f"cannot read {folder}: {err}") from err
+    with run_reader(path, namespace) as (folder, reader, run):
+        for conn, t_log, raw in reader.messages(connections=run.sensor_connections):
+            kind, stamp, row = run.decode(reader, conn, t_log, raw)
+            rows[kind].add(stamp, row)
+    note = run.note
     ns, counts, truth_topic = run.namespace, run.counts, run.truth_topic
     (jt, jv), (wt, wv), (rt, rv) = rows["joints"].table(), rows["wrench"].table(), rows["reference"].table()
     keys, at_wrench, unpaired = run.inputs.paired(jt, wt, rt)
@@ -147,6 +141,23 @@ def read_recording(path: Path | str, namespace: str | None = None) -> Recording:
         *truth,
     )
     return Recording(folder, samples, q, dq, parameters, changes, counts, note is not None, notes, ns, clock)
+
+
+@contextmanager
+def run_reader(path: Path | str, namespace: str | None = None) -> Iterator[tuple[Path, Any, RunTopics]]:
+    """(folder, rosbags reader, `RunTopics`) of the run in the bag at `path`, recovered first
+    if needed (`namespace` as in `read_recording`); rosbags' own errors, of a broken or foreign
+    file, raised as BagError."""
+    from rosbags.highlevel import AnyReader
+
+    folder, note = open_bag(path)
+    try:
+        with AnyReader([folder], default_typestore=typestore()) as reader:
+            yield folder, reader, RunTopics(folder, reader, namespace, note)
+    except ImcicError:
+        raise
+    except Exception as err:  # rosbags' own errors: a broken or foreign file
+        raise BagError(f"cannot read {folder}: {err}") from err
 
 
 #: The rows kept of each sensor topic: joints (q, q̇, effort), wrench (F_e x, y), reference
@@ -183,6 +194,7 @@ class RunTopics:
             for conn, t_log, raw in reader.messages(connections=self.event_connections)
         ] if self.event_connections else []
         self._note = note
+        self.note = note  # the recovery's, if any
         self.inputs = ControllerInputs.of(*self.timeline()[:2])
         self._joints, self._truth_joints = self.inputs.joint_maps()
 

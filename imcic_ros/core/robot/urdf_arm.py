@@ -262,6 +262,20 @@ class UrdfArm:
         p = pin.updateFramePlacement(self._model, self._data, self._fid).translation
         return p if self._base_is_world else self._rbt @ (p - self._chain.base_position)
 
+    def joint_origins(self, q: Vec) -> Mat:
+        """The arm's polyline at q, (n + 2, 3) m in the base frame: the base frame's origin, the
+        origin of each chain joint (base to tool) and the tool frame's origin; what a drawing of
+        the links joins."""
+        pin.forwardKinematics(self._model, self._data, self._q(q))
+        tool, _ = self._pose()
+        points = np.empty((self._n + 2, 3))
+        points[0] = 0.0
+        for j in range(1, self._n + 1):
+            p = self._data.oMi[j].translation
+            points[j] = p if self._base_is_world else self._rbt @ (p - self._chain.base_position)
+        points[-1] = tool
+        return points
+
     def jacobian(self, q: Vec) -> Mat:
         """J(q), (6, n): [linear; angular] velocity of the tool frame = J q̇, base orientation."""
         return self._to_base(pin.computeFrameJacobian(self._model, self._data, self._q(q), self._fid, _LWA))

@@ -262,14 +262,14 @@ def run_sigma(run: TaskRun) -> Vec:
     return impedance_error(run.settings.impedance, run.xd, run.dxd, run.ddxd, run.x, run.dx, ddx, run.f_ext)
 
 
-def wall_press(run: TaskRun, task: RobotTask) -> Vec:
-    """The force of `run` into the task's wall along its normal (steps + 1,), N: positive while
-    the tool presses."""
+def wall_press(run: TaskRun, task: RobotTask | WallPlane) -> Vec:
+    """The force of `run` into the task's wall (or a wall plane: a recorded run's) along its
+    normal (steps + 1,), N: positive while the tool presses."""
     return -(run.f_ext @ (np.array(task.normal) / np.linalg.norm(task.normal)))
 
 
-def task_metrics(run: TaskRun, task: RobotTask) -> TaskMetrics:
-    """`TaskMetrics` of `run` (σ: `run_sigma`)."""
+def task_metrics(run: TaskRun, task: RobotTask | WallPlane) -> TaskMetrics:
+    """`TaskMetrics` of `run` (σ: `run_sigma`) against the task's wall (or a wall plane)."""
     t, period = run.t, run.settings.period
     sigma = run_sigma(run)
     contact = wall_press(run, task) > 0.0

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from imcic_ros.core.parameters import SIM_NODE, defaults, specs
 from imcic_ros.core.robot.arm_setup import arm_from_parameters, known_task, merge_arm, spread, urdf_source
-from imcic_ros.core.robot.tasks import task_joints
+from imcic_ros.core.robot.tasks import RobotTask, task_joints
 from imcic_ros.errors import ParameterError
 from imcic_ros.sim.sensors import SensorParams as PlanarSensorParams
 from imcic_ros.sim.urdf.contact import WallPlane
@@ -36,7 +36,7 @@ from imcic_ros.sim.urdf.friction import JointFriction
 from imcic_ros.sim.urdf.plant import UrdfPlant
 from imcic_ros.sim.urdf.sensors import SensorParams
 
-__all__ = ["ArmMeasurement", "ArmWorld", "arm_world_from_parameters"]
+__all__ = ["ArmMeasurement", "ArmWorld", "arm_world_from_parameters", "wall_of"]
 
 Vec = NDArray[np.float64]
 #: Simulator parameters of the planar arm's sensor chain that a URDF arm does not take.
@@ -102,6 +102,21 @@ def _sensors(v: Mapping[str, Any]) -> SensorParams:
     return SensorParams(**{name: getattr(planar, name) for name in shared})
 
 
+def wall_of(values: Mapping[str, Any], task: RobotTask | None) -> WallPlane | None:
+    """The wall of the simulator's parameters `values` (all of them, merged): the plane
+    `wall.point`, `wall.normal` with `wall.stiffness`, `wall.damping`; when neither is given,
+    the wall of `task` (the arm's known task, `arm_setup.known_task`), or None (no wall)."""
+    point, normal = list(values["wall.point"]), list(values["wall.normal"])
+    if bool(point) != bool(normal):
+        raise ParameterError("wall.point and wall.normal come together: give both (a plane), or neither")
+    if not point and task is not None:
+        point, normal = list(task.wall_point), list(task.normal)
+    if not point:
+        return None
+    return WallPlane(point=tuple(point), normal=tuple(normal), stiffness=float(values["wall.stiffness"]),
+                     damping=float(values["wall.damping"]))
+
+
 def arm_world_from_parameters(values: Mapping[str, Any]) -> ArmWorld:
     """The world of a URDF arm from the simulator's parameters (defaults for those not given);
     ParameterError names what cannot be."""
@@ -126,15 +141,7 @@ def arm_world_from_parameters(values: Mapping[str, Any]) -> ArmWorld:
         str(v["friction.model"]),
     )
     task = known_task(source, arm)
-    point, normal = list(v["wall.point"]), list(v["wall.normal"])
-    if bool(point) != bool(normal):
-        raise ParameterError("wall.point and wall.normal come together: give both (a plane), or neither")
-    if not point and task is not None:
-        point, normal = list(task.wall_point), list(task.normal)
-    wall = None
-    if point:
-        wall = WallPlane(point=tuple(point), normal=tuple(normal), stiffness=float(v["wall.stiffness"]),
-                         damping=float(v["wall.damping"]))
+    wall = wall_of(v, task)
     q0 = np.array(v["initial_positions"], dtype=np.float64)
     if not q0.size:
         if task is None:
