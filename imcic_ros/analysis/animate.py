@@ -24,7 +24,7 @@ from imcic_ros.core.samples import Samples
 from imcic_ros.errors import AnalysisError
 from imcic_ros.interface import FORCE_ARROW_M_PER_N
 
-__all__ = ["ArmDrawing", "animate", "frame_indices"]
+__all__ = ["SIGMA_FLOOR", "ArmDrawing", "animate", "envelope", "frame_indices", "write_frames"]
 
 SIGMA_FLOOR = 1e-3  # N: |σ| is drawn on a log axis
 
@@ -46,7 +46,7 @@ def frame_indices(t: NDArray[np.float64], frame_period: float) -> NDArray[np.int
     return np.unique(np.minimum(np.searchsorted(t, marks - 1e-9), len(t) - 1))
 
 
-def _envelope(
+def envelope(
     t: NDArray[np.float64], values: NDArray[np.float64], points: int = 1500
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """At most `points` samples of (N, k) `values`, each bucket's maximum: the strip chart
@@ -101,33 +101,49 @@ def animate(
     label = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", family="monospace", fontsize=9, animated=True)
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(title or "run")
-    t_strip, sigma_strip = _envelope(t, sigma)
+    t_strip, sigma_strip = envelope(t, sigma)
     strip.semilogy(t_strip, sigma_strip[:, 0], lw=0.7, color="tab:purple", label="|σ_x|")
     strip.semilogy(t_strip, sigma_strip[:, 1], lw=0.7, color="tab:orange", label="|σ_y|")
     cursor = strip.axvline(t[0], color="k", lw=1, animated=True)
     strip.set(xlabel="t (s)", ylabel="|σ| (N)", xlim=(t[0], t[-1]))
     strip.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    # Everything that does not move is drawn once; each frame restores it and draws only the
-    # arm, the reference, the force, the text and the cursor (axes and ticks cost ~0.1 s a draw).
+
+    def update(k: int) -> list[tuple[Any, Any]]:
+        links.set_data(pts[k, :, 0], pts[k, :, 1])
+        ref.set_data([samples.xd[k, 0]], [samples.xd[k, 1]])
+        tip, f = pts[k, 2], samples.f_ext[k]
+        arrow.set_data([tip[0], tip[0] + FORCE_ARROW_M_PER_N * f[0]], [tip[1], tip[1] + FORCE_ARROW_M_PER_N * f[1]])
+        label.set_text(f"t = {t[k]:6.2f} s\nF_e,y = {f[1]:7.1f} N\n|σ| = {sigma[k, 0]:.2g} / {sigma[k, 1]:.2g} N")
+        cursor.set_xdata([t[k], t[k]])
+        return [(ax, links), (ax, ref), (ax, arrow), (ax, label), (strip, cursor)]
+
+    return write_frames(fig, frames, update, out, frame_period, progress)
+
+
+def write_frames(
+    fig: Any,
+    frames: NDArray[np.int64],
+    update: Callable[[int], list[tuple[Any, Any]]],
+    out: Path,
+    frame_period: float,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Write one frame of `fig` per sample index of `frames` to `out` (.gif or .mp4) and close
+    the figure: `update(k)` moves the animated artists to sample k and returns them with their
+    axes, (axes, artist), in drawing order. Everything that does not move is drawn once; each
+    frame restores it and draws only those artists (axes and ticks cost ~0.1 s a draw)."""
     canvas: Any = fig.canvas  # Agg: copy_from_bbox, restore_region, buffer_rgba
-    canvas.draw()
-    background = canvas.copy_from_bbox(fig.bbox)
-    fps = max(1, round(1.0 / frame_period))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    writer = _Writer(out, fps, canvas.get_width_height())
     try:
+        canvas.draw()
+        background = canvas.copy_from_bbox(fig.bbox)
+        fps = max(1, round(1.0 / frame_period))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        writer = _Writer(out, fps, canvas.get_width_height())
         for n, k in enumerate(frames):
             canvas.restore_region(background)
-            links.set_data(pts[k, :, 0], pts[k, :, 1])
-            ref.set_data([samples.xd[k, 0]], [samples.xd[k, 1]])
-            tip, f = pts[k, 2], samples.f_ext[k]
-            arrow.set_data([tip[0], tip[0] + FORCE_ARROW_M_PER_N * f[0]], [tip[1], tip[1] + FORCE_ARROW_M_PER_N * f[1]])
-            label.set_text(f"t = {t[k]:6.2f} s\nF_e,y = {f[1]:7.1f} N\n|σ| = {sigma[k, 0]:.2g} / {sigma[k, 1]:.2g} N")
-            cursor.set_xdata([t[k], t[k]])
-            for artist in (links, ref, arrow, label):
-                ax.draw_artist(artist)
-            strip.draw_artist(cursor)
+            for axes, artist in update(int(k)):
+                axes.draw_artist(artist)
             writer.add(np.asarray(canvas.buffer_rgba())[:, :, :3])
             if progress is not None:
                 progress(n + 1, len(frames))

@@ -22,9 +22,19 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
     from imcic_ros.analysis.tables import bag_table
     from imcic_ros.bags import analyze
+    from imcic_ros.bags.arm_analyze import analyze_arm_bag
+    from imcic_ros.bags.arm_reader import is_arm_bag
 
     results: list[Any] = []
+    arms: list[Any] = []  # the reports of URDF arms' runs (bags.arm_analyze)
     for bag in args.bags:
+        if is_arm_bag(bag, args.namespace):
+            if args.plots:
+                print(f"imcic analyze: {bag} is a URDF arm's run: --plots draws the planar arm's figures only "
+                      "(imcic animate draws this run)", file=sys.stderr)
+                return 2
+            arms.extend(analyze_arm_bag(bag, args.namespace))
+            continue
         # The plots need every sample in memory; the reports alone are read block by block.
         parts: list[Any]
         if args.plots:
@@ -34,11 +44,16 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         for note in {n for r, _ in parts for n in r.notes or ()}:
             print(f"imcic analyze: {note}", file=sys.stderr)
         results.extend(parts)
+    for note in {n for r in arms for n in r.notes}:
+        print(f"imcic analyze: {note}", file=sys.stderr)
     reports = [r for r, _ in results]
     if args.json:
-        print(json.dumps({"runs": [r.to_json() for r in reports]}, indent=2))
+        print(json.dumps({"runs": [r.to_json() for r in reports] + [r.to_json() for r in arms]}, indent=2))
     else:
-        print(bag_table(reports))
+        if reports:
+            print(bag_table(reports))
+        for r in arms:
+            print(r.describe())
     if args.plots:
         from imcic_ros.analysis.plots import run_figures
 
@@ -50,8 +65,18 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 def _cmd_animate(args: argparse.Namespace) -> int:
     from imcic_ros.analysis.animate import ArmDrawing, animate
     from imcic_ros.bags import read_recording, segments
+    from imcic_ros.bags.arm_analyze import animate_arm_bag
+    from imcic_ros.bags.arm_reader import is_arm_bag
     from imcic_ros.core.impedance import Impedance
 
+    if is_arm_bag(args.bag, args.namespace):
+        update, close = progress("animate", not args.quiet, unit="frame")
+        try:
+            out = animate_arm_bag(args.bag, Path(args.out), args.frame_period, args.namespace, update)
+        finally:
+            close()
+        print(f"wrote {out}", file=sys.stderr)
+        return 0
     rec = read_recording(args.bag, namespace=args.namespace)
     _, _, ctl, sim = segments(rec)[0]
     impedance = Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"])
