@@ -25,7 +25,7 @@ from imcic_ros.interface import BASE_FRAME, FORCE_ARROW_M_PER_N, MARKERS, REFERE
 from imcic_ros.nodes.qos import QOS
 from imcic_ros.wire import MarkerArrayWriter
 
-__all__ = ["MARKER_PERIOD_S", "ArmMarkers", "MarkerPublisher"]
+__all__ = ["MARKER_PERIOD_S", "ArmMarkers", "MarkerPublisher", "UrdfMarkers"]
 
 MARKER_PERIOD_S = 0.02
 WALL_SIZE_M = (1.5, 0.02, 0.3)  # x extent, thickness, height of the drawn wall
@@ -114,14 +114,93 @@ class ArmMarkers:
         return self._writer.write(sec, nanosec, self.geometry(q, f_ext, reference))
 
 
+#: The drawn wall plate of a URDF arm: its side (m) and its thickness along the normal (m).
+PLATE_SIZE_M, PLATE_THICKNESS_M = 1.0, 0.01
+
+
+def _z_to(normal: Any) -> tuple[float, float, float, float]:
+    """The quaternion (x, y, z, w) that turns the z axis onto the unit vector `normal`."""
+    n = [float(v) for v in normal]
+    c = max(-1.0, min(1.0, n[2]))
+    axis = (-n[1], n[0], 0.0)  # z × n
+    norm = math.hypot(axis[0], axis[1])
+    if norm < 1e-12:
+        return (0.0, 0.0, 0.0, 1.0) if c > 0.0 else (1.0, 0.0, 0.0, 0.0)
+    half = math.acos(c) / 2.0
+    k = math.sin(half) / norm
+    return (axis[0] * k, axis[1] * k, 0.0, math.cos(half))
+
+
+class UrdfMarkers:
+    """The MarkerArray of a URDF arm (`imcic_ros.core.robot.UrdfArm`) in its base frame, the
+    planar arm's parts: the links joining the joints' origins from the forward kinematics
+    (`UrdfArm.joint_origins`: base, each joint, the tool), the joints, the tool, the reference
+    point, the F_e arrow at the tool and the wall, a plate on the plane `wall` (a
+    `sim.urdf.contact.WallPlane`; None: no wall drawn)."""
+
+    def __init__(self, arm: Any, wall: Any) -> None:
+        self.arm = arm
+        frame = arm.base_frame
+        n = arm.dof
+        self.links = _marker("links", Marker.LINE_STRIP, _color(0.12, 0.47, 0.71), (0.02, 0.0, 0.0))
+        self.joints = _marker("joints", Marker.SPHERE_LIST, _color(0.9, 0.9, 0.9), (0.04, 0.04, 0.04))
+        self.tip = _marker("tip", Marker.SPHERE, _color(0.12, 0.47, 0.71), (0.03, 0.03, 0.03))
+        self.reference = _marker("reference", Marker.SPHERE, _color(0.17, 0.63, 0.17, 0.8), (0.025, 0.025, 0.025))
+        self.force = _marker("force", Marker.ARROW, _color(0.84, 0.15, 0.16), (0.01, 0.02, 0.02))
+        self.wall = _marker("wall", Marker.CUBE, _color(0.5, 0.5, 0.5, 0.5),
+                            (PLATE_SIZE_M, PLATE_SIZE_M, PLATE_THICKNESS_M))
+        self._wall_at = (0.0, 0.0, 0.0)
+        if wall is not None:
+            o = self.wall.pose.orientation
+            o.x, o.y, o.z, o.w = _z_to(wall.normal)
+            # The plate's top face is the plane: its centre half a thickness inside the wall.
+            self._wall_at = tuple(p - 0.5 * PLATE_THICKNESS_M * v for p, v in zip(wall.point, wall.normal))
+        self._wall_action = Marker.ADD if wall is not None else Marker.DELETE
+        self.array = MarkerArray(markers=[self.wall, self.links, self.joints, self.tip, self.reference, self.force])
+        for m in self.array.markers:
+            m.header.frame_id = frame
+        self.links.points = [Point() for _ in range(n + 2)]  # base, each joint, the tool
+        self.joints.points = [Point() for _ in range(n + 1)]  # base, each joint
+        self.force.points = [Point(), Point()]  # tool, arrow head
+        self._writer = MarkerArrayWriter(self.array.markers)
+
+    def geometry(
+        self, q: Any, f_ext: Any, reference: tuple[float, ...] | None
+    ) -> list[tuple[int, tuple[float, float, float], list[tuple[float, float, float]]]]:
+        """Per marker of `array` at joint positions `q` (n,), contact force `f_ext` (3,) N in the
+        base frame and reference point x_d (2 or 3 values, m; z the tool's for 2): (action, pose
+        position, points)."""
+        chain = [(float(p[0]), float(p[1]), float(p[2])) for p in self.arm.joint_origins(q).tolist()]
+        tool, base = chain[-1], chain[0]
+        f = [float(v) for v in f_ext[:3]]
+        head = tuple(tool[i] + FORCE_ARROW_M_PER_N * f[i] for i in range(3))
+        force = Marker.ADD if any(f) else Marker.DELETE
+        at = (0.0, 0.0, 0.0)
+        if reference is not None:
+            at = (reference[0], reference[1], reference[2] if len(reference) > 2 else tool[2])
+        return [
+            (self._wall_action, self._wall_at, []),
+            (Marker.ADD, base, chain),
+            (Marker.ADD, base, chain[:-1]),
+            (Marker.ADD, tool, []),
+            (Marker.ADD if reference is not None else Marker.DELETE, at, []),
+            (force, base, [tool, head]),  # type: ignore[list-item]
+        ]
+
+    def write(self, sec: int, nanosec: int, q: Any, f_ext: Any, reference: tuple[float, ...] | None) -> bytes:
+        """The array at this instant as its CDR bytes (imcic_ros.wire.MarkerArrayWriter)."""
+        return self._writer.write(sec, nanosec, self.geometry(q, f_ext, reference))
+
+
 class MarkerPublisher:
     """The simulator's /imcic/markers: an ArmMarkers array every MARKER_PERIOD_S of sim time.
     Its reference point is the controller's: taken (not spun: no callback at 1 kHz) from a
     best-effort, depth-1 subscription of a helper node that no executor runs, once per array."""
 
-    def __init__(self, node: Node, link_lengths: tuple[float, float], wall_y: float, period: float) -> None:
+    def __init__(self, node: Node, markers: ArmMarkers | UrdfMarkers, period: float) -> None:
         self.publisher = node.create_publisher(MarkerArray, MARKERS, QOS)
-        self._markers = ArmMarkers(link_lengths, wall_y)
+        self._markers = markers
+        self._urdf = isinstance(markers, UrdfMarkers)
         self._every = max(1, round(MARKER_PERIOD_S / period))
         self._viz = rclpy.create_node(
             f"{node.get_name()}_viz",
@@ -133,7 +212,7 @@ class MarkerPublisher:
         )
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
         self._reference_sub = self._viz.create_subscription(JointTrajectory, REFERENCE, lambda msg: None, latest)
-        self._reference: tuple[float, float] | None = None
+        self._reference: tuple[float, ...] | None = None
 
     def due(self, step: int) -> bool:
         """Is `step` one of every MARKER_PERIOD_S?"""
@@ -151,9 +230,13 @@ class MarkerPublisher:
                 break
             points = taken[0].points
             if points and len(points[0].positions) >= 2:
-                self._reference = (float(points[0].positions[0]), float(points[0].positions[1]))
+                self._reference = tuple(float(v) for v in points[0].positions[: 3 if self._urdf else 2])
+        markers, ref = self._markers, self._reference
+        if isinstance(markers, UrdfMarkers):  # the arm's joints and the force in 3-D
+            self.publisher.publish(markers.write(sec, nanosec, q, f_ext, ref))
+            return
         pose, force = (float(q[0]), float(q[1])), (float(f_ext[0]), float(f_ext[1]))
-        self.publisher.publish(self._markers.write(sec, nanosec, pose, force, self._reference))
+        self.publisher.publish(markers.write(sec, nanosec, pose, force, None if ref is None else (ref[0], ref[1])))
 
     def destroy(self) -> None:
         self._viz.destroy_node()

@@ -19,7 +19,8 @@ counters, OK, WARN (late or zero-torque steps in the last second) or ERROR (no c
 On a URDF arm (`robot_description` or `robot_description_file`, imcic_ros/sim/urdf/world.py):
 /joint_states names the URDF's chain joints, /ft_sensor/wrench is the six-axis F/T sensor's
 force and torque in `tool_frame`, a command holds one torque per joint, the wall is the plane
-`wall.point`, `wall.normal`, the start `initial_positions`; no markers. A URDF that cannot be
+`wall.point`, `wall.normal`, the start `initial_positions`; the markers draw the chain from
+its forward kinematics, the wall plane and the force at the tool. A URDF that cannot be
 ends the node at start, before any publisher, with the reason (exit code 2).
 
 - `mode: lockstep` (default): state k is published, then step k+1 is integrated only once a
@@ -83,7 +84,7 @@ from imcic_ros.sim.world import world_from_parameters
 from imcic_ros.wire import WireError, read_labelled_float64_array
 from sim_node.command_gate import MAX_COMMAND, CommandGate, describe_publishers, valid_torques
 from sim_node.health import SimHealth
-from sim_node.markers import MarkerPublisher
+from sim_node.markers import ArmMarkers, MarkerPublisher, UrdfMarkers
 from sim_node.pacing import run_all
 from sim_node.publishing import StatePublisher
 from sim_node.stats import RunStats
@@ -135,9 +136,9 @@ class SimNode(Node):
         self.reset_pending = False
         self.create_service(Trigger, "~/reset", self._on_reset)
         # The arm for Foxglove/RViz, every MARKER_PERIOD_S of sim time.
-        self.markers = MarkerPublisher(
-            self, tuple(self.values["arm.link_lengths"]), float(self.values["wall.y"]), self.period
-        )
+        drawn = (UrdfMarkers(arm_world.plant.arm, arm_world.plant.wall) if arm_world is not None
+                 else ArmMarkers(tuple(self.values["arm.link_lengths"]), float(self.values["wall.y"])))
+        self.markers = MarkerPublisher(self, drawn, self.period)
 
         self.command: Pair | None = None  # latest valid command, N·m
         source = str(self.values["command_source"])
@@ -248,7 +249,7 @@ class SimNode(Node):
         m, truth = self.world.observe()
         sec, nanosec = self.out.publish(m, truth)
         self._published_ns = stamp_ns(sec, nanosec)
-        if not self.urdf and self.markers.due(self.plant.steps):
+        if self.markers.due(self.plant.steps):
             self.markers.at_step(self.plant.steps, sec, nanosec, truth.q, truth.f_ext)
 
     def publish_clock(self) -> None:
