@@ -1,0 +1,150 @@
+"""A URDF arm's recorded run: a short Panda run through the nodes in lockstep, recorded by
+recorder_node (its own ROS_DOMAIN_ID, localhost only, every process stopped by PID), then
+`imcic analyze` (the in-process run's figures), the simulator's markers in the bag (the chain
+from the forward kinematics, the wall plane, the force at the tool), `imcic animate` and
+`imcic replay` of it."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from conftest import ProcessStarter
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from ros_probe import Probe, exe
+from sensor_msgs.msg import JointState
+
+from imcic_ros.bags.arm_analyze import analyze_arm_bag
+from imcic_ros.cli import main
+from imcic_ros.core.robot.tasks import PANDA, WallKnots, default_urdf_dir
+from imcic_ros.experiment import reserved_domain
+from imcic_ros.interface import CONTROLLER_NODE, FORCE_ARROW_M_PER_N, RECORDER_NODE, SIM_NODE
+from imcic_ros.nodes.replay_node import replay
+from imcic_ros.sim.urdf.task_run import TaskRunSettings, run_task, set_up_task, task_metrics
+from sim_node.markers import MARKER_PERIOD_S
+
+pytestmark = pytest.mark.ros
+
+DURATION_S = 1.0
+#: The Panda's task in a second: 1 cm above the table, pressed 3 cm into it from 0.1 s to 0.5 s
+#: (first contact at ~0.2 s), then a 3 cm slide.
+TASK = dataclasses.replace(PANDA, knots=WallKnots(times=(0.0, 0.1, 0.5, 0.6, 1.0), along=(0.0, 0.0, 0.0, 0.0, 0.03),
+                                                  off=(0.01, 0.01, -0.03, -0.03, -0.03)))
+SETTINGS = TaskRunSettings(payload_mass=6.0, duration=DURATION_S)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """The run's bag: recorder, controller and simulator with the in-process run's parameters."""
+    import os
+
+    out = tmp_path_factory.mktemp("runs") / "panda"
+    out.mkdir()
+    setup = set_up_task(TASK, default_urdf_dir(), SETTINGS)
+    chain = {k: setup.values[k] for k in ("robot_description_file", "base_frame", "tool_frame", "locked_joints")}
+    sim = {**chain, "task.space": "position", "payload_mass": SETTINGS.payload_mass, "duration": DURATION_S,
+           "wall.point": list(TASK.wall_point), "wall.normal": list(TASK.normal),
+           "initial_positions": list(setup.values["nullspace.posture"]), "wait_for_subscribers": 2,
+           "command_timeout": 10.0}
+    params = out / "params.yaml"
+    bag = out / "bag"
+    # Plain data (no YAML anchors: rcl's parser refuses them).
+    params.write_text(yaml.safe_dump(json.loads(json.dumps({
+        SIM_NODE: {"ros__parameters": sim}, CONTROLLER_NODE: {"ros__parameters": setup.values},
+        RECORDER_NODE: {"ros__parameters": {"output": str(bag)}}}))))
+    starter = ProcessStarter(out)
+    with reserved_domain(None) as domain:
+        env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+               "ROS_LOG_DIR": str(out / "ros_log")}
+        try:
+            args = ["--ros-args", "--params-file", str(params)]
+            rec = starter([*exe("recorder_node"), *args], env=env, name="recorder")
+            starter([*exe("controller_node"), *args], env=env, name="controller")
+            sim_proc = starter([*exe("sim_node"), *args], env=env, name="sim")
+            assert sim_proc.wait(timeout=180) == 0, starter.log(sim_proc)
+            assert starter.stop(rec) == 0, starter.log(rec)
+        finally:
+            starter.stop_all()
+    yield bag
+
+
+def _messages(bag: Path, topic: str) -> list[tuple[int, Any]]:
+    (mcap,) = bag.glob("*.mcap")
+    with mcap.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        return [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages(topics=[topic])]
+
+
+def test_imcic_analyze_of_the_bag_gives_the_in_process_runs_figures(
+    recorded: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = run_task(TASK, default_urdf_dir(), SETTINGS)
+    expected = task_metrics(run, TASK)
+    assert expected.first_contact_s is not None and 0.1 < expected.first_contact_s < 0.4
+    (report,) = analyze_arm_bag(recorded)
+    assert report.samples == len(run.t) and report.axes == ("x", "y", "z") and report.robot == "panda"
+    # From the truth (the plant's contact force, as the in-process run takes it): bit for bit.
+    assert report.metrics_true == expected
+    # From the controller's measurements: the F/T force in panda_link8 rotated by the model's
+    # R(q) differs from the plant's contact force in the last bits only.
+    for field in dataclasses.fields(expected):
+        np.testing.assert_allclose(getattr(report.metrics, field.name), getattr(expected, field.name),
+                                   rtol=1e-9, atol=1e-9, err_msg=field.name)
+    got = report.to_json()
+    assert got["kind"] == "urdf" and got["metrics"]["sigma_rms_contact"] == list(report.metrics.sigma_rms_contact)
+    assert main(["analyze", str(recorded)]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("panda: panda (panda_link8), imc_tde, payload 6 kg, 1001 samples 0.000-1.000 s")
+    assert "σ RMS contact: x" in text and "from the true state and force:" in text
+
+
+def test_the_simulators_markers_draw_the_urdf_chain_the_wall_plane_and_the_force(recorded: Path) -> None:
+    arrays = _messages(recorded, "/imcic/markers")
+    assert len(arrays) == round(DURATION_S / MARKER_PERIOD_S) + 1
+    truth = dict(_messages(recorded, "/imcic/ground_truth"))
+    arm = TASK.arm(default_urdf_dir())
+    pressed = 0
+    for log_t, a in arrays:
+        parts = {m.ns: m for m in a.markers}
+        assert set(parts) == {"wall", "links", "joints", "tip", "reference", "force"}
+        assert {m.header.frame_id for m in a.markers} == {"panda_link0"}
+        gt = truth[log_t]
+        chain = np.array([[p.x, p.y, p.z] for p in parts["links"].points])
+        np.testing.assert_allclose(chain, arm.joint_origins(np.array(gt.position)), atol=1e-12)
+        assert len(parts["joints"].points) == 8 and len(chain) == 9
+        f = np.array(gt.effort[:3])
+        if np.any(f):
+            pressed += 1
+            head = parts["force"].points[1]
+            np.testing.assert_allclose([head.x, head.y, head.z], chain[-1] + FORCE_ARROW_M_PER_N * f, atol=1e-12)
+    assert pressed > len(arrays) / 2  # the arrow is drawn while the tool presses
+    wall = parts["wall"]
+    assert wall.action == 0 and wall.pose.position.z == pytest.approx(TASK.wall_point[2] - 0.005)
+    assert (wall.pose.orientation.w, wall.pose.orientation.x) == (1.0, 0.0)  # the plate's z is the normal, +z
+
+
+def test_imcic_animate_draws_the_arm_from_its_kinematics(recorded: Path, tmp_path: Path) -> None:
+    out = tmp_path / "panda.gif"
+    assert main(["animate", str(recorded), "--out", str(out), "--frame-period", "0.1", "--quiet"]) == 0
+    from PIL import Image
+
+    with Image.open(out) as im:
+        assert im.n_frames == round(DURATION_S / 0.1) + 1
+        assert im.size == (960, 720)
+
+
+def test_imcic_replay_republishes_the_urdf_runs_topics(
+    recorded: Path, probe: Probe, ros_env: dict[str, str]
+) -> None:
+    states = probe.record(JointState, "/joint_states")
+    counts = replay(recorded, rate=20.0, topics=["/joint_states"], clock=False, wait_for_subscribers=5.0)
+    assert counts["/joint_states"] == len(_messages(recorded, "/joint_states"))
+    assert probe.spin_until(lambda: len(states) == counts["/joint_states"], 30.0)
+    assert tuple(states[-1].name) == tuple(f"panda_joint{i}" for i in range(1, 8))
