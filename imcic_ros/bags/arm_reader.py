@@ -110,9 +110,13 @@ def is_arm_run(parameters: dict[str, dict[str, Any]]) -> bool:
 
 def is_arm_bag(path: Path | str, namespace: str | None = None) -> bool:
     """Is the run in `path` a URDF arm's (its recorded controller parameters name a URDF)? Reads
-    the bag's parameter events only."""
-    with run_reader(path, namespace) as (_, _, run):
-        return is_arm_run(run.timeline()[0])
+    the bag's parameter events only. False for a bag that cannot be read as a run (BagError:
+    the planar arm's reading says what is wrong with it)."""
+    try:
+        with run_reader(path, namespace) as (_, _, run):
+            return is_arm_run(run.timeline()[0])
+    except BagError:
+        return False
 
 
 def recorded_wall(parameters: dict[str, dict[str, Any]], controller: ArmController) -> WallPlane | None:
