@@ -266,7 +266,7 @@ def test_a_joint_state_must_name_every_joint_of_the_chain() -> None:
 def test_the_joint_origins_are_the_arms_polyline_in_the_base_frame() -> None:
     arm = ArmModel()
     model = planar(arm)
-    l1, l2 = arm.link_lengths
+    l1 = arm.link_lengths[0]
     for q, _ in states(model, 5):
         elbow = [l1 * math.cos(q[0]), l1 * math.sin(q[0]), 0.0]
         points = model.joint_origins(q)
