@@ -82,6 +82,10 @@ def _messages(bag: Path, topic: str) -> list[tuple[int, Any]]:
         return [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages(topics=[topic])]
 
 
+def _stamp(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
 def test_imcic_analyze_of_the_bag_gives_the_in_process_runs_figures(
     recorded: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -108,14 +112,15 @@ def test_imcic_analyze_of_the_bag_gives_the_in_process_runs_figures(
 def test_the_simulators_markers_draw_the_urdf_chain_the_wall_plane_and_the_force(recorded: Path) -> None:
     arrays = _messages(recorded, "/imcic/markers")
     assert len(arrays) == round(DURATION_S / MARKER_PERIOD_S) + 1
-    truth = dict(_messages(recorded, "/imcic/ground_truth"))
+    # The arrays and the truth by stamp (a log time is the last /clock before it: not the step's).
+    truth = {_stamp(m.header): m for _, m in _messages(recorded, "/imcic/ground_truth")}
     arm = TASK.arm(default_urdf_dir())
     pressed = 0
-    for log_t, a in arrays:
+    for _, a in arrays:
         parts = {m.ns: m for m in a.markers}
         assert set(parts) == {"wall", "links", "joints", "tip", "reference", "force"}
         assert {m.header.frame_id for m in a.markers} == {"panda_link0"}
-        gt = truth[log_t]
+        gt = truth[_stamp(a.markers[0].header)]
         chain = np.array([[p.x, p.y, p.z] for p in parts["links"].points])
         np.testing.assert_allclose(chain, arm.joint_origins(np.array(gt.position)), atol=1e-12)
         assert len(parts["joints"].points) == 8 and len(chain) == 9

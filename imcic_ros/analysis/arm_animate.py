@@ -5,10 +5,12 @@ axis, one frame every `frame_period` s (the planar arm's video, `animate`, other
 The wall's axes (`WallAxes`): n, the wall's normal (out of the wall, towards the arm); s, the
 slide: the direction in the wall's plane along which the reference moves most (its principal
 direction), or the base axis most across n for a reference that does not move in the plane;
-w = n × s. The side view looks along w (s across, n up: the wall is a line, the arm presses
-down on it); the top view looks down the normal (s across, w up: the path on the wall). Points
-are given in the base frame (the arm's polyline of `UrdfArm.joint_origins` per sample) and
-drawn relative to the wall's point.
+w = n × s; h, the reach: the direction in the wall's plane from the arm's base to the wall's
+point (s when the base is on the normal through it). The side view looks at the arm from its
+side (h across, n up: the wall is a line, the links spread out from the base to the tool); the
+top view looks down the normal (s across, w up: the path on the wall). Points are given in the
+base frame (the arm's polyline of `UrdfArm.joint_origins` per sample) and drawn relative to the
+wall's point; a force arrow longer than the view is cut at its edge.
 """
 
 from __future__ import annotations
@@ -42,10 +44,13 @@ class WallAxes:
     normal: Vec
     slide: Vec
     across: Vec
+    reach: Vec
 
     @classmethod
-    def of(cls, point: Sequence[float], normal: Sequence[float], xd: Vec) -> WallAxes:
-        """The axes of the wall through `point` with `normal`, s from the reference path `xd` (k, 3)."""
+    def of(cls, point: Sequence[float], normal: Sequence[float], xd: Vec, base: Sequence[float] = (0.0, 0.0, 0.0),
+           ) -> WallAxes:
+        """The axes of the wall through `point` with `normal`, s from the reference path `xd`
+        (k, 3), h from the arm's `base` (3,), base frame, m."""
         n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
         d = xd - xd.mean(axis=0)
         d = d - np.outer(d @ n, n)  # in the wall's plane
@@ -56,12 +61,16 @@ class WallAxes:
         s = s / np.linalg.norm(s)
         if s @ (xd[-1] - xd[0]) < 0:  # along the path's way
             s = -s
-        return cls(np.asarray(point, dtype=float), n, s, np.cross(n, s))
+        p = np.asarray(point, dtype=float)
+        h = p - np.asarray(base, dtype=float)
+        h = h - (h @ n) * n
+        h = h / np.linalg.norm(h) if np.linalg.norm(h) > 1e-6 else s
+        return cls(p, n, s, np.cross(n, s), h)
 
     def side(self, p: Vec) -> Vec:
-        """(…, 2): s and n coordinates of base-frame points p (…, 3), from the wall's point."""
+        """(…, 2): h and n coordinates of base-frame points p (…, 3), from the wall's point."""
         d = p - self.point
-        return np.stack([d @ self.slide, d @ self.normal], axis=-1)
+        return np.stack([d @ self.reach, d @ self.normal], axis=-1)
 
     def top(self, p: Vec) -> Vec:
         """(…, 2): s and w coordinates of base-frame points p (…, 3), from the wall's point."""
@@ -113,12 +122,10 @@ def animate_arm(
     fig = plt.figure(figsize=(9.6, 7.2))
     grid = fig.add_gridspec(2, 2, height_ratios=[3, 1.2])
     ax_side, ax_top, strip = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, :])
-    (sx, sy), (tx, ty) = _limits(side, ref_side, head_side), _limits(top, ref_top, head_top)
-    span = max(sx[1] - sx[0], tx[1] - tx[0])
-    sx = tx = (min(sx[0], tx[0]), min(sx[0], tx[0]) + span)  # one slide scale in both views
-    ax_side.set(xlim=sx, ylim=(min(sy[0], -0.05), sy[1]), aspect="equal", xlabel="s, along the slide (m)",
+    (sx, sy), (tx, ty) = _limits(side, ref_side), _limits(top, ref_top)
+    ax_side.set(xlim=sx, ylim=(min(sy[0], -0.1), sy[1]), aspect="equal", xlabel="h, base to wall point (m)",
                 ylabel="n, off the wall (m)", title="side view")
-    ax_side.axhspan(min(sy[0], -0.05), 0.0, color="0.85", zorder=0)
+    ax_side.axhspan(min(sy[0], -0.1), 0.0, color="0.85", zorder=0)
     ax_side.axhline(0.0, color="0.4", lw=2, label="wall")
     ax_top.set(xlim=tx, ylim=ty, aspect="equal", xlabel="s, along the slide (m)", ylabel="w = n × s (m)",
                title="top view (down the normal)")
@@ -133,8 +140,8 @@ def animate_arm(
         moving["arrow"].append(ax.plot([], [], "-", color="tab:red", lw=2.5,
                                        label=f"F_e ({FORCE_ARROW_M_PER_N * 1e3:g} mm/N)", animated=True)[0])
     ax_side.legend(loc="upper right", fontsize=7)
-    label = ax_top.text(0.02, 0.97, "", transform=ax_top.transAxes, va="top", family="monospace", fontsize=8,
-                        animated=True)
+    label = strip.text(0.01, 0.95, "", transform=strip.transAxes, va="top", family="monospace", fontsize=8,
+                       bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.9}, animated=True)
     fig.suptitle(title or "run")
     t_strip, sigma_strip = envelope(t, magnitude)
     for i, (name, color) in enumerate(zip(axes, ("tab:purple", "tab:orange", "tab:cyan"))):
@@ -156,6 +163,6 @@ def animate_arm(
         sig = " / ".join(f"{v:.2g}" for v in magnitude[j])
         label.set_text(f"t = {t[j]:6.2f} s\nF into wall = {press[j] + 0.0:7.1f} N\n|σ| = {sig} N")
         cursor.set_xdata([t[j], t[j]])
-        return [*drawn, (ax_top, label), (strip, cursor)]
+        return [*drawn, (strip, cursor), (strip, label)]
 
     return write_frames(fig, frames, update, out, frame_period, progress)

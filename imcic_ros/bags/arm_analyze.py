@@ -157,7 +157,7 @@ def animate_arm_bag(path: Path | str, out: Path, frame_period: float = 0.02, nam
     measured, _, ctl, sim = arm_task_runs(rec)[0]
     sigma = np.full((len(rec.t), m), np.nan)
     sigma[: len(measured.t)] = run_sigma(measured)
-    wall = WallAxes.of(rec.wall.point, rec.wall.normal, xd)
+    wall = WallAxes.of(rec.wall.point, rec.wall.normal, xd, points[0, 0])
     name = rec.path.parent.name if rec.path.name == "bag" else rec.path.name
     title = f"{name}: {ctl['law']} on {model.tool_frame}'s arm, payload {sim['payload_mass']:g} kg"
     return animate_arm(rec.t, points, xd, f_ext, sigma, wall, out, frame_period, title, rec.axes, progress)
