@@ -25,6 +25,7 @@ __all__ = [
     "FORCE_ARROW_M_PER_N",
     "GROUND_TRUTH",
     "IMPEDANCE_ERROR",
+    "IMPEDANCE_ERROR_ROTATIONAL",
     "JOINT_NAMES",
     "JOINT_STATES",
     "LATEST_QOS",
@@ -60,6 +61,8 @@ COMMANDS = "effort_controller/commands"
 CLOCK = "clock"
 REFERENCE = "imcic/reference"
 IMPEDANCE_ERROR = "imcic/impedance_error"
+#: σ on a pose's rotational axes rx, ry, rz (N·m); published only with `task.space` pose.
+IMPEDANCE_ERROR_ROTATIONAL = "imcic/impedance_error/rotational"
 GROUND_TRUTH = "imcic/ground_truth"
 MARKERS = "imcic/markers"
 
@@ -71,6 +74,7 @@ MESSAGE_TYPES: dict[str, str] = {
     CLOCK: "rosgraph_msgs/msg/Clock",
     REFERENCE: "trajectory_msgs/msg/JointTrajectory",
     IMPEDANCE_ERROR: "geometry_msgs/msg/Vector3Stamped",
+    IMPEDANCE_ERROR_ROTATIONAL: "geometry_msgs/msg/Vector3Stamped",
     GROUND_TRUTH: "sensor_msgs/msg/JointState",
     MARKERS: "visualization_msgs/msg/MarkerArray",
 }

@@ -1,25 +1,27 @@
 """Both nodes on a URDF arm, as real processes over ROS 2 (each test on its own ROS_DOMAIN_ID,
 localhost only, every process stopped by PID at teardown): the Panda through the nodes in
-lockstep is the in-process run of its task, and a URDF that cannot be ends a node at start
-with the culprit named."""
+lockstep is the in-process run of its task (position, and the pose's first 1.2 s), and a URDF
+that cannot be ends a node at start with the culprit named."""
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from ros_probe import Probe, exe
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.robot.tasks import PANDA, default_urdf_dir
-from imcic_ros.interface import CONTROLLER_NODE, SIM_NODE
-from imcic_ros.sim.urdf.task_run import TaskRunSettings, run_task, set_up_task
+from imcic_ros.interface import CONTROLLER_NODE, IMPEDANCE_ERROR, IMPEDANCE_ERROR_ROTATIONAL, SIM_NODE
+from imcic_ros.sim.urdf.task_run import TaskRun, TaskRunSettings, TaskSetUp, run_task, set_up_task
 
 pytestmark = pytest.mark.ros
 
@@ -27,6 +29,11 @@ DURATION_S = 4.5
 #: The Panda's run: its task with the paper's 6 kg payload, shortened to the free motion, the
 #: approach and the impact on the table (first contact at 3.904 s).
 SETTINGS = TaskRunSettings(payload_mass=6.0, duration=DURATION_S)
+#: The pose task's segment: the free motion's start (the six axes through the nodes, cheaply).
+POSE_DURATION_S = 1.2
+POSE_SETTINGS = TaskRunSettings(payload_mass=6.0, duration=POSE_DURATION_S, space="pose")
+IMPEDANCE_ERROR_TOPIC = "/" + IMPEDANCE_ERROR
+ROTATIONAL_TOPIC = "/" + IMPEDANCE_ERROR_ROTATIONAL
 
 
 def _key(msg: Any) -> int:
@@ -39,21 +46,39 @@ def _params_file(path: Path, node: str, values: dict[str, Any]) -> Path:
     return path
 
 
-@pytest.mark.parametrize("joint_order", ["model", "reversed"])  # the states' names in either order
-def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_bit(
-    joint_order: str, probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
-) -> None:
+@dataclass
+class Lockstep:
+    """A lockstep run of both nodes on the Panda and its in-process twin: the states, wrenches,
+    references and σ the probe recorded (by state stamp, ms), the commands' first answers."""
+
+    setup: TaskSetUp
+    run: TaskRun
+    steps: int
+    states: dict[int, Any]
+    wrenches: list[Any]
+    references: dict[int, Any]
+    sigmas: dict[str, dict[int, Any]]
+    tau: np.ndarray
+    stats: dict[str, Any]
+
+
+def _lockstep(settings: TaskRunSettings, joint_order: str, probe: Probe, ros_env: dict[str, str],
+              start_process: Any, tmp_path: Path, sigma_topics: tuple[str, ...] = ()) -> Lockstep:
+    """Both nodes through `settings`' segment of the Panda's task; the states' q, q̇ and effort
+    checked against the in-process run bit for bit on the way. The references and σ (the
+    `sigma_topics`) are recorded only when some are asked for (the probe's load)."""
     urdf_dir = default_urdf_dir()
-    setup = set_up_task(PANDA, urdf_dir, SETTINGS)
-    run = run_task(PANDA, urdf_dir, SETTINGS)
+    setup = set_up_task(PANDA, urdf_dir, settings)
+    run = run_task(PANDA, urdf_dir, settings)
+    assert settings.duration is not None
     chain = {k: setup.values[k] for k in ("robot_description_file", "base_frame", "tool_frame", "locked_joints")}
     controller = _params_file(tmp_path / "controller.yaml", CONTROLLER_NODE, setup.values)
     stats = tmp_path / "sim.json"
     sim_values = {
         **chain,
-        "task.space": "position",
-        "payload_mass": SETTINGS.payload_mass,
-        "duration": DURATION_S,
+        "task.space": settings.space,
+        "payload_mass": settings.payload_mass,
+        "duration": settings.duration,
         "wall.point": list(PANDA.wall_point),
         "wall.normal": list(PANDA.normal),
         # initial_positions left empty: the Panda's task's first knot by inverse kinematics
@@ -66,15 +91,19 @@ def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_b
     states = probe.record(JointState, "/joint_states")
     wrenches = probe.record(WrenchStamped, "/ft_sensor/wrench")
     commands = probe.record(Float64MultiArray, "/effort_controller/commands")
+    references = probe.record(JointTrajectory, "/imcic/reference") if sigma_topics else []
+    sigmas = {topic: probe.record(Vector3Stamped, topic) for topic in sigma_topics}
     start_process([*exe("controller_node"), "--ros-args", "--params-file", str(controller)], env=ros_env,
                   name="controller")
     sim = start_process([*exe("sim_node"), "--ros-args", "--params-file", str(sim_file)], env=ros_env, name="sim")
     assert probe.spin_until(lambda: sim.poll() is not None, 180.0), "the simulator did not finish"
     assert sim.returncode == 0, start_process.log(sim)
-    steps = round(DURATION_S / SETTINGS.period)  # states 0 … steps are published and answered
+    steps = round(settings.duration / settings.period)  # states 0 … steps are published and answered
     last = steps * 1_000_000
     assert probe.spin_until(lambda: bool(states) and _key(states[-1]) >= last, 60.0)
     assert probe.spin_until(lambda: len({m.layout.dim[0].label for m in commands}) > steps, 30.0)
+    answered = [references, *sigmas.values()] if sigma_topics else []
+    assert probe.spin_until(lambda: all(bool(r) and _key(r[-1]) >= last for r in answered), 30.0)
     order = slice(None, None, -1 if joint_order == "reversed" else 1)  # the chain's order from the states'
     names = tuple(states[0].name)[order]
     assert names == setup.controller.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -94,11 +123,49 @@ def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_b
     assert tau.shape == (steps + 1, 7)
     np.testing.assert_array_equal(tau, run.tau)
     assert {m.header.frame_id for m in wrenches} == {"panda_link8"}
-    assert np.linalg.norm(run.f_ext, axis=1).max() > 50.0, "the segment must include the impact"
-    s = json.loads(stats.read_text())
-    assert s["steps"] == steps and s["fresh_steps"] == steps and s["zero_torque_steps"] == 0
-    np.testing.assert_array_equal(s["final_q"], run.q[steps])
-    np.testing.assert_array_equal(s["final_dq"], run.dq[steps])
+    return Lockstep(setup, run, steps, got, list(wrenches), {_key(m) // 1_000_000: m for m in references},
+                    {topic: {_key(m) // 1_000_000: m for m in r} for topic, r in sigmas.items()}, tau,
+                    json.loads(stats.read_text()))
+
+
+def _finished(run: Lockstep) -> None:
+    """The simulator's own account of the run: every step commanded, the in-process end state."""
+    s = run.stats
+    assert s["steps"] == run.steps and s["fresh_steps"] == run.steps and s["zero_torque_steps"] == 0
+    np.testing.assert_array_equal(s["final_q"], run.run.q[run.steps])
+    np.testing.assert_array_equal(s["final_dq"], run.run.dq[run.steps])
+
+
+@pytest.mark.parametrize("joint_order", ["model", "reversed"])  # the states' names in either order
+def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_bit(
+    joint_order: str, probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    run = _lockstep(SETTINGS, joint_order, probe, ros_env, start_process, tmp_path)
+    assert np.linalg.norm(run.run.f_ext, axis=1).max() > 50.0, "the segment must include the impact"
+    _finished(run)
+
+
+def test_the_panda_s_pose_task_through_the_nodes_is_the_in_process_run_bit_for_bit(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    """task.space pose: the wrench's torque read, the reference on six axes, the rotational σ
+    on its own topic; the free motion's first POSE_DURATION_S."""
+    run = _lockstep(POSE_SETTINGS, "model", probe, ros_env, start_process, tmp_path,
+                    (IMPEDANCE_ERROR_TOPIC, ROTATIONAL_TOPIC))
+    _finished(run)
+    ks = range(run.steps + 1)
+    refs = [run.references[k] for k in ks]
+    assert {tuple(r.joint_names) for r in refs} == {("x", "y", "z", "rx", "ry", "rz")}
+    x_d = np.array([r.points[0].positions for r in refs])
+    np.testing.assert_array_equal(x_d[:, :3], run.run.xd)
+    assert not x_d[:, 3:].any()  # the orientation held at activation's: its error's reference is 0
+    rotational = run.sigmas[ROTATIONAL_TOPIC]
+    assert sorted(rotational) == list(ks) and {m.header.frame_id for m in rotational.values()} == {"panda_link0"}
+    sigma = np.array([[m.vector.x, m.vector.y, m.vector.z] for m in (rotational[k] for k in ks)])
+    e_r = run.run.orientation_error
+    assert e_r is not None and np.abs(e_r).max() > 0.0  # the orientation moves off R_d in the free motion
+    assert np.isfinite(sigma).all() and np.abs(sigma).max() > 0.0
+    assert sorted(run.sigmas[IMPEDANCE_ERROR_TOPIC]) == list(ks)
 
 
 _INERTIA = '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'

@@ -100,9 +100,9 @@ def test_the_pose_controller_has_six_axes_and_needs_the_moment(pose_values: dict
         core.measure(0.0, q, np.zeros(7), np.zeros(3))
 
 
-def test_the_controller_node_refuses_the_pose(pose_values: dict[str, Any]) -> None:
-    with pytest.raises(ParameterError, match=r"task\.space pose runs in process only"):
-        controller_for(pose_values)
+def test_the_controller_node_takes_the_pose(pose_values: dict[str, Any]) -> None:
+    core = controller_for(pose_values)  # the node's core: the arm's controller on six axes
+    assert isinstance(core, ArmController) and core.axis_names == ("x", "y", "z", "rx", "ry", "rz")
 
 
 @pytest.mark.parametrize(

@@ -12,10 +12,13 @@ eq. (46) on /imcic/impedance_error (Vector3Stamped, N; z = 0), stamped with the 
 Any serial arm from its URDF (`robot_description` or `robot_description_file`, with
 `base_frame`, `tool_frame`, `locked_joints`, `task.space`; core/robot/arm_controller.py): the
 states name the URDF's joints (in any order), the wrench is the F/T sensor's in `tool_frame`,
-the command holds one torque per joint of the chain, the reference and σ one value per task
-axis. A URDF that cannot be ends the node at start, before any publisher (nodes/process.py:
-the reason, exit code 2); so does a first state without the chain's joints, before any
-command (nodes/controller_inputs.py). Without a URDF: the paper's planar arm, as above.
+the command holds one torque per joint of the chain, the reference one value per task axis
+and σ the translational ones; `task.space` pose reads the wrench's torque too, its reference
+holds six axes (x, y, z, rx, ry, rz) and the rotational σ (N·m) goes on
+/imcic/impedance_error/rotational (Vector3Stamped, `base_frame`). A URDF that cannot be ends
+the node at start, before any publisher (nodes/process.py: the reason, exit code 2); so does a
+first state without the chain's joints, before any command (nodes/controller_inputs.py).
+Without a URDF: the paper's planar arm, as above.
 
 Lifecycle (`ros2 lifecycle set /imcic_controller ...`): configure subscribes; activate starts the
 law bumplessly from the measured state and the reference (`reference.source`) from the measured
@@ -63,7 +66,16 @@ from imcic_ros.core.measurements import JointMap, Measurement, Pairing, StampKey
 from imcic_ros.core.parameters import CONTROLLER_NODE, CONTROLLER_PARAMS, specs
 from imcic_ros.core.robot.arm_controller import ArmController, controller_for
 from imcic_ros.core.safety import Breach
-from imcic_ros.interface import BASE_FRAME, COMMANDS, IMPEDANCE_ERROR, JOINT_STATES, REFERENCE, WRENCH, command_label
+from imcic_ros.interface import (
+    BASE_FRAME,
+    COMMANDS,
+    IMPEDANCE_ERROR,
+    IMPEDANCE_ERROR_ROTATIONAL,
+    JOINT_STATES,
+    REFERENCE,
+    WRENCH,
+    command_label,
+)
 from imcic_ros.nodes.controller_health import SILENCE_CHECK_S, ControllerHealth
 from imcic_ros.nodes.controller_inputs import on_joint_state, on_wrench
 from imcic_ros.nodes.controller_requests import follow_target, set_parameters, tare
@@ -107,6 +119,8 @@ class ControllerNode(LifecycleNode):
         self.cmd_pub = self.create_publisher(Float64MultiArray, COMMANDS, QOS, qos_overriding_options=self._overrides)
         self.ref_pub = self.create_publisher(JointTrajectory, REFERENCE, QOS)
         self.sigma_pub = self.create_publisher(Vector3Stamped, IMPEDANCE_ERROR, QOS)
+        pose = isinstance(self.core, ArmController) and self.core.settings.space.orientation
+        self.sigma_rot_pub = self.create_publisher(Vector3Stamped, IMPEDANCE_ERROR_ROTATIONAL, QOS) if pose else None
         self._steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.state_sub: Any = None
         self.wrench_sub: Any = None
@@ -314,6 +328,8 @@ class ControllerNode(LifecycleNode):
         sigma = core.live_sigma(state, r)
         s3 = (float(sigma[0]), float(sigma[1]), float(sigma[2]) if len(sigma) > 2 else 0.0)
         self.sigma_pub.publish(self._sigma.write(sec, nanosec, s3))
+        if self.sigma_rot_pub is not None:
+            self.sigma_rot_pub.publish(self._sigma.write(sec, nanosec, tuple(float(v) for v in sigma[3:6])))
         if core.faults != faults:
             self.log.error(f"law fault at {sec}.{nanosec:09d} s (non-finite torque): zero torque, the law restarts")
             self._commanded = True
@@ -341,7 +357,8 @@ class ControllerNode(LifecycleNode):
         self.active = False
         self.safe_stop("stopping")
 
-        for pub in unacknowledged([self.cmd_pub, self.ref_pub, self.sigma_pub], FLUSH_TIMEOUT_S, self._ok):
+        answers = [self.cmd_pub, self.ref_pub, self.sigma_pub, *([self.sigma_rot_pub] if self.sigma_rot_pub else [])]
+        for pub in unacknowledged(answers, FLUSH_TIMEOUT_S, self._ok):
             self.log.warning(f"{pub.topic_name}: not every reader acknowledged the last answers")
         c = dict(self.counters, saturated_steps=self.core.saturated_steps, faults=self.core.faults)
         self.log.info("stats " + " ".join(f"{k}={v}" for k, v in c.items()))

@@ -54,8 +54,8 @@ ARM_PARAMS: tuple[ParamSpec, ...] = (
         choices=TASK_SPACE_CHOICES,
         description=(
             "URDF arm: the task coordinates, planar (x, y of the tool), position (x, y, z) or pose (x, y, z and "
-            "the orientation error rx, ry, rz about the orientation at activation; in process only, the controller "
-            "node refuses it); the impedance, tde.mbar and the laws' gains take one value per task axis (a pose's "
+            "the orientation error rx, ry, rz about the orientation at activation, whose F_e is the F/T sensor's "
+            "moment); the impedance, tde.mbar and the laws' gains take one value per task axis (a pose's "
             "rotational ones in kg*m^2, N*m*s/rad, N*m/rad)"
         ),
     ),

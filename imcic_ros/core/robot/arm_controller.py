@@ -269,14 +269,8 @@ class ArmController:
 
 def controller_for(values: Mapping[str, Any]) -> ImpedanceController | ArmController:
     """The controller core of a node's parameters: `ArmController` when `robot_description` or
-    `robot_description_file` names a URDF, else the paper's planar arm's `ImpedanceController`.
-    ParameterError for `task.space` pose, which runs in process only (sim/urdf/task_run.py): the
-    node's measurement carries the F/T sensor's force, not its moment."""
+    `robot_description_file` names a URDF (any `task.space`: a pose reads the wrench's moment
+    too), else the paper's planar arm's `ImpedanceController`."""
     if urdf_source(values) is None:
         return ImpedanceController(values)
-    if values.get("task.space") == "pose":
-        raise ParameterError(
-            "task.space pose runs in process only (imcic_ros.sim.urdf.task_run, ArmController): the controller "
-            "node reads the F/T sensor's force, not its moment; use position (x, y, z) or planar (x, y)"
-        )
     return ArmController(values)
