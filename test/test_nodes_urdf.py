@@ -20,6 +20,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.robot.tasks import PANDA, default_urdf_dir
+from imcic_ros.core.sim_time import from_stamp
 from imcic_ros.interface import CONTROLLER_NODE, IMPEDANCE_ERROR, IMPEDANCE_ERROR_ROTATIONAL, SIM_NODE
 from imcic_ros.sim.urdf.task_run import TaskRun, TaskRunSettings, TaskSetUp, run_task, set_up_task
 
@@ -159,13 +160,24 @@ def test_the_panda_s_pose_task_through_the_nodes_is_the_in_process_run_bit_for_b
     x_d = np.array([r.points[0].positions for r in refs])
     np.testing.assert_array_equal(x_d[:, :3], run.run.xd)
     assert not x_d[:, 3:].any()  # the orientation held at activation's: its error's reference is 0
-    rotational = run.sigmas[ROTATIONAL_TOPIC]
-    assert sorted(rotational) == list(ks) and {m.header.frame_id for m in rotational.values()} == {"panda_link0"}
-    sigma = np.array([[m.vector.x, m.vector.y, m.vector.z] for m in (rotational[k] for k in ks)])
     e_r = run.run.orientation_error
     assert e_r is not None and np.abs(e_r).max() > 0.0  # the orientation moves off R_d in the free motion
-    assert np.isfinite(sigma).all() and np.abs(sigma).max() > 0.0
-    assert sorted(run.sigmas[IMPEDANCE_ERROR_TOPIC]) == list(ks)
+    # σ of the six axes, from a fresh core stepped on the very messages the controller read: the
+    # translational on /imcic/impedance_error, the rotational (N·m) on its sibling, base frame.
+    core = set_up_task(PANDA, default_urdf_dir(), POSE_SETTINGS).controller
+    wrench = {_key(m) // 1_000_000: m.wrench for m in run.wrenches}
+    expected = []
+    for k in ks:
+        m, w = run.states[k], wrench[k]
+        f = (w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z)
+        state = core.measure(from_stamp(m.header.stamp.sec, m.header.stamp.nanosec), m.position, m.velocity, f)
+        expected.append(core.live_sigma(state, core.step(state).reference))
+    for topic, rows in ((IMPEDANCE_ERROR_TOPIC, slice(0, 3)), (ROTATIONAL_TOPIC, slice(3, 6))):
+        got = run.sigmas[topic]
+        assert sorted(got) == list(ks) and {m.header.frame_id for m in got.values()} == {"panda_link0"}
+        sigma = np.array([[m.vector.x, m.vector.y, m.vector.z] for m in (got[k] for k in ks)])
+        np.testing.assert_array_equal(sigma, np.array(expected)[:, rows])
+        assert np.abs(sigma).max() > 0.0
 
 
 _INERTIA = '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'
