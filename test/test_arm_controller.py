@@ -165,6 +165,27 @@ def test_hold_keeps_the_tools_position_at_activation_and_changes_only_while_inac
     assert np.array(core.step(moved).reference.x) == pytest.approx(np.array(moved.x), abs=0.0)
 
 
+def test_a_hold_pose_outside_the_laws_stability_window_is_a_breach_before_any_torque(
+    panda_values: dict[str, Any]
+) -> None:
+    """The TDE window is checked along the task at start-up; a hold pose is checked at the first
+    step after activation, with the operational inertia there: at a pose where the task's g·M̄x
+    has no stable window the step commands zero and says why, as the planar arm's hold does."""
+    core = ArmController({**panda_values, "reference.source": "hold"})
+    # The Panda stretched out and twisted: its smallest operational inertia is far below the
+    # task's 2.34 kg, so the task's g·M̄x (0.95 of the window's top) cannot be stable there.
+    away = np.array([0.086, 0.93, -0.405, -0.608, -0.587, 2.63, 1.466])
+    out = core.step(core.measure(0.0, away, np.zeros(7), [0.0] * 6))
+    assert out.tau == (0.0,) * 7 and out.breach is not None and core.breach is out.breach
+    assert out.breach.limit == "reference" and out.breach.text.startswith("the hold pose: tde.mbar")
+    assert "cannot be stable" in out.breach.text, out.breach.text
+    assert core.step(core.measure(0.001, away, np.zeros(7), [0.0] * 6)).tau == (0.0,) * 7  # until activated
+    first = np.array(task_joints(PANDA, PANDA.arm(default_urdf_dir()))[0])
+    core.activate()  # at the task's first knot the same gains hold: no breach
+    out = core.step(core.measure(0.002, first, np.zeros(7), [0.0] * 6))
+    assert out.breach is None and core.breach is None
+
+
 def test_the_simulator_world_of_the_panda_starts_at_its_tasks_first_knot() -> None:
     world = arm_world_from_parameters({**CHAIN, "task.space": "position"})
     arm = PANDA.arm(default_urdf_dir())

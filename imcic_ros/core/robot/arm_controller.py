@@ -20,8 +20,10 @@ Per step k, with the model's kinematics at the measured q (`measure`):
 
 The reference is the knots' (`reference.source` task), task time from the first step after
 activation, with no approach from a tip that starts away from the first knot; or the tool's
-position at that first step, held at rest (`hold`: what real_arm.launch.py starts with). The
-source is read at start-up and at each activation: a change while active is refused.
+position at that first step, held at rest (`hold`: what real_arm.launch.py starts with), where
+the law's stability checks must hold as along the task (`ArmSettings.check_hold`; else a
+breach before any torque, with the reason). The source is read at start-up and at each
+activation: a change while active is refused.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from imcic_ros.core.robot.urdf_arm import ToolState
 from imcic_ros.core.safety import Breach, Guard, limited
 from imcic_ros.core.task_space import NullspacePosture, rotation_log
 from imcic_ros.core.trajectory import ReferencePoint
-from imcic_ros.errors import ParameterError
+from imcic_ros.errors import ImcicError, ParameterError
 
 __all__ = ["ArmController", "controller_for"]
 
@@ -220,6 +222,10 @@ class ArmController:
                 still = (0.0,) * len(state.x)
                 held = state.x[:3] + still[3:]  # a pose's orientation: its error about R_d, 0
                 self._hold = ReferencePoint(held, still, still)  # type: ignore[arg-type]
+                try:
+                    s.check_hold(state.q)
+                except ImcicError as err:  # a breach before any torque, as the planar arm's
+                    self.breach = Breach("reference", math.nan, math.nan, state.t, f"the hold pose: {err}")
         ref = self._hold if self._hold is not None else s.trajectory(state.t - self._t0)
         if self.breach is not None:
             return self._commanded(state, ControlOutput(self.zero, ref, False, self.breach))  # type: ignore[arg-type]

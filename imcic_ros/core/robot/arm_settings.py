@@ -25,6 +25,7 @@ times the URDF's masses) as their model object: eq. (5) in n-D (core/laws/model_
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -112,14 +113,20 @@ def _task_joints(
             "nullspace.posture near the task"
         ) from err
     joints.flags.writeable = False
+    return (joints, *_inertia_along(arm, space, joints))
+
+
+def _inertia_along(arm: UrdfArm, space: TaskSpace, joints: Mat) -> tuple[tuple[float, float], TaskInertia | None]:
+    """The (smallest, largest) eigenvalue of the task's operational inertia at the joints
+    (k, n), kg (a pose's: its translational block's), and for a pose its `TaskInertia`."""
     if space.orientation:
         jacobians = [arm.jacobian(q) for q in joints]
         inertia = pose_task_inertia(np.array([j @ np.linalg.solve(arm.mass_matrix(q), j.T)
                                               for q, j in zip(joints, jacobians)]))
-        return joints, inertia.groups[0].inertia, inertia
+        return inertia.groups[0].inertia, inertia
     rows = space.rows
     eig = np.array([np.linalg.eigvalsh(arm.operational_inertia(q, rows)) for q in joints])
-    return joints, (float(eig[:, 0].min()), float(eig[:, -1].max())), None
+    return (float(eig[:, 0].min()), float(eig[:, -1].max())), None
 
 
 def _check_joint_limits(v: Mapping[str, Any], arm: UrdfArm, path: Mat, joints: Mat) -> None:
@@ -179,6 +186,16 @@ class ArmSettings:
     @property
     def dof(self) -> int:
         return self.model.dof
+
+    def check_hold(self, q: Sequence[float]) -> None:
+        """Raise UnstableGainError (the reason in its text) unless the law's stability checks,
+        which hold along the task, hold at the joints `q` (rad) too: the pose `hold` keeps,
+        with the operational inertia of the controller's model there."""
+        inertia, groups = _inertia_along(self.model, self.space, np.array([q], dtype=np.float64))
+        config = self.law_config.at_inertia(inertia)
+        if groups is not None:
+            config = dataclasses.replace(config, task_inertia=groups)
+        law_class(self.law_name).check(config)
 
     def nullspace(self, measured: Sequence[float]) -> NullspacePosture | None:
         """The posture term (None when its gains are zero), about `posture` or `measured`."""
