@@ -12,6 +12,7 @@ __all__ = [
     "ImcicError",
     "ParameterError",
     "RunError",
+    "SimulationError",
     "SweepError",
     "UnknownLawError",
     "UnstableGainError",
@@ -45,6 +46,11 @@ class AnalysisError(ImcicError):
 
 class RunError(ImcicError):
     """An experiment could not start, or did not run to its end as it should."""
+
+
+class SimulationError(ImcicError):
+    """A simulated arm whose integration left the finite numbers: the step is refused and the
+    state kept as it was, never integrated on as NaN."""
 
 
 class ExecutableNotFoundError(RunError):

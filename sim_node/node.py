@@ -68,7 +68,7 @@ from imcic_ros.core.parameters import SIM_NODE, SIM_PARAMS, defaults, merge, run
 from imcic_ros.core.parameters.driver import check_driver_values
 from imcic_ros.core.robot.arm_setup import merge_arm, urdf_source
 from imcic_ros.core.sim_time import stamp_ns
-from imcic_ros.errors import ImcicError
+from imcic_ros.errors import ImcicError, SimulationError
 from imcic_ros.interface import COMMANDS, JOINT_NAMES
 from imcic_ros.nodes.executor import make_executor
 from imcic_ros.nodes.intake import read_message
@@ -260,9 +260,19 @@ class SimNode(Node):
         return self.duration > 0.0 and self.plant.t + after * self.period >= self.duration - 0.5 * self.period
 
     def step(self, tau: Pair | None, fresh: bool) -> None:
-        """Integrate one period with `tau` (None: zero torque), a `fresh` command or not."""
+        """Integrate one period with `tau` (None: zero torque), a `fresh` command or not. An
+        integration that diverges (SimulationError: the state kept, never NaN) ends the node
+        with an ERROR."""
         self.stats.step(tau is None, fresh, self.command_count > 0)
-        self.world.step((self.world.zero if self.urdf else (0.0, 0.0)) if tau is None else tau)
+        if self.trace.enabled:
+            self.trace.mark("step_begin", self._published_ns)
+        try:
+            self.world.step((self.world.zero if self.urdf else (0.0, 0.0)) if tau is None else tau)
+        except SimulationError as err:
+            self.log.error(f"{err}; the simulation ends")
+            raise
+        if self.trace.enabled:
+            self.trace.mark("step_end", self._published_ns)
 
     def ok(self) -> bool:
         """Go on: no SIGINT or SIGTERM has come and the context is up."""

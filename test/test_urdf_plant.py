@@ -13,7 +13,7 @@ import pytest
 
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.robot import UrdfArm, planar_arm_urdf
-from imcic_ros.errors import ParameterError
+from imcic_ros.errors import ParameterError, SimulationError
 from imcic_ros.sim.plant import Friction, Plant, PlantParams
 from imcic_ros.sim.urdf import JointFriction, SensorParams, UrdfPlant, WallPlane
 from imcic_ros.sim.urdf.integration import BWD, FWD, STUCK, PlantDynamics
@@ -294,3 +294,33 @@ def test_bad_plant_inputs_are_refused_with_the_reason() -> None:
         UrdfPlant(arm, wall=WallPlane(stiffness=1.5e9), substeps=1)
     with pytest.raises(ParameterError, match="wrench_bias"):
         SensorParams(wrench_bias=(0.0, 0.0))
+
+
+def _torques_until_refused(plant: UrdfPlant | Plant, joints: int, torque: float) -> tuple[int, np.ndarray]:
+    """Step `plant` with ±`torque` on every joint (a seeded sign per step, as a law diverged to its
+    limit commands it) until a step is refused: (the refused step's number, the state kept)."""
+    rng = np.random.default_rng(0)
+    for k in range(200):
+        before = np.concatenate([plant.q, plant.dq])
+        try:
+            plant.step(rng.choice([-torque, torque], size=joints))
+        except SimulationError as err:
+            assert np.array_equal(np.concatenate([plant.q, plant.dq]), before), "the refused step moved the state"
+            assert "diverged" in str(err) and "effort_limit" in str(err), err
+            return k, before
+        assert np.all(np.isfinite(plant.q)) and np.all(np.isfinite(plant.dq)), f"NaN integrated at step {k}"
+    raise AssertionError(f"{torque:g} N·m for 200 steps never diverged: no test of the refusal")
+
+
+def test_a_step_the_integration_cannot_hold_is_refused_and_never_integrates_nan() -> None:
+    # The realtime Panda's NaN: a law diverged under one period of delay, its torque at the
+    # in-process runs' 1e4 N·m on every joint (beyond the Panda's 87 / 12 N·m); one RK4 step per
+    # period then leaves the finite numbers within a few dozen steps.
+    plant = UrdfPlant(panda(), q0=Q0_PANDA)
+    assert plant.substeps == 1
+    k, state = _torques_until_refused(plant, 7, 1e4)
+    assert k < 50 and np.all(np.isfinite(state))
+    assert plant.steps == k and np.all(np.isfinite(plant.state().tool_position))
+    closed = Plant(PlantParams(), np.array([0.3, 1.2]))  # the planar plant: the same refusal
+    k, state = _torques_until_refused(closed, 2, 1e6)
+    assert closed.steps == k and np.all(np.isfinite(state))

@@ -41,7 +41,7 @@ import numpy as np
 
 from imcic_ros.core.arm import ArmModel, Pair, Vec2, pair
 from imcic_ros.core.parameters import SIM_NODE, defaults, merge
-from imcic_ros.errors import ParameterError
+from imcic_ros.errors import ParameterError, SimulationError
 from imcic_ros.sim.dynamics import Coefficients, rk4_period, stick_slip_period, tip_state
 from imcic_ros.sim.wall import Wall
 
@@ -272,12 +272,21 @@ class Plant:
         self._load(params)
 
     def step(self, tau: Vec2 | Pair) -> None:
-        """Advance one control period L with τ (N·m) held constant."""
+        """Advance one control period L with τ (N·m) held constant. A step whose integration
+        leaves the finite numbers raises SimulationError and keeps the state."""
         t1, t2 = float(tau[0]), float(tau[1])
         if not (math.isfinite(t1) and math.isfinite(t2)):
             raise ParameterError(f"the plant was given a non-finite torque {tau!r}")
         n = self.substeps
-        self._x = self._kernel(self._c, *self._x, t1, t2, self.params.period / n, n)
+        x = self._kernel(self._c, *self._x, t1, t2, self.params.period / n, n)
+        if not (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2]) and math.isfinite(x[3])):
+            raise SimulationError(
+                f"the arm's integration of step {self.steps + 1} diverged with τ = ({t1:.6g}, {t2:.6g}) N·m from "
+                f"q̇ = ({self._x[2]:.6g}, {self._x[3]:.6g}) rad/s; the state stays as it was. A torque this far beyond "
+                f"the arm's outruns {n} RK4 step(s): hold the controller's effort_limit to the arm's, or raise "
+                "integrator.substeps"
+            )
+        self._x = x
         self._tau = (t1, t2)
         self.steps += 1
 

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imcic_ros.core.robot.urdf_arm import UrdfArm
-from imcic_ros.errors import ParameterError
+from imcic_ros.errors import ParameterError, SimulationError
 from imcic_ros.sim.plant import rk4_instability
 from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.friction import JointFriction
@@ -188,13 +188,22 @@ class UrdfPlant:
 
     def step(self, tau_command: Sequence[float] | Vec, dt: float | None = None) -> PlantState:
         """Advance dt s (default one period) with τ (n,) N·m held; returns the new state. A dt
-        other than the period is cut into steps no longer than period / substeps."""
+        other than the period is cut into steps no longer than period / substeps. A step whose
+        integration leaves the finite numbers raises SimulationError and keeps the state."""
         tau = _vector(tau_command, self.arm.dof, "the torque command")
         dt = self.period if dt is None else float(dt)
         if not (math.isfinite(dt) and dt > 0.0):
             raise ParameterError(f"a step needs a finite dt > 0 s, got {dt}")
         n = self.substeps if dt == self.period else max(1, math.ceil(dt * self.substeps / self.period - 1e-9))
-        self._q, self._dq = self._dynamics.period(self._q, self._dq, tau, dt / n, n)
+        q, dq = self._dynamics.period(self._q, self._dq, tau, dt / n, n)
+        if not (np.isfinite(q).all() and np.isfinite(dq).all()):
+            raise SimulationError(
+                f"the arm's integration over [{self.t:.4f}, {self.t + dt:.4f}] s diverged with τ = "
+                f"{np.round(tau, 3).tolist()} N·m from q̇ = {np.round(self._dq, 3).tolist()} rad/s; the state stays at "
+                f"{self.t:.4f} s. A torque this far beyond the joints' (the URDF's <limit effort>) outruns "
+                f"{n} RK4 step(s): hold the controller's effort_limit to the arm's, or raise integrator.substeps"
+            )
+        self._q, self._dq = q, dq
         self._tau = tau
         if dt == self.period:
             self._periods += 1
