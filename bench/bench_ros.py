@@ -46,6 +46,7 @@ import numpy as np
 from bench.bare_loop import bare_loop, scheduled
 from bench.floor import measure_floor
 from bench.realtime_floor import measure_realtime_floor
+from bench.realtime_robot import COSTS, ROBOTS, robot_args, step_costs
 from imcic_ros.core.controller import ImpedanceController
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE
 from imcic_ros.core.sim_time import from_stamp, to_stamp
@@ -153,43 +154,51 @@ def _spread(values: list[float]) -> str:
     return f"{min(values):.2%} / {statistics.median(values):.2%} / {max(values):.2%}"
 
 
-def beside_run(domain: int, seconds: float, prio_args: list[str]) -> tuple[dict[str, Any], Pauses, np.ndarray]:
-    """One realtime run with a watcher on each CPU beside it (imcic_ros.experiment.host_pauses) and the nodes'
-    step marks on: the simulator's stats, the machine's pauses, and the late steps found in
-    the marks ((begin, end) monotonic ns)."""
+def beside_run(
+    domain: int, seconds: float, prio_args: list[str], robot: str = "planar"
+) -> tuple[dict[str, Any], Pauses, np.ndarray, dict[str, tuple[float, float]]]:
+    """One realtime run of `robot` (bench.realtime_robot) with a watcher on each CPU beside it
+    (imcic_ros.experiment.host_pauses) and the nodes' step marks on: the simulator's stats, the
+    machine's pauses, the late steps found in the marks ((begin, end) monotonic ns) and the
+    costs of the nodes' steps (µs p50, p99)."""
     with tempfile.TemporaryDirectory(prefix="realtime-") as tmp, watching() as watchers:
+        sim_args, ctl_args = robot_args(robot, Path(tmp))
         rt = run_nodes(
-            domain, ["-p", "mode:=realtime", *prio_args], seconds, ["--ros-args", *REALTIME_LAW, *prio_args],
+            domain, [*sim_args, "-p", "mode:=realtime", *prio_args], seconds, [*ctl_args, *prio_args],
             trace=Path(tmp),
         )
         marks = load_trace(Path(tmp) / f"{SIM_NODE}.npz")
+        costs = step_costs(Path(tmp))
     assert watchers.pauses is not None
-    return rt, watchers.pauses, late_steps(marks.get("state_out_begin", {}), marks.get("command_in", {}))
+    return rt, watchers.pauses, late_steps(marks.get("state_out_begin", {}), marks.get("command_in", {})), costs
 
 
-def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency: int) -> None:
-    """`runs` realtime runs of `seconds`, each after bare loops of the same length (the machine
-    as it is: the normal scheduler, its power management untouched; and as the nodes run:
-    SCHED_FIFO at their `thread_priority`, the CPU wake-up latency of their `cpu_dma_latency`
-    held), and with a watcher on each CPU beside it (imcic_ros.experiment.host_pauses): the late steps that
-    overlap a pause of the machine, and those that do not."""
+def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency: int,
+             robots: tuple[str, ...] = ("planar",)) -> None:
+    """`runs` realtime runs of `seconds` of each of `robots` (bench.realtime_robot), each run
+    after bare loops of the same length (the machine as it is: the normal scheduler, its power
+    management untouched; and as the nodes run: SCHED_FIFO at their `thread_priority`, the CPU
+    wake-up latency of their `cpu_dma_latency` held) and the bare rclpy pair, the arms one after
+    the other against those floors, and with a watcher on each CPU beside each
+    (imcic_ros.experiment.host_pauses): the late steps that overlap a pause of the machine, and
+    those that do not; the costs of the nodes' steps."""
     nodes_at = (f"SCHED_FIFO {priority} (thread_priority)" if priority else "the normal scheduler") + (
         f", cpu_dma_latency {cpu_latency} µs" if cpu_latency >= 0 else ""
     )
-    print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s, nodes under {nodes_at}, each after bare "
-          f"Python loops of {seconds:g} s and beside a watcher per CPU")
-    print("| run | before: bare loop, normal: periods > 1.2 ms | as the nodes | its ticks missed | "
+    print(f"\n## realtime, 1 kHz: {runs} runs of {seconds:g} s of {', '.join(robots)}, nodes under {nodes_at}, each "
+          f"after bare Python loops of {seconds:g} s and beside a watcher per CPU")
+    print("| run | arm | before: bare loop, normal: periods > 1.2 ms | as the nodes | its ticks missed | "
           "rclpy pair: late steps | its p50 / p99 µs | "
           "beside: periods > 1.2 ms, worse CPU | ticks missed, any CPU | worst pause ms | steal, per CPU | "
           "sim: late steps | of them in a pause | not in one | overruns | latency p50 µs | p99 µs | "
-          "late ≤ 2× bare: normal / as the nodes / beside / rclpy pair |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "late ÷ bare loop (as the nodes) | late ≤ 2× bare: normal / as the nodes / beside / rclpy pair | "
+          + " | ".join(f"{name} p50 / p99 µs" for name, *_ in COSTS) + " |")
+    print("| --- " * (19 + len(COSTS)) + "|")
     prio_args = realtime_args(priority, cpu_latency)
     as_nodes = priority or cpu_latency >= 0
-    rows: dict[str, list[float]] = {
-        k: []
-        for k in ("normal", "bare", "missed", "rclpy", "beside", "beside_missed", "steal", "late", "unexplained", "p50")
-    }
+    keys = ("normal", "bare", "missed", "rclpy", "beside", "beside_missed", "steal", "late", "unexplained", "p50",
+            "ratio", *(name for name, *_ in COSTS))
+    rows: dict[str, dict[str, list[float]]] = {robot: {k: [] for k in keys} for robot in robots}
     for i in range(1, runs + 1):
         normal = bare_loop(seconds)
         with scheduled(priority, cpu_latency) as why_not:
@@ -197,56 +206,81 @@ def realtime(domain: int, runs: int, seconds: float, priority: int, cpu_latency:
                 raise SystemExit(f"bench_ros: --priority {priority} --cpu-latency {cpu_latency}: {why_not}")
             bare = bare_loop(seconds) if as_nodes else normal
         pair = measure_realtime_floor(seconds, priority, cpu_latency, domain)
-        rt, pauses, late = beside_run(domain, seconds, prio_args)
-        if priority and rt.get("scheduling") != f"SCHED_FIFO {priority}":
-            raise SystemExit(f"bench_ros: the simulator ran under {rt.get('scheduling')}, not SCHED_FIFO {priority}")
-        if cpu_latency >= 0 and rt.get("cpu_dma_latency_us") != cpu_latency:
-            held = rt.get("cpu_dma_latency_us")
-            raise SystemExit(f"bench_ros: the simulator ran at a CPU wake-up latency of {held} µs, not {cpu_latency}")
-        n, late_n = rt["controlled_steps"], rt["late_steps"]
-        in_pause = explain(late, pauses.windows())
-        beside = max(pauses.long_share(cpu) for cpu in pauses.periods)
-        worst = max((float(v.max()) for v in pauses.lengths_ns.values() if v.size), default=0.0) / 1e6
-        share = 1.0 - rt["fresh_share"]
-        for key, value in (
-            ("normal", normal["long_share"]), ("bare", bare["long_share"]), ("missed", bare["missed_share"]),
-            ("rclpy", pair["late_share"]), ("steal", max(pauses.steal.values(), default=0.0)),
-            ("beside", beside), ("beside_missed", pauses.missed_share_any(seconds)), ("late", share),
-            ("unexplained", (len(late) - in_pause) / n if n else 0.0), ("p50", rt["command_latency_p50_us"]),
-        ):
-            rows[key].append(value)
-        floors = (normal["long_share"], bare["long_share"], beside, pair["late_share"])
-        steal = " / ".join(f"{v:.2%}" for v in pauses.steal.values()) or "–"
-        verdicts = " / ".join("yes" if share <= 2 * floor else "no" for floor in floors)
-        print(
-            f"| {i} | {normal['long_share']:.2%} | {bare['long_share']:.2%} | {bare['missed_share']:.2%} | "
-            f"{pair['late_share']:.2%} ({pair['late_steps']} of {pair['steps']}) | "
-            f"{pair['p50_us']:.0f} / {pair['p99_us']:.0f} | {beside:.2%} | {rows['beside_missed'][-1]:.2%} | "
-            f"{worst:.1f} | {steal} | {share:.2%} ({late_n} of {n}; "
-            f"{len(late)} in the marks) | {in_pause} | {len(late) - in_pause} ({rows['unexplained'][-1]:.3%}) | "
-            f"{rt['overruns']} | {rt['command_latency_p50_us']:.0f} | {rt['command_latency_p99_us']:.0f} | "
-            f"{verdicts} |",
-            flush=True,
-        )
-    p50s = rows["p50"]
-    print(f"\nmin / median / max over {runs} runs: before, the bare loop's long periods under the normal scheduler "
-          f"{_spread(rows['normal'])}, as the nodes {_spread(rows['bare'])} (ticks missed {_spread(rows['missed'])}); "
-          f"the rclpy pair's late steps {_spread(rows['rclpy'])}; "
+        for robot in robots:
+            _realtime_row(i, robot, rows[robot], normal, bare, pair, beside_run(domain, seconds, prio_args, robot),
+                          seconds, priority, cpu_latency)
+    for robot in robots:
+        _realtime_summary(robot, rows[robot], runs)
+
+
+def _realtime_row(i: int, robot: str, rows: dict[str, list[float]], normal: dict[str, Any], bare: dict[str, Any],
+                  pair: dict[str, Any], run: tuple[dict[str, Any], Pauses, np.ndarray, dict[str, tuple[float, float]]],
+                  seconds: float, priority: int, cpu_latency: int) -> None:
+    """One run's row of the table, its figures added to `rows`."""
+    rt, pauses, late, costs = run
+    if priority and rt.get("scheduling") != f"SCHED_FIFO {priority}":
+        raise SystemExit(f"bench_ros: the simulator ran under {rt.get('scheduling')}, not SCHED_FIFO {priority}")
+    if cpu_latency >= 0 and rt.get("cpu_dma_latency_us") != cpu_latency:
+        held = rt.get("cpu_dma_latency_us")
+        raise SystemExit(f"bench_ros: the simulator ran at a CPU wake-up latency of {held} µs, not {cpu_latency}")
+    n, late_n = rt["controlled_steps"], rt["late_steps"]
+    in_pause = explain(late, pauses.windows())
+    beside = max(pauses.long_share(cpu) for cpu in pauses.periods)
+    worst = max((float(v.max()) for v in pauses.lengths_ns.values() if v.size), default=0.0) / 1e6
+    share = 1.0 - rt["fresh_share"]
+    ratio = share / bare["long_share"] if bare["long_share"] else float("inf")
+    for key, value in (
+        ("normal", normal["long_share"]), ("bare", bare["long_share"]), ("missed", bare["missed_share"]),
+        ("rclpy", pair["late_share"]), ("steal", max(pauses.steal.values(), default=0.0)),
+        ("beside", beside), ("beside_missed", pauses.missed_share_any(seconds)), ("late", share),
+        ("unexplained", (len(late) - in_pause) / n if n else 0.0), ("p50", rt["command_latency_p50_us"]),
+        ("ratio", ratio),
+    ):
+        rows[key].append(value)
+    for name, (p50, _) in costs.items():
+        rows[name].append(p50)
+    floors = (normal["long_share"], bare["long_share"], beside, pair["late_share"])
+    steal = " / ".join(f"{v:.2%}" for v in pauses.steal.values()) or "–"
+    verdicts = " / ".join("yes" if share <= 2 * floor else "no" for floor in floors)
+    cost_cells = " | ".join(f"{costs[name][0]:.0f} / {costs[name][1]:.0f}" if name in costs else "–"
+                            for name, *_ in COSTS)
+    print(
+        f"| {i} | {robot} | {normal['long_share']:.2%} | {bare['long_share']:.2%} | {bare['missed_share']:.2%} | "
+        f"{pair['late_share']:.2%} ({pair['late_steps']} of {pair['steps']}) | "
+        f"{pair['p50_us']:.0f} / {pair['p99_us']:.0f} | {beside:.2%} | {rows['beside_missed'][-1]:.2%} | "
+        f"{worst:.1f} | {steal} | {share:.2%} ({late_n} of {n}; "
+        f"{len(late)} in the marks) | {in_pause} | {len(late) - in_pause} ({rows['unexplained'][-1]:.3%}) | "
+        f"{rt['overruns']} | {rt['command_latency_p50_us']:.0f} | {rt['command_latency_p99_us']:.0f} | "
+        f"{ratio:.1f} | {verdicts} | {cost_cells} |",
+        flush=True,
+    )
+
+
+def _realtime_summary(robot: str, rows: dict[str, list[float]], runs: int) -> None:
+    """min / median / max over the runs of `robot`, and how many runs meet each goal."""
+    p50s, ratios = rows["p50"], rows["ratio"]
+    costs = "; ".join(f"{name} p50 {min(v):.0f} / {statistics.median(v):.0f} / {max(v):.0f} µs"
+                      for name, *_ in COSTS if (v := rows[name]))
+    print(f"\n{robot}: min / median / max over {runs} runs: before, the bare loop's long periods under the normal "
+          f"scheduler {_spread(rows['normal'])}, as the nodes {_spread(rows['bare'])} (ticks missed "
+          f"{_spread(rows['missed'])}); the rclpy pair's late steps {_spread(rows['rclpy'])}; "
           f"beside, the worse CPU's long periods {_spread(rows['beside'])} (ticks missed on any CPU "
           f"{_spread(rows['beside_missed'])}, steal on the worse CPU {_spread(rows['steal'])}); "
           f"simulator's late steps {_spread(rows['late'])} (fresh in the median "
           f"{1 - statistics.median(rows['late']):.2%}), not in a pause of the machine {_spread(rows['unexplained'])}; "
-          f"latency p50 {min(p50s):.0f} / {statistics.median(p50s):.0f} / {max(p50s):.0f} µs")
+          f"late ÷ the bare loop's long periods (as the nodes) {min(ratios):.1f} / {statistics.median(ratios):.1f} / "
+          f"{max(ratios):.1f}; latency p50 {min(p50s):.0f} / {statistics.median(p50s):.0f} / {max(p50s):.0f} µs; "
+          f"{costs}")
     for name, key in (
         ("before, under the normal scheduler", "normal"), ("before, scheduled as the nodes", "bare"),
         ("before, the ticks it missed (scheduled as the nodes)", "missed"), ("beside, the worse CPU", "beside"),
         ("beside, the ticks missed on any CPU", "beside_missed"), ("the rclpy pair's late steps", "rclpy"),
     ):
         within = sum(late <= 2 * floor for late, floor in zip(rows["late"], rows[key]))
-        print(f"runs whose late share is at most twice the floor ({name}): {within} of {runs}")
+        print(f"{robot}: runs whose late share is at most twice the floor ({name}): {within} of {runs}")
     within = sum(pair <= 2 * bare for pair, bare in zip(rows["rclpy"], rows["bare"]))
-    print(f"runs in which the rclpy pair's late share is at most twice the bare loop's (scheduled as the nodes): "
-          f"{within} of {runs}")
+    print(f"{robot}: runs in which the rclpy pair's late share is at most twice the bare loop's (scheduled as the "
+          f"nodes): {within} of {runs}")
 
 
 def lockstep(domain: int) -> None:
@@ -286,6 +320,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=20.0, help="length of each realtime run, s (default 20)")
     parser.add_argument("--no-lockstep", action="store_true", help="leave the lockstep part and its floor out")
     parser.add_argument(
+        "--robot", action="append", choices=ROBOTS, default=None,
+        help="realtime: the arm (bench/realtime_robot.py; repeat for several, each run against the same floors; "
+        "default planar)",
+    )
+    parser.add_argument(
         "--budget", action="store_true", help="only the latency budget of a step, stage by stage (--seconds long)"
     )
     parser.add_argument(
@@ -310,7 +349,7 @@ def main(argv: list[str] | None = None) -> None:
         if not args.no_lockstep:
             lockstep(domain)
         if args.runs > 0:
-            realtime(domain, args.runs, args.seconds, args.priority, args.cpu_latency)
+            realtime(domain, args.runs, args.seconds, args.priority, args.cpu_latency, tuple(args.robot or ["planar"]))
 
 
 def final_in_process() -> tuple[list[float], list[float]]:

@@ -17,7 +17,7 @@ terms of the null-space posture (M or M⁻¹, Λ, the projection; M within the p
 as the plant's), the reference, and the rest (set-up and the loop's bookkeeping: the law's
 state tuples, the samples). The timers add about 0.3 µs a call. Prints figures; asserts nothing.
 
-    python -m bench.bench_task_run [--repeats 5] [--robots panda ur5] [--breakdown]
+    python -m bench.bench_task_run [--repeats 5] [--robots panda ur5] [--breakdown [--law pb_ic]]
 """
 
 from __future__ import annotations
@@ -114,13 +114,13 @@ class _Timers:
 
 
 @contextmanager
-def _timed(timers: _Timers) -> Iterator[None]:
-    law = law_class("imc_tde")
+def _timed(timers: _Timers, law_name: str = "imc_tde") -> Iterator[None]:
+    law = next(c for c in law_class(law_name).__mro__ if "update" in c.__dict__)  # the class defining it
     patches: list[tuple[Any, str, str]] = [
         (UrdfPlant, "step", "plant: step (RK4, friction, wall, events)"),
         (UrdfPlant, "state", "sensors: the plant's state (tool p, v, F_e)"),
         (UrdfArm, "tool_state", "controller's kinematics (tool_state)"),
-        (law, "update", "law: imc_tde update"),
+        (law, "update", f"law: {law_name} update"),
         (UrdfArm, "mass_matrix_inverse", "task space: M⁻¹"),
         (UrdfArm, "mass_matrix", "task space: M"),
         (TaskSpace, "operational_space_from_inverse", "task space: Λ, J̄"),
@@ -143,12 +143,12 @@ def _timed(timers: _Timers) -> Iterator[None]:
 def breakdown(robot: str, label: str, settings: TaskRunSettings) -> None:
     task = robot_task(robot)
     timers = _Timers()
-    with _timed(timers):
+    with _timed(timers, settings.law):
         t0 = time.perf_counter()
         run = run_task(task, default_urdf_dir(), settings)
         total = time.perf_counter() - t0
     steps = len(run.t)
-    print(f"\n{robot}, {label}: {total:.2f} s, {1e6 * total / steps:.1f} µs per step")
+    print(f"\n{robot}, {label}, {settings.law}: {total:.2f} s, {1e6 * total / steps:.1f} µs per step")
     for name, s in sorted(timers.seconds.items(), key=lambda kv: -kv[1]):
         print(f"  {name:48s} {1e6 * s / steps:8.1f} µs")
     print(f"  {'the rest (set-up, bookkeeping)':48s} {1e6 * (total - sum(timers.seconds.values())) / steps:8.1f} µs")
@@ -159,11 +159,13 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--robots", nargs="+", default=["panda", "ur5"])
     parser.add_argument("--breakdown", action="store_true", help="where a step's time goes, per case")
+    parser.add_argument("--law", default="imc_tde", help="--breakdown: the law (default imc_tde; the realtime runs' "
+                        "is pb_ic, bench/realtime_robot.py)")
     args = parser.parse_args()
     if args.breakdown:
         for robot in args.robots:
             for label, case in ROBOT_RUNS:
-                breakdown(robot, label, dataclasses.replace(case, **ROBOT_GAINS.get(robot, {})))
+                breakdown(robot, label, dataclasses.replace(case, law=args.law, **ROBOT_GAINS.get(robot, {})))
         return
     speed(args.robots, args.repeats)
 

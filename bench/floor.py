@@ -57,7 +57,7 @@ def _qos() -> Any:
     return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def _watch_parent(parent_pid: int) -> None:
+def watch_parent(parent_pid: int) -> None:
     """Start a daemon thread: SIGINT to this process if its parent dies, _exit 3 s later."""
 
     def watch() -> None:
@@ -182,7 +182,7 @@ class _Sim:
         self.executor.shutdown(timeout_sec=2.0)
 
 
-def _percentile(sorted_values: list[int], p: float) -> float:
+def percentile(sorted_values: list[int], p: float) -> float:
     """Nearest-rank percentile (0 < p <= 100) of an ascending list."""
     return float(sorted_values[max(0, math.ceil(p / 100 * len(sorted_values)) - 1)])
 
@@ -221,8 +221,8 @@ def run_sim(variant: str, n: int, warmup: int = WARMUP) -> dict[str, Any]:
     lat_ns.sort()
     return {
         "round_trips_per_s": n / total_s,
-        "p50_us": _percentile(lat_ns, 50) / 1e3,
-        "p99_us": _percentile(lat_ns, 99) / 1e3,
+        "p50_us": percentile(lat_ns, 50) / 1e3,
+        "p99_us": percentile(lat_ns, 99) / 1e3,
         "variant": variant,
         "n": n,
         "mean_us": statistics.fmean(lat_ns) / 1e3,
@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.role != "bench":
         if args.parent_pid is not None:
-            _watch_parent(args.parent_pid)
+            watch_parent(args.parent_pid)
         if args.role == "controller":
             run_controller(args.controller)
         else:
