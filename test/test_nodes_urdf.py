@@ -101,6 +101,41 @@ def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_b
     np.testing.assert_array_equal(s["final_dq"], run.dq[steps])
 
 
+def test_a_torque_the_integration_cannot_hold_ends_the_simulator_with_an_error_never_a_nan(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    # A law run away to the command gate's ±1e4 N·m on every joint of the Panda (its joints
+    # take 87 / 12 N·m): the plant's step leaves the finite numbers within a few dozen steps.
+    setup = set_up_task(PANDA, default_urdf_dir(), SETTINGS)
+    stats = tmp_path / "sim.json"
+    values = {k: setup.values[k] for k in ("robot_description_file", "base_frame", "tool_frame", "locked_joints")}
+    values.update({"task.space": "position", "wall.point": list(PANDA.wall_point), "wall.normal": list(PANDA.normal),
+                   "duration": 1.0, "command_source": "", "command_timeout": 10.0, "wait_for_subscribers": 1,
+                   "stats_file": str(stats)})
+    states = probe.record(JointState, "/joint_states")
+    probe.record(WrenchStamped, "/ft_sensor/wrench")  # the simulator starts once both have a reader
+    commands = probe.publisher(Float64MultiArray, "/effort_controller/commands")
+    sim = start_process([*exe("sim_node"), "--ros-args", "--params-file",
+                         str(_params_file(tmp_path / "sim.yaml", SIM_NODE, values))], env=ros_env, name="sim")
+    rng = np.random.default_rng(0)
+    answered = 0
+
+    def answer() -> bool:  # one command per new state, as a controller in lockstep
+        nonlocal answered
+        if len(states) > answered:
+            answered = len(states)
+            commands.publish(Float64MultiArray(data=rng.choice([-1e4, 1e4], size=7).tolist()))
+        return sim.poll() is not None
+
+    assert probe.spin_until(answer, 60.0), start_process.log(sim)
+    log = start_process.log(sim)
+    assert sim.returncode == 2 and "diverged" in log and "[ERROR]" in log and "Traceback" not in log, log
+    assert 1 < len(states) < 200
+    assert all(np.all(np.isfinite(m.position)) and np.all(np.isfinite(m.velocity)) for m in states)
+    s = json.loads(stats.read_text())
+    assert np.all(np.isfinite(s["final_q"])) and np.all(np.isfinite(s["final_dq"]))
+
+
 _INERTIA = '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'
 
 
