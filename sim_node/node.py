@@ -44,6 +44,9 @@ the previous state (realtime: the rest were late and held the older command);
 (it does not publish a burst of states to catch up); both modes `command_losses`, the times
 the commands stopped (a controller killed or stalled) and zero torque took over, and
 `zero_torque_after_s`, the longest wall time from the last command to that zero-torque step.
+A step whose integration leaves the finite numbers (a torque far beyond what the arm's joints
+take) is refused with the state kept: an ERROR naming the torque, the stats written, exit code 2;
+no state holding a NaN is ever published.
 Realtime also logs each minute's fresh share, late steps, overruns and latency
 (`realtime minute N {...}`).
 """

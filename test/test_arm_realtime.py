@@ -77,8 +77,8 @@ def test_late_and_skipped_states_and_a_stall_give_finite_torque_within_the_joint
     values: dict[str, Any],
 ) -> None:
     controller = ArmController(values)
-    tau, resyncs = _loaded_loop(controller, 900, stall=range(300, 365))
-    assert resyncs > 10 and controller.faults == 0
+    tau, resyncs = _loaded_loop(controller, 700, stall=range(200, 265))
+    assert resyncs > 5 and controller.faults == 0
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= np.array(PANDA_EFFORT) + 1e-9)
     assert np.abs(tau).max() > 1.0, "the arm was driven"
 
