@@ -6,7 +6,7 @@ that cannot be ends a node at start with the culprit named."""
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -137,12 +137,16 @@ def _finished(run: Lockstep) -> None:
     np.testing.assert_array_equal(s["final_dq"], run.run.dq[run.steps])
 
 
-@pytest.mark.parametrize("joint_order", ["model", "reversed"])  # the states' names in either order
+# The states' names in either order; the reversed run over the free motion only (the names'
+# mapping is the same at every step: the impact adds nothing to it, and its run costs a third).
+@pytest.mark.parametrize("joint_order", ["model", "reversed"])
 def test_the_panda_through_the_nodes_in_lockstep_is_the_in_process_run_bit_for_bit(
     joint_order: str, probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
 ) -> None:
-    run = _lockstep(SETTINGS, joint_order, probe, ros_env, start_process, tmp_path)
-    assert np.linalg.norm(run.run.f_ext, axis=1).max() > 50.0, "the segment must include the impact"
+    settings = SETTINGS if joint_order == "model" else replace(SETTINGS, duration=POSE_DURATION_S)
+    run = _lockstep(settings, joint_order, probe, ros_env, start_process, tmp_path)
+    if joint_order == "model":
+        assert np.linalg.norm(run.run.f_ext, axis=1).max() > 50.0, "the segment must include the impact"
     _finished(run)
 
 
