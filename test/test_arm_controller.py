@@ -75,7 +75,6 @@ def test_the_knots_on_three_axes_are_the_planar_profile_axis_by_axis() -> None:
         ({"task.space": "pose"}, "impedance.mass has 3 values: give one, or one per task axis (6)"),
         ({"effort_limit": [10.0, 20.0]}, "effort_limit has 2 values: give one, or one per joint (7)"),
         ({"nullspace.posture": [0.0] * 6}, "nullspace.posture has 6 values and the arm 7 joints"),
-        ({"reference.source": "target"}, "reference.source = 'target': a URDF arm takes task or hold"),
         ({"tde.mbar": [50.0] * 3}, "cannot be stable"),
         ({"tool_frame": ""}, "tool_frame is empty"),
         ({"locked_joints": []}, "lock them with locked_joints ['name:position', ...]"),

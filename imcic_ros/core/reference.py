@@ -51,6 +51,8 @@ __all__ = [
     "rest_to_rest_time",
 ]
 
+#: A point on the task's position axes, m: the planar task's (x, y), a URDF arm's (x, y, z).
+Point = tuple[float, ...]
 #: Shortest move to a target, s: a target a hair away is still reached smoothly.
 MIN_MOVE_TIME_S = 0.05
 #: Peak speed of a rest-to-rest minimum-jerk move over distance d in time T is 1.875·d/T.
@@ -66,18 +68,20 @@ STOP_DECELERATION = 0.5
 class QuinticMove:
     """x(τ) on τ ∈ [0, T] from (p0, v0, a0) to (p1, 0, 0), per axis the quintic that matches
     position, velocity and acceleration at both ends; with v0 = a0 = 0 the minimum-jerk
-    profile p0 + (p1 − p0)(10s³ − 15s⁴ + 6s⁵), s = τ/T. Before 0 it is at p0, after T at p1."""
+    profile p0 + (p1 − p0)(10s³ − 15s⁴ + 6s⁵), s = τ/T. Before 0 it is at p0, after T at p1.
+    On any number of axes: the planar task's x, y, a URDF arm's x, y, z (m)."""
 
-    def __init__(self, p0: Pair, p1: Pair, duration: float, v0: Pair = (0.0, 0.0), a0: Pair = (0.0, 0.0)) -> None:
+    def __init__(self, p0: Point, p1: Point, duration: float, v0: Point | None = None, a0: Point | None = None) -> None:
         if not duration > 0.0:
             raise ParameterError(f"a move needs a positive duration, got {duration} s")
         self.p0, self.p1, self.duration = p0, p1, float(duration)
-        T = self.duration
+        T, rest = self.duration, (0.0,) * len(p0)
+        self._rest = rest
         self._coeffs = []
-        for i in (0, 1):
+        for x0, x1, dx0, ddx0 in zip(p0, p1, rest if v0 is None else v0, rest if a0 is None else a0, strict=True):
             # x(τ) = c0 + c1 τ + c2 τ² + c3 τ³ + c4 τ⁴ + c5 τ⁵ with x(T) = p1, ẋ(T) = ẍ(T) = 0.
-            c0, c1, c2 = p0[i], v0[i], 0.5 * a0[i]
-            h = p1[i] - c0 - c1 * T - c2 * T * T  # what the cubic-and-up terms must add at T
+            c0, c1, c2 = x0, dx0, 0.5 * ddx0
+            h = x1 - c0 - c1 * T - c2 * T * T  # what the cubic-and-up terms must add at T
             hv = -c1 - 2.0 * c2 * T
             ha = -2.0 * c2
             c3 = (10.0 * h - 4.0 * hv * T + 0.5 * ha * T * T) / T**3
@@ -87,14 +91,15 @@ class QuinticMove:
 
     def __call__(self, tau: float) -> ReferencePoint:
         if tau >= self.duration:
-            return ReferencePoint(self.p1, (0.0, 0.0), (0.0, 0.0))
+            return ReferencePoint(self.p1, self._rest, self._rest)  # type: ignore[arg-type]  # m floats
         tau = max(tau, 0.0)
         x, v, a = [], [], []
         for c0, c1, c2, c3, c4, c5 in self._coeffs:
             x.append(c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5)))))
             v.append(c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5))))
             a.append(2.0 * c2 + tau * (6.0 * c3 + tau * (12.0 * c4 + tau * 20.0 * c5)))
-        return ReferencePoint((x[0], x[1]), (v[0], v[1]), (a[0], a[1]))
+        # ReferencePoint is typed for the planar task's pairs; its fields hold one float per axis.
+        return ReferencePoint(tuple(x), tuple(v), tuple(a))  # type: ignore[arg-type]
 
     def peak_speed(self, samples: int = 64) -> float:
         """The largest |ẋ| over the move, m/s (sampled)."""
@@ -212,7 +217,7 @@ class HoldReference(ReferenceSource):
         self.stop: QuinticMove | None = None
 
     @property
-    def pose(self) -> Pair:
+    def pose(self) -> Point:
         assert self.stop is not None, "start() the reference source first"
         return self.stop.p1
 
@@ -298,11 +303,11 @@ def rest_to_rest_time(distance: float, duration: float, max_speed: float) -> flo
 
 
 def move_within(
-    p0: Pair, p1: Pair, duration: float, max_speed: float, v0: Pair = (0.0, 0.0), a0: Pair = (0.0, 0.0)
+    p0: Point, p1: Point, duration: float, max_speed: float, v0: Point | None = None, a0: Point | None = None
 ) -> QuinticMove:
-    """The quintic move from (p0, v0, a0) to rest at p1 that takes at least `duration` (s) and
-    peaks at no more than `max_speed` (m/s; inf: no bound)."""
-    duration = rest_to_rest_time(math.hypot(p1[0] - p0[0], p1[1] - p0[1]), duration, max_speed)
+    """The quintic move from (p0, v0, a0) to rest at p1 (any number of axes, m) that takes at
+    least `duration` (s) and peaks at no more than `max_speed` (m/s; inf: no bound)."""
+    duration = rest_to_rest_time(math.dist(p0, p1), duration, max_speed)
     move = QuinticMove(p0, p1, duration, v0, a0)
     for _ in range(20):  # a move that starts in motion can overshoot the rest-to-rest bound
         peak = move.peak_speed()

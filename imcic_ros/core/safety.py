@@ -218,6 +218,6 @@ class PoseCheck:
             raise type(err)(f"{what}: {err}") from err
 
 
-def segment(a: Pair, b: Pair, n: int = 32) -> list[Pair]:
-    """n + 1 points along the straight line from a to b (a minimum-jerk move's path)."""
+def segment(a: Sequence[float], b: Sequence[float], n: int = 32) -> list[Pair]:
+    """n + 1 points (x, y) along the straight line from a to b (a planar minimum-jerk move's path)."""
     return [(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n) for k in range(n + 1)]

@@ -1,8 +1,9 @@
 """What the controller is asked while it runs: a parameter set (through the core's atomic
 check; `effort_limit` only while inactive), `~/tare` (std_srvs/srv/Trigger: the mean of the
 latest `ft.tare_samples` forces becomes `ft.offset`) and `~/target`
-(geometry_msgs/msg/PointStamped in base_link, for `reference.source` target). A request that
-cannot be met is refused with the reason and changes nothing."""
+(geometry_msgs/msg/PointStamped in base_link, or on a URDF arm in its `base_frame`, for
+`reference.source` target: x, y, and on a URDF arm's `position` or `pose` task also z). A
+request that cannot be met is refused with the reason and changes nothing."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from rclpy.parameter import Parameter
 
 from imcic_ros.core.force_sensor import TareError
 from imcic_ros.core.parameters import CONTROLLER_NODE, specs
+from imcic_ros.core.robot.arm_controller import ArmController
 from imcic_ros.errors import ImcicError
 from imcic_ros.interface import BASE_FRAME
 from imcic_ros.nodes.ros_parameters import to_python
@@ -68,13 +70,16 @@ def tare(node: Any, response: Any) -> Any:
 
 def follow_target(node: Any, msg: Any) -> None:
     """Take a `~/target` PointStamped for the controller `node`, or refuse it with a warning."""
-    x, y, frame = msg.point.x, msg.point.y, msg.header.frame_id
+    urdf = isinstance(node.core, ArmController)
+    base = node.core.settings.model.base_frame if urdf else BASE_FRAME
+    p = (msg.point.x, msg.point.y, msg.point.z)[: node.core.position_axes if urdf else 2]
+    frame = msg.header.frame_id
     try:
-        if frame not in ("", BASE_FRAME):
-            raise ImcicError(f"its frame is {frame!r}; a target is a point in {BASE_FRAME} (or with no frame id)")
-        duration = node.core.set_target((x, y))
+        if frame not in ("", base):
+            raise ImcicError(f"its frame is {frame!r}; a target is a point in {base} (or with no frame id)")
+        duration = node.core.set_target(p)
     except ImcicError as err:
         node.counters["refused_targets"] += 1
-        node.log.warning(f"target ({x}, {y}) m refused: {err}")
+        node.log.warning(f"target ({', '.join(map(str, p))}) m refused: {err}")
         return
-    node.log.info(f"target ({x:.4f}, {y:.4f}) m: a move of {duration:.2f} s")
+    node.log.info(f"target ({', '.join(f'{v:.4f}' for v in p)}) m: a move of {duration:.2f} s")

@@ -22,8 +22,12 @@ The reference is the knots' (`reference.source` task), task time from the first 
 activation, with no approach from a tip that starts away from the first knot; or the tool's
 position at that first step, held at rest (`hold`: what real_arm.launch.py starts with), where
 the law's stability checks must hold as along the task (`ArmSettings.check_hold`; else a
-breach before any torque, with the reason). The source is read at start-up and at each
-activation: a change while active is refused.
+breach before any torque, with the reason); or (`target`) that hold until a `set_target`,
+then a minimum-jerk move to each target on the position axes (a pose's orientation stays at
+R_d), from the reference in use (its position, velocity and acceleration: x_d never jumps), as
+long as `reference.max_speed` (m/s) allows at its peak and at least MIN_MOVE_TIME_S: the
+planar arm's `reference.move_within`, on 2 or 3 axes. The source is read at start-up and at
+each activation: a change while active is refused.
 """
 
 from __future__ import annotations
@@ -42,17 +46,20 @@ from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
 from imcic_ros.core.parameters.safety import WHILE_INACTIVE
 from imcic_ros.core.prepared import PreparedCheck
+from imcic_ros.core.reference import MIN_MOVE_TIME_S, QuinticMove, move_within
 from imcic_ros.core.robot.arm_settings import ArmSettings
 from imcic_ros.core.robot.arm_setup import merge_arm, urdf_source
 from imcic_ros.core.robot.urdf_arm import ToolState
 from imcic_ros.core.safety import Breach, Guard, limited
 from imcic_ros.core.task_space import NullspacePosture, rotation_log
 from imcic_ros.core.trajectory import ReferencePoint
-from imcic_ros.errors import ImcicError, ParameterError
+from imcic_ros.errors import ImcicError, ParameterError, WorkspaceError
 
 __all__ = ["ArmController", "controller_for"]
 
 Vec = NDArray[np.float64]
+#: Points of a target move's path that the inverse kinematics and the stability checks take.
+MOVE_SAMPLES = 40
 
 
 class _NoTare:
@@ -79,6 +86,7 @@ class ArmController:
         self.force = _NoTare()
         self._prepared = PreparedCheck(self._check)
         self._hold: ReferencePoint | None = None
+        self._move: QuinticMove | None = None  # the move to the last target, from _move_start (s)
         self.steps = self.saturated_steps = self.faults = 0
         self._tool: ToolState | None = None
         self._posture: NullspacePosture | None = None
@@ -98,6 +106,11 @@ class ArmController:
         """The frame a wrench must be in: `tool_frame` (`wrench.frame` tool) or `base_frame`."""
         model = self.settings.model
         return model.tool_frame if self.settings.values["wrench.frame"] == "tool" else model.base_frame
+
+    @property
+    def position_axes(self) -> int:
+        """How many coordinates a target has: 2 (x, y) on `planar`, else 3 (x, y, z)."""
+        return min(3, self.settings.space.dimension)
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -143,7 +156,33 @@ class ArmController:
         self.settings = new
 
     def set_target(self, p: Sequence[float], t: float | None = None) -> float:
-        raise ParameterError("~/target is not taken on a URDF arm yet (reference.source task only)")
+        """A new `~/target` p (m, base frame; x, y or x, y, z: `position_axes`) for
+        `reference.source` target, from state time t (s; the last state's when None); returns
+        the move's duration, s. Raises ParameterError when the source is another or before the
+        first step, WorkspaceError (or ParameterError) for a point or a path that the inverse
+        kinematics cannot solve inside the joint limits, UnstableGainError where the law's
+        stability checks fail along it (`ArmSettings.check_move`); changes nothing then."""
+        s, k = self.settings, self.position_axes
+        if s.values["reference.source"] != "target":
+            source = s.values["reference.source"]
+            raise ParameterError(f"a target is followed only with reference.source target, not {source}")
+        if self.prev_state is None or self._hold is None:
+            raise ParameterError("a target is taken once the controller has commanded a state (it is not active yet)")
+        goal = tuple(float(v) for v in p)
+        if len(goal) != k or not all(math.isfinite(v) for v in goal):
+            axes = ", ".join(self.axis_names[:k])
+            raise WorkspaceError(f"target {list(goal)} m: give {k} finite coordinates ({axes})")
+        when = self.prev_state.t if t is None else float(t)
+        now = self._reference(when)
+        move = move_within(now.x[:k], goal, MIN_MOVE_TIME_S, float(s.values["reference.max_speed"]),
+                           now.dx[:k], now.ddx[:k])
+        path = np.zeros((MOVE_SAMPLES + 1, 3))
+        path[:, :k] = [move(move.duration * i / MOVE_SAMPLES).x for i in range(MOVE_SAMPLES + 1)]
+        q = self.prev_state.q
+        rotation = self._rotation if self._rotation is not None else s.model.forward_kinematics(np.array(q))[1]
+        s.check_move(path, q, rotation, f"the move to the target ({', '.join(f'{v:.4f}' for v in goal)}) m")
+        self._move, self._move_start = move, when
+        return move.duration
 
     # ---- the run ------------------------------------------------------------------------
     def activate(self) -> None:
@@ -159,6 +198,8 @@ class ArmController:
         self._needs_reset = True
         self._t0: float | None = None
         self._hold = None
+        self._move = None
+        self._move_start = 0.0
         self._posture = None
         self._rotation: Vec | None = None  # a pose's R_d, the tool's rotation at the first step
         self.guard.reset()
@@ -218,7 +259,7 @@ class ArmController:
         if self._t0 is None:
             self._t0 = state.t
             self._posture = s.nullspace(state.q)
-            if s.values["reference.source"] == "hold":
+            if s.values["reference.source"] in ("hold", "target"):
                 still = (0.0,) * len(state.x)
                 held = state.x[:3] + still[3:]  # a pose's orientation: its error about R_d, 0
                 self._hold = ReferencePoint(held, still, still)  # type: ignore[arg-type]
@@ -226,7 +267,7 @@ class ArmController:
                     s.check_hold(state.q)
                 except ImcicError as err:  # a breach before any torque, as the planar arm's
                     self.breach = Breach("reference", math.nan, math.nan, state.t, f"the hold pose: {err}")
-        ref = self._hold if self._hold is not None else s.trajectory(state.t - self._t0)
+        ref = self._reference(state.t)
         if self.breach is not None:
             return self._commanded(state, ControlOutput(self.zero, ref, False, self.breach))  # type: ignore[arg-type]
         tau = np.array(self.law.update(state, ref))
@@ -248,6 +289,17 @@ class ArmController:
         if breach is not None:
             self.breach, out = breach, self.zero
         return self._commanded(state, ControlOutput(out, ref, saturated, breach))  # type: ignore[arg-type]
+
+    def _reference(self, t: float) -> ReferencePoint:
+        """x_d, ẋ_d, ẍ_d at state time t (s): the move to the last target (a pose's orientation
+        rows at 0), the hold pose, or the knots' at task time."""
+        if self._move is not None:
+            r, still = self._move(t - self._move_start), (0.0,) * (self.settings.space.dimension - self.position_axes)
+            return ReferencePoint(r.x + still, r.dx + still, r.ddx + still)  # type: ignore[arg-type]
+        if self._hold is not None:
+            return self._hold
+        assert self._t0 is not None
+        return self.settings.trajectory(t - self._t0)
 
     def _commanded(self, state: ArmState, out: ControlOutput) -> ControlOutput:
         """Keep what the next step needs: the last two states and the torque commanded."""

@@ -16,11 +16,12 @@ for an arm of six joints or more, every joint `JOINT_MARGIN` inside its URDF lim
 Λ has a translational and a rotational block, each with its own range (`TaskInertia`).
 
 `joint_limits.lower` / `.upper`, one value per joint when given (at their defaults: the URDF's
-limits), must hold that path too.
+limits), must hold that path too. A move to a `~/target` (`check_move`) is checked the same
+way along its own path, from the measured joints; a hold pose (`check_hold`) at the joints.
 
-Refused with the reason: a reference source other than `task` or `hold` (URDF_SOURCES), the
-planar arm's F/T chain (`ft.*`). The model-based laws take the controller's model (`model.mass_scale`
-times the URDF's masses) as their model object: eq. (5) in n-D (core/laws/model_based.py).
+Refused with the reason: the planar arm's F/T chain (`ft.*`). The model-based laws take the
+controller's model (`model.mass_scale` times the URDF's masses) as their model object: eq. (5)
+in n-D (core/laws/model_based.py).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from imcic_ros.core.robot.urdf_arm import UrdfArm
 from imcic_ros.core.safety import Limits
 from imcic_ros.core.task_space import NullspacePosture, Pose, TaskInertia, TaskSpace, pose_task_inertia
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
-from imcic_ros.errors import ImcicError, ParameterError
+from imcic_ros.errors import ImcicError, ParameterError, WorkspaceError
 
 __all__ = ["ArmSettings", "KnotTrajectory"]
 
@@ -53,8 +54,6 @@ Mat = NDArray[np.float64]
 PATH_SAMPLES = 400
 #: What a URDF arm does not take yet, and the value it must keep.
 _PLANAR_ONLY = ("ft.offset", "ft.filter_cutoff")
-#: The `reference.source`s a URDF arm takes: the knots, or the pose at activation.
-URDF_SOURCES = ("task", "hold")
 
 
 class KnotTrajectory:
@@ -129,9 +128,10 @@ def _inertia_along(arm: UrdfArm, space: TaskSpace, joints: Mat) -> tuple[tuple[f
     return (float(eig[:, 0].min()), float(eig[:, -1].max())), None
 
 
-def _check_joint_limits(v: Mapping[str, Any], arm: UrdfArm, path: Mat, joints: Mat) -> None:
+def _check_joint_limits(v: Mapping[str, Any], arm: UrdfArm, path: Mat, joints: Mat,
+                        what: str = "trajectory: the task", remedy: str = "move the knots") -> None:
     """`joint_limits.lower` / `.upper` (one value per joint; at their defaults: the URDF's, which
-    the inverse kinematics holds already) must hold the task's path; ParameterError names the
+    the inverse kinematics holds already) must hold `what`'s path; ParameterError names the
     first point and joint that leave them."""
     own = defaults(CONTROLLER_NODE)
     if v["joint_limits.lower"] == own["joint_limits.lower"] and v["joint_limits.upper"] == own["joint_limits.upper"]:
@@ -149,8 +149,8 @@ def _check_joint_limits(v: Mapping[str, Any], arm: UrdfArm, path: Mat, joints: M
         k, i = (int(x) for x in bad[0])
         p = path[k]
         raise ParameterError(
-            f"trajectory: the task passes ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m, which needs {arm.joint_names[i]} = "
-            f"{joints[k, i]:.3f} rad, outside joint_limits [{lower[i]:g}, {upper[i]:g}] rad: move the knots or "
+            f"{what} passes ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m, which needs {arm.joint_names[i]} = "
+            f"{joints[k, i]:.3f} rad, outside joint_limits [{lower[i]:g}, {upper[i]:g}] rad: {remedy} or "
             "widen joint_limits.lower/upper"
         )
 
@@ -191,7 +191,37 @@ class ArmSettings:
         """Raise UnstableGainError (the reason in its text) unless the law's stability checks,
         which hold along the task, hold at the joints `q` (rad) too: the pose `hold` keeps,
         with the operational inertia of the controller's model there."""
-        inertia, groups = _inertia_along(self.model, self.space, np.array([q], dtype=np.float64))
+        self._check_stable(np.array([q], dtype=np.float64))
+
+    def check_move(self, path: Mat, q: Sequence[float], rotation: Mat, what: str) -> None:
+        """Raise (WorkspaceError, ParameterError, UnstableGainError, saying why and naming
+        `what`) unless the tool's positions `path` (k, 3), m, solve by inverse kinematics from
+        the measured joints `q` (rad, also the null-space pull's posture unless
+        `nullspace.posture` is given) `JOINT_MARGIN` inside the URDF's limits, inside
+        `joint_limits.lower/upper`, with the law's stability checks holding all along. The
+        tool's orientation is held at `rotation` (3, 3) for a pose and an arm of six joints or
+        more, as along the task."""
+        arm, hold = self.model, TaskSpace("pose") if self.dof >= 6 else self.space
+        posture = self.posture if self.posture is not None else tuple(q)
+        targets = [Pose(p, rotation) for p in path]
+        try:
+            solve_ik(arm, targets[-1], q, task=hold, posture=posture, margin=JOINT_MARGIN)
+            joints = solve_ik_path(arm, targets, q, task=hold, posture=posture, margin=JOINT_MARGIN)
+        except ImcicError as err:
+            raise type(err)(f"{what} cannot be solved from the joints {np.round(q, 4).tolist()} rad, "
+                            f"{JOINT_MARGIN} rad inside the URDF's joint limits ({err})") from err
+        try:
+            _check_joint_limits(self.values, arm, path, joints, what, "give another target")
+        except ParameterError as err:  # the limits were checked at start-up: the target is refused
+            raise WorkspaceError(str(err)) from err
+        try:
+            self._check_stable(joints)
+        except ImcicError as err:
+            raise type(err)(f"{what}: {err}") from err
+
+    def _check_stable(self, joints: Mat) -> None:
+        """The law's stability checks with the operational inertia at the joints (k, n)."""
+        inertia, groups = _inertia_along(self.model, self.space, joints)
         config = self.law_config.at_inertia(inertia)
         if groups is not None:
             config = dataclasses.replace(config, task_inertia=groups)
@@ -220,10 +250,6 @@ class ArmSettings:
         for name in _PLANAR_ONLY:
             if v[name] != own[name]:
                 raise ParameterError(f"{name} = {v[name]!r}: a URDF arm takes only its default {own[name]!r} for now")
-        if v["reference.source"] not in URDF_SOURCES:
-            raise ParameterError(
-                f"reference.source = {v['reference.source']!r}: a URDF arm takes {' or '.join(URDF_SOURCES)} for now"
-            )
         m, n = space.dimension, model.dof
         per_axis = ["impedance.mass", "impedance.damping", "impedance.stiffness"]
         per_axis += sorted({name for law in LAWS.values() for name in law.per_axis})
