@@ -1,7 +1,8 @@
 """Both nodes on a URDF arm, as real processes over ROS 2 (each test on its own ROS_DOMAIN_ID,
 localhost only, every process stopped by PID at teardown): the Panda through the nodes in
-lockstep is the in-process run of its task (position, and the pose's first 1.2 s), and a URDF
-that cannot be ends a node at start with the culprit named."""
+lockstep is the in-process run of its task (position, and the pose's first 1.2 s), a URDF
+that cannot be ends a node at start with the culprit named, and `~/target` moves the Panda's
+reference (a bad one refused with the reason)."""
 
 from __future__ import annotations
 
@@ -13,10 +14,10 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped, WrenchStamped
 from ros_probe import Probe, exe
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 from trajectory_msgs.msg import JointTrajectory
 
 from imcic_ros.core.robot.tasks import PANDA, default_urdf_dir
@@ -283,3 +284,39 @@ def test_a_controller_whose_states_lack_the_urdf_joints_ends_before_any_command(
     log = start_process.log(proc)
     assert "without panda_joint1, panda_joint2" in log and "Traceback" not in log, log
     assert not commands
+
+
+def test_a_target_on_the_panda_moves_the_reference_and_a_bad_one_is_refused_with_the_reason(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    """reference.source target through the controller node: ~/target takes (x, y, z) in
+    base_frame; a stand-in driver holds the Panda still at the task's first knot."""
+    setup = set_up_task(PANDA, default_urdf_dir(), SETTINGS)
+    values = {**setup.values, "reference.source": "target", "use_sim_time": False, "wrench.pairing": "latest",
+              "safety.max_saturated_time": 0.0}
+    params = _params_file(tmp_path / "controller.yaml", CONTROLLER_NODE, values)
+    refs = probe.record(JointTrajectory, "/imcic/reference")
+    states, wrenches = probe.publisher(JointState, "/joint_states"), probe.publisher(WrenchStamped, "/ft_sensor/wrench")
+    q = setup.plant.read().position.tolist()
+    names = [f"panda_joint{i}" for i in range(1, 8)]
+
+    def publish() -> None:
+        stamp = probe.node.get_clock().now().to_msg()
+        wrenches.publish(WrenchStamped(header=Header(stamp=stamp, frame_id=values["tool_frame"])))
+        states.publish(JointState(header=Header(stamp=stamp), name=names, position=q, velocity=[0.0] * 7))
+
+    probe.node.create_timer(0.005, publish)
+    proc = start_process([*exe("controller_node"), "--ros-args", "--params-file", str(params)], env=ros_env,
+                         name="controller")
+    assert probe.spin_until(lambda: len(refs) > 20, 60.0), start_process.log(proc)
+    held = np.array(refs[-1].points[0].positions)
+    target = probe.publisher(PointStamped, "/imcic_controller/target")
+    probe.wait_for_subscribers(target)
+    goal = held + np.array([0.0, -0.03, 0.0])  # a move of 1.875 · 0.03 m / 0.1 m/s
+    for point, frame in ((goal, values["base_frame"]), ((2.0, 0.0, 0.5), ""), (held, "tool0")):
+        msg = PointStamped(header=Header(frame_id=frame))
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
+        target.publish(msg)
+    assert probe.spin_until(lambda: np.allclose(refs[-1].points[0].positions, goal, atol=1e-9), 10.0)
+    log = start_process.log(proc)
+    assert "a move of 0.56 s" in log and "out of reach" in log and "its frame is 'tool0'" in log, log
