@@ -87,14 +87,16 @@ def test_every_law_runs_on_the_panda_and_ranks_as_on_the_planar_arm(panda_with_p
 def test_imcic_paper_robot_writes_the_table_and_the_reports(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from imcic_ros.cli import main
 
-    assert main(["paper", "--robot", "ur5", "--laws", "pb_ic", "imc_tde", "--out", str(tmp_path), "--quiet"]) == 0
+    # One law (test_every_law_runs_on_the_panda... runs them all): the CLI's files, for a third
+    # of the time.
+    assert main(["paper", "--robot", "ur5", "--laws", "imc_tde", "--out", str(tmp_path), "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "Experiment 1 on the ur5" in printed and "6 kg payload, joint friction" in printed
-    assert "| PB-IC | no payload | – |" in printed and "| Proposed (IMC+TDE) | no payload | 3.497 |" in printed
+    assert "| Proposed (IMC+TDE) | no payload | 3.497 |" in printed
     report = json.loads((tmp_path / "ur5" / "robot.json").read_text())
     labels = [label for label, _ in ROBOT_RUNS]
     assert report["robot"] == "ur5"
-    expected = [(law, label) for law in ("pb_ic", "imc_tde") for label in labels]
+    expected = [("imc_tde", label) for label in labels]
     assert [(r["law"], r["run"]) for r in report["runs"]] == expected
     for r in report["runs"]:
         assert r["contact_lost_s"] == 0.0 and r["free_deviation_mm"] < 0.1 and 3.5 < r["first_contact_s"] < 4.5
