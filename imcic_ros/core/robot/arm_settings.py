@@ -47,7 +47,7 @@ from imcic_ros.core.task_space import NullspacePosture, Pose, TaskInertia, TaskS
 from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
 from imcic_ros.errors import ImcicError, ParameterError, WorkspaceError
 
-__all__ = ["ArmSettings", "KnotTrajectory"]
+__all__ = ["ArmSettings", "KnotTrajectory", "inertia_along"]
 
 Mat = NDArray[np.float64]
 #: Samples of the task's path for the stability check (as `controller.task_path`).
@@ -112,10 +112,10 @@ def _task_joints(
             "nullspace.posture near the task"
         ) from err
     joints.flags.writeable = False
-    return (joints, *_inertia_along(arm, space, joints))
+    return (joints, *inertia_along(arm, space, joints))
 
 
-def _inertia_along(arm: UrdfArm, space: TaskSpace, joints: Mat) -> tuple[tuple[float, float], TaskInertia | None]:
+def inertia_along(arm: UrdfArm, space: TaskSpace, joints: Mat) -> tuple[tuple[float, float], TaskInertia | None]:
     """The (smallest, largest) eigenvalue of the task's operational inertia at the joints
     (k, n), kg (a pose's: its translational block's), and for a pose its `TaskInertia`."""
     if space.orientation:
@@ -221,7 +221,7 @@ class ArmSettings:
 
     def _check_stable(self, joints: Mat) -> None:
         """The law's stability checks with the operational inertia at the joints (k, n)."""
-        inertia, groups = _inertia_along(self.model, self.space, joints)
+        inertia, groups = inertia_along(self.model, self.space, joints)
         config = self.law_config.at_inertia(inertia)
         if groups is not None:
             config = dataclasses.replace(config, task_inertia=groups)

@@ -40,10 +40,11 @@ from imcic_ros.core.impedance import Impedance, impedance_error
 from imcic_ros.core.laws.imc_tde import stable_mass_ratios
 from imcic_ros.core.profiles import PAPER_CONTROLLER
 from imcic_ros.core.robot.arm_controller import ArmController
+from imcic_ros.core.robot.arm_settings import inertia_along
 from imcic_ros.core.robot.tasks import RobotTask, position_inertia_range, task_joints
 from imcic_ros.core.robot.urdf_arm import UrdfArm
 from imcic_ros.core.sim_time import from_stamp, to_stamp
-from imcic_ros.core.task_space import TaskInertia, pose_task_inertia
+from imcic_ros.core.task_space import TaskInertia, TaskSpace
 from imcic_ros.errors import ParameterError
 from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.friction import JointFriction
@@ -230,8 +231,8 @@ def set_up_task(
     inertia: TaskInertia | None = None
     axis_mbar: tuple[float, ...] = (mbar,) * 3
     if s.space == "pose":
-        inertia = pose_task_inertia(np.array([j @ np.linalg.solve(model.mass_matrix(q), j.T)
-                                              for q, j in ((q, model.jacobian(q)) for q in joints)]))
+        _, inertia = inertia_along(model, TaskSpace("pose"), joints)
+        assert inertia is not None
         axis_mbar = _pose_mbar(inertia, s.mbar_fraction * r_hi)
         mbar, (lo, hi) = axis_mbar[0], inertia.groups[0].inertia
     values = controller_values(task, urdf_dir, s, list(axis_mbar), joints[0])
