@@ -24,9 +24,10 @@ import numpy as np
 from imcic_ros.analysis.arm_animate import WallAxes, animate_arm
 from imcic_ros.bags.arm_reader import ArmRecording, read_arm_recording
 from imcic_ros.bags.recovery import BagError
-from imcic_ros.bags.timeline import controller_values, segment_spans
+from imcic_ros.bags.timeline import controller_values, run_name, segment_spans
 from imcic_ros.core.parameters import CONTROLLER_NODE, specs
 from imcic_ros.core.robot.description import read_description
+from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.task_run import TaskMetrics, TaskRun, TaskRunSettings, describe, run_sigma, task_metrics
 
 __all__ = ["ArmReport", "analyze_arm_bag", "animate_arm_bag", "arm_task_runs"]
@@ -107,18 +108,23 @@ def arm_task_runs(rec: ArmRecording) -> list[tuple[TaskRun, TaskRun | None, dict
     return out
 
 
+def _wall(rec: ArmRecording, why: str) -> WallPlane:
+    """The recorded run's wall; BagError saying `why` it is needed when the run names none."""
+    if rec.wall is None:
+        raise BagError(
+            f"{rec.path}: the run names no wall (no simulator's wall.point and wall.normal in the bag, and "
+            f"{rec.controller.settings.model.tool_frame}'s arm has no known task): {why}"
+        )
+    return rec.wall
+
+
 def analyze_arm_bag(path: Path | str, namespace: str | None = None) -> list[ArmReport]:
     """One `ArmReport` per segment of the URDF arm's run in `path` (`namespace` as in
     `bags.reader.read_recording`). BagError for a run without a wall (neither the simulator's
     `wall.point`, `wall.normal` nor a known task's), whose contact cannot be told."""
     rec = read_arm_recording(path, namespace)
-    wall = rec.wall
-    if wall is None:
-        raise BagError(
-            f"{rec.path}: the run names no wall (no simulator's wall.point and wall.normal in the bag, and "
-            f"{rec.controller.settings.model.tool_frame}'s arm has no known task): contact cannot be told"
-        )
-    name = rec.path.parent.name if rec.path.name == "bag" else rec.path.name
+    wall = _wall(rec, "contact cannot be told")
+    name = run_name(rec.path)
     robot = read_description(rec.controller.settings.source.text, rec.controller.settings.source.name).robot
     parts = arm_task_runs(rec)
     reports = []
@@ -144,9 +150,7 @@ def animate_arm_bag(path: Path | str, out: Path, frame_period: float = 0.02, nam
     controller's F_e and σ of its first segment (`task_run.run_sigma`), in the recorded wall's
     axes. A planar task space's (x, y) are drawn at the tool's height."""
     rec = read_arm_recording(path, namespace)
-    if rec.wall is None:
-        raise BagError(f"{rec.path}: the run names no wall (no simulator's wall.point and wall.normal in the bag, "
-                       "and the arm has no known task): there are no wall axes to draw it in")
+    wall = _wall(rec, "there are no wall axes to draw it in")
     model = rec.controller.settings.model
     points = np.array([model.joint_origins(q) for q in rec.q])
     m = len(rec.axes)
@@ -157,7 +161,6 @@ def animate_arm_bag(path: Path | str, out: Path, frame_period: float = 0.02, nam
     measured, _, ctl, sim = arm_task_runs(rec)[0]
     sigma = np.full((len(rec.t), m), np.nan)
     sigma[: len(measured.t)] = run_sigma(measured)
-    wall = WallAxes.of(rec.wall.point, rec.wall.normal, xd, points[0, 0])
-    name = rec.path.parent.name if rec.path.name == "bag" else rec.path.name
-    title = f"{name}: {ctl['law']} on {model.tool_frame}'s arm, payload {sim['payload_mass']:g} kg"
-    return animate_arm(rec.t, points, xd, f_ext, sigma, wall, out, frame_period, title, rec.axes, progress)
+    axes = WallAxes.of(wall.point, wall.normal, xd, points[0, 0])
+    title = f"{run_name(rec.path)}: {ctl['law']} on {model.tool_frame}'s arm, payload {sim['payload_mass']:g} kg"
+    return animate_arm(rec.t, points, xd, f_ext, sigma, axes, out, frame_period, title, rec.axes, progress)

@@ -31,6 +31,7 @@ __all__ = [
     "controller_values",
     "impedance_of",
     "parameter_timeline",
+    "run_name",
     "segment_report",
     "segment_settings",
     "segment_spans",
@@ -178,6 +179,12 @@ def impedance_of(ctl: dict[str, Any]) -> Impedance:
     return Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"])
 
 
+def run_name(folder: Path) -> str:
+    """A recorded run's name: its bag folder's, or the run's folder's when the bag is RUN/bag
+    (where `imcic run` and `imcic paper` put it)."""
+    return folder.parent.name if folder.name == "bag" else folder.name
+
+
 def segment_report(
     report: Report,
     folder: Path,
@@ -192,8 +199,7 @@ def segment_report(
     """`report` of segment `i` of `parts` with the run's metadata; `span`: (start, last sample) s;
     `task_origin_ns`: the stamp of task time 0 when the samples' time is the task time (0: the
     stamps' own time, and no `task_origin_s`)."""
-    # `imcic run` and `imcic paper` put the bag in RUN/bag: the run's name is the folder's.
-    name = folder.parent.name if folder.name == "bag" else folder.name
+    name = run_name(folder)
     return replace(
         report,
         bag=str(folder),

@@ -67,6 +67,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     from imcic_ros.bags import read_recording, segments
     from imcic_ros.bags.arm_analyze import animate_arm_bag
     from imcic_ros.bags.arm_reader import is_arm_bag
+    from imcic_ros.bags.timeline import run_name
     from imcic_ros.core.impedance import Impedance
 
     if is_arm_bag(args.bag, args.namespace):
@@ -81,8 +82,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     _, _, ctl, sim = segments(rec)[0]
     impedance = Impedance(ctl["impedance.mass"], ctl["impedance.damping"], ctl["impedance.stiffness"])
     drawing = ArmDrawing(tuple(sim["arm.link_lengths"]), float(sim["wall.y"]))
-    name = rec.path.parent.name if rec.path.name == "bag" else rec.path.name
-    title = f"{name}: {ctl['law']}, payload {sim['payload_mass']:g} kg"
+    title = f"{run_name(rec.path)}: {ctl['law']}, payload {sim['payload_mass']:g} kg"
     update, close = progress("animate", not args.quiet, unit="frame")
     try:
         out = animate(rec.samples, rec.q, impedance, drawing, Path(args.out), args.frame_period, title, update)
