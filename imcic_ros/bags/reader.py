@@ -193,7 +193,6 @@ class RunTopics:
             (t_log, reader.deserialize(raw, conn.msgtype))
             for conn, t_log, raw in reader.messages(connections=self.event_connections)
         ] if self.event_connections else []
-        self._note = note
         self.note = note  # the recovery's, if any
         self.inputs = ControllerInputs.of(*self.timeline()[:2])
         self._joints, self._truth_joints = self.inputs.joint_maps()
@@ -202,7 +201,7 @@ class RunTopics:
         self, origin_ns: int = 0
     ) -> tuple[dict[str, dict[str, Any]], list[tuple[float, str, dict[str, Any]]], list[str]]:
         """`timeline.parameter_timeline` of the run, its changes timed from `origin_ns`."""
-        return parameter_timeline(self.events, self.namespace, self._note, origin_ns)
+        return parameter_timeline(self.events, self.namespace, self.note, origin_ns)
 
     def decode(self, reader: Any, conn: Any, t_log: int, raw: bytes) -> tuple[str, int, Sequence[float]]:
         """(kind, stamp ns, row) of one message of the run's sensor topics."""
