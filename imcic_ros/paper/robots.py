@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import asdict, replace
 from functools import partial
 from pathlib import Path
@@ -90,15 +91,8 @@ def run_robot(
              for law in laws for label, settings in ROBOT_RUNS]
     one = partial(_one_run, robot, where)
     out: list[RobotResult] = []
-    if jobs <= 1:
-        runs: Iterable[RobotResult] = map(one, cases)
-        for result in runs:
-            out.append(result)
-            if progress is not None:
-                progress(len(out), len(cases))
-        return out
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for result in pool.map(one, cases):
+    with ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else nullcontext() as pool:
+        for result in map(one, cases) if pool is None else pool.map(one, cases):
             out.append(result)
             if progress is not None:
                 progress(len(out), len(cases))
