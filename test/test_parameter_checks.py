@@ -15,10 +15,14 @@ import yaml
 
 from imcic_ros.core import memo
 from imcic_ros.core.controller import ImpedanceController
+from imcic_ros.core.laws.imc_tde_stability import stable_mass_ratios
 from imcic_ros.core.laws.tde_estimators import estimator_stable_ratios
+from imcic_ros.core.robot.arm_controller import ArmController
+from imcic_ros.core.robot.tasks import PANDA, default_urdf_dir
 from imcic_ros.errors import UnstableGainError
 from imcic_ros.nodes import parameter_checks
 from imcic_ros.nodes.parameter_checks import CheckWorker
+from imcic_ros.sim.urdf.task_run import TaskRunSettings, set_up_task
 
 pytestmark = pytest.mark.process  # a Python child process (the worker)
 
@@ -107,6 +111,31 @@ def test_the_worker_does_the_slow_part_and_the_nodes_check_then_computes_none_of
     assert pid is not None and not Path(f"/proc/{pid}").exists(), "close left the worker running"
     assert worker.warm(core.values, {"impedance.stiffness": [1.0, 2.0]}) == 0
     assert worker.news() == "", "a worker closed on purpose is no news"
+
+
+def test_on_a_urdf_arm_the_worker_does_the_slow_part_on_its_own_core_of_the_arm() -> None:
+    # The Panda's pose task (six axes, the proposed law's published estimate): the worker makes
+    # its own core of the arm from the node's values, and a new impedance's stability ranges
+    # (translational and rotational: two analyses) are then found kept by the node's check.
+    values = set_up_task(PANDA, default_urdf_dir(), TaskRunSettings(space="pose", duration=0.01)).values
+    core = ArmController(values)
+    worker = CheckWorker()
+    try:
+        stiffness = [float(v) + 17.0 for v in core.values["impedance.stiffness"]]
+        with _calls(stable_mass_ratios) as seen:
+            assert worker.warm(core.values, {"impedance.stiffness": stiffness}, STARTED_S) >= 2
+            settings = core.check_parameters({"impedance.stiffness": stiffness})
+            assert seen == [], "the node's own check computed a stability range the worker had computed"
+        assert list(settings.values["impedance.stiffness"]) == stiffness
+        # Values the node changed on its own (here without the worker) are the worker's too: the
+        # next set is checked over them.
+        core.set_parameters({"impedance.damping": [float(v) + 3.0 for v in core.values["impedance.damping"]]})
+        with _calls(stable_mass_ratios) as seen:
+            assert worker.warm(core.values, {"impedance.stiffness": [v + 1.0 for v in stiffness]}, STARTED_S) >= 2
+            core.check_parameters({"impedance.stiffness": [v + 1.0 for v in stiffness]})
+            assert seen == []
+    finally:
+        worker.close()
 
 
 def test_a_late_answer_is_not_waited_for_and_is_taken_with_the_next_request(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -41,7 +41,7 @@ from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.memo import memoized
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, merge
 from imcic_ros.core.parameters.safety import WHILE_INACTIVE
-from imcic_ros.core.prepared import PreparedCheck
+from imcic_ros.core.prepared import PreparedCheck, Stages, complete, guarded
 from imcic_ros.core.reference import ReferenceSource, TargetReference, continue_source, reference_source
 from imcic_ros.core.safety import (
     Breach,
@@ -122,24 +122,17 @@ class Settings:
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> Settings:
         """Build and check everything; raises ParameterError (or a subclass) on any problem,
-        also where values inside their ranges break the arithmetic of a check (a control period
-        of 5e-324 s overflowed the TDE stability analysis into numpy's LinAlgError, which
-        escaped the parameter callback and, through the parameter service, stopped the node)."""
-        try:
-            # Overflow, division by zero and NaN in a check raise (FloatingPointError) rather than
-            # warn and go on with inf: a fuzzed tiny Md or period reached three such places.
-            with np.errstate(over="raise", divide="raise", invalid="raise"):
-                return cls._build(dict(values))
-        except ImcicError:
-            raise
-        except (ArithmeticError, ValueError) as err:
-            raise ParameterError(
-                f"these parameters cannot be used: checking them fails ({type(err).__name__}: {err}); "
-                "a value at the extreme of its range (a tiny control_period, a huge gain) is the usual cause"
-            ) from err
+        also where values inside their ranges break the arithmetic of a check
+        (core/prepared.py's `arithmetic_refused`)."""
+        return complete(cls.stages(values))
 
     @classmethod
-    def _build(cls, v: dict[str, Any]) -> Settings:
+    def stages(cls, values: Mapping[str, Any]) -> Stages[Settings]:
+        """`from_parameters` in stages (core/prepared.py), each a fraction of a period."""
+        return guarded(cls._build(dict(values)))
+
+    @classmethod
+    def _build(cls, v: dict[str, Any]) -> Stages[Settings]:
         model = ArmModel(tuple(v["model.link_lengths"]), tuple(v["model.link_masses"]), 0.0, v["model.gravity"])
         trajectory = MinimumJerkTrajectory(v["trajectory.times"], v["trajectory.x"], v["trajectory.y"])
         try:
@@ -155,6 +148,8 @@ class Settings:
             gains={spec.name: v[spec.name] for law in LAWS.values() for spec in law.parameters},
         )
         cls_ = law_class(v["law"])
+        yield
+
         def stable(inertia: tuple[float, float]) -> None:
             # Every law's check runs, not only the selected one's: a set that would make a later
             # switch impossible (an unstable tde.mbar while running pb_ic) is refused now, when
@@ -164,6 +159,7 @@ class Settings:
                 law.check(at)
 
         stable(config.operational_inertia)  # along the task
+        yield
         lower, upper = pair(v["joint_limits.lower"]), pair(v["joint_limits.upper"])
         if not (lower[0] < upper[0] and lower[1] < upper[1]):
             raise ParameterError(
@@ -233,7 +229,7 @@ class ImpedanceController:
         self.saturated_steps = 0
         self.faults = 0
         self._prepared = PreparedCheck(
-            lambda changes: Settings.from_parameters(merge(CONTROLLER_NODE, self.settings.values, changes))
+            lambda changes: Settings.stages(merge(CONTROLLER_NODE, self.settings.values, changes))
         )
 
     @property
@@ -247,7 +243,11 @@ class ImpedanceController:
     def prepare(self, changes: Mapping[str, Any]) -> None:
         """Check `changes` now and keep the settings they give for a `check_parameters` of the
         same changes over the same settings (core/prepared.py)."""
-        self._prepared.prepare(self.settings, changes)
+        complete(self.prepare_stages(changes))
+
+    def prepare_stages(self, changes: Mapping[str, Any]) -> Stages[None]:
+        """`prepare` one stage per `next`, each a fraction of a period (between two steps)."""
+        return self._prepared.stages(self.settings, changes)
 
     def set_parameters(self, changes: Mapping[str, Any]) -> None:
         """Apply `changes` atomically from the next step; raises ParameterError and changes nothing."""

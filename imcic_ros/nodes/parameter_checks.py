@@ -5,8 +5,10 @@ steps. Most of a check takes ~0.3 ms; the TDE stability analysis of a new impeda
 inverse kinematics along new knots take 3-20 ms (core/memo.py), as many periods without a
 command if done there. They are first done here, in a process of its own that imports only the
 ROS-free core, at a lower priority, while the executor goes on answering states: the worker
-returns the results of the slow functions it computed (`memo.recording`), the node absorbs them
-(`memo.absorb`), and its own check then finds them kept. The node's own check stays the one
+runs the node's own check on a controller core of its own (the planar arm's, or the URDF arm's,
+made once from the node's first values, as the node made its own), returns the results of the
+slow functions it computed (`memo.recording`), the node absorbs them (`memo.absorb`), and its
+own check then finds them kept. The node's own check stays the one
 that decides: a worker that is not there, is late (ANSWER_TIMEOUT_S) or dies only makes the
 check slower, never different.
 
@@ -190,24 +192,33 @@ def _serve(request_fd: int, answer_fd: int) -> None:
     _yield_the_cpu()
     import numpy as np
 
-    from imcic_ros.core.controller import Settings
     from imcic_ros.core.memo import recording
-    from imcic_ros.core.parameters import CONTROLLER_NODE, merge
+    from imcic_ros.core.robot.arm_controller import ArmController, controller_for, read_at_start
     from imcic_ros.errors import ImcicError
 
+    refused = (ImcicError, ArithmeticError, ValueError, np.linalg.LinAlgError)
+    core: Any = None  # the controller core of the node's values, as the node has it
     while True:
         try:
             values, steps = _read(request_fd)
         except EOFError:
             return
         with recording() as log:
-            for changes in steps:
+            # The node's values over the core's own, as the node's check takes changes over them:
+            # a URDF arm's chain and knots are its core's, read when it is made (once here too).
+            drift = {} if core is None else {k: v for k, v in values.items() if core.values.get(k) != v}
+            if core is None or (isinstance(core, ArmController) and any(map(read_at_start, drift))):
                 try:
-                    merged = merge(CONTROLLER_NODE, values, changes)
-                    Settings.from_parameters(merged)
-                except (ImcicError, ArithmeticError, ValueError, np.linalg.LinAlgError):
-                    continue  # the node's own check says why
-                values = merged
+                    core, drift = controller_for(values), {}
+                except refused:
+                    core = None
+            if core is not None:
+                for changes in steps:
+                    try:
+                        core.check_parameters({**drift, **changes})
+                    except refused:
+                        continue  # the node's own check says why
+                    drift = {**drift, **changes}
         _write(answer_fd, log)
 
 

@@ -15,11 +15,13 @@ taken over here, on the node's own executor and in its one thread:
    commands go out (STEPS_GONE_S): it is handed to the check worker
    (nodes/parameter_checks.py), which computes the slow part of its check in another process;
    the worker's answer is absorbed when it has come (or after ANSWER_TIMEOUT_S, or at once
-   with no worker); the node checks the set, now finding the slow results kept (~0.3 ms),
-   and keeps the settings it gives (`prepare`); and it is applied with the node's own
+   with no worker); the node checks the set, now finding the slow results kept, in the
+   stages of its check (core/prepared.py), one per slice, and keeps the settings it gives
+   (`prepare`); and it is applied with the node's own
    `set_parameters_atomically`, as rclpy's ParameterService applies it: the node's callback
    decides (it finds the prepared settings, or checks again if anything changed meanwhile)
-   and /parameter_events is published as always. Requests are answered in the order they came.
+   and /parameter_events is published as always; its response goes in the next slice.
+   Requests are answered in the order they came.
 
 So a set holds the control loop only for slices of a fraction of a period, each between two
 steps, and never for the slow part of its check.
@@ -31,7 +33,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,6 +58,7 @@ __all__ = ["POLL_S", "STEPS_GONE_S", "DeferredParameterSets", "controller_parame
 POLL_S = 0.002
 #: With no command for this long (inactive, no states), the timer does the work itself, s.
 STEPS_GONE_S = 0.005
+_CHECKED = object()  # the end of a check's stages
 _SERVICE_NAMES = {SetParameters: "set_parameters", SetParametersAtomically: "set_parameters_atomically"}
 
 
@@ -64,8 +67,10 @@ class _Request:
     service: Any
     request: Any
     header: Any
-    phase: int = 0  # 0 taken, 1 with the worker, 2 its part done, 3 checked: the next slice
+    phase: int = 0  # 0 taken, 1 with the worker, 2 its part done (the node's check), 3 checked, 4 applied
     params: list[Parameter] = field(default_factory=list)
+    stages: Iterator[None] | None = None  # the node's check, one stage per slice
+    response: Any = None  # phase 4: applied, its response to send
     ticket: int = 0
     deadline: float = 0.0  # time.monotonic(): the node checks it alone from then on
 
@@ -75,8 +80,8 @@ class DeferredParameterSets:
     the four that read as rclpy does, the two set services as the module's text says.
     `relevant(name)` says which parameters the worker checks (the others it would refuse as
     unknown); `values()` is what they are now;
-    `prepare(params)` checks a set one slice before it is applied, so that the node's
-    callback then only switches to its settings. The node calls `after_command` after each
+    `prepare(params)` checks a set in stages (core/prepared.py), one per slice, before it is
+    applied, so that the node's callback then only switches to its settings. The node calls `after_command` after each
     command."""
 
     def __init__(
@@ -85,7 +90,7 @@ class DeferredParameterSets:
         worker: CheckWorker | None,
         relevant: Callable[[str], bool],
         values: Callable[[], Any],
-        prepare: Callable[[list[Parameter]], None] = lambda params: None,
+        prepare: Callable[[list[Parameter]], Iterable[None]] = lambda params: (),
     ) -> None:
         self._node, self._worker, self._relevant, self._values = node, worker, relevant, values
         self._prepare = prepare
@@ -166,21 +171,26 @@ class DeferredParameterSets:
                 worker.collect()  # absorbs what has come
                 news = worker.news()
                 if news:
-                    self._node.get_logger().warning(
+                    self._log().warning(
                         f"parameter check worker gone ({news}): sets are checked here alone, slower"
                     )
                 if not worker.gone and worker.answered < first.ticket and time.monotonic() < first.deadline:
                     return
             first.phase = 2
         elif first.phase == 2:
-            self._prepare(first.params)
-            first.phase = 3
+            if first.stages is None:
+                first.stages = iter(self._prepare(first.params))
+            if next(first.stages, _CHECKED) is _CHECKED:
+                first.phase = 3
+        elif first.phase == 3:
+            first.response = self._apply(first)
+            first.phase = 4
         else:
             self._pending.popleft()
-            self._answer(first)
+            self._send(first, first.response)
 
-    def _answer(self, request: _Request) -> None:
-        """Apply the request as rclpy's ParameterService does, and send the response."""
+    def _apply(self, request: _Request) -> Any:
+        """Apply the request as rclpy's ParameterService does; its response."""
         node, srv_type = self._node, request.service.srv_type
         if not request.params:
             request.params = [Parameter.from_parameter_msg(p) for p in request.request.parameters]
@@ -190,16 +200,25 @@ class DeferredParameterSets:
                 response.results.append(_set(node.set_parameters_atomically, [param]))
         else:
             response.result = _set(node.set_parameters_atomically, request.params)
+        return response
+
+    def _send(self, request: _Request, response: Any) -> None:
         try:
             request.service.send_response(response, request.header)
         except Exception as err:
-            node.get_logger().warning(f"a parameter set's answer could not be sent: {err}")
+            self._log().warning(f"a parameter set's answer could not be sent: {err}")
+
+    def _log(self) -> Any:
+        """The node's logger: its `log` (nodes/log.py's, without rclpy's ms-long lookup of the
+        caller) where it has one."""
+        return getattr(self._node, "log", None) or self._node.get_logger()
 
     def close(self) -> None:
         """Answer what is pending (without the worker), then end the timer, the services and
         the worker."""
         while self._pending:
-            self._answer(self._pending.popleft())
+            request = self._pending.popleft()
+            self._send(request, request.response if request.phase == 4 else self._apply(request))
         self._node.destroy_timer(self._timer)
         for service in self._services:
             service.destroy()
@@ -235,10 +254,14 @@ def controller_parameter_sets(node: Any) -> DeferredParameterSets:
 
     names = specs(CONTROLLER_NODE)
 
-    def prepare(params: list[Parameter]) -> None:
-        node.core.prepare({p.name: to_python(p.value) for p in params if p.name in names})
+    def prepare(params: list[Parameter]) -> Iterator[None]:
+        return node.core.prepare_stages({p.name: to_python(p.value) for p in params if p.name in names})
 
-    return DeferredParameterSets(node, CheckWorker(), names.__contains__, lambda: node.core.values, prepare)
+    worker = CheckWorker()
+    # The worker imports the core and makes its own from the node's values now (a URDF arm's in
+    # ~1 s), not when the first set is waiting for it.
+    worker.submit(node.core.values, [{}])
+    return DeferredParameterSets(node, worker, names.__contains__, lambda: node.core.values, prepare)
 
 
 def _set(

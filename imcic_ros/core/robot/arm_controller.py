@@ -45,7 +45,7 @@ from imcic_ros.core.laws import ArmState, ControlLaw, law_class
 from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
 from imcic_ros.core.parameters.safety import WHILE_INACTIVE
-from imcic_ros.core.prepared import PreparedCheck
+from imcic_ros.core.prepared import PreparedCheck, Stages, complete
 from imcic_ros.core.reference import MIN_MOVE_TIME_S, QuinticMove, move_within
 from imcic_ros.core.robot.arm_settings import ArmSettings
 from imcic_ros.core.robot.arm_setup import merge_arm, urdf_source
@@ -55,7 +55,7 @@ from imcic_ros.core.task_space import NullspacePosture, rotation_log
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import ImcicError, ParameterError, WorkspaceError
 
-__all__ = ["ArmController", "controller_for"]
+__all__ = ["ArmController", "controller_for", "read_at_start"]
 
 Vec = NDArray[np.float64]
 #: Points of a target move's path that the inverse kinematics and the stability checks take.
@@ -123,19 +123,21 @@ class ArmController:
         The arm, its task space and the knots are read at start-up."""
         return self._prepared(self.settings, changes)
 
-    def _check(self, changes: Mapping[str, Any]) -> ArmSettings:
+    def _check(self, changes: Mapping[str, Any]) -> Stages[ArmSettings]:
         merged = merge_arm(specs(CONTROLLER_NODE), self.settings.values, changes, CONTROLLER_NODE)
-        fixed = [name for name in changes if name.startswith(("trajectory.", "task.", "model.")) or name in
-                 ("robot_description", "robot_description_file", "base_frame", "tool_frame", "locked_joints")]
-        changed = [name for name in fixed if merged[name] != self.settings.values[name]]
+        changed = [name for name in changes if read_at_start(name) and merged[name] != self.settings.values[name]]
         if changed:
             raise ParameterError(f"{', '.join(changed)}: read at start-up on a URDF arm (restart the controller)")
 
-        return ArmSettings.from_parameters(merged, previous=self.settings)
+        return (yield from ArmSettings.stages(merged, previous=self.settings))
 
     def prepare(self, changes: Mapping[str, Any]) -> None:
         """Check `changes` now for a `check_parameters` of the same changes between two steps."""
-        self._prepared.prepare(self.settings, changes)
+        complete(self.prepare_stages(changes))
+
+    def prepare_stages(self, changes: Mapping[str, Any]) -> Stages[None]:
+        """`prepare` one stage per `next`, each a fraction of a period (between two steps)."""
+        return self._prepared.stages(self.settings, changes)
 
     def set_parameters(self, changes: Mapping[str, Any]) -> None:
         """Apply `changes` atomically from the next step; raises ParameterError and changes nothing."""
@@ -323,6 +325,13 @@ class ArmController:
             + float(imp.stiffness[i]) * (float(ref.x[i]) - state.x[i]) - state.f_ext[i]
             for i in range(m)
         ])
+
+
+def read_at_start(name: str) -> bool:
+    """Whether a URDF arm's core reads the parameter `name` only when it is made: the chain,
+    the task space, the model and the knots (a change needs a restart)."""
+    return name.startswith(("trajectory.", "task.", "model.")) or name in (
+        "robot_description", "robot_description_file", "base_frame", "tool_frame", "locked_joints")
 
 
 def controller_for(values: Mapping[str, Any]) -> ImpedanceController | ArmController:

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.laws import LAWS, LawConfig, law_class
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
+from imcic_ros.core.prepared import Stages, complete
 from imcic_ros.core.robot.arm_setup import UrdfSource, arm_from_parameters, arm_specs, spread, urdf_source
 from imcic_ros.core.robot.inverse_kinematics import solve_ik, solve_ik_path
 from imcic_ros.core.robot.tasks import JOINT_MARGIN
@@ -69,7 +70,10 @@ class KnotTrajectory:
                 f"trajectory.z must have one value per knot ({len(times)}, as trajectory.times), got {len(zs)}"
             )
         self._z = None if zs is None else MinimumJerkTrajectory(times, zs, zs)
+        #: What it was made from: ((times, xs, ys, zs), orientation).
+        self.knots = ((times, xs, ys, zs), orientation)
         self.times = self._xy.times
+        self._paths: dict[int, Mat] = {}
         self.axes = (2 if zs is None else 3) + (3 if orientation else 0)
         self._held = (0.0, 0.0, 0.0) if orientation else ()
 
@@ -82,11 +86,16 @@ class KnotTrajectory:
         return ReferencePoint((*r.x, z.x[0], *h), (*r.dx, z.dx[0], *h), (*r.ddx, z.ddx[0], *h))  # type: ignore[arg-type]
 
     def path(self, samples: int = PATH_SAMPLES) -> Mat:
-        """x_d (samples, 3), m, evenly in time from the first knot to the last (z = 0 on 2 axes)."""
-        out = np.zeros((samples, 3))
-        for i, t in enumerate(np.linspace(self.times[0], self.times[-1], samples)):
-            x = self(float(t)).x[:3]
-            out[i, : len(x)] = x
+        """x_d (samples, 3), m, evenly in time from the first knot to the last (z = 0 on 2 axes);
+        read-only, sampled once per `samples`."""
+        out = self._paths.get(samples)
+        if out is None:
+            out = np.zeros((samples, 3))
+            for i, t in enumerate(np.linspace(self.times[0], self.times[-1], samples)):
+                x = self(float(t)).x[:3]
+                out[i, : len(x)] = x
+            out.flags.writeable = False
+            self._paths[samples] = out
         return out
 
 
@@ -238,6 +247,12 @@ class ArmSettings:
     def from_parameters(cls, values: Mapping[str, Any], previous: ArmSettings | None = None) -> ArmSettings:
         """Build and check everything; ParameterError (or a subclass) says what to change.
         `previous`: the settings in force, whose arm is kept (a URDF changes with a restart)."""
+        return complete(cls.stages(values, previous))
+
+    @classmethod
+    def stages(cls, values: Mapping[str, Any], previous: ArmSettings | None = None) -> Stages[ArmSettings]:
+        """`from_parameters` in stages (core/prepared.py), each a fraction of a period once the
+        arm is made."""
         table = arm_specs(specs(CONTROLLER_NODE))
         v = dict(values)
         source = previous.source if previous is not None else urdf_source(v)
@@ -262,9 +277,14 @@ class ArmSettings:
             raise ParameterError(f"nullspace.posture has {len(posture)} values and the arm {n} joints "
                                  f"{list(model.joint_names)}: give one per joint, or none")
         zs = v["trajectory.z"] if m >= 3 else None
-        trajectory = KnotTrajectory(v["trajectory.times"], v["trajectory.x"], v["trajectory.y"], zs, space.orientation)
+        knots = (v["trajectory.times"], v["trajectory.x"], v["trajectory.y"], zs)
+        if previous is not None and previous.trajectory.knots == (knots, space.orientation):
+            trajectory = previous.trajectory  # its path is sampled once (a set between two steps)
+        else:
+            trajectory = KnotTrajectory(*knots, space.orientation)
         impedance = Impedance(v["impedance.mass"], v["impedance.damping"], v["impedance.stiffness"])
         law = law_class(v["law"])
+        yield
         path = trajectory.path()
         joints, inertia, groups = _task_joints(model, space.kind, path.tobytes(), _seed(model, v["nullspace.posture"]))
         _check_joint_limits(v, model, path, joints)
@@ -276,6 +296,7 @@ class ArmSettings:
             gains={spec.name: v[spec.name] for law in LAWS.values() for spec in law.parameters},
             task_inertia=groups,
         )
+        yield
         law.check(config)
         return cls(
             v, source, law.name, config, model, space, trajectory,

@@ -21,7 +21,7 @@ gives ratios up to 2.0, above the window's 1.32.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -51,13 +51,21 @@ class TaskInertia:
 
     inverse: Mat
     groups: tuple[AxisGroup, ...]
+    _ratios: dict[tuple[float, ...], tuple[float, float]] = field(default_factory=dict, init=False, repr=False)
 
     def ratios(self, effective_mbar: Sequence[float]) -> tuple[float, float]:
         """(smallest, largest) eigenvalue of Λ⁻¹ g·M̄ along the task for the effective g·M̄
-        (m,), one per axis (kg, kg·m²): the modes' ratios of the module docstring."""
-        d = np.sqrt(np.asarray(effective_mbar, dtype=np.float64))
-        eig = np.linalg.eigvalsh(d[:, None] * self.inverse * d[None, :])  # (k, m), ascending
-        return float(eig[:, 0].min()), float(eig[:, -1].max())
+        (m,), one per axis (kg, kg·m²): the modes' ratios of the module docstring (kept per
+        g·M̄: a parameter set that leaves it checks it without the k eigenproblems)."""
+        key = tuple(float(v) for v in effective_mbar)
+        kept = self._ratios.get(key)
+        if kept is None:
+            d = np.sqrt(np.asarray(key, dtype=np.float64))
+            eig = np.linalg.eigvalsh(d[:, None] * self.inverse * d[None, :])  # (k, m), ascending
+            kept = self._ratios[key] = (float(eig[:, 0].min()), float(eig[:, -1].max()))
+            while len(self._ratios) > 64:
+                del self._ratios[next(iter(self._ratios))]
+        return kept
 
 
 def pose_task_inertia(inverse: Mat) -> TaskInertia:
