@@ -1,6 +1,6 @@
 """A URDF arm's run as a video (`imcic animate BAG` of such a run): two views of the arm in the
 wall's axes, the wall, the reference point, the force arrow and a strip chart of |σ| per task
-axis, one frame every `frame_period` s (the planar arm's video, `animate`, otherwise).
+axis (N; a pose's rx, ry, rz in N·m), one frame every `frame_period` s (the planar arm's video, `animate`, otherwise).
 
 The wall's axes (`WallAxes`): n, the wall's normal (out of the wall, towards the arm); s, the
 slide: the direction in the wall's plane along which the reference moves most (its principal
@@ -101,7 +101,8 @@ def animate_arm(
 ) -> Path:
     """Write the run to `out` (.gif or .mp4): times `t` (k,) s, the arm's polyline `points`
     (k, J, 3) m (base first, tool last), the reference `xd` (k, 3) m, F_e `f_ext` (k, 3) N (the
-    tool's force on the wall), σ (k, m) N per task axis `axes`, all in the base frame;
+    tool's force on the wall), σ (k, m) per task axis `axes` (N; N·m on a pose's rx, ry, rz,
+    the axes named r…), all in the base frame;
     `progress(done, total)` is told each frame. Returns `out`."""
     out = Path(out)
     if out.suffix.lower() not in (".gif", ".mp4"):
@@ -118,6 +119,7 @@ def animate_arm(
     head = tip + FORCE_ARROW_M_PER_N * f_ext
     head_side, head_top = wall.side(head), wall.top(head)
     magnitude = np.maximum(np.abs(sigma), SIGMA_FLOOR)
+    turning = np.array([name.startswith("r") for name in axes[: sigma.shape[1]]], dtype=bool)
 
     fig = plt.figure(figsize=(9.6, 7.2))
     grid = fig.add_gridspec(2, 2, height_ratios=[3, 1.2])
@@ -144,11 +146,13 @@ def animate_arm(
                        bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.9}, animated=True)
     fig.suptitle(title or "run")
     t_strip, sigma_strip = envelope(t, magnitude)
-    for i, (name, color) in enumerate(zip(axes, ("tab:purple", "tab:orange", "tab:cyan"))):
-        strip.semilogy(t_strip, sigma_strip[:, i], lw=0.7, color=color, label=f"|σ_{name}|")
+    colors = ("tab:purple", "tab:orange", "tab:cyan", "tab:brown", "tab:pink", "tab:olive")
+    for i, (name, color) in enumerate(zip(axes, colors)):
+        strip.semilogy(t_strip, sigma_strip[:, i], lw=0.7, color=color, ls="--" if turning[i] else "-",
+                       label=f"|σ_{name}|")
     cursor = strip.axvline(t[0], color="k", lw=1, animated=True)
-    strip.set(xlabel="t (s)", ylabel="|σ| (N)", xlim=(t[0], t[-1]))
-    strip.legend(loc="upper right", fontsize=8)
+    strip.set(xlabel="t (s)", ylabel="|σ| (N; N·m on rx, ry, rz)" if turning.any() else "|σ| (N)", xlim=(t[0], t[-1]))
+    strip.legend(loc="upper right", fontsize=8, ncol=2 if turning.any() else 1)
     fig.tight_layout()
     views = ((ax_side, side, ref_side, head_side), (ax_top, top, ref_top, head_top))
 
@@ -160,8 +164,10 @@ def animate_arm(
             mark.set_data([ref[j, 0]], [ref[j, 1]])
             arrow.set_data([pts[j, -1, 0], hd[j, 0]], [pts[j, -1, 1], hd[j, 1]])
             drawn += [(ax, links), (ax, mark), (ax, arrow)]
-        sig = " / ".join(f"{v:.2g}" for v in magnitude[j])
-        label.set_text(f"t = {t[j]:6.2f} s\nF into wall = {press[j] + 0.0:7.1f} N\n|σ| = {sig} N")
+        sig = " / ".join(f"{v:.2g}" for v in magnitude[j, ~turning]) + " N"
+        if turning.any():
+            sig += ", " + " / ".join(f"{v:.2g}" for v in magnitude[j, turning]) + " N·m"
+        label.set_text(f"t = {t[j]:6.2f} s\nF into wall = {press[j] + 0.0:7.1f} N\n|σ| = {sig}")
         cursor.set_xdata([t[j], t[j]])
         return [*drawn, (strip, cursor), (strip, label)]
 

@@ -5,13 +5,17 @@ The measurement semantics are the controller's own: the recorded controller para
 the controller's core (`core.robot.ArmController`, the object the node ran), and each sample is
 its `measure` of the recorded state and wrench: q, q̇ of the chain's joints (matched by name,
 as the node matches them), x, ẋ of the tool through the model's kinematics, F_e the F/T
-sensor's force (`wrench.frame` tool: rotated into the base frame by the model's R(q)). The rest
+sensor's force (`wrench.frame` tool: rotated into the base frame by the model's R(q)); on a
+pose (`task.space: pose`, six axes) also the orientation error e_R = log(R R_dᵀ) (R_d the
+tool's rotation at the first sample), ω and the sensor's moment, rotated as the force. The rest
 is read as the planar arm's run is (`bags.reader`): the states the controller answered (a
 reference of the same stamp), paired with the wrenches by `wrench.pairing`, t the task time,
 τ_k the effort of state k+1.
 
 /imcic/ground_truth, when the bag has it (the simulator's), gives the true x, ẋ through the
-same kinematics from its q, q̇, and the true F_e [x, y, z] in the base frame from its effort.
+same kinematics from its q, q̇, and the true F_e [x, y, z] in the base frame from its effort;
+on a pose its e_R about the controller's R_d, its ω, and no moment (the simulator's wall
+touches the tool at its origin, and its truth carries the force alone).
 The wall is the simulator's recorded `wall.point`, `wall.normal` (`sim.urdf.world.wall_of`),
 else the wall of the arm's known task (the Panda, the UR5 of urdf/), else none.
 """
@@ -35,6 +39,7 @@ from imcic_ros.core.parameters import CONTROLLER_NODE, specs
 from imcic_ros.core.robot.arm_controller import ArmController
 from imcic_ros.core.robot.arm_setup import known_task, urdf_source
 from imcic_ros.core.sim_time import NS_PER_S as NS
+from imcic_ros.core.task_space import rotation_log
 from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.world import wall_of
 from imcic_ros.wire import (
@@ -54,7 +59,8 @@ Vec = NDArray[np.float64]
 @dataclass
 class ArmRecording:
     """A URDF arm's run, decoded: per sample (k) t (s, task time), q, q̇, τ (k, n), the
-    controller's x, ẋ, F_e (k, m) in the base frame, the reference x_d, ẋ_d, ẍ_d (k, m); the
+    controller's x, ẋ, F_e (k, m) in the base frame (a pose's rows 3:6: e_R rad, ω rad/s, the
+    moment N·m), the reference x_d, ẋ_d, ẍ_d (k, m); the
     truth's x, ẋ, F_e (k, m; NaN where a sample has none; None: the bag has no truth); the
     controller's core that read them, the wall (None: none recorded), and the parameter
     timeline as `bags.reader.Recording`'s."""
@@ -83,7 +89,7 @@ class ArmRecording:
 
     @property
     def axes(self) -> tuple[str, ...]:
-        """The task's coordinates: ("x", "y") or ("x", "y", "z")."""
+        """The task's coordinates: ("x", "y"), ("x", "y", "z") or a pose's six, with ("rx", "ry", "rz")."""
         return self.controller.axis_names
 
 
@@ -129,15 +135,17 @@ def recorded_wall(parameters: dict[str, dict[str, Any]], controller: ArmControll
 
 class _ArmTopics:
     """The decoding of a URDF arm's sensor messages into (kind, stamp ns, row): the chain's n
-    joints (q, q̇, effort), the force (3,), the reference (x_d, ẋ_d, ẍ_d of m axes, task ns),
-    the truth (q, q̇, F_e (3,))."""
+    joints (q, q̇, effort), the force (3,) (a pose: force and moment (6,)), the reference (x_d,
+    ẋ_d, ẍ_d of m axes, task ns), the truth (q, q̇, F_e (3,))."""
 
     def __init__(self, run: RunTopics, controller: ArmController) -> None:
         self.run = run
         self.n, self.m = controller.settings.dof, controller.settings.space.dimension
+        self.pose = controller.settings.space.orientation
         self.joints = JointMap(controller.joint_names)
         self.truth_joints = JointMap(controller.joint_names)
-        self.widths = {"joints": 3 * self.n, "wrench": 3, "reference": 3 * self.m + 1, "truth": 2 * self.n + 3}
+        self.widths = {"joints": 3 * self.n, "wrench": 6 if self.pose else 3, "reference": 3 * self.m + 1,
+                       "truth": 2 * self.n + 3}
 
     def decode(self, reader: Any, conn: Any, t_log: int, raw: bytes) -> tuple[str, int, Sequence[float]]:
         kind = self.run.kinds[conn.topic]
@@ -161,7 +169,7 @@ class _ArmTopics:
             return kind, js.sec * NS + js.nanosec, (*q, *dq, *effort)
         if kind == "wrench":
             w = _read(reader, raw, conn.msgtype, read_wrench_stamped, WrenchSample.of, t_log)
-            return kind, w.sec * NS + w.nanosec, w.force[:3]
+            return kind, w.sec * NS + w.nanosec, (*w.force, *w.torque) if self.pose else w.force[:3]
         p = _read(reader, raw, conn.msgtype, read_reference, ReferenceSample.of, t_log)
         m = self.m
         if min(len(p.positions), len(p.velocities), len(p.accelerations)) < m:
@@ -199,7 +207,7 @@ def read_arm_recording(path: Path | str, namespace: str | None = None) -> ArmRec
     x, dx, f_ext = _measured(controller, t, q, dq, wv[at_wrench])
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
     notes += input_notes(run.inputs, parameters, changes, clock, unpaired, len(keys))
-    truth = _truth(controller, keys, rows["truth"], notes, run.truth_topic, n, m)
+    truth = _truth(controller, keys, rows["truth"], notes, run.truth_topic, n)
     return ArmRecording(
         folder, t, q, dq, tau, x, dx, f_ext, r[:, :m].copy(), r[:, m : 2 * m].copy(), r[:, 2 * m : 3 * m].copy(),
         truth, controller, recorded_wall(parameters, controller), parameters, changes, run.counts,
@@ -217,10 +225,12 @@ def _measured(controller: ArmController, t: Vec, q: Vec, dq: Vec, wrench: Vec) -
     return out[0], out[1], out[2]
 
 
-def _truth(controller: ArmController, keys: Vec, truths: _Rows, notes: list[str], topic: str, n: int,
-           m: int) -> tuple[Vec, Vec, Vec] | None:
+def _truth(controller: ArmController, keys: Vec, truths: _Rows, notes: list[str], topic: str,
+           n: int) -> tuple[Vec, Vec, Vec] | None:
     """(x, ẋ, F_e) of the truth at the stamps `keys`, NaN where a stamp has none; None when the
-    bag holds none. x, ẋ through the model's kinematics (`UrdfArm.tool_state`)."""
+    bag holds none. x, ẋ through the model's kinematics (`UrdfArm.tool_state`); a pose's rows
+    3:6 e_R about the controller's R_d (its `orientation_reference`, set by the first sample's
+    measurement), ω, and a zero moment (the module)."""
     if not len(truths):
         return None
     gt, gv = truths.table()
@@ -229,11 +239,17 @@ def _truth(controller: ArmController, keys: Vec, truths: _Rows, notes: list[str]
     missing = int(np.count_nonzero(~found))
     if missing:
         notes.append(f"{topic} has no message for {missing} of {len(keys)} samples: the true figures leave them out")
+    m, p = controller.settings.space.dimension, controller.position_axes
+    held = controller.orientation_reference
     x, dx = np.full((len(keys), m), np.nan), np.full((len(keys), m), np.nan)
     model = controller.settings.model
     for k in np.flatnonzero(found).tolist():
         row = gv[at[k]]
         tool = model.tool_state(row[:n], row[n : 2 * n])
-        x[k], dx[k] = tool.position[:m], tool.velocity[:m]
-    f = np.where(found[:, None], gv[at, 2 * n : 2 * n + m], np.nan)
+        x[k, :p], dx[k] = tool.position[:p], tool.velocity[:m]
+        if held is not None:
+            x[k, p:] = rotation_log(tool.rotation @ held.T)
+    f = np.full((len(keys), m), np.nan)
+    f[:, :p] = np.where(found[:, None], gv[at, 2 * n : 2 * n + p], np.nan)
+    f[found, p:] = 0.0
     return x, dx, f

@@ -108,6 +108,12 @@ class ArmController:
         return model.tool_frame if self.settings.values["wrench.frame"] == "tool" else model.base_frame
 
     @property
+    def orientation_reference(self) -> Vec | None:
+        """A pose's R_d (3, 3), base frame: the tool's rotation at the first measurement after
+        activation (a copy); None before it and on a task without orientation."""
+        return None if self._rotation is None else self._rotation.copy()
+
+    @property
     def position_axes(self) -> int:
         """How many coordinates a target has: 2 (x, y) on `planar`, else 3 (x, y, z)."""
         return min(3, self.settings.space.dimension)

@@ -31,7 +31,7 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -52,15 +52,19 @@ from imcic_ros.sim.urdf.plant import UrdfPlant
 
 __all__ = [
     "TaskMetrics",
+    "TaskPhases",
     "TaskRun",
     "TaskRunSettings",
     "TaskSetUp",
+    "abs_max",
     "controller_values",
     "describe",
+    "rms",
     "run_sigma",
     "run_task",
     "set_up_task",
     "task_metrics",
+    "task_phases",
     "wall_press",
 ]
 
@@ -306,11 +310,13 @@ class TaskMetrics:
     sigma_max_contact: tuple[float, ...]
 
 
-def _rms(a: Vec) -> tuple[float, ...]:
+def rms(a: Vec) -> tuple[float, ...]:
+    """The RMS of each column of `a` (k, m); NaN for no rows."""
     return tuple(float(v) for v in np.sqrt(np.mean(a * a, axis=0))) if len(a) else (math.nan,) * a.shape[1]
 
 
-def _max(a: Vec) -> tuple[float, ...]:
+def abs_max(a: Vec) -> tuple[float, ...]:
+    """The largest |value| of each column of `a` (k, m); NaN for no rows."""
     return tuple(float(v) for v in np.abs(a).max(axis=0)) if len(a) else (math.nan,) * a.shape[1]
 
 
@@ -327,25 +333,46 @@ def wall_press(run: TaskRun, task: RobotTask | WallPlane) -> Vec:
     return -(run.f_ext @ (np.array(task.normal) / np.linalg.norm(task.normal)))
 
 
-def task_metrics(run: TaskRun, task: RobotTask | WallPlane) -> TaskMetrics:
-    """`TaskMetrics` of `run` (σ: `run_sigma`) against the task's wall (or a wall plane)."""
-    t, period = run.t, run.settings.period
-    sigma = run_sigma(run)
-    contact = wall_press(run, task) > 0.0
-    first = float(t[np.argmax(contact)]) if contact.any() else None
+class TaskPhases(NamedTuple):
+    """The phases of a run, one mask (steps + 1,) each: touching (a force into the wall),
+    free (before the first contact, at first_contact_s s; None: none), impact (its first
+    IMPACT_S), contact (IMPACT_S after the first contact to the slide's end) and slide
+    (SLIDE_START_S to SLIDE_END_S)."""
+
+    first_contact_s: float | None
+    touching: NDArray[np.bool_]
+    free: NDArray[np.bool_]
+    impact: NDArray[np.bool_]
+    contact: NDArray[np.bool_]
+    slide: NDArray[np.bool_]
+
+
+def task_phases(run: TaskRun, task: RobotTask | WallPlane) -> TaskPhases:
+    """`TaskPhases` of `run` against the task's wall (or a wall plane)."""
+    t = run.t
+    touching = wall_press(run, task) > 0.0
+    first = float(t[np.argmax(touching)]) if touching.any() else None
     free = t < (first if first is not None else math.inf)
     in_contact = (t >= first + IMPACT_S) & (t < SLIDE_END_S) if first is not None else np.zeros(len(t), bool)
     impact = (t >= first) & (t < first + IMPACT_S) if first is not None else np.zeros(len(t), bool)
     slide = (t >= SLIDE_START_S) & (t < SLIDE_END_S)
+    return TaskPhases(first, touching, free, impact, in_contact, slide)
+
+
+def task_metrics(run: TaskRun, task: RobotTask | WallPlane) -> TaskMetrics:
+    """`TaskMetrics` of `run` (σ: `run_sigma`, phases: `task_phases`) against the task's wall
+    (or a wall plane)."""
+    sigma = run_sigma(run)
+    first, touching, free, impact, in_contact, slide = task_phases(run, task)
     return TaskMetrics(
         free_deviation_mm=1e3 * float(np.linalg.norm(run.x[free] - run.xd[free], axis=1).max()),
         first_contact_s=first,
         impact_force_n=float(np.linalg.norm(run.f_ext[impact], axis=1).max()) if impact.any() else 0.0,
-        contact_lost_s=float(np.count_nonzero(slide & ~contact)) * period,
-        sigma_rms_free=_rms(sigma[free]),
-        sigma_max_free=_max(sigma[free]),
-        sigma_rms_contact=_rms(sigma[in_contact]),
-        sigma_max_contact=_max(sigma[in_contact]),
+        contact_lost_s=float(np.count_nonzero(slide & ~touching)) * run.settings.period,
+        sigma_rms_free=rms(sigma[free]),
+        sigma_max_free=abs_max(sigma[free]),
+        sigma_rms_contact=rms(sigma[in_contact]),
+        sigma_max_contact=abs_max(sigma[in_contact]),
     )
 
 
