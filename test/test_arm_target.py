@@ -1,6 +1,8 @@
-"""`reference.source` target on a URDF arm, without ROS: the Panda's controller core
-(core/robot/arm_controller.py `ArmController.set_target`) in the simulator's plant, and the
-targets it refuses (arm_settings.py `ArmSettings.check_move`)."""
+"""`reference.source` on a URDF arm, without ROS: the Panda's controller core
+(core/robot/arm_controller.py, the planar arm's reference sources of core/reference.py on its
+position axes): targets (`ArmController.set_target`) in the simulator's plant and the ones it
+refuses (arm_settings.py `ArmSettings.check_move`), the task's approach to its first knot, the
+stop of a tool moving at activation, and a change of reference.max_speed while it moves."""
 
 from __future__ import annotations
 
@@ -111,3 +113,85 @@ def test_a_target_out_of_reach_beyond_the_joint_limits_or_where_the_law_is_unsta
     reason = _refused(edge, q, tuple(x0 + np.array([-0.3, -0.4, -0.3])), UnstableGainError)
     assert reason.startswith("the move to the target (0.3000, -0.2000, 0.1000) m: tde.mbar"), reason
     assert "cannot be stable" in reason
+
+
+def _panda_core(source: str, **values: object) -> tuple[ArmController, np.ndarray]:
+    """The Panda's core with `reference.source` `source` (and `values`), and the joints of its
+    task's first knot."""
+    task_values = set_up_task(PANDA, default_urdf_dir(), TaskRunSettings(duration=0.01)).values
+    path = task_joints(PANDA, PANDA.arm(default_urdf_dir()))
+    return ArmController({**task_values, "reference.source": source, **values}), path[0].copy()
+
+
+def test_the_task_on_a_urdf_arm_approaches_its_first_knot_from_where_the_tool_is() -> None:
+    # The planar arm's TaskReference on the Panda's position axes: from the tool 0.25 rad of the
+    # first joint away (~0.15 m), a minimum-jerk approach at most reference.max_speed at its
+    # peak, then the knots, task time from the approach's end. x_d starts at the tool: no jump.
+    core, q = _panda_core("task", **{"reference.max_speed": 0.05})
+    q[0] += 0.25
+    period = float(core.values["control_period"])
+    first = _still(core, q, 0.0)
+    x0 = np.array(core.prev_state.x[:3])  # type: ignore[union-attr]
+    np.testing.assert_array_equal(first.reference.x[:3], x0)
+    assert first.reference.x[3:] == (0.0, 0.0, 0.0) or len(first.reference.x) == 3
+    knot = np.array(core.settings.trajectory.first_point)
+    distance = float(np.linalg.norm(knot - x0))
+    assert distance > 0.1
+    duration = MIN_JERK_PEAK * distance / 0.05  # longer than reference.approach_time (3 s)
+    assert core.task_time(0.0) == pytest.approx(-duration)
+    refs = [_still(core, q, k * period).reference for k in range(1, round(duration / period) + 2)]
+    peak = max(float(np.linalg.norm(r.dx)) for r in refs)
+    assert abs(peak - 0.05) < 0.05 * 0.05, f"the approach peaks at {peak:.4f} m/s"
+    np.testing.assert_allclose(refs[-1].x[:3], knot, atol=1e-9)
+    assert core.task_time(duration) == pytest.approx(0.0, abs=1e-12)
+    assert core.breach is None or core.breach.limit != "reference"
+
+
+def test_a_tool_moving_at_activation_is_brought_to_rest_on_a_urdf_arm() -> None:
+    # `hold` from a moving tool: x_d starts at the tool at its velocity (bumpless) and comes to
+    # rest |ẋ|·T/2 ahead, T = max(0.2 s, |ẋ| / 0.5 m/s²), as on the planar arm.
+    core, q = _panda_core("hold")
+    dq = np.zeros(7)
+    dq[0] = 0.3
+    state = core.measure(0.0, q, dq, [0.0] * 6)
+    out = core.step(state)
+    x, v = np.array(state.x[:3]), np.array(state.dx[:3])
+    np.testing.assert_array_equal(out.reference.x[:3], x)
+    np.testing.assert_allclose(out.reference.dx[:3], v, atol=1e-15)
+    speed = float(np.linalg.norm(v))
+    stop = max(0.2, speed / 0.5)
+    rest = _still(core, q, stop + 0.01).reference
+    np.testing.assert_allclose(rest.x[:3], x + 0.5 * v * stop, atol=1e-12)
+    assert np.linalg.norm(rest.dx) == 0.0
+
+
+def test_an_approach_the_arm_cannot_make_stops_the_law_before_any_torque_with_the_reason() -> None:
+    # joint_limits 0.1 rad around the task's joints: the approach from the first joint 0.4 rad
+    # beyond them leaves them.
+    path = task_joints(PANDA, PANDA.arm(default_urdf_dir()))
+    core, q = _panda_core("task", **{"joint_limits.lower": (path.min(0) - 0.1).tolist(),
+                                     "joint_limits.upper": (path.max(0) + 0.1).tolist()})
+    q[0] = path[:, 0].max() + 0.4
+    out = _still(core, q, 0.0)
+    assert out.tau == core.zero and out.breach is not None and out.breach.limit == "reference"
+    assert "the approach to the task's first knot" in out.breach.text, out.breach.text
+
+
+def test_a_new_max_speed_during_a_move_is_the_next_move_s_and_x_d_does_not_jump() -> None:
+    core, q = _panda_core("target")
+    period, max_speed = float(core.values["control_period"]), float(core.values["reference.max_speed"])
+    _still(core, q, 0.0)
+    x0 = np.array(core.prev_state.x[:3])  # type: ignore[union-attr]
+    goal = x0 + np.array([0.0, -0.1, 0.0])
+    first = core.set_target(tuple(goal))
+    assert first == pytest.approx(MIN_JERK_PEAK * 0.1 / max_speed)
+    before = [_still(core, q, k * period).reference for k in range(1, 200)]
+    core.set_parameters({"reference.max_speed": 0.5 * max_speed})
+    after = _still(core, q, 200 * period).reference
+    step = np.array(after.x) - np.array(before[-1].x)
+    assert np.linalg.norm(step - np.array(before[-1].dx) * period) < 1e-6, "x_d jumped at the change"
+    # The move in progress keeps its plan; the next one takes the new limit.
+    end = _still(core, q, first + period).reference
+    np.testing.assert_allclose(end.x[:3], goal, atol=1e-12)
+    second = core.set_target(tuple(goal + np.array([0.0, 0.0, 0.1])))
+    assert second == pytest.approx(MIN_JERK_PEAK * 0.1 / (0.5 * max_speed))

@@ -30,12 +30,10 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, Protocol
 
-import numpy as np
-
-from imcic_ros.core.arm import ArmModel, Pair
-from imcic_ros.core.trajectory import MinimumJerkTrajectory, ReferencePoint
+from imcic_ros.core.arm import ArmModel
+from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import ParameterError, WorkspaceError
 
 __all__ = [
@@ -53,6 +51,20 @@ __all__ = [
 
 #: A point on the task's position axes, m: the planar task's (x, y), a URDF arm's (x, y, z).
 Point = tuple[float, ...]
+
+
+class Knots(Protocol):
+    """The task's knots as a source runs them: x_d, ẋ_d, ẍ_d at task time (s) on the
+    position axes, the first knot (m), and whether another has the same knots
+    (`core.trajectory.MinimumJerkTrajectory` on the planar arm, the URDF arm's
+    `KnotTrajectory` on x, y or x, y, z)."""
+
+    @property
+    def first_point(self) -> Point: ...
+
+    def same_knots(self, other: Any) -> bool: ...
+
+    def __call__(self, t: float) -> ReferencePoint: ...
 #: Shortest move to a target, s: a target a hair away is still reached smoothly.
 MIN_MOVE_TIME_S = 0.05
 #: Peak speed of a rest-to-rest minimum-jerk move over distance d in time T is 1.875·d/T.
@@ -119,9 +131,10 @@ class ReferenceSource(ABC):
     def started(self) -> bool:
         return self.t0 is not None
 
-    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0), ddx: Pair = (0.0, 0.0)) -> None:
-        """From state time t0 (s) at x (m), ẋ (m/s), ẍ (m/s²): the measured tip at activation, or
-        the reference in use when a source takes over from another."""
+    def start(self, t0: float, x: Point, dx: Point | None = None, ddx: Point | None = None) -> None:
+        """From state time t0 (s) at x (m), ẋ (m/s), ẍ (m/s²; None: 0) on the task's position
+        axes: the measured tip at activation, or the reference in use when a source takes over
+        from another."""
         self.t0 = float(t0)
 
     def opening(self) -> tuple[QuinticMove, str] | None:
@@ -154,7 +167,7 @@ class TaskReference(ReferenceSource):
 
     def __init__(
         self,
-        trajectory: MinimumJerkTrajectory,
+        trajectory: Knots,
         approach_time: float,
         approach_tolerance: float,
         max_speed: float = math.inf,
@@ -167,21 +180,21 @@ class TaskReference(ReferenceSource):
         self.approach: QuinticMove | None = None
 
     @property
-    def first_knot(self) -> Pair:
-        return (float(self.trajectory.points[0][0]), float(self.trajectory.points[0][1]))
+    def first_knot(self) -> Point:
+        return self.trajectory.first_point
 
-    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0), ddx: Pair = (0.0, 0.0)) -> None:
+    def start(self, t0: float, x: Point, dx: Point | None = None, ddx: Point | None = None) -> None:
         super().start(t0, x, dx, ddx)
         first = self.first_knot
-        far = math.hypot(x[0] - first[0], x[1] - first[1]) > self.approach_tolerance
-        moving = math.hypot(dx[0], dx[1]) > APPROACH_SPEED_TOLERANCE
+        far = math.dist(x, first) > self.approach_tolerance
+        moving = dx is not None and math.hypot(*dx) > APPROACH_SPEED_TOLERANCE
         self.approach = move_within(x, first, self.approach_time, self.max_speed, dx, ddx) if far or moving else None
 
     def opening(self) -> tuple[QuinticMove, str] | None:
         return None if self.approach is None else (self.approach, "the approach to the task's first knot")
 
     def carries(self, new: ReferenceSource, t: float) -> bool:
-        if not isinstance(new, TaskReference) or not _same_knots(self.trajectory, new.trajectory):
+        if not isinstance(new, TaskReference) or not self.trajectory.same_knots(new.trajectory):
             return False
         approaching = self.approach is not None and self.task_time(t) < 0.0
         same = (new.approach_time, new.approach_tolerance, new.max_speed) == (
@@ -221,7 +234,7 @@ class HoldReference(ReferenceSource):
         assert self.stop is not None, "start() the reference source first"
         return self.stop.p1
 
-    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0), ddx: Pair = (0.0, 0.0)) -> None:
+    def start(self, t0: float, x: Point, dx: Point | None = None, ddx: Point | None = None) -> None:
         super().start(t0, x, dx, ddx)
         self.stop = stopping(x, dx, ddx)
 
@@ -237,20 +250,22 @@ class HoldReference(ReferenceSource):
 
 
 class TargetReference(ReferenceSource):
-    """Holds the pose at activation until a target comes, then moves to each target in turn."""
+    """Holds the pose at activation until a target comes, then moves to each target in turn.
+    `model`: the planar arm, whose reach `check_target` checks; None on a URDF arm, whose
+    controller checks each move's path by inverse kinematics (`ArmSettings.check_move`)."""
 
     name = "target"
 
-    def __init__(self, model: ArmModel, max_speed: float, margin: float = 1e-3) -> None:
+    def __init__(self, model: ArmModel | None, max_speed: float, margin: float = 1e-3) -> None:
         super().__init__()
         self.model = model
         self.max_speed = float(max_speed)
         self.margin = margin
         self.move: QuinticMove | None = None
         self.move_start = 0.0
-        self.target: Pair | None = None
+        self.target: Point | None = None
 
-    def start(self, t0: float, x: Pair, dx: Pair = (0.0, 0.0), ddx: Pair = (0.0, 0.0)) -> None:
+    def start(self, t0: float, x: Point, dx: Point | None = None, ddx: Point | None = None) -> None:
         super().start(t0, x, dx, ddx)
         self.move = stopping(x, dx, ddx)
         self.move_start = float(t0)
@@ -266,8 +281,16 @@ class TargetReference(ReferenceSource):
         assert isinstance(new, TargetReference)
         self.model, self.max_speed, self.margin = new.model, new.max_speed, new.margin
 
-    def check_target(self, p: Pair) -> Pair:
-        """The target as floats; raises WorkspaceError (saying why) for a NaN or out-of-reach one."""
+    def check_target(self, p: Point) -> Point:
+        """The target as floats; raises WorkspaceError (saying why) for a NaN one, one of another
+        number of axes than the task's, or (the planar arm) one out of reach."""
+        if self.model is None:
+            assert self.move is not None, "start() the reference source first"
+            goal = tuple(float(v) for v in p)
+            k = len(self.move.p0)
+            if len(goal) != k or not all(math.isfinite(v) for v in goal):
+                raise WorkspaceError(f"target {list(goal)} m: give {k} finite coordinates ({', '.join('xyz'[:k])})")
+            return goal
         x, y = float(p[0]), float(p[1])
         if not (math.isfinite(x) and math.isfinite(y)):
             raise WorkspaceError(f"target ({x}, {y}) m is not a finite point")
@@ -281,15 +304,23 @@ class TargetReference(ReferenceSource):
             )
         return (x, y)
 
-    def set_target(self, p: Pair, t: float) -> float:
-        """Move to p from state time t on; returns the move's duration, s. Raises
-        WorkspaceError and changes nothing for a target the arm cannot reach."""
+    def plan(self, p: Point, t: float) -> QuinticMove:
+        """The move to p (checked: `check_target`) from the reference at state time t (s), not
+        taken yet; raises WorkspaceError for a target the arm cannot reach."""
         goal = self.check_target(p)
         assert self.move is not None and self.t0 is not None, "start() the reference source first"
         now = self(t)
-        move = move_within(now.x, goal, MIN_MOVE_TIME_S, self.max_speed, now.dx, now.ddx)
-        self.move, self.move_start, self.target = move, float(t), goal
+        return move_within(now.x, goal, MIN_MOVE_TIME_S, self.max_speed, now.dx, now.ddx)
+
+    def follow(self, move: QuinticMove, t: float) -> float:
+        """Take `move` (a `plan` from state time t) from t on; its duration, s."""
+        self.move, self.move_start, self.target = move, float(t), move.p1
         return move.duration
+
+    def set_target(self, p: Point, t: float) -> float:
+        """Move to p from state time t on; returns the move's duration, s. Raises
+        WorkspaceError and changes nothing for a target the arm cannot reach."""
+        return self.follow(self.plan(p, t), t)
 
     def __call__(self, t: float) -> ReferencePoint:
         assert self.move is not None, "start() the reference source first"
@@ -318,25 +349,24 @@ def move_within(
     return move
 
 
-def stopping(x: Pair, dx: Pair, ddx: Pair = (0.0, 0.0)) -> QuinticMove:
-    """From (x, ẋ, ẍ) to rest |ẋ|·T/2 ahead in T ≥ STOP_TIME_S (at rest: stay at x)."""
-    x = (float(x[0]), float(x[1]))
-    speed = math.hypot(dx[0], dx[1])
-    duration = max(STOP_TIME_S, speed / STOP_DECELERATION)
-    end = (x[0] + 0.5 * dx[0] * duration, x[1] + 0.5 * dx[1] * duration)
-    return QuinticMove(x, end, duration, (float(dx[0]), float(dx[1])), (float(ddx[0]), float(ddx[1])))
-
-
-def _same_knots(a: MinimumJerkTrajectory, b: MinimumJerkTrajectory) -> bool:
-    return bool(np.array_equal(a.times, b.times) and np.array_equal(a.points, b.points))
+def stopping(x: Point, dx: Point | None = None, ddx: Point | None = None) -> QuinticMove:
+    """From (x, ẋ, ẍ) (any number of axes; None: 0) to rest |ẋ|·T/2 ahead in T ≥ STOP_TIME_S
+    (at rest: stay at x)."""
+    x = tuple(float(v) for v in x)
+    v = tuple(float(d) for d in dx) if dx is not None else (0.0,) * len(x)
+    a = tuple(float(d) for d in ddx) if ddx is not None else (0.0,) * len(x)
+    duration = max(STOP_TIME_S, math.hypot(*v) / STOP_DECELERATION)
+    end = tuple(xi + 0.5 * vi * duration for xi, vi in zip(x, v, strict=True))
+    return QuinticMove(x, end, duration, v, a)
 
 
 #: `reference.source` value → what builds the source from the controller's parameters.
 REFERENCE_SOURCES: tuple[str, ...] = ("task", "hold", "target")
 
 
-def reference_source(values: Mapping[str, Any], trajectory: MinimumJerkTrajectory, model: ArmModel) -> ReferenceSource:
-    """The source that `reference.source` names; raises ParameterError listing the known ones."""
+def reference_source(values: Mapping[str, Any], trajectory: Knots, model: ArmModel | None) -> ReferenceSource:
+    """The source that `reference.source` names (`model`: see TargetReference); raises
+    ParameterError listing the known ones."""
     name = values["reference.source"]
     if name == "task":
         return TaskReference(

@@ -81,6 +81,16 @@ class MinimumJerkTrajectory:
         """Time of the last knot, s."""
         return self.times[-1]
 
+    @property
+    def first_point(self) -> Pair:
+        """The first knot (x, y), m."""
+        return (float(self.points[0][0]), float(self.points[0][1]))
+
+    def same_knots(self, other: object) -> bool:
+        """Whether `other` runs through the same knots at the same times."""
+        return isinstance(other, MinimumJerkTrajectory) and bool(
+            np.array_equal(self.times, other.times) and np.array_equal(self.points, other.points))
+
     def __call__(self, t: float) -> ReferencePoint:
         return minimum_jerk(self.times, self._segments, self._ends, t)
 

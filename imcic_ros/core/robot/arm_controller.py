@@ -18,16 +18,19 @@ Per step k, with the model's kinematics at the measured q (`measure`):
 - τ clamped per joint to `effort_limit`, then moved at most `effort_rate_limit`·Δt from the last
   command (the law is told what was applied); the guard (`safety.*`) on the position axes.
 
-The reference is the knots' (`reference.source` task), task time from the first step after
-activation, with no approach from a tip that starts away from the first knot; or the tool's
-position at that first step, held at rest (`hold`: what real_arm.launch.py starts with), where
-the law's stability checks must hold as along the task (`ArmSettings.check_hold`; else a
-breach before any torque, with the reason); or (`target`) that hold until a `set_target`,
-then a minimum-jerk move to each target on the position axes (a pose's orientation stays at
-R_d), from the reference in use (its position, velocity and acceleration: x_d never jumps), as
-long as `reference.max_speed` (m/s) allows at its peak and at least MIN_MOVE_TIME_S: the
-planar arm's `reference.move_within`, on 2 or 3 axes. The source is read at start-up and at
-each activation: a change while active is refused.
+The reference on the position axes is the planar arm's own (core/reference.py), on 2 or 3
+axes; a pose's orientation rows are 0 (its orientation held at R_d). It starts at the first
+step after activation from the tool's position and velocity there: `task` the knots, after an
+approach to the first knot from a tool that starts away from it or moving (task time from the
+approach's end); `hold` the tool's position, where a moving tool comes to rest
+(real_arm.launch.py starts with it); `target` that hold until a `set_target`, then a
+minimum-jerk move to each target from the reference in use (its position, velocity and
+acceleration: x_d never jumps), as long as `reference.max_speed` (m/s) allows at its peak. The
+move a source opens with (the approach, the stop) must solve by inverse kinematics inside the
+joint limits with the law's stability checks holding along it (`ArmSettings.check_move`; at
+rest, `check_hold` at the measured joints), else a breach before any torque, with the reason.
+`reference.source` is read at each activation (a change while active is refused); a change of
+`reference.max_speed` or `.approach_time` while active is the next move's.
 """
 
 from __future__ import annotations
@@ -46,14 +49,14 @@ from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
 from imcic_ros.core.parameters.safety import WHILE_INACTIVE
 from imcic_ros.core.prepared import PreparedCheck, Stages, complete
-from imcic_ros.core.reference import MIN_MOVE_TIME_S, QuinticMove, move_within
+from imcic_ros.core.reference import QuinticMove, ReferenceSource, TargetReference, continue_source, reference_source
 from imcic_ros.core.robot.arm_settings import ArmSettings
 from imcic_ros.core.robot.arm_setup import merge_arm, urdf_source
 from imcic_ros.core.robot.urdf_arm import ToolState
 from imcic_ros.core.safety import Breach, Guard, limited
 from imcic_ros.core.task_space import NullspacePosture, rotation_log
 from imcic_ros.core.trajectory import ReferencePoint
-from imcic_ros.errors import ImcicError, ParameterError, WorkspaceError
+from imcic_ros.errors import ImcicError, ParameterError
 
 __all__ = ["ArmController", "controller_for", "read_at_start"]
 
@@ -85,8 +88,7 @@ class ArmController:
         self.guard = Guard(s.values)
         self.force = _NoTare()
         self._prepared = PreparedCheck(self._check)
-        self._hold: ReferencePoint | None = None
-        self._move: QuinticMove | None = None  # the move to the last target, from _move_start (s)
+        self.reference: ReferenceSource = self._new_reference(s)
         self.steps = self.saturated_steps = self.faults = 0
         self._tool: ToolState | None = None
         self._posture: NullspacePosture | None = None
@@ -157,6 +159,9 @@ class ArmController:
             self._needs_reset = True
         else:
             self.law.configure(new.law_config)
+        last = self.prev_state
+        self.reference = continue_source(self.reference, self._new_reference(new), None if last is None else last.t,
+                                         lambda source: self._check_opening(source, last.q, new))  # type: ignore[union-attr]
         self.guard.configure(new.values)
         if self._posture is not None or new.posture is not None:
             held = self._posture.posture if self._posture is not None else new.posture
@@ -170,27 +175,46 @@ class ArmController:
         first step, WorkspaceError (or ParameterError) for a point or a path that the inverse
         kinematics cannot solve inside the joint limits, UnstableGainError where the law's
         stability checks fail along it (`ArmSettings.check_move`); changes nothing then."""
-        s, k = self.settings, self.position_axes
-        if s.values["reference.source"] != "target":
-            source = s.values["reference.source"]
+        ref = self.reference
+        if not isinstance(ref, TargetReference):
+            source = self.settings.values["reference.source"]
             raise ParameterError(f"a target is followed only with reference.source target, not {source}")
-        if self.prev_state is None or self._hold is None:
+        if self.prev_state is None or not ref.started:
             raise ParameterError("a target is taken once the controller has commanded a state (it is not active yet)")
-        goal = tuple(float(v) for v in p)
-        if len(goal) != k or not all(math.isfinite(v) for v in goal):
-            axes = ", ".join(self.axis_names[:k])
-            raise WorkspaceError(f"target {list(goal)} m: give {k} finite coordinates ({axes})")
         when = self.prev_state.t if t is None else float(t)
-        now = self._reference(when)
-        move = move_within(now.x[:k], goal, MIN_MOVE_TIME_S, float(s.values["reference.max_speed"]),
-                           now.dx[:k], now.ddx[:k])
+        move = ref.plan(tuple(p), when)
+        what = f"the move to the target ({', '.join(f'{v:.4f}' for v in move.p1)}) m"
+        self._check_move(move, self.prev_state.q, what)
+        return ref.follow(move, when)
+
+    def _new_reference(self, settings: ArmSettings) -> ReferenceSource:
+        return reference_source(settings.values, settings.trajectory.positions, None)
+
+    def _check_move(self, move: QuinticMove, q: Sequence[float], what: str,
+                    settings: ArmSettings | None = None) -> None:
+        """`ArmSettings.check_move` along `move` (MOVE_SAMPLES + 1 points) from the joints q."""
+        s = settings or self.settings
+        k = self.position_axes
         path = np.zeros((MOVE_SAMPLES + 1, 3))
         path[:, :k] = [move(move.duration * i / MOVE_SAMPLES).x for i in range(MOVE_SAMPLES + 1)]
-        q = self.prev_state.q
         rotation = self._rotation if self._rotation is not None else s.model.forward_kinematics(np.array(q))[1]
-        s.check_move(path, q, rotation, f"the move to the target ({', '.join(f'{v:.4f}' for v in goal)}) m")
-        self._move, self._move_start = move, when
-        return move.duration
+        s.check_move(path, q, rotation, what)
+
+    def _check_opening(self, source: ReferenceSource, q: Sequence[float],
+                       settings: ArmSettings | None = None) -> None:
+        """Raise unless the move `source` opens with (an approach, a stop) is one the arm can
+        make from the joints q (rad): `check_hold` at q when it stays put, else `_check_move`."""
+        opening = source.opening()
+        if opening is None:
+            return
+        move, what = opening
+        if move.p0 != move.p1:
+            self._check_move(move, q, what, settings)
+            return
+        try:
+            (settings or self.settings).check_hold(q)
+        except ImcicError as err:
+            raise type(err)(f"{what}: {err}") from err
 
     # ---- the run ------------------------------------------------------------------------
     def activate(self) -> None:
@@ -204,10 +228,7 @@ class ArmController:
         self.last_state: ArmState | None = None
         self.tau_prev: tuple[float, ...] = self.zero
         self._needs_reset = True
-        self._t0: float | None = None
-        self._hold = None
-        self._move = None
-        self._move_start = 0.0
+        self.reference = self._new_reference(self.settings)
         self._posture = None
         self._rotation: Vec | None = None  # a pose's R_d, the tool's rotation at the first step
         self.guard.reset()
@@ -223,7 +244,7 @@ class ArmController:
 
     def task_time(self, t: float) -> float:
         """Seconds of the task at state time t (before the first step: t itself)."""
-        return t if self._t0 is None else t - self._t0
+        return self.reference.task_time(t) if self.reference.started else t
 
     def measure(self, t: float, q: Sequence[float] | Vec, dq: Sequence[float] | Vec,
                 wrench: Sequence[float] | Vec) -> ArmState:
@@ -264,17 +285,14 @@ class ArmController:
         if self._needs_reset:
             self.law.reset(state, self.tau_prev, self.prev_state)
             self._needs_reset = False
-        if self._t0 is None:
-            self._t0 = state.t
+        if not self.reference.started:
             self._posture = s.nullspace(state.q)
-            if s.values["reference.source"] in ("hold", "target"):
-                still = (0.0,) * len(state.x)
-                held = state.x[:3] + still[3:]  # a pose's orientation: its error about R_d, 0
-                self._hold = ReferencePoint(held, still, still)  # type: ignore[arg-type]
-                try:
-                    s.check_hold(state.q)
-                except ImcicError as err:  # a breach before any torque, as the planar arm's
-                    self.breach = Breach("reference", math.nan, math.nan, state.t, f"the hold pose: {err}")
+            k = self.position_axes
+            self.reference.start(state.t, state.x[:k], state.dx[:k])
+            try:
+                self._check_opening(self.reference, state.q)
+            except ImcicError as err:  # a breach before any torque, as the planar arm's
+                self.breach = Breach("reference", math.nan, math.nan, state.t, str(err))
         ref = self._reference(state.t)
         if self.breach is not None:
             return self._commanded(state, ControlOutput(self.zero, ref, False, self.breach))  # type: ignore[arg-type]
@@ -299,15 +317,13 @@ class ArmController:
         return self._commanded(state, ControlOutput(out, ref, saturated, breach))  # type: ignore[arg-type]
 
     def _reference(self, t: float) -> ReferencePoint:
-        """x_d, ẋ_d, ẍ_d at state time t (s): the move to the last target (a pose's orientation
-        rows at 0), the hold pose, or the knots' at task time."""
-        if self._move is not None:
-            r, still = self._move(t - self._move_start), (0.0,) * (self.settings.space.dimension - self.position_axes)
-            return ReferencePoint(r.x + still, r.dx + still, r.ddx + still)  # type: ignore[arg-type]
-        if self._hold is not None:
-            return self._hold
-        assert self._t0 is not None
-        return self.settings.trajectory(t - self._t0)
+        """x_d, ẋ_d, ẍ_d at state time t (s): the source's on the position axes, and a pose's
+        orientation rows at 0."""
+        r = self.reference(t)
+        still = (0.0,) * (self.settings.space.dimension - self.position_axes)
+        if not still:
+            return r
+        return ReferencePoint(r.x + still, r.dx + still, r.ddx + still)  # type: ignore[arg-type]
 
     def _commanded(self, state: ArmState, out: ControlOutput) -> ControlOutput:
         """Keep what the next step needs: the last two states and the torque commanded."""

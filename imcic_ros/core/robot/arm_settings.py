@@ -74,8 +74,30 @@ class KnotTrajectory:
         self.knots = ((times, xs, ys, zs), orientation)
         self.times = self._xy.times
         self._paths: dict[int, Mat] = {}
+        self._twin: KnotTrajectory | None = None
         self.axes = (2 if zs is None else 3) + (3 if orientation else 0)
         self._held = (0.0, 0.0, 0.0) if orientation else ()
+
+    @property
+    def first_point(self) -> tuple[float, ...]:
+        """The first knot on the position axes (x, y or x, y, z), m."""
+        (_, xs, ys, zs), _ = self.knots
+        return (float(xs[0]), float(ys[0])) + (() if zs is None else (float(zs[0]),))
+
+    def same_knots(self, other: object) -> bool:
+        """Whether `other` runs through the same knots at the same times (orientation aside)."""
+        return isinstance(other, KnotTrajectory) and other.knots[0] == self.knots[0]
+
+    @property
+    def positions(self) -> KnotTrajectory:
+        """These knots on the position axes only (a pose's orientation rows left out): what
+        a reference source runs (core/reference.py)."""
+        if not self._held:
+            return self
+        twin = self._twin
+        if twin is None:
+            twin = self._twin = KnotTrajectory(*self.knots[0])
+        return twin
 
     def __call__(self, t: float) -> ReferencePoint:
         r = self._xy(t)
