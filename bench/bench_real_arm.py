@@ -28,8 +28,8 @@ import numpy as np
 import yaml
 
 from imcic_ros.core.arm import ArmModel
+from imcic_ros.core.moves import rest_to_rest_time
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
-from imcic_ros.core.reference import rest_to_rest_time
 from imcic_ros.experiment import processes, reserved_domain
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -76,7 +76,9 @@ def test_the_realtime_set_up_is_an_arm_beside_its_driver(values: dict[str, Any])
 def test_late_and_skipped_states_and_a_stall_give_finite_torque_within_the_joints_limits(
     values: dict[str, Any],
 ) -> None:
-    controller = ArmController(values)
+    # No approach (a tolerance beyond the 0.03 rad offset's few cm): x_d is the first knot at once,
+    # and the law pulls the tool back to it while the states come late.
+    controller = ArmController({**values, "reference.approach_tolerance": 0.2})
     tau, resyncs = _loaded_loop(controller, 700, stall=range(200, 265))
     assert resyncs > 5 and controller.faults == 0
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= np.array(PANDA_EFFORT) + 1e-9)

@@ -11,7 +11,7 @@ import pytest
 
 from imcic_ros.core.controller import ControlOutput
 from imcic_ros.core.laws import law_class
-from imcic_ros.core.reference import MIN_JERK_PEAK
+from imcic_ros.core.moves import MIN_JERK_PEAK
 from imcic_ros.core.robot.arm_controller import ArmController
 from imcic_ros.core.robot.tasks import PANDA, default_urdf_dir, task_joints
 from imcic_ros.errors import ImcicError, ParameterError, UnstableGainError, WorkspaceError

@@ -30,7 +30,7 @@ from std_msgs.msg import Float64MultiArray
 
 from imcic_ros.core.arm import ArmModel
 from imcic_ros.core.force_sensor import base_to_tool
-from imcic_ros.core.reference import rest_to_rest_time
+from imcic_ros.core.moves import rest_to_rest_time
 from imcic_ros.interface import TOOL_FRAME
 
 pytestmark = pytest.mark.ros

@@ -20,8 +20,8 @@ from std_srvs.srv import Trigger
 
 from imcic_ros.analysis import analyze, contact_threshold_from, task_windows_from
 from imcic_ros.core.arm import ArmModel
+from imcic_ros.core.moves import rest_to_rest_time
 from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults
-from imcic_ros.core.reference import rest_to_rest_time
 from imcic_ros.sim.simulation import simulate
 
 pytestmark = pytest.mark.ros

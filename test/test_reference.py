@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from imcic_ros.core.arm import ArmModel
-from imcic_ros.core.reference import HoldReference, QuinticMove, TargetReference, TaskReference
+from imcic_ros.core.moves import QuinticMove
+from imcic_ros.core.reference import HoldReference, TargetReference, TaskReference
 from imcic_ros.core.trajectory import MinimumJerkTrajectory
 from imcic_ros.errors import WorkspaceError
 

@@ -46,10 +46,11 @@ from imcic_ros.core.controller import ControlOutput, ImpedanceController
 from imcic_ros.core.force_sensor import TareError
 from imcic_ros.core.laws import ArmState, ControlLaw, law_class
 from imcic_ros.core.laws.base import elapsed
+from imcic_ros.core.moves import QuinticMove
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
 from imcic_ros.core.parameters.safety import WHILE_INACTIVE
 from imcic_ros.core.prepared import PreparedCheck, Stages, complete
-from imcic_ros.core.reference import QuinticMove, ReferenceSource, TargetReference, continue_source, reference_source
+from imcic_ros.core.reference import ReferenceSource, TargetReference, continue_source, reference_source
 from imcic_ros.core.robot.arm_settings import ArmSettings
 from imcic_ros.core.robot.arm_setup import merge_arm, urdf_source
 from imcic_ros.core.robot.urdf_arm import ToolState
