@@ -11,8 +11,9 @@ taken over here, on the node's own executor and in its one thread:
 1. a timer (POLL_S, steady clock) takes the waiting requests from the services, which the
    executor does not serve;
 2. each request then goes its way in slices, one slice right after a command has gone out
-   (`after_command`: the most time until the next state comes), or at the timer while no
-   commands go out (STEPS_GONE_S): it is handed to the check worker
+   (`after_command`: the most time until the next state comes; after a late step, LATE_SHARE
+   of a period or more after its state came, the slice waits for a later command), or at the
+   timer while no commands go out (STEPS_GONE_S): it is handed to the check worker
    (nodes/parameter_checks.py), which computes the slow part of its check in another process;
    the worker's answer is absorbed when it has come (or after ANSWER_TIMEOUT_S, or at once
    with no worker); the node checks the set, now finding the slow results kept, in the
@@ -52,12 +53,17 @@ from rclpy.type_support import check_is_valid_srv_type
 from imcic_ros.nodes.parameter_checks import ANSWER_TIMEOUT_S, CheckWorker
 from imcic_ros.nodes.ros_parameters import to_python
 
-__all__ = ["POLL_S", "STEPS_GONE_S", "DeferredParameterSets", "controller_parameter_sets"]
+__all__ = ["LATE_SHARE", "MAX_DEFERRED", "POLL_S", "STEPS_GONE_S", "DeferredParameterSets", "controller_parameter_sets"]
 
 #: How often the timer looks for requests, s (a few µs when there are none).
 POLL_S = 0.002
 #: With no command for this long (inactive, no states), the timer does the work itself, s.
 STEPS_GONE_S = 0.005
+#: A step is late when its command goes out after this share of a period from its state's
+#: arrival; a slice after it waits for a later command (the next state may be waiting already).
+LATE_SHARE = 0.6
+#: The most slices put off in a row by late steps: a loop that is always late still answers.
+MAX_DEFERRED = 50
 _CHECKED = object()  # the end of a check's stages
 _SERVICE_NAMES = {SetParameters: "set_parameters", SetParametersAtomically: "set_parameters_atomically"}
 
@@ -98,6 +104,7 @@ class DeferredParameterSets:
         self._services: list[Any] = []  # rclpy Services of the two set types
         self._stepped = -1.0  # time.monotonic() of the last `after_command`
         self._slices = 0  # slices done, for the step marks
+        self._deferred = 0  # slices put off in a row by late steps
         # rclpy's ParameterService makes the four reading services; the two set services are
         # made here, once: replacing services that rclpy had made would lose the requests that a
         # client sent to them in between (a client that saw them ready before they went).
@@ -131,11 +138,18 @@ class DeferredParameterSets:
         if self._pending and time.monotonic() - self._stepped > STEPS_GONE_S:
             self.work()
 
-    def after_command(self) -> None:
-        """A command has just gone out: the most time until the next state comes."""
+    def after_command(self, late: bool = False) -> None:
+        """A command has just gone out: the most time until the next state comes, unless the
+        step was `late` (the next state is due soon or already waiting): then the slice waits
+        for a later command, MAX_DEFERRED at most in a row."""
         self._stepped = time.monotonic()
-        if self._pending:
-            self.work()
+        if not self._pending:
+            return
+        if late and self._deferred < MAX_DEFERRED:
+            self._deferred += 1
+            return
+        self._deferred = 0
+        self.work()
 
     def work(self) -> None:
         """One slice of the first request's way (each well under a period). With the node's
