@@ -296,10 +296,10 @@ class ImpedanceController:
         when = t if t is not None else (self.prev_state.t if self.prev_state is not None else None)
         if when is None or not ref.started:
             raise ParameterError("a target is taken once the controller has commanded a state (it is not active yet)")
-        goal = ref.check_target(p)
-        what = f"the move to the target ({goal[0]:.4f}, {goal[1]:.4f}) m"
-        self.settings.poses.check(segment(ref(when).x, goal), what)
-        return ref.set_target(goal, when)
+        move = ref.plan(p, when)
+        what = f"the move to the target ({move.p1[0]:.4f}, {move.p1[1]:.4f}) m"
+        self.settings.poses.check(segment(move.p0, move.p1), what)
+        return ref.follow(move, when)
 
     def task_time(self, t: float) -> float:
         """Seconds of the task at state time t (before the first step: t itself)."""

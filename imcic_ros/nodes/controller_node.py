@@ -81,7 +81,7 @@ from imcic_ros.nodes.controller_inputs import on_joint_state, on_wrench
 from imcic_ros.nodes.controller_requests import follow_target, set_parameters, tare
 from imcic_ros.nodes.dds import unacknowledged
 from imcic_ros.nodes.log import FastLog, ThrottledWarnings
-from imcic_ros.nodes.parameter_sets import LATE_SHARE, controller_parameter_sets
+from imcic_ros.nodes.parameter_sets import controller_parameter_sets
 from imcic_ros.nodes.process import run_node, usage
 from imcic_ros.nodes.qos import LATEST_QOS, QOS
 from imcic_ros.nodes.ros_parameters import declare, to_python
@@ -286,8 +286,7 @@ class ControllerNode(LifecycleNode):
             self._last_key = key
         else:
             self._control(m)
-        late = time.perf_counter() - self.arrived > LATE_SHARE * self.core.settings.law_config.period
-        self.parameter_sets.after_command(late)
+        self.parameter_sets.after_command(self.arrived, self.core.settings.law_config.period)
 
     def _missed(self, m: Measurement) -> bool:
         """More than one period since the last state answered, and what was applied over the

@@ -87,8 +87,8 @@ class DeferredParameterSets:
     `relevant(name)` says which parameters the worker checks (the others it would refuse as
     unknown); `values()` is what they are now;
     `prepare(params)` checks a set in stages (core/prepared.py), one per slice, before it is
-    applied, so that the node's callback then only switches to its settings. The node calls `after_command` after each
-    command."""
+    applied, so that the node's callback then only switches to its settings. The node calls
+    `after_command` after each command."""
 
     def __init__(
         self,
@@ -138,13 +138,15 @@ class DeferredParameterSets:
         if self._pending and time.monotonic() - self._stepped > STEPS_GONE_S:
             self.work()
 
-    def after_command(self, late: bool = False) -> None:
-        """A command has just gone out: the most time until the next state comes, unless the
-        step was `late` (the next state is due soon or already waiting): then the slice waits
-        for a later command, MAX_DEFERRED at most in a row."""
+    def after_command(self, arrived: float, period: float) -> None:
+        """A command has just gone out for the state that came at `arrived` (time.perf_counter):
+        the most time until the next state comes, unless the step was late (LATE_SHARE of the
+        `period`, s, or more since then: the next state is due soon or already waiting); then the
+        slice waits for a later command, MAX_DEFERRED at most in a row."""
         self._stepped = time.monotonic()
         if not self._pending:
             return
+        late = time.perf_counter() - arrived > LATE_SHARE * period
         if late and self._deferred < MAX_DEFERRED:
             self._deferred += 1
             return

@@ -79,6 +79,8 @@ class ArmController:
     #: What a node changes only while this controller is inactive: the planar arm's, and the
     #: reference source (a new one starts at the next activation, from the pose there).
     while_inactive: frozenset[str] = WHILE_INACTIVE | {"reference.source"}
+    #: x_d's source on the position axes (core/reference.py), anew at each `reset`.
+    reference: ReferenceSource
 
     def __init__(self, values: Mapping[str, Any]) -> None:
         merged = merge_arm(specs(CONTROLLER_NODE), defaults(CONTROLLER_NODE), values, CONTROLLER_NODE)
@@ -89,7 +91,6 @@ class ArmController:
         self.guard = Guard(s.values)
         self.force = _NoTare()
         self._prepared = PreparedCheck(self._check)
-        self.reference: ReferenceSource = self._new_reference(s)
         self.steps = self.saturated_steps = self.faults = 0
         self._tool: ToolState | None = None
         self._posture: NullspacePosture | None = None
@@ -189,7 +190,7 @@ class ArmController:
         return ref.follow(move, when)
 
     def _new_reference(self, settings: ArmSettings) -> ReferenceSource:
-        return reference_source(settings.values, settings.trajectory.positions, None)
+        return reference_source(settings.values, settings.trajectory, None)
 
     def _check_move(self, move: QuinticMove, q: Sequence[float], what: str,
                     settings: ArmSettings | None = None) -> None:

@@ -59,53 +59,39 @@ _PLANAR_ONLY = ("ft.offset", "ft.filter_cutoff")
 
 class KnotTrajectory:
     """x_d(t) through the knots on 2 (x, y) or 3 (x, y, z) axes, m: each axis the minimum-jerk
-    profile of `core.trajectory` (its arithmetic, axis by axis); with `orientation` three more,
-    rx, ry, rz at 0 (a pose's orientation held at its reference, whose error the rows carry)."""
+    profile of `core.trajectory` (its arithmetic, axis by axis). A pose's orientation rows are
+    the controller's (`ArmController._reference`: 0, the orientation held at R_d)."""
 
     def __init__(self, times: Sequence[float], xs: Sequence[float], ys: Sequence[float],
-                 zs: Sequence[float] | None = None, orientation: bool = False) -> None:
+                 zs: Sequence[float] | None = None) -> None:
         self._xy = MinimumJerkTrajectory(times, xs, ys)
         if zs is not None and len(zs) != len(times):
             raise ParameterError(
                 f"trajectory.z must have one value per knot ({len(times)}, as trajectory.times), got {len(zs)}"
             )
         self._z = None if zs is None else MinimumJerkTrajectory(times, zs, zs)
-        #: What it was made from: ((times, xs, ys, zs), orientation).
-        self.knots = ((times, xs, ys, zs), orientation)
+        #: What it was made from: (times, xs, ys, zs).
+        self.knots = (times, xs, ys, zs)
         self.times = self._xy.times
         self._paths: dict[int, Mat] = {}
-        self._twin: KnotTrajectory | None = None
-        self.axes = (2 if zs is None else 3) + (3 if orientation else 0)
-        self._held = (0.0, 0.0, 0.0) if orientation else ()
 
     @property
     def first_point(self) -> tuple[float, ...]:
         """The first knot on the position axes (x, y or x, y, z), m."""
-        (_, xs, ys, zs), _ = self.knots
+        _, xs, ys, zs = self.knots
         return (float(xs[0]), float(ys[0])) + (() if zs is None else (float(zs[0]),))
 
     def same_knots(self, other: object) -> bool:
-        """Whether `other` runs through the same knots at the same times (orientation aside)."""
-        return isinstance(other, KnotTrajectory) and other.knots[0] == self.knots[0]
-
-    @property
-    def positions(self) -> KnotTrajectory:
-        """These knots on the position axes only (a pose's orientation rows left out): what
-        a reference source runs (core/reference.py)."""
-        if not self._held:
-            return self
-        twin = self._twin
-        if twin is None:
-            twin = self._twin = KnotTrajectory(*self.knots[0])
-        return twin
+        """Whether `other` runs through the same knots at the same times."""
+        return isinstance(other, KnotTrajectory) and other.knots == self.knots
 
     def __call__(self, t: float) -> ReferencePoint:
         r = self._xy(t)
         if self._z is None:
             return r
-        z, h = self._z(t), self._held
-        # ReferencePoint is typed for the planar task's pairs; its fields hold m floats here.
-        return ReferencePoint((*r.x, z.x[0], *h), (*r.dx, z.dx[0], *h), (*r.ddx, z.ddx[0], *h))  # type: ignore[arg-type]
+        z = self._z(t)
+        # ReferencePoint is typed for the planar task's pairs; its fields hold 3 floats here.
+        return ReferencePoint((*r.x, z.x[0]), (*r.dx, z.dx[0]), (*r.ddx, z.ddx[0]))  # type: ignore[arg-type]
 
     def path(self, samples: int = PATH_SAMPLES) -> Mat:
         """x_d (samples, 3), m, evenly in time from the first knot to the last (z = 0 on 2 axes);
@@ -300,10 +286,10 @@ class ArmSettings:
                                  f"{list(model.joint_names)}: give one per joint, or none")
         zs = v["trajectory.z"] if m >= 3 else None
         knots = (v["trajectory.times"], v["trajectory.x"], v["trajectory.y"], zs)
-        if previous is not None and previous.trajectory.knots == (knots, space.orientation):
+        if previous is not None and previous.trajectory.knots == knots:
             trajectory = previous.trajectory  # its path is sampled once (a set between two steps)
         else:
-            trajectory = KnotTrajectory(*knots, space.orientation)
+            trajectory = KnotTrajectory(*knots)
         impedance = Impedance(v["impedance.mass"], v["impedance.damping"], v["impedance.stiffness"])
         law = law_class(v["law"])
         yield
