@@ -416,7 +416,10 @@ def test_composed_nodes_stopped_mid_run_take_no_step_without_a_command(
     probe.record(WrenchStamped, "/ft_sensor/wrench")
     params = tmp_path / "nodes.yaml"
     params.write_text(
+        # command_timeout long: a stall of a loaded machine mid-run is not a zero-torque step
+        # (the stop itself ends the wait at once, whatever the timeout).
         "imcic_sim:\n  ros__parameters:\n    duration: 0.0\n    wait_for_subscribers: 3\n"
+        "    command_timeout: 10.0\n"
         f"imcic_recorder:\n  ros__parameters:\n    output: {tmp_path / 'bag'}\n"
     )
     nodes = start_process([*exe("composed_nodes"), "--ros-args", "--params-file", str(params)], env=ros_env,
