@@ -182,7 +182,8 @@ def test_parameter_changes_in_contact_leave_the_reference_where_it_is(
     for change in ({"reference.max_speed": 0.3}, {"reference.approach_time": 1.0}, {"trajectory.x": knots}):
         before = len(references)
         assert probe.set_parameters("imcic_controller", change)[0].successful
-        probe.spin_for(0.3)
+        # 0.6 s: on a loaded machine a third of the driver's periods fall outside 0.5-2 ms.
+        probe.spin_for(0.6)
         # How far x_d moves off its own course at the change: the change of its velocity between
         # two consecutive periods, times a period (the driver's stamps are its wall clock, about
         # 1 ms apart; where the probe missed a reference the pair is skipped).
