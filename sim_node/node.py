@@ -172,11 +172,15 @@ class SimNode(Node):
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
         changes = {p.name: to_python(p.value) for p in params if p.name in self._runtime}
         try:
-            new = merge(SIM_NODE, self.values, changes)
+            if self.urdf:  # a URDF arm's arrays take its number of values (sensors.force_bias: 2, 3, 6)
+                new = merge_arm(specs(SIM_NODE), self.values, changes, SIM_NODE)
+            else:
+                new = merge(SIM_NODE, self.values, changes)
+            if changes:
+                self.world.set_runtime(new)  # checks all before it changes anything
         except ImcicError as err:
             return SetParametersResult(successful=False, reason=str(err))
         if changes:
-            self.world.set_runtime(new)
             self.out.set_wrench_stamp_offset(new["sensors.wrench_stamp_offset"])
         for name in sorted(changes):
             value = new[name]

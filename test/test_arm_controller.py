@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from imcic_ros.core.controller import ImpedanceController
-from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults, specs
 from imcic_ros.core.robot.arm_controller import ArmController, controller_for
 from imcic_ros.core.robot.arm_settings import KnotTrajectory
 from imcic_ros.core.robot.arm_setup import locked_joints, spread, urdf_source
@@ -164,6 +164,48 @@ def test_hold_keeps_the_tools_position_at_activation_and_changes_only_while_inac
     assert np.array(core.step(moved).reference.x) == pytest.approx(np.array(moved.x), abs=0.0)
 
 
+def test_a_tare_on_the_panda_takes_the_sensors_bias_and_the_hold_comes_back_to_its_pose() -> None:
+    """An F/T bias of 5 N along the tool's z (the simulator's `sensors.force_bias`) pushes a
+    400 N/m hold 12.5 mm off; the tare at rest takes the bias (six values, through the
+    parameter, as ~/tare sets it) and the tool comes back within 0.5 mm in 1.5 s (B/K 0.5 s)."""
+    setup = set_up_task(PANDA, default_urdf_dir(), TaskRunSettings(duration=1.0))
+    core = ArmController({**setup.values, "reference.source": "hold", "impedance.damping": [200.0]})
+    plant = setup.plant
+    bias = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0)
+    plant.set_wrench_bias(bias)
+    held: np.ndarray | None = None
+
+    def run(steps: int) -> float:
+        nonlocal held
+        for _ in range(steps):
+            reading = plant.read()
+            state = core.measure(reading.t, reading.position, reading.velocity, reading.wrench)
+            if held is None:
+                held = np.array(state.x)
+            plant.step(core.step(state).tau)
+        return float(np.linalg.norm(np.array(state.x) - held))
+
+    drift = run(2000)
+    assert drift == pytest.approx(5.0 / 400.0, rel=0.03), drift  # 4 time constants: 98 % of the way
+    offset = core.force.tare(float(core.values["ft.tare_max_force"]))
+    np.testing.assert_allclose(offset, bias, atol=1e-9)
+    core.set_parameters({"ft.offset": list(offset)})
+    assert core.values["ft.offset"] == list(offset) and core.force.offset == bias
+    assert run(1500) < 5e-4 and core.faults == 0 and core.breach is None  # 0.32 mm here
+
+
+@pytest.mark.parametrize("offset, reason", [([1.0, 2.0, 3.0, 4.0], "ft.offset has 4 values"),
+                                            ([1.0, "x"], "ft.offset"), ([float("nan")] * 3, "ft.offset")])
+def test_an_offset_a_urdf_arm_cannot_take_is_refused_and_changes_nothing(
+    panda_values: dict[str, Any], offset: list[Any], reason: str
+) -> None:
+    core = ArmController({**panda_values, "ft.offset": [0.5, 0.0, 0.0]})
+    chain = core.force
+    with pytest.raises(ParameterError, match=reason):
+        core.set_parameters({"ft.offset": offset})
+    assert core.force is chain and core.values["ft.offset"] == [0.5, 0.0, 0.0]
+
+
 def test_a_hold_pose_outside_the_laws_stability_window_is_a_breach_before_any_torque(
     panda_values: dict[str, Any]
 ) -> None:
@@ -204,7 +246,8 @@ def test_the_simulator_world_of_the_panda_starts_at_its_tasks_first_knot() -> No
         ({"wall.point": [0.5, 0.0, 0.2]}, "wall.point and wall.normal come together"),
         ({"initial_positions": [0.0] * 6}, "initial_positions has 6 values and the arm 7 joints"),
         ({"friction.coulomb": [1.0, 2.0]}, "friction.coulomb has 2 values: give one, or one per joint (7)"),
-        ({"sensors.force_bias": [1.0, 0.0]}, "sensors.force_bias = [1.0, 0.0]: not taken on a URDF arm"),
+        ({"sensors.force_bias": [1.0, 0.0, 0.0, 0.0]}, "sensors.force_bias has 4 values: give the F/T sensor's bias"),
+        ({"actuator.delay_steps": 2}, "actuator.delay_steps = 2: not taken on a URDF arm"),
         ({"tool_frame": "panda_link9"}, "tool_frame 'panda_link9' is not a frame of"),
     ],
 )
@@ -214,6 +257,23 @@ def test_a_simulator_setting_a_urdf_arm_cannot_take_is_refused_with_the_reason(
     with pytest.raises(ParameterError) as err:
         arm_world_from_parameters({**CHAIN, **change})
     assert reason in str(err.value)
+
+
+def test_the_simulators_f_t_bias_on_a_urdf_arm_is_in_the_tool_frame_and_changes_while_running() -> None:
+    world = arm_world_from_parameters({**CHAIN, "sensors.force_bias": [0.0, 0.0, 5.0]})
+    measured, truth = world.observe()  # at rest at the first knot, in free space
+    np.testing.assert_array_equal(truth.f_ext, [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(measured.f_ext, [0.0, 0.0, 5.0])
+    np.testing.assert_array_equal(measured.torque, [0.0, 0.0, 0.0])
+    values = defaults(SIM_NODE)
+    world.set_runtime({**values, "sensors.force_bias": [1.0, 2.0, 0.0, 0.1, 0.2, 0.3]})
+    world.step(world.zero)
+    measured, _ = world.observe()
+    np.testing.assert_allclose(measured.f_ext, [1.0, 2.0, 0.0], atol=1e-6)  # the first step's contact: none
+    np.testing.assert_array_equal(measured.torque, [0.1, 0.2, 0.3])
+    with pytest.raises(ParameterError, match=r"sensors\.force_bias has 4 values"):
+        world.set_runtime({**values, "sensors.force_bias": [1.0, 2.0, 3.0, 4.0], "payload_mass": 2.0})
+    assert world.plant.arm.payload_mass == 0.0  # nothing changed
 
 
 def test_an_arm_without_a_task_needs_its_initial_positions() -> None:

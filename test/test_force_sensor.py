@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from imcic_ros.core.force_sensor import ForceSensorChain, LowPass2, TareError, tool_to_base
+from imcic_ros.core.force_sensor import ForceSensorChain, LowPass2, TareError, WrenchChain, tool_to_base, wrench_offset
 from imcic_ros.errors import ParameterError
 
 
@@ -73,3 +73,66 @@ def test_an_unknown_frame_or_a_nan_offset_is_refused() -> None:
         ForceSensorChain((0.0, 0.0), "sensor", 0.0, 1e-3, 10)
     with pytest.raises(ParameterError, match="finite"):
         ForceSensorChain((math.nan, 0.0), "base", 0.0, 1e-3, 10)
+
+
+def _turn(angle: float) -> np.ndarray:
+    """The rotation about z by `angle` (rad)."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_a_urdf_arms_wrench_is_taken_less_its_offset_and_turned_into_the_base_frame() -> None:
+    rotation = _turn(math.pi / 2)
+    chain = WrenchChain([1.0, 2.0, 3.0, 0.1, 0.2, 0.3], "tool", 10)
+    w = chain([2.0, 2.0, 3.0, 0.1, 0.2, 1.3], rotation)
+    np.testing.assert_allclose(w, [0.0, 1.0, 0.0, 0.0, 0.0, 1.0], atol=1e-12)  # force and moment turned alike
+    np.testing.assert_allclose(chain([2.0, 2.0, 3.0], rotation), [0.0, 1.0, 0.0], atol=1e-12)  # a force alone
+    base = WrenchChain([1.0, 2.0], "base", 10)
+    np.testing.assert_allclose(base([2.0, 2.0, 3.0], rotation), [1.0, 0.0, 3.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("given, six", [([0.0, 0.0], (0.0,) * 6), ([1.0, -2.0], (1.0, -2.0, 0.0, 0.0, 0.0, 0.0)),
+                                        ([1.0, 2.0, 3.0], (1.0, 2.0, 3.0, 0.0, 0.0, 0.0)),
+                                        ([1.0] * 6, (1.0,) * 6)])
+def test_a_urdf_arms_offset_takes_two_three_or_six_values_the_rest_zero(given: list[float],
+                                                                        six: tuple[float, ...]) -> None:
+    assert wrench_offset(given) == six
+
+
+@pytest.mark.parametrize("given, reason", [([1.0], "ft.offset has 1 values"), ([0.0] * 4, "has 4 values"),
+                                           ([0.0, math.inf, 0.0], "must be finite")])
+def test_a_urdf_arms_offset_of_another_size_or_not_finite_is_refused(given: list[float], reason: str) -> None:
+    with pytest.raises(ParameterError, match=reason):
+        WrenchChain(given, "tool", 10)
+
+
+def test_a_tare_on_a_urdf_arm_takes_the_six_axis_bias_and_keeps_an_unmeasured_moment() -> None:
+    rng = np.random.default_rng(2)
+    bias = np.array([5.0, -3.0, 2.0, 0.2, -0.1, 0.05])
+    rotation = _turn(0.3)
+    chain = WrenchChain([0.0, 0.0], "tool", 200)
+    for _ in range(300):
+        chain(bias + rng.normal(0.0, 0.3, 6), rotation)
+    offset = chain.tare(max_force=10.0)
+    assert len(offset) == 6 and np.allclose(offset, bias, atol=0.05), offset
+    tared = chain.continued_by(WrenchChain(offset, "tool", 200))
+    after = np.array([tared(bias + rng.normal(0.0, 0.3, 6), rotation) for _ in range(500)])
+    assert np.linalg.norm(after.mean(axis=0)[:3]) < 0.1 and np.linalg.norm(after.mean(axis=0)[3:]) < 0.1
+    # Force samples alone (a bag of a position task): the moment's offset stays the present one.
+    forces = WrenchChain([0.0, 0.0, 0.0, 0.4, 0.5, 0.6], "tool", 5)
+    for _ in range(5):
+        forces(bias[:3], rotation)
+    np.testing.assert_allclose(forces.tare(10.0), [*bias[:3], 0.4, 0.5, 0.6], atol=1e-12)
+
+
+def test_a_tare_on_a_urdf_arm_in_contact_or_with_too_few_samples_is_refused_and_changes_nothing() -> None:
+    chain = WrenchChain([0.0, 0.0, 1.0], "base", 50)
+    for _ in range(10):
+        chain([0.0, 0.0, 40.0, 0.0, 0.0, 0.0], np.eye(3))
+    with pytest.raises(TareError, match="needs 50"):
+        chain.tare(10.0)
+    for _ in range(50):
+        chain([0.0, 0.0, 40.0, 0.0, 0.0, 0.0], np.eye(3))
+    with pytest.raises(TareError, match=r"39\.00 N after the present offset"):
+        chain.tare(10.0)
+    assert chain.offset == (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)

@@ -1,8 +1,8 @@
 """Both nodes on a URDF arm, as real processes over ROS 2 (each test on its own ROS_DOMAIN_ID,
 localhost only, every process stopped by PID at teardown): the Panda through the nodes in
 lockstep is the in-process run of its task (position, and the pose's first 1.2 s), a URDF
-that cannot be ends a node at start with the culprit named, and `~/target` moves the Panda's
-reference (a bad one refused with the reason)."""
+that cannot be ends a node at start with the culprit named, `~/target` moves the Panda's
+reference (a bad one refused with the reason), and `~/tare` takes its F/T sensor's bias."""
 
 from __future__ import annotations
 
@@ -320,3 +320,61 @@ def test_a_target_on_the_panda_moves_the_reference_and_a_bad_one_is_refused_with
     assert probe.spin_until(lambda: np.allclose(refs[-1].points[0].positions, goal, atol=1e-9), 10.0)
     log = start_process.log(proc)
     assert "a move of 0.56 s" in log and "out of reach" in log and "its frame is 'tool0'" in log, log
+
+
+def test_a_tare_on_the_panda_takes_the_sensors_six_axis_bias_and_the_bag_reads_the_force_the_controller_read(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    """The simulator's F/T sensor with a bias in the tool frame (5 N along z and a moment); the
+    controller holds the Panda in lockstep and is pushed off by bias / K; `~/tare` at rest sets
+    `ft.offset` to the six values, the tool comes back, and the recorded bag's F_e (the
+    controller's measurement rebuilt with the `ft.offset` in force at each sample) is the bias
+    turned into the base frame before the tare and 0 after it."""
+    from std_srvs.srv import Trigger
+
+    from imcic_ros.bags.arm_reader import read_arm_recording
+
+    bias = [0.0, 0.0, 5.0, 0.1, -0.2, 0.05]
+    setup = set_up_task(PANDA, default_urdf_dir(), SETTINGS)
+    chain = {k: setup.values[k] for k in ("robot_description_file", "base_frame", "tool_frame", "locked_joints")}
+    bag = tmp_path / "bag"
+    params = tmp_path / "nodes.yaml"
+    params.write_text(yaml.safe_dump(json.loads(json.dumps({  # no YAML aliases: rcl refuses them
+        SIM_NODE: {"ros__parameters": {
+            **chain, "duration": 0.0, "wall.point": list(PANDA.wall_point), "wall.normal": list(PANDA.normal),
+            "wait_for_subscribers": 2, "command_timeout": 10.0, "sensors.force_bias": bias}},
+        CONTROLLER_NODE: {"ros__parameters": {
+            **setup.values, "reference.source": "hold", "impedance.damping": [200.0], "wait_for_subscribers": 4}},
+        "imcic_recorder": {"ros__parameters": {"output": str(bag)}},
+    }))))
+    newest: list[JointState] = []
+    sub = probe.node.create_subscription(JointState, "/joint_states", lambda m: newest.__setitem__(slice(None), [m]), 1)
+    args = ["--ros-args", "--params-file", str(params)]
+    procs = [start_process([*exe(name), *args], env=ros_env, name=name)
+             for name in ("recorder_node", "controller_node", "sim_node")]
+
+    def sim_time() -> float:
+        return _key(newest[-1]) * 1e-9 if newest else 0.0
+
+    assert probe.spin_until(lambda: sim_time() > 2.0, 180.0), start_process.log(procs[2])  # 4 time constants B/K
+    answer = probe.call(Trigger, f"/{CONTROLLER_NODE}/tare", Trigger.Request())
+    assert answer.success and "N, N·m" in answer.message, answer
+    offset = probe.get_parameters(CONTROLLER_NODE, ["ft.offset"])[0]
+    np.testing.assert_allclose(offset, bias, atol=1e-9)
+    tared = sim_time()
+    assert probe.spin_until(lambda: sim_time() > tared + 2.0, 180.0)
+    for proc in procs[::-1]:
+        start_process.stop(proc)
+    probe.node.destroy_subscription(sub)
+    rec = read_arm_recording(bag)
+    held = rec.x[0]
+    drift = np.linalg.norm(rec.x - held, axis=1)
+    t_tare = next(t for t, node, changed in rec.changes if node == f"/{CONTROLLER_NODE}" and "ft.offset" in changed)
+    before, after = rec.t < t_tare, rec.t >= t_tare
+    rotation = np.array([setup.controller.settings.model.forward_kinematics(q)[1] for q in rec.q[before][-1:]])[0]
+    print(f"\nhold drift {1e3 * drift[before][-1]:.2f} mm before the tare, {1e3 * drift[-1]:.3f} mm 2 s after; "
+          f"|F_e| {np.linalg.norm(rec.f_ext[before][-1]):.3f} N before, {np.abs(rec.f_ext[after]).max():.1e} N after")
+    assert drift[before][-1] == pytest.approx(5.0 / 400.0, rel=0.05), drift[before][-1]
+    assert drift[-1] < 1e-3, drift[-1]
+    np.testing.assert_allclose(rec.f_ext[before][-1], rotation @ bias[:3], atol=1e-6)
+    assert np.abs(rec.f_ext[after]).max() < 1e-6, np.abs(rec.f_ext[after]).max()

@@ -5,7 +5,8 @@ The measurement semantics are the controller's own: the recorded controller para
 the controller's core (`core.robot.ArmController`, the object the node ran), and each sample is
 its `measure` of the recorded state and wrench: q, q̇ of the chain's joints (matched by name,
 as the node matches them), x, ẋ of the tool through the model's kinematics, F_e the F/T
-sensor's force (`wrench.frame` tool: rotated into the base frame by the model's R(q)); on a
+sensor's force less the `ft.offset` in force at its time (a ~/tare's parameter event changes
+it), in the base frame (`wrench.frame` tool: rotated by the model's R(q)); on a
 pose (`task.space: pose`, six axes) also the orientation error e_R = log(R R_dᵀ) (R_d the
 tool's rotation at the first sample), ω and the sensor's moment, rotated as the force. The rest
 is read as the planar arm's run is (`bags.reader`): the states the controller answered (a
@@ -33,7 +34,8 @@ from numpy.typing import NDArray
 from imcic_ros.bags.controller_inputs import TaskClock, input_notes
 from imcic_ros.bags.reader import RunTopics, _read, _Rows, require_samples, run_reader, stamp_times
 from imcic_ros.bags.recovery import BagError
-from imcic_ros.bags.timeline import controller_values, sim_values
+from imcic_ros.bags.timeline import controller_changes, controller_values, sim_values
+from imcic_ros.core.force_sensor import WrenchChain
 from imcic_ros.core.measurements import JointMap
 from imcic_ros.core.parameters import CONTROLLER_NODE, specs
 from imcic_ros.core.robot.arm_controller import ArmController
@@ -204,7 +206,7 @@ def read_arm_recording(path: Path | str, namespace: str | None = None) -> ArmRec
     t = stamp_times(keys - clock.origin if clock.origin else keys)
     js = jv[np.searchsorted(jt, keys)]
     q, dq, effort = js[:, :n].copy(), js[:, n : 2 * n].copy(), js[:, 2 * n :]
-    x, dx, f_ext = _measured(controller, t, q, dq, wv[at_wrench])
+    x, dx, f_ext = _measured(controller, t, q, dq, wv[at_wrench], changes)
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
     notes += input_notes(run.inputs, parameters, changes, clock, unpaired, len(keys))
     truth = _truth(controller, keys, rows["truth"], notes, run.truth_topic, n)
@@ -215,11 +217,17 @@ def read_arm_recording(path: Path | str, namespace: str | None = None) -> ArmRec
     )
 
 
-def _measured(controller: ArmController, t: Vec, q: Vec, dq: Vec, wrench: Vec) -> tuple[Vec, Vec, Vec]:
-    """x, ẋ, F_e (k, m) of each sample as the controller measured it (`ArmController.measure`)."""
+def _measured(controller: ArmController, t: Vec, q: Vec, dq: Vec, wrench: Vec,
+              changes: Sequence[tuple[float, str, dict[str, Any]]]) -> tuple[Vec, Vec, Vec]:
+    """x, ẋ, F_e (k, m) of each sample as the controller measured it (`ArmController.measure`),
+    with the `ft.offset` in force at its time (a ~/tare changes it through a parameter event)."""
     m = controller.settings.space.dimension
     out = np.empty((3, len(t), m))
+    offsets = [(at, changed["ft.offset"]) for at, changed in controller_changes(changes) if "ft.offset" in changed]
     for k, (tk, qk, dqk, fk) in enumerate(zip(t.tolist(), q, dq, wrench)):
+        while offsets and tk >= offsets[0][0]:
+            chain = controller.force
+            controller.force = WrenchChain(offsets.pop(0)[1], chain.frame, chain.tare_samples)
         state = controller.measure(tk, qk, dqk, fk)
         out[0, k], out[1, k], out[2, k] = state.x, state.dx, state.f_ext
     return out[0], out[1], out[2]

@@ -9,13 +9,26 @@
 - `ft.filter_cutoff` (Hz, 0 = off): a second-order Butterworth low-pass (ζ = 1/√2), discretised
   with the bilinear transform pre-warped at the cutoff, on each base-frame axis. It starts at
   the first sample it sees (no start-up transient) and again after `reset`.
+
+On a URDF arm (`WrenchChain`) the same chain without its low-pass runs on the six-axis wrench:
+
+    F_e = R(q)^{wrench.frame} · (F_measured − ft.offset[0:3]),  M_e = R(q)^{wrench.frame} · (M − ft.offset[3:6])
+
+with R(q) the tool frame's rotation in the base frame, and `ft.offset` [fx, fy, fz, mx, my, mz]
+(N, N·m; fewer values: the rest 0). A tare of either chain is the same (`tare_offset`): the
+mean of the last samples, refused when the force it leaves after the present offset exceeds
+`ft.tare_max_force` (the tip in contact). A tare removes the bias at the orientation it is taken
+at: a tool's weight on the sensor turns with the tool, so it holds while the orientation does.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
 
 from imcic_ros.core.arm import Pair
 from imcic_ros.errors import ParameterError
@@ -25,6 +38,7 @@ __all__ = [
     "ForceSensorChain",
     "LowPass2",
     "TareError",
+    "WrenchChain",
     "base_to_tool",
     "sensor_to_base",
     "tool_to_base",
@@ -134,20 +148,93 @@ class ForceSensorChain:
         return self.filter(g) if self.filter is not None else g
 
     def tare(self, max_force: float) -> Pair:
-        """The offset a tare sets: the mean of the last `tare_samples` raw samples. Raises
-        TareError, changing nothing, when there are fewer or when the force left after the
-        present offset exceeds `max_force` (N): the tip is then in contact, and a tare would
-        take the contact force for the sensor's bias."""
-        n = len(self._raw)
-        if n < self.tare_samples:
-            raise TareError(f"a tare needs {self.tare_samples} force samples (ft.tare_samples), {n} came so far")
-        mx = math.fsum(f[0] for f in self._raw) / n
-        my = math.fsum(f[1] for f in self._raw) / n
-        residual = math.hypot(mx - self.offset[0], my - self.offset[1])
-        if residual > max_force:
-            raise TareError(
-                f"refused: the measured force is {residual:.2f} N after the present offset, above "
-                f"ft.tare_max_force {max_force:g} N: the tip is in contact (or the sensor's bias is larger "
-                "than that bound); move the tip into free space, at rest, and tare again"
-            )
+        """The offset a tare sets: the mean of the last `tare_samples` raw samples (`tare_offset`).
+        Raises TareError, changing nothing, when there are fewer or the tip is in contact."""
+        mx, my = tare_offset(self._raw, self.tare_samples, self.offset, max_force)
         return (mx, my)
+
+
+def tare_offset(raw: Sequence[Sequence[float]], needed: int, offset: Sequence[float],
+                max_force: float) -> tuple[float, ...]:
+    """The offset a tare sets from the raw samples `raw` (each in the sensor's frame: a planar
+    force [x, y], or a wrench [fx, fy, fz(, mx, my, mz)]): their mean on every axis. Raises
+    TareError when there are fewer than `needed`, or when the force left after the present
+    `offset` exceeds `max_force` (N, on the force axes, the first three at most): the tip is
+    then in contact, and a tare would take the contact force for the sensor's bias."""
+    n = len(raw)
+    if n < needed:
+        raise TareError(f"a tare needs {needed} force samples (ft.tare_samples), {n} came so far")
+    axes = len(raw[0])
+    mean = tuple(math.fsum(f[i] for f in raw) / n for i in range(axes))
+    residual = math.hypot(*(mean[i] - offset[i] for i in range(min(axes, 3))))
+    if residual > max_force:
+        raise TareError(
+            f"refused: the measured force is {residual:.2f} N after the present offset, above "
+            f"ft.tare_max_force {max_force:g} N: the tip is in contact (or the sensor's bias is larger "
+            "than that bound); move the tip into free space, at rest, and tare again"
+        )
+    return mean
+
+
+#: How many values a URDF arm's `ft.offset` takes: [x, y], the force [x, y, z], the wrench.
+WRENCH_OFFSET_SIZES = (2, 3, 6)
+
+
+def wrench_offset(values: Sequence[float], name: str = "ft.offset") -> tuple[float, ...]:
+    """A URDF arm's F/T bias `name` (the controller's `ft.offset`, the simulator's
+    `sensors.force_bias`) as six values [fx, fy, fz, mx, my, mz] (N, N·m, the sensor's frame),
+    the ones not given 0. ParameterError for another number of values or one not finite."""
+    v = [float(x) for x in values]
+    if len(v) not in WRENCH_OFFSET_SIZES:
+        raise ParameterError(
+            f"{name} has {len(v)} values: give the F/T sensor's bias in its own frame as [fx, fy, fz] (N) "
+            "or [fx, fy, fz, mx, my, mz] (N, N·m), or [x, y] (z and the moment 0)"
+        )
+    if not all(math.isfinite(x) for x in v):
+        raise ParameterError(f"{name} must be finite, got {v}")
+    return (*v, *(0.0,) * (6 - len(v)))
+
+
+class WrenchChain:
+    """A URDF arm's F/T chain: the offset and the frame of the measured wrench (the module);
+    keeps the raw samples a tare averages. No low-pass (`ft.filter_cutoff` is the planar arm's)."""
+
+    def __init__(self, offset: Sequence[float], frame: str, tare_samples: int) -> None:
+        if frame not in WRENCH_FRAMES:
+            raise ParameterError(f"wrench.frame {frame!r} is not one of {', '.join(WRENCH_FRAMES)}")
+        self.offset = wrench_offset(offset)
+        self.frame = frame
+        self.tare_samples = int(tare_samples)
+        self._offset = np.array(self.offset)
+        self._any = bool(np.any(self._offset))
+        self._raw: deque[tuple[float, ...]] = deque(maxlen=self.tare_samples)
+
+    def continued_by(self, new: WrenchChain) -> WrenchChain:
+        """`new` (a chain of other settings) with this one's raw samples."""
+        if new is not self:
+            new._raw.extend(self._raw)
+        return new
+
+    def reset(self) -> None:
+        """Forget the samples of a tare."""
+        self._raw.clear()
+
+    def __call__(self, wrench: Sequence[float] | NDArray[np.float64],
+                 rotation: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The wrench (3,) or (6,) in the base frame of a measured one in the sensor's frame (the
+        force, or the force and the moment), the tool's rotation `rotation` (3, 3) in the base frame."""
+        w = np.asarray(wrench, dtype=np.float64)
+        self._raw.append(tuple(w.tolist()))
+        if self._any:
+            w = w - self._offset[: w.size]
+        if self.frame != "tool":
+            return w
+        if w.size < 6:
+            return rotation @ w[:3]
+        return np.concatenate((rotation @ w[:3], rotation @ w[3:6]))
+
+    def tare(self, max_force: float) -> tuple[float, ...]:
+        """The six-value offset a tare sets (`tare_offset`): the mean of the last `tare_samples`
+        raw samples; a moment that was not measured (force samples) keeps the present offset's."""
+        mean = tare_offset(self._raw, self.tare_samples, self.offset, max_force)
+        return (*mean, *self.offset[len(mean):])

@@ -1,6 +1,6 @@
 """What the controller is asked while it runs: a parameter set (through the core's atomic
 check; `effort_limit` only while inactive), `~/tare` (std_srvs/srv/Trigger: the mean of the
-latest `ft.tare_samples` forces becomes `ft.offset`) and `~/target`
+latest `ft.tare_samples` forces, on a URDF arm wrenches, becomes `ft.offset`) and `~/target`
 (geometry_msgs/msg/PointStamped in base_link, or on a URDF arm in its `base_frame`, for
 `reference.source` target: x, y, and on a URDF arm's `position` or `pose` task also z). A
 request that cannot be met is refused with the reason and changes nothing."""
@@ -61,9 +61,12 @@ def tare(node: Any, response: Any) -> Any:
         node.log.warning(f"tare {err}" if str(err).startswith("refused") else f"tare refused: {err}")
         return response
     # Through the parameter: `ros2 param get` shows it, and the recorder's /parameter_events has it.
-    result = node.set_parameters([Parameter("ft.offset", value=[offset[0], offset[1]])])[0]
+    # The planar arm's [x, y] N; a URDF arm's [fx, fy, fz, mx, my, mz] N and N·m.
+    result = node.set_parameters([Parameter("ft.offset", value=[float(v) for v in offset])])[0]
     response.success = result.successful
-    response.message = f"ft.offset = [{offset[0]:.4f}, {offset[1]:.4f}] N" if result.successful else result.reason
+    text = ", ".join(f"{v:.4f}" for v in offset)
+    unit = "N" if len(offset) == 2 else "N, N·m"
+    response.message = f"ft.offset = [{text}] {unit}" if result.successful else result.reason
     node.log.info(f"tare: {response.message}")
     return response
 

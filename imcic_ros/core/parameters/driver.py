@@ -82,7 +82,8 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
         default=[0.0, 0.0],
         unit="N",
         description="the F/T sensor's bias [x, y] in its own frame, added to the published force "
-        "(changeable while running: a drifting bias for ~/tare)",
+        "(changeable while running: a drifting bias for ~/tare); on a URDF arm [fx, fy, fz] or "
+        "[fx, fy, fz, mx, my, mz] (N, N·m; the rest 0)",
         minimum=-1e4,
         maximum=1e4,
         length=2,

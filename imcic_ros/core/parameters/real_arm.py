@@ -120,7 +120,7 @@ REAL_ARM_PARAMS: tuple[ParamSpec, ...] = (
         default=[0.0, 0.0],
         unit="N",
         description="the F/T sensor's bias [x, y] in its own frame, subtracted from the measured force "
-        "(~/tare sets it)",
+        "(~/tare sets it); on a URDF arm [fx, fy, fz] or [fx, fy, fz, mx, my, mz] (N, N·m; the rest 0)",
         minimum=-1e4,
         maximum=1e4,
         length=2,

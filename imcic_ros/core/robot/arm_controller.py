@@ -6,9 +6,10 @@ and the in-process run of a robot's task (sim/urdf/task_run.py) runs the very sa
 lockstep run through the nodes and the in-process run are the same arithmetic.
 
 Per step k, with the model's kinematics at the measured q (`measure`):
-- the wrench: the force of the six-axis F/T sensor, in the tool frame (`wrench.frame` tool, the
-  simulator's) rotated into the base frame by the model's R(q), or already in the base frame
-  (`wrench.frame` base); F_e is the force that the tool exerts on the wall;
+- the wrench: the force of the six-axis F/T sensor less its bias `ft.offset`, in the tool frame
+  (`wrench.frame` tool, the simulator's) rotated into the base frame by the model's R(q), or
+  already in the base frame (`wrench.frame` base): core/force_sensor.py's `WrenchChain`, whose
+  `tare` is `~/tare`'s; F_e is the force that the tool exerts on the wall;
 - x, ẋ = J q̇, J and J̇q̇: the task's rows of the tool frame's origin (`task.space`); for `pose`
   rows 3:6 the orientation error e_R = log(R R_dᵀ) (rad, base frame) about the reference
   orientation R_d, the tool's orientation at activation, its rate ω and the F/T sensor's moment
@@ -43,7 +44,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from imcic_ros.core.controller import ControlOutput, ImpedanceController
-from imcic_ros.core.force_sensor import TareError
 from imcic_ros.core.laws import ArmState, ControlLaw, law_class
 from imcic_ros.core.laws.base import elapsed
 from imcic_ros.core.moves import QuinticMove
@@ -66,13 +66,6 @@ Vec = NDArray[np.float64]
 MOVE_SAMPLES = 40
 
 
-class _NoTare:
-    """The F/T chain's `tare` of the planar arm, which a URDF arm does not have yet."""
-
-    def tare(self, max_force: float) -> None:
-        raise TareError("refused: ~/tare is not taken on a URDF arm yet (zero the F/T sensor in its driver)")
-
-
 class ArmController:
     """Runs the law selected by `law` on each measurement of a URDF arm (see the module)."""
 
@@ -89,7 +82,7 @@ class ArmController:
         self.zero: tuple[float, ...] = (0.0,) * s.dof
         self.law: ControlLaw = law_class(s.law_name)(s.law_config)
         self.guard = Guard(s.values)
-        self.force = _NoTare()
+        self.force = s.force_chain
         self._prepared = PreparedCheck(self._check)
         self.steps = self.saturated_steps = self.faults = 0
         self._tool: ToolState | None = None
@@ -161,6 +154,7 @@ class ArmController:
             self._needs_reset = True
         else:
             self.law.configure(new.law_config)
+        self.force = self.force.continued_by(new.force_chain)
         last = self.prev_state
         self.reference = continue_source(self.reference, self._new_reference(new), None if last is None else last.t,
                                          lambda source: self._check_opening(source, last.q, new))  # type: ignore[union-attr]
@@ -234,6 +228,7 @@ class ArmController:
         self._posture = None
         self._rotation: Vec | None = None  # a pose's R_d, the tool's rotation at the first step
         self.guard.reset()
+        self.force.reset()
         self.breach: Breach | None = None
 
     def resync(self, tau_applied: Sequence[float]) -> None:
@@ -259,9 +254,7 @@ class ArmController:
         self._tool = tool
         if s.space.orientation:
             return self._measure_pose(float(t), qa, dqa, tool, wrench)
-        f = np.asarray(wrench[:3], dtype=np.float64)
-        if s.values["wrench.frame"] == "tool":
-            f = tool.rotation @ f
+        f = self.force(wrench, tool.rotation)  # the chain keeps the whole wrench for a tare
         m = s.space.dimension
         return ArmState(float(t), tuple(qa.tolist()), tuple(dqa.tolist()), tuple(f[:m].tolist()),
                         tuple(tool.position[:m].tolist()), tuple(tool.velocity[:m].tolist()),
@@ -275,8 +268,7 @@ class ArmController:
             raise ParameterError(f"task.space pose needs the F/T sensor's wrench (6,): force and moment, got {w.size}")
         if self._rotation is None:
             self._rotation = tool.rotation.copy()
-        if self.settings.values["wrench.frame"] == "tool":
-            w = np.concatenate((tool.rotation @ w[:3], tool.rotation @ w[3:]))
+        w = self.force(w, tool.rotation)
         x = (*tool.position.tolist(), *rotation_log(tool.rotation @ self._rotation.T).tolist())
         return ArmState(t, tuple(q.tolist()), tuple(dq.tolist()), tuple(w.tolist()), x, tuple(tool.velocity.tolist()),
                         tuple(map(tuple, tool.jacobian.tolist())), tuple(tool.jacobian_dot_qdot.tolist()))

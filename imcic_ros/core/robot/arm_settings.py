@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from imcic_ros.core.force_sensor import WrenchChain
 from imcic_ros.core.impedance import Impedance
 from imcic_ros.core.laws import LAWS, LawConfig, law_class
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
@@ -54,7 +55,7 @@ Mat = NDArray[np.float64]
 #: Samples of the task's path for the stability check (as `controller.task_path`).
 PATH_SAMPLES = 400
 #: What a URDF arm does not take yet, and the value it must keep.
-_PLANAR_ONLY = ("ft.offset", "ft.filter_cutoff")
+_PLANAR_ONLY = ("ft.filter_cutoff",)
 
 
 class KnotTrajectory:
@@ -185,8 +186,8 @@ class ArmSettings:
     """A validated controller parameter set of a URDF arm and what is built from it: `values`
     (the parameters, per-axis and per-joint arrays at full length), the law's name and config,
     the model (mass-scaled) and its task space, the reference, the posture's gains and
-    posture (None: the posture at activation), the torque limits per joint and the state
-    timeout (s)."""
+    posture (None: the posture at activation), the torque limits per joint, the state
+    timeout (s) and the F/T chain (`ft.offset`, `wrench.frame`, `ft.tare_samples`)."""
 
     values: Mapping[str, Any]
     source: UrdfSource
@@ -199,6 +200,7 @@ class ArmSettings:
     posture: tuple[float, ...] | None
     limits: Limits
     state_timeout: float
+    force_chain: WrenchChain
 
     @property
     def dof(self) -> int:
@@ -273,6 +275,7 @@ class ArmSettings:
         for name in _PLANAR_ONLY:
             if v[name] != own[name]:
                 raise ParameterError(f"{name} = {v[name]!r}: a URDF arm takes only its default {own[name]!r} for now")
+        force_chain = WrenchChain(v["ft.offset"], str(v["wrench.frame"]), int(v["ft.tare_samples"]))
         m, n = space.dimension, model.dof
         per_axis = ["impedance.mass", "impedance.damping", "impedance.stiffness"]
         per_axis += sorted({name for law in LAWS.values() for name in law.per_axis})
@@ -309,5 +312,5 @@ class ArmSettings:
         return cls(
             v, source, law.name, config, model, space, trajectory,
             (tuple(v["nullspace.stiffness"]), tuple(v["nullspace.damping"])), posture,
-            Limits.from_values(v, n), float(v["state_timeout"]),
+            Limits.from_values(v, n), float(v["state_timeout"]), force_chain,
         )

@@ -172,6 +172,10 @@ class UrdfPlant:
         self._dynamics = PlantDynamics(self.arm.with_payload(payload_mass), self.wall, self.friction)
         self._cache = None
 
+    def set_wrench_bias(self, bias: Sequence[float]) -> None:
+        """The F/T sensor's bias (six values, N and N·m, tool frame) from the next step's reading on."""
+        self._sensors.set_wrench_bias(bias)
+
     def reset(self, q0: Sequence[float] | Vec, dq0: Sequence[float] | Vec | None = None) -> PlantState:
         """To (q0, dq0) (rad, rad/s; dq0 default zero) at t = 0 with no torque applied, the
         sensors emptied; returns the state."""

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -114,6 +114,13 @@ class ArmSensors:
         self._bias = np.array(p.wrench_bias)
         self._resolution = np.array([p.force_resolution] * 3 + [p.moment_resolution] * 3)
         self.reset()
+
+    def set_wrench_bias(self, bias: Sequence[float]) -> None:
+        """A new bias of the F/T sensor (six values, N and N·m, tool frame) from the next
+        reading on (a bias that drifts while the arm runs); ParameterError, nothing changed,
+        for another number of values or one that is not finite."""
+        self.params = replace(self.params, wrench_bias=tuple(float(b) for b in bias))
+        self._bias = np.array(self.params.wrench_bias)
 
     def reset(self) -> None:
         """Forget the past (the generator restarts from its seed)."""

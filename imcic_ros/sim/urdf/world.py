@@ -8,8 +8,9 @@ per joint, when they are given; `friction.model`, `friction.smoothing_velocity` 
 planar arm), the wall plane `wall.point`, `wall.normal` with `wall.stiffness`, `wall.damping`,
 `integrator.substeps`, and the sensors of `UrdfPlant` (its per-joint chain from
 `sensors.encoder_resolution`, `sensors.velocity`, ..., `noise.*`; the F/T sensor in the tool
-frame). Not taken (refused when set): `sensors.force_bias`, `sensors.wrench_frame` base,
-`actuator.delay_steps`.
+frame, with the bias `sensors.force_bias` in that frame: [x, y], [fx, fy, fz] or
+[fx, fy, fz, mx, my, mz], N and N·m, the rest 0; changeable while running). Not taken (refused
+when set): `sensors.wrench_frame` base, `actuator.delay_steps`.
 
 The arm starts at rest at `initial_positions`, or, for the Panda and the UR5 of urdf/ (the
 robots of core/robot/tasks.py, recognised by the URDF's robot name and the chain's frames), at
@@ -26,6 +27,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from imcic_ros.core.force_sensor import wrench_offset
 from imcic_ros.core.parameters import SIM_NODE, defaults, specs
 from imcic_ros.core.robot.arm_setup import arm_from_parameters, known_task, merge_arm, spread, urdf_source
 from imcic_ros.core.robot.tasks import RobotTask, task_joints
@@ -40,7 +42,7 @@ __all__ = ["ArmMeasurement", "ArmWorld", "arm_world_from_parameters", "wall_of"]
 
 Vec = NDArray[np.float64]
 #: Simulator parameters of the planar arm's sensor chain that a URDF arm does not take.
-_NOT_TAKEN = ("sensors.force_bias", "actuator.delay_steps")
+_NOT_TAKEN = ("actuator.delay_steps",)
 
 
 class ArmMeasurement(NamedTuple):
@@ -84,10 +86,12 @@ class ArmWorld:
         self.plant.step(command)
 
     def set_runtime(self, values: Mapping[str, Any]) -> None:
-        """The payload from the next period on."""
+        """The payload and the F/T sensor's bias from the next period on."""
         payload = float(values["payload_mass"])
+        bias = wrench_offset(values["sensors.force_bias"], "sensors.force_bias")
         if payload != self.plant.arm.payload_mass:
             self.plant.set_payload(payload)
+        self.plant.set_wrench_bias(bias)
 
     def reset(self) -> None:
         """Back to rest at the initial posture, t = 0, the sensors emptied."""
@@ -96,10 +100,11 @@ class ArmWorld:
 
 def _sensors(v: Mapping[str, Any]) -> SensorParams:
     """The planar chain's sensor parameters (`sim.sensors.SensorParams.from_parameters`), per
-    joint; the F/T sensor's moment ideal."""
-    planar = PlanarSensorParams.from_parameters(v)
+    joint; the F/T sensor's moment ideal but for its bias (`sensors.force_bias`, six values)."""
+    bias = wrench_offset(v["sensors.force_bias"], "sensors.force_bias")
+    planar = PlanarSensorParams.from_parameters({**v, "sensors.force_bias": list(bias[:2])})
     shared = {f.name for f in dataclasses.fields(SensorParams)} & {f.name for f in dataclasses.fields(planar)}
-    return SensorParams(**{name: getattr(planar, name) for name in shared})
+    return SensorParams(**{name: getattr(planar, name) for name in shared}, wrench_bias=bias)
 
 
 def wall_of(values: Mapping[str, Any], task: RobotTask | None) -> WallPlane | None:
