@@ -1,6 +1,7 @@
 """A URDF arm's recorded run: a short Panda run through the nodes in lockstep, recorded by
 recorder_node (its own ROS_DOMAIN_ID, localhost only, every process stopped by PID), then
-`imcic analyze` (the in-process run's figures), the simulator's markers in the bag (the chain
+`imcic analyze` (the in-process run's figures, and with --plots the paper's figures 7-9 of it),
+the simulator's markers in the bag (the chain
 from the forward kinematics, the wall plane, the force at the tool), `imcic animate` and
 `imcic replay` of it."""
 
@@ -22,7 +23,7 @@ from mcap_ros2.decoder import DecoderFactory
 from ros_probe import Probe, exe
 from sensor_msgs.msg import JointState
 
-from imcic_ros.bags.arm_analyze import analyze_arm_bag, arm_task_runs
+from imcic_ros.bags.arm_analyze import analyze_arm_bag, analyze_arm_segments, arm_task_runs
 from imcic_ros.bags.arm_reader import read_arm_recording
 from imcic_ros.bags.writer import BagWriter
 from imcic_ros.cli import main
@@ -37,8 +38,17 @@ from imcic_ros.interface import (
     SIM_NODE,
 )
 from imcic_ros.nodes.replay_node import replay
+from imcic_ros.sim.urdf.contact import WallPlane
 from imcic_ros.sim.urdf.rotation_metrics import rotation_sigma
-from imcic_ros.sim.urdf.task_run import TaskRunSettings, run_sigma, run_task, set_up_task, task_metrics, task_phases
+from imcic_ros.sim.urdf.task_run import (
+    TaskRunSettings,
+    run_sigma,
+    run_task,
+    set_up_task,
+    task_metrics,
+    task_phases,
+    wall_press,
+)
 from sim_node.markers import MARKER_PERIOD_S
 
 pytestmark = pytest.mark.ros
@@ -131,6 +141,89 @@ def test_imcic_analyze_of_the_bag_gives_the_in_process_runs_figures(
     text = capsys.readouterr().out
     assert text.startswith("panda: panda (panda_link8), imc_tde, payload 6 kg, 1001 samples 0.000-1.000 s")
     assert "σ RMS contact: x" in text and "from the true state and force:" in text
+
+
+#: The files `imcic analyze BAG --plots DIR` writes of the Panda's run.
+PANDA_FIGURES = ("panda_fig7_paths.png", "panda_fig8_force.png", "panda_fig9_sigma.png")
+
+
+def test_imcic_analyze_plots_draws_the_paper_figures_of_the_bags_analysis(
+    recorded: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """--plots on a URDF arm's bag: the figures 7-9 of `imcic paper --robot` (robot_figures),
+    drawn from the bag's segment, in the recorded wall's axes; what is drawn is the analysis'."""
+    from matplotlib.image import imread
+
+    from imcic_ros.paper import robot_figures
+
+    drawn: dict[str, list[list[Any]]] = {}  # per figure, per axis: its lines
+    save = robot_figures.save_figure
+
+    def keep(fig: Any, path: Path) -> Path:
+        drawn[path.name] = [list(ax.get_lines()) for ax in fig.axes]
+        drawn[path.name + " xlim"] = [ax.get_xlim() for ax in fig.axes]
+        return save(fig, path)
+
+    monkeypatch.setattr(robot_figures, "save_figure", keep)
+    out = tmp_path / "plots"
+    assert main(["analyze", str(recorded), "--plots", str(out)]) == 0
+    printed = capsys.readouterr()
+    assert printed.out.startswith("panda: panda (panda_link8), imc_tde")
+    assert printed.err.strip().splitlines()[-1] == "wrote " + ", ".join(str(out / name) for name in PANDA_FIGURES)
+    assert sorted(p.name for p in out.iterdir()) == sorted(PANDA_FIGURES)
+    for name in PANDA_FIGURES:
+        image = imread(out / name)
+        assert image.shape[0] > 300 and image.shape[1] > 500, (name, image.shape)
+        assert image[..., :3].std() > 0.05, f"{name} has nothing drawn"
+    ((report, part),) = analyze_arm_segments(recorded)
+    first = report.metrics.first_contact_s
+    assert first is not None
+    # Fig. 7: the reference 1 cm off the wall, then 3 cm into it, along the task's slide.
+    p, n = np.array(report.wall_point), np.array(report.wall_normal)
+    desired, path, wall = drawn["panda_fig7_paths.png"][0]
+    np.testing.assert_allclose(desired.get_xdata(), (part.measured.xd - p) @ np.array(TASK.slide), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(desired.get_ydata(), -((part.measured.xd - p) @ n), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(path.get_ydata(), -((part.measured.x - p) @ n), rtol=0, atol=1e-12)
+    assert desired.get_ydata()[0] == pytest.approx(-0.01) and max(desired.get_ydata()) == pytest.approx(0.03)
+    assert path.get_label() == "panda: Proposed (IMC+TDE)" and wall.get_label() == "wall"
+    # Fig. 8: the force into the recorded wall, its first positive sample the report's first contact.
+    press = wall_press(part.measured, WallPlane(report.wall_point, report.wall_normal))
+    for (line,) in drawn["panda_fig8_force.png"]:
+        np.testing.assert_allclose(line.get_ydata(), press, rtol=0, atol=1e-9)
+        assert line.get_xdata()[np.argmax(line.get_ydata() > 0.0)] == first
+    assert drawn["panda_fig8_force.png xlim"][1] == pytest.approx((first - 0.05, first + 0.5))
+    # Fig. 9: |σ| of the segment per base axis, whose RMS in contact is the report's.
+    contact = task_phases(part.measured, WallPlane(report.wall_point, report.wall_normal)).contact
+    sigma = np.abs(run_sigma(part.measured))
+    for axis, (line, contact_line) in enumerate(drawn["panda_fig9_sigma.png"]):
+        np.testing.assert_array_equal(line.get_ydata(), np.maximum(sigma[:, axis], robot_figures.FLOOR))
+        drawn_rms = np.sqrt(np.mean(np.asarray(line.get_ydata())[contact] ** 2))
+        assert drawn_rms == pytest.approx(report.metrics.sigma_rms_contact[axis], rel=1e-9)
+        assert contact_line.get_xdata()[0] == first
+
+
+def test_imcic_analyze_plots_of_a_planar_and_a_urdf_bag_writes_both_sets(
+    recorded: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A planar bag beside the Panda's: the planar figures as from the planar bag alone, byte
+    for byte, and the Panda's beside them in the same folder."""
+    from imcic_ros.synthetic_bag import simulate_and_write
+
+    planar = tmp_path / "planar"
+    simulate_and_write(planar, 1.5, markers=False)  # the arm moves from 1 s on
+    alone, both = tmp_path / "alone", tmp_path / "both"
+    assert main(["analyze", str(planar), "--plots", str(alone)]) == 0
+    capsys.readouterr()
+    assert main(["analyze", str(planar), str(recorded), "--plots", str(both)]) == 0
+    printed = capsys.readouterr()
+    assert "panda: panda (panda_link8)" in printed.out and "| planar |" in printed.out
+    planar_figures = ("paths.png", "force.png", "sigma.png")
+    assert sorted(p.name for p in alone.iterdir()) == sorted(planar_figures)
+    assert sorted(p.name for p in both.iterdir()) == sorted(planar_figures + PANDA_FIGURES)
+    assert printed.err.strip().splitlines()[-1] == "wrote " + ", ".join(
+        str(both / name) for name in planar_figures + PANDA_FIGURES)
+    for name in planar_figures:
+        assert (both / name).read_bytes() == (alone / name).read_bytes(), name
 
 
 def test_imcic_analyze_of_a_pose_bag_gives_the_sigma_the_controller_published_on_both_topics(

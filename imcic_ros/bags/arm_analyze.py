@@ -51,7 +51,7 @@ from imcic_ros.sim.urdf.task_run import (
     task_phases,
 )
 
-__all__ = ["ArmReport", "ArmSegment", "analyze_arm_bag", "animate_arm_bag", "arm_task_runs"]
+__all__ = ["ArmReport", "ArmSegment", "analyze_arm_bag", "analyze_arm_segments", "animate_arm_bag", "arm_task_runs"]
 
 
 @dataclass(frozen=True)
@@ -189,12 +189,17 @@ def analyze_arm_bag(path: Path | str, namespace: str | None = None) -> list[ArmR
     """One `ArmReport` per segment of the URDF arm's run in `path` (`namespace` as in
     `bags.reader.read_recording`). BagError for a run without a wall (neither the simulator's
     `wall.point`, `wall.normal` nor a known task's), whose contact cannot be told."""
+    return [report for report, _ in analyze_arm_segments(path, namespace)]
+
+
+def analyze_arm_segments(path: Path | str, namespace: str | None = None) -> list[tuple[ArmReport, ArmSegment]]:
+    """`analyze_arm_bag`'s reports, each with the segment it reports (its samples, for figures)."""
     rec = read_arm_recording(path, namespace)
     wall = _wall(rec, "contact cannot be told")
     name = run_name(rec.path)
     robot = read_description(rec.controller.settings.source.text, rec.controller.settings.source.name).robot
     parts = arm_task_runs(rec)
-    reports = []
+    reports: list[tuple[ArmReport, ArmSegment]] = []
     for i, part in enumerate(parts):
         measured, truth, ctl, sim = part.measured, part.truth, part.controller, part.sim
         true_figures = true_rotation = None
@@ -203,14 +208,14 @@ def analyze_arm_bag(path: Path | str, namespace: str | None = None) -> list[ArmR
             if part.rotation_true is not None:
                 true_rotation = rotation_metrics(part.rotation_true, task_phases(truth, wall))
         rotation = None if part.rotation is None else rotation_metrics(part.rotation, task_phases(measured, wall))
-        reports.append(ArmReport(
+        reports.append((ArmReport(
             bag=str(rec.path), name=name if len(parts) == 1 else f"{name}#{i}", segment=i,
             t_start=float(measured.t[0]), t_end=float(measured.t[-1]), robot=robot,
             tool_frame=rec.controller.settings.model.tool_frame, axes=rec.axes, law=str(ctl["law"]),
             payload_mass=float(sim["payload_mass"]), wall_point=wall.point, wall_normal=wall.normal,
             samples=len(measured.t), metrics=task_metrics(measured, wall), metrics_true=true_figures,
             notes=tuple(rec.notes), rotation=rotation, rotation_true=true_rotation,
-        ))
+        ), part))
     return reports
 
 

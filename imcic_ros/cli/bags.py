@@ -22,18 +22,14 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
     from imcic_ros.analysis.tables import bag_table
     from imcic_ros.bags import analyze
-    from imcic_ros.bags.arm_analyze import analyze_arm_bag
+    from imcic_ros.bags.arm_analyze import analyze_arm_segments
     from imcic_ros.bags.arm_reader import is_arm_bag
 
     results: list[Any] = []
-    arms: list[Any] = []  # the reports of URDF arms' runs (bags.arm_analyze)
+    arm_parts: list[Any] = []  # the reports of URDF arms' runs with their segments (bags.arm_analyze)
     for bag in args.bags:
         if is_arm_bag(bag, args.namespace):
-            if args.plots:
-                print(f"imcic analyze: {bag} is a URDF arm's run: --plots draws the planar arm's figures only "
-                      "(imcic animate draws this run)", file=sys.stderr)
-                return 2
-            arms.extend(analyze_arm_bag(bag, args.namespace))
+            arm_parts.extend(analyze_arm_segments(bag, args.namespace))
             continue
         # The plots need every sample in memory; the reports alone are read block by block.
         parts: list[Any]
@@ -44,6 +40,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         for note in {n for r, _ in parts for n in r.notes or ()}:
             print(f"imcic analyze: {note}", file=sys.stderr)
         results.extend(parts)
+    arms = [r for r, _ in arm_parts]
     for note in {n for r in arms for n in r.notes}:
         print(f"imcic analyze: {note}", file=sys.stderr)
     reports = [r for r, _ in results]
@@ -56,9 +53,12 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
             print(r.describe())
     if args.plots:
         from imcic_ros.analysis.plots import run_figures
+        from imcic_ros.paper.robot_figures import bag_figures
 
-        written = run_figures(Path(args.plots), results)
-        print(f"wrote {', '.join(str(p) for p in written.values())}", file=sys.stderr)
+        # The planar figures as ever; none when every bag is a URDF arm's.
+        written = list(run_figures(Path(args.plots), results).values()) if results or not arm_parts else []
+        written += bag_figures(Path(args.plots), arm_parts)
+        print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
     return 0
 
 
@@ -162,8 +162,9 @@ def add_parsers(sub: Any) -> None:
     p.add_argument(
         "--plots",
         metavar="DIR",
-        help="write paths.png, force.png and sigma.png into DIR (holds every sample in memory, ~0.7 MB per s of "
-        "sim time; without it the memory does not grow with the run)",
+        help="write paths.png, force.png and sigma.png of the planar arm's runs into DIR, and ROBOT_fig7_paths.png, "
+        "ROBOT_fig8_force.png and ROBOT_fig9_sigma.png of a URDF arm's (holds every sample in memory, ~0.7 MB per "
+        "s of sim time; without it the memory does not grow with the run)",
     )
     p.add_argument(
         "--contact-threshold",
