@@ -29,6 +29,11 @@ ROS_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) \
            RMW_IMPLEMENTATION=rmw_fastrtps_cpp \
            ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
            MPLBACKEND=Agg
+# The venv's packages are compiled to bytecode when installed (uv --compile-bytecode; pip
+# compiles the package itself): a process then starts in ~1.5 s instead of ~4 s where
+# PYTHONDONTWRITEBYTECODE is set (numpy, matplotlib, rclpy compiled at each start). The tests
+# write their own caches (the source tree's and pytest's rewritten test modules, git-ignored).
+TEST_ENV := $(ROS_ENV) PYTHONDONTWRITEBYTECODE=
 
 # An editable install (pip install -e .) does not install data_files, so share/imcic_ros
 # and the ament index marker would be missing: the package is installed normally and
@@ -53,7 +58,7 @@ UV_PIN := $(shell grep -E '^uv==' requirements-dev.txt | cut -d' ' -f1)
 
 $(DEPS_STAMP): $(VPY) requirements.txt requirements-dev.txt
 	$(VPY) -m pip install -q $(UV_PIN)
-	$(VENV)/bin/uv pip install -q --python $(VPY) -r requirements-dev.txt
+	$(VENV)/bin/uv pip install -q --compile-bytecode --python $(VPY) -r requirements-dev.txt
 	@touch $@
 
 # build/ is removed first so that a deleted module cannot linger in the wheel.
@@ -72,7 +77,7 @@ TEST_WORKERS ?= 2
 CHECK_MARKERS := not ros and not install and not serial and not long and not process
 CHECK_LEFT_OUT := --ignore=test/test_bag_beside_a_driver.py --ignore=test/test_task_run.py
 check: venv
-	$(ROS_ENV) $(VPY) -m pytest -q -m "$(CHECK_MARKERS)" $(CHECK_LEFT_OUT) -n $(TEST_WORKERS) test
+	$(TEST_ENV) $(VPY) -m pytest -q -m "$(CHECK_MARKERS)" $(CHECK_LEFT_OUT) -n $(TEST_WORKERS) test
 
 # Two phases: every test but the `serial` ones in TEST_WORKERS processes side by side (each
 # ROS test has a DDS domain of its own), then the `serial` ones (wall-clock bounds, the 1 kHz
@@ -81,16 +86,16 @@ check: venv
 # must exist once (test_ros2cli) keeps to one worker (`xdist_group`, --dist loadgroup).
 test: venv
 	@rc=0; \
-	$(ROS_ENV) $(VPY) -m pytest -q -m "not long and not serial" -n $(TEST_WORKERS) --dist loadgroup --durations=25 test || rc=$$?; \
-	$(ROS_ENV) $(VPY) -m pytest -q -m "serial and not long" --durations=10 test || { r=$$?; [ $$rc -ne 0 ] || rc=$$r; }; \
+	$(TEST_ENV) $(VPY) -m pytest -q -m "not long and not serial" -n $(TEST_WORKERS) --dist loadgroup --durations=25 test || rc=$$?; \
+	$(TEST_ENV) $(VPY) -m pytest -q -m "serial and not long" --durations=10 test || { r=$$?; [ $$rc -ne 0 ] || rc=$$r; }; \
 	exit $$rc
 
 # The long tests (marker `long`: soaks), then the fuzz tests of test/faults with many more
 # examples: about 20 min here; not in CI.
 FUZZ_TESTS := $(wildcard test/faults/test_fuzz_*.py)
 test-long: venv
-	$(ROS_ENV) $(VPY) -m pytest -q -m long test
-	$(ROS_ENV) IMCIC_FUZZ_EXAMPLES=2000 IMCIC_FUZZ_PROCESS_EXAMPLES=60 $(VPY) -m pytest -q --timeout 1800 $(FUZZ_TESTS)
+	$(TEST_ENV) $(VPY) -m pytest -q -m long test
+	$(TEST_ENV) IMCIC_FUZZ_EXAMPLES=2000 IMCIC_FUZZ_PROCESS_EXAMPLES=60 $(VPY) -m pytest -q --timeout 1800 $(FUZZ_TESTS)
 
 lint: venv
 	$(VENV)/bin/ruff check imcic_ros sim_node test bench examples tools
