@@ -55,11 +55,20 @@ class Probe:
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
         self.messages: dict[str, list[Any]] = {}
+        self.subscriptions: dict[str, Any] = {}
 
     def record(self, msg_type: type, topic: str) -> list[Any]:
         store: list[Any] = self.messages.setdefault(topic, [])
-        self.node.create_subscription(msg_type, topic, store.append, RECORD_QOS)
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, store.append, RECORD_QOS)
         return store
+
+    def wait_for_publishers(self, topics: Any, timeout: float = 60.0) -> None:
+        """Until each recorded topic of `topics` has a publisher matched on the probe's side: a
+        reader drops what a writer sends before the reader knows it (discovery matches each
+        side on its own), so a run that starts earlier loses its first messages to the probe."""
+        for topic in topics:
+            sub = self.subscriptions[topic]
+            assert self.spin_until(lambda s=sub: s.get_publisher_count() >= 1, timeout), f"no publisher of {topic}"
 
     def publisher(self, msg_type: type, topic: str) -> Any:
         return self.node.create_publisher(msg_type, topic, QOS)

@@ -312,3 +312,20 @@ def test_a_wrench_in_another_frame_than_wrench_frame_names_is_dropped(panda_valu
     assert len(dropped) == 1 and "dropped a wrench in frame 'panda_link0'" in dropped[0]
     assert "set wrench.frame base" in dropped[0]
     assert taken == [((0, 0), (0.0, 0.0, -3.0, 0.5, 0.0, 0.0))]
+
+
+def test_a_urdf_arms_default_effort_limit_is_at_most_the_urdfs_and_one_above_it_is_named(
+    panda_values: dict[str, Any]
+) -> None:
+    """Left at its default (100 N·m), effort_limit is each joint's URDF <limit effort> where that
+    is lower (the Panda's 87 and 12 N·m); one given above it is taken (the ideal law's study of
+    the in-process task) and named by `above_urdf`, which the node warns of at activation."""
+    values = {**panda_values, "effort_limit": defaults(CONTROLLER_NODE)["effort_limit"]}
+    core = ArmController(values)
+    urdf = core.settings.model.limits.effort.tolist()
+    assert urdf == [87.0] * 4 + [12.0] * 3
+    assert core.settings.limits.effort == tuple(urdf) and core.settings.above_urdf == ()
+    wide = ArmController({**values, "effort_limit": [50.0]})
+    assert wide.settings.limits.effort == (50.0,) * 7
+    assert [name for name, _, _ in wide.settings.above_urdf] == ["panda_joint5", "panda_joint6", "panda_joint7"]
+    assert wide.settings.above_urdf[0][1:] == (50.0, 12.0)

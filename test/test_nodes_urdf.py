@@ -74,7 +74,12 @@ def _lockstep(settings: TaskRunSettings, joint_order: str, probe: Probe, ros_env
     run = run_task(PANDA, urdf_dir, settings)
     assert settings.duration is not None
     chain = {k: setup.values[k] for k in ("robot_description_file", "base_frame", "tool_frame", "locked_joints")}
-    controller = _params_file(tmp_path / "controller.yaml", CONTROLLER_NODE, setup.values)
+    # The controller takes no state before the readers of its answers are matched on its side:
+    # the simulator's and the probe's of the commands, the probe's of the reference and of
+    # /imcic/impedance_error when it records them.
+    readers = 2 + (1 if sigma_topics else 0) + (1 if IMPEDANCE_ERROR_TOPIC in sigma_topics else 0)
+    controller = _params_file(tmp_path / "controller.yaml", CONTROLLER_NODE,
+                              {**setup.values, "wait_for_subscribers": readers})
     stats = tmp_path / "sim.json"
     sim_values = {
         **chain,
@@ -97,6 +102,10 @@ def _lockstep(settings: TaskRunSettings, joint_order: str, probe: Probe, ros_env
     sigmas = {topic: probe.record(Vector3Stamped, topic) for topic in sigma_topics}
     start_process([*exe("controller_node"), "--ros-args", "--params-file", str(controller)], env=ros_env,
                   name="controller")
+    # Both sides of the probe's readers of the answers matched before the first state: the
+    # controller waits for them on its side (wait_for_subscribers), the probe here on its own.
+    answers = ["/effort_controller/commands", *(["/imcic/reference"] if sigma_topics else []), *sigma_topics]
+    probe.wait_for_publishers(answers)
     sim = start_process([*exe("sim_node"), "--ros-args", "--params-file", str(sim_file)], env=ros_env, name="sim")
     assert probe.spin_until(lambda: sim.poll() is not None, 180.0), "the simulator did not finish"
     assert sim.returncode == 0, start_process.log(sim)
@@ -378,3 +387,21 @@ def test_a_tare_on_the_panda_takes_the_sensors_six_axis_bias_and_the_bag_reads_t
     assert drift[-1] < 1e-3, drift[-1]
     np.testing.assert_allclose(rec.f_ext[before][-1], rotation @ bias[:3], atol=1e-6)
     assert np.abs(rec.f_ext[after]).max() < 1e-6, np.abs(rec.f_ext[after]).max()
+
+
+def test_an_effort_limit_above_the_urdfs_is_named_in_a_warning_at_activation(
+    probe: Probe, ros_env: dict[str, str], start_process: Any, tmp_path: Path
+) -> None:
+    """effort_limit 50 N·m on the Panda, whose wrist joints take 12 N·m (its URDF): the controller
+    takes it (a study may want it) and says at activation which joints it exceeds."""
+    setup = set_up_task(PANDA, default_urdf_dir(), SETTINGS)
+    params = _params_file(tmp_path / "controller.yaml", CONTROLLER_NODE,
+                          {**setup.values, "effort_limit": [50.0], "use_sim_time": False})
+    proc = start_process([*exe("controller_node"), "--ros-args", "--params-file", str(params)], env=ros_env,
+                         name="controller")
+    assert probe.spin_until(lambda: "active:" in start_process.log(proc) or proc.poll() is not None, 60.0)
+    probe.spin_for(0.2)
+    log = start_process.log(proc)
+    assert ("effort_limit above the URDF's <limit effort> (panda_joint5 50 > 12, panda_joint6 50 > 12, "
+            "panda_joint7 50 > 12 N·m)") in log, log
+    assert "panda_joint1 50" not in log and proc.poll() is None

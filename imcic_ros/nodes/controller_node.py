@@ -171,6 +171,11 @@ class ControllerNode(LifecycleNode):
         self.command_clock = self.health.clock_s()  # the watchdog counts from activation
         self.active = True
         self.log.info(f"active: {self.core.settings.law_name}, reference {self.core.values['reference.source']}")
+        above = self.core.settings.above_urdf if isinstance(self.core, ArmController) else ()
+        if above:
+            joints = ", ".join(f"{name} {e:g} > {u:g}" for name, e, u in above)
+            self.log.warning(f"effort_limit above the URDF's <limit effort> ({joints} N·m): an arm's driver may "
+                             "refuse such a torque or stop; left at its default, effort_limit is the URDF's")
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -22,7 +22,8 @@ SAFETY_PARAMS: tuple[ParamSpec, ...] = (
         minimum_exclusive=True,
         scalar_ok=True,
         description="joint torque saturation per joint (one value: the same for every joint; a URDF arm: one, "
-        "or one per joint of its chain); changeable only while the controller is inactive",
+        "or one per joint of its chain, and left at this default at most the URDF's <limit effort>); "
+        "changeable only while the controller is inactive",
     ),
     double(
         name="effort_rate_limit",

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -206,6 +207,17 @@ class ArmSettings:
     def dof(self) -> int:
         return self.model.dof
 
+    @property
+    def above_urdf(self) -> tuple[tuple[str, float, float], ...]:
+        """(joint, effort_limit, the URDF's <limit effort>) of each joint whose torque limit is
+        above the URDF's (N·m or N): an `effort_limit` given so (a study of the ideal law), which
+        an arm's driver may refuse. Left at its default, effort_limit is at most the URDF's."""
+        return tuple(
+            (name, e, u) for name, e, u in zip(self.model.joint_names, self.limits.effort,
+                                               self.model.limits.effort.tolist())
+            if math.isfinite(u) and u > 0.0 and e > u
+        )
+
     def check_hold(self, q: Sequence[float]) -> None:
         """Raise UnstableGainError (the reason in its text) unless the law's stability checks,
         which hold along the task, hold at the joints `q` (rad) too: the pose `hold` keeps,
@@ -281,8 +293,12 @@ class ArmSettings:
         per_axis += sorted({name for law in LAWS.values() for name in law.per_axis})
         for name in per_axis:
             v[name] = spread(v, table, name, m, "task axis")
+        at_default = list(v["effort_limit"]) == list(own["effort_limit"])
         for name in ("effort_limit", "nullspace.stiffness", "nullspace.damping"):
             v[name] = spread(v, table, name, n, "joint")
+        if at_default:  # never more than the URDF's <limit effort> of a joint
+            v["effort_limit"] = [min(e, u) if math.isfinite(u) and u > 0.0 else e
+                                 for e, u in zip(v["effort_limit"], model.limits.effort.tolist())]
         posture = tuple(float(x) for x in v["nullspace.posture"]) or None
         if posture is not None and len(posture) != n:
             raise ParameterError(f"nullspace.posture has {len(posture)} values and the arm {n} joints "
