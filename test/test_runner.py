@@ -506,3 +506,49 @@ def test_the_controller_waits_for_the_readers_of_its_answers_that_the_run_starts
     other = tmp_path / "other.yaml"
     other.write_text("imcic_sim:\n  ros__parameters:\n    payload_mass: 6.0\n")
     assert controller_readers(recorder_topics(other), follow_clock=False) == 4
+
+
+def test_a_urdf_arms_values_are_checked_per_joint_and_a_urdf_on_one_node_only_is_refused() -> None:
+    """`imcic run --robot` and a parameter file of a URDF arm: arrays take one value per joint or
+    task axis (the nodes check the arm); a timed change likewise; one node without the URDF is
+    refused before anything starts."""
+    from imcic_ros.core.robot.tasks import PANDA, default_urdf_dir
+    from imcic_ros.experiment.checks import checked_run, start_values
+    from imcic_ros.sim.urdf.task_realtime import nodes_values
+    from imcic_ros.sim.urdf.task_run import TaskRunSettings
+
+    ctl, sim = nodes_values(PANDA, default_urdf_dir(), TaskRunSettings(duration=1.0))
+    assert len(ctl["effort_limit"]) == 1 and len(ctl["nullspace.posture"]) == 7
+    start = start_values(ctl, sim, None)
+    assert start.controller_values["nullspace.posture"] == ctl["nullspace.posture"] and start.duration == 1.0
+    run = checked_run(start, True, True, Path("/tmp/never") / "run", {}, {},
+                      [Change(0.5, "controller", {"impedance.stiffness": [500.0, 400.0, 300.0]})], False, None)
+    assert run.schedule[0].params == {"impedance.stiffness": [500.0, 400.0, 300.0]}
+    planar = start_values({}, {"duration": 1.0}, None)  # the paper's arm: two task axes
+    with pytest.raises(ParameterError, match=r"the change at t = 0\.5 s: impedance\.stiffness"):
+        checked_run(planar, True, True, Path("/tmp/never") / "run", {}, {},
+                    [Change(0.5, "controller", {"impedance.stiffness": [1.0] * 3})], False, None)
+    with pytest.raises(ParameterError, match="only the simulator names a URDF"):
+        start_values({}, sim, None)
+
+
+@ros
+def test_imcic_run_robot_panda_runs_its_task_through_the_nodes_with_the_in_process_figures(
+    tmp_path: Path, started: list[subprocess.Popen[bytes]], capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    from imcic_ros.cli import main
+    from imcic_ros.core.robot.tasks import PANDA, default_urdf_dir
+    from imcic_ros.sim.urdf.task_run import TaskRunSettings, run_task, task_metrics
+
+    assert main(["run", "--robot", "panda", "--payload", "6", "--duration", "0.5", "--out", str(tmp_path / "run"),
+                 "--json", "--quiet"]) == 0
+    assert_all_gone(started, 3)
+    (report,) = json.loads(capsys.readouterr().out)["runs"]
+    expected = task_metrics(run_task(PANDA, default_urdf_dir(), TaskRunSettings(payload_mass=6.0, duration=0.5)),
+                            PANDA)
+    assert report["kind"] == "urdf" and report["robot"] == "panda" and report["samples"] == 501
+    assert report["law"] == "imc_tde" and report["payload_mass"] == 6.0
+    # The truth of the run through the nodes is the in-process run's, to the bit.
+    assert report["metrics_true"]["sigma_rms_free"] == list(expected.sigma_rms_free)

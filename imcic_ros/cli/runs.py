@@ -124,10 +124,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from imcic_ros.analysis.tables import bag_table
     from imcic_ros.bags import analyze_bag
+    from imcic_ros.bags.arm_analyze import analyze_arm_bag
+    from imcic_ros.bags.arm_reader import is_arm_bag
     from imcic_ros.experiment import Change, run_experiment, user_domain_id
 
     ctl: dict[str, Any] = {}
     sim: dict[str, Any] = {}
+    if args.robot:  # a URDF arm's task (core/robot/tasks.py), both nodes set up as in process
+        from imcic_ros.core.robot.tasks import default_urdf_dir, robot_task
+        from imcic_ros.sim.urdf.task_realtime import nodes_values
+        from imcic_ros.sim.urdf.task_run import TaskRunSettings
+
+        settings = TaskRunSettings(law=args.law or "imc_tde", payload_mass=args.payload or 0.0)
+        ctl, sim = nodes_values(robot_task(args.robot), args.urdf_dir or default_urdf_dir(), settings)
+        if args.params_file:  # the file's values over the task's, --set over both
+            from imcic_ros.experiment.arguments import file_parameters
+            from imcic_ros.interface import CONTROLLER_NODE, SIM_NODE
+
+            for values, node in ((ctl, CONTROLLER_NODE), (sim, SIM_NODE)):
+                for name in file_parameters(Path(args.params_file), node):
+                    values.pop(name, None)
     if args.law:
         ctl["law"] = args.law
     if args.payload is not None:
@@ -151,9 +167,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"sim: {json.dumps(result.sim_stats)}", file=sys.stderr)
     if result.bag is None:
         return 0
-    # Streamed (no samples are kept: memory flat however long the run, bench_analyze_memory).
-    reports = analyze_bag(result.bag, namespace=result.namespace)
-    print(json.dumps({"runs": [r.to_json() for r in reports]}, indent=2) if args.json else bag_table(reports))
+    if is_arm_bag(result.bag, result.namespace):  # a URDF arm's run (bags.arm_analyze)
+        arms = analyze_arm_bag(result.bag, result.namespace)
+        print(json.dumps({"runs": [r.to_json() for r in arms]}, indent=2) if args.json
+              else "\n".join(r.describe() for r in arms))
+    else:
+        # Streamed (no samples are kept: memory flat however long the run, bench_analyze_memory).
+        reports = analyze_bag(result.bag, namespace=result.namespace)
+        print(json.dumps({"runs": [r.to_json() for r in reports]}, indent=2) if args.json else bag_table(reports))
     print(f"bag: {result.bag}", file=sys.stderr)
     return 0
 
@@ -204,6 +225,12 @@ def add_parsers(sub: Any) -> None:
 
     p = sub.add_parser("run", help="one experiment through the ROS 2 nodes, recorded and analysed")
     p.add_argument("--out", required=True, help="run folder to create (bag in OUT/bag, logs in OUT/logs)")
+    p.add_argument(
+        "--robot",
+        help="a URDF arm's task instead of the paper's arm: a robot of imcic_ros/core/robot/tasks.py (panda, ur5), "
+        "both nodes set up as imcic paper --robot runs it in process (--set and --params-file override)",
+    )
+    p.add_argument("--urdf-dir", help="with --robot: the folder of the robots' URDFs (default: the installed ones)")
     p.add_argument("--law", choices=laws, help="the controller's law (default: its parameter default)")
     p.add_argument("--payload", type=float, metavar="KG", help="payload_mass from the start, kg")
     p.add_argument("--duration", type=float, metavar="S", help="sim time to run, s (default 20)")

@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, merge, runtime_names
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, merge, runtime_names, specs
 from imcic_ros.errors import ParameterError, RunError
 
 __all__ = ["NODES", "AppliedChange", "Change", "ChangeRefusedError", "NodeKey", "check_changes"]
@@ -54,9 +54,10 @@ class ChangeRefusedError(RunError):
         super().__init__(f"/{NODES[change.node]} refused the change at t = {change.t:g} s: {text}")
 
 
-def check_changes(changes: Sequence[Change], duration: float) -> list[Change]:
+def check_changes(changes: Sequence[Change], duration: float, urdf: bool = False) -> list[Change]:
     """The changes in time order, each value normalised to its parameter's type; the checks
-    that need no running node (names, types, ranges, runtime-changeable) are made here."""
+    that need no running node (names, types, ranges, runtime-changeable) are made here. On a
+    URDF arm (`urdf`) an array takes any length (its node checks it against the arm)."""
     out = []
     for c in changes:
         if not isinstance(c, Change):
@@ -71,7 +72,12 @@ def check_changes(changes: Sequence[Change], duration: float) -> list[Change]:
                 f"(read-only; only {', '.join(sorted(runtime))}); set it at start-up instead"
             )
         try:
-            values = merge(NODES[c.node], {}, c.params)
+            table = None
+            if urdf:  # pinocchio: only for a URDF arm
+                from imcic_ros.core.robot.arm_setup import arm_specs
+
+                table = arm_specs(specs(NODES[c.node]))
+            values = merge(NODES[c.node], {}, c.params, table)
         except ParameterError as err:
             raise ParameterError(f"the change at t = {c.t:g} s: {err}") from err
         out.append(Change(float(c.t), c.node, values))

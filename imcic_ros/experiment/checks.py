@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults, merge, runtime_names
+from imcic_ros.core.parameters import CONTROLLER_NODE, SIM_NODE, defaults, merge, runtime_names, specs
 from imcic_ros.errors import ParameterError
 from imcic_ros.experiment.arguments import file_parameters, known_parameters
 from imcic_ros.experiment.changes import Change, check_changes
@@ -18,6 +18,23 @@ __all__ = ["RESERVED", "CheckedRun", "StartValues", "checked_run", "start_values
 
 #: The parameters that the runner sets itself, per node.
 RESERVED = {"sim": ("stats_file", "wait_for_subscribers", "hold_at_end"), "controller": ("wait_for_subscribers",)}
+
+
+def names_urdf(*values: Mapping[str, Any]) -> bool:
+    """Whether the values (later ones over earlier ones) name a URDF arm: `robot_description` or
+    `robot_description_file` set."""
+    named = {k: v for d in values for k, v in d.items()}
+    return any(str(named.get(name, "")).strip() for name in ("robot_description", "robot_description_file"))
+
+
+def _merge(node: str, base: Mapping[str, Any], changes: Mapping[str, Any], urdf: bool) -> dict[str, Any]:
+    """`merge`, with a URDF arm's arrays of any length (`arm_specs`: one value per joint or task
+    axis, which its node checks against the arm) when `urdf`."""
+    if not urdf:
+        return merge(node, base, changes)
+    from imcic_ros.core.robot.arm_setup import merge_arm  # pinocchio: only for a URDF arm
+
+    return merge_arm(specs(node), base, changes, node)
 
 
 @dataclass(frozen=True)
@@ -46,13 +63,19 @@ def start_values(controller: Mapping[str, Any], sim: Mapping[str, Any], params_f
     duration = sim.get("duration", file_sim.get("duration", defaults(SIM_NODE)["duration"]))
     if isinstance(duration, (int, float)) and not isinstance(duration, bool) and duration <= 0:
         raise ParameterError(f"duration = {duration!r} s: a run needs a duration > 0 (0 runs until stopped)")
-    given = {"sim": merge(SIM_NODE, {}, sim), "controller": merge(CONTROLLER_NODE, {}, controller)}
+    urdf_sim, urdf_ctl = names_urdf(file_sim, sim), names_urdf(file_ctl, controller)
+    given = {"sim": _merge(SIM_NODE, {}, sim, urdf_sim),
+             "controller": _merge(CONTROLLER_NODE, {}, controller, urdf_ctl)}
     for node, names in RESERVED.items():
         for name in (n for n in names if n in given[node]):
             raise ParameterError(f"{node} parameter {name} is set by the runner itself (run_experiment, Session)")
-    sim_values = merge(SIM_NODE, merge(SIM_NODE, defaults(SIM_NODE), file_sim), given["sim"])
-    ctl_defaults = merge(CONTROLLER_NODE, defaults(CONTROLLER_NODE), file_ctl)
-    ctl_values = merge(CONTROLLER_NODE, ctl_defaults, given["controller"])
+    sim_values = _merge(SIM_NODE, _merge(SIM_NODE, defaults(SIM_NODE), file_sim, urdf_sim), given["sim"], urdf_sim)
+    ctl_defaults = _merge(CONTROLLER_NODE, defaults(CONTROLLER_NODE), file_ctl, urdf_ctl)
+    ctl_values = _merge(CONTROLLER_NODE, ctl_defaults, given["controller"], urdf_ctl)
+    if urdf_sim != urdf_ctl:
+        which = "the simulator" if urdf_sim else "the controller"
+        raise ParameterError(f"only {which} names a URDF (robot_description or robot_description_file): "
+                             "give both nodes the same arm")
     duration = float(sim_values["duration"])
     return StartValues(params_file, given["sim"], given["controller"], sim_values, ctl_values, duration)
 
@@ -88,8 +111,9 @@ def checked_run(
     bag = out / "bag" if record else None
     if bag is not None and bag.exists():
         raise ParameterError(f"{bag} exists already: give each run a new out folder")
-    ctl_values = merge(CONTROLLER_NODE, start.controller_values, controller)
-    sim_values = merge(SIM_NODE, start.sim_values, sim)
+    urdf = names_urdf(start.controller_values)
+    ctl_values = _merge(CONTROLLER_NODE, start.controller_values, controller, urdf)
+    sim_values = _merge(SIM_NODE, start.sim_values, sim, urdf)
     sim_runtime, ctl_runtime = runtime_names(SIM_NODE), runtime_names(CONTROLLER_NODE)
     fixed = sorted(k for k in sim_values if k not in sim_runtime and sim_values[k] != start.sim_values[k])
     fixed += sorted(k for k in ctl_values if k not in ctl_runtime and ctl_values[k] != start.controller_values[k])
@@ -97,7 +121,7 @@ def checked_run(
         raise ParameterError(
             f"{', '.join(fixed)} cannot change between the runs of a session (read-only): start another session"
         )
-    schedule = check_changes(changes, start.duration)
+    schedule = check_changes(changes, start.duration, urdf)
     if not follow_clock and (schedule or progress):
         raise ParameterError("timed changes and a progress bar need the sim time: a session with follow_clock")
     if timeout is None:
