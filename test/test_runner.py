@@ -536,6 +536,7 @@ def test_a_urdf_arms_values_are_checked_per_joint_and_a_urdf_on_one_node_only_is
 def test_imcic_run_robot_panda_runs_its_task_through_the_nodes_with_the_in_process_figures(
     tmp_path: Path, started: list[subprocess.Popen[bytes]], capsys: pytest.CaptureFixture[str]
 ) -> None:
+    import dataclasses
     import json
 
     from imcic_ros.cli import main
@@ -551,4 +552,10 @@ def test_imcic_run_robot_panda_runs_its_task_through_the_nodes_with_the_in_proce
     assert report["kind"] == "urdf" and report["robot"] == "panda" and report["samples"] == 501
     assert report["law"] == "imc_tde" and report["payload_mass"] == 6.0
     # The truth of the run through the nodes is the in-process run's, to the bit.
-    assert report["metrics_true"]["sigma_rms_free"] == list(expected.sigma_rms_free)
+    def json_of(v: Any) -> Any:  # the report's JSON: lists, NaN (no contact in 0.5 s) as null
+        if isinstance(v, (list, tuple)):
+            return [json_of(x) for x in v]
+        return None if isinstance(v, float) and v != v else v
+
+    want = {name: json_of(v) for name, v in dataclasses.asdict(expected).items()}
+    assert report["metrics_true"] == want and want["sigma_rms_free"][2] > 0.0
