@@ -194,6 +194,26 @@ def test_a_tare_on_the_panda_takes_the_sensors_bias_and_the_hold_comes_back_to_i
     assert run(1500) < 5e-4 and core.faults == 0 and core.breach is None  # 0.32 mm here
 
 
+def test_a_urdf_arm_low_passes_its_force_with_ft_filter_cutoff_and_refuses_one_above_nyquist(
+    panda_values: dict[str, Any]
+) -> None:
+    from imcic_ros.core.force_sensor import LowPass2
+
+    core = ArmController({**panda_values, "ft.filter_cutoff": 30.0})
+    reference = LowPass2(30.0, float(panda_values["control_period"]))
+    q = np.array(panda_values["nullspace.posture"])
+    rotation = core.settings.model.forward_kinematics(q)[1]
+    for k in range(50):
+        wrench = [0.0, 0.0, 5.0 if k >= 10 else 0.0, 0.0, 0.0, 0.0]
+        state = core.measure(k * 1e-3, q, np.zeros(7), wrench)
+        np.testing.assert_allclose(state.f_ext, reference((rotation @ wrench[:3]).tolist()), atol=1e-12)
+        if k == 12:  # 2 ms after a 5 N step: on its way, not there
+            assert 0.0 < np.linalg.norm(state.f_ext) < 1.0, state.f_ext
+    with pytest.raises(ParameterError, match="Nyquist"):
+        core.set_parameters({"ft.filter_cutoff": 600.0})
+    assert core.force.filter is not None and core.force.filter.b == reference.b  # nothing changed
+
+
 @pytest.mark.parametrize("offset, reason", [([1.0, 2.0, 3.0, 4.0], "ft.offset has 4 values"),
                                             ([1.0, "x"], "ft.offset"), ([float("nan")] * 3, "ft.offset")])
 def test_an_offset_a_urdf_arm_cannot_take_is_refused_and_changes_nothing(

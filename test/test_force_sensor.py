@@ -136,3 +136,27 @@ def test_a_tare_on_a_urdf_arm_in_contact_or_with_too_few_samples_is_refused_and_
     with pytest.raises(TareError, match=r"39\.00 N after the present offset"):
         chain.tare(10.0)
     assert chain.offset == (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+
+
+def test_a_urdf_arms_low_pass_runs_on_each_base_axis_after_the_turn_and_keeps_its_state_over_a_tare() -> None:
+    """`ft.filter_cutoff` on a URDF arm: the planar arm's LowPass2 on each base-frame axis of the
+    wrench turned out of the tool frame; a new offset (a tare) keeps the filter's state."""
+    rotation = _turn(math.pi / 2)
+    chain = WrenchChain([0.0, 0.0], "tool", 10, cutoff_hz=20.0, period=1e-3)
+    reference = LowPass2(20.0, 1e-3)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        w = rng.normal(0.0, 1.0, 6) + np.array([4.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        turned = np.concatenate((rotation @ w[:3], rotation @ w[3:]))
+        np.testing.assert_allclose(chain(w, rotation), reference(turned.tolist()), atol=1e-12)
+    # At rest the filter passes a constant at unit gain; a tare's new offset is no step of its state.
+    steady = WrenchChain([0.0, 0.0], "base", 10, cutoff_hz=20.0, period=1e-3)
+    for _ in range(2000):
+        out = steady([1.0, 2.0, 3.0], np.eye(3))
+    np.testing.assert_allclose(out, [1.0, 2.0, 3.0], atol=1e-9)
+    tared = steady.continued_by(WrenchChain([1.0, 2.0, 3.0], "base", 10, cutoff_hz=20.0, period=1e-3))
+    assert tared.filter is steady.filter
+    first = tared([1.0, 2.0, 3.0], np.eye(3))
+    assert np.all(np.abs(first) < np.array([1.0, 2.0, 3.0])) and np.all(first > 0.9 * np.array([1.0, 2.0, 3.0]))
+    with pytest.raises(ParameterError, match="Nyquist"):
+        WrenchChain([0.0, 0.0], "base", 10, cutoff_hz=600.0, period=1e-3)

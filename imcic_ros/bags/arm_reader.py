@@ -6,7 +6,8 @@ the controller's core (`core.robot.ArmController`, the object the node ran), and
 its `measure` of the recorded state and wrench: q, q̇ of the chain's joints (matched by name,
 as the node matches them), x, ẋ of the tool through the model's kinematics, F_e the F/T
 sensor's force less the `ft.offset` in force at its time (a ~/tare's parameter event changes
-it), in the base frame (`wrench.frame` tool: rotated by the model's R(q)); on a
+it), in the base frame (`wrench.frame` tool: rotated by the model's R(q)), through the
+controller's low-pass (`ft.filter_cutoff` at the start of the run) sample by sample; on a
 pose (`task.space: pose`, six axes) also the orientation error e_R = log(R R_dᵀ) (R_d the
 tool's rotation at the first sample), ω and the sensor's moment, rotated as the force. The rest
 is read as the planar arm's run is (`bags.reader`): the states the controller answered (a
@@ -208,7 +209,7 @@ def read_arm_recording(path: Path | str, namespace: str | None = None) -> ArmRec
     q, dq, effort = js[:, :n].copy(), js[:, n : 2 * n].copy(), js[:, 2 * n :]
     x, dx, f_ext = _measured(controller, t, q, dq, wv[at_wrench], changes)
     tau = np.vstack([effort[1:], effort[-1:]])  # effort of k+1 = the torque applied after k
-    notes += input_notes(run.inputs, parameters, changes, clock, unpaired, len(keys))
+    notes += input_notes(run.inputs, parameters, changes, clock, unpaired, len(keys), filter_replayed=True)
     truth = _truth(controller, keys, rows["truth"], notes, run.truth_topic, n)
     return ArmRecording(
         folder, t, q, dq, tau, x, dx, f_ext, r[:, :m].copy(), r[:, m : 2 * m].copy(), r[:, 2 * m : 3 * m].copy(),
@@ -226,8 +227,10 @@ def _measured(controller: ArmController, t: Vec, q: Vec, dq: Vec, wrench: Vec,
     offsets = [(at, changed["ft.offset"]) for at, changed in controller_changes(changes) if "ft.offset" in changed]
     for k, (tk, qk, dqk, fk) in enumerate(zip(t.tolist(), q, dq, wrench)):
         while offsets and tk >= offsets[0][0]:
-            chain = controller.force
-            controller.force = WrenchChain(offsets.pop(0)[1], chain.frame, chain.tare_samples)
+            chain, period = controller.force, controller.settings.law_config.period
+            cutoff = float(controller.values["ft.filter_cutoff"])
+            controller.force = chain.continued_by(WrenchChain(offsets.pop(0)[1], chain.frame, chain.tare_samples,
+                                                              cutoff, period))
         state = controller.measure(tk, qk, dqk, fk)
         out[0, k], out[1, k], out[2, k] = state.x, state.dx, state.f_ext
     return out[0], out[1], out[2]

@@ -114,15 +114,17 @@ def input_notes(
     clock: TaskClock,
     unpaired: int,
     samples: int,
+    filter_replayed: bool = False,
 ) -> list[str]:
-    """What a report says of how the controller's inputs were rebuilt, where it is not plain."""
+    """What a report says of how the controller's inputs were rebuilt, where it is not plain
+    (`filter_replayed`: the reading ran the controller's low-pass, as a URDF arm's does)."""
     notes = []
     if unpaired:
         notes.append(
             f"{unpaired} of {samples + unpaired} answered states have no recorded wrench within wrench.max_age "
             f"{(inputs.window_ns or 0) / 1e6:g} ms: left out"
         )
-    if _filtered(parameters, changes):
+    if _filtered(parameters, changes) and not filter_replayed:
         notes.append("the controller low-passed its force (ft.filter_cutoff): sigma uses the unfiltered force")
     if (note := clock.note()) is not None:
         notes.append(note)

@@ -10,9 +10,10 @@
   with the bilinear transform pre-warped at the cutoff, on each base-frame axis. It starts at
   the first sample it sees (no start-up transient) and again after `reset`.
 
-On a URDF arm (`WrenchChain`) the same chain without its low-pass runs on the six-axis wrench:
+On a URDF arm (`WrenchChain`) the same chain runs on the six-axis wrench:
 
-    F_e = R(q)^{wrench.frame} · (F_measured − ft.offset[0:3]),  M_e = R(q)^{wrench.frame} · (M − ft.offset[3:6])
+    F_e = LPF( R(q)^{wrench.frame} · (F_measured − ft.offset[0:3]) )
+    M_e = LPF( R(q)^{wrench.frame} · (M_measured − ft.offset[3:6]) )
 
 with R(q) the tool frame's rotation in the base frame, and `ft.offset` [fx, fy, fz, mx, my, mz]
 (N, N·m; fewer values: the rest 0). A tare of either chain is the same (`tare_offset`): the
@@ -94,7 +95,8 @@ class LowPass2:
     def reset(self) -> None:
         self._z = None
 
-    def __call__(self, f: Pair) -> Pair:
+    def __call__(self, f: Sequence[float]) -> tuple[float, ...]:
+        """The filtered sample of `f` (any number of axes, the same at every call)."""
         b0, b1, b2 = self.b
         a1, a2 = self.a
         if self._z is None:  # at rest at the first sample: y = x for all the past
@@ -106,7 +108,7 @@ class LowPass2:
             z[0] = b1 * x - a1 * y + z[1]
             z[1] = b2 * x - a2 * y
             out.append(y)
-        return (out[0], out[1])
+        return tuple(out)
 
 
 class ForceSensorChain:
@@ -145,7 +147,10 @@ class ForceSensorChain:
         """F_e in base_link (N) of a measured force f (N, in the sensor's frame) at joints q (rad)."""
         self._raw.append(f)
         g = sensor_to_base(f, q, self.offset, self.frame)
-        return self.filter(g) if self.filter is not None else g
+        if self.filter is None:
+            return g
+        y = self.filter(g)
+        return (y[0], y[1])
 
     def tare(self, max_force: float) -> Pair:
         """The offset a tare sets: the mean of the last `tare_samples` raw samples (`tare_offset`).
@@ -196,28 +201,39 @@ def wrench_offset(values: Sequence[float], name: str = "ft.offset") -> tuple[flo
 
 
 class WrenchChain:
-    """A URDF arm's F/T chain: the offset and the frame of the measured wrench (the module);
-    keeps the raw samples a tare averages. No low-pass (`ft.filter_cutoff` is the planar arm's)."""
+    """A URDF arm's F/T chain: the offset, the frame and the low-pass (`LowPass2` on each
+    base-frame axis, `cutoff_hz` 0: off) of the measured wrench (the module); keeps the raw
+    samples a tare averages."""
 
-    def __init__(self, offset: Sequence[float], frame: str, tare_samples: int) -> None:
+    def __init__(self, offset: Sequence[float], frame: str, tare_samples: int, cutoff_hz: float = 0.0,
+                 period: float = 1e-3) -> None:
         if frame not in WRENCH_FRAMES:
             raise ParameterError(f"wrench.frame {frame!r} is not one of {', '.join(WRENCH_FRAMES)}")
         self.offset = wrench_offset(offset)
         self.frame = frame
         self.tare_samples = int(tare_samples)
+        self.filter = LowPass2(cutoff_hz, period) if cutoff_hz > 0.0 else None
         self._offset = np.array(self.offset)
         self._any = bool(np.any(self._offset))
         self._raw: deque[tuple[float, ...]] = deque(maxlen=self.tare_samples)
 
     def continued_by(self, new: WrenchChain) -> WrenchChain:
-        """`new` (a chain of other settings) with this one's raw samples."""
-        if new is not self:
-            new._raw.extend(self._raw)
+        """`new` (a chain of other settings) with this one's raw samples, and its filter state
+        when the filter and frame are unchanged, so that a parameter change (a tare's offset) is
+        no step of the filtered force."""
+        if new is self:
+            return self
+        new._raw.extend(self._raw)
+        same = self.filter is not None and new.filter is not None and new.filter.b == self.filter.b
+        if same and new.frame == self.frame:
+            new.filter = self.filter
         return new
 
     def reset(self) -> None:
-        """Forget the samples of a tare."""
+        """Forget the filter state (the next sample starts it) and the samples of a tare."""
         self._raw.clear()
+        if self.filter is not None:
+            self.filter.reset()
 
     def __call__(self, wrench: Sequence[float] | NDArray[np.float64],
                  rotation: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -227,11 +243,11 @@ class WrenchChain:
         self._raw.append(tuple(w.tolist()))
         if self._any:
             w = w - self._offset[: w.size]
-        if self.frame != "tool":
+        if self.frame == "tool":
+            w = rotation @ w[:3] if w.size < 6 else np.concatenate((rotation @ w[:3], rotation @ w[3:6]))
+        if self.filter is None:
             return w
-        if w.size < 6:
-            return rotation @ w[:3]
-        return np.concatenate((rotation @ w[:3], rotation @ w[3:6]))
+        return np.array(self.filter(w.tolist()))
 
     def tare(self, max_force: float) -> tuple[float, ...]:
         """The six-value offset a tare sets (`tare_offset`): the mean of the last `tare_samples`

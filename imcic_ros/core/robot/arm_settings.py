@@ -55,8 +55,6 @@ __all__ = ["ArmSettings", "KnotTrajectory", "inertia_along"]
 Mat = NDArray[np.float64]
 #: Samples of the task's path for the stability check (as `controller.task_path`).
 PATH_SAMPLES = 400
-#: What a URDF arm does not take yet, and the value it must keep.
-_PLANAR_ONLY = ("ft.filter_cutoff",)
 
 
 class KnotTrajectory:
@@ -188,7 +186,8 @@ class ArmSettings:
     (the parameters, per-axis and per-joint arrays at full length), the law's name and config,
     the model (mass-scaled) and its task space, the reference, the posture's gains and
     posture (None: the posture at activation), the torque limits per joint, the state
-    timeout (s) and the F/T chain (`ft.offset`, `wrench.frame`, `ft.tare_samples`)."""
+    timeout (s) and the F/T chain (`ft.offset`, `wrench.frame`, `ft.tare_samples`,
+    `ft.filter_cutoff`)."""
 
     values: Mapping[str, Any]
     source: UrdfSource
@@ -284,10 +283,8 @@ class ArmSettings:
         base = previous.model if previous is not None else arm_from_parameters(v, source)
         model = base if previous is not None else base.with_mass_scale(float(v["model.mass_scale"]))
         own = defaults(CONTROLLER_NODE)
-        for name in _PLANAR_ONLY:
-            if v[name] != own[name]:
-                raise ParameterError(f"{name} = {v[name]!r}: a URDF arm takes only its default {own[name]!r} for now")
-        force_chain = WrenchChain(v["ft.offset"], str(v["wrench.frame"]), int(v["ft.tare_samples"]))
+        force_chain = WrenchChain(v["ft.offset"], str(v["wrench.frame"]), int(v["ft.tare_samples"]),
+                                  float(v["ft.filter_cutoff"]), float(v["control_period"]))
         m, n = space.dimension, model.dof
         per_axis = ["impedance.mass", "impedance.damping", "impedance.stiffness"]
         per_axis += sorted({name for law in LAWS.values() for name in law.per_axis})
