@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Iterable, Sequence
+from typing import Any, Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -111,24 +112,18 @@ class LowPass2:
         return tuple(out)
 
 
-class ForceSensorChain:
-    """Offset, frame and filter of the measured force; keeps the raw samples a tare averages."""
+class _Chain:
+    """What both chains keep between samples: the raw samples a tare averages (`_raw`) and the
+    low-pass (`filter`, None: off) of the forces in `frame`."""
 
-    def __init__(self, offset: Iterable[float], frame: str, cutoff_hz: float, period: float, tare_samples: int) -> None:
-        if frame not in WRENCH_FRAMES:
-            raise ParameterError(f"wrench.frame {frame!r} is not one of {', '.join(WRENCH_FRAMES)}")
-        ox, oy = (float(v) for v in offset)
-        if not (math.isfinite(ox) and math.isfinite(oy)):
-            raise ParameterError(f"ft.offset must be finite, got [{ox}, {oy}] N")
-        self.offset: Pair = (ox, oy)
-        self.frame = frame
-        self.filter = LowPass2(cutoff_hz, period) if cutoff_hz > 0.0 else None
-        self.tare_samples = int(tare_samples)
-        self._raw: deque[Pair] = deque(maxlen=self.tare_samples)
+    frame: str
+    filter: LowPass2 | None
+    _raw: deque[Any]
 
-    def continued_by(self, new: ForceSensorChain) -> ForceSensorChain:
+    def continued_by(self, new: Self) -> Self:
         """`new` (a chain of other settings) with this one's raw samples, and its filter state
-        when the filter and frame are unchanged, so that a parameter change is no force step."""
+        when the filter and frame are unchanged, so that a parameter change (a tare's offset) is
+        no step of the filtered force."""
         if new is self:
             return self
         new._raw.extend(self._raw)
@@ -142,6 +137,22 @@ class ForceSensorChain:
         self._raw.clear()
         if self.filter is not None:
             self.filter.reset()
+
+
+class ForceSensorChain(_Chain):
+    """Offset, frame and filter of the measured force; keeps the raw samples a tare averages."""
+
+    def __init__(self, offset: Iterable[float], frame: str, cutoff_hz: float, period: float, tare_samples: int) -> None:
+        if frame not in WRENCH_FRAMES:
+            raise ParameterError(f"wrench.frame {frame!r} is not one of {', '.join(WRENCH_FRAMES)}")
+        ox, oy = (float(v) for v in offset)
+        if not (math.isfinite(ox) and math.isfinite(oy)):
+            raise ParameterError(f"ft.offset must be finite, got [{ox}, {oy}] N")
+        self.offset: Pair = (ox, oy)
+        self.frame = frame
+        self.filter = LowPass2(cutoff_hz, period) if cutoff_hz > 0.0 else None
+        self.tare_samples = int(tare_samples)
+        self._raw: deque[Pair] = deque(maxlen=self.tare_samples)
 
     def __call__(self, f: Pair, q: Pair) -> Pair:
         """F_e in base_link (N) of a measured force f (N, in the sensor's frame) at joints q (rad)."""
@@ -200,7 +211,7 @@ def wrench_offset(values: Sequence[float], name: str = "ft.offset") -> tuple[flo
     return (*v, *(0.0,) * (6 - len(v)))
 
 
-class WrenchChain:
+class WrenchChain(_Chain):
     """A URDF arm's F/T chain: the offset, the frame and the low-pass (`LowPass2` on each
     base-frame axis, `cutoff_hz` 0: off) of the measured wrench (the module); keeps the raw
     samples a tare averages."""
@@ -217,23 +228,6 @@ class WrenchChain:
         self._any = bool(np.any(self._offset))
         self._raw: deque[tuple[float, ...]] = deque(maxlen=self.tare_samples)
 
-    def continued_by(self, new: WrenchChain) -> WrenchChain:
-        """`new` (a chain of other settings) with this one's raw samples, and its filter state
-        when the filter and frame are unchanged, so that a parameter change (a tare's offset) is
-        no step of the filtered force."""
-        if new is self:
-            return self
-        new._raw.extend(self._raw)
-        same = self.filter is not None and new.filter is not None and new.filter.b == self.filter.b
-        if same and new.frame == self.frame:
-            new.filter = self.filter
-        return new
-
-    def reset(self) -> None:
-        """Forget the filter state (the next sample starts it) and the samples of a tare."""
-        self._raw.clear()
-        if self.filter is not None:
-            self.filter.reset()
 
     def __call__(self, wrench: Sequence[float] | NDArray[np.float64],
                  rotation: NDArray[np.float64]) -> NDArray[np.float64]:
