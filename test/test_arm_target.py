@@ -195,3 +195,38 @@ def test_a_new_max_speed_during_a_move_is_the_next_move_s_and_x_d_does_not_jump(
     np.testing.assert_allclose(end.x[:3], goal, atol=1e-12)
     second = core.set_target(tuple(goal + np.array([0.0, 0.0, 0.1])))
     assert second == pytest.approx(MIN_JERK_PEAK * 0.1 / (0.5 * max_speed))
+
+
+def test_an_approach_re_planned_along_its_checked_path_is_not_solved_again(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A new reference.max_speed during the approach continues it from x_d along the same line:
+    its path lies on the path checked at activation, so it is taken without solving it again
+    (the inverse kinematics held the commands ~20 ms on the Panda); a change of anything else
+    the check depends on, with it, solves the new path again."""
+    from imcic_ros.core.robot.arm_settings import ArmSettings
+
+    solved: list[int] = []
+    check_move = ArmSettings.check_move
+    monkeypatch.setattr(ArmSettings, "check_move",
+                        lambda self, path, *a, **k: (solved.append(len(path)), check_move(self, path, *a, **k))[1])
+    core, q = _panda_core("task", **{"reference.max_speed": 0.05})
+    q[0] += 0.25
+    period = float(core.values["control_period"])
+    _still(core, q, 0.0)
+    assert solved == [41]  # the approach, at activation
+    refs = [_still(core, q, k * period).reference for k in range(1, 300)]
+    core.set_parameters({"reference.max_speed": 0.04})
+    after = _still(core, q, 300 * period).reference
+    assert solved == [41], "the re-planned approach was solved again"
+    step = np.array(after.x) - np.array(refs[-1].x)
+    assert np.linalg.norm(step - np.array(refs[-1].dx) * period) < 1e-6, "x_d jumped at the change"
+    assert core.task_time(300 * period) < 0.0  # still approaching, now slower
+    core.set_parameters({"reference.max_speed": 0.045, "ft.tare_samples": 100})
+    assert solved == [41, 41]
+
+
+def test_the_distance_to_a_checked_path_is_each_points_to_its_nearest_segment() -> None:
+    from imcic_ros.core.moves import path_distances
+
+    path = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    points = np.array([[0.5, 0.0, 0.0], [1.0, 0.5, 2e-4], [0.5, -1e-3, 0.0], [2.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    np.testing.assert_allclose(path_distances(points, path), [0.0, 2e-4, 1e-3, 1.0, 1.0], atol=1e-15)

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import NDArray
+
 from imcic_ros.core.trajectory import ReferencePoint
 from imcic_ros.errors import ParameterError
 
@@ -19,6 +22,7 @@ __all__ = [
     "Point",
     "QuinticMove",
     "move_within",
+    "path_distances",
     "rest_to_rest_time",
     "stopping",
 ]
@@ -71,6 +75,14 @@ class QuinticMove:
         # ReferencePoint is typed for the planar task's pairs; its fields hold one float per axis.
         return ReferencePoint(tuple(x), tuple(v), tuple(a))  # type: ignore[arg-type]
 
+    def positions(self, samples: int) -> list[list[float]]:
+        """x at `samples` + 1 times evenly over [0, T] (rows, one per time; m): the path a check
+        takes, in one pass (the same Horner form as `__call__`, on all the times at once)."""
+        taus = [self.duration * i / samples for i in range(samples)]
+        rows = [[c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5)))) for c0, c1, c2, c3, c4, c5 in self._coeffs]
+                for t in taus]
+        return [*rows, list(self.p1)]
+
     def peak_speed(self, samples: int = 64) -> float:
         """The largest |ẋ| over the move, m/s (sampled)."""
         return max(math.hypot(*self(self.duration * k / samples).dx) for k in range(samples + 1))
@@ -107,3 +119,14 @@ def stopping(x: Point, dx: Point | None = None, ddx: Point | None = None) -> Qui
     duration = max(STOP_TIME_S, math.hypot(*v) / STOP_DECELERATION)
     end = tuple(xi + 0.5 * vi * duration for xi, vi in zip(x, v, strict=True))
     return QuinticMove(x, end, duration, v, a)
+
+
+def path_distances(points: NDArray[np.float64], path: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each point's (k, m) distance to the polyline `path` (j, m): to its nearest segment, m."""
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    length2 = np.einsum("ij,ij->i", ab, ab)
+    rel = points[:, None, :] - a[None, :, :]
+    u = np.clip(np.einsum("kij,ij->ki", rel, ab) / np.where(length2 > 0.0, length2, 1.0), 0.0, 1.0)
+    nearest = a[None, :, :] + u[:, :, None] * ab[None, :, :]
+    return np.asarray(np.linalg.norm(points[:, None, :] - nearest, axis=2).min(axis=1))

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from imcic_ros.core.controller import ControlOutput, ImpedanceController
 from imcic_ros.core.laws import ArmState, ControlLaw, law_class
 from imcic_ros.core.laws.base import elapsed
-from imcic_ros.core.moves import QuinticMove
+from imcic_ros.core.moves import QuinticMove, path_distances
 from imcic_ros.core.parameters import CONTROLLER_NODE, defaults, specs
 from imcic_ros.core.parameters.safety import WHILE_INACTIVE
 from imcic_ros.core.prepared import PreparedCheck, Stages, complete
@@ -64,6 +64,9 @@ __all__ = ["ArmController", "controller_for", "read_at_start"]
 Vec = NDArray[np.float64]
 #: Points of a target move's path that the inverse kinematics and the stability checks take.
 MOVE_SAMPLES = 40
+#: How near a re-planned move's points must be to the path last checked to be taken as
+#: checked, m (`ArmController._covered`).
+COVERED_M = 1e-4
 
 
 class ArmController:
@@ -74,6 +77,9 @@ class ArmController:
     while_inactive: frozenset[str] = WHILE_INACTIVE | {"reference.source"}
     #: x_d's source on the position axes (core/reference.py), anew at each `reset`.
     reference: ReferenceSource
+    #: The path (k, 3) last checked since the activation and the settings it was checked under
+    #: (`_covered`), None before any.
+    _checked: tuple[Vec, dict[str, Any]] | None
 
     def __init__(self, values: Mapping[str, Any]) -> None:
         merged = merge_arm(specs(CONTROLLER_NODE), defaults(CONTROLLER_NODE), values, CONTROLLER_NODE)
@@ -192,9 +198,24 @@ class ArmController:
         s = settings or self.settings
         k = self.position_axes
         path = np.zeros((MOVE_SAMPLES + 1, 3))
-        path[:, :k] = [move(move.duration * i / MOVE_SAMPLES).x for i in range(MOVE_SAMPLES + 1)]
+        path[:, :k] = move.positions(MOVE_SAMPLES)
+        if self._covered(path, s):
+            return
         rotation = self._rotation if self._rotation is not None else s.model.forward_kinematics(np.array(q))[1]
         s.check_move(path, q, rotation, what)
+        self._checked = (path, _but_reference(s.values))
+
+    def _covered(self, path: Vec, settings: ArmSettings) -> bool:
+        """Whether the points `path` (k, 3) lie within COVERED_M of the path last checked since
+        the activation, under the same settings but the reference's: a move re-planned along it
+        (the approach continued at another speed) is then taken without solving it again, as
+        the inverse kinematics along it (~20 ms on the Panda) would hold the commands."""
+        if self._checked is None:
+            return False
+        checked, values = self._checked
+        if values != _but_reference(settings.values):
+            return False
+        return bool(np.all(path_distances(path, checked) <= COVERED_M))
 
     def _check_opening(self, source: ReferenceSource, q: Sequence[float],
                        settings: ArmSettings | None = None) -> None:
@@ -227,6 +248,7 @@ class ArmController:
         self.reference = self._new_reference(self.settings)
         self._posture = None
         self._rotation: Vec | None = None  # a pose's R_d, the tool's rotation at the first step
+        self._checked = None
         self.guard.reset()
         self.force.reset()
         self.breach: Breach | None = None
@@ -341,6 +363,11 @@ class ArmController:
             + float(imp.stiffness[i]) * (float(ref.x[i]) - state.x[i]) - state.f_ext[i]
             for i in range(m)
         ])
+
+
+def _but_reference(values: Mapping[str, Any]) -> dict[str, Any]:
+    """`values` less the reference's timing (`reference.*`): what a move's check depends on."""
+    return {k: v for k, v in values.items() if not k.startswith("reference.")}
 
 
 def read_at_start(name: str) -> bool:
