@@ -36,7 +36,6 @@ from imcic_ros.bags.controller_inputs import TaskClock, input_notes
 from imcic_ros.bags.reader import RunTopics, _read, _Rows, require_samples, run_reader, stamp_times
 from imcic_ros.bags.recovery import BagError
 from imcic_ros.bags.timeline import controller_changes, controller_values, sim_values
-from imcic_ros.core.force_sensor import WrenchChain
 from imcic_ros.core.measurements import JointMap
 from imcic_ros.core.parameters import CONTROLLER_NODE, specs
 from imcic_ros.core.robot.arm_controller import ArmController
@@ -226,11 +225,8 @@ def _measured(controller: ArmController, t: Vec, q: Vec, dq: Vec, wrench: Vec,
     out = np.empty((3, len(t), m))
     offsets = [(at, changed["ft.offset"]) for at, changed in controller_changes(changes) if "ft.offset" in changed]
     for k, (tk, qk, dqk, fk) in enumerate(zip(t.tolist(), q, dq, wrench)):
-        while offsets and tk >= offsets[0][0]:
-            chain, period = controller.force, controller.settings.law_config.period
-            cutoff = float(controller.values["ft.filter_cutoff"])
-            controller.force = chain.continued_by(WrenchChain(offsets.pop(0)[1], chain.frame, chain.tare_samples,
-                                                              cutoff, period))
+        while offsets and tk >= offsets[0][0]:  # as the node took it: its chain continued
+            controller.set_parameters({"ft.offset": offsets.pop(0)[1]})
         state = controller.measure(tk, qk, dqk, fk)
         out[0, k], out[1, k], out[2, k] = state.x, state.dx, state.f_ext
     return out[0], out[1], out[2]

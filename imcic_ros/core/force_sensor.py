@@ -116,9 +116,15 @@ class _Chain:
     """What both chains keep between samples: the raw samples a tare averages (`_raw`) and the
     low-pass (`filter`, None: off) of the forces in `frame`."""
 
-    frame: str
-    filter: LowPass2 | None
     _raw: deque[Any]
+
+    def __init__(self, frame: str, cutoff_hz: float, period: float, tare_samples: int) -> None:
+        if frame not in WRENCH_FRAMES:
+            raise ParameterError(f"wrench.frame {frame!r} is not one of {', '.join(WRENCH_FRAMES)}")
+        self.frame = frame
+        self.filter = LowPass2(cutoff_hz, period) if cutoff_hz > 0.0 else None
+        self.tare_samples = int(tare_samples)
+        self._raw = deque(maxlen=self.tare_samples)
 
     def continued_by(self, new: Self) -> Self:
         """`new` (a chain of other settings) with this one's raw samples, and its filter state
@@ -143,16 +149,11 @@ class ForceSensorChain(_Chain):
     """Offset, frame and filter of the measured force; keeps the raw samples a tare averages."""
 
     def __init__(self, offset: Iterable[float], frame: str, cutoff_hz: float, period: float, tare_samples: int) -> None:
-        if frame not in WRENCH_FRAMES:
-            raise ParameterError(f"wrench.frame {frame!r} is not one of {', '.join(WRENCH_FRAMES)}")
+        super().__init__(frame, cutoff_hz, period, tare_samples)
         ox, oy = (float(v) for v in offset)
         if not (math.isfinite(ox) and math.isfinite(oy)):
             raise ParameterError(f"ft.offset must be finite, got [{ox}, {oy}] N")
         self.offset: Pair = (ox, oy)
-        self.frame = frame
-        self.filter = LowPass2(cutoff_hz, period) if cutoff_hz > 0.0 else None
-        self.tare_samples = int(tare_samples)
-        self._raw: deque[Pair] = deque(maxlen=self.tare_samples)
 
     def __call__(self, f: Pair, q: Pair) -> Pair:
         """F_e in base_link (N) of a measured force f (N, in the sensor's frame) at joints q (rad)."""
@@ -218,16 +219,10 @@ class WrenchChain(_Chain):
 
     def __init__(self, offset: Sequence[float], frame: str, tare_samples: int, cutoff_hz: float = 0.0,
                  period: float = 1e-3) -> None:
-        if frame not in WRENCH_FRAMES:
-            raise ParameterError(f"wrench.frame {frame!r} is not one of {', '.join(WRENCH_FRAMES)}")
+        super().__init__(frame, cutoff_hz, period, tare_samples)
         self.offset = wrench_offset(offset)
-        self.frame = frame
-        self.tare_samples = int(tare_samples)
-        self.filter = LowPass2(cutoff_hz, period) if cutoff_hz > 0.0 else None
         self._offset = np.array(self.offset)
         self._any = bool(np.any(self._offset))
-        self._raw: deque[tuple[float, ...]] = deque(maxlen=self.tare_samples)
-
 
     def __call__(self, wrench: Sequence[float] | NDArray[np.float64],
                  rotation: NDArray[np.float64]) -> NDArray[np.float64]:
